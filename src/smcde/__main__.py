@@ -1,0 +1,7 @@
+"""``python -m smcde``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

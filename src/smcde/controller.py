@@ -1,0 +1,145 @@
+"""The sliding surface (Eq. 2) and the control law of Theorem 3.1 (Eq. 14).
+
+With the compensated error e = y - y_d - lambda_1 (Section 3.3),
+
+    e^(i) = x_{i+1} - y_d^(i) - lambda_1^(i),   i = 0 .. n-1,
+    s = sum_{i=1}^{n} c_i e^(i-1),   c_n = 1,                                (Eq. 2)
+
+and the law v = M / b_hat with (Eq. 14, rearranged: sum c_i x_{i+1} - sum c_i y_d^(i)
+- sum c_i lambda_1^(i) over i < n is sum c_i e^(i))
+
+    M = -sum_{i=1}^{n-1} c_i e^(i) + y_d^(n) + (A^n)[0,:] lambda - f_hat(x, t)
+        - eta * sw(s) - k * s.
+
+``sw`` is ``sign`` (the paper), ``sat(s / phi)`` or ``tanh(s / phi)``; ``k`` is an
+optional exponential reaching term (k = 0 is the paper's law). With
+``auxiliary = false`` lambda stays 0: plain sliding-mode control with saturation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .auxiliary import lambda1_rows
+from .plant import f_callable, f_expression
+from .scenario import Scenario
+
+__all__ = ["Controller", "switching_function"]
+
+
+def switching_function(kind: str, boundary_layer: float) -> Callable[[float], float]:
+    """The switching function sw(s) of the reaching law.
+
+    Parameters
+    ----------
+    kind : {"sign", "sat", "tanh"}
+    boundary_layer : float
+        phi > 0, for ``sat`` and ``tanh``.
+    """
+    phi = boundary_layer
+    if kind == "sign":
+        return lambda s: (s > 0) - (s < 0)
+    if kind == "sat":
+        return lambda s: max(-1.0, min(1.0, s / phi))
+    if kind == "tanh":
+        return lambda s: math.tanh(s / phi)
+    raise ValueError(f"controller.switching = {kind!r}: expected sign, sat or tanh")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """The sampled controller of Theorem 3.1.
+
+    Attributes
+    ----------
+    c : ndarray, shape (n,)
+        Surface coefficients c_1..c_n, c_n = 1.
+    eta, k : float
+        Switching gain (eta >= D in Theorem 3.1) and reaching gain.
+    m : ndarray, shape (n,)
+        Auxiliary poles m_i > 0 (Eq. 11).
+    rows : ndarray, shape (n + 1, n)
+        First rows of A^i, i = 0..n (Eqs. 13-14).
+    b_hat : float
+        The estimate of b used in v = M / b_hat and in Eq. 11.
+    f_hat : callable
+        The model of f the controller uses, ``f_hat(x1, ..., xn, t)``.
+    """
+
+    c: np.ndarray
+    eta: float
+    k: float
+    m: np.ndarray
+    rows: np.ndarray
+    switching: str
+    boundary_layer: float
+    b_hat: float
+    auxiliary: bool
+    f_hat: Callable[..., float]
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> Controller:
+        """The controller of a validated scenario; f is known (f_hat = f)."""
+        cs, p = scenario.controller, scenario.plant
+        return cls(
+            c=np.array(cs.c, dtype=float),
+            eta=cs.eta,
+            k=cs.k,
+            m=np.array(cs.m, dtype=float),
+            rows=lambda1_rows(cs.m),
+            switching=cs.switching,
+            boundary_layer=cs.boundary_layer,
+            b_hat=cs.b_hat,
+            auxiliary=cs.auxiliary,
+            f_hat=f_callable(f_expression(scenario, p.params), p.order),
+        )
+
+    @property
+    def order(self) -> int:
+        """n."""
+        return len(self.c)
+
+    def law(self) -> Callable[[float, list, list, list], tuple[float, float, float]]:
+        """The control law as a fast callable ``law(t, x, y_d, lambda_) -> (e, s, v)``.
+
+        Parameters of the returned callable: ``x`` and ``lambda_`` are sequences of n
+        floats, ``y_d`` of n + 1 floats (y_d^(0) .. y_d^(n)). It returns the
+        compensated error e = y - y_d - lambda_1, the sliding variable s (Eq. 2) and
+        the designed control v = M / b_hat (Eq. 14). Plain Python on floats: for
+        the small n of this problem it is faster than NumPy per sample.
+        """
+        n = self.order
+        c = [float(v) for v in self.c]
+        rows = [[float(v) for v in row] for row in self.rows]
+        sw = switching_function(self.switching, self.boundary_layer)
+        eta, k, b_hat, f_hat = self.eta, self.k, self.b_hat, self.f_hat
+        c_lower = c[: n - 1]
+
+        def law(t: float, x: list, y_d: list, lambda_: list) -> tuple[float, float, float]:
+            e = [x[i] - y_d[i] - sum(r * q for r, q in zip(rows[i], lambda_)) for i in range(n)]
+            s = sum(ci * ei for ci, ei in zip(c, e))
+            big_m = (-sum(ci * ei for ci, ei in zip(c_lower, e[1:])) + y_d[n]
+                     + sum(r * q for r, q in zip(rows[n], lambda_)) - f_hat(*x, t)
+                     - eta * sw(s) - k * s)
+            return e[0], s, big_m / b_hat
+
+        return law
+
+    def control(self, t: float, x: np.ndarray, y_d: np.ndarray, lambda_: np.ndarray
+                ) -> tuple[float, float, float]:
+        """The law at one sample; see :meth:`law`.
+
+        Examples
+        --------
+        >>> from smcde import load_scenario
+        >>> ctrl = Controller.from_scenario(load_scenario("paper-motor"))
+        >>> e, s, v = ctrl.control(0.0, [0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0])
+        >>> round(v, 6)   # (-c_1 (0 - 1) - eta sgn(s)) / b_hat with s = -1
+        0.891304
+        """
+        return self.law()(t, list(map(float, x)), list(map(float, y_d)),
+                          list(map(float, lambda_)))

@@ -1,0 +1,83 @@
+"""The error types smcde raises at its public boundary.
+
+Every error that bad input can cause is one of these, so a caller (and the CLI)
+can catch :class:`SmcdeError` and show the message without a traceback.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "Problem",
+    "SmcdeError",
+    "ScenarioError",
+    "ExpressionError",
+    "SimulationError",
+]
+
+
+class SmcdeError(Exception):
+    """Base class of every error smcde raises for bad input or a failed run."""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One problem found in a scenario: the key, what is wrong, and what was expected."""
+
+    key: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.key}: {self.message}" if self.key else self.message
+
+
+class ScenarioError(SmcdeError, ValueError):
+    """A scenario (file or mapping) is invalid.
+
+    Parameters
+    ----------
+    problems : list of Problem or str
+        Every problem found; the message lists them one per line.
+    source : str, optional
+        The file or built-in name the scenario came from.
+    """
+
+    def __init__(self, problems: list[Problem] | Problem | str, source: str | None = None):
+        if isinstance(problems, (str, Problem)):
+            problems = [problems if isinstance(problems, Problem) else Problem("", problems)]
+        self.problems: list[Problem] = list(problems)
+        self.source = source
+        head = f"invalid scenario {source}:\n" if source and len(self.problems) > 1 else ""
+        prefix = f"{source}: " if source and len(self.problems) == 1 else ""
+        body = "\n".join(f"  {p}" if head else str(p) for p in self.problems)
+        super().__init__(head + prefix + body)
+
+
+class ExpressionError(ScenarioError):
+    """An expression (f, d, y_d) is not in the accepted grammar.
+
+    Parameters
+    ----------
+    key : str
+        The scenario key that held the expression, e.g. ``plant.f``.
+    text : str
+        The expression text.
+    reason : str
+        What is wrong.
+    position : int, optional
+        0-based character offset of the offending part, when known.
+    """
+
+    def __init__(self, key: str, text: str, reason: str, position: int | None = None):
+        self.key = key
+        self.text = text
+        self.reason = reason
+        self.position = position
+        where = f" at position {position}" if position is not None else ""
+        shown = text if len(text) <= 80 else text[:77] + "..."
+        super().__init__(Problem(key, f"{reason}{where} in expression {shown!r}"))
+
+
+class SimulationError(SmcdeError, RuntimeError):
+    """A closed-loop run failed, e.g. the state became non-finite or ran away."""

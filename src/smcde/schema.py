@@ -1,0 +1,275 @@
+"""The scenario TOML schema: key names, types, defaults, ranges.
+
+The key names are a promised interface (see the README's scenario reference).
+:func:`validate` checks a raw mapping and collects every problem instead of
+stopping at the first, so a user fixes a file in one pass.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import numpy as np
+
+from .errors import ExpressionError, Problem
+from .expressions import CONSTANTS, FUNCTIONS, parse_expression
+
+__all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "validate", "suggest", "default_c"]
+
+SECTIONS = ("plant", "reference", "controller", "simulation")
+TOP_KEYS = ("name", "description", *SECTIONS)
+SWITCHING = ("sign", "sat", "tanh")
+MAX_ORDER = 12
+MAX_SAMPLES = 50_000_000
+
+PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_bound", "x0",
+              "params")
+REFERENCE_KEYS = ("y_d", "mu")
+CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "auxiliary")
+SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit")
+KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
+        "simulation": SIMULATION_KEYS}
+_REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d", "controller.eta"}
+
+
+def suggest(word: str, choices: Iterable[str]) -> str:
+    """A ``"; did you mean 'x'?"`` hint for a misspelt key, or ``""``."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def default_c(order: int, pole: float = 10.0) -> tuple[float, ...]:
+    """Surface coefficients c_1..c_n of (s + pole)^(n-1), ascending, so c_n = 1 (Eq. 2)."""
+    coeffs = np.poly(np.full(order - 1, -pole)) if order > 1 else np.ones(1)
+    return tuple(float(v) for v in coeffs[::-1])
+
+
+class _Checker:
+    """Reads one key at a time, records problems, returns a value or None."""
+
+    def __init__(self, problems: list[Problem]):
+        self.problems = problems
+
+    def bad(self, key: str, value: Any, expected: str) -> None:
+        self.problems.append(Problem(key, f"= {_show(value)} is invalid: expected {expected}"))
+
+    def number(self, key: str, value: Any, ok: Callable[[float], bool] = lambda v: True,
+               expected: str = "a finite number") -> float | None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.bad(key, value, expected)
+            return None
+        if not math.isfinite(value) or not ok(float(value)):
+            self.bad(key, value, expected)
+            return None
+        return float(value)
+
+    def integer(self, key: str, value: Any, lo: int, hi: int) -> int | None:
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            self.bad(key, value, f"an integer from {lo} to {hi}")
+            return None
+        return value
+
+    def vector(self, key: str, value: Any, n: int | None,
+               ok: Callable[[float], bool] = lambda v: True,
+               expected: str = "finite numbers") -> tuple[float, ...] | None:
+        what = f"a list of {n} {expected}" if n else f"a list of {expected}"
+        if not isinstance(value, list) or (n is not None and len(value) != n):
+            self.bad(key, value, what + (f" (one per state, plant.order = {n})" if n else ""))
+            return None
+        out = []
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not ok(float(v)):
+                self.bad(key, value, what)
+                return None
+            out.append(float(v))
+        return tuple(out)
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _section(data: Any, name: str, problems: list[Problem]) -> dict[str, Any]:
+    raw = data.get(name, {})
+    if not isinstance(raw, dict):
+        problems.append(Problem(name, f"= {_show(raw)} is invalid: expected a table [{name}]"))
+        return {}
+    for key in raw:
+        if key not in KEYS[name]:
+            problems.append(Problem(f"{name}.{key}", "unknown key" + suggest(key, KEYS[name])
+                                    + f"; known keys: {', '.join(KEYS[name])}"))
+    return raw
+
+
+def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
+    """Check a raw scenario mapping; append every problem found to ``problems``.
+
+    Returns the resolved values per section (meaningful only if no problem was added).
+    """
+    if not isinstance(data, dict):
+        problems.append(Problem("", "a scenario must be a TOML table"))
+        return {}
+    for key in data:
+        if key not in TOP_KEYS:
+            problems.append(Problem(key, "unknown top-level key" + suggest(key, TOP_KEYS)))
+    raw = {name: _section(data, name, problems) for name in SECTIONS}
+    for dotted in sorted(_REQUIRED):
+        section, key = dotted.split(".")
+        if key not in raw[section]:
+            problems.append(Problem(dotted, "is required"))
+    chk = _Checker(problems)
+    out: dict[str, Any] = {
+        "name": _text(chk, "name", data.get("name", "unnamed")),
+        "description": _text(chk, "description", data.get("description", "")),
+    }
+    plant = _plant(chk, raw["plant"])
+    order = plant.get("order") or 1
+    out["plant"] = plant
+    out["reference"] = _reference(chk, raw["reference"])
+    out["controller"] = _controller(chk, raw["controller"], order, plant.get("b"))
+    out["simulation"] = _simulation(chk, raw["simulation"])
+    if plant.get("order"):
+        _expressions(chk, plant, out["reference"])
+    return out
+
+
+def _text(chk: _Checker, key: str, value: Any) -> str:
+    if not isinstance(value, str):
+        chk.bad(key, value, "a string")
+        return ""
+    return value
+
+
+def _plant(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+    p: dict[str, Any] = {}
+    p["order"] = chk.integer("plant.order", raw["order"], 1, MAX_ORDER) if "order" in raw else None
+    n = p["order"]
+    p["f"] = raw.get("f", "0")
+    p["disturbance"] = raw.get("disturbance", "0")
+    p["b"] = chk.number("plant.b", raw["b"], lambda v: v != 0, "a finite nonzero number (b != 0)"
+                        ) if "b" in raw else None
+    p["u_max"] = chk.number("plant.u_max", raw["u_max"], lambda v: v > 0,
+                            "a positive number") if "u_max" in raw else None
+    if "u_min" in raw:
+        p["u_min"] = chk.number("plant.u_min", raw["u_min"], lambda v: v < 0,
+                                "a negative number (u_min < 0 < u_max)")
+    else:
+        p["u_min"] = -p["u_max"] if p["u_max"] is not None else None
+    p["disturbance_bound"] = (chk.number("plant.disturbance_bound", raw["disturbance_bound"],
+                                         lambda v: v >= 0, "a number >= 0")
+                              if "disturbance_bound" in raw else None)
+    p["x0"] = (chk.vector("plant.x0", raw["x0"], n) if "x0" in raw else
+               tuple(0.0 for _ in range(n or 0)))
+    p["params"] = _params(chk, raw.get("params", {}))
+    return p
+
+
+def _params(chk: _Checker, raw: Any) -> dict[str, float]:
+    if not isinstance(raw, dict):
+        chk.bad("plant.params", raw, "a table of name = number")
+        return {}
+    out = {}
+    reserved = set(FUNCTIONS) | set(CONSTANTS) | {"t"}
+    for name, value in raw.items():
+        key = f"plant.params.{name}"
+        if not name.isidentifier() or name.startswith("_") or name in reserved or \
+                (name[0] == "x" and name.lstrip("x_").isdigit()):
+            chk.bad(key, name, "a parameter name: an identifier that is not t, x<i>, "
+                               "a constant or a function name")
+            continue
+        v = chk.number(key, value)
+        if v is not None:
+            out[name] = v
+    return out
+
+
+def _reference(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "y_d": raw.get("y_d", "0"),
+        "mu": chk.number("reference.mu", raw.get("mu", 0.01), lambda v: v > 0,
+                         "a positive number"),
+    }
+
+
+def _controller(chk: _Checker, raw: dict[str, Any], n: int, b: float | None) -> dict[str, Any]:
+    c: dict[str, Any] = {}
+    c["c"] = chk.vector("controller.c", raw["c"], n, lambda v: v > 0, "positive numbers") \
+        if "c" in raw else default_c(n)
+    if c["c"] is not None:
+        _check_surface(chk, c["c"])
+    c["eta"] = chk.number("controller.eta", raw["eta"], lambda v: v >= 0, "a number >= 0") \
+        if "eta" in raw else None
+    c["k"] = chk.number("controller.k", raw.get("k", 0.0), lambda v: v >= 0, "a number >= 0")
+    c["m"] = chk.vector("controller.m", raw["m"], n, lambda v: v > 0, "positive numbers") \
+        if "m" in raw else tuple(5.0 for _ in range(n))
+    sw = raw.get("switching", "sign")
+    if sw not in SWITCHING:
+        chk.bad("controller.switching", sw, " | ".join(SWITCHING)
+                + (suggest(sw, SWITCHING) if isinstance(sw, str) else ""))
+    c["switching"] = sw
+    c["boundary_layer"] = chk.number("controller.boundary_layer", raw.get("boundary_layer", 0.05),
+                                     lambda v: v > 0, "a positive number (phi)")
+    if "b_hat" in raw:
+        c["b_hat"] = chk.number("controller.b_hat", raw["b_hat"], lambda v: v != 0,
+                                "a finite nonzero number")
+    else:
+        c["b_hat"] = b
+    aux = raw.get("auxiliary", True)
+    if not isinstance(aux, bool):
+        chk.bad("controller.auxiliary", aux, "true or false")
+    c["auxiliary"] = aux
+    return c
+
+
+def _check_surface(chk: _Checker, c: tuple[float, ...]) -> None:
+    """c_n = 1 and c_n s^(n-1) + ... + c_1 Hurwitz (Eq. 2)."""
+    if c[-1] != 1.0:
+        chk.problems.append(Problem("controller.c", f"= {list(c)} is invalid: the last "
+                                    "coefficient c_n must be 1 (the paper sets c_n = 1)"))
+        return
+    if len(c) < 2:
+        return
+    roots = np.roots(c[::-1])
+    if np.any(roots.real >= 0):
+        shown = ", ".join(f"{complex(r):.4g}".strip("()").replace("+0j", "") for r in roots)
+        chk.problems.append(Problem(
+            "controller.c", f"= {list(c)} is not Hurwitz: roots {shown}; every root of "
+            "c_n s^(n-1) + ... + c_1 must have a negative real part"))
+
+
+def _simulation(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+    s: dict[str, Any] = {}
+    s["t_final"] = chk.number("simulation.t_final", raw.get("t_final", 20.0), lambda v: v > 0,
+                              "a positive number of seconds")
+    s["sample_time"] = chk.number("simulation.sample_time", raw.get("sample_time", 0.001),
+                                  lambda v: v > 0, "a positive number of seconds")
+    s["substeps"] = chk.integer("simulation.substeps", raw.get("substeps", 1), 1, 1000)
+    s["state_limit"] = chk.number("simulation.state_limit", raw.get("state_limit", 1e6),
+                                  lambda v: v > 0, "a positive number")
+    tf, ts = s["t_final"], s["sample_time"]
+    if tf and ts:
+        steps = tf / ts
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            chk.bad("simulation.t_final", tf, f"a whole multiple of sample_time = {ts} "
+                    f"(t_final / sample_time = {steps:.6g})")
+        elif round(steps) + 1 > MAX_SAMPLES:
+            chk.bad("simulation.t_final", tf, f"at most {MAX_SAMPLES} samples of sample_time")
+    return s
+
+
+def _expressions(chk: _Checker, plant: dict[str, Any], reference: dict[str, Any]) -> None:
+    """Parse f, d and y_d so a bad expression is reported with the other problems."""
+    names = list(plant["params"])
+    for key, text, state, params in (("plant.f", plant["f"], True, names),
+                                     ("plant.disturbance", plant["disturbance"], False, names),
+                                     ("reference.y_d", reference["y_d"], False, ())):
+        try:
+            parse_expression(text, key=key, order=plant["order"], parameters=params,
+                             allow_state=state)
+        except ExpressionError as exc:
+            chk.problems.extend(exc.problems)
