@@ -1,0 +1,99 @@
+"""The command line, in-process through main() and once as the installed script."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+from smcde.cli import main
+from smcde.plots import FIGURES
+
+from .conftest import short
+
+THIRD_ORDER = """
+name = "my-third-order"
+[plant]
+order = 3
+f = "-x2 - 0.5*x3"
+b = 2.0
+u_max = 5.0
+disturbance = "0.2*sin(t)"
+[reference]
+y_d = "0.5*sin(t)"
+[controller]
+c = [16.0, 8.0, 1.0]
+eta = 0.3
+k = 1.0
+switching = "tanh"
+boundary_layer = 0.02
+[simulation]
+t_final = 2.0
+"""
+
+
+def test_simulate_writes_every_output(tmp_path, capsys):
+    scenario = tmp_path / "mine.toml"
+    scenario.write_text(THIRD_ORDER)
+    out = tmp_path / "out"
+    assert main(["simulate", str(scenario), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "rms |y - y_d|" in printed and "feasibility: FEASIBLE" in printed
+    for name in ["trajectory.csv", "metrics.json", "scenario.toml", *FIGURES]:
+        assert (out / name).stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["feasibility"]["feasible"] is True
+    assert metrics["run"]["versions"]["smcde"]
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert header.startswith("t,x_1,x_2,x_3,y,y_d,tracking_error,e,s,v,u,delta_u,lambda_1")
+
+
+def test_builtin_infeasible_verdict_is_printed(tmp_path, capsys):
+    path = tmp_path / "pm.toml"
+    path.write_text(short("paper-motor", 1.0).to_toml())
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "INFEASIBLE" in out and "9.89" in out
+
+
+def test_non_empty_out_needs_force(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(THIRD_ORDER.replace("t_final = 2.0", "t_final = 0.2"))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    assert main(["simulate", str(path), "--out", str(out)]) == 2
+    assert "not empty; pass --force" in capsys.readouterr().err
+    assert not (out / "metrics.json").exists()
+    assert main(["simulate", str(path), "--out", str(out), "--force"]) == 0
+    assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_bad_scenario_exits_2_with_one_line_per_problem(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(THIRD_ORDER.replace("b = 2.0", "b = 0").replace("eta = 0.3", "eta = -1"))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "plant.b" in err and "controller.eta" in err and "Traceback" not in err
+
+
+def test_scenarios_and_feasibility_commands(capsys):
+    assert main(["scenarios"]) == 0
+    listed = capsys.readouterr().out
+    assert "paper-motor-feasible" in listed and "third-order" in listed
+    assert main(["feasibility", "paper-motor"]) == 0
+    assert "INFEASIBLE" in capsys.readouterr().out
+
+
+def test_python_dash_m_and_console_script(tmp_path):
+    exe = shutil.which("smcde")
+    assert exe, "the console script 'smcde' is not on PATH: install the package first"
+    done = subprocess.run([exe, "scenarios"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "paper-motor" in done.stdout
+    path = tmp_path / "s.toml"
+    path.write_text(THIRD_ORDER.replace("t_final = 2.0", "t_final = 0.2"))
+    done = subprocess.run([sys.executable, "-m", "smcde", "simulate", str(path), "--out",
+                           str(tmp_path / "o")], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "o" / "metrics.json").exists()
