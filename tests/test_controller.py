@@ -12,7 +12,7 @@ from smcde.controller import Controller, switching_function
 
 
 def test_law_matches_a_hand_computation_for_n_2():
-    ctrl = Controller.from_scenario(smcde.load_scenario("paper-motor"))
+    ctrl = Controller.from_scenario(smcde.load_scenario("paper-motor"), b_hat=23.0)
     x, y_d, lam = [0.1, 0.5], [0.0, 1.0, -0.2], [0.01, 0.03]
     e, s, v = ctrl.control(0.0, x, y_d, lam)
     # Hand: A = [[-5, 1], [0, -5]]; lambda_1' = -5*0.01 + 0.03 = -0.02;

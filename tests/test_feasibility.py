@@ -10,7 +10,7 @@ from .conftest import short
 
 
 def test_paper_numbers_are_declared_infeasible():
-    rep = smcde.feasibility(smcde.load_scenario("paper-motor"))
+    rep = smcde.feasibility(smcde.load_scenario("paper-motor"), b_hat=23.0)
     assert rep.authority == pytest.approx(23 * 0.43)  # 9.89 < D = 10
     assert not rep.authority_exceeds_disturbance and not rep.feasible
     assert "INFEASIBLE" in rep.verdict and "9.89" in rep.verdict
@@ -23,7 +23,7 @@ def test_paper_numbers_are_declared_infeasible():
 
 
 def test_feasible_variant_is_feasible():
-    rep = smcde.feasibility(smcde.load_scenario("paper-motor-feasible"))
+    rep = smcde.feasibility(smcde.load_scenario("paper-motor-feasible"), b_hat=23.0)
     assert rep.feasible and rep.authority == pytest.approx(11.5)
     assert rep.verdict.startswith("FEASIBLE")
 
@@ -31,7 +31,7 @@ def test_feasible_variant_is_feasible():
 def test_actual_disturbance_need_is_analytic():
     # y_d = sin t, d = 10 sin t: u = (-sin t - 10 sin t) / 23 -> peak 11/23, and it
     # exceeds 0.43 where |sin t| > 0.43 * 23 / 11.
-    rep = smcde.feasibility(short("paper-motor", 20.0))
+    rep = smcde.feasibility(short("paper-motor", 20.0), b_hat=23.0)
     assert rep.peak_required_u_actual == pytest.approx(11 / 23, rel=1e-6)
     assert 0.2 < rep.actual_exceeds_limit_fraction < 0.35
 
@@ -48,6 +48,6 @@ def test_disturbance_bound_defaults_to_the_observed_maximum():
 
 
 def test_eta_below_d_is_reported():
-    rep = smcde.feasibility(short("paper-motor-feasible", 2.0, controller__eta=5.0))
+    rep = smcde.feasibility(short("paper-motor-feasible", 2.0, controller__eta=5.0), b_hat=23.0)
     assert not rep.eta_covers_disturbance and not rep.feasible
     assert "eta = 5 < D = 10" in rep.verdict

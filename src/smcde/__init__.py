@@ -5,7 +5,9 @@ the error compensated by the auxiliary system of Eq. 11, and the control law of
 Theorem 3.1 (Eq. 14), for any order n.
 """
 
-from .errors import ExpressionError, ScenarioError, SimulationError, SmcdeError
+from .comparison import Comparison, compare_optimizers
+from .errors import DataError, ExpressionError, ScenarioError, SimulationError, SmcdeError
+from .estimate import EstimationResult, estimate
 from .feasibility import FeasibilityReport, feasibility
 from .metrics import Metrics, compute_metrics
 from .scenario import Scenario, builtin_scenarios, load_scenario, scenario_from_dict
@@ -14,6 +16,11 @@ from .simulate import SimulationResult, simulate
 __version__ = "0.1.0"
 
 __all__ = [
+    "Comparison",
+    "DataError",
+    "EstimationResult",
+    "compare_optimizers",
+    "estimate",
     "ExpressionError",
     "FeasibilityReport",
     "Metrics",

@@ -82,9 +82,24 @@ class Controller:
     f_hat: Callable[..., float]
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> Controller:
-        """The controller of a validated scenario; f is known (f_hat = f)."""
+    def from_scenario(cls, scenario: Scenario, *, b_hat: float | None = None,
+                      params: dict[str, float] | None = None) -> Controller:
+        """The controller of a validated scenario.
+
+        Parameters
+        ----------
+        scenario : Scenario
+        b_hat : float, optional
+            Overrides ``controller.b_hat`` (needed when it is ``"estimate"``).
+        params : dict, optional
+            Values of f's parameters the controller uses (f_hat); by default the
+            scenario's ``plant.params`` (f is known, as in the paper).
+        """
         cs, p = scenario.controller, scenario.plant
+        b_hat = cs.b_hat if b_hat is None else b_hat
+        if isinstance(b_hat, str):
+            raise ValueError("controller.b_hat = 'estimate': pass the estimate as b_hat")
+        values = {**p.params, **(params or {})}
         return cls(
             c=np.array(cs.c, dtype=float),
             eta=cs.eta,
@@ -93,9 +108,9 @@ class Controller:
             rows=lambda1_rows(cs.m),
             switching=cs.switching,
             boundary_layer=cs.boundary_layer,
-            b_hat=cs.b_hat,
+            b_hat=float(b_hat),
             auxiliary=cs.auxiliary,
-            f_hat=f_callable(f_expression(scenario, p.params), p.order),
+            f_hat=f_callable(f_expression(scenario, values), p.order),
         )
 
     @property
@@ -136,7 +151,7 @@ class Controller:
         Examples
         --------
         >>> from smcde import load_scenario
-        >>> ctrl = Controller.from_scenario(load_scenario("paper-motor"))
+        >>> ctrl = Controller.from_scenario(load_scenario("paper-motor"), b_hat=23.0)
         >>> e, s, v = ctrl.control(0.0, [0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0])
         >>> round(v, 6)   # (-c_1 (0 - 1) - eta sgn(s)) / b_hat with s = -1
         0.891304

@@ -14,6 +14,7 @@ __all__ = [
     "ScenarioError",
     "ExpressionError",
     "SimulationError",
+    "DataError",
 ]
 
 
@@ -81,3 +82,24 @@ class ExpressionError(ScenarioError):
 
 class SimulationError(SmcdeError, RuntimeError):
     """A closed-loop run failed, e.g. the state became non-finite or ran away."""
+
+
+class DataError(SmcdeError, ValueError):
+    """A data file (CSV log) is missing, malformed or unusable.
+
+    Parameters
+    ----------
+    path : str
+        The file.
+    message : str
+        What is wrong and what was expected.
+    line, column : optional
+        1-based line number and the column name, when the problem has a place.
+    """
+
+    def __init__(self, path: str, message: str, line: int | None = None,
+                 column: str | None = None):
+        self.path, self.line, self.column = str(path), line, column
+        where = str(path) + (f", line {line}" if line is not None else "") + \
+            (f", column {column!r}" if column is not None else "")
+        super().__init__(f"{where}: {message}")

@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .errors import ScenarioError
 from .plant import Plant, f_callable
 from .reference import Reference
 from .scenario import Scenario
@@ -106,6 +107,9 @@ def feasibility(scenario: Scenario, *, b_hat: float | None = None) -> Feasibilit
     ref = Reference.from_scenario(scenario)
     ctrl = scenario.controller
     b_hat = ctrl.b_hat if b_hat is None else b_hat
+    if isinstance(b_hat, str):
+        raise ScenarioError("controller.b_hat = 'estimate': pass the estimate, "
+                            "feasibility(scenario, b_hat=...)")
     t = np.arange(scenario.simulation.n_samples) * scenario.simulation.sample_time
     yd = ref.evaluate(t)
     n = plant.order

@@ -96,7 +96,7 @@ def compute_metrics(result: SimulationResult) -> Metrics:
         saturated_fraction=float(np.mean((result.v > hi) | (result.v < lo))),
         control_total_variation=float(np.sum(np.abs(np.diff(result.u)))),
         max_abs_lambda_1=float(np.max(np.abs(result.lambda_[:, 0]))),
-        feasibility=feasibility(sc),
+        feasibility=feasibility(sc, b_hat=result.b_hat),
     )
 
 

@@ -14,12 +14,14 @@ from pathlib import Path
 from typing import Any
 
 from .errors import SmcdeError
-from .files import atomic_write_text
+from .estimate import EstimationResult
+from .files import atomic_write_text, atomic_writer
 from .metrics import Metrics
 from .plots import write_figures
+from .plots_estimation import write_history
 from .simulate import SimulationResult
 
-__all__ = ["prepare_out_dir", "write_simulation", "versions", "to_json"]
+__all__ = ["prepare_out_dir", "write_simulation", "write_estimation", "versions", "to_json"]
 
 _PACKAGES = ("smcde", "numpy", "scipy", "sympy", "matplotlib")
 
@@ -79,7 +81,26 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
     written.append(out / "trajectory.csv")
     data = metrics.to_dict()
     data["run"] = {"scenario": result.scenario.name, "source": result.scenario.source,
+                   "b": result.scenario.plant.b, "b_hat": result.b_hat,
+                   "b_hat_method": result.estimation.method if result.estimation else "given",
                    "versions": versions()}
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     written.extend(write_figures(result, out))
+    if result.estimation is not None:
+        written.extend(write_estimation(result.estimation, out))
+    return written
+
+
+def write_estimation(result: EstimationResult, out_dir: str | Path) -> list[Path]:
+    """Write ``estimation.json``, ``history.csv`` (best J per generation) and the figure."""
+    out = Path(out_dir)
+    data = result.to_dict()
+    data["versions"] = versions()
+    written = [atomic_write_text(out / "estimation.json", to_json(data))]
+    with atomic_writer(out / "history.csv") as handle:
+        handle.write("generation,best_J\n")
+        for g, value in enumerate(result.history):
+            handle.write(f"{g},{value:.17g}\n")
+    written.append(out / "history.csv")
+    written.append(write_history(result, out / "estimation.png"))
     return written

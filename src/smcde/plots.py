@@ -27,13 +27,13 @@ FIGURES = {
 }
 
 
-def _new(rows: int = 1, height: float = 3.6) -> Figure:
+def new_figure(rows: int = 1, height: float = 3.6) -> Figure:
     fig = Figure(figsize=(7.5, height * rows), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path) -> Path:
     return atomic_write_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
 
@@ -44,7 +44,7 @@ def _title(result: SimulationResult) -> str:
 def figure_control(result: SimulationResult) -> Figure:
     """Figure 4: (a) v and u = sat(v) with the limits; (b) the compensation lambda."""
     p = result.scenario.plant
-    fig = _new(2)
+    fig = new_figure(2)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ax1.plot(result.t, result.v, lw=0.6, color="0.6", label="v (designed)")
     ax1.plot(result.t, result.u, lw=0.8, color="C0", label="u = sat(v)")
@@ -68,7 +68,7 @@ def figure_control(result: SimulationResult) -> Figure:
 
 def figure_state(result: SimulationResult, index: int) -> Figure:
     """Figures 5 (index 0) and 6 (index 1): x_{index+1} against y_d^(index)."""
-    fig = _new()
+    fig = new_figure()
     ax = fig.subplots()
     ax.plot(result.t, result.reference[:, index], "C3--", lw=1.0,
             label="y_d" if index == 0 else f"y_d^({index})")
@@ -83,7 +83,7 @@ def figure_state(result: SimulationResult, index: int) -> Figure:
 def figure_3d(result: SimulationResult) -> Figure:
     """Figure 7: the control input against (a) the angle and (b) the speed, over time."""
     n = result.x.shape[1]
-    fig = _new(1, 4.2)
+    fig = new_figure(1, 4.2)
     for j, index in enumerate(range(min(n, 2))):
         ax = fig.add_subplot(1, min(n, 2), j + 1, projection="3d")
         ax.plot(result.t, result.u, result.x[:, index], lw=0.6, color="C0", label="plant")
@@ -98,7 +98,7 @@ def figure_3d(result: SimulationResult) -> Figure:
 
 def figure_error(result: SimulationResult) -> Figure:
     """|y - y_d| on a log scale with the accuracy mu."""
-    fig = _new()
+    fig = new_figure()
     ax = fig.subplots()
     err = np.abs(result.tracking_error)
     ax.semilogy(result.t, np.maximum(err, 1e-16), lw=0.7, label="|y - y_d|")
@@ -122,4 +122,4 @@ def write_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
         "fig7_3d.png": figure_3d,
         "tracking_error.png": figure_error,
     }
-    return [_save(make(result), out / name) for name, make in makers.items() if make]
+    return [save_figure(make(result), out / name) for name, make in makers.items() if make]

@@ -27,6 +27,7 @@ __all__ = [
     "ReferenceSpec",
     "ControllerSpec",
     "SimulationSpec",
+    "EstimationSpec",
     "load_scenario",
     "scenario_from_dict",
     "builtin_scenarios",
@@ -66,7 +67,7 @@ class ControllerSpec:
     m: tuple[float, ...]
     switching: str
     boundary_layer: float
-    b_hat: float
+    b_hat: float | str
     auxiliary: bool
 
 
@@ -86,6 +87,27 @@ class SimulationSpec:
 
 
 @dataclass(frozen=True)
+class EstimationSpec:
+    """``[estimation]``: identification experiment and optimiser (Section 3.2, Eqs. 5-10)."""
+
+    method: str
+    F: float
+    CR: float
+    population: int
+    generations: int
+    seed: int
+    samples: int
+    excitation: str
+    amplitude: float
+    sample_time: float
+    noise: float
+    disturbance: bool
+    tol: float
+    repeats: int
+    parameters: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario with every default resolved.
 
@@ -99,6 +121,8 @@ class Scenario:
     reference: ReferenceSpec
     controller: ControllerSpec
     simulation: SimulationSpec
+    estimation: EstimationSpec
+    notes: dict[str, str] = field(default_factory=dict)
     source: str = ""
 
     def to_dict(self) -> dict[str, Any]:
@@ -111,14 +135,14 @@ class Scenario:
             plant["params"] = dict(self.plant.params)
         controller = dict(vars(self.controller))
         controller["c"], controller["m"] = list(controller["c"]), list(controller["m"])
-        return {
-            "name": self.name,
-            "description": self.description,
-            "plant": plant,
-            "reference": dict(vars(self.reference)),
-            "controller": controller,
-            "simulation": dict(vars(self.simulation)),
-        }
+        estimation = dict(vars(self.estimation))
+        estimation["parameters"] = {k: list(v) for k, v in self.estimation.parameters.items()}
+        out = {"name": self.name, "description": self.description}
+        if self.notes:
+            out["notes"] = dict(self.notes)
+        out.update(plant=plant, reference=dict(vars(self.reference)), controller=controller,
+                   simulation=dict(vars(self.simulation)), estimation=estimation)
+        return out
 
     def to_toml(self) -> str:
         """The resolved scenario as TOML text, loadable by :func:`load_scenario`."""
@@ -133,7 +157,11 @@ class Scenario:
             section, _, key = dotted.partition(".")
             if not key or section not in schema.SECTIONS:
                 raise ScenarioError(Problem(dotted, "expected a dotted key like 'plant.b'"))
-            data.setdefault(section, {})[key] = value
+            table = data.setdefault(section, {})
+            *parents, leaf = key.split(".")
+            for parent in parents:
+                table = table.setdefault(parent, {})
+            table[leaf] = value
         return scenario_from_dict(data, source=self.source)
 
 
@@ -210,6 +238,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
     if problems:
         raise ScenarioError(problems, source=source or None)
     p, r, c, s = values["plant"], values["reference"], values["controller"], values["simulation"]
+    e = values["estimation"]
     plant = PlantSpec(**{k: p[k] for k in schema.PLANT_KEYS})
     return Scenario(
         name=values["name"],
@@ -218,5 +247,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         reference=ReferenceSpec(**r),
         controller=ControllerSpec(**c),
         simulation=SimulationSpec(**s),
+        estimation=EstimationSpec(**e),
+        notes=values["notes"],
         source=source,
     )

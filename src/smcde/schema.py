@@ -19,8 +19,10 @@ from .expressions import CONSTANTS, FUNCTIONS, parse_expression
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "validate", "suggest", "default_c"]
 
-SECTIONS = ("plant", "reference", "controller", "simulation")
-TOP_KEYS = ("name", "description", *SECTIONS)
+SECTIONS = ("plant", "reference", "controller", "simulation", "estimation")
+TOP_KEYS = ("name", "description", "notes", *SECTIONS)
+METHODS = ("de", "pso", "lstsq")
+EXCITATIONS = ("multisine", "prbs")
 SWITCHING = ("sign", "sat", "tanh")
 MAX_ORDER = 12
 MAX_SAMPLES = 50_000_000
@@ -30,8 +32,11 @@ PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_b
 REFERENCE_KEYS = ("y_d", "mu")
 CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "auxiliary")
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit")
+ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
+                   "excitation", "amplitude", "sample_time", "noise", "disturbance", "tol",
+                   "repeats", "parameters")
 KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
-        "simulation": SIMULATION_KEYS}
+        "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS}
 _REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d", "controller.eta"}
 
 
@@ -126,6 +131,7 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     out: dict[str, Any] = {
         "name": _text(chk, "name", data.get("name", "unnamed")),
         "description": _text(chk, "description", data.get("description", "")),
+        "notes": _notes(chk, data.get("notes", {})),
     }
     plant = _plant(chk, raw["plant"])
     order = plant.get("order") or 1
@@ -133,6 +139,11 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     out["reference"] = _reference(chk, raw["reference"])
     out["controller"] = _controller(chk, raw["controller"], order, plant.get("b"))
     out["simulation"] = _simulation(chk, raw["simulation"])
+    out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}))
+    if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
+        problems.append(Problem("estimation.parameters", "controller.b_hat = 'estimate' needs "
+                                "bounds for b (and any parameter of f to estimate), e.g. "
+                                "b = [1.0, 50.0]"))
     if plant.get("order"):
         _expressions(chk, plant, out["reference"])
     return out
@@ -214,9 +225,11 @@ def _controller(chk: _Checker, raw: dict[str, Any], n: int, b: float | None) -> 
     c["switching"] = sw
     c["boundary_layer"] = chk.number("controller.boundary_layer", raw.get("boundary_layer", 0.05),
                                      lambda v: v > 0, "a positive number (phi)")
-    if "b_hat" in raw:
+    if raw.get("b_hat") == "estimate":
+        c["b_hat"] = "estimate"
+    elif "b_hat" in raw:
         c["b_hat"] = chk.number("controller.b_hat", raw["b_hat"], lambda v: v != 0,
-                                "a finite nonzero number")
+                                "a finite nonzero number, or \"estimate\"")
     else:
         c["b_hat"] = b
     aux = raw.get("auxiliary", True)
@@ -273,3 +286,79 @@ def _expressions(chk: _Checker, plant: dict[str, Any], reference: dict[str, Any]
                              allow_state=state)
         except ExpressionError as exc:
             chk.problems.extend(exc.problems)
+
+
+def _notes(chk: _Checker, raw: Any) -> dict[str, str]:
+    """``[notes]``: dotted key -> why that value was chosen (shown in reports)."""
+    if not isinstance(raw, dict) or not all(isinstance(v, str) for v in raw.values()):
+        chk.bad("notes", raw, 'a table of "section.key" = "reason" strings')
+        return {}
+    return dict(raw)
+
+
+def _estimation(chk: _Checker, raw: dict[str, Any], params: dict[str, float]) -> dict[str, Any]:
+    """``[estimation]``: the identification experiment and the optimiser (Eqs. 5-10)."""
+    e: dict[str, Any] = {}
+    method = raw.get("method", "de")
+    if method not in METHODS:
+        chk.bad("estimation.method", method, " | ".join(METHODS))
+    e["method"] = method
+    e["F"] = chk.number("estimation.F", raw.get("F", 0.7), lambda v: 0 < v <= 2,
+                        "a scale factor in (0, 2]")
+    e["CR"] = chk.number("estimation.CR", raw.get("CR", 0.6), lambda v: 0 <= v <= 1,
+                         "a crossover probability in [0, 1]")
+    e["population"] = chk.integer("estimation.population", raw.get("population", 50), 5, 100000)
+    e["generations"] = chk.integer("estimation.generations", raw.get("generations", 200), 1,
+                                   1000000)
+    e["seed"] = chk.integer("estimation.seed", raw.get("seed", 1), 0, 2**63 - 1)
+    e["samples"] = chk.integer("estimation.samples", raw.get("samples", 200), 1, 10_000_000)
+    exc = raw.get("excitation", "multisine")
+    if not isinstance(exc, str):
+        chk.bad("estimation.excitation", exc, "multisine, prbs, or an expression of t")
+    elif exc not in EXCITATIONS:
+        try:
+            parse_expression(exc, key="estimation.excitation", allow_state=False)
+        except ExpressionError as err:
+            chk.problems.extend(err.problems)
+    e["excitation"] = exc
+    e["amplitude"] = chk.number("estimation.amplitude", raw.get("amplitude", 0.8),
+                                lambda v: 0 < v <= 1, "a fraction of the input limit in (0, 1]")
+    e["sample_time"] = chk.number("estimation.sample_time", raw.get("sample_time", 0.01),
+                                  lambda v: v > 0, "a positive number of seconds")
+    e["noise"] = chk.number("estimation.noise", raw.get("noise", 0.0), lambda v: v >= 0,
+                            "a standard deviation >= 0")
+    dist = raw.get("disturbance", False)
+    if not isinstance(dist, bool):
+        chk.bad("estimation.disturbance", dist, "true or false")
+    e["disturbance"] = dist
+    e["tol"] = chk.number("estimation.tol", raw.get("tol", 0.0), lambda v: v >= 0,
+                          "a number >= 0 (0: run all generations)")
+    e["repeats"] = chk.integer("estimation.repeats", raw.get("repeats", 30), 1, 100000)
+    e["parameters"] = _bounds(chk, raw.get("parameters", {}), params)
+    return e
+
+
+def _bounds(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple[float, float]]:
+    if not isinstance(raw, dict):
+        chk.bad("estimation.parameters", raw, "a table of name = [lower, upper]")
+        return {}
+    known = ["b", *params]
+    out = {}
+    for name, value in raw.items():
+        key = f"estimation.parameters.{name}"
+        if name not in known:
+            chk.problems.append(Problem(key, "unknown parameter" + suggest(name, known)
+                                        + f"; estimable: {', '.join(known)} (b, or a name "
+                                        "declared in [plant.params])"))
+            continue
+        pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
+        if pair is None:
+            continue
+        lo, hi = pair
+        if not lo < hi:
+            chk.bad(key, value, "lower < upper")
+        elif name == "b" and lo <= 0 <= hi:
+            chk.bad(key, value, "bounds that exclude 0 (b != 0), e.g. [1.0, 50.0]")
+        else:
+            out[name] = (lo, hi)
+    return out

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from .auxiliary import zoh_discretization
 from .controller import Controller
 from .errors import SimulationError
+from .estimate import EstimationResult, estimate
 from .files import atomic_writer
 from .plant import Plant
 from .reference import Reference
@@ -63,6 +64,10 @@ class SimulationResult:
         Auxiliary state (Eq. 11) at t_k.
     disturbance : ndarray, shape (N,)
         d(t_k).
+    b_hat : float
+        The estimate of b the controller used.
+    estimation : EstimationResult or None
+        The estimation run first when ``controller.b_hat = "estimate"``.
     """
 
     scenario: Scenario
@@ -76,6 +81,8 @@ class SimulationResult:
     delta_u: NDArray[np.float64]
     lambda_: NDArray[np.float64]
     disturbance: NDArray[np.float64]
+    b_hat: float
+    estimation: EstimationResult | None = None
 
     @property
     def y(self) -> NDArray[np.float64]:
@@ -105,13 +112,21 @@ class SimulationResult:
                        fmt="%.12g")
 
 
-def simulate(scenario: Scenario) -> SimulationResult:
+def simulate(scenario: Scenario, *, estimation: EstimationResult | None = None
+             ) -> SimulationResult:
     """Run the closed loop of a scenario.
+
+    With ``controller.b_hat = "estimate"`` the parameters of
+    ``[estimation.parameters]`` are first estimated (:func:`smcde.estimate`) and the
+    controller uses the estimates: b_hat for b, and the estimated parameters of f
+    in f_hat.
 
     Parameters
     ----------
     scenario : Scenario
         From :func:`smcde.load_scenario`.
+    estimation : EstimationResult, optional
+        Use this estimate instead of running one (b_hat = "estimate" only).
 
     Returns
     -------
@@ -136,7 +151,16 @@ def simulate(scenario: Scenario) -> SimulationResult:
     (1001, 2)
     """
     plant = Plant.from_scenario(scenario)
-    controller = Controller.from_scenario(scenario)
+    if scenario.controller.b_hat == "estimate":
+        estimation = estimation or estimate(scenario)
+        values = dict(estimation.x)
+        b_hat = values.pop("b", None)
+        if b_hat is None:
+            raise SimulationError("controller.b_hat = 'estimate' but the estimation has no b")
+        controller = Controller.from_scenario(scenario, b_hat=b_hat, params=values)
+    else:
+        estimation = None
+        controller = Controller.from_scenario(scenario)
     sim = scenario.simulation
     n, ts, steps = plant.order, sim.sample_time, sim.substeps
     count = sim.n_samples
@@ -186,7 +210,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
             lam = [sum(a * lj for a, lj in zip(row, lam)) + g * drive
                    for row, g in zip(phi_rows, gamma_l)]
             if not all(abs(xi) <= limit for xi in x):
-                raise SimulationError(_diverged_message(scenario, (k + 1) * ts, x))
+                raise SimulationError(_diverged_message(scenario, b_hat, (k + 1) * ts, x))
     except (ValueError, OverflowError, ZeroDivisionError) as exc:
         raise SimulationError(
             f"f(x, t) or the control law cannot be evaluated at t = {k * ts:.6g} s, "
@@ -205,6 +229,8 @@ def simulate(scenario: Scenario) -> SimulationResult:
         delta_u=_frozen(logged[:, 4]),
         lambda_=_frozen(np.array(lams, dtype=float).reshape(count, n)),
         disturbance=_frozen(d_fine[:: 2 * steps].copy()),
+        b_hat=b_hat,
+        estimation=estimation,
     )
 
 
@@ -218,12 +244,12 @@ def _fmt(x: list[float]) -> str:
     return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
 
 
-def _diverged_message(scenario: Scenario, t: float, x: list[float]) -> str:
+def _diverged_message(scenario: Scenario, b_hat: float, t: float, x: list[float]) -> str:
     """Why a run may have diverged, from the scenario's own numbers."""
     p, c = scenario.plant, scenario.controller
     causes = []
-    if np.sign(c.b_hat) != np.sign(p.b):
-        causes.append(f"controller.b_hat = {c.b_hat:g} has the opposite sign of plant.b = {p.b:g}")
+    if np.sign(b_hat) != np.sign(p.b):
+        causes.append(f"controller.b_hat = {b_hat:g} has the opposite sign of plant.b = {p.b:g}")
     bound = p.disturbance_bound
     if bound is not None and c.eta < bound:
         causes.append(f"controller.eta = {c.eta:g} < plant.disturbance_bound = {bound:g}")
