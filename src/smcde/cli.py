@@ -167,7 +167,7 @@ def _reproduce(args: argparse.Namespace) -> int:
               f"max |y - y_d| (2nd half) = {m.max_abs_tracking_error_second_half:.3g}, "
               f"time to mu = {m.time_to_accuracy if m.time_to_accuracy is not None else 'never'}"
               f", feasible: {'yes' if m.feasibility.feasible else 'NO'}")
-        print(f"  {m.feasibility.verdict.split('. ')[0]}.")
+        print(f"  {m.feasibility.headline}")
     print()
     print(_comparison_table(rep.comparison))
     print(f"\nwrote {rep.report}")

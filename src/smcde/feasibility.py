@@ -83,6 +83,12 @@ class FeasibilityReport:
         """JSON-ready mapping (the ``feasibility`` entry of ``metrics.json``)."""
         return asdict(self)
 
+    @property
+    def headline(self) -> str:
+        """The first sentence of the verdict."""
+        first = self.verdict.split(". ")[0]
+        return first if first.endswith(".") else first + "."
+
 
 def feasibility(scenario: Scenario, *, b_hat: float | None = None) -> FeasibilityReport:
     """Feasibility of the scenario's reference under its input limit.

@@ -130,7 +130,7 @@ def _verdict_section(printed, feasible, comparison: Comparison) -> list[str]:
         speed = f"DE and PSO reached {thr} in the same median number of generations ({de:g})."
     return [
         "## What the runs show", "",
-        f"- **The printed example cannot track.** {pm.feasibility.verdict.split('. ')[0]}.",
+        f"- **The printed example cannot track.** {pm.feasibility.headline}",
         f"  Measured: max |y - y_d| over the second half = "
         f"{pm.max_abs_tracking_error_second_half:.3g} against mu = {pm.mu:g}; the input is "
         f"saturated {100 * pm.saturated_fraction:.0f} % of the time. The paper's claim of "
