@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .auxiliary import lambda1_rows
+from .kernel import SWITCHING_CODES, control_law
 from .plant import f_callable, f_expression
 from .scenario import Scenario
 
@@ -118,35 +119,26 @@ class Controller:
         """n."""
         return len(self.c)
 
-    def law(self) -> Callable[[float, list, list, list], tuple[float, float, float]]:
-        """The control law as a fast callable ``law(t, x, y_d, lambda_) -> (e, s, v)``.
-
-        Parameters of the returned callable: ``x`` and ``lambda_`` are sequences of n
-        floats, ``y_d`` of n + 1 floats (y_d^(0) .. y_d^(n)). It returns the
-        compensated error e = y - y_d - lambda_1, the sliding variable s (Eq. 2) and
-        the designed control v = M / b_hat (Eq. 14). Plain Python on floats: for
-        the small n of this problem it is faster than NumPy per sample.
-        """
-        n = self.order
-        c = [float(v) for v in self.c]
-        rows = [[float(v) for v in row] for row in self.rows]
-        sw = switching_function(self.switching, self.boundary_layer)
-        eta, k, b_hat, f_hat = self.eta, self.k, self.b_hat, self.f_hat
-        c_lower = c[: n - 1]
-
-        def law(t: float, x: list, y_d: list, lambda_: list) -> tuple[float, float, float]:
-            e = [x[i] - y_d[i] - sum(r * q for r, q in zip(rows[i], lambda_)) for i in range(n)]
-            s = sum(ci * ei for ci, ei in zip(c, e))
-            big_m = (-sum(ci * ei for ci, ei in zip(c_lower, e[1:])) + y_d[n]
-                     + sum(r * q for r, q in zip(rows[n], lambda_)) - f_hat(*x, t)
-                     - eta * sw(s) - k * s)
-            return e[0], s, big_m / b_hat
-
-        return law
-
     def control(self, t: float, x: np.ndarray, y_d: np.ndarray, lambda_: np.ndarray
                 ) -> tuple[float, float, float]:
-        """The law at one sample; see :meth:`law`.
+        """The law at one sample, through the compiled law the closed loop uses.
+
+        Parameters
+        ----------
+        t : float
+        x : array_like, shape (n,)
+        y_d : array_like, shape (n + 1,)
+            y_d^(0) .. y_d^(n).
+        lambda_ : array_like, shape (n,)
+
+        Returns
+        -------
+        e : float
+            Compensated error e = y - y_d - lambda_1.
+        s : float
+            Sliding variable (Eq. 2).
+        v : float
+            Designed control v = M / b_hat (Eq. 14).
 
         Examples
         --------
@@ -156,5 +148,9 @@ class Controller:
         >>> round(v, 6)   # (-c_1 (0 - 1) - eta sgn(s)) / b_hat with s = -1
         0.891304
         """
-        return self.law()(t, list(map(float, x)), list(map(float, y_d)),
-                          list(map(float, lambda_)))
+        x = np.asarray(x, dtype=float)
+        e, s, v = control_law(x, np.asarray(y_d, dtype=float), np.asarray(lambda_, dtype=float),
+                              self.c, self.rows, self.eta, self.k,
+                              SWITCHING_CODES[self.switching], self.boundary_layer, self.b_hat,
+                              float(self.f_hat(*x, t)))
+        return float(e), float(s), float(v)

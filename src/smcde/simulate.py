@@ -7,7 +7,8 @@ samples the plant (Eq. 1) is integrated with ``substeps`` classical RK4 steps,
 with d(t) evaluated at the RK4 stage times (it varies continuously inside a
 sample), and the linear auxiliary system (Eq. 11) is stepped exactly with its
 zero-order-hold discretisation. Logged row k holds the state at t_k = k Ts and
-the control computed from it, k = 0 .. t_final / Ts.
+the control computed from it, k = 0 .. t_final / Ts. The loop itself is the
+compiled kernel of :mod:`smcde.kernel`, shared with :func:`smcde.simulate_batch`.
 """
 
 from __future__ import annotations
@@ -17,16 +18,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .auxiliary import zoh_discretization
-from .controller import Controller
+from .engine import loop_inputs
 from .errors import SimulationError
 from .estimate import EstimationResult, estimate
 from .files import atomic_writer
-from .plant import Plant
-from .reference import Reference
+from .kernel import METRIC_FIELDS, run
 from .scenario import Scenario
 
-__all__ = ["SimulationResult", "simulate", "csv_columns"]
+__all__ = ["SimulationResult", "simulate", "csv_columns", "resolve_controller",
+           "diverged_message"]
 
 
 def csv_columns(order: int) -> list[str]:
@@ -150,88 +150,45 @@ def simulate(scenario: Scenario, *, estimation: EstimationResult | None = None
     >>> result.x.shape
     (1001, 2)
     """
-    plant = Plant.from_scenario(scenario)
-    if scenario.controller.b_hat == "estimate":
-        estimation = estimation or estimate(scenario)
-        values = dict(estimation.x)
-        b_hat = values.pop("b", None)
-        if b_hat is None:
-            raise SimulationError("controller.b_hat = 'estimate' but the estimation has no b")
-        controller = Controller.from_scenario(scenario, b_hat=b_hat, params=values)
-    else:
-        estimation = None
-        controller = Controller.from_scenario(scenario)
-    sim = scenario.simulation
-    n, ts, steps = plant.order, sim.sample_time, sim.substeps
-    count = sim.n_samples
-    t = np.arange(count) * ts
-    reference = Reference.from_scenario(scenario).evaluate(t)
-    h = ts / steps
-    d_fine = plant.disturbance_on_grid(np.arange(2 * steps * (count - 1) + 1) * (h / 2))
-    phi, gamma = zoh_discretization(controller.m, ts)
-
-    law = controller.law()
-    f = plant.f_function()
-    b, u_min, u_max, b_hat = plant.b, plant.u_min, plant.u_max, controller.b_hat
-    phi_rows = phi.tolist()
-    gamma_l = gamma.tolist() if controller.auxiliary else [0.0] * n
-    yd_rows, d_list, limit = reference.tolist(), d_fine.tolist(), sim.state_limit
-    x = plant.x0.tolist()
-    lam = [0.0] * n
-    xs, lams, logs = [], [], []
-    half, sixth = h / 2, h / 6
-    k = 0
-    try:
-        for k in range(count):
-            tk = k * ts
-            e, s, v = law(tk, x, yd_rows[k], lam)
-            u = u_max if v > u_max else (u_min if v < u_min else v)
-            du = u - v
-            xs.append(x)
-            lams.append(lam)
-            logs.append((e, s, v, u, du))
-            if k == count - 1:
-                break
-            bu = b * u
-            for j in range(steps):
-                i0 = 2 * (k * steps + j)
-                d0, d1, d2 = d_list[i0], d_list[i0 + 1], d_list[i0 + 2]
-                tj = (k * steps + j) * h
-                k1 = x[1:] + [f(*x, tj) + bu + d0]
-                xa = [xi + half * ki for xi, ki in zip(x, k1)]
-                k2 = xa[1:] + [f(*xa, tj + half) + bu + d1]
-                xb = [xi + half * ki for xi, ki in zip(x, k2)]
-                k3 = xb[1:] + [f(*xb, tj + half) + bu + d1]
-                xc = [xi + h * ki for xi, ki in zip(x, k3)]
-                k4 = xc[1:] + [f(*xc, tj + h) + bu + d2]
-                x = [xi + sixth * (p + 2.0 * q + 2.0 * r + w)
-                     for xi, p, q, r, w in zip(x, k1, k2, k3, k4)]
-            drive = b_hat * du
-            lam = [sum(a * lj for a, lj in zip(row, lam)) + g * drive
-                   for row, g in zip(phi_rows, gamma_l)]
-            if not all(abs(xi) <= limit for xi in x):
-                raise SimulationError(_diverged_message(scenario, b_hat, (k + 1) * ts, x))
-    except (ValueError, OverflowError, ZeroDivisionError) as exc:
-        raise SimulationError(
-            f"f(x, t) or the control law cannot be evaluated at t = {k * ts:.6g} s, "
-            f"x = {_fmt(x)}: {exc}") from None
-
-    logged = np.array(logs, dtype=float)
+    b_hat, params_hat, estimation = resolve_controller(scenario, estimation)
+    inp = loop_inputs(scenario, b_hat=b_hat, params_hat=params_hat)
+    count, n = inp.yd.shape[0], inp.x0.shape[0]
+    out_x, out_lam = np.empty((count, n)), np.empty((count, n))
+    out_sig, metrics, final = np.empty((5, count)), np.empty(len(METRIC_FIELDS)), np.empty(n)
+    status = run(inp.x0, inp.b, inp.b_hat, inp.u_min, inp.u_max, inp.eta, inp.k, inp.c,
+                 inp.rows, inp.phi_m, inp.gamma, inp.kind, inp.phi_bl, inp.yd, inp.d_fine, 1.0,
+                 inp.ts, inp.substeps, inp.limit, inp.program.code, inp.program.consts,
+                 inp.p_true, inp.p_hat, inp.mu, True, out_x, out_lam, out_sig, metrics, final)
+    if status:
+        raise SimulationError(diverged_message(scenario, b_hat, float(metrics[-1]), final))
     return SimulationResult(
         scenario=scenario,
-        t=_frozen(t),
-        x=_frozen(np.array(xs, dtype=float).reshape(count, n)),
-        reference=_frozen(reference),
-        e=_frozen(logged[:, 0]),
-        s=_frozen(logged[:, 1]),
-        v=_frozen(logged[:, 2]),
-        u=_frozen(logged[:, 3]),
-        delta_u=_frozen(logged[:, 4]),
-        lambda_=_frozen(np.array(lams, dtype=float).reshape(count, n)),
-        disturbance=_frozen(d_fine[:: 2 * steps].copy()),
+        t=inp.t,  # read-only, shared with the signal cache
+        x=_frozen(out_x),
+        reference=inp.yd,
+        e=_frozen(out_sig[0]),
+        s=_frozen(out_sig[1]),
+        v=_frozen(out_sig[2]),
+        u=_frozen(out_sig[3]),
+        delta_u=_frozen(out_sig[4]),
+        lambda_=_frozen(out_lam),
+        disturbance=_frozen(inp.d_fine[:: 2 * inp.substeps].copy()),
         b_hat=b_hat,
         estimation=estimation,
     )
+
+
+def resolve_controller(scenario: Scenario, estimation: EstimationResult | None = None
+                       ) -> tuple[float, dict[str, float], EstimationResult | None]:
+    """b_hat, the f-hat parameters and the estimation run (if ``b_hat = "estimate"``)."""
+    if scenario.controller.b_hat != "estimate":
+        return float(scenario.controller.b_hat), {}, None
+    estimation = estimation or estimate(scenario)
+    values = dict(estimation.x)
+    b_hat = values.pop("b", None)
+    if b_hat is None:
+        raise SimulationError("controller.b_hat = 'estimate' but the estimation has no b")
+    return float(b_hat), values, estimation
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -240,11 +197,11 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _fmt(x: list[float]) -> str:
+def _fmt(x) -> str:
     return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
 
 
-def _diverged_message(scenario: Scenario, b_hat: float, t: float, x: list[float]) -> str:
+def diverged_message(scenario: Scenario, b_hat: float, t: float, x) -> str:
     """Why a run may have diverged, from the scenario's own numbers."""
     p, c = scenario.plant, scenario.controller
     causes = []
