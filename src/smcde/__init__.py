@@ -5,6 +5,7 @@ the error compensated by the auxiliary system of Eq. 11, and the control law of
 Theorem 3.1 (Eq. 14), for any order n.
 """
 
+from .batch import BatchResult, simulate_batch
 from .comparison import Comparison, compare_optimizers
 from .errors import DataError, ExpressionError, ScenarioError, SimulationError, SmcdeError
 from .estimate import EstimationResult, estimate
@@ -16,6 +17,8 @@ from .simulate import SimulationResult, simulate
 __version__ = "0.1.0"
 
 __all__ = [
+    "BatchResult",
+    "simulate_batch",
     "Comparison",
     "DataError",
     "EstimationResult",

@@ -25,6 +25,7 @@ evaluations NP (G + 1) as DE.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -128,8 +129,8 @@ class _Run:
     message: str
 
 
-def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: np.ndarray
-        ) -> _Run:
+def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: np.ndarray,
+        progress: Callable[[int, int], None] | None = None) -> _Run:
     history: list[float] = []
     count = [0]
 
@@ -142,6 +143,8 @@ def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: n
 
     def callback(intermediate_result) -> bool:
         history.append(float(intermediate_result.fun))
+        if progress is not None:
+            progress(len(history) - 1, spec.generations)
         return spec.tol > 0 and intermediate_result.fun <= spec.tol
 
     res = differential_evolution(
@@ -157,8 +160,8 @@ def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: n
                 message)
 
 
-def _pso(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: np.ndarray
-         ) -> _Run:
+def _pso(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: np.ndarray,
+         progress: Callable[[int, int], None] | None = None) -> _Run:
     from pymoo.algorithms.soo.nonconvex.pso import PSO
     from pymoo.core.problem import Problem
 
@@ -181,6 +184,8 @@ def _pso(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: 
         algorithm.next()
         best = algorithm.opt[0]
         history.append(float(best.F[0]))
+        if progress is not None and len(history) > 1:
+            progress(len(history) - 1, spec.generations)
         if spec.tol > 0 and history[-1] <= spec.tol:
             break
     nit = len(history) - 1
@@ -201,12 +206,16 @@ def _lstsq(crit: Criterion) -> _Run:
 
 
 def minimize(crit: Criterion, spec: EstimationSpec, method: str,
-             rng: np.random.Generator, init: np.ndarray | None = None) -> _Run:
-    """Minimise J with one method; ``init`` is the shared initial population."""
+             rng: np.random.Generator, init: np.ndarray | None = None,
+             progress: Callable[[int, int], None] | None = None) -> _Run:
+    """Minimise J with one method; ``init`` is the shared initial population.
+
+    ``progress(generation, G)`` is called after each generation.
+    """
     if method == "lstsq":
         return _lstsq(crit)
     init = initial_population(crit, spec.population, rng) if init is None else init
-    return (_de if method == "de" else _pso)(crit, spec, rng, init)
+    return (_de if method == "de" else _pso)(crit, spec, rng, init, progress)
 
 
 def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | OutputErrorData

@@ -28,6 +28,7 @@ __all__ = [
     "ControllerSpec",
     "SimulationSpec",
     "EstimationSpec",
+    "TuneSpec",
     "load_scenario",
     "scenario_from_dict",
     "builtin_scenarios",
@@ -108,6 +109,22 @@ class EstimationSpec:
 
 
 @dataclass(frozen=True)
+class TuneSpec:
+    """``[tune]``: DE over controller gains, and the cost it minimises."""
+
+    population: int
+    generations: int
+    F: float
+    CR: float
+    seed: int
+    weight_ise: float
+    weight_tv: float
+    plants: int
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    vary: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario with every default resolved.
 
@@ -122,6 +139,7 @@ class Scenario:
     controller: ControllerSpec
     simulation: SimulationSpec
     estimation: EstimationSpec
+    tune: TuneSpec
     notes: dict[str, str] = field(default_factory=dict)
     source: str = ""
 
@@ -140,8 +158,11 @@ class Scenario:
         out = {"name": self.name, "description": self.description}
         if self.notes:
             out["notes"] = dict(self.notes)
+        tune = dict(vars(self.tune))
+        tune["bounds"] = {k: list(v) for k, v in self.tune.bounds.items()}
+        tune["vary"] = dict(self.tune.vary)
         out.update(plant=plant, reference=dict(vars(self.reference)), controller=controller,
-                   simulation=dict(vars(self.simulation)), estimation=estimation)
+                   simulation=dict(vars(self.simulation)), estimation=estimation, tune=tune)
         return out
 
     def to_toml(self) -> str:
@@ -248,6 +269,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         controller=ControllerSpec(**c),
         simulation=SimulationSpec(**s),
         estimation=EstimationSpec(**e),
+        tune=TuneSpec(**values["tune"]),
         notes=values["notes"],
         source=source,
     )

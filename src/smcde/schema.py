@@ -19,7 +19,7 @@ from .expressions import CONSTANTS, FUNCTIONS, parse_expression
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "validate", "suggest", "default_c"]
 
-SECTIONS = ("plant", "reference", "controller", "simulation", "estimation")
+SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune")
 TOP_KEYS = ("name", "description", "notes", *SECTIONS)
 METHODS = ("de", "pso", "lstsq")
 EXCITATIONS = ("multisine", "prbs")
@@ -35,8 +35,11 @@ SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit")
 ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
                    "excitation", "amplitude", "sample_time", "noise", "disturbance", "tol",
                    "repeats", "parameters")
+TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
+             "plants", "bounds", "vary")
+TUNABLE = ("c", "eta", "k", "m", "boundary_layer")
 KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
-        "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS}
+        "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS}
 _REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d", "controller.eta"}
 
 
@@ -140,6 +143,7 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     out["controller"] = _controller(chk, raw["controller"], order, plant.get("b"))
     out["simulation"] = _simulation(chk, raw["simulation"])
     out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}))
+    out["tune"] = _tune(chk, raw["tune"])
     if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
         problems.append(Problem("estimation.parameters", "controller.b_hat = 'estimate' needs "
                                 "bounds for b (and any parameter of f to estimate), e.g. "
@@ -362,3 +366,51 @@ def _bounds(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, tupl
         else:
             out[name] = (lo, hi)
     return out
+
+
+def _tune(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+    """``[tune]``: DE over controller gains (``smcde tune``)."""
+    t: dict[str, Any] = {}
+    t["population"] = chk.integer("tune.population", raw.get("population", 50), 5, 100000)
+    t["generations"] = chk.integer("tune.generations", raw.get("generations", 200), 1, 100000)
+    t["F"] = chk.number("tune.F", raw.get("F", 0.7), lambda v: 0 < v <= 2,
+                        "a scale factor in (0, 2]")
+    t["CR"] = chk.number("tune.CR", raw.get("CR", 0.6), lambda v: 0 <= v <= 1,
+                         "a crossover probability in [0, 1]")
+    t["seed"] = chk.integer("tune.seed", raw.get("seed", 1), 0, 2**63 - 1)
+    t["weight_ise"] = chk.number("tune.weight_ise", raw.get("weight_ise", 1.0),
+                                 lambda v: v >= 0, "a weight >= 0")
+    t["weight_tv"] = chk.number("tune.weight_tv", raw.get("weight_tv", 1e-4),
+                                lambda v: v >= 0, "a weight >= 0")
+    t["plants"] = chk.integer("tune.plants", raw.get("plants", 0), 0, 100000)
+    bounds = raw.get("bounds", {})
+    t["bounds"] = {}
+    if not isinstance(bounds, dict):
+        chk.bad("tune.bounds", bounds, "a table of gain = [lower, upper]")
+        bounds = {}
+    for name, value in bounds.items():
+        key = f"tune.bounds.{name}"
+        if name not in TUNABLE:
+            chk.problems.append(Problem(key, "not a tunable gain" + suggest(name, TUNABLE)
+                                        + f"; tunable: {', '.join(TUNABLE)}"))
+            continue
+        pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
+        if pair is None:
+            continue
+        if not pair[0] < pair[1]:
+            chk.bad(key, value, "lower < upper")
+        elif name in ("c", "m", "boundary_layer") and pair[0] <= 0:
+            chk.bad(key, value, "a positive lower bound")
+        elif pair[0] < 0:
+            chk.bad(key, value, "a lower bound >= 0")
+        else:
+            t["bounds"][name] = pair
+    vary = raw.get("vary", {})
+    if not isinstance(vary, dict) or not all(isinstance(v, str) for v in vary.values()):
+        chk.bad("tune.vary", vary, 'a table of key = "uniform(lo, hi)" strings')
+        vary = {}
+    t["vary"] = dict(vary)
+    if t["vary"] and not t["plants"]:
+        chk.problems.append(Problem("tune.plants", "is 0 but [tune.vary] is given: set the "
+                                    "number of sampled plants to average over"))
+    return t
