@@ -66,3 +66,9 @@ def test_simulate_trajectory_csv_is_a_valid_log(tmp_path):
     data = read_log(tmp_path / "trajectory.csv", order=2)
     assert isinstance(data, OutputErrorData)
     assert data.y.shape == (201,) and data.assumed_zero == ()
+
+
+def test_utf8_bom_is_accepted(tmp_path):
+    path = tmp_path / "bom.csv"
+    path.write_bytes("\ufefft,u,y\n0,1,2\n1,1,3\n".encode())
+    assert isinstance(read_log(path, order=2), OutputErrorData)

@@ -206,3 +206,16 @@ def test_estimated_parameters_of_f_enter_f_hat():
     result = smcde.simulate(sc)
     assert set(result.estimation.x) == {"a", "b"}
     assert result.b_hat == pytest.approx(133.0, rel=1e-6)
+
+
+def test_output_error_with_a_known_disturbance(tmp_path):
+    sc = liu(**{"estimation.disturbance": True})
+    data = run_experiment(sc, streams(3)[0])  # the log includes d = 10 sin t
+    path = tmp_path / "disturbed.csv"
+    _write_log(path, data, data.x[:, 0])
+    blind = smcde.estimate(sc, data=path)
+    assert "set estimation.known_disturbance = true" in blind.message
+    known = smcde.estimate(sc.with_values({"estimation.known_disturbance": True}), data=path)
+    assert known.x["a"] == pytest.approx(25.0, rel=1e-3)
+    assert known.x["b"] == pytest.approx(133.0, rel=1e-3)
+    assert abs(blind.x["b"] - 133.0) > abs(known.x["b"] - 133.0)

@@ -57,7 +57,13 @@ def test_valid_expressions_build_the_expected_sympy(text, expected):
         ("x4", "state 'x4' does not exist for order 3"),
         ("1 +", "syntax error"),
         ("", "empty expression"),
-        ("9**9**9", "overflows"),
+        ("9**9**9", "constant sub-expression cannot be evaluated"),
+        ("exp(exp(1e9))", "constant sub-expression cannot be evaluated"),
+        ("1" + "0" * 400, "number is not finite"),
+        ("min(t, 1/0)", "ZeroDivisionError"),
+        ("sqrt(-1)*t", "cannot be evaluated"),
+        ("log(0)", "cannot be evaluated"),
+        ("1/(t - t)", "cannot be evaluated"),
         ("True", "True are not allowed"),
         ("1j", "not allowed; only real numbers"),
     ],
@@ -75,6 +81,16 @@ def test_position_points_at_the_offending_part():
         parse_expression("sin(t) + os.system(1)", key="plant.disturbance", allow_state=False)
     assert info.value.position == 9
     assert "at position 9" in str(info.value)
+
+
+@pytest.mark.parametrize(("text", "order"), [("abs(t - 0.5)", 2), ("max(t, 1)", 2),
+                                             ("sign(t - 1)", 1)],
+                         ids=["abs", "max", "sign"])
+def test_reference_must_be_n_times_differentiable(text, order):
+    from smcde.expressions import derivatives
+    expr = parse_expression(text, key="reference.y_d", allow_state=False).expr
+    with pytest.raises(ExpressionError, match="Dirac delta"):
+        derivatives(expr, order, key="reference.y_d", text=text)
 
 
 def test_state_is_refused_where_only_time_is_allowed():

@@ -58,6 +58,14 @@ def test_resolved_toml_round_trips(tmp_path):
     assert again.to_dict() == original.to_dict()
 
 
+def test_with_values_rederives_defaults(tmp_path):
+    sc = smcde.load_scenario(write(tmp_path, MINIMAL))  # b_hat and u_min defaulted
+    changed = sc.with_values({"plant.b": -5.0, "plant.u_max": 2.0})
+    assert changed.controller.b_hat == -5.0 and changed.plant.u_min == -2.0
+    with pytest.raises(ScenarioError, match="plant.b.x"):
+        sc.with_values({"plant.b.x": 1.0})
+
+
 def test_with_values_revalidates():
     sc = smcde.load_scenario("paper-motor")
     assert sc.with_values({"plant.b": 20.0}).plant.b == 20.0
@@ -82,7 +90,11 @@ def test_with_values_revalidates():
         ({"controller": {"m": [5.0, -1.0]}}, "controller.m: .* positive numbers"),
         ({"controller": {"switching": "sgn"}}, r"controller.switching: .*did you mean 'sign'"),
         ({"controller": {"auxiliary": "yes"}}, "controller.auxiliary: .* true or false"),
-        ({"simulation": {"sample_time": 0.003}}, "whole multiple of sample_time"),
+        ({"simulation": {"sample_time": 0.003}}, r"whole multiple \(at least 1\) of sample_time"),
+        ({"simulation": {"t_final": 100.00005}}, "whole multiple"),
+        ({"simulation": {"sample_time": 1e19}}, "whole multiple"),
+        ({"plant": {"b": 10**400}}, "plant.b: .* expected a finite nonzero"),
+        ({"plant": {"params": {"b": 1.0}}}, "plant.params.b"),
         ({"simulation": {"substeps": 0}}, "simulation.substeps"),
     ],
     ids=lambda v: str(v)[:30],

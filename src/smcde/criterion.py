@@ -8,6 +8,11 @@ J(theta) = 1/2 sum_i (y_i - y_hat_i(theta))^2, with
 * output-error data: y_i the logged output and y_hat_i the output of the model
   simulated under the logged input (zero-order hold) from the logged initial state.
 
+The disturbance is unknown to the model (as in the paper) unless
+``estimation.known_disturbance = true``: then the scenario's d(t) is part of the
+model (subtracted from the equation-error target, added in the output-error
+simulation).
+
 theta holds b and/or named parameters of f. Where y_hat is linear in theta (the
 equation-error form with f linear in its unknown parameters), the criterion also
 carries the regressors, so least squares gives the exact minimiser.
@@ -24,6 +29,7 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from .errors import ScenarioError
+from .expressions import T, parse_expression
 from .identification import (
     EquationErrorData,
     OutputErrorData,
@@ -113,6 +119,9 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         target, offset, regressors = data.target, np.zeros_like(data.u), data.u[:, None]
     else:
         target = data.target
+        d = known_disturbance(scenario)
+        if d is not None:  # the model knows d(t): take it out of the target
+            target = target - np.array([d(v) for v in data.t])
         offset, regressors = _linear_parts(scenario, data, names, free, b_known)
 
     def evaluate_linear(theta: np.ndarray) -> np.ndarray:
@@ -135,6 +144,17 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         return _half_sse(target[None, :] - pred)
 
     return Criterion(names, lower, upper, evaluate_nonlinear, "equation-error")
+
+
+def known_disturbance(scenario: Scenario) -> Callable[[float], float] | None:
+    """d(t) of the scenario as a callable if ``estimation.known_disturbance``, else None."""
+    if not scenario.estimation.known_disturbance:
+        return None
+    p = scenario.plant
+    expr = parse_expression(p.disturbance, key="plant.disturbance", parameters=p.params,
+                            allow_state=False).expr
+    expr = expr.subs({sp.Symbol(k, real=True): v for k, v in p.params.items()})
+    return sp.lambdify((T,), expr, modules="math")
 
 
 def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
@@ -175,6 +195,7 @@ def _linear_parts(scenario: Scenario, data: EquationErrorData, names: tuple[str,
 def _output_error(scenario: Scenario, data: OutputErrorData, names: tuple[str, ...],
                   free: list[str], b_known: float) -> Callable[[np.ndarray], np.ndarray]:
     f = experiment_model(scenario, free)
+    d = known_disturbance(scenario)
     b_col = names.index("b") if "b" in names else None
     f_cols = [names.index(k) for k in free]
     substeps = scenario.simulation.substeps
@@ -182,7 +203,8 @@ def _output_error(scenario: Scenario, data: OutputErrorData, names: tuple[str, .
     def evaluate(theta: np.ndarray) -> np.ndarray:
         b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
         with np.errstate(all="ignore"):
-            x = open_loop(f, theta[:, f_cols], b, data.t, data.u, data.x0, substeps=substeps)
+            x = open_loop(f, theta[:, f_cols], b, data.t, data.u, data.x0, substeps=substeps,
+                          disturbance=d)
         return _half_sse(data.y[None, :] - x[:, :, 0])
 
     return evaluate

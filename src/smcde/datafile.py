@@ -86,7 +86,7 @@ def _read_columns(path: Path) -> dict[str, np.ndarray]:
     if size > MAX_BYTES:
         raise DataError(path, f"file is {size / 2**20:.0f} MiB, above the limit of "
                               f"{MAX_BYTES / 2**20:.0f} MiB; decimate or cut the log first")
-    with path.open(newline="", encoding="utf-8", errors="replace") as handle:
+    with path.open(newline="", encoding="utf-8-sig", errors="replace") as handle:
         reader = csv.reader(handle)
         header = next(reader, None)
         if header is None or not any(h.strip() for h in header):

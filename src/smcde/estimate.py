@@ -284,12 +284,23 @@ def _result(scenario: Scenario, crit: Criterion, run: _Run, method: str, data: s
                                                    width)
                      if min(v - lo, hi - v) <= 1e-6 * w)
     message = run.message
+    outside = [k for k, v, lo, hi in zip(crit.names, run.x, crit.lower, crit.upper)
+               if not lo <= v <= hi]
+    at_bound = tuple(k for k in at_bound if k not in outside)
+    if outside:
+        message += (f"; WARNING: {', '.join(outside)} outside the bounds of "
+                    "estimation.parameters")
+    if crit.form == "output-error" and not scenario.estimation.known_disturbance and \
+            scenario.plant.disturbance.strip() not in ("0", "0.0"):
+        message += ("; note: the scenario's d(t) is not in the model; if the log was "
+                    "recorded with it, set estimation.known_disturbance = true")
     if at_bound:
         message += (f"; WARNING: {', '.join(at_bound)} at a bound of estimation.parameters: "
                     "the optimum may lie outside, widen the bounds")
     truth = {"b": scenario.plant.b, **scenario.plant.params}
     return EstimationResult(
-        x=x, fun=run.fun, nfev=run.nfev, nit=run.nit, method=method, success=run.success,
+        x=x, fun=run.fun, nfev=run.nfev, nit=run.nit, method=method,
+        success=run.success and bool(np.isfinite(run.fun)),
         message=message, history=run.history, form=crit.form,
         bounds={k: (float(lo), float(hi)) for k, lo, hi in zip(crit.names, crit.lower,
                                                                crit.upper)},

@@ -15,6 +15,7 @@ whitelisted functions with positional arguments.
 from __future__ import annotations
 
 import ast
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
@@ -31,6 +32,7 @@ __all__ = [
     "Expression",
     "parse_expression",
     "state_symbols",
+    "derivatives",
     "T",
 ]
 
@@ -71,7 +73,23 @@ _BINOPS: dict[type, Callable[[sp.Expr, sp.Expr], sp.Expr]] = {
     ast.Sub: lambda a, b: a - b,
     ast.Mult: lambda a, b: a * b,
     ast.Div: lambda a, b: a / b,
-    ast.Pow: lambda a, b: _power(a, b),
+    ast.Pow: lambda a, b: a**b,
+}
+
+_FLOAT_BINOPS: dict[type, Callable[[float, float], float]] = {
+    ast.Add: lambda a, b: a + b,
+    ast.Sub: lambda a, b: a - b,
+    ast.Mult: lambda a, b: a * b,
+    ast.Div: lambda a, b: a / b,
+    ast.Pow: lambda a, b: a**b,
+}
+
+_FLOAT_FUNCTIONS: dict[str, Callable[..., float]] = {
+    "sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin,
+    "acos": math.acos, "atan": math.atan, "atan2": math.atan2, "sinh": math.sinh,
+    "cosh": math.cosh, "tanh": math.tanh, "exp": math.exp, "log": math.log,
+    "sqrt": math.sqrt, "abs": abs, "sign": lambda v: float((v > 0) - (v < 0)),
+    "min": min, "max": max,
 }
 
 _HINTS: dict[type, str] = {
@@ -148,10 +166,41 @@ def evaluate_on_grid(expr: sp.Expr, t: np.ndarray) -> np.ndarray:
     if extra:
         names = ", ".join(sorted(s.name for s in extra))
         raise ValueError(f"expression {expr} depends on {names}, not only on t")
-    fn = sp.lambdify((T,), expr, modules="numpy")
-    with np.errstate(all="ignore"):
-        values = np.asarray(fn(t), dtype=float)
+    try:
+        fn = sp.lambdify((T,), expr, modules="numpy")
+        with np.errstate(all="ignore"):
+            values = np.asarray(fn(t), dtype=float)
+    except (NameError, TypeError, ValueError, KeyError, ZeroDivisionError) as exc:
+        raise ExpressionError("", str(expr), f"cannot be evaluated on the time grid "
+                              f"({type(exc).__name__}: {exc})") from None
     return np.broadcast_to(values, t.shape).copy()
+
+
+#: Largest size (SymPy operation count) of a derivative of y_d.
+MAX_DERIVATIVE_OPS = 5000
+
+
+def derivatives(expr: sp.Expr, order: int, *, key: str, text: str = "") -> tuple[sp.Expr, ...]:
+    """expr and its time derivatives up to ``order`` (Assumption 2.1), checked.
+
+    Raises
+    ------
+    ExpressionError
+        If a derivative contains a Dirac delta (y_d is not ``order`` times
+        differentiable: a kink or a jump), or grows beyond MAX_DERIVATIVE_OPS.
+    """
+    out = [expr]
+    for i in range(1, order + 1):
+        d = sp.diff(out[-1], T)
+        if d.has(sp.DiracDelta):
+            raise ExpressionError(key, text or str(expr), f"y_d must be {order} times "
+                                  f"differentiable (Assumption 2.1); its derivative of order "
+                                  f"{i} has a Dirac delta (a kink or jump in y_d)")
+        if sp.count_ops(d) > MAX_DERIVATIVE_OPS:
+            raise ExpressionError(key, text or str(expr), f"the derivative of order {i} has "
+                                  f"more than {MAX_DERIVATIVE_OPS} operations")
+        out.append(d)
+    return tuple(out)
 
 
 def parse_expression(
@@ -243,9 +292,13 @@ class _Builder:
                 raise self.fail(node, f"{kind} are not allowed; only real numbers")
             if isinstance(value, int) and abs(value) < 2**53:
                 return sp.Integer(value)
-            if not np.isfinite(float(value)):
-                raise self.fail(node, "number is not finite")
-            return sp.Float(float(value))
+            try:
+                number = float(value)
+            except OverflowError:
+                number = math.inf
+            if not math.isfinite(number):
+                raise self.fail(node, "number is not finite (too large)")
+            return sp.Float(number)
         if isinstance(node, ast.Name):
             return self.name(node)
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.UAdd, ast.USub)):
@@ -254,8 +307,10 @@ class _Builder:
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
             left = self.build(node.left, depth + 1)
             right = self.build(node.right, depth + 1)
+            if left.is_number and right.is_number:
+                return self.fold(node, _FLOAT_BINOPS[type(node.op)], left, right)
             try:
-                return _BINOPS[type(node.op)](left, right)
+                return self.checked(node, _BINOPS[type(node.op)](left, right))
             except ValueError as exc:
                 raise self.fail(node, str(exc)) from None
         if isinstance(node, ast.Call):
@@ -295,24 +350,30 @@ class _Builder:
             expected = " or ".join(str(c) for c in counts)
             raise self.fail(node, f"{fname}() takes {expected} argument(s), got {len(node.args)}")
         args = [self.build(a, depth + 1) for a in node.args]
-        return fn(*args)
-
-
-def _power(base: sp.Expr, exponent: sp.Expr) -> sp.Expr:
-    """``base**exponent``, computing constant powers in floating point.
-
-    SymPy evaluates ``9**9**9`` exactly, which never finishes; constant powers are
-    therefore computed as floats, and an overflow is reported as an error.
-    """
-    if base.is_number and exponent.is_number:
+        if all(a.is_number for a in args):
+            return self.fold(node, _FLOAT_FUNCTIONS[fname], *args)
         try:
-            value = float(base) ** float(exponent)
-        except (OverflowError, ZeroDivisionError, TypeError) as exc:
-            raise ValueError(f"constant power overflows ({type(exc).__name__})") from None
-        if isinstance(value, complex) or not np.isfinite(value):
-            raise ValueError("constant power is not a finite real number")
+            return self.checked(node, fn(*args))
+        except (ValueError, TypeError) as exc:
+            raise self.fail(node, f"{fname}(): {exc}") from None
+
+    def fold(self, node: ast.AST, fn: Callable[..., float], *args: sp.Expr) -> sp.Expr:
+        """Evaluate a constant sub-expression in floating point (SymPy would do it
+        exactly, which for exp(exp(1e9)) never finishes)."""
+        try:
+            value = fn(*(float(a) for a in args))
+        except (OverflowError, ZeroDivisionError, ValueError, TypeError) as exc:
+            raise self.fail(node, f"constant sub-expression cannot be evaluated "
+                                  f"({type(exc).__name__}: {exc})") from None
+        if isinstance(value, complex) or not math.isfinite(value):
+            raise self.fail(node, "constant sub-expression is not a finite real number")
         return sp.Float(value)
-    return base**exponent
+
+    def checked(self, node: ast.AST, expr: sp.Expr) -> sp.Expr:
+        """Refuse results SymPy made infinite, undefined or complex (e.g. 1/(t - t))."""
+        if expr.has(sp.zoo, sp.oo, -sp.oo, sp.nan, sp.I):
+            raise self.fail(node, "sub-expression is infinite, undefined or complex")
+        return expr
 
 
 def _looks_like_state(ident: str) -> bool:

@@ -94,7 +94,8 @@ def excitation_signal(kind: str, t: np.ndarray, amplitude: float,
     kind : str
         ``"multisine"`` (six sines at multiples of 1/T with random phases, scaled so
         max |u| = amplitude), ``"prbs"`` (a random binary sequence +-amplitude,
-        each level held for N/40 samples, at least one), or an expression of t.
+        each level held for N/40 samples, at least one), or an expression of t
+        (used as written: ``amplitude`` does not apply, the actuator clips it).
     t : ndarray, shape (N,)
     amplitude : float
     rng : numpy.random.Generator
@@ -199,13 +200,16 @@ def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = N
     Eq. 9 (Y = b u), Section 3.2.
     """
     spec = scenario.estimation
-    rng = np.random.default_rng(spec.seed if rng is None else rng)
+    if rng is None:  # the experiment stream of estimation.seed, as smcde.estimate uses
+        rng = np.random.default_rng(np.random.SeedSequence(spec.seed).spawn(2)[0])
+    rng = np.random.default_rng(rng)
     plant = Plant.from_scenario(scenario)
     n = plant.order
     t = np.arange(spec.samples) * spec.sample_time
     limit = min(plant.u_max, -plant.u_min)
     raw = excitation_signal(spec.excitation, t, spec.amplitude * limit, rng)
     u = np.clip(raw, plant.u_min, plant.u_max)  # the actuator saturates a user signal
+    clipped = float(np.mean(u != raw))
     f = model_function(plant.f, n, [])
     d_expr = plant.disturbance if spec.disturbance else sp.Integer(0)
     d_fn = sp.lambdify((T,), d_expr, modules="math")
@@ -217,6 +221,8 @@ def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = N
     parts = [f"{spec.excitation} excitation, {spec.samples} samples every "
              f"{spec.sample_time:g} s, amplitude {spec.amplitude:g} x limit",
              "disturbance on" if spec.disturbance else "disturbance off",
+             *([f"excitation clipped by the actuator in {100 * clipped:.0f} % of the samples"]
+               if clipped else []),
              f"noise std {spec.noise:g}" if spec.noise > 0 else "noise-free"]
     return EquationErrorData(t=t, u=u, x=x, target=xn_dot + noise,
                              description=", ".join(parts))

@@ -96,8 +96,14 @@ def compute_metrics(result: SimulationResult) -> Metrics:
         saturated_fraction=float(np.mean((result.v > hi) | (result.v < lo))),
         control_total_variation=float(np.sum(np.abs(np.diff(result.u)))),
         max_abs_lambda_1=float(np.max(np.abs(result.lambda_[:, 0]))),
-        feasibility=feasibility(sc, b_hat=result.b_hat),
+        feasibility=feasibility(sc, b_hat=result.b_hat, params_hat=_params_hat(result)),
     )
+
+
+def _params_hat(result: SimulationResult) -> dict[str, float]:
+    if result.estimation is None:
+        return {}
+    return {k: v for k, v in result.estimation.x.items() if k != "b"}
 
 
 def _rms(a: np.ndarray) -> float:

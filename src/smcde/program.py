@@ -164,7 +164,8 @@ def evaluate(code, consts, x, t, params, stack):
         elif op == ATAN:
             stack[top] = math.atan(stack[top])
         elif op == SINH:
-            stack[top] = math.sinh(stack[top]) if abs(stack[top]) < 710 else np.inf
+            v = stack[top]
+            stack[top] = math.sinh(v) if abs(v) < 710 else (np.inf if v > 0 else -np.inf)
         elif op == COSH:
             stack[top] = math.cosh(stack[top]) if abs(stack[top]) < 710 else np.inf
         elif op == TANH:
@@ -172,7 +173,8 @@ def evaluate(code, consts, x, t, params, stack):
         elif op == EXP:
             stack[top] = math.exp(stack[top]) if stack[top] < 709 else np.inf
         elif op == LOG:
-            stack[top] = math.log(stack[top]) if stack[top] > 0 else np.nan
+            v = stack[top]
+            stack[top] = math.log(v) if v > 0 else (-np.inf if v == 0 else np.nan)
         elif op == ABS:
             stack[top] = abs(stack[top])
         elif op == SIGN:

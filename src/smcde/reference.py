@@ -9,9 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import sympy as sp
+import sympy as sp  # noqa: F401  (types in annotations)
 
-from .expressions import T, evaluate_on_grid, parse_expression
+from .expressions import derivatives, evaluate_on_grid, parse_expression
 from .scenario import Scenario
 
 __all__ = ["Reference"]
@@ -38,11 +38,15 @@ class Reference:
 
     @classmethod
     def from_expression(cls, expr: sp.Expr, order: int) -> Reference:
-        """y_d given as a SymPy expression of ``t``, differentiated ``order`` times."""
-        derivs = [expr]
-        for _ in range(order):
-            derivs.append(sp.diff(derivs[-1], T))
-        return cls(tuple(derivs))
+        """y_d given as a SymPy expression of ``t``, differentiated ``order`` times.
+
+        Raises
+        ------
+        ExpressionError
+            If y_d is not ``order`` times differentiable (see
+            :func:`smcde.expressions.derivatives`).
+        """
+        return cls(derivatives(expr, order, key="reference.y_d"))
 
     @property
     def order(self) -> int:

@@ -10,6 +10,7 @@ scenario written next to a run's outputs says exactly what was run.
 
 from __future__ import annotations
 
+import copy
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -103,6 +104,7 @@ class EstimationSpec:
     sample_time: float
     noise: float
     disturbance: bool
+    known_disturbance: bool
     tol: float
     repeats: int
     parameters: dict[str, tuple[float, float]] = field(default_factory=dict)
@@ -142,6 +144,7 @@ class Scenario:
     tune: TuneSpec
     notes: dict[str, str] = field(default_factory=dict)
     source: str = ""
+    raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as a TOML-ready mapping (``source`` left out)."""
@@ -172,8 +175,12 @@ class Scenario:
         return head + tomli_w.dumps(self.to_dict())
 
     def with_values(self, values: dict[str, Any]) -> Scenario:
-        """A copy with dotted keys replaced, e.g. ``{"plant.b": 20.0}``, validated again."""
-        data = self.to_dict()
+        """A copy with dotted keys replaced, e.g. ``{"plant.b": 20.0}``, validated again.
+
+        The change applies to the scenario as written, so defaults derived from other
+        keys (``u_min = -u_max``, ``b_hat = b``) follow the new values.
+        """
+        data = copy.deepcopy(self.raw) if self.raw else self.to_dict()
         for dotted, value in values.items():
             section, _, key = dotted.partition(".")
             if not key or section not in schema.SECTIONS:
@@ -182,6 +189,10 @@ class Scenario:
             *parents, leaf = key.split(".")
             for parent in parents:
                 table = table.setdefault(parent, {})
+                if not isinstance(table, dict):
+                    raise ScenarioError(Problem(dotted, f"{parent!r} is not a table"))
+            if not isinstance(table, dict):
+                raise ScenarioError(Problem(dotted, f"{section!r} is not a table"))
             table[leaf] = value
         return scenario_from_dict(data, source=self.source)
 
@@ -272,4 +283,5 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         tune=TuneSpec(**values["tune"]),
         notes=values["notes"],
         source=source,
+        raw=copy.deepcopy(data),
     )

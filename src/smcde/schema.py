@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ExpressionError, Problem
-from .expressions import CONSTANTS, FUNCTIONS, parse_expression
+from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "validate", "suggest", "default_c"]
 
@@ -25,7 +25,7 @@ METHODS = ("de", "pso", "lstsq")
 EXCITATIONS = ("multisine", "prbs")
 SWITCHING = ("sign", "sat", "tanh")
 MAX_ORDER = 12
-MAX_SAMPLES = 50_000_000
+MAX_STEPS = 20_000_000
 
 PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_bound", "x0",
               "params")
@@ -33,7 +33,8 @@ REFERENCE_KEYS = ("y_d", "mu")
 CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "auxiliary")
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit")
 ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
-                   "excitation", "amplitude", "sample_time", "noise", "disturbance", "tol",
+                   "excitation", "amplitude", "sample_time", "noise", "disturbance",
+                   "known_disturbance", "tol",
                    "repeats", "parameters")
 TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
              "plants", "bounds", "vary")
@@ -69,10 +70,14 @@ class _Checker:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.bad(key, value, expected)
             return None
-        if not math.isfinite(value) or not ok(float(value)):
+        try:
+            number = float(value)
+        except OverflowError:
+            number = math.inf
+        if not math.isfinite(number) or not ok(number):
             self.bad(key, value, expected)
             return None
-        return float(value)
+        return number
 
     def integer(self, key: str, value: Any, lo: int, hi: int) -> int | None:
         if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
@@ -89,12 +94,19 @@ class _Checker:
             return None
         out = []
         for v in value:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not ok(float(v)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or \
+                    not _finite(v) or not ok(float(v)):
                 self.bad(key, value, what)
                 return None
             out.append(float(v))
         return tuple(out)
+
+
+def _finite(v: int | float) -> bool:
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
 
 
 def _show(value: Any) -> str:
@@ -189,12 +201,13 @@ def _params(chk: _Checker, raw: Any) -> dict[str, float]:
         chk.bad("plant.params", raw, "a table of name = number")
         return {}
     out = {}
-    reserved = set(FUNCTIONS) | set(CONSTANTS) | {"t"}
+    reserved = set(FUNCTIONS) | set(CONSTANTS) | {"t", "b"}
     for name, value in raw.items():
         key = f"plant.params.{name}"
-        if not name.isidentifier() or name.startswith("_") or name in reserved or \
-                (name[0] == "x" and name.lstrip("x_").isdigit()):
-            chk.bad(key, name, "a parameter name: an identifier that is not t, x<i>, "
+        valid = isinstance(name, str) and name.isidentifier() and not name.startswith("_") \
+            and name not in reserved and not (name[0] == "x" and name.lstrip("x_").isdigit())
+        if not valid:
+            chk.bad(key, name, "a parameter name: an identifier that is not t, b, x<i>, "
                                "a constant or a function name")
             continue
         v = chk.number(key, value)
@@ -271,11 +284,12 @@ def _simulation(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
     tf, ts = s["t_final"], s["sample_time"]
     if tf and ts:
         steps = tf / ts
-        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-            chk.bad("simulation.t_final", tf, f"a whole multiple of sample_time = {ts} "
-                    f"(t_final / sample_time = {steps:.6g})")
-        elif round(steps) + 1 > MAX_SAMPLES:
-            chk.bad("simulation.t_final", tf, f"at most {MAX_SAMPLES} samples of sample_time")
+        if steps < 1 or abs(steps - round(steps)) > 1e-6:
+            chk.bad("simulation.t_final", tf, f"a whole multiple (at least 1) of sample_time = "
+                    f"{ts} (t_final / sample_time = {steps:.12g})")
+        elif round(steps) * (s["substeps"] or 1) > MAX_STEPS:
+            chk.bad("simulation.t_final", tf, f"at most {MAX_STEPS:.0e} integration steps "
+                    "(t_final / sample_time x substeps), to bound memory")
     return s
 
 
@@ -286,8 +300,10 @@ def _expressions(chk: _Checker, plant: dict[str, Any], reference: dict[str, Any]
                                      ("plant.disturbance", plant["disturbance"], False, names),
                                      ("reference.y_d", reference["y_d"], False, ())):
         try:
-            parse_expression(text, key=key, order=plant["order"], parameters=params,
-                             allow_state=state)
+            parsed = parse_expression(text, key=key, order=plant["order"], parameters=params,
+                                      allow_state=state)
+            if key == "reference.y_d":
+                derivatives(parsed.expr, plant["order"], key=key, text=text)
         except ExpressionError as exc:
             chk.problems.extend(exc.problems)
 
@@ -335,6 +351,10 @@ def _estimation(chk: _Checker, raw: dict[str, Any], params: dict[str, float]) ->
     if not isinstance(dist, bool):
         chk.bad("estimation.disturbance", dist, "true or false")
     e["disturbance"] = dist
+    known = raw.get("known_disturbance", False)
+    if not isinstance(known, bool):
+        chk.bad("estimation.known_disturbance", known, "true or false")
+    e["known_disturbance"] = known
     e["tol"] = chk.number("estimation.tol", raw.get("tol", 0.0), lambda v: v >= 0,
                           "a number >= 0 (0: run all generations)")
     e["repeats"] = chk.integer("estimation.repeats", raw.get("repeats", 30), 1, 100000)
@@ -350,8 +370,8 @@ def _bounds(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, tupl
     out = {}
     for name, value in raw.items():
         key = f"estimation.parameters.{name}"
-        if name not in known:
-            chk.problems.append(Problem(key, "unknown parameter" + suggest(name, known)
+        if not isinstance(name, str) or name not in known:
+            chk.problems.append(Problem(key, "unknown parameter" + suggest(str(name), known)
                                         + f"; estimable: {', '.join(known)} (b, or a name "
                                         "declared in [plant.params])"))
             continue
