@@ -55,7 +55,8 @@ class BatchResult:
     scenario : Scenario
         The nominal scenario.
     variants : dict of str to ndarray
-        The varied values, shape (B,) or (B, n), as given.
+        The varied values, shape (B,) or (B, n), as given, plus ``plant.u_min`` when it
+        was derived from a varied ``plant.u_max`` (symmetric actuator).
     metrics : dict of str to ndarray, shape (B,)
         See :data:`BATCH_METRICS`. ``time_to_accuracy`` is NaN where never reached;
         ``success`` means not diverged and max |y - y_d| <= mu over the second half;
@@ -95,6 +96,7 @@ class PreparedBatch:
     inputs: LoopInputs
     arrays: dict[str, np.ndarray]
     disturbance_bound: float
+    derived: dict[str, np.ndarray]
 
     @property
     def size(self) -> int:
@@ -183,7 +185,9 @@ def prepare_batch(scenario: Scenario, variants: Mapping[str, ArrayLike]) -> Prep
     if "plant.u_max" in cols and "plant.u_min" not in cols and scenario.plant.u_min == \
             -scenario.plant.u_max:
         u_min = -u_max  # a symmetric actuator stays symmetric
+        derived = {"plant.u_min": u_min}
     else:
+        derived = {}
         u_min = get("plant.u_min", inp.u_min)
     if np.any(u_min >= u_max):
         raise ScenarioError("variants: u_min must stay below u_max in every row")
@@ -200,7 +204,8 @@ def prepare_batch(scenario: Scenario, variants: Mapping[str, ArrayLike]) -> Prep
     bound = scenario.plant.disturbance_bound
     if bound is None:
         bound = float(np.max(np.abs(inp.d_fine)))
-    return PreparedBatch(inputs=inp, arrays=arrays, disturbance_bound=float(bound))
+    return PreparedBatch(inputs=inp, arrays=arrays, disturbance_bound=float(bound),
+                         derived=derived)
 
 
 def _auxiliary(m: np.ndarray, ts: float, active: bool) -> tuple[np.ndarray, ...]:
@@ -333,9 +338,9 @@ def simulate_batch(scenario: Scenario, variants: Mapping[str, ArrayLike], *,
                               progress=progress)
     else:
         metrics = _run_local(prep, workers, chunk_size, progress)
-    return BatchResult(scenario=scenario, variants={k: np.asarray(v) for k, v in
-                                                    variants.items()},
-                       metrics=metrics, b_hat=prep.inputs.b_hat)
+    given = {k: np.asarray(v, dtype=float) for k, v in variants.items()}
+    return BatchResult(scenario=scenario, variants={**given, **prep.derived}, metrics=metrics,
+                       b_hat=prep.inputs.b_hat)
 
 
 def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,

@@ -7,23 +7,35 @@ output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceb
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
+from .cluster import cluster_client
 from .comparison import compare_optimizers
 from .errors import DataError, ScenarioError, SmcdeError
 from .estimate import estimate
 from .feasibility import feasibility
-from .files import atomic_write_text
+from .files import atomic_write_text, atomic_writer
 from .metrics import Metrics, compute_metrics
-from .outputs import OutputDirError, prepare_out_dir, to_json, write_estimation, write_simulation
+from .montecarlo import montecarlo
+from .outputs import (
+    OutputDirError,
+    prepare_out_dir,
+    to_json,
+    versions,
+    write_estimation,
+    write_simulation,
+)
 from .plots_estimation import write_convergence
 from .progress import terminal_progress
 from .report import reproduce
+from .sampling import parse_vary
 from .scenario import builtin_scenarios, load_scenario
 from .simulate import simulate
+from .tune import tune, write_before_after
 
 __all__ = ["main"]
 
@@ -71,8 +83,33 @@ def _parser() -> argparse.ArgumentParser:
                      help="seeds of the DE/PSO comparison (default 30)")
     rep.add_argument("--force", action="store_true", help="write into a non-empty folder")
 
+    mc = sub.add_parser("montecarlo", help="robustness over sampled plants and gains")
+    mc.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    mc.add_argument("--samples", type=int, required=True, help="number of variants N")
+    mc.add_argument("--vary", action="append", default=[], metavar="KEY=DIST(a,b)",
+                    help="e.g. b=uniform(15,30), u_max=normal(0.43,0.02); repeatable")
+    mc.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    _add_common(mc, "montecarlo")
+
+    tn = sub.add_parser("tune", help="tune controller gains by DE ([tune] of the scenario)")
+    tn.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    _add_common(tn, "tune")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
+
+
+def _add_common(p: argparse.ArgumentParser, suffix: str) -> None:
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: smcde-out/<name>-{suffix})")
+    p.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    p.add_argument("--threads", type=int, default=None,
+                   help="threads on this machine (default: all cores)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on a Dask distributed scheduler, e.g. tcp://host:8786")
+    where.add_argument("--workers", type=int, default=None,
+                       help="run on an in-process Dask LocalCluster with N workers")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -191,6 +228,72 @@ def _comparison_table(c) -> str:
     return head + "\n" + "\n".join(f"{a:<{width}}  {b:>12}  {d:>12}" for a, b, d in rows)
 
 
+@contextlib.contextmanager
+def _where(args: argparse.Namespace):
+    """None (this machine), or a Dask client for --scheduler / --workers."""
+    if args.scheduler is None and args.workers is None:
+        yield None
+        return
+    with cluster_client(args.scheduler, args.workers) as client:
+        yield client
+
+
+def _montecarlo(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.samples < 1:
+        raise ScenarioError(f"--samples = {args.samples}: expected a positive integer")
+    if not args.vary:
+        raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
+    dists = [parse_vary(v) for v in args.vary]
+    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-montecarlo",
+                          force=args.force)
+    with _where(args) as client:
+        result = montecarlo(scenario, dists, args.samples, rng=args.seed,
+                            workers=args.threads, scheduler=client,
+                            progress=terminal_progress("variants"))
+    result.write_csv(out / "variants.csv")
+    atomic_write_text(out / "summary.json", to_json({**result.summary(),
+                                                     "versions": versions()}))
+    result.write_figures(out)
+    q = result.quantiles()
+    print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
+          f"seed {args.seed}")
+    diverged = int(result.batch.metrics["diverged"].sum())
+    print(f"success rate (|y - y_d| <= mu = {scenario.reference.mu:g} over the second half): "
+          f"{100 * result.success_rate:.1f} %; diverged: {diverged}")
+    for name in ("max_abs_tracking_error_second_half", "rms_tracking_error",
+                 "time_to_accuracy", "saturated_fraction", "control_total_variation"):
+        row = q[name]
+        if row:
+            print(f"  {name:36s} " + "  ".join(f"{k} {v:.4g}" for k, v in row.items()))
+    print(f"\nwrote {out}/ (variants.csv, summary.json, histograms.png, worst_cases.png)")
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-tune",
+                          force=args.force)
+    with _where(args) as client:
+        result = tune(scenario, workers=args.threads, scheduler=client,
+                      progress=terminal_progress("generations"))
+    atomic_write_text(out / "tuned.toml", result.scenario.to_toml())
+    atomic_write_text(out / "tune.json", to_json({**result.to_dict(), "versions": versions()}))
+    with atomic_writer(out / "tune_history.csv") as handle:
+        handle.write("generation,best_cost\n")
+        for g, value in enumerate(result.history):
+            handle.write(f"{g},{value:.17g}\n")
+    write_before_after(result, out / "before_after.png")
+    print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
+          f"{result.nit} generations, {result.nfev} closed-loop runs")
+    for name, value in result.x.items():
+        before = getattr(scenario.controller, name)
+        print(f"  {name:16s} {before} -> {value}")
+    print(f"message  {result.message}")
+    print(f"\nwrote {out}/ (tuned.toml, tune.json, tune_history.csv, before_after.png)")
+    return 0
+
+
 def _scenarios(args: argparse.Namespace) -> int:
     for name, description in builtin_scenarios().items():
         print(f"{name:22s} {description}")
@@ -215,4 +318,5 @@ def _table(name: str, m: Metrics) -> str:
 
 
 _COMMANDS = {"simulate": _simulate, "feasibility": _feasibility, "estimate": _estimate,
-             "compare": _compare, "reproduce": _reproduce, "scenarios": _scenarios}
+             "compare": _compare, "reproduce": _reproduce, "montecarlo": _montecarlo,
+             "tune": _tune, "scenarios": _scenarios}

@@ -158,13 +158,21 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
                                   tol=0.0)
     run = minimize(crit, de_spec, "de", np.random.default_rng([spec.seed, 2]),
                    progress=progress)
+    nfev = runs[0]
     x = _as_gains(scenario, names, run.x)
     tuned = scenario.with_values({f"controller.{k}": v for k, v in x.items()})
     initial = _initial_theta(scenario, names)
     initial_cost = float(cost(initial[None, :])[0])
+    width = upper - lower
+    at_bound = [k for k, v, lo, hi, w in zip(names, run.x, lower, upper, width)
+                if min(v - lo, hi - v) <= 1e-6 * w]
+    message = run.message
+    if at_bound:
+        message += (f"; {', '.join(at_bound)} at a bound of tune.bounds: the optimum may lie "
+                    "outside, consider widening them")
     return TuneResult(scenario=tuned, original=scenario, x=x, fun=run.fun,
-                      initial_cost=initial_cost, nfev=runs[0], nit=run.nit,
-                      history=run.history, message=run.message)
+                      initial_cost=initial_cost, nfev=nfev, nit=run.nit,
+                      history=run.history, message=message)
 
 
 def _initial_theta(scenario: Scenario, names: list[str]) -> np.ndarray:

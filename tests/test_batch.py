@@ -1,0 +1,118 @@
+"""Batches of variants: equal to one-by-one simulate, validation, Dask."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import smcde
+from smcde.batch import BATCH_METRICS
+from smcde.errors import ScenarioError
+
+from .conftest import short
+
+COMPARED = ("rms_tracking_error", "max_abs_tracking_error", "rms_tracking_error_second_half",
+            "max_abs_tracking_error_second_half", "saturated_fraction",
+            "control_total_variation", "max_abs_lambda_1")
+
+
+def _random_variants(rng, size):
+    c1 = rng.uniform(3.0, 20.0, size)
+    return {
+        "plant.b": rng.uniform(15.0, 30.0, size),
+        "controller.b_hat": rng.uniform(18.0, 28.0, size),
+        "plant.u_max": rng.uniform(0.4, 0.7, size),
+        "controller.eta": rng.uniform(8.0, 14.0, size),
+        "controller.k": rng.uniform(0.0, 3.0, size),
+        "controller.c": np.column_stack([c1, np.ones(size)]),
+        "controller.m": rng.uniform(1.0, 10.0, (size, 2)),
+        "controller.boundary_layer": rng.uniform(0.01, 0.1, size),
+        "plant.x0": rng.normal(0.0, 0.2, (size, 2)),
+    }
+
+
+@pytest.mark.parametrize("switching", ["sign", "sat", "tanh"])
+def test_batch_equals_one_by_one_simulate(switching):
+    sc = short("paper-motor-feasible", 3.0, controller__b_hat=23.0,
+               controller__switching=switching)
+    rng = np.random.default_rng({"sign": 1, "sat": 2, "tanh": 3}[switching])
+    variants = _random_variants(rng, 6)
+    res = smcde.simulate_batch(sc, variants)
+    assert set(res.metrics) == set(BATCH_METRICS) and res.size == 6
+    for i in range(6):
+        r = smcde.simulate(res.scenario_of(i))
+        m = smcde.compute_metrics(r)
+        for key in COMPARED:
+            assert res.metrics[key][i] == pytest.approx(getattr(m, key), rel=1e-12, abs=1e-15)
+        expected = np.nan if m.time_to_accuracy is None else m.time_to_accuracy
+        np.testing.assert_equal(res.metrics["time_to_accuracy"][i], expected)
+        assert res.metrics["integral_squared_error"][i] == pytest.approx(
+            np.sum(r.tracking_error**2) * 1e-3, rel=1e-12)
+
+
+def test_disturbance_scale_multiplies_d():
+    sc = short("paper-motor-feasible", 2.0, controller__b_hat=23.0)
+    zero = smcde.simulate(sc.with_values({"plant.disturbance": "0"}))
+    res = smcde.simulate_batch(sc, {"plant.disturbance_scale": [0.0, 1.0]})
+    assert res.metrics["max_abs_tracking_error"][0] == pytest.approx(
+        np.max(np.abs(zero.tracking_error)), rel=1e-12)
+    assert res.metrics["authority_exceeds_disturbance"].tolist() == [True, True]
+
+
+def test_diverging_variants_are_flagged_not_raised():
+    sc = short("paper-motor-feasible", 5.0, controller__b_hat=23.0,
+               simulation__state_limit=50.0)
+    res = smcde.simulate_batch(sc, {"controller.b_hat": [23.0, -23.0]})
+    assert res.metrics["diverged"].tolist() == [False, True]
+    assert res.metrics["success"].tolist() == [True, False]
+    assert np.isfinite(res.metrics["diverged_at"][1])
+
+
+def test_symmetric_actuator_stays_symmetric():
+    sc = short("paper-motor-feasible", 1.0, controller__b_hat=23.0)
+    res = smcde.simulate_batch(sc, {"plant.u_max": [0.3]})
+    assert res.variants["plant.u_min"].tolist() == [-0.3]
+    assert res.scenario_of(0).plant.u_min == -0.3
+    r = smcde.simulate(res.scenario_of(0))
+    assert res.metrics["saturated_fraction"][0] == pytest.approx(
+        smcde.compute_metrics(r).saturated_fraction)
+
+
+@pytest.mark.parametrize(
+    ("variants", "match"),
+    [({"plant.bb": [1.0]}, "not a batch key; did you mean 'plant.b'"),
+     ({"plant.b": [1.0, 0.0]}, r"rows \[1\] .* expected nonzero"),
+     ({"plant.b": [1.0], "controller.eta": [1.0, 2.0]}, "2 rows, expected 1"),
+     ({"controller.c": [[-1.0, 1.0]]}, "Hurwitz"),
+     ({"controller.m": [1.0, 2.0]}, r"shape \(2,\), expected \(B, 2\)"),
+     ({"plant.u_max": [float("nan")]}, "non-finite"),
+     ({}, "at least one key")],
+    ids=["unknown", "b=0", "rows", "hurwitz", "shape", "nan", "empty"],
+)
+def test_bad_variants_are_refused(variants, match):
+    with pytest.raises(ScenarioError, match=match):
+        smcde.simulate_batch(short("paper-motor-feasible", 0.5, controller__b_hat=23.0),
+                             variants)
+
+
+def test_one_and_two_threads_give_identical_results():
+    sc = short("liu-motor", 1.0)
+    variants = {"plant.b": np.linspace(100.0, 160.0, 40)}
+    one = smcde.simulate_batch(sc, variants, workers=1, chunk_size=16)
+    two = smcde.simulate_batch(sc, variants, workers=2)
+    for key in BATCH_METRICS:
+        np.testing.assert_array_equal(one.metrics[key], two.metrics[key])
+
+
+def test_dask_local_cluster_equals_the_local_run():
+    pytest.importorskip("distributed")
+    from smcde.cluster import cluster_client
+
+    sc = short("liu-motor", 0.5)
+    variants = {"plant.b": np.linspace(100.0, 160.0, 2500),
+                "controller.eta": np.linspace(10.5, 15.0, 2500)}
+    local = smcde.simulate_batch(sc, variants)
+    with cluster_client(workers=2) as client:
+        remote = smcde.simulate_batch(sc, variants, scheduler=client, chunk_size=1000)
+    for key in BATCH_METRICS:
+        np.testing.assert_array_equal(local.metrics[key], remote.metrics[key])
