@@ -297,7 +297,7 @@ def _metrics(raw: np.ndarray, status: np.ndarray, part: dict[str, np.ndarray],
 
 
 def simulate_batch(scenario: Scenario, variants: Mapping[str, ArrayLike], *,
-                   workers: int | None = None, chunk_size: int = 2048,
+                   workers: int | None = None, chunk_size: int = 8192,
                    progress: Callable[[int, int], None] | None = None,
                    scheduler: object | None = None) -> BatchResult:
     """Run B variants of a scenario and return their metrics.

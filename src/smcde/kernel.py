@@ -103,10 +103,12 @@ def run(x0, b, b_hat, u_min, u_max, eta, k, c, rows, phi_m, gamma, kind, phi_bl,
     # a constant f (the paper's f = 0) skips the interpreter
     is_const = code.shape[0] == 1 and code[0, 0] == CONST
     f_const = consts[code[0, 1]] if is_const else 0.0
-    for m in range(metrics.shape[0]):
-        metrics[m] = 0.0
-    metrics[_LAST_OUT] = -1.0
-    metrics[_DIVERGED] = np.nan
+    # metrics accumulate in locals and are stored once at the end: writing them into
+    # the shared metrics array every sample made parallel threads contend for cache lines
+    sum_sq = max_abs = sum_sq_h = max_abs_h = count_h = saturated = tv = lam1_max = 0.0
+    last_out = -1.0
+    samples = 0.0
+    diverged_at = np.nan
     u_prev = 0.0
     status = 0
     for kk in range(count):
@@ -126,21 +128,21 @@ def run(x0, b, b_hat, u_min, u_max, eta, k, c, rows, phi_m, gamma, kind, phi_bl,
             out_sig[4, kk] = du
         err = x[0] - yd[kk, 0]
         a = abs(err)
-        metrics[_SUM_SQ] += err * err
-        metrics[_MAX_ABS] = max(metrics[_MAX_ABS], a)
+        sum_sq += err * err
+        max_abs = max(max_abs, a)
         if tk >= t_half:
-            metrics[_SUM_SQ_H] += err * err
-            metrics[_MAX_ABS_H] = max(metrics[_MAX_ABS_H], a)
-            metrics[_COUNT_H] += 1.0
+            sum_sq_h += err * err
+            max_abs_h = max(max_abs_h, a)
+            count_h += 1.0
         if a > mu:
-            metrics[_LAST_OUT] = kk
+            last_out = kk
         if v > u_max or v < u_min:
-            metrics[_SAT] += 1.0
+            saturated += 1.0
         if kk > 0:
-            metrics[_TV] += abs(u - u_prev)
+            tv += abs(u - u_prev)
         u_prev = u
-        metrics[_LAM1] = max(metrics[_LAM1], abs(lam[0]))
-        metrics[_SAMPLES] = kk + 1
+        lam1_max = max(lam1_max, abs(lam[0]))
+        samples = kk + 1.0
         if kk == count - 1:
             break
         bu = b * u
@@ -188,8 +190,19 @@ def run(x0, b, b_hat, u_min, u_max, eta, k, c, rows, phi_m, gamma, kind, phi_bl,
             if not abs(x[i]) <= limit:
                 status = 1
         if status:
-            metrics[_DIVERGED] = (kk + 1) * ts
+            diverged_at = (kk + 1) * ts
             break
+    metrics[_SUM_SQ] = sum_sq
+    metrics[_MAX_ABS] = max_abs
+    metrics[_SUM_SQ_H] = sum_sq_h
+    metrics[_MAX_ABS_H] = max_abs_h
+    metrics[_COUNT_H] = count_h
+    metrics[_LAST_OUT] = last_out
+    metrics[_SAT] = saturated
+    metrics[_TV] = tv
+    metrics[_LAM1] = lam1_max
+    metrics[_SAMPLES] = samples
+    metrics[_DIVERGED] = diverged_at
     for i in range(n):
         final[i] = x[i]
     return status

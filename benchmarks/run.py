@@ -1,0 +1,302 @@
+"""smcde benchmark: one command, one table, ``benchmarks/results.json``.
+
+    python benchmarks/run.py [--quick]
+
+Everything is measured in this process (or in fresh subprocesses for the
+first-call times) against references run in the same script: a hand-written C
+loop compiled here with gcc -O2, a plain Python loop, python-control and OpenSMC
+(each when installed). The scenario is the paper motor loop of the engine issue:
+n = 2, t_final = 20 s, Ts = 1 ms, one RK4 step per sample, boundary-layer (sat)
+switching. Targets are reported as ratios, never asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import smcde
+from smcde.auxiliary import zoh_discretization
+
+HERE = Path(__file__).resolve().parent
+SCENARIO = {"controller.b_hat": 23.0, "controller.switching": "sat"}
+
+
+def scenario():
+    return smcde.load_scenario("paper-motor-feasible").with_values(SCENARIO)
+
+
+def median_time(fn, repeats: int) -> float:
+    return statistics.median(_times(fn, repeats))
+
+
+def best_time(fn, repeats: int) -> float:
+    """Fastest of several runs: the least disturbed by other load on a shared machine."""
+    return min(_times(fn, repeats))
+
+
+def _times(fn, repeats: int) -> list[float]:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return times
+
+
+# --- references -------------------------------------------------------------------------
+
+def c_reference(repeats: int) -> tuple[float, np.ndarray]:
+    """Compile reference_loop.c with gcc -O2 and time it; returns (seconds, final x)."""
+    build = Path(tempfile.mkdtemp(prefix="smcde-bench-"))
+    lib = build / "libref.so"
+    subprocess.run(["gcc", "-O2", "-shared", "-fPIC", "-o", str(lib),
+                    str(HERE / "reference_loop.c"), "-lm"], check=True)
+    dll = ctypes.CDLL(str(lib))
+    sc = scenario()
+    count = sc.simulation.n_samples
+    phi_m, gamma = zoh_discretization(sc.controller.m, 1e-3)
+    phi_m, gamma = np.ascontiguousarray(phi_m), np.ascontiguousarray(gamma)
+    out_x, out_lam = np.empty((count, 2)), np.empty((count, 2))
+    out_sig = np.empty((5, count))
+    ptr = ctypes.POINTER(ctypes.c_double)
+    dll.run_loop.argtypes = [ctypes.c_long] + [ctypes.c_double] * 9 + [ptr] * 5
+    args = (count, 1e-3, 23.0, 23.0, 0.5, 10.5, 10.0, 5.0, 5.0, 0.05,
+            *(a.ctypes.data_as(ptr) for a in (phi_m, gamma, out_x, out_lam, out_sig)))
+    seconds = median_time(lambda: dll.run_loop(*args), repeats)
+    return seconds, out_x[-1].copy()
+
+
+def python_loop() -> float:
+    """The same loop in plain Python floats (what smcde 0.1 ran before the kernel)."""
+    phi_m, gamma = zoh_discretization([5.0, 5.0], 1e-3)
+    (p00, p01), (p10, p11) = phi_m.tolist()
+    g0, g1 = gamma.tolist()
+    start = time.perf_counter()
+    x1 = x2 = l1 = l2 = 0.0
+    ts, half = 1e-3, 5e-4
+    for k in range(20001):
+        t = k * ts
+        e0 = x1 - math.sin(t) - l1
+        e1 = x2 - math.cos(t) - (-5.0 * l1 + l2)
+        s = 10.0 * e0 + e1
+        q = s / 0.05
+        v = (-10.0 * e1 - math.sin(t) + 25.0 * l1 - 10.0 * l2
+             - 10.5 * (1.0 if q > 1 else (-1.0 if q < -1 else q))) / 23.0
+        u = 0.5 if v > 0.5 else (-0.5 if v < -0.5 else v)
+        du = u - v
+        if k == 20000:
+            break
+        bu = 23.0 * u
+        d0, d1, d2 = (10 * math.sin(t), 10 * math.sin(t + half), 10 * math.sin(t + ts))
+        k1b, k2b, k3b, k4b = bu + d0, bu + d1, bu + d1, bu + d2
+        x1 += ts / 6 * (x2 + 2 * (x2 + half * k1b) + 2 * (x2 + half * k2b) + x2 + ts * k3b)
+        x2 += ts / 6 * (k1b + 2 * k2b + 2 * k3b + k4b)
+        drive = 23.0 * du
+        l1, l2 = p00 * l1 + p01 * l2 + g0 * drive, p10 * l1 + p11 * l2 + g1 * drive
+    return time.perf_counter() - start
+
+
+def python_control() -> float | None:
+    """python-control input_output_response of the same loop, continuous (RK45)."""
+    try:
+        import control
+    except ImportError:
+        return None
+
+    def update(t, z, u_in, params):
+        x1, x2, l1, l2 = z
+        e0, e1 = x1 - np.sin(t) - l1, x2 - np.cos(t) - (-5 * l1 + l2)
+        s = 10 * e0 + e1
+        v = (-10 * e1 - np.sin(t) + 25 * l1 - 10 * l2 - 10.5 * np.clip(s / 0.05, -1, 1)) / 23
+        u = np.clip(v, -0.5, 0.5)
+        return [x2, 23 * u + 10 * np.sin(t), -5 * l1 + l2, -5 * l2 + 23 * (u - v)]
+
+    system = control.nlsys(update, None, states=4, inputs=0, outputs=4, name="smc")
+    t = np.linspace(0.0, 20.0, 20001)
+    start = time.perf_counter()
+    control.input_output_response(system, t, 0, [0, 0, 0, 0])
+    return time.perf_counter() - start
+
+
+def opensmc() -> float | None:
+    """OpenSMC 2.0 Simulator with its ClassicalSMC (no saturation, no compensation)."""
+    try:
+        from opensmc.controllers import ClassicalSMC
+        from opensmc.plants import DoubleIntegrator
+        from opensmc.simulator import Simulator
+    except ImportError:
+        return None
+    plant = DoubleIntegrator(J=1 / 23)
+    ctrl = ClassicalSMC(c=10.0, k=0.0, eta=10.5, J=1 / 23)
+    sim = Simulator(dt=1e-3, T=20.0, method="rk4")
+
+    def ref(t):  # its Simulator takes (x_ref, x_ref') only, so y_d'' is not fed forward
+        return np.array([np.sin(t), np.cos(t)])
+
+    def dist(t):
+        return np.array([0.0, 10 * np.sin(t) / 23])
+
+    start = time.perf_counter()
+    sim.run(ctrl, plant, ref, dist)
+    return time.perf_counter() - start
+
+
+# --- smcde ------------------------------------------------------------------------------
+
+FIRST_CALL = """
+import time
+start = time.perf_counter()
+import smcde
+sc = smcde.load_scenario("paper-motor-feasible").with_values(
+    {"controller.b_hat": 23.0, "controller.switching": "sat"})
+smcde.simulate(sc)
+print(time.perf_counter() - start)
+"""
+
+
+def first_call_times() -> dict[str, float]:
+    """Fresh processes: import + first simulate, with an empty and a warm Numba cache."""
+    cache = tempfile.mkdtemp(prefix="smcde-numba-cache-")
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+    out = {}
+    for label in ("compile", "cache_load"):
+        done = subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, capture_output=True,
+                              text=True, check=True)
+        out[label] = float(done.stdout.strip().splitlines()[-1])
+    return out
+
+
+def batch_times(size: int) -> dict[str, float]:
+    sc = scenario()
+    b = np.linspace(18.0, 28.0, size)
+    smcde.simulate_batch(sc, {"plant.b": b[:8]})  # warm-up (compile or cache load)
+    out = {}
+    for workers in (1, 2):
+        seconds = best_time(lambda w=workers: smcde.simulate_batch(
+            sc, {"plant.b": b}, workers=w, chunk_size=size), 5)
+        out[f"per_variant_{workers}_core"] = seconds / size
+    out["speedup_2_cores"] = out["per_variant_1_core"] / out["per_variant_2_core"]
+    return out
+
+
+PEAK_MEMORY = """
+import resource, numpy as np, smcde
+sc = smcde.load_scenario("paper-motor-feasible").with_values(
+    {"controller.b_hat": 23.0, "controller.switching": "sat", "simulation.t_final": %s})
+res = smcde.simulate_batch(sc, {"plant.b": np.linspace(18.0, 28.0, %d),
+                                "controller.eta": np.linspace(10.5, 14.0, %d)})
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+"""
+
+
+def peak_memory(size: int, t_final: float) -> float:
+    code = PEAK_MEMORY % (t_final, size, size)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
+def tune_time() -> float:
+    from smcde.tune import tune
+    sc = smcde.load_scenario("paper-motor-feasible")
+    return median_time(lambda: tune(sc), 1)
+
+
+def machine() -> dict[str, str]:
+    model = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": model, "cores": str(os.cpu_count()), "python": platform.python_version(),
+            "platform": platform.platform(), "smcde": smcde.__version__}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smaller batches, no tune")
+    args = parser.parse_args(argv)
+    sc = scenario()
+    smcde.simulate(sc)  # warm-up
+    single = median_time(lambda: smcde.simulate(sc), 20)
+    result = smcde.simulate(sc)
+    c_time, c_final = c_reference(20)
+    agreement = float(np.max(np.abs(result.x[-1] - c_final)))
+    rows = {"smcde_single_run": single, "c_reference": c_time,
+            "python_loop": python_loop(), "python_control": python_control(),
+            "opensmc": opensmc()}
+    first = first_call_times()
+    batch = batch_times(500 if args.quick else 4000)
+    memory_size = 20000 if args.quick else 100000
+    memory = peak_memory(memory_size, 2.0)
+    tuned = None if args.quick else tune_time()
+    results = {
+        "machine": machine(), "times_per_run_s": rows, "smcde_vs_c_final_state_diff": agreement,
+        "first_call_s": first, "batch": batch, "peak_memory_mb": memory,
+        "peak_memory_variants": memory_size, "tune_wall_time_s": tuned,
+        "targets": {
+            "single_run_within_2x_c": single / c_time,
+            "first_call_cache_load_under_3s": first["cache_load"],
+            "batch_per_variant_within_1_5x_c": batch["per_variant_1_core"] / c_time,
+            "two_cores_at_least_1_7x": batch["speedup_2_cores"],
+            "batch_100000_under_2gb_mb": memory,
+            "tune_under_30s": tuned,
+        },
+    }
+    (HERE / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    print(render(results))
+    return 0
+
+
+def render(r: dict) -> str:
+    t, c = r["times_per_run_s"], r["times_per_run_s"]["c_reference"]
+    lines = [f"machine: {r['machine']['cpu']}, {r['machine']['cores']} cores, Python "
+             f"{r['machine']['python']}", "",
+             "| way to run the paper motor loop (20 s, Ts = 1 ms) | time per run | vs C |",
+             "|---|---|---|"]
+    names = {"c_reference": "hand-written C, gcc -O2", "smcde_single_run": "smcde.simulate",
+             "python_loop": "plain Python loop",
+             "python_control": "python-control input_output_response (RK45)",
+             "opensmc": "OpenSMC 2.0 Simulator + ClassicalSMC"}
+    for key, label in names.items():
+        value = t[key]
+        lines.append(f"| {label} | " + ("not installed | |" if value is None else
+                                         f"{value * 1e3:.2f} ms | {value / c:.2f}x |"))
+    b = r["batch"]
+    lines += ["", "| measure | value | target |", "|---|---|---|",
+              f"| smcde single run / C | {t['smcde_single_run'] / c:.2f}x | <= 2x |",
+              f"| first call, fresh process, Numba cache empty (compile) | "
+              f"{r['first_call_s']['compile']:.2f} s | |",
+              f"| first call, fresh process, cache present | "
+              f"{r['first_call_s']['cache_load']:.2f} s | < 3 s |",
+              f"| batch per variant, 1 core / C | {b['per_variant_1_core'] / c:.2f}x "
+              f"({b['per_variant_1_core'] * 1e3:.2f} ms) | <= 1.5x |",
+              f"| batch, 2 cores vs 1 | {b['speedup_2_cores']:.2f}x faster | >= 1.7x |",
+              f"| peak memory, batch of {r['peak_memory_variants']} variants (t_final 2 s) | "
+              f"{r['peak_memory_mb']:.0f} MB | < 2048 MB |"]
+    if r["tune_wall_time_s"] is not None:
+        lines.append(f"| tune paper-motor-feasible, NP = 50, G = 200 | "
+                     f"{r['tune_wall_time_s']:.1f} s | < 30 s |")
+    lines.append(f"| max difference of final state smcde vs C | "
+                 f"{r['smcde_vs_c_final_state_diff']:.1e} | |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
