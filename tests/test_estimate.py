@@ -219,3 +219,33 @@ def test_output_error_with_a_known_disturbance(tmp_path):
     assert known.x["a"] == pytest.approx(25.0, rel=1e-3)
     assert known.x["b"] == pytest.approx(133.0, rel=1e-3)
     assert abs(blind.x["b"] - 133.0) > abs(known.x["b"] - 133.0)
+
+
+@pytest.mark.parametrize(
+    ("u", "scenario", "match"),
+    [(np.zeros(50), "motor", "identically 0"),
+     (np.full(50, 0.2), "liu", "constant"),
+     (np.array([0.1]), "liu", "1 samples for 2 unknowns")],
+    ids=["zero-input", "constant-input", "too-few"],
+)
+def test_ill_posed_identification_data_is_refused_before_de(u, scenario, match):
+    from smcde.errors import DataError
+    from smcde.identification import EquationErrorData
+
+    sc = motor() if scenario == "motor" else liu()
+    data = EquationErrorData(t=np.arange(len(u)) * 0.01, u=u, x=np.zeros((len(u), 2)),
+                             target=np.zeros(len(u)), description="test data")
+    with pytest.raises(DataError, match=match):
+        smcde.estimate(sc, data=data)
+
+
+def test_proportional_regressors_are_refused():
+    from smcde.errors import DataError
+    from smcde.identification import EquationErrorData
+
+    u = np.linspace(-0.2, 0.2, 40)
+    x = np.column_stack([np.zeros(40), u * 3.0])  # x2 proportional to u: a and b confounded
+    data = EquationErrorData(t=np.arange(40) * 0.01, u=u, x=x, target=np.zeros(40),
+                             description="test data")
+    with pytest.raises(DataError, match="rank 1 < 2"):
+        smcde.estimate(liu(), data=data)

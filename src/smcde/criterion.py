@@ -28,7 +28,7 @@ import numpy as np
 import sympy as sp
 from numpy.typing import NDArray
 
-from .errors import ScenarioError
+from .errors import DataError, ScenarioError
 from .expressions import T, parse_expression
 from .identification import (
     EquationErrorData,
@@ -104,6 +104,7 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         raise ScenarioError("estimation.parameters: no parameter to estimate; give bounds, "
                             "e.g. b = [1.0, 50.0]")
     names = tuple(bounds)
+    _check_well_posed(data, names)
     lower = np.array([bounds[k][0] for k in names])
     upper = np.array([bounds[k][1] for k in names])
     free = [k for k in names if k != "b"]
@@ -128,6 +129,12 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         return _half_sse(target[None, :] - offset[None, :] - theta @ regressors.T)
 
     if regressors is not None:
+        rank = np.linalg.matrix_rank(regressors)
+        if rank < len(names):
+            raise DataError("identification data", f"the regressors of {', '.join(names)} have "
+                            f"rank {rank} < {len(names)}: the parameters cannot be told apart "
+                            "from these data (a constant or proportional input?); excite the "
+                            "plant differently")
         return Criterion(names, lower, upper, evaluate_linear, "equation-error", regressors,
                          offset, target)
     f = experiment_model(scenario, free)
@@ -155,6 +162,22 @@ def known_disturbance(scenario: Scenario) -> Callable[[float], float] | None:
                             allow_state=False).expr
     expr = expr.subs({sp.Symbol(k, real=True): v for k, v in p.params.items()})
     return sp.lambdify((T,), expr, modules="math")
+
+
+def _check_well_posed(data: EquationErrorData | OutputErrorData,
+                      names: tuple[str, ...]) -> None:
+    """Refuse data from which the parameters cannot be identified, before any optimiser."""
+    u = data.u
+    if len(u) < len(names):
+        raise DataError("identification data", f"{len(u)} samples for {len(names)} unknowns "
+                        f"({', '.join(names)}): need at least as many samples as unknowns")
+    if "b" in names and np.all(u == 0):
+        raise DataError("identification data", "the input u is identically 0: b cannot be "
+                        "identified; use an excitation that moves the input")
+    if len(names) > 1 and np.ptp(u) == 0:
+        raise DataError("identification data", f"the input is constant ({u[0]:g}) with "
+                        f"{len(names)} unknowns: they cannot be told apart; use a varying "
+                        "excitation")
 
 
 def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
