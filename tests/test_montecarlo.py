@@ -86,7 +86,7 @@ def test_tune_improves_the_cost_and_records_gains():
 def test_tune_over_sampled_plants():
     sc = _tunable().with_values({"tune.plants": 3, "tune.vary": {"b": "uniform(20, 26)"}})
     result = tune(sc)
-    assert result.nfev == 10 * 9 * 3 and np.isfinite(result.fun)
+    assert result.nfev == 10 * 9 and np.isfinite(result.fun)
 
 
 def test_tune_needs_bounds():

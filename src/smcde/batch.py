@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
 from .auxiliary import lambda1_rows, zoh_discretization
+from .checkpoint import Checkpoint
 from .engine import LoopInputs, loop_inputs
 from .errors import ScenarioError
 from .kernel import METRIC_FIELDS, run_batch
@@ -30,7 +31,7 @@ from .schema import suggest
 from .simulate import resolve_controller
 
 __all__ = ["BatchResult", "simulate_batch", "VARIABLE_KEYS", "BATCH_METRICS", "prepare_batch",
-           "run_prepared", "hurwitz_rows"]
+           "run_prepared", "hurwitz_rows", "chunk_name"]
 
 #: Keys a batch can vary; vector keys take (B, n) arrays.
 VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "controller.eta",
@@ -299,7 +300,8 @@ def _metrics(raw: np.ndarray, status: np.ndarray, part: dict[str, np.ndarray],
 def simulate_batch(scenario: Scenario, variants: Mapping[str, ArrayLike], *,
                    workers: int | None = None, chunk_size: int = 8192,
                    progress: Callable[[int, int], None] | None = None,
-                   scheduler: object | None = None) -> BatchResult:
+                   scheduler: object | None = None,
+                   checkpoint: Checkpoint | None = None) -> BatchResult:
     """Run B variants of a scenario and return their metrics.
 
     Parameters
@@ -318,6 +320,8 @@ def simulate_batch(scenario: Scenario, variants: Mapping[str, ArrayLike], *,
         ``progress(done, total)`` after each chunk.
     scheduler : str or dask.distributed.Client, optional
         Run the chunks on a Dask cluster (see :mod:`smcde.cluster`).
+    checkpoint : Checkpoint, optional
+        Save every completed chunk there, and reuse the chunks already saved.
 
     Returns
     -------
@@ -335,16 +339,22 @@ def simulate_batch(scenario: Scenario, variants: Mapping[str, ArrayLike], *,
     if scheduler is not None:
         from .cluster import run_on_dask
         metrics = run_on_dask(scenario, prep, scheduler, chunk_size=max(chunk_size, 1000),
-                              progress=progress)
+                              progress=progress, checkpoint=checkpoint)
     else:
-        metrics = _run_local(prep, workers, chunk_size, progress)
+        metrics = _run_local(prep, workers, chunk_size, progress, checkpoint)
     given = {k: np.asarray(v, dtype=float) for k, v in variants.items()}
     return BatchResult(scenario=scenario, variants={**given, **prep.derived}, metrics=metrics,
                        b_hat=prep.inputs.b_hat)
 
 
+def chunk_name(start: int) -> str:
+    """Checkpoint part name of the chunk starting at row ``start``."""
+    return f"chunk_{start:012d}"
+
+
 def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,
-               progress: Callable[[int, int], None] | None) -> dict[str, np.ndarray]:
+               progress: Callable[[int, int], None] | None,
+               checkpoint: Checkpoint | None) -> dict[str, np.ndarray]:
     import numba
 
     previous = numba.get_num_threads()
@@ -353,7 +363,12 @@ def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,
     try:
         parts = []
         for start in range(0, prep.size, chunk_size):
-            parts.append(run_prepared(prep, start, start + chunk_size))
+            part = checkpoint.load(chunk_name(start)) if checkpoint else None
+            if part is None:
+                part = run_prepared(prep, start, start + chunk_size)
+                if checkpoint:
+                    checkpoint.save(chunk_name(start), part)
+            parts.append(part)
             if progress is not None:
                 progress(min(start + chunk_size, prep.size), prep.size)
     finally:

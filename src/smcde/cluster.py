@@ -67,17 +67,30 @@ def _run_chunk(prep, arrays):
 
 
 def run_on_dask(scenario, prep, scheduler: object, *, chunk_size: int = 1000,
-                progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
-    """Run a prepared batch on a Dask cluster in chunks; metrics in row order."""
+                progress: Callable[[int, int], None] | None = None,
+                checkpoint=None) -> dict[str, np.ndarray]:
+    """Run a prepared batch on a Dask cluster in chunks; metrics in row order.
+
+    With a checkpoint, chunks already saved are not shipped again and each
+    gathered chunk is saved.
+    """
+    from .batch import chunk_name
+
+    starts = list(range(0, prep.size, chunk_size))
+    parts = {s: checkpoint.load(chunk_name(s)) if checkpoint else None for s in starts}
     with cluster_client(scheduler) as client:
         shared = client.scatter(replace(prep, arrays={}), broadcast=True)
-        futures = []
-        for start in range(0, prep.size, chunk_size):
-            arrays = {k: v[start:start + chunk_size] for k, v in prep.arrays.items()}
-            futures.append(client.submit(_run_chunk, shared, arrays, pure=False))
-        parts = []
-        for i, future in enumerate(futures):
-            parts.append(future.result())
+        futures = {}
+        for start in starts:
+            if parts[start] is None:
+                arrays = {k: v[start:start + chunk_size] for k, v in prep.arrays.items()}
+                futures[start] = client.submit(_run_chunk, shared, arrays, pure=False)
+        for i, start in enumerate(starts):
+            if parts[start] is None:
+                parts[start] = futures[start].result()
+                if checkpoint:
+                    checkpoint.save(chunk_name(start), parts[start])
             if progress is not None:
                 progress(min((i + 1) * chunk_size, prep.size), prep.size)
-    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    ordered = [parts[s] for s in starts]
+    return {k: np.concatenate([p[k] for p in ordered]) for k in ordered[0]}

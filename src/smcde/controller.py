@@ -149,7 +149,8 @@ class Controller:
         0.891304
         """
         x = np.asarray(x, dtype=float)
-        e, s, v = control_law(x, np.asarray(y_d, dtype=float), np.asarray(lambda_, dtype=float),
+        e, s, v = control_law(x, np.asarray(y_d, dtype=float)[None, :], 0,
+                              np.asarray(lambda_, dtype=float),
                               self.c, self.rows, self.eta, self.k,
                               SWITCHING_CODES[self.switching], self.boundary_layer, self.b_hat,
                               float(self.f_hat(*x, t)))

@@ -3,7 +3,8 @@
 ``smcde.estimate`` runs the identification experiment of ``[estimation]`` on the
 scenario's true plant (or reads a logged file), builds J (Eq. 10) and minimises it.
 
-DE/rand/1/bin is SciPy's :func:`scipy.optimize.differential_evolution` with
+DE/rand/1/bin is SciPy's :func:`scipy.optimize.differential_evolution` (its solver
+class, stepped one generation at a time so long runs can be checkpointed) with
 ``strategy="rand1bin"``, ``mutation=F`` (a constant, no dither), ``recombination=CR``,
 ``updating="deferred"`` (a whole generation is evaluated at once, then selected
 one-to-one and greedily, Eq. 8), ``polish=False``, an initial population drawn
@@ -24,6 +25,7 @@ evaluations NP (G + 1) as DE.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,8 +33,9 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import differential_evolution
+from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
+from .checkpoint import Checkpoint
 from .criterion import Criterion, build_criterion
 from .datafile import read_log
 from .errors import ScenarioError
@@ -130,7 +133,15 @@ class _Run:
 
 
 def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: np.ndarray,
-        progress: Callable[[int, int], None] | None = None) -> _Run:
+        progress: Callable[[int, int], None] | None = None,
+        checkpoint: Checkpoint | None = None) -> _Run:
+    """DE/rand/1/bin through SciPy's solver, one generation at a time.
+
+    :func:`scipy.optimize.differential_evolution` is a thin wrapper around
+    ``DifferentialEvolutionSolver``; stepping the solver with ``next`` is the same
+    algorithm and lets a long run save its state (population, energies, generator
+    state) after every generation and resume exactly.
+    """
     history: list[float] = []
     count = [0]
 
@@ -141,23 +152,40 @@ def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: n
         count[0] += values.shape[0]
         return values
 
-    def callback(intermediate_result) -> bool:
-        history.append(float(intermediate_result.fun))
-        if progress is not None:
-            progress(len(history) - 1, spec.generations)
-        return spec.tol > 0 and intermediate_result.fun <= spec.tol
-
-    res = differential_evolution(
+    solver = DifferentialEvolutionSolver(
         objective, list(zip(crit.lower, crit.upper)), strategy="rand1bin",
         maxiter=spec.generations, tol=0.0, atol=-np.inf, mutation=spec.F,
         recombination=spec.CR, rng=rng, polish=False, init=init, updating="deferred",
-        vectorized=True, callback=callback)
+        vectorized=True)
+    generation = 0
+    saved = checkpoint.load("de_state") if checkpoint else None
+    if saved is not None:
+        solver.population[...] = saved["population"]
+        solver.population_energies[...] = saved["energies"]
+        solver.random_number_generator.bit_generator.state = json.loads(str(saved["rng"]))
+        history[:] = saved["history"].tolist()
+        count[0] = int(saved["nfev"])
+        generation = int(saved["generation"])
+    stopped = False
+    while generation < spec.generations and not stopped:
+        next(solver)
+        generation += 1
+        best = float(solver.population_energies[0])
+        history.append(best)
+        if progress is not None:
+            progress(generation, spec.generations)
+        stopped = spec.tol > 0 and best <= spec.tol
+        if checkpoint is not None:
+            checkpoint.save("de_state", {
+                "population": solver.population, "energies": solver.population_energies,
+                "rng": np.array(json.dumps(solver.random_number_generator.bit_generator.state)),
+                "history": np.array(history), "nfev": np.array(count[0]),
+                "generation": np.array(generation)})
     nit = len(history) - 1
-    stopped = nit < spec.generations
-    message = (f"stopped at generation {nit}: best J = {res.fun:.3g} <= tol = {spec.tol:g}"
+    fun = float(solver.population_energies[0])
+    message = (f"stopped at generation {nit}: best J = {fun:.3g} <= tol = {spec.tol:g}"
                if stopped else f"ran all {nit} generations")
-    return _Run(np.atleast_1d(res.x), float(res.fun), count[0], nit, np.array(history), True,
-                message)
+    return _Run(np.atleast_1d(solver.x), fun, count[0], nit, np.array(history), True, message)
 
 
 def _pso(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: np.ndarray,
@@ -207,15 +235,19 @@ def _lstsq(crit: Criterion) -> _Run:
 
 def minimize(crit: Criterion, spec: EstimationSpec, method: str,
              rng: np.random.Generator, init: np.ndarray | None = None,
-             progress: Callable[[int, int], None] | None = None) -> _Run:
+             progress: Callable[[int, int], None] | None = None,
+             checkpoint: Checkpoint | None = None) -> _Run:
     """Minimise J with one method; ``init`` is the shared initial population.
 
-    ``progress(generation, G)`` is called after each generation.
+    ``progress(generation, G)`` is called after each generation; a ``checkpoint``
+    (DE only) keeps the state of every generation and resumes from it.
     """
     if method == "lstsq":
         return _lstsq(crit)
     init = initial_population(crit, spec.population, rng) if init is None else init
-    return (_de if method == "de" else _pso)(crit, spec, rng, init, progress)
+    if method == "pso":
+        return _pso(crit, spec, rng, init, progress)
+    return _de(crit, spec, rng, init, progress, checkpoint)
 
 
 def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | OutputErrorData

@@ -47,11 +47,13 @@ def switching(kind, s, phi):
 
 
 @njit(cache=True, error_model="numpy")
-def control_law(x, yd, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
-    """e, s (Eq. 2) and v = M / b_hat (Eq. 14) at one sample.
+def control_law(x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
+    """e, s (Eq. 2) and v = M / b_hat (Eq. 14) at sample ``kk``.
 
-    ``yd`` holds y_d^(0..n); ``rows`` the first rows of A^0..A^n; ``f_hat`` the
-    controller's f(x, t) at this sample.
+    Row ``kk`` of ``yd`` holds y_d^(0..n) (the whole table is passed, not a row
+    view: creating a view of an array shared by parallel threads updates its
+    reference count atomically at every sample); ``rows`` the first rows of
+    A^0..A^n; ``f_hat`` the controller's f(x, t) at this sample.
     """
     n = x.shape[0]
     s = 0.0
@@ -61,7 +63,7 @@ def control_law(x, yd, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
         lam1 = 0.0
         for j in range(n):
             lam1 += rows[i, j] * lam[j]
-        ei = x[i] - yd[i] - lam1
+        ei = x[i] - yd[kk, i] - lam1
         if i == 0:
             e0 = ei
         else:
@@ -70,7 +72,7 @@ def control_law(x, yd, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
     lam1_n = 0.0
     for j in range(n):
         lam1_n += rows[n, j] * lam[j]
-    big_m = -lower + yd[n] + lam1_n - f_hat - eta * switching(kind, s, phi) - k * s
+    big_m = -lower + yd[kk, n] + lam1_n - f_hat - eta * switching(kind, s, phi) - k * s
     return e0, s, big_m / b_hat
 
 
@@ -114,7 +116,7 @@ def run(x0, b, b_hat, u_min, u_max, eta, k, c, rows, phi_m, gamma, kind, phi_bl,
     for kk in range(count):
         tk = kk * ts
         f_hat = f_const if is_const else evaluate(code, consts, x, tk, p_hat, stack)
-        e0, s, v = control_law(x, yd[kk], lam, c, rows, eta, k, kind, phi_bl, b_hat, f_hat)
+        e0, s, v = control_law(x, yd, kk, lam, c, rows, eta, k, kind, phi_bl, b_hat, f_hat)
         u = u_max if v > u_max else (u_min if v < u_min else v)
         du = u - v
         if log:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .batch import BATCH_METRICS, BatchResult, simulate_batch
+from .checkpoint import Checkpoint
 from .files import atomic_writer
 from .plots import new_figure, save_figure
 from .sampling import Distribution, sample_variants
@@ -134,7 +135,9 @@ class MonteCarloResult:
 
 def montecarlo(scenario: Scenario, distributions: list[Distribution], samples: int, *,
                rng: int = 0, workers: int | None = None, scheduler: object | None = None,
-               progress: Callable[[int, int], None] | None = None) -> MonteCarloResult:
+               progress: Callable[[int, int], None] | None = None,
+               checkpoint_dir: str | Path | None = None, resume: bool = False,
+               chunk_size: int = 2000) -> MonteCarloResult:
     """Sample ``samples`` variants from ``distributions`` and run them.
 
     Parameters
@@ -148,9 +151,18 @@ def montecarlo(scenario: Scenario, distributions: list[Distribution], samples: i
         Seed; the same seed gives the same variants and results.
     workers, scheduler, progress
         As for :func:`smcde.simulate_batch`.
+    checkpoint_dir : path, optional
+        Save each completed chunk of ``chunk_size`` variants there (a Ctrl-C or
+        SIGTERM keeps them); with ``resume`` reuse the chunks found there.
     """
     variants = sample_variants(distributions, samples, scenario.plant.order,
                                np.random.default_rng(rng))
+    checkpoint = None
+    if checkpoint_dir is not None:
+        fingerprint = {"kind": "montecarlo", "scenario": scenario.to_dict(),
+                       "vary": [str(d) for d in distributions], "seed": rng,
+                       "samples": samples, "chunk_size": chunk_size}
+        checkpoint = Checkpoint(checkpoint_dir, fingerprint, resume=resume)
     batch = simulate_batch(scenario, variants, workers=workers, scheduler=scheduler,
-                           progress=progress)
+                           progress=progress, checkpoint=checkpoint, chunk_size=chunk_size)
     return MonteCarloResult(batch=batch, distributions=tuple(distributions), seed=rng)

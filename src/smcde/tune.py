@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .batch import hurwitz_rows, simulate_batch
+from .checkpoint import Checkpoint
 from .criterion import Criterion
 from .errors import ScenarioError
 from .estimate import minimize
@@ -48,7 +49,8 @@ class TuneResult:
     fun, initial_cost : float
         Cost of the tuned and of the original gains.
     nfev, nit : int
-        Closed-loop runs and generations.
+        Gain vectors evaluated (each costs ``max(tune.plants, 1)`` closed-loop runs,
+        except non-Hurwitz ones, which cost +inf without a run) and generations.
     history : ndarray, shape (nit + 1,)
         Best cost per generation, generation 0 first.
     message : str
@@ -108,8 +110,18 @@ def _gain_columns(scenario: Scenario, names: list[str], theta: np.ndarray
 
 
 def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | None = None,
-         progress: Callable[[int, int], None] | None = None) -> TuneResult:
+         progress: Callable[[int, int], None] | None = None,
+         checkpoint_dir: str | Path | None = None, resume: bool = False) -> TuneResult:
     """Tune the gains of ``[tune.bounds]`` by DE (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    workers, scheduler, progress
+        As for :func:`smcde.simulate_batch` (progress per generation).
+    checkpoint_dir : path, optional
+        Save the DE state after every generation there; with ``resume``, continue
+        from it (the result equals an uninterrupted run).
 
     Returns
     -------
@@ -130,7 +142,6 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         plants = sample_variants(dists, spec.plants, scenario.plant.order,
                                  np.random.default_rng([spec.seed, 1]))
     count = max(spec.plants, 1)
-    runs = [0]
 
     def cost(theta: np.ndarray) -> np.ndarray:
         gains = _gain_columns(scenario, names, theta)
@@ -144,7 +155,6 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         for key, values in plants.items():
             variants[key] = np.tile(values, (len(rows),) + (1,) * (values.ndim - 1))
         res = simulate_batch(nominal, variants, workers=workers, scheduler=scheduler)
-        runs[0] += res.size
         m = res.metrics
         per_run = spec.weight_ise * m["integral_squared_error"] + \
             spec.weight_tv * m["control_total_variation"]
@@ -156,9 +166,13 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     de_spec = dataclasses.replace(scenario.estimation, F=spec.F, CR=spec.CR,
                                   population=spec.population, generations=spec.generations,
                                   tol=0.0)
+    checkpoint = None
+    if checkpoint_dir is not None:
+        checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
+                                resume=resume)
     run = minimize(crit, de_spec, "de", np.random.default_rng([spec.seed, 2]),
-                   progress=progress)
-    nfev = runs[0]
+                   progress=progress, checkpoint=checkpoint)
+    nfev = run.nfev
     x = _as_gains(scenario, names, run.x)
     tuned = scenario.with_values({f"controller.{k}": v for k, v in x.items()})
     initial = _initial_theta(scenario, names)
