@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import shutil
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -90,13 +92,20 @@ def _parser() -> argparse.ArgumentParser:
                     help="e.g. b=uniform(15,30), u_max=normal(0.43,0.02); repeatable")
     mc.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     _add_common(mc, "montecarlo")
+    _add_resume(mc)
 
     tn = sub.add_parser("tune", help="tune controller gains by DE ([tune] of the scenario)")
     tn.add_argument("scenario", help="a scenario TOML file or a built-in name")
     _add_common(tn, "tune")
+    _add_resume(tn)
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
+
+
+def _add_resume(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from the partial results in --out")
 
 
 def _add_common(p: argparse.ArgumentParser, suffix: str) -> None:
@@ -116,8 +125,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
+    previous = _terminate_as_interrupt()
     try:
         return _COMMANDS[args.command](args)
+    except Interrupted as exc:
+        print(f"interrupted: {exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
     except (ScenarioError, DataError, OutputDirError) as exc:
         if args.debug:
             raise
@@ -128,6 +144,34 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Interrupted(Exception):
+    """Ctrl-C or SIGTERM during a long run; the message says where the partial results are."""
+
+
+def _terminate_as_interrupt():
+    """Make SIGTERM behave like Ctrl-C (KeyboardInterrupt) while a command runs."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not in the main thread (e.g. called from a worker thread)
+        return None
+
+
+@contextlib.contextmanager
+def _keep_partial(partial: Path, what: str):
+    """Turn an interrupt into Interrupted with the folder of the partial results."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        count = len(list(partial.glob("*.npz"))) if partial.is_dir() else 0
+        raise Interrupted(f"{count} completed {what} kept in {partial}; run the same command "
+                          "with --resume to continue") from None
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -168,6 +212,7 @@ def _estimate(args: argparse.Namespace) -> int:
     out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-estimate",
                           force=args.force)
     result = estimate(scenario, data=args.data, method=args.method)
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
     write_estimation(result, out)
     print(f"method   {result.method} ({result.form})")
     print(f"data     {result.data}")
@@ -190,7 +235,10 @@ def _compare(args: argparse.Namespace) -> int:
     comparison = compare_optimizers(scenario, repeats=args.repeats,
                                     progress=terminal_progress("seeds"))
     write_convergence(comparison, out / "fig3_convergence.png")
-    atomic_write_text(out / "comparison.json", to_json(comparison.summary()))
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
+    atomic_write_text(out / "comparison.json", to_json({"summary": comparison.summary(),
+                                                        "seed": scenario.estimation.seed,
+                                                        "versions": versions()}))
     print(_comparison_table(comparison))
     print(f"\nwrote {out}/ (fig3_convergence.png, comparison.json)")
     return 0
@@ -246,11 +294,14 @@ def _montecarlo(args: argparse.Namespace) -> int:
         raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
     dists = [parse_vary(v) for v in args.vary]
     out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-montecarlo",
-                          force=args.force)
-    with _where(args) as client:
+                          force=args.force or args.resume)
+    partial = out / "partial"
+    with _keep_partial(partial, "chunks of variants"), _where(args) as client:
         result = montecarlo(scenario, dists, args.samples, rng=args.seed,
                             workers=args.threads, scheduler=client,
-                            progress=terminal_progress("variants"))
+                            progress=terminal_progress("variants"),
+                            checkpoint_dir=partial, resume=args.resume)
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
     result.write_csv(out / "variants.csv")
     atomic_write_text(out / "summary.json", to_json({**result.summary(),
                                                      "versions": versions()}))
@@ -266,17 +317,22 @@ def _montecarlo(args: argparse.Namespace) -> int:
         row = q[name]
         if row:
             print(f"  {name:36s} " + "  ".join(f"{k} {v:.4g}" for k, v in row.items()))
-    print(f"\nwrote {out}/ (variants.csv, summary.json, histograms.png, worst_cases.png)")
+    _remove(partial)
+    print(f"\nwrote {out}/ (variants.csv, summary.json, histograms.png, worst_cases.png, "
+          "scenario.toml)")
     return 0
 
 
 def _tune(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-tune",
-                          force=args.force)
-    with _where(args) as client:
+                          force=args.force or args.resume)
+    partial = out / "partial"
+    with _keep_partial(partial, "generation state"), _where(args) as client:
         result = tune(scenario, workers=args.threads, scheduler=client,
-                      progress=terminal_progress("generations"))
+                      progress=terminal_progress("generations"), checkpoint_dir=partial,
+                      resume=args.resume)
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
     atomic_write_text(out / "tuned.toml", result.scenario.to_toml())
     atomic_write_text(out / "tune.json", to_json({**result.to_dict(), "versions": versions()}))
     with atomic_writer(out / "tune_history.csv") as handle:
@@ -290,8 +346,15 @@ def _tune(args: argparse.Namespace) -> int:
         before = getattr(scenario.controller, name)
         print(f"  {name:16s} {before} -> {value}")
     print(f"message  {result.message}")
-    print(f"\nwrote {out}/ (tuned.toml, tune.json, tune_history.csv, before_after.png)")
+    _remove(partial)
+    print(f"\nwrote {out}/ (tuned.toml, tune.json, tune_history.csv, before_after.png, "
+          "scenario.toml)")
     return 0
+
+
+def _remove(partial: Path) -> None:
+    """The final outputs hold everything: the partial results can go."""
+    shutil.rmtree(partial, ignore_errors=True)
 
 
 def _scenarios(args: argparse.Namespace) -> int:

@@ -140,7 +140,8 @@ def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: n
     :func:`scipy.optimize.differential_evolution` is a thin wrapper around
     ``DifferentialEvolutionSolver``; stepping the solver with ``next`` is the same
     algorithm and lets a long run save its state (population, energies, generator
-    state) after every generation and resume exactly.
+    state, and the permutation SciPy shuffles to draw r1, r2, r3) after every
+    generation and resume exactly.
     """
     history: list[float] = []
     count = [0]
@@ -163,6 +164,8 @@ def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: n
         solver.population[...] = saved["population"]
         solver.population_energies[...] = saved["energies"]
         solver.random_number_generator.bit_generator.state = json.loads(str(saved["rng"]))
+        if "index" in saved:  # SciPy shuffles this permutation in place to pick r1, r2, r3
+            solver._random_population_index[...] = saved["index"]
         history[:] = saved["history"].tolist()
         count[0] = int(saved["nfev"])
         generation = int(saved["generation"])
@@ -172,15 +175,17 @@ def _de(crit: Criterion, spec: EstimationSpec, rng: np.random.Generator, init: n
         generation += 1
         best = float(solver.population_energies[0])
         history.append(best)
-        if progress is not None:
-            progress(generation, spec.generations)
         stopped = spec.tol > 0 and best <= spec.tol
         if checkpoint is not None:
             checkpoint.save("de_state", {
                 "population": solver.population, "energies": solver.population_energies,
                 "rng": np.array(json.dumps(solver.random_number_generator.bit_generator.state)),
                 "history": np.array(history), "nfev": np.array(count[0]),
-                "generation": np.array(generation)})
+                "generation": np.array(generation),
+                **({"index": solver._random_population_index}
+                   if hasattr(solver, "_random_population_index") else {})})
+        if progress is not None:
+            progress(generation, spec.generations)
     nit = len(history) - 1
     fun = float(solver.population_energies[0])
     message = (f"stopped at generation {nit}: best J = {fun:.3g} <= tol = {spec.tol:g}"

@@ -1,0 +1,98 @@
+"""Interrupted runs keep their completed work, and --resume gives the same result."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from smcde.batch import BATCH_METRICS
+from smcde.errors import ScenarioError
+from smcde.montecarlo import montecarlo
+from smcde.sampling import parse_vary
+from smcde.tune import tune
+
+from .conftest import short
+
+
+class Stop(Exception):
+    pass
+
+
+def _stop_after(calls: int):
+    seen = [0]
+
+    def progress(done, total):
+        seen[0] += 1
+        if seen[0] == calls:
+            raise KeyboardInterrupt
+    return progress
+
+
+def test_montecarlo_resume_equals_an_uninterrupted_run(tmp_path):
+    sc = short("paper-motor-feasible", 1.0, controller__b_hat=23.0)
+    dists = [parse_vary("b=uniform(15,30)"), parse_vary("eta=uniform(9,13)")]
+    full = montecarlo(sc, dists, 500, rng=4, chunk_size=100)
+    partial = tmp_path / "partial"
+    with pytest.raises(KeyboardInterrupt):
+        montecarlo(sc, dists, 500, rng=4, chunk_size=100, checkpoint_dir=partial,
+                   progress=_stop_after(2))
+    assert len(list(partial.glob("chunk_*.npz"))) == 2
+    resumed = montecarlo(sc, dists, 500, rng=4, chunk_size=100, checkpoint_dir=partial,
+                         resume=True)
+    for key in BATCH_METRICS:
+        np.testing.assert_array_equal(full.batch.metrics[key], resumed.batch.metrics[key])
+
+
+def test_resume_refuses_other_settings(tmp_path):
+    sc = short("paper-motor-feasible", 0.5, controller__b_hat=23.0)
+    dists = [parse_vary("b=uniform(15,30)")]
+    montecarlo(sc, dists, 50, rng=1, chunk_size=25, checkpoint_dir=tmp_path / "p")
+    with pytest.raises(ScenarioError, match="other settings .*seed"):
+        montecarlo(sc, dists, 50, rng=2, chunk_size=25, checkpoint_dir=tmp_path / "p",
+                   resume=True)
+    with pytest.raises(ScenarioError, match="no partial results"):
+        montecarlo(sc, dists, 50, rng=1, checkpoint_dir=tmp_path / "none", resume=True)
+
+
+def test_tune_resume_equals_an_uninterrupted_run(tmp_path):
+    sc = short("paper-motor-feasible", 0.5, controller__b_hat=23.0,
+               controller__switching="sat", tune__population=8, tune__generations=6,
+               tune__bounds={"c": [2.0, 30.0], "eta": [10.0, 16.0]})
+    full = tune(sc)
+    with pytest.raises(KeyboardInterrupt):
+        tune(sc, checkpoint_dir=tmp_path / "p", progress=_stop_after(3))
+    resumed = tune(sc, checkpoint_dir=tmp_path / "p", resume=True)
+    np.testing.assert_array_equal(full.history, resumed.history)
+    assert full.x == resumed.x and full.nfev == resumed.nfev
+
+
+def test_sigterm_keeps_partial_results_and_resume_completes(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(short("paper-motor-feasible", 2.0, controller__b_hat=23.0).to_toml())
+    out = tmp_path / "mc"
+    cmd = [sys.executable, "-m", "smcde", "montecarlo", str(path), "--samples", "60000",
+           "--vary", "b=uniform(15,30)", "--seed", "9", "--out", str(out), "--threads", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if len(list((out / "partial").glob("chunk_*.npz"))) >= 1:
+            break
+        time.sleep(0.05)
+    if proc.poll() is not None:
+        pytest.skip("the run finished before it could be interrupted")
+    os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted:" in err and "--resume" in err and str(out / "partial") in err
+    assert not (out / "variants.csv").exists()
+    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    rows = (out / "variants.csv").read_text().splitlines()
+    assert len(rows) == 60001
+    assert not (out / "partial").exists()
