@@ -18,14 +18,13 @@ optional exponential reaching term (k = 0 is the paper's law). With
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from .auxiliary import lambda1_rows
-from .kernel import SWITCHING_CODES, control_law
+from .kernel import SWITCHING_CODES, control_law, switching
 from .plant import f_callable, f_expression
 from .scenario import Scenario
 
@@ -33,7 +32,7 @@ __all__ = ["Controller", "switching_function"]
 
 
 def switching_function(kind: str, boundary_layer: float) -> Callable[[float], float]:
-    """The switching function sw(s) of the reaching law.
+    """The switching function sw(s) of the reaching law, as the compiled loop computes it.
 
     Parameters
     ----------
@@ -41,14 +40,10 @@ def switching_function(kind: str, boundary_layer: float) -> Callable[[float], fl
     boundary_layer : float
         phi > 0, for ``sat`` and ``tanh``.
     """
-    phi = boundary_layer
-    if kind == "sign":
-        return lambda s: (s > 0) - (s < 0)
-    if kind == "sat":
-        return lambda s: max(-1.0, min(1.0, s / phi))
-    if kind == "tanh":
-        return lambda s: math.tanh(s / phi)
-    raise ValueError(f"controller.switching = {kind!r}: expected sign, sat or tanh")
+    if kind not in SWITCHING_CODES:
+        raise ValueError(f"controller.switching = {kind!r}: expected sign, sat or tanh")
+    code = SWITCHING_CODES[kind]
+    return lambda s: float(switching(code, float(s), float(boundary_layer)))
 
 
 @dataclass(frozen=True)

@@ -133,30 +133,9 @@ class Expression:
     text: str
     expr: sp.Expr
 
-    @property
-    def depends_on_state(self) -> bool:
-        """True if the expression contains any ``x`` symbol."""
-        return any(s.name.startswith("x") for s in self.expr.free_symbols)
-
     def scalar_function(self, args: Iterable[sp.Symbol]) -> Callable[..., float]:
         """A fast scalar callable of ``args`` built with the ``math`` module."""
         return sp.lambdify(tuple(args), self.expr, modules="math")
-
-    def on_grid(self, t: np.ndarray, subs: dict[sp.Symbol, float] | None = None) -> np.ndarray:
-        """Evaluate a time-only expression on a time grid (vectorised).
-
-        Parameters
-        ----------
-        t : ndarray, shape (N,)
-            Times in seconds.
-        subs : dict, optional
-            Values of parameter symbols.
-
-        Returns
-        -------
-        ndarray, shape (N,)
-        """
-        return evaluate_on_grid(self.expr.subs(subs or {}), t)
 
 
 def evaluate_on_grid(expr: sp.Expr, t: np.ndarray) -> np.ndarray:

@@ -1,6 +1,7 @@
 """The plant of Eq. 1 and its actuator limits (Figure 1).
 
-x_i' = x_{i+1} (i < n),  x_n' = f(x, t) + b u + d(t),  y = x_1,  u = sat(v).
+x_i' = x_{i+1} (i < n),  x_n' = f(x, t) + b u + d(t),  y = x_1,  u = sat(v),
+with u = sat(v) clipped to [u_min, u_max] inside the compiled loop (kernel.py).
 """
 
 from __future__ import annotations
@@ -14,12 +15,7 @@ import sympy as sp
 from .expressions import T, evaluate_on_grid, parse_expression, state_symbols
 from .scenario import Scenario
 
-__all__ = ["Plant", "saturate"]
-
-
-def saturate(v: float, u_min: float, u_max: float) -> float:
-    """The actuator of Figure 1: u = sat(v), clipped to [u_min, u_max]."""
-    return u_max if v > u_max else (u_min if v < u_min else v)
+__all__ = ["Plant", "f_expression", "f_callable"]
 
 
 @dataclass(frozen=True)
@@ -65,10 +61,6 @@ class Plant:
             ).expr, p.params),
             x0=np.array(p.x0, dtype=float),
         )
-
-    def f_function(self) -> Callable[..., float]:
-        """f as a scalar callable ``f(x1, ..., xn, t)``."""
-        return f_callable(self.f, self.order)
 
     def disturbance_on_grid(self, t: np.ndarray) -> np.ndarray:
         """d(t) evaluated on a grid, shape (N,)."""
