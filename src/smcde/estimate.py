@@ -20,7 +20,8 @@ counts calls when vectorised).
 PSO is pymoo's in its canonical constriction form: w = 0.7298, c1 = c2 = 1.49618,
 ``adaptive=False``, no perturbation of the best, zero initial velocity, velocity
 limited to the box width, the same initial population and the same number of
-evaluations NP (G + 1) as DE.
+evaluations NP (G + 1) as DE. pymoo moves a particle that leaves the box again
+(up to 20 tries), then places it at random inside: its handling, not ours.
 """
 
 from __future__ import annotations
