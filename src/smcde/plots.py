@@ -81,18 +81,31 @@ def figure_state(result: SimulationResult, index: int) -> Figure:
 
 
 def figure_3d(result: SimulationResult) -> Figure:
-    """Figure 7: the control input against (a) the angle and (b) the speed, over time."""
+    """Figure 7: the control input against (a) the angle and (b) the speed, over time.
+
+    A chattering input (the sign law) would fill the plot with a sheet; it is then
+    drawn as its 20 ms moving average, and the title says so.
+    """
     n = result.x.shape[1]
+    u = result.u
+    ts = float(result.t[1] - result.t[0]) if len(result.t) > 1 else 1.0
+    window = max(1, int(round(0.02 / ts)))
+    chatters = len(u) > window and np.sum(np.abs(np.diff(u))) > 20 * (np.ptp(u) + 1e-300)
+    if chatters:
+        u = np.convolve(u, np.ones(window) / window, mode="same")
     fig = new_figure(1, 4.2)
     for j, index in enumerate(range(min(n, 2))):
         ax = fig.add_subplot(1, min(n, 2), j + 1, projection="3d")
-        ax.plot(result.t, result.u, result.x[:, index], lw=0.6, color="C0", label="plant")
-        ax.plot(result.t, result.u, result.reference[:, index], lw=0.6, color="C3", ls="--",
+        ax.plot(result.t, u, result.reference[:, index], lw=1.0, color="C3", ls="--",
                 label="reference")
+        ax.plot(result.t, u, result.x[:, index], lw=0.8, color="C0", label="plant")
         ax.set_xlabel("t [s]")
-        ax.set_ylabel("u")
+        ax.set_ylabel("u (20 ms mean)" if chatters else "u")
         ax.set_zlabel("x_1" if index == 0 else "x_2")
-        ax.set_title(f"({'ab'[j]}) control input and {'angle' if index == 0 else 'speed'}")
+        ax.set_title(f"({'ab'[j]}) control input and {'angle' if index == 0 else 'speed'}",
+                     fontsize=10)
+        if j == 0:
+            ax.legend(fontsize=8, loc="upper left")
     return fig
 
 
