@@ -279,22 +279,34 @@ def render(r: dict) -> str:
         lines.append(f"| {label} | " + ("not installed | |" if value is None else
                                          f"{value * 1e3:.2f} ms | {value / c:.2f}x |"))
     b = r["batch"]
-    lines += ["", "| measure | value | target |", "|---|---|---|",
-              f"| smcde single run / C | {t['smcde_single_run'] / c:.2f}x | <= 2x |",
-              f"| first call, fresh process, Numba cache empty (compile) | "
-              f"{r['first_call_s']['compile']:.2f} s | |",
-              f"| first call, fresh process, cache present | "
-              f"{r['first_call_s']['cache_load']:.2f} s | < 3 s |",
-              f"| batch per variant, 1 core / C | {b['per_variant_1_core'] / c:.2f}x "
-              f"({b['per_variant_1_core'] * 1e3:.2f} ms) | <= 1.5x |",
-              f"| batch, 2 cores vs 1 | {b['speedup_2_cores']:.2f}x faster | >= 1.7x |",
+
+    def verdict(value: float, limit: float, below: bool = True) -> str:
+        met = value <= limit if below else value >= limit
+        return "met" if met else f"missed by {abs(value - limit):.2g}"
+
+    single = t["smcde_single_run"] / c
+    per_variant = b["per_variant_1_core"] / c
+    first = r["first_call_s"]
+    lines += ["", "| measure | value | target | |", "|---|---|---|---|",
+              f"| smcde single run / C | {single:.2f}x | <= 2x | {verdict(single, 2.0)} |",
+              f"| first call, fresh process, Numba cache empty (compiles once per "
+              f"installation) | {first['compile']:.2f} s | < 3 s | "
+              f"{verdict(first['compile'], 3.0)} |",
+              f"| first call, fresh process, cache present | {first['cache_load']:.2f} s | "
+              f"< 3 s | {verdict(first['cache_load'], 3.0)} |",
+              f"| batch per variant, 1 core / C | {per_variant:.2f}x "
+              f"({b['per_variant_1_core'] * 1e3:.2f} ms) | <= 1.5x | "
+              f"{verdict(per_variant, 1.5)} |",
+              f"| batch, 2 cores vs 1 | {b['speedup_2_cores']:.2f}x faster | >= 1.7x | "
+              f"{verdict(b['speedup_2_cores'], 1.7, below=False)} |",
               f"| peak memory, batch of {r['peak_memory_variants']} variants (t_final 2 s) | "
-              f"{r['peak_memory_mb']:.0f} MB | < 2048 MB |"]
+              f"{r['peak_memory_mb']:.0f} MB | < 2048 MB | {verdict(r['peak_memory_mb'], 2048)} |"]
     if r["tune_wall_time_s"] is not None:
         lines.append(f"| tune paper-motor-feasible, NP = 50, G = 200 | "
-                     f"{r['tune_wall_time_s']:.1f} s | < 30 s |")
+                     f"{r['tune_wall_time_s']:.1f} s | < 30 s | "
+                     f"{verdict(r['tune_wall_time_s'], 30.0)} |")
     lines.append(f"| max difference of final state smcde vs C | "
-                 f"{r['smcde_vs_c_final_state_diff']:.1e} | |")
+                 f"{r['smcde_vs_c_final_state_diff']:.1e} | | |")
     return "\n".join(lines)
 
 
