@@ -116,3 +116,36 @@ def test_dask_local_cluster_equals_the_local_run():
         remote = smcde.simulate_batch(sc, variants, scheduler=client, chunk_size=1000)
     for key in BATCH_METRICS:
         np.testing.assert_array_equal(local.metrics[key], remote.metrics[key])
+
+
+def test_scenario_of_pins_the_controller_that_ran():
+    # no b_hat in the file (it defaults to b): varying plant.b must not move b_hat
+    base = smcde.scenario_from_dict({
+        "plant": {"order": 2, "b": 133.0, "u_max": 0.3, "f": "-a*x2", "params": {"a": 25.0},
+                  "disturbance": "10*sin(t)", "x0": [0.5, 0.0]},
+        "reference": {"y_d": "sin(t)"}, "controller": {"eta": 10.5},
+        "simulation": {"t_final": 1.0}})
+    res = smcde.simulate_batch(base, {"plant.b": [60.0]})
+    again = smcde.compute_metrics(smcde.simulate(res.scenario_of(0)))
+    assert res.scenario_of(0).controller.b_hat == 133.0
+    assert res.metrics["rms_tracking_error"][0] == pytest.approx(again.rms_tracking_error,
+                                                                  rel=1e-12)
+
+
+def test_scenario_of_keeps_estimated_f_parameters():
+    sc = smcde.load_scenario("liu-motor").with_values({
+        "simulation.t_final": 1.0, "controller.b_hat": "estimate",
+        "estimation.parameters": {"b": [10.0, 500.0], "a": [1.0, 100.0]}})
+    res = smcde.simulate_batch(sc, {"controller.eta": [10.5]})
+    assert set(res.params_hat) == {"a"}
+    again = smcde.compute_metrics(smcde.simulate(res.scenario_of(0)))
+    assert res.metrics["rms_tracking_error"][0] == pytest.approx(again.rms_tracking_error,
+                                                                  rel=1e-12)
+
+
+@pytest.mark.parametrize(("variants", "chunk", "match"),
+                         [({"plant.b": []}, 10, "no rows"), ({"plant.b": [1.0]}, 0, "chunk_size")],
+                         ids=["empty", "chunk-0"])
+def test_empty_batches_and_bad_chunks_are_refused(variants, chunk, match):
+    with pytest.raises(ScenarioError, match=match):
+        smcde.simulate_batch(short("liu-motor", 0.1), variants, chunk_size=chunk)

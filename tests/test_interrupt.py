@@ -96,3 +96,25 @@ def test_sigterm_keeps_partial_results_and_resume_completes(tmp_path):
     rows = (out / "variants.csv").read_text().splitlines()
     assert len(rows) == 60001
     assert not (out / "partial").exists()
+
+
+def test_resume_refuses_a_nearly_equal_distribution(tmp_path):
+    sc = short("paper-motor-feasible", 0.3, controller__b_hat=23.0)
+    montecarlo(sc, [parse_vary("b=uniform(100,160)")], 40, rng=1, chunk_size=20,
+               checkpoint_dir=tmp_path / "p")
+    with pytest.raises(ScenarioError, match="other settings .*vary"):
+        montecarlo(sc, [parse_vary("b=uniform(100,160.0000001)")], 40, rng=1, chunk_size=20,
+                   checkpoint_dir=tmp_path / "p", resume=True)
+
+
+def test_resume_refuses_chunks_of_another_size(tmp_path):
+    from smcde.batch import simulate_batch
+    from smcde.checkpoint import Checkpoint
+
+    sc = short("liu-motor", 0.2)
+    variants = {"plant.b": np.linspace(100.0, 160.0, 30)}
+    simulate_batch(sc, variants, chunk_size=10,
+                   checkpoint=Checkpoint(tmp_path / "p", {"k": 1}, resume=False))
+    with pytest.raises(ScenarioError, match="another size"):
+        simulate_batch(sc, variants, chunk_size=15,
+                       checkpoint=Checkpoint(tmp_path / "p", {"k": 1}, resume=True))

@@ -31,7 +31,7 @@ from .schema import suggest
 from .simulate import resolve_controller
 
 __all__ = ["BatchResult", "simulate_batch", "VARIABLE_KEYS", "BATCH_METRICS", "prepare_batch",
-           "run_prepared", "hurwitz_rows", "chunk_name"]
+           "run_prepared", "hurwitz_rows", "chunk_name", "load_chunk"]
 
 #: Keys a batch can vary; vector keys take (B, n) arrays.
 VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "controller.eta",
@@ -64,12 +64,15 @@ class BatchResult:
         ``integral_squared_error`` is sum (y - y_d)^2 Ts.
     b_hat : float
         The nominal controller's b_hat (used where ``controller.b_hat`` is not varied).
+    params_hat : dict of str to float
+        The controller's values of f's parameters (estimated or ``controller.params``).
     """
 
     scenario: Scenario
     variants: dict[str, NDArray]
     metrics: dict[str, NDArray]
     b_hat: float
+    params_hat: dict[str, float]
 
     @property
     def size(self) -> int:
@@ -85,8 +88,11 @@ class BatchResult:
                 raise ScenarioError("plant.disturbance_scale has no scenario key; scale "
                                     "plant.disturbance by hand")
             values[key] = value.tolist() if np.ndim(value) else float(value)
-        if "controller.b_hat" not in values and self.scenario.controller.b_hat == "estimate":
-            values["controller.b_hat"] = self.b_hat
+        # the controller every variant ran with: b_hat and f-hat parameters pinned, so
+        # neither a defaulted b_hat (= b) nor a new estimation changes them
+        values.setdefault("controller.b_hat", self.b_hat)
+        if self.params_hat:
+            values["controller.params"] = dict(self.params_hat)
         return self.scenario.with_values(values)
 
 
@@ -98,6 +104,7 @@ class PreparedBatch:
     arrays: dict[str, np.ndarray]
     disturbance_bound: float
     derived: dict[str, np.ndarray]
+    params_hat: dict[str, float]
 
     @property
     def size(self) -> int:
@@ -169,6 +176,8 @@ def prepare_batch(scenario: Scenario, variants: Mapping[str, ArrayLike]) -> Prep
                                 f"; batch keys: {', '.join(VARIABLE_KEYS)}")
         cols[key] = _column(key, values, size, n)
         size = len(cols[key])
+        if size == 0:
+            raise ScenarioError(f"variants[{key!r}]: no rows; give at least one variant")
         ok, expected = _RULES[key]
         bad = np.flatnonzero(~ok(cols[key]))
         if bad.size:
@@ -206,7 +215,7 @@ def prepare_batch(scenario: Scenario, variants: Mapping[str, ArrayLike]) -> Prep
     if bound is None:
         bound = float(np.max(np.abs(inp.d_fine)))
     return PreparedBatch(inputs=inp, arrays=arrays, disturbance_bound=float(bound),
-                         derived=derived)
+                         derived=derived, params_hat=dict(params_hat))
 
 
 def _auxiliary(m: np.ndarray, ts: float, active: bool) -> tuple[np.ndarray, ...]:
@@ -335,6 +344,8 @@ def simulate_batch(scenario: Scenario, variants: Mapping[str, ArrayLike], *,
     >>> res.metrics["success"].tolist()
     [True, True, True]
     """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+        raise ScenarioError(f"chunk_size = {chunk_size!r}: expected a positive integer")
     prep = prepare_batch(scenario, variants)
     if scheduler is not None:
         from .cluster import run_on_dask
@@ -344,12 +355,23 @@ def simulate_batch(scenario: Scenario, variants: Mapping[str, ArrayLike], *,
         metrics = _run_local(prep, workers, chunk_size, progress, checkpoint)
     given = {k: np.asarray(v, dtype=float) for k, v in variants.items()}
     return BatchResult(scenario=scenario, variants={**given, **prep.derived}, metrics=metrics,
-                       b_hat=prep.inputs.b_hat)
+                       b_hat=prep.inputs.b_hat, params_hat=prep.params_hat)
 
 
 def chunk_name(start: int) -> str:
     """Checkpoint part name of the chunk starting at row ``start``."""
     return f"chunk_{start:012d}"
+
+
+def load_chunk(checkpoint: Checkpoint | None, start: int, rows: int
+               ) -> dict[str, np.ndarray] | None:
+    """A saved chunk of ``rows`` rows, or None; a chunk of another size is an error."""
+    part = checkpoint.load(chunk_name(start)) if checkpoint else None
+    if part is not None and any(len(v) != rows for v in part.values()):
+        raise ScenarioError(f"--resume: the saved chunk at row {start} in "
+                            f"{checkpoint.directory} has another size than {rows} rows "
+                            "(other chunk size?); run without --resume")
+    return part
 
 
 def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,
@@ -363,7 +385,7 @@ def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,
     try:
         parts = []
         for start in range(0, prep.size, chunk_size):
-            part = checkpoint.load(chunk_name(start)) if checkpoint else None
+            part = load_chunk(checkpoint, start, min(chunk_size, prep.size - start))
             if part is None:
                 part = run_prepared(prep, start, start + chunk_size)
                 if checkpoint:

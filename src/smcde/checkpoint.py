@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -79,9 +80,11 @@ class Checkpoint:
     def save(self, name: str, arrays: dict[str, np.ndarray]) -> None:
         """Write one part atomically."""
         fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=".part.", suffix=".npz")
-        os.close(fd)
         try:
-            np.savez(tmp, **arrays)
+            with os.fdopen(fd, "wb") as handle:
+                np.savez(handle, **arrays)
+                handle.flush()
+                os.fsync(handle.fileno())
             os.replace(tmp, self._path(name))
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -92,8 +95,11 @@ class Checkpoint:
         path = self._path(name)
         if not path.is_file():
             return None
-        with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return {k: data[k] for k in data.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError):
+            return None  # a damaged part (e.g. a crash of the machine): computed again
 
     def count(self, prefix: str = "") -> int:
         """How many parts (with a name starting with ``prefix``) are on disk."""

@@ -74,10 +74,10 @@ def run_on_dask(scenario, prep, scheduler: object, *, chunk_size: int = 1000,
     With a checkpoint, chunks already saved are not shipped again and each
     gathered chunk is saved.
     """
-    from .batch import chunk_name
+    from .batch import chunk_name, load_chunk
 
     starts = list(range(0, prep.size, chunk_size))
-    parts = {s: checkpoint.load(chunk_name(s)) if checkpoint else None for s in starts}
+    parts = {s: load_chunk(checkpoint, s, min(chunk_size, prep.size - s)) for s in starts}
     with cluster_client(scheduler) as client:
         shared = client.scatter(replace(prep, arrays={}), broadcast=True)
         futures = {}

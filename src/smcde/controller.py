@@ -88,14 +88,15 @@ class Controller:
         b_hat : float, optional
             Overrides ``controller.b_hat`` (needed when it is ``"estimate"``).
         params : dict, optional
-            Values of f's parameters the controller uses (f_hat); by default the
-            scenario's ``plant.params`` (f is known, as in the paper).
+            Values of f's parameters the controller uses (f_hat); by default
+            ``controller.params``, else the true ``plant.params`` (f is known, as in
+            the paper).
         """
         cs, p = scenario.controller, scenario.plant
         b_hat = cs.b_hat if b_hat is None else b_hat
         if isinstance(b_hat, str):
             raise ValueError("controller.b_hat = 'estimate': pass the estimate as b_hat")
-        values = {**p.params, **(params or {})}
+        values = {**p.params, **cs.params, **(params or {})}
         return cls(
             c=np.array(cs.c, dtype=float),
             eta=cs.eta,

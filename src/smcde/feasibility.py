@@ -155,7 +155,8 @@ def feasibility(scenario: Scenario, *, b_hat: float | None = None,
     yd = ref.evaluate(t)
     n = plant.order
     base = yd[:, n] - _on_reference(plant.f, yd, t, n)
-    f_hat = f_expression(scenario, {**scenario.plant.params, **(params_hat or {})})
+    f_hat = f_expression(scenario, {**scenario.plant.params, **scenario.controller.params,
+                                    **(params_hat or {})})
     ff = (yd[:, n] - _on_reference(f_hat, yd, t, n)) / b_hat
     undefined = ~np.isfinite(base) | ~np.isfinite(ff)
     d = plant.disturbance_on_grid(t)

@@ -101,9 +101,10 @@ def compute_metrics(result: SimulationResult) -> Metrics:
 
 
 def _params_hat(result: SimulationResult) -> dict[str, float]:
-    if result.estimation is None:
-        return {}
-    return {k: v for k, v in result.estimation.x.items() if k != "b"}
+    values = dict(result.scenario.controller.params)
+    if result.estimation is not None:
+        values.update({k: v for k, v in result.estimation.x.items() if k != "b"})
+    return values
 
 
 def _rms(a: np.ndarray) -> float:

@@ -160,7 +160,8 @@ def montecarlo(scenario: Scenario, distributions: list[Distribution], samples: i
     checkpoint = None
     if checkpoint_dir is not None:
         fingerprint = {"kind": "montecarlo", "scenario": scenario.to_dict(),
-                       "vary": [str(d) for d in distributions], "seed": rng,
+                       "vary": [[d.key, d.kind, list(d.args)] for d in distributions],
+                       "seed": rng,
                        "samples": samples, "chunk_size": chunk_size}
         checkpoint = Checkpoint(checkpoint_dir, fingerprint, resume=resume)
     batch = simulate_batch(scenario, variants, workers=workers, scheduler=scheduler,

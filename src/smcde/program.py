@@ -164,14 +164,13 @@ def evaluate(code, consts, x, t, params, stack):
         elif op == ATAN:
             stack[top] = math.atan(stack[top])
         elif op == SINH:
-            v = stack[top]
-            stack[top] = math.sinh(v) if abs(v) < 710 else (np.inf if v > 0 else -np.inf)
+            stack[top] = math.sinh(stack[top])
         elif op == COSH:
-            stack[top] = math.cosh(stack[top]) if abs(stack[top]) < 710 else np.inf
+            stack[top] = math.cosh(stack[top])
         elif op == TANH:
             stack[top] = math.tanh(stack[top])
         elif op == EXP:
-            stack[top] = math.exp(stack[top]) if stack[top] < 709 else np.inf
+            stack[top] = math.exp(stack[top])
         elif op == LOG:
             v = stack[top]
             stack[top] = math.log(v) if v > 0 else (-np.inf if v == 0 else np.nan)
@@ -179,14 +178,16 @@ def evaluate(code, consts, x, t, params, stack):
             stack[top] = abs(stack[top])
         elif op == SIGN:
             v = stack[top]
-            stack[top] = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+            stack[top] = 1.0 if v > 0 else (-1.0 if v < 0 else (0.0 if v == 0 else np.nan))
         elif op == ATAN2:
             top -= 1
             stack[top] = math.atan2(stack[top], stack[top + 1])
-        elif op == MIN:
+        elif op == MIN:  # NaN propagates, as in NumPy
             top -= 1
-            stack[top] = min(stack[top], stack[top + 1])
+            a, b = stack[top], stack[top + 1]
+            stack[top] = a + b if (a != a or b != b) else min(a, b)
         elif op == MAX:
             top -= 1
-            stack[top] = max(stack[top], stack[top + 1])
+            a, b = stack[top], stack[top + 1]
+            stack[top] = a + b if (a != a or b != b) else max(a, b)
     return stack[0]

@@ -71,6 +71,7 @@ class ControllerSpec:
     boundary_layer: float
     b_hat: float | str
     auxiliary: bool
+    params: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -156,6 +157,8 @@ class Scenario:
             plant["params"] = dict(self.plant.params)
         controller = dict(vars(self.controller))
         controller["c"], controller["m"] = list(controller["c"]), list(controller["m"])
+        if not controller["params"]:
+            del controller["params"]
         estimation = dict(vars(self.estimation))
         estimation["parameters"] = {k: list(v) for k, v in self.estimation.parameters.items()}
         out = {"name": self.name, "description": self.description}

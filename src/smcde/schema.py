@@ -30,7 +30,8 @@ MAX_STEPS = 20_000_000
 PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_bound", "x0",
               "params")
 REFERENCE_KEYS = ("y_d", "mu")
-CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "auxiliary")
+CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "auxiliary",
+                   "params")
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit")
 ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
                    "excitation", "amplitude", "sample_time", "noise", "disturbance",
@@ -153,6 +154,8 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     out["plant"] = plant
     out["reference"] = _reference(chk, raw["reference"])
     out["controller"] = _controller(chk, raw["controller"], order, plant.get("b"))
+    out["controller"]["params"] = _controller_params(chk, raw["controller"].get("params", {}),
+                                                     plant.get("params", {}))
     out["simulation"] = _simulation(chk, raw["simulation"])
     out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}))
     out["tune"] = _tune(chk, raw["tune"])
@@ -209,6 +212,24 @@ def _params(chk: _Checker, raw: Any) -> dict[str, float]:
         if not valid:
             chk.bad(key, name, "a parameter name: an identifier that is not t, b, x<i>, "
                                "a constant or a function name")
+            continue
+        v = chk.number(key, value)
+        if v is not None:
+            out[name] = v
+    return out
+
+
+def _controller_params(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, float]:
+    """``[controller.params]``: the controller's values of f's parameters (f-hat)."""
+    if not isinstance(raw, dict):
+        chk.bad("controller.params", raw, "a table of name = number")
+        return {}
+    out = {}
+    for name, value in raw.items():
+        key = f"controller.params.{name}"
+        if name not in params:
+            chk.problems.append(Problem(key, "not a parameter of plant.f" + suggest(str(name),
+                                        list(params)) + "; declare it in [plant.params]"))
             continue
         v = chk.number(key, value)
         if v is not None:

@@ -180,11 +180,16 @@ def simulate(scenario: Scenario, *, estimation: EstimationResult | None = None
 
 def resolve_controller(scenario: Scenario, estimation: EstimationResult | None = None
                        ) -> tuple[float, dict[str, float], EstimationResult | None]:
-    """b_hat, the f-hat parameters and the estimation run (if ``b_hat = "estimate"``)."""
+    """b_hat, the f-hat parameters and the estimation run (if ``b_hat = "estimate"``).
+
+    f-hat uses ``[controller.params]`` (default: the true ``plant.params``), overridden
+    by the estimated parameters when ``b_hat = "estimate"``.
+    """
+    given = dict(scenario.controller.params)
     if scenario.controller.b_hat != "estimate":
-        return float(scenario.controller.b_hat), {}, None
+        return float(scenario.controller.b_hat), given, None
     estimation = estimation or estimate(scenario)
-    values = dict(estimation.x)
+    values = {**given, **estimation.x}
     b_hat = values.pop("b", None)
     if b_hat is None:
         raise SimulationError("controller.b_hat = 'estimate' but the estimation has no b")
@@ -214,6 +219,9 @@ def diverged_message(scenario: Scenario, b_hat: float, t: float, x) -> str:
     if bound is not None and authority <= bound:
         causes.append(f"|b| * min(u_max, -u_min) = {authority:.4g} <= D = {bound:g}: the "
                       "actuator cannot cancel the disturbance")
+    if not all(np.isfinite(x)):
+        causes.insert(0, "f(x, t) became undefined or overflowed (e.g. log or sqrt of a "
+                         "negative number, or exp of a large one)")
     if not causes:
         causes.append("the saturated loop may be unstable for these gains and limits, or f grows "
                       "faster than the input can counter (check plant.f, controller.c, "

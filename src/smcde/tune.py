@@ -134,8 +134,9 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     """
     spec = scenario.tune
     names, lower, upper = tuning_variables(scenario)
-    b_hat, _, _ = resolve_controller(scenario)  # estimate once, not per generation
-    nominal = scenario.with_values({"controller.b_hat": b_hat})
+    # estimate once, not per generation, and keep the estimated f parameters too
+    b_hat, params_hat, _ = resolve_controller(scenario)
+    nominal = scenario.with_values({"controller.b_hat": b_hat, "controller.params": params_hat})
     plants: dict[str, np.ndarray] = {}
     if spec.plants:
         dists = [parse_vary(f"{k}={v}", source="tune.vary") for k, v in spec.vary.items()]
