@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 import smcde
-from smcde.auxiliary import zoh_discretization
+from smcde.model.auxiliary import zoh_discretization
 
 HERE = Path(__file__).resolve().parent
 SCENARIO = {"controller.b_hat": 23.0, "controller.switching": "sat"}
@@ -210,7 +210,7 @@ def peak_memory(size: int, t_final: float) -> float:
 
 
 def tune_time() -> float:
-    from smcde.tune import tune
+    from smcde.studies.tune import tune
     sc = smcde.load_scenario("paper-motor-feasible")
     return median_time(lambda: tune(sc), 1)
 

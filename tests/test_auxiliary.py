@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from smcde.auxiliary import (
+from smcde.model.auxiliary import (
     auxiliary_matrix,
     complete_homogeneous,
     lambda1_rows,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.batch import BATCH_METRICS
+from smcde.engine.batch import BATCH_METRICS
 from smcde.errors import ScenarioError
 
 from .conftest import short
@@ -106,7 +106,7 @@ def test_one_and_two_threads_give_identical_results():
 
 def test_dask_local_cluster_equals_the_local_run():
     pytest.importorskip("distributed")
-    from smcde.cluster import cluster_client
+    from smcde.engine.cluster import cluster_client
 
     sc = short("liu-motor", 0.5)
     variants = {"plant.b": np.linspace(100.0, 160.0, 2500),

@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 from smcde.cli import main
-from smcde.plots import FIGURES
+from smcde.reports.plots import FIGURES
 
 from .conftest import short
 

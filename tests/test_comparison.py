@@ -9,7 +9,7 @@ import pytest
 
 import smcde
 from smcde.cli import main
-from smcde.report import reproduce
+from smcde.reports.reproduce import reproduce
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.controller import Controller, switching_function
+from smcde.model.control_law import Controller, switching_function
 
 
 def test_law_matches_a_hand_computation_for_n_2():

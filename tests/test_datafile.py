@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from smcde.datafile import read_log
+from smcde.estimation.datafile import read_log
 from smcde.errors import DataError
-from smcde.identification import EquationErrorData, OutputErrorData
+from smcde.estimation.identification import EquationErrorData, OutputErrorData
 
 
 def write(tmp_path, text, name="log.csv"):

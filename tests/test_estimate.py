@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.criterion import build_criterion
+from smcde.estimation.criterion import build_criterion
 from smcde.errors import ScenarioError
-from smcde.estimate import initial_population, minimize, streams
-from smcde.identification import run_experiment
+from smcde.estimation.estimate import initial_population, minimize, streams
+from smcde.estimation.identification import run_experiment
 
 from .conftest import short
 
@@ -230,7 +230,7 @@ def test_output_error_with_a_known_disturbance(tmp_path):
 )
 def test_ill_posed_identification_data_is_refused_before_de(u, scenario, match):
     from smcde.errors import DataError
-    from smcde.identification import EquationErrorData
+    from smcde.estimation.identification import EquationErrorData
 
     sc = motor() if scenario == "motor" else liu()
     data = EquationErrorData(t=np.arange(len(u)) * 0.01, u=u, x=np.zeros((len(u), 2)),
@@ -241,7 +241,7 @@ def test_ill_posed_identification_data_is_refused_before_de(u, scenario, match):
 
 def test_proportional_regressors_are_refused():
     from smcde.errors import DataError
-    from smcde.identification import EquationErrorData
+    from smcde.estimation.identification import EquationErrorData
 
     u = np.linspace(-0.2, 0.2, 40)
     x = np.column_stack([np.zeros(40), u * 3.0])  # x2 proportional to u: a and b confounded

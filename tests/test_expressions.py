@@ -11,7 +11,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from smcde.errors import ExpressionError, ScenarioError
-from smcde.expressions import MAX_DEPTH, MAX_LENGTH, T, parse_expression, state_symbols
+from smcde.scenario.expressions import MAX_DEPTH, MAX_LENGTH, T, parse_expression, state_symbols
 
 X1, X2, X3 = state_symbols(3)
 
@@ -87,7 +87,7 @@ def test_position_points_at_the_offending_part():
                                              ("sign(t - 1)", 1)],
                          ids=["abs", "max", "sign"])
 def test_reference_must_be_n_times_differentiable(text, order):
-    from smcde.expressions import derivatives
+    from smcde.scenario.expressions import derivatives
     expr = parse_expression(text, key="reference.y_d", allow_state=False).expr
     with pytest.raises(ExpressionError, match="Dirac delta"):
         derivatives(expr, order, key="reference.y_d", text=text)

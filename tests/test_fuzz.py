@@ -12,9 +12,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import smcde
-from smcde.datafile import read_log
+from smcde.estimation.datafile import read_log
 from smcde.errors import DataError, ScenarioError
-from smcde.schema import KEYS
+from smcde.scenario.schema import KEYS
 
 FUZZ = settings(max_examples=300, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])

@@ -11,11 +11,11 @@ import time
 import numpy as np
 import pytest
 
-from smcde.batch import BATCH_METRICS
+from smcde.engine.batch import BATCH_METRICS
 from smcde.errors import ScenarioError
-from smcde.montecarlo import montecarlo
-from smcde.sampling import parse_vary
-from smcde.tune import tune
+from smcde.studies.montecarlo import montecarlo
+from smcde.studies.sampling import parse_vary
+from smcde.studies.tune import tune
 
 from .conftest import short
 
@@ -108,8 +108,8 @@ def test_resume_refuses_a_nearly_equal_distribution(tmp_path):
 
 
 def test_resume_refuses_chunks_of_another_size(tmp_path):
-    from smcde.batch import simulate_batch
-    from smcde.checkpoint import Checkpoint
+    from smcde.engine.batch import simulate_batch
+    from smcde.engine.checkpoint import Checkpoint
 
     sc = short("liu-motor", 0.2)
     variants = {"plant.b": np.linspace(100.0, 160.0, 30)}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.metrics import time_to_accuracy
+from smcde.engine.metrics import time_to_accuracy
 
 from .conftest import short
 

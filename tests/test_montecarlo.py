@@ -10,9 +10,9 @@ import pytest
 import smcde
 from smcde.cli import main
 from smcde.errors import ScenarioError
-from smcde.montecarlo import montecarlo
-from smcde.sampling import parse_vary
-from smcde.tune import tune
+from smcde.studies.montecarlo import montecarlo
+from smcde.studies.sampling import parse_vary
+from smcde.studies.tune import tune
 
 from .conftest import short
 

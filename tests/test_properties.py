@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import smcde
-from smcde.auxiliary import auxiliary_matrix, lambda1_rows
+from smcde.model.auxiliary import auxiliary_matrix, lambda1_rows
 
 from .conftest import short
 
@@ -54,8 +54,8 @@ def test_estimation_is_deterministic_for_a_seed(seed):
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_montecarlo_is_deterministic_for_a_seed(seed):
-    from smcde.montecarlo import montecarlo
-    from smcde.sampling import parse_vary
+    from smcde.studies.montecarlo import montecarlo
+    from smcde.studies.sampling import parse_vary
 
     sc = short("paper-motor-feasible", 0.5, controller__b_hat=23.0)
     dists = [parse_vary("b=uniform(15,30)")]

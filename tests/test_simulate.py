@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import smcde
-from smcde.controller import Controller
+from smcde.model.control_law import Controller
 from smcde.errors import SimulationError
-from smcde.simulate import csv_columns
+from smcde.engine.simulate import csv_columns
 
 from .conftest import short
 

@@ -5,14 +5,14 @@ the error compensated by the auxiliary system of Eq. 11, and the control law of
 Theorem 3.1 (Eq. 14), for any order n.
 """
 
-from .batch import BatchResult, simulate_batch
-from .comparison import Comparison, compare_optimizers
+from .engine.batch import BatchResult, simulate_batch
+from .estimation.comparison import Comparison, compare_optimizers
 from .errors import DataError, ExpressionError, ScenarioError, SimulationError, SmcdeError
-from .estimate import EstimationResult, estimate
-from .feasibility import FeasibilityReport, feasibility
-from .metrics import Metrics, compute_metrics
-from .scenario import Scenario, builtin_scenarios, load_scenario, scenario_from_dict
-from .simulate import SimulationResult, simulate
+from .estimation.estimate import EstimationResult, estimate
+from .model.feasibility import FeasibilityReport, feasibility
+from .engine.metrics import Metrics, compute_metrics
+from .scenario.spec import Scenario, builtin_scenarios, load_scenario, scenario_from_dict
+from .engine.simulate import SimulationResult, simulate
 
 __version__ = "0.1.0"
 

@@ -1,0 +1,385 @@
+"""The ``smcde`` command line: parses, calls the API, prints.
+
+Exit status: 0 on success, 2 for invalid input (scenario, expression, data file,
+output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import shutil
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .. import __version__
+from ..engine.cluster import cluster_client
+from ..estimation.comparison import compare_optimizers
+from ..errors import DataError, ScenarioError, SmcdeError
+from ..estimation.estimate import estimate
+from ..model.feasibility import feasibility
+from ..files import atomic_write_text, atomic_writer
+from ..engine.metrics import Metrics, compute_metrics
+from ..studies.montecarlo import montecarlo
+from ..reports.outputs import (
+    OutputDirError,
+    prepare_out_dir,
+    to_json,
+    versions,
+    write_estimation,
+    write_simulation,
+)
+from ..reports.estimation_plots import write_convergence
+from .progress import terminal_progress
+from ..reports.reproduce import reproduce
+from ..studies.sampling import parse_vary
+from ..scenario.spec import builtin_scenarios, load_scenario
+from ..engine.simulate import simulate
+from ..studies.tune import tune, write_before_after
+
+__all__ = ["main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="smcde",
+        description="Sliding-mode tracking control with saturated inputs (Ma & Zhang, 2017).")
+    parser.add_argument("--version", action="version", version=f"smcde {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sim = sub.add_parser("simulate", help="run the closed loop of a scenario")
+    sim.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    sim.add_argument("--out", type=Path, default=None,
+                     help="output folder (default: smcde-out/<scenario name>)")
+    sim.add_argument("--force", action="store_true",
+                     help="write into a non-empty output folder")
+
+    feas = sub.add_parser("feasibility", help="can the input limit track the reference?")
+    feas.add_argument("scenario", help="a scenario TOML file or a built-in name")
+
+    est = sub.add_parser("estimate", help="estimate b and parameters of f (DE, PSO, lstsq)")
+    est.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    est.add_argument("--data", type=Path, default=None,
+                     help="CSV log: t,u,y[,x_2..] (output error) or u,Y (equation error); "
+                          "default: run the identification experiment on the true plant")
+    est.add_argument("--method", choices=("de", "pso", "lstsq"), default=None,
+                     help="default: estimation.method")
+    est.add_argument("--out", type=Path, default=None,
+                     help="output folder (default: smcde-out/<name>-estimate)")
+    est.add_argument("--force", action="store_true", help="write into a non-empty folder")
+
+    cmp_ = sub.add_parser("compare", help="DE against PSO over R seeds (Figure 3)")
+    cmp_.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    cmp_.add_argument("--repeats", type=int, default=None, help="R (default estimation.repeats)")
+    cmp_.add_argument("--out", type=Path, default=None,
+                      help="output folder (default: smcde-out/<name>-compare)")
+    cmp_.add_argument("--force", action="store_true", help="write into a non-empty folder")
+
+    rep = sub.add_parser("reproduce", help="the paper's Section 4 end to end, with REPORT.md")
+    rep.add_argument("--out", type=Path, default=Path("smcde-out/reproduce"),
+                     help="output folder (default: smcde-out/reproduce)")
+    rep.add_argument("--repeats", type=int, default=None,
+                     help="seeds of the DE/PSO comparison (default 30)")
+    rep.add_argument("--force", action="store_true", help="write into a non-empty folder")
+
+    mc = sub.add_parser("montecarlo", help="robustness over sampled plants and gains")
+    mc.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    mc.add_argument("--samples", type=int, required=True, help="number of variants N")
+    mc.add_argument("--vary", action="append", default=[], metavar="KEY=DIST(a,b)",
+                    help="e.g. b=uniform(15,30), u_max=normal(0.43,0.02); repeatable")
+    mc.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    _add_common(mc, "montecarlo")
+    _add_resume(mc)
+
+    tn = sub.add_parser("tune", help="tune controller gains by DE ([tune] of the scenario)")
+    tn.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    _add_common(tn, "tune")
+    _add_resume(tn)
+
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+    return parser
+
+
+def _add_resume(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from the partial results in --out")
+
+
+def _add_common(p: argparse.ArgumentParser, suffix: str) -> None:
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: smcde-out/<name>-{suffix})")
+    p.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    p.add_argument("--threads", type=int, default=None,
+                   help="threads on this machine (default: all cores)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on a Dask distributed scheduler, e.g. tcp://host:8786")
+    where.add_argument("--workers", type=int, default=None,
+                       help="run on an in-process Dask LocalCluster with N workers")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    previous = _terminate_as_interrupt()
+    try:
+        return _COMMANDS[args.command](args)
+    except Interrupted as exc:
+        print(f"interrupted: {exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (ScenarioError, DataError, OutputDirError) as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except SmcdeError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Interrupted(Exception):
+    """Ctrl-C or SIGTERM during a long run; the message says where the partial results are."""
+
+
+def _terminate_as_interrupt():
+    """Make SIGTERM behave like Ctrl-C (KeyboardInterrupt) while a command runs."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not in the main thread (e.g. called from a worker thread)
+        return None
+
+
+@contextlib.contextmanager
+def _keep_partial(partial: Path, what: str):
+    """Turn an interrupt into Interrupted with the folder of the partial results."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        count = len(list(partial.glob("*.npz"))) if partial.is_dir() else 0
+        raise Interrupted(f"{count} completed {what} kept in {partial}; run the same command "
+                          "with --resume to continue") from None
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    out = prepare_out_dir(args.out or Path("smcde-out") / scenario.name, force=args.force)
+    result = simulate(scenario)
+    metrics = compute_metrics(result)
+    write_simulation(result, metrics, out)
+    print(_table(scenario.name, metrics))
+    if result.estimation is not None:
+        est = result.estimation
+        print(f"b_hat = {result.b_hat:.10g} estimated by {est.method.upper()} (true b = "
+              f"{scenario.plant.b:g}, J = {est.fun:.3g}, {est.nfev} evaluations)")
+    print(f"\nfeasibility: {metrics.feasibility.verdict}")
+    print(f"\nwrote {out}/ (trajectory.csv, metrics.json, scenario.toml, figures)")
+    return 0
+
+
+def _feasibility(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    b_hat = None
+    if scenario.controller.b_hat == "estimate":
+        result = estimate(scenario)
+        b_hat = result.x["b"]
+        print(f"b_hat = {b_hat:.10g} estimated by {result.method.upper()} "
+              f"(controller.b_hat = \"estimate\")")
+    report = feasibility(scenario, b_hat=b_hat)
+    for key, value in report.to_dict().items():
+        if key != "verdict":
+            print(f"{key:34s} {value:.6g}" if isinstance(value, float) and
+                  not isinstance(value, bool) else f"{key:34s} {value}")
+    print(f"\n{report.verdict}")
+    return 0
+
+
+def _estimate(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-estimate",
+                          force=args.force)
+    result = estimate(scenario, data=args.data, method=args.method)
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
+    write_estimation(result, out)
+    print(f"method   {result.method} ({result.form})")
+    print(f"data     {result.data}")
+    for name, value in result.x.items():
+        truth = result.true_values.get(name)
+        print(f"{name:8s} {value:.12g}" + ("" if args.data or truth is None else
+                                           f"   (true {truth:g})"))
+    print(f"J        {result.fun:.6g}\nnfev     {result.nfev}\nnit      {result.nit}")
+    print(f"message  {result.message}")
+    if args.data is None and "noise-free" in result.data and "disturbance off" in result.data:
+        print("note     clean data (the paper's setting): J -> 0 at the true parameters")
+    print(f"\nwrote {out}/ (estimation.json, history.csv, estimation.png)")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-compare",
+                          force=args.force)
+    comparison = compare_optimizers(scenario, repeats=args.repeats,
+                                    progress=terminal_progress("seeds"))
+    write_convergence(comparison, out / "fig3_convergence.png")
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
+    atomic_write_text(out / "comparison.json", to_json({"summary": comparison.summary(),
+                                                        "seed": scenario.estimation.seed,
+                                                        "versions": versions()}))
+    print(_comparison_table(comparison))
+    print(f"\nwrote {out}/ (fig3_convergence.png, comparison.json)")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    out = prepare_out_dir(args.out, force=args.force)
+    rep = reproduce(out, repeats=args.repeats, progress=terminal_progress("DE vs PSO seeds"))
+    for name, (result, m) in rep.runs.items():
+        print(f"{name}: b = {result.scenario.plant.b:g}, b_hat = {result.b_hat:.10g}, "
+              f"max |y - y_d| (2nd half) = {m.max_abs_tracking_error_second_half:.3g}, "
+              f"time to mu = {m.time_to_accuracy if m.time_to_accuracy is not None else 'never'}"
+              f", feasible: {'yes' if m.feasibility.feasible else 'NO'}")
+        print(f"  {m.feasibility.headline}")
+    print()
+    print(_comparison_table(rep.comparison))
+    print(f"\nwrote {rep.report}")
+    return 0
+
+
+def _comparison_table(c) -> str:
+    s = c.summary()
+    rows = [("", "DE", "PSO")]
+    for key, label in (("median_generations_to_threshold", "median generations to threshold"),
+                       ("median_evaluations_to_threshold", "median evaluations to threshold"),
+                       ("reached_fraction", "share reaching the threshold"),
+                       ("median_final_J", "median final J"),
+                       ("median_max_abs_error", "median max |theta_hat - theta|"),
+                       ("median_wall_time", "median wall time [s]")):
+        rows.append((label, f"{s['de'][key]:.4g}", f"{s['pso'][key]:.4g}"))
+    width = max(len(r[0]) for r in rows)
+    head = (f"DE vs PSO, R = {c.repeats} seeds, NP = {c.population}, same initial population "
+            f"and {s['de']['evaluations_per_run']:.0f} evaluations each, threshold "
+            f"J <= {c.threshold:g}")
+    return head + "\n" + "\n".join(f"{a:<{width}}  {b:>12}  {d:>12}" for a, b, d in rows)
+
+
+@contextlib.contextmanager
+def _where(args: argparse.Namespace):
+    """None (this machine), or a Dask client for --scheduler / --workers."""
+    if args.scheduler is None and args.workers is None:
+        yield None
+        return
+    with cluster_client(args.scheduler, args.workers) as client:
+        yield client
+
+
+def _montecarlo(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.samples < 1:
+        raise ScenarioError(f"--samples = {args.samples}: expected a positive integer")
+    if not args.vary:
+        raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
+    dists = [parse_vary(v) for v in args.vary]
+    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-montecarlo",
+                          force=args.force or args.resume)
+    partial = out / "partial"
+    with _keep_partial(partial, "chunks of variants"), _where(args) as client:
+        result = montecarlo(scenario, dists, args.samples, rng=args.seed,
+                            workers=args.threads, scheduler=client,
+                            progress=terminal_progress("variants"),
+                            checkpoint_dir=partial, resume=args.resume)
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
+    result.write_csv(out / "variants.csv")
+    atomic_write_text(out / "summary.json", to_json({**result.summary(),
+                                                     "versions": versions()}))
+    result.write_figures(out)
+    q = result.quantiles()
+    print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
+          f"seed {args.seed}")
+    diverged = int(result.batch.metrics["diverged"].sum())
+    print(f"success rate (|y - y_d| <= mu = {scenario.reference.mu:g} over the second half): "
+          f"{100 * result.success_rate:.1f} %; diverged: {diverged}")
+    for name in ("max_abs_tracking_error_second_half", "rms_tracking_error",
+                 "time_to_accuracy", "saturated_fraction", "control_total_variation"):
+        row = q[name]
+        if row:
+            print(f"  {name:36s} " + "  ".join(f"{k} {v:.4g}" for k, v in row.items()))
+    _remove(partial)
+    print(f"\nwrote {out}/ (variants.csv, summary.json, histograms.png, worst_cases.png, "
+          "scenario.toml)")
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-tune",
+                          force=args.force or args.resume)
+    partial = out / "partial"
+    with _keep_partial(partial, "generation state"), _where(args) as client:
+        result = tune(scenario, workers=args.threads, scheduler=client,
+                      progress=terminal_progress("generations"), checkpoint_dir=partial,
+                      resume=args.resume)
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
+    atomic_write_text(out / "tuned.toml", result.scenario.to_toml())
+    atomic_write_text(out / "tune.json", to_json({**result.to_dict(), "versions": versions()}))
+    with atomic_writer(out / "tune_history.csv") as handle:
+        handle.write("generation,best_cost\n")
+        for g, value in enumerate(result.history):
+            handle.write(f"{g},{value:.17g}\n")
+    write_before_after(result, out / "before_after.png")
+    print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
+          f"{result.nit} generations, {result.nfev} closed-loop runs")
+    for name, value in result.x.items():
+        before = getattr(scenario.controller, name)
+        print(f"  {name:16s} {before} -> {value}")
+    print(f"message  {result.message}")
+    _remove(partial)
+    print(f"\nwrote {out}/ (tuned.toml, tune.json, tune_history.csv, before_after.png, "
+          "scenario.toml)")
+    return 0
+
+
+def _remove(partial: Path) -> None:
+    """The final outputs hold everything: the partial results can go."""
+    shutil.rmtree(partial, ignore_errors=True)
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    for name, description in builtin_scenarios().items():
+        print(f"{name:22s} {description}")
+    return 0
+
+
+def _table(name: str, m: Metrics) -> str:
+    tta = "never" if m.time_to_accuracy is None else f"{m.time_to_accuracy:.4g} s"
+    rows = [
+        ("scenario", name),
+        ("rms |y - y_d|", f"{m.rms_tracking_error:.4g}"),
+        ("max |y - y_d|", f"{m.max_abs_tracking_error:.4g}"),
+        ("max |y - y_d|, 2nd half", f"{m.max_abs_tracking_error_second_half:.4g}"),
+        (f"time to |y - y_d| <= mu = {m.mu:g}", tta),
+        ("saturated fraction", f"{100 * m.saturated_fraction:.1f} %"),
+        ("control total variation", f"{m.control_total_variation:.4g}"),
+        ("max |lambda_1|", f"{m.max_abs_lambda_1:.4g}"),
+        ("feasible", "yes" if m.feasibility.feasible else "NO"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+_COMMANDS = {"simulate": _simulate, "feasibility": _feasibility, "estimate": _estimate,
+             "compare": _compare, "reproduce": _reproduce, "montecarlo": _montecarlo,
+             "tune": _tune, "scenarios": _scenarios}

@@ -1,0 +1,96 @@
+"""Running batch chunks on a Dask distributed cluster.
+
+``simulate_batch(..., scheduler=...)`` (and ``montecarlo``/``tune`` with
+``--scheduler ADDRESS`` or ``--workers N``) ships the variants in chunks of at
+least 1000 rows; the shared inputs (signals, compiled f, nominal values) are
+scattered once to every worker. Each chunk runs the same compiled kernel as a
+local run, and the chunks are gathered in order, so the result is identical to
+the local one. Dask is optional: ``pip install "smcde[dask]"``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import SmcdeError
+
+__all__ = ["cluster_client", "run_on_dask"]
+
+
+def _import_distributed():
+    try:
+        import distributed
+    except ImportError:  # pragma: no cover - depends on the installation
+        raise SmcdeError("Dask is not installed: pip install \"smcde[dask]\"") from None
+    return distributed
+
+
+@contextlib.contextmanager
+def cluster_client(scheduler: object | None = None, workers: int | None = None) -> Iterator:
+    """A Dask client for ``scheduler`` (address or Client) or a LocalCluster of ``workers``.
+
+    The LocalCluster runs its workers as threads of this process, one thread each.
+    Clients and clusters this function creates are closed on exit.
+    """
+    distributed = _import_distributed()
+    if scheduler is not None and not isinstance(scheduler, str):
+        yield scheduler
+        return
+    if scheduler is not None:
+        client = distributed.Client(scheduler)
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    cluster = distributed.LocalCluster(n_workers=workers or 2, threads_per_worker=1,
+                                       processes=False, dashboard_address=None)
+    client = distributed.Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def _run_chunk(prep, arrays):
+    import numba
+
+    from .batch import run_prepared
+
+    numba.set_num_threads(1)  # one Dask thread, one kernel thread
+    return run_prepared(replace(prep, arrays=arrays))
+
+
+def run_on_dask(scenario, prep, scheduler: object, *, chunk_size: int = 1000,
+                progress: Callable[[int, int], None] | None = None,
+                checkpoint=None) -> dict[str, np.ndarray]:
+    """Run a prepared batch on a Dask cluster in chunks; metrics in row order.
+
+    With a checkpoint, chunks already saved are not shipped again and each
+    gathered chunk is saved.
+    """
+    from .batch import chunk_name, load_chunk
+
+    starts = list(range(0, prep.size, chunk_size))
+    parts = {s: load_chunk(checkpoint, s, min(chunk_size, prep.size - s)) for s in starts}
+    with cluster_client(scheduler) as client:
+        shared = client.scatter(replace(prep, arrays={}), broadcast=True)
+        futures = {}
+        for start in starts:
+            if parts[start] is None:
+                arrays = {k: v[start:start + chunk_size] for k, v in prep.arrays.items()}
+                futures[start] = client.submit(_run_chunk, shared, arrays, pure=False)
+        for i, start in enumerate(starts):
+            if parts[start] is None:
+                parts[start] = futures[start].result()
+                if checkpoint:
+                    checkpoint.save(chunk_name(start), parts[start])
+            if progress is not None:
+                progress(min((i + 1) * chunk_size, prep.size), prep.size)
+    ordered = [parts[s] for s in starts]
+    return {k: np.concatenate([p[k] for p in ordered]) for k in ordered[0]}

@@ -1,0 +1,193 @@
+"""Compiled expressions: a SymPy expression as a stack program for the compiled loop.
+
+The closed-loop kernel must evaluate f(x, t; p) four times per RK4 step without
+calling back into Python. Generating and compiling Numba code per expression
+would cost a second or more of compilation for every new f and defeat Numba's
+on-disk cache; instead each expression is translated once into a short postfix
+program (opcodes and constants) that one cached, compiled interpreter runs. Any
+f from the expression grammar then works at compiled speed with no compilation
+at run time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+from numba import njit
+
+from ..errors import SmcdeError
+
+__all__ = ["Program", "compile_program", "evaluate"]
+
+# opcodes
+CONST, STATE, TIME, PARAM, ADD, MUL, POW, NEG = 0, 1, 2, 3, 4, 5, 6, 7
+SIN, COS, TAN, ASIN, ACOS, ATAN, SINH, COSH, TANH, EXP, LOG, SQRT, ABS, SIGN = range(8, 22)
+ATAN2, MIN, MAX, INV = 22, 23, 24, 25
+
+_UNARY = {sp.sin: SIN, sp.cos: COS, sp.tan: TAN, sp.asin: ASIN, sp.acos: ACOS,
+          sp.atan: ATAN, sp.sinh: SINH, sp.cosh: COSH, sp.tanh: TANH, sp.exp: EXP,
+          sp.log: LOG, sp.Abs: ABS, sp.sign: SIGN}
+
+
+@dataclass(frozen=True)
+class Program:
+    """A postfix program: ``code`` is (opcode, argument) pairs, ``consts`` the numbers.
+
+    Attributes
+    ----------
+    code : ndarray of int64, shape (L, 2)
+    consts : ndarray of float64
+    stack_size : int
+        Deepest stack the program needs.
+    """
+
+    code: np.ndarray
+    consts: np.ndarray
+    stack_size: int
+
+
+def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
+                    params: tuple[str, ...] = ()) -> Program:
+    """Translate ``expr`` over ``t``, the state symbols and parameters into a Program.
+
+    Raises
+    ------
+    SmcdeError
+        For an expression node outside the grammar (cannot happen for parsed input).
+    """
+    state_index = {s: i for i, s in enumerate(states)}
+    param_index = {sp.Symbol(p, real=True): i for i, p in enumerate(params)}
+    code: list[tuple[int, int]] = []
+    consts: list[float] = []
+    depth = [0, 0]  # current, max
+
+    def push(op: int, arg: int = 0, pops: int = 0) -> None:
+        code.append((op, arg))
+        depth[0] += 1 - pops
+        depth[1] = max(depth[1], depth[0])
+
+    def emit(node: sp.Expr) -> None:
+        if node.is_Number or node in (sp.pi, sp.E) or node.is_NumberSymbol:
+            consts.append(float(node))
+            push(CONST, len(consts) - 1)
+        elif node in state_index:
+            push(STATE, state_index[node])
+        elif node.is_Symbol and node.name == "t":
+            push(TIME)
+        elif node in param_index:
+            push(PARAM, param_index[node])
+        elif node.is_Add or node.is_Mul:
+            args = node.args
+            emit(args[0])
+            for a in args[1:]:
+                emit(a)
+                push(ADD if node.is_Add else MUL, pops=2)
+        elif node.is_Pow:
+            base, exponent = node.args
+            if exponent == -1:
+                emit(base)
+                push(INV, pops=1)
+            elif exponent == sp.Rational(1, 2):
+                emit(base)
+                push(SQRT, pops=1)
+            else:
+                emit(base)
+                emit(exponent)
+                push(POW, pops=2)
+        elif node.func in _UNARY:
+            emit(node.args[0])
+            push(_UNARY[node.func], pops=1)
+        elif node.func == sp.atan2:
+            emit(node.args[0])
+            emit(node.args[1])
+            push(ATAN2, pops=2)
+        elif node.func in (sp.Min, sp.Max):
+            emit(node.args[0])
+            for a in node.args[1:]:
+                emit(a)
+                push(MIN if node.func == sp.Min else MAX, pops=2)
+        else:
+            raise SmcdeError(f"cannot compile the expression node {node.func.__name__} "
+                             f"in {expr}")
+
+    emit(sp.sympify(expr))
+    return Program(code=np.array(code, dtype=np.int64).reshape(-1, 2),
+                   consts=np.array(consts, dtype=np.float64), stack_size=max(depth[1], 1))
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate(code, consts, x, t, params, stack):
+    """Run a Program: f(x, t; params). ``stack`` has at least ``stack_size`` entries."""
+    top = -1
+    for i in range(code.shape[0]):
+        op = code[i, 0]
+        if op == CONST:
+            top += 1
+            stack[top] = consts[code[i, 1]]
+        elif op == STATE:
+            top += 1
+            stack[top] = x[code[i, 1]]
+        elif op == TIME:
+            top += 1
+            stack[top] = t
+        elif op == PARAM:
+            top += 1
+            stack[top] = params[code[i, 1]]
+        elif op == ADD:
+            top -= 1
+            stack[top] = stack[top] + stack[top + 1]
+        elif op == MUL:
+            top -= 1
+            stack[top] = stack[top] * stack[top + 1]
+        elif op == POW:
+            top -= 1
+            stack[top] = stack[top] ** stack[top + 1]
+        elif op == NEG:
+            stack[top] = -stack[top]
+        elif op == INV:
+            stack[top] = 1.0 / stack[top]
+        elif op == SQRT:
+            stack[top] = math.sqrt(stack[top]) if stack[top] >= 0 else np.nan
+        elif op == SIN:
+            stack[top] = math.sin(stack[top])
+        elif op == COS:
+            stack[top] = math.cos(stack[top])
+        elif op == TAN:
+            stack[top] = math.tan(stack[top])
+        elif op == ASIN:
+            stack[top] = math.asin(stack[top]) if abs(stack[top]) <= 1 else np.nan
+        elif op == ACOS:
+            stack[top] = math.acos(stack[top]) if abs(stack[top]) <= 1 else np.nan
+        elif op == ATAN:
+            stack[top] = math.atan(stack[top])
+        elif op == SINH:
+            stack[top] = math.sinh(stack[top])
+        elif op == COSH:
+            stack[top] = math.cosh(stack[top])
+        elif op == TANH:
+            stack[top] = math.tanh(stack[top])
+        elif op == EXP:
+            stack[top] = math.exp(stack[top])
+        elif op == LOG:
+            v = stack[top]
+            stack[top] = math.log(v) if v > 0 else (-np.inf if v == 0 else np.nan)
+        elif op == ABS:
+            stack[top] = abs(stack[top])
+        elif op == SIGN:
+            v = stack[top]
+            stack[top] = 1.0 if v > 0 else (-1.0 if v < 0 else (0.0 if v == 0 else np.nan))
+        elif op == ATAN2:
+            top -= 1
+            stack[top] = math.atan2(stack[top], stack[top + 1])
+        elif op == MIN:  # NaN propagates, as in NumPy
+            top -= 1
+            a, b = stack[top], stack[top + 1]
+            stack[top] = a + b if (a != a or b != b) else min(a, b)
+        elif op == MAX:
+            top -= 1
+            a, b = stack[top], stack[top + 1]
+            stack[top] = a + b if (a != a or b != b) else max(a, b)
+    return stack[0]

@@ -1,0 +1,232 @@
+"""The sampled-data closed loop of Theorem 3.1, and its result.
+
+Every ``sample_time`` Ts the controller reads the state x(t_k), computes
+e, s and v = M / b_hat (Eq. 14), and the actuator applies u = sat(v). Both u and
+delta_u = u - v are held until the next sample (zero-order hold). Between
+samples the plant (Eq. 1) is integrated with ``substeps`` classical RK4 steps,
+with d(t) evaluated at the RK4 stage times (it varies continuously inside a
+sample), and the linear auxiliary system (Eq. 11) is stepped exactly with its
+zero-order-hold discretisation. Logged row k holds the state at t_k = k Ts and
+the control computed from it, k = 0 .. t_final / Ts. The loop itself is the
+compiled kernel of :mod:`smcde.kernel`, shared with :func:`smcde.simulate_batch`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .inputs import loop_inputs
+from ..errors import SimulationError
+from ..estimation.estimate import EstimationResult, estimate
+from ..files import atomic_writer
+from .kernel import METRIC_FIELDS, run
+from ..scenario.spec import Scenario
+
+__all__ = ["SimulationResult", "simulate", "csv_columns", "resolve_controller",
+           "diverged_message"]
+
+
+def csv_columns(order: int) -> list[str]:
+    """The ``trajectory.csv`` column names for a plant of order n (a promised interface)."""
+    return (["t"] + [f"x_{i}" for i in range(1, order + 1)]
+            + ["y", "y_d", "tracking_error", "e", "s", "v", "u", "delta_u"]
+            + [f"lambda_{i}" for i in range(1, order + 1)])
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """One closed-loop run; time is the leading axis of every array.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The resolved scenario that was run.
+    t : ndarray, shape (N,)
+        Sample times t_k = k Ts, seconds.
+    x : ndarray, shape (N, n)
+        Plant state at t_k.
+    reference : ndarray, shape (N, n + 1)
+        y_d and its derivatives y_d^(0) .. y_d^(n) at t_k.
+    e : ndarray, shape (N,)
+        Compensated error e = y - y_d - lambda_1 (Section 3.3).
+    s : ndarray, shape (N,)
+        Sliding variable (Eq. 2).
+    v : ndarray, shape (N,)
+        Designed control (Eq. 14), held over [t_k, t_k+1).
+    u : ndarray, shape (N,)
+        Applied control sat(v).
+    delta_u : ndarray, shape (N,)
+        u - v, the saturation deficit driving Eq. 11.
+    lambda_ : ndarray, shape (N, n)
+        Auxiliary state (Eq. 11) at t_k.
+    disturbance : ndarray, shape (N,)
+        d(t_k).
+    b_hat : float
+        The estimate of b the controller used.
+    estimation : EstimationResult or None
+        The estimation run first when ``controller.b_hat = "estimate"``.
+    """
+
+    scenario: Scenario
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    reference: NDArray[np.float64]
+    e: NDArray[np.float64]
+    s: NDArray[np.float64]
+    v: NDArray[np.float64]
+    u: NDArray[np.float64]
+    delta_u: NDArray[np.float64]
+    lambda_: NDArray[np.float64]
+    disturbance: NDArray[np.float64]
+    b_hat: float
+    estimation: EstimationResult | None = None
+
+    @property
+    def y(self) -> NDArray[np.float64]:
+        """Output y = x_1, shape (N,)."""
+        return self.x[:, 0]
+
+    @property
+    def y_d(self) -> NDArray[np.float64]:
+        """Desired output y_d, shape (N,)."""
+        return self.reference[:, 0]
+
+    @property
+    def tracking_error(self) -> NDArray[np.float64]:
+        """y - y_d (without the compensation lambda_1), shape (N,)."""
+        return self.y - self.y_d
+
+    def table(self) -> NDArray[np.float64]:
+        """All logged columns in the order of :func:`csv_columns`, shape (N, columns)."""
+        return np.column_stack([self.t, self.x, self.y, self.y_d, self.tracking_error, self.e,
+                                self.s, self.v, self.u, self.delta_u, self.lambda_])
+
+    def to_csv(self, path) -> None:
+        """Write ``trajectory.csv`` (columns of :func:`csv_columns`) atomically."""
+        header = ",".join(csv_columns(self.x.shape[1]))
+        with atomic_writer(path) as handle:
+            np.savetxt(handle, self.table(), delimiter=",", header=header, comments="",
+                       fmt="%.12g")
+
+
+def simulate(scenario: Scenario, *, estimation: EstimationResult | None = None
+             ) -> SimulationResult:
+    """Run the closed loop of a scenario.
+
+    With ``controller.b_hat = "estimate"`` the parameters of
+    ``[estimation.parameters]`` are first estimated (:func:`smcde.estimate`) and the
+    controller uses the estimates: b_hat for b, and the estimated parameters of f
+    in f_hat.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`smcde.load_scenario`.
+    estimation : EstimationResult, optional
+        Use this estimate instead of running one (b_hat = "estimate" only).
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    SimulationError
+        If the state leaves ``simulation.state_limit`` or becomes non-finite, or f
+        cannot be evaluated; the message gives the time, the state and likely causes.
+
+    References
+    ----------
+    Eq. 1 (plant), Eq. 2 (surface), Eq. 11 (auxiliary system), Eq. 14 (control law).
+
+    Examples
+    --------
+    >>> from smcde import load_scenario
+    >>> sc = load_scenario("paper-motor-feasible").with_values({"simulation.t_final": 1.0})
+    >>> result = simulate(sc)
+    >>> result.x.shape
+    (1001, 2)
+    """
+    b_hat, params_hat, estimation = resolve_controller(scenario, estimation)
+    inp = loop_inputs(scenario, b_hat=b_hat, params_hat=params_hat)
+    count, n = inp.yd.shape[0], inp.x0.shape[0]
+    out_x, out_lam = np.empty((count, n)), np.empty((count, n))
+    out_sig, metrics, final = np.empty((5, count)), np.empty(len(METRIC_FIELDS)), np.empty(n)
+    status = run(inp.x0, inp.b, inp.b_hat, inp.u_min, inp.u_max, inp.eta, inp.k, inp.c,
+                 inp.rows, inp.phi_m, inp.gamma, inp.kind, inp.phi_bl, inp.yd, inp.d_fine, 1.0,
+                 inp.ts, inp.substeps, inp.limit, inp.program.code, inp.program.consts,
+                 inp.p_true, inp.p_hat, inp.mu, True, out_x, out_lam, out_sig, metrics, final)
+    if status:
+        raise SimulationError(diverged_message(scenario, b_hat, float(metrics[-1]), final))
+    return SimulationResult(
+        scenario=scenario,
+        t=inp.t,  # read-only, shared with the signal cache
+        x=_frozen(out_x),
+        reference=inp.yd,
+        e=_frozen(out_sig[0]),
+        s=_frozen(out_sig[1]),
+        v=_frozen(out_sig[2]),
+        u=_frozen(out_sig[3]),
+        delta_u=_frozen(out_sig[4]),
+        lambda_=_frozen(out_lam),
+        disturbance=_frozen(inp.d_fine[:: 2 * inp.substeps].copy()),
+        b_hat=b_hat,
+        estimation=estimation,
+    )
+
+
+def resolve_controller(scenario: Scenario, estimation: EstimationResult | None = None
+                       ) -> tuple[float, dict[str, float], EstimationResult | None]:
+    """b_hat, the f-hat parameters and the estimation run (if ``b_hat = "estimate"``).
+
+    f-hat uses ``[controller.params]`` (default: the true ``plant.params``), overridden
+    by the estimated parameters when ``b_hat = "estimate"``.
+    """
+    given = dict(scenario.controller.params)
+    if scenario.controller.b_hat != "estimate":
+        return float(scenario.controller.b_hat), given, None
+    estimation = estimation or estimate(scenario)
+    values = {**given, **estimation.x}
+    b_hat = values.pop("b", None)
+    if b_hat is None:
+        raise SimulationError("controller.b_hat = 'estimate' but the estimation has no b")
+    return float(b_hat), values, estimation
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+def _fmt(x) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
+
+
+def diverged_message(scenario: Scenario, b_hat: float, t: float, x) -> str:
+    """Why a run may have diverged, from the scenario's own numbers."""
+    p, c = scenario.plant, scenario.controller
+    causes = []
+    if np.sign(b_hat) != np.sign(p.b):
+        causes.append(f"controller.b_hat = {b_hat:g} has the opposite sign of plant.b = {p.b:g}")
+    bound = p.disturbance_bound
+    if bound is not None and c.eta < bound:
+        causes.append(f"controller.eta = {c.eta:g} < plant.disturbance_bound = {bound:g}")
+    authority = abs(p.b) * min(p.u_max, -p.u_min)
+    if bound is not None and authority <= bound:
+        causes.append(f"|b| * min(u_max, -u_min) = {authority:.4g} <= D = {bound:g}: the "
+                      "actuator cannot cancel the disturbance")
+    if not all(np.isfinite(x)):
+        causes.insert(0, "f(x, t) became undefined or overflowed (e.g. log or sqrt of a "
+                         "negative number, or exp of a large one)")
+    if not causes:
+        causes.append("the saturated loop may be unstable for these gains and limits, or f grows "
+                      "faster than the input can counter (check plant.f, controller.c, "
+                      "controller.eta and the limits)")
+    state = "non-finite" if not all(np.isfinite(x)) else \
+        f"above simulation.state_limit = {scenario.simulation.state_limit:g}"
+    return (f"the run diverged at t = {t:.6g} s: state {_fmt(x)} is {state}. Likely cause: "
+            + "; ".join(causes))

@@ -1,0 +1,162 @@
+"""DE against PSO over R seeds, done fairly (the paper's Figure 3).
+
+For every seed r both optimisers start from the same initial population (Eq. 5)
+and spend the same number of evaluations, NP (G + 1), on the same data and the
+same J. Both run all G generations, so the whole convergence history is
+recorded; "generations until J <= tol" is read off the history. Where J is
+linear in the parameters, the closed-form least-squares estimate is the exact
+reference.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .criterion import build_criterion
+from .estimate import initial_population, minimize, streams
+from .identification import run_experiment
+from ..scenario.spec import Scenario
+
+__all__ = ["Comparison", "compare_optimizers", "DEFAULT_THRESHOLD"]
+
+#: J threshold for "converged" when ``estimation.tol`` is 0.
+DEFAULT_THRESHOLD = 1e-10
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Histories and final estimates of DE and PSO over R seeds.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Estimated parameters.
+    true_values : ndarray, shape (k,)
+    histories : dict of str to ndarray, shape (R, G + 1)
+        Best J per generation for ``"de"`` and ``"pso"``, generation 0 first.
+    estimates : dict of str to ndarray, shape (R, k)
+    nfev : dict of str to ndarray, shape (R,)
+        Candidates evaluated per run (equal for both methods by construction).
+    wall_time : dict of str to ndarray, shape (R,)
+        Seconds per run.
+    population : int
+        NP.
+    threshold : float
+        J level used for "generations until J <= tol".
+    lstsq : ndarray, shape (k,), or None
+        Closed-form least-squares estimate, when J is linear in the parameters.
+    data : str
+        The identification data.
+    """
+
+    names: tuple[str, ...]
+    true_values: NDArray[np.float64]
+    histories: dict[str, NDArray[np.float64]]
+    estimates: dict[str, NDArray[np.float64]]
+    nfev: dict[str, NDArray[np.int64]]
+    wall_time: dict[str, NDArray[np.float64]]
+    population: int
+    threshold: float
+    lstsq: NDArray[np.float64] | None
+    data: str
+
+    @property
+    def repeats(self) -> int:
+        """R."""
+        return len(self.histories["de"])
+
+    def quantiles(self, method: str) -> NDArray[np.float64]:
+        """25 %, 50 % and 75 % of best J per generation, shape (3, G + 1)."""
+        return np.quantile(self.histories[method], [0.25, 0.5, 0.75], axis=0)
+
+    def generations_to_threshold(self, method: str) -> NDArray[np.float64]:
+        """First generation with best J <= threshold, per run (NaN if never), shape (R,)."""
+        hit = self.histories[method] <= self.threshold
+        first = np.argmax(hit, axis=1).astype(float)
+        first[~hit.any(axis=1)] = np.nan
+        return first
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """Per method: medians of generations and evaluations to the threshold, of
+        final J, of max |theta_hat - theta|, of wall time; and the share of runs
+        that reached the threshold."""
+        out = {}
+        for method in ("de", "pso"):
+            gens = self.generations_to_threshold(method)
+            reached = ~np.isnan(gens)
+            error = np.max(np.abs(self.estimates[method] - self.true_values), axis=1)
+            out[method] = {
+                "reached_fraction": float(np.mean(reached)),
+                "median_generations_to_threshold":
+                    float(np.median(gens[reached])) if reached.any() else float("nan"),
+                "median_evaluations_to_threshold":
+                    float(np.median((gens[reached] + 1) * self.population))
+                    if reached.any() else float("nan"),
+                "median_final_J": float(np.median(self.histories[method][:, -1])),
+                "median_max_abs_error": float(np.median(error)),
+                "worst_max_abs_error": float(np.max(error)),
+                "median_wall_time": float(np.median(self.wall_time[method])),
+                "evaluations_per_run": float(np.median(self.nfev[method])),
+            }
+        return out
+
+
+def compare_optimizers(scenario: Scenario, *, repeats: int | None = None,
+                       progress: Callable[[int, int], None] | None = None) -> Comparison:
+    """Run DE and PSO from R shared initial populations on the scenario's experiment.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``[estimation]`` gives the experiment, F, CR, NP, G, the seed and R.
+    repeats : int, optional
+        R; default ``estimation.repeats``.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each seed (the CLI draws a bar).
+
+    Returns
+    -------
+    Comparison
+
+    References
+    ----------
+    Figure 3 (a) DE and (b) PSO; Eqs. 5-10.
+    """
+    spec = replace(scenario.estimation, tol=0.0)  # full histories for both
+    repeats = repeats or spec.repeats
+    exp_rng, _ = streams(spec.seed)
+    data = run_experiment(scenario, exp_rng)
+    crit = build_criterion(scenario, data)
+    truth = np.array([scenario.plant.b if k == "b" else scenario.plant.params[k]
+                      for k in crit.names])
+    hist: dict[str, list] = {"de": [], "pso": []}
+    est: dict[str, list] = {"de": [], "pso": []}
+    nfev: dict[str, list] = {"de": [], "pso": []}
+    wall: dict[str, list] = {"de": [], "pso": []}
+    for r in range(repeats):
+        seeds = np.random.SeedSequence([spec.seed, r]).spawn(3)
+        init = initial_population(crit, spec.population, np.random.default_rng(seeds[0]))
+        for method, seed in (("de", seeds[1]), ("pso", seeds[2])):
+            start = time.perf_counter()
+            run = minimize(crit, spec, method, np.random.default_rng(seed), init=init.copy())
+            wall[method].append(time.perf_counter() - start)
+            hist[method].append(run.history)
+            est[method].append(run.x)
+            nfev[method].append(run.nfev)
+        if progress is not None:
+            progress(r + 1, repeats)
+    lstsq = minimize(crit, spec, "lstsq", np.random.default_rng(0)).x if crit.linear else None
+    return Comparison(
+        names=crit.names, true_values=truth,
+        histories={k: np.array(v) for k, v in hist.items()},
+        estimates={k: np.array(v) for k, v in est.items()},
+        nfev={k: np.array(v) for k, v in nfev.items()},
+        wall_time={k: np.array(v) for k, v in wall.items()},
+        population=spec.population,
+        threshold=scenario.estimation.tol or DEFAULT_THRESHOLD,
+        lstsq=lstsq, data=data.description)

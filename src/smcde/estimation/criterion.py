@@ -1,0 +1,233 @@
+"""The optimisation criterion J of Eq. 10, for a whole population at once.
+
+J(theta) = 1/2 sum_i (y_i - y_hat_i(theta))^2, with
+
+* equation-error data (Eq. 9): y_i the measured x_n'(t_i) and
+  y_hat_i = f(x(t_i), t_i; theta) + b u_i; or, when the file gives
+  Y = x_n' - f directly, y_i = Y_i and y_hat_i = b u_i (Eq. 9 as printed);
+* output-error data: y_i the logged output and y_hat_i the output of the model
+  simulated under the logged input (zero-order hold) from the logged initial state.
+
+The disturbance is unknown to the model (as in the paper) unless
+``estimation.known_disturbance = true``: then the scenario's d(t) is part of the
+model (subtracted from the equation-error target, added in the output-error
+simulation).
+
+theta holds b and/or named parameters of f. Where y_hat is linear in theta (the
+equation-error form with f linear in its unknown parameters), the criterion also
+carries the regressors, so least squares gives the exact minimiser.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+from numpy.typing import NDArray
+
+from ..errors import DataError, ScenarioError
+from ..scenario.expressions import T, parse_expression
+from .identification import (
+    EquationErrorData,
+    OutputErrorData,
+    experiment_model,
+    model_function,
+    open_loop,
+)
+from ..model.plant import f_expression
+from ..scenario.spec import Scenario
+
+__all__ = ["Criterion", "build_criterion"]
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """J of Eq. 10 over a box of parameters.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Parameter names, in the column order of theta.
+    lower, upper : ndarray, shape (k,)
+        Bounds from ``[estimation.parameters]``.
+    evaluate : callable
+        ``evaluate(theta) -> J`` with theta of shape (P, k) and J of shape (P,);
+        non-finite values (a diverging model) are returned as +inf.
+    form : str
+        ``"equation-error"`` or ``"output-error"``.
+    regressors : ndarray, shape (N, k), or None
+        When y_hat = offset + regressors @ theta (J linear-in-parameters least squares).
+    offset, target : ndarray, shape (N,), or None
+        The parts of that linear model.
+    """
+
+    names: tuple[str, ...]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    evaluate: Callable[[np.ndarray], np.ndarray]
+    form: str
+    regressors: NDArray[np.float64] | None = None
+    offset: NDArray[np.float64] | None = None
+    target: NDArray[np.float64] | None = None
+
+    @property
+    def linear(self) -> bool:
+        """True if least squares gives the exact minimiser of J."""
+        return self.regressors is not None
+
+
+def _half_sse(residual: np.ndarray) -> np.ndarray:
+    with np.errstate(all="ignore"):
+        value = 0.5 * np.sum(np.square(residual), axis=-1)
+    return np.where(np.isfinite(value), value, np.inf)
+
+
+def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorData
+                    ) -> Criterion:
+    """J for the parameters of ``[estimation.parameters]`` on the given data.
+
+    Raises
+    ------
+    ScenarioError
+        If no parameter is to be estimated, or a parameter other than b is asked
+        for on data that give Y = x_n' - f directly.
+
+    References
+    ----------
+    Eqs. 9 and 10.
+    """
+    bounds = scenario.estimation.parameters
+    if not bounds:
+        raise ScenarioError("estimation.parameters: no parameter to estimate; give bounds, "
+                            "e.g. b = [1.0, 50.0]")
+    names = tuple(bounds)
+    _check_well_posed(data, names)
+    lower = np.array([bounds[k][0] for k in names])
+    upper = np.array([bounds[k][1] for k in names])
+    free = [k for k in names if k != "b"]
+    b_known = _known_b(scenario, names)
+    if isinstance(data, OutputErrorData):
+        evaluate = _output_error(scenario, data, names, free, b_known)
+        return Criterion(names, lower, upper, evaluate, "output-error")
+    if data.x is None:
+        if free:
+            raise ScenarioError(f"estimation.parameters: {', '.join(free)} cannot be estimated "
+                                "from a file with columns u, Y (Y = x_n' - f already has f "
+                                "subtracted); give t, u and the state, or estimate b only")
+        target, offset, regressors = data.target, np.zeros_like(data.u), data.u[:, None]
+    else:
+        target = data.target
+        d = known_disturbance(scenario)
+        if d is not None:  # the model knows d(t): take it out of the target
+            target = target - np.array([d(v) for v in data.t])
+        offset, regressors = _linear_parts(scenario, data, names, free, b_known)
+
+    def evaluate_linear(theta: np.ndarray) -> np.ndarray:
+        return _half_sse(target[None, :] - offset[None, :] - theta @ regressors.T)
+
+    if regressors is not None:
+        rank = np.linalg.matrix_rank(regressors)
+        if rank < len(names):
+            raise DataError("identification data", f"the regressors of {', '.join(names)} have "
+                            f"rank {rank} < {len(names)}: the parameters cannot be told apart "
+                            "from these data (a constant or proportional input?); excite the "
+                            "plant differently")
+        return Criterion(names, lower, upper, evaluate_linear, "equation-error", regressors,
+                         offset, target)
+    f = experiment_model(scenario, free)
+    x_cols = list(data.x.T)
+    b_col = names.index("b") if "b" in names else None
+    f_cols = [names.index(k) for k in free]
+
+    def evaluate_nonlinear(theta: np.ndarray) -> np.ndarray:
+        b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
+        params = [theta[:, j][:, None] for j in f_cols]
+        with np.errstate(all="ignore"):
+            pred = f(*[c[None, :] for c in x_cols], data.t[None, :], *params) \
+                + b[:, None] * data.u[None, :]
+        return _half_sse(target[None, :] - pred)
+
+    return Criterion(names, lower, upper, evaluate_nonlinear, "equation-error")
+
+
+def known_disturbance(scenario: Scenario) -> Callable[[float], float] | None:
+    """d(t) of the scenario as a callable if ``estimation.known_disturbance``, else None."""
+    if not scenario.estimation.known_disturbance:
+        return None
+    p = scenario.plant
+    expr = parse_expression(p.disturbance, key="plant.disturbance", parameters=p.params,
+                            allow_state=False).expr
+    expr = expr.subs({sp.Symbol(k, real=True): v for k, v in p.params.items()})
+    return sp.lambdify((T,), expr, modules="math")
+
+
+def _check_well_posed(data: EquationErrorData | OutputErrorData,
+                      names: tuple[str, ...]) -> None:
+    """Refuse data from which the parameters cannot be identified, before any optimiser."""
+    u = data.u
+    if len(u) < len(names):
+        raise DataError("identification data", f"{len(u)} samples for {len(names)} unknowns "
+                        f"({', '.join(names)}): need at least as many samples as unknowns")
+    if "b" in names and np.all(u == 0):
+        raise DataError("identification data", "the input u is identically 0: b cannot be "
+                        "identified; use an excitation that moves the input")
+    if len(names) > 1 and np.ptp(u) == 0:
+        raise DataError("identification data", f"the input is constant ({u[0]:g}) with "
+                        f"{len(names)} unknowns: they cannot be told apart; use a varying "
+                        "excitation")
+
+
+def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
+    if "b" in names:
+        return float("nan")
+    b_hat = scenario.controller.b_hat
+    if b_hat == "estimate":
+        raise ScenarioError("estimation.parameters: controller.b_hat = 'estimate' but b has no "
+                            "bounds; add b = [lower, upper]")
+    return float(b_hat)
+
+
+def _linear_parts(scenario: Scenario, data: EquationErrorData, names: tuple[str, ...],
+                  free: list[str], b_known: float
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Offset and regressors if f(x, t; theta) + b u is linear in theta, else (.., None)."""
+    p = scenario.plant
+    known = {k: v for k, v in p.params.items() if k not in free}
+    expr = f_expression(scenario, known)
+    syms = {k: sp.Symbol(k, real=True) for k in free}
+    if any(sp.simplify(sp.diff(expr, syms[a], syms[b])) != 0
+           for a, b in itertools.combinations_with_replacement(free, 2)):
+        return np.zeros_like(data.u), None
+    def on_data(e: sp.Expr) -> np.ndarray:
+        fn = model_function(e, p.order, [])
+        return np.broadcast_to(np.asarray(fn(*data.x.T, data.t), dtype=float),
+                               data.t.shape).astype(float)
+
+    offset = on_data(expr.subs({s: 0 for s in syms.values()}))
+    columns = []
+    for name in names:
+        columns.append(data.u if name == "b" else on_data(sp.diff(expr, syms[name])))
+    if "b" not in names:
+        offset = offset + b_known * data.u
+    return offset, np.column_stack(columns)
+
+
+def _output_error(scenario: Scenario, data: OutputErrorData, names: tuple[str, ...],
+                  free: list[str], b_known: float) -> Callable[[np.ndarray], np.ndarray]:
+    f = experiment_model(scenario, free)
+    d = known_disturbance(scenario)
+    b_col = names.index("b") if "b" in names else None
+    f_cols = [names.index(k) for k in free]
+    substeps = scenario.simulation.substeps
+
+    def evaluate(theta: np.ndarray) -> np.ndarray:
+        b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
+        with np.errstate(all="ignore"):
+            x = open_loop(f, theta[:, f_cols], b, data.t, data.u, data.x0, substeps=substeps,
+                          disturbance=d)
+        return _half_sse(data.y[None, :] - x[:, :, 0])
+
+    return evaluate

@@ -1,0 +1,235 @@
+"""The identification experiment and the data the criterion J is computed on (Eq. 9).
+
+The experiment drives the *true* plant of a scenario open loop with an excitation
+inside the actuator limits (multisine by default, PRBS, or an expression of t),
+samples N points and records, for the equation-error form of Eq. 9,
+
+    x_n'(t_i) = f(x(t_i), t_i) + b u_i (+ d(t_i) if the disturbance is on),
+
+optionally with Gaussian measurement noise on x_n'. With clean data and no
+disturbance, Y_i = x_n'(t_i) - f(x(t_i), t_i) = b u_i exactly, so J -> 0 at the
+true parameters: that is the paper's setting (its Figure 3 reaches J = 0).
+
+The same open-loop integrator, vectorised over a population of parameter sets,
+serves the output-error form (a model simulated under a logged input).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+from numpy.typing import NDArray
+
+from ..scenario.expressions import T, evaluate_on_grid, parse_expression, state_symbols
+from ..model.plant import Plant, f_expression
+from ..scenario.spec import Scenario
+
+__all__ = [
+    "EquationErrorData",
+    "OutputErrorData",
+    "excitation_signal",
+    "run_experiment",
+    "model_function",
+    "open_loop",
+    "experiment_model",
+]
+
+
+@dataclass(frozen=True)
+class EquationErrorData:
+    """Samples for the equation-error criterion (Eq. 9).
+
+    Attributes
+    ----------
+    t, u : ndarray, shape (N,)
+        Sample times and applied input.
+    x : ndarray, shape (N, n) or None
+        Measured state; None when the file gave Y = x_n' - f directly.
+    target : ndarray, shape (N,)
+        Measured x_n'(t_i) when ``x`` is given (model f(x, t) + b u), otherwise
+        Y_i = x_n'(t_i) - f(x(t_i), t_i) (model b u, Eq. 9 as printed).
+    description : str
+        Where the data came from (experiment settings or file), for reports.
+    """
+
+    t: NDArray[np.float64]
+    u: NDArray[np.float64]
+    x: NDArray[np.float64] | None
+    target: NDArray[np.float64]
+    description: str
+
+
+@dataclass(frozen=True)
+class OutputErrorData:
+    """A logged run for the output-error criterion: input u, output y, initial state.
+
+    Attributes
+    ----------
+    t, u, y : ndarray, shape (N,)
+    x0 : ndarray, shape (n,)
+        Initial state of the model: x_1(0) = y[0], the others from the logged
+        columns x_2..x_n when present, else 0 (listed in ``assumed_zero``).
+    assumed_zero : tuple of str
+        Initial states not in the log and taken as 0.
+    description : str
+    """
+
+    t: NDArray[np.float64]
+    u: NDArray[np.float64]
+    y: NDArray[np.float64]
+    x0: NDArray[np.float64]
+    assumed_zero: tuple[str, ...]
+    description: str
+
+
+def excitation_signal(kind: str, t: np.ndarray, amplitude: float,
+                      rng: np.random.Generator) -> np.ndarray:
+    """The excitation input on the sample grid, |u| <= amplitude.
+
+    Parameters
+    ----------
+    kind : str
+        ``"multisine"`` (six sines at multiples of 1/T with random phases, scaled so
+        max |u| = amplitude), ``"prbs"`` (a random binary sequence +-amplitude,
+        each level held for N/40 samples, at least one), or an expression of t
+        (used as written: ``amplitude`` does not apply, the actuator clips it).
+    t : ndarray, shape (N,)
+    amplitude : float
+    rng : numpy.random.Generator
+        Phases or switching; the same generator state gives the same signal.
+    """
+    count = len(t)
+    span = (t[-1] - t[0]) + (t[1] - t[0] if count > 1 else 1.0)
+    if kind == "multisine":
+        harmonics = np.array([1, 2, 3, 5, 8, 13])
+        phases = rng.uniform(0, 2 * np.pi, size=len(harmonics))
+        u = np.sin(2 * np.pi * np.outer(t - t[0], harmonics) / span + phases).sum(axis=1)
+        peak = np.max(np.abs(u))
+        return amplitude * u / peak if peak > 0 else u
+    if kind == "prbs":
+        hold = max(1, count // 40)
+        levels = rng.choice([-1.0, 1.0], size=count // hold + 1)
+        return amplitude * np.repeat(levels, hold)[:count]
+    expr = parse_expression(kind, key="estimation.excitation", allow_state=False).expr
+    return evaluate_on_grid(expr, t)
+
+
+def model_function(expr: sp.Expr, order: int, free: list[str]) -> Callable[..., np.ndarray]:
+    """f as a NumPy callable ``f(x1, ..., xn, t, *free_params)``, broadcasting."""
+    syms = [sp.Symbol(name, real=True) for name in free]
+    return sp.lambdify((*state_symbols(order), T, *syms), expr, modules="numpy")
+
+
+def open_loop(f: Callable[..., np.ndarray], params: np.ndarray, b: np.ndarray,
+              t: np.ndarray, u: np.ndarray, x0: np.ndarray, *, substeps: int = 1,
+              disturbance: Callable[[float], float] | None = None) -> np.ndarray:
+    """Integrate x_n' = f(x, t; params) + b u + d(t) under a zero-order-held input.
+
+    One call integrates a whole population of P parameter sets at once.
+
+    Parameters
+    ----------
+    f : callable
+        From :func:`model_function`.
+    params : ndarray, shape (P, k)
+        Values of the free parameters of f, one row per member.
+    b : ndarray, shape (P,)
+    t, u : ndarray, shape (N,)
+        Sample times and inputs; u[i] is held on [t_i, t_{i+1}).
+    x0 : ndarray, shape (n,) or (P, n)
+    substeps : int
+        RK4 steps per sample interval.
+    disturbance : callable, optional
+        d(t); None means no disturbance.
+
+    Returns
+    -------
+    ndarray, shape (P, N, n)
+        The state at every t_i.
+    """
+    b = np.asarray(b, dtype=float)
+    members = b.shape[0]
+    n = np.shape(x0)[-1]
+    x = np.broadcast_to(np.asarray(x0, dtype=float), (members, n)).copy()
+    cols = [params[:, j] for j in range(params.shape[1])]
+    out = np.empty((members, len(t), n))
+    d = disturbance or (lambda _t: 0.0)
+
+    def rhs(state: np.ndarray, time: float, drive: np.ndarray) -> np.ndarray:
+        dx = np.empty_like(state)
+        dx[:, :-1] = state[:, 1:]
+        dx[:, -1] = f(*state.T, time, *cols) + drive + d(time)
+        return dx
+
+    for i in range(len(t)):
+        out[:, i] = x
+        if i == len(t) - 1:
+            break
+        h = (t[i + 1] - t[i]) / substeps
+        drive = b * u[i]
+        for j in range(substeps):
+            tj = t[i] + j * h
+            k1 = rhs(x, tj, drive)
+            k2 = rhs(x + 0.5 * h * k1, tj + 0.5 * h, drive)
+            k3 = rhs(x + 0.5 * h * k2, tj + 0.5 * h, drive)
+            k4 = rhs(x + h * k3, tj + h, drive)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return out
+
+
+def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = None
+                   ) -> EquationErrorData:
+    """Run the identification experiment of ``[estimation]`` on the true plant.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    rng : Generator or int, optional
+        Excitation phases and measurement noise; default ``estimation.seed``.
+
+    Returns
+    -------
+    EquationErrorData
+        With the measured state and x_n' (the target of the f(x, t) + b u model).
+
+    References
+    ----------
+    Eq. 9 (Y = b u), Section 3.2.
+    """
+    spec = scenario.estimation
+    if rng is None:  # the experiment stream of estimation.seed, as smcde.estimate uses
+        rng = np.random.default_rng(np.random.SeedSequence(spec.seed).spawn(2)[0])
+    rng = np.random.default_rng(rng)
+    plant = Plant.from_scenario(scenario)
+    n = plant.order
+    t = np.arange(spec.samples) * spec.sample_time
+    limit = min(plant.u_max, -plant.u_min)
+    raw = excitation_signal(spec.excitation, t, spec.amplitude * limit, rng)
+    u = np.clip(raw, plant.u_min, plant.u_max)  # the actuator saturates a user signal
+    clipped = float(np.mean(u != raw))
+    f = model_function(plant.f, n, [])
+    d_expr = plant.disturbance if spec.disturbance else sp.Integer(0)
+    d_fn = sp.lambdify((T,), d_expr, modules="math")
+    x = open_loop(f, np.zeros((1, 0)), np.array([plant.b]), t, u, plant.x0,
+                  substeps=scenario.simulation.substeps, disturbance=d_fn)[0]
+    xn_dot = np.broadcast_to(f(*x.T, t), t.shape) + plant.b * u + np.array(
+        [d_fn(v) for v in t])
+    noise = rng.normal(0.0, spec.noise, size=t.shape) if spec.noise > 0 else 0.0
+    parts = [f"{spec.excitation} excitation, {spec.samples} samples every "
+             f"{spec.sample_time:g} s, amplitude {spec.amplitude:g} x limit",
+             "disturbance on" if spec.disturbance else "disturbance off",
+             *([f"excitation clipped by the actuator in {100 * clipped:.0f} % of the samples"]
+               if clipped else []),
+             f"noise std {spec.noise:g}" if spec.noise > 0 else "noise-free"]
+    return EquationErrorData(t=t, u=u, x=x, target=xn_dot + noise,
+                             description=", ".join(parts))
+
+
+def experiment_model(scenario: Scenario, free: list[str]) -> Callable[..., np.ndarray]:
+    """f(x, t; free params) with the other parameters at their scenario values."""
+    p = scenario.plant
+    known = {k: v for k, v in p.params.items() if k not in free}
+    return model_function(f_expression(scenario, known), p.order, free)

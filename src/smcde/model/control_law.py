@@ -1,0 +1,153 @@
+"""The sliding surface (Eq. 2) and the control law of Theorem 3.1 (Eq. 14).
+
+With the compensated error e = y - y_d - lambda_1 (Section 3.3),
+
+    e^(i) = x_{i+1} - y_d^(i) - lambda_1^(i),   i = 0 .. n-1,
+    s = sum_{i=1}^{n} c_i e^(i-1),   c_n = 1,                                (Eq. 2)
+
+and the law v = M / b_hat with (Eq. 14, rearranged: sum c_i x_{i+1} - sum c_i y_d^(i)
+- sum c_i lambda_1^(i) over i < n is sum c_i e^(i))
+
+    M = -sum_{i=1}^{n-1} c_i e^(i) + y_d^(n) + (A^n)[0,:] lambda - f_hat(x, t)
+        - eta * sw(s) - k * s.
+
+``sw`` is ``sign`` (the paper), ``sat(s / phi)`` or ``tanh(s / phi)``; ``k`` is an
+optional exponential reaching term (k = 0 is the paper's law). With
+``auxiliary = false`` lambda stays 0: plain sliding-mode control with saturation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .auxiliary import lambda1_rows
+from ..engine.kernel import SWITCHING_CODES, control_law, switching
+from .plant import f_callable, f_expression
+from ..scenario.spec import Scenario
+
+__all__ = ["Controller", "switching_function"]
+
+
+def switching_function(kind: str, boundary_layer: float) -> Callable[[float], float]:
+    """The switching function sw(s) of the reaching law, as the compiled loop computes it.
+
+    Parameters
+    ----------
+    kind : {"sign", "sat", "tanh"}
+    boundary_layer : float
+        phi > 0, for ``sat`` and ``tanh``.
+    """
+    if kind not in SWITCHING_CODES:
+        raise ValueError(f"controller.switching = {kind!r}: expected sign, sat or tanh")
+    code = SWITCHING_CODES[kind]
+    return lambda s: float(switching(code, float(s), float(boundary_layer)))
+
+
+@dataclass(frozen=True)
+class Controller:
+    """The sampled controller of Theorem 3.1.
+
+    Attributes
+    ----------
+    c : ndarray, shape (n,)
+        Surface coefficients c_1..c_n, c_n = 1.
+    eta, k : float
+        Switching gain (eta >= D in Theorem 3.1) and reaching gain.
+    m : ndarray, shape (n,)
+        Auxiliary poles m_i > 0 (Eq. 11).
+    rows : ndarray, shape (n + 1, n)
+        First rows of A^i, i = 0..n (Eqs. 13-14).
+    b_hat : float
+        The estimate of b used in v = M / b_hat and in Eq. 11.
+    f_hat : callable
+        The model of f the controller uses, ``f_hat(x1, ..., xn, t)``.
+    """
+
+    c: np.ndarray
+    eta: float
+    k: float
+    m: np.ndarray
+    rows: np.ndarray
+    switching: str
+    boundary_layer: float
+    b_hat: float
+    auxiliary: bool
+    f_hat: Callable[..., float]
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, *, b_hat: float | None = None,
+                      params: dict[str, float] | None = None) -> Controller:
+        """The controller of a validated scenario.
+
+        Parameters
+        ----------
+        scenario : Scenario
+        b_hat : float, optional
+            Overrides ``controller.b_hat`` (needed when it is ``"estimate"``).
+        params : dict, optional
+            Values of f's parameters the controller uses (f_hat); by default
+            ``controller.params``, else the true ``plant.params`` (f is known, as in
+            the paper).
+        """
+        cs, p = scenario.controller, scenario.plant
+        b_hat = cs.b_hat if b_hat is None else b_hat
+        if isinstance(b_hat, str):
+            raise ValueError("controller.b_hat = 'estimate': pass the estimate as b_hat")
+        values = {**p.params, **cs.params, **(params or {})}
+        return cls(
+            c=np.array(cs.c, dtype=float),
+            eta=cs.eta,
+            k=cs.k,
+            m=np.array(cs.m, dtype=float),
+            rows=lambda1_rows(cs.m),
+            switching=cs.switching,
+            boundary_layer=cs.boundary_layer,
+            b_hat=float(b_hat),
+            auxiliary=cs.auxiliary,
+            f_hat=f_callable(f_expression(scenario, values), p.order),
+        )
+
+    @property
+    def order(self) -> int:
+        """n."""
+        return len(self.c)
+
+    def control(self, t: float, x: np.ndarray, y_d: np.ndarray, lambda_: np.ndarray
+                ) -> tuple[float, float, float]:
+        """The law at one sample, through the compiled law the closed loop uses.
+
+        Parameters
+        ----------
+        t : float
+        x : array_like, shape (n,)
+        y_d : array_like, shape (n + 1,)
+            y_d^(0) .. y_d^(n).
+        lambda_ : array_like, shape (n,)
+
+        Returns
+        -------
+        e : float
+            Compensated error e = y - y_d - lambda_1.
+        s : float
+            Sliding variable (Eq. 2).
+        v : float
+            Designed control v = M / b_hat (Eq. 14).
+
+        Examples
+        --------
+        >>> from smcde import load_scenario
+        >>> ctrl = Controller.from_scenario(load_scenario("paper-motor"), b_hat=23.0)
+        >>> e, s, v = ctrl.control(0.0, [0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0])
+        >>> round(v, 6)   # (-c_1 (0 - 1) - eta sgn(s)) / b_hat with s = -1
+        0.891304
+        """
+        x = np.asarray(x, dtype=float)
+        e, s, v = control_law(x, np.asarray(y_d, dtype=float)[None, :], 0,
+                              np.asarray(lambda_, dtype=float),
+                              self.c, self.rows, self.eta, self.k,
+                              SWITCHING_CODES[self.switching], self.boundary_layer, self.b_hat,
+                              float(self.f_hat(*x, t)))
+        return float(e), float(s), float(v)

@@ -1,0 +1,68 @@
+"""The desired output y_d(t) and its derivatives (Assumption 2.1).
+
+Every derivative up to order n is computed symbolically with SymPy, never by
+finite differences, and evaluated on the sample grid at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp  # noqa: F401  (types in annotations)
+
+from ..scenario.expressions import derivatives, evaluate_on_grid, parse_expression
+from ..scenario.spec import Scenario
+
+__all__ = ["Reference"]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """y_d and its derivatives y_d^(0) .. y_d^(n).
+
+    Attributes
+    ----------
+    derivatives : tuple of sympy.Expr
+        ``derivatives[i]`` is d^i y_d / dt^i, i = 0 .. n.
+    """
+
+    derivatives: tuple[sp.Expr, ...]
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> Reference:
+        """Build y_d of a validated scenario with derivatives up to ``plant.order``."""
+        expr = parse_expression(scenario.reference.y_d, key="reference.y_d",
+                                allow_state=False).expr
+        return cls.from_expression(expr, scenario.plant.order)
+
+    @classmethod
+    def from_expression(cls, expr: sp.Expr, order: int) -> Reference:
+        """y_d given as a SymPy expression of ``t``, differentiated ``order`` times.
+
+        Raises
+        ------
+        ExpressionError
+            If y_d is not ``order`` times differentiable (see
+            :func:`smcde.expressions.derivatives`).
+        """
+        return cls(derivatives(expr, order, key="reference.y_d"))
+
+    @property
+    def order(self) -> int:
+        """The highest derivative kept, n."""
+        return len(self.derivatives) - 1
+
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
+        """y_d^(i)(t) on a grid.
+
+        Parameters
+        ----------
+        t : ndarray, shape (N,)
+
+        Returns
+        -------
+        ndarray, shape (N, n + 1)
+            Column i is the i-th derivative.
+        """
+        return np.column_stack([evaluate_on_grid(d, t) for d in self.derivatives])

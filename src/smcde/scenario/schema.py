@@ -1,0 +1,457 @@
+"""The scenario TOML schema: key names, types, defaults, ranges.
+
+The key names are a promised interface (see the README's scenario reference).
+:func:`validate` checks a raw mapping and collects every problem instead of
+stopping at the first, so a user fixes a file in one pass.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import numpy as np
+
+from ..errors import ExpressionError, Problem
+from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
+
+__all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "validate", "suggest", "default_c"]
+
+SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune")
+TOP_KEYS = ("name", "description", "notes", *SECTIONS)
+METHODS = ("de", "pso", "lstsq")
+EXCITATIONS = ("multisine", "prbs")
+SWITCHING = ("sign", "sat", "tanh")
+MAX_ORDER = 12
+MAX_STEPS = 20_000_000
+
+PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_bound", "x0",
+              "params")
+REFERENCE_KEYS = ("y_d", "mu")
+CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "auxiliary",
+                   "params")
+SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit")
+ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
+                   "excitation", "amplitude", "sample_time", "noise", "disturbance",
+                   "known_disturbance", "tol",
+                   "repeats", "parameters")
+TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
+             "plants", "bounds", "vary")
+TUNABLE = ("c", "eta", "k", "m", "boundary_layer")
+KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
+        "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS}
+_REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d", "controller.eta"}
+
+
+def suggest(word: str, choices: Iterable[str]) -> str:
+    """A ``"; did you mean 'x'?"`` hint for a misspelt key, or ``""``."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def default_c(order: int, pole: float = 10.0) -> tuple[float, ...]:
+    """Surface coefficients c_1..c_n of (s + pole)^(n-1), ascending, so c_n = 1 (Eq. 2)."""
+    coeffs = np.poly(np.full(order - 1, -pole)) if order > 1 else np.ones(1)
+    return tuple(float(v) for v in coeffs[::-1])
+
+
+class _Checker:
+    """Reads one key at a time, records problems, returns a value or None."""
+
+    def __init__(self, problems: list[Problem]):
+        self.problems = problems
+
+    def bad(self, key: str, value: Any, expected: str) -> None:
+        self.problems.append(Problem(key, f"= {_show(value)} is invalid: expected {expected}"))
+
+    def number(self, key: str, value: Any, ok: Callable[[float], bool] = lambda v: True,
+               expected: str = "a finite number") -> float | None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.bad(key, value, expected)
+            return None
+        try:
+            number = float(value)
+        except OverflowError:
+            number = math.inf
+        if not math.isfinite(number) or not ok(number):
+            self.bad(key, value, expected)
+            return None
+        return number
+
+    def integer(self, key: str, value: Any, lo: int, hi: int) -> int | None:
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            self.bad(key, value, f"an integer from {lo} to {hi}")
+            return None
+        return value
+
+    def vector(self, key: str, value: Any, n: int | None,
+               ok: Callable[[float], bool] = lambda v: True,
+               expected: str = "finite numbers") -> tuple[float, ...] | None:
+        what = f"a list of {n} {expected}" if n else f"a list of {expected}"
+        if not isinstance(value, list) or (n is not None and len(value) != n):
+            self.bad(key, value, what + (f" (one per state, plant.order = {n})" if n else ""))
+            return None
+        out = []
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or \
+                    not _finite(v) or not ok(float(v)):
+                self.bad(key, value, what)
+                return None
+            out.append(float(v))
+        return tuple(out)
+
+
+def _finite(v: int | float) -> bool:
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _section(data: Any, name: str, problems: list[Problem]) -> dict[str, Any]:
+    raw = data.get(name, {})
+    if not isinstance(raw, dict):
+        problems.append(Problem(name, f"= {_show(raw)} is invalid: expected a table [{name}]"))
+        return {}
+    for key in raw:
+        if key not in KEYS[name]:
+            problems.append(Problem(f"{name}.{key}", "unknown key" + suggest(key, KEYS[name])
+                                    + f"; known keys: {', '.join(KEYS[name])}"))
+    return raw
+
+
+def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
+    """Check a raw scenario mapping; append every problem found to ``problems``.
+
+    Returns the resolved values per section (meaningful only if no problem was added).
+    """
+    if not isinstance(data, dict):
+        problems.append(Problem("", "a scenario must be a TOML table"))
+        return {}
+    for key in data:
+        if key not in TOP_KEYS:
+            problems.append(Problem(key, "unknown top-level key" + suggest(key, TOP_KEYS)))
+    raw = {name: _section(data, name, problems) for name in SECTIONS}
+    for dotted in sorted(_REQUIRED):
+        section, key = dotted.split(".")
+        if key not in raw[section]:
+            problems.append(Problem(dotted, "is required"))
+    chk = _Checker(problems)
+    out: dict[str, Any] = {
+        "name": _text(chk, "name", data.get("name", "unnamed")),
+        "description": _text(chk, "description", data.get("description", "")),
+        "notes": _notes(chk, data.get("notes", {})),
+    }
+    plant = _plant(chk, raw["plant"])
+    order = plant.get("order") or 1
+    out["plant"] = plant
+    out["reference"] = _reference(chk, raw["reference"])
+    out["controller"] = _controller(chk, raw["controller"], order, plant.get("b"))
+    out["controller"]["params"] = _controller_params(chk, raw["controller"].get("params", {}),
+                                                     plant.get("params", {}))
+    out["simulation"] = _simulation(chk, raw["simulation"])
+    out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}))
+    out["tune"] = _tune(chk, raw["tune"])
+    if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
+        problems.append(Problem("estimation.parameters", "controller.b_hat = 'estimate' needs "
+                                "bounds for b (and any parameter of f to estimate), e.g. "
+                                "b = [1.0, 50.0]"))
+    if plant.get("order"):
+        _expressions(chk, plant, out["reference"])
+    return out
+
+
+def _text(chk: _Checker, key: str, value: Any) -> str:
+    if not isinstance(value, str):
+        chk.bad(key, value, "a string")
+        return ""
+    return value
+
+
+def _plant(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+    p: dict[str, Any] = {}
+    p["order"] = chk.integer("plant.order", raw["order"], 1, MAX_ORDER) if "order" in raw else None
+    n = p["order"]
+    p["f"] = raw.get("f", "0")
+    p["disturbance"] = raw.get("disturbance", "0")
+    p["b"] = chk.number("plant.b", raw["b"], lambda v: v != 0, "a finite nonzero number (b != 0)"
+                        ) if "b" in raw else None
+    p["u_max"] = chk.number("plant.u_max", raw["u_max"], lambda v: v > 0,
+                            "a positive number") if "u_max" in raw else None
+    if "u_min" in raw:
+        p["u_min"] = chk.number("plant.u_min", raw["u_min"], lambda v: v < 0,
+                                "a negative number (u_min < 0 < u_max)")
+    else:
+        p["u_min"] = -p["u_max"] if p["u_max"] is not None else None
+    p["disturbance_bound"] = (chk.number("plant.disturbance_bound", raw["disturbance_bound"],
+                                         lambda v: v >= 0, "a number >= 0")
+                              if "disturbance_bound" in raw else None)
+    p["x0"] = (chk.vector("plant.x0", raw["x0"], n) if "x0" in raw else
+               tuple(0.0 for _ in range(n or 0)))
+    p["params"] = _params(chk, raw.get("params", {}))
+    return p
+
+
+def _params(chk: _Checker, raw: Any) -> dict[str, float]:
+    if not isinstance(raw, dict):
+        chk.bad("plant.params", raw, "a table of name = number")
+        return {}
+    out = {}
+    reserved = set(FUNCTIONS) | set(CONSTANTS) | {"t", "b"}
+    for name, value in raw.items():
+        key = f"plant.params.{name}"
+        valid = isinstance(name, str) and name.isidentifier() and not name.startswith("_") \
+            and name not in reserved and not (name[0] == "x" and name.lstrip("x_").isdigit())
+        if not valid:
+            chk.bad(key, name, "a parameter name: an identifier that is not t, b, x<i>, "
+                               "a constant or a function name")
+            continue
+        v = chk.number(key, value)
+        if v is not None:
+            out[name] = v
+    return out
+
+
+def _controller_params(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, float]:
+    """``[controller.params]``: the controller's values of f's parameters (f-hat)."""
+    if not isinstance(raw, dict):
+        chk.bad("controller.params", raw, "a table of name = number")
+        return {}
+    out = {}
+    for name, value in raw.items():
+        key = f"controller.params.{name}"
+        if name not in params:
+            chk.problems.append(Problem(key, "not a parameter of plant.f" + suggest(str(name),
+                                        list(params)) + "; declare it in [plant.params]"))
+            continue
+        v = chk.number(key, value)
+        if v is not None:
+            out[name] = v
+    return out
+
+
+def _reference(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "y_d": raw.get("y_d", "0"),
+        "mu": chk.number("reference.mu", raw.get("mu", 0.01), lambda v: v > 0,
+                         "a positive number"),
+    }
+
+
+def _controller(chk: _Checker, raw: dict[str, Any], n: int, b: float | None) -> dict[str, Any]:
+    c: dict[str, Any] = {}
+    c["c"] = chk.vector("controller.c", raw["c"], n, lambda v: v > 0, "positive numbers") \
+        if "c" in raw else default_c(n)
+    if c["c"] is not None:
+        _check_surface(chk, c["c"])
+    c["eta"] = chk.number("controller.eta", raw["eta"], lambda v: v >= 0, "a number >= 0") \
+        if "eta" in raw else None
+    c["k"] = chk.number("controller.k", raw.get("k", 0.0), lambda v: v >= 0, "a number >= 0")
+    c["m"] = chk.vector("controller.m", raw["m"], n, lambda v: v > 0, "positive numbers") \
+        if "m" in raw else tuple(5.0 for _ in range(n))
+    sw = raw.get("switching", "sign")
+    if sw not in SWITCHING:
+        chk.bad("controller.switching", sw, " | ".join(SWITCHING)
+                + (suggest(sw, SWITCHING) if isinstance(sw, str) else ""))
+    c["switching"] = sw
+    c["boundary_layer"] = chk.number("controller.boundary_layer", raw.get("boundary_layer", 0.05),
+                                     lambda v: v > 0, "a positive number (phi)")
+    if raw.get("b_hat") == "estimate":
+        c["b_hat"] = "estimate"
+    elif "b_hat" in raw:
+        c["b_hat"] = chk.number("controller.b_hat", raw["b_hat"], lambda v: v != 0,
+                                "a finite nonzero number, or \"estimate\"")
+    else:
+        c["b_hat"] = b
+    aux = raw.get("auxiliary", True)
+    if not isinstance(aux, bool):
+        chk.bad("controller.auxiliary", aux, "true or false")
+    c["auxiliary"] = aux
+    return c
+
+
+def _check_surface(chk: _Checker, c: tuple[float, ...]) -> None:
+    """c_n = 1 and c_n s^(n-1) + ... + c_1 Hurwitz (Eq. 2)."""
+    if c[-1] != 1.0:
+        chk.problems.append(Problem("controller.c", f"= {list(c)} is invalid: the last "
+                                    "coefficient c_n must be 1 (the paper sets c_n = 1)"))
+        return
+    if len(c) < 2:
+        return
+    roots = np.roots(c[::-1])
+    if np.any(roots.real >= 0):
+        shown = ", ".join(f"{complex(r):.4g}".strip("()").replace("+0j", "") for r in roots)
+        chk.problems.append(Problem(
+            "controller.c", f"= {list(c)} is not Hurwitz: roots {shown}; every root of "
+            "c_n s^(n-1) + ... + c_1 must have a negative real part"))
+
+
+def _simulation(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+    s: dict[str, Any] = {}
+    s["t_final"] = chk.number("simulation.t_final", raw.get("t_final", 20.0), lambda v: v > 0,
+                              "a positive number of seconds")
+    s["sample_time"] = chk.number("simulation.sample_time", raw.get("sample_time", 0.001),
+                                  lambda v: v > 0, "a positive number of seconds")
+    s["substeps"] = chk.integer("simulation.substeps", raw.get("substeps", 1), 1, 1000)
+    s["state_limit"] = chk.number("simulation.state_limit", raw.get("state_limit", 1e6),
+                                  lambda v: v > 0, "a positive number")
+    tf, ts = s["t_final"], s["sample_time"]
+    if tf and ts:
+        steps = tf / ts
+        if steps < 1 or abs(steps - round(steps)) > 1e-6:
+            chk.bad("simulation.t_final", tf, f"a whole multiple (at least 1) of sample_time = "
+                    f"{ts} (t_final / sample_time = {steps:.12g})")
+        elif round(steps) * (s["substeps"] or 1) > MAX_STEPS:
+            chk.bad("simulation.t_final", tf, f"at most {MAX_STEPS:.0e} integration steps "
+                    "(t_final / sample_time x substeps), to bound memory")
+    return s
+
+
+def _expressions(chk: _Checker, plant: dict[str, Any], reference: dict[str, Any]) -> None:
+    """Parse f, d and y_d so a bad expression is reported with the other problems."""
+    names = list(plant["params"])
+    for key, text, state, params in (("plant.f", plant["f"], True, names),
+                                     ("plant.disturbance", plant["disturbance"], False, names),
+                                     ("reference.y_d", reference["y_d"], False, ())):
+        try:
+            parsed = parse_expression(text, key=key, order=plant["order"], parameters=params,
+                                      allow_state=state)
+            if key == "reference.y_d":
+                derivatives(parsed.expr, plant["order"], key=key, text=text)
+        except ExpressionError as exc:
+            chk.problems.extend(exc.problems)
+
+
+def _notes(chk: _Checker, raw: Any) -> dict[str, str]:
+    """``[notes]``: dotted key -> why that value was chosen (shown in reports)."""
+    if not isinstance(raw, dict) or not all(isinstance(v, str) for v in raw.values()):
+        chk.bad("notes", raw, 'a table of "section.key" = "reason" strings')
+        return {}
+    return dict(raw)
+
+
+def _estimation(chk: _Checker, raw: dict[str, Any], params: dict[str, float]) -> dict[str, Any]:
+    """``[estimation]``: the identification experiment and the optimiser (Eqs. 5-10)."""
+    e: dict[str, Any] = {}
+    method = raw.get("method", "de")
+    if method not in METHODS:
+        chk.bad("estimation.method", method, " | ".join(METHODS))
+    e["method"] = method
+    e["F"] = chk.number("estimation.F", raw.get("F", 0.7), lambda v: 0 < v <= 2,
+                        "a scale factor in (0, 2]")
+    e["CR"] = chk.number("estimation.CR", raw.get("CR", 0.6), lambda v: 0 <= v <= 1,
+                         "a crossover probability in [0, 1]")
+    e["population"] = chk.integer("estimation.population", raw.get("population", 50), 5, 100000)
+    e["generations"] = chk.integer("estimation.generations", raw.get("generations", 200), 1,
+                                   1000000)
+    e["seed"] = chk.integer("estimation.seed", raw.get("seed", 1), 0, 2**63 - 1)
+    e["samples"] = chk.integer("estimation.samples", raw.get("samples", 200), 1, 10_000_000)
+    exc = raw.get("excitation", "multisine")
+    if not isinstance(exc, str):
+        chk.bad("estimation.excitation", exc, "multisine, prbs, or an expression of t")
+    elif exc not in EXCITATIONS:
+        try:
+            parse_expression(exc, key="estimation.excitation", allow_state=False)
+        except ExpressionError as err:
+            chk.problems.extend(err.problems)
+    e["excitation"] = exc
+    e["amplitude"] = chk.number("estimation.amplitude", raw.get("amplitude", 0.8),
+                                lambda v: 0 < v <= 1, "a fraction of the input limit in (0, 1]")
+    e["sample_time"] = chk.number("estimation.sample_time", raw.get("sample_time", 0.01),
+                                  lambda v: v > 0, "a positive number of seconds")
+    e["noise"] = chk.number("estimation.noise", raw.get("noise", 0.0), lambda v: v >= 0,
+                            "a standard deviation >= 0")
+    dist = raw.get("disturbance", False)
+    if not isinstance(dist, bool):
+        chk.bad("estimation.disturbance", dist, "true or false")
+    e["disturbance"] = dist
+    known = raw.get("known_disturbance", False)
+    if not isinstance(known, bool):
+        chk.bad("estimation.known_disturbance", known, "true or false")
+    e["known_disturbance"] = known
+    e["tol"] = chk.number("estimation.tol", raw.get("tol", 0.0), lambda v: v >= 0,
+                          "a number >= 0 (0: run all generations)")
+    e["repeats"] = chk.integer("estimation.repeats", raw.get("repeats", 30), 1, 100000)
+    e["parameters"] = _bounds(chk, raw.get("parameters", {}), params)
+    return e
+
+
+def _bounds(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple[float, float]]:
+    if not isinstance(raw, dict):
+        chk.bad("estimation.parameters", raw, "a table of name = [lower, upper]")
+        return {}
+    known = ["b", *params]
+    out = {}
+    for name, value in raw.items():
+        key = f"estimation.parameters.{name}"
+        if not isinstance(name, str) or name not in known:
+            chk.problems.append(Problem(key, "unknown parameter" + suggest(str(name), known)
+                                        + f"; estimable: {', '.join(known)} (b, or a name "
+                                        "declared in [plant.params])"))
+            continue
+        pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
+        if pair is None:
+            continue
+        lo, hi = pair
+        if not lo < hi:
+            chk.bad(key, value, "lower < upper")
+        elif name == "b" and lo <= 0 <= hi:
+            chk.bad(key, value, "bounds that exclude 0 (b != 0), e.g. [1.0, 50.0]")
+        else:
+            out[name] = (lo, hi)
+    return out
+
+
+def _tune(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+    """``[tune]``: DE over controller gains (``smcde tune``)."""
+    t: dict[str, Any] = {}
+    t["population"] = chk.integer("tune.population", raw.get("population", 50), 5, 100000)
+    t["generations"] = chk.integer("tune.generations", raw.get("generations", 200), 1, 100000)
+    t["F"] = chk.number("tune.F", raw.get("F", 0.7), lambda v: 0 < v <= 2,
+                        "a scale factor in (0, 2]")
+    t["CR"] = chk.number("tune.CR", raw.get("CR", 0.6), lambda v: 0 <= v <= 1,
+                         "a crossover probability in [0, 1]")
+    t["seed"] = chk.integer("tune.seed", raw.get("seed", 1), 0, 2**63 - 1)
+    t["weight_ise"] = chk.number("tune.weight_ise", raw.get("weight_ise", 1.0),
+                                 lambda v: v >= 0, "a weight >= 0")
+    t["weight_tv"] = chk.number("tune.weight_tv", raw.get("weight_tv", 1e-4),
+                                lambda v: v >= 0, "a weight >= 0")
+    t["plants"] = chk.integer("tune.plants", raw.get("plants", 0), 0, 100000)
+    bounds = raw.get("bounds", {})
+    t["bounds"] = {}
+    if not isinstance(bounds, dict):
+        chk.bad("tune.bounds", bounds, "a table of gain = [lower, upper]")
+        bounds = {}
+    for name, value in bounds.items():
+        key = f"tune.bounds.{name}"
+        if name not in TUNABLE:
+            chk.problems.append(Problem(key, "not a tunable gain" + suggest(name, TUNABLE)
+                                        + f"; tunable: {', '.join(TUNABLE)}"))
+            continue
+        pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
+        if pair is None:
+            continue
+        if not pair[0] < pair[1]:
+            chk.bad(key, value, "lower < upper")
+        elif name in ("c", "m", "boundary_layer") and pair[0] <= 0:
+            chk.bad(key, value, "a positive lower bound")
+        elif pair[0] < 0:
+            chk.bad(key, value, "a lower bound >= 0")
+        else:
+            t["bounds"][name] = pair
+    vary = raw.get("vary", {})
+    if not isinstance(vary, dict) or not all(isinstance(v, str) for v in vary.values()):
+        chk.bad("tune.vary", vary, 'a table of key = "uniform(lo, hi)" strings')
+        vary = {}
+    t["vary"] = dict(vary)
+    if t["vary"] and not t["plants"]:
+        chk.problems.append(Problem("tune.plants", "is 0 but [tune.vary] is given: set the "
+                                    "number of sampled plants to average over"))
+    return t

@@ -1,0 +1,290 @@
+"""Scenarios: the TOML schema, its validation, and the built-in scenarios.
+
+A scenario is everything one closed-loop run needs: the plant of Eq. 1 with its
+actuator limits, the reference y_d, the controller of Theorem 3.1 and the
+sampling. :func:`load_scenario` reads a file or a built-in name, checks every key
+(type, range, length against ``plant.order``), reports all problems together, and
+returns a frozen :class:`Scenario` with every default filled in, so the resolved
+scenario written next to a run's outputs says exactly what was run.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from . import schema
+from ..errors import Problem, ScenarioError
+
+__all__ = [
+    "Scenario",
+    "PlantSpec",
+    "ReferenceSpec",
+    "ControllerSpec",
+    "SimulationSpec",
+    "EstimationSpec",
+    "TuneSpec",
+    "load_scenario",
+    "scenario_from_dict",
+    "builtin_scenarios",
+]
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """``[plant]``: the plant of Eq. 1 and its actuator (Figure 1)."""
+
+    order: int
+    f: str
+    b: float
+    u_max: float
+    u_min: float
+    disturbance: str
+    disturbance_bound: float | None
+    x0: tuple[float, ...]
+    params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """``[reference]``: the desired output y_d(t) and the accuracy mu of Section 2."""
+
+    y_d: str
+    mu: float
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """``[controller]``: the sliding surface (Eq. 2), auxiliary system (Eq. 11), law (Eq. 14)."""
+
+    c: tuple[float, ...]
+    eta: float
+    k: float
+    m: tuple[float, ...]
+    switching: str
+    boundary_layer: float
+    b_hat: float | str
+    auxiliary: bool
+    params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """``[simulation]``: horizon, controller sample time, internal RK4 steps per sample."""
+
+    t_final: float
+    sample_time: float
+    substeps: int
+    state_limit: float
+
+    @property
+    def n_samples(self) -> int:
+        """Number of logged rows, t_k = k Ts for k = 0 .. t_final / Ts."""
+        return int(round(self.t_final / self.sample_time)) + 1
+
+
+@dataclass(frozen=True)
+class EstimationSpec:
+    """``[estimation]``: identification experiment and optimiser (Section 3.2, Eqs. 5-10)."""
+
+    method: str
+    F: float
+    CR: float
+    population: int
+    generations: int
+    seed: int
+    samples: int
+    excitation: str
+    amplitude: float
+    sample_time: float
+    noise: float
+    disturbance: bool
+    known_disturbance: bool
+    tol: float
+    repeats: int
+    parameters: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """``[tune]``: DE over controller gains, and the cost it minimises."""
+
+    population: int
+    generations: int
+    F: float
+    CR: float
+    seed: int
+    weight_ise: float
+    weight_tv: float
+    plants: int
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    vary: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario with every default resolved.
+
+    Build one with :func:`load_scenario` or :func:`scenario_from_dict`; change one
+    with :meth:`with_values`, which validates again.
+    """
+
+    name: str
+    description: str
+    plant: PlantSpec
+    reference: ReferenceSpec
+    controller: ControllerSpec
+    simulation: SimulationSpec
+    estimation: EstimationSpec
+    tune: TuneSpec
+    notes: dict[str, str] = field(default_factory=dict)
+    source: str = ""
+    raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario as a TOML-ready mapping (``source`` left out)."""
+        plant = {k: v for k, v in vars(self.plant).items() if k != "params"}
+        if plant["disturbance_bound"] is None:
+            del plant["disturbance_bound"]
+        plant["x0"] = list(plant["x0"])
+        if self.plant.params:
+            plant["params"] = dict(self.plant.params)
+        controller = dict(vars(self.controller))
+        controller["c"], controller["m"] = list(controller["c"]), list(controller["m"])
+        if not controller["params"]:
+            del controller["params"]
+        estimation = dict(vars(self.estimation))
+        estimation["parameters"] = {k: list(v) for k, v in self.estimation.parameters.items()}
+        out = {"name": self.name, "description": self.description}
+        if self.notes:
+            out["notes"] = dict(self.notes)
+        tune = dict(vars(self.tune))
+        tune["bounds"] = {k: list(v) for k, v in self.tune.bounds.items()}
+        tune["vary"] = dict(self.tune.vary)
+        out.update(plant=plant, reference=dict(vars(self.reference)), controller=controller,
+                   simulation=dict(vars(self.simulation)), estimation=estimation, tune=tune)
+        return out
+
+    def to_toml(self) -> str:
+        """The resolved scenario as TOML text, loadable by :func:`load_scenario`."""
+        head = f"# resolved scenario {self.name!r}"
+        head += f" (from {self.source})\n" if self.source else "\n"
+        return head + tomli_w.dumps(self.to_dict())
+
+    def with_values(self, values: dict[str, Any]) -> Scenario:
+        """A copy with dotted keys replaced, e.g. ``{"plant.b": 20.0}``, validated again.
+
+        The change applies to the scenario as written, so defaults derived from other
+        keys (``u_min = -u_max``, ``b_hat = b``) follow the new values.
+        """
+        data = copy.deepcopy(self.raw) if self.raw else self.to_dict()
+        for dotted, value in values.items():
+            section, _, key = dotted.partition(".")
+            if not key or section not in schema.SECTIONS:
+                raise ScenarioError(Problem(dotted, "expected a dotted key like 'plant.b'"))
+            table = data.setdefault(section, {})
+            *parents, leaf = key.split(".")
+            for parent in parents:
+                table = table.setdefault(parent, {})
+                if not isinstance(table, dict):
+                    raise ScenarioError(Problem(dotted, f"{parent!r} is not a table"))
+            if not isinstance(table, dict):
+                raise ScenarioError(Problem(dotted, f"{section!r} is not a table"))
+            table[leaf] = value
+        return scenario_from_dict(data, source=self.source)
+
+
+def builtin_scenarios() -> dict[str, str]:
+    """Names and one-line descriptions of the built-in scenarios."""
+    out = {}
+    for entry in sorted(resources.files("smcde.scenario").joinpath("builtin").iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text(encoding="utf-8"))
+            out[entry.name[:-5]] = str(data.get("description", ""))
+    return out
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Load and validate a scenario from a TOML file or a built-in name.
+
+    Parameters
+    ----------
+    path_or_name : str or Path
+        A path to a ``.toml`` file, or a built-in name (see :func:`builtin_scenarios`).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        If the file does not exist, is not TOML, or any key is invalid; all problems
+        are listed together.
+
+    Examples
+    --------
+    >>> load_scenario("paper-motor").plant.b
+    23.0
+    """
+    text, source = _read_source(path_or_name)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"not valid TOML: {exc}", source=source) from None
+    return scenario_from_dict(data, source=source)
+
+
+def _read_source(path_or_name: str | Path) -> tuple[str, str]:
+    path = Path(path_or_name)
+    if path.is_file():
+        try:
+            return path.read_text(encoding="utf-8"), str(path)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(f"cannot read the file: {exc}", source=str(path)) from None
+    name = str(path_or_name)
+    names = builtin_scenarios()
+    if name in names:
+        res = resources.files("smcde.scenario").joinpath("builtin").joinpath(f"{name}.toml")
+        return res.read_text(encoding="utf-8"), f"built-in:{name}"
+    hint = schema.suggest(name, names)
+    raise ScenarioError(
+        f"{name!r} is neither a file nor a built-in scenario ({', '.join(names)}){hint}"
+    )
+
+
+def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
+    """Validate a scenario mapping (as read from TOML) and resolve its defaults.
+
+    Raises
+    ------
+    ScenarioError
+        Listing every problem found, each naming the key, the value and what was
+        expected.
+    """
+    problems: list[Problem] = []
+    values = schema.validate(data, problems)
+    if problems:
+        raise ScenarioError(problems, source=source or None)
+    p, r, c, s = values["plant"], values["reference"], values["controller"], values["simulation"]
+    e = values["estimation"]
+    plant = PlantSpec(**{k: p[k] for k in schema.PLANT_KEYS})
+    return Scenario(
+        name=values["name"],
+        description=values["description"],
+        plant=plant,
+        reference=ReferenceSpec(**r),
+        controller=ControllerSpec(**c),
+        simulation=SimulationSpec(**s),
+        estimation=EstimationSpec(**e),
+        tune=TuneSpec(**values["tune"]),
+        notes=values["notes"],
+        source=source,
+        raw=copy.deepcopy(data),
+    )

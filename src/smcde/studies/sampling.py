@@ -1,0 +1,107 @@
+"""Distributions for robustness studies: ``b=uniform(15,30)``, ``u_max=normal(0.43,0.02)``.
+
+Used by ``smcde montecarlo --vary`` and by the sampled plants of ``[tune.vary]``.
+Short names map to batch keys (``b`` -> ``plant.b``, ``eta`` -> ``controller.eta``);
+dotted keys are accepted as they are. Vector keys (``m``, ``x0``) draw every
+component independently from the same distribution.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..engine.batch import VARIABLE_KEYS
+from ..errors import ScenarioError
+from ..scenario.schema import suggest
+
+__all__ = ["Distribution", "parse_vary", "SHORT_NAMES", "sample_variants"]
+
+SHORT_NAMES = {
+    "b": "plant.b", "u_max": "plant.u_max", "u_min": "plant.u_min",
+    "disturbance_scale": "plant.disturbance_scale", "x0": "plant.x0",
+    "b_hat": "controller.b_hat", "eta": "controller.eta", "k": "controller.k",
+    "m": "controller.m", "boundary_layer": "controller.boundary_layer",
+}
+_KINDS = {"uniform": 2, "normal": 2, "loguniform": 2}
+_PATTERN = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*=\s*([a-z]+)\s*\(([^()]*)\)\s*$")
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One varied key and its distribution.
+
+    Attributes
+    ----------
+    key : str
+        Batch key (see :data:`smcde.batch.VARIABLE_KEYS`).
+    kind : str
+        ``uniform(lo, hi)``, ``normal(mean, std)`` or ``loguniform(lo, hi)``.
+    args : tuple of float
+    """
+
+    key: str
+    kind: str
+    args: tuple[float, float]
+
+    def sample(self, rng: np.random.Generator, size: int, order: int) -> np.ndarray:
+        """Draw ``size`` rows ((size, order) for vector keys)."""
+        shape = (size, order) if self.key in ("controller.m", "plant.x0") else (size,)
+        a, b = self.args
+        if self.kind == "uniform":
+            return rng.uniform(a, b, size=shape)
+        if self.kind == "normal":
+            return rng.normal(a, b, size=shape)
+        return np.exp(rng.uniform(np.log(a), np.log(b), size=shape))
+
+    def __str__(self) -> str:
+        return f"{self.key}={self.kind}({self.args[0]:g}, {self.args[1]:g})"
+
+
+def parse_vary(text: str, *, source: str = "--vary") -> Distribution:
+    """Parse ``KEY=KIND(a, b)``.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the text and what was expected.
+    """
+    match = _PATTERN.match(text)
+    if not match:
+        raise ScenarioError(f"{source} {text!r}: expected KEY=uniform(lo, hi), "
+                            "KEY=normal(mean, std) or KEY=loguniform(lo, hi)")
+    name, kind, raw_args = match.groups()
+    key = SHORT_NAMES.get(name, name)
+    if key not in VARIABLE_KEYS or key == "controller.c":
+        known = sorted(SHORT_NAMES)
+        raise ScenarioError(f"{source} {text!r}: {name!r} cannot be varied"
+                            f"{suggest(name, known)}; keys: {', '.join(known)}")
+    if kind not in _KINDS:
+        raise ScenarioError(f"{source} {text!r}: unknown distribution {kind!r}"
+                            f"{suggest(kind, _KINDS)}; expected uniform, normal or loguniform")
+    try:
+        args = tuple(float(v) for v in raw_args.split(","))
+    except ValueError:
+        raise ScenarioError(f"{source} {text!r}: the arguments must be numbers") from None
+    if len(args) != 2 or not all(np.isfinite(args)):
+        raise ScenarioError(f"{source} {text!r}: {kind} takes two finite numbers")
+    lo, hi = args
+    if kind in ("uniform", "loguniform") and not lo < hi:
+        raise ScenarioError(f"{source} {text!r}: expected lo < hi")
+    if kind == "loguniform" and lo <= 0:
+        raise ScenarioError(f"{source} {text!r}: loguniform needs 0 < lo < hi")
+    if kind == "normal" and hi < 0:
+        raise ScenarioError(f"{source} {text!r}: the standard deviation must be >= 0")
+    return Distribution(key=key, kind=kind, args=(lo, hi))
+
+
+def sample_variants(distributions: list[Distribution], size: int, order: int,
+                    rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Draw ``size`` variants, one distribution after the other from one generator."""
+    keys = [d.key for d in distributions]
+    dupes = {k for k in keys if keys.count(k) > 1}
+    if dupes:
+        raise ScenarioError(f"--vary: {', '.join(sorted(dupes))} given more than once")
+    return {d.key: d.sample(rng, size, order) for d in distributions}

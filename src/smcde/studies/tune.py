@@ -1,0 +1,227 @@
+"""Gain tuning: DE over controller gains, every population evaluated as one batch.
+
+Cost of a gain vector theta (``[tune]`` weights):
+
+    J(theta) = mean over plants of ( weight_ise * sum (y - y_d)^2 Ts
+                                     + weight_tv * sum |u_{k+1} - u_k| ),
+
+over the nominal plant, or over ``tune.plants`` plants sampled from ``[tune.vary]``
+(for robustness). A diverged run costs +inf. The tunable gains are
+``c`` (c_1..c_{n-1}; c_n = 1 stays), ``eta``, ``k``, ``m`` (every m_i) and
+``boundary_layer``, each inside ``[tune.bounds]``. DE is the same SciPy
+DE/rand/1/bin runner as the estimation, with ``[tune]``'s F, CR, NP, G and seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..engine.batch import hurwitz_rows, simulate_batch
+from ..engine.checkpoint import Checkpoint
+from ..estimation.criterion import Criterion
+from ..errors import ScenarioError
+from ..estimation.estimate import minimize
+from ..reports.plots import new_figure, save_figure
+from .sampling import parse_vary, sample_variants
+from ..scenario.spec import Scenario
+from ..engine.simulate import resolve_controller, simulate
+
+__all__ = ["TuneResult", "tune", "tuning_variables"]
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The tuned gains.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario with the tuned gains (``b_hat = "estimate"`` kept as it was).
+    original : Scenario
+    x : dict of str to float or list
+        Tuned value of each gain (lists for c and m).
+    fun, initial_cost : float
+        Cost of the tuned and of the original gains.
+    nfev, nit : int
+        Gain vectors evaluated (each costs ``max(tune.plants, 1)`` closed-loop runs,
+        except non-Hurwitz ones, which cost +inf without a run) and generations.
+    history : ndarray, shape (nit + 1,)
+        Best cost per generation, generation 0 first.
+    message : str
+    """
+
+    scenario: Scenario
+    original: Scenario
+    x: dict
+    fun: float
+    initial_cost: float
+    nfev: int
+    nit: int
+    history: NDArray[np.float64]
+    message: str
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (history left to ``tune_history.csv``)."""
+        return {"x": self.x, "fun": self.fun, "initial_cost": self.initial_cost,
+                "nfev": self.nfev, "nit": self.nit, "message": self.message}
+
+
+def tuning_variables(scenario: Scenario) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Names of the DE coordinates and their bounds, from ``[tune.bounds]``."""
+    bounds = scenario.tune.bounds
+    if not bounds:
+        raise ScenarioError("tune.bounds: no gain to tune; give bounds, e.g. eta = [5.0, 20.0]")
+    n = scenario.plant.order
+    names, lower, upper = [], [], []
+    for gain, (lo, hi) in bounds.items():
+        if gain == "c" and n == 1:
+            raise ScenarioError("tune.bounds.c: order 1 has no free surface coefficient")
+        width = {"c": n - 1, "m": n}.get(gain, 1)
+        for j in range(width):
+            names.append(f"{gain}_{j + 1}" if gain in ("c", "m") else gain)
+            lower.append(lo)
+            upper.append(hi)
+    return names, np.array(lower), np.array(upper)
+
+
+def _gain_columns(scenario: Scenario, names: list[str], theta: np.ndarray
+                  ) -> dict[str, np.ndarray]:
+    """Batch variants for candidate rows theta (S, dims)."""
+    n = scenario.plant.order
+    cols: dict[str, np.ndarray] = {}
+    if any(k.startswith("c_") for k in names):
+        c = np.tile(np.array(scenario.controller.c), (len(theta), 1))
+        for j in range(n - 1):
+            c[:, j] = theta[:, names.index(f"c_{j + 1}")]
+        cols["controller.c"] = c
+    if any(k.startswith("m_") for k in names):
+        cols["controller.m"] = np.column_stack([theta[:, names.index(f"m_{j + 1}")]
+                                                for j in range(n)])
+    for gain in ("eta", "k", "boundary_layer"):
+        if gain in names:
+            cols[f"controller.{gain}"] = theta[:, names.index(gain)]
+    return cols
+
+
+def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | None = None,
+         progress: Callable[[int, int], None] | None = None,
+         checkpoint_dir: str | Path | None = None, resume: bool = False) -> TuneResult:
+    """Tune the gains of ``[tune.bounds]`` by DE (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    workers, scheduler, progress
+        As for :func:`smcde.simulate_batch` (progress per generation).
+    checkpoint_dir : path, optional
+        Save the DE state after every generation there; with ``resume``, continue
+        from it (the result equals an uninterrupted run).
+
+    Returns
+    -------
+    TuneResult
+
+    Raises
+    ------
+    ScenarioError
+        If no gain has bounds, or ``[tune.vary]`` is malformed.
+    """
+    spec = scenario.tune
+    names, lower, upper = tuning_variables(scenario)
+    # estimate once, not per generation, and keep the estimated f parameters too
+    b_hat, params_hat, _ = resolve_controller(scenario)
+    nominal = scenario.with_values({"controller.b_hat": b_hat, "controller.params": params_hat})
+    plants: dict[str, np.ndarray] = {}
+    if spec.plants:
+        dists = [parse_vary(f"{k}={v}", source="tune.vary") for k, v in spec.vary.items()]
+        plants = sample_variants(dists, spec.plants, scenario.plant.order,
+                                 np.random.default_rng([spec.seed, 1]))
+    count = max(spec.plants, 1)
+
+    def cost(theta: np.ndarray) -> np.ndarray:
+        gains = _gain_columns(scenario, names, theta)
+        ok = hurwitz_rows(gains["controller.c"]) if "controller.c" in gains else \
+            np.ones(len(theta), dtype=bool)
+        out = np.full(len(theta), np.inf)
+        if not ok.any():
+            return out
+        rows = np.flatnonzero(ok)
+        variants = {k: np.repeat(v[rows], count, axis=0) for k, v in gains.items()}
+        for key, values in plants.items():
+            variants[key] = np.tile(values, (len(rows),) + (1,) * (values.ndim - 1))
+        res = simulate_batch(nominal, variants, workers=workers, scheduler=scheduler)
+        m = res.metrics
+        per_run = spec.weight_ise * m["integral_squared_error"] + \
+            spec.weight_tv * m["control_total_variation"]
+        per_run = np.where(m["diverged"] | ~np.isfinite(per_run), np.inf, per_run)
+        out[rows] = per_run.reshape(len(rows), count).mean(axis=1)
+        return out
+
+    crit = Criterion(names=tuple(names), lower=lower, upper=upper, evaluate=cost, form="tune")
+    de_spec = dataclasses.replace(scenario.estimation, F=spec.F, CR=spec.CR,
+                                  population=spec.population, generations=spec.generations,
+                                  tol=0.0)
+    checkpoint = None
+    if checkpoint_dir is not None:
+        checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
+                                resume=resume)
+    run = minimize(crit, de_spec, "de", np.random.default_rng([spec.seed, 2]),
+                   progress=progress, checkpoint=checkpoint)
+    nfev = run.nfev
+    x = _as_gains(scenario, names, run.x)
+    tuned = scenario.with_values({f"controller.{k}": v for k, v in x.items()})
+    initial = _initial_theta(scenario, names)
+    initial_cost = float(cost(initial[None, :])[0])
+    width = upper - lower
+    at_bound = [k for k, v, lo, hi, w in zip(names, run.x, lower, upper, width)
+                if min(v - lo, hi - v) <= 1e-6 * w]
+    message = run.message
+    if at_bound:
+        message += (f"; {', '.join(at_bound)} at a bound of tune.bounds: the optimum may lie "
+                    "outside, consider widening them")
+    return TuneResult(scenario=tuned, original=scenario, x=x, fun=run.fun,
+                      initial_cost=initial_cost, nfev=nfev, nit=run.nit,
+                      history=run.history, message=message)
+
+
+def _initial_theta(scenario: Scenario, names: list[str]) -> np.ndarray:
+    c = scenario.controller
+    values = []
+    for k in names:
+        gain, _, index = k.rpartition("_") if k[-1].isdigit() else (k, "", "")
+        if gain in ("c", "m"):
+            values.append(getattr(c, gain)[int(index) - 1])
+        else:
+            values.append(getattr(c, k))
+    return np.array(values, dtype=float)
+
+
+def _as_gains(scenario: Scenario, names: list[str], theta: np.ndarray) -> dict:
+    cols = _gain_columns(scenario, names, theta[None, :])
+    return {k.split(".", 1)[1]: (v[0].tolist() if v.ndim == 2 else float(v[0]))
+            for k, v in cols.items()}
+
+
+def write_before_after(result: TuneResult, path: str | Path) -> Path:
+    """Tracking error and control of the nominal plant before and after tuning."""
+    before, after = simulate(result.original), simulate(result.scenario)
+    fig = new_figure(2)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for r, label, color in ((before, "before", "C1"), (after, "after", "C0")):
+        ax1.semilogy(r.t, np.maximum(np.abs(r.tracking_error), 1e-16), color=color, lw=0.7,
+                     label=label)
+        ax2.plot(r.t, r.u, color=color, lw=0.5, label=label)
+    ax1.axhline(result.original.reference.mu, color="C3", ls="--", lw=0.8, label="mu")
+    ax1.set_ylabel("|y - y_d|")
+    ax1.set_title(f"{result.original.name}: cost {result.initial_cost:.4g} -> {result.fun:.4g}")
+    ax1.legend(fontsize=8)
+    ax2.set_ylabel("u")
+    ax2.set_xlabel("t [s]")
+    ax2.legend(fontsize=8)
+    return save_figure(fig, Path(path))
