@@ -10,7 +10,7 @@ import pytest
 import smcde
 from smcde.estimation.criterion import build_criterion
 from smcde.errors import ScenarioError
-from smcde.estimation.estimate import initial_population, minimize, streams
+from smcde.estimation.optimizers import initial_population, minimize, streams
 from smcde.estimation.identification import run_experiment
 
 from .conftest import short

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .criterion import build_criterion
-from .estimate import initial_population, minimize, streams
+from .optimizers import initial_population, minimize, streams
 from .identification import run_experiment
 from ..scenario.spec import Scenario
 

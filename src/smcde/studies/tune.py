@@ -14,7 +14,6 @@ DE/rand/1/bin runner as the estimation, with ``[tune]``'s F, CR, NP, G and seed.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +25,7 @@ from ..engine.batch import hurwitz_rows, simulate_batch
 from ..engine.checkpoint import Checkpoint
 from ..estimation.criterion import Criterion
 from ..errors import ScenarioError
-from ..estimation.estimate import minimize
+from ..estimation.optimizers import DESettings, at_bound, minimize
 from ..reports.plots import new_figure, save_figure
 from .sampling import parse_vary, sample_variants
 from ..scenario.spec import Scenario
@@ -164,26 +163,23 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         return out
 
     crit = Criterion(names=tuple(names), lower=lower, upper=upper, evaluate=cost, form="tune")
-    de_spec = dataclasses.replace(scenario.estimation, F=spec.F, CR=spec.CR,
-                                  population=spec.population, generations=spec.generations,
-                                  tol=0.0)
+    settings = DESettings(F=spec.F, CR=spec.CR, population=spec.population,
+                          generations=spec.generations, tol=0.0)
     checkpoint = None
     if checkpoint_dir is not None:
         checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
                                 resume=resume)
-    run = minimize(crit, de_spec, "de", np.random.default_rng([spec.seed, 2]),
+    run = minimize(crit, settings, "de", np.random.default_rng([spec.seed, 2]),
                    progress=progress, checkpoint=checkpoint)
     nfev = run.nfev
     x = _as_gains(scenario, names, run.x)
     tuned = scenario.with_values({f"controller.{k}": v for k, v in x.items()})
     initial = _initial_theta(scenario, names)
     initial_cost = float(cost(initial[None, :])[0])
-    width = upper - lower
-    at_bound = [k for k, v, lo, hi, w in zip(names, run.x, lower, upper, width)
-                if min(v - lo, hi - v) <= 1e-6 * w]
+    near = at_bound(names, run.x, lower, upper)
     message = run.message
-    if at_bound:
-        message += (f"; {', '.join(at_bound)} at a bound of tune.bounds: the optimum may lie "
+    if near:
+        message += (f"; {', '.join(near)} at a bound of tune.bounds: the optimum may lie "
                     "outside, consider widening them")
     return TuneResult(scenario=tuned, original=scenario, x=x, fun=run.fun,
                       initial_cost=initial_cost, nfev=nfev, nit=run.nit,
