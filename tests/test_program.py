@@ -25,7 +25,7 @@ def test_program_matches_numpy_lambdify(text):
     points = list(rng.uniform(-5, 5, size=(200, 3))) + [
         np.array([np.nan, 1.0, 0.5]), np.array([709.5, 2.0, 1.0]), np.array([710.2, 0.5, 1.0]),
         np.array([-710.2, 0.0, 1.0]), np.array([0.0, 0.0, 0.0])]
-    stack = np.empty(prog.stack_size + 1)
+    stack = np.empty(len(prog.code) + 1)
     for x1, x2, t in points:
         with np.errstate(all="ignore"):
             value = complex(ref(x1, x2, t, 2.5))

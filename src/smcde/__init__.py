@@ -3,39 +3,57 @@
 Implements Ma & Zhang (2017): the plant of Eq. 1, the sliding surface of Eq. 2 on
 the error compensated by the auxiliary system of Eq. 11, and the control law of
 Theorem 3.1 (Eq. 14), for any order n.
+
+The layers, each a subpackage, with data flowing one way: ``scenario`` (TOML,
+validation, expressions) -> ``model`` (the resolved :class:`Problem`) -> ``engine``
+(compiled loop, batches, metrics) -> ``estimation`` -> ``studies`` -> ``reports``
+-> ``cli``. The names below are the public API.
 """
 
-from .engine.batch import BatchResult, simulate_batch
+from .api import resolve, simulate, simulate_batch
+from .engine.batch import BatchResult
+from .engine.metrics import Metrics, compute_metrics
+from .engine.simulate import SimulationResult
+from .errors import (
+    DataError,
+    EstimationError,
+    ExpressionError,
+    ScenarioError,
+    SimulationError,
+    SmcdeError,
+)
 from .estimation.comparison import Comparison, compare_optimizers
-from .errors import DataError, ExpressionError, ScenarioError, SimulationError, SmcdeError
 from .estimation.estimate import EstimationResult, estimate
 from .model.feasibility import FeasibilityReport, feasibility
-from .engine.metrics import Metrics, compute_metrics
-from .scenario.spec import Scenario, builtin_scenarios, load_scenario, scenario_from_dict
-from .engine.simulate import SimulationResult, simulate
+from .model.problem import Problem
+from .scenario.load import builtin_scenarios, load_scenario
+from .scenario.spec import Scenario, scenario_from_dict
 
 __version__ = "0.1.0"
 
 __all__ = [
     "BatchResult",
-    "simulate_batch",
     "Comparison",
     "DataError",
+    "EstimationError",
     "EstimationResult",
-    "compare_optimizers",
-    "estimate",
     "ExpressionError",
     "FeasibilityReport",
     "Metrics",
+    "Problem",
     "Scenario",
     "ScenarioError",
     "SimulationError",
     "SimulationResult",
     "SmcdeError",
     "builtin_scenarios",
+    "compare_optimizers",
     "compute_metrics",
+    "estimate",
     "feasibility",
     "load_scenario",
+    "resolve",
     "scenario_from_dict",
     "simulate",
+    "simulate_batch",
 ]

@@ -15,6 +15,8 @@ __all__ = [
     "ExpressionError",
     "SimulationError",
     "DataError",
+    "ResumeError",
+    "EstimationError",
 ]
 
 
@@ -103,3 +105,11 @@ class DataError(SmcdeError, ValueError):
         where = str(path) + (f", line {line}" if line is not None else "") + \
             (f", column {column!r}" if column is not None else "")
         super().__init__(f"{where}: {message}")
+
+
+class ResumeError(ScenarioError):
+    """Partial results cannot be resumed (none there, or made with other settings)."""
+
+
+class EstimationError(SmcdeError, RuntimeError):
+    """An estimation failed (J not finite, or every candidate failed)."""

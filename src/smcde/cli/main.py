@@ -16,28 +16,31 @@ from pathlib import Path
 
 from .. import __version__
 from ..engine.cluster import cluster_client
-from ..estimation.comparison import compare_optimizers
-from ..errors import DataError, ScenarioError, SmcdeError
-from ..estimation.estimate import estimate
-from ..model.feasibility import feasibility
-from ..files import atomic_write_text, atomic_writer
 from ..engine.metrics import Metrics, compute_metrics
-from ..studies.montecarlo import montecarlo
+from ..engine.simulate import run_problem
+from ..errors import DataError, ResumeError, ScenarioError, SmcdeError
+from ..estimation.comparison import compare_optimizers
+from ..estimation.estimate import estimate as smcde_estimate
+from ..estimation.pipeline import resolve_scenario
+from ..files import atomic_write_text, atomic_writer
+from ..model.feasibility import feasibility
 from ..reports.outputs import (
     OutputDirError,
+    comparison_rows,
     prepare_out_dir,
     to_json,
     versions,
+    write_comparison,
     write_estimation,
     write_simulation,
 )
-from ..reports.estimation_plots import write_convergence
-from .progress import terminal_progress
 from ..reports.reproduce import reproduce
+from ..reports.study_plots import write_before_after, write_montecarlo_figures
+from ..scenario.load import builtin_scenarios, load_scenario
+from ..studies.montecarlo import montecarlo
 from ..studies.sampling import parse_vary
-from ..scenario.spec import builtin_scenarios, load_scenario
-from ..engine.simulate import simulate
-from ..studies.tune import tune, write_before_after
+from ..studies.tune import tune
+from .progress import terminal_progress
 
 __all__ = ["main"]
 
@@ -134,6 +137,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except ResumeError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}; run without --resume to start afresh", file=sys.stderr)
+        return 2
     except (ScenarioError, DataError, OutputDirError) as exc:
         if args.debug:
             raise
@@ -177,7 +185,7 @@ def _keep_partial(partial: Path, what: str):
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = prepare_out_dir(args.out or Path("smcde-out") / scenario.name, force=args.force)
-    result = simulate(scenario)
+    result = run_problem(resolve_scenario(scenario))
     metrics = compute_metrics(result)
     write_simulation(result, metrics, out)
     print(_table(scenario.name, metrics))
@@ -191,14 +199,12 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _feasibility(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
-    b_hat = None
-    if scenario.controller.b_hat == "estimate":
-        result = estimate(scenario)
-        b_hat = result.x["b"]
-        print(f"b_hat = {b_hat:.10g} estimated by {result.method.upper()} "
+    problem = resolve_scenario(load_scenario(args.scenario))
+    est = problem.controller.estimation
+    if est is not None:
+        print(f"b_hat = {problem.controller.b_hat:.10g} estimated by {est.method.upper()} "
               f"(controller.b_hat = \"estimate\")")
-    report = feasibility(scenario, b_hat=b_hat)
+    report = feasibility(problem)
     for key, value in report.to_dict().items():
         if key != "verdict":
             print(f"{key:34s} {value:.6g}" if isinstance(value, float) and
@@ -211,7 +217,7 @@ def _estimate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-estimate",
                           force=args.force)
-    result = estimate(scenario, data=args.data, method=args.method)
+    result = smcde_estimate(scenario, data=args.data, method=args.method)
     atomic_write_text(out / "scenario.toml", scenario.to_toml())
     write_estimation(result, out)
     print(f"method   {result.method} ({result.form})")
@@ -234,11 +240,8 @@ def _compare(args: argparse.Namespace) -> int:
                           force=args.force)
     comparison = compare_optimizers(scenario, repeats=args.repeats,
                                     progress=terminal_progress("seeds"))
-    write_convergence(comparison, out / "fig3_convergence.png")
+    write_comparison(comparison, out, seed=scenario.estimation.seed)
     atomic_write_text(out / "scenario.toml", scenario.to_toml())
-    atomic_write_text(out / "comparison.json", to_json({"summary": comparison.summary(),
-                                                        "seed": scenario.estimation.seed,
-                                                        "versions": versions()}))
     print(_comparison_table(comparison))
     print(f"\nwrote {out}/ (fig3_convergence.png, comparison.json)")
     return 0
@@ -260,16 +263,9 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _comparison_table(c) -> str:
-    s = c.summary()
-    rows = [("", "DE", "PSO")]
-    for key, label in (("median_generations_to_threshold", "median generations to threshold"),
-                       ("median_evaluations_to_threshold", "median evaluations to threshold"),
-                       ("reached_fraction", "share reaching the threshold"),
-                       ("median_final_J", "median final J"),
-                       ("median_max_abs_error", "median max |theta_hat - theta|"),
-                       ("median_wall_time", "median wall time [s]")):
-        rows.append((label, f"{s['de'][key]:.4g}", f"{s['pso'][key]:.4g}"))
+    rows = [("", "DE", "PSO"), *comparison_rows(c)]
     width = max(len(r[0]) for r in rows)
+    s = c.summary()
     head = (f"DE vs PSO, R = {c.repeats} seeds, NP = {c.population}, same initial population "
             f"and {s['de']['evaluations_per_run']:.0f} evaluations each, threshold "
             f"J <= {c.threshold:g}")
@@ -301,11 +297,11 @@ def _montecarlo(args: argparse.Namespace) -> int:
                             workers=args.threads, scheduler=client,
                             progress=terminal_progress("variants"),
                             checkpoint_dir=partial, resume=args.resume)
-    atomic_write_text(out / "scenario.toml", scenario.to_toml())
+    atomic_write_text(out / "scenario.toml", result.batch.scenario.to_toml())
     result.write_csv(out / "variants.csv")
     atomic_write_text(out / "summary.json", to_json({**result.summary(),
                                                      "versions": versions()}))
-    result.write_figures(out)
+    write_montecarlo_figures(result, out)
     q = result.quantiles()
     print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
           f"seed {args.seed}")

@@ -3,7 +3,7 @@
 A checkpoint is a folder holding ``manifest.json`` (what the run is: scenario,
 settings, seed; a resumed run must match it exactly) and numbered parts written
 atomically as they complete: chunks of Monte-Carlo variants, or the DE state after
-each tuning generation. ``--resume`` loads the parts and continues; the final
+each tuning generation. Resuming loads the parts and continues; the final
 result equals that of an uninterrupted run with the same seed.
 """
 
@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ScenarioError
+from ..errors import ResumeError
 
 __all__ = ["Checkpoint"]
 
@@ -48,14 +48,14 @@ class Checkpoint:
         manifest = self.directory / "manifest.json"
         if resume:
             if not manifest.is_file():
-                raise ScenarioError(f"--resume: no partial results in {self.directory}")
+                raise ResumeError(f"cannot resume: no partial results in {self.directory}")
             saved = json.loads(manifest.read_text())
             if saved != self.fingerprint:
                 keys = sorted(k for k in set(saved) | set(self.fingerprint)
                               if saved.get(k) != self.fingerprint.get(k))
-                raise ScenarioError(f"--resume: the partial results in {self.directory} were "
-                                    f"made with other settings ({', '.join(keys)} differ); "
-                                    "run without --resume to start afresh")
+                raise ResumeError(f"cannot resume: the partial results in {self.directory} "
+                                  f"were made with other settings ({', '.join(keys)} "
+                                  "differ); start afresh instead")
         else:
             if self.directory.exists():
                 shutil.rmtree(self.directory)
@@ -100,10 +100,6 @@ class Checkpoint:
                 return {k: data[k] for k in data.files}
         except (OSError, ValueError, zipfile.BadZipFile, EOFError):
             return None  # a damaged part (e.g. a crash of the machine): computed again
-
-    def count(self, prefix: str = "") -> int:
-        """How many parts (with a name starting with ``prefix``) are on disk."""
-        return sum(1 for p in self.directory.glob(f"{prefix}*.npz"))
 
     def remove(self) -> None:
         """Delete the folder once the final results are written."""

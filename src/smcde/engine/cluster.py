@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator
-from dataclasses import replace
 
 import numpy as np
 
 from ..errors import SmcdeError
+from .checkpoint import Checkpoint
+from .variants import PreparedBatch, chunk_name, load_chunk, rows_of, run_chunk
 
 __all__ = ["cluster_client", "run_on_dask"]
 
@@ -57,34 +58,31 @@ def cluster_client(scheduler: object | None = None, workers: int | None = None) 
         cluster.close()
 
 
-def _run_chunk(prep, arrays):
+def _run_on_worker(shared, variants, bound):
     import numba
 
-    from .batch import run_prepared
-
     numba.set_num_threads(1)  # one Dask thread, one kernel thread
-    return run_prepared(replace(prep, arrays=arrays))
+    return run_chunk(shared, variants, bound)
 
 
-def run_on_dask(scenario, prep, scheduler: object, *, chunk_size: int = 1000,
+def run_on_dask(prep: PreparedBatch, scheduler: object, *, chunk_size: int = 1000,
                 progress: Callable[[int, int], None] | None = None,
-                checkpoint=None) -> dict[str, np.ndarray]:
+                checkpoint: Checkpoint | None = None) -> dict[str, np.ndarray]:
     """Run a prepared batch on a Dask cluster in chunks; metrics in row order.
 
     With a checkpoint, chunks already saved are not shipped again and each
     gathered chunk is saved.
     """
-    from .batch import chunk_name, load_chunk
-
     starts = list(range(0, prep.size, chunk_size))
     parts = {s: load_chunk(checkpoint, s, min(chunk_size, prep.size - s)) for s in starts}
     with cluster_client(scheduler) as client:
-        shared = client.scatter(replace(prep, arrays={}), broadcast=True)
+        shared = client.scatter(prep.shared, broadcast=True)
         futures = {}
         for start in starts:
             if parts[start] is None:
-                arrays = {k: v[start:start + chunk_size] for k, v in prep.arrays.items()}
-                futures[start] = client.submit(_run_chunk, shared, arrays, pure=False)
+                rows = rows_of(prep.variants, start, start + chunk_size)
+                futures[start] = client.submit(_run_on_worker, shared, rows,
+                                               prep.disturbance_bound, pure=False)
         for i, start in enumerate(starts):
             if parts[start] is None:
                 parts[start] = futures[start].result()

@@ -1,112 +1,100 @@
 """The compiled closed loop (Numba): one run, or a batch of variants in parallel.
 
 One function, :func:`run`, is the sampled-data loop of Theorem 3.1 for every
-caller: :func:`smcde.simulate` calls it with logging on, the batch kernel
-:func:`run_batch` calls it for each variant (in parallel threads) with logging
-off. Both accumulate the tracking metrics on the fly, so a batch needs memory for
-its metrics only. Compiled functions are cached on disk (``cache=True``): a new
-process loads them instead of compiling.
+caller: a single run is variant 0 of a batch of one, with logging on; the batch
+kernel :func:`run_batch` calls it for each variant (in parallel threads) with
+logging off. Both accumulate the tracking metrics on the fly (see
+:data:`ACCUMULATORS`), so a batch needs memory for its metrics only, and
+:mod:`smcde.engine.metrics` turns the accumulators into the same metrics for
+single runs and batches. Compiled functions are cached on disk (``cache=True``):
+a new process loads them instead of compiling.
 
-Per sample k (t_k = k Ts): e, s and v = M / b_hat (Eq. 14) from x(t_k) and
-lambda(t_k); u = sat(v); delta_u = u - v; then ``substeps`` RK4 steps of Eq. 1 with
-u held and d(t) taken at the stage times from ``d_fine`` (spacing h/2); and the
-exact zero-order-hold step lambda <- Phi lambda + Gamma b_hat delta_u (Eq. 11).
+Per sample k (t_k = k Ts): e, s and v = M / b_hat (Eq. 14,
+:func:`smcde.model.control_law.control_law`) from x(t_k) and lambda(t_k);
+u = sat(v); delta_u = u - v; then ``substeps`` RK4 steps of Eq. 1 with u held
+(:func:`smcde.engine.integrate.rk4_hold`); and the exact zero-order-hold step
+lambda <- Phi lambda + Gamma b_hat delta_u (Eq. 11).
+
+The inputs come in two named tuples, built in one place
+(:func:`smcde.engine.inputs.loop_inputs`):
+
+``Shared`` (the same for every variant)
+    ``yd`` (N, n+1) y_d^(0..n) at t_k; ``d_fine`` (2 S (N-1) + 1,) d at the RK4
+    stage times; ``ts`` Ts; ``substeps`` S; ``limit`` the state limit; ``code``,
+    ``consts`` the stack program of f (:mod:`smcde.engine.program`); ``mu`` the
+    accuracy of Section 2; ``kind`` the switching code
+    (:data:`smcde.model.control_law.SWITCHING_CODES`).
+``Variants`` (one row per variant, leading axis B)
+    ``x0`` (B, n); ``b``, ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``,
+    ``phi_bl`` (boundary layer), ``d_scale`` (multiplies d) (B,); ``c`` (B, n);
+    ``rows`` (B, n+1, n) first rows of A^0..A^n; ``phi_m`` (B, n, n), ``gamma``
+    (B, n) the ZOH step of Eq. 11; ``p_true``, ``p_hat`` (B, P) the true and the
+    controller's parameters of f.
 """
 
 from __future__ import annotations
 
-import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
 
+from ..model.control_law import control_law
+from .integrate import rk4_hold
 from .program import CONST, evaluate
 
-__all__ = ["run", "run_batch", "control_law", "SWITCHING_CODES", "METRIC_FIELDS"]
+__all__ = ["Shared", "Variants", "run", "run_batch", "ACCUMULATORS", "SIGNALS"]
 
-#: Switching function codes of the kernel.
-SWITCHING_CODES = {"sign": 0, "sat": 1, "tanh": 2}
+Shared = namedtuple("Shared", ["yd", "d_fine", "ts", "substeps", "limit", "code", "consts",
+                               "mu", "kind"])
+Variants = namedtuple("Variants", ["x0", "b", "b_hat", "u_min", "u_max", "eta", "k", "c",
+                                   "rows", "phi_m", "gamma", "phi_bl", "d_scale", "p_true",
+                                   "p_hat"])
 
-#: Layout of the metrics vector the kernel fills.
-METRIC_FIELDS = ("sum_sq", "max_abs", "sum_sq_half", "max_abs_half", "count_half",
-                 "last_outside", "saturated", "total_variation", "max_abs_lambda_1",
-                 "samples", "diverged_at")
+#: Layout of the accumulator vector the kernel fills per run: sums and maxima of
+#: the tracking error y - y_d over the run and its second half (t_k >= t_final / 2),
+#: the last sample outside mu (-1: none), samples with v outside the limits, the
+#: total variation of u, max |lambda_1|, samples run, and the divergence time (NaN).
+ACCUMULATORS = ("sum_sq", "max_abs", "sum_sq_half", "max_abs_half", "count_half",
+                "last_outside", "saturated", "total_variation", "max_abs_lambda_1",
+                "samples", "diverged_at")
 _SUM_SQ, _MAX_ABS, _SUM_SQ_H, _MAX_ABS_H, _COUNT_H, _LAST_OUT, _SAT, _TV, _LAM1, _SAMPLES, \
     _DIVERGED = range(11)
 
-
-@njit(cache=True, error_model="numpy")
-def switching(kind, s, phi):
-    """sw(s): 0 sign, 1 sat(s / phi), 2 tanh(s / phi)."""
-    if kind == 0:
-        return 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
-    if kind == 1:
-        q = s / phi
-        return 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
-    return math.tanh(s / phi)
+#: Rows of the logged signal table ``out_sig`` (shape (5, N)).
+SIGNALS = ("e", "s", "v", "u", "delta_u")
 
 
 @njit(cache=True, error_model="numpy")
-def control_law(x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
-    """e, s (Eq. 2) and v = M / b_hat (Eq. 14) at sample ``kk``.
+def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
+    """Variant ``i`` of ``va``; fills ``acc`` (see ACCUMULATORS) and ``final``.
 
-    Row ``kk`` of ``yd`` holds y_d^(0..n) (the whole table is passed, not a row
-    view: creating a view of an array shared by parallel threads updates its
-    reference count atomically at every sample); ``rows`` the first rows of
-    A^0..A^n; ``f_hat`` the controller's f(x, t) at this sample.
+    Returns 0 on success, 1 if the state left ``sh.limit`` or became non-finite
+    (``final`` then holds that state, ``acc[diverged_at]`` the time). With ``log``
+    true, row k of ``out_x`` and ``out_lam``, and column k of ``out_sig`` (rows
+    SIGNALS), are written for every sample.
     """
-    n = x.shape[0]
-    s = 0.0
-    e0 = 0.0
-    lower = 0.0
-    for i in range(n):
-        lam1 = 0.0
-        for j in range(n):
-            lam1 += rows[i, j] * lam[j]
-        ei = x[i] - yd[kk, i] - lam1
-        if i == 0:
-            e0 = ei
-        else:
-            lower += c[i - 1] * ei
-        s += c[i] * ei
-    lam1_n = 0.0
-    for j in range(n):
-        lam1_n += rows[n, j] * lam[j]
-    big_m = -lower + yd[kk, n] + lam1_n - f_hat - eta * switching(kind, s, phi) - k * s
-    return e0, s, big_m / b_hat
-
-
-@njit(cache=True, error_model="numpy")
-def run(x0, b, b_hat, u_min, u_max, eta, k, c, rows, phi_m, gamma, kind, phi_bl, yd,
-        d_fine, d_scale, ts, substeps, limit, code, consts, p_true, p_hat, mu,
-        log, out_x, out_lam, out_sig, metrics, final):
-    """One closed-loop run; fills ``metrics`` (see METRIC_FIELDS) and ``final``.
-
-    Returns 0 on success, 1 if the state left ``limit`` or became non-finite
-    (``final`` then holds that state, ``metrics[diverged_at]`` the time).
-    With ``log`` true, row k of ``out_x`` and ``out_lam``, and column k of
-    ``out_sig`` (rows e, s, v, u, delta_u), are written for every sample.
-    """
+    x0 = va.x0[i]
     n = x0.shape[0]
+    yd, d_fine, code, consts = sh.yd, sh.d_fine, sh.code, sh.consts
+    ts, substeps, limit, mu, kind = sh.ts, sh.substeps, sh.limit, sh.mu, sh.kind
+    b, b_hat, u_min, u_max = va.b[i], va.b_hat[i], va.u_min[i], va.u_max[i]
+    eta, k, phi_bl, d_scale = va.eta[i], va.k[i], va.phi_bl[i], va.d_scale[i]
+    c, rows, phi_m, gamma = va.c[i], va.rows[i], va.phi_m[i], va.gamma[i]
+    p_true, p_hat = va.p_true[i], va.p_hat[i]
     count = yd.shape[0]
     x = x0.copy()
     lam = np.zeros(n)
     lam_new = np.zeros(n)
     stack = np.empty(code.shape[0] + 1)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    xs = np.empty(n)
+    work = np.empty((5, n))
     h = ts / substeps
-    half = h / 2
-    sixth = h / 6
     t_half = (count - 1) * ts / 2
     # a constant f (the paper's f = 0) skips the interpreter
     is_const = code.shape[0] == 1 and code[0, 0] == CONST
     f_const = consts[code[0, 1]] if is_const else 0.0
     # metrics accumulate in locals and are stored once at the end: writing them into
-    # the shared metrics array every sample made parallel threads contend for cache lines
+    # the shared array every sample made parallel threads contend for cache lines
     sum_sq = max_abs = sum_sq_h = max_abs_h = count_h = saturated = tv = lam1_max = 0.0
     last_out = -1.0
     samples = 0.0
@@ -120,9 +108,9 @@ def run(x0, b, b_hat, u_min, u_max, eta, k, c, rows, phi_m, gamma, kind, phi_bl,
         u = u_max if v > u_max else (u_min if v < u_min else v)
         du = u - v
         if log:
-            for i in range(n):
-                out_x[kk, i] = x[i]
-                out_lam[kk, i] = lam[i]
+            for j in range(n):
+                out_x[kk, j] = x[j]
+                out_lam[kk, j] = lam[j]
             out_sig[0, kk] = e0
             out_sig[1, kk] = s
             out_sig[2, kk] = v
@@ -147,80 +135,44 @@ def run(x0, b, b_hat, u_min, u_max, eta, k, c, rows, phi_m, gamma, kind, phi_bl,
         samples = kk + 1.0
         if kk == count - 1:
             break
-        bu = b * u
-        for j in range(substeps):
-            i0 = 2 * (kk * substeps + j)
-            d0 = d_scale * d_fine[i0]
-            d1 = d_scale * d_fine[i0 + 1]
-            d2 = d_scale * d_fine[i0 + 2]
-            tj = (kk * substeps + j) * h
-            # RK4 stages; x_i' = x_{i+1}, x_n' = f + b u + d (f evaluated in-line: a
-            # helper taking arrays costs reference counting on every call)
-            for i in range(n - 1):
-                k1[i] = x[i + 1]
-            fx = f_const if is_const else evaluate(code, consts, x, tj, p_true, stack)
-            k1[n - 1] = fx + bu + d0
-            for i in range(n):
-                xs[i] = x[i] + half * k1[i]
-            for i in range(n - 1):
-                k2[i] = xs[i + 1]
-            fx = f_const if is_const else evaluate(code, consts, xs, tj + half, p_true, stack)
-            k2[n - 1] = fx + bu + d1
-            for i in range(n):
-                xs[i] = x[i] + half * k2[i]
-            for i in range(n - 1):
-                k3[i] = xs[i + 1]
-            fx = f_const if is_const else evaluate(code, consts, xs, tj + half, p_true, stack)
-            k3[n - 1] = fx + bu + d1
-            for i in range(n):
-                xs[i] = x[i] + h * k3[i]
-            for i in range(n - 1):
-                k4[i] = xs[i + 1]
-            fx = f_const if is_const else evaluate(code, consts, xs, tj + h, p_true, stack)
-            k4[n - 1] = fx + bu + d2
-            for i in range(n):
-                x[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        rk4_hold(x, b * u, d_fine, 2 * kk * substeps, d_scale, substeps, h, tk, code,
+                 consts, p_true, is_const, f_const, stack, work)
         drive = b_hat * du
-        for i in range(n):
-            acc = 0.0
+        for r in range(n):
+            total = 0.0
             for j in range(n):
-                acc += phi_m[i, j] * lam[j]
-            lam_new[i] = acc + gamma[i] * drive
-        for i in range(n):
-            lam[i] = lam_new[i]
-        for i in range(n):
-            if not abs(x[i]) <= limit:
+                total += phi_m[r, j] * lam[j]
+            lam_new[r] = total + gamma[r] * drive
+        for r in range(n):
+            lam[r] = lam_new[r]
+        for r in range(n):
+            if not abs(x[r]) <= limit:
                 status = 1
         if status:
             diverged_at = (kk + 1) * ts
             break
-    metrics[_SUM_SQ] = sum_sq
-    metrics[_MAX_ABS] = max_abs
-    metrics[_SUM_SQ_H] = sum_sq_h
-    metrics[_MAX_ABS_H] = max_abs_h
-    metrics[_COUNT_H] = count_h
-    metrics[_LAST_OUT] = last_out
-    metrics[_SAT] = saturated
-    metrics[_TV] = tv
-    metrics[_LAM1] = lam1_max
-    metrics[_SAMPLES] = samples
-    metrics[_DIVERGED] = diverged_at
-    for i in range(n):
-        final[i] = x[i]
+    acc[_SUM_SQ] = sum_sq
+    acc[_MAX_ABS] = max_abs
+    acc[_SUM_SQ_H] = sum_sq_h
+    acc[_MAX_ABS_H] = max_abs_h
+    acc[_COUNT_H] = count_h
+    acc[_LAST_OUT] = last_out
+    acc[_SAT] = saturated
+    acc[_TV] = tv
+    acc[_LAM1] = lam1_max
+    acc[_SAMPLES] = samples
+    acc[_DIVERGED] = diverged_at
+    for r in range(n):
+        final[r] = x[r]
     return status
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(x0, b, b_hat, u_min, u_max, eta, k, c, rows, phi_m, gamma, kind, phi_bl, yd,
-              d_fine, d_scale, ts, substeps, limit, code, consts, p_true, p_hat, mu,
-              metrics, final, status):
-    """:func:`run` for every row of the per-variant arrays, in parallel threads."""
-    count = b.shape[0]
-    n = x0.shape[1]
+def run_batch(sh, va, acc, final, status):
+    """:func:`run` for every row of ``va``, in parallel threads, logging off."""
+    count = va.b.shape[0]
+    n = va.x0.shape[1]
     for i in prange(count):
         empty2 = np.empty((0, n))
         empty5 = np.empty((5, 0))
-        status[i] = run(x0[i], b[i], b_hat[i], u_min[i], u_max[i], eta[i], k[i], c[i],
-                        rows[i], phi_m[i], gamma[i], kind, phi_bl[i], yd, d_fine, d_scale[i],
-                        ts, substeps, limit, code, consts, p_true, p_hat, mu, False, empty2,
-                        empty2, empty5, metrics[i], final[i])
+        status[i] = run(sh, va, i, False, empty2, empty2, empty5, acc[i], final[i])

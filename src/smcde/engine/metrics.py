@@ -12,9 +12,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..model.feasibility import FeasibilityReport, feasibility
+from .kernel import ACCUMULATORS
 from .simulate import SimulationResult
 
-__all__ = ["Metrics", "compute_metrics", "time_to_accuracy"]
+__all__ = ["Metrics", "compute_metrics", "summarize", "time_to_accuracy"]
 
 
 @dataclass(frozen=True)
@@ -56,8 +57,16 @@ class Metrics:
         return asdict(self)
 
 
+def _time_from_last_outside(last: np.ndarray, samples: np.ndarray, ts: float) -> np.ndarray:
+    """t after the last sample outside mu (0 if none), NaN if that was the final sample."""
+    tta = np.where(last < 0, 0.0, (last + 1) * ts)
+    return np.where(last >= samples - 1, np.nan, tta)
+
+
 def time_to_accuracy(t: np.ndarray, error: np.ndarray, mu: float) -> float | None:
     """Earliest t_k after which |error| <= mu at every later sample, or None.
+
+    The same rule as the metrics of a run (from the kernel's last sample outside mu).
 
     Examples
     --------
@@ -71,8 +80,54 @@ def time_to_accuracy(t: np.ndarray, error: np.ndarray, mu: float) -> float | Non
     return None if last == len(t) - 1 else float(t[last + 1])
 
 
+def summarize(acc: np.ndarray, status: np.ndarray, ts: float, mu: float
+              ) -> dict[str, np.ndarray]:
+    """Tracking metrics of B runs from the kernel's accumulators, shape (B,) each.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (B, len(ACCUMULATORS))
+    status : ndarray, shape (B,)
+        The kernel's return values (non-zero: diverged).
+    ts, mu : float
+        Sample time and accuracy.
+
+    Returns
+    -------
+    dict of str to ndarray
+        The scalar ``metrics.json`` keys (``time_to_accuracy`` NaN where never
+        reached) and ``integral_squared_error`` (sum (y - y_d)^2 Ts), ``diverged``,
+        ``diverged_at``, ``success`` (not diverged and max |y - y_d| <= mu over the
+        second half).
+    """
+    f = {name: acc[:, i] for i, name in enumerate(ACCUMULATORS)}
+    samples = f["samples"]
+    diverged = status != 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = {
+            "rms_tracking_error": np.sqrt(f["sum_sq"] / samples),
+            "max_abs_tracking_error": f["max_abs"].copy(),
+            "rms_tracking_error_second_half": np.sqrt(f["sum_sq_half"] / f["count_half"]),
+            "max_abs_tracking_error_second_half": np.where(f["count_half"] > 0,
+                                                           f["max_abs_half"], np.nan),
+            "time_to_accuracy": np.where(diverged, np.nan, _time_from_last_outside(
+                f["last_outside"], samples, ts)),
+            "saturated_fraction": f["saturated"] / samples,
+            "control_total_variation": f["total_variation"].copy(),
+            "max_abs_lambda_1": f["max_abs_lambda_1"].copy(),
+            "integral_squared_error": f["sum_sq"] * ts,
+        }
+    out["diverged"] = diverged
+    out["diverged_at"] = f["diverged_at"].copy()
+    out["success"] = ~diverged & (out["max_abs_tracking_error_second_half"] <= mu)
+    return out
+
+
 def compute_metrics(result: SimulationResult) -> Metrics:
-    """Metrics of a run, with the feasibility report of its scenario.
+    """Metrics of a run, with the feasibility report of its problem.
+
+    Derived from the kernel's accumulators by :func:`summarize`, the same code as
+    for batches.
 
     Parameters
     ----------
@@ -82,30 +137,19 @@ def compute_metrics(result: SimulationResult) -> Metrics:
     -------
     Metrics
     """
-    sc = result.scenario
-    err = result.tracking_error
-    half = result.t >= result.t[-1] / 2
-    lo, hi = sc.plant.u_min, sc.plant.u_max
+    problem = result.problem
+    mu = float(problem.scenario.reference.mu)
+    m = summarize(result.accumulators[None, :], np.zeros(1), problem.sample_time, mu)
+    tta = float(m["time_to_accuracy"][0])
     return Metrics(
-        rms_tracking_error=_rms(err),
-        max_abs_tracking_error=float(np.max(np.abs(err))),
-        rms_tracking_error_second_half=_rms(err[half]),
-        max_abs_tracking_error_second_half=float(np.max(np.abs(err[half]))),
-        mu=sc.reference.mu,
-        time_to_accuracy=time_to_accuracy(result.t, err, sc.reference.mu),
-        saturated_fraction=float(np.mean((result.v > hi) | (result.v < lo))),
-        control_total_variation=float(np.sum(np.abs(np.diff(result.u)))),
-        max_abs_lambda_1=float(np.max(np.abs(result.lambda_[:, 0]))),
-        feasibility=feasibility(sc, b_hat=result.b_hat, params_hat=_params_hat(result)),
+        rms_tracking_error=float(m["rms_tracking_error"][0]),
+        max_abs_tracking_error=float(m["max_abs_tracking_error"][0]),
+        rms_tracking_error_second_half=float(m["rms_tracking_error_second_half"][0]),
+        max_abs_tracking_error_second_half=float(m["max_abs_tracking_error_second_half"][0]),
+        mu=mu,
+        time_to_accuracy=None if np.isnan(tta) else tta,
+        saturated_fraction=float(m["saturated_fraction"][0]),
+        control_total_variation=float(m["control_total_variation"][0]),
+        max_abs_lambda_1=float(m["max_abs_lambda_1"][0]),
+        feasibility=feasibility(problem),
     )
-
-
-def _params_hat(result: SimulationResult) -> dict[str, float]:
-    values = dict(result.scenario.controller.params)
-    if result.estimation is not None:
-        values.update({k: v for k, v in result.estimation.x.items() if k != "b"})
-    return values
-
-
-def _rms(a: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(a))))

@@ -23,7 +23,7 @@ from ..errors import SmcdeError
 __all__ = ["Program", "compile_program", "evaluate"]
 
 # opcodes
-CONST, STATE, TIME, PARAM, ADD, MUL, POW, NEG = 0, 1, 2, 3, 4, 5, 6, 7
+CONST, STATE, TIME, PARAM, ADD, MUL, POW = 0, 1, 2, 3, 4, 5, 6
 SIN, COS, TAN, ASIN, ACOS, ATAN, SINH, COSH, TANH, EXP, LOG, SQRT, ABS, SIGN = range(8, 22)
 ATAN2, MIN, MAX, INV = 22, 23, 24, 25
 
@@ -40,13 +40,13 @@ class Program:
     ----------
     code : ndarray of int64, shape (L, 2)
     consts : ndarray of float64
-    stack_size : int
-        Deepest stack the program needs.
+
+    The interpreter's stack needs at most ``len(code) + 1`` entries (every opcode
+    pushes at most one value).
     """
 
     code: np.ndarray
     consts: np.ndarray
-    stack_size: int
 
 
 def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
@@ -62,12 +62,9 @@ def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
     param_index = {sp.Symbol(p, real=True): i for i, p in enumerate(params)}
     code: list[tuple[int, int]] = []
     consts: list[float] = []
-    depth = [0, 0]  # current, max
 
-    def push(op: int, arg: int = 0, pops: int = 0) -> None:
+    def push(op: int, arg: int = 0) -> None:
         code.append((op, arg))
-        depth[0] += 1 - pops
-        depth[1] = max(depth[1], depth[0])
 
     def emit(node: sp.Expr) -> None:
         if node.is_Number or node in (sp.pi, sp.E) or node.is_NumberSymbol:
@@ -84,43 +81,43 @@ def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
             emit(args[0])
             for a in args[1:]:
                 emit(a)
-                push(ADD if node.is_Add else MUL, pops=2)
+                push(ADD if node.is_Add else MUL)
         elif node.is_Pow:
             base, exponent = node.args
             if exponent == -1:
                 emit(base)
-                push(INV, pops=1)
+                push(INV)
             elif exponent == sp.Rational(1, 2):
                 emit(base)
-                push(SQRT, pops=1)
+                push(SQRT)
             else:
                 emit(base)
                 emit(exponent)
-                push(POW, pops=2)
+                push(POW)
         elif node.func in _UNARY:
             emit(node.args[0])
-            push(_UNARY[node.func], pops=1)
+            push(_UNARY[node.func])
         elif node.func == sp.atan2:
             emit(node.args[0])
             emit(node.args[1])
-            push(ATAN2, pops=2)
+            push(ATAN2)
         elif node.func in (sp.Min, sp.Max):
             emit(node.args[0])
             for a in node.args[1:]:
                 emit(a)
-                push(MIN if node.func == sp.Min else MAX, pops=2)
+                push(MIN if node.func == sp.Min else MAX)
         else:
             raise SmcdeError(f"cannot compile the expression node {node.func.__name__} "
                              f"in {expr}")
 
     emit(sp.sympify(expr))
     return Program(code=np.array(code, dtype=np.int64).reshape(-1, 2),
-                   consts=np.array(consts, dtype=np.float64), stack_size=max(depth[1], 1))
+                   consts=np.array(consts, dtype=np.float64))
 
 
 @njit(cache=True, error_model="numpy")
 def evaluate(code, consts, x, t, params, stack):
-    """Run a Program: f(x, t; params). ``stack`` has at least ``stack_size`` entries."""
+    """Run a Program: f(x, t; params). ``stack`` has at least ``len(code) + 1`` entries."""
     top = -1
     for i in range(code.shape[0]):
         op = code[i, 0]
@@ -145,8 +142,6 @@ def evaluate(code, consts, x, t, params, stack):
         elif op == POW:
             top -= 1
             stack[top] = stack[top] ** stack[top + 1]
-        elif op == NEG:
-            stack[top] = -stack[top]
         elif op == INV:
             stack[top] = 1.0 / stack[top]
         elif op == SQRT:

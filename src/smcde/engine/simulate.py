@@ -1,4 +1,4 @@
-"""The sampled-data closed loop of Theorem 3.1, and its result.
+"""One run of the sampled-data closed loop of Theorem 3.1, and its result.
 
 Every ``sample_time`` Ts the controller reads the state x(t_k), computes
 e, s and v = M / b_hat (Eq. 14), and the actuator applies u = sat(v). Both u and
@@ -8,29 +8,34 @@ with d(t) evaluated at the RK4 stage times (it varies continuously inside a
 sample), and the linear auxiliary system (Eq. 11) is stepped exactly with its
 zero-order-hold discretisation. Logged row k holds the state at t_k = k Ts and
 the control computed from it, k = 0 .. t_final / Ts. The loop itself is the
-compiled kernel of :mod:`smcde.kernel`, shared with :func:`smcde.simulate_batch`.
+compiled kernel of :mod:`smcde.engine.kernel`, shared with batches.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .inputs import loop_inputs
 from ..errors import SimulationError
-from ..estimation.estimate import EstimationResult, estimate
 from ..files import atomic_writer
-from .kernel import METRIC_FIELDS, run
+from ..model.problem import Problem
 from ..scenario.spec import Scenario
+from .inputs import loop_inputs
+from .kernel import ACCUMULATORS, run
 
-__all__ = ["SimulationResult", "simulate", "csv_columns", "resolve_controller",
-           "diverged_message"]
+__all__ = ["SimulationResult", "run_problem", "csv_columns", "diverged_message"]
 
 
 def csv_columns(order: int) -> list[str]:
-    """The ``trajectory.csv`` column names for a plant of order n (a promised interface)."""
+    """The ``trajectory.csv`` column names for a plant of order n (a promised interface).
+
+    Examples
+    --------
+    >>> csv_columns(1)
+    ['t', 'x_1', 'y', 'y_d', 'tracking_error', 'e', 's', 'v', 'u', 'delta_u', 'lambda_1']
+    """
     return (["t"] + [f"x_{i}" for i in range(1, order + 1)]
             + ["y", "y_d", "tracking_error", "e", "s", "v", "u", "delta_u"]
             + [f"lambda_{i}" for i in range(1, order + 1)])
@@ -43,7 +48,8 @@ class SimulationResult:
     Attributes
     ----------
     scenario : Scenario
-        The resolved scenario that was run.
+        The scenario that ran (numeric b_hat and f-hat parameters): loading its TOML
+        and simulating again gives the same trajectory, bit for bit.
     t : ndarray, shape (N,)
         Sample times t_k = k Ts, seconds.
     x : ndarray, shape (N, n)
@@ -66,8 +72,11 @@ class SimulationResult:
         d(t_k).
     b_hat : float
         The estimate of b the controller used.
-    estimation : EstimationResult or None
-        The estimation run first when ``controller.b_hat = "estimate"``.
+    problem : Problem
+        The resolved problem that ran (plant, reference, controller values, D).
+    accumulators : ndarray, shape (len(ACCUMULATORS),)
+        The kernel's running sums (:data:`smcde.engine.kernel.ACCUMULATORS`), from
+        which :func:`smcde.compute_metrics` derives the metrics, as for batches.
     """
 
     scenario: Scenario
@@ -82,7 +91,13 @@ class SimulationResult:
     lambda_: NDArray[np.float64]
     disturbance: NDArray[np.float64]
     b_hat: float
-    estimation: EstimationResult | None = None
+    problem: Problem = field(repr=False)
+    accumulators: NDArray[np.float64] = field(repr=False)
+
+    @property
+    def estimation(self):
+        """The estimation run first when ``controller.b_hat = "estimate"``, else None."""
+        return self.problem.controller.estimation
 
     @property
     def y(self) -> NDArray[np.float64]:
@@ -112,88 +127,32 @@ class SimulationResult:
                        fmt="%.12g")
 
 
-def simulate(scenario: Scenario, *, estimation: EstimationResult | None = None
-             ) -> SimulationResult:
-    """Run the closed loop of a scenario.
-
-    With ``controller.b_hat = "estimate"`` the parameters of
-    ``[estimation.parameters]`` are first estimated (:func:`smcde.estimate`) and the
-    controller uses the estimates: b_hat for b, and the estimated parameters of f
-    in f_hat.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        From :func:`smcde.load_scenario`.
-    estimation : EstimationResult, optional
-        Use this estimate instead of running one (b_hat = "estimate" only).
-
-    Returns
-    -------
-    SimulationResult
+def run_problem(problem: Problem) -> SimulationResult:
+    """Run the closed loop of a resolved problem once, logging every sample.
 
     Raises
     ------
     SimulationError
-        If the state leaves ``simulation.state_limit`` or becomes non-finite, or f
-        cannot be evaluated; the message gives the time, the state and likely causes.
+        If the state leaves ``simulation.state_limit`` or becomes non-finite; the
+        message gives the time, the state and likely causes.
 
     References
     ----------
     Eq. 1 (plant), Eq. 2 (surface), Eq. 11 (auxiliary system), Eq. 14 (control law).
-
-    Examples
-    --------
-    >>> from smcde import load_scenario
-    >>> sc = load_scenario("paper-motor-feasible").with_values({"simulation.t_final": 1.0})
-    >>> result = simulate(sc)
-    >>> result.x.shape
-    (1001, 2)
     """
-    b_hat, params_hat, estimation = resolve_controller(scenario, estimation)
-    inp = loop_inputs(scenario, b_hat=b_hat, params_hat=params_hat)
-    count, n = inp.yd.shape[0], inp.x0.shape[0]
+    shared, variants = loop_inputs(problem)
+    count, n = shared.yd.shape[0], problem.order
     out_x, out_lam = np.empty((count, n)), np.empty((count, n))
-    out_sig, metrics, final = np.empty((5, count)), np.empty(len(METRIC_FIELDS)), np.empty(n)
-    status = run(inp.x0, inp.b, inp.b_hat, inp.u_min, inp.u_max, inp.eta, inp.k, inp.c,
-                 inp.rows, inp.phi_m, inp.gamma, inp.kind, inp.phi_bl, inp.yd, inp.d_fine, 1.0,
-                 inp.ts, inp.substeps, inp.limit, inp.program.code, inp.program.consts,
-                 inp.p_true, inp.p_hat, inp.mu, True, out_x, out_lam, out_sig, metrics, final)
+    out_sig, acc, final = np.empty((5, count)), np.empty(len(ACCUMULATORS)), np.empty(n)
+    status = run(shared, variants, 0, True, out_x, out_lam, out_sig, acc, final)
     if status:
-        raise SimulationError(diverged_message(scenario, b_hat, float(metrics[-1]), final))
+        raise SimulationError(diverged_message(problem, float(acc[-1]), final))
     return SimulationResult(
-        scenario=scenario,
-        t=inp.t,  # read-only, shared with the signal cache
-        x=_frozen(out_x),
-        reference=inp.yd,
-        e=_frozen(out_sig[0]),
-        s=_frozen(out_sig[1]),
-        v=_frozen(out_sig[2]),
-        u=_frozen(out_sig[3]),
-        delta_u=_frozen(out_sig[4]),
-        lambda_=_frozen(out_lam),
-        disturbance=_frozen(inp.d_fine[:: 2 * inp.substeps].copy()),
-        b_hat=b_hat,
-        estimation=estimation,
-    )
-
-
-def resolve_controller(scenario: Scenario, estimation: EstimationResult | None = None
-                       ) -> tuple[float, dict[str, float], EstimationResult | None]:
-    """b_hat, the f-hat parameters and the estimation run (if ``b_hat = "estimate"``).
-
-    f-hat uses ``[controller.params]`` (default: the true ``plant.params``), overridden
-    by the estimated parameters when ``b_hat = "estimate"``.
-    """
-    given = dict(scenario.controller.params)
-    if scenario.controller.b_hat != "estimate":
-        return float(scenario.controller.b_hat), given, None
-    estimation = estimation or estimate(scenario)
-    values = {**given, **estimation.x}
-    b_hat = values.pop("b", None)
-    if b_hat is None:
-        raise SimulationError("controller.b_hat = 'estimate' but the estimation has no b")
-    return float(b_hat), values, estimation
+        scenario=problem.scenario, t=problem.t, x=_frozen(out_x), reference=problem.yd,
+        e=_frozen(out_sig[0]), s=_frozen(out_sig[1]), v=_frozen(out_sig[2]),
+        u=_frozen(out_sig[3]), delta_u=_frozen(out_sig[4]), lambda_=_frozen(out_lam),
+        disturbance=_frozen(problem.disturbance.copy()), b_hat=problem.controller.b_hat,
+        problem=problem, accumulators=_frozen(acc))
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -206,18 +165,17 @@ def _fmt(x) -> str:
     return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
 
 
-def diverged_message(scenario: Scenario, b_hat: float, t: float, x) -> str:
-    """Why a run may have diverged, from the scenario's own numbers."""
-    p, c = scenario.plant, scenario.controller
+def diverged_message(problem: Problem, t: float, x) -> str:
+    """Why a run may have diverged, from the problem's own numbers."""
+    p, c = problem.plant, problem.scenario.controller
+    b_hat, bound = problem.controller.b_hat, problem.disturbance_bound
     causes = []
     if np.sign(b_hat) != np.sign(p.b):
         causes.append(f"controller.b_hat = {b_hat:g} has the opposite sign of plant.b = {p.b:g}")
-    bound = p.disturbance_bound
-    if bound is not None and c.eta < bound:
-        causes.append(f"controller.eta = {c.eta:g} < plant.disturbance_bound = {bound:g}")
-    authority = abs(p.b) * min(p.u_max, -p.u_min)
-    if bound is not None and authority <= bound:
-        causes.append(f"|b| * min(u_max, -u_min) = {authority:.4g} <= D = {bound:g}: the "
+    if c.eta < bound:
+        causes.append(f"controller.eta = {c.eta:g} < D = {bound:g}")
+    if p.authority <= bound:
+        causes.append(f"|b| * min(u_max, -u_min) = {p.authority:.4g} <= D = {bound:g}: the "
                       "actuator cannot cancel the disturbance")
     if not all(np.isfinite(x)):
         causes.insert(0, "f(x, t) became undefined or overflowed (e.g. log or sqrt of a "
@@ -227,6 +185,6 @@ def diverged_message(scenario: Scenario, b_hat: float, t: float, x) -> str:
                       "faster than the input can counter (check plant.f, controller.c, "
                       "controller.eta and the limits)")
     state = "non-finite" if not all(np.isfinite(x)) else \
-        f"above simulation.state_limit = {scenario.simulation.state_limit:g}"
+        f"above simulation.state_limit = {problem.scenario.simulation.state_limit:g}"
     return (f"the run diverged at t = {t:.6g} s: state {_fmt(x)} is {state}. Likely cause: "
             + "; ".join(causes))

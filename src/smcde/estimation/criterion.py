@@ -29,16 +29,15 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from ..errors import DataError, ScenarioError
-from ..scenario.expressions import T, parse_expression
+from ..model.plant import Plant
+from ..scenario.spec import Scenario
 from .identification import (
     EquationErrorData,
+    Integrator,
     OutputErrorData,
     experiment_model,
     model_function,
-    open_loop,
 )
-from ..model.plant import f_expression
-from ..scenario.spec import Scenario
 
 __all__ = ["Criterion", "build_criterion"]
 
@@ -109,8 +108,11 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
     upper = np.array([bounds[k][1] for k in names])
     free = [k for k in names if k != "b"]
     b_known = _known_b(scenario, names)
+    plant = Plant.from_scenario(scenario)
+    known_d = scenario.estimation.known_disturbance
     if isinstance(data, OutputErrorData):
-        evaluate = _output_error(scenario, data, names, free, b_known)
+        evaluate = _output_error(plant, scenario.simulation.substeps, known_d, data, names,
+                                 b_known)
         return Criterion(names, lower, upper, evaluate, "output-error")
     if data.x is None:
         if free:
@@ -120,10 +122,9 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         target, offset, regressors = data.target, np.zeros_like(data.u), data.u[:, None]
     else:
         target = data.target
-        d = known_disturbance(scenario)
-        if d is not None:  # the model knows d(t): take it out of the target
-            target = target - np.array([d(v) for v in data.t])
-        offset, regressors = _linear_parts(scenario, data, names, free, b_known)
+        if known_d:  # the model knows d(t): take it out of the target
+            target = target - plant.disturbance_on_grid(data.t)
+        offset, regressors = _linear_parts(plant, data, names, free, b_known)
 
     def evaluate_linear(theta: np.ndarray) -> np.ndarray:
         return _half_sse(target[None, :] - offset[None, :] - theta @ regressors.T)
@@ -137,7 +138,7 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
                             "plant differently")
         return Criterion(names, lower, upper, evaluate_linear, "equation-error", regressors,
                          offset, target)
-    f = experiment_model(scenario, free)
+    f = experiment_model(plant, free)
     x_cols = list(data.x.T)
     b_col = names.index("b") if "b" in names else None
     f_cols = [names.index(k) for k in free]
@@ -151,17 +152,6 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         return _half_sse(target[None, :] - pred)
 
     return Criterion(names, lower, upper, evaluate_nonlinear, "equation-error")
-
-
-def known_disturbance(scenario: Scenario) -> Callable[[float], float] | None:
-    """d(t) of the scenario as a callable if ``estimation.known_disturbance``, else None."""
-    if not scenario.estimation.known_disturbance:
-        return None
-    p = scenario.plant
-    expr = parse_expression(p.disturbance, key="plant.disturbance", parameters=p.params,
-                            allow_state=False).expr
-    expr = expr.subs({sp.Symbol(k, real=True): v for k, v in p.params.items()})
-    return sp.lambdify((T,), expr, modules="math")
 
 
 def _check_well_posed(data: EquationErrorData | OutputErrorData,
@@ -190,19 +180,19 @@ def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
     return float(b_hat)
 
 
-def _linear_parts(scenario: Scenario, data: EquationErrorData, names: tuple[str, ...],
+def _linear_parts(plant: Plant, data: EquationErrorData, names: tuple[str, ...],
                   free: list[str], b_known: float
                   ) -> tuple[np.ndarray, np.ndarray | None]:
     """Offset and regressors if f(x, t; theta) + b u is linear in theta, else (.., None)."""
-    p = scenario.plant
-    known = {k: v for k, v in p.params.items() if k not in free}
-    expr = f_expression(scenario, known)
+    known = {k: v for k, v in plant.values.items() if k not in free}
+    expr = plant.f_at(known)
     syms = {k: sp.Symbol(k, real=True) for k in free}
     if any(sp.simplify(sp.diff(expr, syms[a], syms[b])) != 0
            for a, b in itertools.combinations_with_replacement(free, 2)):
         return np.zeros_like(data.u), None
+
     def on_data(e: sp.Expr) -> np.ndarray:
-        fn = model_function(e, p.order, [])
+        fn = model_function(e, plant.order, [])
         return np.broadcast_to(np.asarray(fn(*data.x.T, data.t), dtype=float),
                                data.t.shape).astype(float)
 
@@ -215,19 +205,16 @@ def _linear_parts(scenario: Scenario, data: EquationErrorData, names: tuple[str,
     return offset, np.column_stack(columns)
 
 
-def _output_error(scenario: Scenario, data: OutputErrorData, names: tuple[str, ...],
-                  free: list[str], b_known: float) -> Callable[[np.ndarray], np.ndarray]:
-    f = experiment_model(scenario, free)
-    d = known_disturbance(scenario)
+def _output_error(plant: Plant, substeps: int, known_d: bool, data: OutputErrorData,
+                  names: tuple[str, ...], b_known: float) -> Callable[[np.ndarray], np.ndarray]:
+    integrator = Integrator(plant)
     b_col = names.index("b") if "b" in names else None
-    f_cols = [names.index(k) for k in free]
-    substeps = scenario.simulation.substeps
+    f_cols = {k: names.index(k) for k in names if k != "b"}
 
     def evaluate(theta: np.ndarray) -> np.ndarray:
         b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
-        with np.errstate(all="ignore"):
-            x = open_loop(f, theta[:, f_cols], b, data.t, data.u, data.x0, substeps=substeps,
-                          disturbance=d)
+        x = integrator.run({k: theta[:, j] for k, j in f_cols.items()}, b, data.t, data.u,
+                           data.x0, substeps=substeps, disturbance=known_d)
         return _half_sse(data.y[None, :] - x[:, :, 0])
 
     return evaluate

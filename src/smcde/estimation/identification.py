@@ -16,15 +16,17 @@ serves the output-error form (a model simulated under a logged input).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
 from numpy.typing import NDArray
 
+from ..engine.integrate import open_loop
+from ..engine.program import compile_program
+from ..model.plant import Plant
 from ..scenario.expressions import T, evaluate_on_grid, parse_expression, state_symbols
-from ..model.plant import Plant, f_expression
 from ..scenario.spec import Scenario
 
 __all__ = [
@@ -33,7 +35,8 @@ __all__ = [
     "excitation_signal",
     "run_experiment",
     "model_function",
-    "open_loop",
+    "stage_times",
+    "Integrator",
     "experiment_model",
 ]
 
@@ -85,7 +88,7 @@ class OutputErrorData:
     description: str
 
 
-def excitation_signal(kind: str, t: np.ndarray, amplitude: float,
+def excitation_signal(kind: str | sp.Expr, t: np.ndarray, amplitude: float,
                       rng: np.random.Generator) -> np.ndarray:
     """The excitation input on the sample grid, |u| <= amplitude.
 
@@ -95,7 +98,8 @@ def excitation_signal(kind: str, t: np.ndarray, amplitude: float,
         ``"multisine"`` (six sines at multiples of 1/T with random phases, scaled so
         max |u| = amplitude), ``"prbs"`` (a random binary sequence +-amplitude,
         each level held for N/40 samples, at least one), or an expression of t
-        (used as written: ``amplitude`` does not apply, the actuator clips it).
+        (used as written: ``amplitude`` does not apply, the actuator clips it), also
+        as the parsed SymPy expression.
     t : ndarray, shape (N,)
     amplitude : float
     rng : numpy.random.Generator
@@ -113,7 +117,8 @@ def excitation_signal(kind: str, t: np.ndarray, amplitude: float,
         hold = max(1, count // 40)
         levels = rng.choice([-1.0, 1.0], size=count // hold + 1)
         return amplitude * np.repeat(levels, hold)[:count]
-    expr = parse_expression(kind, key="estimation.excitation", allow_state=False).expr
+    expr = kind if isinstance(kind, sp.Expr) else parse_expression(
+        kind, key="estimation.excitation", allow_state=False).expr
     return evaluate_on_grid(expr, t)
 
 
@@ -123,61 +128,72 @@ def model_function(expr: sp.Expr, order: int, free: list[str]) -> Callable[..., 
     return sp.lambdify((*state_symbols(order), T, *syms), expr, modules="numpy")
 
 
-def open_loop(f: Callable[..., np.ndarray], params: np.ndarray, b: np.ndarray,
-              t: np.ndarray, u: np.ndarray, x0: np.ndarray, *, substeps: int = 1,
-              disturbance: Callable[[float], float] | None = None) -> np.ndarray:
-    """Integrate x_n' = f(x, t; params) + b u + d(t) under a zero-order-held input.
+def stage_times(t: np.ndarray, substeps: int) -> np.ndarray:
+    """The RK4 stage times of every interval of ``t`` (layout of :mod:`smcde.engine.integrate`)."""
+    t = np.asarray(t, dtype=float)
+    if len(t) < 2:
+        return t.copy()
+    h = np.diff(t) / substeps
+    offsets = np.arange(2 * substeps) * 0.5
+    inner = (t[:-1, None] + offsets[None, :] * h[:, None]).ravel()
+    return np.append(inner, t[-1])
 
-    One call integrates a whole population of P parameter sets at once.
+
+class Integrator:
+    """Open-loop integration of a plant's f for a population of parameter sets.
+
+    The stack program of f is compiled once; :meth:`run` integrates P members with
+    the one RK4 routine of the closed loop (:func:`smcde.engine.integrate.open_loop`).
 
     Parameters
     ----------
-    f : callable
-        From :func:`model_function`.
-    params : ndarray, shape (P, k)
-        Values of the free parameters of f, one row per member.
-    b : ndarray, shape (P,)
-    t, u : ndarray, shape (N,)
-        Sample times and inputs; u[i] is held on [t_i, t_{i+1}).
-    x0 : ndarray, shape (n,) or (P, n)
-    substeps : int
-        RK4 steps per sample interval.
-    disturbance : callable, optional
-        d(t); None means no disturbance.
-
-    Returns
-    -------
-    ndarray, shape (P, N, n)
-        The state at every t_i.
+    plant : Plant
     """
-    b = np.asarray(b, dtype=float)
-    members = b.shape[0]
-    n = np.shape(x0)[-1]
-    x = np.broadcast_to(np.asarray(x0, dtype=float), (members, n)).copy()
-    cols = [params[:, j] for j in range(params.shape[1])]
-    out = np.empty((members, len(t), n))
-    d = disturbance or (lambda _t: 0.0)
 
-    def rhs(state: np.ndarray, time: float, drive: np.ndarray) -> np.ndarray:
-        dx = np.empty_like(state)
-        dx[:, :-1] = state[:, 1:]
-        dx[:, -1] = f(*state.T, time, *cols) + drive + d(time)
-        return dx
+    def __init__(self, plant: Plant):
+        self.plant = plant
+        self.program = compile_program(plant.f, state_symbols(plant.order), plant.parameters)
 
-    for i in range(len(t)):
-        out[:, i] = x
-        if i == len(t) - 1:
-            break
-        h = (t[i + 1] - t[i]) / substeps
-        drive = b * u[i]
-        for j in range(substeps):
-            tj = t[i] + j * h
-            k1 = rhs(x, tj, drive)
-            k2 = rhs(x + 0.5 * h * k1, tj + 0.5 * h, drive)
-            k3 = rhs(x + 0.5 * h * k2, tj + 0.5 * h, drive)
-            k4 = rhs(x + h * k3, tj + h, drive)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return out
+    def run(self, params: Mapping[str, np.ndarray] | np.ndarray, b: np.ndarray, t: np.ndarray,
+            u: np.ndarray, x0: np.ndarray, *, substeps: int = 1,
+            disturbance: bool = False) -> np.ndarray:
+        """Integrate x_n' = f(x, t; p) + b u (+ d(t)) under a zero-order-held input.
+
+        Parameters
+        ----------
+        params : mapping of name to ndarray (P,), or ndarray (P, k)
+            Parameter values per member; names not given take the true values.
+        b : ndarray, shape (P,)
+        t, u : ndarray, shape (N,)
+            Sample times and inputs; u[i] is held on [t_i, t_{i+1}).
+        x0 : ndarray, shape (n,) or (P, n)
+        substeps : int
+            RK4 steps per sample interval.
+        disturbance : bool
+            Include the plant's d(t).
+
+        Returns
+        -------
+        ndarray, shape (P, N, n)
+            The state at every t_i.
+        """
+        b = np.ascontiguousarray(b, dtype=float)
+        members, n = b.shape[0], self.plant.order
+        names = self.plant.parameters
+        if isinstance(params, np.ndarray):
+            matrix = np.ascontiguousarray(params, dtype=float).reshape(members, len(names))
+        else:
+            matrix = np.empty((members, len(names)))
+            for j, name in enumerate(names):
+                matrix[:, j] = params.get(name, self.plant.values[name])
+        t = np.ascontiguousarray(t, dtype=float)
+        d_fine = (self.plant.disturbance_on_grid(stage_times(t, substeps)) if disturbance
+                  else np.zeros(2 * substeps * max(len(t) - 1, 0) + 1))
+        out = np.empty((members, len(t), n))
+        start = np.ascontiguousarray(np.broadcast_to(np.asarray(x0, dtype=float), (members, n)))
+        open_loop(self.program.code, self.program.consts, matrix, b, t,
+                  np.ascontiguousarray(u, dtype=float), start, int(substeps), d_fine, out)
+        return out
 
 
 def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = None
@@ -207,16 +223,17 @@ def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = N
     n = plant.order
     t = np.arange(spec.samples) * spec.sample_time
     limit = min(plant.u_max, -plant.u_min)
-    raw = excitation_signal(spec.excitation, t, spec.amplitude * limit, rng)
+    excitation = scenario.parsed.get("estimation.excitation")
+    raw = excitation_signal(spec.excitation if excitation is None else excitation.expr, t,
+                            spec.amplitude * limit, rng)
     u = np.clip(raw, plant.u_min, plant.u_max)  # the actuator saturates a user signal
     clipped = float(np.mean(u != raw))
-    f = model_function(plant.f, n, [])
-    d_expr = plant.disturbance if spec.disturbance else sp.Integer(0)
-    d_fn = sp.lambdify((T,), d_expr, modules="math")
-    x = open_loop(f, np.zeros((1, 0)), np.array([plant.b]), t, u, plant.x0,
-                  substeps=scenario.simulation.substeps, disturbance=d_fn)[0]
-    xn_dot = np.broadcast_to(f(*x.T, t), t.shape) + plant.b * u + np.array(
-        [d_fn(v) for v in t])
+    x = Integrator(plant).run({}, np.array([plant.b]), t, u, plant.x0,
+                              substeps=scenario.simulation.substeps,
+                              disturbance=spec.disturbance)[0]
+    f = model_function(plant.f_true, n, [])
+    d = plant.disturbance_on_grid(t) if spec.disturbance else np.zeros_like(t)
+    xn_dot = np.broadcast_to(f(*x.T, t), t.shape) + plant.b * u + d
     noise = rng.normal(0.0, spec.noise, size=t.shape) if spec.noise > 0 else 0.0
     parts = [f"{spec.excitation} excitation, {spec.samples} samples every "
              f"{spec.sample_time:g} s, amplitude {spec.amplitude:g} x limit",
@@ -228,8 +245,7 @@ def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = N
                              description=", ".join(parts))
 
 
-def experiment_model(scenario: Scenario, free: list[str]) -> Callable[..., np.ndarray]:
-    """f(x, t; free params) with the other parameters at their scenario values."""
-    p = scenario.plant
-    known = {k: v for k, v in p.params.items() if k not in free}
-    return model_function(f_expression(scenario, known), p.order, free)
+def experiment_model(plant: Plant, free: list[str]) -> Callable[..., np.ndarray]:
+    """f(x, t; free params) with the other parameters at their true values (NumPy)."""
+    known = {k: v for k, v in plant.values.items() if k not in free}
+    return model_function(plant.f_at(known), plant.order, free)

@@ -23,6 +23,7 @@ __all__ = [
     "complete_homogeneous",
     "lambda1_rows",
     "zoh_discretization",
+    "discretize",
 ]
 
 
@@ -61,24 +62,43 @@ def complete_homogeneous(r: int, values: ArrayLike) -> float:
 def lambda1_rows(m: ArrayLike) -> NDArray[np.float64]:
     """First rows of A^i for i = 0 .. n, from the coefficients of Eqs. 13-14.
 
+    Parameters
+    ----------
+    m : array_like, shape (n,) or (B, n)
+        Auxiliary poles; a leading batch axis gives one table per row.
+
     Returns
     -------
-    ndarray, shape (n + 1, n)
+    ndarray, shape (n + 1, n) or (B, n + 1, n)
         Row i gives lambda_1^(i) = row_i . lambda (plus b_hat delta_u when i = n).
         Row n holds the coefficients (-1)^(n+1-k) h_{n+1-k}(m_1..m_k), k = 1..n.
 
     References
     ----------
     Eqs. 13 and 14.
+
+    Examples
+    --------
+    >>> lambda1_rows([5.0, 5.0])
+    array([[  1.,   0.],
+           [ -5.,   1.],
+           [ 25., -10.]])
     """
     m = np.asarray(m, dtype=float)
-    n = len(m)
-    rows = np.zeros((n + 1, n))
-    for i in range(n + 1):
-        for k in range(1, min(i + 1, n) + 1):
+    stack = np.atleast_2d(m)
+    count, n = stack.shape
+    rows = np.zeros((count, n + 1, n))
+    for k in range(1, n + 1):
+        # h[:, r] = h_r(m_1..m_k) for every row, by the recursion of complete_homogeneous
+        h = np.zeros((count, n + 1))
+        h[:, 0] = 1.0
+        for j in range(k):
+            for degree in range(1, n + 1):
+                h[:, degree] += stack[:, j] * h[:, degree - 1]
+        for i in range(k - 1, n + 1):
             r = i + 1 - k
-            rows[i, k - 1] = (-1) ** r * complete_homogeneous(r, m[:k])
-    return rows
+            rows[:, i, k - 1] = (-1) ** r * h[:, r]
+    return rows[0] if m.ndim == 1 else rows
 
 
 def zoh_discretization(m: ArrayLike, sample_time: float) -> tuple[NDArray, NDArray]:
@@ -87,15 +107,40 @@ def zoh_discretization(m: ArrayLike, sample_time: float) -> tuple[NDArray, NDArr
     lambda(t_k + Ts) = Phi lambda(t_k) + Gamma * (b_hat delta_u_k), exactly, since
     the auxiliary system is linear and its input is held over the sample.
 
+    Parameters
+    ----------
+    m : array_like, shape (n,) or (B, n)
+    sample_time : float
+
     Returns
     -------
-    Phi : ndarray, shape (n, n)
-    Gamma : ndarray, shape (n,)
+    Phi : ndarray, shape (n, n) or (B, n, n)
+    Gamma : ndarray, shape (n,) or (B, n)
     """
-    a = auxiliary_matrix(m)
-    n = a.shape[0]
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n] = a
-    aug[n - 1, n] = 1.0
-    big = expm(aug * sample_time)
-    return big[:n, :n], big[:n, n].copy()
+    m = np.asarray(m, dtype=float)
+    stack = np.atleast_2d(m)
+    count, n = stack.shape
+    aug = np.zeros((count, n + 1, n + 1))
+    aug[:, np.arange(n), np.arange(n)] = -stack * sample_time
+    aug[:, np.arange(n - 1), np.arange(1, n)] = sample_time
+    aug[:, n - 1, n] = sample_time
+    big = np.stack([expm(a) for a in aug])
+    phi, gamma = np.ascontiguousarray(big[:, :n, :n]), np.ascontiguousarray(big[:, :n, n])
+    return (phi[0], gamma[0]) if m.ndim == 1 else (phi, gamma)
+
+
+def discretize(m: ArrayLike, sample_time: float, *, active: bool = True
+               ) -> tuple[NDArray, NDArray, NDArray]:
+    """rows, Phi and Gamma for every row of m (B, n), computed once per distinct m.
+
+    ``active = False`` (no compensation) zeroes Gamma, so lambda stays 0.
+    """
+    m = np.atleast_2d(np.asarray(m, dtype=float))
+    unique, inverse = np.unique(m, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    rows = lambda1_rows(unique)
+    phi, gamma = zoh_discretization(unique, sample_time)
+    if not active:
+        gamma = np.zeros_like(gamma)
+    return (np.ascontiguousarray(rows[inverse]), np.ascontiguousarray(phi[inverse]),
+            np.ascontiguousarray(gamma[inverse]))

@@ -14,21 +14,71 @@ and the law v = M / b_hat with (Eq. 14, rearranged: sum c_i x_{i+1} - sum c_i y_
 ``sw`` is ``sign`` (the paper), ``sat(s / phi)`` or ``tanh(s / phi)``; ``k`` is an
 optional exponential reaching term (k = 0 is the paper's law). With
 ``auxiliary = false`` lambda stays 0: plain sliding-mode control with saturation.
+
+:func:`control_law` is the one implementation: it is compiled (Numba) and the
+closed-loop kernel calls it at every sample; :class:`Controller` evaluates it at
+single samples from Python.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import sympy as sp
+from numba import njit
 
+from ..scenario.expressions import T, state_symbols
 from .auxiliary import lambda1_rows
-from ..engine.kernel import SWITCHING_CODES, control_law, switching
-from .plant import f_callable, f_expression
-from ..scenario.spec import Scenario
+from .problem import Problem, resolve
 
-__all__ = ["Controller", "switching_function"]
+__all__ = ["Controller", "switching_function", "control_law", "switching", "SWITCHING_CODES"]
+
+#: Switching function codes of the compiled law.
+SWITCHING_CODES = {"sign": 0, "sat": 1, "tanh": 2}
+
+
+@njit(cache=True, error_model="numpy")
+def switching(kind, s, phi):
+    """sw(s): 0 sign, 1 sat(s / phi), 2 tanh(s / phi)."""
+    if kind == 0:
+        return 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
+    if kind == 1:
+        q = s / phi
+        return 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
+    return math.tanh(s / phi)
+
+
+@njit(cache=True, error_model="numpy")
+def control_law(x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
+    """e, s (Eq. 2) and v = M / b_hat (Eq. 14) at sample ``kk``.
+
+    Row ``kk`` of ``yd`` holds y_d^(0..n) (the whole table is passed, not a row
+    view: creating a view of an array shared by parallel threads updates its
+    reference count atomically at every sample); ``rows`` the first rows of
+    A^0..A^n; ``f_hat`` the controller's f(x, t) at this sample.
+    """
+    n = x.shape[0]
+    s = 0.0
+    e0 = 0.0
+    lower = 0.0
+    for i in range(n):
+        lam1 = 0.0
+        for j in range(n):
+            lam1 += rows[i, j] * lam[j]
+        ei = x[i] - yd[kk, i] - lam1
+        if i == 0:
+            e0 = ei
+        else:
+            lower += c[i - 1] * ei
+        s += c[i] * ei
+    lam1_n = 0.0
+    for j in range(n):
+        lam1_n += rows[n, j] * lam[j]
+    big_m = -lower + yd[kk, n] + lam1_n - f_hat - eta * switching(kind, s, phi) - k * s
+    return e0, s, big_m / b_hat
 
 
 def switching_function(kind: str, boundary_layer: float) -> Callable[[float], float]:
@@ -39,6 +89,11 @@ def switching_function(kind: str, boundary_layer: float) -> Callable[[float], fl
     kind : {"sign", "sat", "tanh"}
     boundary_layer : float
         phi > 0, for ``sat`` and ``tanh``.
+
+    Examples
+    --------
+    >>> switching_function("sat", 0.1)(0.05)
+    0.5
     """
     if kind not in SWITCHING_CODES:
         raise ValueError(f"controller.switching = {kind!r}: expected sign, sat or tanh")
@@ -48,7 +103,7 @@ def switching_function(kind: str, boundary_layer: float) -> Callable[[float], fl
 
 @dataclass(frozen=True)
 class Controller:
-    """The sampled controller of Theorem 3.1.
+    """The sampled controller of Theorem 3.1, for evaluating the law at single samples.
 
     Attributes
     ----------
@@ -78,37 +133,27 @@ class Controller:
     f_hat: Callable[..., float]
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, *, b_hat: float | None = None,
-                      params: dict[str, float] | None = None) -> Controller:
-        """The controller of a validated scenario.
-
-        Parameters
-        ----------
-        scenario : Scenario
-        b_hat : float, optional
-            Overrides ``controller.b_hat`` (needed when it is ``"estimate"``).
-        params : dict, optional
-            Values of f's parameters the controller uses (f_hat); by default
-            ``controller.params``, else the true ``plant.params`` (f is known, as in
-            the paper).
-        """
-        cs, p = scenario.controller, scenario.plant
-        b_hat = cs.b_hat if b_hat is None else b_hat
-        if isinstance(b_hat, str):
-            raise ValueError("controller.b_hat = 'estimate': pass the estimate as b_hat")
-        values = {**p.params, **cs.params, **(params or {})}
+    def from_problem(cls, problem: Problem) -> Controller:
+        """The controller of a resolved problem (its b_hat and f-hat)."""
+        cs = problem.scenario.controller
         return cls(
-            c=np.array(cs.c, dtype=float),
-            eta=cs.eta,
-            k=cs.k,
-            m=np.array(cs.m, dtype=float),
-            rows=lambda1_rows(cs.m),
-            switching=cs.switching,
-            boundary_layer=cs.boundary_layer,
-            b_hat=float(b_hat),
-            auxiliary=cs.auxiliary,
-            f_hat=f_callable(f_expression(scenario, values), p.order),
-        )
+            c=np.array(cs.c, dtype=float), eta=cs.eta, k=cs.k, m=np.array(cs.m, dtype=float),
+            rows=lambda1_rows(cs.m), switching=cs.switching, boundary_layer=cs.boundary_layer,
+            b_hat=problem.controller.b_hat, auxiliary=cs.auxiliary,
+            f_hat=sp.lambdify((*state_symbols(problem.order), T), problem.f_hat,
+                              modules="math"))
+
+    @classmethod
+    def from_scenario(cls, scenario, *, b_hat: float | None = None,
+                      params: dict[str, float] | None = None) -> Controller:
+        """The controller of a scenario, resolved by :func:`smcde.model.problem.resolve`.
+
+        ``b_hat`` and ``params`` are the estimates when ``controller.b_hat = "estimate"``.
+        """
+        if scenario.controller.b_hat != "estimate" and b_hat is not None:
+            scenario = scenario.with_values({"controller.b_hat": b_hat})
+            b_hat = None
+        return cls.from_problem(resolve(scenario, b_hat=b_hat, params_hat=params))
 
     @property
     def order(self) -> int:

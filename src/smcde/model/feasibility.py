@@ -19,11 +19,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import sympy as sp
 
-from ..errors import ScenarioError
 from ..scenario.expressions import T, state_symbols
-from .plant import Plant, f_expression
-from .reference import Reference
 from ..scenario.spec import Scenario
+from .plant import Plant
+from .problem import Problem, resolve
 
 __all__ = ["FeasibilityReport", "feasibility"]
 
@@ -39,7 +38,7 @@ class FeasibilityReport:
     disturbance_bound_source : str
         ``"scenario"`` or ``"max |d| over the run"``.
     max_abs_disturbance : float
-        max |d(t_k)| of the scenario's own d(t).
+        max |d| of the scenario's own d(t) over the run (at the RK4 stage times).
     disturbance_bound_understated : bool
         The scenario's d(t) exceeds the stated D somewhere.
     authority : float
@@ -122,17 +121,17 @@ def _max(a: np.ndarray) -> float:
     return float(np.max(finite)) if finite.size else float("nan")
 
 
-def feasibility(scenario: Scenario, *, b_hat: float | None = None,
+def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
                 params_hat: dict[str, float] | None = None) -> FeasibilityReport:
-    """Feasibility of the scenario's reference under its input limit.
+    """Feasibility of the reference under the input limit, for the controller that runs.
 
     Parameters
     ----------
-    scenario : Scenario
-    b_hat : float, optional
-        Estimate used by the controller; default ``controller.b_hat``.
-    params_hat : dict, optional
-        The controller's values of f's parameters (default: the true ones).
+    problem : Problem or Scenario
+        A resolved problem; a scenario is resolved first (:func:`resolve`, with
+        ``b_hat`` and ``params_hat`` when ``controller.b_hat = "estimate"``).
+    b_hat, params_hat : optional
+        Only with a scenario: the estimates, as for :func:`resolve`.
 
     Returns
     -------
@@ -144,27 +143,20 @@ def feasibility(scenario: Scenario, *, b_hat: float | None = None,
     >>> feasibility(load_scenario("paper-motor"), b_hat=23.0).authority_exceeds_disturbance
     False
     """
-    plant = Plant.from_scenario(scenario)
-    ref = Reference.from_scenario(scenario)
-    ctrl = scenario.controller
-    b_hat = ctrl.b_hat if b_hat is None else b_hat
-    if isinstance(b_hat, str):
-        raise ScenarioError("controller.b_hat = 'estimate': pass the estimate, "
-                            "feasibility(scenario, b_hat=...)")
-    t = np.arange(scenario.simulation.n_samples) * scenario.simulation.sample_time
-    yd = ref.evaluate(t)
-    n = plant.order
-    base = yd[:, n] - _on_reference(plant.f, yd, t, n)
-    f_hat = f_expression(scenario, {**scenario.plant.params, **scenario.controller.params,
-                                    **(params_hat or {})})
-    ff = (yd[:, n] - _on_reference(f_hat, yd, t, n)) / b_hat
+    if isinstance(problem, Scenario):
+        problem = resolve(problem, b_hat=b_hat, params_hat=params_hat)
+    elif b_hat is not None or params_hat is not None:
+        raise TypeError("feasibility(problem): b_hat and params_hat belong to the problem; "
+                        "pass them to resolve()")
+    plant, ctrl = problem.plant, problem.scenario.controller
+    b_hat = problem.controller.b_hat
+    t, yd, n = problem.t, problem.yd, plant.order
+    base = yd[:, n] - _on_reference(plant.f_true, yd, t, n)
+    ff = (yd[:, n] - _on_reference(problem.f_hat, yd, t, n)) / b_hat
     undefined = ~np.isfinite(base) | ~np.isfinite(ff)
-    d = plant.disturbance_on_grid(t)
-    max_d = float(np.max(np.abs(d)))
-    if scenario.plant.disturbance_bound is not None:
-        bound, source = scenario.plant.disturbance_bound, "scenario"
-    else:
-        bound, source = max_d, "max |d| over the run"
+    d = problem.disturbance
+    max_d = float(np.max(np.abs(problem.d_fine)))
+    bound, source = problem.disturbance_bound, problem.disturbance_bound_source
     lo, hi = plant.u_min, plant.u_max
     need = np.stack([(base - bound) / plant.b, (base + bound) / plant.b])
     actual = (base - d) / plant.b
@@ -172,15 +164,14 @@ def feasibility(scenario: Scenario, *, b_hat: float | None = None,
         out_worst = np.any((need < lo) | (need > hi), axis=0)
         out_actual = (actual < lo) | (actual > hi)
         v_hi, v_lo = ff + ctrl.eta / abs(b_hat), ff - ctrl.eta / abs(b_hat)
-    authority = abs(plant.b) * min(hi, -lo)
     mismatch = abs(plant.b - b_hat) * max(hi, -lo)
     report = dict(
         disturbance_bound=bound,
         disturbance_bound_source=source,
         max_abs_disturbance=max_d,
         disturbance_bound_understated=bool(max_d > bound * (1 + 1e-9) + 1e-300),
-        authority=authority,
-        authority_exceeds_disturbance=bool(authority > bound),
+        authority=plant.authority,
+        authority_exceeds_disturbance=bool(plant.authority > bound),
         peak_required_u=_max(np.abs(need)),
         required_exceeds_limit_fraction=float(np.mean(out_worst)),
         peak_required_u_actual=_max(np.abs(actual)),

@@ -1,21 +1,40 @@
 """The plant of Eq. 1 and its actuator limits (Figure 1).
 
 x_i' = x_{i+1} (i < n),  x_n' = f(x, t) + b u + d(t),  y = x_1,  u = sat(v),
-with u = sat(v) clipped to [u_min, u_max] inside the compiled loop (kernel.py).
+with u = sat(v) clipped to [u_min, u_max] (in the compiled loop, :mod:`smcde.engine`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
+from numpy.typing import ArrayLike, NDArray
 
-from ..scenario.expressions import T, evaluate_on_grid, parse_expression, state_symbols
+from ..scenario.expressions import evaluate_on_grid
 from ..scenario.spec import Scenario
 
-__all__ = ["Plant", "f_expression", "f_callable"]
+__all__ = ["Plant", "authority", "substitute"]
+
+
+def substitute(expr: sp.Expr, values: Mapping[str, float]) -> sp.Expr:
+    """``expr`` with the named parameters replaced by numbers."""
+    if not values:
+        return expr
+    return expr.subs({sp.Symbol(k, real=True): v for k, v in values.items()})
+
+
+def authority(b: ArrayLike, u_min: ArrayLike, u_max: ArrayLike) -> NDArray[np.float64]:
+    """|b| min(u_max, -u_min): the largest disturbance the actuator can cancel on both sides.
+
+    Examples
+    --------
+    >>> float(authority(23.0, -0.43, 0.43))
+    9.89
+    """
+    return np.abs(b) * np.minimum(u_max, np.negative(u_min))
 
 
 @dataclass(frozen=True)
@@ -27,57 +46,66 @@ class Plant:
     order : int
         n >= 1.
     f : sympy.Expr
-        f(x, t) with the true parameter values substituted.
+        f(x, t; p) as parsed, the parameters still symbols (see :meth:`f_at`).
+    parameters : tuple of str
+        Names of ``[plant.params]``, sorted: the order of every parameter vector.
+    values : dict of str to float
+        The true parameter values.
     b : float
         True input gain, b != 0.
     u_min, u_max : float
         Actuator limits, u_min < 0 < u_max.
     disturbance : sympy.Expr
-        d(t), an expression of t only.
+        d(t), an expression of t only, parameters substituted.
+    disturbance_bound : float or None
+        ``plant.disturbance_bound`` as written (None: derived from d, see
+        :class:`smcde.model.problem.Problem`).
     x0 : ndarray, shape (n,)
         Initial state.
     """
 
     order: int
     f: sp.Expr
+    parameters: tuple[str, ...]
+    values: dict[str, float]
     b: float
     u_min: float
     u_max: float
     disturbance: sp.Expr
-    x0: np.ndarray
+    disturbance_bound: float | None
+    x0: NDArray[np.float64] = field(repr=False)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> Plant:
-        """Build the true plant of a validated scenario."""
+        """The true plant of a validated scenario, from its parsed expressions."""
         p = scenario.plant
         return cls(
             order=p.order,
-            f=f_expression(scenario, p.params),
-            b=p.b,
-            u_min=p.u_min,
-            u_max=p.u_max,
-            disturbance=_subs(parse_expression(
-                p.disturbance, key="plant.disturbance", parameters=p.params, allow_state=False
-            ).expr, p.params),
+            f=scenario.parsed["plant.f"].expr,
+            parameters=tuple(sorted(p.params)),
+            values=dict(p.params),
+            b=float(p.b),
+            u_min=float(p.u_min),
+            u_max=float(p.u_max),
+            disturbance=substitute(scenario.parsed["plant.disturbance"].expr, p.params),
+            disturbance_bound=p.disturbance_bound,
             x0=np.array(p.x0, dtype=float),
         )
+
+    def f_at(self, values: Mapping[str, float]) -> sp.Expr:
+        """f with the given parameter values substituted (others stay symbols)."""
+        return substitute(self.f, values)
+
+    @property
+    def f_true(self) -> sp.Expr:
+        """f with the true parameter values."""
+        return self.f_at(self.values)
+
+    @property
+    def authority(self) -> float:
+        """|b| min(u_max, -u_min), see :func:`authority`."""
+        return float(authority(self.b, self.u_min, self.u_max))
 
     def disturbance_on_grid(self, t: np.ndarray) -> np.ndarray:
         """d(t) evaluated on a grid, shape (N,)."""
         return evaluate_on_grid(self.disturbance, t)
-
-
-def f_expression(scenario: Scenario, params: dict[str, float]) -> sp.Expr:
-    """``plant.f`` of a scenario with the given parameter values substituted."""
-    p = scenario.plant
-    expr = parse_expression(p.f, key="plant.f", order=p.order, parameters=p.params).expr
-    return _subs(expr, params)
-
-
-def f_callable(expr: sp.Expr, order: int) -> Callable[..., float]:
-    """A fast scalar callable ``f(x1, ..., xn, t)`` of an f expression."""
-    return sp.lambdify((*state_symbols(order), T), expr, modules="math")
-
-
-def _subs(expr: sp.Expr, params: dict[str, float]) -> sp.Expr:
-    return expr.subs({sp.Symbol(k, real=True): v for k, v in params.items()})

@@ -1,7 +1,8 @@
 """The desired output y_d(t) and its derivatives (Assumption 2.1).
 
-Every derivative up to order n is computed symbolically with SymPy, never by
-finite differences, and evaluated on the sample grid at once.
+Every derivative up to order n is computed symbolically with SymPy when the
+scenario is validated (never by finite differences) and evaluated on the sample
+grid at once.
 """
 
 from __future__ import annotations
@@ -9,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import sympy as sp  # noqa: F401  (types in annotations)
+import sympy as sp
 
-from ..scenario.expressions import derivatives, evaluate_on_grid, parse_expression
+from ..scenario.expressions import derivatives, evaluate_on_grid
 from ..scenario.spec import Scenario
 
 __all__ = ["Reference"]
@@ -31,10 +32,8 @@ class Reference:
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> Reference:
-        """Build y_d of a validated scenario with derivatives up to ``plant.order``."""
-        expr = parse_expression(scenario.reference.y_d, key="reference.y_d",
-                                allow_state=False).expr
-        return cls.from_expression(expr, scenario.plant.order)
+        """y_d of a validated scenario, with the derivatives computed at validation."""
+        return cls(tuple(scenario.parsed["reference.derivatives"]))
 
     @classmethod
     def from_expression(cls, expr: sp.Expr, order: int) -> Reference:
@@ -44,7 +43,7 @@ class Reference:
         ------
         ExpressionError
             If y_d is not ``order`` times differentiable (see
-            :func:`smcde.expressions.derivatives`).
+            :func:`smcde.scenario.expressions.derivatives`).
         """
         return cls(derivatives(expr, order, key="reference.y_d"))
 

@@ -13,15 +13,28 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from ..engine.metrics import Metrics
+from ..engine.simulate import SimulationResult
 from ..errors import SmcdeError
+from ..estimation.comparison import Comparison
 from ..estimation.estimate import EstimationResult
 from ..files import atomic_write_text, atomic_writer
-from ..engine.metrics import Metrics
+from .estimation_plots import write_convergence, write_history
 from .plots import write_figures
-from .estimation_plots import write_history
-from ..engine.simulate import SimulationResult
 
-__all__ = ["prepare_out_dir", "write_simulation", "write_estimation", "versions", "to_json"]
+__all__ = ["prepare_out_dir", "write_simulation", "write_estimation", "write_comparison",
+           "comparison_rows", "versions", "to_json", "OutputDirError"]
+
+#: Rows of the DE-versus-PSO table: summary key, label, number format.
+COMPARISON_ROWS = (
+    ("reached_fraction", "share reaching the threshold", ".0%"),
+    ("median_generations_to_threshold", "median generations to threshold", ".4g"),
+    ("median_evaluations_to_threshold", "median evaluations to threshold", ".5g"),
+    ("median_final_J", "median final J", ".3g"),
+    ("median_max_abs_error", "median max abs(theta_hat - theta)", ".3g"),
+    ("worst_max_abs_error", "worst max abs(theta_hat - theta)", ".3g"),
+    ("median_wall_time", "median wall time per run [s]", ".3g"),
+)
 
 _PACKAGES = ("smcde", "numpy", "scipy", "sympy", "matplotlib")
 
@@ -80,9 +93,12 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
     result.to_csv(out / "trajectory.csv")
     written.append(out / "trajectory.csv")
     data = metrics.to_dict()
+    controller = result.problem.controller
     data["run"] = {"scenario": result.scenario.name, "source": result.scenario.source,
                    "b": result.scenario.plant.b, "b_hat": result.b_hat,
                    "b_hat_method": result.estimation.method if result.estimation else "given",
+                   "params_hat": dict(controller.params), "sources": dict(controller.sources),
+                   "disturbance_bound": result.problem.disturbance_bound,
                    "versions": versions()}
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     written.extend(write_figures(result, out))
@@ -104,3 +120,27 @@ def write_estimation(result: EstimationResult, out_dir: str | Path) -> list[Path
     written.append(out / "history.csv")
     written.append(write_history(result, out / "estimation.png"))
     return written
+
+
+def comparison_rows(comparison: Comparison) -> list[tuple[str, str, str]]:
+    """The DE-versus-PSO table as (label, DE, PSO) text rows (terminal and report)."""
+    s = comparison.summary()
+    return [(label, _number(s["de"][key], spec), _number(s["pso"][key], spec))
+            for key, label, spec in COMPARISON_ROWS]
+
+
+def _number(value: float, spec: str) -> str:
+    return "never" if value is None or math.isnan(value) else format(value, spec)
+
+
+def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int) -> list[Path]:
+    """Write ``comparison.json`` (one schema for ``compare`` and ``reproduce``) and Figure 3."""
+    out = Path(out_dir)
+    data = {"summary": comparison.summary(), "threshold": comparison.threshold,
+            "repeats": comparison.repeats, "population": comparison.population,
+            "names": list(comparison.names),
+            "true_values": [float(v) for v in comparison.true_values],
+            "lstsq": None if comparison.lstsq is None else [float(v) for v in comparison.lstsq],
+            "data": comparison.data, "seed": seed, "versions": versions()}
+    return [atomic_write_text(out / "comparison.json", to_json(data)),
+            write_convergence(comparison, out / "fig3_convergence.png")]

@@ -14,14 +14,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..estimation.comparison import Comparison, compare_optimizers
-from ..files import atomic_write_text
 from ..engine.metrics import Metrics, compute_metrics
-from .outputs import to_json, versions, write_simulation
+from ..engine.simulate import SimulationResult, run_problem
+from ..estimation.comparison import Comparison, compare_optimizers
+from ..estimation.pipeline import resolve_scenario
+from ..files import atomic_write_text
+from ..scenario.load import load_scenario
+from ..scenario.spec import Scenario
+from .outputs import comparison_rows, versions, write_comparison, write_simulation
 from .plots import FIGURES
-from .estimation_plots import write_convergence
-from ..scenario.spec import Scenario, load_scenario
-from ..engine.simulate import SimulationResult, simulate
 
 __all__ = ["reproduce", "Reproduction", "SCENARIOS"]
 
@@ -65,15 +66,10 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
     scenarios = {name: load_scenario(name) for name in SCENARIOS}
     comparison = compare_optimizers(scenarios["paper-motor"], repeats=repeats,
                                     progress=progress)
-    write_convergence(comparison, out / "fig3_convergence.png")
-    atomic_write_text(out / "comparison.json", to_json(
-        {"summary": comparison.summary(), "threshold": comparison.threshold,
-         "repeats": comparison.repeats, "names": list(comparison.names),
-         "lstsq": None if comparison.lstsq is None else list(comparison.lstsq),
-         "data": comparison.data}))
+    write_comparison(comparison, out, seed=scenarios["paper-motor"].estimation.seed)
     runs = {}
     for name, scenario in scenarios.items():
-        result = simulate(scenario)
+        result = run_problem(resolve_scenario(scenario))
         metrics = compute_metrics(result)
         write_simulation(result, metrics, out / name)
         runs[name] = (result, metrics)
@@ -180,15 +176,7 @@ def _estimation_section(runs, c: Comparison) -> list[str]:
                   f"true: " + ", ".join(f"{k} = {v:g}" for k, v in zip(c.names,
                                                                      c.true_values)), ""]
     lines += ["| | DE | PSO |", "|---|---|---|"]
-    labels = [("reached_fraction", "runs reaching the threshold", ".0%"),
-              ("median_generations_to_threshold", "median generations to threshold", ".4g"),
-              ("median_evaluations_to_threshold", "median evaluations to threshold", ".5g"),
-              ("median_final_J", "median final J", ".3g"),
-              ("median_max_abs_error", "median max abs(theta_hat - theta)", ".3g"),
-              ("worst_max_abs_error", "worst max abs(theta_hat - theta)", ".3g"),
-              ("median_wall_time", "median wall time per run [s]", ".3g")]
-    for key, label, spec in labels:
-        lines.append(f"| {label} | {_fmt(s['de'][key], spec)} | {_fmt(s['pso'][key], spec)} |")
+    lines += [f"| {label} | {de} | {pso} |" for label, de, pso in comparison_rows(c)]
     lines += ["", "![Figure 3: best J per generation, median and interquartile band]"
               "(fig3_convergence.png)", ""]
     for name, (result, _) in runs.items():

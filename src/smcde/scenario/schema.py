@@ -7,17 +7,14 @@ stopping at the first, so a user fixes a file in one pass.
 
 from __future__ import annotations
 
-import difflib
-import math
-from collections.abc import Callable, Iterable
 from typing import Any
 
-import numpy as np
-
 from ..errors import ExpressionError, Problem
+from .checker import Checker, show
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
+from .rules import default_c, suggest, surface_problem
 
-__all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "validate", "suggest", "default_c"]
+__all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
 
 SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune")
 TOP_KEYS = ("name", "description", "notes", *SECTIONS)
@@ -45,80 +42,10 @@ KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLL
 _REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d", "controller.eta"}
 
 
-def suggest(word: str, choices: Iterable[str]) -> str:
-    """A ``"; did you mean 'x'?"`` hint for a misspelt key, or ``""``."""
-    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f"; did you mean {close[0]!r}?" if close else ""
-
-
-def default_c(order: int, pole: float = 10.0) -> tuple[float, ...]:
-    """Surface coefficients c_1..c_n of (s + pole)^(n-1), ascending, so c_n = 1 (Eq. 2)."""
-    coeffs = np.poly(np.full(order - 1, -pole)) if order > 1 else np.ones(1)
-    return tuple(float(v) for v in coeffs[::-1])
-
-
-class _Checker:
-    """Reads one key at a time, records problems, returns a value or None."""
-
-    def __init__(self, problems: list[Problem]):
-        self.problems = problems
-
-    def bad(self, key: str, value: Any, expected: str) -> None:
-        self.problems.append(Problem(key, f"= {_show(value)} is invalid: expected {expected}"))
-
-    def number(self, key: str, value: Any, ok: Callable[[float], bool] = lambda v: True,
-               expected: str = "a finite number") -> float | None:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.bad(key, value, expected)
-            return None
-        try:
-            number = float(value)
-        except OverflowError:
-            number = math.inf
-        if not math.isfinite(number) or not ok(number):
-            self.bad(key, value, expected)
-            return None
-        return number
-
-    def integer(self, key: str, value: Any, lo: int, hi: int) -> int | None:
-        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            self.bad(key, value, f"an integer from {lo} to {hi}")
-            return None
-        return value
-
-    def vector(self, key: str, value: Any, n: int | None,
-               ok: Callable[[float], bool] = lambda v: True,
-               expected: str = "finite numbers") -> tuple[float, ...] | None:
-        what = f"a list of {n} {expected}" if n else f"a list of {expected}"
-        if not isinstance(value, list) or (n is not None and len(value) != n):
-            self.bad(key, value, what + (f" (one per state, plant.order = {n})" if n else ""))
-            return None
-        out = []
-        for v in value:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or \
-                    not _finite(v) or not ok(float(v)):
-                self.bad(key, value, what)
-                return None
-            out.append(float(v))
-        return tuple(out)
-
-
-def _finite(v: int | float) -> bool:
-    try:
-        return math.isfinite(float(v))
-    except OverflowError:
-        return False
-
-
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
 def _section(data: Any, name: str, problems: list[Problem]) -> dict[str, Any]:
     raw = data.get(name, {})
     if not isinstance(raw, dict):
-        problems.append(Problem(name, f"= {_show(raw)} is invalid: expected a table [{name}]"))
+        problems.append(Problem(name, f"= {show(raw)} is invalid: expected a table [{name}]"))
         return {}
     for key in raw:
         if key not in KEYS[name]:
@@ -143,7 +70,7 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
         section, key = dotted.split(".")
         if key not in raw[section]:
             problems.append(Problem(dotted, "is required"))
-    chk = _Checker(problems)
+    chk = Checker(problems)
     out: dict[str, Any] = {
         "name": _text(chk, "name", data.get("name", "unnamed")),
         "description": _text(chk, "description", data.get("description", "")),
@@ -157,41 +84,38 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     out["controller"]["params"] = _controller_params(chk, raw["controller"].get("params", {}),
                                                      plant.get("params", {}))
     out["simulation"] = _simulation(chk, raw["simulation"])
-    out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}))
+    excitation: dict[str, Any] = {}
+    out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}), excitation)
     out["tune"] = _tune(chk, raw["tune"])
     if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
         problems.append(Problem("estimation.parameters", "controller.b_hat = 'estimate' needs "
                                 "bounds for b (and any parameter of f to estimate), e.g. "
                                 "b = [1.0, 50.0]"))
-    if plant.get("order"):
-        _expressions(chk, plant, out["reference"])
+    out["parsed"] = _expressions(chk, plant, out["reference"]) if plant.get("order") else {}
+    out["parsed"].update(excitation)
     return out
 
 
-def _text(chk: _Checker, key: str, value: Any) -> str:
+def _text(chk: Checker, key: str, value: Any) -> str:
     if not isinstance(value, str):
         chk.bad(key, value, "a string")
         return ""
     return value
 
 
-def _plant(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+def _plant(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
     p: dict[str, Any] = {}
     p["order"] = chk.integer("plant.order", raw["order"], 1, MAX_ORDER) if "order" in raw else None
     n = p["order"]
     p["f"] = raw.get("f", "0")
     p["disturbance"] = raw.get("disturbance", "0")
-    p["b"] = chk.number("plant.b", raw["b"], lambda v: v != 0, "a finite nonzero number (b != 0)"
-                        ) if "b" in raw else None
-    p["u_max"] = chk.number("plant.u_max", raw["u_max"], lambda v: v > 0,
-                            "a positive number") if "u_max" in raw else None
+    p["b"] = chk.ruled("plant.b", raw["b"]) if "b" in raw else None
+    p["u_max"] = chk.ruled("plant.u_max", raw["u_max"]) if "u_max" in raw else None
     if "u_min" in raw:
-        p["u_min"] = chk.number("plant.u_min", raw["u_min"], lambda v: v < 0,
-                                "a negative number (u_min < 0 < u_max)")
-    else:
+        p["u_min"] = chk.ruled("plant.u_min", raw["u_min"])
+    else:  # a symmetric actuator (rules.follows_u_max keeps it so when u_max changes)
         p["u_min"] = -p["u_max"] if p["u_max"] is not None else None
-    p["disturbance_bound"] = (chk.number("plant.disturbance_bound", raw["disturbance_bound"],
-                                         lambda v: v >= 0, "a number >= 0")
+    p["disturbance_bound"] = (chk.ruled("plant.disturbance_bound", raw["disturbance_bound"])
                               if "disturbance_bound" in raw else None)
     p["x0"] = (chk.vector("plant.x0", raw["x0"], n) if "x0" in raw else
                tuple(0.0 for _ in range(n or 0)))
@@ -199,7 +123,7 @@ def _plant(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
     return p
 
 
-def _params(chk: _Checker, raw: Any) -> dict[str, float]:
+def _params(chk: Checker, raw: Any) -> dict[str, float]:
     if not isinstance(raw, dict):
         chk.bad("plant.params", raw, "a table of name = number")
         return {}
@@ -219,7 +143,7 @@ def _params(chk: _Checker, raw: Any) -> dict[str, float]:
     return out
 
 
-def _controller_params(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, float]:
+def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, float]:
     """``[controller.params]``: the controller's values of f's parameters (f-hat)."""
     if not isinstance(raw, dict):
         chk.bad("controller.params", raw, "a table of name = number")
@@ -237,7 +161,7 @@ def _controller_params(chk: _Checker, raw: Any, params: dict[str, float]) -> dic
     return out
 
 
-def _reference(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+def _reference(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
     return {
         "y_d": raw.get("y_d", "0"),
         "mu": chk.number("reference.mu", raw.get("mu", 0.01), lambda v: v > 0,
@@ -245,15 +169,14 @@ def _reference(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _controller(chk: _Checker, raw: dict[str, Any], n: int, b: float | None) -> dict[str, Any]:
+def _controller(chk: Checker, raw: dict[str, Any], n: int, b: float | None) -> dict[str, Any]:
     c: dict[str, Any] = {}
     c["c"] = chk.vector("controller.c", raw["c"], n, lambda v: v > 0, "positive numbers") \
         if "c" in raw else default_c(n)
-    if c["c"] is not None:
-        _check_surface(chk, c["c"])
-    c["eta"] = chk.number("controller.eta", raw["eta"], lambda v: v >= 0, "a number >= 0") \
-        if "eta" in raw else None
-    c["k"] = chk.number("controller.k", raw.get("k", 0.0), lambda v: v >= 0, "a number >= 0")
+    if c["c"] is not None and surface_problem(c["c"]):
+        chk.problems.append(Problem("controller.c", surface_problem(c["c"])))
+    c["eta"] = chk.ruled("controller.eta", raw["eta"]) if "eta" in raw else None
+    c["k"] = chk.ruled("controller.k", raw.get("k", 0.0))
     c["m"] = chk.vector("controller.m", raw["m"], n, lambda v: v > 0, "positive numbers") \
         if "m" in raw else tuple(5.0 for _ in range(n))
     sw = raw.get("switching", "sign")
@@ -261,8 +184,7 @@ def _controller(chk: _Checker, raw: dict[str, Any], n: int, b: float | None) -> 
         chk.bad("controller.switching", sw, " | ".join(SWITCHING)
                 + (suggest(sw, SWITCHING) if isinstance(sw, str) else ""))
     c["switching"] = sw
-    c["boundary_layer"] = chk.number("controller.boundary_layer", raw.get("boundary_layer", 0.05),
-                                     lambda v: v > 0, "a positive number (phi)")
+    c["boundary_layer"] = chk.ruled("controller.boundary_layer", raw.get("boundary_layer", 0.05))
     if raw.get("b_hat") == "estimate":
         c["b_hat"] = "estimate"
     elif "b_hat" in raw:
@@ -277,23 +199,7 @@ def _controller(chk: _Checker, raw: dict[str, Any], n: int, b: float | None) -> 
     return c
 
 
-def _check_surface(chk: _Checker, c: tuple[float, ...]) -> None:
-    """c_n = 1 and c_n s^(n-1) + ... + c_1 Hurwitz (Eq. 2)."""
-    if c[-1] != 1.0:
-        chk.problems.append(Problem("controller.c", f"= {list(c)} is invalid: the last "
-                                    "coefficient c_n must be 1 (the paper sets c_n = 1)"))
-        return
-    if len(c) < 2:
-        return
-    roots = np.roots(c[::-1])
-    if np.any(roots.real >= 0):
-        shown = ", ".join(f"{complex(r):.4g}".strip("()").replace("+0j", "") for r in roots)
-        chk.problems.append(Problem(
-            "controller.c", f"= {list(c)} is not Hurwitz: roots {shown}; every root of "
-            "c_n s^(n-1) + ... + c_1 must have a negative real part"))
-
-
-def _simulation(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+def _simulation(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
     s: dict[str, Any] = {}
     s["t_final"] = chk.number("simulation.t_final", raw.get("t_final", 20.0), lambda v: v > 0,
                               "a positive number of seconds")
@@ -314,22 +220,30 @@ def _simulation(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
     return s
 
 
-def _expressions(chk: _Checker, plant: dict[str, Any], reference: dict[str, Any]) -> None:
-    """Parse f, d and y_d so a bad expression is reported with the other problems."""
+def _expressions(chk: Checker, plant: dict[str, Any], reference: dict[str, Any]
+                 ) -> dict[str, Any]:
+    """Parse f, d and y_d (and differentiate y_d n times) once.
+
+    A bad expression is reported with the other problems; the parsed expressions
+    are kept in the scenario so that nothing after validation parses text again.
+    """
     names = list(plant["params"])
+    parsed: dict[str, Any] = {}
     for key, text, state, params in (("plant.f", plant["f"], True, names),
                                      ("plant.disturbance", plant["disturbance"], False, names),
                                      ("reference.y_d", reference["y_d"], False, ())):
         try:
-            parsed = parse_expression(text, key=key, order=plant["order"], parameters=params,
-                                      allow_state=state)
+            parsed[key] = parse_expression(text, key=key, order=plant["order"],
+                                           parameters=params, allow_state=state)
             if key == "reference.y_d":
-                derivatives(parsed.expr, plant["order"], key=key, text=text)
+                parsed["reference.derivatives"] = derivatives(
+                    parsed[key].expr, plant["order"], key=key, text=text)
         except ExpressionError as exc:
             chk.problems.extend(exc.problems)
+    return parsed
 
 
-def _notes(chk: _Checker, raw: Any) -> dict[str, str]:
+def _notes(chk: Checker, raw: Any) -> dict[str, str]:
     """``[notes]``: dotted key -> why that value was chosen (shown in reports)."""
     if not isinstance(raw, dict) or not all(isinstance(v, str) for v in raw.values()):
         chk.bad("notes", raw, 'a table of "section.key" = "reason" strings')
@@ -337,7 +251,8 @@ def _notes(chk: _Checker, raw: Any) -> dict[str, str]:
     return dict(raw)
 
 
-def _estimation(chk: _Checker, raw: dict[str, Any], params: dict[str, float]) -> dict[str, Any]:
+def _estimation(chk: Checker, raw: dict[str, Any], params: dict[str, float],
+                parsed: dict[str, Any]) -> dict[str, Any]:
     """``[estimation]``: the identification experiment and the optimiser (Eqs. 5-10)."""
     e: dict[str, Any] = {}
     method = raw.get("method", "de")
@@ -358,7 +273,8 @@ def _estimation(chk: _Checker, raw: dict[str, Any], params: dict[str, float]) ->
         chk.bad("estimation.excitation", exc, "multisine, prbs, or an expression of t")
     elif exc not in EXCITATIONS:
         try:
-            parse_expression(exc, key="estimation.excitation", allow_state=False)
+            parsed["estimation.excitation"] = parse_expression(
+                exc, key="estimation.excitation", allow_state=False)
         except ExpressionError as err:
             chk.problems.extend(err.problems)
     e["excitation"] = exc
@@ -383,7 +299,7 @@ def _estimation(chk: _Checker, raw: dict[str, Any], params: dict[str, float]) ->
     return e
 
 
-def _bounds(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple[float, float]]:
+def _bounds(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple[float, float]]:
     if not isinstance(raw, dict):
         chk.bad("estimation.parameters", raw, "a table of name = [lower, upper]")
         return {}
@@ -409,7 +325,7 @@ def _bounds(chk: _Checker, raw: Any, params: dict[str, float]) -> dict[str, tupl
     return out
 
 
-def _tune(chk: _Checker, raw: dict[str, Any]) -> dict[str, Any]:
+def _tune(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
     """``[tune]``: DE over controller gains (``smcde tune``)."""
     t: dict[str, Any] = {}
     t["population"] = chk.integer("tune.population", raw.get("population", 50), 5, 100000)

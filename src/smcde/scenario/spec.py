@@ -1,8 +1,8 @@
-"""Scenarios: the TOML schema, its validation, and the built-in scenarios.
+"""Scenarios: the validated, frozen form of a scenario TOML.
 
 A scenario is everything one closed-loop run needs: the plant of Eq. 1 with its
 actuator limits, the reference y_d, the controller of Theorem 3.1 and the
-sampling. :func:`load_scenario` reads a file or a built-in name, checks every key
+sampling. :func:`smcde.load_scenario` reads a file or a built-in name, checks every key
 (type, range, length against ``plant.order``), reports all problems together, and
 returns a frozen :class:`Scenario` with every default filled in, so the resolved
 scenario written next to a run's outputs says exactly what was run.
@@ -11,16 +11,16 @@ scenario written next to a run's outputs says exactly what was run.
 from __future__ import annotations
 
 import copy
-import tomllib
+import dataclasses
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
 
-from . import schema
 from ..errors import Problem, ScenarioError
+from . import schema
+from .rules import RULES, follows_u_max
 
 __all__ = [
     "Scenario",
@@ -30,9 +30,7 @@ __all__ = [
     "SimulationSpec",
     "EstimationSpec",
     "TuneSpec",
-    "load_scenario",
     "scenario_from_dict",
-    "builtin_scenarios",
 ]
 
 
@@ -146,6 +144,7 @@ class Scenario:
     notes: dict[str, str] = field(default_factory=dict)
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    parsed: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as a TOML-ready mapping (``source`` left out)."""
@@ -181,10 +180,18 @@ class Scenario:
         """A copy with dotted keys replaced, e.g. ``{"plant.b": 20.0}``, validated again.
 
         The change applies to the scenario as written, so defaults derived from other
-        keys (``u_min = -u_max``, ``b_hat = b``) follow the new values.
+        keys (``b_hat = b``) follow the new values, and a symmetric actuator stays
+        symmetric when only ``plant.u_max`` changes (the rule batches follow too,
+        :func:`smcde.scenario.rules.follows_u_max`). Tuples and arrays are accepted
+        where TOML has lists.
         """
         data = copy.deepcopy(self.raw) if self.raw else self.to_dict()
+        if "plant.u_max" in values and "plant.u_min" not in values and \
+                follows_u_max(self.plant.u_min, self.plant.u_max):
+            data.get("plant", {}).pop("u_min", None)
         for dotted, value in values.items():
+            if isinstance(value, (tuple, np.ndarray)):
+                value = np.asarray(value).tolist()
             section, _, key = dotted.partition(".")
             if not key or section not in schema.SECTIONS:
                 raise ScenarioError(Problem(dotted, "expected a dotted key like 'plant.b'"))
@@ -199,64 +206,28 @@ class Scenario:
             table[leaf] = value
         return scenario_from_dict(data, source=self.source)
 
+    def with_controller(self, b_hat: float, params: dict[str, float]) -> Scenario:
+        """The scenario as it runs: a numeric ``controller.b_hat`` and every f-hat value.
 
-def builtin_scenarios() -> dict[str, str]:
-    """Names and one-line descriptions of the built-in scenarios."""
-    out = {}
-    for entry in sorted(resources.files("smcde.scenario").joinpath("builtin").iterdir(), key=lambda p: p.name):
-        if entry.name.endswith(".toml"):
-            data = tomllib.loads(entry.read_text(encoding="utf-8"))
-            out[entry.name[:-5]] = str(data.get("description", ""))
-    return out
-
-
-def load_scenario(path_or_name: str | Path) -> Scenario:
-    """Load and validate a scenario from a TOML file or a built-in name.
-
-    Parameters
-    ----------
-    path_or_name : str or Path
-        A path to a ``.toml`` file, or a built-in name (see :func:`builtin_scenarios`).
-
-    Returns
-    -------
-    Scenario
-
-    Raises
-    ------
-    ScenarioError
-        If the file does not exist, is not TOML, or any key is invalid; all problems
-        are listed together.
-
-    Examples
-    --------
-    >>> load_scenario("paper-motor").plant.b
-    23.0
-    """
-    text, source = _read_source(path_or_name)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"not valid TOML: {exc}", source=source) from None
-    return scenario_from_dict(data, source=source)
-
-
-def _read_source(path_or_name: str | Path) -> tuple[str, str]:
-    path = Path(path_or_name)
-    if path.is_file():
-        try:
-            return path.read_text(encoding="utf-8"), str(path)
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(f"cannot read the file: {exc}", source=str(path)) from None
-    name = str(path_or_name)
-    names = builtin_scenarios()
-    if name in names:
-        res = resources.files("smcde.scenario").joinpath("builtin").joinpath(f"{name}.toml")
-        return res.read_text(encoding="utf-8"), f"built-in:{name}"
-    hint = schema.suggest(name, names)
-    raise ScenarioError(
-        f"{name!r} is neither a file nor a built-in scenario ({', '.join(names)}){hint}"
-    )
+        The expressions are not parsed again (they are unchanged); ``b_hat`` must be
+        a finite nonzero number and ``params`` name parameters of ``plant.f``.
+        """
+        ok, expected, _ = RULES["controller.b_hat"]
+        if not (np.isfinite(b_hat) and ok(np.float64(b_hat))):
+            raise ScenarioError(Problem("controller.b_hat", f"= {b_hat!r} is invalid: "
+                                        f"expected {expected}"))
+        unknown = sorted(set(params) - set(self.plant.params))
+        if unknown:
+            raise ScenarioError(Problem("controller.params", f"{', '.join(unknown)}: not "
+                                        "parameters of plant.f"))
+        params = {k: float(params[k]) for k in sorted(params)}
+        raw = copy.deepcopy(self.raw) if self.raw else self.to_dict()
+        table = raw.setdefault("controller", {})
+        table["b_hat"] = float(b_hat)
+        if params:
+            table["params"] = dict(params)
+        controller = dataclasses.replace(self.controller, b_hat=float(b_hat), params=params)
+        return dataclasses.replace(self, controller=controller, raw=raw)
 
 
 def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
@@ -272,7 +243,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
     values = schema.validate(data, problems)
     if problems:
         raise ScenarioError(problems, source=source or None)
-    p, r, c, s = values["plant"], values["reference"], values["controller"], values["simulation"]
+    p, r, c = values["plant"], values["reference"], values["controller"]
     e = values["estimation"]
     plant = PlantSpec(**{k: p[k] for k in schema.PLANT_KEYS})
     return Scenario(
@@ -281,10 +252,11 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         plant=plant,
         reference=ReferenceSpec(**r),
         controller=ControllerSpec(**c),
-        simulation=SimulationSpec(**s),
+        simulation=SimulationSpec(**values["simulation"]),
         estimation=EstimationSpec(**e),
         tune=TuneSpec(**values["tune"]),
         notes=values["notes"],
         source=source,
         raw=copy.deepcopy(data),
+        parsed=values["parsed"],
     )

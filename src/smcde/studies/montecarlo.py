@@ -17,10 +17,11 @@ import numpy as np
 
 from ..engine.batch import BATCH_METRICS, BatchResult, simulate_batch
 from ..engine.checkpoint import Checkpoint
+from ..estimation.pipeline import resolve_scenario
 from ..files import atomic_writer
-from ..reports.plots import new_figure, save_figure
-from .sampling import Distribution, sample_variants
+from ..model.problem import Problem
 from ..scenario.spec import Scenario
+from .sampling import Distribution, sample_variants
 
 __all__ = ["MonteCarloResult", "montecarlo", "QUANTILES"]
 
@@ -91,49 +92,8 @@ class MonteCarloResult:
                        comments="", fmt="%.10g")
         return Path(path)
 
-    def write_figures(self, out_dir: str | Path) -> list[Path]:
-        """``histograms.png`` of key metrics and ``worst_cases.png``."""
-        out = Path(out_dir)
-        m = self.batch.metrics
-        ok = ~m["diverged"]
-        fig = new_figure(2)
-        axes = fig.subplots(2, 2).ravel()
-        for ax, name in zip(axes, ("max_abs_tracking_error_second_half", "rms_tracking_error",
-                                   "saturated_fraction", "control_total_variation")):
-            values = np.asarray(m[name], dtype=float)[ok]
-            ax.hist(values[np.isfinite(values)], bins=40, color="C0")
-            if name == "max_abs_tracking_error_second_half":
-                ax.axvline(self.batch.scenario.reference.mu, color="C3", ls="--", label="mu")
-                ax.legend(fontsize=8)
-            ax.set_title(name, fontsize=9)
-        fig.suptitle(f"{self.batch.scenario.name}: {self.batch.size} variants, success "
-                     f"{100 * self.success_rate:.1f} %")
-        paths = [save_figure(fig, out / "histograms.png")]
-        paths.append(save_figure(self._worst_cases_figure(), out / "worst_cases.png"))
-        return paths
 
-    def _worst_cases_figure(self):
-        b, m = self.batch, self.batch.metrics
-        scalar = [k for k, v in b.variants.items() if v.ndim == 1]
-        err = np.asarray(m["max_abs_tracking_error_second_half"], dtype=float)
-        err = np.where(m["diverged"] | ~np.isfinite(err), np.nanmax(err[np.isfinite(err)],
-                                                                     initial=1.0), err)
-        fig = new_figure()
-        ax = fig.subplots()
-        xs = b.variants[scalar[0]] if scalar else np.arange(b.size)
-        ys = b.variants[scalar[1]] if len(scalar) > 1 else err
-        points = ax.scatter(xs, ys, c=np.log10(np.maximum(err, 1e-16)), s=6, cmap="viridis")
-        worst = np.argsort(err)[-10:]
-        ax.scatter(xs[worst], ys[worst], facecolors="none", edgecolors="C3", s=40,
-                   label="10 worst")
-        ax.set_xlabel(scalar[0] if scalar else "variant")
-        ax.set_ylabel(scalar[1] if len(scalar) > 1 else "max |y - y_d|, second half")
-        fig.colorbar(points, ax=ax, label="log10 max |y - y_d|, second half")
-        ax.legend(fontsize=8)
-        return fig
-
-
-def montecarlo(scenario: Scenario, distributions: list[Distribution], samples: int, *,
+def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], samples: int, *,
                rng: int = 0, workers: int | None = None, scheduler: object | None = None,
                progress: Callable[[int, int], None] | None = None,
                checkpoint_dir: str | Path | None = None, resume: bool = False,
@@ -155,15 +115,16 @@ def montecarlo(scenario: Scenario, distributions: list[Distribution], samples: i
         Save each completed chunk of ``chunk_size`` variants there (a Ctrl-C or
         SIGTERM keeps them); with ``resume`` reuse the chunks found there.
     """
-    variants = sample_variants(distributions, samples, scenario.plant.order,
+    problem = resolve_scenario(scenario)
+    variants = sample_variants(distributions, samples, problem.order,
                                np.random.default_rng(rng))
     checkpoint = None
     if checkpoint_dir is not None:
-        fingerprint = {"kind": "montecarlo", "scenario": scenario.to_dict(),
+        fingerprint = {"kind": "montecarlo", "scenario": problem.scenario.to_dict(),
                        "vary": [[d.key, d.kind, list(d.args)] for d in distributions],
                        "seed": rng,
                        "samples": samples, "chunk_size": chunk_size}
         checkpoint = Checkpoint(checkpoint_dir, fingerprint, resume=resume)
-    batch = simulate_batch(scenario, variants, workers=workers, scheduler=scheduler,
+    batch = simulate_batch(problem, variants, workers=workers, scheduler=scheduler,
                            progress=progress, checkpoint=checkpoint, chunk_size=chunk_size)
     return MonteCarloResult(batch=batch, distributions=tuple(distributions), seed=rng)

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..engine.batch import VARIABLE_KEYS
+from ..engine.variants import VARIABLE_KEYS
 from ..errors import ScenarioError
-from ..scenario.schema import suggest
+from ..scenario.rules import suggest
 
 __all__ = ["Distribution", "parse_vary", "SHORT_NAMES", "sample_variants"]
 
@@ -36,7 +36,7 @@ class Distribution:
     Attributes
     ----------
     key : str
-        Batch key (see :data:`smcde.batch.VARIABLE_KEYS`).
+        Batch key (see :data:`smcde.engine.variants.VARIABLE_KEYS`).
     kind : str
         ``uniform(lo, hi)``, ``normal(mean, std)`` or ``loguniform(lo, hi)``.
     args : tuple of float

@@ -21,15 +21,15 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..engine.batch import hurwitz_rows, simulate_batch
+from ..engine.batch import simulate_batch
 from ..engine.checkpoint import Checkpoint
-from ..estimation.criterion import Criterion
 from ..errors import ScenarioError
+from ..estimation.criterion import Criterion
 from ..estimation.optimizers import DESettings, at_bound, minimize
-from ..reports.plots import new_figure, save_figure
-from .sampling import parse_vary, sample_variants
+from ..estimation.pipeline import resolve_scenario
+from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
-from ..engine.simulate import resolve_controller, simulate
+from .sampling import parse_vary, sample_variants
 
 __all__ = ["TuneResult", "tune", "tuning_variables"]
 
@@ -134,8 +134,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     spec = scenario.tune
     names, lower, upper = tuning_variables(scenario)
     # estimate once, not per generation, and keep the estimated f parameters too
-    b_hat, params_hat, _ = resolve_controller(scenario)
-    nominal = scenario.with_values({"controller.b_hat": b_hat, "controller.params": params_hat})
+    nominal = resolve_scenario(scenario)
     plants: dict[str, np.ndarray] = {}
     if spec.plants:
         dists = [parse_vary(f"{k}={v}", source="tune.vary") for k, v in spec.vary.items()]
@@ -202,22 +201,3 @@ def _as_gains(scenario: Scenario, names: list[str], theta: np.ndarray) -> dict:
     cols = _gain_columns(scenario, names, theta[None, :])
     return {k.split(".", 1)[1]: (v[0].tolist() if v.ndim == 2 else float(v[0]))
             for k, v in cols.items()}
-
-
-def write_before_after(result: TuneResult, path: str | Path) -> Path:
-    """Tracking error and control of the nominal plant before and after tuning."""
-    before, after = simulate(result.original), simulate(result.scenario)
-    fig = new_figure(2)
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    for r, label, color in ((before, "before", "C1"), (after, "after", "C0")):
-        ax1.semilogy(r.t, np.maximum(np.abs(r.tracking_error), 1e-16), color=color, lw=0.7,
-                     label=label)
-        ax2.plot(r.t, r.u, color=color, lw=0.5, label=label)
-    ax1.axhline(result.original.reference.mu, color="C3", ls="--", lw=0.8, label="mu")
-    ax1.set_ylabel("|y - y_d|")
-    ax1.set_title(f"{result.original.name}: cost {result.initial_cost:.4g} -> {result.fun:.4g}")
-    ax1.legend(fontsize=8)
-    ax2.set_ylabel("u")
-    ax2.set_xlabel("t [s]")
-    ax2.legend(fontsize=8)
-    return save_figure(fig, Path(path))

@@ -1,0 +1,123 @@
+"""The one RK4 integration of the plant (Eq. 1) under a held input.
+
+:func:`rk4_hold` advances x_i' = x_{i+1}, x_n' = f(x, t; p) + b u + d(t) over one
+hold interval with S classical RK4 steps, f run from its stack program and d taken
+at the stage times from a precomputed table. The closed-loop kernel calls it once
+per sample; :func:`open_loop` calls it once per logged interval for a whole
+population of parameter sets (the identification experiment and the output-error
+criterion), so both integrate with exactly the same code.
+
+Stage-time table layout (``d_fine``): for hold interval i with S steps of size h,
+entry ``base + 2 j + q`` holds d at t_i + j h + q h / 2 (q = 0, 1, 2), with
+``base = 2 S i``; consecutive intervals share their end point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .program import CONST, evaluate
+
+__all__ = ["rk4_hold", "open_loop"]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _f(code, consts, x, t, p, is_const, f_const, stack):
+    return f_const if is_const else evaluate(code, consts, x, t, p, stack)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rk4_hold(x, bu, d_fine, base, d_scale, substeps, h, t0, code, consts, p, is_const,
+             f_const, stack, work):
+    """Advance ``x`` in place over one hold interval of ``substeps`` RK4 steps.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        State at t0, overwritten with the state at t0 + substeps h.
+    bu : float
+        b u, held over the interval.
+    d_fine, base, d_scale
+        d at the stage times (see the module docstring), scaled by ``d_scale``.
+    substeps, h, t0
+        S, the step and the interval's start time.
+    code, consts, p
+        The stack program of f and its parameter vector.
+    is_const, f_const
+        f is the constant ``f_const`` (the interpreter is skipped).
+    stack : ndarray
+        Scratch for the interpreter, at least ``len(code) + 1``.
+    work : ndarray, shape (5, n)
+        Scratch for k1..k4 and the stage state.
+    """
+    n = x.shape[0]
+    half = h / 2
+    sixth = h / 6
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    for j in range(substeps):
+        i0 = base + 2 * j
+        d0 = d_scale * d_fine[i0]
+        d1 = d_scale * d_fine[i0 + 1]
+        d2 = d_scale * d_fine[i0 + 2]
+        tj = t0 + j * h
+        for i in range(n - 1):
+            k1[i] = x[i + 1]
+        k1[n - 1] = _f(code, consts, x, tj, p, is_const, f_const, stack) + bu + d0
+        for i in range(n):
+            xs[i] = x[i] + half * k1[i]
+        for i in range(n - 1):
+            k2[i] = xs[i + 1]
+        k2[n - 1] = _f(code, consts, xs, tj + half, p, is_const, f_const, stack) + bu + d1
+        for i in range(n):
+            xs[i] = x[i] + half * k2[i]
+        for i in range(n - 1):
+            k3[i] = xs[i + 1]
+        k3[n - 1] = _f(code, consts, xs, tj + half, p, is_const, f_const, stack) + bu + d1
+        for i in range(n):
+            xs[i] = x[i] + h * k3[i]
+        for i in range(n - 1):
+            k4[i] = xs[i + 1]
+        k4[n - 1] = _f(code, consts, xs, tj + h, p, is_const, f_const, stack) + bu + d2
+        for i in range(n):
+            x[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def open_loop(code, consts, params, b, t, u, x0, substeps, d_fine, out):
+    """Integrate a population under a zero-order-held input; fills ``out``.
+
+    Parameters
+    ----------
+    code, consts
+        The stack program of f(x, t; p).
+    params : ndarray, shape (P, k)
+        Parameter vector of each member.
+    b : ndarray, shape (P,)
+    t, u : ndarray, shape (N,)
+        Sample times and inputs; u[i] is held on [t_i, t_{i+1}).
+    x0 : ndarray, shape (P, n)
+    substeps : int
+        RK4 steps per interval.
+    d_fine : ndarray, shape (2 S (N - 1) + 1,)
+        d at the stage times of every interval (zeros for no disturbance).
+    out : ndarray, shape (P, N, n)
+        The state at every t_i.
+    """
+    members, n = x0.shape
+    count = t.shape[0]
+    is_const = code.shape[0] == 1 and code[0, 0] == CONST
+    f_const = consts[code[0, 1]] if is_const else 0.0
+    for m in prange(members):
+        x = x0[m].copy()
+        stack = np.empty(code.shape[0] + 1)
+        work = np.empty((5, n))
+        p = params[m]
+        for i in range(count):
+            for j in range(n):
+                out[m, i, j] = x[j]
+            if i == count - 1:
+                break
+            h = (t[i + 1] - t[i]) / substeps
+            rk4_hold(x, b[m] * u[i], d_fine, 2 * substeps * i, 1.0, substeps, h, t[i], code,
+                     consts, p, is_const, f_const, stack, work)

@@ -1,0 +1,164 @@
+"""Batch variants: validated columns, the kernel's per-variant inputs, one chunk's run.
+
+A batch is B variants of one resolved problem: dotted keys of :data:`VARIABLE_KEYS`
+mapped to B values each ((B, n) rows for vector keys). :func:`prepare_batch` checks
+them with the scenario's own rules (:data:`smcde.scenario.rules.RULES`, vectorised)
+and builds the kernel inputs; :func:`run_chunk` runs rows of them and returns
+their metrics. Both the local runner and the Dask runner call :func:`run_chunk`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import ResumeError, ScenarioError
+from ..model.plant import authority
+from ..model.problem import Problem
+from ..scenario.rules import RULES, follows_u_max, suggest
+from .checkpoint import Checkpoint
+from .inputs import VECTOR_KEYS, shared_inputs, variant_inputs
+from .kernel import ACCUMULATORS, Shared, Variants, run_batch
+from .metrics import summarize
+
+__all__ = ["VARIABLE_KEYS", "BATCH_METRICS", "PreparedBatch", "prepare_batch", "run_chunk",
+           "rows_of", "chunk_name", "load_chunk"]
+
+#: Keys a batch can vary; vector keys take (B, n) arrays.
+VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "controller.eta",
+                 "controller.k", "controller.c", "controller.m", "controller.boundary_layer",
+                 "plant.disturbance_scale", "plant.x0")
+
+#: Metric names of a batch result (the scalar ``metrics.json`` keys, and more).
+BATCH_METRICS = ("rms_tracking_error", "max_abs_tracking_error", "rms_tracking_error_second_half",
+                 "max_abs_tracking_error_second_half", "time_to_accuracy", "saturated_fraction",
+                 "control_total_variation", "max_abs_lambda_1", "integral_squared_error",
+                 "diverged", "diverged_at", "success", "authority_exceeds_disturbance",
+                 "eta_covers_disturbance")
+
+
+@dataclass(frozen=True)
+class PreparedBatch:
+    """Everything a batch needs to run, built by :func:`prepare_batch`.
+
+    Attributes
+    ----------
+    problem : Problem
+        The nominal problem.
+    shared : Shared
+        Kernel inputs every variant shares.
+    variants : Variants
+        Kernel inputs per variant (leading axis B).
+    disturbance_bound : float
+        The nominal D (scaled per variant by ``plant.disturbance_scale``).
+    derived : dict of str to ndarray
+        Columns derived from the given ones (``plant.u_min`` of a symmetric actuator
+        whose ``plant.u_max`` varies).
+    """
+
+    problem: Problem = field(repr=False)
+    shared: Shared = field(repr=False)
+    variants: Variants = field(repr=False)
+    disturbance_bound: float
+    derived: dict[str, np.ndarray]
+
+    @property
+    def size(self) -> int:
+        """B."""
+        return len(self.variants.b)
+
+
+def _column(key: str, values: ArrayLike, size: int | None, n: int) -> np.ndarray:
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"variants[{key!r}]: expected numbers, got {values!r:.60}") from None
+    vector = key in VECTOR_KEYS
+    if arr.ndim != (2 if vector else 1) or (vector and arr.shape[1] != n):
+        shape = f"(B, {n})" if vector else "(B,)"
+        raise ScenarioError(f"variants[{key!r}]: shape {arr.shape}, expected {shape}")
+    if size is not None and arr.shape[0] != size:
+        raise ScenarioError(f"variants[{key!r}]: {arr.shape[0]} rows, expected {size} like "
+                            "the other keys")
+    if not np.all(np.isfinite(arr)):
+        bad = np.flatnonzero(~np.all(np.isfinite(arr.reshape(len(arr), -1)), axis=1))
+        raise ScenarioError(f"variants[{key!r}]: non-finite values at rows {bad[:5].tolist()}")
+    if arr.shape[0] == 0:
+        raise ScenarioError(f"variants[{key!r}]: no rows; give at least one variant")
+    ok, _, expected = RULES[key]
+    bad = np.flatnonzero(~ok(arr))
+    if bad.size:
+        raise ScenarioError(f"variants[{key!r}]: rows {bad[:5].tolist()} (e.g. "
+                            f"{arr[bad[0]].tolist()}) are invalid: expected {expected}")
+    return arr
+
+
+def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> PreparedBatch:
+    """Validate variants and build every per-variant kernel input.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown key, wrong shape, rows that disagree, or an invalid value (the
+        message names the key, the first bad rows and the expectation).
+    """
+    if not variants:
+        raise ScenarioError("variants: give at least one key, e.g. {'plant.b': [20.0, 23.0]}")
+    cols: dict[str, np.ndarray] = {}
+    size = None
+    for key, values in variants.items():
+        if key not in VARIABLE_KEYS:
+            raise ScenarioError(f"variants[{key!r}]: not a batch key{suggest(key, VARIABLE_KEYS)}"
+                                f"; batch keys: {', '.join(VARIABLE_KEYS)}")
+        cols[key] = _column(key, values, size, problem.order)
+        size = len(cols[key])
+    plant = problem.plant
+    derived = {}
+    if "plant.u_max" in cols and "plant.u_min" not in cols and \
+            follows_u_max(plant.u_min, plant.u_max):
+        derived["plant.u_min"] = -cols["plant.u_max"]  # a symmetric actuator stays symmetric
+    inputs = variant_inputs(problem, {**cols, **derived}, size)
+    if np.any(inputs.u_min >= inputs.u_max):
+        raise ScenarioError("variants: u_min must stay below u_max in every row")
+    return PreparedBatch(problem=problem, shared=shared_inputs(problem), variants=inputs,
+                         disturbance_bound=problem.disturbance_bound, derived=derived)
+
+
+def run_chunk(shared: Shared, variants: Variants, disturbance_bound: float
+              ) -> dict[str, np.ndarray]:
+    """Run every row of ``variants``; their metrics (:data:`BATCH_METRICS`)."""
+    rows, n = variants.x0.shape
+    acc = np.empty((rows, len(ACCUMULATORS)))
+    final = np.empty((rows, n))
+    status = np.empty(rows, dtype=np.int64)
+    run_batch(shared, variants, acc, final, status)
+    out = summarize(acc, status, shared.ts, shared.mu)
+    scaled = disturbance_bound * np.abs(variants.d_scale)
+    out["authority_exceeds_disturbance"] = authority(variants.b, variants.u_min,
+                                                     variants.u_max) > scaled
+    out["eta_covers_disturbance"] = variants.eta >= scaled
+    return {k: out[k] for k in BATCH_METRICS}
+
+
+def rows_of(variants: Variants, start: int, stop: int) -> Variants:
+    """Rows ``start:stop`` of every per-variant array, contiguous."""
+    return Variants(*(np.ascontiguousarray(a[start:stop]) for a in variants))
+
+
+def chunk_name(start: int) -> str:
+    """Checkpoint part name of the chunk starting at row ``start``."""
+    return f"chunk_{start:012d}"
+
+
+def load_chunk(checkpoint: Checkpoint | None, start: int, rows: int
+               ) -> dict[str, np.ndarray] | None:
+    """A saved chunk of ``rows`` rows, or None; a chunk of another size is an error."""
+    part = checkpoint.load(chunk_name(start)) if checkpoint else None
+    if part is not None and any(len(v) != rows for v in part.values()):
+        raise ResumeError(f"cannot resume: the saved chunk at row {start} in "
+                            f"{checkpoint.directory} has another size than {rows} rows "
+                            "(another chunk size?); start afresh instead of resuming")
+    return part

@@ -1,0 +1,211 @@
+"""A scenario resolved once: the problem every later layer works on.
+
+:func:`resolve` turns a validated :class:`~smcde.scenario.spec.Scenario` into a
+frozen :class:`Problem`: the true plant with its parsed f and d, y_d and its
+derivatives, the controller's b_hat and f-hat parameters (and where each came
+from), the disturbance bound D, and the time-only signals on the sample grid.
+Simulation, batches, feasibility, metrics, identification and figures take a
+Problem; nothing after it parses scenario text again.
+
+``controller.b_hat = "estimate"`` needs an estimate first; that is orchestrated
+above the model (:func:`smcde.resolve` runs the estimation, then calls
+:func:`resolve` with its result).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from numpy.typing import NDArray
+
+from ..errors import ScenarioError
+from ..scenario.spec import Scenario
+from .plant import Plant
+from .reference import Reference
+
+__all__ = ["Problem", "ControllerValues", "resolve"]
+
+
+@dataclass(frozen=True)
+class ControllerValues:
+    """The numbers the controller uses for the unknowns, and where each came from.
+
+    Attributes
+    ----------
+    b_hat : float
+        The estimate of b in v = M / b_hat (Eq. 14) and in Eq. 11.
+    params : dict of str to float
+        f-hat: the controller's value of every parameter of ``plant.f``.
+    sources : dict of str to str
+        ``"b_hat"`` and each parameter name -> ``"controller.b_hat"`` /
+        ``"controller.params"`` (given), ``"plant.b (default)"`` /
+        ``"plant.params (default)"`` (a perfect model, as in the paper), or
+        ``"estimated (de)"`` (the method that produced it).
+    estimation : object or None
+        The :class:`~smcde.estimation.estimate.EstimationResult` the estimates came
+        from, when they were estimated.
+    """
+
+    b_hat: float
+    params: dict[str, float]
+    sources: dict[str, str]
+    estimation: Any = field(default=None, repr=False)
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """One scenario, resolved: parsed, differentiated, defaulted and sampled once.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario as it runs: numeric ``controller.b_hat`` and every f-hat value
+        in ``controller.params`` (loading its TOML and resolving it again gives the
+        same Problem).
+    plant : Plant
+    reference : Reference
+    controller : ControllerValues
+    f_hat : sympy.Expr
+        The controller's model of f, f-hat parameters substituted.
+    t : ndarray, shape (N,)
+        Sample times t_k = k Ts.
+    yd : ndarray, shape (N, n + 1)
+        y_d^(0..n) at t_k.
+    d_fine : ndarray, shape (2 S (N - 1) + 1,)
+        d(t) at the RK4 stage times (spacing h / 2, h = Ts / S).
+    disturbance_bound : float
+        D: ``plant.disturbance_bound``, or max |d| over the run (on ``d_fine``).
+    disturbance_bound_source : str
+        ``"scenario"`` or ``"max |d| over the run"``.
+    """
+
+    scenario: Scenario
+    plant: Plant
+    reference: Reference
+    controller: ControllerValues
+    f_hat: sp.Expr
+    t: NDArray[np.float64] = field(repr=False)
+    yd: NDArray[np.float64] = field(repr=False)
+    d_fine: NDArray[np.float64] = field(repr=False)
+    disturbance_bound: float
+    disturbance_bound_source: str
+
+    @property
+    def order(self) -> int:
+        """n."""
+        return self.plant.order
+
+    @property
+    def sample_time(self) -> float:
+        """Ts, seconds."""
+        return float(self.scenario.simulation.sample_time)
+
+    @property
+    def substeps(self) -> int:
+        """RK4 steps per sample, S."""
+        return int(self.scenario.simulation.substeps)
+
+    @property
+    def disturbance(self) -> NDArray[np.float64]:
+        """d(t_k) at the sample times, shape (N,)."""
+        return self.d_fine[:: 2 * self.substeps]
+
+    @cached_property
+    def p_true(self) -> NDArray[np.float64]:
+        """True parameter values in the order of ``plant.parameters``."""
+        return np.array([self.plant.values[k] for k in self.plant.parameters], dtype=float)
+
+    @cached_property
+    def p_hat(self) -> NDArray[np.float64]:
+        """f-hat parameter values in the order of ``plant.parameters``."""
+        return np.array([self.controller.params[k] for k in self.plant.parameters],
+                        dtype=float)
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+def resolve(scenario: Scenario, *, b_hat: float | None = None,
+            params_hat: dict[str, float] | None = None, estimation: Any = None,
+            method: str | None = None) -> Problem:
+    """Resolve a validated scenario into a :class:`Problem`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    b_hat : float, optional
+        The estimate of b, required when ``controller.b_hat = "estimate"`` (and only
+        then: a scenario's own b_hat is not overridden silently).
+    params_hat : dict, optional
+        Estimated f parameters; the others come from ``[controller.params]``, else
+        the true ``[plant.params]``.
+    estimation : EstimationResult, optional
+        Where ``b_hat`` and ``params_hat`` came from (kept for reports).
+    method : str, optional
+        The method that estimated them, for the sources (default: ``estimation.method``).
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    ScenarioError
+        ``b_hat = "estimate"`` without an estimate, or an estimate for a scenario
+        with a fixed b_hat.
+
+    Examples
+    --------
+    >>> from smcde import load_scenario
+    >>> problem = resolve(load_scenario("liu-motor"))
+    >>> problem.controller.b_hat, problem.controller.sources["b_hat"]
+    (133.0, 'plant.b (default)')
+    """
+    c, p = scenario.controller, scenario.plant
+    if (c.b_hat == "estimate") != (b_hat is not None):
+        raise ScenarioError(
+            "controller.b_hat = 'estimate': an estimate of b is needed first "
+            "(smcde.resolve and smcde.simulate run the estimation)" if b_hat is None else
+            f"controller.b_hat = {c.b_hat:g} is fixed: an estimate cannot replace it; set "
+            "controller.b_hat = \"estimate\" to use one")
+    written = scenario.raw.get("controller", {}) if isinstance(scenario.raw, dict) else {}
+    est_method = method or getattr(estimation, "method", None) or "estimate"
+    sources = {}
+    if b_hat is None:
+        b_hat = float(c.b_hat)
+        sources["b_hat"] = "controller.b_hat" if "b_hat" in written else "plant.b (default)"
+    else:
+        sources["b_hat"] = f"estimated ({est_method})"
+    params_hat = dict(params_hat or {})
+    params = {}
+    for name in sorted(p.params):
+        if name in params_hat:
+            params[name], sources[name] = float(params_hat[name]), f"estimated ({est_method})"
+        elif name in c.params:
+            params[name], sources[name] = float(c.params[name]), "controller.params"
+        else:
+            params[name], sources[name] = float(p.params[name]), "plant.params (default)"
+    ran = scenario.with_controller(b_hat, params)
+    plant, reference = Plant.from_scenario(ran), Reference.from_scenario(ran)
+    sim = ran.simulation
+    count, substeps, ts = sim.n_samples, int(sim.substeps), float(sim.sample_time)
+    t = np.arange(count) * ts
+    h = ts / substeps
+    d_fine = plant.disturbance_on_grid(np.arange(2 * substeps * (count - 1) + 1) * (h / 2))
+    if p.disturbance_bound is not None:
+        bound, source = float(p.disturbance_bound), "scenario"
+    else:
+        bound, source = float(np.max(np.abs(d_fine))), "max |d| over the run"
+    return Problem(
+        scenario=ran, plant=plant, reference=reference,
+        controller=ControllerValues(b_hat=float(b_hat), params=params, sources=sources,
+                                    estimation=estimation),
+        f_hat=plant.f_at(params), t=_readonly(t), yd=_readonly(reference.evaluate(t)),
+        d_fine=_readonly(d_fine), disturbance_bound=bound, disturbance_bound_source=source)

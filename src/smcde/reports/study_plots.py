@@ -1,0 +1,77 @@
+"""Figures of the studies: Monte-Carlo histograms and worst cases, tuning before/after."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..engine.simulate import run_problem
+from ..estimation.pipeline import resolve_scenario
+from ..studies.montecarlo import MonteCarloResult
+from ..studies.tune import TuneResult
+from .plots import new_figure, save_figure
+
+__all__ = ["write_montecarlo_figures", "write_before_after"]
+
+
+def write_montecarlo_figures(result: MonteCarloResult, out_dir: str | Path) -> list[Path]:
+    """``histograms.png`` of key metrics and ``worst_cases.png``."""
+    out = Path(out_dir)
+    m = result.batch.metrics
+    ok = ~m["diverged"]
+    fig = new_figure(2)
+    axes = fig.subplots(2, 2).ravel()
+    for ax, name in zip(axes, ("max_abs_tracking_error_second_half", "rms_tracking_error",
+                               "saturated_fraction", "control_total_variation")):
+        values = np.asarray(m[name], dtype=float)[ok]
+        ax.hist(values[np.isfinite(values)], bins=40, color="C0")
+        if name == "max_abs_tracking_error_second_half":
+            ax.axvline(result.batch.scenario.reference.mu, color="C3", ls="--", label="mu")
+            ax.legend(fontsize=8)
+        ax.set_title(name, fontsize=9)
+    fig.suptitle(f"{result.batch.scenario.name}: {result.batch.size} variants, success "
+                 f"{100 * result.success_rate:.1f} %")
+    paths = [save_figure(fig, out / "histograms.png")]
+    paths.append(save_figure(_worst_cases_figure(result), out / "worst_cases.png"))
+    return paths
+
+def _worst_cases_figure(result: MonteCarloResult):
+    b, m = result.batch, result.batch.metrics
+    scalar = [k for k, v in b.variants.items() if v.ndim == 1]
+    err = np.asarray(m["max_abs_tracking_error_second_half"], dtype=float)
+    err = np.where(m["diverged"] | ~np.isfinite(err), np.nanmax(err[np.isfinite(err)],
+                                                                 initial=1.0), err)
+    fig = new_figure()
+    ax = fig.subplots()
+    xs = b.variants[scalar[0]] if scalar else np.arange(b.size)
+    ys = b.variants[scalar[1]] if len(scalar) > 1 else err
+    points = ax.scatter(xs, ys, c=np.log10(np.maximum(err, 1e-16)), s=6, cmap="viridis")
+    worst = np.argsort(err)[-10:]
+    ax.scatter(xs[worst], ys[worst], facecolors="none", edgecolors="C3", s=40,
+               label="10 worst")
+    ax.set_xlabel(scalar[0] if scalar else "variant")
+    ax.set_ylabel(scalar[1] if len(scalar) > 1 else "max |y - y_d|, second half")
+    fig.colorbar(points, ax=ax, label="log10 max |y - y_d|, second half")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def write_before_after(result: TuneResult, path: str | Path) -> Path:
+    """Tracking error and control of the nominal plant before and after tuning."""
+    before = run_problem(resolve_scenario(result.original))
+    after = run_problem(resolve_scenario(result.scenario))
+    fig = new_figure(2)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for r, label, color in ((before, "before", "C1"), (after, "after", "C0")):
+        ax1.semilogy(r.t, np.maximum(np.abs(r.tracking_error), 1e-16), color=color, lw=0.7,
+                     label=label)
+        ax2.plot(r.t, r.u, color=color, lw=0.5, label=label)
+    ax1.axhline(result.original.reference.mu, color="C3", ls="--", lw=0.8, label="mu")
+    ax1.set_ylabel("|y - y_d|")
+    ax1.set_title(f"{result.original.name}: cost {result.initial_cost:.4g} -> {result.fun:.4g}")
+    ax1.legend(fontsize=8)
+    ax2.set_ylabel("u")
+    ax2.set_xlabel("t [s]")
+    ax2.legend(fontsize=8)
+    return save_figure(fig, Path(path))
