@@ -102,8 +102,8 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
     >>> import smcde
     >>> sc = smcde.load_scenario("liu-motor").with_values({"simulation.t_final": 5.0})
     >>> res = smcde.simulate_batch(sc, {"plant.b": [100.0, 133.0, 160.0]})
-    >>> res.metrics["success"].tolist()
-    [True, True, True]
+    >>> res.metrics["success"].tolist()   # b_hat = 133 overestimates b = 100 by a third
+    [False, True, True]
     """
     return _simulate_batch(resolve_scenario(scenario), variants, workers=workers,
                            chunk_size=chunk_size, progress=progress, scheduler=scheduler,

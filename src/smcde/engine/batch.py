@@ -121,8 +121,8 @@ def simulate_batch(problem: Problem | Scenario, variants: Mapping[str, ArrayLike
     >>> import smcde
     >>> sc = smcde.load_scenario("liu-motor").with_values({"simulation.t_final": 5.0})
     >>> res = smcde.simulate_batch(sc, {"plant.b": [100.0, 133.0, 160.0]})
-    >>> res.metrics["success"].tolist()
-    [True, True, True]
+    >>> res.metrics["success"].tolist()   # b_hat = 133 overestimates b = 100 by a third
+    [False, True, True]
     """
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
         raise ScenarioError(f"chunk_size = {chunk_size!r}: expected a positive integer")

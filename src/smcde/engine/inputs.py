@@ -28,6 +28,7 @@ __all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "nominal_values", "
 VECTOR_KEYS = ("controller.c", "controller.m", "plant.x0")
 
 _SHARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_SINGLE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def shared_inputs(problem: Problem) -> Shared:
@@ -85,5 +86,8 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
 
 
 def loop_inputs(problem: Problem) -> tuple[Shared, Variants]:
-    """The inputs of one run of ``problem`` (a batch of one)."""
-    return shared_inputs(problem), variant_inputs(problem, {}, 1)
+    """The inputs of one run of ``problem`` (a batch of one), kept with the problem."""
+    single = _SINGLE.get(problem)
+    if single is None:  # the kernel only reads them, so one copy serves every run
+        single = _SINGLE[problem] = variant_inputs(problem, {}, 1)
+    return shared_inputs(problem), single

@@ -1,11 +1,14 @@
-"""The one RK4 integration of the plant (Eq. 1) under a held input.
+"""The RK4 integration of the plant (Eq. 1) under a held input.
 
 :func:`rk4_hold` advances x_i' = x_{i+1}, x_n' = f(x, t; p) + b u + d(t) over one
 hold interval with S classical RK4 steps, f run from its stack program and d taken
-at the stage times from a precomputed table. The closed-loop kernel calls it once
-per sample; :func:`open_loop` calls it once per logged interval for a whole
-population of parameter sets (the identification experiment and the output-error
-criterion), so both integrate with exactly the same code.
+at the stage times from a precomputed table. :func:`open_loop` calls it once per
+logged interval for a whole population of parameter sets (the identification
+experiment and the output-error criterion). The closed-loop kernel performs the
+same operations in the same order written out in its loop, because a call with
+array arguments at every sample costs atomic reference counts (2.4 ms per
+paper-motor run inline, 6.8-16 ms through a call, measured); a test replays a
+closed-loop run through :func:`open_loop` and requires the same state bit for bit.
 
 Stage-time table layout (``d_fine``): for hold interval i with S steps of size h,
 entry ``base + 2 j + q`` holds d at t_i + j h + q h / 2 (q = 0, 1, 2), with
@@ -22,14 +25,9 @@ from .program import CONST, evaluate
 __all__ = ["rk4_hold", "open_loop"]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _f(code, consts, x, t, p, is_const, f_const, stack):
-    return f_const if is_const else evaluate(code, consts, x, t, p, stack)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def rk4_hold(x, bu, d_fine, base, d_scale, substeps, h, t0, code, consts, p, is_const,
-             f_const, stack, work):
+             f_const, stack, k1, k2, k3, k4, xs):
     """Advance ``x`` in place over one hold interval of ``substeps`` RK4 steps.
 
     Parameters
@@ -48,13 +46,12 @@ def rk4_hold(x, bu, d_fine, base, d_scale, substeps, h, t0, code, consts, p, is_
         f is the constant ``f_const`` (the interpreter is skipped).
     stack : ndarray
         Scratch for the interpreter, at least ``len(code) + 1``.
-    work : ndarray, shape (5, n)
-        Scratch for k1..k4 and the stage state.
+    k1, k2, k3, k4, xs : ndarray, shape (n,)
+        Scratch for the stages and the stage state.
     """
     n = x.shape[0]
     half = h / 2
     sixth = h / 6
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
     for j in range(substeps):
         i0 = base + 2 * j
         d0 = d_scale * d_fine[i0]
@@ -63,22 +60,26 @@ def rk4_hold(x, bu, d_fine, base, d_scale, substeps, h, t0, code, consts, p, is_
         tj = t0 + j * h
         for i in range(n - 1):
             k1[i] = x[i + 1]
-        k1[n - 1] = _f(code, consts, x, tj, p, is_const, f_const, stack) + bu + d0
+        fx = f_const if is_const else evaluate(code, consts, x, tj, p, stack)
+        k1[n - 1] = fx + bu + d0
         for i in range(n):
             xs[i] = x[i] + half * k1[i]
         for i in range(n - 1):
             k2[i] = xs[i + 1]
-        k2[n - 1] = _f(code, consts, xs, tj + half, p, is_const, f_const, stack) + bu + d1
+        fx = f_const if is_const else evaluate(code, consts, xs, tj + half, p, stack)
+        k2[n - 1] = fx + bu + d1
         for i in range(n):
             xs[i] = x[i] + half * k2[i]
         for i in range(n - 1):
             k3[i] = xs[i + 1]
-        k3[n - 1] = _f(code, consts, xs, tj + half, p, is_const, f_const, stack) + bu + d1
+        fx = f_const if is_const else evaluate(code, consts, xs, tj + half, p, stack)
+        k3[n - 1] = fx + bu + d1
         for i in range(n):
             xs[i] = x[i] + h * k3[i]
         for i in range(n - 1):
             k4[i] = xs[i + 1]
-        k4[n - 1] = _f(code, consts, xs, tj + h, p, is_const, f_const, stack) + bu + d2
+        fx = f_const if is_const else evaluate(code, consts, xs, tj + h, p, stack)
+        k4[n - 1] = fx + bu + d2
         for i in range(n):
             x[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
@@ -111,7 +112,7 @@ def open_loop(code, consts, params, b, t, u, x0, substeps, d_fine, out):
     for m in prange(members):
         x = x0[m].copy()
         stack = np.empty(code.shape[0] + 1)
-        work = np.empty((5, n))
+        k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
         p = params[m]
         for i in range(count):
             for j in range(n):
@@ -120,4 +121,4 @@ def open_loop(code, consts, params, b, t, u, x0, substeps, d_fine, out):
                 break
             h = (t[i + 1] - t[i]) / substeps
             rk4_hold(x, b[m] * u[i], d_fine, 2 * substeps * i, 1.0, substeps, h, t[i], code,
-                     consts, p, is_const, f_const, stack, work)
+                     consts, p, is_const, f_const, stack, k1, k2, k3, k4, xs)

@@ -12,7 +12,7 @@ a new process loads them instead of compiling.
 Per sample k (t_k = k Ts): e, s and v = M / b_hat (Eq. 14,
 :func:`smcde.model.control_law.control_law`) from x(t_k) and lambda(t_k);
 u = sat(v); delta_u = u - v; then ``substeps`` RK4 steps of Eq. 1 with u held
-(:func:`smcde.engine.integrate.rk4_hold`); and the exact zero-order-hold step
+(the operations of :func:`smcde.engine.integrate.rk4_hold`, written out); and the exact zero-order-hold step
 lambda <- Phi lambda + Gamma b_hat delta_u (Eq. 11).
 
 The inputs come in two named tuples, built in one place
@@ -40,7 +40,6 @@ import numpy as np
 from numba import njit, prange
 
 from ..model.control_law import control_law
-from .integrate import rk4_hold
 from .program import CONST, evaluate
 
 __all__ = ["Shared", "Variants", "run", "run_batch", "ACCUMULATORS", "SIGNALS"]
@@ -87,8 +86,10 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     lam = np.zeros(n)
     lam_new = np.zeros(n)
     stack = np.empty(code.shape[0] + 1)
-    work = np.empty((5, n))
+    k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     h = ts / substeps
+    half = h / 2
+    sixth = h / 6
     t_half = (count - 1) * ts / 2
     # a constant f (the paper's f = 0) skips the interpreter
     is_const = code.shape[0] == 1 and code[0, 0] == CONST
@@ -135,8 +136,41 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
         samples = kk + 1.0
         if kk == count - 1:
             break
-        rk4_hold(x, b * u, d_fine, 2 * kk * substeps, d_scale, substeps, h, tk, code,
-                 consts, p_true, is_const, f_const, stack, work)
+        # Eq. 1 over the hold interval: the same operations, in the same order, as
+        # integrate.rk4_hold (tested bit for bit). Written out here because calling a
+        # helper with array arguments at every sample costs atomic reference counts:
+        # 6.8-16 ms per paper-motor run against 2.4 ms inline (measured).
+        bu = b * u
+        for j in range(substeps):
+            i0 = 2 * kk * substeps + 2 * j
+            d0 = d_scale * d_fine[i0]
+            d1 = d_scale * d_fine[i0 + 1]
+            d2 = d_scale * d_fine[i0 + 2]
+            tj = tk + j * h
+            for q in range(n - 1):
+                k1[q] = x[q + 1]
+            fx = f_const if is_const else evaluate(code, consts, x, tj, p_true, stack)
+            k1[n - 1] = fx + bu + d0
+            for q in range(n):
+                xs[q] = x[q] + half * k1[q]
+            for q in range(n - 1):
+                k2[q] = xs[q + 1]
+            fx = f_const if is_const else evaluate(code, consts, xs, tj + half, p_true, stack)
+            k2[n - 1] = fx + bu + d1
+            for q in range(n):
+                xs[q] = x[q] + half * k2[q]
+            for q in range(n - 1):
+                k3[q] = xs[q + 1]
+            fx = f_const if is_const else evaluate(code, consts, xs, tj + half, p_true, stack)
+            k3[n - 1] = fx + bu + d1
+            for q in range(n):
+                xs[q] = x[q] + h * k3[q]
+            for q in range(n - 1):
+                k4[q] = xs[q + 1]
+            fx = f_const if is_const else evaluate(code, consts, xs, tj + h, p_true, stack)
+            k4[n - 1] = fx + bu + d2
+            for q in range(n):
+                x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
         drive = b_hat * du
         for r in range(n):
             total = 0.0

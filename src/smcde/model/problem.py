@@ -163,10 +163,14 @@ def resolve(scenario: Scenario, *, b_hat: float | None = None,
 
     Examples
     --------
-    >>> from smcde import load_scenario
-    >>> problem = resolve(load_scenario("liu-motor"))
+    >>> from smcde import scenario_from_dict
+    >>> problem = resolve(scenario_from_dict({
+    ...     "plant": {"order": 1, "b": 2.0, "u_max": 1.0},
+    ...     "reference": {"y_d": "sin(t)"}, "controller": {"eta": 0.5}}))
     >>> problem.controller.b_hat, problem.controller.sources["b_hat"]
-    (133.0, 'plant.b (default)')
+    (2.0, 'plant.b (default)')
+    >>> problem.scenario.controller.b_hat   # the scenario as it runs: b_hat written out
+    2.0
     """
     c, p = scenario.controller, scenario.plant
     if (c.b_hat == "estimate") != (b_hat is not None):

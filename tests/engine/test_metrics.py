@@ -8,7 +8,7 @@ import pytest
 import smcde
 from smcde.engine.metrics import time_to_accuracy
 
-from .conftest import short
+from ..conftest import short
 
 KEYS = {"rms_tracking_error", "max_abs_tracking_error", "rms_tracking_error_second_half",
         "max_abs_tracking_error_second_half", "mu", "time_to_accuracy", "saturated_fraction",

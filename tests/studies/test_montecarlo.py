@@ -14,7 +14,7 @@ from smcde.studies.montecarlo import montecarlo
 from smcde.studies.sampling import parse_vary
 from smcde.studies.tune import tune
 
-from .conftest import short
+from ..conftest import short
 
 
 @pytest.mark.parametrize(

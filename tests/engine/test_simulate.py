@@ -13,7 +13,7 @@ from smcde.model.control_law import Controller
 from smcde.errors import SimulationError
 from smcde.engine.simulate import csv_columns
 
-from .conftest import short
+from ..conftest import short
 
 BUILTINS = ["paper-motor", "paper-motor-feasible", "liu-motor", "third-order"]
 

@@ -9,7 +9,7 @@ import smcde
 from smcde.engine.batch import BATCH_METRICS
 from smcde.errors import ScenarioError
 
-from .conftest import short
+from ..conftest import short
 
 COMPARED = ("rms_tracking_error", "max_abs_tracking_error", "rms_tracking_error_second_half",
             "max_abs_tracking_error_second_half", "saturated_fraction",

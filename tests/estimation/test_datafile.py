@@ -59,7 +59,7 @@ def test_missing_file(tmp_path):
 def test_simulate_trajectory_csv_is_a_valid_log(tmp_path):
     import smcde
 
-    from .conftest import short
+    from ..conftest import short
 
     r = smcde.simulate(short("liu-motor", 0.2))
     r.to_csv(tmp_path / "trajectory.csv")

@@ -6,7 +6,7 @@ import pytest
 
 import smcde
 
-from .conftest import short
+from ..conftest import short
 
 
 def test_paper_numbers_are_declared_infeasible():

@@ -13,7 +13,7 @@ from smcde.errors import ScenarioError
 from smcde.estimation.optimizers import initial_population, minimize, streams
 from smcde.estimation.identification import run_experiment
 
-from .conftest import short
+from ..conftest import short
 
 
 def motor(b=23.0, bounds=(1.0, 50.0), **values):

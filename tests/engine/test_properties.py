@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 import smcde
 from smcde.model.auxiliary import auxiliary_matrix, lambda1_rows
 
-from .conftest import short
+from ..conftest import short
 
 
 @settings(max_examples=60, deadline=None)

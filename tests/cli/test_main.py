@@ -10,7 +10,7 @@ import sys
 from smcde.cli import main
 from smcde.reports.plots import FIGURES
 
-from .conftest import short
+from ..conftest import short
 
 THIRD_ORDER = """
 name = "my-third-order"
@@ -97,3 +97,22 @@ def test_python_dash_m_and_console_script(tmp_path):
                            str(tmp_path / "o")], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "o" / "metrics.json").exists()
+
+
+def test_cli_estimate_and_compare(tmp_path, capsys):
+    assert main(["estimate", "paper-motor", "--out", str(tmp_path / "e")]) == 0
+    out = capsys.readouterr().out
+    assert "b        23" in out and "J -> 0" in out
+    history = (tmp_path / "e" / "history.csv").read_text().splitlines()
+    assert history[0] == "generation,best_J" and len(history) == 202
+    assert main(["estimate", "paper-motor", "--method", "lstsq", "--out", str(tmp_path / "l")]) == 0
+    assert main(["compare", "paper-motor", "--repeats", "2", "--out", str(tmp_path / "c")]) == 0
+    assert "DE vs PSO, R = 2 seeds" in capsys.readouterr().out
+    assert (tmp_path / "c" / "fig3_convergence.png").exists()
+
+
+def test_cli_bad_data_file_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,u\n0,1\n1,2\n")
+    assert main(["estimate", "liu-motor", "--data", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "missing column(s) y" in capsys.readouterr().err
