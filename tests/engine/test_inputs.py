@@ -1,0 +1,124 @@
+"""The kernel's inputs: shared once per problem, nominal values, batch columns."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import smcde
+from smcde.engine.inputs import loop_inputs, nominal_values, shared_inputs, variant_inputs
+from smcde.engine.kernel import Variants
+from smcde.engine.variants import VARIABLE_KEYS
+from smcde.model.auxiliary import lambda1_rows, zoh_discretization
+from smcde.model.control_law import SWITCHING_CODES
+
+
+def _scenario(**controller) -> smcde.Scenario:
+    return smcde.scenario_from_dict({
+        "plant": {"order": 3, "f": "-a*x3 - c0*x2 + 0.5*sin(x1)", "b": 5.0, "u_max": 2.0,
+                  "u_min": -1.5, "disturbance": "0.5*sin(2*t)", "x0": [0.2, -0.1, 0.05],
+                  "params": {"a": 2.0, "c0": 1.0}},
+        "reference": {"y_d": "sin(t)", "mu": 0.02},
+        "controller": {"c": [25.0, 10.0, 1.0], "eta": 0.6, "k": 2.0, "m": [3.0, 4.0, 6.0],
+                       "switching": "tanh", "boundary_layer": 0.03, "b_hat": 4.5,
+                       "params": {"a": 1.8}, **controller},
+        "simulation": {"t_final": 0.2, "sample_time": 0.002, "substeps": 2,
+                       "state_limit": 1e4}})
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return smcde.resolve(_scenario())
+
+
+def test_shared_inputs_are_computed_once_per_problem(problem):
+    assert shared_inputs(problem) is shared_inputs(problem)
+    assert loop_inputs(problem)[0] is shared_inputs(problem)
+    assert loop_inputs(problem)[1] is loop_inputs(problem)[1]
+    other = smcde.resolve(_scenario())  # an equal scenario, another problem
+    assert shared_inputs(other) is not shared_inputs(problem)
+
+
+def test_shared_inputs_hold_the_problem_values(problem):
+    sh = shared_inputs(problem)
+    np.testing.assert_array_equal(sh.yd, problem.yd)
+    np.testing.assert_array_equal(sh.d_fine, problem.d_fine)
+    assert (sh.ts, sh.substeps, sh.limit, sh.mu) == (0.002, 2, 1e4, 0.02)
+    assert sh.kind == SWITCHING_CODES["tanh"]
+    assert sh.code.ndim == 2 and sh.code.shape[1] == 2 and sh.consts.dtype == np.float64
+
+
+def test_loop_inputs_hold_the_nominal_values(problem):
+    _, va = loop_inputs(problem)
+    assert all(len(a) == 1 for a in va)
+    one = {name: a[0] for name, a in zip(Variants._fields, va)}
+    assert (one["b"], one["b_hat"], one["u_min"], one["u_max"]) == (5.0, 4.5, -1.5, 2.0)
+    assert (one["eta"], one["k"], one["phi_bl"], one["d_scale"]) == (0.6, 2.0, 0.03, 1.0)
+    np.testing.assert_array_equal(one["x0"], [0.2, -0.1, 0.05])
+    np.testing.assert_array_equal(one["c"], [25.0, 10.0, 1.0])
+    np.testing.assert_array_equal(one["rows"], lambda1_rows([3.0, 4.0, 6.0]))
+    phi, gamma = zoh_discretization([3.0, 4.0, 6.0], 0.002)
+    np.testing.assert_array_equal(one["phi_m"], phi)
+    np.testing.assert_array_equal(one["gamma"], gamma)
+    # parameter vectors in the sorted order of plant.parameters: (a, c0)
+    assert problem.plant.parameters == ("a", "c0")
+    np.testing.assert_array_equal(one["p_true"], [2.0, 1.0])
+    np.testing.assert_array_equal(one["p_hat"], [1.8, 1.0])  # c0 defaults to the true value
+
+
+def test_nominal_values_cover_every_batch_key(problem):
+    assert set(nominal_values(problem)) == set(VARIABLE_KEYS)
+
+
+#: batch key -> the fields of Variants it sets, and a value for 2 rows.
+COLUMNS = {
+    "plant.b": (("b",), np.array([3.0, 7.0])),
+    "controller.b_hat": (("b_hat",), np.array([4.0, 6.0])),
+    "plant.u_max": (("u_max",), np.array([1.0, 3.0])),
+    "plant.u_min": (("u_min",), np.array([-1.0, -3.0])),
+    "controller.eta": (("eta",), np.array([0.1, 0.9])),
+    "controller.k": (("k",), np.array([0.0, 5.0])),
+    "controller.c": (("c",), np.array([[16.0, 8.0, 1.0], [9.0, 6.0, 1.0]])),
+    "controller.m": (("rows", "phi_m", "gamma"), np.array([[1.0, 2.0, 3.0], [5.0, 5.0, 5.0]])),
+    "controller.boundary_layer": (("phi_bl",), np.array([0.01, 0.1])),
+    "plant.disturbance_scale": (("d_scale",), np.array([0.0, -2.0])),
+    "plant.x0": (("x0",), np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]])),
+}
+
+
+def test_every_batch_key_has_a_case():
+    assert set(COLUMNS) == set(VARIABLE_KEYS)
+
+
+@pytest.mark.parametrize("key", list(COLUMNS), ids=list(COLUMNS))
+def test_a_column_overrides_only_its_key(problem, key):
+    fields, values = COLUMNS[key]
+    _, nominal = loop_inputs(problem)
+    va = variant_inputs(problem, {key: values}, 2)
+    for name, got, base in zip(Variants._fields, va, nominal):
+        assert got.shape[0] == 2 and got.flags.c_contiguous and got.dtype == np.float64
+        if name in fields:
+            continue
+        np.testing.assert_array_equal(got, np.repeat(base, 2, axis=0), err_msg=name)
+    if key == "controller.m":
+        np.testing.assert_array_equal(va.rows, lambda1_rows(values))
+        phi, gamma = zoh_discretization(values, problem.sample_time)
+        np.testing.assert_array_equal(va.phi_m, phi)
+        np.testing.assert_array_equal(va.gamma, gamma)
+    else:
+        np.testing.assert_array_equal(getattr(va, fields[0]), values)
+
+
+def test_a_scalar_column_broadcasts_to_every_row(problem):
+    va = variant_inputs(problem, {"plant.b": np.float64(9.0)}, 3)
+    np.testing.assert_array_equal(va.b, [9.0, 9.0, 9.0])
+    np.testing.assert_array_equal(va.x0, np.tile([0.2, -0.1, 0.05], (3, 1)))
+
+
+def test_without_auxiliary_gamma_is_zero():
+    on = loop_inputs(smcde.resolve(_scenario()))[1]
+    off = loop_inputs(smcde.resolve(_scenario(auxiliary=False)))[1]
+    assert np.all(on.gamma != 0.0)
+    np.testing.assert_array_equal(off.gamma, np.zeros((1, 3)))
+    np.testing.assert_array_equal(off.phi_m, on.phi_m)  # lambda stays 0 from lambda(0) = 0
+    np.testing.assert_array_equal(off.rows, on.rows)

@@ -1,0 +1,147 @@
+"""The compiled closed loop: replay through the open-loop RK4, accumulators, divergence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import smcde
+from smcde.engine.inputs import loop_inputs, shared_inputs
+from smcde.engine.integrate import open_loop
+from smcde.engine.kernel import ACCUMULATORS, SIGNALS, run, run_batch
+from smcde.engine.simulate import run_problem
+from smcde.errors import SimulationError
+
+
+def _scenario(sample_time: float = 0.001, t_final: float = 1.0, **changes) -> smcde.Scenario:
+    """Order 2, f depending on x, t and a parameter, d(t), 3 RK4 steps, sat law, saturating."""
+    data = {"plant": {"order": 2, "f": "-a*x2 - 0.5*sin(x1) + 0.2*cos(3*t)", "b": 4.0,
+                      "u_max": 1.5, "disturbance": "0.3*sin(5*t)", "x0": [1.0, 0.0],
+                      "params": {"a": 2.0}},
+            "reference": {"y_d": "sin(2*t)", "mu": 0.05},
+            "controller": {"eta": 2.5, "c": [5.0, 1.0], "switching": "sat",
+                           "boundary_layer": 0.05, "params": {"a": 1.5}},
+            "simulation": {"t_final": t_final, "sample_time": sample_time, "substeps": 3}}
+    for dotted, value in changes.items():
+        section, key = dotted.split("__")
+        data[section][key] = value
+    return smcde.scenario_from_dict(data)
+
+
+def _replay(problem: smcde.Problem, u: np.ndarray) -> np.ndarray:
+    """The logged input, integrated open loop with the problem's stage-time table."""
+    sh = shared_inputs(problem)
+    out = np.empty((1, len(problem.t), problem.order))
+    open_loop(sh.code, sh.consts, problem.p_true[None, :], np.array([problem.plant.b]),
+              np.array(problem.t), np.array(u), problem.plant.x0[None, :].copy(),
+              problem.substeps, np.array(problem.d_fine), out)
+    return out[0]
+
+
+@pytest.fixture(scope="module")
+def saturating():
+    problem = smcde.resolve(_scenario(t_final=2.0))
+    return problem, run_problem(problem)
+
+
+def test_the_fixture_saturates_and_uses_f_hat(saturating):
+    problem, r = saturating
+    assert 0.01 < np.mean(r.delta_u != 0.0) < 0.5
+    assert problem.p_hat.tolist() == [1.5] and problem.p_true.tolist() == [2.0]
+
+
+def test_replay_through_open_loop_is_bit_for_bit_on_a_dyadic_grid():
+    # Ts = 2^-10: k Ts and t_{k+1} - t_k are exact, so both routines see the same h and
+    # stage times, and the same operations must give the same state, bit for bit.
+    problem = smcde.resolve(_scenario(sample_time=2.0**-10, t_final=1.0))
+    r = run_problem(problem)
+    assert np.any(r.delta_u != 0.0)
+    np.testing.assert_array_equal(_replay(problem, r.u), r.x)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "open_loop takes h = (t[i+1] - t[i]) / S, the kernel h = Ts / S; for Ts = 0.001 these "
+    "differ in the last bit on most samples, so the documented bit-for-bit replay fails "
+    "(differences ~1e-15)"))
+def test_replay_through_open_loop_is_bit_for_bit(saturating):
+    problem, r = saturating
+    np.testing.assert_array_equal(_replay(problem, r.u), r.x)
+
+
+def test_replay_through_open_loop_agrees_to_rounding(saturating):
+    problem, r = saturating
+    np.testing.assert_allclose(_replay(problem, r.u), r.x, rtol=0, atol=1e-12)
+
+
+def test_accumulators_against_the_logged_arrays(saturating):
+    problem, r = saturating
+    acc = dict(zip(ACCUMULATORS, r.accumulators))
+    err = r.x[:, 0] - r.reference[:, 0]
+    half = r.t >= problem.scenario.simulation.t_final / 2
+    mu = problem.scenario.reference.mu
+    p = problem.plant
+    outside = np.flatnonzero(np.abs(err) > mu)
+    assert outside.size and outside[-1] < len(err) - 1  # leaves mu, then stays inside
+    # sums: sequential in the kernel, pairwise in NumPy
+    assert acc["sum_sq"] == pytest.approx(np.sum(err**2), rel=1e-12, abs=0)
+    assert acc["sum_sq_half"] == pytest.approx(np.sum(err[half] ** 2), rel=1e-12, abs=0)
+    assert acc["total_variation"] == pytest.approx(np.sum(np.abs(np.diff(r.u))), rel=1e-12,
+                                                   abs=0)
+    assert acc["max_abs"] == np.max(np.abs(err))
+    assert acc["max_abs_half"] == np.max(np.abs(err[half]))
+    assert acc["count_half"] == np.count_nonzero(half) == (len(err) + 1) // 2
+    assert acc["last_outside"] == outside[-1]
+    assert acc["saturated"] == np.count_nonzero((r.v > p.u_max) | (r.v < p.u_min)) \
+        == np.count_nonzero(r.delta_u)
+    assert acc["max_abs_lambda_1"] == np.max(np.abs(r.lambda_[:, 0])) > 0
+    assert acc["samples"] == len(r.t)
+    assert np.isnan(acc["diverged_at"])
+
+
+def test_batch_kernel_accumulates_the_same_without_logging(saturating):
+    problem, r = saturating
+    sh, va = loop_inputs(problem)
+    acc = np.empty((1, len(ACCUMULATORS)))
+    final, status = np.empty((1, problem.order)), np.empty(1, dtype=np.int64)
+    run_batch(sh, va, acc, final, status)
+    assert status[0] == 0
+    np.testing.assert_array_equal(acc[0], r.accumulators)
+    np.testing.assert_array_equal(final[0], r.x[-1])
+
+
+def test_logged_signals_follow_the_signal_table(saturating):
+    _, r = saturating
+    assert SIGNALS == ("e", "s", "v", "u", "delta_u")
+    np.testing.assert_array_equal(r.e, r.tracking_error - r.lambda_[:, 0])
+    np.testing.assert_array_equal(r.delta_u, r.u - r.v)
+
+
+def _run_logged(problem):
+    sh, va = loop_inputs(problem)
+    count, n = sh.yd.shape[0], problem.order
+    out_x, out_lam = np.full((count, n), np.nan), np.full((count, n), np.nan)
+    out_sig, acc, final = np.full((5, count), np.nan), np.empty(len(ACCUMULATORS)), np.empty(n)
+    status = run(sh, va, 0, True, out_x, out_lam, out_sig, acc, final)
+    return status, dict(zip(ACCUMULATORS, acc)), final, out_x
+
+
+@pytest.mark.parametrize(
+    ("changes", "finite"),
+    [({"controller__b_hat": -4.0, "simulation__state_limit": 2.5}, True),
+     ({"plant__f": "log(x1)"}, False)],
+    ids=["state-limit", "non-finite"],
+)
+def test_a_diverging_run_returns_1_and_the_divergence_time(changes, finite):
+    problem = smcde.resolve(_scenario(t_final=2.0, **changes))
+    status, acc, final, out_x = _run_logged(problem)
+    limit = problem.scenario.simulation.state_limit
+    samples = int(acc["samples"])
+    assert status == 1 and 0 < samples < len(problem.t)
+    # the state after the last logged sample is the first one outside the limit
+    assert acc["diverged_at"] == pytest.approx(samples * problem.sample_time, rel=1e-12, abs=0)
+    assert not np.all(np.abs(final) <= limit)
+    assert np.all(np.isfinite(final)) == finite
+    assert np.all(np.abs(out_x[:samples]) <= limit)
+    assert np.all(np.isnan(out_x[samples:]))  # nothing logged after the divergence
+    with pytest.raises(SimulationError, match=rf"diverged at t = {acc['diverged_at']:.6g} s"):
+        run_problem(problem)
