@@ -46,6 +46,7 @@ def test_batch_equals_one_by_one_simulate(switching):
             assert res.metrics[key][i] == pytest.approx(getattr(m, key), rel=1e-12, abs=1e-15)
         expected = np.nan if m.time_to_accuracy is None else m.time_to_accuracy
         np.testing.assert_equal(res.metrics["time_to_accuracy"][i], expected)
+        assert bool(res.metrics["settled"][i]) is m.settled  # one settling rule for both
         assert res.metrics["integral_squared_error"][i] == pytest.approx(
             np.sum(r.tracking_error**2) * 1e-3, rel=1e-12)
 

@@ -34,10 +34,10 @@ VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "c
 
 #: Metric names of a batch result (the scalar ``metrics.json`` keys, and more).
 BATCH_METRICS = ("rms_tracking_error", "max_abs_tracking_error", "rms_tracking_error_second_half",
-                 "max_abs_tracking_error_second_half", "time_to_accuracy", "saturated_fraction",
-                 "control_total_variation", "max_abs_lambda_1", "integral_squared_error",
-                 "diverged", "diverged_at", "success", "authority_exceeds_disturbance",
-                 "eta_covers_disturbance")
+                 "max_abs_tracking_error_second_half", "time_to_accuracy", "settled",
+                 "saturated_fraction", "control_total_variation", "max_abs_lambda_1",
+                 "integral_squared_error", "diverged", "diverged_at", "success",
+                 "authority_exceeds_disturbance", "eta_covers_disturbance")
 
 
 @dataclass(frozen=True)
