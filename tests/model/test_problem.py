@@ -269,3 +269,13 @@ def test_expressions_are_parsed_and_differentiated_once(tmp_path, monkeypatch):
         [("smcde.scenario.schema", "plant.f"), ("smcde.scenario.schema", "plant.disturbance"),
          ("smcde.scenario.schema", "reference.y_d")])
     assert calls["derivatives"] == [("smcde.scenario.schema", "reference.y_d")]
+
+
+@pytest.mark.parametrize("d", ["sqrt(t - 0.25)", "1/t"], ids=["sqrt", "pole"])
+def test_a_disturbance_undefined_on_the_run_is_refused_naming_it(d):
+    sc = smcde.scenario_from_dict({"plant": {"order": 1, "b": 1.0, "u_max": 1.0,
+                                             "disturbance": d},
+                                   "reference": {"y_d": "0"}, "controller": {"eta": 1.0},
+                                   "simulation": {"t_final": 0.5}})
+    with pytest.raises(smcde.ScenarioError, match=r"plant.disturbance = .* not finite at t = "):
+        resolve(sc)

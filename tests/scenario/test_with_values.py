@@ -153,9 +153,6 @@ def test_with_controller_refuses_unknown_parameters_naming_them(symmetric, param
         symmetric.with_controller(4.0, params)
 
 
-@pytest.mark.xfail(reason="with_values converts tuples and arrays but not numpy integer "
-                   "scalars (e.g. from np.arange(1, 5)): plant.b = np.int64(5) is refused as "
-                   "'expected a finite nonzero number'", strict=True)
 @pytest.mark.parametrize(
     ("key", "value", "expected"),
     [("plant.b", np.int64(5), 5.0), ("plant.x0", [np.int64(1), 0], (1.0, 0.0))],

@@ -85,7 +85,7 @@ def rk4_hold(x, bu, d_fine, base, d_scale, substeps, h, t0, code, consts, p, is_
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def open_loop(code, consts, params, b, t, u, x0, substeps, d_fine, out):
+def open_loop(code, consts, params, b, t, u, x0, substeps, sample_time, d_fine, out):
     """Integrate a population under a zero-order-held input; fills ``out``.
 
     Parameters
@@ -100,6 +100,10 @@ def open_loop(code, consts, params, b, t, u, x0, substeps, d_fine, out):
     x0 : ndarray, shape (P, n)
     substeps : int
         RK4 steps per interval.
+    sample_time : float
+        For a uniform grid t_i = i Ts, Ts: the step is then Ts / S exactly as in the
+        closed-loop kernel (t[i+1] - t[i] can differ from Ts in the last bit);
+        0 takes each interval's own length.
     d_fine : ndarray, shape (2 S (N - 1) + 1,)
         d at the stage times of every interval (zeros for no disturbance).
     out : ndarray, shape (P, N, n)
@@ -119,6 +123,6 @@ def open_loop(code, consts, params, b, t, u, x0, substeps, d_fine, out):
                 out[m, i, j] = x[j]
             if i == count - 1:
                 break
-            h = (t[i + 1] - t[i]) / substeps
+            h = sample_time / substeps if sample_time > 0 else (t[i + 1] - t[i]) / substeps
             rk4_hold(x, b[m] * u[i], d_fine, 2 * substeps * i, 1.0, substeps, h, t[i], code,
                      consts, p, is_const, f_const, stack, k1, k2, k3, k4, xs)

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from ..errors import SimulationError
 from ..files import atomic_writer
 from ..model.problem import Problem
+from ..model.stiffness import EXPLICIT_LIMIT
 from ..scenario.spec import Scenario
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run
@@ -177,6 +178,12 @@ def diverged_message(problem: Problem, t: float, x) -> str:
     if p.authority <= bound:
         causes.append(f"|b| * min(u_max, -u_min) = {p.authority:.4g} <= D = {bound:g}: the "
                       "actuator cannot cancel the disturbance")
+    stiff = problem.stiffness
+    if stiff.step_product > EXPLICIT_LIMIT:
+        causes.insert(0, f"the RK4 step h = {problem.sample_time / stiff.substeps:.3g} s is too "
+                         f"long for the plant's fastest mode (rho = {stiff.spectral_radius:.4g} "
+                         f"1/s, h rho = {stiff.step_product:.3g}; simulation.substeps = "
+                         "\"auto\" chooses a stable step)")
     if not all(np.isfinite(x)):
         causes.insert(0, "f(x, t) became undefined or overflowed (e.g. log or sqrt of a "
                          "negative number, or exp of a large one)")

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from ..engine.integrate import open_loop
 from ..engine.program import compile_program
 from ..model.plant import Plant
+from ..model.stiffness import choose_substeps, spectral_radius
 from ..scenario.expressions import T, evaluate_on_grid, parse_expression, state_symbols
 from ..scenario.spec import Scenario
 
@@ -155,8 +156,8 @@ class Integrator:
         self.program = compile_program(plant.f, state_symbols(plant.order), plant.parameters)
 
     def run(self, params: Mapping[str, np.ndarray] | np.ndarray, b: np.ndarray, t: np.ndarray,
-            u: np.ndarray, x0: np.ndarray, *, substeps: int = 1,
-            disturbance: bool = False) -> np.ndarray:
+            u: np.ndarray, x0: np.ndarray, *, substeps: int | str = 1,
+            disturbance: bool = False, sample_time: float | None = None) -> np.ndarray:
         """Integrate x_n' = f(x, t; p) + b u (+ d(t)) under a zero-order-held input.
 
         Parameters
@@ -167,10 +168,14 @@ class Integrator:
         t, u : ndarray, shape (N,)
             Sample times and inputs; u[i] is held on [t_i, t_{i+1}).
         x0 : ndarray, shape (n,) or (P, n)
-        substeps : int
-            RK4 steps per sample interval.
+        substeps : int or "auto"
+            RK4 steps per sample interval; ``"auto"`` chooses them from the plant's
+            stiffness for the longest interval of ``t`` (:mod:`smcde.model.stiffness`).
         disturbance : bool
             Include the plant's d(t).
+        sample_time : float, optional
+            Ts of a uniform grid t_i = i Ts (steps of Ts / S, as the closed loop);
+            default: each interval's own length.
 
         Returns
         -------
@@ -187,13 +192,27 @@ class Integrator:
             for j, name in enumerate(names):
                 matrix[:, j] = params.get(name, self.plant.values[name])
         t = np.ascontiguousarray(t, dtype=float)
+        if substeps == "auto":
+            substeps = self.substeps_for(t, x0)
         d_fine = (self.plant.disturbance_on_grid(stage_times(t, substeps)) if disturbance
                   else np.zeros(2 * substeps * max(len(t) - 1, 0) + 1))
         out = np.empty((members, len(t), n))
         start = np.ascontiguousarray(np.broadcast_to(np.asarray(x0, dtype=float), (members, n)))
         open_loop(self.program.code, self.program.consts, matrix, b, t,
-                  np.ascontiguousarray(u, dtype=float), start, int(substeps), d_fine, out)
+                  np.ascontiguousarray(u, dtype=float), start, int(substeps),
+                  float(sample_time or 0.0), d_fine, out)
         return out
+
+
+    def substeps_for(self, t: np.ndarray, x0: np.ndarray) -> int:
+        """RK4 steps per interval for ``t``, as ``simulation.substeps = "auto"`` chooses."""
+        x0 = np.broadcast_to(np.asarray(x0, dtype=float), (self.plant.order,))
+        states = np.zeros((1, self.plant.order + 1))
+        states[0, :-1] = x0
+        radius, at = spectral_radius(self.plant.f_true, self.plant.order, states,
+                                     np.zeros(1), x0)
+        longest = float(np.max(np.diff(t))) if len(t) > 1 else 0.0
+        return choose_substeps("auto", longest, radius, at).substeps
 
 
 def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = None
@@ -230,7 +249,7 @@ def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = N
     clipped = float(np.mean(u != raw))
     x = Integrator(plant).run({}, np.array([plant.b]), t, u, plant.x0,
                               substeps=scenario.simulation.substeps,
-                              disturbance=spec.disturbance)[0]
+                              disturbance=spec.disturbance, sample_time=spec.sample_time)[0]
     f = model_function(plant.f_true, n, [])
     d = plant.disturbance_on_grid(t) if spec.disturbance else np.zeros_like(t)
     xn_dot = np.broadcast_to(f(*x.T, t), t.shape) + plant.b * u + d

@@ -23,9 +23,11 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from ..errors import ScenarioError
+from ..scenario.schema import MAX_STEPS
 from ..scenario.spec import Scenario
 from .plant import Plant
 from .reference import Reference
+from .stiffness import Stiffness, choose_substeps, spectral_radius
 
 __all__ = ["Problem", "ControllerValues", "resolve"]
 
@@ -81,6 +83,9 @@ class Problem:
         D: ``plant.disturbance_bound``, or max |d| over the run (on ``d_fine``).
     disturbance_bound_source : str
         ``"scenario"`` or ``"max |d| over the run"``.
+    stiffness : Stiffness
+        The plant's fastest mode and the RK4 steps per sample S chosen for it
+        (``simulation.substeps``, :mod:`smcde.model.stiffness`).
     """
 
     scenario: Scenario
@@ -93,6 +98,7 @@ class Problem:
     d_fine: NDArray[np.float64] = field(repr=False)
     disturbance_bound: float
     disturbance_bound_source: str
+    stiffness: Stiffness
 
     @property
     def order(self) -> int:
@@ -106,8 +112,8 @@ class Problem:
 
     @property
     def substeps(self) -> int:
-        """RK4 steps per sample, S."""
-        return int(self.scenario.simulation.substeps)
+        """RK4 steps per sample, S (resolved from ``"auto"`` when so written)."""
+        return self.stiffness.substeps
 
     @property
     def disturbance(self) -> NDArray[np.float64]:
@@ -199,10 +205,24 @@ def resolve(scenario: Scenario, *, b_hat: float | None = None,
     ran = scenario.with_controller(b_hat, params)
     plant, reference = Plant.from_scenario(ran), Reference.from_scenario(ran)
     sim = ran.simulation
-    count, substeps, ts = sim.n_samples, int(sim.substeps), float(sim.sample_time)
+    count, ts = sim.n_samples, float(sim.sample_time)
     t = np.arange(count) * ts
+    yd = reference.evaluate(t)
+    radius, at_time = spectral_radius(plant.f_true, plant.order, yd, t, plant.x0)
+    stiffness = choose_substeps(sim.substeps, ts, radius, at_time,
+                                allow_unstable=sim.allow_unstable_step)
+    substeps = stiffness.substeps
+    if (count - 1) * substeps > MAX_STEPS:
+        raise ScenarioError(f"simulation.t_final = {sim.t_final:g}: {count - 1} samples x "
+                            f"{substeps} RK4 steps (chosen for the stiffness, rho = "
+                            f"{radius:.4g} 1/s) exceed {MAX_STEPS:.0e} integration steps")
     h = ts / substeps
     d_fine = plant.disturbance_on_grid(np.arange(2 * substeps * (count - 1) + 1) * (h / 2))
+    bad = np.flatnonzero(~np.isfinite(d_fine))
+    if bad.size:
+        raise ScenarioError(f"plant.disturbance = {p.disturbance!r} is not finite at "
+                            f"t = {bad[0] * h / 2:g} s (and {bad.size - 1} more stage times of "
+                            "the run): d(t) must be defined over the whole run")
     if p.disturbance_bound is not None:
         bound, source = float(p.disturbance_bound), "scenario"
     else:
@@ -211,5 +231,6 @@ def resolve(scenario: Scenario, *, b_hat: float | None = None,
         scenario=ran, plant=plant, reference=reference,
         controller=ControllerValues(b_hat=float(b_hat), params=params, sources=sources,
                                     estimation=estimation),
-        f_hat=plant.f_at(params), t=_readonly(t), yd=_readonly(reference.evaluate(t)),
-        d_fine=_readonly(d_fine), disturbance_bound=bound, disturbance_bound_source=source)
+        f_hat=plant.f_at(params), t=_readonly(t), yd=_readonly(yd),
+        d_fine=_readonly(d_fine), disturbance_bound=bound, disturbance_bound_source=source,
+        stiffness=stiffness)

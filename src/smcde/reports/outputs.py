@@ -99,6 +99,8 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
                    "b_hat_method": result.estimation.method if result.estimation else "given",
                    "params_hat": dict(controller.params), "sources": dict(controller.sources),
                    "disturbance_bound": result.problem.disturbance_bound,
+                   "substeps": result.problem.substeps,
+                   "spectral_radius": result.problem.stiffness.spectral_radius,
                    "versions": versions()}
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     written.extend(write_figures(result, out))

@@ -29,7 +29,7 @@ PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_b
 REFERENCE_KEYS = ("y_d", "mu")
 CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "auxiliary",
                    "params")
-SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit")
+SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
 ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
                    "excitation", "amplitude", "sample_time", "noise", "disturbance",
                    "known_disturbance", "tol",
@@ -205,7 +205,18 @@ def _simulation(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
                               "a positive number of seconds")
     s["sample_time"] = chk.number("simulation.sample_time", raw.get("sample_time", 0.001),
                                   lambda v: v > 0, "a positive number of seconds")
-    s["substeps"] = chk.integer("simulation.substeps", raw.get("substeps", 1), 1, 1000)
+    substeps = raw.get("substeps", "auto")
+    if substeps == "auto":
+        s["substeps"] = "auto"  # chosen from the plant's stiffness (model/stiffness.py)
+    elif isinstance(substeps, int) and not isinstance(substeps, bool) and 1 <= substeps <= 1000:
+        s["substeps"] = substeps
+    else:
+        chk.bad("simulation.substeps", substeps, '"auto" or an integer from 1 to 1000')
+        s["substeps"] = None
+    allow = raw.get("allow_unstable_step", False)
+    if not isinstance(allow, bool):
+        chk.bad("simulation.allow_unstable_step", allow, "true or false")
+    s["allow_unstable_step"] = allow
     s["state_limit"] = chk.number("simulation.state_limit", raw.get("state_limit", 1e6),
                                   lambda v: v > 0, "a positive number")
     tf, ts = s["t_final"], s["sample_time"]
@@ -214,7 +225,8 @@ def _simulation(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
         if steps < 1 or abs(steps - round(steps)) > 1e-6:
             chk.bad("simulation.t_final", tf, f"a whole multiple (at least 1) of sample_time = "
                     f"{ts} (t_final / sample_time = {steps:.12g})")
-        elif round(steps) * (s["substeps"] or 1) > MAX_STEPS:
+        elif round(steps) * (s["substeps"] if isinstance(s["substeps"], int) else 1) \
+                > MAX_STEPS:
             chk.bad("simulation.t_final", tf, f"at most {MAX_STEPS:.0e} integration steps "
                     "(t_final / sample_time x substeps), to bound memory")
     return s

@@ -74,12 +74,17 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class SimulationSpec:
-    """``[simulation]``: horizon, controller sample time, internal RK4 steps per sample."""
+    """``[simulation]``: horizon, controller sample time, internal RK4 steps per sample.
+
+    ``substeps`` is an integer or ``"auto"`` (chosen from the plant's stiffness when
+    the scenario is resolved, :mod:`smcde.model.stiffness`).
+    """
 
     t_final: float
     sample_time: float
-    substeps: int
+    substeps: int | str
     state_limit: float
+    allow_unstable_step: bool = False
 
     @property
     def n_samples(self) -> int:
@@ -190,8 +195,10 @@ class Scenario:
                 follows_u_max(self.plant.u_min, self.plant.u_max):
             data.get("plant", {}).pop("u_min", None)
         for dotted, value in values.items():
-            if isinstance(value, (tuple, np.ndarray)):
+            if isinstance(value, (tuple, np.ndarray, np.generic)):
                 value = np.asarray(value).tolist()
+            elif isinstance(value, list):
+                value = [v.item() if isinstance(v, np.generic) else v for v in value]
             section, _, key = dotted.partition(".")
             if not key or section not in schema.SECTIONS:
                 raise ScenarioError(Problem(dotted, "expected a dotted key like 'plant.b'"))
