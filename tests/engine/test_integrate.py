@@ -57,7 +57,7 @@ def _open_loop(t, u, x0, substeps, d_fine, b=2.0, program=OSCILLATOR, params=Non
     params = np.zeros((members, 0)) if params is None else params
     out = np.empty((members, len(t), 2))
     open_loop(program.code, program.consts, params, np.broadcast_to(b, (members,)).copy(),
-              t, u, x0, substeps, d_fine, out)
+              t, u, x0, substeps, 0.0, d_fine, out)
     return out
 
 

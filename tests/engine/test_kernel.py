@@ -34,7 +34,7 @@ def _replay(problem: smcde.Problem, u: np.ndarray) -> np.ndarray:
     out = np.empty((1, len(problem.t), problem.order))
     open_loop(sh.code, sh.consts, problem.p_true[None, :], np.array([problem.plant.b]),
               np.array(problem.t), np.array(u), problem.plant.x0[None, :].copy(),
-              problem.substeps, np.array(problem.d_fine), out)
+              problem.substeps, problem.sample_time, np.array(problem.d_fine), out)
     return out[0]
 
 
@@ -59,10 +59,6 @@ def test_replay_through_open_loop_is_bit_for_bit_on_a_dyadic_grid():
     np.testing.assert_array_equal(_replay(problem, r.u), r.x)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open_loop takes h = (t[i+1] - t[i]) / S, the kernel h = Ts / S; for Ts = 0.001 these "
-    "differ in the last bit on most samples, so the documented bit-for-bit replay fails "
-    "(differences ~1e-15)"))
 def test_replay_through_open_loop_is_bit_for_bit(saturating):
     problem, r = saturating
     np.testing.assert_array_equal(_replay(problem, r.u), r.x)
