@@ -51,13 +51,14 @@ def _hold(x, bu, d_fine, base, d_scale, substeps, h, t0, program=OSCILLATOR, p=N
     return x
 
 
-def _open_loop(t, u, x0, substeps, d_fine, b=2.0, program=OSCILLATOR, params=None):
+def _open_loop(t, u, x0, substeps, d_fine, b=2.0, program=OSCILLATOR, params=None,
+               sample_time=0.0):
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
     members = len(x0)
     params = np.zeros((members, 0)) if params is None else params
     out = np.empty((members, len(t), 2))
     open_loop(program.code, program.consts, params, np.broadcast_to(b, (members,)).copy(),
-              t, u, x0, substeps, 0.0, d_fine, out)
+              t, u, x0, substeps, sample_time, d_fine, out)
     return out
 
 
@@ -78,16 +79,20 @@ def test_rk4_hold_matches_a_plain_python_rk4_bit_for_bit(interval, d_scale, subs
     np.testing.assert_array_equal(got, expected)
 
 
-def test_open_loop_matches_the_python_rk4_interval_by_interval():
+@pytest.mark.parametrize("sample_time", [0.0, 0.025], ids=["interval-lengths", "Ts"])
+def test_open_loop_matches_the_python_rk4_interval_by_interval(sample_time):
+    # sample_time = 0: h = (t[i+1] - t[i]) / S; sample_time = Ts: h = Ts / S as in the
+    # kernel (on this grid t[i+1] - t[i] differs from Ts in the last bit)
     substeps, t = 3, np.arange(41) * 0.025
+    assert np.any(np.diff(t) != 0.025)
     u = 0.5 * np.sin(7 * t)
     d_fine = _table(0.0, 0.025 / substeps, substeps, 40)
-    out = _open_loop(t, u, [0.4, 0.1], substeps, d_fine)[0]
+    out = _open_loop(t, u, [0.4, 0.1], substeps, d_fine, sample_time=sample_time)[0]
     x = np.array([0.4, 0.1])
     np.testing.assert_array_equal(out[0], x)
     for i in range(len(t) - 1):
-        x = _python_rk4(x, 2.0 * u[i], d_fine, 2 * substeps * i, 1.0, substeps,
-                        (t[i + 1] - t[i]) / substeps, t[i])
+        h = sample_time / substeps if sample_time else (t[i + 1] - t[i]) / substeps
+        x = _python_rk4(x, 2.0 * u[i], d_fine, 2 * substeps * i, 1.0, substeps, h, t[i])
         np.testing.assert_array_equal(out[i + 1], x, err_msg=f"interval {i}")
 
 

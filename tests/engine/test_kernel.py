@@ -50,23 +50,11 @@ def test_the_fixture_saturates_and_uses_f_hat(saturating):
     assert problem.p_hat.tolist() == [1.5] and problem.p_true.tolist() == [2.0]
 
 
-def test_replay_through_open_loop_is_bit_for_bit_on_a_dyadic_grid():
-    # Ts = 2^-10: k Ts and t_{k+1} - t_k are exact, so both routines see the same h and
-    # stage times, and the same operations must give the same state, bit for bit.
-    problem = smcde.resolve(_scenario(sample_time=2.0**-10, t_final=1.0))
-    r = run_problem(problem)
-    assert np.any(r.delta_u != 0.0)
-    np.testing.assert_array_equal(_replay(problem, r.u), r.x)
-
-
 def test_replay_through_open_loop_is_bit_for_bit(saturating):
+    # the kernel writes rk4_hold out inline: the logged u replayed open loop with the
+    # problem's stage-time table must give the same state, to the last bit
     problem, r = saturating
     np.testing.assert_array_equal(_replay(problem, r.u), r.x)
-
-
-def test_replay_through_open_loop_agrees_to_rounding(saturating):
-    problem, r = saturating
-    np.testing.assert_allclose(_replay(problem, r.u), r.x, rtol=0, atol=1e-12)
 
 
 def test_accumulators_against_the_logged_arrays(saturating):

@@ -1,0 +1,146 @@
+"""Output folders and files: JSON without NaN, refusing to overwrite, one comparison schema."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from smcde.cli import main
+from smcde.estimation.comparison import Comparison
+from smcde.reports import outputs
+from smcde.reports.outputs import (
+    COMPARISON_ROWS,
+    OutputDirError,
+    comparison_rows,
+    prepare_out_dir,
+    to_json,
+    write_comparison,
+)
+
+from ..conftest import short
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [(math.nan, None), (math.inf, None), (-math.inf, None), (np.float64("nan"), None),
+     (1.5, 1.5),
+     ({"a": [1.0, math.nan, {"b": (math.inf, 2)}]}, {"a": [1.0, None, {"b": [None, 2]}]}),
+     ({"ok": True, "none": None, "text": "NaN"}, {"ok": True, "none": None, "text": "NaN"})],
+    ids=["nan", "inf", "minus-inf", "numpy-nan", "finite", "nested", "other-types"],
+)
+def test_to_json_writes_non_finite_floats_as_null(value, expected):
+    text = to_json(value)
+    assert json.loads(text) == expected
+    assert text.endswith("\n")
+    # strict JSON: Python's NaN / Infinity extensions never appear
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard constant {c}"))
+
+
+def test_prepare_out_dir_creates_a_new_folder(tmp_path):
+    out = prepare_out_dir(tmp_path / "a" / "b")
+    assert out.is_dir() and out == tmp_path / "a" / "b"
+    assert prepare_out_dir(out) == out  # an empty folder is fine
+
+
+def test_prepare_out_dir_refuses_a_non_empty_folder_without_force(tmp_path):
+    (tmp_path / "old.txt").write_text("keep me")
+    with pytest.raises(OutputDirError, match="folder is not empty"):
+        prepare_out_dir(tmp_path)
+    assert prepare_out_dir(tmp_path, force=True) == tmp_path
+    assert (tmp_path / "old.txt").read_text() == "keep me"  # force overwrites files, not all
+
+
+@pytest.mark.parametrize("force", [False, True], ids=["no-force", "force"])
+def test_prepare_out_dir_refuses_a_file(tmp_path, force):
+    path = tmp_path / "file.txt"
+    path.write_text("x")
+    with pytest.raises(OutputDirError, match="exists and is not a folder"):
+        prepare_out_dir(path, force=force)
+    assert issubclass(OutputDirError, FileExistsError)
+
+
+def _comparison(reached: bool) -> Comparison:
+    """A comparison of 2 seeds built by hand (no optimiser run): J halves per generation."""
+    history = np.array([0.5 ** np.arange(6), 0.5 ** np.arange(1, 7)])
+    threshold = 0.1 if reached else 1e-10
+    return Comparison(
+        names=("b",), true_values=np.array([23.0]),
+        histories={"de": history, "pso": 2 * history},
+        estimates={"de": np.array([[23.1], [22.8]]), "pso": np.array([[24.0], [23.0]])},
+        nfev={"de": np.array([30, 30]), "pso": np.array([30, 30])},
+        wall_time={"de": np.array([0.01, 0.03]), "pso": np.array([0.02, 0.04])},
+        population=5, threshold=threshold, lstsq=np.array([23.0]), data="by hand")
+
+
+def _stub_figure(comparison, path):
+    """Figure 3 costs about a second to draw; the reproduce test checks the real one."""
+    path.write_bytes(b"stub")
+    return path
+
+
+@pytest.fixture
+def no_figure(monkeypatch):
+    monkeypatch.setattr(outputs, "write_convergence", _stub_figure)
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    """``smcde compare`` with R = 2 and G = 10: its output folder."""
+    root = tmp_path_factory.mktemp("compare")
+    path = root / "scenario.toml"
+    path.write_text(short("paper-motor", 1.0, estimation__generations=10).to_toml())
+    out = root / "out"
+    with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(io.StringIO()), \
+            contextlib.redirect_stderr(io.StringIO()):
+        patch.setattr(outputs, "write_convergence", _stub_figure)
+        assert main(["compare", str(path), "--repeats", "2", "--out", str(out)]) == 0
+    return out
+
+
+def test_compare_writes_its_files(compared):
+    assert (compared / "fig3_convergence.png").is_file()
+    assert "generations = 10" in (compared / "scenario.toml").read_text()
+    data = json.loads((compared / "comparison.json").read_text())
+    assert data["repeats"] == 2 and data["population"] == 50 and data["names"] == ["b"]
+    assert data["seed"] == 1 and data["true_values"] == [23.0]
+    assert data["lstsq"] == pytest.approx([23.0], rel=1e-12)
+
+
+def test_write_comparison_has_the_keys_of_the_cli(compared, tmp_path, no_figure):
+    # a comparison built by hand, with NaN medians (never reached), written directly
+    written = write_comparison(_comparison(reached=False), tmp_path, seed=7)
+    assert [p.name for p in written] == ["comparison.json", "fig3_convergence.png"]
+    ours = json.loads((tmp_path / "comparison.json").read_text())
+    cli = json.loads((compared / "comparison.json").read_text())
+    assert set(ours) == set(cli)
+    assert set(ours["summary"]) == set(cli["summary"]) == {"de", "pso"}
+    for method in ("de", "pso"):
+        assert set(ours["summary"][method]) == set(cli["summary"][method])
+    assert set(ours["versions"]) == set(cli["versions"])
+    assert ours["seed"] == 7 and ours["repeats"] == 2 and ours["data"] == "by hand"
+    assert ours["summary"]["de"]["median_generations_to_threshold"] is None  # NaN -> null
+
+
+def test_comparison_rows_has_a_row_per_entry():
+    rows = comparison_rows(_comparison(reached=True))
+    assert [r[0] for r in rows] == [label for _, label, _ in COMPARISON_ROWS]
+    table = {label: (de, pso) for label, de, pso in rows}
+    # DE: J = 0.5^g reaches 0.1 at g = 4 (0.0625) and 0.5^(g+1) at g = 3; PSO is twice DE
+    assert table["share reaching the threshold"] == ("100%", "100%")
+    assert table["median generations to threshold"] == ("3.5", "4.5")
+    assert table["median evaluations to threshold"] == ("22.5", "27.5")  # (g + 1) NP
+    assert table["worst max abs(theta_hat - theta)"] == ("0.2", "1")
+
+
+def test_comparison_rows_say_never_for_nan():
+    rows = comparison_rows(_comparison(reached=False))
+    assert len(rows) == len(COMPARISON_ROWS)
+    table = {label: (de, pso) for label, de, pso in rows}
+    assert table["share reaching the threshold"] == ("0%", "0%")
+    assert table["median generations to threshold"] == ("never", "never")
+    assert table["median evaluations to threshold"] == ("never", "never")

@@ -1,0 +1,62 @@
+"""Figures of a run: which files are written for which plant order."""
+
+from __future__ import annotations
+
+import pytest
+from matplotlib.figure import Figure
+
+import smcde
+from smcde.reports import plots
+from smcde.reports.plots import FIGURES, write_figures
+
+from ..conftest import short
+
+
+def _first_order():
+    return smcde.scenario_from_dict({
+        "plant": {"order": 1, "f": "-x1", "b": 2.0, "u_max": 1.0, "x0": [0.5]},
+        "reference": {"y_d": "sin(t)"},
+        "controller": {"eta": 0.3, "c": [1.0], "switching": "tanh"},
+        "simulation": {"t_final": 0.2}})
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """Record every figure write_figures saves; write a stub file instead of drawing it.
+
+    Rendering a PNG costs about half a second per figure; the real save (atomic,
+    Agg canvas) is exercised by the simulate and reproduce tests.
+    """
+    saved = {}
+
+    def save(fig, path):
+        assert isinstance(fig, Figure)
+        saved[path.name] = fig
+        path.write_bytes(b"stub")
+        return path
+
+    monkeypatch.setattr(plots, "save_figure", save)
+    return saved
+
+
+@pytest.mark.parametrize(("make", "expected", "views"), [
+    (_first_order, [name for name in FIGURES if name != "fig6_speed.png"], 1),
+    (lambda: short("third-order", 0.2), list(FIGURES), 2),
+], ids=["n=1-no-fig6", "n=3-all"])
+def test_write_figures_writes_the_figures_of_its_order(tmp_path, drawn, make, expected, views):
+    result = smcde.simulate(make())
+    written = write_figures(result, tmp_path)
+    assert [p.name for p in written] == list(drawn) == expected
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(expected)  # nothing else
+    assert all(p.parent == tmp_path for p in written)
+    # Figure 4: (a) control and (b) lambda, one line per lambda_i
+    control = drawn["fig4_control.png"].axes
+    assert len(control) == 2 and len(control[1].lines) == result.x.shape[1]
+    # Figure 7: a 3-D view of x_1, and of x_2 when there is one
+    assert len(drawn["fig7_3d.png"].axes) == views
+
+
+def test_figures_lists_what_each_file_shows():
+    assert set(FIGURES) == {"fig4_control.png", "fig5_output.png", "fig6_speed.png",
+                            "fig7_3d.png", "tracking_error.png"}
+    assert "n >= 2" in FIGURES["fig6_speed.png"]
