@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from smcde.scenario.expressions import T, parse_expression, state_symbols
 from smcde.engine.program import compile_program, evaluate
+from smcde.scenario.expressions import T, parse_expression, state_symbols
 
 X = state_symbols(2)
 EXPRESSIONS = ["sin(x1) + cos(x2) * tan(t)", "asin(x1/10) + acos(x2/10) + atan(t)",

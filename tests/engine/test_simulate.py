@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import smcde
-from smcde.model.control_law import Controller
-from smcde.errors import SimulationError
 from smcde.engine.simulate import csv_columns
+from smcde.errors import SimulationError
+from smcde.model.control_law import Controller
 
 from ..conftest import short
 

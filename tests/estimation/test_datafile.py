@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from smcde.estimation.datafile import read_log
 from smcde.errors import DataError
+from smcde.estimation.datafile import read_log
 from smcde.estimation.identification import EquationErrorData, OutputErrorData
 
 

@@ -158,7 +158,7 @@ def _expr_strategy():
 @given(_expr_strategy(), st.floats(-2, 2), st.floats(-2, 2), st.floats(0, 3))
 def test_random_valid_expressions_match_sympy(text, x1, x2, t):
     parsed = parse_expression(text, key="plant.f", order=2)
-    fn = parsed.scalar_function((*state_symbols(2), T))
+    fn = sp.lambdify((*state_symbols(2), T), parsed.expr, modules="math")
     expected = sp.sympify(text.replace("pi", "3.141592653589793"), locals={"abs": sp.Abs}
                           ).subs({"x1": x1, "x2": x2, "t": t})
     try:

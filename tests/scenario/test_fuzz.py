@@ -12,8 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import smcde
-from smcde.estimation.datafile import read_log
 from smcde.errors import DataError, ScenarioError
+from smcde.estimation.datafile import read_log
 from smcde.scenario.schema import KEYS
 
 FUZZ = settings(max_examples=300, deadline=None,

@@ -89,5 +89,5 @@ def test_vector_keys_draw_one_column_per_state(text):
 def test_duplicate_keys_are_refused():
     dists = [parse_vary("b=uniform(15,30)"), parse_vary("plant.b=normal(20,1)"),
              parse_vary("eta=uniform(1,2)")]
-    with pytest.raises(ScenarioError, match=r"--vary: plant\.b given more than once"):
+    with pytest.raises(ScenarioError, match=r"distributions: plant\.b given more than once"):
         sample_variants(dists, 10, 2, np.random.default_rng(0))

@@ -27,8 +27,15 @@ from ..errors import ScenarioError
 from ..model.problem import Problem, resolve
 from ..scenario.spec import Scenario
 from .checkpoint import Checkpoint
-from .variants import BATCH_METRICS, PreparedBatch, chunk_name, load_chunk, prepare_batch, \
-    rows_of, run_chunk
+from .variants import (
+    BATCH_METRICS,
+    PreparedBatch,
+    chunk_name,
+    load_chunk,
+    prepare_batch,
+    rows_of,
+    run_chunk,
+)
 
 __all__ = ["BatchResult", "simulate_batch", "BATCH_METRICS"]
 

@@ -12,8 +12,8 @@ a new process loads them instead of compiling.
 Per sample k (t_k = k Ts): e, s and v = M / b_hat (Eq. 14,
 :func:`smcde.model.control_law.control_law`) from x(t_k) and lambda(t_k);
 u = sat(v); delta_u = u - v; then ``substeps`` RK4 steps of Eq. 1 with u held
-(the operations of :func:`smcde.engine.integrate.rk4_hold`, written out); and the exact zero-order-hold step
-lambda <- Phi lambda + Gamma b_hat delta_u (Eq. 11).
+(the operations of :func:`smcde.engine.integrate.rk4_hold`, written out); and the
+exact zero-order-hold step lambda <- Phi lambda + Gamma b_hat delta_u (Eq. 11).
 
 The inputs come in two named tuples, built in one place
 (:func:`smcde.engine.inputs.loop_inputs`):

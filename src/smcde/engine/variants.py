@@ -120,9 +120,8 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
     if "plant.u_max" in cols and "plant.u_min" not in cols and \
             follows_u_max(plant.u_min, plant.u_max):
         derived["plant.u_min"] = -cols["plant.u_max"]  # a symmetric actuator stays symmetric
+    # u_min < 0 < u_max holds row by row (RULES), so the limits cannot cross
     inputs = variant_inputs(problem, {**cols, **derived}, size)
-    if np.any(inputs.u_min >= inputs.u_max):
-        raise ScenarioError("variants: u_min must stay below u_max in every row")
     return PreparedBatch(problem=problem, shared=shared_inputs(problem), variants=inputs,
                          disturbance_bound=problem.disturbance_bound, derived=derived)
 

@@ -17,10 +17,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from .criterion import build_criterion
-from .optimizers import initial_population, minimize, streams
-from .identification import run_experiment
 from ..scenario.spec import Scenario
+from .criterion import build_criterion
+from .identification import run_experiment
+from .optimizers import initial_population, minimize, streams
 
 __all__ = ["Comparison", "compare_optimizers", "DEFAULT_THRESHOLD"]
 

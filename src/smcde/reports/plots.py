@@ -12,8 +12,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..files import atomic_write_with
 from ..engine.simulate import SimulationResult
+from ..files import atomic_write_with
 
 __all__ = ["write_figures", "FIGURES"]
 

@@ -133,9 +133,6 @@ class Expression:
     text: str
     expr: sp.Expr
 
-    def scalar_function(self, args: Iterable[sp.Symbol]) -> Callable[..., float]:
-        """A fast scalar callable of ``args`` built with the ``math`` module."""
-        return sp.lambdify(tuple(args), self.expr, modules="math")
 
 
 def evaluate_on_grid(expr: sp.Expr, t: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from ..engine.variants import VARIABLE_KEYS
 from ..errors import ScenarioError
 from ..scenario.rules import suggest
 
-__all__ = ["Distribution", "parse_vary", "SHORT_NAMES", "sample_variants"]
+__all__ = ["Distribution", "parse_vary", "SHORT_NAMES", "sample_variants", "check_distinct"]
 
 SHORT_NAMES = {
     "b": "plant.b", "u_max": "plant.u_max", "u_min": "plant.u_min",
@@ -60,7 +60,7 @@ class Distribution:
         return f"{self.key}={self.kind}({self.args[0]:g}, {self.args[1]:g})"
 
 
-def parse_vary(text: str, *, source: str = "--vary") -> Distribution:
+def parse_vary(text: str, *, source: str = "vary") -> Distribution:
     """Parse ``KEY=KIND(a, b)``.
 
     Raises
@@ -97,11 +97,16 @@ def parse_vary(text: str, *, source: str = "--vary") -> Distribution:
     return Distribution(key=key, kind=kind, args=(lo, hi))
 
 
-def sample_variants(distributions: list[Distribution], size: int, order: int,
-                    rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Draw ``size`` variants, one distribution after the other from one generator."""
+def check_distinct(distributions: list[Distribution], source: str = "distributions") -> None:
+    """Refuse a key given more than once (``source`` names where they came from)."""
     keys = [d.key for d in distributions]
     dupes = {k for k in keys if keys.count(k) > 1}
     if dupes:
-        raise ScenarioError(f"--vary: {', '.join(sorted(dupes))} given more than once")
+        raise ScenarioError(f"{source}: {', '.join(sorted(dupes))} given more than once")
+
+
+def sample_variants(distributions: list[Distribution], size: int, order: int,
+                    rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Draw ``size`` variants, one distribution after the other from one generator."""
+    check_distinct(distributions)
     return {d.key: d.sample(rng, size, order) for d in distributions}
