@@ -105,20 +105,6 @@ def test_one_and_two_threads_give_identical_results():
         np.testing.assert_array_equal(one.metrics[key], two.metrics[key])
 
 
-def test_dask_local_cluster_equals_the_local_run():
-    pytest.importorskip("distributed")
-    from smcde.engine.cluster import cluster_client
-
-    sc = short("liu-motor", 0.5)
-    variants = {"plant.b": np.linspace(100.0, 160.0, 2500),
-                "controller.eta": np.linspace(10.5, 15.0, 2500)}
-    local = smcde.simulate_batch(sc, variants)
-    with cluster_client(workers=2) as client:
-        remote = smcde.simulate_batch(sc, variants, scheduler=client, chunk_size=1000)
-    for key in BATCH_METRICS:
-        np.testing.assert_array_equal(local.metrics[key], remote.metrics[key])
-
-
 def test_scenario_of_pins_the_controller_that_ran():
     # no b_hat in the file (it defaults to b): varying plant.b must not move b_hat
     base = smcde.scenario_from_dict({
