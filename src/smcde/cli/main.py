@@ -2,6 +2,7 @@
 
 Exit status: 0 on success, 2 for invalid input (scenario, expression, data file,
 output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceback.
+``smcde feasibility`` exits by its verdict: 0 FEASIBLE, 3 NOT GUARANTEED, 4 INFEASIBLE.
 """
 
 from __future__ import annotations
@@ -210,7 +211,8 @@ def _feasibility(args: argparse.Namespace) -> int:
             print(f"{key:34s} {value:.6g}" if isinstance(value, float) and
                   not isinstance(value, bool) else f"{key:34s} {value}")
     print(f"\n{report.verdict}")
-    return 0
+    # the verdict is the answer, so scripts can branch on it (module docstring)
+    return {"FEASIBLE": 0, "NOT GUARANTEED": 3, "INFEASIBLE": 4}[report.classification]
 
 
 def _estimate(args: argparse.Namespace) -> int:

@@ -1,81 +1,131 @@
-"""Can the input limit track the reference at all? (Section 2 against Figure 1)
+"""Can the input limit track the reference, and do the law's conditions hold? (Sections 2-3)
 
-Exact tracking (y = y_d for all t) needs, from Eq. 1,
+Necessary condition (decides INFEASIBLE). Exact tracking (y = y_d for all t) needs,
+from Eq. 1,
 
-    u_req(t) = (y_d^(n) - f(y_d, ..., y_d^(n-1), t) - d(t)) / b.
+    u_req(t) = (y_d^(n) - f(y_d, ..., y_d^(n-1), t) - d(t)) / b,
 
-With d unknown inside [-D, D] the need spans [u_req(-D), u_req(+D)]; if that
-interval leaves [u_min, u_max] at some t, *no* controller can keep y = y_d there.
-In particular if |b| min(u_max, -u_min) <= D the actuator cannot even cancel the
-worst-case disturbance. The sliding-mode law also asks for the switching
-authority eta / |b_hat| on top of the feed-forward (Theorem 3.1 needs eta >= D).
-This module computes these numbers and a plain verdict.
+so against every |d| <= D it needs [u_req(+D), u_req(-D)] inside [u_min, u_max] at
+every t, each side against its own limit. If that fails (or the need with the
+scenario's own d(t) leaves the limits) no controller can keep y = y_d. The old test
+|b| min(u_max, -u_min) > D ("authority") is neither necessary nor sufficient with
+feed-forward or asymmetric limits; it is reported for information only.
+
+Sufficient conditions of the implemented law (all needed for FEASIBLE; see
+:mod:`smcde.model.feasibility_bounds` for the derivations):
+
+1. sign(b_hat) = sign(b), f finite on the reference, D not exceeded by d(t);
+2. eta >= Delta = D + max|f - f_hat| (along the reference) + |b - b_hat| max|u|;
+3. the full v of Eq. 14 on the quasi-sliding band stays inside the limits: the
+   feed-forward with f_hat, the switching term, and the band's share of the
+   -c_i e^(i), f_hat (first order) and k s terms;
+4. the transient: v(0) and v along two comparison transients (d = +-Delta against or
+   with the reaching, lambda = 0) are checked against the limits; if the law
+   saturates, the tracking error y - y_d = e + lambda_1 recovers through lambda, i.e.
+   lambda_1^(n) = b_hat sat(v) - w with w = b_hat v - (A^n)[0, :] lambda: a chain of n
+   integrators closed by a saturated linear feedback, globally stable for n <= 2 with
+   headroom but with no global guarantee for n >= 3 (Sussmann and Yang, 1991), and
+   without the compensator the saturation enters s' itself;
+5. the error is predicted within mu (worst-case reaching, then the surface filter)
+   by t_final / 2, so at least half of the run is left at the accuracy;
+6. the sampled law's band is small enough for mu: ||1/c(p)||_1 |s|_band <= mu.
+
+The verdict is FEASIBLE, NOT GUARANTEED (the limits allow tracking, a sufficient
+condition fails) or INFEASIBLE (a necessary condition fails), then one sentence per
+finding with its numbers (:mod:`smcde.model.feasibility_text`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import sympy as sp
 
-from ..scenario.expressions import T, state_symbols
 from ..scenario.spec import Scenario
-from .plant import Plant
+from .feasibility_bounds import quasi_sliding_band, surface_filter, switching_values
+from .feasibility_law import (ControllerDemand, compiled, finite_max, on_grid,
+                              predicted_transients)
+from .feasibility_text import FEASIBLE, INFEASIBLE, NOT_GUARANTEED, SUFFICIENT, verdict_text
 from .problem import Problem, resolve
 
-__all__ = ["FeasibilityReport", "feasibility"]
+__all__ = ["FeasibilityReport", "feasibility", "FEASIBLE", "NOT_GUARANTEED", "INFEASIBLE"]
 
 
 @dataclass(frozen=True)
 class FeasibilityReport:
-    """What exact tracking needs from the actuator, against its limits.
+    """What exact tracking needs from the actuator, and the law's sufficient conditions.
 
     Attributes
     ----------
-    disturbance_bound : float
-        D used (``plant.disturbance_bound``, or max |d| over the run).
-    disturbance_bound_source : str
-        ``"scenario"`` or ``"max |d| over the run"``.
-    max_abs_disturbance : float
-        max |d| of the scenario's own d(t) over the run (at the RK4 stage times).
+    disturbance_bound, disturbance_bound_source, max_abs_disturbance
+        D, where it came from (``"scenario"`` or ``"max |d| over the run"``), and
+        max |d(t)| of the scenario's own d over the run.
     disturbance_bound_understated : bool
-        The scenario's d(t) exceeds the stated D somewhere.
-    authority : float
-        |b| min(u_max, -u_min): the largest disturbance the actuator can cancel.
-    authority_exceeds_disturbance : bool
-        authority > D.
-    peak_required_u : float
-        max over t of |u_req| for the worst-case disturbance in [-D, D].
-    required_exceeds_limit_fraction : float
-        Share of samples where the worst-case need leaves [u_min, u_max].
-    peak_required_u_actual : float
-        max over t of |u_req| with the scenario's actual d(t).
-    actual_exceeds_limit_fraction : float
-        Share of samples where the need with the actual d(t) leaves the limits.
+        d(t) exceeds the stated D somewhere.
+    authority, authority_exceeds_disturbance
+        |b| min(u_max, -u_min) and whether it exceeds D (informational only).
+    peak_required_u, required_exceeds_limit_fraction
+        max |u_req| over t and d in [-D, D]; share of samples where that need leaves
+        [u_min, u_max] (either side).
+    required_u_min, required_u_max : float
+        Range of the worst-case need u_req over the run.
+    required_above_u_max_fraction, required_below_u_min_fraction : float
+        Share of samples where the need exceeds u_max, falls below u_min.
+    peak_required_u_actual, actual_exceeds_limit_fraction
+        The same with the scenario's actual d(t).
     undefined_fraction : float
-        Share of samples where f(y_d, t) is not finite (cannot be assessed there).
-    eta_covers_disturbance : bool
-        eta >= D (Theorem 3.1).
+        Share of samples where f(y_d, t) or f_hat(y_d, t) is not finite.
+    eta_covers_disturbance, eta_covers_mismatch : bool
+        eta >= D; eta >= D + |b - b_hat| max|u|.
+    f_mismatch, b_mismatch_term, uncertainty_bound : float
+        max |f - f_hat| along the reference; |b - b_hat| max(u_max, -u_min); their sum
+        with D, Delta.
+    eta_covers_uncertainty : bool
+        eta >= Delta (condition 2).
     sign_matches : bool
-        sign(b_hat) = sign(b); otherwise the law pushes the wrong way.
-    eta_covers_mismatch : bool
-        eta >= D + |b - b_hat| max(u_max, -u_min): the switching gain also covers the
-        term (b - b_hat) u that an imperfect estimate adds to s'.
+        sign(b_hat) = sign(b).
     switching_demand : float
-        eta / |b_hat|: control the switching term alone asks for.
-    peak_nominal_control : float
-        max over t of |feed-forward +- eta / |b_hat||, the law's demand on the sliding
-        manifold, with f-hat and b_hat.
+        eta / |b_hat|.
+    manifold_control_min, manifold_control_max, peak_nominal_control : float
+        Range and peak |.| of the full v on the quasi-sliding band along the reference
+        (NaN when the band is unbounded).
+    band_control_terms : float
+        The largest share of that demand due to the band's -c_i e^(i), f_hat and k s
+        terms (already included in the range).
+    manifold_headroom : float
+        Distance of that range to the nearer limit (negative: outside).
     switching_fits : bool
-        feed-forward + eta/|b_hat| <= u_max and feed-forward - eta/|b_hat| >= u_min at
-        every sample (each side against its own limit).
+        The range lies inside [u_min, u_max] (condition 3).
+    initial_sliding_variable, initial_control : float
+        s(0) and v(0) of Eq. 14 (lambda(0) = 0).
+    peak_transient_control : float
+        max |v| along the predicted transients.
+    transient_saturation_time : float or None
+        First time the predicted v leaves the limits (None: it does not).
+    transient_saturates : bool
+    compensator : bool
+        ``controller.auxiliary``.
+    saturation_recovery_guaranteed : bool
+        Condition 4: no predicted saturation, or the compensator with n <= 2 and
+        positive headroom.
+    reaching_time : float
+        Worst-case time for |s| to come down from |s(0)| to the reaching level
+        max(2 |s|_band, mu / (2 ||1/c(p)||_1)) (inf: never).
+    predicted_time_to_accuracy : float or None
+        Predicted time after which |e| + the band bound <= mu (None: not in the run).
+    reaching_fits : bool
+        Condition 5: ``predicted_time_to_accuracy <= t_final / 2``.
+    quasi_sliding_band, band_error_bound : float
+        |s| bound of the sampled law and ||1/c(p)||_1 times it.
+    sample_time_fits : bool
+        Condition 6: band_error_bound <= mu.
+    classification : str
+        ``"FEASIBLE"``, ``"NOT GUARANTEED"`` or ``"INFEASIBLE"``.
     feasible : bool
-        Exact tracking is possible under the worst-case and the actual disturbance,
-        and the law's conditions hold.
+        classification == "FEASIBLE".
     verdict : str
-        FEASIBLE, NOT GUARANTEED (possible, but the controller's conditions fail) or
-        INFEASIBLE (no controller can track), then one sentence per finding.
+        The classification, then one sentence per finding.
     """
 
     disturbance_bound: float
@@ -97,6 +147,32 @@ class FeasibilityReport:
     switching_fits: bool
     feasible: bool
     verdict: str
+    required_u_min: float
+    required_u_max: float
+    required_above_u_max_fraction: float
+    required_below_u_min_fraction: float
+    f_mismatch: float
+    b_mismatch_term: float
+    uncertainty_bound: float
+    eta_covers_uncertainty: bool
+    manifold_control_min: float
+    manifold_control_max: float
+    band_control_terms: float
+    manifold_headroom: float
+    initial_sliding_variable: float
+    initial_control: float
+    peak_transient_control: float
+    transient_saturation_time: float | None
+    transient_saturates: bool
+    compensator: bool
+    saturation_recovery_guaranteed: bool
+    reaching_time: float
+    predicted_time_to_accuracy: float | None
+    reaching_fits: bool
+    quasi_sliding_band: float
+    band_error_bound: float
+    sample_time_fits: bool
+    classification: str
 
     def to_dict(self) -> dict:
         """JSON-ready mapping (the ``feasibility`` entry of ``metrics.json``)."""
@@ -107,18 +183,6 @@ class FeasibilityReport:
         """The first sentence of the verdict."""
         first = self.verdict.split(". ")[0]
         return first if first.endswith(".") else first + "."
-
-
-def _on_reference(expr, yd: np.ndarray, t: np.ndarray, n: int) -> np.ndarray:
-    fn = sp.lambdify((*state_symbols(n), T), expr, modules="numpy")
-    with np.errstate(all="ignore"):
-        values = np.asarray(fn(*yd[:, :n].T, t), dtype=float)
-    return np.broadcast_to(values, t.shape).astype(float)
-
-
-def _max(a: np.ndarray) -> float:
-    finite = a[np.isfinite(a)]
-    return float(np.max(finite)) if finite.size else float("nan")
 
 
 def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
@@ -137,11 +201,16 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
     -------
     FeasibilityReport
 
+    References
+    ----------
+    Eq. 1 (u_req), Theorem 3.1 and Eq. 16 (eta), Eqs. 2, 11 and 14 (the law).
+
     Examples
     --------
     >>> from smcde import load_scenario
-    >>> feasibility(load_scenario("paper-motor"), b_hat=23.0).authority_exceeds_disturbance
-    False
+    >>> rep = feasibility(load_scenario("paper-motor"), b_hat=23.0)
+    >>> rep.classification, round(rep.required_u_max, 4)   # (1 + 10) / 23 > 0.43
+    ('INFEASIBLE', 0.4783)
     """
     if isinstance(problem, Scenario):
         problem = resolve(problem, b_hat=b_hat, params_hat=params_hat)
@@ -151,99 +220,105 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
     plant, ctrl = problem.plant, problem.scenario.controller
     b_hat = problem.controller.b_hat
     t, yd, n = problem.t, problem.yd, plant.order
-    base = yd[:, n] - _on_reference(plant.f_true, yd, t, n)
-    ff = (yd[:, n] - _on_reference(problem.f_hat, yd, t, n)) / b_hat
-    undefined = ~np.isfinite(base) | ~np.isfinite(ff)
-    d = problem.disturbance
+    mu, t_final = float(problem.scenario.reference.mu), float(problem.t[-1])
+    f_true = on_grid(compiled(plant.f_true, n), yd[:, :n], t)
+    f_model = on_grid(compiled(problem.f_hat, n), yd[:, :n], t)
+    base, ff_m = yd[:, n] - f_true, yd[:, n] - f_model
+    undefined = ~np.isfinite(base) | ~np.isfinite(ff_m)
     max_d = float(np.max(np.abs(problem.d_fine)))
-    bound, source = problem.disturbance_bound, problem.disturbance_bound_source
+    bound = problem.disturbance_bound
     lo, hi = plant.u_min, plant.u_max
     need = np.stack([(base - bound) / plant.b, (base + bound) / plant.b])
-    actual = (base - d) / plant.b
+    actual = (base - problem.disturbance) / plant.b
     with np.errstate(invalid="ignore"):
-        out_worst = np.any((need < lo) | (need > hi), axis=0)
+        above, below = need.max(axis=0) > hi, need.min(axis=0) < lo
         out_actual = (actual < lo) | (actual > hi)
-        v_hi, v_lo = ff + ctrl.eta / abs(b_hat), ff - ctrl.eta / abs(b_hat)
-    mismatch = abs(plant.b - b_hat) * max(hi, -lo)
-    report = dict(
+    # condition 2: everything the switching gain has to cover (Eq. 16)
+    f_mismatch = finite_max(np.abs(f_true - f_model))
+    f_mismatch = 0.0 if math.isnan(f_mismatch) else f_mismatch
+    b_term = abs(plant.b - b_hat) * max(hi, -lo)
+    delta = bound + f_mismatch + b_term
+    # conditions 6 and 3: the sampled band and the full law on it
+    s_band = quasi_sliding_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
+                                problem.sample_time)
+    filt = surface_filter(ctrl.c)
+    e_band = float(filt.l1[0] * s_band)
+    v_min = v_max = band_share = float("nan")
+    law = None
+    if math.isfinite(s_band):
+        law = ControllerDemand(problem, s_band)
+        v_lo, v_hi = law.envelope(ff_m, yd[:, :n], t)
+        v_min, v_max = -finite_max(-v_lo), finite_max(v_hi)
+        band_share = finite_max(law.band_terms(yd[:, :n], t)) / abs(b_hat)
+    headroom = min(hi - v_max, v_min - lo)
+    # conditions 4 and 5: the start, the transients, the reaching time
+    e0 = plant.x0 - yd[0, :n]
+    s0 = float(np.dot(ctrl.c, e0))
+    lower0 = float(np.dot(ctrl.c[:-1], e0[1:])) if n > 1 else 0.0
+    f0 = float(on_grid(compiled(problem.f_hat, n), plant.x0[None, :], t[:1])[0])
+    sw0 = float(switching_values(ctrl.switching, s0, ctrl.boundary_layer))
+    v0 = (-lower0 + yd[0, n] - f0 - ctrl.eta * sw0 - ctrl.k * s0) / b_hat
+    target = max(2.0 * s_band, mu / (2.0 * filt.l1[0]))
+    reach, peak, first_out, settle = math.inf, abs(v0), math.inf, math.inf
+    if law is not None and math.isfinite(v0):
+        reach, peak, first_out, settle = predicted_transients(problem, law, s0, e0, delta,
+                                                              target, e_band)
+    starts_outside = not lo <= v0 <= hi
+    saturates = bool(starts_outside or first_out < math.inf)
+    r = dict(
         disturbance_bound=bound,
-        disturbance_bound_source=source,
+        disturbance_bound_source=problem.disturbance_bound_source,
         max_abs_disturbance=max_d,
         disturbance_bound_understated=bool(max_d > bound * (1 + 1e-9) + 1e-300),
         authority=plant.authority,
         authority_exceeds_disturbance=bool(plant.authority > bound),
-        peak_required_u=_max(np.abs(need)),
-        required_exceeds_limit_fraction=float(np.mean(out_worst)),
-        peak_required_u_actual=_max(np.abs(actual)),
+        peak_required_u=finite_max(np.abs(need)),
+        required_exceeds_limit_fraction=float(np.mean(above | below)),
+        peak_required_u_actual=finite_max(np.abs(actual)),
         actual_exceeds_limit_fraction=float(np.mean(out_actual)),
         undefined_fraction=float(np.mean(undefined)),
         eta_covers_disturbance=bool(ctrl.eta >= bound),
         sign_matches=bool(np.sign(b_hat) == np.sign(plant.b)),
-        eta_covers_mismatch=bool(ctrl.eta >= bound + mismatch),
+        eta_covers_mismatch=bool(ctrl.eta >= bound + b_term),
         switching_demand=ctrl.eta / abs(b_hat),
-        peak_nominal_control=max(_max(np.abs(v_hi)), _max(np.abs(v_lo))),
-        switching_fits=bool(_max(v_hi) <= hi and -_max(-v_lo) >= lo),
+        peak_nominal_control=max(abs(v_min), abs(v_max)),
+        switching_fits=bool(v_max <= hi and v_min >= lo),
+        feasible=False,
+        verdict="",
+        required_u_min=-finite_max(-need.min(axis=0)),
+        required_u_max=finite_max(need.max(axis=0)),
+        required_above_u_max_fraction=float(np.mean(above)),
+        required_below_u_min_fraction=float(np.mean(below)),
+        f_mismatch=f_mismatch,
+        b_mismatch_term=b_term,
+        uncertainty_bound=delta,
+        eta_covers_uncertainty=bool(ctrl.eta >= delta),
+        manifold_control_min=v_min,
+        manifold_control_max=v_max,
+        band_control_terms=band_share,
+        manifold_headroom=headroom,
+        initial_sliding_variable=s0,
+        initial_control=float(v0),
+        peak_transient_control=float(max(peak, abs(v0))),
+        transient_saturation_time=(0.0 if starts_outside else
+                                   first_out if first_out < math.inf else None),
+        transient_saturates=saturates,
+        compensator=bool(ctrl.auxiliary),
+        saturation_recovery_guaranteed=bool(
+            not saturates or (ctrl.auxiliary and n <= 2 and headroom > 0)),
+        reaching_time=float(reach),
+        predicted_time_to_accuracy=settle if math.isfinite(settle) else None,
+        reaching_fits=bool(settle <= t_final / 2),
+        quasi_sliding_band=float(s_band),
+        band_error_bound=e_band,
+        sample_time_fits=bool(e_band <= mu),
+        classification="",
     )
-    physical = (report["authority_exceeds_disturbance"] and not np.any(out_worst)
-                and not np.any(out_actual))
-    law = (report["eta_covers_mismatch"] and report["switching_fits"]
-           and report["sign_matches"])
-    report["feasible"] = bool(physical and law and not undefined.any()
-                              and not report["disturbance_bound_understated"])
-    report["verdict"] = _verdict(report, plant, ctrl.eta, b_hat, physical, t[undefined])
-    return FeasibilityReport(**report)
-
-
-def _verdict(r: dict, plant: Plant, eta: float, b_hat: float, physical: bool,
-             undefined_t: np.ndarray) -> str:
-    lines = []
-    big_d = r["disturbance_bound"]
-    lo, hi = plant.u_min, plant.u_max
-    limit = min(hi, -lo)
-    limits = f"[{lo:g}, {hi:g}]"
-    if not r["authority_exceeds_disturbance"]:
-        lines.append(
-            f"|b| u_max = {abs(plant.b):g} x {limit:g} = {r['authority']:.4g} <= D = "
-            f"{big_d:g}. The actuator cannot cancel the worst-case disturbance, so no "
-            "controller can guarantee tracking against it; Theorem 3.1 does not apply.")
-    if r["required_exceeds_limit_fraction"] > 0:
-        lines.append(
-            f"Exact tracking under the worst-case disturbance needs u up to "
-            f"{r['peak_required_u']:.4g} in size, outside {limits}, during "
-            f"{100 * r['required_exceeds_limit_fraction']:.1f} % of the run.")
-    if r["actual_exceeds_limit_fraction"] > 0:
-        lines.append(
-            f"Even with the actual d(t), exact tracking needs |u| up to "
-            f"{r['peak_required_u_actual']:.4g} during "
-            f"{100 * r['actual_exceeds_limit_fraction']:.1f} % of the run: tracking errors "
-            "there are forced by the limit, not by the controller.")
-    if r["disturbance_bound_understated"]:
-        lines.append(f"The scenario's d(t) reaches {r['max_abs_disturbance']:.4g} > "
-                     f"disturbance_bound D = {big_d:g}: the stated bound is too small.")
-    if undefined_t.size:
-        lines.append(f"f(y_d, t) is not finite at {undefined_t.size} samples (first at "
-                     f"t = {undefined_t[0]:g} s): feasibility cannot be assessed there.")
-    if not r["sign_matches"]:
-        lines.append(f"b_hat = {b_hat:g} has the opposite sign of b = {plant.b:g}: the law "
-                     "pushes the error the wrong way.")
-    if not r["eta_covers_disturbance"]:
-        lines.append(f"eta = {eta:g} < D = {big_d:g}: Theorem 3.1's condition eta >= D fails.")
-    elif not r["eta_covers_mismatch"]:
-        lines.append(f"eta = {eta:g} < D + |b - b_hat| max|u| = "
-                     f"{big_d + abs(plant.b - b_hat) * max(hi, -lo):.4g}: the estimate's "
-                     "error is not covered by the switching gain.")
-    if not r["switching_fits"]:
-        lines.append(
-            f"The law asks for up to {r['peak_nominal_control']:.4g} on the sliding manifold "
-            f"(switching eta/|b_hat| = {eta:g}/{abs(b_hat):g} = {r['switching_demand']:.4g}) "
-            f"outside {limits}: the input will saturate even when tracking.")
-    if r["feasible"]:
-        lines.insert(0, f"FEASIBLE: |b| u_max = {r['authority']:.4g} > D = {big_d:g}; exact "
-                        f"tracking needs |u| <= {r['peak_required_u']:.4g} within {limits}, "
-                        "and the law's conditions hold (eta >= D + |b - b_hat| max|u|, "
-                        "switching within the limits).")
-    elif not physical:
-        lines[0] = "INFEASIBLE: " + lines[0]
-    else:
-        lines.insert(0, "NOT GUARANTEED: the limits allow tracking, but:")
-    return " ".join(lines)
+    necessary = not (np.any(above | below) or np.any(out_actual))
+    sufficient = (not undefined.any() and not r["disturbance_bound_understated"]
+                  and all(r[key] for key in SUFFICIENT))
+    r["classification"] = (INFEASIBLE if not necessary else
+                           FEASIBLE if sufficient else NOT_GUARANTEED)
+    r["feasible"] = r["classification"] == FEASIBLE
+    r["verdict"] = verdict_text(r, problem, t[undefined], target)
+    return FeasibilityReport(**r)
