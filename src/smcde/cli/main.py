@@ -211,7 +211,6 @@ def _feasibility(args: argparse.Namespace) -> int:
             print(f"{key:34s} {value:.6g}" if isinstance(value, float) and
                   not isinstance(value, bool) else f"{key:34s} {value}")
     print(f"\n{report.verdict}")
-    # the verdict is the answer, so scripts can branch on it (module docstring)
     return {"FEASIBLE": 0, "NOT GUARANTEED": 3, "INFEASIBLE": 4}[report.classification]
 
 

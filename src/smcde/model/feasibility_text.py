@@ -174,8 +174,8 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
     if r["actual_exceeds_limit_fraction"] > 0:
         fail.append(f"With the scenario's own d(t), exact tracking needs |u| up to "
                     f"{r['peak_required_u_actual']:.4g} and leaves {limits} during "
-                    f"{_pct(r['actual_exceeds_limit_fraction'])} of the run: tracking errors "
-                    "there are forced by the limit, not by the controller.")
+                    f"{_pct(r['actual_exceeds_limit_fraction'])} of the run: there y = y_d is "
+                    "impossible for any controller.")
     if r["disturbance_bound_understated"]:
         fail.append(f"The scenario's d(t) reaches {r['max_abs_disturbance']:.4g} > "
                     f"disturbance_bound D = {r['disturbance_bound']:g}: the stated bound is "
