@@ -100,6 +100,8 @@ def test_estimate_at_a_bound_is_flagged():
     result = smcde.estimate(motor(23.0, (1.0, 10.0)))
     assert result.at_bound == ("b",)
     assert "WARNING" in result.message and "widen the bounds" in result.message
+    # one line per warning, after the optimiser's line (the CLI prints them apart)
+    assert result.warnings[0].startswith("WARNING: b = 10 in [1, 10]: at a bound")
 
 
 def test_noise_and_disturbance_are_honoured():

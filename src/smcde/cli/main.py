@@ -224,14 +224,17 @@ def _estimate(args: argparse.Namespace) -> int:
     print(f"method   {result.method} ({result.form})")
     print(f"data     {result.data}")
     for name, value in result.x.items():
-        truth = result.true_values.get(name)
-        print(f"{name:8s} {value:.12g}" + ("" if args.data or truth is None else
-                                           f"   (true {truth:g})"))
+        truth, (lo, hi) = result.true_values.get(name), result.uncertainty[name]["ci95"]
+        print(f"{name:8s} {value:.12g}   ci95 {lo:.6g} .. {hi:.6g}"
+              + ("" if args.data or truth is None else f"   (true {truth:g})"))
     print(f"J        {result.fun:.6g}\nnfev     {result.nfev}\nnit      {result.nit}")
-    print(f"message  {result.message}")
+    print("fit      " + ", ".join(f"{k} = {v:.4g}" for k, v in result.fit.items()))
+    first, *warnings = result.message.splitlines()  # the WARNING: lines follow the first
+    print(f"message  {first}")
     if args.data is None and "noise-free" in result.data and "disturbance off" in result.data:
         print("note     clean data (the paper's setting): J -> 0 at the true parameters")
     print(f"\nwrote {out}/ (estimation.json, history.csv, estimation.png)")
+    print("\n".join(warnings), file=sys.stderr, end="\n" if warnings else "")
     return 0
 
 

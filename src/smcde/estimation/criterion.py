@@ -16,6 +16,11 @@ simulation).
 theta holds b and/or named parameters of f. Where y_hat is linear in theta (the
 equation-error form with f linear in its unknown parameters), the criterion also
 carries the regressors, so least squares gives the exact minimiser.
+
+One function per form computes the residuals y_i - y_hat_i(theta) of a population;
+J (:attr:`Criterion.evaluate`) and the fit at one theta (:meth:`Criterion.residuals`,
+for the fit quality and the uncertainty of :mod:`smcde.estimation.fit_quality`) are
+both built on it, so the model is written once.
 """
 
 from __future__ import annotations
@@ -61,6 +66,17 @@ class Criterion:
         When y_hat = offset + regressors @ theta (J linear-in-parameters least squares).
     offset, target : ndarray, shape (N,), or None
         The parts of that linear model.
+    residual : callable or None
+        ``residual(theta) -> r`` with theta (P, k) and r = y - y_hat(theta) of shape
+        (P, N); ``evaluate`` is 1/2 sum r^2 (Eq. 10). None for criteria that are not a
+        sum of squares (the tuning cost).
+    measured : ndarray, shape (N,), or None
+        The measured y_i that ``residual`` subtracts the model from.
+    residual_from_start : callable or None
+        Output error only: ``residual_from_start(theta, y0)`` with y0 of shape (P,), the
+        residuals of the model started from x_1(0) = y0 instead of the logged y_0 (a
+        measured sample too: its noise enters every y_hat_i, see
+        :mod:`smcde.estimation.fit_quality`).
     """
 
     names: tuple[str, ...]
@@ -71,17 +87,60 @@ class Criterion:
     regressors: NDArray[np.float64] | None = None
     offset: NDArray[np.float64] | None = None
     target: NDArray[np.float64] | None = None
+    residual: Callable[[np.ndarray], np.ndarray] | None = None
+    measured: NDArray[np.float64] | None = None
+    residual_from_start: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
 
     @property
     def linear(self) -> bool:
         """True if least squares gives the exact minimiser of J."""
         return self.regressors is not None
 
+    def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The measured y and the model's y_hat at one parameter vector.
 
-def _half_sse(residual: np.ndarray) -> np.ndarray:
-    with np.errstate(all="ignore"):
-        value = 0.5 * np.sum(np.square(residual), axis=-1)
-    return np.where(np.isfinite(value), value, np.inf)
+        Parameters
+        ----------
+        theta : ndarray, shape (k,)
+            In the order of :attr:`names`.
+
+        Returns
+        -------
+        measured, predicted : ndarray, shape (N,)
+            y_i and y_hat_i(theta): the logged output and the simulated one (output
+            error), or x_n' (or Y) and f + b u (or b u) (equation error). Their
+            difference is the residual of J (Eq. 10); non-finite where the model diverged.
+
+        Raises
+        ------
+        ValueError
+            If this criterion is not a sum of squares (no ``residual``).
+
+        Examples
+        --------
+        >>> import numpy as np, smcde
+        >>> from smcde.estimation.identification import run_experiment
+        >>> sc = smcde.load_scenario("paper-motor")
+        >>> crit = build_criterion(sc, run_experiment(sc))
+        >>> y, y_hat = crit.residuals(np.array([23.0]))
+        >>> float(np.max(np.abs(y - y_hat)))
+        0.0
+        """
+        if self.residual is None or self.measured is None:
+            raise ValueError(f"this {self.form} criterion is not a sum of squared residuals")
+        theta = np.asarray(theta, dtype=float).reshape(1, len(self.names))
+        with np.errstate(all="ignore"):
+            return self.measured.copy(), self.measured - self.residual(theta)[0]
+
+
+def _half_sse(residual: Callable[[np.ndarray], np.ndarray]
+              ) -> Callable[[np.ndarray], np.ndarray]:
+    """J = 1/2 sum_i r_i^2 (Eq. 10) of a residual function, +inf where not finite."""
+    def evaluate(theta: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            value = 0.5 * np.sum(np.square(residual(theta)), axis=-1)
+        return np.where(np.isfinite(value), value, np.inf)
+    return evaluate
 
 
 def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorData
@@ -97,6 +156,15 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
     References
     ----------
     Eqs. 9 and 10.
+
+    Examples
+    --------
+    >>> import numpy as np, smcde
+    >>> from smcde.estimation.identification import run_experiment
+    >>> sc = smcde.load_scenario("paper-motor")
+    >>> crit = build_criterion(sc, run_experiment(sc))
+    >>> crit.names, crit.form, float(crit.evaluate(np.array([[23.0]]))[0])
+    (('b',), 'equation-error', 0.0)
     """
     bounds = scenario.estimation.parameters
     if not bounds:
@@ -111,9 +179,14 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
     plant = Plant.from_scenario(scenario)
     known_d = scenario.estimation.known_disturbance
     if isinstance(data, OutputErrorData):
-        evaluate = _output_error(plant, scenario.simulation.substeps, known_d, data, names,
-                                 b_known)
-        return Criterion(names, lower, upper, evaluate, "output-error")
+        from_start = _output_error(plant, scenario.simulation.substeps, known_d, data, names,
+                                   b_known)
+
+        def residual(theta: np.ndarray) -> np.ndarray:
+            return from_start(theta, None)
+
+        return Criterion(names, lower, upper, _half_sse(residual), "output-error",
+                         residual=residual, measured=data.y, residual_from_start=from_start)
     if data.x is None:
         if free:
             raise ScenarioError(f"estimation.parameters: {', '.join(free)} cannot be estimated "
@@ -126,8 +199,8 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
             target = target - plant.disturbance_on_grid(data.t)
         offset, regressors = _linear_parts(plant, data, names, free, b_known)
 
-    def evaluate_linear(theta: np.ndarray) -> np.ndarray:
-        return _half_sse(target[None, :] - offset[None, :] - theta @ regressors.T)
+    def residual_linear(theta: np.ndarray) -> np.ndarray:
+        return target[None, :] - offset[None, :] - theta @ regressors.T
 
     if regressors is not None:
         rank = np.linalg.matrix_rank(regressors)
@@ -136,22 +209,23 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
                             f"rank {rank} < {len(names)}: the parameters cannot be told apart "
                             "from these data (a constant or proportional input?); excite the "
                             "plant differently")
-        return Criterion(names, lower, upper, evaluate_linear, "equation-error", regressors,
-                         offset, target)
+        return Criterion(names, lower, upper, _half_sse(residual_linear), "equation-error",
+                         regressors, offset, target, residual=residual_linear, measured=target)
     f = experiment_model(plant, free)
     x_cols = list(data.x.T)
     b_col = names.index("b") if "b" in names else None
     f_cols = [names.index(k) for k in free]
 
-    def evaluate_nonlinear(theta: np.ndarray) -> np.ndarray:
+    def residual_nonlinear(theta: np.ndarray) -> np.ndarray:
         b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
         params = [theta[:, j][:, None] for j in f_cols]
         with np.errstate(all="ignore"):
             pred = f(*[c[None, :] for c in x_cols], data.t[None, :], *params) \
                 + b[:, None] * data.u[None, :]
-        return _half_sse(target[None, :] - pred)
+            return target[None, :] - pred
 
-    return Criterion(names, lower, upper, evaluate_nonlinear, "equation-error")
+    return Criterion(names, lower, upper, _half_sse(residual_nonlinear), "equation-error",
+                     residual=residual_nonlinear, measured=target)
 
 
 def _check_well_posed(data: EquationErrorData | OutputErrorData,
@@ -205,16 +279,26 @@ def _linear_parts(plant: Plant, data: EquationErrorData, names: tuple[str, ...],
     return offset, np.column_stack(columns)
 
 
-def _output_error(plant: Plant, substeps: int, known_d: bool, data: OutputErrorData,
-                  names: tuple[str, ...], b_known: float) -> Callable[[np.ndarray], np.ndarray]:
+def _output_error(plant: Plant, substeps: int | str, known_d: bool, data: OutputErrorData,
+                  names: tuple[str, ...], b_known: float
+                  ) -> Callable[[np.ndarray, np.ndarray | None], np.ndarray]:
+    """Residuals y_i - x_1(t_i; theta) of the model simulated under the logged input,
+    from the logged initial state or (``y0`` not None) with x_1(0) = y0."""
     integrator = Integrator(plant)
+    if substeps == "auto":  # chosen once for the log, not again at every evaluation
+        substeps = integrator.substeps_for(data.t, data.x0)
     b_col = names.index("b") if "b" in names else None
     f_cols = {k: names.index(k) for k in names if k != "b"}
 
-    def evaluate(theta: np.ndarray) -> np.ndarray:
+    def residual(theta: np.ndarray, y0: np.ndarray | None) -> np.ndarray:
         b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
+        x0 = data.x0
+        if y0 is not None:
+            x0 = np.tile(np.asarray(data.x0, dtype=float), (len(theta), 1))
+            x0[:, 0] = y0
         x = integrator.run({k: theta[:, j] for k, j in f_cols.items()}, b, data.t, data.u,
-                           data.x0, substeps=substeps, disturbance=known_d)
-        return _half_sse(data.y[None, :] - x[:, :, 0])
+                           x0, substeps=substeps, disturbance=known_d)
+        with np.errstate(all="ignore"):
+            return data.y[None, :] - x[:, :, 0]
 
-    return evaluate
+    return residual

@@ -6,6 +6,13 @@ scenario's true plant (or reads a logged file), builds J (Eq. 10) and minimises 
 The optimisers (DE/rand/1/bin through SciPy, PSO through pymoo, least squares)
 are in :mod:`smcde.estimation.optimizers`; ``[estimation]`` gives their
 :class:`~smcde.estimation.optimizers.DESettings`.
+
+Every estimate reports its quality (:mod:`smcde.estimation.fit_quality`): the fit
+of the measured y against the model's y_hat (rmse, nrmse, r2) and a standard
+error and 95 % interval per parameter. An estimate whose J is not finite (the
+model failed for every candidate) raises :class:`~smcde.errors.EstimationError`
+naming the likely cause; r2 < 0.9 and an estimate at a bound add a
+``WARNING:`` line to ``message``.
 """
 
 from __future__ import annotations
@@ -17,12 +24,20 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import EstimationError, ScenarioError
+from ..model.plant import Plant
+from ..scenario.spec import Scenario
 from .criterion import Criterion, build_criterion
 from .datafile import read_log
-from ..errors import ScenarioError
+from .fit_quality import (
+    R2_WARNING,
+    UNCERTAINTY_METHOD,
+    fit_quality,
+    likely_causes,
+    milliseconds_evidence,
+)
 from .identification import EquationErrorData, OutputErrorData, run_experiment
 from .optimizers import DESettings, OptimizerRun, at_bound, minimize, streams
-from ..scenario.spec import Scenario
 
 __all__ = ["EstimationResult", "estimate"]
 
@@ -44,7 +59,10 @@ class EstimationResult:
     method : str
         ``de``, ``pso`` or ``lstsq``.
     success : bool
+        True: J is finite (otherwise :func:`estimate` raises).
     message : str
+        Why the optimiser stopped and notes, then one line per warning, each
+        starting with ``WARNING:`` (r2 below 0.9, an estimate at a bound).
     history : ndarray, shape (nit + 1,)
         Best J after each generation, generation 0 (the initial population) first.
     form : str
@@ -61,6 +79,16 @@ class EstimationResult:
         F, CR, NP, G, seed, tol as used.
     wall_time : float
         Seconds spent in the optimiser.
+    fit : dict of str to float
+        ``rmse``, ``nrmse`` (rmse over max - min of the measured y) and ``r2``
+        (1 - SSR / SST) of the measured y against the model's y_hat at ``x``.
+    uncertainty : dict of str to dict
+        Per parameter, ``stderr`` and ``ci95`` = [lo, hi].
+    uncertainty_method : str
+        ``"jacobian"``: Gauss-Newton covariance sigma^2 (J_r^T J_r)^-1 from central
+        differences of the residuals, Student t interval.
+    t, measured, predicted : ndarray, shape (N,)
+        Sample times, measured y and the model's y_hat at ``x`` (for the figure).
     """
 
     x: dict[str, float]
@@ -78,15 +106,31 @@ class EstimationResult:
     data: str
     settings: dict = field(default_factory=dict)
     wall_time: float = 0.0
+    fit: dict[str, float] = field(default_factory=dict)
+    uncertainty: dict[str, dict] = field(default_factory=dict)
+    uncertainty_method: str = UNCERTAINTY_METHOD
+    t: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    measured: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def warnings(self) -> list[str]:
+        """The ``WARNING:`` lines of ``message``."""
+        return [line for line in self.message.splitlines() if line.startswith("WARNING:")]
 
     def to_dict(self) -> dict:
-        """The ``estimation.json`` content (history left to ``history.csv``)."""
+        """The ``estimation.json`` content (history left to ``history.csv``, the
+        measured and model outputs to the figure)."""
         return {
             "x": dict(self.x), "fun": self.fun, "nfev": self.nfev, "nit": self.nit,
             "method": self.method, "success": self.success, "message": self.message,
             "form": self.form, "bounds": {k: list(v) for k, v in self.bounds.items()},
             "true_values": dict(self.true_values), "at_bound": list(self.at_bound),
             "data": self.data, "settings": dict(self.settings), "wall_time": self.wall_time,
+            "fit": dict(self.fit),
+            "uncertainty": {k: {"stderr": v["stderr"], "ci95": list(v["ci95"])}
+                            for k, v in self.uncertainty.items()},
+            "uncertainty_method": self.uncertainty_method,
         }
 
 
@@ -116,6 +160,9 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
     Raises
     ------
     ScenarioError, DataError
+    EstimationError
+        If J is not finite at the best candidate (the model diverged or overflowed for
+        every candidate); the message names the likely causes.
 
     References
     ----------
@@ -146,28 +193,48 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
                           generations=spec.generations, tol=spec.tol)
     run = minimize(crit, settings, method, opt_rng)
     elapsed = time.perf_counter() - start
-    return _result(scenario, crit, run, method, data.description, elapsed)
+    return _result(scenario, crit, run, method, data, elapsed)
 
 
-def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str, data: str,
-            elapsed: float) -> EstimationResult:
+def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
+            data: EquationErrorData | OutputErrorData, elapsed: float) -> EstimationResult:
     spec = scenario.estimation
+    plant = Plant.from_scenario(scenario)
+    if not np.isfinite(run.fun):
+        raise EstimationError(
+            f"{method.upper()} on {data.description}: J (Eq. 10) is not finite for any of "
+            f"the {run.nfev} candidates evaluated: the model diverged or overflowed "
+            "everywhere in the bounds; likely causes: "
+            + "; ".join(likely_causes(data, crit, plant=plant)))
     x = {k: float(v) for k, v in zip(crit.names, run.x)}
     message = run.message
     outside = [k for k, v, lo, hi in zip(crit.names, run.x, crit.lower, crit.upper)
                if not lo <= v <= hi]
     near = tuple(k for k in at_bound(crit.names, run.x, crit.lower, crit.upper)
                  if k not in outside)
-    if outside:
-        message += (f"; WARNING: {', '.join(outside)} outside the bounds of "
-                    "estimation.parameters")
     if crit.form == "output-error" and not scenario.estimation.known_disturbance and \
             scenario.plant.disturbance.strip() not in ("0", "0.0"):
         message += ("; note: the scenario's d(t) is not in the model; if the log was "
                     "recorded with it, set estimation.known_disturbance = true")
+    quality = fit_quality(crit, run.x, data.t)
+    milliseconds = milliseconds_evidence(data, plant)
+    if milliseconds is not None and not quality.r2 >= R2_WARNING:
+        raise EstimationError(f"{method.upper()} on {data.description}: r2 = "
+                              f"{quality.r2:.4g} < {R2_WARNING:g} (J = {run.fun:.4g}) and "
+                              f"{milliseconds}")
+    warnings = []
+    if outside:
+        warnings.append(f"{', '.join(outside)} outside the bounds of estimation.parameters")
     if near:
-        message += (f"; WARNING: {', '.join(near)} at a bound of estimation.parameters: "
-                    "the optimum may lie outside, widen the bounds")
+        shown = ", ".join(f"{k} = {x[k]:.6g} in [{lo:g}, {hi:g}]" for k, lo, hi in
+                          zip(crit.names, crit.lower, crit.upper) if k in near)
+        warnings.append(f"{shown}: at a bound of estimation.parameters: the optimum may lie "
+                        "outside, widen the bounds")
+    if not quality.r2 >= R2_WARNING:  # NaN (constant y) warns too
+        warnings.append(f"r2 = {quality.r2:.4g} < {R2_WARNING:g}: the model explains the "
+                        "data poorly and the estimate is not to be trusted; likely causes: "
+                        + "; ".join(likely_causes(data, crit, near, plant)))
+    message = "\n".join([message, *(f"WARNING: {w}" for w in warnings)])
     truth = {"b": scenario.plant.b, **scenario.plant.params}
     return EstimationResult(
         x=x, fun=run.fun, nfev=run.nfev, nit=run.nit, method=method,
@@ -176,7 +243,8 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         bounds={k: (float(lo), float(hi)) for k, lo, hi in zip(crit.names, crit.lower,
                                                                crit.upper)},
         true_values={k: float(truth[k]) for k in crit.names},
-        at_bound=near, data=data,
+        at_bound=near, data=data.description,
         settings={"F": spec.F, "CR": spec.CR, "NP": spec.population, "G": spec.generations,
                   "seed": spec.seed, "tol": spec.tol},
-        wall_time=elapsed)
+        wall_time=elapsed, fit=quality.fit(), uncertainty=quality.uncertainty(crit.names),
+        t=quality.t, measured=quality.measured, predicted=quality.predicted)

@@ -18,7 +18,13 @@ off with ``atol=-inf``: all G generations run unless ``tol`` > 0, which stops on
 the best J <= tol. Two notes: SciPy also takes one component from the mutant
 always (the usual j_rand of DE/rand/1/bin that Eq. 7 leaves out), so in one
 dimension CR has no effect; and SciPy needs NP >= 5. ``nfev`` here counts
-evaluated candidates (SciPy counts calls when vectorised).
+evaluated candidates (SciPy counts calls when vectorised): NP (G + 1) for a full
+run. SciPy takes a population whose energies are all +inf for one not yet
+evaluated and evaluates it again before every generation (NP (2 G) candidates
+instead of NP (G + 1) when every candidate fails, e.g. a model that diverges
+everywhere in the box); so a failed candidate's J = +inf is handed to SciPy as
+:data:`FAILED` (the largest float; a finite J that large counts as failed too)
+and turned back into +inf in ``fun`` and ``history``.
 
 PSO is pymoo's in its canonical constriction form: w = 0.7298, c1 = c2 = 1.49618,
 ``adaptive=False``, no perturbation of the best, zero initial velocity, velocity
@@ -47,6 +53,9 @@ PSO_W, PSO_C = 0.7298, 1.49618
 
 #: An estimate within this fraction of the box width of a bound is "at the bound".
 AT_BOUND = 1e-6
+
+#: What SciPy's DE sees for a candidate whose J is not finite (see the module notes).
+FAILED = float(np.finfo(float).max)
 
 
 @dataclass(frozen=True)
@@ -167,7 +176,8 @@ def _de(crit: Criterion, settings: DESettings, rng: np.random.Generator, init: n
         if count[0] == 0:
             history.append(float(np.min(values)))  # generation 0
         count[0] += values.shape[0]
-        return values
+        # not +inf: SciPy would re-evaluate an all-inf population every generation
+        return np.where(np.isfinite(values), values, FAILED)
 
     solver = scipy_de.make_solver(objective, list(zip(crit.lower, crit.upper)), F=settings.F,
                                   CR=settings.CR, generations=settings.generations,
@@ -183,7 +193,7 @@ def _de(crit: Criterion, settings: DESettings, rng: np.random.Generator, init: n
     while generation < settings.generations and not stopped:
         scipy_de.step(solver)
         generation += 1
-        _, fun = scipy_de.best(solver)
+        fun = _unmasked(scipy_de.best(solver)[1])
         history.append(fun)
         stopped = settings.tol > 0 and fun <= settings.tol
         if checkpoint is not None:
@@ -194,8 +204,14 @@ def _de(crit: Criterion, settings: DESettings, rng: np.random.Generator, init: n
             progress(generation, settings.generations)
     nit = len(history) - 1
     x, fun = scipy_de.best(solver)
+    fun = _unmasked(fun)
     return OptimizerRun(x, fun, count[0], nit, np.array(history),
                         _message(nit, fun, settings, stopped))
+
+
+def _unmasked(fun: float) -> float:
+    """+inf for the :data:`FAILED` stand-in, else ``fun``."""
+    return float("inf") if fun >= FAILED else float(fun)
 
 
 def _pso(crit: Criterion, settings: DESettings, rng: np.random.Generator, init: np.ndarray,

@@ -1,16 +1,18 @@
-"""Figures of estimation runs: convergence of J (the paper's Figure 3)."""
+"""Figures of estimation runs: convergence of J (the paper's Figure 3), and the fit of
+one estimate (measured against model output, residuals, J per generation)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from ..estimation.comparison import Comparison
 from ..estimation.estimate import EstimationResult
 from .plots import new_figure, save_figure
 
-__all__ = ["write_convergence", "write_history", "J_FLOOR"]
+__all__ = ["figure_estimation", "write_convergence", "write_history", "J_FLOOR", "SIGNALS"]
 
 #: J values below this (J = 0 exactly on clean data) are drawn at this level.
 J_FLOOR = 1e-32
@@ -36,14 +38,68 @@ def write_convergence(comparison: Comparison, path: str | Path) -> Path:
     return save_figure(fig, Path(path))
 
 
+#: Labels of the measured and the model signal, by criterion form.
+SIGNALS = {"output-error": ("y (logged)", "y_hat (model simulated under the logged u)"),
+           "equation-error": ("x_n' or Y (measured)", "f + b u (model)")}
+
+
 def write_history(result: EstimationResult, path: str | Path) -> Path:
-    """Best J per generation of one estimation run, log scale."""
-    fig = new_figure()
-    ax = fig.subplots()
-    ax.semilogy(np.arange(len(result.history)), np.maximum(result.history, J_FLOOR),
-                marker="." if len(result.history) < 3 else None, lw=1.0)
+    """Write :func:`figure_estimation` of one estimate (``estimation.png``)."""
+    return save_figure(figure_estimation(result), Path(path))
+
+
+def figure_estimation(result: EstimationResult) -> Figure:
+    """The fit of one estimate: (a) measured y and the model's y_hat against t, (b) the
+    residuals y - y_hat, (c) best J (Eq. 10) per generation, log scale.
+
+    Parameters
+    ----------
+    result : EstimationResult
+        (a) and (b) are left out for a result without the fit samples (``result.t``
+        empty); generations whose best J is +inf are not drawn.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    with_fit = len(result.t) > 0
+    fig = new_figure(3 if with_fit else 1, height=2.6 if with_fit else 3.6)
+    axes = fig.subplots(3 if with_fit else 1, 1, squeeze=False)[:, 0]
+    shown = ", ".join(_value(result, k) for k in result.x)
+    if with_fit:
+        measured_label, model_label = SIGNALS.get(result.form, ("measured", "model"))
+        ax_fit, ax_res = axes[0], axes[1]
+        ax_fit.plot(result.t, result.measured, lw=1.4, color="0.55", label=measured_label)
+        ax_fit.plot(result.t, result.predicted, lw=0.9, color="C0", ls="--",
+                    label=model_label)
+        ax_fit.set_ylabel("output")
+        fit = result.fit
+        ax_fit.set_title(f"(a) {result.method.upper()} ({result.form}): {shown}; "
+                         f"r2 = {fit.get('r2', float('nan')):.4g}", fontsize=9)
+        ax_fit.legend(loc="best", fontsize=8)
+        ax_res.sharex(ax_fit)
+        ax_res.plot(result.t, result.measured - result.predicted, lw=0.7, color="C3")
+        ax_res.axhline(0.0, color="0.4", lw=0.6)
+        ax_res.set_ylabel("residual")
+        ax_res.set_xlabel("t [s]")
+        ax_res.set_title(f"(b) residual: measured - model; rmse = "
+                         f"{fit.get('rmse', float('nan')):.3g}, nrmse = "
+                         f"{fit.get('nrmse', float('nan')):.3g}", fontsize=9)
+    ax = axes[-1]
+    history = np.asarray(result.history, dtype=float)
+    finite = np.isfinite(history)
+    ax.semilogy(np.arange(len(history))[finite], np.maximum(history[finite], J_FLOOR),
+                marker="." if len(history) < 3 else None, lw=1.0)
     ax.set_xlabel("generation")
-    ax.set_ylabel(f"best J (Eq. 10); 0 at {J_FLOOR:g}")
-    shown = ", ".join(f"{k} = {v:.6g}" for k, v in result.x.items())
-    ax.set_title(f"{result.method.upper()} ({result.form}): {shown}")
-    return save_figure(fig, Path(path))
+    ax.set_ylabel(f"best J; 0 at {J_FLOOR:g}")
+    ax.set_title(("(c) " if with_fit else "") + "best J (Eq. 10) per generation"
+                 + ("" if with_fit else f": {result.method.upper()} ({result.form}), {shown}"),
+                 fontsize=9)
+    return fig
+
+
+def _value(result: EstimationResult, name: str) -> str:
+    """``b = 133 +- 0.4`` (estimate +- standard error) when the uncertainty is known."""
+    stderr = result.uncertainty.get(name, {}).get("stderr")
+    value = f"{name} = {result.x[name]:.6g}"
+    return value if stderr is None or not np.isfinite(stderr) else f"{value} +- {stderr:.2g}"

@@ -110,7 +110,12 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
 
 
 def write_estimation(result: EstimationResult, out_dir: str | Path) -> list[Path]:
-    """Write ``estimation.json``, ``history.csv`` (best J per generation) and the figure."""
+    """Write ``estimation.json``, ``history.csv`` (best J per generation) and the figure.
+
+    ``estimation.json`` holds :meth:`EstimationResult.to_dict` (with ``fit``,
+    ``uncertainty`` and ``uncertainty_method``) and the versions; ``estimation.png``
+    shows the measured against the model output, the residuals and J per generation.
+    """
     out = Path(out_dir)
     data = result.to_dict()
     data["versions"] = versions()
