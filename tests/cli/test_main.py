@@ -39,11 +39,14 @@ def test_simulate_writes_every_output(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["simulate", str(scenario), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "rms |y - y_d|" in printed and "feasibility: FEASIBLE" in printed
+    # v(0) = 5.9 > u_max = 5 with n = 3 and the compensator: no guarantee (and it does not
+    # reach mu in these 2 s)
+    assert "rms |y - y_d|" in printed and "feasibility: NOT GUARANTEED" in printed
     for name in ["trajectory.csv", "metrics.json", "scenario.toml", *FIGURES]:
         assert (out / name).stat().st_size > 0, name
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["feasibility"]["feasible"] is True
+    assert metrics["feasibility"]["feasible"] is False
+    assert metrics["feasibility"]["classification"] == "NOT GUARANTEED"
     assert metrics["run"]["versions"]["smcde"]
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     assert header.startswith("t,x_1,x_2,x_3,y,y_d,tracking_error,e,s,v,u,delta_u,lambda_1")
@@ -82,7 +85,7 @@ def test_scenarios_and_feasibility_commands(capsys):
     assert main(["scenarios"]) == 0
     listed = capsys.readouterr().out
     assert "paper-motor-feasible" in listed and "third-order" in listed
-    assert main(["feasibility", "paper-motor"]) == 0
+    assert main(["feasibility", "paper-motor"]) == 4  # exit status of INFEASIBLE
     assert "INFEASIBLE" in capsys.readouterr().out
 
 

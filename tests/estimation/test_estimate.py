@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.estimation.criterion import build_criterion
 from smcde.errors import ScenarioError
-from smcde.estimation.optimizers import initial_population, minimize, streams
+from smcde.estimation.criterion import build_criterion
 from smcde.estimation.identification import run_experiment
+from smcde.estimation.optimizers import initial_population, minimize, streams
 
 from ..conftest import short
 

@@ -62,10 +62,6 @@ def test_de_settings_of_the_estimation_section():
     assert DESettings.of(settings) is settings
 
 
-@pytest.mark.xfail(strict=True, raises=AttributeError, reason=(
-    "DESettings.of reads .tol unconditionally although DESettings.tol defaults to 0.0; "
-    "[tune] (TuneSpec) has no tol, so DESettings.of(scenario.tune) raises AttributeError "
-    "(studies/tune.py builds its DESettings by hand instead)"))
 def test_de_settings_of_the_tune_section():
     settings = DESettings.of(_scenario().tune)
     assert settings == DESettings(F=0.5, CR=0.3, population=12, generations=4, tol=0.0)

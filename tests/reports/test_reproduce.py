@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -46,3 +47,79 @@ def test_report_and_files(reproduced):
     assert metrics["run"]["b"] == 23.0 and metrics["run"]["b_hat_method"] == "de"
     comparison = json.loads((tmp_path / "comparison.json").read_text())
     assert {"summary", "threshold", "repeats", "names", "lstsq", "data", "seed"} <= set(comparison)
+
+
+def _independent_paper_motor(b_hat: float, compensate: bool, t_final: float = 20.0) -> dict:
+    """The printed motor's sampled loop in plain Python floats, written from the paper.
+
+    x1' = x2, x2' = 23 u + 10 sin t; y_d = sin t; c = [10, 1]; eta = 10.5; sign
+    switching; |u| <= 0.43; RK4 per 1 ms sample with d at the stage times; Eq. 11 with
+    m = [5, 5] stepped by its closed-form zero-order hold (not scipy's expm).
+    """
+    ts, half, b, eta, m = 1e-3, 5e-4, 23.0, 10.5, 5.0
+    e5 = math.exp(-m * ts)
+    phi = ((e5, ts * e5), (0.0, e5))
+    gamma = ((1 - e5 * (1 + m * ts)) / m**2, (1 - e5) / m) if compensate else (0.0, 0.0)
+    x1 = x2 = l1 = l2 = 0.0
+    count = int(round(t_final / ts)) + 1
+    errors = []
+    lam_max = 0.0
+    for k in range(count):
+        t = k * ts
+        e0 = x1 - math.sin(t) - l1
+        e1 = x2 - math.cos(t) - (-m * l1 + l2)
+        s = 10.0 * e0 + e1
+        sw = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
+        v = (-10.0 * e1 - math.sin(t) + m * m * l1 - 2 * m * l2 - eta * sw) / b_hat
+        u = min(max(v, -0.43), 0.43)
+        errors.append(x1 - math.sin(t))
+        lam_max = max(lam_max, abs(l1))
+        if k == count - 1:
+            break
+        d0, d1, d2 = 10 * math.sin(t), 10 * math.sin(t + half), 10 * math.sin(t + ts)
+        k1 = (x2, b * u + d0)
+        k2 = (x2 + half * k1[1], b * u + d1)
+        k3 = (x2 + half * k2[1], b * u + d1)
+        k4 = (x2 + ts * k3[1], b * u + d2)
+        x1 += ts / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        x2 += ts / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        drive = b_hat * (u - v)
+        l1, l2 = (phi[0][0] * l1 + phi[0][1] * l2 + gamma[0] * drive,
+                  phi[1][1] * l2 + gamma[1] * drive)
+    second = [abs(e) for k, e in enumerate(errors) if k * ts >= t_final / 2]
+    return {"max_abs_tracking_error_second_half": max(second), "max_abs_lambda_1": lam_max}
+
+
+def test_summary_has_both_compensations_and_matches_an_independent_simulation(reproduced):
+    out, _ = reproduced
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["closed_loop"]) == {"paper-motor", "paper-motor-feasible"}
+    for pair in summary["closed_loop"].values():
+        assert set(pair) == {"paper", "none"}
+        assert {"rms_tracking_error", "max_abs_tracking_error_second_half", "time_to_accuracy",
+                "saturated_fraction", "max_abs_lambda_1", "mu"} <= set(pair["paper"])
+        assert pair["none"]["max_abs_lambda_1"] == 0.0  # compensator off: lambda stays 0
+    run = json.loads((out / "paper-motor" / "metrics.json").read_text())["run"]
+    printed = summary["closed_loop"]["paper-motor"]
+    for key, compensate in (("paper", True), ("none", False)):
+        ref = _independent_paper_motor(run["b_hat"], compensate)
+        # sign switching chatters: agreement to a fraction of a percent, not bit for bit
+        assert printed[key]["max_abs_tracking_error_second_half"] == pytest.approx(
+            ref["max_abs_tracking_error_second_half"], rel=5e-3)
+    # the measured claim: with the paper's compensator the printed motor tracks worse
+    assert printed["paper"]["max_abs_tracking_error_second_half"] > \
+        2 * printed["none"]["max_abs_tracking_error_second_half"]
+    long = summary["long_horizon"]
+    assert long["t_final"] == 200.0 and len(long["max_abs_tracking_error"]["paper"]) == 10
+
+
+def test_report_states_the_compensator_comparison_and_the_kind_of_problem(reproduced):
+    out, _ = reproduced
+    text = (out / "REPORT.md").read_text()
+    assert "paper-motor: Eq. 11 on / off." in text
+    assert "J is quadratic in the parameters here (one unknown" in text
+    assert "Two unknowns (b and tau of liu-motor" in text
+    assert "forced by the limit, not by the controller" not in text
+    assert (out / "paper-motor" / "compensation.png").stat().st_size > 0
+    assert (out / "paper-motor" / "without-compensator" / "metrics.json").exists()
+    assert (out / "harder-identification" / "comparison.json").exists()

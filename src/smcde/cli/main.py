@@ -39,7 +39,7 @@ from ..reports.reproduce import reproduce
 from ..reports.study_plots import write_before_after, write_montecarlo_figures
 from ..scenario.load import builtin_scenarios, load_scenario
 from ..studies.montecarlo import montecarlo
-from ..studies.sampling import parse_vary
+from ..studies.sampling import check_distinct, parse_vary
 from ..studies.tune import tune
 from .progress import terminal_progress
 
@@ -138,24 +138,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except ResumeError as exc:
-        if args.debug:
-            raise
-        print(f"error: {exc}; run without --resume to start afresh", file=sys.stderr)
-        return 2
-    except (ScenarioError, DataError, OutputDirError) as exc:
-        if args.debug:
-            raise
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except SmcdeError as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        message, status = _explain(exc)
+        print(f"error: {message}", file=sys.stderr)
+        return status
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _explain(exc: SmcdeError) -> tuple[str, int]:
+    """The message (in terms of the command line's flags) and the exit status of an error."""
+    if isinstance(exc, ResumeError):
+        return f"{exc}; run without --resume to start afresh", 2
+    if isinstance(exc, OutputDirError):
+        what = ("exists and is not a folder" if exc.reason == "not a folder" else
+                "folder is not empty; pass --force to overwrite its files, or choose another "
+                "folder")
+        return f"--out {exc.path}: {what}", 2
+    return str(exc), 2 if isinstance(exc, (ScenarioError, DataError)) else 1
 
 
 class Interrupted(Exception):
@@ -258,11 +261,18 @@ def _reproduce(args: argparse.Namespace) -> int:
         print(f"{name}: b = {result.scenario.plant.b:g}, b_hat = {result.b_hat:.10g}, "
               f"max |y - y_d| (2nd half) = {m.max_abs_tracking_error_second_half:.3g}, "
               f"time to mu = {m.time_to_accuracy if m.time_to_accuracy is not None else 'never'}"
-              f", feasible: {'yes' if m.feasibility.feasible else 'NO'}")
+              f", verdict: {m.feasibility.classification}")
         print(f"  {m.feasibility.headline}")
+        off = rep.without[name][1]
+        print(f"  without the Eq. 11 compensator: max |y - y_d| (2nd half) = "
+              f"{off.max_abs_tracking_error_second_half:.3g}, time to mu = "
+              f"{off.time_to_accuracy if off.time_to_accuracy is not None else 'never'}")
     print()
     print(_comparison_table(rep.comparison))
-    print(f"\nwrote {rep.report}")
+    print()
+    print("two unknowns (b, tau of liu-motor), noisy data:")
+    print(_comparison_table(rep.harder))
+    print(f"\nwrote {rep.report} and {rep.summary}")
     return 0
 
 
@@ -292,7 +302,8 @@ def _montecarlo(args: argparse.Namespace) -> int:
         raise ScenarioError(f"--samples = {args.samples}: expected a positive integer")
     if not args.vary:
         raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
-    dists = [parse_vary(v) for v in args.vary]
+    dists = [parse_vary(v, source="--vary") for v in args.vary]
+    check_distinct(dists, "--vary")
     out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-montecarlo",
                           force=args.force or args.resume)
     partial = out / "partial"
@@ -374,7 +385,7 @@ def _table(name: str, m: Metrics) -> str:
         ("saturated fraction", f"{100 * m.saturated_fraction:.1f} %"),
         ("control total variation", f"{m.control_total_variation:.4g}"),
         ("max |lambda_1|", f"{m.max_abs_lambda_1:.4g}"),
-        ("feasible", "yes" if m.feasibility.feasible else "NO"),
+        ("verdict", m.feasibility.classification),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)

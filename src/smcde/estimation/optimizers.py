@@ -85,11 +85,12 @@ class DESettings:
     @classmethod
     def of(cls, settings: object) -> DESettings:
         """``settings`` itself if a DESettings, else one from its F, CR, population,
-        generations and tol attributes (an ``EstimationSpec``, say)."""
+        generations and tol attributes (an ``EstimationSpec``; a ``TuneSpec`` has no tol:
+        0, all generations run)."""
         if isinstance(settings, cls):
             return settings
         return cls(F=settings.F, CR=settings.CR, population=settings.population,
-                   generations=settings.generations, tol=settings.tol)
+                   generations=settings.generations, tol=getattr(settings, "tol", 0.0))
 
 
 @dataclass(frozen=True)

@@ -44,8 +44,7 @@ import numpy as np
 
 from ..scenario.spec import Scenario
 from .feasibility_bounds import quasi_sliding_band, surface_filter, switching_values
-from .feasibility_law import (ControllerDemand, compiled, finite_max, on_grid,
-                              predicted_transients)
+from .feasibility_law import ControllerDemand, compiled, finite_max, on_grid, predicted_transients
 from .feasibility_text import FEASIBLE, INFEASIBLE, NOT_GUARANTEED, SUFFICIENT, verdict_text
 from .problem import Problem, resolve
 

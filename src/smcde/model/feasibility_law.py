@@ -16,8 +16,12 @@ import numpy as np
 import sympy as sp
 
 from ..scenario.expressions import T, state_symbols
-from .feasibility_bounds import (comparison_profile, filter_response, surface_filter,
-                                 switching_values)
+from .feasibility_bounds import (
+    comparison_profile,
+    filter_response,
+    surface_filter,
+    switching_values,
+)
 from .problem import Problem
 
 __all__ = ["ControllerDemand", "Transients", "compiled", "on_grid", "finite_max",

@@ -40,17 +40,30 @@ _PACKAGES = ("smcde", "numpy", "scipy", "sympy", "matplotlib")
 
 
 class OutputDirError(SmcdeError, FileExistsError):
-    """The output folder exists and is not empty, and ``force`` was not given."""
+    """The output folder exists and is not empty (and ``force`` was not given), or is a file.
+
+    Attributes
+    ----------
+    path : Path
+    reason : str
+        ``"not a folder"`` or ``"not empty"``.
+    """
+
+    def __init__(self, path: Path, reason: str):
+        self.path, self.reason = Path(path), reason
+        what = ("exists and is not a folder" if reason == "not a folder" else
+                "folder is not empty; overwrite its files with force=True, or choose another "
+                "folder")
+        super().__init__(f"output folder {path}: {what}")
 
 
 def prepare_out_dir(path: str | Path, *, force: bool = False) -> Path:
     """Create ``path``; refuse a non-empty existing folder unless ``force``."""
     out = Path(path)
     if out.exists() and not out.is_dir():
-        raise OutputDirError(f"--out {out}: exists and is not a folder")
+        raise OutputDirError(out, "not a folder")
     if out.is_dir() and any(out.iterdir()) and not force:
-        raise OutputDirError(f"--out {out}: folder is not empty; pass --force to overwrite "
-                             "its files, or choose another folder")
+        raise OutputDirError(out, "not empty")
     out.mkdir(parents=True, exist_ok=True)
     return out
 

@@ -1,33 +1,64 @@
 """``smcde reproduce``: the paper's Section 4 end to end, and ``REPORT.md``.
 
 Runs the Section 4 motor as printed (``paper-motor``) and its nearest feasible
-variant (``paper-motor-feasible``): the DE-versus-PSO comparison of Figure 3 on
-the printed scenario's identification experiment, a DE estimate of b for each
-scenario, the closed loop with that estimate, Figures 3-7, and a report that
-says what the runs show, including where they contradict the paper.
+variant (``paper-motor-feasible``), each with the Eq. 11 compensator (the paper)
+and without it, all else equal (the same estimate b_hat); the printed motor once
+more over a long horizon, with and without; the DE-versus-PSO comparison of
+Figure 3 on the printed scenario's identification experiment and on a harder one
+(two unknowns, noisy data); the figures; ``summary.json``; and a report whose every
+conclusion is a number from these runs, whichever way it falls.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+from scipy import optimize
+
 from ..engine.metrics import Metrics, compute_metrics
 from ..engine.simulate import SimulationResult, run_problem
 from ..estimation.comparison import Comparison, compare_optimizers
+from ..estimation.criterion import build_criterion
+from ..estimation.identification import run_experiment
+from ..estimation.optimizers import streams
 from ..estimation.pipeline import resolve_scenario
 from ..files import atomic_write_text
 from ..scenario.load import load_scenario
 from ..scenario.spec import Scenario
-from .outputs import comparison_rows, versions, write_comparison, write_simulation
-from .plots import FIGURES
+from .compensation_plots import write_overlay
+from .outputs import to_json, versions, write_comparison, write_simulation
+from .reproduce_text import render_report
 
-__all__ = ["reproduce", "Reproduction", "SCENARIOS"]
+__all__ = ["reproduce", "Reproduction", "LongHorizon", "SCENARIOS", "harder_scenario",
+           "LONG_HORIZON", "scalar_metrics"]
 
 #: The scenarios ``smcde reproduce`` runs: the paper as printed, then the feasible variant.
 SCENARIOS = ("paper-motor", "paper-motor-feasible")
+#: Horizon (s) and window (s) of the long run of the printed motor.
+LONG_HORIZON, WINDOW = 200.0, 20.0
+
+
+@dataclass(frozen=True)
+class LongHorizon:
+    """The printed motor over a long horizon, with the compensator and without.
+
+    Attributes
+    ----------
+    t_final, window : float
+        Seconds.
+    max_error : dict of str to ndarray
+        ``"paper"`` / ``"none"`` -> max |y - y_d| in each window.
+    max_lambda : dict of str to ndarray
+        max over i of |lambda_i| in each window.
+    """
+
+    t_final: float
+    window: float
+    max_error: dict[str, np.ndarray]
+    max_lambda: dict[str, np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -37,16 +68,79 @@ class Reproduction:
     Attributes
     ----------
     runs : dict of str to (SimulationResult, Metrics)
-        Per scenario name.
+        Per scenario name, with the Eq. 11 compensator (the paper's design).
+    without : dict of str to (SimulationResult, Metrics)
+        The same scenarios and estimate, compensator off (``controller.auxiliary = false``).
+    long_horizon : LongHorizon
     comparison : Comparison
-        DE against PSO on the printed scenario's experiment.
-    report : Path
-        The written ``REPORT.md``.
+        DE against PSO on the printed scenario's experiment (Figure 3).
+    harder : Comparison
+        DE against PSO on two unknowns (b and tau of ``liu-motor`` written as
+        x2' = -x2 / tau + b u + d), noisy data, J not quadratic in tau.
+    report, summary : Path
+        The written ``REPORT.md`` and ``summary.json``.
     """
 
     runs: dict[str, tuple[SimulationResult, Metrics]]
+    without: dict[str, tuple[SimulationResult, Metrics]]
+    long_horizon: LongHorizon
     comparison: Comparison
+    harder: Comparison
     report: Path
+    summary: Path
+
+
+def harder_scenario() -> Scenario:
+    """``liu-motor`` as x2' = -x2 / tau + b u + d, with b and tau estimated from noisy data.
+
+    J is not quadratic in tau, so least squares does not give the minimiser and the
+    optimisers have to search. The noise std 1.0 on x_n' is about 3 % of b u at the
+    excitation's peak. The comparison's threshold is the minimum of J, found by a
+    local Nelder-Mead search started at the true values, plus 1e-6 of it.
+    """
+    sc = load_scenario("liu-motor").with_values({
+        "plant.f": "-x2/tau", "plant.params": {"tau": 0.04}, "controller.params": {},
+        "controller.b_hat": "estimate",
+        "estimation.parameters": {"b": [1.0, 300.0], "tau": [0.005, 0.5]},
+        "estimation.noise": 1.0})
+    data = run_experiment(sc, streams(sc.estimation.seed)[0])
+    crit = build_criterion(sc, data)
+    found = optimize.minimize(lambda p: float(crit.evaluate(p[None, :])[0]), [133.0, 0.04],
+                              method="Nelder-Mead",
+                              options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 20000})
+    return sc.with_values({"estimation.tol": float(found.fun * (1 + 1e-6))})
+
+
+def scalar_metrics(m: Metrics) -> dict:
+    """The scalar entries of ``metrics.json`` (the feasibility report left out)."""
+    return {k: v for k, v in m.to_dict().items() if not isinstance(v, dict)}
+
+
+def _windows(r: SimulationResult, window: float) -> tuple[np.ndarray, np.ndarray]:
+    index = np.minimum((r.t // window).astype(int), int(round(r.t[-1] / window)) - 1)
+    count = index.max() + 1
+    err = np.zeros(count)
+    lam = np.zeros(count)
+    np.maximum.at(err, index, np.abs(r.tracking_error))
+    np.maximum.at(lam, index, np.max(np.abs(r.lambda_), axis=1))
+    return err, lam
+
+
+def _pair(scenario: Scenario, out: Path | None
+          ) -> tuple[tuple[SimulationResult, Metrics], tuple[SimulationResult, Metrics]]:
+    """The scenario with the compensator and without it, with one and the same estimate."""
+    paper = resolve_scenario(scenario)
+    off = scenario.with_values({"controller.auxiliary": False})
+    none = resolve_scenario(off, estimation=paper.controller.estimation) \
+        if paper.controller.estimation is not None else resolve_scenario(off)
+    runs = []
+    for problem, folder in ((paper, out), (none, out / "without-compensator" if out else None)):
+        result = run_problem(problem)
+        metrics = compute_metrics(result)
+        if folder is not None:
+            write_simulation(result, metrics, folder)
+        runs.append((result, metrics))
+    return runs[0], runs[1]
 
 
 def reproduce(out_dir: str | Path, *, repeats: int | None = None,
@@ -56,9 +150,10 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
     Parameters
     ----------
     out_dir : path
-        Output folder (created); one sub-folder per scenario.
+        Output folder (created); one sub-folder per scenario, each with a
+        ``without-compensator`` sub-folder.
     repeats : int, optional
-        Seeds R of the DE/PSO comparison; default ``estimation.repeats`` (30).
+        Seeds R of each DE/PSO comparison; default ``estimation.repeats`` (30).
     progress : callable, optional
         ``progress(done, total)`` after each comparison seed.
     """
@@ -67,134 +162,44 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
     comparison = compare_optimizers(scenarios["paper-motor"], repeats=repeats,
                                     progress=progress)
     write_comparison(comparison, out, seed=scenarios["paper-motor"].estimation.seed)
-    runs = {}
+    hard = harder_scenario()
+    harder = compare_optimizers(hard, repeats=repeats, progress=progress)
+    write_comparison(harder, out / "harder-identification", seed=hard.estimation.seed)
+    runs, without = {}, {}
     for name, scenario in scenarios.items():
-        result = run_problem(resolve_scenario(scenario))
-        metrics = compute_metrics(result)
-        write_simulation(result, metrics, out / name)
-        runs[name] = (result, metrics)
-    text = render_report(scenarios, runs, comparison)
+        runs[name], without[name] = _pair(scenario, out / name)
+        write_overlay({"Eq. 11 compensator (paper)": runs[name][0],
+                       "no compensator": without[name][0]},
+                      out / name / "compensation.png",
+                      title=f"{name}: with and without the Eq. 11 compensator")
+    long = scenarios["paper-motor"].with_values({"simulation.t_final": LONG_HORIZON})
+    (lp, _), (ln, _) = _pair(long, None)
+    horizon = LongHorizon(t_final=LONG_HORIZON, window=WINDOW, max_error={}, max_lambda={})
+    for key, r in (("paper", lp), ("none", ln)):
+        horizon.max_error[key], horizon.max_lambda[key] = _windows(r, WINDOW)
+    write_overlay({"Eq. 11 compensator (paper)": lp, "no compensator": ln},
+                  out / "paper-motor-long.png",
+                  title=f"paper-motor over {LONG_HORIZON:g} s, with and without Eq. 11")
+    summary = atomic_write_text(out / "summary.json", to_json(_summary(
+        runs, without, horizon, comparison, harder)))
+    text = render_report(scenarios, runs, without, horizon, comparison, harder)
     report = atomic_write_text(out / "REPORT.md", text)
-    return Reproduction(runs=runs, comparison=comparison, report=report)
+    return Reproduction(runs=runs, without=without, long_horizon=horizon,
+                        comparison=comparison, harder=harder, report=report, summary=summary)
 
 
-def _fmt(value: float | None, spec: str = ".4g") -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "never"
-    return format(value, spec)
-
-
-def render_report(scenarios: dict[str, Scenario],
-                  runs: dict[str, tuple[SimulationResult, Metrics]],
-                  comparison: Comparison) -> str:
-    """The text of REPORT.md."""
-    printed, feasible = (runs[n] for n in SCENARIOS)
-    lines = ["# Ma & Zhang (2017), Section 4, reproduced by smcde", ""]
-    v = versions()
-    lines += [f"smcde {v['smcde']}, Python {v['python']}, NumPy {v['numpy']}, SciPy "
-              f"{v['scipy']}, SymPy {v['sympy']}.", ""]
-    lines += _verdict_section(printed, feasible, comparison)
-    lines += _closed_loop_table(runs)
-    lines += _feasibility_section(runs)
-    lines += _estimation_section(runs, comparison)
-    for name, (result, _) in runs.items():
-        lines += [f"## Closed loop: {name}", "", scenarios[name].description, ""]
-        for fig, caption in FIGURES.items():
-            if (fig != "fig6_speed.png") or result.x.shape[1] > 1:
-                lines += [f"![{caption}]({name}/{fig})", ""]
-    lines += _choices_section(scenarios)
-    return "\n".join(lines) + "\n"
-
-
-def _verdict_section(printed, feasible, comparison: Comparison) -> list[str]:
-    (_, pm), (_, fm) = printed, feasible
-    s = comparison.summary()
-    de, pso = s["de"]["median_generations_to_threshold"], \
-        s["pso"]["median_generations_to_threshold"]
-    thr = f"J <= {comparison.threshold:g}"
-    if math.isnan(de) and math.isnan(pso):
-        speed = f"Neither DE nor PSO reached {thr} in the median run."
-    elif math.isnan(pso) or (not math.isnan(de) and de < pso):
-        factor = "" if math.isnan(pso) else f", {pso / max(de, 1):.1f} times fewer generations"
-        speed = (f"DE reached {thr} in a median of {_fmt(de)} generations, PSO in "
-                 f"{_fmt(pso)}: DE is faster here{factor}, as the paper says.")
-    elif math.isnan(de) or pso < de:
-        speed = (f"PSO reached {thr} in a median of {_fmt(pso)} generations, DE in "
-                 f"{_fmt(de)}: here PSO is faster, contrary to the paper's claim that DE "
-                 "converges much faster.")
-    else:
-        speed = f"DE and PSO reached {thr} in the same median number of generations ({de:g})."
-    return [
-        "## What the runs show", "",
-        f"- **The printed example cannot track.** {pm.feasibility.headline}",
-        f"  Measured: max |y - y_d| over the second half = "
-        f"{pm.max_abs_tracking_error_second_half:.3g} against mu = {pm.mu:g}; the input is "
-        f"saturated {100 * pm.saturated_fraction:.0f} % of the time. The paper's claim of "
-        "high-precision tracking does not hold for its own printed numbers.",
-        f"- **The feasible variant tracks.** With u_max = 0.5: max |y - y_d| over the second "
-        f"half = {fm.max_abs_tracking_error_second_half:.3g}, |y - y_d| <= mu from "
-        f"t = {_fmt(fm.time_to_accuracy)} s on.",
-        f"- **Estimation.** {speed}",
-        "",
-    ]
-
-
-def _closed_loop_table(runs) -> list[str]:
-    rows = ["| scenario | b | b_hat (DE) | J | feasible | rms error | max error, 2nd half | "
-            "time to mu | saturated | max abs lambda_1 |", "|---" * 10 + "|"]
-    for name, (result, m) in runs.items():
-        est = result.estimation
-        rows.append(
-            f"| {name} | {result.scenario.plant.b:g} | {result.b_hat:.10g} | "
-            f"{_fmt(est.fun if est else None, '.3g')} | "
-            f"{'yes' if m.feasibility.feasible else 'NO'} | {m.rms_tracking_error:.3g} | "
-            f"{m.max_abs_tracking_error_second_half:.3g} | {_fmt(m.time_to_accuracy)} | "
-            f"{100 * m.saturated_fraction:.1f} % | {m.max_abs_lambda_1:.3g} |")
-    return ["## Closed-loop metrics (Figures 4-7)", "", *rows, ""]
-
-
-def _feasibility_section(runs) -> list[str]:
-    lines = ["## Feasibility verdicts", ""]
-    for name, (_, m) in runs.items():
-        f = m.feasibility
-        lines += [f"- **{name}**: {f.verdict} (authority |b| u_max = {f.authority:.4g}, "
-                  f"D = {f.disturbance_bound:g}, peak required |u| = {f.peak_required_u:.4g}, "
-                  f"switching demand eta/|b_hat| = {f.switching_demand:.4g})"]
-    return [*lines, ""]
-
-
-def _estimation_section(runs, c: Comparison) -> list[str]:
-    s = c.summary()
-    lines = ["## Estimation of b: DE against PSO (Figure 3)", "",
-             f"Data: {c.data}. R = {c.repeats} seeds; for each seed DE and PSO start from the "
-             f"same initial population of NP = {c.population} and spend the same "
-             f"{s['de']['evaluations_per_run']:.0f} evaluations. Threshold: "
-             f"J <= {c.threshold:g}.", ""]
-    if c.lstsq is not None:
-        shown = ", ".join(f"{k} = {v:.12g}" for k, v in zip(c.names, c.lstsq))
-        lines += [f"Exact reference (closed-form least squares, J is linear in b): {shown}; "
-                  f"true: " + ", ".join(f"{k} = {v:g}" for k, v in zip(c.names,
-                                                                     c.true_values)), ""]
-    lines += ["| | DE | PSO |", "|---|---|---|"]
-    lines += [f"| {label} | {de} | {pso} |" for label, de, pso in comparison_rows(c)]
-    lines += ["", "![Figure 3: best J per generation, median and interquartile band]"
-              "(fig3_convergence.png)", ""]
-    for name, (result, _) in runs.items():
-        est = result.estimation
-        if est is not None:
-            lines.append(f"- {name}: DE (seed {est.settings['seed']}) b_hat = {est.x['b']:.12g}"
-                         f" against b = {result.scenario.plant.b:g}, J = {est.fun:.3g}, "
-                         f"{est.nfev} evaluations; {est.message}.")
-    return [*lines, ""]
-
-
-def _choices_section(scenarios: dict[str, Scenario]) -> list[str]:
-    lines = ["## Unprinted choices and why", ""]
-    seen = set()
-    for name, sc in scenarios.items():
-        for key, why in sc.notes.items():
-            if (key, why) in seen:
-                continue
-            seen.add((key, why))
-            lines.append(f"- `{key}` ({name}): {why}")
-    return [*lines, ""]
+def _summary(runs, without, horizon: LongHorizon, comparison: Comparison,
+             harder: Comparison) -> dict:
+    return {
+        "closed_loop": {name: {"paper": scalar_metrics(runs[name][1]),
+                               "none": scalar_metrics(without[name][1])} for name in runs},
+        "long_horizon": {"scenario": "paper-motor", "t_final": horizon.t_final,
+                         "window": horizon.window,
+                         "max_abs_tracking_error": {k: v.tolist()
+                                                    for k, v in horizon.max_error.items()},
+                         "max_abs_lambda": {k: v.tolist()
+                                            for k, v in horizon.max_lambda.items()}},
+        "estimation": {"figure3": comparison.summary(), "harder": harder.summary(),
+                       "harder_threshold": harder.threshold},
+        "versions": versions(),
+    }
