@@ -8,40 +8,32 @@ output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceb
 from __future__ import annotations
 
 import argparse
-import contextlib
-import shutil
 import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from .. import __version__
-from ..engine.cluster import cluster_client
 from ..engine.metrics import Metrics, compute_metrics
 from ..engine.simulate import run_problem
 from ..errors import DataError, ResumeError, ScenarioError, SmcdeError
 from ..estimation.comparison import compare_optimizers
 from ..estimation.estimate import estimate as smcde_estimate
 from ..estimation.pipeline import resolve_scenario
-from ..files import atomic_write_text, atomic_writer
+from ..files import atomic_write_text
 from ..model.feasibility import feasibility
 from ..reports.outputs import (
     OutputDirError,
     comparison_rows,
     prepare_out_dir,
-    to_json,
-    versions,
     write_comparison,
     write_estimation,
     write_simulation,
 )
 from ..reports.reproduce import reproduce
-from ..reports.study_plots import write_before_after, write_montecarlo_figures
 from ..scenario.load import builtin_scenarios, load_scenario
-from ..studies.montecarlo import montecarlo
-from ..studies.sampling import check_distinct, parse_vary
-from ..studies.tune import tune
 from .progress import terminal_progress
+from .studies import Interrupted, montecarlo_command, tune_command
 
 __all__ = ["main"]
 
@@ -161,10 +153,6 @@ def _explain(exc: SmcdeError) -> tuple[str, int]:
     return str(exc), 2 if isinstance(exc, (ScenarioError, DataError)) else 1
 
 
-class Interrupted(Exception):
-    """Ctrl-C or SIGTERM during a long run; the message says where the partial results are."""
-
-
 def _terminate_as_interrupt():
     """Make SIGTERM behave like Ctrl-C (KeyboardInterrupt) while a command runs."""
     def handler(signum, frame):
@@ -173,17 +161,6 @@ def _terminate_as_interrupt():
         return signal.signal(signal.SIGTERM, handler)
     except ValueError:  # not in the main thread (e.g. called from a worker thread)
         return None
-
-
-@contextlib.contextmanager
-def _keep_partial(partial: Path, what: str):
-    """Turn an interrupt into Interrupted with the folder of the partial results."""
-    try:
-        yield
-    except KeyboardInterrupt:
-        count = len(list(partial.glob("*.npz"))) if partial.is_dir() else 0
-        raise Interrupted(f"{count} completed {what} kept in {partial}; run the same command "
-                          "with --resume to continue") from None
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -286,88 +263,6 @@ def _comparison_table(c) -> str:
     return head + "\n" + "\n".join(f"{a:<{width}}  {b:>12}  {d:>12}" for a, b, d in rows)
 
 
-@contextlib.contextmanager
-def _where(args: argparse.Namespace):
-    """None (this machine), or a Dask client for --scheduler / --workers."""
-    if args.scheduler is None and args.workers is None:
-        yield None
-        return
-    with cluster_client(args.scheduler, args.workers) as client:
-        yield client
-
-
-def _montecarlo(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
-    if args.samples < 1:
-        raise ScenarioError(f"--samples = {args.samples}: expected a positive integer")
-    if not args.vary:
-        raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
-    dists = [parse_vary(v, source="--vary") for v in args.vary]
-    check_distinct(dists, "--vary")
-    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-montecarlo",
-                          force=args.force or args.resume)
-    partial = out / "partial"
-    with _keep_partial(partial, "chunks of variants"), _where(args) as client:
-        result = montecarlo(scenario, dists, args.samples, rng=args.seed,
-                            workers=args.threads, scheduler=client,
-                            progress=terminal_progress("variants"),
-                            checkpoint_dir=partial, resume=args.resume)
-    atomic_write_text(out / "scenario.toml", result.batch.scenario.to_toml())
-    result.write_csv(out / "variants.csv")
-    atomic_write_text(out / "summary.json", to_json({**result.summary(),
-                                                     "versions": versions()}))
-    write_montecarlo_figures(result, out)
-    q = result.quantiles()
-    print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
-          f"seed {args.seed}")
-    diverged = int(result.batch.metrics["diverged"].sum())
-    print(f"success rate (|y - y_d| <= mu = {scenario.reference.mu:g} over the second half): "
-          f"{100 * result.success_rate:.1f} %; diverged: {diverged}")
-    for name in ("max_abs_tracking_error_second_half", "rms_tracking_error",
-                 "time_to_accuracy", "saturated_fraction", "control_total_variation"):
-        row = q[name]
-        if row:
-            print(f"  {name:36s} " + "  ".join(f"{k} {v:.4g}" for k, v in row.items()))
-    _remove(partial)
-    print(f"\nwrote {out}/ (variants.csv, summary.json, histograms.png, worst_cases.png, "
-          "scenario.toml)")
-    return 0
-
-
-def _tune(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
-    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-tune",
-                          force=args.force or args.resume)
-    partial = out / "partial"
-    with _keep_partial(partial, "generation state"), _where(args) as client:
-        result = tune(scenario, workers=args.threads, scheduler=client,
-                      progress=terminal_progress("generations"), checkpoint_dir=partial,
-                      resume=args.resume)
-    atomic_write_text(out / "scenario.toml", scenario.to_toml())
-    atomic_write_text(out / "tuned.toml", result.scenario.to_toml())
-    atomic_write_text(out / "tune.json", to_json({**result.to_dict(), "versions": versions()}))
-    with atomic_writer(out / "tune_history.csv") as handle:
-        handle.write("generation,best_cost\n")
-        for g, value in enumerate(result.history):
-            handle.write(f"{g},{value:.17g}\n")
-    write_before_after(result, out / "before_after.png")
-    print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
-          f"{result.nit} generations, {result.nfev} closed-loop runs")
-    for name, value in result.x.items():
-        before = getattr(scenario.controller, name)
-        print(f"  {name:16s} {before} -> {value}")
-    print(f"message  {result.message}")
-    _remove(partial)
-    print(f"\nwrote {out}/ (tuned.toml, tune.json, tune_history.csv, before_after.png, "
-          "scenario.toml)")
-    return 0
-
-
-def _remove(partial: Path) -> None:
-    """The final outputs hold everything: the partial results can go."""
-    shutil.rmtree(partial, ignore_errors=True)
-
-
 def _scenarios(args: argparse.Namespace) -> int:
     for name, description in builtin_scenarios().items():
         print(f"{name:22s} {description}")
@@ -392,5 +287,5 @@ def _table(name: str, m: Metrics) -> str:
 
 
 _COMMANDS = {"simulate": _simulate, "feasibility": _feasibility, "estimate": _estimate,
-             "compare": _compare, "reproduce": _reproduce, "montecarlo": _montecarlo,
-             "tune": _tune, "scenarios": _scenarios}
+             "compare": _compare, "reproduce": _reproduce, "montecarlo": montecarlo_command,
+             "tune": tune_command, "scenarios": _scenarios}

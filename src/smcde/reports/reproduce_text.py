@@ -179,7 +179,7 @@ def _estimation_section(runs, c: Comparison, harder: Comparison) -> list[str]:
         if est is not None:
             lines.append(f"- {name}: DE (seed {est.settings['seed']}) b_hat = {est.x['b']:.12g}"
                          f" against b = {result.scenario.plant.b:g}, J = {est.fun:.3g}, "
-                         f"{est.nfev} evaluations; {est.message}.")
+                         f"{est.nfev} evaluations; {'; '.join(est.message.splitlines())}.")
     return [*lines, ""]
 
 

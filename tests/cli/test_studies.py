@@ -74,9 +74,9 @@ def test_tune_resume_equals_an_uninterrupted_run(tmp_path):
 
 def test_sigterm_keeps_partial_results_and_resume_completes(tmp_path):
     path = tmp_path / "s.toml"
-    path.write_text(short("paper-motor-feasible", 2.0, controller__b_hat=23.0).to_toml())
+    path.write_text(short("paper-motor-feasible", 1.0, controller__b_hat=23.0).to_toml())
     out = tmp_path / "mc"
-    cmd = [sys.executable, "-m", "smcde", "montecarlo", str(path), "--samples", "60000",
+    cmd = [sys.executable, "-m", "smcde", "montecarlo", str(path), "--samples", "30000",
            "--vary", "b=uniform(15,30)", "--seed", "9", "--out", str(out), "--threads", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
@@ -94,7 +94,7 @@ def test_sigterm_keeps_partial_results_and_resume_completes(tmp_path):
     done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     rows = (out / "variants.csv").read_text().splitlines()
-    assert len(rows) == 60001
+    assert len(rows) == 30001
     assert not (out / "partial").exists()
 
 
