@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 
@@ -117,6 +118,8 @@ def test_report_states_the_compensator_comparison_and_the_kind_of_problem(reprod
     out, _ = reproduced
     text = (out / "REPORT.md").read_text()
     assert "paper-motor: Eq. 11 on / off." in text
+    assert re.search(r"\| paper-motor \| max_abs_tracking_error_second_half \| 2\.0\d* \| "
+                     r"0\.51\d* \| off \|", text)
     assert "J is quadratic in the parameters here (one unknown" in text
     assert "Two unknowns (b and tau of liu-motor" in text
     assert "forced by the limit, not by the controller" not in text

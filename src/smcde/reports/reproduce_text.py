@@ -33,6 +33,7 @@ def render_report(scenarios: dict[str, Scenario], runs: dict[str, Run],
               f"{v['scipy']}, SymPy {v['sympy']}.", ""]
     lines += _findings(runs, without, horizon, comparison, harder, names)
     lines += _closed_loop_table(runs, without)
+    lines += _better_table(runs, without)
     lines += _feasibility_section(runs)
     lines += _estimation_section(runs, comparison, harder)
     for name, (result, _) in runs.items():
@@ -140,6 +141,31 @@ def _closed_loop_table(runs, without) -> list[str]:
             "All else equal: the same plant, gains, sampling and estimate b_hat; \"off\" is "
             "`controller.auxiliary = false` (plain sliding-mode control with saturation).",
             "", *rows, ""]
+
+
+#: Metrics compared with and without the compensator (smaller is better for each).
+COMPARED = ("rms_tracking_error", "max_abs_tracking_error", "rms_tracking_error_second_half",
+            "max_abs_tracking_error_second_half", "time_to_accuracy", "saturated_fraction",
+            "control_total_variation")
+
+
+def _better(a: float | None, b: float | None) -> str:
+    if a is None and b is None:
+        return "neither settles"
+    if a is None or b is None:
+        return "off" if a is None else "on"
+    return "on" if a < b else ("off" if b < a else "equal")
+
+
+def _better_table(runs, without) -> list[str]:
+    rows = ["| scenario | metric | Eq. 11 on | off | better |", "|---|---|---|---|---|"]
+    for name in runs:
+        on, off = runs[name][1], without[name][1]
+        for key in COMPARED:
+            a, b = getattr(on, key), getattr(off, key)
+            rows.append(f"| {name} | {key} | {_fmt(a)} | {_fmt(b)} | {_better(a, b)} |")
+    return ["### Which is better, metric by metric (smaller is better; time to mu: "
+            "earlier is better, never is worst)", "", *rows, ""]
 
 
 def _feasibility_section(runs) -> list[str]:
