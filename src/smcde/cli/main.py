@@ -8,6 +8,7 @@ output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceb
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -32,6 +33,7 @@ from ..reports.outputs import (
 )
 from ..reports.reproduce import reproduce
 from ..scenario.load import builtin_scenarios, load_scenario
+from .options import UNEXPECTED, at_least, default_out, unexpected
 from .progress import terminal_progress
 from .studies import Interrupted, montecarlo_command, tune_command
 
@@ -69,7 +71,8 @@ def _parser() -> argparse.ArgumentParser:
 
     cmp_ = sub.add_parser("compare", help="DE against PSO over R seeds (Figure 3)")
     cmp_.add_argument("scenario", help="a scenario TOML file or a built-in name")
-    cmp_.add_argument("--repeats", type=int, default=None, help="R (default estimation.repeats)")
+    cmp_.add_argument("--repeats", type=at_least(1), default=None,
+                      help="R >= 1 (default estimation.repeats)")
     cmp_.add_argument("--out", type=Path, default=None,
                       help="output folder (default: smcde-out/<name>-compare)")
     cmp_.add_argument("--force", action="store_true", help="write into a non-empty folder")
@@ -77,16 +80,17 @@ def _parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="the paper's Section 4 end to end, with REPORT.md")
     rep.add_argument("--out", type=Path, default=Path("smcde-out/reproduce"),
                      help="output folder (default: smcde-out/reproduce)")
-    rep.add_argument("--repeats", type=int, default=None,
-                     help="seeds of the DE/PSO comparison (default 30)")
+    rep.add_argument("--repeats", type=at_least(1), default=None,
+                     help="seeds of the DE/PSO comparison, >= 1 (default 30)")
     rep.add_argument("--force", action="store_true", help="write into a non-empty folder")
 
     mc = sub.add_parser("montecarlo", help="robustness over sampled plants and gains")
     mc.add_argument("scenario", help="a scenario TOML file or a built-in name")
-    mc.add_argument("--samples", type=int, required=True, help="number of variants N")
+    mc.add_argument("--samples", type=at_least(1), required=True,
+                    help="number of variants N >= 1")
     mc.add_argument("--vary", action="append", default=[], metavar="KEY=DIST(a,b)",
                     help="e.g. b=uniform(15,30), u_max=normal(0.43,0.02); repeatable")
-    mc.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    mc.add_argument("--seed", type=at_least(0), default=0, help="sampling seed >= 0 (default 0)")
     _add_common(mc, "montecarlo")
     _add_resume(mc)
 
@@ -108,13 +112,13 @@ def _add_common(p: argparse.ArgumentParser, suffix: str) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: smcde-out/<name>-{suffix})")
     p.add_argument("--force", action="store_true", help="write into a non-empty folder")
-    p.add_argument("--threads", type=int, default=None,
-                   help="threads on this machine (default: all cores)")
+    p.add_argument("--threads", type=at_least(1), default=None,
+                   help="threads on this machine, >= 1 (default: all cores)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on a Dask distributed scheduler, e.g. tcp://host:8786")
-    where.add_argument("--workers", type=int, default=None,
-                       help="run on an in-process Dask LocalCluster with N workers")
+    where.add_argument("--workers", type=at_least(1), default=None,
+                       help="run on an in-process Dask LocalCluster with N >= 1 workers")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -123,7 +127,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     previous = _terminate_as_interrupt()
     try:
-        return _COMMANDS[args.command](args)
+        status = _COMMANDS[args.command](args)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return status
+    except BrokenPipeError:  # `smcde ... | head`: the reader has all it wants
+        _silence_stdout()
+        return 0
     except Interrupted as exc:
         print(f"interrupted: {exc}", file=sys.stderr)
         return 130
@@ -136,6 +145,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         message, status = _explain(exc)
         print(f"error: {message}", file=sys.stderr)
         return status
+    except UNEXPECTED as exc:  # bad input that reached a library or the system unchecked
+        if args.debug:
+            raise
+        message, status = unexpected(exc)
+        print(f"error: {message}", file=sys.stderr)
+        return status
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -146,11 +161,21 @@ def _explain(exc: SmcdeError) -> tuple[str, int]:
     if isinstance(exc, ResumeError):
         return f"{exc}; run without --resume to start afresh", 2
     if isinstance(exc, OutputDirError):
-        what = ("exists and is not a folder" if exc.reason == "not a folder" else
-                "folder is not empty; pass --force to overwrite its files, or choose another "
-                "folder")
+        what = {"not a folder": "exists and is not a folder",
+                "not writable": f"cannot be created or written to ({exc.detail})"}.get(
+            exc.reason, "folder is not empty; pass --force to overwrite its files, or choose "
+                        "another folder")
         return f"--out {exc.path}: {what}", 2
     return str(exc), 2 if isinstance(exc, (ScenarioError, DataError)) else 1
+
+
+def _silence_stdout() -> None:
+    """Point stdout at devnull so the interpreter's final flush does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout is not a real file (tests)
+        pass
 
 
 def _terminate_as_interrupt():
@@ -165,7 +190,7 @@ def _terminate_as_interrupt():
 
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    out = prepare_out_dir(args.out or Path("smcde-out") / scenario.name, force=args.force)
+    out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
     result = run_problem(resolve_scenario(scenario))
     metrics = compute_metrics(result)
     write_simulation(result, metrics, out)
@@ -196,7 +221,7 @@ def _feasibility(args: argparse.Namespace) -> int:
 
 def _estimate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-estimate",
+    out = prepare_out_dir(args.out or default_out(scenario.name, "estimate"),
                           force=args.force)
     result = smcde_estimate(scenario, data=args.data, method=args.method)
     atomic_write_text(out / "scenario.toml", scenario.to_toml())
@@ -220,7 +245,7 @@ def _estimate(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-compare",
+    out = prepare_out_dir(args.out or default_out(scenario.name, "compare"),
                           force=args.force)
     comparison = compare_optimizers(scenario, repeats=args.repeats,
                                     progress=terminal_progress("seeds"))

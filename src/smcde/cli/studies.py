@@ -16,6 +16,7 @@ from ..scenario.load import load_scenario
 from ..studies.montecarlo import montecarlo
 from ..studies.sampling import check_distinct, parse_vary
 from ..studies.tune import tune
+from .options import default_out
 from .progress import terminal_progress
 
 __all__ = ["Interrupted", "montecarlo_command", "tune_command"]
@@ -48,13 +49,11 @@ def _where(args: argparse.Namespace):
 
 def montecarlo_command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    if args.samples < 1:
-        raise ScenarioError(f"--samples = {args.samples}: expected a positive integer")
     if not args.vary:
         raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
     dists = [parse_vary(v, source="--vary") for v in args.vary]
     check_distinct(dists, "--vary")
-    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-montecarlo",
+    out = prepare_out_dir(args.out or default_out(scenario.name, "montecarlo"),
                           force=args.force or args.resume)
     partial = out / "partial"
     with _keep_partial(partial, "chunks of variants"), _where(args) as client:
@@ -86,7 +85,7 @@ def montecarlo_command(args: argparse.Namespace) -> int:
 
 def tune_command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    out = prepare_out_dir(args.out or Path("smcde-out") / f"{scenario.name}-tune",
+    out = prepare_out_dir(args.out or default_out(scenario.name, "tune"),
                           force=args.force or args.resume)
     partial = out / "partial"
     with _keep_partial(partial, "generation state"), _where(args) as client:

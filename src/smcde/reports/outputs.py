@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
+import tempfile
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -40,31 +42,51 @@ _PACKAGES = ("smcde", "numpy", "scipy", "sympy", "matplotlib")
 
 
 class OutputDirError(SmcdeError, FileExistsError):
-    """The output folder exists and is not empty (and ``force`` was not given), or is a file.
+    """The output folder exists and is not empty (and ``force`` was not given), is a file,
+    or cannot be created or written to.
 
     Attributes
     ----------
     path : Path
     reason : str
-        ``"not a folder"`` or ``"not empty"``.
+        ``"not a folder"``, ``"not empty"`` or ``"not writable"``.
+    detail : str
+        For ``"not writable"``: the operating system's reason (e.g. ``Permission denied``).
     """
 
-    def __init__(self, path: Path, reason: str):
-        self.path, self.reason = Path(path), reason
-        what = ("exists and is not a folder" if reason == "not a folder" else
-                "folder is not empty; overwrite its files with force=True, or choose another "
-                "folder")
+    def __init__(self, path: Path, reason: str, detail: str = ""):
+        self.path, self.reason, self.detail = Path(path), reason, detail
+        what = {"not a folder": "exists and is not a folder",
+                "not writable": f"cannot be created or written to ({detail})"}.get(
+            reason, "folder is not empty; overwrite its files with force=True, or choose "
+                    "another folder")
         super().__init__(f"output folder {path}: {what}")
 
 
 def prepare_out_dir(path: str | Path, *, force: bool = False) -> Path:
-    """Create ``path``; refuse a non-empty existing folder unless ``force``."""
+    """Create ``path``; refuse a non-empty existing folder unless ``force``.
+
+    The folder is created and a temporary file written to it and removed, so that a
+    folder that cannot be written fails here, before a long run, not after it.
+
+    Raises
+    ------
+    OutputDirError
+        ``reason`` ``"not a folder"``, ``"not empty"`` or ``"not writable"``.
+    """
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise OutputDirError(out, "not a folder")
     if out.is_dir() and any(out.iterdir()) and not force:
         raise OutputDirError(out, "not empty")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        handle, probe = tempfile.mkstemp(prefix=".smcde-write-test-", dir=out)
+        os.close(handle)
+        os.unlink(probe)
+    except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
+        raise OutputDirError(out, "not writable",
+                             getattr(exc, "strerror", None) or str(exc)) from exc
     return out
 
 

@@ -1,0 +1,78 @@
+"""Helpers of the command line: range-checked integer options, default output folders,
+and the one-line message of an error that is not an :class:`~smcde.errors.SmcdeError`."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+__all__ = ["DEFAULT_ROOT", "at_least", "default_out", "folder_name", "unexpected"]
+
+#: Where the default output folders go; nothing derived from a scenario leaves it.
+DEFAULT_ROOT = Path("smcde-out")
+
+_MAX_NAME = 80
+_UNSAFE = re.compile(r"[^A-Za-z0-9._-]")
+
+
+def at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse ``type=``: an integer >= ``minimum``, else argparse's usage error (exit 2).
+
+    argparse prefixes the message with the flag: ``argument --repeats: expected an
+    integer >= 1, got '0'``.
+    """
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected an integer >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+        return value
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def folder_name(name: str) -> str:
+    """A single safe path component derived from a scenario name.
+
+    Keeps ``[A-Za-z0-9._-]`` and replaces every other character (separators, NUL,
+    newlines, spaces, non-ASCII) by ``_``; strips leading dots (no ``..``, no hidden
+    folder); caps the length at 80; an empty result becomes ``"unnamed"``.
+
+    Examples
+    --------
+    >>> folder_name("../../../trav")
+    '_.._.._trav'
+    >>> folder_name("..")
+    'unnamed'
+    """
+    safe = _UNSAFE.sub("_", str(name)).lstrip(".")[:_MAX_NAME]
+    return safe or "unnamed"
+
+
+def default_out(scenario_name: str, suffix: str = "") -> Path:
+    """``smcde-out/<safe name>[-suffix]``: always one folder directly inside ``smcde-out``."""
+    return DEFAULT_ROOT / (folder_name(scenario_name) + (f"-{suffix}" if suffix else ""))
+
+
+#: Errors that bad input can still cause below smcde's own checks (exit 2); anything
+#: else in :data:`UNEXPECTED` is a failed run (exit 1).
+_INPUT_LIKE = (OSError, UnicodeError, csv.Error, RecursionError, ValueError, OverflowError)
+UNEXPECTED = (*_INPUT_LIKE, MemoryError)
+
+
+def unexpected(exc: BaseException) -> tuple[str, int]:
+    """One line ``<class>: <message>`` and the exit status of an error smcde did not name."""
+    text = " ".join(str(exc).split())  # one line, whatever the message holds
+    if len(text) > 300:
+        text = text[:297] + "..."
+    kind = type(exc)
+    module = kind.__module__.lstrip("_")  # _csv.Error -> csv.Error
+    name = kind.__name__ if module == "builtins" else f"{module}.{kind.__name__}"
+    status = 2 if isinstance(exc, _INPUT_LIKE) else 1
+    return (f"{name}: {text}" if text else name), status

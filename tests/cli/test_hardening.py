@@ -1,0 +1,208 @@
+"""The command line under hostile input: folders it writes, option ranges, errors that
+smcde does not name, and a closed stdout (``smcde ... | head``)."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from smcde.cli import main
+from smcde.cli.options import default_out, folder_name, unexpected
+from smcde.reports.outputs import OutputDirError, prepare_out_dir
+
+from .test_main import THIRD_ORDER
+
+cli_main = importlib.import_module("smcde.cli.main")  # smcde.cli.main is also the function
+
+
+def _scenario(path, name="my-third-order", *, simulation="t_final = 0.1"):
+    """THIRD_ORDER with another name (TOML basic string: JSON escapes are valid TOML)."""
+    text = THIRD_ORDER.replace('name = "my-third-order"', f"name = {json.dumps(name)}")
+    text = text.replace("t_final = 2.0", simulation)
+    path.write_text(text)
+    return path
+
+
+def _tree(root):
+    return {p.relative_to(root).as_posix() for p in root.rglob("*")}
+
+
+@pytest.mark.filterwarnings("ignore:Glyph")  # the NUL in the figure titles
+@pytest.mark.parametrize("name", ["../../../trav", "ABSOLUTE", "a\x00b\nc", "..", "x" * 300],
+                         ids=["dotdot", "absolute", "nul-newline", "only-dots", "long"])
+def test_default_folder_stays_inside_smcde_out(tmp_path, monkeypatch, capsys, name):
+    if name == "ABSOLUTE":
+        name = str(tmp_path / "elsewhere")
+    path = _scenario(tmp_path / "scenario.toml", name)
+    cwd = tmp_path / "a" / "b" / "c"  # "../../../" from here would land in tmp_path
+    cwd.mkdir(parents=True)
+    monkeypatch.chdir(cwd)
+    before, parent_before = _tree(tmp_path), set(os.listdir(tmp_path.parent))
+    assert main(["simulate", str(path)]) == 0, capsys.readouterr().err
+    new = _tree(tmp_path) - before
+    assert new and all(p.startswith("a/b/c/smcde-out") for p in new), sorted(new)
+    folders = os.listdir(cwd / "smcde-out")
+    assert len(folders) == 1 and len(folders[0]) <= 80
+    assert (cwd / "smcde-out" / folders[0] / "metrics.json").is_file()
+    assert set(os.listdir(tmp_path.parent)) == parent_before
+
+
+@pytest.mark.parametrize(("name", "suffix", "expected"), [
+    ("../../../trav", "", "smcde-out/_.._.._trav"),
+    ("/etc/passwd", "tune", "smcde-out/_etc_passwd-tune"),
+    ("", "estimate", "smcde-out/unnamed-estimate"),
+    ("..", "", "smcde-out/unnamed"),
+    ("paper-motor", "compare", "smcde-out/paper-motor-compare"),
+    ("mötor 1", "", "smcde-out/m_tor_1"),
+], ids=["dotdot", "absolute", "empty", "only-dots", "plain", "non-ascii"])
+def test_default_out(name, suffix, expected):
+    assert default_out(name, suffix).as_posix() == expected
+
+
+def test_folder_name_is_bounded():
+    assert len(folder_name("y" * 1000)) == 80
+
+
+def _no_run(*args, **kwargs):
+    raise AssertionError("the run started although --out cannot be written")
+
+
+def test_out_under_a_file_fails_before_the_run(tmp_path, monkeypatch, capsys):
+    """A folder below a file cannot be created, by root either (CI runs as root)."""
+    path = _scenario(tmp_path / "s.toml")
+    (tmp_path / "file").write_text("x")
+    monkeypatch.setattr(cli_main, "run_problem", _no_run)
+    assert main(["simulate", str(path), "--out", str(tmp_path / "file" / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot be created or written to" in err, err
+    assert err.startswith(f"error: --out {tmp_path / 'file' / 'sub'}")
+
+
+def test_read_only_out_fails_before_the_run(tmp_path, monkeypatch, capsys):
+    path = _scenario(tmp_path / "s.toml")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if os.access(locked, os.W_OK):
+            pytest.skip("this user (root?) can write to a read-only folder")
+        monkeypatch.setattr(cli_main, "run_problem", _no_run)
+        assert main(["simulate", str(path), "--out", str(locked / "out")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Permission denied" in err, err
+    finally:
+        locked.chmod(0o700)
+
+
+def test_prepare_out_dir_leaves_no_probe(tmp_path):
+    out = prepare_out_dir(tmp_path / "new" / "out")
+    assert out.is_dir() and list(out.iterdir()) == []
+    (tmp_path / "f").write_text("")
+    with pytest.raises(OutputDirError, match="cannot be created or written to") as info:
+        prepare_out_dir(tmp_path / "f" / "x")
+    assert info.value.reason == "not writable"
+
+
+MC = ["montecarlo", "paper-motor", "--samples", "1", "--vary", "b=uniform(15,30)"]
+
+
+@pytest.mark.parametrize(("argv", "flag", "minimum"), [
+    (MC + ["--seed", "-1"], "--seed", 0),
+    (["compare", "paper-motor", "--repeats", "0"], "--repeats", 1),
+    (["compare", "paper-motor", "--repeats", "-2"], "--repeats", 1),
+    (["reproduce", "--repeats", "0"], "--repeats", 1),
+    (["tune", "paper-motor", "--workers", "0"], "--workers", 1),
+    (MC + ["--workers", "0"], "--workers", 1),
+    (["montecarlo", "paper-motor", "--samples", "0", "--vary", "b=uniform(15,30)"],
+     "--samples", 1),
+    (["tune", "paper-motor", "--threads", "0"], "--threads", 1),
+    (MC + ["--threads", "two"], "--threads", 1),
+], ids=["seed-1", "repeats0", "repeats-2", "reproduce-repeats0", "tune-workers0",
+        "mc-workers0", "samples0", "threads0", "threads-text"])
+def test_numeric_options_are_range_checked(argv, flag, minimum, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"error: argument {flag}: expected an integer >= {minimum}, got" in err, err
+
+
+@pytest.mark.parametrize("simulation", ["t_final = 2.0\nsample_time = 5e-324",
+                                        "t_final = 1e308"], ids=["tiny-step", "huge-t-final"])
+def test_overflowing_times_exit_2_in_one_line(tmp_path, capsys, simulation):
+    path = _scenario(tmp_path / "s.toml", simulation=simulation)
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1
+    assert err.startswith("error: OverflowError: "), err
+    with pytest.raises(OverflowError):
+        main(["--debug", "simulate", str(path), "--out", str(tmp_path / "o2")])
+
+
+def test_deeply_nested_array_exits_2(tmp_path, capsys):
+    path = tmp_path / "deep.toml"
+    path.write_text(THIRD_ORDER.replace("c = [16.0, 8.0, 1.0]",
+                                        "c = " + "[" * 50_000 + "]" * 50_000))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: RecursionError: ") and err.count("\n") == 1, err
+
+
+def test_huge_csv_field_exits_2(tmp_path, capsys):
+    data = tmp_path / "big.csv"
+    data.write_text("t,u,y\n" + "1" * 140_000 + ",1,1\n")
+    assert main(["estimate", "liu-motor", "--data", str(data), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: csv.Error: field larger than field limit"), err
+
+
+def test_memory_error_is_a_failed_run(tmp_path, monkeypatch, capsys):
+    def exhausted(*args, **kwargs):
+        raise MemoryError("Unable to allocate 8 TiB")
+    monkeypatch.setattr(cli_main, "run_problem", exhausted)
+    path = _scenario(tmp_path / "s.toml")
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 1
+    assert capsys.readouterr().err == "error: MemoryError: Unable to allocate 8 TiB\n"
+
+
+def test_unexpected_message_is_one_bounded_line():
+    message, status = unexpected(ValueError("first\nsecond " + "z" * 1000))
+    assert status == 2 and "\n" not in message and len(message) < 320
+    assert message.startswith("ValueError: first second z")
+
+
+def _closed_pipe_run(command, env):
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader has gone before the first byte: every write fails
+    try:
+        return subprocess.run(command, stdout=write_end, stderr=subprocess.PIPE, text=True,
+                              timeout=120, env=env)
+    finally:
+        os.close(write_end)
+
+
+@pytest.mark.parametrize("how", ["script-buffered", "python-m-unbuffered"])
+def test_closed_stdout_exits_quietly(how):
+    """``smcde scenarios | head``: a reader that has gone is not an error.
+
+    Buffered, the error shows at the final flush; unbuffered, at the first print.
+    """
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    if how == "script-buffered":
+        exe = shutil.which("smcde")
+        if exe is None:
+            pytest.skip("the console script is not installed")
+        command = [exe, "scenarios"]
+    else:
+        env["PYTHONUNBUFFERED"] = "1"
+        command = [sys.executable, "-m", "smcde", "scenarios"]
+    done = _closed_pipe_run(command, env)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr
+    assert done.stderr == ""
