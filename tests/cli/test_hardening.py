@@ -3,6 +3,7 @@ smcde does not name, and a closed stdout (``smcde ... | head``)."""
 
 from __future__ import annotations
 
+import csv
 import importlib
 import json
 import os
@@ -133,15 +134,18 @@ def test_numeric_options_are_range_checked(argv, flag, minimum, capsys):
     assert f"error: argument {flag}: expected an integer >= {minimum}, got" in err, err
 
 
+# The three below fail below smcde's own checks today (schema.py's round(inf), the TOML
+# parser's recursion, the csv module's field limit): main() maps them to one line and exit 2.
+# A later check in the scenario or data layer may name them as SmcdeError instead: the
+# assertions hold either way.
 @pytest.mark.parametrize("simulation", ["t_final = 2.0\nsample_time = 5e-324",
                                         "t_final = 1e308"], ids=["tiny-step", "huge-t-final"])
-def test_overflowing_times_exit_2_in_one_line(tmp_path, capsys, simulation):
+def test_overflowing_times_exit_2(tmp_path, capsys, simulation):
     path = _scenario(tmp_path / "s.toml", simulation=simulation)
     assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "Traceback" not in err and err.count("\n") == 1
-    assert err.startswith("error: OverflowError: "), err
-    with pytest.raises(OverflowError):
+    assert err.startswith("error: ") and "Traceback" not in err, err
+    with pytest.raises((OverflowError, ValueError)):
         main(["--debug", "simulate", str(path), "--out", str(tmp_path / "o2")])
 
 
@@ -151,7 +155,7 @@ def test_deeply_nested_array_exits_2(tmp_path, capsys):
                                         "c = " + "[" * 50_000 + "]" * 50_000))
     assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: RecursionError: ") and err.count("\n") == 1, err
+    assert err.startswith("error: ") and "Traceback" not in err, err
 
 
 def test_huge_csv_field_exits_2(tmp_path, capsys):
@@ -159,16 +163,33 @@ def test_huge_csv_field_exits_2(tmp_path, capsys):
     data.write_text("t,u,y\n" + "1" * 140_000 + ",1,1\n")
     assert main(["estimate", "liu-motor", "--data", str(data), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: csv.Error: field larger than field limit"), err
+    assert err.startswith("error: ") and "field" in err and "Traceback" not in err, err
 
 
-def test_memory_error_is_a_failed_run(tmp_path, monkeypatch, capsys):
-    def exhausted(*args, **kwargs):
-        raise MemoryError("Unable to allocate 8 TiB")
-    monkeypatch.setattr(cli_main, "run_problem", exhausted)
+@pytest.mark.parametrize(("exc", "line", "status"), [
+    (OverflowError("cannot convert float infinity to integer"),
+     "error: OverflowError: cannot convert float infinity to integer", 2),
+    (RecursionError("maximum recursion depth exceeded"),
+     "error: RecursionError: maximum recursion depth exceeded", 2),
+    (csv.Error("field larger than field limit (131072)"),
+     "error: csv.Error: field larger than field limit (131072)", 2),
+    (UnicodeDecodeError("utf-8", b"\xff", 0, 1, "invalid start byte"),
+     "error: UnicodeDecodeError: 'utf-8' codec can't decode byte 0xff in position 0: "
+     "invalid start byte", 2),
+    (PermissionError(13, "Permission denied"),
+     "error: PermissionError: [Errno 13] Permission denied", 2),
+    (ValueError("a\nb"), "error: ValueError: a b", 2),
+    (MemoryError("Unable to allocate 8 TiB"), "error: MemoryError: Unable to allocate 8 TiB", 1),
+], ids=["overflow", "recursion", "csv", "unicode", "permission", "value", "memory"])
+def test_unexpected_errors_are_one_line(tmp_path, monkeypatch, capsys, exc, line, status):
+    def fail(*args, **kwargs):
+        raise exc
+    monkeypatch.setattr(cli_main, "run_problem", fail)
     path = _scenario(tmp_path / "s.toml")
-    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 1
-    assert capsys.readouterr().err == "error: MemoryError: Unable to allocate 8 TiB\n"
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == status
+    assert capsys.readouterr().err == line + "\n"
+    with pytest.raises(type(exc)):
+        main(["--debug", "simulate", str(path), "--out", str(tmp_path / "o"), "--force"])
 
 
 def test_unexpected_message_is_one_bounded_line():
