@@ -25,7 +25,6 @@ both built on it, so the model is written once.
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -34,7 +33,7 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from ..errors import DataError, ScenarioError
-from ..model.plant import Plant
+from ..model.plant import Plant, substitute
 from ..scenario.spec import Scenario
 from .identification import (
     EquationErrorData,
@@ -257,23 +256,51 @@ def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
 def _linear_parts(plant: Plant, data: EquationErrorData, names: tuple[str, ...],
                   free: list[str], b_known: float
                   ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Offset and regressors if f(x, t; theta) + b u is linear in theta, else (.., None)."""
+    """Offset and regressors if f(x, t; theta) + b u is linear in theta, else (.., None).
+
+    The test is bounded in time (no ``sp.simplify`` of user input, which never ends on
+    e.g. sin(a*x1 + cos(a*x2 + ...))). f is linear in theta iff every first derivative
+    df/dtheta_k is free of theta. SymPy's automatic canonical form decides most cases
+    by the free symbols alone; when a derivative still contains theta symbolically
+    (a cancellation SymPy did not make), it is evaluated on (at most 200 of) the data
+    at three pseudo-random theta around the declared values (fixed seed): equal
+    columns (relative 1e-9) mean linear. A nonlinearity below that tolerance over the
+    data is treated as linear.
+    """
     known = {k: v for k, v in plant.values.items() if k not in free}
     expr = plant.f_at(known)
     syms = {k: sp.Symbol(k, real=True) for k in free}
-    if any(sp.simplify(sp.diff(expr, syms[a], syms[b])) != 0
-           for a, b in itertools.combinations_with_replacement(free, 2)):
-        return np.zeros_like(data.u), None
+    theta = set(syms.values())
 
-    def on_data(e: sp.Expr) -> np.ndarray:
-        fn = model_function(e, plant.order, [])
-        return np.broadcast_to(np.asarray(fn(*data.x.T, data.t), dtype=float),
-                               data.t.shape).astype(float)
+    def on_data(e: sp.Expr, rows: slice = slice(None), params: tuple[float, ...] = ()
+                ) -> np.ndarray:
+        fn = model_function(e, plant.order, free if params else [])
+        with np.errstate(all="ignore"):
+            return np.broadcast_to(np.asarray(fn(*data.x[rows].T, data.t[rows], *params),
+                                              dtype=float), data.t[rows].shape).astype(float)
 
-    offset = on_data(expr.subs({s: 0 for s in syms.values()}))
+    firsts = {k: sp.diff(expr, syms[k]) for k in free}
+    if any(d.free_symbols & theta for d in firsts.values()):
+        rng = np.random.default_rng(0)
+        centre = np.array([plant.values.get(k, 1.0) for k in free], dtype=float)
+        points = [centre * rng.uniform(0.5, 1.5, len(free)) + rng.uniform(-1, 1, len(free))
+                  for _ in range(3)]
+        rows = slice(None, None, max(1, len(data.t) // 200))
+        for d in firsts.values():
+            if not d.free_symbols & theta:
+                continue
+            cols = [on_data(d, rows, tuple(p)) for p in points]
+            scale = max(1.0, *(float(np.max(np.abs(c), initial=0.0)) for c in cols))
+            if not all(np.all(np.isfinite(c)) for c in cols) or any(
+                    np.max(np.abs(c - cols[0]), initial=0.0) > 1e-9 * scale for c in cols):
+                return np.zeros_like(data.u), None
+        mid = dict(zip(free, (float(v) for v in points[0])))
+        firsts = {k: substitute(d, mid) for k, d in firsts.items()}
+
+    offset = on_data(substitute(expr, dict.fromkeys(free, 0.0)))
     columns = []
     for name in names:
-        columns.append(data.u if name == "b" else on_data(sp.diff(expr, syms[name])))
+        columns.append(data.u if name == "b" else on_data(firsts[name]))
     if "b" not in names:
         offset = offset + b_known * data.u
     return offset, np.column_stack(columns)

@@ -15,15 +15,24 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..scenario.expressions import evaluate_on_grid
 from ..scenario.spec import Scenario
+from ..scenario.substitution import substitute as substitute_values
 
 __all__ = ["Plant", "authority", "substitute"]
 
 
 def substitute(expr: sp.Expr, values: Mapping[str, float]) -> sp.Expr:
-    """``expr`` with the named parameters replaced by numbers."""
-    if not values:
-        return expr
-    return expr.subs({sp.Symbol(k, real=True): v for k, v in values.items()})
+    """``expr`` with the named parameters replaced by numbers, in bounded time.
+
+    Not ``expr.subs``: that evaluates the constants the substitution forms exactly
+    (exp(exp(a)) with a = 1e9 never finishes). Every constant sub-tree is evaluated
+    in float with a finiteness check instead (:func:`smcde.scenario.substitution.substitute`).
+
+    Raises
+    ------
+    ScenarioError
+        If a constant formed from the values is not a finite real number.
+    """
+    return substitute_values(expr, values)
 
 
 def authority(b: ArrayLike, u_min: ArrayLike, u_max: ArrayLike) -> NDArray[np.float64]:

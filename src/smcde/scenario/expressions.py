@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ast
 import math
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
@@ -33,6 +34,7 @@ __all__ = [
     "parse_expression",
     "state_symbols",
     "derivatives",
+    "DERIVATIVE_BUDGET",
     "T",
 ]
 
@@ -156,17 +158,31 @@ def evaluate_on_grid(expr: sp.Expr, t: np.ndarray) -> np.ndarray:
 MAX_DERIVATIVE_OPS = 5000
 
 
-def derivatives(expr: sp.Expr, order: int, *, key: str, text: str = "") -> tuple[sp.Expr, ...]:
+#: Wall-clock budget (seconds) for differentiating y_d n times.
+DERIVATIVE_BUDGET = 10.0
+
+
+def derivatives(expr: sp.Expr, order: int, *, key: str, text: str = "",
+                budget: float = DERIVATIVE_BUDGET) -> tuple[sp.Expr, ...]:
     """expr and its time derivatives up to ``order`` (Assumption 2.1), checked.
+
+    The time is checked after every order: the size bound keeps each step bounded,
+    and past ``budget`` seconds the remaining orders are refused, not computed.
 
     Raises
     ------
     ExpressionError
         If a derivative contains a Dirac delta (y_d is not ``order`` times
-        differentiable: a kink or a jump), or grows beyond MAX_DERIVATIVE_OPS.
+        differentiable: a kink or a jump), grows beyond MAX_DERIVATIVE_OPS, or the
+        derivatives take longer than ``budget`` seconds.
     """
     out = [expr]
+    start = time.perf_counter()
     for i in range(1, order + 1):
+        if time.perf_counter() - start >= budget:
+            raise ExpressionError(key, text or str(expr), f"differentiating took more than "
+                                  f"{budget:g} s (stopped before the derivative of order {i} "
+                                  f"of {order}); write a simpler y_d")
         d = sp.diff(out[-1], T)
         if d.has(sp.DiracDelta):
             raise ExpressionError(key, text or str(expr), f"y_d must be {order} times "
@@ -224,6 +240,11 @@ def parse_expression(
         raise ExpressionError(key, text, f"expression longer than {MAX_LENGTH} characters")
     if not text.strip():
         raise ExpressionError(key, text, "empty expression")
+    # before ast.parse, which NFKC-normalises identifiers (a full-width t would be read as t)
+    bad = next((i for i, ch in enumerate(text) if not ch.isascii()), None)
+    if bad is not None:
+        raise ExpressionError(key, text, f"non-ASCII character {text[bad]!r} "
+                              f"(U+{ord(text[bad]):04X}); expressions are written in ASCII", bad)
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:

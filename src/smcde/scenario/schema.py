@@ -7,12 +7,14 @@ stopping at the first, so a user fixes a file in one pass.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from ..errors import ExpressionError, Problem
 from .checker import Checker, show
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .rules import default_c, suggest, surface_problem
+from .value_checks import check_reference, check_substitutions
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
 
@@ -23,6 +25,7 @@ EXCITATIONS = ("multisine", "prbs")
 SWITCHING = ("sign", "sat", "tanh")
 MAX_ORDER = 12
 MAX_STEPS = 20_000_000
+_ASCII_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_bound", "x0",
               "params")
@@ -92,6 +95,10 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
                                 "bounds for b (and any parameter of f to estimate), e.g. "
                                 "b = [1.0, 50.0]"))
     out["parsed"] = _expressions(chk, plant, out["reference"]) if plant.get("order") else {}
+    check_substitutions(problems, out["parsed"], plant["params"], out["controller"]["params"])
+    if "reference.derivatives" in out["parsed"]:
+        check_reference(problems, out["parsed"]["reference.derivatives"],
+                        out["simulation"]["t_final"], out["simulation"]["sample_time"])
     out["parsed"].update(excitation)
     return out
 
@@ -131,11 +138,13 @@ def _params(chk: Checker, raw: Any) -> dict[str, float]:
     reserved = set(FUNCTIONS) | set(CONSTANTS) | {"t", "b"}
     for name, value in raw.items():
         key = f"plant.params.{name}"
-        valid = isinstance(name, str) and name.isidentifier() and not name.startswith("_") \
+        # ASCII before any normalisation: Python would read a full-width t as t
+        valid = isinstance(name, str) and _ASCII_NAME.fullmatch(name) is not None \
+            and not name.startswith("_") \
             and name not in reserved and not (name[0] == "x" and name.lstrip("x_").isdigit())
         if not valid:
-            chk.bad(key, name, "a parameter name: an identifier that is not t, b, x<i>, "
-                               "a constant or a function name")
+            chk.bad(key, name, "a parameter name: an ASCII identifier [A-Za-z][A-Za-z0-9_]* "
+                               "that is not t, b, x<i>, a constant or a function name")
             continue
         v = chk.number(key, value)
         if v is not None:

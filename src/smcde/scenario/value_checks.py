@@ -1,0 +1,91 @@
+"""Validation checks that need numbers: parameters substituted, y_d on the run's grid.
+
+Both run inside :func:`smcde.scenario.schema.validate`, after the expressions are
+parsed, so a scenario that would hang or blame the wrong part later is refused with
+the other problems, naming the key.
+
+* :func:`check_substitutions`: f and d with ``[plant.params]`` (and f with
+  ``[controller.params]``, the controller's f-hat) substituted in bounded time
+  (:mod:`smcde.scenario.substitution`); a constant that is not a finite float is
+  refused (exp(exp(a)) with a = 1e9).
+* :func:`check_reference`: y_d and its n derivatives (Assumption 2.1) evaluated with
+  NumPy at t = 0 and on at most :data:`MAX_POINTS` samples of the run's grid
+  t_k = k Ts; the first order and time where a value is not finite is refused
+  (sqrt(t), log(t), 1/t at t = 0), instead of a divergence later blamed on f.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from ..errors import ExpressionError, Problem, ScenarioError
+from .expressions import evaluate_on_grid
+from .substitution import substitute
+
+__all__ = ["MAX_POINTS", "check_substitutions", "check_reference", "reference_grid"]
+
+#: Largest number of grid samples y_d and its derivatives are evaluated on.
+MAX_POINTS = 2000
+
+
+def check_substitutions(problems: list[Problem], parsed: Mapping[str, Any],
+                        plant_params: Mapping[str, float],
+                        controller_params: Mapping[str, float]) -> None:
+    """Append a problem for each expression whose parameter substitution is not finite."""
+    cases = [("plant.f", plant_params), ("plant.disturbance", plant_params)]
+    if controller_params:
+        cases.append(("plant.f", {**plant_params, **controller_params}))
+    seen: set[str] = set()
+    for key, values in cases:
+        if key not in parsed or not values or key in seen:
+            continue
+        try:
+            substitute(parsed[key].expr, values, key=key)
+        except ScenarioError as exc:
+            seen.add(key)
+            problems.extend(exc.problems)
+
+
+def reference_grid(t_final: float, sample_time: float) -> np.ndarray:
+    """At most MAX_POINTS times t_k = k Ts in [0, t_final], always with t = 0 and the end."""
+    n = int(round(t_final / sample_time))
+    k = np.unique(np.round(np.linspace(0, n, min(n + 1, MAX_POINTS))).astype(np.int64))
+    return k * float(sample_time)
+
+
+def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
+                    t_final: float | None, sample_time: float | None) -> None:
+    """Append a problem if y_d or one of its derivatives is not finite on the grid.
+
+    Parameters
+    ----------
+    derivatives : tuple of sympy.Expr
+        y_d, y_d', ..., y_d^(n), expressions of t only.
+    t_final, sample_time : float or None
+        ``[simulation]``; None (already reported invalid) skips the check.
+    """
+    if not t_final or not sample_time or t_final / sample_time < 1:
+        return
+    t = reference_grid(t_final, sample_time)
+    n = len(derivatives) - 1
+    for i, expr in enumerate(derivatives):
+        try:
+            values = evaluate_on_grid(expr, t)
+        except (ExpressionError, ValueError) as exc:
+            problems.append(Problem("reference.y_d", f"its derivative of order {i} cannot be "
+                                    f"evaluated on the time grid ({exc})"))
+            return
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            what = " (y_d itself)" if i == 0 else ""
+            problems.append(Problem(
+                "reference.y_d", f"its derivative of order {i}{what} is not finite at "
+                f"t = {t[bad[0]]:g} s "
+                f"(value {values[bad[0]]}): y_d must be {n} times differentiable with finite "
+                f"values on [0, t_final = {t_final:g} s] (Assumption 2.1), checked on "
+                f"{len(t)} samples of the grid"))
+            return
