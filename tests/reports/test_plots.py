@@ -60,3 +60,10 @@ def test_figures_lists_what_each_file_shows():
     assert set(FIGURES) == {"fig4_control.png", "fig5_output.png", "fig6_speed.png",
                             "fig7_3d.png", "tracking_error.png"}
     assert "n >= 2" in FIGURES["fig6_speed.png"]
+
+
+def test_a_dollar_in_the_name_is_drawn_as_written():
+    from smcde.reports.plots import plain
+
+    assert plain("$\\frac{$") == "\\$\\frac{\\$"
+    assert plain("motor") == "motor"

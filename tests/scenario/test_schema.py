@@ -31,3 +31,11 @@ def test_problems_are_collected_not_raised():
     validate({"plant": {"order": 2, "b": 0, "u_max": -1, "bogus": 1}}, problems)
     keys = {p.key for p in problems}
     assert {"plant.b", "plant.u_max", "plant.bogus", "reference.y_d", "controller.eta"} <= keys
+
+
+def test_a_sample_count_that_overflows_names_the_key():
+    for sim in ({"sample_time": 5e-324}, {"t_final": 1e308}):
+        problems: list[Problem] = []
+        validate({**MINIMAL, "simulation": sim}, problems)
+        assert [p.key for p in problems] == ["simulation.t_final"]
+        assert "at most 2e+07 samples (t_final / sample_time = inf" in problems[0].message

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.simulate import SimulationResult
-from .plots import new_figure, save_figure
+from .plots import new_figure, plain, save_figure
 
 __all__ = ["write_overlay"]
 
@@ -36,7 +36,7 @@ def write_overlay(runs: dict[str, SimulationResult], path: str | Path, *, title:
         ax3.plot(r.t, r.lambda_[:, 0], lw=0.8, color=color, label=label)
     ax1.axhline(mu, color="C3", ls="--", lw=0.8, label="mu")
     ax1.set_ylabel("|y - y_d|")
-    ax1.set_title(title, fontsize=10)
+    ax1.set_title(plain(title), fontsize=10)
     ax1.legend(loc="lower left", fontsize=7, ncol=3)
     ax2.set_ylabel("u")
     ax3.set_ylabel("lambda_1")

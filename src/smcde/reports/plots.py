@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from ..engine.simulate import SimulationResult
 from ..files import atomic_write_with
 
-__all__ = ["write_figures", "FIGURES"]
+__all__ = ["write_figures", "FIGURES", "new_figure", "save_figure", "plain"]
 
 #: File names of the figures :func:`write_figures` writes, and what each shows.
 FIGURES = {
@@ -37,8 +37,13 @@ def save_figure(fig: Figure, path: Path) -> Path:
     return atomic_write_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
 
+def plain(text: str) -> str:
+    """``text`` shown as written: a ``$`` in a scenario name is not Matplotlib mathtext."""
+    return text.replace("$", r"\$")
+
+
 def _title(result: SimulationResult) -> str:
-    return result.scenario.name
+    return plain(result.scenario.name)
 
 
 def figure_control(result: SimulationResult) -> Figure:

@@ -10,7 +10,7 @@ from ..engine.simulate import run_problem
 from ..estimation.pipeline import resolve_scenario
 from ..studies.montecarlo import MonteCarloResult
 from ..studies.tune import TuneResult
-from .plots import new_figure, save_figure
+from .plots import new_figure, plain, save_figure
 
 __all__ = ["write_montecarlo_figures", "write_before_after"]
 
@@ -30,7 +30,7 @@ def write_montecarlo_figures(result: MonteCarloResult, out_dir: str | Path) -> l
             ax.axvline(result.batch.scenario.reference.mu, color="C3", ls="--", label="mu")
             ax.legend(fontsize=8)
         ax.set_title(name, fontsize=9)
-    fig.suptitle(f"{result.batch.scenario.name}: {result.batch.size} variants, success "
+    fig.suptitle(f"{plain(result.batch.scenario.name)}: {result.batch.size} variants, success "
                  f"{100 * result.success_rate:.1f} %")
     paths = [save_figure(fig, out / "histograms.png")]
     paths.append(save_figure(_worst_cases_figure(result), out / "worst_cases.png"))
@@ -69,7 +69,8 @@ def write_before_after(result: TuneResult, path: str | Path) -> Path:
         ax2.plot(r.t, r.u, color=color, lw=0.5, label=label)
     ax1.axhline(result.original.reference.mu, color="C3", ls="--", lw=0.8, label="mu")
     ax1.set_ylabel("|y - y_d|")
-    ax1.set_title(f"{result.original.name}: cost {result.initial_cost:.4g} -> {result.fun:.4g}")
+    ax1.set_title(f"{plain(result.original.name)}: cost {result.initial_cost:.4g} -> "
+                  f"{result.fun:.4g}")
     ax1.legend(fontsize=8)
     ax2.set_ylabel("u")
     ax2.set_xlabel("t [s]")

@@ -14,8 +14,12 @@ from collections.abc import Callable, Iterable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["RULES", "suggest", "default_c", "hurwitz_rows", "surface_problem",
+__all__ = ["MAX_STEPS", "RULES", "suggest", "default_c", "hurwitz_rows", "surface_problem",
            "follows_u_max"]
+
+
+#: Most integration steps (samples x RK4 steps) a run may take, to bound memory.
+MAX_STEPS = 20_000_000
 
 
 def _all_true(a: np.ndarray) -> np.ndarray:

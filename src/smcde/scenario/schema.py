@@ -13,7 +13,7 @@ from typing import Any
 from ..errors import ExpressionError, Problem
 from .checker import Checker, show
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
-from .rules import default_c, suggest, surface_problem
+from .rules import MAX_STEPS, default_c, suggest, surface_problem
 from .value_checks import check_reference, check_substitutions
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
@@ -24,7 +24,6 @@ METHODS = ("de", "pso", "lstsq")
 EXCITATIONS = ("multisine", "prbs")
 SWITCHING = ("sign", "sat", "tanh")
 MAX_ORDER = 12
-MAX_STEPS = 20_000_000
 _ASCII_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_bound", "x0",
@@ -231,7 +230,10 @@ def _simulation(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
     tf, ts = s["t_final"], s["sample_time"]
     if tf and ts:
         steps = tf / ts
-        if steps < 1 or abs(steps - round(steps)) > 1e-6:
+        if steps > MAX_STEPS:  # also t_final / sample_time = inf (5e-324, 1e308)
+            chk.bad("simulation.t_final", tf, f"at most {MAX_STEPS:.0e} samples "
+                    f"(t_final / sample_time = {steps:.3g} with sample_time = {ts:g})")
+        elif steps < 1 or abs(steps - round(steps)) > 1e-6:
             chk.bad("simulation.t_final", tf, f"a whole multiple (at least 1) of sample_time = "
                     f"{ts} (t_final / sample_time = {steps:.12g})")
         elif round(steps) * (s["substeps"] if isinstance(s["substeps"], int) else 1) \

@@ -24,6 +24,7 @@ import sympy as sp
 
 from ..errors import ExpressionError, Problem, ScenarioError
 from .expressions import evaluate_on_grid
+from .rules import MAX_STEPS
 from .substitution import substitute
 
 __all__ = ["MAX_POINTS", "check_substitutions", "check_reference", "reference_grid"]
@@ -68,8 +69,8 @@ def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
     t_final, sample_time : float or None
         ``[simulation]``; None (already reported invalid) skips the check.
     """
-    if not t_final or not sample_time or t_final / sample_time < 1:
-        return
+    if not t_final or not sample_time or not 1 <= t_final / sample_time <= MAX_STEPS:
+        return  # the grid itself is invalid: reported with simulation.t_final
     t = reference_grid(t_final, sample_time)
     n = len(derivatives) - 1
     for i, expr in enumerate(derivatives):
