@@ -2,11 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 from smcde.cli import main
@@ -33,13 +28,3 @@ def test_exit_status_follows_the_verdict(tmp_path, capsys, name, values, status,
     for field in ("required_u_min", "uncertainty_bound", "quasi_sliding_band",
                   "reaching_time", "sample_time_fits", "saturation_recovery_guaranteed"):
         assert f"\n{field} " in out
-
-
-def test_installed_script_exits_4_for_an_infeasible_scenario(tmp_path):
-    script = shutil.which("smcde") or str(Path(sys.executable).parent / "smcde")
-    path = tmp_path / "pm.toml"
-    path.write_text(short("paper-motor", 2.0, controller__b_hat=23.0).to_toml())
-    done = subprocess.run([script, "feasibility", str(path)], capture_output=True, text=True,
-                          timeout=300)
-    assert done.returncode == 4, done.stderr
-    assert "INFEASIBLE: no controller can keep y = y_d" in done.stdout

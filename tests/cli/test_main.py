@@ -92,8 +92,12 @@ def test_scenarios_and_feasibility_commands(capsys):
 def test_python_dash_m_and_console_script(tmp_path):
     exe = shutil.which("smcde")
     assert exe, "the console script 'smcde' is not on PATH: install the package first"
-    done = subprocess.run([exe, "scenarios"], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0 and "paper-motor" in done.stdout
+    infeasible = tmp_path / "pm.toml"
+    infeasible.write_text(short("paper-motor", 2.0, controller__b_hat=23.0).to_toml())
+    done = subprocess.run([exe, "feasibility", str(infeasible)], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 4, done.stderr  # the installed script exits by the verdict
+    assert "INFEASIBLE: no controller can keep y = y_d" in done.stdout
     path = tmp_path / "s.toml"
     path.write_text(THIRD_ORDER.replace("t_final = 2.0", "t_final = 0.2"))
     done = subprocess.run([sys.executable, "-m", "smcde", "simulate", str(path), "--out",
