@@ -114,9 +114,12 @@ def to_json(data: Any) -> str:
     return json.dumps(clean(data), indent=2) + "\n"
 
 
-def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | Path
-                     ) -> list[Path]:
+def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | Path, *,
+                     figures: bool = True) -> list[Path]:
     """Write ``scenario.toml``, ``trajectory.csv``, ``metrics.json`` and the figures.
+
+    ``figures = False`` leaves out the figures (and the estimation's, which another
+    folder of the same run already holds).
 
     Returns
     -------
@@ -138,9 +141,10 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
                    "spectral_radius": result.problem.stiffness.spectral_radius,
                    "versions": versions()}
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
-    written.extend(write_figures(result, out))
-    if result.estimation is not None:
-        written.extend(write_estimation(result.estimation, out))
+    if figures:
+        written.extend(write_figures(result, out))
+        if result.estimation is not None:
+            written.extend(write_estimation(result.estimation, out))
     return written
 
 

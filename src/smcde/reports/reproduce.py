@@ -37,6 +37,8 @@ __all__ = ["reproduce", "Reproduction", "LongHorizon", "SCENARIOS", "harder_scen
 
 #: The scenarios ``smcde reproduce`` runs: the paper as printed, then the feasible variant.
 SCENARIOS = ("paper-motor", "paper-motor-feasible")
+#: Seeds of the harder identification at most (PSO takes about 0.8 s a run here).
+HARDER_REPEATS = 10
 #: Horizon (s) and window (s) of the long run of the printed motor.
 LONG_HORIZON, WINDOW = 200.0, 20.0
 
@@ -134,11 +136,12 @@ def _pair(scenario: Scenario, out: Path | None
     none = resolve_scenario(off, estimation=paper.controller.estimation) \
         if paper.controller.estimation is not None else resolve_scenario(off)
     runs = []
-    for problem, folder in ((paper, out), (none, out / "without-compensator" if out else None)):
+    for problem, folder, figures in ((paper, out, True),
+                                     (none, out / "without-compensator" if out else None, False)):
         result = run_problem(problem)
         metrics = compute_metrics(result)
-        if folder is not None:
-            write_simulation(result, metrics, folder)
+        if folder is not None:  # the comparison figure (compensation.png) shows both
+            write_simulation(result, metrics, folder, figures=figures)
         runs.append((result, metrics))
     return runs[0], runs[1]
 
@@ -153,7 +156,8 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
         Output folder (created); one sub-folder per scenario, each with a
         ``without-compensator`` sub-folder.
     repeats : int, optional
-        Seeds R of each DE/PSO comparison; default ``estimation.repeats`` (30).
+        Seeds R of the DE/PSO comparison of Figure 3; default ``estimation.repeats``
+        (30). The harder identification uses min(R, :data:`HARDER_REPEATS`).
     progress : callable, optional
         ``progress(done, total)`` after each comparison seed.
     """
@@ -163,7 +167,8 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
                                     progress=progress)
     write_comparison(comparison, out, seed=scenarios["paper-motor"].estimation.seed)
     hard = harder_scenario()
-    harder = compare_optimizers(hard, repeats=repeats, progress=progress)
+    harder = compare_optimizers(hard, repeats=min(repeats or hard.estimation.repeats,
+                                                  HARDER_REPEATS), progress=progress)
     write_comparison(harder, out / "harder-identification", seed=hard.estimation.seed)
     runs, without = {}, {}
     for name, scenario in scenarios.items():

@@ -92,8 +92,8 @@ def _findings(runs, without, horizon, comparison, harder, names) -> list[str]:
         _compare(feasible, fm, without[feasible][1]),
         f"- **Estimation (Figure 3).** {_speed(comparison)}",
         f"- **Estimation, two unknowns with noisy data** (b and tau; J is not quadratic in tau, "
-        f"its minimum {harder.threshold / (1 + 1e-6):.6g} found by a local search from the "
-        f"true values). {_speed(harder)}",
+        f"its minimum J* = {harder.threshold / (1 + 1e-6):.6g} found by a local search from the "
+        f"true values; the threshold is J* (1 + 1e-6)). {_speed(harder)}",
         "",
     ]
     return lines
