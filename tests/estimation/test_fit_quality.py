@@ -207,3 +207,27 @@ def _output_error_log(t):
 
     return OutputErrorData(t=t, u=np.zeros_like(t), y=np.zeros_like(t), x0=np.zeros(2),
                            assumed_zero=(), description="log")
+
+
+def test_a_parameter_the_data_do_not_determine_is_an_error(tmp_path):
+    """u only on the last row never acts (it is held after the last sample); t in 1e-300 s."""
+    import numpy as np
+
+    import smcde
+
+    sc = smcde.load_scenario("liu-motor").with_values(
+        {"simulation.t_final": 1.0, "estimation.parameters": {"b": [10.0, 500.0]},
+         "estimation.generations": 20})
+    r = smcde.simulate(sc)
+    u = np.zeros_like(r.t)
+    u[-1] = 0.2
+    last = tmp_path / "last.csv"
+    np.savetxt(last, np.column_stack([r.t, u, np.zeros_like(r.t)]), delimiter=",",
+               header="t,u,y", comments="")
+    tiny = tmp_path / "tiny.csv"
+    np.savetxt(tiny, np.column_stack([np.arange(len(r.t)) * 1e-300, r.u, r.y]), delimiter=",",
+               header="t,u,y", comments="")
+    for path in (last, tiny):
+        with pytest.raises(smcde.EstimationError, match=r"b cannot be identified from these "
+                           r"data, J is flat in it"):
+            smcde.estimate(sc, data=path)

@@ -35,6 +35,7 @@ from .fit_quality import (
     fit_quality,
     likely_causes,
     milliseconds_evidence,
+    unidentifiable,
 )
 from .identification import EquationErrorData, OutputErrorData, run_experiment
 from .optimizers import DESettings, OptimizerRun, at_bound, minimize, streams
@@ -217,6 +218,15 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         message += ("; note: the scenario's d(t) is not in the model; if the log was "
                     "recorded with it, set estimation.known_disturbance = true")
     quality = fit_quality(crit, run.x, data.t)
+    flat = unidentifiable(crit, run.x, quality.measured)
+    if flat:
+        shown = "; ".join(f"{k}: over its bounds the model output changes by at most "
+                          f"{change:.3g}, the data span {scale:.3g}" for k, change, scale in flat)
+        raise EstimationError(f"{method.upper()} on {data.description}: "
+                              f"{', '.join(k for k, _, _ in flat)} cannot be identified from "
+                              f"these data, J is flat in it ({shown}); check that the input "
+                              "moves the output (an input only on the last row never acts) "
+                              "and the units of t")
     milliseconds = milliseconds_evidence(data, plant)
     if milliseconds is not None and not quality.r2 >= R2_WARNING:
         raise EstimationError(f"{method.upper()} on {data.description}: r2 = "

@@ -46,7 +46,8 @@ from .criterion import Criterion
 from .identification import EquationErrorData, OutputErrorData
 
 __all__ = ["FitQuality", "fit_quality", "jacobian", "likely_causes", "milliseconds_evidence",
-           "MILLISECONDS_STEP", "R2_WARNING", "STEP", "UNCERTAINTY_METHOD"]
+           "unidentifiable", "FLAT", "MILLISECONDS_STEP", "R2_WARNING", "STEP",
+           "UNCERTAINTY_METHOD"]
 
 #: A fit with r2 below this gets a WARNING.
 R2_WARNING = 0.9
@@ -113,6 +114,31 @@ def jacobian(crit: Criterion, theta: np.ndarray) -> np.ndarray:
         r = crit.residual(shifted)
         k = len(theta)
         return ((r[:k] - r[k:]) / (2 * steps[:, None])).T
+
+
+#: A parameter whose whole box moves the model output by less than this fraction of
+#: the measured signal's range cannot be identified from the data.
+FLAT = 1e-9
+
+
+def unidentifiable(crit: Criterion, theta: np.ndarray, measured: np.ndarray
+                   ) -> list[tuple[str, float, float]]:
+    """Parameters the data do not determine: J is flat in them around the estimate.
+
+    For each parameter, the largest change of the model output over its whole box
+    (|d y_hat / d theta_j| x box width, from :func:`jacobian`) is compared with the
+    range of the measured signal; below :data:`FLAT` of it the parameter is returned
+    as (name, change, range).
+    """
+    jac = jacobian(crit, theta)
+    scale = float(np.ptp(measured)) if np.ptp(measured) > 0 else float(np.max(np.abs(measured)))
+    out = []
+    for j, name in enumerate(crit.names):
+        with np.errstate(all="ignore"):
+            change = float(np.max(np.abs(jac[:, j]))) * float(crit.upper[j] - crit.lower[j])
+        if not change > FLAT * max(scale, np.finfo(float).tiny):
+            out.append((name, change, scale))
+    return out
 
 
 def fit_quality(crit: Criterion, theta: np.ndarray, t: np.ndarray) -> FitQuality:
