@@ -6,6 +6,18 @@ import pytest
 
 import smcde
 
+#: The smallest valid scenario file (order 2, defaults elsewhere), for tests of the loader.
+MINIMAL = """
+[plant]
+order = 2
+b = 4.0
+u_max = 1.0
+[reference]
+y_d = "sin(t)"
+[controller]
+eta = 0.5
+"""
+
 
 def short(name: str, t_final: float = 2.0, **values) -> smcde.Scenario:
     """A built-in scenario cut to ``t_final`` seconds, with dotted-key overrides.

@@ -13,19 +13,11 @@ from smcde.errors import ScenarioError
 from smcde.scenario.expressions import Expression
 from smcde.scenario.load import builtin_scenarios, builtin_text, load_scenario
 
+from ..conftest import MINIMAL
+
 BUILTINS = ["liu-motor", "paper-motor", "paper-motor-feasible", "third-order"]
 T = sp.Symbol("t", real=True)
 
-MINIMAL = """
-[plant]
-order = 2
-b = 4.0
-u_max = 1.0
-[reference]
-y_d = "sin(t)"
-[controller]
-eta = 0.5
-"""
 
 
 def test_builtin_scenarios_lists_the_four_builtins_with_descriptions():

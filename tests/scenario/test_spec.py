@@ -8,16 +8,7 @@ import pytest
 import smcde
 from smcde.errors import ScenarioError
 
-MINIMAL = """
-[plant]
-order = 2
-b = 4.0
-u_max = 1.0
-[reference]
-y_d = "sin(t)"
-[controller]
-eta = 0.5
-"""
+from ..conftest import MINIMAL
 
 
 def write(tmp_path, text, name="s.toml"):
