@@ -16,6 +16,8 @@ __all__ = [
     "SimulationError",
     "DataError",
     "ResumeError",
+    "FolderError",
+    "FolderLockedError",
     "EstimationError",
 ]
 
@@ -108,7 +110,43 @@ class DataError(SmcdeError, ValueError):
 
 
 class ResumeError(ScenarioError):
-    """Partial results cannot be resumed (none there, or made with other settings)."""
+    """Partial results cannot be resumed (none there, made with other settings, or not intact)."""
+
+
+class FolderError(ScenarioError):
+    """A folder smcde must not write to or remove: e.g. a partial-results folder it did not
+    make (no smcde manifest, a file of someone else's in it) or a symbolic link.
+
+    Parameters
+    ----------
+    path : str or Path
+        The folder.
+    message : str
+        What is wrong and what to do.
+    what : str
+        How the folder is named in the message.
+    """
+
+    def __init__(self, path: object, message: str, what: str = "folder"):
+        self.path = path
+        super().__init__(f"{what} {path}: {message}")
+
+
+class FolderLockedError(FolderError):
+    """The output folder is in use by another smcde run (it holds the folder's lock).
+
+    Attributes
+    ----------
+    path : Path
+    pid : int or None
+        The process id the holder wrote into the lock file (None if unreadable).
+    """
+
+    def __init__(self, path: object, pid: int | None):
+        self.pid = pid
+        holder = f"PID {pid}" if pid is not None else "PID unknown"
+        super().__init__(path, f"in use by another smcde run ({holder}); wait until it "
+                               "ends or choose another output folder", what="output folder")
 
 
 class EstimationError(SmcdeError, RuntimeError):
