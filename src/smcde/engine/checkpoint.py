@@ -5,23 +5,72 @@ settings, seed; a resumed run must match it exactly) and numbered parts written
 atomically as they complete: chunks of Monte-Carlo variants, or the DE state after
 each tuning generation. Resuming loads the parts and continues; the final
 result equals that of an uninterrupted run with the same seed.
+
+Integrity: the manifest stores the *identity* of the run, the SHA-256 of its
+canonical fingerprint JSON, and every part stores that identity and the SHA-256
+of its own arrays. On resume a manifest edited after it was written, a part of
+another run (another seed, another scenario) and a part whose content changed
+are refused with :class:`~smcde.errors.ResumeError` naming the file and the
+reason; they are never used and never silently recomputed (delete the file to
+compute that part again). The folder's parent (the run's output folder) is
+locked for this process (:func:`smcde.engine.lock.hold_folder`) from the moment
+the checkpoint is opened, so a second run cannot write into it.
+
+Starting afresh removes only what smcde wrote there (the manifest, its parts,
+temporary files) and refuses a folder it did not make: a symbolic link, a folder
+without smcde's manifest, or one holding anyone else's file.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
-import shutil
+import re
 import tempfile
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import ResumeError
+from ..errors import FolderError, ResumeError
+from ..files import TEMP_PREFIX, recover
+from .lock import hold_folder, release_folder
 
-__all__ = ["Checkpoint"]
+__all__ = ["Checkpoint", "identity", "content_digest", "MANIFEST", "FORMAT"]
+
+#: The manifest of a checkpoint folder.
+MANIFEST = "manifest.json"
+#: The manifest's ``format``: marks a folder as smcde's partial results.
+FORMAT = "smcde-checkpoint-2"
+#: Entries a part carries besides its arrays.
+_IDENTITY, _DIGEST = "__smcde_identity__", "__smcde_sha256__"
+_PART = re.compile(r"[A-Za-z0-9_]+\.npz")
+_DAMAGED = (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, UnicodeDecodeError)
+
+
+def identity(fingerprint: dict[str, Any]) -> str:
+    """SHA-256 (hex) of the canonical JSON of a fingerprint: sorted keys, no spaces."""
+    text = json.dumps(fingerprint, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def content_digest(arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 (hex) of named arrays: names, dtypes, shapes and bytes, in name order."""
+    digest = hashlib.sha256()
+    for key in sorted(arrays):
+        value = np.ascontiguousarray(arrays[key])
+        for item in (key, value.dtype.str, repr(value.shape)):
+            digest.update(item.encode("utf-8") + b"\0")
+        digest.update(value.tobytes())
+    return digest.hexdigest()
+
+
+def _short(exc: BaseException) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return f"{type(exc).__name__}: {text[:100]}"
 
 
 class Checkpoint:
@@ -35,72 +84,184 @@ class Checkpoint:
         JSON-ready description of the run; a resumed run must have the same one.
     resume : bool
         Keep and use existing parts (True), or start afresh (False: old parts go).
+    validate : callable, optional
+        ``validate(path, arrays)`` is called on every part loaded and raises
+        :class:`ResumeError` if its content cannot belong to this run (e.g. a DE
+        state outside the bounds).
 
     Raises
     ------
-    ScenarioError
-        ``resume`` with no partial results, or with results of other settings.
+    ResumeError
+        ``resume`` with no partial results, with results of other settings, or with a
+        manifest that was changed after it was written.
+    FolderError
+        The folder is a symbolic link or, when starting afresh, not smcde's.
+    FolderLockedError
+        Another process holds the output folder (the checkpoint folder's parent).
     """
 
-    def __init__(self, directory: str | Path, fingerprint: dict[str, Any], *, resume: bool):
+    def __init__(self, directory: str | Path, fingerprint: dict[str, Any], *, resume: bool,
+                 validate: Callable[[Path, dict[str, np.ndarray]], None] | None = None):
         self.directory = Path(directory)
         self.fingerprint = json.loads(json.dumps(fingerprint))
-        manifest = self.directory / "manifest.json"
+        self.identity = identity(self.fingerprint)
+        self.validate = validate
+        if self.directory.is_symlink():
+            raise FolderError(self.directory, "is a symbolic link; smcde keeps partial results "
+                                              "only in a folder it made itself",
+                              what="partial-results folder")
+        self._holding = self.directory.parent
+        hold_folder(self._holding)
         if resume:
-            if not manifest.is_file():
-                raise ResumeError(f"cannot resume: no partial results in {self.directory}")
-            saved = json.loads(manifest.read_text())
-            if saved != self.fingerprint:
-                keys = sorted(k for k in set(saved) | set(self.fingerprint)
-                              if saved.get(k) != self.fingerprint.get(k))
+            saved = self._manifest(for_resume=True)
+            if saved["fingerprint"] != self.fingerprint:
+                keys = sorted(k for k in set(saved["fingerprint"]) | set(self.fingerprint)
+                              if saved["fingerprint"].get(k) != self.fingerprint.get(k))
                 raise ResumeError(f"cannot resume: the partial results in {self.directory} "
                                   f"were made with other settings ({', '.join(keys)} "
                                   "differ); start afresh instead")
+            recover(self.directory)
         else:
             if self.directory.exists():
-                shutil.rmtree(self.directory)
-            self.directory.mkdir(parents=True)
-            self._write(manifest, json.dumps(self.fingerprint, indent=2).encode())
+                self._clear()
+            self.directory.mkdir(parents=True, exist_ok=True)
+            text = json.dumps({"format": FORMAT, "identity": self.identity,
+                               "fingerprint": self.fingerprint}, indent=2)
+            self._write(self.directory / MANIFEST, lambda h: h.write(text.encode()))
 
-    def _write(self, path: Path, data: bytes) -> None:
-        fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=".part.", suffix=".tmp")
+    def _manifest(self, *, for_resume: bool) -> dict[str, Any]:
+        """The saved manifest, checked; ResumeError (resume) or FolderError (afresh)."""
+        path = self.directory / MANIFEST
+
+        def refuse(reason: str):
+            if for_resume:
+                return ResumeError(f"cannot resume: {path}: {reason}")
+            return FolderError(self.directory, f"was not made by smcde ({reason}); smcde "
+                                               "removes only partial results it wrote: "
+                                               "remove it yourself or choose another folder",
+                               what="partial-results folder")
+        if not path.is_file() or path.is_symlink():
+            if for_resume:
+                raise ResumeError(f"cannot resume: no partial results in {self.directory}")
+            raise refuse(f"no {MANIFEST}")
+        try:
+            saved = json.loads(path.read_text(encoding="utf-8"))
+        except _DAMAGED as exc:
+            raise refuse(f"cannot be read ({_short(exc)})") from None
+        if not isinstance(saved, dict) or saved.get("format") != FORMAT or \
+                not isinstance(saved.get("fingerprint"), dict):
+            raise refuse(f"not a manifest of smcde's partial results (expected format "
+                         f"{FORMAT!r})")
+        if for_resume and saved.get("identity") != identity(saved["fingerprint"]):
+            raise refuse("was changed after it was written (its content does not match its "
+                         "identity); start afresh instead")
+        return saved
+
+    def _clear(self) -> None:
+        """Remove smcde's files from the folder; refuse a folder that is not smcde's."""
+        if not self.directory.is_dir():
+            raise FolderError(self.directory, "exists and is not a folder",
+                              what="partial-results folder")
+        self._manifest(for_resume=False)
+        entries = sorted(self.directory.iterdir())
+        foreign = [p.name for p in entries
+                   if not (p.is_file() and not p.is_symlink() and
+                           (p.name == MANIFEST or _PART.fullmatch(p.name) or
+                            p.name.startswith(TEMP_PREFIX)))]
+        if foreign:
+            raise FolderError(self.directory, f"holds {foreign[0]!r}, which smcde did not "
+                                              "write; smcde removes only its own partial "
+                                              "results: move that file away or choose "
+                                              "another folder", what="partial-results folder")
+        for path in entries:
+            if path.name != MANIFEST:
+                path.unlink()
+        (self.directory / MANIFEST).unlink()
+
+    def _write(self, path: Path, write: Callable[[Any], object]) -> None:
+        fd, name = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", dir=self.directory)
+        tmp = Path(name)
         try:
             with os.fdopen(fd, "wb") as handle:
-                handle.write(data)
+                write(handle)
                 handle.flush()
                 os.fsync(handle.fileno())
             os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        finally:
+            tmp.unlink(missing_ok=True)
 
     def _path(self, name: str) -> Path:
+        if not _PART.fullmatch(f"{name}.npz"):
+            raise ValueError(f"checkpoint part name {name!r}: expected letters, digits, _")
         return self.directory / f"{name}.npz"
 
     def save(self, name: str, arrays: dict[str, np.ndarray]) -> None:
-        """Write one part atomically."""
-        fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=".part.", suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                np.savez(handle, **arrays)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp, self._path(name))
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        """Write one part atomically, with the run's identity and its own digest."""
+        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        if _IDENTITY in arrays or _DIGEST in arrays:
+            raise ValueError(f"checkpoint part {name!r}: {_IDENTITY} and {_DIGEST} are reserved")
+        meta = {_IDENTITY: np.array(self.identity), _DIGEST: np.array(content_digest(arrays))}
+        self._write(self._path(name), lambda h: np.savez(h, **arrays, **meta))
 
     def load(self, name: str) -> dict[str, np.ndarray] | None:
-        """One part, or None if it was not written."""
+        """One part, or None if it was not written.
+
+        Raises
+        ------
+        ResumeError
+            The part cannot be read, belongs to another run, or its content was
+            changed after it was written; or ``validate`` refused it.
+        """
         path = self._path(name)
-        if not path.is_file():
+        if not path.exists() and not path.is_symlink():
             return None
+
+        def refuse(reason: str) -> ResumeError:
+            return ResumeError(f"cannot resume: {path}: {reason}; delete it to compute it "
+                               "again, or start afresh")
+        if not path.is_file() or path.is_symlink():
+            raise refuse("not a regular file")
         try:
             with np.load(path, allow_pickle=False) as data:
-                return {k: data[k] for k in data.files}
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError):
-            return None  # a damaged part (e.g. a crash of the machine): computed again
+                arrays = {k: data[k] for k in data.files}
+        except _DAMAGED as exc:
+            raise refuse(f"cannot be read ({_short(exc)})") from None
+        try:
+            saved_identity = str(arrays.pop(_IDENTITY)[()])
+            saved_digest = str(arrays.pop(_DIGEST)[()])
+        except (KeyError, IndexError, ValueError):
+            raise refuse("carries no run identity (not written by this version of smcde's "
+                         "checkpoints)") from None
+        if saved_identity != self.identity:
+            raise refuse(f"belongs to another run (identity {saved_identity[:12]}..., this "
+                         f"run's manifest {self.identity[:12]}...: another seed, scenario or "
+                         "setting)")
+        if saved_digest != content_digest(arrays):
+            raise refuse("its content was changed after it was written (SHA-256 mismatch)")
+        if self.validate is not None:
+            self.validate(path, arrays)
+        return arrays
+
+    def close(self) -> None:
+        """Release this checkpoint's hold of the output folder (the lock goes with the last)."""
+        if self._holding is not None:
+            release_folder(self._holding)
+            self._holding = None
 
     def remove(self) -> None:
-        """Delete the folder once the final results are written."""
-        shutil.rmtree(self.directory, ignore_errors=True)
+        """Delete smcde's files and the folder once the final results are written.
+
+        Only the manifest, the parts and temporary files go; a folder holding
+        anything else is left in place (with that file).
+        """
+        if self.directory.is_symlink() or not self.directory.is_dir():
+            return
+        for path in self.directory.iterdir():
+            if path.is_file() and not path.is_symlink() and (
+                    path.name == MANIFEST or _PART.fullmatch(path.name) or
+                    path.name.startswith(TEMP_PREFIX)):
+                path.unlink(missing_ok=True)
+        try:
+            self.directory.rmdir()
+        except OSError:
+            pass
