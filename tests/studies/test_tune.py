@@ -7,7 +7,8 @@ import pytest
 
 import smcde
 from smcde.cli import main
-from smcde.errors import ScenarioError
+from smcde.engine.checkpoint import Checkpoint
+from smcde.errors import ResumeError, ScenarioError
 from smcde.studies.tune import tune
 
 from ..conftest import short
@@ -60,3 +61,58 @@ def test_tune_cost_uses_the_estimated_f_parameters():
     r = smcde.simulate(sc)
     expected = np.sum(r.tracking_error**2) * 1e-3 + 1e-4 * np.sum(np.abs(np.diff(r.u)))
     assert result.initial_cost == pytest.approx(expected, rel=1e-9)
+
+
+# -- a resumed DE state is checked (issue 13, point 3) --
+
+def _interrupted(tmp_path):
+    """A tuning run stopped after 2 generations; its partial folder."""
+    def stop(done, total):
+        if done == 2:
+            raise KeyboardInterrupt
+    sc = _tunable(0.5).with_values({"tune.bounds": {"eta": [10.0, 20.0]},
+                                    "tune.population": 6, "tune.generations": 4})
+    with pytest.raises(KeyboardInterrupt):
+        tune(sc, checkpoint_dir=tmp_path / "p", progress=stop)
+    return sc, tmp_path / "p"
+
+
+def _tamper(sc, partial, change):
+    """Rewrite the saved DE state through the checkpoint (identity and digest kept valid)."""
+    cp = Checkpoint(partial, {"kind": "tune", "scenario": sc.to_dict()}, resume=True)
+    state = cp.load("de_state")
+    change(state)
+    cp.save("de_state", state)
+
+
+def _best(state):
+    return int(np.argmin(state["energies"]))
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda s: s["population"].__setitem__((_best(s), 0), 5.0),  # eta = 10 + 5 * 10
+     r"member \d of the saved DE state has eta = 60 outside tune.bounds.eta = \[10, 20\]"),
+    (lambda s: s["population"].__setitem__((0, 0), np.nan), r"member 0 .* has eta = nan outside"),
+    (lambda s: s["energies"].__setitem__(_best(s), -1.0),
+     r"member \d of the saved DE state has cost -1; a cost is never negative"),
+    (lambda s: s["energies"].__setitem__(_best(s), s["energies"][_best(s)] / 2),
+     r"the saved cost .* of the best member \(eta = .*\) is not its cost computed now"),
+    (lambda s: s.__setitem__("population", s["population"][:, :0]),
+     r"the DE state holds population \(6, 0\) .* expected \(NP, 1\)"),
+], ids=["eta-60-outside-bounds", "nan-gain", "cost-minus-1", "best-cost-halved", "wrong-shape"])
+def test_a_tampered_de_state_is_refused(tmp_path, change, message):
+    sc, partial = _interrupted(tmp_path)
+    _tamper(sc, partial, change)
+    with pytest.raises(ResumeError, match=r"cannot resume: .*de_state\.npz: " + message):
+        tune(sc, checkpoint_dir=partial, resume=True)
+
+
+def test_an_edited_de_state_file_is_refused(tmp_path):
+    sc, partial = _interrupted(tmp_path)
+    path = partial / "de_state.npz"
+    with np.load(path) as data:
+        state = {k: data[k] for k in data.files}
+    state["energies"] = np.full_like(state["energies"], -1.0)  # digest not updated
+    np.savez(path, **state)
+    with pytest.raises(ResumeError, match=r"de_state\.npz: its content was changed"):
+        tune(sc, checkpoint_dir=partial, resume=True)

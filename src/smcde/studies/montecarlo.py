@@ -17,6 +17,7 @@ import numpy as np
 
 from ..engine.batch import BATCH_METRICS, BatchResult, simulate_batch
 from ..engine.checkpoint import Checkpoint
+from ..engine.lock import hold_folder
 from ..estimation.pipeline import resolve_scenario
 from ..files import atomic_writer
 from ..model.problem import Problem
@@ -113,8 +114,21 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
         As for :func:`smcde.simulate_batch`.
     checkpoint_dir : path, optional
         Save each completed chunk of ``chunk_size`` variants there (a Ctrl-C or
-        SIGTERM keeps them); with ``resume`` reuse the chunks found there.
+        SIGTERM keeps them); with ``resume`` reuse the chunks found there, each
+        checked to be this run's and intact. Its parent folder (the output
+        folder) is locked for this process (:func:`smcde.engine.lock.hold_folder`)
+        until it ends, so a second run on that folder is refused.
+
+    Raises
+    ------
+    ResumeError
+        A chunk or manifest that is not this run's or not intact.
+    FolderError, FolderLockedError
+        ``checkpoint_dir`` is not smcde's (see :class:`Checkpoint`), or another
+        process holds its parent folder.
     """
+    if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
+        hold_folder(Path(checkpoint_dir).parent)
     problem = resolve_scenario(scenario)
     variants = sample_variants(distributions, samples, problem.order,
                                np.random.default_rng(rng))

@@ -23,9 +23,10 @@ from numpy.typing import NDArray
 
 from ..engine.batch import simulate_batch
 from ..engine.checkpoint import Checkpoint
-from ..errors import ScenarioError
+from ..engine.lock import hold_folder
+from ..errors import ResumeError, ScenarioError
 from ..estimation.criterion import Criterion
-from ..estimation.optimizers import DESettings, at_bound, minimize
+from ..estimation.optimizers import FAILED, DESettings, at_bound, minimize
 from ..estimation.pipeline import resolve_scenario
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
@@ -120,7 +121,10 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         As for :func:`smcde.simulate_batch` (progress per generation).
     checkpoint_dir : path, optional
         Save the DE state after every generation there; with ``resume``, continue
-        from it (the result equals an uninterrupted run).
+        from it (the result equals an uninterrupted run). A resumed state must lie
+        inside ``[tune.bounds]`` and the saved cost of its best member must equal
+        that cost computed again. Its parent folder is locked for this process
+        (:func:`smcde.engine.lock.hold_folder`) until it ends.
 
     Returns
     -------
@@ -130,9 +134,17 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     ------
     ScenarioError
         If no gain has bounds, or ``[tune.vary]`` is malformed.
+    ResumeError
+        A saved DE state that is not this run's or not intact (see
+        :class:`smcde.engine.checkpoint.Checkpoint`), outside the bounds, or
+        whose best cost is not what it costs.
+    FolderLockedError
+        Another process holds the folder of ``checkpoint_dir``.
     """
     spec = scenario.tune
     names, lower, upper = tuning_variables(scenario)
+    if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
+        hold_folder(Path(checkpoint_dir).parent)
     # estimate once, not per generation, and keep the estimated f parameters too
     nominal = resolve_scenario(scenario)
     plants: dict[str, np.ndarray] = {}
@@ -167,7 +179,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     checkpoint = None
     if checkpoint_dir is not None:
         checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
-                                resume=resume)
+                                resume=resume, validate=_state_check(names, lower, upper, cost))
     run = minimize(crit, settings, "de", np.random.default_rng([spec.seed, 2]),
                    progress=progress, checkpoint=checkpoint)
     nfev = run.nfev
@@ -183,6 +195,42 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     return TuneResult(scenario=tuned, original=scenario, x=x, fun=run.fun,
                       initial_cost=initial_cost, nfev=nfev, nit=run.nit,
                       history=run.history, message=message)
+
+
+def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
+                 cost: Callable[[np.ndarray], np.ndarray]
+                 ) -> Callable[[Path, dict[str, np.ndarray]], None]:
+    """A checkpoint validator: a saved DE state inside the bounds, with true energies."""
+    def check(path: Path, state: dict[str, np.ndarray]) -> None:
+        pop, energies = state.get("population"), state.get("energies")
+        if pop is None or energies is None or pop.ndim != 2 or pop.shape[1] != len(names) \
+                or energies.shape != (pop.shape[0],) or pop.shape[0] == 0:
+            raise ResumeError(f"cannot resume: {path}: the DE state holds population "
+                              f"{None if pop is None else pop.shape} and energies "
+                              f"{None if energies is None else energies.shape}, expected "
+                              f"(NP, {len(names)}) and (NP,)")
+        # SciPy's unit cube to gains, as SciPy scales them
+        x = 0.5 * (lower + upper) + (pop - 0.5) * np.abs(upper - lower)
+        outside = ~((pop >= 0.0) & (pop <= 1.0))  # NaN counts as outside
+        if outside.any():
+            row, col = np.argwhere(outside)[0]
+            gain = names[col].rsplit("_", 1)[0] if names[col][-1].isdigit() else names[col]
+            raise ResumeError(f"cannot resume: {path}: member {row} of the saved DE state has "
+                              f"{names[col]} = {x[row, col]:.6g} outside tune.bounds.{gain} = "
+                              f"[{lower[col]:g}, {upper[col]:g}]")
+        if not np.all(energies >= 0.0):  # NaN too: every cost is a sum of terms >= 0
+            row = int(np.flatnonzero(~(energies >= 0.0))[0])
+            raise ResumeError(f"cannot resume: {path}: member {row} of the saved DE state has "
+                              f"cost {energies[row]:.6g}; a cost is never negative")
+        best = int(np.argmin(energies))
+        saved, now = float(energies[best]), float(cost(x[best][None, :])[0])
+        same = not np.isfinite(now) if saved >= FAILED else \
+            bool(np.isclose(now, saved, rtol=1e-9, atol=1e-12))
+        if not same:
+            gains = ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, x[best]))
+            raise ResumeError(f"cannot resume: {path}: the saved cost {saved:.6g} of the best "
+                              f"member ({gains}) is not its cost computed now ({now:.6g})")
+    return check
 
 
 def _initial_theta(scenario: Scenario, names: list[str]) -> np.ndarray:
