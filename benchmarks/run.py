@@ -70,7 +70,7 @@ def c_reference(repeats: int) -> tuple[float, np.ndarray]:
     phi_m, gamma = zoh_discretization(sc.controller.m, 1e-3)
     phi_m, gamma = np.ascontiguousarray(phi_m), np.ascontiguousarray(gamma)
     out_x, out_lam = np.empty((count, 2)), np.empty((count, 2))
-    out_sig = np.empty((5, count))
+    out_sig = np.empty((7, count))
     ptr = ctypes.POINTER(ctypes.c_double)
     dll.run_loop.argtypes = [ctypes.c_long] + [ctypes.c_double] * 9 + [ptr] * 5
     args = (count, 1e-3, 23.0, 23.0, 0.5, 10.5, 10.0, 5.0, 5.0, 0.05,

@@ -83,6 +83,12 @@ COLUMNS = {
     "controller.boundary_layer": (("phi_bl",), np.array([0.01, 0.1])),
     "plant.disturbance_scale": (("d_scale",), np.array([0.0, -2.0])),
     "plant.x0": (("x0",), np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]])),
+    "controller.k1": (("k1",), np.array([1.0, 4.0])),
+    "controller.k2": (("k2",), np.array([2.0, 11.0])),
+    "controller.antiwindup_gain": (("k_aw",), np.array([0.0, 100.0])),
+    "controller.deadzone": (("deadzone",), np.array([0.0, 0.2])),
+    "controller.aux_gain": (("aux_gain",), np.array([1.0, 7.0])),
+    "controller.aux_threshold": (("aux_threshold",), np.array([1e-3, 0.1])),
 }
 
 
@@ -115,9 +121,10 @@ def test_a_scalar_column_broadcasts_to_every_row(problem):
     np.testing.assert_array_equal(va.x0, np.tile([0.2, -0.1, 0.05], (3, 1)))
 
 
-def test_without_auxiliary_gamma_is_zero():
+@pytest.mark.parametrize("compensation", ["none", "chen-ge-ren"])
+def test_without_the_lambda_chain_gamma_is_zero(compensation):
     on = loop_inputs(smcde.resolve(_scenario()))[1]
-    off = loop_inputs(smcde.resolve(_scenario(auxiliary=False)))[1]
+    off = loop_inputs(smcde.resolve(_scenario(compensation=compensation)))[1]
     assert np.all(on.gamma != 0.0)
     np.testing.assert_array_equal(off.gamma, np.zeros((1, 3)))
     np.testing.assert_array_equal(off.phi_m, on.phi_m)  # lambda stays 0 from lambda(0) = 0

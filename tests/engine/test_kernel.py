@@ -95,7 +95,8 @@ def test_batch_kernel_accumulates_the_same_without_logging(saturating):
 
 def test_logged_signals_follow_the_signal_table(saturating):
     _, r = saturating
-    assert SIGNALS == ("e", "s", "v", "u", "delta_u")
+    assert SIGNALS == ("e", "s", "v", "u", "delta_u", "w", "xi")
+    assert not r.w.any() and not r.xi.any()  # law smc, compensation paper
     np.testing.assert_array_equal(r.e, r.tracking_error - r.lambda_[:, 0])
     np.testing.assert_array_equal(r.delta_u, r.u - r.v)
 
@@ -104,7 +105,7 @@ def _run_logged(problem):
     sh, va = loop_inputs(problem)
     count, n = sh.yd.shape[0], problem.order
     out_x, out_lam = np.full((count, n), np.nan), np.full((count, n), np.nan)
-    out_sig, acc, final = np.full((5, count), np.nan), np.empty(len(ACCUMULATORS)), np.empty(n)
+    out_sig, acc, final = np.full((7, count), np.nan), np.empty(len(ACCUMULATORS)), np.empty(n)
     status = run(sh, va, 0, True, out_x, out_lam, out_sig, acc, final)
     return status, dict(zip(ACCUMULATORS, acc)), final, out_x
 

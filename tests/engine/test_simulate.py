@@ -43,8 +43,8 @@ def test_lambda_stays_exactly_zero_when_never_saturated():
     np.testing.assert_array_equal(r.e, r.tracking_error)
 
 
-def test_without_auxiliary_lambda_is_zero_even_when_saturated():
-    r = smcde.simulate(short("paper-motor", 3.0, controller__auxiliary=False))
+def test_without_compensation_lambda_is_zero_even_when_saturated():
+    r = smcde.simulate(short("paper-motor", 3.0, controller__compensation="none"))
     assert np.any(r.delta_u != 0.0)
     assert np.all(r.lambda_ == 0.0)
 

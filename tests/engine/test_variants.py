@@ -66,6 +66,12 @@ CASES = [
     ("controller.m", [1.0, 0.0], [0.1, 30.0]),
     ("controller.m", [-1.0, 2.0], [2.0, 2.0]),
     ("plant.x0", [float("nan"), 0.0], [-1e3, 1e3]),
+    ("controller.k1", -1.0, 0.0),
+    ("controller.k2", -1.0, 3.0),
+    ("controller.antiwindup_gain", -0.5, 0.0),
+    ("controller.deadzone", -0.1, 0.0),
+    ("controller.aux_gain", 0.0, 2.0),
+    ("controller.aux_threshold", 0.0, 1e-4),
 ]
 IDS = [f"{k}={bad}" for k, bad, _ in CASES]
 

@@ -254,10 +254,10 @@ def test_issue_cases_runs_agree_with_the_verdicts(case):
 
 
 def test_without_the_compensator_the_triple_integrator_tracks_but_is_not_guaranteed():
-    # case (e) with auxiliary = false: the same saturation at t = 0 now enters s', so the
+    # case (e) with compensation = "none": the same saturation at t = 0 now enters s', so the
     # verdict stays NOT GUARANTEED; this run happens to track.
     sc, _ = _case("e-full-law")
-    sc = sc.with_values({"controller.auxiliary": False})
+    sc = sc.with_values({"controller.compensation": "none"})
     rep = smcde.feasibility(sc)
     assert rep.classification == "NOT GUARANTEED" and "without the compensator" in rep.verdict
     m = smcde.compute_metrics(smcde.simulate(sc))

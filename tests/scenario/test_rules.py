@@ -31,6 +31,12 @@ GOOD_BAD = {
     "plant.disturbance_bound": ([0.0, 10.0], [-1.0]),
     "controller.m": ([[5.0, 5.0], [0.1, 20.0]], [[5.0, 0.0], [-1.0, 5.0]]),
     "controller.c": ([[10.0, 1.0], [0.5, 1.0]], [[-1.0, 1.0], [10.0, 2.0], [0.0, 1.0]]),
+    "controller.k1": ([0.0, 4.7], [-1.0]),
+    "controller.k2": ([0.0, 11.0], [-0.5]),
+    "controller.antiwindup_gain": ([0.0, 1000.0], [-1e-3]),
+    "controller.deadzone": ([0.0, 0.4], [-0.1]),
+    "controller.aux_gain": ([5.0, 1e-3], [0.0, -2.0]),
+    "controller.aux_threshold": ([0.1, 1e-9], [0.0, -1.0]),
 }
 # Keys whose predicate accepts every (finite) value: finiteness is checked elsewhere.
 ANY_VALUE = {
@@ -40,7 +46,9 @@ ANY_VALUE = {
 # Scalar keys the schema checks with the same rule (Checker.ruled or the same text).
 SCALAR_IN_SCHEMA = ["plant.b", "controller.b_hat", "plant.u_max", "plant.u_min",
                     "controller.eta", "controller.k", "controller.boundary_layer",
-                    "plant.disturbance_bound"]
+                    "plant.disturbance_bound", "controller.k1", "controller.k2",
+                    "controller.antiwindup_gain", "controller.deadzone", "controller.aux_gain",
+                    "controller.aux_threshold"]
 
 
 def test_every_rule_has_cases_here():

@@ -39,7 +39,7 @@ def test_defaults_are_resolved(tmp_path):
     assert sc.controller.c == (10.0, 1.0)
     assert sc.controller.m == (5.0, 5.0)
     assert sc.controller.b_hat == 4.0  # default: the estimate equals b
-    assert sc.controller.switching == "sign" and sc.controller.auxiliary is True
+    assert sc.controller.switching == "sign" and sc.controller.compensation == "paper"
     assert sc.simulation.n_samples == 20001
 
 
@@ -80,7 +80,16 @@ def test_with_values_revalidates():
         ({"controller": {"c": [1.0, 2.0]}}, "last coefficient c_n must be 1"),
         ({"controller": {"m": [5.0, -1.0]}}, "controller.m: .* positive numbers"),
         ({"controller": {"switching": "sgn"}}, r"controller.switching: .*did you mean 'sign'"),
-        ({"controller": {"auxiliary": "yes"}}, "controller.auxiliary: .* true or false"),
+        ({"controller": {"auxiliary": True}},
+         "controller.auxiliary: was replaced by controller.compensation"),
+        ({"controller": {"compensation": "yes"}},
+         'controller.compensation: .* "none" \\| "paper"'),
+        ({"controller": {"law": "smc", "compensation": "clamping"}},
+         'controller.compensation: .*for law = "smc"'),
+        ({"controller": {"law": "twisting"}}, "controller.law: .*did you mean 'super-twisting'"),
+        ({"controller": {"law": "super-twisting", "compensation": "back-calculation",
+                         "antiwindup_gain": 0}}, "controller.antiwindup_gain: .*positive"),
+        ({"controller": {"k2": -1.0}}, "controller.k2: .* >= 0"),
         ({"simulation": {"sample_time": 0.003}}, r"whole multiple \(at least 1\) of sample_time"),
         ({"simulation": {"t_final": 100.00005}}, "whole multiple"),
         ({"simulation": {"sample_time": 1e19}}, "whole multiple"),

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..model.auxiliary import discretize
 from ..model.control_law import SWITCHING_CODES
+from ..model.laws import COMPENSATION_CODES, GAIN_KEYS, LAMBDA_COMPENSATIONS, LAW_CODES
 from ..model.problem import Problem
 from ..scenario.expressions import state_symbols
 from .kernel import Shared, Variants
@@ -42,7 +43,9 @@ def shared_inputs(problem: Problem) -> Shared:
                         substeps=problem.substeps, limit=float(sc.simulation.state_limit),
                         code=program.code, consts=program.consts,
                         mu=float(sc.reference.mu),
-                        kind=int(SWITCHING_CODES[sc.controller.switching]))
+                        kind=int(SWITCHING_CODES[sc.controller.switching]),
+                        law=int(LAW_CODES[sc.controller.law]),
+                        comp=int(COMPENSATION_CODES[sc.controller.compensation]))
         _SHARED[problem] = shared
     return shared
 
@@ -57,6 +60,8 @@ def nominal_values(problem: Problem) -> dict[str, np.ndarray]:
         "controller.c": np.array(c.c, dtype=float), "controller.m": np.array(c.m, dtype=float),
         "controller.boundary_layer": np.float64(c.boundary_layer),
         "plant.disturbance_scale": np.float64(1.0), "plant.x0": p.x0.astype(float),
+        **{f"controller.{name}": np.float64(problem.controller.gains[name])
+           for name in GAIN_KEYS},
     }
 
 
@@ -74,7 +79,8 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
                         order="C")
 
     rows, phi_m, gamma = discretize(get("controller.m"), problem.sample_time,
-                                    active=problem.scenario.controller.auxiliary)
+                                    active=problem.scenario.controller.compensation
+                                    in LAMBDA_COMPENSATIONS)
     k = len(problem.plant.parameters)
     return Variants(
         x0=get("plant.x0"), b=get("plant.b"), b_hat=get("controller.b_hat"),
@@ -82,7 +88,10 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
         k=get("controller.k"), c=get("controller.c"), rows=rows, phi_m=phi_m, gamma=gamma,
         phi_bl=get("controller.boundary_layer"), d_scale=get("plant.disturbance_scale"),
         p_true=np.array(np.broadcast_to(problem.p_true, (size, k)), dtype=float, order="C"),
-        p_hat=np.array(np.broadcast_to(problem.p_hat, (size, k)), dtype=float, order="C"))
+        p_hat=np.array(np.broadcast_to(problem.p_hat, (size, k)), dtype=float, order="C"),
+        k1=get("controller.k1"), k2=get("controller.k2"), k_aw=get("controller.antiwindup_gain"),
+        deadzone=get("controller.deadzone"), aux_gain=get("controller.aux_gain"),
+        aux_threshold=get("controller.aux_threshold"))
 
 
 def loop_inputs(problem: Problem) -> tuple[Shared, Variants]:

@@ -9,11 +9,13 @@ logging off. Both accumulate the tracking metrics on the fly (see
 single runs and batches. Compiled functions are cached on disk (``cache=True``):
 a new process loads them instead of compiling.
 
-Per sample k (t_k = k Ts): e, s and v = M / b_hat (Eq. 14,
-:func:`smcde.model.control_law.control_law`) from x(t_k) and lambda(t_k);
-u = sat(v); delta_u = u - v; then ``substeps`` RK4 steps of Eq. 1 with u held
-(the operations of :func:`smcde.engine.integrate.rk4_hold`, written out); and the
-exact zero-order-hold step lambda <- Phi lambda + Gamma b_hat delta_u (Eq. 11).
+Per sample k (t_k = k Ts): e, s and v (Eq. 14 or super-twisting,
+:func:`smcde.model.control_law.command`) from x(t_k), lambda(t_k) and the law's and
+compensator's states w, xi; u = sat(v); delta_u = u - v; then ``substeps`` RK4
+steps of Eq. 1 with u held (the operations of :func:`smcde.engine.integrate.rk4_hold`,
+written out); the exact zero-order-hold step lambda <- Phi lambda + Gamma b_hat
+delta_u (Eq. 11; delta_u past the dead zone for ``deadzone``); and the updates of w
+and xi (:mod:`smcde.model.laws`).
 
 The inputs come in two named tuples, built in one place
 (:func:`smcde.engine.inputs.loop_inputs`):
@@ -23,13 +25,16 @@ The inputs come in two named tuples, built in one place
     stage times; ``ts`` Ts; ``substeps`` S; ``limit`` the state limit; ``code``,
     ``consts`` the stack program of f (:mod:`smcde.engine.program`); ``mu`` the
     accuracy of Section 2; ``kind`` the switching code
-    (:data:`smcde.model.control_law.SWITCHING_CODES`).
+    (:data:`smcde.model.control_law.SWITCHING_CODES`); ``law``, ``comp`` the law and
+    compensation codes (:data:`smcde.model.laws.LAW_CODES`, ``COMPENSATION_CODES``),
+    fixed for a batch.
 ``Variants`` (one row per variant, leading axis B)
     ``x0`` (B, n); ``b``, ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``,
     ``phi_bl`` (boundary layer), ``d_scale`` (multiplies d) (B,); ``c`` (B, n);
     ``rows`` (B, n+1, n) first rows of A^0..A^n; ``phi_m`` (B, n, n), ``gamma``
     (B, n) the ZOH step of Eq. 11; ``p_true``, ``p_hat`` (B, P) the true and the
-    controller's parameters of f.
+    controller's parameters of f; ``k1``, ``k2``, ``k_aw`` (super-twisting),
+    ``deadzone``, ``aux_gain``, ``aux_threshold`` (compensators) (B,).
 """
 
 from __future__ import annotations
@@ -39,16 +44,17 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from ..model.control_law import control_law
+from ..model.control_law import command
 from .program import CONST, evaluate
 
 __all__ = ["Shared", "Variants", "run", "run_batch", "ACCUMULATORS", "SIGNALS"]
 
 Shared = namedtuple("Shared", ["yd", "d_fine", "ts", "substeps", "limit", "code", "consts",
-                               "mu", "kind"])
+                               "mu", "kind", "law", "comp"])
 Variants = namedtuple("Variants", ["x0", "b", "b_hat", "u_min", "u_max", "eta", "k", "c",
                                    "rows", "phi_m", "gamma", "phi_bl", "d_scale", "p_true",
-                                   "p_hat"])
+                                   "p_hat", "k1", "k2", "k_aw", "deadzone", "aux_gain",
+                                   "aux_threshold"])
 
 #: Layout of the accumulator vector the kernel fills per run: sums and maxima of
 #: the tracking error y - y_d over the run and its second half (t_k >= t_final / 2),
@@ -60,8 +66,9 @@ ACCUMULATORS = ("sum_sq", "max_abs", "sum_sq_half", "max_abs_half", "count_half"
 _SUM_SQ, _MAX_ABS, _SUM_SQ_H, _MAX_ABS_H, _COUNT_H, _LAST_OUT, _SAT, _TV, _LAM1, _SAMPLES, \
     _DIVERGED = range(11)
 
-#: Rows of the logged signal table ``out_sig`` (shape (5, N)).
-SIGNALS = ("e", "s", "v", "u", "delta_u")
+#: Rows of the logged signal table ``out_sig`` (shape (7, N)): w is the super-twisting
+#: integral, xi the ``chen-ge-ren`` state (0 when unused).
+SIGNALS = ("e", "s", "v", "u", "delta_u", "w", "xi")
 
 
 @njit(cache=True, error_model="numpy")
@@ -81,6 +88,11 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     eta, k, phi_bl, d_scale = va.eta[i], va.k[i], va.phi_bl[i], va.d_scale[i]
     c, rows, phi_m, gamma = va.c[i], va.rows[i], va.phi_m[i], va.gamma[i]
     p_true, p_hat = va.p_true[i], va.p_hat[i]
+    law, comp = sh.law, sh.comp
+    gain1, gain2, k_aw = va.k1[i], va.k2[i], va.k_aw[i]
+    dead, kappa, xi_min = va.deadzone[i], va.aux_gain[i], va.aux_threshold[i]
+    w = 0.0
+    xi = 0.0
     count = yd.shape[0]
     x = x0.copy()
     lam = np.zeros(n)
@@ -105,7 +117,9 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     for kk in range(count):
         tk = kk * ts
         f_hat = f_const if is_const else evaluate(code, consts, x, tk, p_hat, stack)
-        e0, s, v = control_law(x, yd, kk, lam, c, rows, eta, k, kind, phi_bl, b_hat, f_hat)
+        decay = kappa if comp == 3 else 0.0
+        e0, s, sigma, v = command(law, x, yd, kk, lam, c, rows, eta, k, kind, phi_bl, b_hat,
+                                  f_hat, gain1, w, xi, decay)
         u = u_max if v > u_max else (u_min if v < u_min else v)
         du = u - v
         if log:
@@ -117,6 +131,8 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
             out_sig[2, kk] = v
             out_sig[3, kk] = u
             out_sig[4, kk] = du
+            out_sig[5, kk] = w
+            out_sig[6, kk] = xi
         err = x[0] - yd[kk, 0]
         a = abs(err)
         sum_sq += err * err
@@ -172,6 +188,9 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
             for q in range(n):
                 x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
         drive = b_hat * du
+        if comp == 2:  # deadzone: only the deficit beyond the threshold drives Eq. 11
+            excess = abs(du) - dead
+            drive = b_hat * (excess if du > 0 else -excess) if excess > 0 else 0.0
         for r in range(n):
             total = 0.0
             for j in range(n):
@@ -179,6 +198,16 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
             lam_new[r] = total + gamma[r] * drive
         for r in range(n):
             lam[r] = lam_new[r]
+        if comp == 3:  # chen-ge-ren, semi-implicit: the decay terms at the new xi
+            dv = b_hat * du
+            rho = (abs(sigma * dv) + 0.5 * dv * dv) / (xi * xi) if abs(xi) >= xi_min else 0.0
+            xi = (xi + ts * dv) / (1.0 + ts * (kappa + rho))
+        if law == 1:
+            step = -ts * gain2 * (1.0 if sigma > 0 else (-1.0 if sigma < 0 else 0.0))
+            if comp == 5 and ((v > u_max and b_hat * step > 0) or
+                              (v < u_min and b_hat * step < 0)):
+                step = 0.0  # clamping: do not integrate further into the limit
+            w += step + ts * k_aw * b_hat * du
         for r in range(n):
             if not abs(x[r]) <= limit:
                 status = 1
@@ -208,5 +237,5 @@ def run_batch(sh, va, acc, final, status):
     n = va.x0.shape[1]
     for i in prange(count):
         empty2 = np.empty((0, n))
-        empty5 = np.empty((5, 0))
-        status[i] = run(sh, va, i, False, empty2, empty2, empty5, acc[i], final[i])
+        empty7 = np.empty((7, 0))
+        status[i] = run(sh, va, i, False, empty2, empty2, empty7, acc[i], final[i])

@@ -26,11 +26,15 @@ from ..scenario.spec import Scenario
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run
 
-__all__ = ["SimulationResult", "run_problem", "csv_columns", "diverged_message"]
+__all__ = ["SimulationResult", "run_problem", "csv_columns", "extra_columns",
+           "diverged_message"]
 
 
-def csv_columns(order: int) -> list[str]:
+def csv_columns(order: int, *, extra: tuple[str, ...] = ()) -> list[str]:
     """The ``trajectory.csv`` column names for a plant of order n (a promised interface).
+
+    ``extra`` are the states of the law and compensator that exist in the run (``w``
+    for super-twisting, ``xi`` for ``chen-ge-ren``, :func:`extra_columns`), appended.
 
     Examples
     --------
@@ -39,7 +43,14 @@ def csv_columns(order: int) -> list[str]:
     """
     return (["t"] + [f"x_{i}" for i in range(1, order + 1)]
             + ["y", "y_d", "tracking_error", "e", "s", "v", "u", "delta_u"]
-            + [f"lambda_{i}" for i in range(1, order + 1)])
+            + [f"lambda_{i}" for i in range(1, order + 1)] + list(extra))
+
+
+def extra_columns(scenario: Scenario) -> tuple[str, ...]:
+    """The optional state columns of a scenario's run: ``w`` and/or ``xi``."""
+    c = scenario.controller
+    return (("w",) if c.law == "super-twisting" else ()) + \
+        (("xi",) if c.compensation == "chen-ge-ren" else ())
 
 
 @dataclass(frozen=True)
@@ -68,7 +79,11 @@ class SimulationResult:
     delta_u : ndarray, shape (N,)
         u - v, the saturation deficit driving Eq. 11.
     lambda_ : ndarray, shape (N, n)
-        Auxiliary state (Eq. 11) at t_k.
+        Auxiliary state (Eq. 11) at t_k (0 unless compensation is paper or deadzone).
+    w : ndarray, shape (N,)
+        The super-twisting integral w_k (0 for law smc).
+    xi : ndarray, shape (N,)
+        The ``chen-ge-ren`` compensator's state on s (0 for other compensations).
     disturbance : ndarray, shape (N,)
         d(t_k).
     b_hat : float
@@ -90,6 +105,8 @@ class SimulationResult:
     u: NDArray[np.float64]
     delta_u: NDArray[np.float64]
     lambda_: NDArray[np.float64]
+    w: NDArray[np.float64]
+    xi: NDArray[np.float64]
     disturbance: NDArray[np.float64]
     b_hat: float
     problem: Problem = field(repr=False)
@@ -117,12 +134,13 @@ class SimulationResult:
 
     def table(self) -> NDArray[np.float64]:
         """All logged columns in the order of :func:`csv_columns`, shape (N, columns)."""
+        extra = [getattr(self, name) for name in extra_columns(self.scenario)]
         return np.column_stack([self.t, self.x, self.y, self.y_d, self.tracking_error, self.e,
-                                self.s, self.v, self.u, self.delta_u, self.lambda_])
+                                self.s, self.v, self.u, self.delta_u, self.lambda_, *extra])
 
     def to_csv(self, path) -> None:
         """Write ``trajectory.csv`` (columns of :func:`csv_columns`) atomically."""
-        header = ",".join(csv_columns(self.x.shape[1]))
+        header = ",".join(csv_columns(self.x.shape[1], extra=extra_columns(self.scenario)))
         with atomic_writer(path) as handle:
             np.savetxt(handle, self.table(), delimiter=",", header=header, comments="",
                        fmt="%.12g")
@@ -144,7 +162,7 @@ def run_problem(problem: Problem) -> SimulationResult:
     shared, variants = loop_inputs(problem)
     count, n = shared.yd.shape[0], problem.order
     out_x, out_lam = np.empty((count, n)), np.empty((count, n))
-    out_sig, acc, final = np.empty((5, count)), np.empty(len(ACCUMULATORS)), np.empty(n)
+    out_sig, acc, final = np.empty((7, count)), np.empty(len(ACCUMULATORS)), np.empty(n)
     status = run(shared, variants, 0, True, out_x, out_lam, out_sig, acc, final)
     if status:
         raise SimulationError(diverged_message(problem, float(acc[-1]), final))
@@ -152,6 +170,7 @@ def run_problem(problem: Problem) -> SimulationResult:
         scenario=problem.scenario, t=problem.t, x=_frozen(out_x), reference=problem.yd,
         e=_frozen(out_sig[0]), s=_frozen(out_sig[1]), v=_frozen(out_sig[2]),
         u=_frozen(out_sig[3]), delta_u=_frozen(out_sig[4]), lambda_=_frozen(out_lam),
+        w=_frozen(out_sig[5]), xi=_frozen(out_sig[6]),
         disturbance=_frozen(problem.disturbance.copy()), b_hat=problem.controller.b_hat,
         problem=problem, accumulators=_frozen(acc))
 
@@ -173,7 +192,7 @@ def diverged_message(problem: Problem, t: float, x) -> str:
     causes = []
     if np.sign(b_hat) != np.sign(p.b):
         causes.append(f"controller.b_hat = {b_hat:g} has the opposite sign of plant.b = {p.b:g}")
-    if c.eta < bound:
+    if c.law == "smc" and c.eta < bound:
         causes.append(f"controller.eta = {c.eta:g} < D = {bound:g}")
     if p.authority <= bound:
         causes.append(f"|b| * min(u_max, -u_min) = {p.authority:.4g} <= D = {bound:g}: the "

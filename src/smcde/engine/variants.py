@@ -30,7 +30,9 @@ __all__ = ["VARIABLE_KEYS", "BATCH_METRICS", "PreparedBatch", "prepare_batch", "
 #: Keys a batch can vary; vector keys take (B, n) arrays.
 VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "controller.eta",
                  "controller.k", "controller.c", "controller.m", "controller.boundary_layer",
-                 "plant.disturbance_scale", "plant.x0")
+                 "plant.disturbance_scale", "plant.x0", "controller.k1", "controller.k2",
+                 "controller.antiwindup_gain", "controller.deadzone", "controller.aux_gain",
+                 "controller.aux_threshold")
 
 #: Metric names of a batch result (the scalar ``metrics.json`` keys, and more).
 BATCH_METRICS = ("rms_tracking_error", "max_abs_tracking_error", "rms_tracking_error_second_half",

@@ -13,7 +13,9 @@ and the law v = M / b_hat with (Eq. 14, rearranged: sum c_i x_{i+1} - sum c_i y_
 
 ``sw`` is ``sign`` (the paper), ``sat(s / phi)`` or ``tanh(s / phi)``; ``k`` is an
 optional exponential reaching term (k = 0 is the paper's law). With
-``auxiliary = false`` lambda stays 0: plain sliding-mode control with saturation.
+``compensation = "none"`` lambda stays 0: plain sliding-mode control with saturation.
+The super-twisting law and the compensators are described in :mod:`smcde.model.laws`;
+:func:`command` computes v for both laws.
 
 :func:`control_law` is the one implementation: it is compiled (Numba) and the
 closed-loop kernel calls it at every sample; :class:`Controller` evaluates it at
@@ -32,9 +34,11 @@ from numba import njit
 
 from ..scenario.expressions import T, state_symbols
 from .auxiliary import lambda1_rows
+from .laws import LAW_CODES
 from .problem import Problem, resolve
 
-__all__ = ["Controller", "switching_function", "control_law", "switching", "SWITCHING_CODES"]
+__all__ = ["Controller", "switching_function", "command", "control_law", "switching",
+           "SWITCHING_CODES"]
 
 #: Switching function codes of the compiled law.
 SWITCHING_CODES = {"sign": 0, "sat": 1, "tanh": 2}
@@ -52,13 +56,17 @@ def switching(kind, s, phi):
 
 
 @njit(cache=True, error_model="numpy")
-def control_law(x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
-    """e, s (Eq. 2) and v = M / b_hat (Eq. 14) at sample ``kk``.
+def command(law, x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat, k1, w, xi, decay):
+    """e, s (Eq. 2), sigma = s - xi and v at sample ``kk``, for either law.
 
-    Row ``kk`` of ``yd`` holds y_d^(0..n) (the whole table is passed, not a row
-    view: creating a view of an array shared by parallel threads updates its
-    reference count atomically at every sample); ``rows`` the first rows of
-    A^0..A^n; ``f_hat`` the controller's f(x, t) at this sample.
+    ``law`` 0 is Eq. 14, v = (M_eq - eta sw(sigma) - k sigma) / b_hat; 1 is
+    super-twisting, v = (M_eq - k1 |sigma|^(1/2) sign(sigma) + w - k sigma) / b_hat.
+    M_eq is M of Eq. 14 without the reaching terms; ``xi`` and ``decay`` are the
+    state and decay rate of the ``chen-ge-ren`` compensator (both 0 otherwise), which
+    adds -decay xi to M. Row ``kk`` of ``yd`` holds y_d^(0..n) (the whole table is
+    passed, not a row view: creating a view of an array shared by parallel threads
+    updates its reference count atomically at every sample); ``rows`` the first rows
+    of A^0..A^n; ``f_hat`` the controller's f(x, t) at this sample.
     """
     n = x.shape[0]
     s = 0.0
@@ -77,8 +85,23 @@ def control_law(x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
     lam1_n = 0.0
     for j in range(n):
         lam1_n += rows[n, j] * lam[j]
-    big_m = -lower + yd[kk, n] + lam1_n - f_hat - eta * switching(kind, s, phi) - k * s
-    return e0, s, big_m / b_hat
+    m_eq = -lower + yd[kk, n] + lam1_n - f_hat
+    sigma = s - xi
+    if law == 0:
+        reach = eta * switching(kind, sigma, phi)
+    else:
+        root = math.sqrt(abs(sigma))
+        reach = k1 * (root if sigma > 0 else (-root if sigma < 0 else 0.0)) - w
+    big_m = m_eq - reach - k * sigma - decay * xi
+    return e0, s, sigma, big_m / b_hat
+
+
+@njit(cache=True, error_model="numpy")
+def control_law(x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat):
+    """e, s (Eq. 2) and v = M / b_hat (Eq. 14) at sample ``kk`` (:func:`command`, law 0)."""
+    e0, s, _, v = command(0, x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat,
+                          0.0, 0.0, 0.0, 0.0)
+    return e0, s, v
 
 
 def switching_function(kind: str, boundary_layer: float) -> Callable[[float], float]:
@@ -119,6 +142,10 @@ class Controller:
         The estimate of b used in v = M / b_hat and in Eq. 11.
     f_hat : callable
         The model of f the controller uses, ``f_hat(x1, ..., xn, t)``.
+    law, compensation : str
+        ``controller.law`` and ``controller.compensation``.
+    gains : dict of str to float
+        k1, k2, antiwindup_gain, deadzone, aux_gain, aux_threshold (resolved).
     """
 
     c: np.ndarray
@@ -129,8 +156,10 @@ class Controller:
     switching: str
     boundary_layer: float
     b_hat: float
-    auxiliary: bool
     f_hat: Callable[..., float]
+    law: str = "smc"
+    compensation: str = "paper"
+    gains: dict = None
 
     @classmethod
     def from_problem(cls, problem: Problem) -> Controller:
@@ -139,9 +168,10 @@ class Controller:
         return cls(
             c=np.array(cs.c, dtype=float), eta=cs.eta, k=cs.k, m=np.array(cs.m, dtype=float),
             rows=lambda1_rows(cs.m), switching=cs.switching, boundary_layer=cs.boundary_layer,
-            b_hat=problem.controller.b_hat, auxiliary=cs.auxiliary,
+            b_hat=problem.controller.b_hat,
             f_hat=sp.lambdify((*state_symbols(problem.order), T), problem.f_hat,
-                              modules="math"))
+                              modules="math"),
+            law=cs.law, compensation=cs.compensation, gains=dict(problem.controller.gains))
 
     @classmethod
     def from_scenario(cls, scenario, *, b_hat: float | None = None,
@@ -160,7 +190,8 @@ class Controller:
         """n."""
         return len(self.c)
 
-    def control(self, t: float, x: np.ndarray, y_d: np.ndarray, lambda_: np.ndarray
+    def control(self, t: float, x: np.ndarray, y_d: np.ndarray, lambda_: np.ndarray, *,
+                w: float = 0.0, xi: float = 0.0, decay: float = 0.0
                 ) -> tuple[float, float, float]:
         """The law at one sample, through the compiled law the closed loop uses.
 
@@ -171,6 +202,10 @@ class Controller:
         y_d : array_like, shape (n + 1,)
             y_d^(0) .. y_d^(n).
         lambda_ : array_like, shape (n,)
+        w : float
+            The super-twisting integral (law ``"super-twisting"``).
+        xi, decay : float
+            The ``chen-ge-ren`` state and the rate kappa of its term in the law.
 
         Returns
         -------
@@ -179,7 +214,7 @@ class Controller:
         s : float
             Sliding variable (Eq. 2).
         v : float
-            Designed control v = M / b_hat (Eq. 14).
+            Designed control v = M / b_hat (Eq. 14, or the super-twisting law).
 
         Examples
         --------
@@ -190,9 +225,10 @@ class Controller:
         0.891304
         """
         x = np.asarray(x, dtype=float)
-        e, s, v = control_law(x, np.asarray(y_d, dtype=float)[None, :], 0,
-                              np.asarray(lambda_, dtype=float),
-                              self.c, self.rows, self.eta, self.k,
-                              SWITCHING_CODES[self.switching], self.boundary_layer, self.b_hat,
-                              float(self.f_hat(*x, t)))
+        gains = self.gains or {}
+        e, s, _, v = command(LAW_CODES[self.law], x, np.asarray(y_d, dtype=float)[None, :], 0,
+                             np.asarray(lambda_, dtype=float), self.c, self.rows, self.eta,
+                             self.k, SWITCHING_CODES[self.switching], self.boundary_layer,
+                             self.b_hat, float(self.f_hat(*x, t)), gains.get("k1", 0.0),
+                             float(w), float(xi), float(decay))
         return float(e), float(s), float(v)

@@ -104,7 +104,7 @@ class FeasibilityReport:
         First time the predicted v leaves the limits (None: it does not).
     transient_saturates : bool
     compensator : bool
-        ``controller.auxiliary``.
+        ``controller.compensation`` is not ``"none"``.
     saturation_recovery_guaranteed : bool
         Condition 4: no predicted saturation, or the compensator with n <= 2 and
         positive headroom.
@@ -302,9 +302,9 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
         transient_saturation_time=(0.0 if starts_outside else
                                    first_out if first_out < math.inf else None),
         transient_saturates=saturates,
-        compensator=bool(ctrl.auxiliary),
+        compensator=ctrl.compensation != "none",
         saturation_recovery_guaranteed=bool(
-            not saturates or (ctrl.auxiliary and n <= 2 and headroom > 0)),
+            not saturates or (ctrl.compensation == "paper" and n <= 2 and headroom > 0)),
         reaching_time=float(reach),
         predicted_time_to_accuracy=settle if math.isfinite(settle) else None,
         reaching_fits=bool(settle <= t_final / 2),

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from ..errors import ScenarioError
 from ..scenario.schema import MAX_STEPS
 from ..scenario.spec import Scenario
+from .laws import perturbation_rate, resolve_gains, used_gains
 from .plant import Plant
 from .reference import Reference
 from .stiffness import Stiffness, choose_substeps, spectral_radius
@@ -50,12 +51,20 @@ class ControllerValues:
     estimation : object or None
         The :class:`~smcde.estimation.estimate.EstimationResult` the estimates came
         from, when they were estimated.
+    gains : dict of str to float
+        Every gain of :data:`smcde.model.laws.GAIN_KEYS` (k1, k2, antiwindup_gain,
+        deadzone, aux_gain, aux_threshold): given, or defaulted
+        (:func:`smcde.model.laws.resolve_gains`).
+    gain_sources : dict of str to str
+        For each gain, ``"controller.<name>"`` or the rule of its default.
     """
 
     b_hat: float
     params: dict[str, float]
     sources: dict[str, str]
     estimation: Any = field(default=None, repr=False)
+    gains: dict[str, float] = field(default_factory=dict)
+    gain_sources: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,10 +236,16 @@ def resolve(scenario: Scenario, *, b_hat: float | None = None,
         bound, source = float(p.disturbance_bound), "scenario"
     else:
         bound, source = float(np.max(np.abs(d_fine))), "max |d| over the run"
+    gains, gain_sources = resolve_gains(
+        ran.controller, disturbance_bound=bound, rate=perturbation_rate(d_fine, h / 2),
+        b_hat=float(b_hat), sample_time=ts, mu=float(ran.reference.mu))
+    ran = ran.with_gains({name: gains[name] for name in
+                          used_gains(ran.controller.law, ran.controller.compensation)})
     return Problem(
         scenario=ran, plant=plant, reference=reference,
         controller=ControllerValues(b_hat=float(b_hat), params=params, sources=sources,
-                                    estimation=estimation),
+                                    estimation=estimation, gains=gains,
+                                    gain_sources=gain_sources),
         f_hat=plant.f_at(params), t=_readonly(t), yd=_readonly(yd),
         d_fine=_readonly(d_fine), disturbance_bound=bound, disturbance_bound_source=source,
         stiffness=stiffness)

@@ -72,7 +72,7 @@ class Reproduction:
     runs : dict of str to (SimulationResult, Metrics)
         Per scenario name, with the Eq. 11 compensator (the paper's design).
     without : dict of str to (SimulationResult, Metrics)
-        The same scenarios and estimate, compensator off (``controller.auxiliary = false``).
+        The same scenarios and estimate, compensator off (``controller.compensation = "none"``).
     long_horizon : LongHorizon
     comparison : Comparison
         DE against PSO on the printed scenario's experiment (Figure 3).
@@ -132,7 +132,7 @@ def _pair(scenario: Scenario, out: Path | None
           ) -> tuple[tuple[SimulationResult, Metrics], tuple[SimulationResult, Metrics]]:
     """The scenario with the compensator and without it, with one and the same estimate."""
     paper = resolve_scenario(scenario)
-    off = scenario.with_values({"controller.auxiliary": False})
+    off = scenario.with_values({"controller.compensation": "none"})
     none = resolve_scenario(off, estimation=paper.controller.estimation) \
         if paper.controller.estimation is not None else resolve_scenario(off)
     runs = []

@@ -139,7 +139,7 @@ def _closed_loop_table(runs, without) -> list[str]:
                 f"{100 * m.saturated_fraction:.1f} % | {m.max_abs_lambda_1:.3g} |")
     return ["## Closed-loop metrics (Figures 4-7), with and without the compensator", "",
             "All else equal: the same plant, gains, sampling and estimate b_hat; \"off\" is "
-            "`controller.auxiliary = false` (plain sliding-mode control with saturation).",
+            "`controller.compensation = \"none\"` (plain sliding-mode control with saturation).",
             "", *rows, ""]
 
 

@@ -12,8 +12,9 @@ from typing import Any
 
 from ..errors import ExpressionError, Problem
 from .checker import Checker, show
+from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
-from .rules import MAX_STEPS, default_c, suggest, surface_problem
+from .rules import MAX_STEPS, suggest
 from .value_checks import check_reference, check_substitutions
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
@@ -22,15 +23,12 @@ SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tun
 TOP_KEYS = ("name", "description", "notes", *SECTIONS)
 METHODS = ("de", "pso", "lstsq")
 EXCITATIONS = ("multisine", "prbs")
-SWITCHING = ("sign", "sat", "tanh")
 MAX_ORDER = 12
 _ASCII_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_bound", "x0",
               "params")
 REFERENCE_KEYS = ("y_d", "mu")
-CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "auxiliary",
-                   "params")
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
 ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
                    "excitation", "amplitude", "sample_time", "noise", "disturbance",
@@ -38,10 +36,10 @@ ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "sa
                    "repeats", "parameters")
 TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
              "plants", "bounds", "vary")
-TUNABLE = ("c", "eta", "k", "m", "boundary_layer")
+TUNABLE = ("c", "eta", "k", "m", "boundary_layer", "k1", "k2", "antiwindup_gain")
 KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
         "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS}
-_REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d", "controller.eta"}
+_REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d"}
 
 
 def _section(data: Any, name: str, problems: list[Problem]) -> dict[str, Any]:
@@ -82,7 +80,7 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     order = plant.get("order") or 1
     out["plant"] = plant
     out["reference"] = _reference(chk, raw["reference"])
-    out["controller"] = _controller(chk, raw["controller"], order, plant.get("b"))
+    out["controller"] = controller_section(chk, raw["controller"], order, plant.get("b"))
     out["controller"]["params"] = _controller_params(chk, raw["controller"].get("params", {}),
                                                      plant.get("params", {}))
     out["simulation"] = _simulation(chk, raw["simulation"])
@@ -175,36 +173,6 @@ def _reference(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
         "mu": chk.number("reference.mu", raw.get("mu", 0.01), lambda v: v > 0,
                          "a positive number"),
     }
-
-
-def _controller(chk: Checker, raw: dict[str, Any], n: int, b: float | None) -> dict[str, Any]:
-    c: dict[str, Any] = {}
-    c["c"] = chk.vector("controller.c", raw["c"], n, lambda v: v > 0, "positive numbers") \
-        if "c" in raw else default_c(n)
-    if c["c"] is not None and surface_problem(c["c"]):
-        chk.problems.append(Problem("controller.c", surface_problem(c["c"])))
-    c["eta"] = chk.ruled("controller.eta", raw["eta"]) if "eta" in raw else None
-    c["k"] = chk.ruled("controller.k", raw.get("k", 0.0))
-    c["m"] = chk.vector("controller.m", raw["m"], n, lambda v: v > 0, "positive numbers") \
-        if "m" in raw else tuple(5.0 for _ in range(n))
-    sw = raw.get("switching", "sign")
-    if sw not in SWITCHING:
-        chk.bad("controller.switching", sw, " | ".join(SWITCHING)
-                + (suggest(sw, SWITCHING) if isinstance(sw, str) else ""))
-    c["switching"] = sw
-    c["boundary_layer"] = chk.ruled("controller.boundary_layer", raw.get("boundary_layer", 0.05))
-    if raw.get("b_hat") == "estimate":
-        c["b_hat"] = "estimate"
-    elif "b_hat" in raw:
-        c["b_hat"] = chk.number("controller.b_hat", raw["b_hat"], lambda v: v != 0,
-                                "a finite nonzero number, or \"estimate\"")
-    else:
-        c["b_hat"] = b
-    aux = raw.get("auxiliary", True)
-    if not isinstance(aux, bool):
-        chk.bad("controller.auxiliary", aux, "true or false")
-    c["auxiliary"] = aux
-    return c
 
 
 def _simulation(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:

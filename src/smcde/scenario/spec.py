@@ -59,7 +59,16 @@ class ReferenceSpec:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """``[controller]``: the sliding surface (Eq. 2), auxiliary system (Eq. 11), law (Eq. 14)."""
+    """``[controller]``: the sliding surface (Eq. 2), the law and the compensation.
+
+    ``law`` is ``"smc"`` (Eq. 14: ``eta``, ``k``, ``switching``, ``boundary_layer``) or
+    ``"super-twisting"`` (``k1``, ``k2``, ``k``, ``antiwindup_gain``);
+    ``compensation`` is ``"none"``, ``"paper"`` (Eq. 11 with poles ``m``),
+    ``"deadzone"`` (Eq. 11 driven past ``deadzone``), ``"chen-ge-ren"`` (an auxiliary
+    state on s: ``aux_gain``, ``aux_threshold``), and for super-twisting also
+    ``"back-calculation"`` and ``"clamping"`` (:mod:`smcde.model.laws`). A gain that is
+    ``None`` was left out and is defaulted when the scenario is resolved.
+    """
 
     c: tuple[float, ...]
     eta: float
@@ -68,7 +77,14 @@ class ControllerSpec:
     switching: str
     boundary_layer: float
     b_hat: float | str
-    auxiliary: bool
+    law: str = "smc"
+    compensation: str = "paper"
+    k1: float | None = None
+    k2: float | None = None
+    antiwindup_gain: float | None = None
+    deadzone: float | None = None
+    aux_gain: float | None = None
+    aux_threshold: float | None = None
     params: dict[str, float] = field(default_factory=dict)
 
 
@@ -159,7 +175,7 @@ class Scenario:
         plant["x0"] = list(plant["x0"])
         if self.plant.params:
             plant["params"] = dict(self.plant.params)
-        controller = dict(vars(self.controller))
+        controller = {k: v for k, v in vars(self.controller).items() if v is not None}
         controller["c"], controller["m"] = list(controller["c"]), list(controller["m"])
         if not controller["params"]:
             del controller["params"]
@@ -234,6 +250,25 @@ class Scenario:
         if params:
             table["params"] = dict(params)
         controller = dataclasses.replace(self.controller, b_hat=float(b_hat), params=params)
+        return dataclasses.replace(self, controller=controller, raw=raw)
+
+    def with_gains(self, gains: dict[str, float]) -> Scenario:
+        """The scenario as it runs: the law's and compensator's gains written out.
+
+        ``gains`` maps optional ``[controller]`` gains (k1, k2, antiwindup_gain,
+        deadzone, aux_gain, aux_threshold) to their resolved values; each must pass
+        its rule.
+        """
+        raw = copy.deepcopy(self.raw) if self.raw else self.to_dict()
+        table = raw.setdefault("controller", {})
+        for name, value in gains.items():
+            ok, expected, _ = RULES[f"controller.{name}"]
+            if not (np.isfinite(value) and ok(np.float64(value))):
+                raise ScenarioError(Problem(f"controller.{name}", f"= {value!r} is invalid: "
+                                            f"expected {expected}"))
+            table[name] = float(value)
+        controller = dataclasses.replace(self.controller,
+                                         **{k: float(v) for k, v in gains.items()})
         return dataclasses.replace(self, controller=controller, raw=raw)
 
 

@@ -24,6 +24,9 @@ SHORT_NAMES = {
     "disturbance_scale": "plant.disturbance_scale", "x0": "plant.x0",
     "b_hat": "controller.b_hat", "eta": "controller.eta", "k": "controller.k",
     "m": "controller.m", "boundary_layer": "controller.boundary_layer",
+    "k1": "controller.k1", "k2": "controller.k2", "antiwindup_gain": "controller.antiwindup_gain",
+    "deadzone": "controller.deadzone", "aux_gain": "controller.aux_gain",
+    "aux_threshold": "controller.aux_threshold",
 }
 _KINDS = {"uniform": 2, "normal": 2, "loguniform": 2}
 _PATTERN = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*=\s*([a-z]+)\s*\(([^()]*)\)\s*$")

@@ -1,0 +1,88 @@
+"""``[controller]`` keys: the surface, the law (Eq. 14 or super-twisting), the compensation.
+
+The law and the compensation are chosen by name; their gains are scenario keys. A
+gain left out is defaulted when the scenario is resolved (it may depend on the
+disturbance bound D, :mod:`smcde.model.laws`), so the spec holds ``None`` for it.
+Keys of another law or compensation are kept and not used, so one scenario can be
+run with every law and compensation (``smcde compensation``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..errors import Problem
+from .checker import Checker
+from .rules import default_c, suggest, surface_problem
+
+__all__ = ["CONTROLLER_KEYS", "SWITCHING", "LAWS", "COMPENSATIONS", "controller_section"]
+
+SWITCHING = ("sign", "sat", "tanh")
+#: ``controller.law``: Eq. 14 of the paper, or Levant's super-twisting algorithm.
+LAWS = ("smc", "super-twisting")
+#: ``controller.compensation`` allowed for each law (the first two for both).
+COMPENSATIONS = {
+    "smc": ("none", "paper", "deadzone", "chen-ge-ren"),
+    "super-twisting": ("none", "paper", "deadzone", "chen-ge-ren", "back-calculation",
+                       "clamping"),
+}
+CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "law",
+                   "compensation", "k1", "k2", "antiwindup_gain", "deadzone", "aux_gain",
+                   "aux_threshold", "params")
+#: optional gains: ``None`` in the spec means "default it at resolution"
+_GAINS = ("k1", "k2", "antiwindup_gain", "deadzone", "aux_gain", "aux_threshold")
+
+
+def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: str = ""
+            ) -> str | None:
+    if value in choices:
+        return value
+    chk.bad(key, value, " | ".join(f'"{c}"' for c in choices) + why
+            + (suggest(value, choices) if isinstance(value, str) else ""))
+    return None
+
+
+def controller_section(chk: Checker, raw: dict[str, Any], n: int, b: float | None
+                       ) -> dict[str, Any]:
+    """The values of ``[controller]`` (``params`` is read elsewhere)."""
+    c: dict[str, Any] = {}
+    c["c"] = chk.vector("controller.c", raw["c"], n, lambda v: v > 0, "positive numbers") \
+        if "c" in raw else default_c(n)
+    if c["c"] is not None and surface_problem(c["c"]):
+        chk.problems.append(Problem("controller.c", surface_problem(c["c"])))
+    if "auxiliary" in raw:
+        chk.problems.append(Problem("controller.auxiliary", "was replaced by "
+                                    "controller.compensation: write compensation = \"paper\" "
+                                    "for auxiliary = true, compensation = \"none\" for false"))
+    law = c["law"] = _choice(chk, "controller.law", raw.get("law", "smc"), LAWS)
+    comp = raw.get("compensation", "paper")
+    allowed = COMPENSATIONS.get(law or "super-twisting", COMPENSATIONS["super-twisting"])
+    c["compensation"] = _choice(chk, "controller.compensation", comp, allowed,
+                                f' (for law = "{law}")' if law else "")
+    if "eta" in raw:
+        c["eta"] = chk.ruled("controller.eta", raw["eta"])
+    elif law == "smc":
+        chk.problems.append(Problem("controller.eta", "is required (the switching gain of "
+                                    "Eq. 14, eta >= D; law = \"smc\")"))
+        c["eta"] = None
+    else:  # not used by super-twisting
+        c["eta"] = 0.0
+    c["k"] = chk.ruled("controller.k", raw.get("k", 0.0))
+    c["m"] = chk.vector("controller.m", raw["m"], n, lambda v: v > 0, "positive numbers") \
+        if "m" in raw else tuple(5.0 for _ in range(n))
+    c["switching"] = _choice(chk, "controller.switching", raw.get("switching", "sign"),
+                             SWITCHING)
+    c["boundary_layer"] = chk.ruled("controller.boundary_layer", raw.get("boundary_layer", 0.05))
+    if raw.get("b_hat") == "estimate":
+        c["b_hat"] = "estimate"
+    elif "b_hat" in raw:
+        c["b_hat"] = chk.number("controller.b_hat", raw["b_hat"], lambda v: v != 0,
+                                "a finite nonzero number, or \"estimate\"")
+    else:
+        c["b_hat"] = b
+    for name in _GAINS:
+        c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw else None
+    if c["compensation"] == "back-calculation" and c["antiwindup_gain"] == 0:
+        chk.bad("controller.antiwindup_gain", 0, "a positive number for compensation = "
+                "\"back-calculation\" (leave it out for the default 1 / sample_time)")
+    return c
