@@ -1,0 +1,167 @@
+"""The closed loop with each law and compensation, against a loop written here.
+
+The reference loop below is written from the update rules of issue 10 and
+smcde.model.laws (not from the kernel): Eq. 1 by RK4 with d at the stage times,
+Eq. 11 stepped with scipy's expm, e and M_eq from matrix powers of A.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+import smcde
+
+
+def _scenario(order, law, compensation, u_max, **controller):
+    c = {2: [4.0, 1.0], 3: [9.0, 6.0, 1.0]}[order]
+    return smcde.scenario_from_dict({
+        "plant": {"order": order, "f": f"-0.5*x{order}", "b": 2.0, "u_max": u_max,
+                  "u_min": -0.8 * u_max, "disturbance": "0.3*sin(2*t)",
+                  "x0": [0.4] + [0.0] * (order - 1)},
+        "reference": {"y_d": "sin(t)"},
+        "controller": {"c": c, "eta": 0.5, "k": 0.5, "m": [3.0] * order, "b_hat": 1.8,
+                       "params": {}, "law": law, "compensation": compensation,
+                       **controller},
+        "simulation": {"t_final": 1.0, "sample_time": 0.002, "substeps": 2}})
+
+
+def reference_loop(problem):
+    """The sampled loop of the issue's update rules, in plain Python."""
+    sc = problem.scenario
+    p, ctl = sc.plant, sc.controller
+    g = problem.controller.gains
+    n, ts, steps = p.order, problem.sample_time, problem.substeps
+    c, m = np.array(ctl.c), np.array(ctl.m)
+    b, b_hat, lo, hi = p.b, problem.controller.b_hat, p.u_min, p.u_max
+    a = np.diag(-m) + np.diag(np.ones(n - 1), 1)
+    powers = [np.linalg.matrix_power(a, i)[0] for i in range(n + 1)]
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n], big[n - 1, n] = a, 1.0
+    step = expm(big * ts)
+    phi, gamma = step[:n, :n], step[:n, n]
+    if ctl.compensation not in ("paper", "deadzone"):
+        gamma = np.zeros(n)
+    yd = problem.yd
+    x, lam, w, xi = np.array(p.x0, dtype=float), np.zeros(n), 0.0, 0.0
+    h = ts / steps
+    out = {"y": [], "u": [], "v": [], "w": [], "xi": [], "lam1": []}
+
+    def d(t):
+        return 0.3 * math.sin(2 * t)
+
+    def rhs(z, t, u):
+        dz = np.empty(n)
+        dz[:-1] = z[1:]
+        dz[-1] = -0.5 * z[-1] + b * u + d(t)
+        return dz
+
+    for k in range(len(yd)):
+        t = k * ts
+        e = [x[i] - yd[k, i] - powers[i] @ lam for i in range(n)]
+        s = sum(c[i] * e[i] for i in range(n))
+        f_hat = -0.5 * x[-1]
+        m_eq = -sum(c[i - 1] * e[i] for i in range(1, n)) + yd[k, n] + powers[n] @ lam - f_hat
+        sigma = s - xi
+        decay = g["aux_gain"] if ctl.compensation == "chen-ge-ren" else 0.0
+        if ctl.law == "smc":
+            v = (m_eq - ctl.eta * np.sign(sigma) - ctl.k * sigma - decay * xi) / b_hat
+        else:
+            v = (m_eq - g["k1"] * math.sqrt(abs(sigma)) * np.sign(sigma) + w - ctl.k * sigma
+                 - decay * xi) / b_hat
+        u = min(max(v, lo), hi)
+        du = u - v
+        for key, value in (("y", x[0]), ("u", u), ("v", v), ("w", w), ("xi", xi),
+                           ("lam1", lam[0])):
+            out[key].append(value)
+        for j in range(steps):
+            tj = t + j * h
+            k1 = rhs(x, tj, u)
+            k2 = rhs(x + h / 2 * k1, tj + h / 2, u)
+            k3 = rhs(x + h / 2 * k2, tj + h / 2, u)
+            k4 = rhs(x + h * k3, tj + h, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        drive = b_hat * du
+        if ctl.compensation == "deadzone":
+            drive = b_hat * np.sign(du) * max(abs(du) - g["deadzone"], 0.0)
+        lam = phi @ lam + gamma * drive
+        if ctl.compensation == "chen-ge-ren":
+            dv = b_hat * du
+            rho = (abs(sigma * dv) + dv * dv / 2) / xi**2 if abs(xi) >= g["aux_threshold"] \
+                else 0.0
+            xi = (xi + ts * dv) / (1 + ts * (g["aux_gain"] + rho))
+        if ctl.law == "super-twisting":
+            inc = -ts * g["k2"] * np.sign(sigma)
+            saturated_up, saturated_down = v > hi, v < lo
+            if ctl.compensation == "clamping" and ((saturated_up and b_hat * inc > 0)
+                                                   or (saturated_down and b_hat * inc < 0)):
+                inc = 0.0
+            w = w + inc + ts * g["antiwindup_gain"] * b_hat * du
+    return {k: np.array(v) for k, v in out.items()}
+
+
+CASES = [(order, law, comp, u_max)
+         for order in (2, 3)
+         for law, comp in (("smc", "none"), ("smc", "paper"), ("smc", "deadzone"),
+                           ("smc", "chen-ge-ren"), ("super-twisting", "none"),
+                           ("super-twisting", "paper"), ("super-twisting", "back-calculation"),
+                           ("super-twisting", "clamping"), ("super-twisting", "chen-ge-ren"))
+         for u_max in (1.2, 100.0)]
+IDS = [f"n{o}-{law}-{comp}-{'sat' if u < 10 else 'free'}" for o, law, comp, u in CASES]
+
+
+@pytest.mark.parametrize(("order", "law", "comp", "u_max"), CASES, ids=IDS)
+def test_kernel_follows_the_update_rules(order, law, comp, u_max):
+    problem = smcde.resolve(_scenario(order, law, comp, u_max))
+    r = smcde.simulate(problem.scenario)
+    ref = reference_loop(problem)
+    saturated = np.any((r.v > r.scenario.plant.u_max) | (r.v < r.scenario.plant.u_min))
+    assert saturated == (u_max < 10)  # each case does what its id says
+    # sign() switching chatters: compare up to the first near-zero sigma exactly, and
+    # the whole run by its RMS error and bounds
+    sigma = r.s - r.xi
+    first = int(np.argmax(np.abs(sigma) < 1e-3)) or len(sigma)
+    for key, got in (("y", r.y), ("u", r.u), ("w", r.w), ("xi", r.xi),
+                     ("lam1", r.lambda_[:, 0])):
+        np.testing.assert_allclose(got[:first], ref[key][:first], rtol=1e-9, atol=1e-12,
+                                   err_msg=key)
+    rms = np.sqrt(np.mean((r.y - r.y_d) ** 2))
+    rms_ref = np.sqrt(np.mean((ref["y"] - r.y_d) ** 2))
+    assert rms == pytest.approx(rms_ref, rel=0.05, abs=1e-4)
+    assert np.all(r.u <= r.scenario.plant.u_max) and np.all(r.u >= r.scenario.plant.u_min)
+
+
+@pytest.mark.parametrize("law, comp", [("smc", "deadzone"), ("smc", "chen-ge-ren"),
+                                       ("super-twisting", "deadzone"),
+                                       ("super-twisting", "chen-ge-ren"),
+                                       ("super-twisting", "back-calculation"),
+                                       ("super-twisting", "clamping")],
+                         ids=lambda v: v)
+@pytest.mark.parametrize("order", [2, 3])
+def test_every_compensator_is_none_when_the_limits_are_never_reached(order, law, comp):
+    free = smcde.simulate(_scenario(order, law, "none", 100.0))
+    other = smcde.simulate(_scenario(order, law, comp, 100.0))
+    assert not np.any(other.delta_u)
+    assert not np.any(other.lambda_) and not np.any(other.xi)
+    for key in ("x", "u", "v", "s", "w"):
+        np.testing.assert_array_equal(getattr(other, key), getattr(free, key), err_msg=key)
+
+
+def test_back_calculation_unwinds_the_deficit():
+    plain = smcde.simulate(_scenario(2, "super-twisting", "none", 0.6))
+    back = smcde.simulate(_scenario(2, "super-twisting", "back-calculation", 0.6))
+    assert back.problem.controller.gains["antiwindup_gain"] == pytest.approx(1 / 0.002)
+    # k_aw = 1 / Ts (conditioning): w takes up the whole deficit of a sample, so v comes
+    # back to the limit; without it the deficit persists
+    assert np.mean(np.abs(back.delta_u[1:])) < 0.1 * np.mean(np.abs(plain.delta_u[1:]))
+
+
+def test_clamping_holds_w_while_it_would_push_further_into_the_limit():
+    r = smcde.simulate(_scenario(2, "super-twisting", "clamping", 0.6))
+    dw = np.diff(r.w)
+    up = (r.v[:-1] > r.scenario.plant.u_max) & (r.problem.controller.b_hat * dw > 0)
+    down = (r.v[:-1] < r.scenario.plant.u_min) & (r.problem.controller.b_hat * dw < 0)
+    assert not np.any(up | down)
