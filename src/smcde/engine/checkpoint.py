@@ -39,7 +39,7 @@ from ..errors import FolderError, ResumeError
 from ..files import TEMP_PREFIX, recover
 from .lock import hold_folder, release_folder
 
-__all__ = ["Checkpoint", "identity", "content_digest", "MANIFEST", "FORMAT"]
+__all__ = ["Checkpoint", "remove_partial", "identity", "content_digest", "MANIFEST", "FORMAT"]
 
 #: The manifest of a checkpoint folder.
 MANIFEST = "manifest.json"
@@ -249,19 +249,24 @@ class Checkpoint:
             self._holding = None
 
     def remove(self) -> None:
-        """Delete smcde's files and the folder once the final results are written.
+        """Delete smcde's files and the folder once the final results are written
+        (:func:`remove_partial`)."""
+        remove_partial(self.directory)
 
-        Only the manifest, the parts and temporary files go; a folder holding
-        anything else is left in place (with that file).
-        """
-        if self.directory.is_symlink() or not self.directory.is_dir():
-            return
-        for path in self.directory.iterdir():
-            if path.is_file() and not path.is_symlink() and (
-                    path.name == MANIFEST or _PART.fullmatch(path.name) or
-                    path.name.startswith(TEMP_PREFIX)):
-                path.unlink(missing_ok=True)
-        try:
-            self.directory.rmdir()
-        except OSError:
-            pass
+
+def remove_partial(directory: str | Path) -> None:
+    """Delete a partial-results folder smcde made: only its manifest, parts and temporary
+    files go; a symbolic link is left alone, and so is a folder holding anything else
+    (with that file)."""
+    directory = Path(directory)
+    if directory.is_symlink() or not directory.is_dir():
+        return
+    for path in directory.iterdir():
+        if path.is_file() and not path.is_symlink() and (
+                path.name == MANIFEST or _PART.fullmatch(path.name) or
+                path.name.startswith(TEMP_PREFIX)):
+            path.unlink(missing_ok=True)
+    try:
+        directory.rmdir()
+    except OSError:
+        pass

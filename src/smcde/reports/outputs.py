@@ -1,7 +1,10 @@
 """A run's output folder: resolved scenario, trajectory, metrics, figures.
 
-Every file is written atomically; ``metrics.json`` records the package and
-dependency versions next to the metrics so a result can be traced to its code.
+Every file is written atomically, and the files of one ``write_*`` call as one
+set (:func:`smcde.files.output_set`): an interruption leaves the old set or the
+new one, never new data beside old figures, and no temporary file.
+``metrics.json`` records the package and dependency versions next to the
+metrics so a result can be traced to its code.
 """
 
 from __future__ import annotations
@@ -15,12 +18,13 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from ..engine.lock import hold_folder
 from ..engine.metrics import Metrics
 from ..engine.simulate import SimulationResult
 from ..errors import SmcdeError
 from ..estimation.comparison import Comparison
 from ..estimation.estimate import EstimationResult
-from ..files import atomic_write_text, atomic_writer
+from ..files import TEMP_PREFIX, atomic_write_text, atomic_writer, output_set, start_run
 from .estimation_plots import write_convergence, write_history
 from .plots import write_figures
 
@@ -63,30 +67,44 @@ class OutputDirError(SmcdeError, FileExistsError):
         super().__init__(f"output folder {path}: {what}")
 
 
-def prepare_out_dir(path: str | Path, *, force: bool = False) -> Path:
+def prepare_out_dir(path: str | Path, *, force: bool = False, lock: bool = False) -> Path:
     """Create ``path``; refuse a non-empty existing folder unless ``force``.
 
     The folder is created and a temporary file written to it and removed, so that a
     folder that cannot be written fails here, before a long run, not after it.
+    smcde's own bookkeeping (``.smcde*`` names: lock, file list, temporary files)
+    does not make a folder non-empty. ``force`` never deletes anything by itself:
+    the next set of outputs replaces smcde's files of the earlier run (see
+    :func:`smcde.files.output_set`); a user's other files stay.
+
+    With ``lock``, the folder is locked for this process until it ends
+    (:func:`smcde.engine.lock.hold_folder`, which also cleans what a killed run
+    left) and a new run of the folder starts (:func:`smcde.files.start_run`).
 
     Raises
     ------
     OutputDirError
         ``reason`` ``"not a folder"``, ``"not empty"`` or ``"not writable"``.
+    FolderLockedError
+        With ``lock``: another smcde process holds the folder (its PID is named).
     """
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise OutputDirError(out, "not a folder")
-    if out.is_dir() and any(out.iterdir()) and not force:
+    if out.is_dir() and not force and any(not p.name.startswith(".smcde")
+                                          for p in out.iterdir()):
         raise OutputDirError(out, "not empty")
     try:
         out.mkdir(parents=True, exist_ok=True)
-        handle, probe = tempfile.mkstemp(prefix=".smcde-write-test-", dir=out)
+        handle, probe = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}write-test.", dir=out)
         os.close(handle)
         os.unlink(probe)
     except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
         raise OutputDirError(out, "not writable",
                              getattr(exc, "strerror", None) or str(exc)) from exc
+    if lock:
+        hold_folder(out)
+        start_run(out)
     return out
 
 
@@ -119,14 +137,21 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
     """Write ``scenario.toml``, ``trajectory.csv``, ``metrics.json`` and the figures.
 
     ``figures = False`` leaves out the figures (and the estimation's, which another
-    folder of the same run already holds).
+    folder of the same run already holds). The files are written as one set
+    (:func:`smcde.files.output_set`): all of them or, if interrupted, none; files
+    smcde wrote into the folder in an earlier run and not written again go.
 
     Returns
     -------
     list of Path
         Every file written.
     """
-    out = Path(out_dir)
+    with output_set(out_dir) as out:
+        return _write_simulation(result, metrics, out, figures)
+
+
+def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
+                      figures: bool) -> list[Path]:
     written = [atomic_write_text(out / "scenario.toml", result.scenario.to_toml())]
     result.to_csv(out / "trajectory.csv")
     written.append(out / "trajectory.csv")
@@ -155,16 +180,16 @@ def write_estimation(result: EstimationResult, out_dir: str | Path) -> list[Path
     ``uncertainty`` and ``uncertainty_method``) and the versions; ``estimation.png``
     shows the measured against the model output, the residuals and J per generation.
     """
-    out = Path(out_dir)
     data = result.to_dict()
     data["versions"] = versions()
-    written = [atomic_write_text(out / "estimation.json", to_json(data))]
-    with atomic_writer(out / "history.csv") as handle:
-        handle.write("generation,best_J\n")
-        for g, value in enumerate(result.history):
-            handle.write(f"{g},{value:.17g}\n")
-    written.append(out / "history.csv")
-    written.append(write_history(result, out / "estimation.png"))
+    with output_set(out_dir) as out:
+        written = [atomic_write_text(out / "estimation.json", to_json(data))]
+        with atomic_writer(out / "history.csv") as handle:
+            handle.write("generation,best_J\n")
+            for g, value in enumerate(result.history):
+                handle.write(f"{g},{value:.17g}\n")
+        written.append(out / "history.csv")
+        written.append(write_history(result, out / "estimation.png"))
     return written
 
 
@@ -181,12 +206,12 @@ def _number(value: float, spec: str) -> str:
 
 def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int) -> list[Path]:
     """Write ``comparison.json`` (one schema for ``compare`` and ``reproduce``) and Figure 3."""
-    out = Path(out_dir)
     data = {"summary": comparison.summary(), "threshold": comparison.threshold,
             "repeats": comparison.repeats, "population": comparison.population,
             "names": list(comparison.names),
             "true_values": [float(v) for v in comparison.true_values],
             "lstsq": None if comparison.lstsq is None else [float(v) for v in comparison.lstsq],
             "data": comparison.data, "seed": seed, "versions": versions()}
-    return [atomic_write_text(out / "comparison.json", to_json(data)),
-            write_convergence(comparison, out / "fig3_convergence.png")]
+    with output_set(out_dir) as out:
+        return [atomic_write_text(out / "comparison.json", to_json(data)),
+                write_convergence(comparison, out / "fig3_convergence.png")]
