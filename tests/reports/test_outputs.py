@@ -6,13 +6,25 @@ import contextlib
 import io
 import json
 import math
+import os
 
 import numpy as np
 import pytest
 
+from smcde import files
 from smcde.cli import main
+from smcde.engine.lock import LOCK_NAME, FolderLock, release_folder
+from smcde.errors import FolderLockedError
 from smcde.estimation.comparison import Comparison
-from smcde.reports import outputs
+from smcde.files import (
+    JOURNAL,
+    TEMP_PREFIX,
+    atomic_write_text,
+    atomic_write_with,
+    output_set,
+    smcde_files,
+)
+from smcde.reports import outputs, plots
 from smcde.reports.outputs import (
     COMPARISON_ROWS,
     OutputDirError,
@@ -20,6 +32,7 @@ from smcde.reports.outputs import (
     prepare_out_dir,
     to_json,
     write_comparison,
+    write_simulation,
 )
 
 from ..conftest import short
@@ -144,3 +157,123 @@ def test_comparison_rows_say_never_for_nan():
     assert table["share reaching the threshold"] == ("0%", "0%")
     assert table["median generations to threshold"] == ("never", "never")
     assert table["median evaluations to threshold"] == ("never", "never")
+
+
+# -- all-or-nothing output sets, smcde's files only, the lock (issue 13, point 3) --
+
+def _snapshot(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def _temporaries(folder):
+    return [p.name for p in folder.rglob(f"{TEMP_PREFIX}*")]
+
+
+@pytest.fixture
+def stub_figures(monkeypatch):
+    """Figures as small stub files (tagged), and a switch to fail at the n-th figure."""
+    state = {"tag": b"old", "fail_at": None, "count": 0}
+
+    def save(fig, path):
+        state["count"] += 1
+        if state["count"] == state["fail_at"]:
+            raise KeyboardInterrupt  # what SIGTERM becomes in the CLI
+        return atomic_write_with(path, lambda tmp: open(tmp, "wb").write(state["tag"]))
+    monkeypatch.setattr(plots, "save_figure", save)
+    return state
+
+
+@pytest.fixture(scope="module")
+def two_runs():
+    from smcde import compute_metrics, simulate
+    return [(r, compute_metrics(r)) for r in
+            (simulate(short("liu-motor", 0.1)),
+             simulate(short("liu-motor", 0.1, controller__eta=11.0)))]
+
+
+def test_an_interrupted_overwrite_leaves_the_old_set(tmp_path, stub_figures, two_runs):
+    (old, old_m), (new, new_m) = two_runs
+    out = tmp_path / "out"
+    write_simulation(old, old_m, out)
+    before = _snapshot(out)
+    assert {"metrics.json", "trajectory.csv", "fig4_control.png"} <= set(before)
+    stub_figures.update(tag=b"new", fail_at=3, count=0)
+    with pytest.raises(KeyboardInterrupt):
+        write_simulation(new, new_m, out)  # data and two figures were written, then a signal
+    assert _snapshot(out) == before and not _temporaries(out)
+    stub_figures["fail_at"] = None
+    write_simulation(new, new_m, out)
+    after = _snapshot(out)
+    assert set(after) == set(before)
+    assert [n for n in after if after[n] == before[n]] == []  # every file is new
+    assert not _temporaries(out)
+
+
+def test_a_new_set_removes_only_files_smcde_wrote(tmp_path):
+    with output_set(tmp_path):
+        atomic_write_text(tmp_path / "a.json", "1")
+        atomic_write_text(tmp_path / "b.png", "2")
+    (tmp_path / "notes.txt").write_text("the user's")
+    assert set(smcde_files(tmp_path)) == {"a.json", "b.png"}
+    with output_set(tmp_path):
+        atomic_write_text(tmp_path / "a.json", "3")
+        assert (tmp_path / "a.json").read_text() == "1"  # not yet: the set is not complete
+    assert (tmp_path / "a.json").read_text() == "3"
+    assert not (tmp_path / "b.png").exists()  # smcde's, from the earlier set
+    assert (tmp_path / "notes.txt").read_text() == "the user's"
+    assert set(smcde_files(tmp_path)) == {"a.json"}
+
+
+class Killed(BaseException):
+    """SIGKILL in the middle of the renames (no clean-up runs)."""
+
+
+def test_a_set_killed_between_its_renames_is_completed_by_the_next_run(tmp_path, monkeypatch):
+    names = ["metrics.json", "trajectory.csv", "fig4_control.png"]
+    with output_set(tmp_path):
+        for name in names:
+            atomic_write_text(tmp_path / name, "old")
+    real, calls = files.os.replace, [0]
+
+    def replace(source, target):
+        calls[0] += 1
+        if calls[0] == 3:  # the journal, one rename, then killed
+            raise Killed
+        return real(source, target)
+    monkeypatch.setattr(files.os, "replace", replace)
+    with pytest.raises(Killed), output_set(tmp_path):
+        for name in names:
+            atomic_write_text(tmp_path / name, "new")
+    monkeypatch.setattr(files.os, "replace", real)
+    left = {n: (tmp_path / n).read_text() for n in names}
+    assert sorted(left.values()) == ["new", "old", "old"]  # mixed, as after a real SIGKILL
+    assert (tmp_path / JOURNAL).is_file() and _temporaries(tmp_path)
+    prepare_out_dir(tmp_path, force=True, lock=True)  # the next run
+    try:
+        assert {n: (tmp_path / n).read_text() for n in names} == dict.fromkeys(names, "new")
+        assert not (tmp_path / JOURNAL).exists() and not _temporaries(tmp_path)
+    finally:
+        release_folder(tmp_path, all_holds=True)
+
+
+def test_temporaries_of_a_killed_write_are_removed_by_the_next_locked_run(tmp_path):
+    (tmp_path / f"{TEMP_PREFIX}fig4_control.png.x1.png").write_bytes(b"half")
+    (tmp_path / f"{TEMP_PREFIX}metrics.json.x2.tmp").write_bytes(b"{")
+    assert prepare_out_dir(tmp_path, lock=True) == tmp_path  # leftovers do not count as files
+    try:
+        assert not _temporaries(tmp_path)
+    finally:
+        release_folder(tmp_path, all_holds=True)
+
+
+def test_prepare_out_dir_with_lock_refuses_a_folder_in_use(tmp_path):
+    with FolderLock(tmp_path / "out"):
+        with pytest.raises(FolderLockedError, match=rf"output folder .*out: in use by another "
+                                                    rf"smcde run \(PID {os.getpid()}\)"):
+            prepare_out_dir(tmp_path / "out", force=True, lock=True)
+    out = prepare_out_dir(tmp_path / "out", lock=True)
+    try:
+        assert (out / LOCK_NAME).is_file()
+        assert prepare_out_dir(out) == out  # the lock file does not make it non-empty
+    finally:
+        release_folder(out, all_holds=True)
