@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
 
 from smcde.cli import main
+from smcde.errors import ResumeError
 from smcde.studies.montecarlo import montecarlo
 from smcde.studies.sampling import parse_vary
 
@@ -41,3 +43,63 @@ def test_cli_montecarlo_end_to_end(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["samples"] == 50 and 0 <= summary["success_rate"] <= 1
     assert (out / "histograms.png").exists() and (out / "worst_cases.png").exists()
+
+
+# -- partial results are this run's, intact, or refused (issue 13, point 3) --
+
+def _interrupted(tmp_path, seed=1, name="p"):
+    """A 40-variant study stopped after its first chunk of 20; its partial folder."""
+    def stop(done, total):
+        raise KeyboardInterrupt
+    sc = short("paper-motor-feasible", 0.2, controller__b_hat=23.0)
+    dists = [parse_vary("b=uniform(15,30)")]
+    with pytest.raises(KeyboardInterrupt):
+        montecarlo(sc, dists, 40, rng=seed, chunk_size=20, checkpoint_dir=tmp_path / name,
+                   progress=stop)
+    assert len(list((tmp_path / name).glob("chunk_*.npz"))) == 1
+    return sc, dists, tmp_path / name
+
+
+def _resume(sc, dists, partial, seed=1):
+    return montecarlo(sc, dists, 40, rng=seed, chunk_size=20, checkpoint_dir=partial,
+                      resume=True)
+
+
+def test_an_edited_chunk_is_refused(tmp_path):
+    sc, dists, partial = _interrupted(tmp_path)
+    (chunk,) = partial.glob("chunk_*.npz")
+    with np.load(chunk) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["success"] = np.ones_like(arrays["success"])  # a better success rate, by hand
+    np.savez(chunk, **arrays)
+    with pytest.raises(ResumeError, match=rf"{chunk.name}: its content was changed after it "
+                                          "was written"):
+        _resume(sc, dists, partial)
+
+
+def test_a_chunk_of_another_seed_is_refused(tmp_path):
+    """The attack: seed-1 metrics beside seed-2 parameters; now refused, never mixed."""
+    sc, dists, partial = _interrupted(tmp_path, seed=2)
+    _, _, other = _interrupted(tmp_path, seed=1, name="other")
+    (chunk,) = other.glob("chunk_*.npz")
+    shutil.copy(chunk, partial / chunk.name)
+    with pytest.raises(ResumeError, match=rf"{chunk.name}: belongs to another run"):
+        _resume(sc, dists, partial, seed=2)
+
+
+def test_a_manifest_with_a_changed_seed_is_refused(tmp_path):
+    sc, dists, partial = _interrupted(tmp_path, seed=1)
+    manifest = partial / "manifest.json"
+    saved = json.loads(manifest.read_text())
+    saved["fingerprint"]["seed"] = 2
+    manifest.write_text(json.dumps(saved))
+    with pytest.raises(ResumeError, match=r"manifest\.json: was changed after it was written"):
+        _resume(sc, dists, partial, seed=2)
+
+
+def test_resuming_an_intact_run_still_works(tmp_path):
+    sc, dists, partial = _interrupted(tmp_path)
+    resumed = _resume(sc, dists, partial)
+    full = montecarlo(sc, dists, 40, rng=1, chunk_size=20)
+    np.testing.assert_array_equal(resumed.batch.metrics["rms_tracking_error"],
+                                  full.batch.metrics["rms_tracking_error"])
