@@ -218,7 +218,7 @@ class Checkpoint:
 
         def refuse(reason: str) -> ResumeError:
             return ResumeError(f"cannot resume: {path}: {reason}; delete it to compute it "
-                               "again, or start afresh")
+                               "again")
         if not path.is_file() or path.is_symlink():
             raise refuse("not a regular file")
         try:
