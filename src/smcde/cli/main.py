@@ -35,6 +35,7 @@ from ..reports.reproduce import reproduce
 from ..scenario.load import builtin_scenarios, load_scenario
 from .options import UNEXPECTED, at_least, default_out, unexpected
 from .progress import terminal_progress
+from .compensation import add_compensation_parser, compensation_command
 from .studies import Interrupted, montecarlo_command, tune_command
 
 __all__ = ["main"]
@@ -99,6 +100,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_common(tn, "tune")
     _add_resume(tn)
 
+    add_compensation_parser(sub)
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
 
@@ -313,4 +315,5 @@ def _table(name: str, m: Metrics) -> str:
 
 _COMMANDS = {"simulate": _simulate, "feasibility": _feasibility, "estimate": _estimate,
              "compare": _compare, "reproduce": _reproduce, "montecarlo": montecarlo_command,
-             "tune": tune_command, "scenarios": _scenarios}
+             "tune": tune_command, "compensation": compensation_command,
+             "scenarios": _scenarios}

@@ -1,0 +1,269 @@
+"""Which compensation and which law track best under the user's actuator limit?
+
+:func:`compare_compensation` runs one scenario once per law x compensation
+(:data:`smcde.scenario.controller_schema.COMPENSATIONS`), everything else equal (the
+same plant, reference, surface, sampling and estimate b_hat), and ranks the variants
+by the tracking error over the second half of the run. With ``samples`` the same
+sampled plants are run for every variant (one batch each) and the success rate and
+error quantiles are reported side by side.
+
+The criterion is y - y_d, not the compensated error e = y - y_d - lambda_1 that
+Theorem 3.1 drives to zero: the paper's compensator can make e small while y - y_d
+grows (it does on the paper's own motor), and a user tracks y_d, not e.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..engine.batch import simulate_batch
+from ..engine.simulate import SimulationResult, run_problem
+from ..errors import ScenarioError, SimulationError
+from ..estimation.pipeline import resolve_scenario
+from ..model.problem import Problem
+from ..scenario.controller_schema import COMPENSATIONS, LAWS
+from ..scenario.spec import Scenario
+from .sampling import Distribution, check_distinct, sample_variants
+
+__all__ = ["CRITERION", "SCALAR_METRICS", "CompensationVariant", "CompensationStudy",
+           "compare_compensation", "compensation_state", "rank"]
+
+#: The ranking criterion (a ``metrics.json`` key; smaller is better).
+CRITERION = "max_abs_tracking_error_second_half"
+#: The scalar ``metrics.json`` keys reported per variant.
+SCALAR_METRICS = ("rms_tracking_error", "max_abs_tracking_error",
+                  "rms_tracking_error_second_half", "max_abs_tracking_error_second_half",
+                  "mu", "time_to_accuracy", "settled", "saturated_fraction",
+                  "control_total_variation", "max_abs_lambda_1")
+#: Quantiles of the criterion over sampled plants.
+QUANTILES = (0.05, 0.5, 0.95)
+
+
+@dataclass(frozen=True)
+class CompensationVariant:
+    """One law x compensation of the study.
+
+    Attributes
+    ----------
+    law, compensation : str
+    metrics : dict
+        The scalar ``metrics.json`` keys of the nominal run (None where undefined).
+    diverged : bool
+        The nominal run left ``simulation.state_limit``.
+    sampled : dict or None
+        With sampled plants: ``success_rate``, ``diverged`` (count) and the criterion's
+        quantiles ``q05``, ``q50``, ``q95`` over the variants that did not diverge.
+    result : SimulationResult or None
+        The logged nominal run (None if it diverged), for figures.
+    """
+
+    law: str
+    compensation: str
+    metrics: dict[str, Any]
+    diverged: bool
+    sampled: dict[str, Any] | None = None
+    result: SimulationResult | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def label(self) -> str:
+        """``"law / compensation"``."""
+        return f"{self.law} / {self.compensation}"
+
+    @property
+    def criterion(self) -> float:
+        """The criterion's value; inf when diverged or undefined (ranked last)."""
+        value = self.metrics.get(CRITERION)
+        if self.diverged or value is None or not math.isfinite(value):
+            return math.inf
+        return float(value)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``compensation.json`` entry."""
+        out = {"law": self.law, "compensation": self.compensation,
+               "metrics": dict(self.metrics), "diverged": self.diverged}
+        if self.sampled is not None:
+            out["sampled"] = dict(self.sampled)
+        return out
+
+
+@dataclass(frozen=True)
+class CompensationStudy:
+    """The study: every variant, ranked, and the best one.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario as given (its own law and compensation are among the variants).
+    criterion : str
+        :data:`CRITERION`.
+    variants : tuple of CompensationVariant
+        In the order run (law, then compensation as listed in COMPENSATIONS).
+    best : dict
+        ``{"law": ..., "compensation": ...}`` of the smallest criterion, diverged
+        variants ranked last.
+    samples : int
+        Sampled plants per variant (0: the nominal scenario only).
+    distributions : tuple of Distribution
+    seed : int
+    """
+
+    scenario: Scenario = field(repr=False)
+    criterion: str
+    variants: tuple[CompensationVariant, ...]
+    best: dict[str, str]
+    samples: int = 0
+    distributions: tuple[Distribution, ...] = ()
+    seed: int = 0
+
+    def ranked(self) -> list[CompensationVariant]:
+        """Variants from best to worst (:func:`rank`)."""
+        return rank(self.variants)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``compensation.json``."""
+        out = {"criterion": self.criterion, "scenario": self.scenario.name,
+               "variants": [v.to_dict() for v in self.variants], "best": dict(self.best)}
+        if self.samples:
+            out["samples"] = self.samples
+            out["seed"] = self.seed
+            out["vary"] = [str(d) for d in self.distributions]
+        return out
+
+
+def rank(variants: Sequence[CompensationVariant]) -> list[CompensationVariant]:
+    """Smallest criterion first; diverged (or undefined) variants last, in run order."""
+    order = sorted(range(len(variants)), key=lambda i: (variants[i].criterion, i))
+    return [variants[i] for i in order]
+
+
+def compensation_state(result: SimulationResult) -> np.ndarray:
+    """The state the run's compensation acts through, shape (N,).
+
+    lambda_1 for ``paper`` and ``deadzone``, xi for ``chen-ge-ren``, the
+    super-twisting integral w for ``back-calculation`` and ``clamping``, zeros for
+    ``none``.
+    """
+    comp = result.scenario.controller.compensation
+    if comp in ("paper", "deadzone"):
+        return result.lambda_[:, 0]
+    if comp == "chen-ge-ren":
+        return result.xi
+    if comp in ("back-calculation", "clamping"):
+        return result.w
+    return np.zeros_like(result.t)
+
+
+def _scalar(value: Any) -> Any:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _nominal_metrics(problem: Problem) -> tuple[dict[str, Any], bool]:
+    """The scalar metrics of one run from the kernel's accumulators (as for batches)."""
+    batch = simulate_batch(problem, {"plant.b": [problem.plant.b]}, workers=1)
+    m = batch.metrics
+    diverged = bool(m["diverged"][0])
+    metrics = {name: _scalar(m[name][0]) for name in SCALAR_METRICS if name in m}
+    metrics["mu"] = float(problem.scenario.reference.mu)
+    metrics["settled"] = bool(m["settled"][0])
+    if diverged or not metrics["settled"]:
+        metrics["time_to_accuracy"] = None
+    return {name: metrics.get(name) for name in SCALAR_METRICS}, diverged
+
+
+def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = None,
+                         distributions: Sequence[Distribution] = (), samples: int = 0,
+                         rng: int = 0, workers: int | None = None,
+                         progress: Callable[[int, int], None] | None = None
+                         ) -> CompensationStudy:
+    """Run ``scenario`` once per law x compensation, all else equal, and rank them.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    laws : sequence of str, optional
+        Laws to compare (default: the scenario's own ``controller.law``).
+    distributions : sequence of Distribution, optional
+        With ``samples`` > 0: the plants and gains to sample; every variant runs the
+        same samples.
+    samples : int
+        Sampled plants per variant (0: nominal only).
+    rng : int
+        Seed of the samples.
+    workers : int, optional
+        Threads for the batches.
+    progress : callable, optional
+        ``progress(done, total)`` after each variant.
+
+    Returns
+    -------
+    CompensationStudy
+
+    Raises
+    ------
+    ScenarioError
+        An unknown law, ``samples`` without distributions, or an estimation failure
+        (EstimationError).
+
+    Examples
+    --------
+    >>> import smcde
+    >>> sc = smcde.load_scenario("paper-motor-feasible").with_values(
+    ...     {"simulation.t_final": 4.0, "controller.b_hat": 23.0})
+    >>> study = compare_compensation(sc)
+    >>> [v.compensation for v in study.variants]
+    ['none', 'paper', 'deadzone', 'chen-ge-ren']
+    """
+    laws = tuple(laws) if laws else (scenario.controller.law,)
+    for law in laws:
+        if law not in LAWS:
+            raise ScenarioError(f"laws: {law!r} is not a law; expected "
+                                f"{' or '.join(LAWS)}")
+    if samples < 0 or (samples and not distributions):
+        raise ScenarioError(f"samples = {samples}: sampled plants need a positive count and "
+                            "at least one distribution (--vary)")
+    if distributions:
+        check_distinct(list(distributions), "--vary")
+    first = resolve_scenario(scenario)  # estimates once when b_hat = "estimate"
+    estimation = first.controller.estimation
+    plan = [(law, comp) for law in laws for comp in COMPENSATIONS[law]]
+    columns = sample_variants(list(distributions), samples, first.order,
+                              np.random.default_rng(rng)) \
+        if samples else None
+    variants = []
+    for done, (law, comp) in enumerate(plan, start=1):
+        changed = scenario.with_values({"controller.law": law, "controller.compensation": comp})
+        problem = resolve_scenario(changed, estimation=estimation) if estimation is not None \
+            else resolve_scenario(changed)
+        metrics, diverged = _nominal_metrics(problem)
+        result = None
+        if not diverged:
+            try:
+                result = run_problem(problem)
+            except SimulationError:  # the batch of one said it would not; keep them apart
+                diverged = True
+        sampled = None
+        if columns is not None:
+            batch = simulate_batch(problem, columns, workers=workers)
+            values = np.asarray(batch.metrics[CRITERION], dtype=float)
+            ok = ~np.asarray(batch.metrics["diverged"], dtype=bool) & np.isfinite(values)
+            sampled = {"success_rate": float(np.mean(batch.metrics["success"])),
+                       "diverged": int(np.sum(batch.metrics["diverged"]))}
+            sampled.update({f"q{int(100 * q):02d}": (float(np.quantile(values[ok], q))
+                                                     if ok.any() else None)
+                            for q in QUANTILES})
+        variants.append(CompensationVariant(law=law, compensation=comp, metrics=metrics,
+                                            diverged=diverged, sampled=sampled, result=result))
+        if progress is not None:
+            progress(done, len(plan))
+    best = rank(variants)[0]
+    return CompensationStudy(scenario=scenario, criterion=CRITERION, variants=tuple(variants),
+                             best={"law": best.law, "compensation": best.compensation},
+                             samples=samples, distributions=tuple(distributions), seed=rng)

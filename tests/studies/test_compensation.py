@@ -1,0 +1,174 @@
+"""The compensation study (smcde.studies.compensation) and ``smcde compensation``."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+import smcde
+from smcde.cli.main import main
+from smcde.studies.compensation import (
+    CRITERION,
+    SCALAR_METRICS,
+    CompensationVariant,
+    compare_compensation,
+    rank,
+)
+from smcde.studies.sampling import parse_vary
+
+DATA = {
+    "name": "cmp-test",
+    "plant": {"order": 2, "f": "-0.4*x2", "b": 3.0, "u_max": 0.9, "u_min": -0.7,
+              "disturbance": "0.4*sin(1.5*t)", "x0": [0.6, 0.0]},
+    "reference": {"y_d": "sin(t)", "mu": 0.02},
+    "controller": {"c": [5.0, 1.0], "eta": 0.6, "m": [3.0, 3.0], "switching": "tanh",
+                   "boundary_layer": 0.05, "b_hat": 2.7},
+    "simulation": {"t_final": 3.0, "sample_time": 0.005, "substeps": 1},
+}
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return smcde.scenario_from_dict(DATA)
+
+
+@pytest.fixture(scope="module")
+def study(scenario):
+    return compare_compensation(scenario, laws=["smc", "super-twisting"])
+
+
+def independent_metrics(compensation: str) -> dict[str, float]:
+    """The sampled loop with DOP853 between samples and Eq. 11 by expm, written here."""
+    ts, c, m = 0.005, np.array([5.0, 1.0]), np.array([3.0, 3.0])
+    b, b_hat, eta, phi_bl, lo, hi = 3.0, 2.7, 0.6, 0.05, -0.7, 0.9
+    a = np.array([[-m[0], 1.0], [0.0, -m[1]]])
+    aug = np.zeros((3, 3))
+    aug[:2, :2], aug[1, 2] = a, 1.0
+    step = expm(aug * ts)
+    phi, gamma = step[:2, :2], step[:2, 2] * (compensation == "paper")
+    x, lam = np.array([0.6, 0.0]), np.zeros(2)
+    times = np.arange(601) * ts
+    errors = []
+    for k, t in enumerate(times):
+        yd = np.array([math.sin(t), math.cos(t), -math.sin(t)])
+        lam1 = [lam[0], a[0] @ lam]
+        e = [x[0] - yd[0] - lam1[0], x[1] - yd[1] - lam1[1]]
+        s = c[0] * e[0] + e[1]
+        m_eq = -c[0] * e[1] + yd[2] + (a @ a)[0] @ lam - (-0.4 * x[1])
+        v = (m_eq - eta * math.tanh(s / phi_bl)) / b_hat
+        u = min(max(v, lo), hi)
+        errors.append(x[0] - yd[0])
+        if k == len(times) - 1:
+            break
+        sol = solve_ivp(lambda tt, z, u=u: [z[1], -0.4 * z[1] + b * u + 0.4 * math.sin(1.5 * tt)],
+                        (t, t + ts), x, method="DOP853", rtol=1e-11, atol=1e-12)
+        x = sol.y[:, -1]
+        lam = phi @ lam + gamma * b_hat * (u - v)
+    err = np.abs(errors)
+    half = times >= times[-1] / 2
+    return {"rms_tracking_error": float(np.sqrt(np.mean(err**2))),
+            "max_abs_tracking_error": float(err.max()),
+            "max_abs_tracking_error_second_half": float(err[half].max()),
+            "rms_tracking_error_second_half": float(np.sqrt(np.mean(err[half] ** 2)))}
+
+
+@pytest.mark.parametrize("compensation", ["none", "paper"])
+def test_metrics_of_none_and_paper_agree_with_an_independent_simulation(study, compensation):
+    variant = next(v for v in study.variants
+                   if (v.law, v.compensation) == ("smc", compensation))
+    assert not variant.diverged
+    for name, value in independent_metrics(compensation).items():
+        assert variant.metrics[name] == pytest.approx(value, rel=1e-5), name
+
+
+def test_every_law_and_compensation_runs_once_with_the_metrics_json_keys(study):
+    pairs = [(v.law, v.compensation) for v in study.variants]
+    assert pairs == [("smc", c) for c in ("none", "paper", "deadzone", "chen-ge-ren")] + \
+        [("super-twisting", c) for c in ("none", "paper", "deadzone", "chen-ge-ren",
+                                         "back-calculation", "clamping")]
+    for v in study.variants:
+        assert tuple(v.metrics) == SCALAR_METRICS
+    # the same run as smcde.simulate + compute_metrics gives
+    for v in study.variants[:2]:
+        metrics = smcde.compute_metrics(v.result)
+        assert v.metrics[CRITERION] == metrics.max_abs_tracking_error_second_half
+        assert v.metrics["saturated_fraction"] == metrics.saturated_fraction
+
+
+def test_best_is_the_smallest_criterion(study):
+    finite = [v for v in study.variants if not v.diverged]
+    winner = min(finite, key=lambda v: v.metrics[CRITERION])
+    assert study.best == {"law": winner.law, "compensation": winner.compensation}
+    ranked = study.ranked()
+    values = [v.criterion for v in ranked]
+    assert values == sorted(values)
+
+
+def _variant(comp, value, diverged=False):
+    return CompensationVariant(law="smc", compensation=comp, metrics={CRITERION: value},
+                               diverged=diverged)
+
+
+def test_diverged_and_undefined_variants_rank_last_in_run_order():
+    variants = [_variant("a", 0.5, diverged=True), _variant("b", 0.9), _variant("c", None),
+                _variant("d", 0.1), _variant("e", float("nan")), _variant("f", 0.01, True)]
+    assert [v.compensation for v in rank(variants)] == ["d", "b", "a", "c", "e", "f"]
+
+
+def test_json_schema(study):
+    data = json.loads(json.dumps(study.to_dict()))
+    assert data["criterion"] == "max_abs_tracking_error_second_half"
+    assert set(data["best"]) == {"law", "compensation"}
+    for entry in data["variants"]:
+        assert set(entry) == {"law", "compensation", "metrics", "diverged"}
+
+
+def test_sampled_plants_are_the_same_for_every_variant(scenario):
+    dists = [parse_vary("b=uniform(2.0,4.0)"), parse_vary("x0=uniform(-1,1)")]
+    st = compare_compensation(scenario, distributions=dists, samples=12, rng=3)
+    columns = smcde.studies.sampling.sample_variants(dists, 12, 2, np.random.default_rng(3))
+    for v in (st.variants[0], st.variants[1]):
+        problem = smcde.resolve(scenario.with_values({"controller.compensation":
+                                                      v.compensation}))
+        direct = smcde.simulate_batch(problem, columns)
+        assert v.sampled["success_rate"] == float(np.mean(direct.metrics["success"]))
+        values = direct.metrics[CRITERION][~direct.metrics["diverged"]]
+        assert v.sampled["q50"] == pytest.approx(float(np.quantile(values, 0.5)))
+
+
+def test_refuses_unknown_law_and_samples_without_distributions(scenario):
+    with pytest.raises(smcde.ScenarioError, match="laws: 'pid' is not a law"):
+        compare_compensation(scenario, laws=["pid"])
+    with pytest.raises(smcde.ScenarioError, match="samples = 5"):
+        compare_compensation(scenario, samples=5)
+
+
+def test_cli_writes_json_and_figures_and_prints_the_table(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    import tomli_w
+
+    path.write_text(tomli_w.dumps(DATA))
+    out = tmp_path / "out"
+    status = main(["compensation", str(path), "--out", str(out), "--samples", "5",
+                   "--vary", "b=uniform(2.5,3.5)"])
+    assert status == 0
+    text = capsys.readouterr().out
+    assert "| rank | law | compensation |" in text and "best: smc / " in text
+    data = json.loads((out / "compensation.json").read_text())
+    assert len(data["variants"]) == 4 and data["samples"] == 5
+    assert (out / "compensation.png").is_file() and (out / "compensation_sampled.png").is_file()
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["--laws", "smc,pid"], "--laws = 'smc,pid'"),
+    (["--samples", "4"], "--samples and --vary go together"),
+], ids=["bad-law", "samples-alone"])
+def test_cli_refuses_bad_options(tmp_path, capsys, argv, match):
+    status = main(["compensation", "paper-motor-feasible", "--out", str(tmp_path / "o"), *argv])
+    assert status == 2
+    assert match in capsys.readouterr().err
