@@ -33,9 +33,9 @@ from ..reports.outputs import (
 )
 from ..reports.reproduce import reproduce
 from ..scenario.load import builtin_scenarios, load_scenario
+from .compensation import add_compensation_parser, compensation_command
 from .options import UNEXPECTED, at_least, default_out, unexpected
 from .progress import terminal_progress
-from .compensation import add_compensation_parser, compensation_command
 from .studies import Interrupted, montecarlo_command, tune_command
 
 __all__ = ["main"]
