@@ -27,6 +27,7 @@ from ..errors import ScenarioError
 from ..model.problem import Problem, resolve
 from ..scenario.spec import Scenario
 from .checkpoint import Checkpoint
+from .resources import batch_bytes, check_memory
 from .variants import (
     BATCH_METRICS,
     PreparedBatch,
@@ -135,6 +136,7 @@ def simulate_batch(problem: Problem | Scenario, variants: Mapping[str, ArrayLike
         raise ScenarioError(f"chunk_size = {chunk_size!r}: expected a positive integer")
     if isinstance(problem, Scenario):
         problem = resolve(problem)
+    check_memory(batch_bytes(problem, variants))  # before the kernel inputs are built
     prep = prepare_batch(problem, variants)
     if scheduler is not None:
         from .cluster import run_on_dask

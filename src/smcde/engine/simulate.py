@@ -25,6 +25,7 @@ from ..model.stiffness import EXPLICIT_LIMIT
 from ..scenario.spec import Scenario
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run
+from .resources import check_memory, simulation_bytes
 
 __all__ = ["SimulationResult", "run_problem", "csv_columns", "extra_columns",
            "diverged_message"]
@@ -159,6 +160,7 @@ def run_problem(problem: Problem) -> SimulationResult:
     ----------
     Eq. 1 (plant), Eq. 2 (surface), Eq. 11 (auxiliary system), Eq. 14 (control law).
     """
+    check_memory(simulation_bytes(problem))  # before the trajectory is allocated
     shared, variants = loop_inputs(problem)
     count, n = shared.yd.shape[0], problem.order
     out_x, out_lam = np.empty((count, n)), np.empty((count, n))

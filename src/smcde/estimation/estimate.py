@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ..engine.resources import check_memory, estimation_bytes
 from ..errors import EstimationError, ScenarioError
 from ..model.plant import Plant
 from ..scenario.spec import Scenario
@@ -188,6 +189,7 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
         data = run_experiment(scenario, exp_rng)
     elif isinstance(data, (str, Path)):
         data = read_log(data, order=scenario.plant.order)
+    check_memory(estimation_bytes(scenario, data))  # population x samples, before J runs
     crit = build_criterion(scenario, data)
     start = time.perf_counter()
     settings = DESettings(F=spec.F, CR=spec.CR, population=spec.population,

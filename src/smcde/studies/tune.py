@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from ..engine.batch import simulate_batch
 from ..engine.checkpoint import Checkpoint
 from ..engine.lock import hold_folder
+from ..engine.resources import check_memory, tune_bytes
 from ..errors import ResumeError, ScenarioError
 from ..estimation.criterion import Criterion
 from ..estimation.optimizers import FAILED, DESettings, at_bound, minimize
@@ -142,6 +143,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         Another process holds the folder of ``checkpoint_dir``.
     """
     spec = scenario.tune
+    check_memory(tune_bytes(scenario))  # population x plants per generation
     names, lower, upper = tuning_variables(scenario)
     if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
         hold_folder(Path(checkpoint_dir).parent)
