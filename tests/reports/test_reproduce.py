@@ -126,3 +126,24 @@ def test_report_states_the_compensator_comparison_and_the_kind_of_problem(reprod
     assert (out / "paper-motor" / "compensation.png").stat().st_size > 0
     assert (out / "paper-motor" / "without-compensator" / "metrics.json").exists()
     assert (out / "harder-identification" / "comparison.json").exists()
+
+
+def test_report_has_the_compensation_table_of_the_printed_motor(reproduced):
+    out, _ = reproduced
+    text = (out / "REPORT.md").read_text()
+    assert "## Which law and compensation track best (`smcde compensation`)" in text
+    data = json.loads((out / "compensation" / "compensation.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["compensation"] == data
+    assert len(data["variants"]) == 10
+    crit = {(v["law"], v["compensation"]): v["metrics"][data["criterion"]]
+            for v in data["variants"]}
+    best = min(crit, key=lambda k: crit[k] if crit[k] is not None else math.inf)
+    assert data["best"] == {"law": best[0], "compensation": best[1]}
+    # the table says where the paper's design ranks, with its number
+    paper = crit[("smc", "paper")]
+    assert re.search(rf"the paper's design \(smc / paper\) ranks \d+ of 10 \({paper:.3g}\)",
+                     text)
+    # the estimate of the closed-loop runs is the study's (all else equal)
+    closed = summary["closed_loop"]["paper-motor"]["paper"]
+    assert crit[("smc", "paper")] == closed["max_abs_tracking_error_second_half"]

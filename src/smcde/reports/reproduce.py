@@ -28,7 +28,9 @@ from ..estimation.pipeline import resolve_scenario
 from ..files import atomic_write_text
 from ..scenario.load import load_scenario
 from ..scenario.spec import Scenario
+from ..studies.compensation import CompensationStudy, compare_compensation
 from .compensation_plots import write_overlay
+from .compensation_report import write_compensation_study
 from .outputs import to_json, versions, write_comparison, write_simulation
 from .reproduce_text import render_report
 
@@ -79,6 +81,9 @@ class Reproduction:
     harder : Comparison
         DE against PSO on two unknowns (b and tau of ``liu-motor`` written as
         x2' = -x2 / tau + b u + d), noisy data, J not quadratic in tau.
+    compensation : CompensationStudy
+        Every law x compensation on the printed motor, with the same estimate
+        (``smcde compensation paper-motor --laws smc,super-twisting``).
     report, summary : Path
         The written ``REPORT.md`` and ``summary.json``.
     """
@@ -88,6 +93,7 @@ class Reproduction:
     long_horizon: LongHorizon
     comparison: Comparison
     harder: Comparison
+    compensation: CompensationStudy
     report: Path
     summary: Path
 
@@ -185,16 +191,20 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
     write_overlay({"Eq. 11 compensator (paper)": lp, "no compensator": ln},
                   out / "paper-motor-long.png",
                   title=f"paper-motor over {LONG_HORIZON:g} s, with and without Eq. 11")
+    study = compare_compensation(scenarios["paper-motor"], laws=("smc", "super-twisting"),
+                                 estimation=runs["paper-motor"][0].estimation)
+    write_compensation_study(study, out / "compensation")
     summary = atomic_write_text(out / "summary.json", to_json(_summary(
-        runs, without, horizon, comparison, harder)))
-    text = render_report(scenarios, runs, without, horizon, comparison, harder)
+        runs, without, horizon, comparison, harder, study)))
+    text = render_report(scenarios, runs, without, horizon, comparison, harder, study)
     report = atomic_write_text(out / "REPORT.md", text)
     return Reproduction(runs=runs, without=without, long_horizon=horizon,
-                        comparison=comparison, harder=harder, report=report, summary=summary)
+                        comparison=comparison, harder=harder, compensation=study,
+                        report=report, summary=summary)
 
 
 def _summary(runs, without, horizon: LongHorizon, comparison: Comparison,
-             harder: Comparison) -> dict:
+             harder: Comparison, study: CompensationStudy) -> dict:
     return {
         "closed_loop": {name: {"paper": scalar_metrics(runs[name][1]),
                                "none": scalar_metrics(without[name][1])} for name in runs},
@@ -206,5 +216,6 @@ def _summary(runs, without, horizon: LongHorizon, comparison: Comparison,
                                             for k, v in horizon.max_lambda.items()}},
         "estimation": {"figure3": comparison.summary(), "harder": harder.summary(),
                        "harder_threshold": harder.threshold},
+        "compensation": study.to_dict(),
         "versions": versions(),
     }

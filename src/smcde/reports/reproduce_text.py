@@ -8,6 +8,7 @@ from ..engine.metrics import Metrics
 from ..engine.simulate import SimulationResult
 from ..estimation.comparison import Comparison
 from ..scenario.spec import Scenario
+from .compensation_report import study_table
 from .outputs import comparison_rows, versions
 from .plots import FIGURES
 
@@ -24,7 +25,7 @@ def _fmt(value: float | None, spec: str = ".4g") -> str:
 
 def render_report(scenarios: dict[str, Scenario], runs: dict[str, Run],
                   without: dict[str, Run], horizon, comparison: Comparison,
-                  harder: Comparison) -> str:
+                  harder: Comparison, study=None) -> str:
     """The text of REPORT.md (see :func:`smcde.reports.reproduce.reproduce`)."""
     names = list(runs)
     lines = ["# Ma & Zhang (2017), Section 4, reproduced by smcde", ""]
@@ -34,6 +35,8 @@ def render_report(scenarios: dict[str, Scenario], runs: dict[str, Run],
     lines += _findings(runs, without, horizon, comparison, harder, names)
     lines += _closed_loop_table(runs, without)
     lines += _better_table(runs, without)
+    if study is not None:
+        lines += _compensation_section(study)
     lines += _feasibility_section(runs)
     lines += _estimation_section(runs, comparison, harder)
     for name, (result, _) in runs.items():
@@ -166,6 +169,20 @@ def _better_table(runs, without) -> list[str]:
             rows.append(f"| {name} | {key} | {_fmt(a)} | {_fmt(b)} | {_better(a, b)} |")
     return ["### Which is better, metric by metric (smaller is better; time to mu: "
             "earlier is better, never is worst)", "", *rows, ""]
+
+
+def _compensation_section(study) -> list[str]:
+    best = study.ranked()[0]
+    paper = next(v for v in study.variants if (v.law, v.compensation) == ("smc", "paper"))
+    rank = study.ranked().index(paper) + 1
+    return ["## Which law and compensation track best (`smcde compensation`)", "",
+            f"{study.scenario.name}, both laws, every compensation, all else equal (the same "
+            f"estimate b_hat), ranked by {study.criterion}. Best: **{best.law} / "
+            f"{best.compensation}** ({best.criterion:.3g}); the paper's design (smc / paper) "
+            f"ranks {rank} of {len(study.variants)} ({paper.criterion:.3g}).", "",
+            *study_table(study), "",
+            "![|y - y_d|, u and the compensation state of every variant]"
+            "(compensation/compensation.png)", ""]
 
 
 def _feasibility_section(runs) -> list[str]:

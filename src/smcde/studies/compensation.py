@@ -181,8 +181,8 @@ def _nominal_metrics(problem: Problem) -> tuple[dict[str, Any], bool]:
 def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = None,
                          distributions: Sequence[Distribution] = (), samples: int = 0,
                          rng: int = 0, workers: int | None = None,
-                         progress: Callable[[int, int], None] | None = None
-                         ) -> CompensationStudy:
+                         progress: Callable[[int, int], None] | None = None,
+                         estimation: Any = None) -> CompensationStudy:
     """Run ``scenario`` once per law x compensation, all else equal, and rank them.
 
     Parameters
@@ -201,6 +201,9 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
         Threads for the batches.
     progress : callable, optional
         ``progress(done, total)`` after each variant.
+    estimation : EstimationResult, optional
+        An estimate to use for ``controller.b_hat = "estimate"`` (default: estimate
+        once here); every variant uses the same one.
 
     Returns
     -------
@@ -231,7 +234,9 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
                             "at least one distribution (--vary)")
     if distributions:
         check_distinct(list(distributions), "--vary")
-    first = resolve_scenario(scenario)  # estimates once when b_hat = "estimate"
+    # estimates once when b_hat = "estimate" (unless given)
+    first = resolve_scenario(scenario, estimation=estimation) if estimation is not None \
+        else resolve_scenario(scenario)
     estimation = first.controller.estimation
     plan = [(law, comp) for law in laws for comp in COMPENSATIONS[law]]
     columns = sample_variants(list(distributions), samples, first.order,
