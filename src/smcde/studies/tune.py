@@ -8,7 +8,8 @@ Cost of a gain vector theta (``[tune]`` weights):
 over the nominal plant, or over ``tune.plants`` plants sampled from ``[tune.vary]``
 (for robustness). A diverged run costs +inf. The tunable gains are
 ``c`` (c_1..c_{n-1}; c_n = 1 stays), ``eta``, ``k``, ``m`` (every m_i) and
-``boundary_layer``, each inside ``[tune.bounds]``. DE is the same SciPy
+``boundary_layer``, and for ``law = "super-twisting"`` ``k1``, ``k2`` and
+``antiwindup_gain``, each inside ``[tune.bounds]``. DE is the same SciPy
 DE/rand/1/bin runner as the estimation, with ``[tune]``'s F, CR, NP, G and seed.
 """
 
@@ -73,6 +74,10 @@ class TuneResult:
                 "nfev": self.nfev, "nit": self.nit, "message": self.message}
 
 
+#: gains of the super-twisting law
+_SUPER_TWISTING = ("k1", "k2", "antiwindup_gain")
+
+
 def tuning_variables(scenario: Scenario) -> tuple[list[str], np.ndarray, np.ndarray]:
     """Names of the DE coordinates and their bounds, from ``[tune.bounds]``."""
     bounds = scenario.tune.bounds
@@ -80,7 +85,12 @@ def tuning_variables(scenario: Scenario) -> tuple[list[str], np.ndarray, np.ndar
         raise ScenarioError("tune.bounds: no gain to tune; give bounds, e.g. eta = [5.0, 20.0]")
     n = scenario.plant.order
     names, lower, upper = [], [], []
+    law = scenario.controller.law
     for gain, (lo, hi) in bounds.items():
+        needs = "super-twisting" if gain in _SUPER_TWISTING else "smc" if gain == "eta" else law
+        if needs != law:
+            raise ScenarioError(f"tune.bounds.{gain}: controller.law = \"{law}\" does not use "
+                                f"{gain}; it is a gain of law = \"{needs}\"")
         if gain == "c" and n == 1:
             raise ScenarioError("tune.bounds.c: order 1 has no free surface coefficient")
         width = {"c": n - 1, "m": n}.get(gain, 1)
@@ -104,7 +114,7 @@ def _gain_columns(scenario: Scenario, names: list[str], theta: np.ndarray
     if any(k.startswith("m_") for k in names):
         cols["controller.m"] = np.column_stack([theta[:, names.index(f"m_{j + 1}")]
                                                 for j in range(n)])
-    for gain in ("eta", "k", "boundary_layer"):
+    for gain in ("eta", "k", "boundary_layer", "k1", "k2", "antiwindup_gain"):
         if gain in names:
             cols[f"controller.{gain}"] = theta[:, names.index(gain)]
     return cols
@@ -187,7 +197,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     nfev = run.nfev
     x = _as_gains(scenario, names, run.x)
     tuned = scenario.with_values({f"controller.{k}": v for k, v in x.items()})
-    initial = _initial_theta(scenario, names)
+    initial = _initial_theta(nominal.scenario, names)  # defaulted gains written out
     initial_cost = float(cost(initial[None, :])[0])
     near = at_bound(names, run.x, lower, upper)
     message = run.message
