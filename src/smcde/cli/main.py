@@ -16,6 +16,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..engine.metrics import Metrics, compute_metrics
+from ..engine.resources import estimation_bytes, memory_limit, simulation_bytes
 from ..engine.simulate import run_problem
 from ..errors import DataError, ResumeError, ScenarioError, SmcdeError
 from ..estimation.comparison import compare_optimizers
@@ -34,7 +35,14 @@ from ..reports.outputs import (
 from ..reports.reproduce import reproduce
 from ..scenario.load import builtin_scenarios, load_scenario
 from .compensation import add_compensation_parser, compensation_command
-from .options import UNEXPECTED, at_least, default_out, unexpected
+from .options import (
+    UNEXPECTED,
+    add_max_memory,
+    at_least,
+    check_run_memory,
+    default_out,
+    unexpected,
+)
 from .progress import terminal_progress
 from .studies import Interrupted, montecarlo_command, tune_command
 
@@ -101,6 +109,9 @@ def _parser() -> argparse.ArgumentParser:
     _add_resume(tn)
 
     add_compensation_parser(sub)
+    for name, command in sub.choices.items():  # every command that runs simulations
+        if name not in ("scenarios",):
+            add_max_memory(command)
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
 
@@ -129,7 +140,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     previous = _terminate_as_interrupt()
     try:
-        status = _COMMANDS[args.command](args)
+        with memory_limit(getattr(args, "max_memory", None)):
+            status = _COMMANDS[args.command](args)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return status
     except BrokenPipeError:  # `smcde ... | head`: the reader has all it wants
@@ -192,6 +204,7 @@ def _terminate_as_interrupt():
 
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    check_run_memory(scenario, simulation_bytes(scenario, written=True))
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
     result = run_problem(resolve_scenario(scenario))
     metrics = compute_metrics(result)
@@ -207,7 +220,9 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _feasibility(args: argparse.Namespace) -> int:
-    problem = resolve_scenario(load_scenario(args.scenario))
+    scenario = load_scenario(args.scenario)
+    check_run_memory(scenario, simulation_bytes(scenario))
+    problem = resolve_scenario(scenario)
     est = problem.controller.estimation
     if est is not None:
         print(f"b_hat = {problem.controller.b_hat:.10g} estimated by {est.method.upper()} "
@@ -223,6 +238,8 @@ def _feasibility(args: argparse.Namespace) -> int:
 
 def _estimate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if args.data is None:  # a log is measured once read (smcde.estimate checks it)
+        check_run_memory(scenario, estimation_bytes(scenario))
     out = prepare_out_dir(args.out or default_out(scenario.name, "estimate"),
                           force=args.force)
     result = smcde_estimate(scenario, data=args.data, method=args.method)
@@ -247,6 +264,7 @@ def _estimate(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    check_run_memory(scenario, estimation_bytes(scenario))
     out = prepare_out_dir(args.out or default_out(scenario.name, "compare"),
                           force=args.force)
     comparison = compare_optimizers(scenario, repeats=args.repeats,

@@ -1,5 +1,6 @@
-"""Helpers of the command line: range-checked integer options, default output folders,
-and the one-line message of an error that is not an :class:`~smcde.errors.SmcdeError`."""
+"""Helpers of the command line: range-checked integer options, ``--max-memory``, the
+memory check before a run, default output folders, and the one-line message of an error
+that is not an :class:`~smcde.errors.SmcdeError`."""
 
 from __future__ import annotations
 
@@ -9,7 +10,10 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["DEFAULT_ROOT", "at_least", "default_out", "folder_name", "unexpected"]
+from ..engine.resources import MemoryEstimate, check_memory, estimation_bytes, parse_size
+
+__all__ = ["DEFAULT_ROOT", "at_least", "add_max_memory", "check_run_memory", "default_out",
+           "folder_name", "memory_size", "unexpected"]
 
 #: Where the default output folders go; nothing derived from a scenario leaves it.
 DEFAULT_ROOT = Path("smcde-out")
@@ -35,6 +39,33 @@ def at_least(minimum: int) -> Callable[[str], int]:
         return value
     parse.__name__ = f"integer >= {minimum}"
     return parse
+
+
+def memory_size(text: str) -> int:
+    """An argparse ``type=``: a size such as ``4G``, ``512M`` or bytes (powers of 1024)."""
+    try:
+        return parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_max_memory(parser: argparse.ArgumentParser) -> None:
+    """The ``--max-memory`` option of a command that runs simulations."""
+    parser.add_argument("--max-memory", type=memory_size, default=None, metavar="SIZE",
+                        help="refuse a run predicted to need more memory, e.g. 4G or 512M "
+                             "(default: half the physical memory)")
+
+
+def check_run_memory(scenario, stage: MemoryEstimate | None = None) -> None:
+    """Refuse a command whose largest stage is predicted above the memory limit.
+
+    ``stage`` is the run itself; with ``controller.b_hat = "estimate"`` the estimation that
+    comes first is a stage too. Called before anything proportional to the run is allocated.
+    """
+    stages = [] if stage is None else [stage]
+    if scenario.controller.b_hat == "estimate":
+        stages.append(estimation_bytes(scenario))
+    check_memory(*stages)
 
 
 def folder_name(name: str) -> str:

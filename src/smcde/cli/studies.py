@@ -8,6 +8,7 @@ import shutil
 from pathlib import Path
 
 from ..engine.cluster import cluster_client
+from ..engine.resources import batch_bytes, tune_bytes
 from ..errors import ScenarioError
 from ..files import atomic_write_text, atomic_writer
 from ..reports.outputs import prepare_out_dir, to_json, versions
@@ -16,7 +17,7 @@ from ..scenario.load import load_scenario
 from ..studies.montecarlo import montecarlo
 from ..studies.sampling import check_distinct, parse_vary
 from ..studies.tune import tune
-from .options import default_out
+from .options import check_run_memory, default_out
 from .progress import terminal_progress
 
 __all__ = ["Interrupted", "montecarlo_command", "tune_command"]
@@ -53,6 +54,7 @@ def montecarlo_command(args: argparse.Namespace) -> int:
         raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
     dists = [parse_vary(v, source="--vary") for v in args.vary]
     check_distinct(dists, "--vary")
+    check_run_memory(scenario, batch_bytes(scenario, args.samples))
     out = prepare_out_dir(args.out or default_out(scenario.name, "montecarlo"),
                           force=args.force or args.resume)
     partial = out / "partial"
@@ -85,6 +87,7 @@ def montecarlo_command(args: argparse.Namespace) -> int:
 
 def tune_command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    check_run_memory(scenario, tune_bytes(scenario))
     out = prepare_out_dir(args.out or default_out(scenario.name, "tune"),
                           force=args.force or args.resume)
     partial = out / "partial"

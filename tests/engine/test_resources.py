@@ -1,0 +1,122 @@
+"""Memory predicted before a run (smcde.engine.resources): sizes, the limit, the refusals
+of every entry point, and the calibration against tracemalloc. The command line's
+``--max-memory`` is tested in tests/cli/test_options.py."""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+import smcde
+from smcde.engine.resources import (
+    DEFAULT_FRACTION,
+    MemoryEstimate,
+    batch_bytes,
+    check_memory,
+    current_memory_limit,
+    default_memory_limit,
+    estimation_bytes,
+    format_bytes,
+    memory_limit,
+    parse_size,
+    physical_memory,
+    simulation_bytes,
+    tune_bytes,
+)
+from smcde.errors import ScenarioError
+from smcde.studies.tune import tune
+
+from ..conftest import short
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("1000", 1000), ("4G", 4 * 2**30), ("4GB", 4 * 2**30), ("4gib", 4 * 2**30),
+    ("512M", 512 * 2**20), ("1.5K", 1536), (" 2T ", 2 * 2**40),
+], ids=["bytes", "G", "GB", "gib", "M", "fraction", "spaces"])
+def test_parse_size(text, expected):
+    assert parse_size(text) == expected
+
+
+@pytest.mark.parametrize("text", ["", "4X", "-1G", "0", "G", "1e3", "4 G B"],
+                         ids=["empty", "unit", "negative", "zero", "no-number", "exp", "gap"])
+def test_parse_size_refuses(text):
+    with pytest.raises(ValueError, match="expected a size"):
+        parse_size(text)
+
+
+def test_format_bytes():
+    assert [format_bytes(v) for v in (800, 2048, 1.5 * 2**30)] == ["800 bytes", "2 KiB",
+                                                                   "1.5 GiB"]
+
+
+def test_default_limit_is_a_fraction_of_physical_memory():
+    total = physical_memory()
+    assert total is None or default_memory_limit() == int(DEFAULT_FRACTION * total)
+
+
+def test_memory_limit_is_scoped():
+    before = current_memory_limit()
+    with memory_limit("1M") as value:
+        assert value == current_memory_limit() == 2**20
+        with memory_limit(None):
+            assert current_memory_limit() == 2**20
+    assert current_memory_limit() == before
+    with pytest.raises(ScenarioError, match="expected a positive size"):
+        with memory_limit(0):
+            pass
+
+
+def test_check_names_estimate_limit_and_keys():
+    big = MemoryEstimate(3 * 2**30, "a run of many samples", ("simulation.t_final", "--samples"))
+    check_memory(MemoryEstimate(10, "small", ("x",)), limit=100)
+    with pytest.raises(ScenarioError, match=r"needs about 3 GiB \(a run of many samples\), "
+                       r"above the limit of 1 GiB .*change simulation.t_final or --samples, "
+                       r"or raise the limit with --max-memory"):
+        check_memory(MemoryEstimate(10, "small", ("x",)), big, limit=2**30)
+
+
+def test_estimates_grow_with_the_run():
+    sc = smcde.load_scenario("paper-motor")
+    one, two = simulation_bytes(sc), simulation_bytes(sc.with_values({"simulation.t_final": 40.0}))
+    assert two.bytes > 1.9 * one.bytes and "simulation.t_final" in one.keys
+    assert simulation_bytes(sc, written=True).bytes > one.bytes
+    assert batch_bytes(sc, 2000).bytes > batch_bytes(sc, 1000).bytes
+    assert batch_bytes(sc, {"plant.b": np.ones(7)}).what.startswith("a batch of 7 variants")
+    est = estimation_bytes(sc.with_values({"estimation.population": 100}))
+    assert est.bytes > estimation_bytes(sc).bytes and "estimation.population" in est.keys
+    assert "tune.plants" in tune_bytes(sc).keys
+
+
+@pytest.mark.parametrize("entry", ["simulate", "batch", "estimate", "tune"])
+def test_entry_points_refuse_before_allocating(entry):
+    sc = short("paper-motor", 0.5)
+    run = {"simulate": lambda: smcde.simulate(sc),
+           "batch": lambda: smcde.simulate_batch(sc, {"plant.b": np.linspace(20, 25, 50)}),
+           "estimate": lambda: smcde.estimate(sc),
+           "tune": lambda: tune(sc.with_values({"tune.bounds": {"eta": [5.0, 20.0]}}))}
+    with memory_limit(1000), pytest.raises(ScenarioError, match="memory: this run needs"):
+        run[entry]()
+
+
+@pytest.mark.parametrize(("order", "substeps"), [(2, 1), (6, 4)], ids=["n2", "n6-S4"])
+def test_calibration_covers_a_measured_run(order, substeps, tmp_path):
+    """tracemalloc's peak of resolve + run + metrics + trajectory.csv stays below the run's
+    estimate, and above half of it (the estimate with figures is larger still)."""
+    from smcde.reports.outputs import write_simulation
+
+    sc = smcde.scenario_from_dict({
+        "plant": {"order": order, "b": 2.0, "u_max": 10.0},
+        "reference": {"y_d": "0"}, "controller": {"eta": 0.5},
+        "simulation": {"t_final": 20.0, "sample_time": 0.001, "substeps": substeps}})
+    smcde.simulate(sc.with_values({"simulation.t_final": 0.01}))  # compile outside the count
+    tracemalloc.start()
+    try:
+        result = smcde.simulate(sc)
+        write_simulation(result, smcde.compute_metrics(result), tmp_path, figures=False)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    predicted = simulation_bytes(sc).bytes
+    assert 0.5 * predicted < peak <= predicted, (peak, predicted)
