@@ -45,6 +45,7 @@ import numpy as np
 from ..scenario.spec import Scenario
 from .feasibility_bounds import quasi_sliding_band, surface_filter, switching_values
 from .feasibility_law import ControllerDemand, compiled, finite_max, on_grid, predicted_transients
+from .feasibility_st import super_twisting_fields
 from .feasibility_text import FEASIBLE, INFEASIBLE, NOT_GUARANTEED, SUFFICIENT, verdict_text
 from .problem import Problem, resolve
 
@@ -172,6 +173,9 @@ class FeasibilityReport:
     band_error_bound: float
     sample_time_fits: bool
     classification: str
+    law: str = "smc"
+    super_twisting_rate_bound: float = math.nan
+    super_twisting_gain_condition: bool = False
 
     def to_dict(self) -> dict:
         """JSON-ready mapping (the ``feasibility`` entry of ``metrics.json``)."""
@@ -313,6 +317,9 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
         sample_time_fits=bool(e_band <= mu),
         classification="",
     )
+    if ctrl.law == "super-twisting":  # its own conditions (model/feasibility_st.py)
+        r.update(super_twisting_fields(problem, ff_m, delta,
+                                       exact_model=f_mismatch == 0 and b_term == 0))
     necessary = not (np.any(above | below) or np.any(out_actual))
     sufficient = (not undefined.any() and not r["disturbance_bound_understated"]
                   and all(r[key] for key in SUFFICIENT))

@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .feasibility_bounds import surface_filter
+from .feasibility_st import super_twisting_sentences
 
 __all__ = ["verdict_text", "FEASIBLE", "NOT_GUARANTEED", "INFEASIBLE", "SUFFICIENT"]
 
@@ -186,6 +187,9 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
     if not r["sign_matches"]:
         fail.append(f"b_hat = {b_hat:g} has the opposite sign of b = {plant.b:g}: the law "
                     "pushes the error the wrong way.")
+    if r.get("law") == "super-twisting":
+        bad, good = super_twisting_sentences(r, problem, limits)
+        return _assemble(r, plant, limits, fail + bad, hold + good, info, undefined_t)
     found = [_eta(r, ctrl.eta)]
     bounded = math.isfinite(r["quasi_sliding_band"])
     if bounded:
@@ -201,6 +205,12 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
             (hold if ok else fail).append(sentence)
     else:
         fail.append(_unbounded(r, ctrl, problem.sample_time))
+    return _assemble(r, plant, limits, fail, hold, info, undefined_t)
+
+
+def _assemble(r: dict, plant, limits: str, fail: list[str], hold: list[str], info: list[str],
+              undefined_t: np.ndarray) -> str:
+    lo, hi = plant.u_min, plant.u_max
     relation = ">" if r["authority_exceeds_disturbance"] else "<="
     info.append(f"Informational: |b| min(u_max, -u_min) = {abs(plant.b):g} x "
                 f"{min(hi, -lo):g} = {r['authority']:.4g} {relation} D = "

@@ -1,0 +1,60 @@
+"""The feasibility report for the super-twisting law (smcde.model.feasibility_st)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import smcde
+from smcde.model.feasibility import feasibility
+
+
+def _scenario(**controller):
+    return smcde.scenario_from_dict({
+        "plant": {"order": 2, "b": 4.0, "u_max": 2.0, "disturbance": "0.5*sin(2*t)",
+                  "x0": [0.3, 0.0]},
+        "reference": {"y_d": "sin(t)", "mu": 0.02},
+        "controller": {"c": [5.0, 1.0], "law": "super-twisting", **controller},
+        "simulation": {"t_final": 2.0, "sample_time": 0.001}})
+
+
+def test_levant_condition_with_L_the_disturbance_rate():
+    # d = 0.5 sin 2t: L = max|d'| = 1; k2 = 3 > 1 and k1^2 = 9 >= 4 (3 + 1) / 2 = 8
+    rep = feasibility(_scenario(k1=3.0, k2=3.0))
+    assert rep.law == "super-twisting"
+    assert rep.super_twisting_rate_bound == pytest.approx(1.0, rel=1e-5)
+    assert rep.super_twisting_gain_condition and rep.eta_covers_uncertainty
+    assert "finite-time convergence of s is guaranteed" in rep.verdict
+    weak = feasibility(_scenario(k1=2.0, k2=3.0))  # 4 < 8
+    assert not weak.super_twisting_gain_condition
+    assert "k1^2 = 4 < 4 L (k2 + L) / (k2 - L) = 8" in weak.verdict
+
+
+def test_never_feasible_and_says_why():
+    rep = feasibility(_scenario(k1=3.0, k2=3.0))
+    assert rep.classification == "NOT GUARANTEED" and not rep.feasible
+    assert "predicted for law \"smc\" only" in rep.verdict
+    assert not rep.reaching_fits and rep.predicted_time_to_accuracy is None
+
+
+def test_initial_control_is_the_law_at_t0():
+    rep = feasibility(_scenario(k1=3.0, k2=3.0, k=0.5))
+    # e(0) = [0.3, -1], s0 = 5 * 0.3 - 1 = 0.5; v0 = (-5 (-1) + 0 - 0 - 3 sqrt(0.5) - 0.25) / 4
+    assert rep.initial_sliding_variable == pytest.approx(0.5)
+    assert rep.initial_control == pytest.approx((5.0 - 3.0 * math.sqrt(0.5) - 0.25) / 4.0)
+
+
+def test_a_model_error_leaves_L_unknown():
+    rep = feasibility(_scenario(k1=3.0, k2=3.0, b_hat=3.5))
+    assert math.isnan(rep.super_twisting_rate_bound)
+    assert not rep.super_twisting_gain_condition
+    assert "Levant's gain condition is not shown" in rep.verdict
+
+
+def test_the_necessary_condition_does_not_depend_on_the_law():
+    printed = smcde.load_scenario("paper-motor").with_values({"controller.b_hat": 23.0})
+    smc = feasibility(printed)
+    st = feasibility(printed.with_values({"controller.law": "super-twisting"}))
+    assert smc.classification == st.classification == "INFEASIBLE"
+    assert (smc.required_u_min, smc.required_u_max) == (st.required_u_min, st.required_u_max)
