@@ -2,7 +2,9 @@
 
 Implements Ma & Zhang (2017): the plant of Eq. 1, the sliding surface of Eq. 2 on
 the error compensated by the auxiliary system of Eq. 11, and the control law of
-Theorem 3.1 (Eq. 14), for any order n.
+Theorem 3.1 (Eq. 14), for any order n; and beyond it, the super-twisting law and
+further input-saturation compensators, compared on the user's own plant
+(:func:`compare_compensation`).
 
 The layers, each a subpackage, with data flowing one way: ``scenario`` (TOML,
 validation, expressions) -> ``model`` (the resolved :class:`Problem`) -> ``engine``
@@ -28,12 +30,14 @@ from .model.feasibility import FeasibilityReport, feasibility
 from .model.problem import Problem
 from .scenario.load import builtin_scenarios, load_scenario
 from .scenario.spec import Scenario, scenario_from_dict
+from .studies.compensation import CompensationStudy, compare_compensation
 
 __version__ = "0.1.0"
 
 __all__ = [
     "BatchResult",
     "Comparison",
+    "CompensationStudy",
     "DataError",
     "EstimationError",
     "EstimationResult",
@@ -47,6 +51,7 @@ __all__ = [
     "SimulationResult",
     "SmcdeError",
     "builtin_scenarios",
+    "compare_compensation",
     "compare_optimizers",
     "compute_metrics",
     "estimate",
