@@ -19,7 +19,8 @@ __all__ = ["write_figures", "FIGURES", "new_figure", "save_figure", "plain"]
 
 #: File names of the figures :func:`write_figures` writes, and what each shows.
 FIGURES = {
-    "fig4_control.png": "Figure 4: (a) designed v and applied u with the limits, (b) lambda",
+    "fig4_control.png": "Figure 4: (a) designed v and applied u with the limits, (b) lambda "
+                        "(and xi, w when the compensation or the law has them)",
     "fig5_output.png": "Figure 5: output y against y_d",
     "fig6_speed.png": "Figure 6: x_2 against y_d' (n >= 2)",
     "fig7_3d.png": "Figure 7: 3-D views (t, u, y) and (t, u, x_2)",
@@ -62,11 +63,19 @@ def figure_control(result: SimulationResult) -> Figure:
     ax1.set_ylabel("control")
     ax1.set_title(f"(a) control input, {_title(result)}")
     ax1.legend(loc="upper right", fontsize=8)
-    for i in range(result.lambda_.shape[1]):
-        ax2.plot(result.t, result.lambda_[:, i], lw=0.8, label=f"lambda_{i + 1}")
-    ax2.set_ylabel("lambda")
+    ctrl = result.scenario.controller
+    if ctrl.compensation in ("paper", "deadzone"):
+        for i in range(result.lambda_.shape[1]):
+            ax2.plot(result.t, result.lambda_[:, i], lw=0.8, label=f"lambda_{i + 1}")
+    if ctrl.compensation == "chen-ge-ren":
+        ax2.plot(result.t, result.xi, lw=0.8, color="C4", label="xi (on s)")
+    if ctrl.law == "super-twisting":
+        ax2.plot(result.t, result.w, lw=0.8, color="C2", label="w (super-twisting)")
+    if not ax2.lines:  # plain SMC: nothing is compensated
+        ax2.plot(result.t, result.lambda_[:, 0], lw=0.8, label="lambda_1 = 0 (none)")
+    ax2.set_ylabel("compensation state")
     ax2.set_xlabel("t [s]")
-    ax2.set_title("(b) input compensation (Eq. 11)")
+    ax2.set_title(f"(b) compensation {ctrl.compensation!r}, law {ctrl.law!r}")
     ax2.legend(loc="upper right", fontsize=8)
     return fig
 
