@@ -1,7 +1,7 @@
 """The package layout: imports only run down the layers, no cycles, modules small.
 
 Layers, bottom first (README "How the code is organised"): errors and files;
-scenario; model; engine; estimation; api and studies; reports; cli; the package
+scenario; model; engine; estimation; api, studies and export; reports; cli; the package
 itself. A module may import its own layer or a lower one, never a higher one.
 """
 
@@ -16,7 +16,8 @@ import smcde
 
 SRC = Path(smcde.__file__).resolve().parent
 RANK = {"errors": 0, "files": 0, "scenario": 1, "model": 2, "engine": 3, "estimation": 4,
-        "api": 5, "studies": 5, "reports": 6, "cli": 7, "__init__": 8, "__main__": 8}
+        "api": 5, "studies": 5, "export": 5, "reports": 6, "cli": 7, "__init__": 8,
+        "__main__": 8}
 
 
 def _modules() -> dict[str, Path]:

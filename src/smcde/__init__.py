@@ -26,6 +26,7 @@ from .errors import (
 )
 from .estimation.comparison import Comparison, compare_optimizers
 from .estimation.estimate import EstimationResult, estimate
+from .export.stepping import ControllerState, DiscreteController
 from .model.feasibility import FeasibilityReport, feasibility
 from .model.problem import Problem
 from .scenario.load import builtin_scenarios, load_scenario
@@ -38,6 +39,8 @@ __all__ = [
     "BatchResult",
     "Comparison",
     "CompensationStudy",
+    "ControllerState",
+    "DiscreteController",
     "DataError",
     "EstimationError",
     "EstimationResult",

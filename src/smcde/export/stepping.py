@@ -1,0 +1,220 @@
+"""The controller of a scenario, one sample at a time, for the user's own loop.
+
+``ctrl = DiscreteController(scenario)``; at every t_k = k Ts, ``u = ctrl.step(t, x)``
+computes u_k = sat(v_k) from the measured state and advances the compensation
+states. It runs the compiled law of the closed-loop kernel
+(:func:`smcde.model.control_law.command`, the f-hat stack program) and the compiled
+state update :func:`smcde.model.compensation_step.advance`, with the kernel's own
+inputs (:func:`smcde.engine.inputs.loop_inputs`), so it is the controller that
+``smcde.simulate`` ran: a replay of a logged run reproduces u, v, s and every state
+(tested). With ``log=path`` it writes the ``trajectory.csv`` columns of
+``simulate`` as it runs, for ``smcde estimate --data``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..engine.inputs import loop_inputs
+from ..engine.program import CONST, evaluate
+from ..engine.simulate import csv_columns, extra_columns
+from ..errors import ScenarioError
+from ..estimation.pipeline import resolve_scenario
+from ..model.compensation_step import advance, saturate
+from ..model.control_law import command
+from ..model.problem import Problem
+from ..scenario.spec import Scenario
+
+__all__ = ["DiscreteController", "ControllerState"]
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """A read-only snapshot of the stepping controller.
+
+    Attributes
+    ----------
+    samples : int
+        Steps taken; the next step must be at t = samples * Ts.
+    lambda_ : ndarray, shape (n,)
+        Eq. 11 state (a copy).
+    w, xi : float
+        Super-twisting integral and ``chen-ge-ren`` state (0 when unused).
+    u, v, s, e, delta_u : float
+        Of the last step (NaN before the first).
+    """
+
+    samples: int
+    lambda_: NDArray[np.float64]
+    w: float
+    xi: float
+    u: float
+    v: float
+    s: float
+    e: float
+    delta_u: float
+
+
+class DiscreteController:
+    """The sampled controller of a scenario or resolved problem, stepped by the caller.
+
+    Parameters
+    ----------
+    problem : Problem or Scenario
+        A scenario is resolved first (estimating b_hat when it says "estimate").
+    log : path, optional
+        Write ``trajectory.csv`` rows (the columns of ``simulate``) while stepping:
+        to ``<log>.partial``, flushed every row, renamed to ``log`` by :meth:`close`.
+
+    Examples
+    --------
+    >>> import smcde
+    >>> ctrl = DiscreteController(smcde.load_scenario("paper-motor").with_values(
+    ...     {"controller.b_hat": 23.0}))
+    >>> round(ctrl.step(0.0, [0.0, 0.0]), 4)   # v(0) = 0.8913 > u_max: saturated
+    0.43
+    >>> ctrl.state.samples, ctrl.sample_time
+    (1, 0.001)
+    """
+
+    def __init__(self, problem: Problem | Scenario, *, log: str | os.PathLike | None = None):
+        if isinstance(problem, Scenario):
+            problem = resolve_scenario(problem)
+        self.problem = problem
+        self._shared, self._va = loop_inputs(problem)
+        self._n = problem.order
+        self._stack = np.empty(self._shared.code.shape[0] + 1)
+        self._lam_new = np.empty(self._n)
+        self._log_path = Path(log) if log is not None else None
+        self._log = None
+        self.reset()
+
+    @property
+    def sample_time(self) -> float:
+        """Ts, seconds."""
+        return float(self._shared.ts)
+
+    @property
+    def order(self) -> int:
+        """n: the length of x."""
+        return self._n
+
+    @property
+    def state(self) -> ControllerState:
+        """A snapshot of the controller's state (changing it changes nothing)."""
+        lam = self._lam.copy()
+        lam.setflags(write=False)
+        return ControllerState(samples=self._k, lambda_=lam, w=self._w, xi=self._xi,
+                               **self._last)
+
+    def reset(self) -> None:
+        """Back to t = 0: lambda = 0, w = 0, xi = 0; a running log starts again."""
+        self._k = 0
+        self._lam = np.zeros(self._n)
+        self._w = 0.0
+        self._xi = 0.0
+        self._last = dict.fromkeys(("u", "v", "s", "e", "delta_u"), math.nan)
+        if self._log_path is not None:
+            self._open_log()
+
+    def _reference(self, k: int, t: float) -> tuple[np.ndarray, int]:
+        yd = self._shared.yd
+        if k < yd.shape[0]:
+            return yd, k
+        return np.ascontiguousarray(self.problem.reference.evaluate(np.array([t]))), 0
+
+    def step(self, t: float, x: ArrayLike) -> float:
+        """u_k = sat(v_k) at t = t_k from the measured state x(t_k); advances the states.
+
+        Parameters
+        ----------
+        t : float
+            The sample time; must be the next sample, k Ts, k = steps taken so far.
+        x : array_like, shape (n,)
+            Measured state x_1..x_n.
+
+        Returns
+        -------
+        float
+            The control u_k to hold until the next sample.
+
+        Raises
+        ------
+        ScenarioError
+            t is not the next sample time, or x has the wrong length or is not finite.
+        """
+        k, ts = self._k, self.sample_time
+        expected = k * ts
+        if not isinstance(t, (int, float, np.floating)) or \
+                not abs(float(t) - expected) <= 1e-9 * max(ts, abs(expected)):
+            raise ScenarioError(f"DiscreteController.step: t = {t!r} is not the next sample "
+                                f"t_k = k Ts = {expected:.12g} s (k = {k}, Ts = {ts:g}); "
+                                "call step once per sample, in order, or reset()")
+        state = np.ascontiguousarray(x, dtype=float)
+        if state.shape != (self._n,) or not np.all(np.isfinite(state)):
+            raise ScenarioError(f"DiscreteController.step: x = {np.asarray(x).tolist()!r} "
+                                f"must be {self._n} finite numbers x_1..x_{self._n}")
+        sh, va = self._shared, self._va
+        tk = k * ts  # as the kernel computes it
+        yd, row = self._reference(k, tk)
+        code = sh.code
+        f_hat = sh.consts[code[0, 1]] if code.shape[0] == 1 and code[0, 0] == CONST else \
+            evaluate(code, sh.consts, state, tk, va.p_hat[0], self._stack)
+        decay = va.aux_gain[0] if sh.comp == 3 else 0.0
+        e0, s, sigma, v = command(sh.law, state, yd, row, self._lam, va.c[0], va.rows[0],
+                                  va.eta[0], va.k[0], sh.kind, va.phi_bl[0], va.b_hat[0],
+                                  f_hat, va.k1[0], self._w, self._xi, decay)
+        u = saturate(v, va.u_min[0], va.u_max[0])
+        du = u - v
+        if self._log is not None:
+            self._write_row(tk, state, yd[row], e0, s, v, u, du)
+        self._xi, self._w = advance(sh.law, sh.comp, self._lam, self._lam_new, va.phi_m[0],
+                                    va.gamma[0], va.b_hat[0], du, va.deadzone[0], ts,
+                                    va.aux_gain[0], va.aux_threshold[0], sigma, self._xi,
+                                    self._w, va.k2[0], va.k_aw[0], v, va.u_min[0],
+                                    va.u_max[0])
+        self._last = {"u": float(u), "v": float(v), "s": float(s), "e": float(e0),
+                      "delta_u": float(du)}
+        self._k = k + 1
+        return float(u)
+
+    # -- the stream log -------------------------------------------------------------
+    def _open_log(self) -> None:
+        self._close_handle()
+        partial = self._log_path.with_name(self._log_path.name + ".partial")
+        self._log = open(partial, "w", encoding="utf-8")  # noqa: SIM115 (kept open)
+        columns = csv_columns(self._n, extra=extra_columns(self.problem.scenario))
+        self._log.write(",".join(columns) + "\n")
+        self._extra = extra_columns(self.problem.scenario)
+
+    def _write_row(self, t, x, yd, e0, s, v, u, du) -> None:
+        values = [t, *x, x[0], yd[0], x[0] - yd[0], e0, s, v, u, du, *self._lam]
+        values += [{"w": self._w, "xi": self._xi}[name] for name in self._extra]
+        self._log.write(",".join(f"{float(value):.12g}" for value in values) + "\n")
+        self._log.flush()
+
+    def _close_handle(self) -> None:
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+
+    def close(self) -> Path | None:
+        """Finish the log: ``<log>.partial`` becomes ``log``; returns its path."""
+        if self._log is None:
+            return None
+        partial = Path(self._log.name)
+        self._close_handle()
+        os.replace(partial, self._log_path)
+        return self._log_path
+
+    def __enter__(self) -> DiscreteController:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,166 @@
+"""The stepping controller (smcde.export.stepping.DiscreteController) against simulate."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import smcde
+from smcde.export.stepping import DiscreteController
+from smcde.scenario.controller_schema import COMPENSATIONS
+from smcde.scenario.expressions import T, state_symbols
+
+BUILTIN = ("paper-motor", "paper-motor-feasible", "liu-motor", "third-order")
+
+
+def _short(name, t_final=1.0, **values):
+    sc = smcde.load_scenario(name)
+    changes = {"simulation.t_final": t_final}
+    if sc.controller.b_hat == "estimate":
+        changes["controller.b_hat"] = float(sc.plant.b) * 0.97
+    changes.update(values)
+    return sc.with_values(changes)
+
+
+def replay(result):
+    """Feed the logged (t_k, x_k) in order; return the controller's signals per sample."""
+    ctrl = DiscreteController(result.problem)
+    out = {"u": [], "v": [], "s": [], "w": [], "xi": [], "lam": []}
+    for t, x in zip(result.t, result.x):
+        before = ctrl.state
+        out["lam"].append(before.lambda_)
+        out["w"].append(before.w)
+        out["xi"].append(before.xi)
+        ctrl.step(float(t), x)
+        after = ctrl.state
+        for key in ("u", "v", "s"):
+            out[key].append(getattr(after, key))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+OPTIONS = [(name, law, comp, sw)
+           for name in BUILTIN
+           for law in ("smc", "super-twisting")
+           for comp in COMPENSATIONS[law]
+           for sw in (("sign", "tanh") if law == "smc" else ("sign",))]
+
+
+@pytest.mark.parametrize(("name", "law", "comp", "switching"), OPTIONS,
+                         ids=["-".join(o) for o in OPTIONS])
+def test_replay_reproduces_every_sample(name, law, comp, switching):
+    r = smcde.simulate(_short(name, **{"controller.law": law, "controller.compensation": comp,
+                                       "controller.switching": switching}))
+    got = replay(r)
+    # sign(0) may flip on a last-ulp difference: those samples are reported, not hidden
+    near_zero = np.abs(r.s) < 1e-12 if switching == "sign" else np.zeros(len(r.s), bool)
+    assert near_zero.sum() <= 3
+    ok = ~near_zero
+    for key, logged in (("u", r.u), ("v", r.v), ("s", r.s), ("w", r.w), ("xi", r.xi),
+                        ("lam", r.lambda_)):
+        np.testing.assert_allclose(got[key][ok], logged[ok], rtol=1e-12, atol=1e-300,
+                                   err_msg=key)
+
+
+def _plant_loop(problem, ctrl):
+    """Closed loop: the controller at each t_k, RK4 with d at the stage times (here)."""
+    plant, n = problem.plant, problem.order
+    f = sp.lambdify((*state_symbols(n), T), plant.f_true, modules="math")
+    d = sp.lambdify(T, plant.disturbance, modules="math")
+    ts, steps, b = problem.sample_time, problem.substeps, plant.b
+    h = ts / steps
+    x = np.array(plant.x0, dtype=float)
+    xs, us = [], []
+
+    def rhs(z, t, u):
+        dz = np.empty(n)
+        dz[:-1] = z[1:]
+        dz[-1] = f(*z, t) + b * u + d(t)
+        return dz
+
+    for k in range(len(problem.t)):
+        t = k * ts
+        xs.append(x.copy())
+        u = ctrl.step(t, x)
+        us.append(u)
+        for j in range(steps):
+            tj = t + j * h
+            k1 = rhs(x, tj, u)
+            k2 = rhs(x + h / 2 * k1, tj + h / 2, u)
+            k3 = rhs(x + h / 2 * k2, tj + h / 2, u)
+            k4 = rhs(x + h * k3, tj + h, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.array(xs), np.array(us)
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+@pytest.mark.parametrize("comp", ["none", "paper", "deadzone", "chen-ge-ren"])
+def test_closed_loop_with_smooth_switching_reproduces_the_trajectory(name, comp):
+    r = smcde.simulate(_short(name, **{"controller.switching": "tanh",
+                                       "controller.compensation": comp}))
+    x, u = _plant_loop(r.problem, DiscreteController(r.problem))
+    np.testing.assert_allclose(x, r.x, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(u, r.u, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("law", ["smc", "super-twisting"])
+def test_closed_loop_with_sign_matches_the_metrics(law):
+    r = smcde.simulate(_short("paper-motor-feasible", 2.0, **{"controller.law": law}))
+    x, _ = _plant_loop(r.problem, DiscreteController(r.problem))
+    err, ref = x[:, 0] - r.y_d, r.tracking_error
+    if not np.array_equal(x, r.x):
+        half = r.t >= r.t[-1] / 2
+        assert np.sqrt(np.mean(err**2)) == pytest.approx(np.sqrt(np.mean(ref**2)), rel=1e-6)
+        assert np.max(np.abs(err[half])) == pytest.approx(np.max(np.abs(ref[half])),
+                                                          rel=1e-6, abs=1e-9)
+
+
+def test_bad_time_and_bad_state_are_refused():
+    ctrl = DiscreteController(_short("paper-motor-feasible"))
+    with pytest.raises(smcde.ScenarioError, match=r"t = 0.001 is not the next sample t_k = "
+                                                  r"k Ts = 0 s \(k = 0"):
+        ctrl.step(0.001, [0.0, 0.0])
+    ctrl.step(0.0, [0.0, 0.0])
+    with pytest.raises(smcde.ScenarioError, match="x = \\[0.0\\] must be 2 finite numbers"):
+        ctrl.step(0.001, [0.0])
+    with pytest.raises(smcde.ScenarioError, match="must be 2 finite numbers"):
+        ctrl.step(0.001, [0.0, float("nan")])
+    with pytest.raises(smcde.ScenarioError, match="is not the next sample"):
+        ctrl.step(0.0035, [0.0, 0.0])
+    ctrl.reset()
+    assert ctrl.state.samples == 0 and not ctrl.state.lambda_.any()
+    ctrl.step(0.0, [0.0, 0.0])  # after reset, t = 0 again
+
+
+def test_state_is_read_only():
+    ctrl = DiscreteController(_short("paper-motor"))
+    ctrl.step(0.0, [0.0, 0.0])
+    with pytest.raises(ValueError):
+        ctrl.state.lambda_[0] = 1.0
+
+
+def test_steps_beyond_t_final_evaluate_the_reference():
+    r = smcde.simulate(_short("paper-motor-feasible", 0.5))
+    ctrl = DiscreteController(r.problem)
+    for t, x in zip(r.t, r.x):
+        ctrl.step(float(t), x)
+    u = ctrl.step(len(r.t) * r.problem.sample_time, r.x[-1])
+    assert np.isfinite(u) and ctrl.state.samples == len(r.t) + 1
+
+
+def test_stream_log_has_the_simulate_columns_and_values(tmp_path):
+    r = smcde.simulate(_short("third-order", 0.5, **{"controller.law": "super-twisting"}))
+    path = tmp_path / "rig.csv"
+    with DiscreteController(r.problem, log=path) as ctrl:
+        for t, x in zip(r.t, r.x):
+            ctrl.step(float(t), x)
+        assert (tmp_path / "rig.csv.partial").is_file() and not path.exists()
+    assert not (tmp_path / "rig.csv.partial").exists()
+    r.to_csv(tmp_path / "sim.csv")
+    with open(path) as a, open(tmp_path / "sim.csv") as b:
+        rig, sim = list(csv.reader(a)), list(csv.reader(b))
+    assert rig[0] == sim[0] and rig[0][-1] == "w"
+    np.testing.assert_allclose(np.array(rig[1:], float), np.array(sim[1:], float),
+                               rtol=1e-11, atol=1e-12)
