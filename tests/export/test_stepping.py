@@ -164,3 +164,16 @@ def test_stream_log_has_the_simulate_columns_and_values(tmp_path):
     assert rig[0] == sim[0] and rig[0][-1] == "w"
     np.testing.assert_allclose(np.array(rig[1:], float), np.array(sim[1:], float),
                                rtol=1e-11, atol=1e-12)
+
+
+def test_evaluate_is_step_without_side_effects():
+    r = smcde.simulate(_short("third-order", 0.3, **{"controller.law": "super-twisting",
+                                                     "controller.compensation": "paper"}))
+    ctrl, free = DiscreteController(r.problem), DiscreteController(r.problem)
+    states = np.zeros(r.problem.order + 2)
+    for k, (t, x) in enumerate(zip(r.t, r.x)):
+        signals, states = free.evaluate(k, x, states)
+        assert signals["u"] == ctrl.step(float(t), x)
+        s = ctrl.state
+        np.testing.assert_array_equal(states, np.concatenate([s.lambda_, [s.w, s.xi]]))
+    assert free.state.samples == 0

@@ -129,6 +129,36 @@ class DiscreteController:
             return yd, k
         return np.ascontiguousarray(self.problem.reference.evaluate(np.array([t]))), 0
 
+    # -- stateless form (for python-control and other simulators) ---------------------
+    def evaluate(self, k: int, x: ArrayLike, states: ArrayLike) -> tuple[dict, np.ndarray]:
+        """The law at sample k from x and a state vector, without changing the controller.
+
+        Parameters
+        ----------
+        k : int
+            Sample index (t_k = k Ts).
+        x : array_like, shape (n,)
+        states : array_like, shape (n + 2,)
+            [lambda_1..lambda_n, w, xi] before the sample (zeros at k = 0).
+
+        Returns
+        -------
+        signals : dict
+            ``u``, ``v``, ``s``, ``e``, ``delta_u`` of the sample.
+        new_states : ndarray, shape (n + 2,)
+            The states after the sample (what :meth:`step` would leave).
+        """
+        states = np.asarray(states, dtype=float)
+        saved = self._k, self._lam, self._w, self._xi, self._last, self._log
+        try:
+            self._k, self._lam = int(k), states[:self._n].copy()
+            self._w, self._xi, self._log = float(states[self._n]), float(states[self._n + 1]), None
+            self.step(int(k) * self.sample_time, x)
+            new = np.concatenate([self._lam, [self._w, self._xi]])
+            return dict(self._last), new
+        finally:
+            self._k, self._lam, self._w, self._xi, self._last, self._log = saved
+
     def step(self, t: float, x: ArrayLike) -> float:
         """u_k = sat(v_k) at t = t_k from the measured state x(t_k); advances the states.
 
