@@ -16,6 +16,7 @@ from .api import resolve, simulate, simulate_batch
 from .engine.batch import BatchResult
 from .engine.metrics import Metrics, compute_metrics
 from .engine.simulate import SimulationResult
+from .engine.simulate import csv_columns as trajectory_columns
 from .errors import (
     DataError,
     EstimationError,
@@ -64,4 +65,5 @@ __all__ = [
     "scenario_from_dict",
     "simulate",
     "simulate_batch",
+    "trajectory_columns",
 ]

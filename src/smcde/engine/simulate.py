@@ -23,6 +23,7 @@ from ..files import atomic_writer
 from ..model.problem import Problem
 from ..model.stiffness import EXPLICIT_LIMIT
 from ..scenario.spec import Scenario
+from .frames import dataframe
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run
 from .resources import check_memory, simulation_bytes
@@ -54,7 +55,7 @@ def extra_columns(scenario: Scenario) -> tuple[str, ...]:
         (("xi",) if c.compensation == "chen-ge-ren" else ())
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class SimulationResult:
     """One closed-loop run; time is the leading axis of every array.
 
@@ -138,6 +139,28 @@ class SimulationResult:
         extra = [getattr(self, name) for name in extra_columns(self.scenario)]
         return np.column_stack([self.t, self.x, self.y, self.y_d, self.tracking_error, self.e,
                                 self.s, self.v, self.u, self.delta_u, self.lambda_, *extra])
+
+    def to_dataframe(self):
+        """The ``trajectory.csv`` table as a pandas DataFrame (columns of :func:`csv_columns`).
+
+        Examples
+        --------
+        >>> import smcde
+        >>> r = smcde.simulate(smcde.load_scenario("liu-motor").with_values(
+        ...     {"simulation.t_final": 0.01}))
+        >>> list(r.to_dataframe().columns)[:5]
+        ['t', 'x_1', 'x_2', 'y', 'y_d']
+        """
+        columns = csv_columns(self.x.shape[1], extra=extra_columns(self.scenario))
+        table = self.table()
+        return dataframe({name: table[:, j] for j, name in enumerate(columns)})
+
+    def __repr__(self) -> str:
+        n, count = self.x.shape[1], len(self.t)
+        return (f"SimulationResult({self.scenario.name!r}: n = {n}, {count} samples, "
+                f"t = 0..{self.t[-1]:g} s, b_hat = {self.b_hat:.6g}, law "
+                f"{self.scenario.controller.law}, compensation "
+                f"{self.scenario.controller.compensation})")
 
     def to_csv(self, path) -> None:
         """Write ``trajectory.csv`` (columns of :func:`csv_columns`) atomically."""

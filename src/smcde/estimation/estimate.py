@@ -120,6 +120,19 @@ class EstimationResult:
         """The ``WARNING:`` lines of ``message``."""
         return [line for line in self.message.splitlines() if line.startswith("WARNING:")]
 
+    def to_dataframe(self):
+        """The convergence history as a DataFrame: ``generation``, ``best_J``
+        (the content of ``history.csv``)."""
+        from ..engine.frames import dataframe
+
+        return dataframe({"generation": np.arange(len(self.history)),
+                          "best_J": np.asarray(self.history, dtype=float)})
+
+    def __repr__(self) -> str:
+        values = ", ".join(f"{k} = {v:.6g}" for k, v in self.x.items())
+        return (f"EstimationResult({self.method}: {values}; J = {self.fun:.4g}, "
+                f"{self.nit} generations, {self.nfev} evaluations, success {self.success})")
+
     def to_dict(self) -> dict:
         """The ``estimation.json`` content (history left to ``history.csv``, the
         measured and model outputs to the figure)."""

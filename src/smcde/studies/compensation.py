@@ -124,6 +124,29 @@ class CompensationStudy:
         """Variants from best to worst (:func:`rank`)."""
         return rank(self.variants)
 
+    def to_dataframe(self):
+        """One row per variant: law, compensation, diverged, the metrics (and the sampled
+        success rate and quantiles as ``sampled_*``), in run order."""
+        from ..engine.frames import dataframe
+
+        rows = [v.to_dict() for v in self.variants]
+        columns: dict[str, list] = {"law": [], "compensation": [], "diverged": []}
+        for name in SCALAR_METRICS:
+            columns[name] = []
+        sampled = sorted({k for r in rows for k in r.get("sampled", {})})
+        for name in sampled:
+            columns[f"sampled_{name}"] = []
+        for r in rows:
+            for key in ("law", "compensation", "diverged"):
+                columns[key].append(r[key])
+            for name in SCALAR_METRICS:
+                value = r["metrics"][name]
+                columns[name].append(np.nan if value is None else value)
+            for name in sampled:
+                value = r.get("sampled", {}).get(name)
+                columns[f"sampled_{name}"].append(np.nan if value is None else value)
+        return dataframe(columns)
+
     def to_dict(self) -> dict[str, Any]:
         """The content of ``compensation.json``."""
         out = {"criterion": self.criterion, "scenario": self.scenario.name,

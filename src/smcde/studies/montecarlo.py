@@ -73,24 +73,31 @@ class MonteCarloResult:
                 "never_within_mu": int(np.sum(np.isnan(m["time_to_accuracy"]))),
                 "quantiles": self.quantiles()}
 
-    def write_csv(self, path: str | Path) -> Path:
-        """``variants.csv``: one row per variant, varied values then every metric."""
+    def _columns(self) -> dict[str, np.ndarray]:
         b = self.batch
-        columns, data = ["variant"], [np.arange(b.size)]
+        data = {"variant": np.arange(b.size)}
         for key, values in b.variants.items():
             if values.ndim == 2:
                 for j in range(values.shape[1]):
-                    columns.append(f"{key}_{j + 1}")
-                    data.append(values[:, j])
+                    data[f"{key}_{j + 1}"] = values[:, j]
             else:
-                columns.append(key)
-                data.append(values)
+                data[key] = values
         for name in BATCH_METRICS:
-            columns.append(name)
-            data.append(np.asarray(b.metrics[name], dtype=float))
+            data[name] = np.asarray(b.metrics[name], dtype=float)
+        return data
+
+    def to_dataframe(self):
+        """``variants.csv`` as a DataFrame: the varied values, then every metric."""
+        from ..engine.frames import dataframe
+
+        return dataframe(self._columns())
+
+    def write_csv(self, path: str | Path) -> Path:
+        """``variants.csv``: one row per variant, varied values then every metric."""
+        data = self._columns()
         with atomic_writer(path) as handle:
-            np.savetxt(handle, np.column_stack(data), delimiter=",", header=",".join(columns),
-                       comments="", fmt="%.10g")
+            np.savetxt(handle, np.column_stack(list(data.values())), delimiter=",",
+                       header=",".join(data), comments="", fmt="%.10g")
         return Path(path)
 
 

@@ -1,0 +1,65 @@
+"""to_dataframe() of every result with a table (optional extra smcde[pandas])."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+import smcde
+from smcde.engine.frames import require_pandas
+from smcde.studies.compensation import compare_compensation
+from smcde.studies.montecarlo import montecarlo
+from smcde.studies.sampling import parse_vary
+
+pd = pytest.importorskip("pandas")
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return smcde.load_scenario("third-order").with_values({"simulation.t_final": 0.5})
+
+
+def test_simulation_frame_equals_the_csv(tmp_path, scenario):
+    r = smcde.simulate(scenario.with_values({"controller.law": "super-twisting"}))
+    frame = r.to_dataframe()
+    r.to_csv(tmp_path / "t.csv")
+    csv = pd.read_csv(tmp_path / "t.csv")
+    assert list(frame.columns) == list(csv.columns) == \
+        smcde.trajectory_columns(3, extra=("w",))
+    np.testing.assert_allclose(frame.to_numpy(), csv.to_numpy(), rtol=1e-11, atol=1e-12)
+    np.testing.assert_array_equal(frame["u"].to_numpy(), r.u)
+
+
+def test_montecarlo_frame_equals_variants_csv(tmp_path, scenario):
+    mc = montecarlo(scenario, [parse_vary("b=uniform(3,6)")], 5, rng=1)
+    mc.write_csv(tmp_path / "v.csv")
+    csv = pd.read_csv(tmp_path / "v.csv")
+    frame = mc.to_dataframe()
+    assert list(frame.columns) == list(csv.columns)
+    np.testing.assert_allclose(frame.to_numpy(float), csv.to_numpy(float), rtol=1e-9,
+                               equal_nan=True)
+
+
+def test_compensation_frame_has_one_row_per_variant(scenario):
+    study = compare_compensation(scenario)
+    frame = study.to_dataframe()
+    assert list(frame["compensation"]) == [v.compensation for v in study.variants]
+    assert frame["max_abs_tracking_error_second_half"].tolist() == \
+        [v.metrics["max_abs_tracking_error_second_half"] for v in study.variants]
+
+
+def test_estimation_frame_is_the_history():
+    sc = smcde.load_scenario("paper-motor").with_values({"estimation.generations": 5})
+    est = smcde.estimate(sc)
+    frame = est.to_dataframe()
+    assert list(frame.columns) == ["generation", "best_J"]
+    np.testing.assert_array_equal(frame["best_J"].to_numpy(), est.history)
+    assert "EstimationResult(de: b = " in repr(est)
+
+
+def test_missing_pandas_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(smcde.SmcdeError, match=r'pip install "smcde\[pandas\]"'):
+        require_pandas()
