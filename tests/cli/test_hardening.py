@@ -156,6 +156,7 @@ def test_deeply_nested_array_exits_2(tmp_path, capsys):
     assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "Traceback" not in err, err
+    assert "nested deeper than 32 levels" in err and err.count("\n") == 1, err
 
 
 def test_huge_csv_field_exits_2(tmp_path, capsys):
@@ -164,6 +165,7 @@ def test_huge_csv_field_exits_2(tmp_path, capsys):
     assert main(["estimate", "liu-motor", "--data", str(data), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "field" in err and "Traceback" not in err, err
+    assert "big.csv, line 2: not a valid CSV file: field larger than field limit" in err, err
 
 
 @pytest.mark.parametrize(("exc", "line", "status"), [

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pathlib
+import time
 import tomllib
 
 import pytest
@@ -11,7 +12,12 @@ import sympy as sp
 import smcde
 from smcde.errors import ScenarioError
 from smcde.scenario.expressions import Expression
-from smcde.scenario.load import builtin_scenarios, builtin_text, load_scenario
+from smcde.scenario.load import (
+    builtin_scenarios,
+    builtin_text,
+    check_toml_bounds,
+    load_scenario,
+)
 
 from ..conftest import MINIMAL
 
@@ -82,7 +88,7 @@ def test_unreadable_file_is_explained(tmp_path, monkeypatch):
         raise PermissionError(13, "Permission denied", str(self))
 
     # chmod 000 does not stop root, so make reading fail the way it would.
-    monkeypatch.setattr(pathlib.Path, "read_text", refuse)
+    monkeypatch.setattr(pathlib.Path, "open", refuse)
     with pytest.raises(ScenarioError, match=r"locked.toml: cannot read the file: .*Permission "
                        r"denied"):
         load_scenario(path)
@@ -141,3 +147,65 @@ def test_bad_expression_excitation_is_reported_with_its_key(tmp_path):
     with pytest.raises(ScenarioError, match=r"estimation.excitation: state 'x1' is not "
                        r"allowed here"):
         load_scenario(path)
+
+
+# Bounds before the TOML parser (issue 13 point 5): size, nesting, dotted keys.
+
+def test_file_above_the_size_limit_is_refused_without_reading_it(tmp_path):
+    path = tmp_path / "huge.toml"
+    with path.open("wb") as handle:  # sparse: 4 GiB on paper, nothing on disk
+        handle.truncate(4 * 2**30)
+    with pytest.raises(ScenarioError, match=r"huge.toml: the file is larger than 1024 KiB, "
+                                            r"the limit for a scenario file"):
+        load_scenario(path)
+
+
+def test_long_dotted_header_is_refused_at_once(tmp_path):
+    """A 200 KB dotted header took the parser 22 s."""
+    path = tmp_path / "dotted.toml"
+    path.write_text(MINIMAL + "[" + ".".join(["a"] * 100_000) + "]\nx = 1\n")
+    start = time.perf_counter()
+    with pytest.raises(ScenarioError, match=rf"line {MINIMAL.count(chr(10)) + 1}: a dotted "
+                                            r"key of more than 8 parts"):
+        load_scenario(path)
+    assert time.perf_counter() - start < 2.0
+
+
+@pytest.mark.parametrize("value", ["[" * 50_000 + "]" * 50_000,
+                                   "{a = " * 50_000 + "1" + "}" * 50_000,
+                                   "[{a = [" * 20 + "]}]" * 20],
+                         ids=["arrays-50k", "inline-tables-50k", "mixed"])
+def test_deep_nesting_is_refused(tmp_path, value):
+    """50 000 nested arrays made the parser raise RecursionError."""
+    path = tmp_path / "deep.toml"
+    path.write_text(f"deep = {value}\n" + MINIMAL)
+    with pytest.raises(ScenarioError, match=r"deep.toml: line 1: arrays or inline tables "
+                                            r"nested deeper than 32 levels"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("key", ["a.b.c.d.e.f.g.h.i = 1", "[a.b.c.d.e.f.g.h.i]",
+                                 "x = {a.b.c.d.e.f.g.h.i = 1}", '"a".b.c.d.e.f.g.h.\'i\' = 1'],
+                         ids=["key", "header", "inline", "quoted-parts"])
+def test_nine_dotted_parts_are_refused(key):
+    with pytest.raises(ScenarioError, match="a dotted key of more than 8 parts"):
+        check_toml_bounds(key)
+
+
+@pytest.mark.parametrize("text", [
+    'description = "' + "[{." * 200 + '"',
+    "description = '" + "[{." * 200 + "'",
+    'description = """\n' + "[\n{." * 200 + '\\"""x"""',
+    "description = \'\'\'" + "[[[\n" * 100 + "\'\'\'",
+    "# " + "[{." * 200,
+    "x = [1.5, 2.5e-3, 1979-05-27T07:32:00.999, {a.b = 1.25, c = [[1.0]]}]\n[a.b.c.d.e.f.g.h]",
+    'x = "a\\"[[[["\ny = 1',
+], ids=["basic", "literal", "multi-basic", "multi-literal", "comment", "values", "escape"])
+def test_brackets_and_dots_in_strings_comments_and_values_do_not_count(text):
+    check_toml_bounds(text)
+    tomllib.loads(text)  # the texts are valid TOML
+
+
+@pytest.mark.parametrize("name", BUILTINS, ids=BUILTINS)
+def test_builtin_scenarios_are_within_the_bounds(name):
+    check_toml_bounds(builtin_text(name))
