@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from ..engine.simulate import SimulationResult
 from ..files import atomic_write_with
 
-__all__ = ["write_figures", "FIGURES", "new_figure", "save_figure", "plain"]
+__all__ = ["write_figures", "FIGURES", "new_figure", "save_figure", "plain", "error_floor"]
 
 #: File names of the figures :func:`write_figures` writes, and what each shows.
 FIGURES = {
@@ -47,22 +47,63 @@ def _title(result: SimulationResult) -> str:
     return plain(result.scenario.name)
 
 
+def _chatters(u: np.ndarray, window: int) -> bool:
+    """u switches so often that its raw plot is a solid band (the sign law)."""
+    return len(u) > window and np.sum(np.abs(np.diff(u))) > 20 * (np.ptp(u) + 1e-300)
+
+
+def _moving_average(u: np.ndarray, window: int) -> np.ndarray:
+    return np.convolve(u, np.ones(window) / window, mode="same")
+
+
+def _window(result: SimulationResult, seconds: float = 0.02) -> int:
+    ts = float(result.t[1] - result.t[0]) if len(result.t) > 1 else 1.0
+    return max(1, int(round(seconds / ts)))
+
+
+def _legend_outside(ax) -> None:
+    """Legend to the right of the axes, off the data."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
+
+
 def figure_control(result: SimulationResult) -> Figure:
-    """Figure 4: (a) v and u = sat(v) with the limits; (b) the compensation lambda."""
-    p = result.scenario.plant
+    """Figure 4: (a) v and u = sat(v) with the limits; (b) the compensation state.
+
+    A chattering input is drawn as its envelope (the running min and max over 20 ms)
+    and its 20 ms moving average, with the raw signal in a zoomed inset.
+    """
+    p, names = result.scenario.plant, result.scenario.names
     fig = new_figure(2)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    ax1.plot(result.t, result.v, lw=0.6, color="0.6", label="v (designed)")
-    ax1.plot(result.t, result.u, lw=0.8, color="C0", label="u = sat(v)")
+    window = _window(result)
+    if _chatters(result.u, window):
+        from numpy.lib.stride_tricks import sliding_window_view
+
+        padded = np.pad(result.u, (window // 2, window - 1 - window // 2), mode="edge")
+        view = sliding_window_view(padded, window)
+        ax1.fill_between(result.t, view.min(axis=1), view.max(axis=1), color="C0", alpha=0.25,
+                         lw=0, label="u envelope (20 ms)")
+        ax1.plot(result.t, _moving_average(result.u, window), lw=0.9, color="C0",
+                 label="u, 20 ms mean")
+        inset = ax1.inset_axes([0.62, 0.08, 0.33, 0.35])
+        middle = len(result.t) // 2
+        span = slice(middle, min(len(result.t), middle + 5 * window))
+        inset.plot(result.t[span], result.v[span], lw=0.5, color="0.5")
+        inset.plot(result.t[span], result.u[span], lw=0.6, color="C0")
+        inset.set_title("raw, zoomed", fontsize=6)
+        inset.tick_params(labelsize=5)
+    else:
+        ax1.plot(result.t, result.v, lw=0.6, color="0.6", label="v (designed)")
+        ax1.plot(result.t, result.u, lw=0.8, color="C0", label="u = sat(v)")
     for limit in (p.u_min, p.u_max):
         ax1.axhline(limit, color="C3", ls="--", lw=0.8)
-    span = max(p.u_max, -p.u_min)
-    lo = min(p.u_min - 0.5 * span, float(np.percentile(result.v, 1)))
-    hi = max(p.u_max + 0.5 * span, float(np.percentile(result.v, 99)))
+    span_u = max(p.u_max, -p.u_min)
+    lo = min(p.u_min - 0.5 * span_u, float(np.percentile(result.v, 1)))
+    hi = max(p.u_max + 0.5 * span_u, float(np.percentile(result.v, 99)))
     ax1.set_ylim(lo, hi)
-    ax1.set_ylabel("control")
+    ax1.set_ylabel(names.input_label)
     ax1.set_title(f"(a) control input, {_title(result)}")
-    ax1.legend(loc="upper right", fontsize=8)
+    _legend_outside(ax1)
     ctrl = result.scenario.controller
     if ctrl.compensation in ("paper", "deadzone"):
         for i in range(result.lambda_.shape[1]):
@@ -74,65 +115,79 @@ def figure_control(result: SimulationResult) -> Figure:
     if not ax2.lines:  # plain SMC: nothing is compensated
         ax2.plot(result.t, result.lambda_[:, 0], lw=0.8, label="lambda_1 = 0 (none)")
     ax2.set_ylabel("compensation state")
-    ax2.set_xlabel("t [s]")
+    ax2.set_xlabel(names.time_label)
     ax2.set_title(f"(b) compensation {ctrl.compensation!r}, law {ctrl.law!r}")
-    ax2.legend(loc="upper right", fontsize=8)
+    _legend_outside(ax2)
     return fig
 
 
 def figure_state(result: SimulationResult, index: int) -> Figure:
     """Figures 5 (index 0) and 6 (index 1): x_{index+1} against y_d^(index)."""
+    names = result.scenario.names
     fig = new_figure()
     ax = fig.subplots()
     ax.plot(result.t, result.reference[:, index], "C3--", lw=1.0,
             label="y_d" if index == 0 else f"y_d^({index})")
     ax.plot(result.t, result.x[:, index], "C0", lw=0.8,
             label="y = x_1" if index == 0 else f"x_{index + 1}")
-    ax.set_xlabel("t [s]")
-    ax.set_title(("output tracking" if index == 0 else "speed tracking") + f", {_title(result)}")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.set_xlabel(names.time_label)
+    ax.set_ylabel(names.state(index))
+    what = names.states[index] if names.states else f"x_{index + 1}"
+    ax.set_title(("output tracking" if index == 0 else f"{what} tracking")
+                 + f", {_title(result)}")
+    _legend_outside(ax)
     return fig
 
 
 def figure_3d(result: SimulationResult) -> Figure:
-    """Figure 7: the control input against (a) the angle and (b) the speed, over time.
+    """Figure 7: the control input against (a) x_1 and (b) x_2, over time.
 
     A chattering input (the sign law) would fill the plot with a sheet; it is then
-    drawn as its 20 ms moving average, and the title says so.
+    drawn as its 20 ms moving average, and the axis says so.
     """
-    n = result.x.shape[1]
+    n, names = result.x.shape[1], result.scenario.names
     u = result.u
-    ts = float(result.t[1] - result.t[0]) if len(result.t) > 1 else 1.0
-    window = max(1, int(round(0.02 / ts)))
-    chatters = len(u) > window and np.sum(np.abs(np.diff(u))) > 20 * (np.ptp(u) + 1e-300)
+    window = _window(result)
+    chatters = _chatters(u, window)
     if chatters:
-        u = np.convolve(u, np.ones(window) / window, mode="same")
-    fig = new_figure(1, 4.2)
+        u = _moving_average(u, window)
+    fig = new_figure(1, 4.6)
     for j, index in enumerate(range(min(n, 2))):
         ax = fig.add_subplot(1, min(n, 2), j + 1, projection="3d")
         ax.plot(result.t, u, result.reference[:, index], lw=1.0, color="C3", ls="--",
                 label="reference")
         ax.plot(result.t, u, result.x[:, index], lw=0.8, color="C0", label="plant")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("u (20 ms mean)" if chatters else "u")
-        ax.set_zlabel("x_1" if index == 0 else "x_2")
-        ax.set_title(f"({'ab'[j]}) control input and {'angle' if index == 0 else 'speed'}",
-                     fontsize=10)
+        ax.set_xlabel(names.time_label, fontsize=8)
+        ax.set_ylabel(names.input_label + (" (20 ms mean)" if chatters else ""), fontsize=8)
+        ax.set_zlabel(names.state(index), fontsize=8)
+        ax.set_box_aspect(None, zoom=0.76)  # room for the z label inside the canvas
+        what = names.states[index] if names.states else f"x_{index + 1}"
+        ax.set_title(f"({'ab'[j]}) control input and {what}", fontsize=10)
         if j == 0:
             ax.legend(fontsize=8, loc="upper left")
     return fig
 
 
+def error_floor(result: SimulationResult) -> float:
+    """The lower end of the log-scale error axes: 1e-6 mu (below it is round-off)."""
+    return 1e-6 * float(result.scenario.reference.mu)
+
+
 def figure_error(result: SimulationResult) -> Figure:
-    """|y - y_d| on a log scale with the accuracy mu."""
+    """|y - y_d| on a log scale with the accuracy mu, floored at :func:`error_floor`."""
+    names = result.scenario.names
     fig = new_figure()
     ax = fig.subplots()
+    floor = error_floor(result)
     err = np.abs(result.tracking_error)
-    ax.semilogy(result.t, np.maximum(err, 1e-16), lw=0.7, label="|y - y_d|")
+    ax.semilogy(result.t, np.maximum(err, floor), lw=0.7, label="|y - y_d|")
     ax.axhline(result.scenario.reference.mu, color="C3", ls="--", lw=0.8, label="mu")
-    ax.set_xlabel("t [s]")
+    ax.set_ylim(bottom=floor)
+    ax.set_xlabel(names.time_label)
+    unit = names.units[0] if names.units and names.units[0] else ""
+    ax.set_ylabel("|y - y_d|" + (f" [{unit}]" if unit else ""))
     ax.set_title(f"tracking error, {_title(result)}")
-    ax.legend(loc="upper right", fontsize=8)
+    _legend_outside(ax)
     return fig
 
 

@@ -14,13 +14,14 @@ from ..errors import ExpressionError, Problem
 from .checker import Checker, show
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
+from .names import names_section
 from .rules import MAX_STEPS, suggest
 from .value_checks import check_reference, check_substitutions
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
 
 SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune")
-TOP_KEYS = ("name", "description", "notes", *SECTIONS)
+TOP_KEYS = ("name", "description", "notes", "names", *SECTIONS)
 METHODS = ("de", "pso", "lstsq")
 EXCITATIONS = ("multisine", "prbs")
 MAX_ORDER = 12
@@ -78,6 +79,7 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     }
     plant = _plant(chk, raw["plant"])
     order = plant.get("order") or 1
+    out["names"] = names_section(chk, data.get("names", {}), order)
     out["plant"] = plant
     out["reference"] = _reference(chk, raw["reference"])
     out["controller"] = controller_section(chk, raw["controller"], order, plant.get("b"))

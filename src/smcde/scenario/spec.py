@@ -20,6 +20,7 @@ import tomli_w
 
 from ..errors import Problem, ScenarioError
 from . import schema
+from .names import NamesSpec
 from .rules import RULES, follows_u_max
 
 __all__ = [
@@ -163,6 +164,7 @@ class Scenario:
     estimation: EstimationSpec
     tune: TuneSpec
     notes: dict[str, str] = field(default_factory=dict)
+    names: NamesSpec = field(default_factory=NamesSpec)
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
     parsed: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -184,6 +186,8 @@ class Scenario:
         out = {"name": self.name, "description": self.description}
         if self.notes:
             out["notes"] = dict(self.notes)
+        if self.names.to_dict():
+            out["names"] = self.names.to_dict()
         tune = dict(vars(self.tune))
         tune["bounds"] = {k: list(v) for k, v in self.tune.bounds.items()}
         tune["vary"] = dict(self.tune.vary)
@@ -216,7 +220,7 @@ class Scenario:
             elif isinstance(value, list):
                 value = [v.item() if isinstance(v, np.generic) else v for v in value]
             section, _, key = dotted.partition(".")
-            if not key or section not in schema.SECTIONS:
+            if not key or section not in (*schema.SECTIONS, "names", "notes"):
                 raise ScenarioError(Problem(dotted, "expected a dotted key like 'plant.b'"))
             table = data.setdefault(section, {})
             *parents, leaf = key.split(".")
@@ -298,6 +302,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         estimation=EstimationSpec(**e),
         tune=TuneSpec(**values["tune"]),
         notes=values["notes"],
+        names=values["names"],
         source=source,
         raw=copy.deepcopy(data),
         parsed=values["parsed"],

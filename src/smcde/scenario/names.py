@@ -1,0 +1,109 @@
+"""``[names]``: what the states, the input and time are called, and their units.
+
+Optional. Figures, reports and the CSV header use them; without them states are
+x_1..x_n, the input u, and nothing is invented (no "angle" or "speed" for a plant
+that has neither).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..errors import Problem
+from .checker import Checker, show
+
+__all__ = ["NamesSpec", "names_section", "NAMES_KEYS"]
+
+NAMES_KEYS = ("states", "units", "input", "input_unit", "time_unit")
+_MAX = 40
+
+
+@dataclass(frozen=True)
+class NamesSpec:
+    """``[names]``: display names and units.
+
+    Attributes
+    ----------
+    states, units : tuple of str, or None
+        One per state (None: x_1..x_n, no unit).
+    input, input_unit : str
+        The input's name (default ``"u"``) and unit (default ``""``).
+    time_unit : str
+        Default ``"s"``.
+    """
+
+    states: tuple[str, ...] | None = None
+    units: tuple[str, ...] | None = None
+    input: str = "u"
+    input_unit: str = ""
+    time_unit: str = "s"
+
+    def state(self, i: int) -> str:
+        """The label of state i (0-based): ``x_2 (speed) [rad/s]`` or ``x_2``."""
+        label = f"x_{i + 1}"
+        if self.states:
+            label += f" ({self.states[i]})"
+        if self.units and self.units[i]:
+            label += f" [{self.units[i]}]"
+        return label
+
+    @property
+    def input_label(self) -> str:
+        """``u`` or ``u (torque) [N m]``."""
+        label = "u" if self.input == "u" else f"u ({self.input})"
+        return label + (f" [{self.input_unit}]" if self.input_unit else "")
+
+    @property
+    def time_label(self) -> str:
+        """``t [s]``."""
+        return f"t [{self.time_unit}]"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML table (only what was given)."""
+        out: dict[str, Any] = {}
+        if self.states:
+            out["states"] = list(self.states)
+        if self.units:
+            out["units"] = list(self.units)
+        for key, default in (("input", "u"), ("input_unit", ""), ("time_unit", "s")):
+            if getattr(self, key) != default:
+                out[key] = getattr(self, key)
+        return out
+
+
+def _text(chk: Checker, key: str, value: Any) -> str | None:
+    ok = isinstance(value, str) and len(value) <= _MAX and value.isprintable()
+    if not ok:
+        chk.bad(key, value, f"a printable string of at most {_MAX} characters")
+        return None
+    return value
+
+
+def names_section(chk: Checker, raw: Any, n: int) -> NamesSpec:
+    """Validate ``[names]`` for a plant of order n."""
+    if not isinstance(raw, dict):
+        chk.bad("names", raw, "a table [names]")
+        return NamesSpec()
+    for key in raw:
+        if key not in NAMES_KEYS:
+            chk.problems.append(Problem(f"names.{key}", f"unknown key; known keys: "
+                                        f"{', '.join(NAMES_KEYS)}"))
+    values: dict[str, Any] = {}
+    for key in ("states", "units"):
+        if key not in raw:
+            continue
+        items = raw[key]
+        if not isinstance(items, list) or len(items) != n:
+            chk.problems.append(Problem(f"names.{key}", f"= {show(items)} is invalid: "
+                                        f"expected a list of {n} strings, one per state"))
+            continue
+        texts = [_text(chk, f"names.{key}[{i}]", v) for i, v in enumerate(items)]
+        if all(t is not None for t in texts):
+            values[key] = tuple(texts)
+    for key in ("input", "input_unit", "time_unit"):
+        if key in raw:
+            text = _text(chk, f"names.{key}", raw[key])
+            if text is not None:
+                values[key] = text
+    return NamesSpec(**values)
