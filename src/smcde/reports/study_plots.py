@@ -25,7 +25,15 @@ def write_montecarlo_figures(result: MonteCarloResult, out_dir: str | Path) -> l
     for ax, name in zip(axes, ("max_abs_tracking_error_second_half", "rms_tracking_error",
                                "saturated_fraction", "control_total_variation")):
         values = np.asarray(m[name], dtype=float)[ok]
-        ax.hist(values[np.isfinite(values)], bins=40, color="C0")
+        values = values[np.isfinite(values)]
+        if values.size and np.ptp(values) == 0:  # a histogram of one value says nothing
+            ax.text(0.5, 0.5, f"constant over the variants:\n{values[0]:.6g}",
+                    ha="center", va="center", transform=ax.transAxes, fontsize=9)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.set_title(name, fontsize=9)
+            continue
+        ax.hist(values, bins=40, color="C0")
         if name == "max_abs_tracking_error_second_half":
             ax.axvline(result.batch.scenario.reference.mu, color="C3", ls="--", label="mu")
             ax.legend(fontsize=8)
