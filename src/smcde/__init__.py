@@ -27,6 +27,7 @@ from .errors import (
 )
 from .estimation.comparison import Comparison, compare_optimizers
 from .estimation.estimate import EstimationResult, estimate
+from .export.control_interop import ControlModels, plant_from_control, to_control
 from .export.stepping import ControllerState, DiscreteController
 from .model.feasibility import FeasibilityReport, feasibility
 from .model.problem import Problem
@@ -40,6 +41,7 @@ __all__ = [
     "BatchResult",
     "Comparison",
     "CompensationStudy",
+    "ControlModels",
     "ControllerState",
     "DiscreteController",
     "DataError",
@@ -61,9 +63,11 @@ __all__ = [
     "estimate",
     "feasibility",
     "load_scenario",
+    "plant_from_control",
     "resolve",
     "scenario_from_dict",
     "simulate",
     "simulate_batch",
+    "to_control",
     "trajectory_columns",
 ]

@@ -1,5 +1,7 @@
 """From simulation to the real loop: the stepping controller, C code, python-control."""
 
+from .control_interop import ControlModels, plant_from_control, to_control
 from .stepping import ControllerState, DiscreteController
 
-__all__ = ["ControllerState", "DiscreteController"]
+__all__ = ["ControlModels", "ControllerState", "DiscreteController", "plant_from_control",
+           "to_control"]

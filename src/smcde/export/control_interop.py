@@ -1,0 +1,307 @@
+"""python-control interop: the scenario's loop as ``control`` systems, and plants from them.
+
+:func:`to_control` returns the controller as a discrete-time
+``control.NonlinearIOSystem`` whose update and output call
+:meth:`smcde.export.stepping.DiscreteController.evaluate` (the kernel's compiled law,
+no second implementation), the plant sampled with zero-order hold at Ts whose update
+is :func:`smcde.engine.integrate.rk4_hold` (the kernel's RK4 substeps with d at the
+stage times), and their closed loop by ``control.interconnect``. Simulating that
+closed loop with ``control.input_output_response`` over the problem's grid gives
+``smcde.simulate``'s trajectory (tested). :func:`plant_from_control` goes the other
+way: a SISO transfer function without finite zeros becomes the plant of a scenario.
+
+python-control is an optional dependency (``pip install "smcde[control]"``),
+imported only inside these functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..engine.inputs import shared_inputs
+from ..engine.integrate import rk4_hold
+from ..engine.program import CONST
+from ..errors import ScenarioError, SmcdeError
+from ..estimation.pipeline import resolve_scenario
+from ..model.problem import Problem
+from ..scenario.spec import Scenario
+from .stepping import DiscreteController
+
+__all__ = ["ControlModels", "to_control", "plant_from_control"]
+
+#: Numerator coefficients of a converted state-space system below this fraction of
+#: the largest are the round-off of ``control.ss2tf``, not zeros of the plant.
+SS_ROUNDOFF = 1e-9
+
+
+def _import_control():
+    try:
+        import control
+    except ModuleNotFoundError as exc:  # pragma: no cover - the test extra installs it
+        raise SmcdeError("python-control is not installed: the python-control interop "
+                         "needs it; install it with pip install \"smcde[control]\" "
+                         "(control>=0.10)") from exc
+    return control
+
+
+@dataclass(frozen=True)
+class ControlModels:
+    """The scenario's loop as python-control systems.
+
+    Attributes
+    ----------
+    controller : control.NonlinearIOSystem
+        Discrete time (dt = Ts): inputs ``x_names``, output ``u_name``, states
+        ``controller_states`` (lambda_1..lambda_n, w, xi; zero at t = 0).
+    plant : control.NonlinearIOSystem
+        Eq. 1 sampled with zero-order hold at Ts: input ``u_name``, states and outputs
+        ``x_names``.
+    closed_loop : control.InterconnectedSystem
+        ``[plant, controller]`` connected by signal name; no input, outputs
+        ``(*x_names, u_name)``; its state is the plant's then the controller's.
+    x0 : ndarray, shape (2 n + 2,)
+        The closed loop's initial state: ``plant.x0`` and zero controller states.
+    problem : Problem
+        The resolved problem the systems were built from (``problem.t`` is the grid
+        on which the closed loop reproduces ``smcde.simulate``).
+    x_names, u_name, controller_states
+        The signal and state names used.
+    """
+
+    controller: Any
+    plant: Any
+    closed_loop: Any
+    x0: np.ndarray
+    problem: Problem
+    x_names: tuple[str, ...]
+    u_name: str
+    controller_states: tuple[str, ...]
+
+
+def _sample_index(t: float, ts: float, system: str) -> int:
+    k = round(float(t) / ts)
+    if k < 0 or abs(float(t) - k * ts) > 1e-6 * ts:
+        raise ScenarioError(f"{system}: t = {float(t)!r} is not a sample time t_k = k Ts "
+                            f"(Ts = {ts:g} s, k >= 0); simulate on a grid of multiples "
+                            "of Ts starting at 0, such as ControlModels.problem.t")
+    return k
+
+
+def _controller_system(control, problem: Problem, names: tuple[str, ...],
+                       states: tuple[str, ...]):
+    stepper = DiscreteController(problem)
+    ts = stepper.sample_time
+    last: dict = {}
+
+    def signals(t, z, x):
+        # output and update of one sample see the same (k, x, states): evaluate once
+        k = _sample_index(t, ts, "smcde controller")
+        x = np.asarray(x, dtype=float)
+        z = np.asarray(z, dtype=float)
+        key = (k, x.tobytes(), z.tobytes())
+        if last.get("key") != key:
+            last["key"], last["value"] = key, stepper.evaluate(k, x, z)
+        return last["value"]
+
+    return control.NonlinearIOSystem(
+        lambda t, z, x, params: signals(t, z, x)[1],
+        lambda t, z, x, params: np.array([signals(t, z, x)[0]["u"]]),
+        inputs=list(names), outputs=["u"], states=list(states), dt=ts,
+        name="smcde_controller")
+
+
+def _plant_system(control, problem: Problem, names: tuple[str, ...]):
+    sh = shared_inputs(problem)
+    code, consts = sh.code, sh.consts
+    ts, substeps = sh.ts, sh.substeps
+    h = ts / substeps  # the kernel's step, not (t_{k+1} - t_k) / S
+    n = problem.order
+    is_const = code.shape[0] == 1 and code[0, 0] == CONST
+    f_const = consts[code[0, 1]] if is_const else 0.0
+    p_true = np.ascontiguousarray(problem.p_true, dtype=float)
+    b = float(problem.plant.b)
+    stack = np.empty(code.shape[0] + 1)
+    scratch = [np.empty(n) for _ in range(5)]
+    last_interval = len(problem.t) - 1
+    width = 2 * substeps
+
+    def update(t, x, u, params):
+        k = _sample_index(t, ts, "smcde plant")
+        if k < last_interval:
+            table, base = problem.d_fine, width * k
+        else:  # beyond the run: d at this interval's stage times, as resolve tabulates it
+            table = problem.plant.disturbance_on_grid(
+                (width * k + np.arange(width + 1)) * (h / 2))
+            base = 0
+        state = np.array(x, dtype=float)
+        rk4_hold(state, b * float(np.asarray(u).reshape(-1)[0]), table, base, 1.0,
+                 substeps, h, k * ts, code, consts, p_true, is_const, f_const, stack,
+                 *scratch)
+        return state
+
+    return control.NonlinearIOSystem(update, None, inputs=["u"], outputs=list(names),
+                                     states=list(names), dt=ts, name="smcde_plant")
+
+
+def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
+    """The controller, the sampled plant and their closed loop as python-control systems.
+
+    Parameters
+    ----------
+    scenario_or_problem : Scenario or Problem
+        A scenario is resolved first (estimating b_hat when it says "estimate").
+
+    Returns
+    -------
+    ControlModels
+
+    Raises
+    ------
+    SmcdeError
+        python-control is not installed.
+
+    Notes
+    -----
+    The sample index of a call at time t is round(t / Ts); the systems refuse times
+    that are not multiples of Ts. The plant holds u over each sample and integrates
+    ``problem.substeps`` RK4 steps with d at the stage times, the operations of the
+    kernel, so ``control.input_output_response(m.closed_loop, T=m.problem.t,
+    X0=m.x0)`` reproduces ``smcde.simulate`` (python-control runs it in Python, at
+    roughly 0.1-0.3 ms per sample). The state limit of ``simulate`` is not applied.
+
+    Examples
+    --------
+    >>> import control, smcde
+    >>> sc = smcde.load_scenario("paper-motor-feasible").with_values(
+    ...     {"controller.b_hat": 23.0, "simulation.t_final": 0.01})
+    >>> m = smcde.to_control(sc)
+    >>> m.controller.dt, m.controller.input_labels, m.controller.state_labels
+    (0.001, ['x_1', 'x_2'], ['lambda_1', 'lambda_2', 'w', 'xi'])
+    >>> out = control.input_output_response(m.closed_loop, T=m.problem.t, X0=m.x0)
+    >>> out.outputs.shape   # x_1, x_2, u at each t_k
+    (3, 11)
+    """
+    control = _import_control()
+    problem = resolve_scenario(scenario_or_problem)
+    n = problem.order
+    names = tuple(f"x_{i}" for i in range(1, n + 1))
+    states = (*(f"lambda_{i}" for i in range(1, n + 1)), "w", "xi")
+    controller = _controller_system(control, problem, names, states)
+    plant = _plant_system(control, problem, names)
+    closed = control.interconnect([plant, controller], inplist=[], outlist=[*names, "u"],
+                                  outputs=[*names, "u"], name="smcde_closed_loop")
+    x0 = np.concatenate([np.asarray(problem.plant.x0, dtype=float), np.zeros(n + 2)])
+    return ControlModels(controller=controller, plant=plant, closed_loop=closed, x0=x0,
+                         problem=problem, x_names=names, u_name="u",
+                         controller_states=states)
+
+
+def _coefficients(control, sys) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Numerator and denominator of a SISO continuous-time system, leading zeros trimmed."""
+    kind = type(sys).__name__
+    if not isinstance(sys, (control.TransferFunction, control.StateSpace)):
+        raise ScenarioError(f"plant_from_control: sys is a {kind}; expected a "
+                            "control.TransferFunction or control.StateSpace (a linear "
+                            "system with a transfer function)")
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ScenarioError(f"plant_from_control: sys has {sys.ninputs} inputs and "
+                            f"{sys.noutputs} outputs; expected a SISO system (1 input, "
+                            "1 output): the plant of Eq. 1 has one input u and output y = x1")
+    if sys.isdtime(strict=True):
+        raise ScenarioError(f"plant_from_control: sys is discrete-time (dt = {sys.dt}); "
+                            "expected a continuous-time system (dt = 0): smcde samples "
+                            "the plant itself")
+    converted = isinstance(sys, control.StateSpace)
+    tf = control.tf(sys) if converted else sys
+    num = np.trim_zeros(np.atleast_1d(np.asarray(tf.num[0][0], dtype=float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(tf.den[0][0], dtype=float)), "f")
+    if converted and num.size:
+        small = np.abs(num) <= SS_ROUNDOFF * np.max(np.abs(num))
+        lead = int(np.argmin(small)) if not small.all() else num.size
+        num = num[lead:]
+    return num, den, converted
+
+
+def plant_from_control(sys, *, u_max: float, u_min: float | None = None,
+                       **scenario_keys) -> dict:
+    """The plant of a scenario from a SISO transfer function without finite zeros.
+
+    G(s) = b0 / (s^n + a_{n-1} s^{n-1} + ... + a_0) is Eq. 1 with y = x1:
+    x_i' = x_{i+1}, x_n' = f(x) + b u, f = -(a_0 x1 + a_1 x2 + ... + a_{n-1} xn),
+    b = b0 (after dividing by the leading denominator coefficient).
+
+    Parameters
+    ----------
+    sys : control.TransferFunction or control.StateSpace
+        Continuous time, one input, one output, a constant numerator (a state-space
+        system is converted with ``control.tf``; numerator coefficients below
+        ``SS_ROUNDOFF`` times the largest are the conversion's round-off).
+    u_max, u_min : float
+        The input limits (``plant.u_max``, ``plant.u_min``; u_min defaults to
+        -u_max in the scenario).
+    **scenario_keys
+        Further tables of the scenario (``reference``, ``controller``,
+        ``simulation``, ``name``, ...); a ``plant`` table adds keys such as ``x0``
+        or ``disturbance`` but may not set order, f, b or the limits.
+
+    Returns
+    -------
+    dict
+        The scenario mapping for :func:`smcde.scenario_from_dict` (not yet validated).
+
+    Raises
+    ------
+    ScenarioError
+        sys is not a SISO continuous-time transfer function / state-space system,
+        has finite zeros, is improper, has a zero numerator or no dynamics; or a
+        ``plant`` table repeats a key derived from sys.
+
+    Examples
+    --------
+    >>> import control, smcde
+    >>> d = plant_from_control(control.tf([133], [1, 25, 0]), u_max=0.43,
+    ...                        reference={"y_d": "sin(t)"}, controller={"eta": 1.0})
+    >>> d["plant"]
+    {'order': 2, 'f': '-25.0*x2', 'b': 133.0, 'u_max': 0.43}
+    >>> smcde.scenario_from_dict(d).plant.order
+    2
+    """
+    control = _import_control()
+    num, den, converted = _coefficients(control, sys)
+    if num.size == 0:
+        raise ScenarioError("plant_from_control: sys has a zero numerator (G(s) = 0); "
+                            "expected b0 != 0: u must act on the plant")
+    if den.size == 0:
+        raise ScenarioError("plant_from_control: sys has a zero denominator; expected "
+                            "s^n + a_{n-1} s^{n-1} + ... + a_0")
+    order = den.size - 1
+    if num.size - 1 > order:
+        raise ScenarioError(f"plant_from_control: sys is improper (numerator of degree "
+                            f"{num.size - 1} > denominator of degree {order}); expected "
+                            "b0 / (s^n + ... + a_0)")
+    if num.size > 1:
+        zeros = ", ".join(f"{z:.6g}" for z in np.roots(num))
+        hint = " (a state-space realization that is not minimal: try control.minreal)" \
+            if converted else ""
+        raise ScenarioError(f"plant_from_control: sys has finite zeros at s = {zeros} "
+                            f"(numerator {num.tolist()} of degree {num.size - 1}){hint}; "
+                            "expected a constant numerator b0: Eq. 1 has no zeros")
+    if order == 0:
+        raise ScenarioError(f"plant_from_control: sys = {num[0] / den[0]:g} is a static "
+                            "gain; expected a plant of order n >= 1")
+    a = den[1:][::-1] / den[0]  # a_0, a_1, ..., a_{n-1}
+    terms = [f"{float(-coef)!r}*x{i}" for i, coef in enumerate(a, start=1) if coef != 0]
+    f = " + ".join(terms).replace("+ -", "- ") if terms else "0"
+    plant = {"order": order, "f": f, "b": float(num[0] / den[0]), "u_max": float(u_max)}
+    if u_min is not None:
+        plant["u_min"] = float(u_min)
+    extra = dict(scenario_keys.pop("plant", {}) or {})
+    clash = sorted(set(extra) & {"order", "f", "b", "u_max", "u_min"})
+    if clash:
+        raise ScenarioError(f"plant_from_control: plant = {extra!r} sets {', '.join(clash)}, "
+                            "which come from sys and u_max/u_min; give only other plant "
+                            "keys (x0, disturbance, ...)")
+    return {**scenario_keys, "plant": {**plant, **extra}}

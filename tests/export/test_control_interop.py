@@ -1,0 +1,151 @@
+"""python-control interop (smcde.export.control_interop) against simulate.
+
+python-control simulates discrete nonlinear systems in Python (about 0.1 ms per
+sample for the controller alone, 0.5 ms in closed loop), so the runs are cut to
+0.5 s (501 samples).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import smcde
+from smcde.export.control_interop import plant_from_control, to_control
+from smcde.scenario.expressions import parse_expression, state_symbols
+
+control = pytest.importorskip("control")
+
+
+def _short(name, t_final=0.5, **values):
+    sc = smcde.load_scenario(name)
+    changes = {"simulation.t_final": t_final}
+    if sc.controller.b_hat == "estimate":  # numeric, so no estimation runs here
+        changes["controller.b_hat"] = float(sc.plant.b) * 0.97
+    changes.update(values)
+    return sc.with_values(changes)
+
+
+REPLAY = [("paper-motor-feasible", "smc", "paper", "sign"),
+          ("paper-motor-feasible", "smc", "chen-ge-ren", "tanh"),
+          ("third-order", "smc", "paper", "sat"),
+          ("liu-motor", "super-twisting", "none", "sign")]
+
+
+@pytest.mark.parametrize(("name", "law", "comp", "switching"), REPLAY,
+                         ids=["-".join(o) for o in REPLAY])
+def test_replay_of_a_simulate_log_reproduces_u_and_the_states(name, law, comp, switching):
+    r = smcde.simulate(_short(name, **{"controller.law": law, "controller.compensation": comp,
+                                       "controller.switching": switching}))
+    m = to_control(r.problem)
+    n = r.problem.order
+    out = control.input_output_response(m.controller, T=r.t, U=r.x.T, X0=np.zeros(n + 2),
+                                        return_x=True)
+    # sign(0) may flip on a last-ulp difference: those samples are counted, not hidden
+    near_zero = np.abs(r.s) < 1e-12 if switching == "sign" else np.zeros(len(r.s), bool)
+    assert near_zero.sum() <= 3
+    ok = ~near_zero
+    u = np.asarray(out.outputs).reshape(-1)
+    np.testing.assert_allclose(u[ok], r.u[ok], rtol=1e-12, atol=1e-300)
+    # the state before sample k is what simulate logged at k
+    z = np.asarray(out.states)
+    for got, logged in ((z[:n].T, r.lambda_), (z[n], r.w), (z[n + 1], r.xi)):
+        np.testing.assert_allclose(got[ok], logged[ok], rtol=1e-12, atol=1e-300)
+
+
+CLOSED = [(name, sw) for name in ("paper-motor-feasible", "third-order", "liu-motor")
+          for sw in ("tanh", "sat")]
+
+
+@pytest.mark.parametrize(("name", "switching"), CLOSED, ids=["-".join(o) for o in CLOSED])
+def test_closed_loop_with_smooth_switching_reproduces_simulate(name, switching):
+    r = smcde.simulate(_short(name, **{"controller.switching": switching}))
+    m = to_control(r.problem)
+    out = control.input_output_response(m.closed_loop, T=m.problem.t, X0=m.x0)
+    n = r.problem.order
+    y = np.asarray(out.outputs)
+    np.testing.assert_allclose(y[:n].T, r.x, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(y[n], r.u, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("law", ["smc", "super-twisting"])
+def test_closed_loop_with_sign_matches_the_metrics(law):
+    r = smcde.simulate(_short("paper-motor-feasible", 1.0, **{"controller.law": law}))
+    m = to_control(r.problem)
+    out = control.input_output_response(m.closed_loop, T=m.problem.t, X0=m.x0)
+    x = np.asarray(out.outputs)[:r.problem.order].T
+    if not np.array_equal(x, r.x):  # else bit-identical, nothing more to compare
+        ref = smcde.compute_metrics(r)
+        err = x[:, 0] - r.problem.yd[:, 0]
+        half = r.t >= r.t[-1] / 2
+        assert np.sqrt(np.mean(err**2)) == pytest.approx(ref.rms_tracking_error, rel=1e-6)
+        assert np.max(np.abs(err[half])) == pytest.approx(
+            ref.max_abs_tracking_error_second_half, rel=1e-6, abs=1e-9)
+
+
+def test_systems_have_the_documented_names_and_sample_time():
+    m = to_control(_short("third-order", 0.01))
+    assert m.controller.dt == m.plant.dt == 0.001
+    assert m.controller.input_labels == ["x_1", "x_2", "x_3"]
+    assert m.controller.output_labels == ["u"]
+    assert m.controller.state_labels == ["lambda_1", "lambda_2", "lambda_3", "w", "xi"]
+    assert m.plant.input_labels == ["u"] and m.plant.output_labels == ["x_1", "x_2", "x_3"]
+    assert m.closed_loop.ninputs == 0
+    assert m.closed_loop.output_labels == ["x_1", "x_2", "x_3", "u"]
+
+
+def test_times_off_the_sample_grid_are_refused():
+    m = to_control(_short("paper-motor-feasible", 0.01))
+    with pytest.raises(smcde.ScenarioError, match=r"smcde controller: t = 0.0005 is not a "
+                                                  r"sample time t_k = k Ts \(Ts = 0.001"):
+        control.input_output_response(m.controller, T=m.problem.t + 0.0005, U=0.0,
+                                      X0=np.zeros(4))
+
+
+def test_motor_transfer_function_becomes_a_scenario_plant():
+    # the paper's reference motor, 133 / (s^2 + 25 s)
+    d = plant_from_control(control.tf([133], [1, 25, 0]), u_max=0.43,
+                           reference={"y_d": "sin(t)"}, controller={"eta": 1.0},
+                           simulation={"t_final": 0.2},
+                           plant={"x0": [0.0, 0.0]})
+    plant = d["plant"]
+    assert plant["order"] == 2 and plant["b"] == 133.0 and "u_min" not in plant
+    x1, x2 = state_symbols(2)
+    f = parse_expression(plant["f"], key="plant.f", order=2).expr
+    assert sp.simplify(f - (-25 * x2)) == 0 and x1 not in f.free_symbols
+    r = smcde.simulate(smcde.scenario_from_dict(d))
+    assert r.problem.plant.b == 133.0 and np.all(np.isfinite(r.x))
+
+
+def test_leading_coefficient_is_normalised_and_state_space_is_converted():
+    d = plant_from_control(control.tf([6.0], [2.0, 3.0, 4.0, 1.0]), u_max=1.0, u_min=-2.0)
+    x1, x2, x3 = state_symbols(3)
+    f = parse_expression(d["plant"]["f"], key="plant.f", order=3).expr
+    assert sp.simplify(f - (-(0.5 * x1 + 2 * x2 + 1.5 * x3))) == 0
+    assert (d["plant"]["b"], d["plant"]["u_min"]) == (3.0, -2.0)
+    # x1' = x2, x2' = -25 x2 + 133 u as state space: the same plant
+    ss = control.ss([[0, 1], [0, -25]], [[0], [133]], [[1, 0]], 0)
+    assert plant_from_control(ss, u_max=1.0)["plant"]["b"] == 133.0
+
+
+@pytest.mark.parametrize(("sys", "match"), [
+    (lambda: control.tf([1, 2], [1, 25, 0]), r"finite zeros at s = -2 \(numerator "
+                                             r"\[1.0, 2.0\] of degree 1\)"),
+    (lambda: control.tf([[[1]], [[2]]], [[[1, 1]], [[1, 3]]]), "has 1 inputs and 2 outputs; "
+                                                               "expected a SISO system"),
+    (lambda: control.tf([1], [1, -0.5], 0.01), r"discrete-time \(dt = 0.01\)"),
+    (lambda: control.tf([1, 0, 0], [1, 1]), "improper"),
+    (lambda: control.tf([0], [1, 1]), "zero numerator"),
+    (lambda: control.tf([3], [1]), "static gain"),
+    (lambda: control.nlsys(lambda t, x, u, p: -x, states=1, inputs=1, outputs=1),
+     "sys is a NonlinearIOSystem; expected a control.TransferFunction"),
+], ids=["zero", "mimo", "discrete", "improper", "zero-numerator", "static", "nonlinear"])
+def test_systems_that_are_not_eq_1_are_refused_with_the_reason(sys, match):
+    with pytest.raises(smcde.ScenarioError, match=match):
+        plant_from_control(sys(), u_max=1.0)
+
+
+def test_plant_keys_derived_from_sys_cannot_be_overridden():
+    with pytest.raises(smcde.ScenarioError, match="sets b, which come from sys"):
+        plant_from_control(control.tf([1], [1, 1]), u_max=1.0, plant={"b": 2.0})
