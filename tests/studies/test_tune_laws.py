@@ -47,3 +47,25 @@ def test_a_gain_the_law_does_not_use_is_refused(law, gain):
     sc = smcde.scenario_from_dict(_data(law=law, bounds={gain: [0.1, 1.0]}))
     with pytest.raises(smcde.ScenarioError, match=f"tune.bounds.{gain}: controller.law"):
         tuning_variables(sc)
+
+
+def test_per_component_bounds_for_c_and_m():
+    data = _data(law="smc", bounds={"c": [[2.0, 3.0]], "m": [[1.0, 2.0], [6.0, 9.0]]})
+    sc = smcde.scenario_from_dict(data)
+    names, lower, upper = tuning_variables(sc)
+    assert names == ["c_1", "m_1", "m_2"]
+    assert lower.tolist() == [2.0, 1.0, 6.0] and upper.tolist() == [3.0, 2.0, 9.0]
+    result = tune(sc, workers=1)
+    assert 2.0 <= result.x["c"][0] <= 3.0
+    assert 1.0 <= result.x["m"][0] <= 2.0 and 6.0 <= result.x["m"][1] <= 9.0
+    assert sc.to_dict()["tune"]["bounds"]["m"] == [[1.0, 2.0], [6.0, 9.0]]
+
+
+@pytest.mark.parametrize(("bounds", "match"), [
+    ({"m": [[1.0, 2.0]]}, r"tune.bounds.m: .* 2 pairs, one per m_i"),
+    ({"c": [[3.0, 2.0]]}, r"tune.bounds.c\[0\]: .* lower < upper"),
+    ({"m": [[0.0, 2.0], [1.0, 2.0]]}, r"tune.bounds.m\[0\]: .* positive lower bound"),
+], ids=["count", "order", "positive"])
+def test_per_component_bounds_are_checked(bounds, match):
+    with pytest.raises(smcde.ScenarioError, match=match):
+        smcde.scenario_from_dict(_data(law="smc", bounds=bounds))

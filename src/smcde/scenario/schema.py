@@ -88,7 +88,7 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     out["simulation"] = _simulation(chk, raw["simulation"])
     excitation: dict[str, Any] = {}
     out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}), excitation)
-    out["tune"] = _tune(chk, raw["tune"])
+    out["tune"] = _tune(chk, raw["tune"], order)
     if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
         problems.append(Problem("estimation.parameters", "controller.b_hat = 'estimate' needs "
                                 "bounds for b (and any parameter of f to estimate), e.g. "
@@ -318,7 +318,22 @@ def _bounds(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple
     return out
 
 
-def _tune(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
+def _bound_pair(chk: Checker, key: str, name: str, value: Any) -> tuple[float, float] | None:
+    pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
+    if pair is None:
+        return None
+    if not pair[0] < pair[1]:
+        chk.bad(key, value, "lower < upper")
+    elif name in ("c", "m", "boundary_layer") and pair[0] <= 0:
+        chk.bad(key, value, "a positive lower bound")
+    elif pair[0] < 0:
+        chk.bad(key, value, "a lower bound >= 0")
+    else:
+        return pair
+    return None
+
+
+def _tune(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any]:
     """``[tune]``: DE over controller gains (``smcde tune``)."""
     t: dict[str, Any] = {}
     t["population"] = chk.integer("tune.population", raw.get("population", 50), 5, 100000)
@@ -344,16 +359,19 @@ def _tune(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
             chk.problems.append(Problem(key, "not a tunable gain" + suggest(name, TUNABLE)
                                         + f"; tunable: {', '.join(TUNABLE)}"))
             continue
-        pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
-        if pair is None:
+        if name in ("c", "m") and isinstance(value, list) and value and \
+                all(isinstance(v, list) for v in value):
+            count = order - 1 if name == "c" else order
+            if len(value) != count:
+                chk.bad(key, value, f"one [lower, upper] pair for every {name} (shared), or "
+                        f"{count} pairs, one per {'c_1..c_{n-1}' if name == 'c' else 'm_i'}")
+                continue
+            pairs = [_bound_pair(chk, f"{key}[{i}]", name, v) for i, v in enumerate(value)]
+            if all(p is not None for p in pairs):
+                t["bounds"][name] = tuple(pairs)
             continue
-        if not pair[0] < pair[1]:
-            chk.bad(key, value, "lower < upper")
-        elif name in ("c", "m", "boundary_layer") and pair[0] <= 0:
-            chk.bad(key, value, "a positive lower bound")
-        elif pair[0] < 0:
-            chk.bad(key, value, "a lower bound >= 0")
-        else:
+        pair = _bound_pair(chk, key, name, value)
+        if pair is not None:
             t["bounds"][name] = pair
     vary = raw.get("vary", {})
     if not isinstance(vary, dict) or not all(isinstance(v, str) for v in vary.values()):

@@ -189,7 +189,8 @@ class Scenario:
         if self.names.to_dict():
             out["names"] = self.names.to_dict()
         tune = dict(vars(self.tune))
-        tune["bounds"] = {k: list(v) for k, v in self.tune.bounds.items()}
+        tune["bounds"] = {k: ([list(p) for p in v] if isinstance(v[0], tuple) else list(v))
+                          for k, v in self.tune.bounds.items()}
         tune["vary"] = dict(self.tune.vary)
         out.update(plant=plant, reference=dict(vars(self.reference)), controller=controller,
                    simulation=dict(vars(self.simulation)), estimation=estimation, tune=tune)

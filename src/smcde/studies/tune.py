@@ -86,7 +86,7 @@ def tuning_variables(scenario: Scenario) -> tuple[list[str], np.ndarray, np.ndar
     n = scenario.plant.order
     names, lower, upper = [], [], []
     law = scenario.controller.law
-    for gain, (lo, hi) in bounds.items():
+    for gain, bound in bounds.items():
         needs = "super-twisting" if gain in _SUPER_TWISTING else "smc" if gain == "eta" else law
         if needs != law:
             raise ScenarioError(f"tune.bounds.{gain}: controller.law = \"{law}\" does not use "
@@ -94,7 +94,9 @@ def tuning_variables(scenario: Scenario) -> tuple[list[str], np.ndarray, np.ndar
         if gain == "c" and n == 1:
             raise ScenarioError("tune.bounds.c: order 1 has no free surface coefficient")
         width = {"c": n - 1, "m": n}.get(gain, 1)
-        for j in range(width):
+        # one pair shared by every component, or one pair per component
+        pairs = bound if isinstance(bound[0], tuple) else (bound,) * width
+        for j, (lo, hi) in enumerate(pairs):
             names.append(f"{gain}_{j + 1}" if gain in ("c", "m") else gain)
             lower.append(lo)
             upper.append(hi)
