@@ -54,13 +54,15 @@ def test_replay_of_a_simulate_log_reproduces_u_and_the_states(name, law, comp, s
         np.testing.assert_allclose(got[ok], logged[ok], rtol=1e-12, atol=1e-300)
 
 
-CLOSED = [(name, sw) for name in ("paper-motor-feasible", "third-order", "liu-motor")
-          for sw in ("tanh", "sat")]
+CLOSED = [(name, sw, 1) for name in ("paper-motor-feasible", "third-order", "liu-motor")
+          for sw in ("tanh", "sat")] + [("liu-motor", "tanh", 3)]
 
 
-@pytest.mark.parametrize(("name", "switching"), CLOSED, ids=["-".join(o) for o in CLOSED])
-def test_closed_loop_with_smooth_switching_reproduces_simulate(name, switching):
-    r = smcde.simulate(_short(name, **{"controller.switching": switching}))
+@pytest.mark.parametrize(("name", "switching", "substeps"), CLOSED,
+                         ids=[f"{name}-{sw}-S{s}" for name, sw, s in CLOSED])
+def test_closed_loop_with_smooth_switching_reproduces_simulate(name, switching, substeps):
+    r = smcde.simulate(_short(name, **{"controller.switching": switching,
+                                       "simulation.substeps": substeps}))
     m = to_control(r.problem)
     out = control.input_output_response(m.closed_loop, T=m.problem.t, X0=m.x0)
     n = r.problem.order
@@ -74,14 +76,23 @@ def test_closed_loop_with_sign_matches_the_metrics(law):
     r = smcde.simulate(_short("paper-motor-feasible", 1.0, **{"controller.law": law}))
     m = to_control(r.problem)
     out = control.input_output_response(m.closed_loop, T=m.problem.t, X0=m.x0)
+    # bit-identical on this machine (measured); a flipped sign(0) elsewhere would move
+    # the trajectory at the chattering scale, so the metrics are what is compared
     x = np.asarray(out.outputs)[:r.problem.order].T
-    if not np.array_equal(x, r.x):  # else bit-identical, nothing more to compare
-        ref = smcde.compute_metrics(r)
-        err = x[:, 0] - r.problem.yd[:, 0]
-        half = r.t >= r.t[-1] / 2
-        assert np.sqrt(np.mean(err**2)) == pytest.approx(ref.rms_tracking_error, rel=1e-6)
-        assert np.max(np.abs(err[half])) == pytest.approx(
-            ref.max_abs_tracking_error_second_half, rel=1e-6, abs=1e-9)
+    ref = smcde.compute_metrics(r)
+    err = x[:, 0] - r.problem.yd[:, 0]
+    half = r.t >= r.t[-1] / 2
+    assert np.sqrt(np.mean(err**2)) == pytest.approx(ref.rms_tracking_error, rel=1e-6)
+    assert np.max(np.abs(err[half])) == pytest.approx(
+        ref.max_abs_tracking_error_second_half, rel=1e-6, abs=1e-9)
+
+
+def test_closed_loop_runs_on_beyond_the_resolved_grid():
+    # d and y_d past t_final are evaluated at the stage and sample times as resolve does
+    longer = smcde.simulate(_short("third-order", 0.55, **{"controller.switching": "tanh"}))
+    m = to_control(_short("third-order", 0.5, **{"controller.switching": "tanh"}))
+    out = control.input_output_response(m.closed_loop, T=longer.t, X0=m.x0)
+    np.testing.assert_allclose(np.asarray(out.outputs)[:3].T, longer.x, rtol=1e-9, atol=1e-9)
 
 
 def test_systems_have_the_documented_names_and_sample_time():

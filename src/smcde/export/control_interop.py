@@ -16,6 +16,7 @@ imported only inside these functions.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +36,9 @@ __all__ = ["ControlModels", "to_control", "plant_from_control"]
 #: Numerator coefficients of a converted state-space system below this fraction of
 #: the largest are the round-off of ``control.ss2tf``, not zeros of the plant.
 SS_ROUNDOFF = 1e-9
+
+#: Hold intervals past the resolved grid whose d is evaluated at once.
+BLOCK = 1000
 
 
 def _import_control():
@@ -94,17 +98,21 @@ def _controller_system(control, problem: Problem, names: tuple[str, ...],
                        states: tuple[str, ...]):
     stepper = DiscreteController(problem)
     ts = stepper.sample_time
-    last: dict = {}
+    recent: OrderedDict = OrderedDict()
 
     def signals(t, z, x):
-        # output and update of one sample see the same (k, x, states): evaluate once
+        # interconnect calls the output several times per sample (its first pass with
+        # the inputs it starts from, zeros) and the update once more: evaluate each
+        # distinct (k, x, states) once
         k = _sample_index(t, ts, "smcde controller")
         x = np.asarray(x, dtype=float)
         z = np.asarray(z, dtype=float)
         key = (k, x.tobytes(), z.tobytes())
-        if last.get("key") != key:
-            last["key"], last["value"] = key, stepper.evaluate(k, x, z)
-        return last["value"]
+        if key not in recent:
+            recent[key] = stepper.evaluate(k, x, z)
+            if len(recent) > 4:
+                recent.popitem(last=False)
+        return recent[key]
 
     return control.NonlinearIOSystem(
         lambda t, z, x, params: signals(t, z, x)[1],
@@ -127,15 +135,25 @@ def _plant_system(control, problem: Problem, names: tuple[str, ...]):
     scratch = [np.empty(n) for _ in range(5)]
     last_interval = len(problem.t) - 1
     width = 2 * substeps
+    beyond: dict[int, np.ndarray] = {}
+
+    def d_table(k: int) -> tuple[np.ndarray, int]:
+        if k < last_interval:
+            return problem.d_fine, width * k
+        # beyond the run: d at the stage times of BLOCK intervals, as resolve tabulates
+        # it (evaluating d costs about 1 ms per call, so not once per sample)
+        block, first = divmod(k - last_interval, BLOCK)
+        if block not in beyond:
+            start = width * (last_interval + block * BLOCK)
+            table = problem.plant.disturbance_on_grid(
+                (start + np.arange(width * BLOCK + 1)) * (h / 2))
+            table.setflags(write=False)  # the type of d_fine: one compiled rk4_hold
+            beyond[block] = table
+        return beyond[block], width * first
 
     def update(t, x, u, params):
         k = _sample_index(t, ts, "smcde plant")
-        if k < last_interval:
-            table, base = problem.d_fine, width * k
-        else:  # beyond the run: d at this interval's stage times, as resolve tabulates it
-            table = problem.plant.disturbance_on_grid(
-                (width * k + np.arange(width + 1)) * (h / 2))
-            base = 0
+        table, base = d_table(k)
         state = np.array(x, dtype=float)
         rk4_hold(state, b * float(np.asarray(u).reshape(-1)[0]), table, base, 1.0,
                  substeps, h, k * ts, code, consts, p_true, is_const, f_const, stack,
