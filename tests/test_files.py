@@ -36,3 +36,22 @@ def test_write_with_a_callback(tmp_path):
     assert list(tmp_path.iterdir()) == []
     atomic_write_with(path, lambda tmp: open(tmp, "wb").write(b"png"))
     assert path.read_bytes() == b"png"
+
+
+def test_written_files_follow_the_umask(tmp_path):
+    import os
+    import stat
+
+    from smcde.files import atomic_write_text, atomic_write_with
+
+    old = os.umask(0o022)
+    try:
+        a = atomic_write_text(tmp_path / "a.txt", "x")
+        b = atomic_write_with(tmp_path / "b.png", lambda tmp: open(tmp, "w").close())
+        assert stat.S_IMODE(a.stat().st_mode) == 0o644
+        assert stat.S_IMODE(b.stat().st_mode) == 0o644
+        os.umask(0o077)
+        c = atomic_write_text(tmp_path / "c.txt", "x")
+        assert stat.S_IMODE(c.stat().st_mode) == 0o600
+    finally:
+        os.umask(old)

@@ -64,10 +64,20 @@ class _Stage:
         return _key(path.parent) == _key(self.folder)
 
 
+def _umask() -> int:
+    """The process umask (reading it means setting it; set it straight back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _temp(path: Path, suffix: str = ".tmp") -> str:
     fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", suffix=suffix,
                                dir=path.parent)
-    os.close(fd)
+    try:  # mkstemp makes 0600; an output file gets what open() would give: 0666 & ~umask
+        os.fchmod(fd, 0o666 & ~_umask())
+    finally:
+        os.close(fd)
     return tmp
 
 

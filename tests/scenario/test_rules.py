@@ -212,3 +212,16 @@ def test_default_c_is_binomial_expansion_of_s_plus_10(n):
 def test_default_c_other_pole():
     # (s + 2)^3 = s^3 + 6 s^2 + 12 s + 8 (binomial expansion).
     np.testing.assert_allclose(default_c(4, pole=2.0), (8.0, 12.0, 6.0, 1.0), rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("data", [
+    {"plant": {"order": 1, "b": 1, "u_max": 1, "uMax": 2}},
+    {"plant": {"order": 1, "b": 1, "u_max": 1}, "tune": {"bounds": {"etta": [1, 2]}}},
+    {"plant": {"order": 1, "b": 1, "u_max": 1, "zzz": 2}},
+], ids=["suggested", "tunable", "no-suggestion"])
+def test_hints_are_punctuated_once(data):
+    data = {"reference": {"y_d": "0"}, "controller": {"eta": 1.0}, **data}
+    with pytest.raises(ScenarioError) as info:
+        smcde.scenario_from_dict(data)
+    text = str(info.value)
+    assert "?;" not in text and "?." not in text and ".." not in text

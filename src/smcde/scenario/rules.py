@@ -14,8 +14,8 @@ from collections.abc import Callable, Iterable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["MAX_STEPS", "RULES", "suggest", "default_c", "hurwitz_rows", "surface_problem",
-           "follows_u_max"]
+__all__ = ["MAX_STEPS", "RULES", "suggest", "suggest_then", "default_c", "hurwitz_rows",
+           "surface_problem", "follows_u_max"]
 
 
 #: Most integration steps (samples x RK4 steps) a run may take, to bound memory.
@@ -109,6 +109,21 @@ def suggest(word: str, choices: Iterable[str]) -> str:
     """
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
     return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def suggest_then(word: str, choices: Iterable[str], rest: str) -> str:
+    """The hint of :func:`suggest`, then a sentence ``rest``, punctuated once.
+
+    Examples
+    --------
+    >>> "unknown key" + suggest_then("uMax", ["u_max"], "Known keys: u_max")
+    "unknown key; did you mean 'u_max'? Known keys: u_max"
+    >>> "unknown key" + suggest_then("zzz", ["u_max"], "Known keys: u_max")
+    'unknown key. Known keys: u_max'
+    """
+    choices = list(choices)
+    hint = suggest(word, choices)
+    return f"{hint} {rest}" if hint else f". {rest}"
 
 
 def default_c(order: int, pole: float = 10.0) -> tuple[float, ...]:

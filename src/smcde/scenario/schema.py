@@ -15,7 +15,7 @@ from .checker import Checker, show
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .names import names_section
-from .rules import MAX_STEPS, suggest
+from .rules import MAX_STEPS, suggest, suggest_then
 from .value_checks import check_reference, check_substitutions
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
@@ -50,8 +50,8 @@ def _section(data: Any, name: str, problems: list[Problem]) -> dict[str, Any]:
         return {}
     for key in raw:
         if key not in KEYS[name]:
-            problems.append(Problem(f"{name}.{key}", "unknown key" + suggest(key, KEYS[name])
-                                    + f"; known keys: {', '.join(KEYS[name])}"))
+            problems.append(Problem(f"{name}.{key}", "unknown key" + suggest_then(
+                key, KEYS[name], f"Known keys: {', '.join(KEYS[name])}")))
     return raw
 
 
@@ -160,8 +160,8 @@ def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict
     for name, value in raw.items():
         key = f"controller.params.{name}"
         if name not in params:
-            chk.problems.append(Problem(key, "not a parameter of plant.f" + suggest(str(name),
-                                        list(params)) + "; declare it in [plant.params]"))
+            chk.problems.append(Problem(key, "not a parameter of plant.f" + suggest_then(
+                str(name), params, "Declare it in [plant.params]")))
             continue
         v = chk.number(key, value)
         if v is not None:
@@ -301,9 +301,9 @@ def _bounds(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple
     for name, value in raw.items():
         key = f"estimation.parameters.{name}"
         if not isinstance(name, str) or name not in known:
-            chk.problems.append(Problem(key, "unknown parameter" + suggest(str(name), known)
-                                        + f"; estimable: {', '.join(known)} (b, or a name "
-                                        "declared in [plant.params])"))
+            chk.problems.append(Problem(key, "unknown parameter" + suggest_then(
+                str(name), known, f"Estimable: {', '.join(known)} (b, or a name declared in "
+                "[plant.params])")))
             continue
         pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
         if pair is None:
@@ -356,8 +356,8 @@ def _tune(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any]:
     for name, value in bounds.items():
         key = f"tune.bounds.{name}"
         if name not in TUNABLE:
-            chk.problems.append(Problem(key, "not a tunable gain" + suggest(name, TUNABLE)
-                                        + f"; tunable: {', '.join(TUNABLE)}"))
+            chk.problems.append(Problem(key, "not a tunable gain" + suggest_then(
+                name, TUNABLE, f"Tunable: {', '.join(TUNABLE)}")))
             continue
         if name in ("c", "m") and isinstance(value, list) and value and \
                 all(isinstance(v, list) for v in value):
