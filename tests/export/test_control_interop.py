@@ -7,6 +7,8 @@ sample for the controller alone, 0.5 ms in closed loop), so the runs are cut to
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -160,3 +162,9 @@ def test_systems_that_are_not_eq_1_are_refused_with_the_reason(sys, match):
 def test_plant_keys_derived_from_sys_cannot_be_overridden():
     with pytest.raises(smcde.ScenarioError, match="sets b, which come from sys"):
         plant_from_control(control.tf([1], [1, 1]), u_max=1.0, plant={"b": 2.0})
+
+
+def test_missing_python_control_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "control", None)  # import control now fails
+    with pytest.raises(smcde.SmcdeError, match=r'pip install "smcde\[control\]"'):
+        to_control(_short("paper-motor-feasible", 0.01))

@@ -44,7 +44,7 @@ BLOCK = 1000
 def _import_control():
     try:
         import control
-    except ModuleNotFoundError as exc:  # pragma: no cover - the test extra installs it
+    except ModuleNotFoundError as exc:
         raise SmcdeError("python-control is not installed: the python-control interop "
                          "needs it; install it with pip install \"smcde[control]\" "
                          "(control>=0.10)") from exc
