@@ -127,11 +127,10 @@ MC = ["montecarlo", "paper-motor", "--samples", "1", "--vary", "b=uniform(15,30)
 ], ids=["seed-1", "repeats0", "repeats-2", "reproduce-repeats0", "tune-workers0",
         "mc-workers0", "samples0", "threads0", "threads-text"])
 def test_numeric_options_are_range_checked(argv, flag, minimum, capsys):
-    with pytest.raises(SystemExit) as info:
-        main(argv)
-    assert info.value.code == 2
+    assert main(argv) == 2
     err = capsys.readouterr().err
     assert f"error: argument {flag}: expected an integer >= {minimum}, got" in err, err
+    assert err.count("\n") == 1, err
 
 
 # The three below fail below smcde's own checks today (schema.py's round(inf), the TOML

@@ -72,7 +72,5 @@ def test_cli_max_memory(argv, capsys, tmp_path, monkeypatch):
 
 
 def test_cli_max_memory_must_be_a_size(capsys):
-    with pytest.raises(SystemExit) as info:
-        cli_main.main(["simulate", "paper-motor", "--max-memory", "lots"])
-    assert info.value.code == 2
+    assert cli_main.main(["simulate", "paper-motor", "--max-memory", "lots"]) == 2
     assert "argument --max-memory: expected a size such as 4G" in capsys.readouterr().err

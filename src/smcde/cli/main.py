@@ -37,6 +37,7 @@ from ..scenario.load import builtin_scenarios, load_scenario
 from .compensation import add_compensation_parser, compensation_command
 from .options import (
     UNEXPECTED,
+    OneLineParser,
     add_max_memory,
     at_least,
     check_run_memory,
@@ -50,7 +51,7 @@ __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="smcde",
         description="Sliding-mode tracking control with saturated inputs (Ma & Zhang, 2017).")
     parser.add_argument("--version", action="version", version=f"smcde {__version__}")
@@ -135,9 +136,12 @@ def _add_common(p: argparse.ArgumentParser, suffix: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status (argparse's too: it never raises)."""
     parser = _parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, exit 2), --help or --version (0)
+        return exc.code if isinstance(exc.code, int) else 2
     previous = _terminate_as_interrupt()
     try:
         with memory_limit(getattr(args, "max_memory", None)):

@@ -12,14 +12,25 @@ from pathlib import Path
 
 from ..engine.resources import MemoryEstimate, check_memory, estimation_bytes, parse_size
 
-__all__ = ["DEFAULT_ROOT", "at_least", "add_max_memory", "check_run_memory", "default_out",
-           "folder_name", "memory_size", "unexpected"]
+__all__ = ["DEFAULT_ROOT", "OneLineParser", "at_least", "add_max_memory", "check_run_memory",
+           "default_out", "folder_name", "memory_size", "unexpected"]
 
 #: Where the default output folders go; nothing derived from a scenario leaves it.
 DEFAULT_ROOT = Path("smcde-out")
 
 _MAX_NAME = 80
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with a one-line usage error: ``smcde simulate: error: ...`` and exit 2.
+
+    The usage text (several lines for the larger commands) is left to ``--help``.
+    """
+
+    def error(self, message: str):
+        text = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
 
 
 def at_least(minimum: int) -> Callable[[str], int]:
