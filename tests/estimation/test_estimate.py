@@ -251,3 +251,16 @@ def test_proportional_regressors_are_refused():
                              description="test data")
     with pytest.raises(DataError, match="rank 1 < 2"):
         smcde.estimate(liu(), data=data)
+
+
+def test_a_logged_csv_reports_no_true_values(tmp_path):
+    import smcde as _smcde
+
+    sc = _smcde.load_scenario("liu-motor").with_values(
+        {"simulation.t_final": 2.0, "estimation.generations": 30,
+         "estimation.parameters": {"b": [50.0, 300.0]}})
+    run = _smcde.simulate(sc)
+    run.to_csv(tmp_path / "log.csv")
+    est = _smcde.estimate(sc, data=tmp_path / "log.csv")
+    assert est.true_values == {} and est.to_dict()["true_values"] == {}
+    assert _smcde.estimate(sc).true_values == {"b": sc.plant.b}

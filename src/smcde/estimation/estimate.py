@@ -72,7 +72,8 @@ class EstimationResult:
     bounds : dict of str to (float, float)
     true_values : dict of str to float
         The scenario's true values of the estimated parameters (what the
-        experiment was run with; for logged data, what the scenario says).
+        experiment was run with); empty for a logged CSV, whose true values are
+        unknown.
     at_bound : tuple of str
         Parameters whose estimate lies within 1e-6 of the box width of a bound.
     data : str
@@ -198,9 +199,10 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
     exp_rng, opt_rng = streams(spec.seed)
     if rng is not None:
         opt_rng = np.random.default_rng(rng)
+    logged = isinstance(data, (str, Path))
     if data is None:
         data = run_experiment(scenario, exp_rng)
-    elif isinstance(data, (str, Path)):
+    elif logged:
         data = read_log(data, order=scenario.plant.order)
     check_memory(estimation_bytes(scenario, data))  # population x samples, before J runs
     crit = build_criterion(scenario, data)
@@ -209,11 +211,12 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
                           generations=spec.generations, tol=spec.tol)
     run = minimize(crit, settings, method, opt_rng)
     elapsed = time.perf_counter() - start
-    return _result(scenario, crit, run, method, data, elapsed)
+    return _result(scenario, crit, run, method, data, elapsed, logged=logged)
 
 
 def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
-            data: EquationErrorData | OutputErrorData, elapsed: float) -> EstimationResult:
+            data: EquationErrorData | OutputErrorData, elapsed: float, *, logged: bool = False
+            ) -> EstimationResult:
     spec = scenario.estimation
     plant = Plant.from_scenario(scenario)
     if not np.isfinite(run.fun):
@@ -267,7 +270,7 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         message=message, history=run.history, form=crit.form,
         bounds={k: (float(lo), float(hi)) for k, lo, hi in zip(crit.names, crit.lower,
                                                                crit.upper)},
-        true_values={k: float(truth[k]) for k in crit.names},
+        true_values={} if logged else {k: float(truth[k]) for k in crit.names},
         at_bound=near, data=data.description,
         settings={"F": spec.F, "CR": spec.CR, "NP": spec.population, "G": spec.generations,
                   "seed": spec.seed, "tol": spec.tol},

@@ -116,14 +116,14 @@ def suggest_then(word: str, choices: Iterable[str], rest: str) -> str:
 
     Examples
     --------
-    >>> "unknown key" + suggest_then("uMax", ["u_max"], "Known keys: u_max")
-    "unknown key; did you mean 'u_max'? Known keys: u_max"
-    >>> "unknown key" + suggest_then("zzz", ["u_max"], "Known keys: u_max")
-    'unknown key. Known keys: u_max'
+    >>> "unknown key" + suggest_then("uMax", ["u_max"], "known keys: u_max")
+    "unknown key; did you mean 'u_max'? (known keys: u_max)"
+    >>> "unknown key" + suggest_then("zzz", ["u_max"], "known keys: u_max")
+    'unknown key; known keys: u_max'
     """
     choices = list(choices)
     hint = suggest(word, choices)
-    return f"{hint} {rest}" if hint else f". {rest}"
+    return f"{hint} ({rest})" if hint else f"; {rest}"
 
 
 def default_c(order: int, pole: float = 10.0) -> tuple[float, ...]:

@@ -51,7 +51,7 @@ def _section(data: Any, name: str, problems: list[Problem]) -> dict[str, Any]:
     for key in raw:
         if key not in KEYS[name]:
             problems.append(Problem(f"{name}.{key}", "unknown key" + suggest_then(
-                key, KEYS[name], f"Known keys: {', '.join(KEYS[name])}")))
+                key, KEYS[name], f"known keys: {', '.join(KEYS[name])}")))
     return raw
 
 
@@ -161,7 +161,7 @@ def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict
         key = f"controller.params.{name}"
         if name not in params:
             chk.problems.append(Problem(key, "not a parameter of plant.f" + suggest_then(
-                str(name), params, "Declare it in [plant.params]")))
+                str(name), params, "declare it in [plant.params]")))
             continue
         v = chk.number(key, value)
         if v is not None:
@@ -302,7 +302,7 @@ def _bounds(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple
         key = f"estimation.parameters.{name}"
         if not isinstance(name, str) or name not in known:
             chk.problems.append(Problem(key, "unknown parameter" + suggest_then(
-                str(name), known, f"Estimable: {', '.join(known)} (b, or a name declared in "
+                str(name), known, f"estimable: {', '.join(known)} (b, or a name declared in "
                 "[plant.params])")))
             continue
         pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
@@ -357,7 +357,7 @@ def _tune(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any]:
         key = f"tune.bounds.{name}"
         if name not in TUNABLE:
             chk.problems.append(Problem(key, "not a tunable gain" + suggest_then(
-                name, TUNABLE, f"Tunable: {', '.join(TUNABLE)}")))
+                name, TUNABLE, f"tunable: {', '.join(TUNABLE)}")))
             continue
         if name in ("c", "m") and isinstance(value, list) and value and \
                 all(isinstance(v, list) for v in value):

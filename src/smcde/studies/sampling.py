@@ -80,10 +80,10 @@ def parse_vary(text: str, *, source: str = "vary") -> Distribution:
     if key not in VARIABLE_KEYS or key == "controller.c":
         known = sorted(SHORT_NAMES)
         raise ScenarioError(f"{source} {text!r}: {name!r} cannot be varied"
-                            f"{suggest_then(name, known, 'Keys: ' + ', '.join(known))}")
+                            f"{suggest_then(name, known, 'keys: ' + ', '.join(known))}")
     if kind not in _KINDS:
         raise ScenarioError(f"{source} {text!r}: unknown distribution {kind!r}"
-                            + suggest_then(kind, _KINDS, "Expected uniform, normal or loguniform"))
+                            + suggest_then(kind, _KINDS, "expected uniform, normal or loguniform"))
     try:
         args = tuple(float(v) for v in raw_args.split(","))
     except ValueError:
