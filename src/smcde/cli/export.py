@@ -1,0 +1,55 @@
+"""The ``export`` command: the scenario's controller for the user's own loop.
+
+``smcde export c SCENARIO --out DIR`` writes ``smcde_controller.h`` and
+``smcde_controller.c`` (:func:`smcde.export.c_code.export_c`). The targets are
+subcommands, so that others (``control``) can join ``c``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..estimation.pipeline import resolve_scenario
+from ..export.c_code import HEADER_NAME, SOURCE_NAME, export_c
+from ..reports.outputs import prepare_out_dir
+from ..scenario.load import load_scenario
+from .options import add_max_memory, check_run_memory, default_out
+
+__all__ = ["add_export_parser", "export_command"]
+
+
+def add_export_parser(sub) -> None:
+    """Register ``smcde export <target>`` on the subcommand parsers ``sub``."""
+    p = sub.add_parser("export", help="the scenario's controller for your own loop (C code)")
+    targets = p.add_subparsers(dest="target", required=True, metavar="TARGET")
+    c = targets.add_parser("c", help="C99 source of the controller (smcde_controller.h/.c), "
+                                     "for a microcontroller")
+    c.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    c.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: smcde-out/<scenario name>-c)")
+    c.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    add_max_memory(c)  # b_hat = "estimate" runs the estimation first
+
+
+def export_command(args: argparse.Namespace) -> int:
+    """``smcde export TARGET``: the command of the target."""
+    return {"c": _export_c}[args.target](args)
+
+
+def _export_c(args: argparse.Namespace) -> int:
+    """Resolve the scenario (estimating b_hat if it says "estimate"), write the C files."""
+    scenario = load_scenario(args.scenario)
+    check_run_memory(scenario)  # the estimation, when b_hat = "estimate"
+    out = prepare_out_dir(args.out or default_out(scenario.name, "c"), force=args.force)
+    problem = resolve_scenario(scenario)
+    export_c(problem, out)
+    est = problem.controller.estimation
+    if est is not None:
+        print(f"b_hat = {problem.controller.b_hat:.10g} estimated by {est.method.upper()} "
+              f"(controller.b_hat = \"estimate\"), baked into the C code")
+    cs = problem.scenario.controller
+    print(f"{scenario.name}: n = {problem.order}, Ts = {problem.sample_time:g} s, "
+          f"law = {cs.law}, compensation = {cs.compensation}, switching = {cs.switching}")
+    print(f"\nwrote {out}/ ({HEADER_NAME}, {SOURCE_NAME})")
+    return 0
