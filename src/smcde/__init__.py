@@ -19,6 +19,7 @@ from .engine.simulate import SimulationResult
 from .engine.simulate import csv_columns as trajectory_columns
 from .errors import (
     DataError,
+    DependencyError,
     EstimationError,
     ExpressionError,
     ScenarioError,
@@ -45,6 +46,7 @@ __all__ = [
     "ControllerState",
     "DiscreteController",
     "DataError",
+    "DependencyError",
     "EstimationError",
     "EstimationResult",
     "ExpressionError",

@@ -19,6 +19,7 @@ __all__ = [
     "FolderError",
     "FolderLockedError",
     "EstimationError",
+    "DependencyError",
 ]
 
 
@@ -151,3 +152,7 @@ class FolderLockedError(FolderError):
 
 class EstimationError(SmcdeError, RuntimeError):
     """An estimation failed (J not finite, or every candidate failed)."""
+
+
+class DependencyError(SmcdeError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""

@@ -177,3 +177,12 @@ def test_evaluate_is_step_without_side_effects():
         s = ctrl.state
         np.testing.assert_array_equal(states, np.concatenate([s.lambda_, [s.w, s.xi]]))
     assert free.state.samples == 0
+
+
+def test_reference_beyond_the_grid_is_what_the_grid_would_hold():
+    long = smcde.simulate(_short("paper-motor-feasible", 0.6))
+    short = _short("paper-motor-feasible", 0.3)
+    ctrl = DiscreteController(smcde.resolve(short))
+    full = DiscreteController(long.problem)
+    for t, x in zip(long.t, long.x):
+        assert ctrl.step(float(t), x) == full.step(float(t), x)

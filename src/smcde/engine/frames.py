@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from ..errors import SmcdeError
+from ..errors import DependencyError
 
 __all__ = ["dataframe", "require_pandas"]
 
@@ -19,7 +19,8 @@ def require_pandas():
     try:
         import pandas
     except ImportError:
-        raise SmcdeError("to_dataframe() needs pandas: pip install \"smcde[pandas]\"") from None
+        raise DependencyError("to_dataframe() needs pandas: "
+                              "pip install \"smcde[pandas]\"") from None
     return pandas
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from ..engine.inputs import shared_inputs
 from ..engine.integrate import rk4_hold
 from ..engine.program import CONST
-from ..errors import ScenarioError, SmcdeError
+from ..errors import DependencyError, ScenarioError
 from ..estimation.pipeline import resolve_scenario
 from ..model.problem import Problem
 from ..scenario.spec import Scenario
@@ -45,9 +45,9 @@ def _import_control():
     try:
         import control
     except ModuleNotFoundError as exc:
-        raise SmcdeError("python-control is not installed: the python-control interop "
-                         "needs it; install it with pip install \"smcde[control]\" "
-                         "(control>=0.10)") from exc
+        raise DependencyError("python-control is not installed: the python-control interop "
+                              "needs it; install it with pip install \"smcde[control]\" "
+                              "(control>=0.10)") from exc
     return control
 
 
@@ -178,7 +178,7 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
 
     Raises
     ------
-    SmcdeError
+    DependencyError
         python-control is not installed.
 
     Notes

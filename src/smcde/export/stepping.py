@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import sympy as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ..engine.inputs import loop_inputs
@@ -29,6 +30,7 @@ from ..estimation.pipeline import resolve_scenario
 from ..model.compensation_step import advance, saturate
 from ..model.control_law import command
 from ..model.problem import Problem
+from ..scenario.expressions import T
 from ..scenario.spec import Scenario
 
 __all__ = ["DiscreteController", "ControllerState"]
@@ -91,6 +93,7 @@ class DiscreteController:
         self._n = problem.order
         self._stack = np.empty(self._shared.code.shape[0] + 1)
         self._lam_new = np.empty(self._n)
+        self._beyond = None
         self._log_path = Path(log) if log is not None else None
         self._log = None
         self.reset()
@@ -127,7 +130,14 @@ class DiscreteController:
         yd = self._shared.yd
         if k < yd.shape[0]:
             return yd, k
-        return np.ascontiguousarray(self.problem.reference.evaluate(np.array([t]))), 0
+        if self._beyond is None:  # past t_final: y_d^(0..n) compiled once, as on the grid
+            self._beyond = [sp.lambdify((T,), d, modules="numpy")
+                            for d in self.problem.reference.derivatives]
+        grid = np.array([t])
+        with np.errstate(all="ignore"):
+            row = [np.broadcast_to(np.asarray(fn(grid), dtype=float), grid.shape)[0]
+                   for fn in self._beyond]
+        return np.array([row]), 0
 
     # -- stateless form (for python-control and other simulators) ---------------------
     def evaluate(self, k: int, x: ArrayLike, states: ArrayLike) -> tuple[dict, np.ndarray]:
