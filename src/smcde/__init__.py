@@ -12,6 +12,9 @@ validation, expressions) -> ``model`` (the resolved :class:`Problem`) -> ``engin
 -> ``cli``. The names below are the public API.
 """
 
+#: set before the submodules are imported: some of them (generated code) record it
+__version__ = "0.1.0"
+
 from .api import resolve, simulate, simulate_batch
 from .engine.batch import BatchResult
 from .engine.metrics import Metrics, compute_metrics
@@ -36,7 +39,6 @@ from .scenario.load import builtin_scenarios, load_scenario
 from .scenario.spec import Scenario, scenario_from_dict
 from .studies.compensation import CompensationStudy, compare_compensation
 
-__version__ = "0.1.0"
 
 __all__ = [
     "BatchResult",
