@@ -39,7 +39,6 @@ from .scenario.load import builtin_scenarios, load_scenario
 from .scenario.spec import Scenario, scenario_from_dict
 from .studies.compensation import CompensationStudy, compare_compensation
 
-
 __all__ = [
     "BatchResult",
     "Comparison",
