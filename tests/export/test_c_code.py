@@ -25,7 +25,7 @@ from smcde.export.c_code import HEADER_NAME, SOURCE_NAME, c_source, export_c
 from smcde.scenario.controller_schema import COMPENSATIONS, SWITCHING
 
 BUILTIN = ("paper-motor", "paper-motor-feasible", "liu-motor", "third-order")
-FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2"]
+FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-pedantic"]  # the issue's, + ISO C
 CC = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on PATH: "
                                                  "the generated C cannot be compiled here")
@@ -118,6 +118,12 @@ class CController:
         return np.array(out[:])
 
 
+def _compile(command):
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode:
+        pytest.fail(f"{' '.join(command)} failed:\n{done.stderr}")
+
+
 @pytest.fixture(scope="session")
 def built(tmp_path_factory):
     """{variant: (simulate result, CController)}, every variant in one library."""
@@ -132,8 +138,7 @@ def built(tmp_path_factory):
         lines.append(f'#include "v{i}/{SOURCE_NAME}"\n')
     (root / "all.c").write_text("".join(lines))
     lib = root / "libsmcde_variants.so"
-    subprocess.run([CC, *FLAGS, "-shared", "-fPIC", "-o", str(lib), str(root / "all.c"), "-lm"],
-                   check=True, capture_output=True, text=True)
+    _compile([CC, *FLAGS, "-shared", "-fPIC", "-o", str(lib), str(root / "all.c"), "-lm"])
     handle = ctypes.CDLL(str(lib))
     return {v: (results[v], CController(handle, f"v{i}", results[v].problem.order))
             for i, v in enumerate(VARIANTS)}
@@ -341,8 +346,7 @@ def test_cli_writes_both_files_that_compile_standalone(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert f"wrote {out}/ ({HEADER_NAME}, {SOURCE_NAME})" in printed
     assert (out / HEADER_NAME).read_text() == c_source(smcde.load_scenario("liu-motor"))[0]
-    subprocess.run([CC, *FLAGS, "-pedantic", "-c", "-o", str(tmp_path / "c.o"),
-                    str(out / SOURCE_NAME)], check=True, capture_output=True, text=True)
+    _compile([CC, *FLAGS, "-c", "-o", str(tmp_path / "c.o"), str(out / SOURCE_NAME)])
     with pytest.raises(smcde.SmcdeError, match="folder is not empty"):
         _cli(["export", "c", "liu-motor", "--out", str(out)])
     assert _cli(["export", "c", "liu-motor", "--out", str(out), "--force"]) == 0
