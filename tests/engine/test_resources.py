@@ -81,7 +81,7 @@ def test_estimates_grow_with_the_run():
     sc = smcde.load_scenario("paper-motor")
     one, two = simulation_bytes(sc), simulation_bytes(sc.with_values({"simulation.t_final": 40.0}))
     assert two.bytes > 1.9 * one.bytes and "simulation.t_final" in one.keys
-    assert simulation_bytes(sc, written=True).bytes > one.bytes
+    assert simulation_bytes(sc, figures=True).bytes > one.bytes
     assert batch_bytes(sc, 2000).bytes > batch_bytes(sc, 1000).bytes
     assert batch_bytes(sc, {"plant.b": np.ones(7)}).what.startswith("a batch of 7 variants")
     est = estimation_bytes(sc.with_values({"estimation.population": 100}))
@@ -101,11 +101,10 @@ def test_entry_points_refuse_before_allocating(entry):
 
 
 @pytest.mark.parametrize(("order", "substeps"), [(2, 1), (6, 4)], ids=["n2", "n6-S4"])
-def test_calibration_covers_a_measured_run(order, substeps, tmp_path):
-    """tracemalloc's peak of resolve + run + metrics + trajectory.csv stays below the run's
-    estimate, and above half of it (the estimate with figures is larger still)."""
-    from smcde.reports.outputs import write_simulation
-
+def test_calibration_covers_a_measured_run(order, substeps):
+    """tracemalloc's peak of resolve + run + metrics + the trajectory.csv table stays below
+    the run's estimate, and above half of it (np.savetxt then streams the table row by row;
+    the estimate with figures is larger still)."""
     sc = smcde.scenario_from_dict({
         "plant": {"order": order, "b": 2.0, "u_max": 10.0},
         "reference": {"y_d": "0"}, "controller": {"eta": 0.5},
@@ -114,7 +113,8 @@ def test_calibration_covers_a_measured_run(order, substeps, tmp_path):
     tracemalloc.start()
     try:
         result = smcde.simulate(sc)
-        write_simulation(result, smcde.compute_metrics(result), tmp_path, figures=False)
+        smcde.compute_metrics(result)
+        result.table()
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

@@ -208,7 +208,7 @@ def _terminate_as_interrupt():
 
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    check_run_memory(scenario, simulation_bytes(scenario, written=True))
+    check_run_memory(scenario, simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
     result = run_problem(resolve_scenario(scenario))
     metrics = compute_metrics(result)

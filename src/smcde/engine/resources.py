@@ -42,10 +42,10 @@ __all__ = ["DEFAULT_FRACTION", "MemoryEstimate", "physical_memory", "default_mem
 DEFAULT_FRACTION = 0.5
 
 _DOUBLE = 8
-# float64 values per sample of a single run, calibrated (see the module docstring):
-# without outputs ~ 20 + 3.5 n + 2 S measured; with trajectory.csv and figures ~ 76 + 7.2 n + 2 S
-_RUN = (24.0, 4.0, 2.0)        # constant, per state, per RK4 substep
-_WRITTEN = (84.0, 8.0, 2.0)
+# float64 values per sample of a single run, calibrated (see the module docstring): the run,
+# its metrics and trajectory.csv measured ~ 20 + 5 n + 2 S; with the figures ~ 76 + 7.2 n + 2 S
+_RUN = (26.0, 6.0, 2.5)        # constant, per state, per RK4 substep
+_FIGURES = (84.0, 8.0, 2.0)
 # float64 values per variant of a batch: kernel inputs (x0, c, rows of A^0..A^n, the ZOH
 # matrices of Eq. 11, gains), the sampled columns and the metrics (and their concatenation);
 # measured 50 (n = 2) and 366 (n = 12)
@@ -174,19 +174,20 @@ def _grid(scenario_or_problem) -> tuple[int, int, int]:
 _RUN_KEYS = ("simulation.t_final", "simulation.sample_time", "simulation.substeps")
 
 
-def simulation_bytes(scenario_or_problem, *, written: bool = False) -> MemoryEstimate:
+def simulation_bytes(scenario_or_problem, *, figures: bool = False) -> MemoryEstimate:
     """Memory of one closed-loop run of N samples (every copy, see the module docstring).
 
     Parameters
     ----------
     scenario_or_problem : Scenario or Problem
-    written : bool
-        Include ``trajectory.csv`` and the figures (:func:`smcde.reports.write_simulation`).
+    figures : bool
+        Include the figures of :func:`smcde.reports.write_simulation` (the run, its
+        metrics and ``trajectory.csv`` are always counted).
     """
     count, n, substeps = _grid(scenario_or_problem)
-    a, per_state, per_substep = _WRITTEN if written else _RUN
+    a, per_state, per_substep = _FIGURES if figures else _RUN
     values = a + per_state * n + per_substep * substeps
-    outputs = ", with trajectory.csv and figures" if written else ""
+    outputs = ", with figures" if figures else ""
     return MemoryEstimate(int(count * values * _DOUBLE),
                           f"a run of {count} samples x {values:.0f} values x 8 bytes "
                           f"(order {n}, {substeps} RK4 substeps{outputs})", _RUN_KEYS)
