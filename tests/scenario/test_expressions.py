@@ -10,6 +10,7 @@ import sympy as sp
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+import smcde
 from smcde.errors import ExpressionError, ScenarioError
 from smcde.scenario.expressions import MAX_DEPTH, MAX_LENGTH, T, parse_expression, state_symbols
 
@@ -175,3 +176,20 @@ def test_random_text_raises_only_the_documented_error(text):
         parse_expression(text, key="plant.f", order=2)
     except ExpressionError:
         pass
+
+
+@pytest.mark.parametrize(("text", "position"), [("t^2", 1), ("sin(t) + t^2", 10),
+                                                ("(t)^2", 3)])
+def test_a_caret_is_reported_where_it_is(text, position):
+    with pytest.raises(smcde.ScenarioError, match=rf"use '\*\*' at position {position} "):
+        smcde.scenario_from_dict({"plant": {"order": 1, "b": 1, "u_max": 1},
+                                  "reference": {"y_d": text}, "controller": {"eta": 1}})
+
+
+def test_an_invalid_order_is_reported_once_not_as_wrong_lengths():
+    with pytest.raises(smcde.ScenarioError) as info:
+        smcde.scenario_from_dict({"plant": {"order": "2", "b": 1, "u_max": 1, "x0": [0, 0]},
+                                  "reference": {"y_d": "sin(t)"},
+                                  "controller": {"eta": 1, "c": [5, 1], "m": [1, 2]}})
+    text = str(info.value)
+    assert "plant.order" in text and "controller.c" not in text and "plant.x0" not in text

@@ -42,12 +42,15 @@ def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: s
     return None
 
 
-def controller_section(chk: Checker, raw: dict[str, Any], n: int, b: float | None
+def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: float | None
                        ) -> dict[str, Any]:
-    """The values of ``[controller]`` (``params`` is read elsewhere)."""
+    """The values of ``[controller]`` (``params`` is read elsewhere).
+
+    ``n`` is None when ``plant.order`` is invalid: lengths are then not checked.
+    """
     c: dict[str, Any] = {}
     c["c"] = chk.vector("controller.c", raw["c"], n, lambda v: v > 0, "positive numbers") \
-        if "c" in raw else default_c(n)
+        if "c" in raw else default_c(n or 1)
     if c["c"] is not None and surface_problem(c["c"]):
         chk.problems.append(Problem("controller.c", surface_problem(c["c"])))
     if "auxiliary" in raw:
@@ -69,7 +72,7 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int, b: float | Non
         c["eta"] = 0.0
     c["k"] = chk.ruled("controller.k", raw.get("k", 0.0))
     c["m"] = chk.vector("controller.m", raw["m"], n, lambda v: v > 0, "positive numbers") \
-        if "m" in raw else tuple(5.0 for _ in range(n))
+        if "m" in raw else tuple(5.0 for _ in range(n or 1))
     c["switching"] = _choice(chk, "controller.switching", raw.get("switching", "sign"),
                              SWITCHING)
     c["boundary_layer"] = chk.ruled("controller.boundary_layer", raw.get("boundary_layer", 0.05))

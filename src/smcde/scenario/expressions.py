@@ -279,6 +279,16 @@ class _Builder:
     def fail(self, node: ast.AST, reason: str) -> ExpressionError:
         return ExpressionError(self.key, self.text, reason, getattr(node, "col_offset", None))
 
+    def operator_offset(self, node: ast.BinOp) -> int | None:
+        """Where the operator of ``node`` is in the text (not where its left operand starts)."""
+        start = getattr(node.left, "end_col_offset", None)
+        stop = getattr(node.right, "col_offset", None)
+        if start is None or stop is None:
+            return getattr(node, "col_offset", None)
+        gap = self.text[start:stop]
+        stripped = gap.lstrip(" ()")
+        return start + len(gap) - len(stripped)
+
     def build(self, node: ast.AST, depth: int) -> sp.Expr:
         if depth > MAX_DEPTH:
             raise self.fail(node, f"expression nested deeper than {MAX_DEPTH} levels")
@@ -314,7 +324,7 @@ class _Builder:
             return self.call(node, depth)
         if isinstance(node, ast.BinOp):
             reason = _HINTS.get(type(node.op), f"operator {type(node.op).__name__} is not allowed")
-            raise self.fail(node, reason)
+            raise ExpressionError(self.key, self.text, reason, self.operator_offset(node))
         reason = _HINTS.get(type(node), f"{type(node).__name__} is not allowed")
         raise self.fail(node, reason)
 

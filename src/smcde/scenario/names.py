@@ -80,8 +80,8 @@ def _text(chk: Checker, key: str, value: Any) -> str | None:
     return value
 
 
-def names_section(chk: Checker, raw: Any, n: int) -> NamesSpec:
-    """Validate ``[names]`` for a plant of order n."""
+def names_section(chk: Checker, raw: Any, n: int | None) -> NamesSpec:
+    """Validate ``[names]`` for a plant of order n (None: order invalid, lengths unchecked)."""
     if not isinstance(raw, dict):
         chk.bad("names", raw, "a table [names]")
         return NamesSpec()
@@ -94,7 +94,7 @@ def names_section(chk: Checker, raw: Any, n: int) -> NamesSpec:
         if key not in raw:
             continue
         items = raw[key]
-        if not isinstance(items, list) or len(items) != n:
+        if not isinstance(items, list) or (n is not None and len(items) != n):
             chk.problems.append(Problem(f"names.{key}", f"= {show(items)} is invalid: "
                                         f"expected a list of {n} strings, one per state"))
             continue

@@ -51,6 +51,8 @@ def surface_problem(c: tuple[float, ...]) -> str | None:
     The roots are those of c_n s^(n-1) + ... + c_1; c_n must be 1 (the paper sets
     it so to simplify Eq. 13).
     """
+    if not c:
+        return "= [] is invalid: expected the coefficients c_1..c_n, c_n = 1"
     if c[-1] != 1.0:
         return (f"= {list(c)} is invalid: the last coefficient c_n must be 1 (the paper "
                 "sets c_n = 1)")

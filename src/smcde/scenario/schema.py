@@ -78,7 +78,8 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
         "notes": _notes(chk, data.get("notes", {})),
     }
     plant = _plant(chk, raw["plant"])
-    order = plant.get("order") or 1
+    # an invalid order is reported once: lengths are then not checked against a guess
+    order = plant.get("order")
     out["names"] = names_section(chk, data.get("names", {}), order)
     out["plant"] = plant
     out["reference"] = _reference(chk, raw["reference"])
@@ -361,7 +362,7 @@ def _tune(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any]:
             continue
         if name in ("c", "m") and isinstance(value, list) and value and \
                 all(isinstance(v, list) for v in value):
-            count = order - 1 if name == "c" else order
+            count = (order - 1 if name == "c" else order) if order else len(value)
             if len(value) != count:
                 chk.bad(key, value, f"one [lower, upper] pair for every {name} (shared), or "
                         f"{count} pairs, one per {'c_1..c_{n-1}' if name == 'c' else 'm_i'}")
