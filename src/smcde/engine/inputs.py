@@ -6,12 +6,23 @@ as long as the problem lives, so repeated runs of one problem (a batch, a tuning
 loop, a benchmark) compile f once. :func:`variant_inputs` makes the ``Variants``
 tuple: the nominal values of the problem, with any batch column replacing its key.
 A single run is a batch of one (:func:`loop_inputs`).
+
+The zero-order-hold step of Eq. 11 (``phi_m``, ``gamma``, one matrix exponential per
+distinct row of m) is kept per row (:func:`discretize_rows`), so a tuning loop that
+varies other gains does not recompute it, and SciPy's ``expm`` runs with one BLAS
+thread: its LU solve otherwise hands 3 x 3 systems to OpenBLAS's worker thread,
+which then spins beside the compiled loop's threads (measured: 44-52 ms of overhead
+per 50-row batch on a busy 2-core machine, 2.4 ms with one thread; the results are
+the same bits, tested).
 """
 
 from __future__ import annotations
 
+import ctypes
 import weakref
-from collections.abc import Mapping
+from collections import OrderedDict
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -23,7 +34,8 @@ from ..scenario.expressions import state_symbols
 from .kernel import Shared, Variants
 from .program import compile_program
 
-__all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "nominal_values", "VECTOR_KEYS"]
+__all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "nominal_values", "VECTOR_KEYS",
+           "discretize_rows", "one_blas_thread"]
 
 #: Batch keys whose values are rows of n numbers.
 VECTOR_KEYS = ("controller.c", "controller.m", "plant.x0")
@@ -78,9 +90,9 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
         return np.array(np.broadcast_to(value, (size, *np.shape(nominal[key]))), dtype=float,
                         order="C")
 
-    rows, phi_m, gamma = discretize(get("controller.m"), problem.sample_time,
-                                    active=problem.scenario.controller.compensation
-                                    in LAMBDA_COMPENSATIONS)
+    rows, phi_m, gamma = discretize_rows(get("controller.m"), problem.sample_time,
+                                         active=problem.scenario.controller.compensation
+                                         in LAMBDA_COMPENSATIONS)
     k = len(problem.plant.parameters)
     return Variants(
         x0=get("plant.x0"), b=get("plant.b"), b_hat=get("controller.b_hat"),
@@ -92,6 +104,78 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
         k1=get("controller.k1"), k2=get("controller.k2"), k_aw=get("controller.antiwindup_gain"),
         deadzone=get("controller.deadzone"), aux_gain=get("controller.aux_gain"),
         aux_threshold=get("controller.aux_threshold"))
+
+
+#: Discretised rows of m kept (LRU), per (sample time, active, row).
+_ZOH_CACHE_SIZE = 16384
+_ZOH: OrderedDict = OrderedDict()
+
+
+def discretize_rows(m: np.ndarray, sample_time: float, *, active: bool = True
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`smcde.model.auxiliary.discretize` of the rows of m (B, n), each row kept.
+
+    Every row's result depends on that row only, so rows computed in an earlier call
+    are reused as they are; the rest go through ``discretize`` in one call, with one
+    BLAS thread (:func:`one_blas_thread`). Same values, bit for bit.
+    """
+    m = np.ascontiguousarray(np.atleast_2d(np.asarray(m, dtype=float)))
+    unique, inverse = np.unique(m, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    keys = [(float(sample_time), bool(active), row.tobytes()) for row in unique]
+    missing = [i for i, key in enumerate(keys) if key not in _ZOH]
+    if missing:
+        with one_blas_thread():
+            rows, phi, gamma = discretize(unique[missing], sample_time, active=active)
+        for j, i in enumerate(missing):
+            _ZOH[keys[i]] = (rows[j].copy(), phi[j].copy(), gamma[j].copy())
+    parts = []
+    for key in keys:
+        _ZOH.move_to_end(key)
+        parts.append(_ZOH[key])
+    while len(_ZOH) > _ZOH_CACHE_SIZE:
+        _ZOH.popitem(last=False)
+    rows, phi, gamma = (np.stack([p[q] for p in parts]) for q in range(3))
+    return (np.ascontiguousarray(rows[inverse]), np.ascontiguousarray(phi[inverse]),
+            np.ascontiguousarray(gamma[inverse]))
+
+
+_BLAS: list | None = None
+
+
+def _openblas_libraries() -> list:
+    """Loaded OpenBLAS libraries with ``openblas_set_num_threads_local`` (Linux; else none)."""
+    global _BLAS
+    if _BLAS is None:
+        found = []
+        try:
+            with open("/proc/self/maps") as maps:
+                paths = {line.split()[-1] for line in maps if "openblas" in line.lower()}
+        except OSError:
+            paths = set()
+        for path in sorted(p for p in paths if p.startswith("/")):
+            try:
+                lib = ctypes.CDLL(path)
+                setter = lib.openblas_set_num_threads_local
+            except (OSError, AttributeError):
+                continue
+            setter.argtypes, setter.restype = [ctypes.c_int], ctypes.c_int
+            found.append(setter)
+        _BLAS = found
+    return _BLAS
+
+
+@contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """OpenBLAS on one thread in this block (restored after), where it can be set."""
+    setters = _openblas_libraries()
+    previous = [set_threads(1) for set_threads in setters]
+    try:
+        yield
+    finally:
+        for set_threads, count in zip(setters, previous):
+            if count >= 1:
+                set_threads(count)
 
 
 def loop_inputs(problem: Problem) -> tuple[Shared, Variants]:

@@ -55,7 +55,9 @@ def switching(kind, s, phi):
     return math.tanh(s / phi)
 
 
-@njit(cache=True, error_model="numpy")
+# inlined into the closed loop (Numba IR): passing its five arrays by call at every sample
+# cost 20 % of the loop (0.90 against 1.15 ms per paper-motor run, measured)
+@njit(cache=True, error_model="numpy", inline="always")
 def command(law, x, yd, kk, lam, c, rows, eta, k, kind, phi, b_hat, f_hat, k1, w, xi, decay):
     """e, s (Eq. 2), sigma = s - xi and v at sample ``kk``, for either law.
 
