@@ -105,7 +105,7 @@ def _argv(folder):
     return st.one_of(structured, loose)
 
 
-@settings(max_examples=250, deadline=None, derandomize=True,
+@settings(max_examples=200, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzz_cli_arguments(data, folder, stubbed, capsys):

@@ -70,7 +70,7 @@ def closed_port():
     return port
 
 
-def _connect(address, timeout=1.0):
+def _connect(address, timeout=0.5):
     from smcde.engine.cluster import cluster_client
 
     start = time.perf_counter()
@@ -90,14 +90,14 @@ def test_address_without_a_port_is_refused_at_once():
 def test_closed_port_fails_within_the_timeout(closed_port):
     pytest.importorskip("distributed")
     message, elapsed = _connect(f"tcp://127.0.0.1:{closed_port}")
-    assert f"scheduler tcp://127.0.0.1:{closed_port}: no Dask scheduler answered within 1 s" \
+    assert f"scheduler tcp://127.0.0.1:{closed_port}: no Dask scheduler answered within 0.5 s" \
         in message and elapsed < 5, (message, elapsed)
 
 
 def test_stalled_handshake_fails_within_the_timeout(silent_port):
     pytest.importorskip("distributed")
     message, elapsed = _connect(f"tcp://127.0.0.1:{silent_port}")
-    assert "no Dask scheduler answered within 1 s" in message and elapsed < 5, (message, elapsed)
+    assert "no Dask scheduler answered within 0.5 s" in message and elapsed < 5, (message, elapsed)
 
 
 def test_cli_stalled_scheduler_is_one_line(silent_port, capsys, tmp_path, monkeypatch):
@@ -105,12 +105,12 @@ def test_cli_stalled_scheduler_is_one_line(silent_port, capsys, tmp_path, monkey
     from smcde.cli import main
     from smcde.engine import cluster
 
-    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 0.5)
     argv = ["montecarlo", "paper-motor", "--samples", "3", "--vary", "b=uniform(15,30)",
             "--scheduler", f"tcp://127.0.0.1:{silent_port}", "--out", str(tmp_path / "o")]
     assert main(argv) == 1
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "no Dask scheduler answered within 1 s" in err, err
+    assert err.count("\n") == 1 and "no Dask scheduler answered within 0.5 s" in err, err
 
 
 def test_cli_address_without_a_port_exits_2(capsys, tmp_path):
