@@ -105,3 +105,17 @@ def test_choose_substeps_rule():
     assert choose_substeps("auto", 1e-3, 250.0, 0.0).substeps == 1  # h rho = 0.25 exactly
     assert choose_substeps("auto", 1e-3, 251.0, 0.0).substeps == 2
     assert choose_substeps(3, 1e-3, 2900.0, 0.0).step_product == pytest.approx(2.9 / 3)
+
+
+def test_a_switch_in_f_resolves_and_simulates():
+    import smcde
+
+    sc = smcde.scenario_from_dict({
+        "plant": {"order": 2, "f": "-2*sign(x2) - abs(x1) - max(x1, 0.5)", "b": 1.0,
+                  "u_max": 5.0},
+        "reference": {"y_d": "sin(t)"}, "controller": {"eta": 3.0},
+        "simulation": {"t_final": 1.0}})
+    problem = smcde.resolve(sc)  # d sign(x2)/dx2 = DiracDelta: NameError before
+    assert problem.stiffness.spectral_radius > 0
+    metrics = smcde.compute_metrics(smcde.simulate(problem))
+    assert metrics.feasibility.classification in ("NOT GUARANTEED", "FEASIBLE")

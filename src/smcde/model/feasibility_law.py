@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 import sympy as sp
 
-from ..scenario.expressions import T, state_symbols
+from ..scenario.expressions import T, state_gradient, state_symbols
 from .feasibility_bounds import (
     comparison_profile,
     filter_response,
@@ -61,7 +61,7 @@ class ControllerDemand:
         self.n, self.ctrl, self.b_hat = n, ctrl, problem.controller.b_hat
         self.filt = surface_filter(ctrl.c)
         self.f_hat = compiled(problem.f_hat, n)
-        self.grad = [compiled(sp.diff(problem.f_hat, x), n) for x in state_symbols(n)]
+        self.grad = [compiled(state_gradient(problem.f_hat, x), n) for x in state_symbols(n)]
         self.s_band = s_band
         self.sw_band = (1.0 if ctrl.switching == "sign" else
                         float(switching_values(ctrl.switching, s_band, ctrl.boundary_layer)))

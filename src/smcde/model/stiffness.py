@@ -25,7 +25,7 @@ import sympy as sp
 
 from ..errors import Problem as Finding
 from ..errors import ScenarioError
-from ..scenario.expressions import T, state_symbols
+from ..scenario.expressions import T, state_gradient, state_symbols
 
 __all__ = ["Stiffness", "spectral_radius", "choose_substeps", "AUTO_TARGET", "EXPLICIT_LIMIT",
            "MAX_SUBSTEPS", "RK4_STABILITY"]
@@ -88,7 +88,7 @@ def spectral_radius(f: sp.Expr, order: int, yd: np.ndarray, t: np.ndarray,
     (2800.0, 0.0)
     """
     states = state_symbols(order)
-    grads = [sp.diff(f, s) for s in states]
+    grads = [state_gradient(f, s) for s in states]
     if all(g == 0 for g in grads):
         return 0.0, 0.0
     pick = np.unique(np.linspace(0, len(t) - 1, min(POINTS, len(t))).astype(int))
