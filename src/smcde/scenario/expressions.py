@@ -25,7 +25,8 @@ import sympy as sp
 
 from ..errors import ExpressionError
 
-__all__ = ["state_gradient",
+__all__ = [
+    "state_gradient",
     "FUNCTIONS",
     "CONSTANTS",
     "MAX_LENGTH",
