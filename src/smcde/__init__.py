@@ -31,6 +31,7 @@ from .errors import (
 )
 from .estimation.comparison import Comparison, compare_optimizers
 from .estimation.estimate import EstimationResult, estimate
+from .export.c_code import export_c
 from .export.control_interop import ControlModels, plant_from_control, to_control
 from .export.stepping import ControllerState, DiscreteController
 from .model.feasibility import FeasibilityReport, feasibility
@@ -64,6 +65,7 @@ __all__ = [
     "compare_optimizers",
     "compute_metrics",
     "estimate",
+    "export_c",
     "feasibility",
     "load_scenario",
     "plant_from_control",

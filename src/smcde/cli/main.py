@@ -35,6 +35,7 @@ from ..reports.outputs import (
 from ..reports.reproduce import reproduce
 from ..scenario.load import builtin_scenarios, load_scenario
 from .compensation import add_compensation_parser, compensation_command
+from .export import add_export_parser, export_command
 from .options import (
     UNEXPECTED,
     OneLineParser,
@@ -113,6 +114,7 @@ def _parser() -> argparse.ArgumentParser:
     for name, command in sub.choices.items():  # every command that runs simulations
         if name not in ("scenarios",):
             add_max_memory(command)
+    add_export_parser(sub)  # after: its target subcommand has its own --max-memory
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
 
@@ -338,4 +340,5 @@ def _table(name: str, m: Metrics) -> str:
 _COMMANDS = {"simulate": _simulate, "feasibility": _feasibility, "estimate": _estimate,
              "compare": _compare, "reproduce": _reproduce, "montecarlo": montecarlo_command,
              "tune": tune_command, "compensation": compensation_command,
+             "export": export_command,
              "scenarios": _scenarios}
