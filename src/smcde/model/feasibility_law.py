@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 import sympy as sp
 
-from ..scenario.expressions import T, state_gradient, state_symbols
+from ..scenario.expressions import T, state_symbols
 from .feasibility_bounds import (
     comparison_profile,
     filter_response,
@@ -23,6 +23,7 @@ from .feasibility_bounds import (
     switching_values,
 )
 from .problem import Problem
+from .stiffness import state_gradient
 
 __all__ = ["ControllerDemand", "Transients", "compiled", "on_grid", "finite_max",
            "predicted_transients"]

@@ -25,10 +25,10 @@ import sympy as sp
 
 from ..errors import Problem as Finding
 from ..errors import ScenarioError
-from ..scenario.expressions import T, state_gradient, state_symbols
+from ..scenario.expressions import T, state_symbols
 
-__all__ = ["Stiffness", "spectral_radius", "choose_substeps", "AUTO_TARGET", "EXPLICIT_LIMIT",
-           "MAX_SUBSTEPS", "RK4_STABILITY"]
+__all__ = ["Stiffness", "spectral_radius", "state_gradient", "choose_substeps", "AUTO_TARGET",
+           "EXPLICIT_LIMIT", "MAX_SUBSTEPS", "RK4_STABILITY"]
 
 #: h rho that ``"auto"`` keeps to (accuracy, not only stability).
 AUTO_TARGET = 0.25
@@ -65,6 +65,21 @@ class Stiffness:
     substeps: int
     step_product: float
     chosen: str
+
+
+def state_gradient(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
+    """d expr / d symbol where it is defined: the DiracDelta of a sign() switch is 0.
+
+    A switch has no linear rate, and NumPy cannot evaluate DiracDelta.
+
+    Examples
+    --------
+    >>> x = state_symbols(1)[0]
+    >>> state_gradient(-2 * sp.sign(x) - 3 * x, x)
+    -3
+    """
+    return sp.diff(expr, symbol).replace(lambda e: isinstance(e, sp.DiracDelta),
+                                         lambda e: sp.S.Zero)
 
 
 def spectral_radius(f: sp.Expr, order: int, yd: np.ndarray, t: np.ndarray,

@@ -26,7 +26,6 @@ import sympy as sp
 from ..errors import ExpressionError
 
 __all__ = [
-    "state_gradient",
     "FUNCTIONS",
     "CONSTANTS",
     "MAX_LENGTH",
@@ -136,21 +135,6 @@ class Expression:
     text: str
     expr: sp.Expr
 
-
-
-def state_gradient(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
-    """d expr / d symbol where it is defined: the DiracDelta of a sign() switch is 0.
-
-    A switch has no linear rate, and NumPy cannot evaluate DiracDelta.
-
-    Examples
-    --------
-    >>> x = state_symbols(1)[0]
-    >>> state_gradient(-2 * sp.sign(x) - 3 * x, x)
-    -3
-    """
-    return sp.diff(expr, symbol).replace(lambda e: isinstance(e, sp.DiracDelta),
-                                         lambda e: sp.S.Zero)
 
 
 def evaluate_on_grid(expr: sp.Expr, t: np.ndarray) -> np.ndarray:
