@@ -46,7 +46,6 @@ nb_merge_streams = True
 # -- API reference --------------------------------------------------------------------
 autosummary_generate = False      # the api_reference directives write the entries
 autodoc_member_order = "bysource"
-autodoc_default_options = {"show-inheritance": True}
 autodoc_typehints = "none"        # numpydoc's Parameters say the types, with shapes
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False

@@ -57,6 +57,8 @@ def toplevel_rst() -> str:
             lines.append(f".. {directive}:: {name}")
             if kind == "class":
                 lines.append("   :members:")
+            if kind == "exception":
+                lines.append("   :show-inheritance:")
             lines.append("")
     return "\n".join(lines)
 
@@ -71,12 +73,29 @@ def module_names(package: str) -> list[str]:
     return sorted(found)
 
 
+def _classes(module: str) -> tuple[list[str], list[str]]:
+    """(exception classes, other classes) among the names of ``module.__all__``."""
+    mod = importlib.import_module(module)
+    kinds = {n: _kind(getattr(mod, n)) for n in getattr(mod, "__all__", [])}
+    return ([n for n, k in kinds.items() if k == "exception"],
+            [n for n, k in kinds.items() if k == "class"])
+
+
 def modules_rst(package: str, names: list[str] | None = None) -> str:
     """reST of one section per module, each an automodule with its members."""
     lines = []
     for name in module_names(package) if names is None else names:
         lines += [f"``{name}``", "-" * (len(name) + 4), "",
-                  f".. automodule:: {name}", "   :members:", ""]
+                  f".. automodule:: {name}", "   :members:"]
+        exceptions, others = _classes(name)
+        if exceptions:  # their bases say what catches them; other classes have none to show
+            lines.append("   :show-inheritance:")
+            if others:
+                lines.append(f"   :exclude-members: {', '.join(others)}")
+        lines.append("")
+        if exceptions:
+            for other in others:
+                lines += [f".. autoclass:: {name}.{other}", "   :members:", ""]
     return "\n".join(lines)
 
 
