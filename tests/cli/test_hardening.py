@@ -103,7 +103,8 @@ def test_read_only_out_fails_before_the_run(tmp_path, monkeypatch, capsys):
 
 def test_prepare_out_dir_leaves_no_probe(tmp_path):
     out = prepare_out_dir(tmp_path / "new" / "out")
-    assert out.is_dir() and list(out.iterdir()) == []
+    # only the lock of the run (smcde's bookkeeping, harmless once the process ends)
+    assert out.is_dir() and [p.name for p in out.iterdir()] == [".smcde.lock"]
     (tmp_path / "f").write_text("")
     with pytest.raises(OutputDirError, match="cannot be created or written to") as info:
         prepare_out_dir(tmp_path / "f" / "x")

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..errors import ScenarioError
+from ..files import output_set
 from ..reports.compensation_report import study_table, write_compensation_study
 from ..reports.outputs import prepare_out_dir
 from ..scenario.controller_schema import LAWS
@@ -62,7 +63,8 @@ def compensation_command(args: argparse.Namespace) -> int:
     study = compare_compensation(scenario, laws=laws, distributions=dists,
                                  samples=args.samples or 0, rng=args.seed,
                                  workers=args.threads, progress=terminal_progress("variants"))
-    written = write_compensation_study(study, out)
+    with output_set(out):  # one set: a signal leaves the old files or the new ones
+        written = write_compensation_study(study, out)
     print(f"{scenario.name}: {len(study.variants)} variants, ranked by {study.criterion} "
           f"(|y - y_d| over t >= t_final / 2; mu = {scenario.reference.mu:g})"
           + (f"; {study.samples} sampled plants each ({', '.join(map(str, dists))}, "

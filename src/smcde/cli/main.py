@@ -22,7 +22,7 @@ from ..errors import DataError, ResumeError, ScenarioError, SmcdeError
 from ..estimation.comparison import compare_optimizers
 from ..estimation.estimate import estimate as smcde_estimate
 from ..estimation.pipeline import resolve_scenario
-from ..files import atomic_write_text
+from ..files import atomic_write_text, output_set
 from ..model.feasibility import feasibility
 from ..reports.outputs import (
     OutputDirError,
@@ -249,8 +249,9 @@ def _estimate(args: argparse.Namespace) -> int:
     out = prepare_out_dir(args.out or default_out(scenario.name, "estimate"),
                           force=args.force)
     result = smcde_estimate(scenario, data=args.data, method=args.method)
-    atomic_write_text(out / "scenario.toml", scenario.to_toml())
-    write_estimation(result, out)
+    with output_set(out):  # one set: a signal leaves the old files or the new ones
+        atomic_write_text(out / "scenario.toml", scenario.to_toml())
+        write_estimation(result, out)
     print(f"method   {result.method} ({result.form})")
     print(f"data     {result.data}")
     for name, value in result.x.items():
@@ -275,8 +276,9 @@ def _compare(args: argparse.Namespace) -> int:
                           force=args.force)
     comparison = compare_optimizers(scenario, repeats=args.repeats,
                                     progress=terminal_progress("seeds"))
-    write_comparison(comparison, out, seed=scenario.estimation.seed)
-    atomic_write_text(out / "scenario.toml", scenario.to_toml())
+    with output_set(out):
+        write_comparison(comparison, out, seed=scenario.estimation.seed)
+        atomic_write_text(out / "scenario.toml", scenario.to_toml())
     print(_comparison_table(comparison))
     print(f"\nwrote {out}/ (fig3_convergence.png, comparison.json)")
     return 0

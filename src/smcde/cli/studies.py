@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import shutil
 from pathlib import Path
 
+from ..engine.checkpoint import remove_partial
 from ..engine.cluster import cluster_client
 from ..engine.resources import batch_bytes, tune_bytes
 from ..errors import ScenarioError
-from ..files import atomic_write_text, atomic_writer
+from ..files import atomic_write_text, atomic_writer, output_set
 from ..reports.outputs import prepare_out_dir, to_json, versions
 from ..reports.study_plots import write_before_after, write_montecarlo_figures
 from ..scenario.load import load_scenario
@@ -63,11 +63,12 @@ def montecarlo_command(args: argparse.Namespace) -> int:
                             workers=args.threads, scheduler=client,
                             progress=terminal_progress("variants"),
                             checkpoint_dir=partial, resume=args.resume)
-    atomic_write_text(out / "scenario.toml", result.batch.scenario.to_toml())
-    result.write_csv(out / "variants.csv")
-    atomic_write_text(out / "summary.json", to_json({**result.summary(),
-                                                     "versions": versions()}))
-    write_montecarlo_figures(result, out)
+    with output_set(out):  # one set: a signal leaves the old files or the new ones
+        atomic_write_text(out / "scenario.toml", result.batch.scenario.to_toml())
+        result.write_csv(out / "variants.csv")
+        atomic_write_text(out / "summary.json", to_json({**result.summary(),
+                                                         "versions": versions()}))
+        write_montecarlo_figures(result, out)
     q = result.quantiles()
     print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
           f"seed {args.seed}")
@@ -95,14 +96,16 @@ def tune_command(args: argparse.Namespace) -> int:
         result = tune(scenario, workers=args.threads, scheduler=client,
                       progress=terminal_progress("generations"), checkpoint_dir=partial,
                       resume=args.resume)
-    atomic_write_text(out / "scenario.toml", scenario.to_toml())
-    atomic_write_text(out / "tuned.toml", result.scenario.to_toml())
-    atomic_write_text(out / "tune.json", to_json({**result.to_dict(), "versions": versions()}))
-    with atomic_writer(out / "tune_history.csv") as handle:
-        handle.write("generation,best_cost\n")
-        for g, value in enumerate(result.history):
-            handle.write(f"{g},{value:.17g}\n")
-    write_before_after(result, out / "before_after.png")
+    with output_set(out):
+        atomic_write_text(out / "scenario.toml", scenario.to_toml())
+        atomic_write_text(out / "tuned.toml", result.scenario.to_toml())
+        atomic_write_text(out / "tune.json", to_json({**result.to_dict(),
+                                                      "versions": versions()}))
+        with atomic_writer(out / "tune_history.csv") as handle:
+            handle.write("generation,best_cost\n")
+            for g, value in enumerate(result.history):
+                handle.write(f"{g},{value:.17g}\n")
+        write_before_after(result, out / "before_after.png")
     print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
           f"{result.nit} generations, {result.nfev} closed-loop runs")
     for name, value in result.x.items():
@@ -116,5 +119,5 @@ def tune_command(args: argparse.Namespace) -> int:
 
 
 def _remove(partial: Path) -> None:
-    """The final outputs hold everything: the partial results can go."""
-    shutil.rmtree(partial, ignore_errors=True)
+    """The final outputs hold everything: the partial results can go (smcde's files only)."""
+    remove_partial(partial)

@@ -67,7 +67,7 @@ class OutputDirError(SmcdeError, FileExistsError):
         super().__init__(f"output folder {path}: {what}")
 
 
-def prepare_out_dir(path: str | Path, *, force: bool = False, lock: bool = False) -> Path:
+def prepare_out_dir(path: str | Path, *, force: bool = False, lock: bool = True) -> Path:
     """Create ``path``; refuse a non-empty existing folder unless ``force``.
 
     The folder is created and a temporary file written to it and removed, so that a
