@@ -32,7 +32,7 @@ from ..model.laws import COMPENSATION_CODES, GAIN_KEYS, LAMBDA_COMPENSATIONS, LA
 from ..model.problem import Problem
 from ..scenario.expressions import state_symbols
 from .kernel import Shared, Variants
-from .program import compile_program
+from .program import CONST, compile_program
 
 __all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "nominal_values", "VECTOR_KEYS",
            "discretize_rows", "one_blas_thread"]
@@ -51,13 +51,16 @@ def shared_inputs(problem: Problem) -> Shared:
         sc = problem.scenario
         program = compile_program(problem.plant.f, state_symbols(problem.order),
                                   problem.plant.parameters)
+        code = program.code
+        constant = code.shape[0] == 1 and code[0, 0] == CONST
         shared = Shared(yd=problem.yd, d_fine=problem.d_fine, ts=problem.sample_time,
                         substeps=problem.substeps, limit=float(sc.simulation.state_limit),
                         code=program.code, consts=program.consts,
                         mu=float(sc.reference.mu),
                         kind=int(SWITCHING_CODES[sc.controller.switching]),
                         law=int(LAW_CODES[sc.controller.law]),
-                        comp=int(COMPENSATION_CODES[sc.controller.compensation]))
+                        comp=int(COMPENSATION_CODES[sc.controller.compensation]),
+                        f_const=float(program.consts[code[0, 1]]) if constant else None)
         _SHARED[problem] = shared
     return shared
 

@@ -9,6 +9,12 @@ logging off. Both accumulate the tracking metrics on the fly (see
 single runs and batches. Compiled functions are cached on disk (``cache=True``):
 a new process loads them instead of compiling.
 
+What is compiled is what a call needs: a single run compiles :func:`run` only (the
+parallel :func:`run_batch` on the first batch), and a constant f (``Shared.f_const``
+a float) compiles a loop without the interpreter of :mod:`smcde.engine.program`, the
+typing of which is a fifth of the first compilation (``f_const`` None compiles the
+loop that runs it; each is compiled once per installation, when first needed).
+
 Per sample k (t_k = k Ts): e, s and v (Eq. 14 or super-twisting,
 :func:`smcde.model.control_law.command`) from x(t_k), lambda(t_k) and the law's and
 compensator's states w, xi; u = sat(v); delta_u = u - v; then ``substeps`` RK4
@@ -27,7 +33,8 @@ The inputs come in two named tuples, built in one place
     accuracy of Section 2; ``kind`` the switching code
     (:data:`smcde.model.control_law.SWITCHING_CODES`); ``law``, ``comp`` the law and
     compensation codes (:data:`smcde.model.laws.LAW_CODES`, ``COMPENSATION_CODES``),
-    fixed for a batch.
+    fixed for a batch; ``f_const`` the value of f when it is a constant (the paper's
+    f = 0), else None.
 ``Variants`` (one row per variant, leading axis B)
     ``x0`` (B, n); ``b``, ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``,
     ``phi_bl`` (boundary layer), ``d_scale`` (multiplies d) (B,); ``c`` (B, n);
@@ -42,15 +49,16 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import overload
 
 from ..model.control_law import command
-from .program import CONST, evaluate
+from .program import evaluate
 
-__all__ = ["Shared", "Variants", "run", "run_batch", "ACCUMULATORS", "SIGNALS"]
+__all__ = ["Shared", "Variants", "run", "run_batch", "f_value", "ACCUMULATORS", "SIGNALS"]
 
 Shared = namedtuple("Shared", ["yd", "d_fine", "ts", "substeps", "limit", "code", "consts",
-                               "mu", "kind", "law", "comp"])
+                               "mu", "kind", "law", "comp", "f_const"])
 Variants = namedtuple("Variants", ["x0", "b", "b_hat", "u_min", "u_max", "eta", "k", "c",
                                    "rows", "phi_m", "gamma", "phi_bl", "d_scale", "p_true",
                                    "p_hat", "k1", "k2", "k_aw", "deadzone", "aux_gain",
@@ -69,6 +77,20 @@ _SUM_SQ, _MAX_ABS, _SUM_SQ_H, _MAX_ABS_H, _COUNT_H, _LAST_OUT, _SAT, _TV, _LAM1,
 #: Rows of the logged signal table ``out_sig`` (shape (7, N)): w is the super-twisting
 #: integral, xi the ``chen-ge-ren`` state (0 when unused).
 SIGNALS = ("e", "s", "v", "u", "delta_u", "w", "xi")
+
+
+def f_value(f_const, code, consts, x, t, params, stack):
+    """f(x, t; params): ``f_const`` when it is a number, else the program run."""
+    return f_const if f_const is not None else evaluate(code, consts, x, t, params, stack)
+
+
+@overload(f_value, inline="always")
+def _f_value(f_const, code, consts, x, t, params, stack):
+    # chosen by type when the loop is compiled: a constant f never types the interpreter
+    if isinstance(f_const, (types.NoneType, types.Omitted)):
+        return lambda f_const, code, consts, x, t, params, stack: \
+            evaluate(code, consts, x, t, params, stack)
+    return lambda f_const, code, consts, x, t, params, stack: f_const
 
 
 @njit(cache=True, error_model="numpy")
@@ -91,21 +113,22 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     law, comp = sh.law, sh.comp
     gain1, gain2, k_aw = va.k1[i], va.k2[i], va.k_aw[i]
     dead, kappa, xi_min = va.deadzone[i], va.aux_gain[i], va.aux_threshold[i]
+    f_const = sh.f_const
     w = 0.0
     xi = 0.0
     count = yd.shape[0]
-    x = x0.copy()
-    lam = np.zeros(n)
-    lam_new = np.zeros(n)
+    # np.empty only: each other array constructor is one more function to compile
+    x, lam, lam_new = np.empty(n), np.empty(n), np.empty(n)
+    for j in range(n):
+        x[j] = x0[j]
+        lam[j] = 0.0
     stack = np.empty(code.shape[0] + 1)
     k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     h = ts / substeps
     half = h / 2
     sixth = h / 6
     t_half = (count - 1) * ts / 2
-    # a constant f (the paper's f = 0) skips the interpreter
-    is_const = code.shape[0] == 1 and code[0, 0] == CONST
-    f_const = consts[code[0, 1]] if is_const else 0.0
+    decay = kappa if comp == 3 else 0.0
     # metrics accumulate in locals and are stored once at the end: writing them into
     # the shared array every sample made parallel threads contend for cache lines
     sum_sq = max_abs = sum_sq_h = max_abs_h = count_h = saturated = tv = lam1_max = 0.0
@@ -116,8 +139,7 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     status = 0
     for kk in range(count):
         tk = kk * ts
-        f_hat = f_const if is_const else evaluate(code, consts, x, tk, p_hat, stack)
-        decay = kappa if comp == 3 else 0.0
+        f_hat = f_value(f_const, code, consts, x, tk, p_hat, stack)
         e0, s, sigma, v = command(law, x, yd, kk, lam, c, rows, eta, k, kind, phi_bl, b_hat,
                                   f_hat, gain1, w, xi, decay)
         u = u_max if v > u_max else (u_min if v < u_min else v)
@@ -136,10 +158,10 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
         err = x[0] - yd[kk, 0]
         a = abs(err)
         sum_sq += err * err
-        max_abs = max(max_abs, a)
+        max_abs = a if a > max_abs else max_abs  # = max(max_abs, a), NaN included
         if tk >= t_half:
             sum_sq_h += err * err
-            max_abs_h = max(max_abs_h, a)
+            max_abs_h = a if a > max_abs_h else max_abs_h
             count_h += 1.0
         if a > mu:
             last_out = kk
@@ -148,7 +170,8 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
         if kk > 0:
             tv += abs(u - u_prev)
         u_prev = u
-        lam1_max = max(lam1_max, abs(lam[0]))
+        a = abs(lam[0])
+        lam1_max = a if a > lam1_max else lam1_max
         samples = kk + 1.0
         if kk == count - 1:
             break
@@ -165,25 +188,25 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
             tj = tk + j * h
             for q in range(n - 1):
                 k1[q] = x[q + 1]
-            fx = f_const if is_const else evaluate(code, consts, x, tj, p_true, stack)
+            fx = f_value(f_const, code, consts, x, tj, p_true, stack)
             k1[n - 1] = fx + bu + d0
             for q in range(n):
                 xs[q] = x[q] + half * k1[q]
             for q in range(n - 1):
                 k2[q] = xs[q + 1]
-            fx = f_const if is_const else evaluate(code, consts, xs, tj + half, p_true, stack)
+            fx = f_value(f_const, code, consts, xs, tj + half, p_true, stack)
             k2[n - 1] = fx + bu + d1
             for q in range(n):
                 xs[q] = x[q] + half * k2[q]
             for q in range(n - 1):
                 k3[q] = xs[q + 1]
-            fx = f_const if is_const else evaluate(code, consts, xs, tj + half, p_true, stack)
+            fx = f_value(f_const, code, consts, xs, tj + half, p_true, stack)
             k3[n - 1] = fx + bu + d1
             for q in range(n):
                 xs[q] = x[q] + h * k3[q]
             for q in range(n - 1):
                 k4[q] = xs[q + 1]
-            fx = f_const if is_const else evaluate(code, consts, xs, tj + h, p_true, stack)
+            fx = f_value(f_const, code, consts, xs, tj + h, p_true, stack)
             k4[n - 1] = fx + bu + d2
             for q in range(n):
                 x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])

@@ -180,9 +180,10 @@ def evaluate(code, consts, x, t, params, stack):
         elif op == MIN:  # NaN propagates, as in NumPy
             top -= 1
             a, b = stack[top], stack[top + 1]
-            stack[top] = a + b if (a != a or b != b) else min(a, b)
+            # min(a, b) as Numba's builtin computes it, without compiling that builtin
+            stack[top] = a + b if (a != a or b != b) else (b if b < a else a)
         elif op == MAX:
             top -= 1
             a, b = stack[top], stack[top + 1]
-            stack[top] = a + b if (a != a or b != b) else max(a, b)
+            stack[top] = a + b if (a != a or b != b) else (b if b > a else a)
     return stack[0]
