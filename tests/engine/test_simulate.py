@@ -197,3 +197,18 @@ def test_property_lambda_zero_when_never_saturated(b, eta, m):
 def test_same_scenario_gives_bit_identical_runs():
     a, b = smcde.simulate(short("paper-motor", 1.0)), smcde.simulate(short("paper-motor", 1.0))
     np.testing.assert_array_equal(a.table(), b.table())
+
+
+def test_trajectory_csv_is_written_in_slices_with_the_same_text(tmp_path, monkeypatch):
+    import io
+
+    from smcde.engine import simulate as module
+
+    r = smcde.simulate(short("third-order", 1.5, controller__law="super-twisting"))
+    monkeypatch.setattr(module, "CSV_ROWS", 333)
+    r.to_csv(tmp_path / "sliced.csv")
+    buffer = io.StringIO()
+    np.savetxt(buffer, r.table(), delimiter=",", fmt="%.12g")
+    header, body = (tmp_path / "sliced.csv").read_text().split("\n", 1)
+    assert header.split(",") == module.csv_columns(3, extra=("w",))
+    assert body == buffer.getvalue()

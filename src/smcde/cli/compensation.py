@@ -5,15 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..engine.resources import batch_bytes, simulation_bytes
 from ..errors import ScenarioError
 from ..files import output_set
 from ..reports.compensation_report import study_table, write_compensation_study
 from ..reports.outputs import prepare_out_dir
-from ..scenario.controller_schema import LAWS
+from ..scenario.controller_schema import COMPENSATIONS, LAWS
 from ..scenario.load import load_scenario
 from ..studies.compensation import compare_compensation
 from ..studies.sampling import check_distinct, parse_vary
-from .options import at_least, default_out
+from .options import at_least, check_run_memory, default_out
 from .progress import terminal_progress
 
 __all__ = ["add_compensation_parser", "compensation_command"]
@@ -58,6 +59,9 @@ def compensation_command(args: argparse.Namespace) -> int:
                             "--vary b=uniform(15,30)")
     dists = [parse_vary(v, source="--vary") for v in args.vary]
     check_distinct(dists, "--vary")
+    variants = sum(len(COMPENSATIONS[law]) for law in (laws or [scenario.controller.law]))
+    check_run_memory(scenario, batch_bytes(scenario, (args.samples or 1) * variants)
+                     if args.samples else simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name, "compensation"),
                           force=args.force)
     study = compare_compensation(scenario, laws=laws, distributions=dists,

@@ -32,6 +32,10 @@ __all__ = ["SimulationResult", "run_problem", "csv_columns", "extra_columns",
            "diverged_message"]
 
 
+#: Rows of ``trajectory.csv`` formatted at a time (bounds the memory of writing it).
+CSV_ROWS = 65536
+
+
 def csv_columns(order: int, *, extra: tuple[str, ...] = ()) -> list[str]:
     """The ``trajectory.csv`` column names for a plant of order n (a promised interface).
 
@@ -165,9 +169,19 @@ class SimulationResult:
     def to_csv(self, path) -> None:
         """Write ``trajectory.csv`` (columns of :func:`csv_columns`) atomically."""
         header = ",".join(csv_columns(self.x.shape[1], extra=extra_columns(self.scenario)))
+        extra = [getattr(self, name) for name in extra_columns(self.scenario)]
         with atomic_writer(path) as handle:
-            np.savetxt(handle, self.table(), delimiter=",", header=header, comments="",
-                       fmt="%.12g")
+            handle.write(header + "\n")
+            # in slices: the whole table at once is a copy of every logged value
+            for start in range(0, len(self.t), CSV_ROWS):
+                rows = slice(start, start + CSV_ROWS)
+                x = self.x[rows]
+                block = np.column_stack([
+                    self.t[rows], x, x[:, 0], self.reference[rows, 0],
+                    x[:, 0] - self.reference[rows, 0], self.e[rows], self.s[rows],
+                    self.v[rows], self.u[rows], self.delta_u[rows], self.lambda_[rows],
+                    *(column[rows] for column in extra)])
+                np.savetxt(handle, block, delimiter=",", fmt="%.12g")
 
 
 def run_problem(problem: Problem) -> SimulationResult:

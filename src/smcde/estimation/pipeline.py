@@ -9,6 +9,7 @@ the resolved :class:`~smcde.model.problem.Problem`, which the engine runs.
 
 from __future__ import annotations
 
+from ..engine.resources import check_memory, simulation_bytes
 from ..errors import EstimationError, ScenarioError
 from ..model.problem import Problem, resolve
 from ..scenario.spec import Scenario
@@ -45,6 +46,7 @@ def resolve_scenario(scenario: Scenario | Problem, *,
             raise ScenarioError("estimation: the problem is already resolved; pass the "
                                 "scenario to use another estimate")
         return scenario
+    check_memory(simulation_bytes(scenario))  # the grid and the run, before either exists
     if scenario.controller.b_hat != "estimate":
         if estimation is not None:
             raise ScenarioError(f"estimation: controller.b_hat = {scenario.controller.b_hat:g} "

@@ -18,6 +18,7 @@ import numpy as np
 from ..engine.batch import BATCH_METRICS, BatchResult, simulate_batch
 from ..engine.checkpoint import Checkpoint
 from ..engine.lock import hold_folder
+from ..engine.resources import batch_bytes, check_memory
 from ..estimation.pipeline import resolve_scenario
 from ..files import atomic_writer
 from ..model.problem import Problem
@@ -136,6 +137,7 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
     """
     if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
         hold_folder(Path(checkpoint_dir).parent)
+    check_memory(batch_bytes(scenario, samples))  # before the samples are drawn
     problem = resolve_scenario(scenario)
     variants = sample_variants(distributions, samples, problem.order,
                                np.random.default_rng(rng))
