@@ -16,6 +16,7 @@ the other problems, naming the key.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -23,14 +24,18 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ExpressionError, Problem, ScenarioError
-from .expressions import evaluate_on_grid
+from .expressions import T, evaluate_on_grid
 from .rules import MAX_STEPS
 from .substitution import substitute
 
-__all__ = ["MAX_POINTS", "check_substitutions", "check_reference", "reference_grid"]
+__all__ = ["MAX_POINTS", "MAX_GRID_SECONDS", "check_substitutions", "check_reference",
+           "reference_grid"]
 
 #: Largest number of grid samples y_d and its derivatives are evaluated on.
 MAX_POINTS = 2000
+#: Longest predicted evaluation of y_d^(0..n) on the whole grid (seconds), scaled from
+#: the time NumPy takes on the MAX_POINTS samples (per-call overhead makes it high).
+MAX_GRID_SECONDS = 120.0
 
 
 def check_substitutions(problems: list[Problem], parsed: Mapping[str, Any],
@@ -58,6 +63,16 @@ def reference_grid(t_final: float, sample_time: float) -> np.ndarray:
     return k * float(sample_time)
 
 
+def _evaluation_time(expr: sp.Expr, t: np.ndarray) -> float:
+    """Seconds NumPy takes to evaluate ``expr`` on ``t`` (compiled beforehand)."""
+    fn = sp.lambdify((T,), expr, modules="numpy")
+    with np.errstate(all="ignore"):
+        fn(t)  # warm: the first call may allocate caches
+        started = time.perf_counter()
+        fn(t)
+    return time.perf_counter() - started
+
+
 def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
                     t_final: float | None, sample_time: float | None) -> None:
     """Append a problem if y_d or one of its derivatives is not finite on the grid.
@@ -73,9 +88,13 @@ def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
         return  # the grid itself is invalid: reported with simulation.t_final
     t = reference_grid(t_final, sample_time)
     n = len(derivatives) - 1
+    samples = int(round(t_final / sample_time)) + 1
+    seconds = 0.0
     for i, expr in enumerate(derivatives):
         try:
             values = evaluate_on_grid(expr, t)
+            if samples > len(t):  # time the evaluation alone (not the compile) to scale it
+                seconds += _evaluation_time(expr, t)
         except (ExpressionError, ValueError) as exc:
             problems.append(Problem("reference.y_d", f"its derivative of order {i} cannot be "
                                     f"evaluated on the time grid ({exc})"))
@@ -90,3 +109,10 @@ def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
                 f"values on [0, t_final = {t_final:g} s] (Assumption 2.1), checked on "
                 f"{len(t)} samples of the grid"))
             return
+    predicted = seconds * samples / len(t)
+    if predicted > MAX_GRID_SECONDS:
+        problems.append(Problem(
+            "reference.y_d", f"evaluating y_d and its {n} derivatives on the "
+            f"{samples} samples of the run would take about {predicted:.0f} s (measured "
+            f"{1e3 * seconds:.3g} ms on {len(t)} samples), more than {MAX_GRID_SECONDS:g} s: "
+            "shorten simulation.t_final, lengthen simulation.sample_time, or simplify y_d"))
