@@ -279,3 +279,17 @@ def test_a_disturbance_undefined_on_the_run_is_refused_naming_it(d):
                                    "simulation": {"t_final": 0.5}})
     with pytest.raises(smcde.ScenarioError, match=r"plant.disturbance = .* not finite at t = "):
         resolve(sc)
+
+
+def test_a_disturbance_too_costly_for_the_stage_grid_is_refused(monkeypatch):
+    import smcde.model.problem as module
+
+    monkeypatch.setattr(module, "MAX_GRID_SECONDS", 1e-3)
+    sc = smcde.scenario_from_dict({
+        "plant": {"order": 1, "b": 1.0, "u_max": 1.0,
+                  "disturbance": "sin(t) + cos(2*t) * exp(-t / 9)"},
+        "reference": {"y_d": "sin(t)"}, "controller": {"eta": 1.0},
+        "simulation": {"t_final": 100.0, "sample_time": 0.001, "substeps": 2}})
+    with pytest.raises(smcde.ScenarioError, match=r"plant.disturbance: evaluating d\(t\) at "
+                       r"the 400001 RK4 stage times of the run would take about"):
+        smcde.resolve(sc)

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from ..errors import ScenarioError
 from ..scenario.schema import MAX_STEPS
 from ..scenario.spec import Scenario
+from ..scenario.value_checks import MAX_GRID_SECONDS, MAX_POINTS, evaluation_time
 from .laws import perturbation_rate, resolve_gains, used_gains
 from .plant import Plant
 from .reference import Reference
@@ -147,6 +148,23 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _check_disturbance_cost(plant: Plant, stages: int, t_final: float) -> None:
+    """Refuse a d(t) whose evaluation at every RK4 stage time would take too long.
+
+    NumPy's time on :data:`~smcde.scenario.value_checks.MAX_POINTS` points, scaled to
+    the stage grid, against :data:`~smcde.scenario.value_checks.MAX_GRID_SECONDS`.
+    """
+    if stages <= MAX_POINTS or plant.disturbance.is_number:
+        return
+    probe = np.linspace(0.0, t_final, MAX_POINTS)
+    predicted = evaluation_time(plant.disturbance, probe) * stages / MAX_POINTS
+    if predicted > MAX_GRID_SECONDS:
+        raise ScenarioError(f"plant.disturbance: evaluating d(t) at the {stages} RK4 stage "
+                            f"times of the run would take about {predicted:.0f} s, more than "
+                            f"{MAX_GRID_SECONDS:g} s: shorten simulation.t_final, lengthen "
+                            "simulation.sample_time, or simplify d")
+
+
 def resolve(scenario: Scenario, *, b_hat: float | None = None,
             params_hat: dict[str, float] | None = None, estimation: Any = None,
             method: str | None = None) -> Problem:
@@ -226,7 +244,9 @@ def resolve(scenario: Scenario, *, b_hat: float | None = None,
                             f"{substeps} RK4 steps (chosen for the stiffness, rho = "
                             f"{radius:.4g} 1/s) exceed {MAX_STEPS:.0e} integration steps")
     h = ts / substeps
-    d_fine = plant.disturbance_on_grid(np.arange(2 * substeps * (count - 1) + 1) * (h / 2))
+    stages = 2 * substeps * (count - 1) + 1
+    _check_disturbance_cost(plant, stages, t[-1])
+    d_fine = plant.disturbance_on_grid(np.arange(stages) * (h / 2))
     bad = np.flatnonzero(~np.isfinite(d_fine))
     if bad.size:
         raise ScenarioError(f"plant.disturbance = {p.disturbance!r} is not finite at "

@@ -29,7 +29,7 @@ from .rules import MAX_STEPS
 from .substitution import substitute
 
 __all__ = ["MAX_POINTS", "MAX_GRID_SECONDS", "check_substitutions", "check_reference",
-           "reference_grid"]
+           "reference_grid", "evaluation_time"]
 
 #: Largest number of grid samples y_d and its derivatives are evaluated on.
 MAX_POINTS = 2000
@@ -63,7 +63,7 @@ def reference_grid(t_final: float, sample_time: float) -> np.ndarray:
     return k * float(sample_time)
 
 
-def _evaluation_time(expr: sp.Expr, t: np.ndarray) -> float:
+def evaluation_time(expr: sp.Expr, t: np.ndarray) -> float:
     """Seconds NumPy takes to evaluate ``expr`` on ``t`` (compiled beforehand)."""
     fn = sp.lambdify((T,), expr, modules="numpy")
     with np.errstate(all="ignore"):
@@ -94,7 +94,7 @@ def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
         try:
             values = evaluate_on_grid(expr, t)
             if samples > len(t):  # time the evaluation alone (not the compile) to scale it
-                seconds += _evaluation_time(expr, t)
+                seconds += evaluation_time(expr, t)
         except (ExpressionError, ValueError) as exc:
             problems.append(Problem("reference.y_d", f"its derivative of order {i} cannot be "
                                     f"evaluated on the time grid ({exc})"))
