@@ -22,6 +22,7 @@ from ..errors import DataError, ResumeError, ScenarioError, SmcdeError
 from ..estimation.comparison import compare_optimizers
 from ..estimation.estimate import estimate as smcde_estimate
 from ..estimation.pipeline import resolve_scenario
+from ..estimation.saved import read_estimate, with_estimate
 from ..files import atomic_write_text, output_set
 from ..model.feasibility import feasibility
 from ..reports.outputs import (
@@ -33,7 +34,7 @@ from ..reports.outputs import (
     write_simulation,
 )
 from ..reports.reproduce import reproduce
-from ..scenario.load import builtin_scenarios, load_scenario
+from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
 from .options import (
@@ -46,6 +47,7 @@ from .options import (
     unexpected,
 )
 from .progress import terminal_progress
+from .simulate import LARGE_CSV, add_scenarios_parser, add_simulate_parser, scenarios_command
 from .studies import Interrupted, montecarlo_command, tune_command
 
 __all__ = ["main"]
@@ -59,12 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    sim = sub.add_parser("simulate", help="run the closed loop of a scenario")
-    sim.add_argument("scenario", help="a scenario TOML file or a built-in name")
-    sim.add_argument("--out", type=Path, default=None,
-                     help="output folder (default: smcde-out/<scenario name>)")
-    sim.add_argument("--force", action="store_true",
-                     help="write into a non-empty output folder")
+    add_simulate_parser(sub)
 
     feas = sub.add_parser("feasibility", help="can the input limit track the reference?")
     feas.add_argument("scenario", help="a scenario TOML file or a built-in name")
@@ -115,7 +112,7 @@ def _parser() -> argparse.ArgumentParser:
         if name not in ("scenarios",):
             add_max_memory(command)
     add_export_parser(sub)  # after: its target subcommand has its own --max-memory
-    sub.add_parser("scenarios", help="list the built-in scenarios")
+    add_scenarios_parser(sub)
     return parser
 
 
@@ -210,18 +207,29 @@ def _terminate_as_interrupt():
 
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if args.estimation is not None:
+        scenario = with_estimate(scenario, read_estimate(args.estimation))
     check_run_memory(scenario, simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
     result = run_problem(resolve_scenario(scenario))
     metrics = compute_metrics(result)
-    write_simulation(result, metrics, out)
+    every = None if args.no_trajectory else args.log_every
+    if every is not None and result.csv_bytes(every) > LARGE_CSV:
+        print(f"warning: trajectory.csv will be about {result.csv_bytes(every) / 2**30:.1f} "
+              f"GiB ({-(-len(result.t) // every)} rows); --log-every K or --no-trajectory "
+              "writes less", file=sys.stderr)
+    write_simulation(result, metrics, out, trajectory_every=every)
     print(_table(scenario.name, metrics))
     if result.estimation is not None:
         est = result.estimation
         print(f"b_hat = {result.b_hat:.10g} estimated by {est.method.upper()} (true b = "
               f"{scenario.plant.b:g}, J = {est.fun:.3g}, {est.nfev} evaluations)")
+    elif args.estimation is not None:
+        print(f"b_hat = {result.b_hat:.10g} from {args.estimation}")
     print(f"\nfeasibility: {metrics.feasibility.verdict}")
-    print(f"\nwrote {out}/ (trajectory.csv, metrics.json, scenario.toml, figures)")
+    csv = "" if every is None else ("trajectory.csv, " if every == 1 else
+                                    f"trajectory.csv (every {every}th sample), ")
+    print(f"\nwrote {out}/ ({csv}metrics.json, scenario.toml, figures)")
     return 0
 
 
@@ -248,7 +256,8 @@ def _estimate(args: argparse.Namespace) -> int:
         check_run_memory(scenario, estimation_bytes(scenario))
     out = prepare_out_dir(args.out or default_out(scenario.name, "estimate"),
                           force=args.force)
-    result = smcde_estimate(scenario, data=args.data, method=args.method)
+    result = smcde_estimate(scenario, data=args.data, method=args.method,
+                            progress=terminal_progress("generations"))
     with output_set(out):  # one set: a signal leaves the old files or the new ones
         atomic_write_text(out / "scenario.toml", scenario.to_toml())
         write_estimation(result, out)
@@ -316,12 +325,6 @@ def _comparison_table(c) -> str:
     return head + "\n" + "\n".join(f"{a:<{width}}  {b:>12}  {d:>12}" for a, b, d in rows)
 
 
-def _scenarios(args: argparse.Namespace) -> int:
-    for name, description in builtin_scenarios().items():
-        print(f"{name:22s} {description}")
-    return 0
-
-
 def _table(name: str, m: Metrics) -> str:
     tta = "never" if m.time_to_accuracy is None else f"{m.time_to_accuracy:.4g} s"
     rows = [
@@ -343,4 +346,4 @@ _COMMANDS = {"simulate": _simulate, "feasibility": _feasibility, "estimate": _es
              "compare": _compare, "reproduce": _reproduce, "montecarlo": montecarlo_command,
              "tune": tune_command, "compensation": compensation_command,
              "export": export_command,
-             "scenarios": _scenarios}
+             "scenarios": scenarios_command}

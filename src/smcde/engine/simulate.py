@@ -166,15 +166,27 @@ class SimulationResult:
                 f"{self.scenario.controller.law}, compensation "
                 f"{self.scenario.controller.compensation})")
 
-    def to_csv(self, path) -> None:
-        """Write ``trajectory.csv`` (columns of :func:`csv_columns`) atomically."""
+    def csv_bytes(self, every: int = 1) -> int:
+        """About how many bytes :meth:`to_csv` writes (each value is at most 19 characters
+        with ``%.12g``; this counts 14, typical of a run)."""
+        columns = len(csv_columns(self.x.shape[1], extra=extra_columns(self.scenario)))
+        return int(-(-len(self.t) // every) * columns * 14)
+
+    def to_csv(self, path, *, every: int = 1) -> None:
+        """Write ``trajectory.csv`` (columns of :func:`csv_columns`) atomically.
+
+        ``every = K`` keeps every K-th sample (t_0, t_K, ...): a smaller file of the same
+        run (the metrics are computed from every sample regardless).
+        """
+        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+            raise ValueError(f"every = {every!r}: expected an integer >= 1")
         header = ",".join(csv_columns(self.x.shape[1], extra=extra_columns(self.scenario)))
         extra = [getattr(self, name) for name in extra_columns(self.scenario)]
         with atomic_writer(path) as handle:
             handle.write(header + "\n")
             # in slices: the whole table at once is a copy of every logged value
-            for start in range(0, len(self.t), CSV_ROWS):
-                rows = slice(start, start + CSV_ROWS)
+            for start in range(0, len(self.t), CSV_ROWS * every):
+                rows = slice(start, start + CSV_ROWS * every, every)
                 x = self.x[rows]
                 block = np.column_stack([
                     self.t[rows], x, x[:, 0], self.reference[rows, 0],

@@ -18,6 +18,7 @@ naming the likely cause; r2 < 0.9 and an estimate at a bound add a
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -152,7 +153,8 @@ class EstimationResult:
 
 def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | OutputErrorData
              | None = None, method: str | None = None,
-             rng: int | np.random.Generator | None = None) -> EstimationResult:
+             rng: int | np.random.Generator | None = None,
+             progress: Callable[[int, int], None] | None = None) -> EstimationResult:
     """Estimate the parameters of ``[estimation.parameters]``.
 
     Parameters
@@ -168,6 +170,8 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
         Randomness of the optimiser; default derived from ``estimation.seed``. The
         experiment always uses ``estimation.seed``, so the data depend on the
         scenario alone.
+    progress : callable, optional
+        ``progress(generation, generations)`` after each generation (DE, PSO).
 
     Returns
     -------
@@ -209,7 +213,7 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
     start = time.perf_counter()
     settings = DESettings(F=spec.F, CR=spec.CR, population=spec.population,
                           generations=spec.generations, tol=spec.tol)
-    run = minimize(crit, settings, method, opt_rng)
+    run = minimize(crit, settings, method, opt_rng, progress=progress)
     elapsed = time.perf_counter() - start
     return _result(scenario, crit, run, method, data, elapsed, logged=logged)
 

@@ -133,11 +133,12 @@ def to_json(data: Any) -> str:
 
 
 def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | Path, *,
-                     figures: bool = True) -> list[Path]:
+                     figures: bool = True, trajectory_every: int | None = 1) -> list[Path]:
     """Write ``scenario.toml``, ``trajectory.csv``, ``metrics.json`` and the figures.
 
     ``figures = False`` leaves out the figures (and the estimation's, which another
-    folder of the same run already holds). The files are written as one set
+    folder of the same run already holds). ``trajectory_every = K`` writes every K-th
+    sample to ``trajectory.csv``; None writes no trajectory. The files are written as one set
     (:func:`smcde.files.output_set`): all of them or, if interrupted, none; files
     smcde wrote into the folder in an earlier run and not written again go.
 
@@ -147,14 +148,15 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
         Every file written.
     """
     with output_set(out_dir) as out:
-        return _write_simulation(result, metrics, out, figures)
+        return _write_simulation(result, metrics, out, figures, trajectory_every)
 
 
 def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
-                      figures: bool) -> list[Path]:
+                      figures: bool, every: int | None) -> list[Path]:
     written = [atomic_write_text(out / "scenario.toml", result.scenario.to_toml())]
-    result.to_csv(out / "trajectory.csv")
-    written.append(out / "trajectory.csv")
+    if every is not None:
+        result.to_csv(out / "trajectory.csv", every=every)
+        written.append(out / "trajectory.csv")
     data = metrics.to_dict()
     controller = result.problem.controller
     data["run"] = {"scenario": result.scenario.name, "source": result.scenario.source,
