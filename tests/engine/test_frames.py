@@ -63,3 +63,15 @@ def test_missing_pandas_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pandas", None)
     with pytest.raises(smcde.SmcdeError, match=r'pip install "smcde\[pandas\]"'):
         require_pandas()
+
+
+def test_notebook_html_of_the_results(scenario):
+    r = smcde.simulate(scenario)
+    html = r._repr_html_()
+    assert html.startswith("<table><caption>SimulationResult: third-order")
+    assert "<th>compensation</th><td>paper</td>" in html
+    study = compare_compensation(scenario)
+    assert "best smc / " in study._repr_html_()
+    mc = montecarlo(scenario, [parse_vary("b=uniform(3,6)")], 3, rng=1)
+    assert "<th>variants</th><td>3</td>" in mc._repr_html_()
+    assert repr(r).startswith("SimulationResult('third-order': n = 3")

@@ -23,7 +23,7 @@ from ..files import atomic_writer
 from ..model.problem import Problem
 from ..model.stiffness import EXPLICIT_LIMIT
 from ..scenario.spec import Scenario
-from .frames import dataframe
+from .frames import dataframe, html_table
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run
 from .resources import check_memory, simulation_bytes
@@ -158,6 +158,15 @@ class SimulationResult:
         columns = csv_columns(self.x.shape[1], extra=extra_columns(self.scenario))
         table = self.table()
         return dataframe({name: table[:, j] for j, name in enumerate(columns)})
+
+    def _repr_html_(self) -> str:
+        c = self.scenario.controller
+        rms = float(np.sqrt(np.mean(self.tracking_error ** 2)))
+        return html_table(f"SimulationResult: {self.scenario.name}", [
+            ("order n", self.x.shape[1]), ("samples", len(self.t)),
+            ("t_final [s]", float(self.t[-1])), ("b_hat", self.b_hat),
+            ("law", c.law), ("compensation", c.compensation),
+            ("rms |y - y_d|", rms)])
 
     def __repr__(self) -> str:
         n, count = self.x.shape[1], len(self.t)

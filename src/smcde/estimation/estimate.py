@@ -130,6 +130,13 @@ class EstimationResult:
         return dataframe({"generation": np.arange(len(self.history)),
                           "best_J": np.asarray(self.history, dtype=float)})
 
+    def _repr_html_(self) -> str:
+        from ..engine.frames import html_table
+
+        return html_table(f"EstimationResult ({self.method}, {self.form})", [
+            *self.x.items(), ("J", self.fun), ("generations", self.nit),
+            ("evaluations", self.nfev), ("success", self.success), ("data", self.data)])
+
     def __repr__(self) -> str:
         values = ", ".join(f"{k} = {v:.6g}" for k, v in self.x.items())
         return (f"EstimationResult({self.method}: {values}; J = {self.fun:.4g}, "

@@ -124,6 +124,14 @@ class CompensationStudy:
         """Variants from best to worst (:func:`rank`)."""
         return rank(self.variants)
 
+    def _repr_html_(self) -> str:
+        from ..engine.frames import html_table
+
+        return html_table(f"CompensationStudy: {self.scenario.name}, best {self.best['law']}"
+                          f" / {self.best['compensation']}",
+                          [(v.label, "diverged" if v.diverged else v.criterion)
+                           for v in self.ranked()])
+
     def to_dataframe(self):
         """One row per variant: law, compensation, diverged, the metrics (and the sampled
         success rate and quantiles as ``sampled_*``), in run order."""

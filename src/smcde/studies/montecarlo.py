@@ -87,6 +87,15 @@ class MonteCarloResult:
             data[name] = np.asarray(b.metrics[name], dtype=float)
         return data
 
+    def _repr_html_(self) -> str:
+        from ..engine.frames import html_table
+
+        return html_table(f"MonteCarloResult: {self.batch.scenario.name}", [
+            ("variants", self.batch.size), ("seed", self.seed),
+            ("vary", ", ".join(map(str, self.distributions))),
+            ("success rate", self.success_rate),
+            ("diverged", int(np.sum(self.batch.metrics["diverged"])))])
+
     def to_dataframe(self):
         """``variants.csv`` as a DataFrame: the varied values, then every metric."""
         from ..engine.frames import dataframe
