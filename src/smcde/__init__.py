@@ -36,9 +36,13 @@ from .export.control_interop import ControlModels, plant_from_control, to_contro
 from .export.stepping import ControllerState, DiscreteController
 from .model.feasibility import FeasibilityReport, feasibility
 from .model.problem import Problem
+from .reports.plots import write_figures
 from .scenario.load import builtin_scenarios, load_scenario
 from .scenario.spec import Scenario, scenario_from_dict
 from .studies.compensation import CompensationStudy, compare_compensation
+from .studies.montecarlo import MonteCarloResult, montecarlo
+from .studies.sampling import parse_vary
+from .studies.tune import TuneResult, tune
 
 __all__ = [
     "BatchResult",
@@ -54,12 +58,14 @@ __all__ = [
     "ExpressionError",
     "FeasibilityReport",
     "Metrics",
+    "MonteCarloResult",
     "Problem",
     "Scenario",
     "ScenarioError",
     "SimulationError",
     "SimulationResult",
     "SmcdeError",
+    "TuneResult",
     "builtin_scenarios",
     "compare_compensation",
     "compare_optimizers",
@@ -68,6 +74,8 @@ __all__ = [
     "export_c",
     "feasibility",
     "load_scenario",
+    "montecarlo",
+    "parse_vary",
     "plant_from_control",
     "resolve",
     "scenario_from_dict",
@@ -75,4 +83,6 @@ __all__ = [
     "simulate_batch",
     "to_control",
     "trajectory_columns",
+    "tune",
+    "write_figures",
 ]
