@@ -160,22 +160,28 @@ FIRST_CALL = """
 import time
 start = time.perf_counter()
 import smcde
+imported = time.perf_counter()
 sc = smcde.load_scenario("paper-motor-feasible").with_values(
     {"controller.b_hat": 23.0, "controller.switching": "sat"})
 smcde.simulate(sc)
-print(time.perf_counter() - start)
+print(imported - start, time.perf_counter() - start)
 """
 
 
 def first_call_times() -> dict[str, float]:
-    """Fresh processes: import + first simulate, with an empty and a warm Numba cache."""
+    """Fresh processes: import + first simulate, with an empty and a warm Numba cache.
+
+    Also the import alone (``*_import``), which is part of every first call.
+    """
     cache = tempfile.mkdtemp(prefix="smcde-numba-cache-")
     env = {**os.environ, "NUMBA_CACHE_DIR": cache}
     out = {}
     for label in ("compile", "cache_load"):
         done = subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, capture_output=True,
                               text=True, check=True)
-        out[label] = float(done.stdout.strip().splitlines()[-1])
+        imported, total = map(float, done.stdout.strip().splitlines()[-1].split())
+        out[label] = total
+        out[f"{label}_import"] = imported
     return out
 
 
@@ -210,9 +216,33 @@ def peak_memory(size: int, t_final: float) -> float:
 
 
 def tune_time() -> float:
+    """``smcde.studies.tune.tune`` in this process (imported, compiled), wall seconds."""
     from smcde.studies.tune import tune
     sc = smcde.load_scenario("paper-motor-feasible")
     return median_time(lambda: tune(sc), 1)
+
+
+def tune_command_time() -> dict[str, float]:
+    """``smcde tune paper-motor-feasible`` as a user runs it (fresh process, cache warm)."""
+    out = Path(tempfile.mkdtemp(prefix="smcde-bench-tune-")) / "out"
+    before = os.times()
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import sys; from smcde.cli import main; "
+                    "sys.exit(main(sys.argv[1:]))", "tune", "paper-motor-feasible",
+                    "--out", str(out)], check=True, capture_output=True)
+    wall = time.perf_counter() - start
+    after = os.times()
+    cpu = (after.children_user - before.children_user) + \
+        (after.children_system - before.children_system)
+    return {"wall_s": wall, "cpu_s": cpu}
+
+
+def load_average() -> float | None:
+    """1-minute load average (other processes on a shared machine slow every timing)."""
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return None
 
 
 def machine() -> dict[str, str]:
@@ -232,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller batches, no tune")
     args = parser.parse_args(argv)
+    load_start = load_average()
     sc = smcde.resolve(scenario())  # parse and resolve once; time the run itself
     smcde.simulate(sc)  # warm-up
     single = median_time(lambda: smcde.simulate(sc), 20)
@@ -246,17 +277,20 @@ def main(argv: list[str] | None = None) -> int:
     memory_size = 20000 if args.quick else 100000
     memory = peak_memory(memory_size, 2.0)
     tuned = None if args.quick else tune_time()
+    command = None if args.quick else tune_command_time()
     results = {
         "machine": machine(), "times_per_run_s": rows, "smcde_vs_c_final_state_diff": agreement,
         "first_call_s": first, "batch": batch, "peak_memory_mb": memory,
         "peak_memory_variants": memory_size, "tune_wall_time_s": tuned,
+        "tune_command": command, "load_average": {"start": load_start, "end": load_average()},
         "targets": {
             "single_run_within_2x_c": single / c_time,
             "first_call_cache_load_under_3s": first["cache_load"],
+            "first_call_compile_under_3s": first["compile"],
             "batch_per_variant_within_1_5x_c": batch["per_variant_1_core"] / c_time,
             "two_cores_at_least_1_7x": batch["speedup_2_cores"],
             "batch_100000_under_2gb_mb": memory,
-            "tune_under_30s": tuned,
+            "tune_command_under_12s": None if command is None else command["wall_s"],
         },
     }
     (HERE / "results.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -266,8 +300,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def render(r: dict) -> str:
     t, c = r["times_per_run_s"], r["times_per_run_s"]["c_reference"]
+    load = r.get("load_average") or {}
     lines = [f"machine: {r['machine']['cpu']}, {r['machine']['cores']} cores, Python "
-             f"{r['machine']['python']}", "",
+             f"{r['machine']['python']}; load average {load.get('start')} at the start, "
+             f"{load.get('end')} at the end", "",
              "| way to run the paper motor loop (20 s, Ts = 1 ms) | time per run | vs C |",
              "|---|---|---|"]
     names = {"c_reference": "hand-written C, gcc -O2", "smcde_single_run": "smcde.simulate",
@@ -290,10 +326,11 @@ def render(r: dict) -> str:
     lines += ["", "| measure | value | target | |", "|---|---|---|---|",
               f"| smcde single run / C | {single:.2f}x | <= 2x | {verdict(single, 2.0)} |",
               f"| first call, fresh process, Numba cache empty (compiles once per "
-              f"installation) | {first['compile']:.2f} s | < 3 s | "
-              f"{verdict(first['compile'], 3.0)} |",
-              f"| first call, fresh process, cache present | {first['cache_load']:.2f} s | "
-              f"< 3 s | {verdict(first['cache_load'], 3.0)} |",
+              f"installation) | {first['compile']:.2f} s (import {first['compile_import']:.2f}"
+              f" s) | < 3 s | {verdict(first['compile'], 3.0)} |",
+              f"| first call, fresh process, cache present | {first['cache_load']:.2f} s "
+              f"(import {first['cache_load_import']:.2f} s) | < 3 s | "
+              f"{verdict(first['cache_load'], 3.0)} |",
               f"| batch per variant, 1 core / C | {per_variant:.2f}x "
               f"({b['per_variant_1_core'] * 1e3:.2f} ms) | <= 1.5x | "
               f"{verdict(per_variant, 1.5)} |",
@@ -301,10 +338,15 @@ def render(r: dict) -> str:
               f"{verdict(b['speedup_2_cores'], 1.7, below=False)} |",
               f"| peak memory, batch of {r['peak_memory_variants']} variants (t_final 2 s) | "
               f"{r['peak_memory_mb']:.0f} MB | < 2048 MB | {verdict(r['peak_memory_mb'], 2048)} |"]
+    command = r.get("tune_command")
+    if command is not None:
+        lines.append(f"| smcde tune paper-motor-feasible (NP = 50, G = 200, 10 050 runs; "
+                     f"fresh process, with its outputs) | {command['wall_s']:.1f} s "
+                     f"({command['cpu_s']:.1f} s CPU) | < 12 s | "
+                     f"{verdict(command['wall_s'], 12.0)} |")
     if r["tune_wall_time_s"] is not None:
-        lines.append(f"| tune paper-motor-feasible, NP = 50, G = 200 | "
-                     f"{r['tune_wall_time_s']:.1f} s | < 30 s | "
-                     f"{verdict(r['tune_wall_time_s'], 30.0)} |")
+        lines.append(f"| tune() of the same, in this process | {r['tune_wall_time_s']:.1f} s "
+                     "| | |")
     lines.append(f"| max difference of final state smcde vs C | "
                  f"{r['smcde_vs_c_final_state_diff']:.1e} | | |")
     return "\n".join(lines)
