@@ -67,14 +67,18 @@ def _worst_cases_figure(result: MonteCarloResult):
 
 def write_before_after(result: TuneResult, path: str | Path) -> Path:
     """Tracking error and control of the nominal plant before and after tuning."""
-    before = run_problem(resolve_scenario(result.original))
-    after = run_problem(resolve_scenario(result.scenario))
+    # the tune's own nominal problem: its estimate b_hat is not estimated again
+    before = run_problem(result.nominal) if result.nominal is not None else \
+        run_problem(resolve_scenario(result.original))
+    after = run_problem(result.tuned_problem())
     fig = new_figure(2)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    step = max(1, len(before.t) // 4000)  # a few thousand points per line are enough
+    floor = 1e-6 * float(result.original.reference.mu)
     for r, label, color in ((before, "before", "C1"), (after, "after", "C0")):
-        ax1.semilogy(r.t, np.maximum(np.abs(r.tracking_error), 1e-16), color=color, lw=0.7,
-                     label=label)
-        ax2.plot(r.t, r.u, color=color, lw=0.5, label=label)
+        ax1.semilogy(r.t[::step], np.maximum(np.abs(r.tracking_error[::step]), floor),
+                     color=color, lw=0.7, label=label)
+        ax2.plot(r.t[::step], r.u[::step], color=color, lw=0.5, label=label)
     ax1.axhline(result.original.reference.mu, color="C3", ls="--", lw=0.8, label="mu")
     ax1.set_ylabel("|y - y_d|")
     ax1.set_title(f"{plain(result.original.name)}: cost {result.initial_cost:.4g} -> "

@@ -16,7 +16,7 @@ DE/rand/1/bin runner as the estimation, with ``[tune]``'s F, CR, NP, G and seed.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,7 @@ from ..errors import ResumeError, ScenarioError
 from ..estimation.criterion import Criterion
 from ..estimation.optimizers import FAILED, DESettings, at_bound, minimize
 from ..estimation.pipeline import resolve_scenario
+from ..model.problem import Problem
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
 from .sampling import parse_vary, sample_variants
@@ -67,6 +68,14 @@ class TuneResult:
     nit: int
     history: NDArray[np.float64]
     message: str
+    nominal: Problem | None = field(default=None, repr=False, compare=False)
+
+    def tuned_problem(self) -> Problem:
+        """The nominal problem with the tuned gains (its estimate b_hat kept, not redone)."""
+        if self.nominal is None:
+            return resolve_scenario(self.scenario)
+        gains = {f"controller.{k}": v for k, v in self.x.items()}
+        return resolve_scenario(self.nominal.scenario.with_values(gains))
 
     def to_dict(self) -> dict:
         """JSON-ready summary (history left to ``tune_history.csv``)."""
@@ -208,7 +217,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
                     "outside, consider widening them")
     return TuneResult(scenario=tuned, original=scenario, x=x, fun=run.fun,
                       initial_cost=initial_cost, nfev=nfev, nit=run.nit,
-                      history=run.history, message=message)
+                      history=run.history, message=message, nominal=nominal)
 
 
 def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
