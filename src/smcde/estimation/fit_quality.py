@@ -38,7 +38,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from ..model.plant import Plant
 from ..model.stiffness import RK4_STABILITY, spectral_radius
@@ -189,6 +188,8 @@ def fit_quality(crit: Criterion, theta: np.ndarray, t: np.ndarray) -> FitQuality
     dof = count - k - (start is not None)
     stderr = _stderr(jacobian(crit, theta), start, ssr, dof)
     with np.errstate(invalid="ignore"):
+        from scipy import stats  # here: importing scipy.stats costs 0.3 s at start-up
+
         half = (stats.t.ppf(0.975, dof) if dof > 0 else np.nan) * stderr
     return FitQuality(t=np.asarray(t, dtype=float), measured=measured, predicted=predicted,
                       rmse=rmse, nrmse=nrmse, r2=r2, stderr=stderr,

@@ -4,15 +4,18 @@ one estimate (measured against model output, residuals, J per generation)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..estimation.comparison import Comparison
 from ..estimation.estimate import EstimationResult
 from .plots import new_figure, save_figure
 
 __all__ = ["figure_estimation", "write_convergence", "write_history", "J_FLOOR", "SIGNALS"]
+
+if TYPE_CHECKING:  # Matplotlib is imported when a figure is drawn
+    from matplotlib.figure import Figure
 
 #: J values below this (J = 0 exactly on clean data) are drawn at this level.
 J_FLOOR = 1e-32

@@ -7,10 +7,9 @@ so no global pyplot state is touched, and saved atomically.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from ..engine.simulate import SimulationResult
 from ..files import atomic_write_with
@@ -28,7 +27,14 @@ FIGURES = {
 }
 
 
+if TYPE_CHECKING:  # Matplotlib is imported when a figure is drawn, not at start-up
+    from matplotlib.figure import Figure
+
+
 def new_figure(rows: int = 1, height: float = 3.6) -> Figure:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(7.5, height * rows), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
