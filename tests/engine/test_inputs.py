@@ -67,7 +67,10 @@ def test_loop_inputs_hold_the_nominal_values(problem):
 
 
 def test_nominal_values_cover_every_batch_key(problem):
-    assert set(nominal_values(problem)) == set(VARIABLE_KEYS)
+    from smcde.engine.variants import batch_keys
+
+    assert set(nominal_values(problem)) == set(batch_keys(problem))
+    assert set(VARIABLE_KEYS) < set(batch_keys(problem))  # and the parameters of f
 
 
 #: batch key -> the fields of Variants it sets, and a value for 2 rows.

@@ -57,7 +57,7 @@ def compensation_command(args: argparse.Namespace) -> int:
     if bool(args.samples) != bool(args.vary):
         raise ScenarioError("--samples and --vary go together: e.g. --samples 200 "
                             "--vary b=uniform(15,30)")
-    dists = [parse_vary(v, source="--vary") for v in args.vary]
+    dists = [parse_vary(v, source="--vary", scenario=scenario) for v in args.vary]
     check_distinct(dists, "--vary")
     variants = sum(len(COMPENSATIONS[law]) for law in (laws or [scenario.controller.law]))
     check_run_memory(scenario, batch_bytes(scenario, (args.samples or 1) * variants)

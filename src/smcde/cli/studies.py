@@ -52,7 +52,7 @@ def montecarlo_command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if not args.vary:
         raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
-    dists = [parse_vary(v, source="--vary") for v in args.vary]
+    dists = [parse_vary(v, source="--vary", scenario=scenario) for v in args.vary]
     check_distinct(dists, "--vary")
     check_run_memory(scenario, batch_bytes(scenario, args.samples))
     out = prepare_out_dir(args.out or default_out(scenario.name, "montecarlo"),

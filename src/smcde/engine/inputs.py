@@ -77,7 +77,20 @@ def nominal_values(problem: Problem) -> dict[str, np.ndarray]:
         "plant.disturbance_scale": np.float64(1.0), "plant.x0": p.x0.astype(float),
         **{f"controller.{name}": np.float64(problem.controller.gains[name])
            for name in GAIN_KEYS},
+        **{f"plant.params.{name}": np.float64(p.values[name]) for name in p.parameters},
+        **{f"controller.params.{name}": np.float64(problem.controller.params[name])
+           for name in p.parameters},
     }
+
+
+def _parameters(problem: Problem, columns: Mapping[str, np.ndarray], size: int,
+                prefix: str, nominal: np.ndarray) -> np.ndarray:
+    """(size, P) parameter vectors: the nominal ones with any ``prefix + name`` column."""
+    out = np.array(np.broadcast_to(nominal, (size, len(nominal))), dtype=float, order="C")
+    for j, name in enumerate(problem.plant.parameters):
+        if prefix + name in columns:
+            out[:, j] = columns[prefix + name]
+    return out
 
 
 def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: int
@@ -96,14 +109,13 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
     rows, phi_m, gamma = discretize_rows(get("controller.m"), problem.sample_time,
                                          active=problem.scenario.controller.compensation
                                          in LAMBDA_COMPENSATIONS)
-    k = len(problem.plant.parameters)
     return Variants(
         x0=get("plant.x0"), b=get("plant.b"), b_hat=get("controller.b_hat"),
         u_min=get("plant.u_min"), u_max=get("plant.u_max"), eta=get("controller.eta"),
         k=get("controller.k"), c=get("controller.c"), rows=rows, phi_m=phi_m, gamma=gamma,
         phi_bl=get("controller.boundary_layer"), d_scale=get("plant.disturbance_scale"),
-        p_true=np.array(np.broadcast_to(problem.p_true, (size, k)), dtype=float, order="C"),
-        p_hat=np.array(np.broadcast_to(problem.p_hat, (size, k)), dtype=float, order="C"),
+        p_true=_parameters(problem, columns, size, "plant.params.", problem.p_true),
+        p_hat=_parameters(problem, columns, size, "controller.params.", problem.p_hat),
         k1=get("controller.k1"), k2=get("controller.k2"), k_aw=get("controller.antiwindup_gain"),
         deadzone=get("controller.deadzone"), aux_gain=get("controller.aux_gain"),
         aux_threshold=get("controller.aux_threshold"))

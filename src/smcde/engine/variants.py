@@ -18,13 +18,15 @@ from numpy.typing import ArrayLike
 from ..errors import ResumeError, ScenarioError
 from ..model.plant import authority
 from ..model.problem import Problem
-from ..scenario.rules import RULES, follows_u_max, suggest
+from ..scenario.rules import RULES, follows_u_max, suggest_then
 from .checkpoint import Checkpoint
 from .inputs import VECTOR_KEYS, shared_inputs, variant_inputs
 from .kernel import ACCUMULATORS, Shared, Variants, run_batch
 from .metrics import summarize
+from .parameters import check_parameter_columns, parameter_keys
 
 __all__ = ["VARIABLE_KEYS", "BATCH_METRICS", "PreparedBatch", "prepare_batch", "run_chunk",
+           "batch_keys",
            "rows_of", "chunk_name", "load_chunk"]
 
 #: Keys a batch can vary; vector keys take (B, n) arrays.
@@ -33,6 +35,12 @@ VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "c
                  "plant.disturbance_scale", "plant.x0", "controller.k1", "controller.k2",
                  "controller.antiwindup_gain", "controller.deadzone", "controller.aux_gain",
                  "controller.aux_threshold")
+
+def batch_keys(problem: Problem) -> tuple[str, ...]:
+    """Every key a batch of ``problem`` can vary: :data:`VARIABLE_KEYS` and its model
+    parameters (``plant.params.NAME``, ``controller.params.NAME``)."""
+    return VARIABLE_KEYS + parameter_keys(problem)
+
 
 #: Metric names of a batch result (the scalar ``metrics.json`` keys, and more).
 BATCH_METRICS = ("rms_tracking_error", "max_abs_tracking_error", "rms_tracking_error_second_half",
@@ -90,6 +98,8 @@ def _column(key: str, values: ArrayLike, size: int | None, n: int) -> np.ndarray
         raise ScenarioError(f"variants[{key!r}]: non-finite values at rows {bad[:5].tolist()}")
     if arr.shape[0] == 0:
         raise ScenarioError(f"variants[{key!r}]: no rows; give at least one variant")
+    if key not in RULES:  # a model parameter: any finite number
+        return arr
     ok, _, expected = RULES[key]
     bad = np.flatnonzero(~ok(arr))
     if bad.size:
@@ -111,12 +121,14 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
         raise ScenarioError("variants: give at least one key, e.g. {'plant.b': [20.0, 23.0]}")
     cols: dict[str, np.ndarray] = {}
     size = None
+    known = batch_keys(problem)
     for key, values in variants.items():
-        if key not in VARIABLE_KEYS:
-            raise ScenarioError(f"variants[{key!r}]: not a batch key{suggest(key, VARIABLE_KEYS)}"
-                                f"; batch keys: {', '.join(VARIABLE_KEYS)}")
+        if key not in known:
+            raise ScenarioError(f"variants[{key!r}]: not a batch key"
+                                + suggest_then(key, known, "batch keys: " + ", ".join(known)))
         cols[key] = _column(key, values, size, problem.order)
         size = len(cols[key])
+    check_parameter_columns(problem, cols)
     plant = problem.plant
     derived = {}
     if "plant.u_max" in cols and "plant.u_min" not in cols and \

@@ -63,22 +63,43 @@ class Distribution:
         return f"{self.key}={self.kind}({self.args[0]:g}, {self.args[1]:g})"
 
 
-def parse_vary(text: str, *, source: str = "vary") -> Distribution:
+def parse_vary(text: str, *, source: str = "vary", scenario=None) -> Distribution:
     """Parse ``KEY=KIND(a, b)``.
+
+    KEY is a batch key (:data:`smcde.engine.variants.VARIABLE_KEYS`), a short name of
+    one (``b``, ``eta``, ...), ``plant.params.NAME`` / ``controller.params.NAME``, or,
+    with ``scenario``, the bare name of one of its ``[plant.params]`` (the true plant's
+    parameter; the controller's f-hat keeps its value).
 
     Raises
     ------
     ScenarioError
         Naming the text and what was expected.
+
+    Examples
+    --------
+    >>> str(parse_vary("b=uniform(15, 30)"))
+    'plant.b=uniform(15, 30)'
+    >>> str(parse_vary("plant.params.beta=normal(0.5, 0.1)"))
+    'plant.params.beta=normal(0.5, 0.1)'
     """
     match = _PATTERN.match(text)
     if not match:
         raise ScenarioError(f"{source} {text!r}: expected KEY=uniform(lo, hi), "
                             "KEY=normal(mean, std) or KEY=loguniform(lo, hi)")
     name, kind, raw_args = match.groups()
-    key = SHORT_NAMES.get(name, name)
-    if key not in VARIABLE_KEYS or key == "controller.c":
-        known = sorted(SHORT_NAMES)
+    params = sorted(scenario.plant.params) if scenario is not None else []
+    if name in params and name not in SHORT_NAMES:
+        key = f"plant.params.{name}"
+    else:
+        key = SHORT_NAMES.get(name, name)
+    model = key.startswith(("plant.params.", "controller.params."))
+    if model and scenario is not None and key.split(".", 2)[2] not in params:
+        raise ScenarioError(f"{source} {text!r}: {key.split('.', 2)[2]!r} is not a parameter "
+                            f"of plant.f" + suggest_then(key.split(".", 2)[2], params,
+                                                         "parameters: " + ", ".join(params)))
+    if not model and (key not in VARIABLE_KEYS or key == "controller.c"):
+        known = sorted(SHORT_NAMES) + params
         raise ScenarioError(f"{source} {text!r}: {name!r} cannot be varied"
                             f"{suggest_then(name, known, 'keys: ' + ', '.join(known))}")
     if kind not in _KINDS:

@@ -172,7 +172,8 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     nominal = resolve_scenario(scenario)
     plants: dict[str, np.ndarray] = {}
     if spec.plants:
-        dists = [parse_vary(f"{k}={v}", source="tune.vary") for k, v in spec.vary.items()]
+        dists = [parse_vary(f"{k}={v}", source="tune.vary", scenario=scenario)
+                 for k, v in spec.vary.items()]
         plants = sample_variants(dists, spec.plants, scenario.plant.order,
                                  np.random.default_rng([spec.seed, 1]))
     count = max(spec.plants, 1)
