@@ -23,11 +23,12 @@ from numpy.typing import ArrayLike
 from ..model.feasibility import FeasibilityReport, feasibility
 from .kernel import ACCUMULATORS
 from .simulate import SimulationResult
+from .step_response import step_metrics
 
 __all__ = ["Metrics", "compute_metrics", "settling", "summarize", "time_to_accuracy"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Metrics:
     """Metrics of one run.
 
@@ -52,6 +53,10 @@ class Metrics:
     max_abs_lambda_1 : float
         Largest |lambda_1|, the size of the compensation.
     feasibility : FeasibilityReport
+    step_response : dict or None
+        When y_d is constant from some time on: ``start``, ``target``, ``overshoot``
+        (%), ``rise_time`` (10-90 %) and ``settling_time`` (to mu), seconds
+        (:mod:`smcde.engine.step_response`); None otherwise.
     """
 
     rms_tracking_error: float
@@ -65,10 +70,25 @@ class Metrics:
     control_total_variation: float
     max_abs_lambda_1: float
     feasibility: FeasibilityReport
+    step_response: dict | None = None
 
     def to_dict(self) -> dict:
-        """JSON-ready mapping with the promised ``metrics.json`` keys."""
-        return asdict(self)
+        """JSON-ready mapping with the promised ``metrics.json`` keys
+        (``step_response`` only when the reference has a step)."""
+        out = asdict(self)
+        if out["step_response"] is None:
+            del out["step_response"]
+        return out
+
+    def __repr__(self) -> str:
+        tta = "never" if self.time_to_accuracy is None else f"{self.time_to_accuracy:.4g} s"
+        step = "" if self.step_response is None else (
+            f", overshoot {self.step_response['overshoot']:.3g} %")
+        return (f"Metrics(rms |y - y_d| {self.rms_tracking_error:.4g}, max "
+                f"{self.max_abs_tracking_error:.4g}, max in the 2nd half "
+                f"{self.max_abs_tracking_error_second_half:.4g}, time to mu = {self.mu:g}: "
+                f"{tta}, saturated {100 * self.saturated_fraction:.1f} %{step}, "
+                f"{self.feasibility.classification})")
 
 
 def settling(last_outside: ArrayLike, samples: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -196,4 +216,5 @@ def compute_metrics(result: SimulationResult) -> Metrics:
         control_total_variation=float(m["control_total_variation"][0]),
         max_abs_lambda_1=float(m["max_abs_lambda_1"][0]),
         feasibility=feasibility(problem),
+        step_response=step_metrics(result.t, result.y, result.y_d, mu),
     )
