@@ -91,8 +91,13 @@ def figure_estimation(result: EstimationResult) -> Figure:
     ax = axes[-1]
     history = np.asarray(result.history, dtype=float)
     finite = np.isfinite(history)
-    ax.semilogy(np.arange(len(history))[finite], np.maximum(history[finite], J_FLOOR),
-                marker="." if len(history) < 3 else None, lw=1.0)
+    if len(history) < 3:  # least squares: one solve, no generations to plot
+        ax.axis("off")
+        ax.text(0.5, 0.5, f"{result.method.upper()}: one solve, J = {result.fun:.4g} "
+                f"({result.nfev} evaluations); no generations to plot",
+                ha="center", va="center", transform=ax.transAxes, fontsize=9)
+        return fig
+    ax.semilogy(np.arange(len(history))[finite], np.maximum(history[finite], J_FLOOR), lw=1.0)
     ax.set_xlabel("generation")
     ax.set_ylabel(f"best J; 0 at {J_FLOOR:g}")
     ax.set_title(("(c) " if with_fit else "") + "best J (Eq. 10) per generation"
