@@ -52,6 +52,7 @@ import numpy as np
 from numba import njit, prange, types
 from numba.extending import overload
 
+from ..model.compensation_step import advance
 from ..model.control_law import command
 from .program import evaluate
 
@@ -210,27 +211,9 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
             k4[n - 1] = fx + bu + d2
             for q in range(n):
                 x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-        drive = b_hat * du
-        if comp == 2:  # deadzone: only the deficit beyond the threshold drives Eq. 11
-            excess = abs(du) - dead
-            drive = b_hat * (excess if du > 0 else -excess) if excess > 0 else 0.0
-        for r in range(n):
-            total = 0.0
-            for j in range(n):
-                total += phi_m[r, j] * lam[j]
-            lam_new[r] = total + gamma[r] * drive
-        for r in range(n):
-            lam[r] = lam_new[r]
-        if comp == 3:  # chen-ge-ren, semi-implicit: the decay terms at the new xi
-            dv = b_hat * du
-            rho = (abs(sigma * dv) + 0.5 * dv * dv) / (xi * xi) if abs(xi) >= xi_min else 0.0
-            xi = (xi + ts * dv) / (1.0 + ts * (kappa + rho))
-        if law == 1:
-            step = -ts * gain2 * (1.0 if sigma > 0 else (-1.0 if sigma < 0 else 0.0))
-            if comp == 5 and ((v > u_max and b_hat * step > 0) or
-                              (v < u_min and b_hat * step < 0)):
-                step = 0.0  # clamping: do not integrate further into the limit
-            w += step + ts * k_aw * b_hat * du
+        # Eq. 11 and the law's and compensator's states: the one state update (inlined)
+        xi, w = advance(law, comp, lam, lam_new, phi_m, gamma, b_hat, du, dead, ts, kappa,
+                        xi_min, sigma, xi, w, gain2, k_aw, v, u_min, u_max)
         for r in range(n):
             if not abs(x[r]) <= limit:
                 status = 1

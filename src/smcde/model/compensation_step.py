@@ -2,8 +2,8 @@
 
 The rules of :mod:`smcde.model.laws`, in one compiled function that the stepping
 controller (:class:`smcde.export.stepping.DiscreteController`) calls after each
-sample; the closed-loop kernel performs the same operations in the same order
-(tested bit for bit: a replay of a logged run reproduces every state).
+sample, and the closed-loop kernel inlines (one implementation; a replay of a logged
+run reproduces every state, tested).
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ def saturate(v, u_min, u_max):
     return u_max if v > u_max else (u_min if v < u_min else v)
 
 
-@njit(cache=True, error_model="numpy")
+# inlined into the closed loop (Numba IR), like the control law: no call at every sample
+@njit(cache=True, error_model="numpy", inline="always")
 def advance(law, comp, lam, lam_new, phi_m, gamma, b_hat, du, dead, ts, kappa, xi_min, sigma,
             xi, w, gain2, k_aw, v, u_min, u_max):
     """lambda <- Phi lambda + Gamma drive (Eq. 11, in place), and the new xi and w.
