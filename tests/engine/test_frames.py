@@ -75,3 +75,13 @@ def test_notebook_html_of_the_results(scenario):
     mc = montecarlo(scenario, [parse_vary("b=uniform(3,6)")], 3, rng=1)
     assert "<th>variants</th><td>3</td>" in mc._repr_html_()
     assert repr(r).startswith("SimulationResult('third-order': n = 3")
+
+
+def test_batch_frame_and_repr(scenario):
+    batch = smcde.simulate_batch(smcde.resolve(scenario), {
+        "plant.b": [4.0, 5.0], "plant.x0": [[0.1, 0.0, 0.0], [0.2, 0.0, 0.0]]})
+    frame = batch.to_dataframe()
+    assert list(frame.columns[:4]) == ["plant.b", "plant.x0_1", "plant.x0_2", "plant.x0_3"]
+    np.testing.assert_array_equal(frame["rms_tracking_error"].to_numpy(),
+                                  batch.metrics["rms_tracking_error"])
+    assert repr(batch).startswith("BatchResult('third-order': 2 variants of plant.b, plant.x0")

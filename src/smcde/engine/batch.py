@@ -41,7 +41,7 @@ from .variants import (
 __all__ = ["BatchResult", "simulate_batch", "BATCH_METRICS"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class BatchResult:
     """Metrics of B variants of a problem.
 
@@ -75,6 +75,28 @@ class BatchResult:
     def size(self) -> int:
         """B."""
         return len(self.metrics["success"])
+
+    def to_dataframe(self):
+        """One row per variant: the varied values (a column per component of a vector
+        key, ``KEY_i``), then every metric of :data:`BATCH_METRICS`."""
+        from .frames import dataframe
+
+        data: dict[str, np.ndarray] = {}
+        for key, values in self.variants.items():
+            if values.ndim == 2:
+                for j in range(values.shape[1]):
+                    data[f"{key}_{j + 1}"] = values[:, j]
+            else:
+                data[key] = values
+        for name in BATCH_METRICS:
+            data[name] = np.asarray(self.metrics[name])
+        return dataframe(data)
+
+    def __repr__(self) -> str:
+        keys = ", ".join(self.variants)
+        return (f"BatchResult({self.scenario.name!r}: {self.size} variants of {keys}; "
+                f"success {100 * float(np.mean(self.metrics['success'])):.1f} %, diverged "
+                f"{int(np.sum(self.metrics['diverged']))})")
 
     def scenario_of(self, index: int) -> Scenario:
         """The scenario of one variant, to re-run it with :func:`smcde.simulate`.
