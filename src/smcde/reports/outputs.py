@@ -166,6 +166,10 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
                    "disturbance_bound": result.problem.disturbance_bound,
                    "substeps": result.problem.substeps,
                    "spectral_radius": result.problem.stiffness.spectral_radius,
+                   "names": {"states": [result.scenario.names.state(i)
+                                        for i in range(result.problem.order)],
+                             "input": result.scenario.names.input_label,
+                             "time": result.scenario.names.time_label},
                    "versions": versions()}
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     if figures:
