@@ -324,3 +324,17 @@ def test_band_bound_against_a_measured_run(name, sample_time):
     assert 0.5 < s_ratio < 1.1 and 0.2 < e_ratio < 1.1, (s_ratio, e_ratio)
     assert rep.manifold_control_min <= np.min(r.v[half])
     assert np.max(r.v[half]) <= rep.manifold_control_max
+
+
+def test_a_saturating_transient_names_the_limit_it_leaves():
+    import smcde
+
+    base = {"plant": {"order": 2, "b": 1.0, "u_max": 5.0, "u_min": -2.0},
+            "reference": {"y_d": "sin(t)"},
+            "controller": {"eta": 0.5, "switching": "tanh"}, "simulation": {"t_final": 10.0}}
+    up = smcde.feasibility(smcde.scenario_from_dict(
+        {**base, "plant": {**base["plant"], "x0": [2.0, 0.0]}}))
+    assert up.transient_saturation_side == "u_max" and "above u_max = 5 from t" in up.verdict
+    down = smcde.feasibility(smcde.scenario_from_dict(
+        {**base, "plant": {**base["plant"], "x0": [-2.0, 3.0]}}))
+    assert down.transient_saturation_side == "u_min" and "below u_min = -2 from t" in down.verdict

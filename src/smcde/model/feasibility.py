@@ -174,6 +174,7 @@ class FeasibilityReport:
     sample_time_fits: bool
     classification: str
     law: str = "smc"
+    transient_saturation_side: str | None = None
     super_twisting_rate_bound: float = math.nan
     super_twisting_gain_condition: bool = False
 
@@ -262,10 +263,12 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
     sw0 = float(switching_values(ctrl.switching, s0, ctrl.boundary_layer))
     v0 = (-lower0 + yd[0, n] - f0 - ctrl.eta * sw0 - ctrl.k * s0) / b_hat
     target = max(2.0 * s_band, mu / (2.0 * filt.l1[0]))
-    reach, peak, first_out, settle = math.inf, abs(v0), math.inf, math.inf
+    reach, peak, first_out, settle, side = math.inf, abs(v0), math.inf, math.inf, None
     if law is not None and math.isfinite(v0):
-        reach, peak, first_out, settle = predicted_transients(problem, law, s0, e0, delta,
-                                                              target, e_band)
+        reach, peak, first_out, settle, side = predicted_transients(problem, law, s0, e0,
+                                                                    delta, target, e_band)
+    if not lo <= v0 <= hi:
+        side = "u_max" if v0 > hi else "u_min"
     starts_outside = not lo <= v0 <= hi
     saturates = bool(starts_outside or first_out < math.inf)
     r = dict(
@@ -316,6 +319,7 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
         band_error_bound=e_band,
         sample_time_fits=bool(e_band <= mu),
         classification="",
+        transient_saturation_side=side if saturates else None,
     )
     if ctrl.law == "super-twisting":  # its own conditions (model/feasibility_st.py)
         r.update(super_twisting_fields(problem, ff_m, delta,

@@ -104,12 +104,15 @@ class Transients(NamedTuple):
     time_to_accuracy : float
         Last time |e| > mu - band bound, plus one grid step, over both (inf: not
         within the horizon, or the band alone exceeds mu).
+    side : str or None
+        Which limit v leaves first: ``"u_max"`` (above) or ``"u_min"`` (below).
     """
 
     reaching_time: float
     peak_control: float
     first_outside: float
     time_to_accuracy: float
+    side: str | None = None
 
 
 def predicted_transients(problem: Problem, law: ControllerDemand, s0: float, e0: np.ndarray,
@@ -142,6 +145,7 @@ def predicted_transients(problem: Problem, law: ControllerDemand, s0: float, e0:
     lo, hi = problem.plant.u_min, problem.plant.u_max
     level = mu - e_band
     peak, first_out, settle = 0.0, math.inf, (0.0 if level > 0 else math.inf)
+    side = None
     for times, levels, t_reach in profiles:
         tail = 0.0 if math.isfinite(t_reach) else levels[-1]
         s = np.sign(s0) * np.where(grid <= times[-1], np.interp(grid, times, levels), tail)
@@ -154,11 +158,12 @@ def predicted_transients(problem: Problem, law: ControllerDemand, s0: float, e0:
         v_lo, v_hi = np.where(reaching, exact, v_lo), np.where(reaching, exact, v_hi)
         peak = max(peak, finite_max(np.maximum(np.abs(v_lo), np.abs(v_hi))))
         outside = np.flatnonzero((v_hi > hi) | (v_lo < lo))
-        if outside.size:
-            first_out = min(first_out, float(grid[outside[0]]))
+        if outside.size and float(grid[outside[0]]) < first_out:
+            first_out = float(grid[outside[0]])
+            side = "u_max" if v_hi[outside[0]] > hi else "u_min"
         late = np.flatnonzero(~(np.abs(out[:, 0]) <= level))
         if late.size and late[-1] == count - 1:
             settle = math.inf
         elif late.size:
             settle = max(settle, float(grid[late[-1] + 1]))
-    return Transients(reach, peak, first_out, settle)
+    return Transients(reach, peak, first_out, settle, side)

@@ -74,7 +74,8 @@ def _manifold(r: dict, limits: str, b_hat: float, eta: float) -> tuple[bool, str
                    "saturates even while sliding, and lambda is driven by it.")
 
 
-def _transient(r: dict, limits: str, n: int) -> tuple[list[str], list[str], list[str]]:
+def _transient(r: dict, limits: str, n: int, lo: float, hi: float
+               ) -> tuple[list[str], list[str], list[str]]:
     start = (f"At t = 0 (s(0) = {r['initial_sliding_variable']:.4g}) the law asks for "
              f"v = {r['initial_control']:.4g}")
     if math.isfinite(r["quasi_sliding_band"]):
@@ -88,7 +89,10 @@ def _transient(r: dict, limits: str, n: int) -> tuple[list[str], list[str], list
                     "n >= 3; the predicted transient stays inside the limits.")
     if not r["transient_saturates"]:
         return [], [f"{start}, inside {limits}, so lambda stays at 0."], info
-    start += f", outside {limits} from t = {r['transient_saturation_time']:.3g} s"
+    side = r.get("transient_saturation_side")
+    where = {"u_max": f"above u_max = {hi:g}", "u_min": f"below u_min = {lo:g}"}.get(
+        side, f"outside {limits}")
+    start += f", {where} from t = {r['transient_saturation_time']:.3g} s"
     if not r["compensator"]:
         return [f"{start}; without the compensator the saturated input adds b_hat delta_u "
                 "to s', so Theorem 3.1's reaching condition is not guaranteed while it "
@@ -196,7 +200,7 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
         found.append(_manifold(r, limits, b_hat, ctrl.eta))
     for ok, sentence in found:
         (hold if ok else fail).append(sentence)
-    bad, good, notes = _transient(r, limits, n)
+    bad, good, notes = _transient(r, limits, n, lo, hi)
     fail, hold, info = fail + bad, hold + good, info + notes
     if bounded:
         for ok, sentence in (_reaching(r, t_final, target, mu),
