@@ -98,8 +98,8 @@ def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: f
 
     Notes
     -----
-    k1 = 1.5 sqrt(L), k2 = 1.1 L (Levant 2003, Int. J. Control 76, the gains quoted by
-    Moreno & Osorio 2012 for |perturbation'| <= L), with L = max(max |d'|, D): the
+    k1 = 1.5 sqrt(L), k2 = 1.1 L for |perturbation'| <= L (the choice of Levant 1998,
+    Automatica 34, and 2003, Int. J. Control 76), with L = max(max |d'|, D): the
     super-twisting integral w absorbs d, so k2 must dominate d'; D enters so that a
     slow disturbance still leaves gains that cover a model error of its size; when both
     are 0, L = 1. k_aw = 1 / Ts for back-calculation (the conditioning technique of
