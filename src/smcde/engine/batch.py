@@ -76,11 +76,9 @@ class BatchResult:
         """B."""
         return len(self.metrics["success"])
 
-    def to_dataframe(self):
-        """One row per variant: the varied values (a column per component of a vector
-        key, ``KEY_i``), then every metric of :data:`BATCH_METRICS`."""
-        from .frames import dataframe
-
+    def columns(self) -> dict[str, np.ndarray]:
+        """The varied values (a column per component of a vector key, ``KEY_i``), then
+        every metric of :data:`BATCH_METRICS`, one row per variant."""
         data: dict[str, np.ndarray] = {}
         for key, values in self.variants.items():
             if values.ndim == 2:
@@ -90,7 +88,13 @@ class BatchResult:
                 data[key] = values
         for name in BATCH_METRICS:
             data[name] = np.asarray(self.metrics[name])
-        return dataframe(data)
+        return data
+
+    def to_dataframe(self):
+        """:meth:`columns` as a DataFrame."""
+        from .frames import dataframe
+
+        return dataframe(self.columns())
 
     def __repr__(self) -> str:
         keys = ", ".join(self.variants)

@@ -75,17 +75,11 @@ class MonteCarloResult:
                 "quantiles": self.quantiles()}
 
     def _columns(self) -> dict[str, np.ndarray]:
-        b = self.batch
-        data = {"variant": np.arange(b.size)}
-        for key, values in b.variants.items():
-            if values.ndim == 2:
-                for j in range(values.shape[1]):
-                    data[f"{key}_{j + 1}"] = values[:, j]
-            else:
-                data[key] = values
-        for name in BATCH_METRICS:
-            data[name] = np.asarray(b.metrics[name], dtype=float)
-        return data
+        """``variants.csv``'s columns: the variant number, then the batch's columns."""
+        columns = {"variant": np.arange(self.batch.size)}
+        for name, values in self.batch.columns().items():
+            columns[name] = np.asarray(values, dtype=float)
+        return columns
 
     def _repr_html_(self) -> str:
         from ..engine.frames import html_table
