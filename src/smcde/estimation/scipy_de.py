@@ -32,9 +32,12 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
+
+if TYPE_CHECKING:  # scipy.optimize is imported when a solver is made (0.2 s at start-up)
+    from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
 __all__ = ["SOLVER_ATTRIBUTES", "best", "get_state", "make_solver", "set_state", "step"]
 
@@ -72,6 +75,8 @@ def make_solver(objective: Callable[[np.ndarray], np.ndarray],
     """
     def columns_objective(columns: np.ndarray) -> np.ndarray:
         return objective(np.atleast_2d(columns.T))  # SciPy passes shape (k, S)
+
+    from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
     return DifferentialEvolutionSolver(
         columns_objective, list(bounds), strategy="rand1bin", maxiter=generations,

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import optimize
 
 from ..engine.metrics import Metrics, compute_metrics
 from ..engine.simulate import SimulationResult, run_problem
@@ -111,6 +110,8 @@ def harder_scenario() -> Scenario:
         "controller.b_hat": "estimate",
         "estimation.parameters": {"b": [1.0, 300.0], "tau": [0.005, 0.5]},
         "estimation.noise": 1.0})
+    from scipy import optimize  # here: scipy.optimize costs 0.2 s of every start-up
+
     data = run_experiment(sc, streams(sc.estimation.seed)[0])
     crit = build_criterion(sc, data)
     found = optimize.minimize(lambda p: float(crit.evaluate(p[None, :])[0]), [133.0, 0.04],
