@@ -47,7 +47,13 @@ from .options import (
     unexpected,
 )
 from .progress import terminal_progress
-from .simulate import LARGE_CSV, add_scenarios_parser, add_simulate_parser, scenarios_command
+from .simulate import (
+    LARGE_CSV,
+    LONG_RUN,
+    add_scenarios_parser,
+    add_simulate_parser,
+    scenarios_command,
+)
 from .studies import Interrupted, montecarlo_command, tune_command
 
 __all__ = ["main"]
@@ -211,7 +217,12 @@ def _simulate(args: argparse.Namespace) -> int:
         scenario = with_estimate(scenario, read_estimate(args.estimation))
     check_run_memory(scenario, simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
-    result = run_problem(resolve_scenario(scenario))
+    problem = resolve_scenario(scenario)
+    steps = (len(problem.t) - 1) * problem.substeps
+    if steps > LONG_RUN and sys.stderr.isatty():  # one compiled call: no bar, a line first
+        print(f"simulating {len(problem.t)} samples x {problem.substeps} RK4 steps ...",
+              file=sys.stderr, flush=True)
+    result = run_problem(problem)
     metrics = compute_metrics(result)
     every = None if args.no_trajectory else args.log_every
     if every is not None and result.csv_bytes(every) > LARGE_CSV:

@@ -10,10 +10,13 @@ from ..errors import ScenarioError
 from ..scenario.load import builtin_scenarios, builtin_text
 from .options import at_least
 
-__all__ = ["add_simulate_parser", "add_scenarios_parser", "scenarios_command", "LARGE_CSV"]
+__all__ = ["add_simulate_parser", "add_scenarios_parser", "scenarios_command", "LARGE_CSV",
+           "LONG_RUN"]
 
 #: trajectory.csv above this many bytes is announced with its size before it is written.
 LARGE_CSV = 1 << 30
+#: RK4 steps above which ``simulate`` announces the run on a terminal (a few seconds).
+LONG_RUN = 5_000_000
 
 
 def add_simulate_parser(sub) -> None:
