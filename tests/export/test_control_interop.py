@@ -118,11 +118,9 @@ def test_times_off_the_sample_grid_are_refused():
 
 def test_motor_transfer_function_becomes_a_scenario_plant():
     # the paper's reference motor, 133 / (s^2 + 25 s)
-    d = plant_from_control(control.tf([133], [1, 25, 0]), u_max=0.43,
-                           reference={"y_d": "sin(t)"}, controller={"eta": 1.0},
-                           simulation={"t_final": 0.2},
-                           plant={"x0": [0.0, 0.0]})
-    plant = d["plant"]
+    plant = plant_from_control(control.tf([133], [1, 25, 0]), u_max=0.43, x0=[0.0, 0.0])
+    d = {"plant": plant, "reference": {"y_d": "sin(t)"}, "controller": {"eta": 1.0},
+         "simulation": {"t_final": 0.2}}
     assert plant["order"] == 2 and plant["b"] == 133.0 and "u_min" not in plant
     x1, x2 = state_symbols(2)
     f = parse_expression(plant["f"], key="plant.f", order=2).expr
@@ -132,14 +130,15 @@ def test_motor_transfer_function_becomes_a_scenario_plant():
 
 
 def test_leading_coefficient_is_normalised_and_state_space_is_converted():
-    d = plant_from_control(control.tf([6.0], [2.0, 3.0, 4.0, 1.0]), u_max=1.0, u_min=-2.0)
+    d = {"plant": plant_from_control(control.tf([6.0], [2.0, 3.0, 4.0, 1.0]), u_max=1.0,
+                                     u_min=-2.0)}
     x1, x2, x3 = state_symbols(3)
     f = parse_expression(d["plant"]["f"], key="plant.f", order=3).expr
     assert sp.simplify(f - (-(0.5 * x1 + 2 * x2 + 1.5 * x3))) == 0
     assert (d["plant"]["b"], d["plant"]["u_min"]) == (3.0, -2.0)
     # x1' = x2, x2' = -25 x2 + 133 u as state space: the same plant
     ss = control.ss([[0, 1], [0, -25]], [[0], [133]], [[1, 0]], 0)
-    assert plant_from_control(ss, u_max=1.0)["plant"]["b"] == 133.0
+    assert plant_from_control(ss, u_max=1.0)["b"] == 133.0
 
 
 @pytest.mark.parametrize(("sys", "match"), [
@@ -160,11 +159,20 @@ def test_systems_that_are_not_eq_1_are_refused_with_the_reason(sys, match):
 
 
 def test_plant_keys_derived_from_sys_cannot_be_overridden():
-    with pytest.raises(smcde.ScenarioError, match="sets b, which come from sys"):
-        plant_from_control(control.tf([1], [1, 1]), u_max=1.0, plant={"b": 2.0})
+    with pytest.raises(smcde.ScenarioError, match="b come from sys"):
+        plant_from_control(control.tf([1], [1, 1]), u_max=1.0, b=2.0)
 
 
 def test_missing_python_control_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "control", None)  # import control now fails
     with pytest.raises(smcde.SmcdeError, match=r'pip install "smcde\[control\]"'):
         to_control(_short("paper-motor-feasible", 0.01))
+
+
+def test_the_models_unpack_as_controller_plant_closed_loop():
+    import smcde
+
+    models = smcde.to_control(smcde.load_scenario("liu-motor").with_values(
+        {"simulation.t_final": 0.01}))
+    controller, plant, loop = models
+    assert (controller, plant, loop) == (models.controller, models.plant, models.closed_loop)

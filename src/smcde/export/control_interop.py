@@ -84,6 +84,10 @@ class ControlModels:
     u_name: str
     controller_states: tuple[str, ...]
 
+    def __iter__(self):
+        """``controller, plant, closed_loop = smcde.to_control(...)`` also works."""
+        return iter((self.controller, self.plant, self.closed_loop))
+
 
 def _sample_index(t: float, ts: float, system: str) -> int:
     k = round(float(t) / ts)
@@ -244,7 +248,7 @@ def _coefficients(control, sys) -> tuple[np.ndarray, np.ndarray, bool]:
 
 
 def plant_from_control(sys, *, u_max: float, u_min: float | None = None,
-                       **scenario_keys) -> dict:
+                       **plant_keys) -> dict:
     """The plant of a scenario from a SISO transfer function without finite zeros.
 
     G(s) = b0 / (s^n + a_{n-1} s^{n-1} + ... + a_0) is Eq. 1 with y = x1:
@@ -260,31 +264,31 @@ def plant_from_control(sys, *, u_max: float, u_min: float | None = None,
     u_max, u_min : float
         The input limits (``plant.u_max``, ``plant.u_min``; u_min defaults to
         -u_max in the scenario).
-    **scenario_keys
-        Further tables of the scenario (``reference``, ``controller``,
-        ``simulation``, ``name``, ...); a ``plant`` table adds keys such as ``x0``
-        or ``disturbance`` but may not set order, f, b or the limits.
+    **plant_keys
+        Further keys of the plant table (``x0``, ``disturbance``,
+        ``disturbance_bound``, ...); not order, f or b, which come from sys.
 
     Returns
     -------
     dict
-        The scenario mapping for :func:`smcde.scenario_from_dict` (not yet validated).
+        The ``[plant]`` table of a scenario (not yet validated): put it under ``"plant"``
+        of the mapping given to :func:`smcde.scenario_from_dict`.
 
     Raises
     ------
     ScenarioError
         sys is not a SISO continuous-time transfer function / state-space system,
-        has finite zeros, is improper, has a zero numerator or no dynamics; or a
-        ``plant`` table repeats a key derived from sys.
+        has finite zeros, is improper, has a zero numerator or no dynamics; or
+        ``plant_keys`` repeats a key derived from sys.
 
     Examples
     --------
     >>> import control, smcde
-    >>> d = plant_from_control(control.tf([133], [1, 25, 0]), u_max=0.43,
-    ...                        reference={"y_d": "sin(t)"}, controller={"eta": 1.0})
-    >>> d["plant"]
+    >>> plant = plant_from_control(control.tf([133], [1, 25, 0]), u_max=0.43)
+    >>> plant
     {'order': 2, 'f': '-25.0*x2', 'b': 133.0, 'u_max': 0.43}
-    >>> smcde.scenario_from_dict(d).plant.order
+    >>> smcde.scenario_from_dict({"plant": plant, "reference": {"y_d": "sin(t)"},
+    ...                           "controller": {"eta": 1.0}}).plant.order
     2
     """
     control = _import_control()
@@ -316,10 +320,8 @@ def plant_from_control(sys, *, u_max: float, u_min: float | None = None,
     plant = {"order": order, "f": f, "b": float(num[0] / den[0]), "u_max": float(u_max)}
     if u_min is not None:
         plant["u_min"] = float(u_min)
-    extra = dict(scenario_keys.pop("plant", {}) or {})
-    clash = sorted(set(extra) & {"order", "f", "b", "u_max", "u_min"})
+    clash = sorted(set(plant_keys) & {"order", "f", "b"})
     if clash:
-        raise ScenarioError(f"plant_from_control: plant = {extra!r} sets {', '.join(clash)}, "
-                            "which come from sys and u_max/u_min; give only other plant "
-                            "keys (x0, disturbance, ...)")
-    return {**scenario_keys, "plant": {**plant, **extra}}
+        raise ScenarioError(f"plant_from_control: {', '.join(clash)} come from sys; give "
+                            "only other plant keys (x0, disturbance, ...)")
+    return {**plant, **plant_keys}
