@@ -262,5 +262,5 @@ def test_a_logged_csv_reports_no_true_values(tmp_path):
     run = _smcde.simulate(sc)
     run.to_csv(tmp_path / "log.csv")
     est = _smcde.estimate(sc, data=tmp_path / "log.csv")
-    assert est.true_values == {} and est.to_dict()["true_values"] == {}
+    assert est.true_values == {} and "true_values" not in est.to_dict()
     assert _smcde.estimate(sc).true_values == {"b": sc.plant.b}

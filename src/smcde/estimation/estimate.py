@@ -145,7 +145,7 @@ class EstimationResult:
     def to_dict(self) -> dict:
         """The ``estimation.json`` content (history left to ``history.csv``, the
         measured and model outputs to the figure)."""
-        return {
+        out = {
             "x": dict(self.x), "fun": self.fun, "nfev": self.nfev, "nit": self.nit,
             "method": self.method, "success": self.success, "message": self.message,
             "form": self.form, "bounds": {k: list(v) for k, v in self.bounds.items()},
@@ -156,6 +156,9 @@ class EstimationResult:
                             for k, v in self.uncertainty.items()},
             "uncertainty_method": self.uncertainty_method,
         }
+        if not self.true_values:  # a logged CSV: the true values are unknown
+            del out["true_values"]
+        return out
 
 
 def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | OutputErrorData
