@@ -12,10 +12,12 @@ validation, expressions) -> ``model`` (the resolved :class:`Problem`) -> ``engin
 -> ``cli``. The names below are the public API.
 """
 
-#: set before the submodules are imported: some of them (generated code) record it
+#: set before the submodules are imported: some of them (generated code) record it.
+#: The one place the version is written: pyproject.toml reads this literal at build
+#: time ([tool.setuptools.dynamic], without importing smcde), so keep it a plain string.
 __version__ = "0.1.0"
 
-from .api import resolve, simulate, simulate_batch
+from .api import feasibility, simulate, simulate_batch
 from .engine.batch import BatchResult
 from .engine.metrics import Metrics, compute_metrics
 from .engine.simulate import SimulationResult
@@ -31,10 +33,11 @@ from .errors import (
 )
 from .estimation.comparison import Comparison, compare_optimizers
 from .estimation.estimate import EstimationResult, estimate
+from .estimation.pipeline import resolve
 from .export.c_code import export_c
 from .export.control_interop import ControlModels, plant_from_control, to_control
 from .export.stepping import ControllerState, DiscreteController
-from .model.feasibility import FeasibilityReport, feasibility
+from .model.feasibility import FeasibilityReport
 from .model.problem import Problem
 from .reports.plots import write_figures
 from .scenario.load import builtin_scenarios, load_scenario

@@ -1,6 +1,6 @@
 """The top-level API: scenario in, results out, each layer called once in order.
 
-``smcde.simulate(scenario)`` is :func:`resolve` (estimating first when
+``smcde.simulate(scenario)`` is :func:`smcde.resolve` (estimating first when
 ``controller.b_hat = "estimate"``, :mod:`smcde.estimation.pipeline`), then one run
 of the engine (:func:`smcde.engine.simulate.run_problem`). A resolved
 :class:`~smcde.model.problem.Problem` can be passed instead of a scenario, so
@@ -13,33 +13,16 @@ from collections.abc import Callable, Mapping
 
 from numpy.typing import ArrayLike
 
-from .engine.batch import BatchResult
-from .engine.batch import simulate_batch as _simulate_batch
+from .engine.batch import BatchResult, run_variants
 from .engine.checkpoint import Checkpoint
 from .engine.simulate import SimulationResult, run_problem
 from .estimation.estimate import EstimationResult
-from .estimation.pipeline import resolve_scenario
+from .estimation.pipeline import resolve
+from .model.feasibility import FeasibilityReport, feasibility_report
 from .model.problem import Problem
 from .scenario.spec import Scenario
 
-__all__ = ["resolve", "simulate", "simulate_batch"]
-
-
-def resolve(scenario: Scenario | Problem, *, estimation: EstimationResult | None = None
-            ) -> Problem:
-    """Resolve a scenario once (see :class:`smcde.model.problem.Problem`).
-
-    With ``controller.b_hat = "estimate"`` the parameters of ``[estimation.parameters]``
-    are estimated first (:func:`smcde.estimate`), or taken from ``estimation``.
-
-    Examples
-    --------
-    >>> import smcde
-    >>> problem = smcde.resolve(smcde.load_scenario("paper-motor-feasible"))
-    >>> round(problem.controller.b_hat, 6), problem.controller.sources["b_hat"]
-    (23.0, 'estimated (de)')
-    """
-    return resolve_scenario(scenario, estimation=estimation)
+__all__ = ["simulate", "simulate_batch", "feasibility"]
 
 
 def simulate(scenario: Scenario | Problem, *, estimation: EstimationResult | None = None
@@ -83,7 +66,7 @@ def simulate(scenario: Scenario | Problem, *, estimation: EstimationResult | Non
     >>> result.x.shape
     (1001, 2)
     """
-    return run_problem(resolve_scenario(scenario, estimation=estimation))
+    return run_problem(resolve(scenario, estimation=estimation))
 
 
 def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLike], *,
@@ -91,11 +74,34 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
                    progress: Callable[[int, int], None] | None = None,
                    scheduler: object | None = None,
                    checkpoint: Checkpoint | None = None) -> BatchResult:
-    """Run B variants of a scenario and return their metrics.
+    """Run B variants of a scenario (or of a resolved problem) and return their metrics.
 
     With ``controller.b_hat = "estimate"`` the estimate is made once, on the nominal
-    scenario, and every variant's controller uses it. The variants and options are
-    those of :func:`smcde.engine.batch.simulate_batch`.
+    scenario, and every variant's controller uses it.
+
+    Parameters
+    ----------
+    scenario : Scenario or Problem
+    variants : mapping of str to array_like
+        Dotted keys of :data:`smcde.engine.variants.VARIABLE_KEYS` (or a parameter of
+        f, ``plant.params.NAME`` / ``controller.params.NAME``) to arrays with B rows
+        ((B, n) for ``controller.c``, ``controller.m``, ``plant.x0``).
+        ``plant.disturbance_scale`` multiplies d(t) (and D). Varying ``plant.u_max``
+        of a symmetric actuator alone keeps it symmetric.
+    workers : int, optional
+        Threads on this machine (default: all cores).
+    chunk_size : int
+        Variants per call of the kernel (progress is reported per chunk).
+    progress : callable, optional
+        ``progress(done, total)`` after each chunk.
+    scheduler : str or dask.distributed.Client, optional
+        Run the chunks on a Dask cluster (see :mod:`smcde.engine.cluster`).
+    checkpoint : Checkpoint, optional
+        Save every completed chunk there, and reuse the chunks already saved.
+
+    Returns
+    -------
+    BatchResult
 
     Examples
     --------
@@ -105,8 +111,23 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
     >>> res.metrics["success"].tolist()   # b_hat = 133 overestimates b = 100 by a third
     [False, True, True]
     """
-    return _simulate_batch(resolve_scenario(scenario), variants, workers=workers,
-                           chunk_size=chunk_size, progress=progress, scheduler=scheduler,
-                           checkpoint=checkpoint)
+    return run_variants(resolve(scenario), variants, workers=workers, chunk_size=chunk_size,
+                        progress=progress, scheduler=scheduler, checkpoint=checkpoint)
 
 
+def feasibility(scenario: Scenario | Problem, *, estimation: EstimationResult | None = None
+                ) -> FeasibilityReport:
+    """The feasibility report of a scenario (or of a resolved problem).
+
+    A scenario is resolved first (:func:`smcde.resolve`, estimating b_hat when it
+    says "estimate", or taking it from ``estimation``); see
+    :func:`smcde.model.feasibility.feasibility_report` for what the report holds.
+
+    Examples
+    --------
+    >>> import smcde
+    >>> rep = smcde.feasibility(smcde.load_scenario("paper-motor"))   # b_hat by DE
+    >>> rep.classification, round(rep.required_u_max, 4)   # (1 + 10) / 23 > 0.43
+    ('INFEASIBLE', 0.4783)
+    """
+    return feasibility_report(resolve(scenario, estimation=estimation))

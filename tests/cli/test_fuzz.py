@@ -73,8 +73,8 @@ def stubbed():
     cached = functools.lru_cache(maxsize=None)(load_scenario)  # frozen results: safe to share
     for module in (cli_main, cli_studies, cli_compensation):
         patch.setattr(module, "load_scenario", cached)
-    for name in ("resolve_scenario", "run_problem", "smcde_estimate", "compare_optimizers",
-                 "reproduce", "feasibility"):
+    for name in ("resolve", "run_problem", "smcde_estimate", "compare_optimizers",
+                 "reproduce", "feasibility_report"):
         patch.setattr(cli_main, name, _stop)
     for name in ("montecarlo", "tune"):
         patch.setattr(cli_studies, name, _stop)

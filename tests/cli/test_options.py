@@ -36,7 +36,7 @@ def test_the_largest_accepted_run_is_refused_before_it_starts(tmp_path, capsys, 
     even built, so the refusal is immediate."""
     path = tmp_path / "order12.toml"
     path.write_text(ORDER_12)
-    monkeypatch.setattr(cli_main, "resolve_scenario", _no_run)
+    monkeypatch.setattr(cli_main, "resolve", _no_run)
     assert cli_main.main(["simulate", str(path), "--max-memory", "16G",
                           "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err

@@ -108,7 +108,7 @@ def test_resume_refuses_a_nearly_equal_distribution(tmp_path):
 
 
 def test_resume_refuses_chunks_of_another_size(tmp_path):
-    from smcde.engine.batch import simulate_batch
+    from smcde import simulate_batch
     from smcde.engine.checkpoint import Checkpoint
 
     sc = short("liu-motor", 0.2)

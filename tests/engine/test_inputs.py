@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.engine.inputs import loop_inputs, nominal_values, shared_inputs, variant_inputs
+from smcde.engine.inputs import loop_inputs, shared_inputs, variant_inputs
 from smcde.engine.kernel import Variants
 from smcde.engine.variants import VARIABLE_KEYS
 from smcde.model.auxiliary import lambda1_rows, zoh_discretization
-from smcde.model.control_law import SWITCHING_CODES
+from smcde.model.controller import ControllerRow
+from smcde.model.controller_inputs import nominal_row, nominal_values, row_of
+from smcde.scenario.codes import Compensation, Law, Switching
 
 
 def _scenario(**controller) -> smcde.Scenario:
@@ -44,7 +46,7 @@ def test_shared_inputs_hold_the_problem_values(problem):
     np.testing.assert_array_equal(sh.yd, problem.yd)
     np.testing.assert_array_equal(sh.d_fine, problem.d_fine)
     assert (sh.ts, sh.substeps, sh.limit, sh.mu) == (0.002, 2, 1e4, 0.02)
-    assert sh.kind == SWITCHING_CODES["tanh"]
+    assert (sh.kind, sh.law, sh.comp) == (Switching.TANH, Law.SMC, Compensation.PAPER)
     assert sh.code.ndim == 2 and sh.code.shape[1] == 2 and sh.consts.dtype == np.float64
 
 
@@ -64,6 +66,14 @@ def test_loop_inputs_hold_the_nominal_values(problem):
     assert problem.plant.parameters == ("a", "c0")
     np.testing.assert_array_equal(one["p_true"], [2.0, 1.0])
     np.testing.assert_array_equal(one["p_hat"], [1.8, 1.0])  # c0 defaults to the true value
+
+
+def test_the_nominal_controller_row_is_the_batch_of_one(problem):
+    """model.controller_inputs.nominal_row (feasibility's v(0)) and the kernel's row 0."""
+    one, row = row_of(loop_inputs(problem)[1], 0), nominal_row(problem)
+    for name in ControllerRow._fields:
+        np.testing.assert_array_equal(getattr(row, name), getattr(one, name), err_msg=name)
+        assert np.asarray(getattr(row, name)).dtype == np.float64
 
 
 def test_nominal_values_cover_every_batch_key(problem):

@@ -9,7 +9,7 @@ import pytest
 import sympy as sp
 
 from smcde.engine.integrate import open_loop, rk4_hold
-from smcde.engine.program import compile_program
+from smcde.model.program import compile_program
 from smcde.scenario.expressions import state_symbols
 
 X1, X2 = state_symbols(2)

@@ -1,8 +1,8 @@
 """The closed loop with each law and compensation, against a loop written here.
 
-The reference loop below is written from the update rules of issue 10 and
-smcde.model.laws (not from the kernel): Eq. 1 by RK4 with d at the stage times,
-Eq. 11 stepped with scipy's expm, e and M_eq from matrix powers of A.
+The reference loop is written from the update rules of smcde.model.laws, not from
+the kernel: the controller of tests/reference_controller.py (matrix powers of A,
+Eq. 11 stepped with scipy's expm) and Eq. 1 by RK4 with d at the stage times.
 """
 
 from __future__ import annotations
@@ -11,9 +11,10 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 import smcde
+
+from ..reference_controller import ReferenceController
 
 
 def _scenario(order, law, compensation, u_max, **controller):
@@ -30,52 +31,26 @@ def _scenario(order, law, compensation, u_max, **controller):
 
 
 def reference_loop(problem):
-    """The sampled loop of the issue's update rules, in plain Python."""
-    sc = problem.scenario
-    p, ctl = sc.plant, sc.controller
-    g = problem.controller.gains
-    n, ts, steps = p.order, problem.sample_time, problem.substeps
-    c, m = np.array(ctl.c), np.array(ctl.m)
-    b, b_hat, lo, hi = p.b, problem.controller.b_hat, p.u_min, p.u_max
-    a = np.diag(-m) + np.diag(np.ones(n - 1), 1)
-    powers = [np.linalg.matrix_power(a, i)[0] for i in range(n + 1)]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n], big[n - 1, n] = a, 1.0
-    step = expm(big * ts)
-    phi, gamma = step[:n, :n], step[:n, n]
-    if ctl.compensation not in ("paper", "deadzone"):
-        gamma = np.zeros(n)
-    yd = problem.yd
-    x, lam, w, xi = np.array(p.x0, dtype=float), np.zeros(n), 0.0, 0.0
+    """The sampled loop of the update rules, in plain Python."""
+    p = problem.scenario.plant
+    n, ts, steps, b = p.order, problem.sample_time, problem.substeps, p.b
+    ctrl = ReferenceController(problem)
+    x = np.array(p.x0, dtype=float)
     h = ts / steps
     out = {"y": [], "u": [], "v": [], "w": [], "xi": [], "lam1": []}
-
-    def d(t):
-        return 0.3 * math.sin(2 * t)
 
     def rhs(z, t, u):
         dz = np.empty(n)
         dz[:-1] = z[1:]
-        dz[-1] = -0.5 * z[-1] + b * u + d(t)
+        dz[-1] = -0.5 * z[-1] + b * u + 0.3 * math.sin(2 * t)
         return dz
 
-    for k in range(len(yd)):
+    for k in range(len(problem.yd)):
         t = k * ts
-        e = [x[i] - yd[k, i] - powers[i] @ lam for i in range(n)]
-        s = sum(c[i] * e[i] for i in range(n))
-        f_hat = -0.5 * x[-1]
-        m_eq = -sum(c[i - 1] * e[i] for i in range(1, n)) + yd[k, n] + powers[n] @ lam - f_hat
-        sigma = s - xi
-        decay = g["aux_gain"] if ctl.compensation == "chen-ge-ren" else 0.0
-        if ctl.law == "smc":
-            v = (m_eq - ctl.eta * np.sign(sigma) - ctl.k * sigma - decay * xi) / b_hat
-        else:
-            v = (m_eq - g["k1"] * math.sqrt(abs(sigma)) * np.sign(sigma) + w - ctl.k * sigma
-                 - decay * xi) / b_hat
-        u = min(max(v, lo), hi)
-        du = u - v
-        for key, value in (("y", x[0]), ("u", u), ("v", v), ("w", w), ("xi", xi),
-                           ("lam1", lam[0])):
+        row = ctrl.step(k, x)
+        u = row["u"]
+        for key, value in (("y", x[0]), ("u", u), ("v", row["v"]), ("w", row["w"]),
+                           ("xi", row["xi"]), ("lam1", row["lambda_1"])):
             out[key].append(value)
         for j in range(steps):
             tj = t + j * h
@@ -84,22 +59,6 @@ def reference_loop(problem):
             k3 = rhs(x + h / 2 * k2, tj + h / 2, u)
             k4 = rhs(x + h * k3, tj + h, u)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        drive = b_hat * du
-        if ctl.compensation == "deadzone":
-            drive = b_hat * np.sign(du) * max(abs(du) - g["deadzone"], 0.0)
-        lam = phi @ lam + gamma * drive
-        if ctl.compensation == "chen-ge-ren":
-            dv = b_hat * du
-            rho = (abs(sigma * dv) + dv * dv / 2) / xi**2 if abs(xi) >= g["aux_threshold"] \
-                else 0.0
-            xi = (xi + ts * dv) / (1 + ts * (g["aux_gain"] + rho))
-        if ctl.law == "super-twisting":
-            inc = -ts * g["k2"] * np.sign(sigma)
-            saturated_up, saturated_down = v > hi, v < lo
-            if ctl.compensation == "clamping" and ((saturated_up and b_hat * inc > 0)
-                                                   or (saturated_down and b_hat * inc < 0)):
-                inc = 0.0
-            w = w + inc + ts * g["antiwindup_gain"] * b_hat * du
     return {k: np.array(v) for k, v in out.items()}
 
 

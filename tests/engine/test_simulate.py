@@ -11,9 +11,9 @@ from scipy.integrate import solve_ivp
 import smcde
 from smcde.engine.simulate import csv_columns
 from smcde.errors import SimulationError
-from smcde.model.control_law import Controller
 
 from ..conftest import short
+from ..reference_controller import ReferenceController
 
 BUILTINS = ["paper-motor", "paper-motor-feasible", "liu-motor", "third-order"]
 
@@ -123,7 +123,7 @@ def test_agrees_with_an_independent_solve_ivp_integration():
     """Same ZOH law, but plant and auxiliary system integrated together by DOP853."""
     sc = short("third-order", 3.0)
     r = smcde.simulate(sc)
-    ctrl = Controller.from_scenario(sc)
+    ctrl = ReferenceController(r.problem)  # the law written in the tests, not smcde's
     n, ts = 3, sc.simulation.sample_time
     m, b, b_hat = np.array(sc.controller.m), sc.plant.b, sc.controller.b_hat
     lo, hi = sc.plant.u_min, sc.plant.u_max
@@ -132,7 +132,8 @@ def test_agrees_with_an_independent_solve_ivp_integration():
     for k in range(len(r.t) - 1):
         t0 = k * ts
         yd = [np.sin(t0 + i * np.pi / 2) for i in range(n + 1)]
-        _, _, v = ctrl.control(t0, z[:n], yd, z[n:])
+        ctrl.lam = z[n:].copy()  # lambda from the joint integration below
+        v = ctrl.step(k, z[:n], yd)["v"]
         u = min(max(v, lo), hi)
 
         def rhs(t, w, u=u, du=u - v):

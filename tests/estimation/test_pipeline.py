@@ -9,8 +9,8 @@ import pytest
 import smcde
 import smcde.estimation.pipeline as pipeline
 from smcde.errors import EstimationError, ScenarioError
-from smcde.estimation.pipeline import resolve_scenario
-from smcde.model.problem import resolve
+from smcde.estimation.pipeline import resolve
+from smcde.model.problem import build_problem
 
 from ..conftest import short
 
@@ -20,24 +20,24 @@ def estimated():
     """paper-motor-feasible cut to 1 s, with a small DE (the experiment is noise-free)."""
     scenario = short("paper-motor-feasible", 1.0, estimation__population=20,
                      estimation__generations=40)
-    return scenario, resolve_scenario(scenario)
+    return scenario, resolve(scenario)
 
 
 def test_a_problem_is_returned_unchanged():
-    problem = resolve(short("third-order", 0.5))
-    assert resolve_scenario(problem) is problem
+    problem = build_problem(short("third-order", 0.5))
+    assert resolve(problem) is problem
 
 
 def test_a_problem_with_an_estimation_is_refused(estimated):
     _, problem = estimated
     with pytest.raises(ScenarioError, match=r"estimation: the problem is already resolved; "
                        r"pass the scenario"):
-        resolve_scenario(problem, estimation=problem.controller.estimation)
+        resolve(problem, estimation=problem.controller.estimation)
 
 
 def test_fixed_b_hat_scenario_is_resolved_without_estimating(monkeypatch):
     monkeypatch.setattr(pipeline, "estimate", _must_not_run)
-    problem = resolve_scenario(short("third-order", 0.5))
+    problem = resolve(short("third-order", 0.5))
     assert problem.controller.sources["b_hat"] == "controller.b_hat"
     assert problem.controller.estimation is None
 
@@ -65,7 +65,7 @@ def test_a_given_estimation_is_used_without_running_one(estimated, monkeypatch):
     est = dataclasses.replace(first.controller.estimation,
                               x={**first.controller.estimation.x, "b": 21.5})
     monkeypatch.setattr(pipeline, "estimate", _must_not_run)
-    problem = resolve_scenario(scenario, estimation=est)
+    problem = resolve(scenario, estimation=est)
     assert problem.controller.estimation is est
     assert problem.controller.b_hat == 21.5
     assert smcde.resolve(scenario, estimation=est).controller.b_hat == 21.5  # public API too
@@ -79,11 +79,11 @@ def test_a_failed_estimation_is_refused(estimated, monkeypatch):
     with pytest.raises(EstimationError, match=r"controller.b_hat = 'estimate': the estimation "
                        r"failed \(J = inf; every candidate failed\); the controller is not "
                        r"built on it"):
-        resolve_scenario(scenario, estimation=failed)
+        resolve(scenario, estimation=failed)
     # The same when the failed estimation is the one the pipeline runs.
     monkeypatch.setattr(pipeline, "estimate", lambda sc: failed)
     with pytest.raises(EstimationError, match=r"the estimation failed \(J = inf"):
-        resolve_scenario(scenario)
+        resolve(scenario)
 
 
 def test_an_estimation_without_b_is_refused(estimated):
@@ -91,7 +91,7 @@ def test_an_estimation_without_b_is_refused(estimated):
     no_b = dataclasses.replace(first.controller.estimation, x={})
     with pytest.raises(EstimationError, match=r"controller.b_hat = 'estimate' but the "
                        r"estimation has no b"):
-        resolve_scenario(scenario, estimation=no_b)
+        resolve(scenario, estimation=no_b)
 
 
 def test_an_estimation_for_a_fixed_b_hat_is_refused(estimated):
@@ -99,4 +99,4 @@ def test_an_estimation_for_a_fixed_b_hat_is_refused(estimated):
     scenario = short("third-order", 0.5)
     with pytest.raises(ScenarioError, match=r"estimation: controller.b_hat = 5 is fixed, so an "
                        r"estimate would be ignored; set controller.b_hat = \"estimate\""):
-        resolve_scenario(scenario, estimation=first.controller.estimation)
+        resolve(scenario, estimation=first.controller.estimation)

@@ -20,8 +20,8 @@ import pytest
 import smcde
 from smcde.engine.inputs import loop_inputs
 from smcde.engine.integrate import rk4_hold
-from smcde.engine.program import CONST
 from smcde.export.c_code import HEADER_NAME, SOURCE_NAME, c_source, export_c
+from smcde.model.program import CONST
 from smcde.scenario.controller_schema import COMPENSATIONS, SWITCHING
 
 BUILTIN = ("paper-motor", "paper-motor-feasible", "liu-motor", "third-order")

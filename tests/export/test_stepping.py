@@ -13,6 +13,8 @@ from smcde.export.stepping import DiscreteController
 from smcde.scenario.controller_schema import COMPENSATIONS
 from smcde.scenario.expressions import T, state_symbols
 
+from ..reference_controller import replay as reference_replay
+
 BUILTIN = ("paper-motor", "paper-motor-feasible", "liu-motor", "third-order")
 
 
@@ -41,26 +43,36 @@ def replay(result):
     return {k: np.array(v) for k, v in out.items()}
 
 
-OPTIONS = [(name, law, comp, sw)
-           for name in BUILTIN
-           for law in ("smc", "super-twisting")
-           for comp in COMPENSATIONS[law]
-           for sw in (("sign", "tanh") if law == "smc" else ("sign",))]
+OPTIONS = [(name, law, comp) for name in BUILTIN for law in ("smc", "super-twisting")
+           for comp in COMPENSATIONS[law]]
+#: the switching function rotates over the cases (super-twisting ignores it)
+SWITCHING = ("sign", "sat", "tanh")
 
 
-@pytest.mark.parametrize(("name", "law", "comp", "switching"), OPTIONS,
-                         ids=["-".join(o) for o in OPTIONS])
-def test_replay_reproduces_every_sample(name, law, comp, switching):
+@pytest.mark.parametrize(("name", "law", "comp"), OPTIONS, ids=["-".join(o) for o in OPTIONS])
+def test_replay_follows_the_update_rules_and_reproduces_simulate(name, law, comp):
+    """Fed the logged states of a run, the stepping controller computes what the
+    independent reference controller computes (to rounding), and what simulate logged
+    (bit for bit: one controller sample, the same states and y_d rows)."""
+    switching = SWITCHING[OPTIONS.index((name, law, comp)) % 3]
     r = smcde.simulate(_short(name, **{"controller.law": law, "controller.compensation": comp,
                                        "controller.switching": switching}))
     got = replay(r)
-    # sign(0) may flip on a last-ulp difference: those samples are reported, not hidden
-    near_zero = np.abs(r.s) < 1e-12 if switching == "sign" else np.zeros(len(r.s), bool)
-    assert near_zero.sum() <= 3
-    ok = ~near_zero
     for key, logged in (("u", r.u), ("v", r.v), ("s", r.s), ("w", r.w), ("xi", r.xi),
                         ("lam", r.lambda_)):
-        np.testing.assert_allclose(got[key][ok], logged[ok], rtol=1e-12, atol=1e-300,
+        np.testing.assert_array_equal(got[key], logged, err_msg=key)
+    ref = reference_replay(r.problem, r.x)
+    # sign() switching: a last-ulp difference in s may flip sign(s) and change the
+    # states from then on, so the arithmetic is compared up to the first |sigma| < 1e-9
+    sigma = r.s - r.xi
+    close = np.abs(sigma) < 1e-9 if (switching == "sign" or law == "super-twisting") \
+        else np.zeros(len(r.s), bool)
+    upto = int(np.argmax(close)) if close.any() else len(r.s)
+    assert upto > 50, "the comparison must cover more than the first samples"
+    for key, expected in (("u", ref["u"]), ("v", ref["v"]), ("s", ref["s"]),
+                          ("w", ref["w"]), ("xi", ref["xi"]), ("lam", ref["lambda_1"])):
+        values = got[key][:, 0] if key == "lam" else got[key]
+        np.testing.assert_allclose(values[:upto], expected[:upto], rtol=1e-10, atol=1e-12,
                                    err_msg=key)
 
 

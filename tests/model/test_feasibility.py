@@ -8,10 +8,13 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.model.control_law import Controller
 from smcde.model.feasibility_bounds import quasi_sliding_band, surface_filter
 
 from ..conftest import short
+from ..reference_controller import ReferenceController
+
+#: the paper motors' b_hat set by hand (they estimate it otherwise)
+B_HAT_23 = {"controller.b_hat": 23.0}
 
 #: Fields of the report before the sufficient conditions were added (metrics.json keys,
 #: a promised interface: they must stay).
@@ -46,7 +49,7 @@ def _second_half(result):
 # --------------------------------------------------------------------------- old tests
 
 def test_paper_numbers_are_declared_infeasible():
-    rep = smcde.feasibility(smcde.load_scenario("paper-motor"), b_hat=23.0)
+    rep = smcde.feasibility(smcde.load_scenario("paper-motor").with_values(B_HAT_23))
     assert rep.authority == pytest.approx(23 * 0.43)  # 9.89 < D = 10 (informational)
     assert not rep.authority_exceeds_disturbance and not rep.feasible
     assert rep.classification == "INFEASIBLE" and rep.verdict.startswith("INFEASIBLE")
@@ -68,7 +71,7 @@ def test_feasible_variant_saturates_while_sliding():
     # / b_hat = 0.0178, so the law asks for 0.518 and saturates while sliding; the run
     # confirms it (|v| up to about 0.507 and saturated samples in the second half).
     sc = smcde.load_scenario("paper-motor-feasible")
-    rep = smcde.feasibility(sc, b_hat=23.0)
+    rep = smcde.feasibility(sc.with_values(B_HAT_23))
     assert rep.authority == pytest.approx(11.5)
     assert rep.classification == "NOT GUARANTEED" and not rep.switching_fits
     assert rep.band_control_terms == pytest.approx(2 * 10 * 0.0205 / 23, rel=1e-3)
@@ -83,7 +86,7 @@ def test_feasible_variant_saturates_while_sliding():
 def test_actual_disturbance_need_is_analytic():
     # y_d = sin t, d = 10 sin t: u = (-sin t - 10 sin t) / 23 -> peak 11/23, and it
     # exceeds 0.43 where |sin t| > 0.43 * 23 / 11.
-    rep = smcde.feasibility(short("paper-motor", 20.0), b_hat=23.0)
+    rep = smcde.feasibility(short("paper-motor", 20.0).with_values(B_HAT_23))
     assert rep.peak_required_u_actual == pytest.approx(11 / 23, rel=1e-6)
     assert 0.2 < rep.actual_exceeds_limit_fraction < 0.35
 
@@ -100,7 +103,8 @@ def test_disturbance_bound_defaults_to_the_observed_maximum():
 
 
 def test_eta_below_d_is_reported():
-    rep = smcde.feasibility(short("paper-motor-feasible", 2.0, controller__eta=5.0), b_hat=23.0)
+    rep = smcde.feasibility(short("paper-motor-feasible", 2.0, controller__eta=5.0,
+                                  controller__b_hat=23.0))
     assert not rep.eta_covers_disturbance and not rep.eta_covers_uncertainty
     assert not rep.feasible and rep.classification == "NOT GUARANTEED"
     assert "eta = 5 < D + max|f - f_hat| + |b - b_hat| max|u| = 10 + 0 + 0 = 10" in rep.verdict
@@ -119,7 +123,7 @@ def test_asymmetric_limits_are_checked_side_by_side():
 def test_understated_disturbance_bound_is_not_feasible():
     sc = short("paper-motor-feasible", 20.0, plant__disturbance_bound=0.0,
                controller__eta=0.5, plant__u_max=0.45, plant__u_min=-0.45)
-    rep = smcde.feasibility(sc, b_hat=23.0)
+    rep = smcde.feasibility(sc.with_values(B_HAT_23))
     assert rep.disturbance_bound_understated and not rep.feasible
     assert rep.verdict.startswith("INFEASIBLE")  # the actual d(t) cannot be tracked either
     assert "own d(t)" in rep.headline and "bound is too small" in rep.verdict
@@ -127,15 +131,16 @@ def test_understated_disturbance_bound_is_not_feasible():
 
 @pytest.mark.parametrize("b_hat", [-23.0, 1000.0], ids=["wrong-sign", "far-off"])
 def test_bad_estimates_are_not_feasible(b_hat):
-    rep = smcde.feasibility(smcde.load_scenario("paper-motor-feasible"), b_hat=b_hat)
+    rep = smcde.feasibility(smcde.load_scenario("paper-motor-feasible").with_values(
+        {"controller.b_hat": b_hat}))
     assert not rep.feasible and rep.verdict.startswith("NOT GUARANTEED")
     assert ("opposite sign" in rep.verdict) == (b_hat < 0)
     assert rep.b_mismatch_term == pytest.approx(abs(23.0 - b_hat) * 0.5)
 
 
 def test_need_beyond_the_limit_with_the_actual_disturbance_is_infeasible():
-    rep = smcde.feasibility(short("paper-motor", 20.0, plant__disturbance_bound=9.0),
-                            b_hat=23.0)
+    rep = smcde.feasibility(short("paper-motor", 20.0, plant__disturbance_bound=9.0,
+                                  controller__b_hat=23.0))
     assert rep.authority_exceeds_disturbance  # 9.89 > 9 ...
     assert rep.verdict.startswith("INFEASIBLE")  # ... but the need still leaves the limit
 
@@ -272,8 +277,8 @@ def test_without_the_compensator_the_triple_integrator_tracks_but_is_not_guarant
                           ("liu-motor", "FEASIBLE"), ("third-order", "NOT GUARANTEED")],
                          ids=["paper-motor", "paper-motor-feasible", "liu-motor", "third-order"])
 def test_builtin_verdicts(name, expected):
-    rep = smcde.feasibility(smcde.load_scenario(name),
-                            b_hat=23.0 if name.startswith("paper") else None)
+    sc = smcde.load_scenario(name)
+    rep = smcde.feasibility(sc.with_values(B_HAT_23) if name.startswith("paper") else sc)
     assert rep.classification == expected, rep.verdict
     assert OLD_FIELDS | CONDITIONS <= set(rep.to_dict())
     if name == "third-order":  # v(0) = 6.9 saturates and n = 3 with the compensator
@@ -285,10 +290,9 @@ def test_initial_control_is_the_law_the_loop_runs():
     for sc in (smcde.load_scenario("third-order"), _case("e-full-law")[0]):
         problem = smcde.resolve(sc)
         rep = smcde.feasibility(problem)
-        _, s, v = Controller.from_problem(problem).control(
-            0.0, problem.plant.x0, problem.yd[0], np.zeros(problem.order))
-        assert rep.initial_sliding_variable == pytest.approx(s, rel=1e-12)
-        assert rep.initial_control == pytest.approx(v, rel=1e-12)
+        first = ReferenceController(problem).step(0, problem.plant.x0)
+        assert rep.initial_sliding_variable == pytest.approx(first["s"], rel=1e-12)
+        assert rep.initial_control == pytest.approx(first["v"], rel=1e-12)
 
 
 def test_surface_filter_gains_are_analytic():

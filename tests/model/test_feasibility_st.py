@@ -7,7 +7,7 @@ import math
 import pytest
 
 import smcde
-from smcde.model.feasibility import feasibility
+from smcde import feasibility
 
 
 def _scenario(**controller):

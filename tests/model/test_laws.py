@@ -8,13 +8,8 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.model.laws import (
-    COMPENSATION_CODES,
-    GAIN_KEYS,
-    LAW_CODES,
-    perturbation_rate,
-    used_gains,
-)
+from smcde.model.laws import perturbation_rate, used_gains
+from smcde.scenario.codes import GAIN_KEYS
 from smcde.scenario.controller_schema import COMPENSATIONS, LAWS
 
 
@@ -23,12 +18,6 @@ def _data(**controller):
             "reference": {"y_d": "sin(t)", "mu": 0.02},
             "controller": {"c": [6.0, 1.0], "eta": 0.8, "m": [4.0, 7.0], **controller},
             "simulation": {"t_final": 1.0, "sample_time": 0.002}}
-
-
-def test_every_named_law_and_compensation_has_a_code():
-    assert set(LAWS) == set(LAW_CODES)
-    assert set(COMPENSATIONS["super-twisting"]) == set(COMPENSATION_CODES)
-    assert set(COMPENSATIONS["smc"]) < set(COMPENSATIONS["super-twisting"])
 
 
 def test_perturbation_rate_of_a_sine():

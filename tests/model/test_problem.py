@@ -14,7 +14,7 @@ import smcde.model.reference
 import smcde.scenario.expressions
 import smcde.scenario.schema
 from smcde.errors import ScenarioError
-from smcde.model.problem import ControllerValues, Problem, resolve
+from smcde.model.problem import ControllerValues, Problem, build_problem
 
 from ..conftest import short
 
@@ -45,14 +45,14 @@ def feasible_result():
 # --- where b_hat and f-hat come from ---------------------------------------------------
 
 def test_b_hat_written_in_the_scenario():
-    problem = resolve(_scenario(controller={"b_hat": 3.0}))
+    problem = build_problem(_scenario(controller={"b_hat": 3.0}))
     assert problem.controller.b_hat == 3.0
     assert problem.controller.sources["b_hat"] == "controller.b_hat"
     assert problem.controller.estimation is None
 
 
 def test_b_hat_defaults_to_plant_b():
-    problem = resolve(_scenario())
+    problem = build_problem(_scenario())
     assert problem.controller.b_hat == 4.0
     assert problem.controller.sources["b_hat"] == "plant.b (default)"
     assert problem.scenario.controller.b_hat == 4.0
@@ -86,12 +86,12 @@ def test_f_hat_parameter_sources(controller, estimate, expected):
         controller = {**controller, "b_hat": "estimate"}
         scenario = _scenario(controller=controller,
                              estimation={"parameters": {"b": [1.0, 10.0]}})
-        problem = resolve(scenario, b_hat=3.9, **estimate)
+        problem = build_problem(scenario, b_hat=3.9, **estimate)
         # b_hat and the estimated parameter name the same method.
         assert problem.controller.sources["b_hat"] == expected["a"]
         assert problem.controller.b_hat == 3.9
     else:
-        problem = resolve(_scenario(controller=controller))
+        problem = build_problem(_scenario(controller=controller))
     values = {"a": 2.0, "z": 0.5, **controller.get("params", {}),
               **estimate.get("params_hat", {})}
     assert {k: v for k, v in problem.controller.sources.items() if k != "b_hat"} == expected
@@ -108,21 +108,21 @@ def test_estimate_without_an_estimate_is_refused():
     with pytest.raises(ScenarioError, match=r"controller.b_hat = 'estimate': an estimate of b "
                        r"is needed first \(smcde.resolve and smcde.simulate run the "
                        r"estimation\)"):
-        resolve(scenario)
+        build_problem(scenario)
 
 
 def test_an_estimate_cannot_replace_a_fixed_b_hat():
     with pytest.raises(ScenarioError, match=r"controller.b_hat = 3 is fixed: an estimate "
                        r"cannot replace it; set controller.b_hat = \"estimate\""):
-        resolve(_scenario(controller={"b_hat": 3.0}), b_hat=2.5)
+        build_problem(_scenario(controller={"b_hat": 3.0}), b_hat=2.5)
     with pytest.raises(ScenarioError, match=r"controller.b_hat = 4 is fixed"):
-        resolve(_scenario(), b_hat=4.0)  # also when b_hat is defaulted from plant.b
+        build_problem(_scenario(), b_hat=4.0)  # also when b_hat is defaulted from plant.b
 
 
 # --- the disturbance bound D -----------------------------------------------------------
 
 def test_d_from_the_scenario():
-    problem = resolve(_scenario(plant={"disturbance": "3*sin(t)", "disturbance_bound": 4.0}))
+    problem = build_problem(_scenario(plant={"disturbance": "3*sin(t)", "disturbance_bound": 4.0}))
     assert (problem.disturbance_bound, problem.disturbance_bound_source) == (4.0, "scenario")
 
 
@@ -132,7 +132,7 @@ def test_d_from_the_scenario():
     ids=["S1", "S3", "fine-S2"],
 )
 def test_d_derived_is_max_abs_d_at_the_rk4_stage_times(sample_time, substeps, t_final):
-    problem = resolve(_scenario(plant={"disturbance": "a*sin(2*pi*t) - 0.5"},
+    problem = build_problem(_scenario(plant={"disturbance": "a*sin(2*pi*t) - 0.5"},
                                 simulation={"sample_time": sample_time,
                                             "substeps": substeps, "t_final": t_final}))
     count = int(round(t_final / sample_time)) + 1
@@ -151,7 +151,7 @@ def test_d_derived_is_max_abs_d_at_the_rk4_stage_times(sample_time, substeps, t_
 
 
 def test_zero_disturbance_gives_d_zero():
-    problem = resolve(_scenario())
+    problem = build_problem(_scenario())
     assert problem.disturbance_bound == 0.0
     assert not problem.d_fine.any()
 
@@ -160,7 +160,7 @@ def test_zero_disturbance_gives_d_zero():
 
 @pytest.mark.parametrize("substeps", [1, 4], ids=["S1", "S4"])
 def test_grid_shapes_values_and_read_only(substeps):
-    problem = resolve(_scenario(simulation={"substeps": substeps}))
+    problem = build_problem(_scenario(simulation={"substeps": substeps}))
     count, n = 51, 2
     assert problem.t.shape == (count,)
     assert problem.yd.shape == (count, n + 1)
@@ -179,7 +179,7 @@ def test_grid_shapes_values_and_read_only(substeps):
 
 
 def test_p_true_and_p_hat_in_sorted_parameter_order():
-    problem = resolve(_scenario(controller={"params": {"z": 0.25}}))
+    problem = build_problem(_scenario(controller={"params": {"z": 0.25}}))
     assert problem.plant.parameters == ("a", "z")
     np.testing.assert_array_equal(problem.p_true, [2.0, 0.5])
     np.testing.assert_array_equal(problem.p_hat, [2.0, 0.25])
@@ -187,7 +187,7 @@ def test_p_true_and_p_hat_in_sorted_parameter_order():
 
 
 def test_problem_without_parameters_has_empty_vectors():
-    problem = resolve(short("third-order", 0.5))
+    problem = build_problem(short("third-order", 0.5))
     assert problem.plant.parameters == ()
     assert problem.p_true.shape == problem.p_hat.shape == (0,)
     assert isinstance(problem, Problem) and isinstance(problem.controller, ControllerValues)
@@ -278,7 +278,7 @@ def test_a_disturbance_undefined_on_the_run_is_refused_naming_it(d):
                                    "reference": {"y_d": "0"}, "controller": {"eta": 1.0},
                                    "simulation": {"t_final": 0.5}})
     with pytest.raises(smcde.ScenarioError, match=r"plant.disturbance = .* not finite at t = "):
-        resolve(sc)
+        build_problem(sc)
 
 
 def test_a_disturbance_too_costly_for_the_stage_grid_is_refused(monkeypatch):

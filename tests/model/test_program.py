@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from smcde.engine.program import compile_program, evaluate
+from smcde.model.program import compile_program, evaluate
 from smcde.scenario.expressions import T, parse_expression, state_symbols
 
 X = state_symbols(2)

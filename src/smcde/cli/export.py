@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..estimation.pipeline import resolve_scenario
+from ..estimation.pipeline import resolve
 from ..export.c_code import HEADER_NAME, SOURCE_NAME, export_c
 from ..reports.outputs import prepare_out_dir
 from ..scenario.load import load_scenario
@@ -42,7 +42,7 @@ def _export_c(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     check_run_memory(scenario)  # the estimation, when b_hat = "estimate"
     out = prepare_out_dir(args.out or default_out(scenario.name, "c"), force=args.force)
-    problem = resolve_scenario(scenario)
+    problem = resolve(scenario)
     export_c(problem, out)
     est = problem.controller.estimation
     if est is not None:

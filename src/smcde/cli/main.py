@@ -21,10 +21,10 @@ from ..engine.simulate import run_problem
 from ..errors import DataError, ResumeError, ScenarioError, SmcdeError
 from ..estimation.comparison import compare_optimizers
 from ..estimation.estimate import estimate as smcde_estimate
-from ..estimation.pipeline import resolve_scenario
+from ..estimation.pipeline import resolve
 from ..estimation.saved import read_estimate, with_estimate
 from ..files import atomic_write_text, output_set
-from ..model.feasibility import feasibility
+from ..model.feasibility import feasibility_report
 from ..reports.outputs import (
     OutputDirError,
     comparison_rows,
@@ -217,7 +217,7 @@ def _simulate(args: argparse.Namespace) -> int:
         scenario = with_estimate(scenario, read_estimate(args.estimation))
     check_run_memory(scenario, simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
-    problem = resolve_scenario(scenario)
+    problem = resolve(scenario)
     steps = (len(problem.t) - 1) * problem.substeps
     if steps > LONG_RUN and sys.stderr.isatty():  # one compiled call: no bar, a line first
         print(f"simulating {len(problem.t)} samples x {problem.substeps} RK4 steps ...",
@@ -247,12 +247,12 @@ def _simulate(args: argparse.Namespace) -> int:
 def _feasibility(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     check_run_memory(scenario, simulation_bytes(scenario))
-    problem = resolve_scenario(scenario)
+    problem = resolve(scenario)
     est = problem.controller.estimation
     if est is not None:
         print(f"b_hat = {problem.controller.b_hat:.10g} estimated by {est.method.upper()} "
               f"(controller.b_hat = \"estimate\")")
-    report = feasibility(problem)
+    report = feasibility_report(problem)
     for key, value in report.to_dict().items():
         if key != "verdict":
             print(f"{key:34s} {value:.6g}" if isinstance(value, float) and

@@ -2,9 +2,9 @@
 batches of runs (locally or on a Dask cluster), and the metrics of the kernel's
 accumulators."""
 
-from .batch import BatchResult, simulate_batch
+from .batch import BatchResult, run_variants
 from .metrics import Metrics, compute_metrics
 from .simulate import SimulationResult, csv_columns, run_problem
 
 __all__ = ["BatchResult", "Metrics", "SimulationResult", "compute_metrics", "csv_columns",
-           "run_problem", "simulate_batch"]
+           "run_problem", "run_variants"]

@@ -1,7 +1,8 @@
 """Batches of closed-loop runs: B variants of one problem, metrics per variant.
 
-``simulate_batch(problem, {"plant.b": b_values, "controller.eta": eta_values})``
-runs the compiled loop of :mod:`smcde.engine.kernel` once per row, in parallel
+``run_variants(problem, {"plant.b": b_values, "controller.eta": eta_values})``
+(what :func:`smcde.simulate_batch` calls once the scenario is resolved) runs the
+compiled loop of :mod:`smcde.engine.kernel` once per row, in parallel
 threads (or on a Dask cluster, :mod:`smcde.engine.cluster`), and returns the
 tracking metrics per variant without storing trajectories, so memory grows with B
 only through the metrics. Each variant runs exactly the code of a single run with
@@ -24,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ScenarioError
-from ..model.problem import Problem, resolve
+from ..model.problem import Problem
 from ..scenario.spec import Scenario
 from .checkpoint import Checkpoint
 from .resources import batch_bytes, check_memory
@@ -38,7 +39,7 @@ from .variants import (
     run_chunk,
 )
 
-__all__ = ["BatchResult", "simulate_batch", "BATCH_METRICS"]
+__all__ = ["BatchResult", "run_variants", "BATCH_METRICS"]
 
 
 @dataclass(frozen=True, repr=False)
@@ -118,18 +119,19 @@ class BatchResult:
         return self.scenario.with_values(values)
 
 
-def simulate_batch(problem: Problem | Scenario, variants: Mapping[str, ArrayLike], *,
-                   workers: int | None = None, chunk_size: int = 8192,
-                   progress: Callable[[int, int], None] | None = None,
-                   scheduler: object | None = None,
-                   checkpoint: Checkpoint | None = None) -> BatchResult:
-    """Run B variants of a problem and return their metrics.
+def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
+                 workers: int | None = None, chunk_size: int = 8192,
+                 progress: Callable[[int, int], None] | None = None,
+                 scheduler: object | None = None,
+                 checkpoint: Checkpoint | None = None) -> BatchResult:
+    """Run B variants of a resolved problem and return their metrics.
+
+    :func:`smcde.simulate_batch` is the public form (a scenario is resolved first).
 
     Parameters
     ----------
-    problem : Problem or Scenario
-        A resolved problem (a scenario with a fixed b_hat is resolved here; for
-        ``b_hat = "estimate"`` use :func:`smcde.simulate_batch`, which estimates first).
+    problem : Problem
+        A resolved problem (:func:`smcde.resolve`).
     variants : mapping of str to array_like
         Dotted keys of :data:`smcde.engine.variants.VARIABLE_KEYS` to arrays with B
         rows ((B, n) for ``controller.c``, ``controller.m``, ``plant.x0``).
@@ -150,18 +152,12 @@ def simulate_batch(problem: Problem | Scenario, variants: Mapping[str, ArrayLike
     -------
     BatchResult
 
-    Examples
-    --------
-    >>> import smcde
-    >>> sc = smcde.load_scenario("liu-motor").with_values({"simulation.t_final": 5.0})
-    >>> res = smcde.simulate_batch(sc, {"plant.b": [100.0, 133.0, 160.0]})
-    >>> res.metrics["success"].tolist()   # b_hat = 133 overestimates b = 100 by a third
-    [False, True, True]
     """
+    if not isinstance(problem, Problem):
+        raise TypeError(f"run_variants(problem): expected a resolved Problem, got "
+                        f"{type(problem).__name__}; smcde.simulate_batch takes a scenario")
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
         raise ScenarioError(f"chunk_size = {chunk_size!r}: expected a positive integer")
-    if isinstance(problem, Scenario):
-        problem = resolve(problem)
     check_memory(batch_bytes(problem, variants))  # before the kernel inputs are built
     prep = prepare_batch(problem, variants)
     if scheduler is not None:

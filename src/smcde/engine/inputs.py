@@ -27,14 +27,16 @@ from contextlib import contextmanager
 import numpy as np
 
 from ..model.auxiliary import discretize
-from ..model.control_law import SWITCHING_CODES
-from ..model.laws import COMPENSATION_CODES, GAIN_KEYS, LAMBDA_COMPENSATIONS, LAW_CODES
+from ..model.controller_inputs import (
+    controller_columns,
+    controller_config,
+    nominal_values,
+    uses_lambda,
+)
 from ..model.problem import Problem
-from ..scenario.expressions import state_symbols
 from .kernel import Shared, Variants
-from .program import CONST, compile_program
 
-__all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "nominal_values", "VECTOR_KEYS",
+__all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "VECTOR_KEYS",
            "discretize_rows", "one_blas_thread"]
 
 #: Batch keys whose values are rows of n numbers.
@@ -49,38 +51,12 @@ def shared_inputs(problem: Problem) -> Shared:
     shared = _SHARED.get(problem)
     if shared is None:
         sc = problem.scenario
-        program = compile_program(problem.plant.f, state_symbols(problem.order),
-                                  problem.plant.parameters)
-        code = program.code
-        constant = code.shape[0] == 1 and code[0, 0] == CONST
-        shared = Shared(yd=problem.yd, d_fine=problem.d_fine, ts=problem.sample_time,
-                        substeps=problem.substeps, limit=float(sc.simulation.state_limit),
-                        code=program.code, consts=program.consts,
-                        mu=float(sc.reference.mu),
-                        kind=int(SWITCHING_CODES[sc.controller.switching]),
-                        law=int(LAW_CODES[sc.controller.law]),
-                        comp=int(COMPENSATION_CODES[sc.controller.compensation]),
-                        f_const=float(program.consts[code[0, 1]]) if constant else None)
+        config = controller_config(problem)  # the plant runs the same program of f
+        shared = Shared(yd=problem.yd, d_fine=problem.d_fine, substeps=problem.substeps,
+                        limit=float(sc.simulation.state_limit), mu=float(sc.reference.mu),
+                        **config._asdict())
         _SHARED[problem] = shared
     return shared
-
-
-def nominal_values(problem: Problem) -> dict[str, np.ndarray]:
-    """The value of every batch key in the problem itself (what a variant starts from)."""
-    p, c = problem.plant, problem.scenario.controller
-    return {
-        "plant.b": np.float64(p.b), "controller.b_hat": np.float64(problem.controller.b_hat),
-        "plant.u_max": np.float64(p.u_max), "plant.u_min": np.float64(p.u_min),
-        "controller.eta": np.float64(c.eta), "controller.k": np.float64(c.k),
-        "controller.c": np.array(c.c, dtype=float), "controller.m": np.array(c.m, dtype=float),
-        "controller.boundary_layer": np.float64(c.boundary_layer),
-        "plant.disturbance_scale": np.float64(1.0), "plant.x0": p.x0.astype(float),
-        **{f"controller.{name}": np.float64(problem.controller.gains[name])
-           for name in GAIN_KEYS},
-        **{f"plant.params.{name}": np.float64(p.values[name]) for name in p.parameters},
-        **{f"controller.params.{name}": np.float64(problem.controller.params[name])
-           for name in p.parameters},
-    }
 
 
 def _parameters(problem: Problem, columns: Mapping[str, np.ndarray], size: int,
@@ -106,19 +82,13 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
         return np.array(np.broadcast_to(value, (size, *np.shape(nominal[key]))), dtype=float,
                         order="C")
 
-    rows, phi_m, gamma = discretize_rows(get("controller.m"), problem.sample_time,
-                                         active=problem.scenario.controller.compensation
-                                         in LAMBDA_COMPENSATIONS)
+    tables = discretize_rows(get("controller.m"), problem.sample_time,
+                             active=uses_lambda(problem))
+    p_hat = _parameters(problem, columns, size, "controller.params.", problem.p_hat)
     return Variants(
-        x0=get("plant.x0"), b=get("plant.b"), b_hat=get("controller.b_hat"),
-        u_min=get("plant.u_min"), u_max=get("plant.u_max"), eta=get("controller.eta"),
-        k=get("controller.k"), c=get("controller.c"), rows=rows, phi_m=phi_m, gamma=gamma,
-        phi_bl=get("controller.boundary_layer"), d_scale=get("plant.disturbance_scale"),
+        x0=get("plant.x0"), b=get("plant.b"), d_scale=get("plant.disturbance_scale"),
         p_true=_parameters(problem, columns, size, "plant.params.", problem.p_true),
-        p_hat=_parameters(problem, columns, size, "controller.params.", problem.p_hat),
-        k1=get("controller.k1"), k2=get("controller.k2"), k_aw=get("controller.antiwindup_gain"),
-        deadzone=get("controller.deadzone"), aux_gain=get("controller.aux_gain"),
-        aux_threshold=get("controller.aux_threshold"))
+        **controller_columns(problem, get, tables, p_hat))
 
 
 #: Discretised rows of m kept (LRU), per (sample time, active, row).

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .program import CONST, evaluate
+from ..model.program import CONST, evaluate
 
 __all__ = ["rk4_hold", "open_loop"]
 

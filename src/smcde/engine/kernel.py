@@ -11,37 +11,38 @@ a new process loads them instead of compiling.
 
 What is compiled is what a call needs: a single run compiles :func:`run` only (the
 parallel :func:`run_batch` on the first batch), and a constant f (``Shared.f_const``
-a float) compiles a loop without the interpreter of :mod:`smcde.engine.program`, the
+a float) compiles a loop without the interpreter of :mod:`smcde.model.program`, the
 typing of which is a fifth of the first compilation (``f_const`` None compiles the
 loop that runs it; each is compiled once per installation, when first needed).
 
-Per sample k (t_k = k Ts): e, s and v (Eq. 14 or super-twisting,
-:func:`smcde.model.control_law.command`) from x(t_k), lambda(t_k) and the law's and
-compensator's states w, xi; u = sat(v); delta_u = u - v; then ``substeps`` RK4
-steps of Eq. 1 with u held (the operations of :func:`smcde.engine.integrate.rk4_hold`,
-written out); the exact zero-order-hold step lambda <- Phi lambda + Gamma b_hat
-delta_u (Eq. 11; delta_u past the dead zone for ``deadzone``); and the updates of w
-and xi (:mod:`smcde.model.laws`).
+Per sample k (t_k = k Ts): the controller sample
+(:func:`smcde.model.controller.controller_sample`: e, s, v of Eq. 14 or
+super-twisting from x(t_k) and the controller's states lambda, w, xi; u = sat(v);
+delta_u = u - v; the states advanced by Eq. 11 and the rules of
+:mod:`smcde.model.laws`), then ``substeps`` RK4 steps of Eq. 1 with u held (the
+operations of :func:`smcde.engine.integrate.rk4_hold`, written out).
 
 The inputs come in two named tuples, built in one place
 (:func:`smcde.engine.inputs.loop_inputs`):
 
 ``Shared`` (the same for every variant)
     ``yd`` (N, n+1) y_d^(0..n) at t_k; ``d_fine`` (2 S (N-1) + 1,) d at the RK4
-    stage times; ``ts`` Ts; ``substeps`` S; ``limit`` the state limit; ``code``,
-    ``consts`` the stack program of f (:mod:`smcde.engine.program`); ``mu`` the
-    accuracy of Section 2; ``kind`` the switching code
-    (:data:`smcde.model.control_law.SWITCHING_CODES`); ``law``, ``comp`` the law and
-    compensation codes (:data:`smcde.model.laws.LAW_CODES`, ``COMPENSATION_CODES``),
-    fixed for a batch; ``f_const`` the value of f when it is a constant (the paper's
-    f = 0), else None.
+    stage times; ``substeps`` S; ``limit`` the state limit; ``mu`` the accuracy of
+    Section 2; and the fields of :class:`~smcde.model.controller.ControllerConfig`:
+    ``law``, ``comp``, ``kind`` the codes (fixed for a batch), ``ts`` Ts, ``code``,
+    ``consts`` the stack program of f (:mod:`smcde.model.program`; the plant runs it
+    with the true parameters), ``f_const`` the value of f when it is a constant (the
+    paper's f = 0), else None. (Flat, not nested: Numba's parallel loop takes flat
+    tuples only.)
 ``Variants`` (one row per variant, leading axis B)
-    ``x0`` (B, n); ``b``, ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``,
-    ``phi_bl`` (boundary layer), ``d_scale`` (multiplies d) (B,); ``c`` (B, n);
-    ``rows`` (B, n+1, n) first rows of A^0..A^n; ``phi_m`` (B, n, n), ``gamma``
-    (B, n) the ZOH step of Eq. 11; ``p_true``, ``p_hat`` (B, P) the true and the
-    controller's parameters of f; ``k1``, ``k2``, ``k_aw`` (super-twisting),
-    ``deadzone``, ``aux_gain``, ``aux_threshold`` (compensators) (B,).
+    ``x0`` (B, n); ``b``, ``d_scale`` (multiplies d) (B,); ``p_true`` (B, P) the true
+    parameters of f; and the fields of
+    :class:`~smcde.model.controller.ControllerRow` with a leading axis B:
+    ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl`` (boundary layer),
+    ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain``, ``aux_threshold`` (B,);
+    ``c`` (B, n); ``rows`` (B, n+1, n) first rows of A^0..A^n; ``phi_m`` (B, n, n),
+    ``gamma`` (B, n) the ZOH step of Eq. 11; ``p_hat`` (B, P) the controller's
+    parameters of f.
 """
 
 from __future__ import annotations
@@ -49,21 +50,22 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange, types
-from numba.extending import overload
+from numba import njit, prange
 
-from ..model.compensation_step import advance
-from ..model.control_law import command
-from .program import evaluate
+from ..model.controller import (
+    ControllerConfig,
+    ControllerRow,
+    controller_config_of,
+    controller_row,
+    controller_sample,
+)
+from ..model.program import f_value
 
-__all__ = ["Shared", "Variants", "run", "run_batch", "f_value", "ACCUMULATORS", "SIGNALS"]
+__all__ = ["Shared", "Variants", "run", "run_batch", "ACCUMULATORS", "SIGNALS"]
 
-Shared = namedtuple("Shared", ["yd", "d_fine", "ts", "substeps", "limit", "code", "consts",
-                               "mu", "kind", "law", "comp", "f_const"])
-Variants = namedtuple("Variants", ["x0", "b", "b_hat", "u_min", "u_max", "eta", "k", "c",
-                                   "rows", "phi_m", "gamma", "phi_bl", "d_scale", "p_true",
-                                   "p_hat", "k1", "k2", "k_aw", "deadzone", "aux_gain",
-                                   "aux_threshold"])
+Shared = namedtuple("Shared", ["yd", "d_fine", "substeps", "limit", "mu",
+                               *ControllerConfig._fields])
+Variants = namedtuple("Variants", ["x0", "b", "d_scale", "p_true", *ControllerRow._fields])
 
 #: Layout of the accumulator vector the kernel fills per run: sums and maxima of
 #: the tracking error y - y_d over the run and its second half (t_k >= t_final / 2),
@@ -80,20 +82,6 @@ _SUM_SQ, _MAX_ABS, _SUM_SQ_H, _MAX_ABS_H, _COUNT_H, _LAST_OUT, _SAT, _TV, _LAM1,
 SIGNALS = ("e", "s", "v", "u", "delta_u", "w", "xi")
 
 
-def f_value(f_const, code, consts, x, t, params, stack):
-    """f(x, t; params): ``f_const`` when it is a number, else the program run."""
-    return f_const if f_const is not None else evaluate(code, consts, x, t, params, stack)
-
-
-@overload(f_value, inline="always")
-def _f_value(f_const, code, consts, x, t, params, stack):
-    # chosen by type when the loop is compiled: a constant f never types the interpreter
-    if isinstance(f_const, (types.NoneType, types.Omitted)):
-        return lambda f_const, code, consts, x, t, params, stack: \
-            evaluate(code, consts, x, t, params, stack)
-    return lambda f_const, code, consts, x, t, params, stack: f_const
-
-
 @njit(cache=True, error_model="numpy")
 def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     """Variant ``i`` of ``va``; fills ``acc`` (see ACCUMULATORS) and ``final``.
@@ -106,30 +94,24 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     x0 = va.x0[i]
     n = x0.shape[0]
     yd, d_fine, code, consts = sh.yd, sh.d_fine, sh.code, sh.consts
-    ts, substeps, limit, mu, kind = sh.ts, sh.substeps, sh.limit, sh.mu, sh.kind
-    b, b_hat, u_min, u_max = va.b[i], va.b_hat[i], va.u_min[i], va.u_max[i]
-    eta, k, phi_bl, d_scale = va.eta[i], va.k[i], va.phi_bl[i], va.d_scale[i]
-    c, rows, phi_m, gamma = va.c[i], va.rows[i], va.phi_m[i], va.gamma[i]
-    p_true, p_hat = va.p_true[i], va.p_hat[i]
-    law, comp = sh.law, sh.comp
-    gain1, gain2, k_aw = va.k1[i], va.k2[i], va.k_aw[i]
-    dead, kappa, xi_min = va.deadzone[i], va.aux_gain[i], va.aux_threshold[i]
+    ts, substeps, limit, mu = sh.ts, sh.substeps, sh.limit, sh.mu
+    b, d_scale, p_true = va.b[i], va.d_scale[i], va.p_true[i]
+    cfg = controller_config_of(sh)
+    ctl = controller_row(va, i)
     f_const = sh.f_const
-    w = 0.0
-    xi = 0.0
     count = yd.shape[0]
     # np.empty only: each other array constructor is one more function to compile
-    x, lam, lam_new = np.empty(n), np.empty(n), np.empty(n)
+    x, z, scratch = np.empty(n), np.empty(n + 2), np.empty(n)
     for j in range(n):
         x[j] = x0[j]
-        lam[j] = 0.0
+    for j in range(n + 2):
+        z[j] = 0.0  # lambda = 0, w = 0, xi = 0
     stack = np.empty(code.shape[0] + 1)
     k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     h = ts / substeps
     half = h / 2
     sixth = h / 6
     t_half = (count - 1) * ts / 2
-    decay = kappa if comp == 3 else 0.0
     # metrics accumulate in locals and are stored once at the end: writing them into
     # the shared array every sample made parallel threads contend for cache lines
     sum_sq = max_abs = sum_sq_h = max_abs_h = count_h = saturated = tv = lam1_max = 0.0
@@ -140,22 +122,21 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     status = 0
     for kk in range(count):
         tk = kk * ts
-        f_hat = f_value(f_const, code, consts, x, tk, p_hat, stack)
-        e0, s, sigma, v = command(law, x, yd, kk, lam, c, rows, eta, k, kind, phi_bl, b_hat,
-                                  f_hat, gain1, w, xi, decay)
-        u = u_max if v > u_max else (u_min if v < u_min else v)
-        du = u - v
-        if log:
+        if log:  # the states at t_k, before the sample advances them
             for j in range(n):
                 out_x[kk, j] = x[j]
-                out_lam[kk, j] = lam[j]
+                out_lam[kk, j] = z[j]
+            out_sig[5, kk] = z[n]
+            out_sig[6, kk] = z[n + 1]
+        a = abs(z[0])
+        lam1_max = a if a > lam1_max else lam1_max
+        e0, s, v, u, du = controller_sample(cfg, ctl, tk, yd, kk, x, z, scratch, stack)
+        if log:
             out_sig[0, kk] = e0
             out_sig[1, kk] = s
             out_sig[2, kk] = v
             out_sig[3, kk] = u
             out_sig[4, kk] = du
-            out_sig[5, kk] = w
-            out_sig[6, kk] = xi
         err = x[0] - yd[kk, 0]
         a = abs(err)
         sum_sq += err * err
@@ -166,13 +147,11 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
             count_h += 1.0
         if a > mu:
             last_out = kk
-        if v > u_max or v < u_min:
+        if v > ctl.u_max or v < ctl.u_min:
             saturated += 1.0
         if kk > 0:
             tv += abs(u - u_prev)
         u_prev = u
-        a = abs(lam[0])
-        lam1_max = a if a > lam1_max else lam1_max
         samples = kk + 1.0
         if kk == count - 1:
             break
@@ -211,9 +190,6 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
             k4[n - 1] = fx + bu + d2
             for q in range(n):
                 x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-        # Eq. 11 and the law's and compensator's states: the one state update (inlined)
-        xi, w = advance(law, comp, lam, lam_new, phi_m, gamma, b_hat, du, dead, ts, kappa,
-                        xi_min, sigma, xi, w, gain2, k_aw, v, u_min, u_max)
         for r in range(n):
             if not abs(x[r]) <= limit:
                 status = 1

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..model.feasibility import FeasibilityReport, feasibility
+from ..model.feasibility import FeasibilityReport, feasibility_report
 from .kernel import ACCUMULATORS
 from .simulate import SimulationResult
 from .step_response import step_metrics
@@ -215,6 +215,6 @@ def compute_metrics(result: SimulationResult) -> Metrics:
         saturated_fraction=float(m["saturated_fraction"][0]),
         control_total_variation=float(m["control_total_variation"][0]),
         max_abs_lambda_1=float(m["max_abs_lambda_1"][0]),
-        feasibility=feasibility(problem),
+        feasibility=feasibility_report(problem),
         step_response=step_metrics(result.t, result.y, result.y_d, mu),
     )

@@ -5,7 +5,7 @@ a controller with ``b_hat = "estimate"`` is resolved."""
 
 from .comparison import Comparison, compare_optimizers
 from .estimate import EstimationResult, estimate
-from .pipeline import resolve_scenario
+from .pipeline import resolve
 
 __all__ = ["Comparison", "EstimationResult", "compare_optimizers", "estimate",
-           "resolve_scenario"]
+           "resolve"]

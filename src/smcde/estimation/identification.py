@@ -24,8 +24,8 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from ..engine.integrate import open_loop
-from ..engine.program import compile_program
 from ..model.plant import Plant
+from ..model.program import compile_program
 from ..model.stiffness import choose_substeps, spectral_radius
 from ..scenario.expressions import T, evaluate_on_grid, parse_expression, state_symbols
 from ..scenario.spec import Scenario

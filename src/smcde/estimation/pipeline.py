@@ -1,26 +1,30 @@
-"""Resolving a scenario whose controller needs an estimate first.
+"""The one resolver: a scenario -> the :class:`~smcde.model.problem.Problem` that runs.
 
 ``controller.b_hat = "estimate"`` means: run the identification of
 ``[estimation]`` (Section 3.2), then let the controller use the estimates (b_hat,
-and the estimated parameters of f in f-hat). This module does that orchestration,
-above the single run: :func:`resolve_scenario` estimates when needed and returns
-the resolved :class:`~smcde.model.problem.Problem`, which the engine runs.
+and the estimated parameters of f in f-hat). :func:`resolve` (``smcde.resolve``)
+estimates when needed, then builds the problem
+(:func:`smcde.model.problem.build_problem`); every command, study and export
+resolves through it.
 """
 
 from __future__ import annotations
 
 from ..engine.resources import check_memory, simulation_bytes
 from ..errors import EstimationError, ScenarioError
-from ..model.problem import Problem, resolve
+from ..model.problem import Problem, build_problem
 from ..scenario.spec import Scenario
 from .estimate import EstimationResult, estimate
 
-__all__ = ["resolve_scenario"]
+__all__ = ["resolve"]
 
 
-def resolve_scenario(scenario: Scenario | Problem, *,
-                     estimation: EstimationResult | None = None) -> Problem:
-    """The resolved problem of a scenario, estimating first if ``b_hat = "estimate"``.
+def resolve(scenario: Scenario | Problem, *, estimation: EstimationResult | None = None
+            ) -> Problem:
+    """Resolve a scenario once: parsed, differentiated, estimated and defaulted.
+
+    With ``controller.b_hat = "estimate"`` the parameters of ``[estimation.parameters]``
+    are estimated first (:func:`smcde.estimate`), or taken from ``estimation``.
 
     Parameters
     ----------
@@ -40,6 +44,13 @@ def resolve_scenario(scenario: Scenario | Problem, *,
     EstimationError
         The estimation failed (J not finite, or no finite candidate): a controller
         built on it would act on garbage.
+
+    Examples
+    --------
+    >>> import smcde
+    >>> problem = smcde.resolve(smcde.load_scenario("paper-motor-feasible"))
+    >>> round(problem.controller.b_hat, 6), problem.controller.sources["b_hat"]
+    (23.0, 'estimated (de)')
     """
     if isinstance(scenario, Problem):
         if estimation is not None:
@@ -52,7 +63,7 @@ def resolve_scenario(scenario: Scenario | Problem, *,
             raise ScenarioError(f"estimation: controller.b_hat = {scenario.controller.b_hat:g} "
                                 "is fixed, so an estimate would be ignored; set "
                                 "controller.b_hat = \"estimate\" to use it")
-        return resolve(scenario)
+        return build_problem(scenario)
     estimation = estimation or estimate(scenario)
     if not estimation.success:
         raise EstimationError(f"controller.b_hat = 'estimate': the estimation failed "
@@ -62,4 +73,4 @@ def resolve_scenario(scenario: Scenario | Problem, *,
     b_hat = values.pop("b", None)
     if b_hat is None:
         raise EstimationError("controller.b_hat = 'estimate' but the estimation has no b")
-    return resolve(scenario, b_hat=b_hat, params_hat=values, estimation=estimation)
+    return build_problem(scenario, b_hat=b_hat, params_hat=values, estimation=estimation)

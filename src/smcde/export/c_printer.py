@@ -5,7 +5,7 @@ each expression is printed in the order of operations of the code smcde itself
 runs for it:
 
 - f-hat is run by the kernel as the stack program of ``plant.f``
-  (:func:`smcde.engine.program.compile_program`): the tree as SymPy holds it, the
+  (:func:`smcde.model.program.compile_program`): the tree as SymPy holds it, the
   arguments of a sum or product combined left to right, ``x**-1`` as ``1.0 / x``,
   ``x**(1/2)`` as ``sqrt(x)``, every other power by ``pow``, the parameters as
   numbers. :class:`StackOrderPrinter` prints exactly that tree, every operation in

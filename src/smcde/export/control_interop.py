@@ -24,9 +24,8 @@ import numpy as np
 
 from ..engine.inputs import shared_inputs
 from ..engine.integrate import rk4_hold
-from ..engine.program import CONST
 from ..errors import DependencyError, ScenarioError
-from ..estimation.pipeline import resolve_scenario
+from ..estimation.pipeline import resolve
 from ..model.problem import Problem
 from ..scenario.spec import Scenario
 from .stepping import DiscreteController
@@ -131,8 +130,8 @@ def _plant_system(control, problem: Problem, names: tuple[str, ...]):
     ts, substeps = sh.ts, sh.substeps
     h = ts / substeps  # the kernel's step, not (t_{k+1} - t_k) / S
     n = problem.order
-    is_const = code.shape[0] == 1 and code[0, 0] == CONST
-    f_const = consts[code[0, 1]] if is_const else 0.0
+    is_const = sh.f_const is not None
+    f_const = sh.f_const if is_const else 0.0
     p_true = np.ascontiguousarray(problem.p_true, dtype=float)
     b = float(problem.plant.b)
     stack = np.empty(code.shape[0] + 1)
@@ -207,7 +206,7 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
     (3, 11)
     """
     control = _import_control()
-    problem = resolve_scenario(scenario_or_problem)
+    problem = resolve(scenario_or_problem)
     n = problem.order
     names = tuple(f"x_{i}" for i in range(1, n + 1))
     states = (*(f"lambda_{i}" for i in range(1, n + 1)), "w", "xi")

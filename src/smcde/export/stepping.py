@@ -2,13 +2,13 @@
 
 ``ctrl = DiscreteController(scenario)``; at every t_k = k Ts, ``u = ctrl.step(t, x)``
 computes u_k = sat(v_k) from the measured state and advances the compensation
-states. It runs the compiled law of the closed-loop kernel
-(:func:`smcde.model.control_law.command`, the f-hat stack program) and the compiled
-state update :func:`smcde.model.compensation_step.advance`, with the kernel's own
-inputs (:func:`smcde.engine.inputs.loop_inputs`), so it is the controller that
+states. It calls the controller sample that the closed-loop kernel inlines
+(:func:`smcde.model.controller.controller_sample`), with the kernel's own inputs
+(:func:`smcde.engine.inputs.loop_inputs`), so it is the controller that
 ``smcde.simulate`` ran: a replay of a logged run reproduces u, v, s and every state
-(tested). With ``log=path`` it writes the ``trajectory.csv`` columns of
-``simulate`` as it runs, for ``smcde estimate --data``.
+(tested against a loop written in the tests from the update rules). With
+``log=path`` it writes the ``trajectory.csv`` columns of ``simulate`` as it runs, for
+``smcde estimate --data``.
 """
 
 from __future__ import annotations
@@ -23,12 +23,11 @@ import sympy as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ..engine.inputs import loop_inputs
-from ..engine.program import CONST, evaluate
 from ..engine.simulate import csv_columns, extra_columns
 from ..errors import ScenarioError
-from ..estimation.pipeline import resolve_scenario
-from ..model.compensation_step import advance, saturate
-from ..model.control_law import command
+from ..estimation.pipeline import resolve
+from ..model.controller import controller_sample, state_size
+from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
 from ..scenario.expressions import T
 from ..scenario.spec import Scenario
@@ -87,12 +86,14 @@ class DiscreteController:
 
     def __init__(self, problem: Problem | Scenario, *, log: str | os.PathLike | None = None):
         if isinstance(problem, Scenario):
-            problem = resolve_scenario(problem)
+            problem = resolve(problem)
         self.problem = problem
-        self._shared, self._va = loop_inputs(problem)
+        self._shared, va = loop_inputs(problem)
+        self._config = controller_config(problem)
+        self._row = row_of(va, 0)
         self._n = problem.order
         self._stack = np.empty(self._shared.code.shape[0] + 1)
-        self._lam_new = np.empty(self._n)
+        self._scratch = np.empty(self._n)
         self._beyond = None
         self._log_path = Path(log) if log is not None else None
         self._log = None
@@ -111,17 +112,16 @@ class DiscreteController:
     @property
     def state(self) -> ControllerState:
         """A snapshot of the controller's state (changing it changes nothing)."""
-        lam = self._lam.copy()
+        n = self._n
+        lam = self._z[:n].copy()
         lam.setflags(write=False)
-        return ControllerState(samples=self._k, lambda_=lam, w=self._w, xi=self._xi,
-                               **self._last)
+        return ControllerState(samples=self._k, lambda_=lam, w=float(self._z[n]),
+                               xi=float(self._z[n + 1]), **self._last)
 
     def reset(self) -> None:
         """Back to t = 0: lambda = 0, w = 0, xi = 0; a running log starts again."""
         self._k = 0
-        self._lam = np.zeros(self._n)
-        self._w = 0.0
-        self._xi = 0.0
+        self._z = np.zeros(state_size(self._n))  # [lambda_1..lambda_n, w, xi]
         self._last = dict.fromkeys(("u", "v", "s", "e", "delta_u"), math.nan)
         if self._log_path is not None:
             self._open_log()
@@ -137,7 +137,9 @@ class DiscreteController:
         with np.errstate(all="ignore"):
             row = [np.broadcast_to(np.asarray(fn(grid), dtype=float), grid.shape)[0]
                    for fn in self._beyond]
-        return np.array([row]), 0
+        table = np.array([row])
+        table.setflags(write=False)  # the type of the grid's table: one compiled sample
+        return table, 0
 
     # -- stateless form (for python-control and other simulators) ---------------------
     def evaluate(self, k: int, x: ArrayLike, states: ArrayLike) -> tuple[dict, np.ndarray]:
@@ -158,16 +160,21 @@ class DiscreteController:
         new_states : ndarray, shape (n + 2,)
             The states after the sample (what :meth:`step` would leave).
         """
-        states = np.asarray(states, dtype=float)
-        saved = self._k, self._lam, self._w, self._xi, self._last, self._log
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+            raise ScenarioError(f"DiscreteController.evaluate: k = {k!r} must be a sample "
+                                "index, an integer >= 0")
+        states = np.array(states, dtype=float)
+        if states.shape != (state_size(self._n),):
+            raise ScenarioError(f"DiscreteController.evaluate: states has shape {states.shape}; "
+                                f"expected ({state_size(self._n)},): lambda_1..lambda_{self._n}, "
+                                "w, xi")
+        saved = self._k, self._z, self._last, self._log
         try:
-            self._k, self._lam = int(k), states[:self._n].copy()
-            self._w, self._xi, self._log = float(states[self._n]), float(states[self._n + 1]), None
+            self._k, self._z, self._log = int(k), states, None
             self.step(int(k) * self.sample_time, x)
-            new = np.concatenate([self._lam, [self._w, self._xi]])
-            return dict(self._last), new
+            return dict(self._last), self._z.copy()
         finally:
-            self._k, self._lam, self._w, self._xi, self._last, self._log = saved
+            self._k, self._z, self._last, self._log = saved
 
     def step(self, t: float, x: ArrayLike) -> float:
         """u_k = sat(v_k) at t = t_k from the measured state x(t_k); advances the states.
@@ -200,25 +207,13 @@ class DiscreteController:
         if state.shape != (self._n,) or not np.all(np.isfinite(state)):
             raise ScenarioError(f"DiscreteController.step: x = {np.asarray(x).tolist()!r} "
                                 f"must be {self._n} finite numbers x_1..x_{self._n}")
-        sh, va = self._shared, self._va
         tk = k * ts  # as the kernel computes it
         yd, row = self._reference(k, tk)
-        code = sh.code
-        f_hat = sh.consts[code[0, 1]] if code.shape[0] == 1 and code[0, 0] == CONST else \
-            evaluate(code, sh.consts, state, tk, va.p_hat[0], self._stack)
-        decay = va.aux_gain[0] if sh.comp == 3 else 0.0
-        e0, s, sigma, v = command(sh.law, state, yd, row, self._lam, va.c[0], va.rows[0],
-                                  va.eta[0], va.k[0], sh.kind, va.phi_bl[0], va.b_hat[0],
-                                  f_hat, va.k1[0], self._w, self._xi, decay)
-        u = saturate(v, va.u_min[0], va.u_max[0])
-        du = u - v
-        if self._log is not None:
-            self._write_row(tk, state, yd[row], e0, s, v, u, du)
-        self._xi, self._w = advance(sh.law, sh.comp, self._lam, self._lam_new, va.phi_m[0],
-                                    va.gamma[0], va.b_hat[0], du, va.deadzone[0], ts,
-                                    va.aux_gain[0], va.aux_threshold[0], sigma, self._xi,
-                                    self._w, va.k2[0], va.k_aw[0], v, va.u_min[0],
-                                    va.u_max[0])
+        before = self._z.copy() if self._log is not None else None
+        e0, s, v, u, du = controller_sample(self._config, self._row, tk, yd, row,
+                                            state, self._z, self._scratch, self._stack)
+        if before is not None:
+            self._write_row(tk, state, yd[row], e0, s, v, u, du, before)
         self._last = {"u": float(u), "v": float(v), "s": float(s), "e": float(e0),
                       "delta_u": float(du)}
         self._k = k + 1
@@ -233,9 +228,10 @@ class DiscreteController:
         self._log.write(",".join(columns) + "\n")
         self._extra = extra_columns(self.problem.scenario)
 
-    def _write_row(self, t, x, yd, e0, s, v, u, du) -> None:
-        values = [t, *x, x[0], yd[0], x[0] - yd[0], e0, s, v, u, du, *self._lam]
-        values += [{"w": self._w, "xi": self._xi}[name] for name in self._extra]
+    def _write_row(self, t, x, yd, e0, s, v, u, du, z) -> None:
+        n = self._n
+        values = [t, *x, x[0], yd[0], x[0] - yd[0], e0, s, v, u, du, *z[:n]]
+        values += [{"w": z[n], "xi": z[n + 1]}[name] for name in self._extra]
         self._log.write(",".join(f"{float(value):.12g}" for value in values) + "\n")
         self._log.flush()
 

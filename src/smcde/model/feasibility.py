@@ -42,14 +42,15 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..scenario.spec import Scenario
-from .feasibility_bounds import quasi_sliding_band, surface_filter, switching_values
+from .controller_inputs import first_sample
+from .feasibility_bounds import quasi_sliding_band, surface_filter
 from .feasibility_law import ControllerDemand, compiled, finite_max, on_grid, predicted_transients
 from .feasibility_st import super_twisting_fields
 from .feasibility_text import FEASIBLE, INFEASIBLE, NOT_GUARANTEED, SUFFICIENT, verdict_text
-from .problem import Problem, resolve
+from .problem import Problem
 
-__all__ = ["FeasibilityReport", "feasibility", "FEASIBLE", "NOT_GUARANTEED", "INFEASIBLE"]
+__all__ = ["FeasibilityReport", "feasibility_report", "FEASIBLE", "NOT_GUARANTEED",
+           "INFEASIBLE"]
 
 
 @dataclass(frozen=True)
@@ -189,17 +190,15 @@ class FeasibilityReport:
         return first if first.endswith(".") else first + "."
 
 
-def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
-                params_hat: dict[str, float] | None = None) -> FeasibilityReport:
+def feasibility_report(problem: Problem) -> FeasibilityReport:
     """Feasibility of the reference under the input limit, for the controller that runs.
+
+    :func:`smcde.feasibility` takes a scenario as well (it resolves it first).
 
     Parameters
     ----------
-    problem : Problem or Scenario
-        A resolved problem; a scenario is resolved first (:func:`resolve`, with
-        ``b_hat`` and ``params_hat`` when ``controller.b_hat = "estimate"``).
-    b_hat, params_hat : optional
-        Only with a scenario: the estimates, as for :func:`resolve`.
+    problem : Problem
+        A resolved problem (:func:`smcde.resolve`).
 
     Returns
     -------
@@ -211,16 +210,16 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
 
     Examples
     --------
-    >>> from smcde import load_scenario
-    >>> rep = feasibility(load_scenario("paper-motor"), b_hat=23.0)
+    >>> from smcde import load_scenario, resolve
+    >>> rep = feasibility_report(resolve(load_scenario("paper-motor").with_values(
+    ...     {"controller.b_hat": 23.0})))
     >>> rep.classification, round(rep.required_u_max, 4)   # (1 + 10) / 23 > 0.43
     ('INFEASIBLE', 0.4783)
     """
-    if isinstance(problem, Scenario):
-        problem = resolve(problem, b_hat=b_hat, params_hat=params_hat)
-    elif b_hat is not None or params_hat is not None:
-        raise TypeError("feasibility(problem): b_hat and params_hat belong to the problem; "
-                        "pass them to resolve()")
+    if not isinstance(problem, Problem):
+        raise TypeError(f"feasibility_report(problem): expected a resolved Problem "
+                        f"(smcde.resolve), got {type(problem).__name__}; smcde.feasibility "
+                        "takes a scenario too")
     plant, ctrl = problem.plant, problem.scenario.controller
     b_hat = problem.controller.b_hat
     t, yd, n = problem.t, problem.yd, plant.order
@@ -257,11 +256,7 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
     headroom = min(hi - v_max, v_min - lo)
     # conditions 4 and 5: the start, the transients, the reaching time
     e0 = plant.x0 - yd[0, :n]
-    s0 = float(np.dot(ctrl.c, e0))
-    lower0 = float(np.dot(ctrl.c[:-1], e0[1:])) if n > 1 else 0.0
-    f0 = float(on_grid(compiled(problem.f_hat, n), plant.x0[None, :], t[:1])[0])
-    sw0 = float(switching_values(ctrl.switching, s0, ctrl.boundary_layer))
-    v0 = (-lower0 + yd[0, n] - f0 - ctrl.eta * sw0 - ctrl.k * s0) / b_hat
+    _, s0, v0, _, _ = first_sample(problem)  # the controller's own first sample
     target = max(2.0 * s_band, mu / (2.0 * filt.l1[0]))
     reach, peak, first_out, settle, side = math.inf, abs(v0), math.inf, math.inf, None
     if law is not None and math.isfinite(v0):
@@ -322,7 +317,7 @@ def feasibility(problem: Problem | Scenario, *, b_hat: float | None = None,
         transient_saturation_side=side if saturates else None,
     )
     if ctrl.law == "super-twisting":  # its own conditions (model/feasibility_st.py)
-        r.update(super_twisting_fields(problem, ff_m, delta,
+        r.update(super_twisting_fields(problem, ff_m, delta, s0, v0,
                                        exact_model=f_mismatch == 0 and b_term == 0))
     necessary = not (np.any(above | below) or np.any(out_actual))
     sufficient = (not undefined.any() and not r["disturbance_bound_understated"]

@@ -37,8 +37,11 @@ from functools import lru_cache
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
+
+from ..scenario.codes import Switching
+from .controller import switching_array
 
 __all__ = ["SurfaceFilter", "surface_filter", "switching_values", "band_equilibrium",
            "quasi_sliding_band", "comparison_profile", "filter_response"]
@@ -132,14 +135,12 @@ def surface_filter(c) -> SurfaceFilter:
     return _filter(tuple(float(v) for v in c))
 
 
-def switching_values(kind: str, s: np.ndarray, phi: float) -> np.ndarray:
-    """sw(s) of the law, vectorised: sign(s), clip(s/phi, -1, 1) or tanh(s/phi)."""
+def switching_values(kind: str, s: ArrayLike, phi: float) -> np.ndarray:
+    """sw(s) of the law at every entry of s: the controller's own compiled
+    :func:`~smcde.model.controller.switching` (sign, sat(s / phi) or tanh(s / phi))."""
     s = np.asarray(s, dtype=float)
-    if kind == "sign":
-        return np.sign(s)
-    if kind == "sat":
-        return np.clip(s / phi, -1.0, 1.0)
-    return np.tanh(s / phi)
+    flat = np.ascontiguousarray(s.reshape(-1))
+    return switching_array(int(Switching.of(kind)), flat, float(phi)).reshape(s.shape)
 
 
 def band_equilibrium(kind: str, eta: float, k: float, phi: float, delta: float) -> float:

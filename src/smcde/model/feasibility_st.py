@@ -28,17 +28,20 @@ import math
 
 import numpy as np
 
-from .feasibility_law import compiled, finite_max, on_grid
+from .feasibility_law import finite_max
 from .problem import Problem
 
 __all__ = ["super_twisting_fields", "super_twisting_sentences"]
 
 
-def super_twisting_fields(problem: Problem, ff_model: np.ndarray, delta: float,
-                          exact_model: bool) -> dict:
-    """The report's fields for the super-twisting law (overriding the Eq. 14 ones)."""
-    plant, ctrl = problem.plant, problem.scenario.controller
-    gains, b_hat, n = problem.controller.gains, problem.controller.b_hat, plant.order
+def super_twisting_fields(problem: Problem, ff_model: np.ndarray, delta: float, s0: float,
+                          v0: float, exact_model: bool) -> dict:
+    """The report's fields for the super-twisting law (overriding the Eq. 14 ones).
+
+    ``s0`` and ``v0`` are s and v of the controller's first sample (w = 0).
+    """
+    plant = problem.plant
+    gains, b_hat = problem.controller.gains, problem.controller.b_hat
     k1, k2 = gains["k1"], gains["k2"]
     lo, hi = plant.u_min, plant.u_max
     step = problem.sample_time / problem.substeps / 2
@@ -51,13 +54,6 @@ def super_twisting_fields(problem: Problem, ff_model: np.ndarray, delta: float,
         v_hi = (ff_model + delta * np.sign(b_hat)) / b_hat
     v_min = -finite_max(-np.minimum(v_lo, v_hi))
     v_max = finite_max(np.maximum(v_lo, v_hi))
-    yd = problem.yd
-    e0 = plant.x0 - yd[0, :n]
-    s0 = float(np.dot(ctrl.c, e0))
-    lower0 = float(np.dot(ctrl.c[:-1], e0[1:])) if n > 1 else 0.0
-    f0 = float(on_grid(compiled(problem.f_hat, n), plant.x0[None, :], problem.t[:1])[0])
-    v0 = (-lower0 + yd[0, n] - f0 - k1 * math.sqrt(abs(s0)) * np.sign(s0)
-          - ctrl.k * s0) / b_hat
     starts_outside = not lo <= v0 <= hi
     return dict(
         law="super-twisting", super_twisting_rate_bound=lip,

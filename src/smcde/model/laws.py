@@ -39,18 +39,9 @@ import math
 
 import numpy as np
 
-__all__ = ["LAW_CODES", "COMPENSATION_CODES", "LAMBDA_COMPENSATIONS", "GAIN_KEYS",
-           "perturbation_rate", "resolve_gains", "used_gains"]
+from ..scenario.codes import GAIN_KEYS, Compensation, Law
 
-#: ``controller.law`` -> kernel code
-LAW_CODES = {"smc": 0, "super-twisting": 1}
-#: ``controller.compensation`` -> kernel code
-COMPENSATION_CODES = {"none": 0, "paper": 1, "deadzone": 2, "chen-ge-ren": 3,
-                      "back-calculation": 4, "clamping": 5}
-#: compensators that run the lambda chain of Eq. 11
-LAMBDA_COMPENSATIONS = ("paper", "deadzone")
-#: the optional gains of the laws and compensators (``controller.<name>``)
-GAIN_KEYS = ("k1", "k2", "antiwindup_gain", "deadzone", "aux_gain", "aux_threshold")
+__all__ = ["perturbation_rate", "resolve_gains", "used_gains"]
 
 
 def perturbation_rate(d_fine: np.ndarray, step: float) -> float:
@@ -69,17 +60,17 @@ def perturbation_rate(d_fine: np.ndarray, step: float) -> float:
 
 def used_gains(law: str, compensation: str) -> tuple[str, ...]:
     """The gain keys the law and compensation use (the others are ignored)."""
-    used = ("k1", "k2", "antiwindup_gain") if law == "super-twisting" else ()
-    if compensation == "deadzone":
+    used = ("k1", "k2", "antiwindup_gain") if law == Law.SUPER_TWISTING.key else ()
+    if compensation == Compensation.DEADZONE.key:
         used += ("deadzone",)
-    if compensation == "chen-ge-ren":
+    if compensation == Compensation.CHEN_GE_REN.key:
         used += ("aux_gain", "aux_threshold")
     return used
 
 
 def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: float,
                   sample_time: float, mu: float) -> tuple[dict[str, float], dict[str, str]]:
-    """Every gain of :data:`GAIN_KEYS`: the scenario's value, or its default.
+    """Every gain of :data:`~smcde.scenario.codes.GAIN_KEYS`: the scenario's value or default.
 
     Parameters
     ----------
@@ -122,10 +113,10 @@ def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: f
 
     put("k1", 1.5 * math.sqrt(lip), f"1.5 sqrt(L), L = {lip:.4g} (Levant 2003)")
     put("k2", 1.1 * lip, f"1.1 L, L = {lip:.4g} (Levant 2003)")
-    backcalc = controller.compensation == "back-calculation"
+    backcalc = controller.compensation == Compensation.BACK_CALCULATION.key
     put("antiwindup_gain", 1.0 / sample_time if backcalc else 0.0,
         "1 / sample_time (conditioning)" if backcalc else "0 (no back-calculation)")
-    if controller.law == "super-twisting":
+    if controller.law == Law.SUPER_TWISTING.key:
         amplitude = values["k1"] * math.sqrt(values["k2"]) * sample_time \
             + values["k2"] * sample_time
     else:

@@ -1,7 +1,8 @@
 """A scenario resolved once: the problem every later layer works on.
 
-:func:`resolve` turns a validated :class:`~smcde.scenario.spec.Scenario` into a
-frozen :class:`Problem`: the true plant with its parsed f and d, y_d and its
+:func:`smcde.resolve` turns a validated :class:`~smcde.scenario.spec.Scenario`
+into a frozen :class:`Problem` (through :func:`build_problem`, once any estimate
+is made): the true plant with its parsed f and d, y_d and its
 derivatives, the controller's b_hat and f-hat parameters (and where each came
 from), the disturbance bound D, and the time-only signals on the sample grid.
 Simulation, batches, feasibility, metrics, identification and figures take a
@@ -9,7 +10,7 @@ Problem; nothing after it parses scenario text again.
 
 ``controller.b_hat = "estimate"`` needs an estimate first; that is orchestrated
 above the model (:func:`smcde.resolve` runs the estimation, then calls
-:func:`resolve` with its result).
+:func:`build_problem` with its result).
 """
 
 from __future__ import annotations
@@ -31,7 +32,9 @@ from .plant import Plant
 from .reference import Reference
 from .stiffness import Stiffness, choose_substeps, spectral_radius
 
-__all__ = ["Problem", "ControllerValues", "resolve"]
+#: ``build_problem`` is not exported: it is the builder behind :func:`smcde.resolve`,
+#: the one public resolver (which estimates first when ``b_hat = "estimate"``)
+__all__ = ["Problem", "ControllerValues"]
 
 
 @dataclass(frozen=True)
@@ -53,7 +56,7 @@ class ControllerValues:
         The :class:`~smcde.estimation.estimate.EstimationResult` the estimates came
         from, when they were estimated.
     gains : dict of str to float
-        Every gain of :data:`smcde.model.laws.GAIN_KEYS` (k1, k2, antiwindup_gain,
+        Every gain of :data:`smcde.scenario.codes.GAIN_KEYS` (k1, k2, antiwindup_gain,
         deadzone, aux_gain, aux_threshold): given, or defaulted
         (:func:`smcde.model.laws.resolve_gains`).
     gain_sources : dict of str to str
@@ -165,10 +168,13 @@ def _check_disturbance_cost(plant: Plant, stages: int, t_final: float) -> None:
                             "simulation.sample_time, or simplify d")
 
 
-def resolve(scenario: Scenario, *, b_hat: float | None = None,
-            params_hat: dict[str, float] | None = None, estimation: Any = None,
-            method: str | None = None) -> Problem:
-    """Resolve a validated scenario into a :class:`Problem`.
+def build_problem(scenario: Scenario, *, b_hat: float | None = None,
+                  params_hat: dict[str, float] | None = None, estimation: Any = None,
+                  method: str | None = None) -> Problem:
+    """Build the :class:`Problem` of a validated scenario (the builder of :func:`smcde.resolve`).
+
+    Use :func:`smcde.resolve`, which estimates first when ``controller.b_hat =
+    "estimate"`` and calls this with the estimate.
 
     Parameters
     ----------
@@ -197,7 +203,7 @@ def resolve(scenario: Scenario, *, b_hat: float | None = None,
     Examples
     --------
     >>> from smcde import scenario_from_dict
-    >>> problem = resolve(scenario_from_dict({
+    >>> problem = build_problem(scenario_from_dict({
     ...     "plant": {"order": 1, "b": 2.0, "u_max": 1.0},
     ...     "reference": {"y_d": "sin(t)"}, "controller": {"eta": 0.5}}))
     >>> problem.controller.b_hat, problem.controller.sources["b_hat"]

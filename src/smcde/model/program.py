@@ -7,6 +7,10 @@ on-disk cache; instead each expression is translated once into a short postfix
 program (opcodes and constants) that one cached, compiled interpreter runs. Any
 f from the expression grammar then works at compiled speed with no compilation
 at run time.
+
+It lives in the model because the controller sample (:mod:`smcde.model.controller`)
+evaluates f-hat itself, and the plant integration of the engine runs the same
+program with the true parameters.
 """
 
 from __future__ import annotations
@@ -16,11 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from ..errors import SmcdeError
 
-__all__ = ["Program", "compile_program", "evaluate"]
+__all__ = ["Program", "compile_program", "evaluate", "f_value", "constant_value"]
 
 # opcodes
 CONST, STATE, TIME, PARAM, ADD, MUL, POW = 0, 1, 2, 3, 4, 5, 6
@@ -187,3 +192,25 @@ def evaluate(code, consts, x, t, params, stack):
             a, b = stack[top], stack[top + 1]
             stack[top] = a + b if (a != a or b != b) else (b if b > a else a)
     return stack[0]
+
+
+def constant_value(program: Program) -> float | None:
+    """The value of a program that is one constant (the paper's f = 0), else None."""
+    code = program.code
+    if code.shape[0] == 1 and code[0, 0] == CONST:
+        return float(program.consts[code[0, 1]])
+    return None
+
+
+def f_value(f_const, code, consts, x, t, params, stack):
+    """f(x, t; params): ``f_const`` when it is a number, else the program run."""
+    return f_const if f_const is not None else evaluate(code, consts, x, t, params, stack)
+
+
+@overload(f_value, inline="always")
+def _f_value(f_const, code, consts, x, t, params, stack):
+    # chosen by type when a loop is compiled: a constant f never types the interpreter
+    if isinstance(f_const, (types.NoneType, types.Omitted)):
+        return lambda f_const, code, consts, x, t, params, stack: \
+            evaluate(code, consts, x, t, params, stack)
+    return lambda f_const, code, consts, x, t, params, stack: f_const

@@ -23,7 +23,7 @@ from ..estimation.comparison import Comparison, compare_optimizers
 from ..estimation.criterion import build_criterion
 from ..estimation.identification import run_experiment
 from ..estimation.optimizers import streams
-from ..estimation.pipeline import resolve_scenario
+from ..estimation.pipeline import resolve
 from ..files import atomic_write_text
 from ..scenario.load import load_scenario
 from ..scenario.spec import Scenario
@@ -138,10 +138,10 @@ def _windows(r: SimulationResult, window: float) -> tuple[np.ndarray, np.ndarray
 def _pair(scenario: Scenario, out: Path | None
           ) -> tuple[tuple[SimulationResult, Metrics], tuple[SimulationResult, Metrics]]:
     """The scenario with the compensator and without it, with one and the same estimate."""
-    paper = resolve_scenario(scenario)
+    paper = resolve(scenario)
     off = scenario.with_values({"controller.compensation": "none"})
-    none = resolve_scenario(off, estimation=paper.controller.estimation) \
-        if paper.controller.estimation is not None else resolve_scenario(off)
+    none = resolve(off, estimation=paper.controller.estimation) \
+        if paper.controller.estimation is not None else resolve(off)
     runs = []
     for problem, folder, figures in ((paper, out, True),
                                      (none, out / "without-compensator" if out else None, False)):

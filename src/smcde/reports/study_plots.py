@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.simulate import run_problem
-from ..estimation.pipeline import resolve_scenario
+from ..estimation.pipeline import resolve
 from ..studies.montecarlo import MonteCarloResult
 from ..studies.tune import TuneResult
 from .plots import new_figure, plain, save_figure
@@ -69,7 +69,7 @@ def write_before_after(result: TuneResult, path: str | Path) -> Path:
     """Tracking error and control of the nominal plant before and after tuning."""
     # the tune's own nominal problem: its estimate b_hat is not estimated again
     before = run_problem(result.nominal) if result.nominal is not None else \
-        run_problem(resolve_scenario(result.original))
+        run_problem(resolve(result.original))
     after = run_problem(result.tuned_problem())
     fig = new_figure(2)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)

@@ -13,24 +13,20 @@ from typing import Any
 
 from ..errors import Problem
 from .checker import Checker
+from .codes import GAIN_KEYS, Compensation, Law, Switching, allowed_compensations
 from .rules import default_c, suggest, surface_problem
 
 __all__ = ["CONTROLLER_KEYS", "SWITCHING", "LAWS", "COMPENSATIONS", "controller_section"]
 
-SWITCHING = ("sign", "sat", "tanh")
+#: ``controller.switching`` values (:class:`~smcde.scenario.codes.Switching`)
+SWITCHING = Switching.keys()
 #: ``controller.law``: Eq. 14 of the paper, or Levant's super-twisting algorithm.
-LAWS = ("smc", "super-twisting")
-#: ``controller.compensation`` allowed for each law (the first two for both).
-COMPENSATIONS = {
-    "smc": ("none", "paper", "deadzone", "chen-ge-ren"),
-    "super-twisting": ("none", "paper", "deadzone", "chen-ge-ren", "back-calculation",
-                       "clamping"),
-}
-CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "law",
-                   "compensation", "k1", "k2", "antiwindup_gain", "deadzone", "aux_gain",
-                   "aux_threshold", "params")
+LAWS = Law.keys()
+#: ``controller.compensation`` allowed for each law
+COMPENSATIONS = {law.key: allowed_compensations(law) for law in Law}
 #: optional gains: ``None`` in the spec means "default it at resolution"
-_GAINS = ("k1", "k2", "antiwindup_gain", "deadzone", "aux_gain", "aux_threshold")
+CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "law",
+                   "compensation", *GAIN_KEYS, "params")
 
 
 def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: str = ""
@@ -83,9 +79,9 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
                                 "a finite nonzero number, or \"estimate\"")
     else:
         c["b_hat"] = b
-    for name in _GAINS:
+    for name in GAIN_KEYS:
         c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw else None
-    if c["compensation"] == "back-calculation" and c["antiwindup_gain"] == 0:
+    if c["compensation"] == Compensation.BACK_CALCULATION.key and c["antiwindup_gain"] == 0:
         chk.bad("controller.antiwindup_gain", 0, "a positive number for compensation = "
                 "\"back-calculation\" (leave it out for the default 1 / sample_time)")
     return c

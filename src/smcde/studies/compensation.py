@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from ..engine.batch import simulate_batch
+from ..engine.batch import run_variants
 from ..engine.simulate import SimulationResult, run_problem
 from ..errors import ScenarioError, SimulationError
-from ..estimation.pipeline import resolve_scenario
+from ..estimation.pipeline import resolve
 from ..model.problem import Problem
 from ..scenario.controller_schema import COMPENSATIONS, LAWS
 from ..scenario.spec import Scenario
@@ -198,7 +198,7 @@ def _scalar(value: Any) -> Any:
 
 def _nominal_metrics(problem: Problem) -> tuple[dict[str, Any], bool]:
     """The scalar metrics of one run from the kernel's accumulators (as for batches)."""
-    batch = simulate_batch(problem, {"plant.b": [problem.plant.b]}, workers=1)
+    batch = run_variants(problem, {"plant.b": [problem.plant.b]}, workers=1)
     m = batch.metrics
     diverged = bool(m["diverged"][0])
     metrics = {name: _scalar(m[name][0]) for name in SCALAR_METRICS if name in m}
@@ -266,8 +266,8 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     if distributions:
         check_distinct(list(distributions), "--vary")
     # estimates once when b_hat = "estimate" (unless given)
-    first = resolve_scenario(scenario, estimation=estimation) if estimation is not None \
-        else resolve_scenario(scenario)
+    first = resolve(scenario, estimation=estimation) if estimation is not None \
+        else resolve(scenario)
     estimation = first.controller.estimation
     plan = [(law, comp) for law in laws for comp in COMPENSATIONS[law]]
     columns = sample_variants(list(distributions), samples, first.order,
@@ -276,8 +276,8 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     variants = []
     for done, (law, comp) in enumerate(plan, start=1):
         changed = scenario.with_values({"controller.law": law, "controller.compensation": comp})
-        problem = resolve_scenario(changed, estimation=estimation) if estimation is not None \
-            else resolve_scenario(changed)
+        problem = resolve(changed, estimation=estimation) if estimation is not None \
+            else resolve(changed)
         metrics, diverged = _nominal_metrics(problem)
         result = None
         if not diverged:
@@ -287,7 +287,7 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
                 diverged = True
         sampled = None
         if columns is not None:
-            batch = simulate_batch(problem, columns, workers=workers)
+            batch = run_variants(problem, columns, workers=workers)
             values = np.asarray(batch.metrics[CRITERION], dtype=float)
             ok = ~np.asarray(batch.metrics["diverged"], dtype=bool) & np.isfinite(values)
             sampled = {"success_rate": float(np.mean(batch.metrics["success"])),

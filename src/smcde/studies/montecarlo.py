@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..engine.batch import BATCH_METRICS, BatchResult, simulate_batch
+from ..engine.batch import BATCH_METRICS, BatchResult, run_variants
 from ..engine.checkpoint import Checkpoint
 from ..engine.lock import hold_folder
 from ..engine.resources import batch_bytes, check_memory
-from ..estimation.pipeline import resolve_scenario
+from ..estimation.pipeline import resolve
 from ..files import atomic_writer
 from ..model.problem import Problem
 from ..scenario.spec import Scenario
@@ -141,7 +141,7 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
     if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
         hold_folder(Path(checkpoint_dir).parent)
     check_memory(batch_bytes(scenario, samples))  # before the samples are drawn
-    problem = resolve_scenario(scenario)
+    problem = resolve(scenario)
     variants = sample_variants(distributions, samples, problem.order,
                                np.random.default_rng(rng))
     checkpoint = None
@@ -151,6 +151,6 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
                        "seed": rng,
                        "samples": samples, "chunk_size": chunk_size}
         checkpoint = Checkpoint(checkpoint_dir, fingerprint, resume=resume)
-    batch = simulate_batch(problem, variants, workers=workers, scheduler=scheduler,
+    batch = run_variants(problem, variants, workers=workers, scheduler=scheduler,
                            progress=progress, checkpoint=checkpoint, chunk_size=chunk_size)
     return MonteCarloResult(batch=batch, distributions=tuple(distributions), seed=rng)

@@ -22,14 +22,14 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..engine.batch import simulate_batch
+from ..engine.batch import run_variants
 from ..engine.checkpoint import Checkpoint
 from ..engine.lock import hold_folder
 from ..engine.resources import check_memory, tune_bytes
 from ..errors import ResumeError, ScenarioError
 from ..estimation.criterion import Criterion
 from ..estimation.optimizers import FAILED, DESettings, at_bound, minimize
-from ..estimation.pipeline import resolve_scenario
+from ..estimation.pipeline import resolve
 from ..model.problem import Problem
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
@@ -73,9 +73,9 @@ class TuneResult:
     def tuned_problem(self) -> Problem:
         """The nominal problem with the tuned gains (its estimate b_hat kept, not redone)."""
         if self.nominal is None:
-            return resolve_scenario(self.scenario)
+            return resolve(self.scenario)
         gains = {f"controller.{k}": v for k, v in self.x.items()}
-        return resolve_scenario(self.nominal.scenario.with_values(gains))
+        return resolve(self.nominal.scenario.with_values(gains))
 
     def to_dict(self) -> dict:
         """JSON-ready summary (history left to ``tune_history.csv``)."""
@@ -169,7 +169,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
         hold_folder(Path(checkpoint_dir).parent)
     # estimate once, not per generation, and keep the estimated f parameters too
-    nominal = resolve_scenario(scenario)
+    nominal = resolve(scenario)
     plants: dict[str, np.ndarray] = {}
     if spec.plants:
         dists = [parse_vary(f"{k}={v}", source="tune.vary", scenario=scenario)
@@ -189,7 +189,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         variants = {k: np.repeat(v[rows], count, axis=0) for k, v in gains.items()}
         for key, values in plants.items():
             variants[key] = np.tile(values, (len(rows),) + (1,) * (values.ndim - 1))
-        res = simulate_batch(nominal, variants, workers=workers, scheduler=scheduler)
+        res = run_variants(nominal, variants, workers=workers, scheduler=scheduler)
         m = res.metrics
         per_run = spec.weight_ise * m["integral_squared_error"] + \
             spec.weight_tv * m["control_total_variation"]

@@ -1,0 +1,175 @@
+"""The C template of the controller sample: its step function and constants, in C99.
+
+:func:`step_body` prints the operations of
+:func:`smcde.model.controller.controller_sample` (the law, then the state update) for
+one law x compensation x switching function, branching on the same named codes
+(:mod:`smcde.scenario.codes`); :func:`constants` prints the numbers it uses as exact
+double literals. :mod:`smcde.export.c_code` assembles the files; the tests compile
+them and replay simulations through them bit for bit (tests/export/test_c_code.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.controller import LAMBDA_COMPENSATIONS
+from ..model.problem import Problem
+from ..scenario.codes import Compensation, Law, Switching
+from .c_printer import literal
+
+__all__ = ["step_body", "constants", "comment", "c_array"]
+
+
+def comment(text: object) -> str:
+    """Text safe inside a C comment: printable ASCII, no comment end, one line."""
+    clean = "".join(ch if " " <= ch <= "~" else "?" for ch in " ".join(str(text).split()))
+    return clean.replace("*/", "* /").replace("/*", "/ *")
+
+
+def c_array(values) -> str:
+    """A C initializer of a 1-D or 2-D array of exact double literals."""
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 1:
+        return "{" + ", ".join(literal(v) for v in values) + "}"
+    return "{" + ", ".join(c_array(row) for row in values) + "}"
+
+
+def _switching(kind: Switching, p: str) -> str:
+    """sw(sigma) as :func:`smcde.model.controller.switching` computes it."""
+    if kind == Switching.SIGN:  # 0 at 0 (and for NaN)
+        return "sigma > 0 ? 1.0 : (sigma < 0 ? -1.0 : 0.0)"
+    if kind == Switching.SAT:  # q = sigma / phi, set by the caller
+        return "q > 1.0 ? 1.0 : (q < -1.0 ? -1.0 : q)"
+    return f"tanh(sigma / {p}_phi)"
+
+
+def _codes(cfg) -> tuple[Law, Compensation, Switching]:
+    return Law(cfg.law), Compensation(cfg.comp), Switching(cfg.kind)
+
+
+def step_body(cfg, p: str) -> str:
+    """The body of the step: controller_sample's operations (the law, then advance)."""
+    P = p.upper()
+    law, comp, kind = _codes(cfg)
+    lam_chain = comp in LAMBDA_COMPENSATIONS
+    if law == Law.SMC:
+        reach = f"    q = sigma / {p}_phi;\n" if kind == Switching.SAT else ""
+        reach += f"    reach = {p}_eta * ({_switching(kind, p)});\n"
+    else:
+        reach = ("    root = sqrt(fabs(sigma));\n"
+                 f"    reach = {p}_k1 * (sigma > 0 ? root : (sigma < 0 ? -root : 0.0)) - s->w;\n")
+    decay = f" - {p}_kappa * s->xi" if comp == Compensation.CHEN_GE_REN else ""
+    update = ""
+    if lam_chain:
+        if comp == Compensation.DEADZONE:  # only the deficit beyond the threshold drives Eq. 11
+            update += (f"    excess = fabs(du) - {p}_deadzone;\n"
+                       f"    drive = excess > 0 ? {p}_b_hat * (du > 0 ? excess : -excess) "
+                       ": 0.0;\n")
+        else:
+            update += f"    drive = {p}_b_hat * du;\n"
+        update += (f"    for (i = 0; i < {P}_ORDER; i++) {{ /* lambda <- Phi lambda + Gamma "
+                   "drive (Eq. 11, exact ZOH) */\n"
+                   "        double total = 0.0;\n"
+                   f"        for (j = 0; j < {P}_ORDER; j++)\n"
+                   f"            total += {p}_phi_m[i][j] * s->lambda[j];\n"
+                   f"        lam_new[i] = total + {p}_gamma[i] * drive;\n"
+                   "    }\n"
+                   f"    for (i = 0; i < {P}_ORDER; i++)\n"
+                   "        s->lambda[i] = lam_new[i];\n")
+    if comp == Compensation.CHEN_GE_REN:  # semi-implicit: the decay terms at the new xi
+        update += (f"    dv = {p}_b_hat * du;\n"
+                   f"    rho = fabs(s->xi) >= {p}_xi_min ? (fabs(sigma * dv) + 0.5 * dv * dv) "
+                   "/ (s->xi * s->xi) : 0.0;\n"
+                   f"    s->xi = (s->xi + {P}_SAMPLE_TIME * dv) / (1.0 + {P}_SAMPLE_TIME * "
+                   f"({p}_kappa + rho));\n")
+    if law == Law.SUPER_TWISTING:
+        update += (f"    step = -{P}_SAMPLE_TIME * {p}_k2 * (sigma > 0 ? 1.0 : (sigma < 0 ? "
+                   "-1.0 : 0.0));\n")
+        if comp == Compensation.CLAMPING:  # do not integrate further into the limit
+            update += (f"    if ((v > {p}_u_max && {p}_b_hat * step > 0) || "
+                       f"(v < {p}_u_min && {p}_b_hat * step < 0))\n"
+                       "        step = 0.0;\n")
+        update += f"    s->w += step + {P}_SAMPLE_TIME * {p}_k_aw * {p}_b_hat * du;\n"
+    locals_ = ["yd[" + P + "_ORDER + 1]", "f_hat", "e0 = 0.0", "sv = 0.0", "lower = 0.0",
+               "lam1_n = 0.0", "m_eq", "sigma", "reach", "v", "u", "du"]
+    locals_ += ["root"] if law == Law.SUPER_TWISTING else \
+        (["q"] if kind == Switching.SAT else [])
+    locals_ += ["drive", f"lam_new[{P}_ORDER]"] if lam_chain else []
+    locals_ += ["excess"] if comp == Compensation.DEADZONE else []
+    locals_ += ["dv", "rho"] if comp == Compensation.CHEN_GE_REN else []
+    locals_ += ["step"] if law == Law.SUPER_TWISTING else []
+    return f"""\
+double {p}_step({p}_state *s, double t, const double x[{P}_ORDER])
+{{
+    double {", ".join(locals_)};
+    int i, j;
+
+    {p}_reference(t, yd);
+    f_hat = {p}_f_hat(x, t);
+    /* e^(i) = x_(i+1) - y_d^(i) - lambda_1^(i), s = sum c_i e^(i-1) (Eq. 2) */
+    for (i = 0; i < {P}_ORDER; i++) {{
+        double lam1 = 0.0, ei;
+        for (j = 0; j < {P}_ORDER; j++)
+            lam1 += {p}_rows[i][j] * s->lambda[j];
+        ei = x[i] - yd[i] - lam1;
+        if (i == 0)
+            e0 = ei;
+        else
+            lower += {p}_c[i - 1] * ei;
+        sv += {p}_c[i] * ei;
+    }}
+    for (i = 0; i < {P}_ORDER; i++)
+        lam1_n += {p}_rows[{P}_ORDER][i] * s->lambda[i];
+    m_eq = -lower + yd[{P}_ORDER] + lam1_n - f_hat;
+    sigma = sv - s->xi;
+{reach}    v = (m_eq - reach - {p}_k * sigma{decay}) / {p}_b_hat;
+    u = v > {p}_u_max ? {p}_u_max : (v < {p}_u_min ? {p}_u_min : v);
+    du = u - v;
+{update}    s->last_u = u;
+    s->last_v = v;
+    s->last_s = sv;
+    s->last_e = e0;
+    s->last_delta_u = du;
+    s->k += 1.0;
+    return u;
+}}
+"""
+
+
+def constants(problem: Problem, cfg, va, p: str) -> list[str]:
+    """The ``static const`` definitions of the numbers :func:`step_body` uses."""
+    law, comp, kind = _codes(cfg)
+    P = p.upper()
+    g = problem.controller.gain_sources
+
+    def scalar(name: str, value: float, what: str) -> str:
+        return f"static const double {p}_{name} = {literal(value)}; /* {what} */"
+
+    out = [f"static const double {p}_c[{P}_ORDER] = {c_array(va.c[0])}; /* controller.c */",
+           f"static const double {p}_rows[{P}_ORDER + 1][{P}_ORDER] = {c_array(va.rows[0])};"
+           " /* first rows of A^0..A^n (Eq. 13) */",
+           scalar("k", va.k[0], "controller.k, exponential reaching gain"),
+           scalar("b_hat", va.b_hat[0], "controller.b_hat, "
+                  + comment(problem.controller.sources.get("b_hat", ""))),
+           scalar("u_min", va.u_min[0], "plant.u_min"),
+           scalar("u_max", va.u_max[0], "plant.u_max")]
+    if law == Law.SMC:
+        out.append(scalar("eta", va.eta[0], "controller.eta, switching gain"))
+        if kind in (Switching.SAT, Switching.TANH):
+            out.append(scalar("phi", va.phi_bl[0], "controller.boundary_layer"))
+    else:
+        out += [scalar("k1", va.k1[0], f"k1, {comment(g.get('k1', ''))}"),
+                scalar("k2", va.k2[0], f"k2, {comment(g.get('k2', ''))}"),
+                scalar("k_aw", va.k_aw[0],
+                       f"antiwindup_gain, {comment(g.get('antiwindup_gain', ''))}")]
+    if comp in LAMBDA_COMPENSATIONS:
+        out += [f"static const double {p}_phi_m[{P}_ORDER][{P}_ORDER] = "
+                f"{c_array(va.phi_m[0])}; /* Phi = exp(A Ts) (Eq. 11) */",
+                f"static const double {p}_gamma[{P}_ORDER] = {c_array(va.gamma[0])}; "
+                "/* Gamma, the ZOH input column */"]
+    if comp == Compensation.DEADZONE:
+        out.append(scalar("deadzone", va.deadzone[0], "controller.deadzone"))
+    if comp == Compensation.CHEN_GE_REN:
+        out += [scalar("kappa", va.aux_gain[0], "controller.aux_gain"),
+                scalar("xi_min", va.aux_threshold[0], "controller.aux_threshold")]
+    return out

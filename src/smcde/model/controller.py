@@ -1,0 +1,231 @@
+"""The controller, one sample at a time: the one implementation of its arithmetic.
+
+:func:`controller_sample` computes one sample of the sampled controller for every
+law x compensation x switching function: from the measured state x(t_k) and its
+own states z (lambda of Eq. 11, the super-twisting integral w, the ``chen-ge-ren``
+state xi) it computes::
+
+    e^(i) = x_{i+1} - y_d^(i) - lambda_1^(i)
+    s     = sum_{i=1}^{n} c_i e^(i-1)                                        (Eq. 2)
+    M_eq  = -sum_{i=1}^{n-1} c_i e^(i) + y_d^(n) + (A^n)[0,:] lambda - f_hat(x, t)
+    sigma = s - xi
+    v     = (M_eq - eta sw(sigma) - k sigma - kappa xi) / b_hat             (Eq. 14)
+    v     = (M_eq - k1 |sigma|^(1/2) sign(sigma) + w - k sigma - kappa xi) / b_hat
+                                                                (super-twisting)
+    u     = sat(v),   delta_u = u - v
+
+and advances z (the rules of :mod:`smcde.model.laws`): lambda <- Phi lambda +
+Gamma drive (Eq. 11, exact zero-order hold; the drive is b_hat delta_u, or its
+part beyond the dead zone), xi semi-implicitly, w by -k2 sign(sigma) Ts plus the
+back-calculation term (clamped for ``clamping``). The closed-loop kernel inlines it
+(:mod:`smcde.engine.kernel`), the stepping controller
+(:class:`smcde.export.stepping.DiscreteController`) and the feasibility report's
+v(0) call it, and the C template (:mod:`smcde.export.c_code`) prints the same
+sequence from the same named codes (tested against it bit for bit).
+
+The codes :class:`~smcde.scenario.codes.Law`, ``Compensation`` and ``Switching``
+name every branch; Numba compiles a comparison with a member as one with its integer.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from ..scenario.codes import Compensation, Law, Switching
+from .program import f_value
+
+__all__ = ["ControllerConfig", "ControllerRow", "controller_sample", "controller_row",
+           "controller_config_of",
+           "command", "advance", "switching", "switching_array", "saturate", "state_size",
+           "LAMBDA_COMPENSATIONS"]
+
+
+#: compensators that run the lambda chain of Eq. 11
+LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
+
+#: What every variant of a problem shares: the codes, Ts, and the stack program of f
+#: (:mod:`smcde.model.program`; ``f_const`` its value when f is a constant, else None).
+ControllerConfig = namedtuple("ControllerConfig", ["law", "comp", "kind", "ts", "code",
+                                                   "consts", "f_const"])
+
+#: One controller's numbers: ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl``
+#: (boundary layer), ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain`` (kappa),
+#: ``aux_threshold`` (floats); ``c`` (n,), ``rows`` (n+1, n) first rows of A^0..A^n,
+#: ``phi_m`` (n, n) and ``gamma`` (n,) the ZOH step of Eq. 11, ``p_hat`` (P,) f-hat's
+#: parameters.
+ControllerRow = namedtuple("ControllerRow", ["b_hat", "u_min", "u_max", "eta", "k", "c",
+                                             "rows", "phi_m", "gamma", "phi_bl", "p_hat",
+                                             "k1", "k2", "k_aw", "deadzone", "aux_gain",
+                                             "aux_threshold"])
+
+
+@njit(cache=True, inline="always")
+def controller_config_of(sh):
+    """The :class:`ControllerConfig` fields of a flat tuple that holds them (the kernel's
+    ``Shared``: Numba's parallel loops take flat tuples only)."""
+    return ControllerConfig(sh.law, sh.comp, sh.kind, sh.ts, sh.code, sh.consts, sh.f_const)
+
+
+@njit(cache=True, inline="always")
+def controller_row(va, i):
+    """Variant ``i`` of a tuple with the :class:`ControllerRow` fields (leading axis B)."""
+    return ControllerRow(va.b_hat[i], va.u_min[i], va.u_max[i], va.eta[i], va.k[i], va.c[i],
+                         va.rows[i], va.phi_m[i], va.gamma[i], va.phi_bl[i], va.p_hat[i],
+                         va.k1[i], va.k2[i], va.k_aw[i], va.deadzone[i], va.aux_gain[i],
+                         va.aux_threshold[i])
+
+
+def state_size(n: int) -> int:
+    """Length of the controller state z = [lambda_1..lambda_n, w, xi]."""
+    return n + 2
+
+
+@njit(cache=True, error_model="numpy")
+def switching(kind, s, phi):
+    """sw(s): sign(s) (0 at 0), sat(s / phi) or tanh(s / phi), by :class:`Switching`."""
+    if kind == Switching.SIGN:
+        return 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
+    if kind == Switching.SAT:
+        q = s / phi
+        return 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
+    return math.tanh(s / phi)
+
+
+@njit(cache=True, error_model="numpy")
+def switching_array(kind, s, phi):
+    """:func:`switching` at every entry of a 1-D array (for the feasibility bounds)."""
+    out = np.empty(s.shape[0])
+    for j in range(s.shape[0]):
+        out[j] = switching(kind, s[j], phi)
+    return out
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def saturate(v, u_min, u_max):
+    """u = sat(v)."""
+    return u_max if v > u_max else (u_min if v < u_min else v)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def command(law, kind, x, yd, row, lam, c, rows, eta, k, phi, b_hat, f_hat, k1, w, xi, decay):
+    """e, s (Eq. 2), sigma = s - xi and v, for either law (see the module docstring).
+
+    Row ``row`` of ``yd`` holds y_d^(0..n) (the whole table is passed, not a row view:
+    creating a view of an array shared by parallel threads updates its reference count
+    atomically at every sample). ``decay`` is kappa for ``chen-ge-ren``, else 0. ``lam``
+    may be longer than n (the controller state z): its first n entries are read.
+    """
+    n = x.shape[0]
+    s = 0.0
+    e0 = 0.0
+    lower = 0.0
+    for i in range(n):
+        lam1 = 0.0
+        for j in range(n):
+            lam1 += rows[i, j] * lam[j]
+        ei = x[i] - yd[row, i] - lam1
+        if i == 0:
+            e0 = ei
+        else:
+            lower += c[i - 1] * ei
+        s += c[i] * ei
+    lam1_n = 0.0
+    for j in range(n):
+        lam1_n += rows[n, j] * lam[j]
+    m_eq = -lower + yd[row, n] + lam1_n - f_hat
+    sigma = s - xi
+    if law == Law.SMC:
+        reach = eta * switching(kind, sigma, phi)
+    else:
+        root = math.sqrt(abs(sigma))
+        reach = k1 * (root if sigma > 0 else (-root if sigma < 0 else 0.0)) - w
+    big_m = m_eq - reach - k * sigma - decay * xi
+    return e0, s, sigma, big_m / b_hat
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def advance(law, comp, ts, lam, lam_new, phi_m, gamma, b_hat, du, dead, kappa, xi_min, sigma,
+            xi, w, gain2, k_aw, v, u_min, u_max):
+    """lambda <- Phi lambda + Gamma drive (Eq. 11, in place); returns the new (xi, w).
+
+    ``lam`` may be longer than n (the controller state z): its first n entries are
+    lambda, n is the length of ``gamma``.
+    """
+    n = gamma.shape[0]
+    drive = b_hat * du
+    if comp == Compensation.DEADZONE:  # only the deficit beyond the threshold drives Eq. 11
+        excess = abs(du) - dead
+        drive = b_hat * (excess if du > 0 else -excess) if excess > 0 else 0.0
+    for r in range(n):
+        total = 0.0
+        for j in range(n):
+            total += phi_m[r, j] * lam[j]
+        lam_new[r] = total + gamma[r] * drive
+    for r in range(n):
+        lam[r] = lam_new[r]
+    if comp == Compensation.CHEN_GE_REN:  # semi-implicit: the decay terms at the new xi
+        dv = b_hat * du
+        rho = (abs(sigma * dv) + 0.5 * dv * dv) / (xi * xi) if abs(xi) >= xi_min else 0.0
+        xi = (xi + ts * dv) / (1.0 + ts * (kappa + rho))
+    if law == Law.SUPER_TWISTING:
+        step = -ts * gain2 * (1.0 if sigma > 0 else (-1.0 if sigma < 0 else 0.0))
+        if comp == Compensation.CLAMPING and ((v > u_max and b_hat * step > 0) or
+                                              (v < u_min and b_hat * step < 0)):
+            step = 0.0  # do not integrate further into the limit
+        w += step + ts * k_aw * b_hat * du
+    return xi, w
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def controller_sample(cfg, g, t, yd, row, x, z, scratch, stack):
+    """One sample of the controller: u from x(t_k), and its states advanced.
+
+    Parameters
+    ----------
+    cfg : ControllerConfig
+        Codes, Ts and the stack program of f.
+    g : ControllerRow
+        The controller's numbers.
+    t : float
+        t_k = k Ts (f-hat is evaluated at it).
+    yd : ndarray, shape (N, n + 1)
+        y_d^(0..n); row ``row`` is the sample's.
+    x : ndarray, shape (n,)
+        The measured state.
+    z : ndarray, shape (n + 2,)
+        [lambda_1..lambda_n, w, xi] before the sample; overwritten with the states
+        after it.
+    scratch : ndarray, shape (n,)
+        Work space for the Eq. 11 step.
+    stack : ndarray
+        The interpreter's stack, at least ``len(cfg.code) + 1``.
+
+    Returns
+    -------
+    e, s, v, u, delta_u : float
+        The compensated error, the sliding variable (Eq. 2), the designed control,
+        u = sat(v) and u - v.
+
+    References
+    ----------
+    Eqs. 2, 11 and 14; :mod:`smcde.model.laws`.
+    """
+    n = x.shape[0]
+    w = z[n]
+    xi = z[n + 1]
+    f_hat = f_value(cfg.f_const, cfg.code, cfg.consts, x, t, g.p_hat, stack)
+    decay = g.aux_gain if cfg.comp == Compensation.CHEN_GE_REN else 0.0
+    e0, s, sigma, v = command(cfg.law, cfg.kind, x, yd, row, z, g.c, g.rows, g.eta, g.k,
+                              g.phi_bl, g.b_hat, f_hat, g.k1, w, xi, decay)
+    u = saturate(v, g.u_min, g.u_max)
+    du = u - v
+    xi, w = advance(cfg.law, cfg.comp, cfg.ts, z, scratch, g.phi_m, g.gamma, g.b_hat, du,
+                    g.deadzone, g.aux_gain, g.aux_threshold, sigma, xi, w, g.k2, g.k_aw, v,
+                    g.u_min, g.u_max)
+    z[n] = w
+    z[n + 1] = xi
+    return e0, s, v, u, du

@@ -1,0 +1,87 @@
+"""The named choices of ``[controller]`` and their integer codes, written once.
+
+``controller.law``, ``controller.compensation`` and ``controller.switching`` are chosen
+by name in a scenario; the compiled controller (:mod:`smcde.model.controller`), the
+kernel and the C template branch on the integer code of each name. Both come from
+these enumerations: the schema's lists of valid values are their keys, and Numba
+compiles a comparison with a member as one with its integer.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+__all__ = ["Law", "Compensation", "Switching", "GAIN_KEYS", "allowed_compensations"]
+
+
+class _Keyed(IntEnum):
+    """An integer code with the scenario's spelling of it (``key``)."""
+
+    @property
+    def key(self) -> str:
+        """The scenario value, e.g. ``"super-twisting"``."""
+        return self.name.lower().replace("_", "-")
+
+    @classmethod
+    def of(cls, key: str) -> _Keyed:
+        """The member of a scenario value; ValueError naming the valid ones.
+
+        Examples
+        --------
+        >>> Law.of("super-twisting")
+        <Law.SUPER_TWISTING: 1>
+        """
+        for member in cls:
+            if member.key == key:
+                return member
+        raise ValueError(f"{key!r}: expected one of {', '.join(m.key for m in cls)}")
+
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        """Every scenario value, in code order."""
+        return tuple(m.key for m in cls)
+
+
+class Law(_Keyed):
+    """``controller.law``: Eq. 14 of the paper, or Levant's super-twisting algorithm."""
+
+    SMC = 0
+    SUPER_TWISTING = 1
+
+
+class Compensation(_Keyed):
+    """``controller.compensation`` (see :mod:`smcde.model.laws` for the rules)."""
+
+    NONE = 0
+    PAPER = 1             #: Eq. 11 driven by b_hat delta_u
+    DEADZONE = 2          #: Eq. 11 driven by the deficit beyond a threshold
+    CHEN_GE_REN = 3       #: Chen, Ge & Ren (2011), on s
+    BACK_CALCULATION = 4  #: super-twisting only
+    CLAMPING = 5          #: super-twisting only
+
+
+class Switching(_Keyed):
+    """``controller.switching``: sign (the paper), sat(s / phi) or tanh(s / phi)."""
+
+    SIGN = 0
+    SAT = 1
+    TANH = 2
+
+
+#: compensations that act on the super-twisting integral w, so need that law
+_INTEGRAL_ONLY = (Compensation.BACK_CALCULATION, Compensation.CLAMPING)
+
+#: the optional gains of the laws and compensators (``controller.<name>``)
+GAIN_KEYS = ("k1", "k2", "antiwindup_gain", "deadzone", "aux_gain", "aux_threshold")
+
+
+def allowed_compensations(law: Law) -> tuple[str, ...]:
+    """The ``controller.compensation`` values a law accepts.
+
+    Examples
+    --------
+    >>> allowed_compensations(Law.SMC)
+    ('none', 'paper', 'deadzone', 'chen-ge-ren')
+    """
+    return tuple(c.key for c in Compensation
+                 if law == Law.SUPER_TWISTING or c not in _INTEGRAL_ONLY)
