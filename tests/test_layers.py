@@ -1,6 +1,6 @@
 """The package layout: imports only run down the layers, no cycles, modules small.
 
-Layers, bottom first (README "How the code is organised"): errors and files;
+Layers, bottom first (README "How the code is organised"): errors, files and runtime;
 scenario; model; engine; estimation; api, studies and export; reports; cli; the package
 itself. A module may import its own layer or a lower one, never a higher one.
 """
@@ -15,8 +15,8 @@ import pytest
 import smcde
 
 SRC = Path(smcde.__file__).resolve().parent
-RANK = {"errors": 0, "files": 0, "scenario": 1, "model": 2, "engine": 3, "estimation": 4,
-        "api": 5, "studies": 5, "export": 5, "reports": 6, "cli": 7, "__init__": 8,
+RANK = {"errors": 0, "files": 0, "runtime": 0, "scenario": 1, "model": 2, "engine": 3,
+        "estimation": 4, "api": 5, "studies": 5, "export": 5, "reports": 6, "cli": 7, "__init__": 8,
         "__main__": 8}
 
 

@@ -14,12 +14,12 @@ from collections.abc import Callable, Mapping
 from numpy.typing import ArrayLike
 
 from .engine.batch import BatchResult, run_variants
-from .engine.checkpoint import Checkpoint
 from .engine.simulate import SimulationResult, run_problem
 from .estimation.estimate import EstimationResult
 from .estimation.pipeline import resolve
 from .model.feasibility import FeasibilityReport, feasibility_report
 from .model.problem import Problem
+from .runtime.checkpoint import Checkpoint
 from .scenario.spec import Scenario
 
 __all__ = ["simulate", "simulate_batch", "feasibility"]
@@ -95,7 +95,7 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
     progress : callable, optional
         ``progress(done, total)`` after each chunk.
     scheduler : str or dask.distributed.Client, optional
-        Run the chunks on a Dask cluster (see :mod:`smcde.engine.cluster`).
+        Run the chunks on a Dask cluster (see :mod:`smcde.runtime.cluster`).
     checkpoint : Checkpoint, optional
         Save every completed chunk there, and reuse the chunks already saved.
 

@@ -9,17 +9,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
-    "Problem",
+    "Finding",
     "SmcdeError",
     "ScenarioError",
     "ExpressionError",
     "SimulationError",
     "DataError",
-    "ResumeError",
+    "OutputError",
+    "OutputDirError",
     "FolderError",
     "FolderLockedError",
+    "ResumeError",
     "EstimationError",
     "DependencyError",
+    "Interrupted",
 ]
 
 
@@ -28,8 +31,11 @@ class SmcdeError(Exception):
 
 
 @dataclass(frozen=True)
-class Problem:
-    """One problem found in a scenario: the key, what is wrong, and what was expected."""
+class Finding:
+    """One problem found in a scenario: the key, what is wrong, and what was expected.
+
+    (Not :class:`smcde.Problem`, the resolved problem a scenario becomes.)
+    """
 
     key: str
     message: str
@@ -43,16 +49,16 @@ class ScenarioError(SmcdeError, ValueError):
 
     Parameters
     ----------
-    problems : list of Problem or str
+    problems : list of Finding or str
         Every problem found; the message lists them one per line.
     source : str, optional
         The file or built-in name the scenario came from.
     """
 
-    def __init__(self, problems: list[Problem] | Problem | str, source: str | None = None):
-        if isinstance(problems, (str, Problem)):
-            problems = [problems if isinstance(problems, Problem) else Problem("", problems)]
-        self.problems: list[Problem] = list(problems)
+    def __init__(self, problems: list[Finding] | Finding | str, source: str | None = None):
+        if isinstance(problems, (str, Finding)):
+            problems = [problems if isinstance(problems, Finding) else Finding("", problems)]
+        self.problems: list[Finding] = list(problems)
         self.source = source
         head = f"invalid scenario {source}:\n" if source and len(self.problems) > 1 else ""
         prefix = f"{source}: " if source and len(self.problems) == 1 else ""
@@ -82,7 +88,7 @@ class ExpressionError(ScenarioError):
         self.position = position
         where = f" at position {position}" if position is not None else ""
         shown = text if len(text) <= 80 else text[:77] + "..."
-        super().__init__(Problem(key, f"{reason}{where} in expression {shown!r}"))
+        super().__init__(Finding(key, f"{reason}{where} in expression {shown!r}"))
 
 
 class SimulationError(SmcdeError, RuntimeError):
@@ -110,11 +116,35 @@ class DataError(SmcdeError, ValueError):
         super().__init__(f"{where}: {message}")
 
 
-class ResumeError(ScenarioError):
-    """Partial results cannot be resumed (none there, made with other settings, or not intact)."""
+class OutputError(SmcdeError):
+    """An output or partial-results folder cannot be used as asked (exit status 2)."""
 
 
-class FolderError(ScenarioError):
+class OutputDirError(OutputError, FileExistsError):
+    """The output folder exists and is not empty (and ``force`` was not given), is a file,
+    or cannot be created or written to.
+
+    Attributes
+    ----------
+    path : Path
+    reason : str
+        ``"not a folder"``, ``"not empty"`` or ``"not writable"``.
+    detail : str
+        For ``"not writable"``: the operating system's reason (e.g. ``Permission denied``).
+    """
+
+    def __init__(self, path: object, reason: str, detail: str = ""):
+        from pathlib import Path
+
+        self.path, self.reason, self.detail = Path(path), reason, detail
+        what = {"not a folder": "exists and is not a folder",
+                "not writable": f"cannot be created or written to ({detail})"}.get(
+            reason, "folder is not empty; overwrite its files with force=True, or choose "
+                    "another folder")
+        super().__init__(f"output folder {path}: {what}")
+
+
+class FolderError(OutputError):
     """A folder smcde must not write to or remove: e.g. a partial-results folder it did not
     make (no smcde manifest, a file of someone else's in it) or a symbolic link.
 
@@ -150,9 +180,19 @@ class FolderLockedError(FolderError):
                                "ends or choose another output folder", what="output folder")
 
 
+class ResumeError(SmcdeError, ValueError):
+    """Partial results cannot be resumed (none there, made with other settings, or not
+    intact); exit status 2."""
+
+
 class EstimationError(SmcdeError, RuntimeError):
     """An estimation failed (J not finite, or every candidate failed)."""
 
 
 class DependencyError(SmcdeError, ImportError):
     """An optional dependency is not installed; the message names the extra to install."""
+
+
+class Interrupted(SmcdeError):
+    """Ctrl-C or SIGTERM during a long run; the message says where the partial results are
+    (the command line exits with status 130)."""

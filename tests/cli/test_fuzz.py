@@ -28,9 +28,24 @@ cli_compensation = importlib.import_module("smcde.cli.compensation")
 
 COMMANDS = ["simulate", "feasibility", "estimate", "compare", "reproduce", "montecarlo",
             "tune", "compensation", "scenarios", "bogus"]
-FLAGS = ["--out", "--force", "--samples", "--vary", "--seed", "--threads", "--workers",
-         "--scheduler", "--max-memory", "--repeats", "--data", "--method", "--resume",
-         "--laws", "--help", "--version", "-h", "--"]
+
+
+def _every_flag() -> list[str]:
+    """Every option string of the parser and of each subcommand's parser (nested too)."""
+    import argparse
+
+    found, todo = set(), [cli_main._parser()]
+    while todo:
+        parser = todo.pop()
+        for action in parser._actions:
+            found.update(action.option_strings)
+            if isinstance(action, argparse._SubParsersAction):
+                todo.extend(action.choices.values())
+    return sorted(found)
+
+
+#: every flag the command line knows (read from the parser, so a new flag is fuzzed too)
+FLAGS = [*_every_flag(), "--"]
 VALUES = ["0", "-1", "1", "3", "1000000000", "1e9", "4G", "10K", "0K", "abc", "", " ",
           "b=uniform(15,30)", "b=uniform(30,15)", "eta=normal(0.5,-1)", "nope=uniform(1,2)",
           "notanaddress", "tcp://127.0.0.1", "de", "pso", "lstsq", "smc,super-twisting",

@@ -15,7 +15,8 @@ import pytest
 
 from smcde.cli import main
 from smcde.cli.options import default_out, folder_name, unexpected
-from smcde.reports.outputs import OutputDirError, prepare_out_dir
+from smcde.errors import OutputDirError
+from smcde.reports.outputs import prepare_out_dir
 
 from .test_main import THIRD_ORDER
 

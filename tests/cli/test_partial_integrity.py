@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from smcde.cli import main
-from smcde.engine.lock import FolderLock
 from smcde.files import TEMP_PREFIX
+from smcde.runtime.lock import FolderLock
 
 from ..conftest import short
 

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
 
 from smcde.engine.batch import BATCH_METRICS
-from smcde.errors import ScenarioError
+from smcde.errors import ResumeError
 from smcde.studies.montecarlo import montecarlo
 from smcde.studies.sampling import parse_vary
 from smcde.studies.tune import tune
@@ -53,10 +50,10 @@ def test_resume_refuses_other_settings(tmp_path):
     sc = short("paper-motor-feasible", 0.5, controller__b_hat=23.0)
     dists = [parse_vary("b=uniform(15,30)")]
     montecarlo(sc, dists, 50, rng=1, chunk_size=25, checkpoint_dir=tmp_path / "p")
-    with pytest.raises(ScenarioError, match="other settings .*seed"):
+    with pytest.raises(ResumeError, match="other settings .*seed"):
         montecarlo(sc, dists, 50, rng=2, chunk_size=25, checkpoint_dir=tmp_path / "p",
                    resume=True)
-    with pytest.raises(ScenarioError, match="no partial results"):
+    with pytest.raises(ResumeError, match="no partial results"):
         montecarlo(sc, dists, 50, rng=1, checkpoint_dir=tmp_path / "none", resume=True)
 
 
@@ -72,49 +69,59 @@ def test_tune_resume_equals_an_uninterrupted_run(tmp_path):
     assert full.x == resumed.x and full.nfev == resumed.nfev
 
 
-def test_sigterm_keeps_partial_results_and_resume_completes(tmp_path):
+def test_sigterm_keeps_partial_results_and_resume_completes(tmp_path, monkeypatch, capsys):
+    """SIGTERM right after the first chunk is saved (a deterministic trigger: this process
+    signals itself from the save), then --resume completes the run."""
+    from smcde.cli import main
+    from smcde.runtime.checkpoint import Checkpoint
+
     path = tmp_path / "s.toml"
-    path.write_text(short("paper-motor-feasible", 1.0, controller__b_hat=23.0).to_toml())
+    path.write_text(short("paper-motor-feasible", 0.3, controller__b_hat=23.0).to_toml())
     out = tmp_path / "mc"
-    cmd = [sys.executable, "-m", "smcde", "montecarlo", str(path), "--samples", "30000",
-           "--vary", "b=uniform(15,30)", "--seed", "9", "--out", str(out), "--threads", "1"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if len(list((out / "partial").glob("chunk_*.npz"))) >= 1:
-            break
-        time.sleep(0.05)
-    if proc.poll() is not None:
-        pytest.skip("the run finished before it could be interrupted")
-    os.kill(proc.pid, signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    args = ["montecarlo", str(path), "--samples", "6000", "--vary", "b=uniform(15,30)",
+            "--seed", "9", "--out", str(out), "--threads", "2"]
+    save, saved = Checkpoint.save, []
+
+    def save_then_terminate(self, name, data):
+        save(self, name, data)
+        saved.append(name)
+        if len(saved) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(Checkpoint, "save", save_then_terminate)
+    assert main(args) == 130
+    err = capsys.readouterr().err
     assert "interrupted:" in err and "--resume" in err and str(out / "partial") in err
+    assert len(saved) == 1 and len(list((out / "partial").glob("chunk_*.npz"))) == 1
     assert not (out / "variants.csv").exists()
-    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
+    monkeypatch.setattr(Checkpoint, "save", save)
+    assert main([*args, "--resume"]) == 0
     rows = (out / "variants.csv").read_text().splitlines()
-    assert len(rows) == 30001
+    assert len(rows) == 6001
     assert not (out / "partial").exists()
+    # the resumed run is the uninterrupted one
+    whole = tmp_path / "whole"
+    assert main([*args[:-4], "--out", str(whole), "--threads", "2"]) == 0
+    assert (whole / "variants.csv").read_text() == (out / "variants.csv").read_text()
 
 
 def test_resume_refuses_a_nearly_equal_distribution(tmp_path):
     sc = short("paper-motor-feasible", 0.3, controller__b_hat=23.0)
     montecarlo(sc, [parse_vary("b=uniform(100,160)")], 40, rng=1, chunk_size=20,
                checkpoint_dir=tmp_path / "p")
-    with pytest.raises(ScenarioError, match="other settings .*vary"):
+    with pytest.raises(ResumeError, match="other settings .*vary"):
         montecarlo(sc, [parse_vary("b=uniform(100,160.0000001)")], 40, rng=1, chunk_size=20,
                    checkpoint_dir=tmp_path / "p", resume=True)
 
 
 def test_resume_refuses_chunks_of_another_size(tmp_path):
     from smcde import simulate_batch
-    from smcde.engine.checkpoint import Checkpoint
+    from smcde.runtime.checkpoint import Checkpoint
 
     sc = short("liu-motor", 0.2)
     variants = {"plant.b": np.linspace(100.0, 160.0, 30)}
     simulate_batch(sc, variants, chunk_size=10,
                    checkpoint=Checkpoint(tmp_path / "p", {"k": 1}, resume=False))
-    with pytest.raises(ScenarioError, match="another size"):
+    with pytest.raises(ResumeError, match="another size"):
         simulate_batch(sc, variants, chunk_size=15,
                        checkpoint=Checkpoint(tmp_path / "p", {"k": 1}, resume=True))

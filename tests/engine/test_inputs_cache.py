@@ -1,4 +1,4 @@
-"""The ZOH step of Eq. 11 kept per row of m, computed with one BLAS thread: the same bits."""
+"""The ZOH step of Eq. 11 kept per row of m: the same bits as a fresh discretisation."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from smcde.engine import inputs
-from smcde.engine.inputs import discretize_rows, one_blas_thread
+from smcde.engine.inputs import discretize_rows
 from smcde.model.auxiliary import discretize, zoh_discretization
 
 
@@ -35,13 +35,3 @@ def test_the_kept_rows_are_bounded(monkeypatch):
     monkeypatch.setattr(inputs, "_ZOH_CACHE_SIZE", 5)
     discretize_rows(np.arange(1.0, 21.0).reshape(10, 2), 1e-3)
     assert len(inputs._ZOH) <= 5
-
-
-def test_one_blas_thread_gives_the_same_exponentials():
-    rng = np.random.default_rng(7)
-    for n in (2, 3, 5):
-        m = rng.uniform(0.01, 200.0, (30, n))
-        with one_blas_thread():
-            single = zoh_discretization(m, 1e-3)
-        for a, b in zip(single, zoh_discretization(m, 1e-3)):
-            np.testing.assert_array_equal(a, b)

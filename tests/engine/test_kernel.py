@@ -12,6 +12,8 @@ from smcde.engine.kernel import ACCUMULATORS, SIGNALS, run, run_batch
 from smcde.engine.simulate import run_problem
 from smcde.errors import SimulationError
 
+from ..reference_controller import replay
+
 
 def _scenario(sample_time: float = 0.001, t_final: float = 1.0, **changes) -> smcde.Scenario:
     """Order 2, f depending on x, t and a parameter, d(t), 3 RK4 steps, sat law, saturating."""
@@ -93,12 +95,22 @@ def test_batch_kernel_accumulates_the_same_without_logging(saturating):
     np.testing.assert_array_equal(final[0], r.x[-1])
 
 
-def test_logged_signals_follow_the_signal_table(saturating):
-    _, r = saturating
-    assert SIGNALS == ("e", "s", "v", "u", "delta_u", "w", "xi")
-    assert not r.w.any() and not r.xi.any()  # law smc, compensation paper
-    np.testing.assert_array_equal(r.e, r.tracking_error - r.lambda_[:, 0])
-    np.testing.assert_array_equal(r.delta_u, r.u - r.v)
+@pytest.mark.parametrize("law", ["smc", "super-twisting"])
+def test_each_logged_signal_is_the_controllers_at_that_sample(law):
+    """Every logged row (SIGNALS, lambda) against the independent reference controller
+    fed the logged states: the kernel logs each signal in its place and before the
+    sample advances the states."""
+    comp = "chen-ge-ren" if law == "smc" else "back-calculation"
+    problem = smcde.resolve(_scenario(t_final=0.5, controller__law=law,
+                                      controller__compensation=comp))
+    r = run_problem(problem)
+    ref = replay(problem, r.x)
+    assert set(SIGNALS) <= set(ref) | {"e"}
+    assert np.any(r.delta_u != 0) and np.any(r.w if law != "smc" else r.xi)
+    for name in SIGNALS:
+        np.testing.assert_allclose(getattr(r, name), ref[name], rtol=1e-10, atol=1e-12,
+                                   err_msg=name)
+    np.testing.assert_allclose(r.lambda_[:, 0], ref["lambda_1"], rtol=1e-10, atol=1e-12)
 
 
 def _run_logged(problem):

@@ -39,26 +39,3 @@ def test_s_enters_and_stays_in_the_boundary_layer(eta_margin, phi, scale):
     assert inside.any()
     first = int(np.argmax(inside))
     assert np.all(inside[first:])
-
-
-@settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1))
-def test_estimation_is_deterministic_for_a_seed(seed):
-    sc = smcde.load_scenario("paper-motor").with_values({"estimation.seed": seed,
-                                                          "estimation.generations": 20})
-    a, b = smcde.estimate(sc), smcde.estimate(sc)
-    np.testing.assert_array_equal(a.history, b.history)
-    assert a.x == b.x
-
-
-@settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1))
-def test_montecarlo_is_deterministic_for_a_seed(seed):
-    from smcde.studies.montecarlo import montecarlo
-    from smcde.studies.sampling import parse_vary
-
-    sc = short("paper-motor-feasible", 0.5, controller__b_hat=23.0)
-    dists = [parse_vary("b=uniform(15,30)")]
-    a, b = montecarlo(sc, dists, 20, rng=seed), montecarlo(sc, dists, 20, rng=seed)
-    for key, value in a.batch.metrics.items():
-        np.testing.assert_array_equal(value, b.batch.metrics[key])

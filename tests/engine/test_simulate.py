@@ -176,14 +176,23 @@ def test_result_arrays_are_read_only():
 
 
 @settings(max_examples=25, deadline=None)
-@given(b=st.floats(2.0, 40.0), u_max=st.floats(0.05, 2.0), eta=st.floats(0.0, 15.0),
-       b_hat_ratio=st.floats(0.5, 2.0), switching=st.sampled_from(["sign", "sat", "tanh"]))
-def test_property_u_within_limits(b, u_max, eta, b_hat_ratio, switching):
-    sc = short("paper-motor", 0.3, plant__b=b, plant__u_max=u_max, plant__u_min=-u_max,
+@given(b=st.floats(2.0, 40.0), u_max=st.floats(0.05, 2.0), low=st.floats(0.1, 3.0),
+       eta=st.floats(0.0, 15.0), b_hat_ratio=st.floats(0.5, 2.0),
+       switching=st.sampled_from(["sign", "sat", "tanh"]),
+       law=st.sampled_from(["smc", "super-twisting"]))
+def test_property_u_is_v_saturated_within_asymmetric_limits(b, u_max, low, eta, b_hat_ratio,
+                                                            switching, law):
+    u_min = -low * u_max
+    sc = short("paper-motor", 0.3, plant__b=b, plant__u_max=u_max, plant__u_min=u_min,
                controller__eta=eta, controller__b_hat=b * b_hat_ratio,
-               controller__switching=switching)
+               controller__switching=switching, controller__law=law)
     r = smcde.simulate(sc)
-    assert np.all(np.abs(r.u) <= u_max)
+    assert np.all(np.isfinite(r.v))
+    assert np.all((u_min <= r.u) & (r.u <= u_max))
+    np.testing.assert_array_equal(r.u, np.minimum(np.maximum(r.v, u_min), u_max))
+    np.testing.assert_array_equal(r.delta_u, r.u - r.v)
+    outside = np.mean((r.v > u_max) | (r.v < u_min))
+    assert smcde.compute_metrics(r).saturated_fraction == pytest.approx(outside, abs=1e-15)
 
 
 @settings(max_examples=20, deadline=None)

@@ -101,11 +101,10 @@ def test_stage_times_of_a_single_sample_is_the_sample():
     np.testing.assert_array_equal(stage_times(np.array([0.5]), 3), [0.5])
 
 
-def test_run_experiment_is_deterministic_for_a_seed(scenario):
-    a, b = run_experiment(scenario, rng=7), run_experiment(scenario, rng=7)
-    for name in ("t", "u", "x", "target"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert not np.array_equal(run_experiment(scenario, rng=8).u, a.u)
+def test_the_experiment_draws_from_the_experiment_stream_of_the_seed(scenario):
+    # (determinism for a seed is checked once for the estimation layer, test_optimizers)
+    assert not np.array_equal(run_experiment(scenario, rng=8).u,
+                              run_experiment(scenario, rng=7).u)
     # the default is the experiment stream of estimation.seed
     np.testing.assert_array_equal(run_experiment(scenario).u,
                                   run_experiment(scenario, streams(11)[0]).u)

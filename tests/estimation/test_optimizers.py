@@ -10,7 +10,6 @@ from smcde.errors import ScenarioError
 from smcde.estimation.criterion import build_criterion
 from smcde.estimation.identification import OutputErrorData, run_experiment
 from smcde.estimation.optimizers import (
-    AT_BOUND,
     DESettings,
     at_bound,
     initial_population,
@@ -39,14 +38,14 @@ def linear():
 
 @pytest.mark.parametrize(
     ("x", "expected"),
-    [(0.5 * AT_BOUND * 10.0, ("p",)), (2.0 * AT_BOUND * 10.0, ()),
-     (10.0 - 0.5 * AT_BOUND * 10.0, ("p",)), (10.0 - 2.0 * AT_BOUND * 10.0, ()),
-     (0.0, ("p",)), (10.0, ("p",)), (-1.0, ("p",)), (11.0, ("p",)), (5.0, ())],
+    # box [0, 10]: "at a bound" means within 1e-6 of the width, i.e. 1e-5 (the documented
+    # rule, written out here as numbers rather than from the module's constant)
+    [(4e-6, ("p",)), (3e-5, ()), (10.0 - 4e-6, ("p",)), (10.0 - 3e-5, ()), (0.0, ("p",)),
+     (10.0, ("p",)), (-1.0, ("p",)), (11.0, ("p",)), (5.0, ())],
     ids=["just-above-lower", "inside-lower", "just-below-upper", "inside-upper", "at-lower",
          "at-upper", "below", "above", "middle"],
 )
 def test_at_bound_is_within_1e_6_of_the_box_width(x, expected):
-    assert AT_BOUND == 1e-6
     assert at_bound(["p"], [x], [0.0], [10.0]) == expected
 
 

@@ -261,9 +261,14 @@ def test_expressions_are_parsed_and_differentiated_once(tmp_path, monkeypatch):
         monkeypatch.setattr(module, "derivatives",
                             counting("derivatives", module, module.derivatives))
 
+    # parsed and differentiated expressions are kept for the process (scenario/schema.py):
+    # start from empty memories so that the first parse is counted
+    smcde.scenario.schema._parsed.cache_clear()
+    smcde.scenario.schema._derivatives.cache_clear()
     scenario = smcde.load_scenario(path)
     result = smcde.simulate(scenario)
     smcde.compute_metrics(result)
+    smcde.simulate(scenario.with_values({"plant.b": 3.0}))  # unchanged expressions: kept
 
     assert sorted(calls["parse"]) == sorted(
         [("smcde.scenario.schema", "plant.f"), ("smcde.scenario.schema", "plant.disturbance"),

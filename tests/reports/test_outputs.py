@@ -13,7 +13,6 @@ import pytest
 
 from smcde import files
 from smcde.cli import main
-from smcde.engine.lock import LOCK_NAME, FolderLock, release_folder
 from smcde.errors import FolderLockedError
 from smcde.estimation.comparison import Comparison
 from smcde.files import (
@@ -34,6 +33,7 @@ from smcde.reports.outputs import (
     write_comparison,
     write_simulation,
 )
+from smcde.runtime.lock import LOCK_NAME, FolderLock, release_folder
 
 from ..conftest import short
 

@@ -1,4 +1,5 @@
-"""``smcde reproduce``: the paper's Section 4 end to end, run once for the whole module."""
+"""``smcde reproduce``: the paper's Section 4 end to end, run once for the whole module
+(without figures: drawing them is tested once, on short runs, below)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ def reproduced(tmp_path_factory):
 
     buffer = io.StringIO()
     with contextlib.redirect_stdout(buffer):
-        assert main(["reproduce", "--out", str(out), "--repeats", "2"]) == 0
+        assert main(["reproduce", "--out", str(out), "--repeats", "2", "--no-figures"]) == 0
     return out, buffer.getvalue()
 
 
@@ -37,10 +38,10 @@ def test_report_and_files(reproduced):
     assert "9.89 <= D = 10" in text and "does not hold for its own printed numbers" in text
     assert "`reference.y_d` (paper-motor)" in text
     assert "`plant.u_max` (paper-motor-feasible)" in text
-    for image in ("fig3_convergence.png", "paper-motor/fig4_control.png",
-                  "paper-motor-feasible/fig7_3d.png", "paper-motor/history.csv",
-                  "paper-motor/estimation.json"):
-        assert (tmp_path / image).stat().st_size > 0
+    for data in ("paper-motor/history.csv", "paper-motor/estimation.json",
+                 "paper-motor/trajectory.csv", "paper-motor-feasible/metrics.json"):
+        assert (tmp_path / data).stat().st_size > 0
+    assert not list(tmp_path.rglob("*.png"))  # --no-figures
     est = json.loads((tmp_path / "paper-motor" / "estimation.json").read_text())
     assert set(est) >= {"x", "fun", "nfev", "nit", "method", "success", "message"}
     assert est["x"]["b"] == pytest.approx(23.0, rel=1e-9)
@@ -123,7 +124,6 @@ def test_report_states_the_compensator_comparison_and_the_kind_of_problem(reprod
     assert "J is quadratic in the parameters here (one unknown" in text
     assert "Two unknowns (b and tau of liu-motor" in text
     assert "forced by the limit, not by the controller" not in text
-    assert (out / "paper-motor" / "compensation.png").stat().st_size > 0
     assert (out / "paper-motor" / "without-compensator" / "metrics.json").exists()
     assert (out / "harder-identification" / "comparison.json").exists()
 
@@ -147,3 +147,29 @@ def test_report_has_the_compensation_table_of_the_printed_motor(reproduced):
     # the estimate of the closed-loop runs is the study's (all else equal)
     closed = summary["closed_loop"]["paper-motor"]["paper"]
     assert crit[("smc", "paper")] == closed["max_abs_tracking_error_second_half"]
+
+
+#: every figure ``smcde reproduce`` draws, relative to its folder
+FIGURES = ("fig3_convergence.png", "harder-identification/fig3_convergence.png",
+           "paper-motor/fig4_control.png", "paper-motor/fig5_output.png",
+           "paper-motor/fig6_speed.png", "paper-motor/fig7_3d.png",
+           "paper-motor/tracking_error.png", "paper-motor/compensation.png",
+           "paper-motor-feasible/fig7_3d.png", "paper-motor-feasible/compensation.png",
+           "paper-motor-long.png", "compensation/compensation.png")
+
+
+def test_reproduce_draws_every_figure_on_short_runs(tmp_path, monkeypatch):
+    """The figures of a reproduction (short runs, so that drawing is what is tested)."""
+    from smcde.reports import reproduce as writer
+    from smcde.studies import reproduce as study
+
+    loaded = study.load_scenario
+    monkeypatch.setattr(study, "load_scenario", lambda name: loaded(name).with_values(
+        {"simulation.t_final": 1.0, "estimation.generations": 5}))
+    monkeypatch.setattr(study, "LONG_HORIZON", 2.0)
+    monkeypatch.setattr(study, "WINDOW", 1.0)
+    written = writer.reproduce(tmp_path / "r", repeats=1)
+    for name in FIGURES:
+        data = (tmp_path / "r" / name).read_bytes()
+        assert data.startswith(b"\x89PNG") and len(data) > 10_000, name
+    assert written.report.is_file() and written.results.long_horizon.t_final == 2.0

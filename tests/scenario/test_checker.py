@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from smcde.errors import Problem
+from smcde.errors import Finding
 from smcde.scenario.checker import Checker, show
 
 
@@ -25,7 +25,7 @@ def test_number_ok_and_bad(chk):
 def test_ruled_uses_the_shared_rule(chk):
     assert chk.ruled("plant.u_max", 0.5) == 0.5
     assert chk.ruled("plant.u_max", -0.5) is None
-    assert chk.problems == [Problem("plant.u_max", "= -0.5 is invalid: expected a positive "
+    assert chk.problems == [Finding("plant.u_max", "= -0.5 is invalid: expected a positive "
                                     "number")]
 
 

@@ -54,14 +54,12 @@ def test_every_short_name_is_a_variable_key():
         assert parse_vary(f"{name}=uniform(1, 2)").key == key
 
 
-def test_sample_variants_is_deterministic_for_a_seed():
+def test_sample_variants_follow_the_order_of_vary_and_the_rng():
+    # (determinism for a seed is checked once for the studies, test_montecarlo)
     dists = [parse_vary("b=uniform(15,30)"), parse_vary("eta=normal(10,1)"),
              parse_vary("k=loguniform(0.1,10)")]
     a = sample_variants(dists, 50, 2, np.random.default_rng(9))
-    b = sample_variants(dists, 50, 2, np.random.default_rng(9))
     assert list(a) == ["plant.b", "controller.eta", "controller.k"]
-    for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     c = sample_variants(dists, 50, 2, np.random.default_rng(10))
     assert not np.array_equal(a["plant.b"], c["plant.b"])
 

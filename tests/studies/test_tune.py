@@ -7,8 +7,8 @@ import pytest
 
 import smcde
 from smcde.cli import main
-from smcde.engine.checkpoint import Checkpoint
 from smcde.errors import ResumeError, ScenarioError
+from smcde.runtime.checkpoint import Checkpoint
 from smcde.studies.tune import tune
 
 from ..conftest import short

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..engine.resources import batch_bytes, simulation_bytes
 from ..errors import ScenarioError
 from ..files import output_set
 from ..reports.compensation_report import study_table, write_compensation_study
 from ..reports.outputs import prepare_out_dir
+from ..runtime.resources import batch_bytes, simulation_bytes
 from ..scenario.controller_schema import COMPENSATIONS, LAWS
 from ..scenario.load import load_scenario
 from ..studies.compensation import compare_compensation

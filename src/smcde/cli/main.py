@@ -16,9 +16,16 @@ from pathlib import Path
 
 from .. import __version__
 from ..engine.metrics import Metrics, compute_metrics
-from ..engine.resources import estimation_bytes, memory_limit, simulation_bytes
 from ..engine.simulate import run_problem
-from ..errors import DataError, ResumeError, ScenarioError, SmcdeError
+from ..errors import (
+    DataError,
+    Interrupted,
+    OutputDirError,
+    OutputError,
+    ResumeError,
+    ScenarioError,
+    SmcdeError,
+)
 from ..estimation.comparison import compare_optimizers
 from ..estimation.estimate import estimate as smcde_estimate
 from ..estimation.pipeline import resolve
@@ -26,7 +33,6 @@ from ..estimation.saved import read_estimate, with_estimate
 from ..files import atomic_write_text, output_set
 from ..model.feasibility import feasibility_report
 from ..reports.outputs import (
-    OutputDirError,
     comparison_rows,
     prepare_out_dir,
     write_comparison,
@@ -34,6 +40,7 @@ from ..reports.outputs import (
     write_simulation,
 )
 from ..reports.reproduce import reproduce
+from ..runtime.resources import estimation_bytes, memory_limit, simulation_bytes
 from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
@@ -54,7 +61,7 @@ from .simulate import (
     add_simulate_parser,
     scenarios_command,
 )
-from .studies import Interrupted, montecarlo_command, tune_command
+from .studies import montecarlo_command, tune_command
 
 __all__ = ["main"]
 
@@ -96,6 +103,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="output folder (default: smcde-out/reproduce)")
     rep.add_argument("--repeats", type=at_least(1), default=None,
                      help="seeds of the DE/PSO comparison, >= 1 (default 30)")
+    rep.add_argument("--no-figures", action="store_true",
+                     help="write the data, summary.json and REPORT.md but draw no figure")
     rep.add_argument("--force", action="store_true", help="write into a non-empty folder")
 
     mc = sub.add_parser("montecarlo", help="robustness over sampled plants and gains")
@@ -189,7 +198,7 @@ def _explain(exc: SmcdeError) -> tuple[str, int]:
             exc.reason, "folder is not empty; pass --force to overwrite its files, or choose "
                         "another folder")
         return f"--out {exc.path}: {what}", 2
-    return str(exc), 2 if isinstance(exc, (ScenarioError, DataError)) else 1
+    return str(exc), 2 if isinstance(exc, (ScenarioError, DataError, OutputError)) else 1
 
 
 def _silence_stdout() -> None:
@@ -306,7 +315,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _reproduce(args: argparse.Namespace) -> int:
     out = prepare_out_dir(args.out, force=args.force)
-    rep = reproduce(out, repeats=args.repeats, progress=terminal_progress("DE vs PSO seeds"))
+    written = reproduce(out, repeats=args.repeats, figures=not args.no_figures,
+                        progress=terminal_progress("DE vs PSO seeds"))
+    rep = written.results
     for name, (result, m) in rep.runs.items():
         print(f"{name}: b = {result.scenario.plant.b:g}, b_hat = {result.b_hat:.10g}, "
               f"max |y - y_d| (2nd half) = {m.max_abs_tracking_error_second_half:.3g}, "
@@ -322,7 +333,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     print()
     print("two unknowns (b, tau of liu-motor), noisy data:")
     print(_comparison_table(rep.harder))
-    print(f"\nwrote {rep.report} and {rep.summary}")
+    print(f"\nwrote {written.report} and {written.summary}")
     return 0
 
 

@@ -10,7 +10,7 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
-from ..engine.resources import MemoryEstimate, check_memory, estimation_bytes, parse_size
+from ..runtime.resources import MemoryEstimate, check_memory, estimation_bytes, parse_size
 
 __all__ = ["DEFAULT_ROOT", "OneLineParser", "at_least", "add_max_memory", "check_run_memory",
            "default_out", "folder_name", "memory_size", "unexpected"]

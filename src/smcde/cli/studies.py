@@ -6,13 +6,13 @@ import argparse
 import contextlib
 from pathlib import Path
 
-from ..engine.checkpoint import remove_partial
-from ..engine.cluster import cluster_client
-from ..engine.resources import batch_bytes, tune_bytes
-from ..errors import ScenarioError
+from ..errors import Interrupted, ScenarioError
 from ..files import atomic_write_text, atomic_writer, output_set
 from ..reports.outputs import prepare_out_dir, to_json, versions
 from ..reports.study_plots import write_before_after, write_montecarlo_figures
+from ..runtime.checkpoint import remove_partial
+from ..runtime.cluster import cluster_client
+from ..runtime.resources import batch_bytes, tune_bytes
 from ..scenario.load import load_scenario
 from ..studies.montecarlo import montecarlo
 from ..studies.sampling import check_distinct, parse_vary
@@ -20,11 +20,7 @@ from ..studies.tune import tune
 from .options import check_run_memory, default_out
 from .progress import terminal_progress
 
-__all__ = ["Interrupted", "montecarlo_command", "tune_command"]
-
-
-class Interrupted(Exception):
-    """Ctrl-C or SIGTERM during a long run; the message says where the partial results are."""
+__all__ = ["montecarlo_command", "tune_command"]
 
 
 @contextlib.contextmanager

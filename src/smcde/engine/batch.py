@@ -3,7 +3,7 @@
 ``run_variants(problem, {"plant.b": b_values, "controller.eta": eta_values})``
 (what :func:`smcde.simulate_batch` calls once the scenario is resolved) runs the
 compiled loop of :mod:`smcde.engine.kernel` once per row, in parallel
-threads (or on a Dask cluster, :mod:`smcde.engine.cluster`), and returns the
+threads (or on a Dask cluster, :mod:`smcde.runtime.cluster`), and returns the
 tracking metrics per variant without storing trajectories, so memory grows with B
 only through the metrics. Each variant runs exactly the code of a single run with
 its values, and the metrics come from the same accumulators by the same code
@@ -26,9 +26,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ScenarioError
 from ..model.problem import Problem
+from ..runtime.checkpoint import Checkpoint
+from ..runtime.resources import batch_bytes, check_memory
+from ..runtime.threads import kernel_threads
 from ..scenario.spec import Scenario
-from .checkpoint import Checkpoint
-from .resources import batch_bytes, check_memory
 from .variants import (
     BATCH_METRICS,
     PreparedBatch,
@@ -144,7 +145,7 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
     progress : callable, optional
         ``progress(done, total)`` after each chunk.
     scheduler : str or dask.distributed.Client, optional
-        Run the chunks on a Dask cluster (see :mod:`smcde.engine.cluster`).
+        Run the chunks on a Dask cluster (see :mod:`smcde.runtime.cluster`).
     checkpoint : Checkpoint, optional
         Save every completed chunk there, and reuse the chunks already saved.
 
@@ -161,10 +162,7 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
     check_memory(batch_bytes(problem, variants))  # before the kernel inputs are built
     prep = prepare_batch(problem, variants)
     if scheduler is not None:
-        from .cluster import run_on_dask
-
-        metrics = run_on_dask(prep, scheduler, chunk_size=max(chunk_size, 1000),
-                              progress=progress, checkpoint=checkpoint)
+        metrics = _run_on_dask(prep, scheduler, max(chunk_size, 1000), progress, checkpoint)
     else:
         metrics = _run_local(prep, workers, chunk_size, progress, checkpoint)
     given = {k: np.asarray(v, dtype=float) for k, v in variants.items()}
@@ -173,16 +171,47 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
                        params_hat=dict(problem.controller.params), problem=problem)
 
 
+def _chunk_on_worker(shared, variants, bound):
+    """One chunk on a Dask worker: one Dask thread, one kernel thread."""
+    import numba
+
+    numba.set_num_threads(1)
+    return run_chunk(shared, variants, bound)
+
+
+def _run_on_dask(prep: PreparedBatch, scheduler: object, chunk_size: int,
+                 progress: Callable[[int, int], None] | None,
+                 checkpoint: Checkpoint | None) -> dict[str, np.ndarray]:
+    """The chunks on a Dask cluster (shared inputs scattered once); metrics in row order.
+
+    With a checkpoint, chunks already saved are not shipped again and each gathered
+    chunk is saved.
+    """
+    from ..runtime.cluster import map_on_dask
+
+    starts = list(range(0, prep.size, chunk_size))
+    parts = {s: load_chunk(checkpoint, s, min(chunk_size, prep.size - s)) for s in starts}
+    tasks = {s: (rows_of(prep.variants, s, s + chunk_size), prep.disturbance_bound)
+             for s in starts if parts[s] is None}
+
+    def done(start: int, part: dict[str, np.ndarray]) -> None:
+        parts[start] = part
+        if checkpoint:
+            checkpoint.save(chunk_name(start), part)
+
+    map_on_dask(_chunk_on_worker, prep.shared, tasks, scheduler, done=done)
+    if progress is not None:
+        for i in range(len(starts)):
+            progress(min((i + 1) * chunk_size, prep.size), prep.size)
+    ordered = [parts[s] for s in starts]
+    return {k: np.concatenate([p[k] for p in ordered]) for k in ordered[0]}
+
+
 def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,
                progress: Callable[[int, int], None] | None,
                checkpoint: Checkpoint | None) -> dict[str, np.ndarray]:
-    import numba
-
-    previous = numba.get_num_threads()
-    if workers is not None:
-        numba.set_num_threads(max(1, min(int(workers), numba.config.NUMBA_NUM_THREADS)))
-    try:
-        parts = []
+    parts = []
+    with kernel_threads(workers):
         for start in range(0, prep.size, chunk_size):
             part = load_chunk(checkpoint, start, min(chunk_size, prep.size - start))
             if part is None:
@@ -193,6 +222,4 @@ def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,
             parts.append(part)
             if progress is not None:
                 progress(min(start + chunk_size, prep.size), prep.size)
-    finally:
-        numba.set_num_threads(previous)
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

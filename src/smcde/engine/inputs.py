@@ -18,11 +18,9 @@ the same bits, tested).
 
 from __future__ import annotations
 
-import ctypes
 import weakref
 from collections import OrderedDict
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -34,10 +32,11 @@ from ..model.controller_inputs import (
     uses_lambda,
 )
 from ..model.problem import Problem
+from ..runtime.threads import one_blas_thread
 from .kernel import Shared, Variants
 
 __all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "VECTOR_KEYS",
-           "discretize_rows", "one_blas_thread"]
+           "discretize_rows"]
 
 #: Batch keys whose values are rows of n numbers.
 VECTOR_KEYS = ("controller.c", "controller.m", "plant.x0")
@@ -102,7 +101,7 @@ def discretize_rows(m: np.ndarray, sample_time: float, *, active: bool = True
 
     Every row's result depends on that row only, so rows computed in an earlier call
     are reused as they are; the rest go through ``discretize`` in one call, with one
-    BLAS thread (:func:`one_blas_thread`). Same values, bit for bit.
+    BLAS thread (:func:`smcde.runtime.threads.one_blas_thread`). Same values, bit for bit.
     """
     m = np.ascontiguousarray(np.atleast_2d(np.asarray(m, dtype=float)))
     unique, inverse = np.unique(m, axis=0, return_inverse=True)
@@ -123,44 +122,6 @@ def discretize_rows(m: np.ndarray, sample_time: float, *, active: bool = True
     rows, phi, gamma = (np.stack([p[q] for p in parts]) for q in range(3))
     return (np.ascontiguousarray(rows[inverse]), np.ascontiguousarray(phi[inverse]),
             np.ascontiguousarray(gamma[inverse]))
-
-
-_BLAS: list | None = None
-
-
-def _openblas_libraries() -> list:
-    """Loaded OpenBLAS libraries with ``openblas_set_num_threads_local`` (Linux; else none)."""
-    global _BLAS
-    if _BLAS is None:
-        found = []
-        try:
-            with open("/proc/self/maps") as maps:
-                paths = {line.split()[-1] for line in maps if "openblas" in line.lower()}
-        except OSError:
-            paths = set()
-        for path in sorted(p for p in paths if p.startswith("/")):
-            try:
-                lib = ctypes.CDLL(path)
-                setter = lib.openblas_set_num_threads_local
-            except (OSError, AttributeError):
-                continue
-            setter.argtypes, setter.restype = [ctypes.c_int], ctypes.c_int
-            found.append(setter)
-        _BLAS = found
-    return _BLAS
-
-
-@contextmanager
-def one_blas_thread() -> Iterator[None]:
-    """OpenBLAS on one thread in this block (restored after), where it can be set."""
-    setters = _openblas_libraries()
-    previous = [set_threads(1) for set_threads in setters]
-    try:
-        yield
-    finally:
-        for set_threads, count in zip(setters, previous):
-            if count >= 1:
-                set_threads(count)
 
 
 def loop_inputs(problem: Problem) -> tuple[Shared, Variants]:

@@ -22,11 +22,11 @@ from ..errors import SimulationError
 from ..files import atomic_writer
 from ..model.problem import Problem
 from ..model.stiffness import EXPLICIT_LIMIT
+from ..runtime.resources import check_memory, simulation_bytes
 from ..scenario.spec import Scenario
 from .frames import dataframe, html_table
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run
-from .resources import check_memory, simulation_bytes
 
 __all__ = ["SimulationResult", "run_problem", "csv_columns", "extra_columns",
            "diverged_message"]

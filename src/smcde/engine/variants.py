@@ -18,8 +18,8 @@ from numpy.typing import ArrayLike
 from ..errors import ResumeError, ScenarioError
 from ..model.plant import authority
 from ..model.problem import Problem
+from ..runtime.checkpoint import Checkpoint
 from ..scenario.rules import RULES, follows_u_max, suggest_then
-from .checkpoint import Checkpoint
 from .inputs import VECTOR_KEYS, shared_inputs, variant_inputs
 from .kernel import ACCUMULATORS, Shared, Variants, run_batch
 from .metrics import summarize

@@ -42,33 +42,27 @@ from .identification import (
     experiment_model,
     model_function,
 )
+from .optimizers import Objective
 
 __all__ = ["Criterion", "build_criterion"]
 
 
 @dataclass(frozen=True)
-class Criterion:
-    """J of Eq. 10 over a box of parameters.
+class Criterion(Objective):
+    """J of Eq. 10 over a box of parameters: an :class:`~smcde.estimation.optimizers.Objective`
+    with the residuals behind it.
 
     Attributes
     ----------
-    names : tuple of str
-        Parameter names, in the column order of theta.
-    lower, upper : ndarray, shape (k,)
-        Bounds from ``[estimation.parameters]``.
-    evaluate : callable
-        ``evaluate(theta) -> J`` with theta of shape (P, k) and J of shape (P,);
-        non-finite values (a diverging model) are returned as +inf.
+    names, lower, upper, evaluate, regressors, offset, target
+        As for :class:`~smcde.estimation.optimizers.Objective`: the parameters of
+        ``[estimation.parameters]``, their bounds, J, and the linear model when y_hat
+        = offset + regressors @ theta.
     form : str
         ``"equation-error"`` or ``"output-error"``.
-    regressors : ndarray, shape (N, k), or None
-        When y_hat = offset + regressors @ theta (J linear-in-parameters least squares).
-    offset, target : ndarray, shape (N,), or None
-        The parts of that linear model.
     residual : callable or None
         ``residual(theta) -> r`` with theta (P, k) and r = y - y_hat(theta) of shape
-        (P, N); ``evaluate`` is 1/2 sum r^2 (Eq. 10). None for criteria that are not a
-        sum of squares (the tuning cost).
+        (P, N); ``evaluate`` is 1/2 sum r^2 (Eq. 10).
     measured : ndarray, shape (N,), or None
         The measured y_i that ``residual`` subtracts the model from.
     residual_from_start : callable or None
@@ -78,22 +72,9 @@ class Criterion:
         :mod:`smcde.estimation.fit_quality`).
     """
 
-    names: tuple[str, ...]
-    lower: NDArray[np.float64]
-    upper: NDArray[np.float64]
-    evaluate: Callable[[np.ndarray], np.ndarray]
-    form: str
-    regressors: NDArray[np.float64] | None = None
-    offset: NDArray[np.float64] | None = None
-    target: NDArray[np.float64] | None = None
     residual: Callable[[np.ndarray], np.ndarray] | None = None
     measured: NDArray[np.float64] | None = None
     residual_from_start: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
-
-    @property
-    def linear(self) -> bool:
-        """True if least squares gives the exact minimiser of J."""
-        return self.regressors is not None
 
     def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The measured y and the model's y_hat at one parameter vector.

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..engine.resources import check_memory, estimation_bytes
 from ..errors import EstimationError, ScenarioError
 from ..model.plant import Plant
+from ..runtime.resources import check_memory, estimation_bytes
 from ..scenario.spec import Scenario
 from .criterion import Criterion, build_criterion
 from .datafile import read_log

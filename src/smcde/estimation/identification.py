@@ -27,6 +27,7 @@ from ..engine.integrate import open_loop
 from ..model.plant import Plant
 from ..model.program import compile_program
 from ..model.stiffness import choose_substeps, spectral_radius
+from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T, evaluate_on_grid, parse_expression, state_symbols
 from ..scenario.spec import Scenario
 
@@ -126,7 +127,7 @@ def excitation_signal(kind: str | sp.Expr, t: np.ndarray, amplitude: float,
 def model_function(expr: sp.Expr, order: int, free: list[str]) -> Callable[..., np.ndarray]:
     """f as a NumPy callable ``f(x1, ..., xn, t, *free_params)``, broadcasting."""
     syms = [sp.Symbol(name, real=True) for name in free]
-    return sp.lambdify((*state_symbols(order), T, *syms), expr, modules="numpy")
+    return numpy_function(expr, (*state_symbols(order), T, *syms))
 
 
 def stage_times(t: np.ndarray, substeps: int) -> np.ndarray:

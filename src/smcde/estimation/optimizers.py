@@ -1,9 +1,10 @@
 """The optimiser runners shared by estimation, the DE/PSO comparison and gain tuning.
 
-:func:`minimize` minimises a :class:`~smcde.estimation.criterion.Criterion` by
-DE, PSO or (for J linear in the parameters) least squares, with the settings of
-a :class:`DESettings`. Estimation builds one from ``[estimation]``, tuning from
-``[tune]``: each keeps its own settings type, both use the same runner.
+:func:`minimize` minimises an :class:`Objective` (a J over a box) by DE, PSO or (for
+a J linear in the parameters) least squares, with the settings of a
+:class:`DESettings`. Estimation's :class:`~smcde.estimation.criterion.Criterion` is an
+Objective (Eq. 10); tuning makes one of its cost. Each builds its settings from its own
+table (``[estimation]``, ``[tune]``); both use the same runner.
 
 DE/rand/1/bin (Section 3.2, Eqs. 5-8) is SciPy's
 :func:`scipy.optimize.differential_evolution` (its solver class, stepped one
@@ -41,13 +42,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..engine.checkpoint import Checkpoint
 from ..errors import ScenarioError
+from ..runtime.checkpoint import Checkpoint
 from . import scipy_de
-from .criterion import Criterion
 
-__all__ = ["DESettings", "OptimizerRun", "at_bound", "initial_population", "minimize",
-           "streams"]
+__all__ = ["Objective", "DESettings", "OptimizerRun", "at_bound", "initial_population",
+           "minimize", "streams"]
 
 PSO_W, PSO_C = 0.7298, 1.49618
 
@@ -56,6 +56,42 @@ AT_BOUND = 1e-6
 
 #: What SciPy's DE sees for a candidate whose J is not finite (see the module notes).
 FAILED = float(np.finfo(float).max)
+
+
+@dataclass(frozen=True)
+class Objective:
+    """A function to minimise over a box: what DE, PSO and least squares need.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Parameter names, in the column order of theta.
+    lower, upper : ndarray, shape (k,)
+        The box.
+    evaluate : callable
+        ``evaluate(theta) -> J`` with theta of shape (P, k) and J of shape (P,);
+        non-finite values (a failed candidate) are returned as +inf.
+    form : str
+        What J is, for messages (``"equation-error"``, ``"output-error"``, ``"tune"``).
+    regressors : ndarray, shape (N, k), or None
+        When J = 1/2 |target - offset - regressors @ theta|^2 (linear least squares).
+    offset, target : ndarray, shape (N,), or None
+        The parts of that linear model.
+    """
+
+    names: tuple[str, ...]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    evaluate: Callable[[np.ndarray], np.ndarray]
+    form: str = "objective"
+    regressors: NDArray[np.float64] | None = None
+    offset: NDArray[np.float64] | None = None
+    target: NDArray[np.float64] | None = None
+
+    @property
+    def linear(self) -> bool:
+        """True if least squares gives the exact minimiser of J."""
+        return self.regressors is not None
 
 
 @dataclass(frozen=True)
@@ -127,7 +163,7 @@ def streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
     return np.random.default_rng(experiment), np.random.default_rng(optimiser)
 
 
-def initial_population(crit: Criterion, size: int, rng: np.random.Generator) -> np.ndarray:
+def initial_population(crit: Objective, size: int, rng: np.random.Generator) -> np.ndarray:
     """Eq. 5: x_ij(0) = rand_ij(0, 1) (x_j^U - x_j^L) + x_j^L, shape (NP, k)."""
     return crit.lower + rng.random((size, len(crit.names))) * (crit.upper - crit.lower)
 
@@ -160,7 +196,7 @@ def _message(nit: int, fun: float, settings: DESettings, stopped: bool) -> str:
             if stopped else f"ran all {nit} generations")
 
 
-def _de(crit: Criterion, settings: DESettings, rng: np.random.Generator, init: np.ndarray,
+def _de(crit: Objective, settings: DESettings, rng: np.random.Generator, init: np.ndarray,
         progress: Callable[[int, int], None] | None = None,
         checkpoint: Checkpoint | None = None) -> OptimizerRun:
     """DE/rand/1/bin, one generation at a time, saving its state after each.
@@ -215,7 +251,7 @@ def _unmasked(fun: float) -> float:
     return float("inf") if fun >= FAILED else float(fun)
 
 
-def _pso(crit: Criterion, settings: DESettings, rng: np.random.Generator, init: np.ndarray,
+def _pso(crit: Objective, settings: DESettings, rng: np.random.Generator, init: np.ndarray,
          progress: Callable[[int, int], None] | None = None) -> OptimizerRun:
     from pymoo.algorithms.soo.nonconvex.pso import PSO
     from pymoo.core.problem import Problem
@@ -250,7 +286,7 @@ def _pso(crit: Criterion, settings: DESettings, rng: np.random.Generator, init: 
                         _message(nit, history[-1], settings, nit < settings.generations))
 
 
-def _lstsq(crit: Criterion) -> OptimizerRun:
+def _lstsq(crit: Objective) -> OptimizerRun:
     if not crit.linear:
         raise ScenarioError("estimation.method = 'lstsq' needs J linear in the parameters; "
                             f"this {crit.form} criterion is not (use de or pso)")
@@ -259,7 +295,7 @@ def _lstsq(crit: Criterion) -> OptimizerRun:
     return OptimizerRun(theta, fun, 1, 0, np.array([fun]), "closed-form least squares")
 
 
-def minimize(crit: Criterion, settings: DESettings, method: str,
+def minimize(crit: Objective, settings: DESettings, method: str,
              rng: np.random.Generator, init: np.ndarray | None = None,
              progress: Callable[[int, int], None] | None = None,
              checkpoint: Checkpoint | None = None) -> OptimizerRun:
@@ -267,8 +303,9 @@ def minimize(crit: Criterion, settings: DESettings, method: str,
 
     Parameters
     ----------
-    crit : Criterion
-        J, its parameter names and box.
+    crit : Objective
+        J, its parameter names and box (a :class:`~smcde.estimation.criterion.Criterion`
+        in estimation).
     settings : DESettings
         Or any object with its five attributes (see :meth:`DESettings.of`).
     method : {"de", "pso", "lstsq"}

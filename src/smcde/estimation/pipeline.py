@@ -10,9 +10,9 @@ resolves through it.
 
 from __future__ import annotations
 
-from ..engine.resources import check_memory, simulation_bytes
 from ..errors import EstimationError, ScenarioError
 from ..model.problem import Problem, build_problem
+from ..runtime.resources import check_memory, simulation_bytes
 from ..scenario.spec import Scenario
 from .estimate import EstimationResult, estimate
 

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import sympy as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ..engine.inputs import loop_inputs
@@ -29,6 +28,7 @@ from ..estimation.pipeline import resolve
 from ..model.controller import controller_sample, state_size
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
+from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T
 from ..scenario.spec import Scenario
 
@@ -131,8 +131,7 @@ class DiscreteController:
         if k < yd.shape[0]:
             return yd, k
         if self._beyond is None:  # past t_final: y_d^(0..n) compiled once, as on the grid
-            self._beyond = [sp.lambdify((T,), d, modules="numpy")
-                            for d in self.problem.reference.derivatives]
+            self._beyond = [numpy_function(d, (T,)) for d in self.problem.reference.derivatives]
         grid = np.array([t])
         with np.errstate(all="ignore"):
             row = [np.broadcast_to(np.asarray(fn(grid), dtype=float), grid.shape)[0]

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 import sympy as sp
 
+from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T, state_symbols
 from .feasibility_bounds import (
     comparison_profile,
@@ -31,7 +32,7 @@ __all__ = ["ControllerDemand", "Transients", "compiled", "on_grid", "finite_max"
 
 def compiled(expr: sp.Expr, n: int):
     """``expr`` as a NumPy function of (x1, ..., xn, t)."""
-    return sp.lambdify((*state_symbols(n), T), expr, modules="numpy")
+    return numpy_function(expr, (*state_symbols(n), T))
 
 
 def on_grid(fn, x: np.ndarray, t: np.ndarray) -> np.ndarray:

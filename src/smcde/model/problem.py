@@ -24,6 +24,7 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from ..errors import ScenarioError
+from ..scenario.compiled import on_uniform_grid
 from ..scenario.schema import MAX_STEPS
 from ..scenario.spec import Scenario
 from ..scenario.value_checks import MAX_GRID_SECONDS, MAX_POINTS, evaluation_time
@@ -240,7 +241,9 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
     sim = ran.simulation
     count, ts = sim.n_samples, float(sim.sample_time)
     t = np.arange(count) * ts
-    yd = reference.evaluate(t)
+    # y_d^(0..n) and d on their grids are kept across calls (an unchanged expression is
+    # not evaluated again: scenario/compiled.py)
+    yd = on_uniform_grid(("y_d", reference.derivatives), count, ts, reference.evaluate)
     radius, at_time = spectral_radius(plant.f_true, plant.order, yd, t, plant.x0)
     stiffness = choose_substeps(sim.substeps, ts, radius, at_time,
                                 allow_unstable=sim.allow_unstable_step)
@@ -252,7 +255,8 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
     h = ts / substeps
     stages = 2 * substeps * (count - 1) + 1
     _check_disturbance_cost(plant, stages, t[-1])
-    d_fine = plant.disturbance_on_grid(np.arange(stages) * (h / 2))
+    d_fine = on_uniform_grid(("d", plant.disturbance), stages, h / 2,
+                             plant.disturbance_on_grid)
     bad = np.flatnonzero(~np.isfinite(d_fine))
     if bad.size:
         raise ScenarioError(f"plant.disturbance = {p.disturbance!r} is not finite at "

@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import sympy as sp
 
-from ..errors import Problem as Finding
-from ..errors import ScenarioError
+from ..errors import Finding, ScenarioError
+from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T, state_symbols
 
 __all__ = ["Stiffness", "spectral_radius", "state_gradient", "choose_substeps", "AUTO_TARGET",
@@ -67,10 +68,12 @@ class Stiffness:
     chosen: str
 
 
+@lru_cache(maxsize=1024)
 def state_gradient(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
     """d expr / d symbol where it is defined: the DiracDelta of a sign() switch is 0.
 
-    A switch has no linear rate, and NumPy cannot evaluate DiracDelta.
+    A switch has no linear rate, and NumPy cannot evaluate DiracDelta. Kept per
+    (expression, symbol) for the process (SymPy expressions are immutable).
 
     Examples
     --------
@@ -109,7 +112,7 @@ def spectral_radius(f: sp.Expr, order: int, yd: np.ndarray, t: np.ndarray,
     pick = np.unique(np.linspace(0, len(t) - 1, min(POINTS, len(t))).astype(int))
     points = np.vstack([x0[None, :], yd[pick, :order]])
     times = np.concatenate([[0.0], t[pick]])
-    fn = sp.lambdify((*states, T), grads, modules="numpy")
+    fn = numpy_function(tuple(grads), (*states, T))
     with np.errstate(all="ignore"):
         rows = [np.broadcast_to(np.asarray(g, dtype=float), times.shape)
                 for g in fn(*points.T, times)]

@@ -1,6 +1,4 @@
 """Reports: figures, output folders (atomic files, metrics.json, comparison.json) and
-``smcde reproduce`` with its REPORT.md."""
+``smcde reproduce`` with its REPORT.md (:mod:`smcde.reports.reproduce`)."""
 
-from .reproduce import Reproduction, reproduce
-
-__all__ = ["Reproduction", "reproduce"]
+__all__: list[str] = []

@@ -95,10 +95,14 @@ def figure_sampled(study: CompensationStudy):
     return fig
 
 
-def write_compensation_study(study: CompensationStudy, out_dir: str | Path) -> list[Path]:
-    """``compensation.json``, ``compensation.png`` (and ``compensation_sampled.png``)."""
+def write_compensation_study(study: CompensationStudy, out_dir: str | Path, *,
+                             figures: bool = True) -> list[Path]:
+    """``compensation.json``, ``compensation.png`` (and ``compensation_sampled.png``); the
+    figures only if ``figures``."""
     out = Path(out_dir)
     written = [atomic_write_text(out / "compensation.json", to_json(study.to_dict()))]
+    if not figures:
+        return written
     written.append(save_figure(figure_study(study), out / "compensation.png"))
     if study.samples:
         written.append(save_figure(figure_sampled(study), out / "compensation_sampled.png"))

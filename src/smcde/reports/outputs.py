@@ -18,18 +18,18 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from ..engine.lock import hold_folder
 from ..engine.metrics import Metrics
 from ..engine.simulate import SimulationResult
-from ..errors import SmcdeError
+from ..errors import OutputDirError
 from ..estimation.comparison import Comparison
 from ..estimation.estimate import EstimationResult
 from ..files import TEMP_PREFIX, atomic_write_text, atomic_writer, output_set, start_run
+from ..runtime.lock import hold_folder
 from .estimation_plots import write_convergence, write_history
 from .plots import write_figures
 
 __all__ = ["prepare_out_dir", "write_simulation", "write_estimation", "write_comparison",
-           "comparison_rows", "versions", "to_json", "OutputDirError"]
+           "comparison_rows", "versions", "to_json"]
 
 #: Rows of the DE-versus-PSO table: summary key, label, number format.
 COMPARISON_ROWS = (
@@ -45,28 +45,6 @@ COMPARISON_ROWS = (
 _PACKAGES = ("smcde", "numpy", "scipy", "sympy", "matplotlib")
 
 
-class OutputDirError(SmcdeError, FileExistsError):
-    """The output folder exists and is not empty (and ``force`` was not given), is a file,
-    or cannot be created or written to.
-
-    Attributes
-    ----------
-    path : Path
-    reason : str
-        ``"not a folder"``, ``"not empty"`` or ``"not writable"``.
-    detail : str
-        For ``"not writable"``: the operating system's reason (e.g. ``Permission denied``).
-    """
-
-    def __init__(self, path: Path, reason: str, detail: str = ""):
-        self.path, self.reason, self.detail = Path(path), reason, detail
-        what = {"not a folder": "exists and is not a folder",
-                "not writable": f"cannot be created or written to ({detail})"}.get(
-            reason, "folder is not empty; overwrite its files with force=True, or choose "
-                    "another folder")
-        super().__init__(f"output folder {path}: {what}")
-
-
 def prepare_out_dir(path: str | Path, *, force: bool = False, lock: bool = True) -> Path:
     """Create ``path``; refuse a non-empty existing folder unless ``force``.
 
@@ -78,7 +56,7 @@ def prepare_out_dir(path: str | Path, *, force: bool = False, lock: bool = True)
     :func:`smcde.files.output_set`); a user's other files stay.
 
     With ``lock``, the folder is locked for this process until it ends
-    (:func:`smcde.engine.lock.hold_folder`, which also cleans what a killed run
+    (:func:`smcde.runtime.lock.hold_folder`, which also cleans what a killed run
     left) and a new run of the folder starts (:func:`smcde.files.start_run`).
 
     Raises
@@ -133,11 +111,14 @@ def to_json(data: Any) -> str:
 
 
 def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | Path, *,
-                     figures: bool = True, trajectory_every: int | None = 1) -> list[Path]:
-    """Write ``scenario.toml``, ``trajectory.csv``, ``metrics.json`` and the figures.
+                     figures: bool = True, estimation: bool = True,
+                     trajectory_every: int | None = 1) -> list[Path]:
+    """Write ``scenario.toml``, ``trajectory.csv``, ``metrics.json``, the figures and the
+    estimation's files (when b_hat was estimated).
 
-    ``figures = False`` leaves out the figures (and the estimation's, which another
-    folder of the same run already holds). ``trajectory_every = K`` writes every K-th
+    ``figures = False`` leaves out every figure; ``estimation = False`` the estimation's
+    files (which another folder of the same run already holds). ``trajectory_every = K``
+    writes every K-th
     sample to ``trajectory.csv``; None writes no trajectory. The files are written as one set
     (:func:`smcde.files.output_set`): all of them or, if interrupted, none; files
     smcde wrote into the folder in an earlier run and not written again go.
@@ -148,11 +129,11 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
         Every file written.
     """
     with output_set(out_dir) as out:
-        return _write_simulation(result, metrics, out, figures, trajectory_every)
+        return _write_simulation(result, metrics, out, figures, estimation, trajectory_every)
 
 
 def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
-                      figures: bool, every: int | None) -> list[Path]:
+                      figures: bool, estimation: bool, every: int | None) -> list[Path]:
     written = [atomic_write_text(out / "scenario.toml", result.scenario.to_toml())]
     if every is not None:
         result.to_csv(out / "trajectory.csv", every=every)
@@ -174,12 +155,13 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     if figures:
         written.extend(write_figures(result, out))
-        if result.estimation is not None:
-            written.extend(write_estimation(result.estimation, out))
+    if estimation and result.estimation is not None:
+        written.extend(write_estimation(result.estimation, out, figures=figures))
     return written
 
 
-def write_estimation(result: EstimationResult, out_dir: str | Path) -> list[Path]:
+def write_estimation(result: EstimationResult, out_dir: str | Path, *,
+                     figures: bool = True) -> list[Path]:
     """Write ``estimation.json``, ``history.csv`` (best J per generation) and the figure.
 
     ``estimation.json`` holds :meth:`EstimationResult.to_dict` (with ``fit``,
@@ -195,7 +177,8 @@ def write_estimation(result: EstimationResult, out_dir: str | Path) -> list[Path
             for g, value in enumerate(result.history):
                 handle.write(f"{g},{value:.17g}\n")
         written.append(out / "history.csv")
-        written.append(write_history(result, out / "estimation.png"))
+        if figures:
+            written.append(write_history(result, out / "estimation.png"))
     return written
 
 
@@ -210,8 +193,10 @@ def _number(value: float, spec: str) -> str:
     return "never" if value is None or math.isnan(value) else format(value, spec)
 
 
-def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int) -> list[Path]:
-    """Write ``comparison.json`` (one schema for ``compare`` and ``reproduce``) and Figure 3."""
+def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int,
+                     figures: bool = True) -> list[Path]:
+    """Write ``comparison.json`` (one schema for ``compare`` and ``reproduce``) and Figure 3
+    (unless ``figures`` is false)."""
     data = {"summary": comparison.summary(), "threshold": comparison.threshold,
             "repeats": comparison.repeats, "population": comparison.population,
             "names": list(comparison.names),
@@ -219,5 +204,7 @@ def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int) 
             "lstsq": None if comparison.lstsq is None else [float(v) for v in comparison.lstsq],
             "data": comparison.data, "seed": seed, "versions": versions()}
     with output_set(out_dir) as out:
-        return [atomic_write_text(out / "comparison.json", to_json(data)),
-                write_convergence(comparison, out / "fig3_convergence.png")]
+        written = [atomic_write_text(out / "comparison.json", to_json(data))]
+        if figures:
+            written.append(write_convergence(comparison, out / "fig3_convergence.png"))
+        return written

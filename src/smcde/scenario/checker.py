@@ -2,7 +2,7 @@
 
 :class:`Checker` is the scalar side of :mod:`smcde.scenario.rules`: the schema asks
 it for a number, an integer or a vector, and it either returns the value or records
-a :class:`~smcde.errors.Problem` naming the key, the value and what was expected, so
+a :class:`~smcde.errors.Finding` naming the key, the value and what was expected, so
 every problem of a file is reported together.
 """
 
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import Problem
+from ..errors import Finding
 from .rules import RULES
 
 __all__ = ["Checker", "show"]
@@ -36,12 +36,12 @@ def _finite(v: int | float) -> bool:
 class Checker:
     """Reads one key at a time, records problems, returns a value or None."""
 
-    def __init__(self, problems: list[Problem]):
+    def __init__(self, problems: list[Finding]):
         self.problems = problems
 
     def bad(self, key: str, value: Any, expected: str) -> None:
         """Record that ``key = value`` is invalid and what was expected."""
-        self.problems.append(Problem(key, f"= {show(value)} is invalid: expected {expected}"))
+        self.problems.append(Finding(key, f"= {show(value)} is invalid: expected {expected}"))
 
     def number(self, key: str, value: Any, ok: Callable[[float], bool] = lambda v: True,
                expected: str = "a finite number") -> float | None:

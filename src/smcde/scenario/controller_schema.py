@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..errors import Problem
+from ..errors import Finding
 from .checker import Checker
 from .codes import GAIN_KEYS, Compensation, Law, Switching, allowed_compensations
 from .rules import default_c, suggest, surface_problem
@@ -48,9 +48,9 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
     c["c"] = chk.vector("controller.c", raw["c"], n, lambda v: v > 0, "positive numbers") \
         if "c" in raw else default_c(n or 1)
     if c["c"] is not None and surface_problem(c["c"]):
-        chk.problems.append(Problem("controller.c", surface_problem(c["c"])))
+        chk.problems.append(Finding("controller.c", surface_problem(c["c"])))
     if "auxiliary" in raw:
-        chk.problems.append(Problem("controller.auxiliary", "was replaced by "
+        chk.problems.append(Finding("controller.auxiliary", "was replaced by "
                                     "controller.compensation: write compensation = \"paper\" "
                                     "for auxiliary = true, compensation = \"none\" for false"))
     law = c["law"] = _choice(chk, "controller.law", raw.get("law", "smc"), LAWS)
@@ -61,7 +61,7 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
     if "eta" in raw:
         c["eta"] = chk.ruled("controller.eta", raw["eta"])
     elif law == "smc":
-        chk.problems.append(Problem("controller.eta", "is required (the switching gain of "
+        chk.problems.append(Finding("controller.eta", "is required (the switching gain of "
                                     "Eq. 14, eta >= D; law = \"smc\")"))
         c["eta"] = None
     else:  # not used by super-twisting

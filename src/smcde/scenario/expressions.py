@@ -24,6 +24,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ExpressionError
+from .compiled import numpy_function
 
 __all__ = [
     "FUNCTIONS",
@@ -145,7 +146,7 @@ def evaluate_on_grid(expr: sp.Expr, t: np.ndarray) -> np.ndarray:
         names = ", ".join(sorted(s.name for s in extra))
         raise ValueError(f"expression {expr} depends on {names}, not only on t")
     try:
-        fn = sp.lambdify((T,), expr, modules="numpy")
+        fn = numpy_function(expr, (T,))
         with np.errstate(all="ignore"):
             values = np.asarray(fn(t), dtype=float)
     except (NameError, TypeError, ValueError, KeyError, ZeroDivisionError) as exc:

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ..errors import Problem
+from ..errors import Finding
 from .checker import Checker, show
 
 __all__ = ["NamesSpec", "names_section", "NAMES_KEYS"]
@@ -87,7 +87,7 @@ def names_section(chk: Checker, raw: Any, n: int | None) -> NamesSpec:
         return NamesSpec()
     for key in raw:
         if key not in NAMES_KEYS:
-            chk.problems.append(Problem(f"names.{key}", f"unknown key; known keys: "
+            chk.problems.append(Finding(f"names.{key}", f"unknown key; known keys: "
                                         f"{', '.join(NAMES_KEYS)}"))
     values: dict[str, Any] = {}
     for key in ("states", "units"):
@@ -95,7 +95,7 @@ def names_section(chk: Checker, raw: Any, n: int | None) -> NamesSpec:
             continue
         items = raw[key]
         if not isinstance(items, list) or (n is not None and len(items) != n):
-            chk.problems.append(Problem(f"names.{key}", f"= {show(items)} is invalid: "
+            chk.problems.append(Finding(f"names.{key}", f"= {show(items)} is invalid: "
                                         f"expected a list of {n} strings, one per state"))
             continue
         texts = [_text(chk, f"names.{key}[{i}]", v) for i, v in enumerate(items)]

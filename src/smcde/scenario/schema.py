@@ -8,9 +8,10 @@ stopping at the first, so a user fixes a file in one pass.
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 from typing import Any
 
-from ..errors import ExpressionError, Problem
+from ..errors import ExpressionError, Finding
 from .checker import Checker, show
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
@@ -43,34 +44,34 @@ KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLL
 _REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d"}
 
 
-def _section(data: Any, name: str, problems: list[Problem]) -> dict[str, Any]:
+def _section(data: Any, name: str, problems: list[Finding]) -> dict[str, Any]:
     raw = data.get(name, {})
     if not isinstance(raw, dict):
-        problems.append(Problem(name, f"= {show(raw)} is invalid: expected a table [{name}]"))
+        problems.append(Finding(name, f"= {show(raw)} is invalid: expected a table [{name}]"))
         return {}
     for key in raw:
         if key not in KEYS[name]:
-            problems.append(Problem(f"{name}.{key}", "unknown key" + suggest_then(
+            problems.append(Finding(f"{name}.{key}", "unknown key" + suggest_then(
                 key, KEYS[name], f"known keys: {', '.join(KEYS[name])}")))
     return raw
 
 
-def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
+def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
     """Check a raw scenario mapping; append every problem found to ``problems``.
 
     Returns the resolved values per section (meaningful only if no problem was added).
     """
     if not isinstance(data, dict):
-        problems.append(Problem("", "a scenario must be a TOML table"))
+        problems.append(Finding("", "a scenario must be a TOML table"))
         return {}
     for key in data:
         if key not in TOP_KEYS:
-            problems.append(Problem(key, "unknown top-level key" + suggest(key, TOP_KEYS)))
+            problems.append(Finding(key, "unknown top-level key" + suggest(key, TOP_KEYS)))
     raw = {name: _section(data, name, problems) for name in SECTIONS}
     for dotted in sorted(_REQUIRED):
         section, key = dotted.split(".")
         if key not in raw[section]:
-            problems.append(Problem(dotted, "is required"))
+            problems.append(Finding(dotted, "is required"))
     chk = Checker(problems)
     out: dict[str, Any] = {
         "name": _text(chk, "name", data.get("name", "unnamed")),
@@ -91,7 +92,7 @@ def validate(data: Any, problems: list[Problem]) -> dict[str, Any]:
     out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}), excitation)
     out["tune"] = _tune(chk, raw["tune"], order)
     if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
-        problems.append(Problem("estimation.parameters", "controller.b_hat = 'estimate' needs "
+        problems.append(Finding("estimation.parameters", "controller.b_hat = 'estimate' needs "
                                 "bounds for b (and any parameter of f to estimate), e.g. "
                                 "b = [1.0, 50.0]"))
     out["parsed"] = _expressions(chk, plant, out["reference"]) if plant.get("order") else {}
@@ -161,7 +162,7 @@ def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict
     for name, value in raw.items():
         key = f"controller.params.{name}"
         if name not in params:
-            chk.problems.append(Problem(key, "not a parameter of plant.f" + suggest_then(
+            chk.problems.append(Finding(key, "not a parameter of plant.f" + suggest_then(
                 str(name), params, "declare it in [plant.params]")))
             continue
         v = chk.number(key, value)
@@ -221,20 +222,33 @@ def _expressions(chk: Checker, plant: dict[str, Any], reference: dict[str, Any]
     A bad expression is reported with the other problems; the parsed expressions
     are kept in the scenario so that nothing after validation parses text again.
     """
-    names = list(plant["params"])
+    names = tuple(plant["params"])
     parsed: dict[str, Any] = {}
     for key, text, state, params in (("plant.f", plant["f"], True, names),
                                      ("plant.disturbance", plant["disturbance"], False, names),
                                      ("reference.y_d", reference["y_d"], False, ())):
         try:
-            parsed[key] = parse_expression(text, key=key, order=plant["order"],
-                                           parameters=params, allow_state=state)
+            parse = _parsed if isinstance(text, str) else _parsed.__wrapped__  # not kept
+            parsed[key] = parse(text, key, plant["order"], params, state)
             if key == "reference.y_d":
-                parsed["reference.derivatives"] = derivatives(
-                    parsed[key].expr, plant["order"], key=key, text=text)
+                parsed["reference.derivatives"] = _derivatives(parsed[key].expr,
+                                                               plant["order"], key, text)
         except ExpressionError as exc:
             chk.problems.extend(exc.problems)
     return parsed
+
+
+# Parsing and differentiating are pure functions of their arguments, so an unchanged
+# expression (Scenario.with_values, a parameter loop) is parsed and differentiated once
+# per process; a changed text is a new key. Errors are raised again, never kept.
+@lru_cache(maxsize=1024)
+def _parsed(text: str, key: str, order: int, params: tuple[str, ...], state: bool):
+    return parse_expression(text, key=key, order=order, parameters=params, allow_state=state)
+
+
+@lru_cache(maxsize=256)
+def _derivatives(expr, order: int, key: str, text: str) -> tuple:
+    return derivatives(expr, order, key=key, text=text)
 
 
 def _notes(chk: Checker, raw: Any) -> dict[str, str]:
@@ -302,7 +316,7 @@ def _bounds(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple
     for name, value in raw.items():
         key = f"estimation.parameters.{name}"
         if not isinstance(name, str) or name not in known:
-            chk.problems.append(Problem(key, "unknown parameter" + suggest_then(
+            chk.problems.append(Finding(key, "unknown parameter" + suggest_then(
                 str(name), known, f"estimable: {', '.join(known)} (b, or a name declared in "
                 "[plant.params])")))
             continue
@@ -357,7 +371,7 @@ def _tune(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any]:
     for name, value in bounds.items():
         key = f"tune.bounds.{name}"
         if name not in TUNABLE:
-            chk.problems.append(Problem(key, "not a tunable gain" + suggest_then(
+            chk.problems.append(Finding(key, "not a tunable gain" + suggest_then(
                 name, TUNABLE, f"tunable: {', '.join(TUNABLE)}")))
             continue
         if name in ("c", "m") and isinstance(value, list) and value and \
@@ -380,6 +394,6 @@ def _tune(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any]:
         vary = {}
     t["vary"] = dict(vary)
     if t["vary"] and not t["plants"]:
-        chk.problems.append(Problem("tune.plants", "is 0 but [tune.vary] is given: set the "
+        chk.problems.append(Finding("tune.plants", "is 0 but [tune.vary] is given: set the "
                                     "number of sampled plants to average over"))
     return t

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from ..errors import Problem, ScenarioError
+from ..errors import Finding, ScenarioError
 from . import schema
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
@@ -222,17 +222,28 @@ class Scenario:
                 value = [v.item() if isinstance(v, np.generic) else v for v in value]
             section, _, key = dotted.partition(".")
             if not key or section not in (*schema.SECTIONS, "names", "notes"):
-                raise ScenarioError(Problem(dotted, "expected a dotted key like 'plant.b'"))
+                raise ScenarioError(Finding(dotted, "expected a dotted key like 'plant.b'"))
             table = data.setdefault(section, {})
             *parents, leaf = key.split(".")
             for parent in parents:
                 table = table.setdefault(parent, {})
                 if not isinstance(table, dict):
-                    raise ScenarioError(Problem(dotted, f"{parent!r} is not a table"))
+                    raise ScenarioError(Finding(dotted, f"{parent!r} is not a table"))
             if not isinstance(table, dict):
-                raise ScenarioError(Problem(dotted, f"{section!r} is not a table"))
+                raise ScenarioError(Finding(dotted, f"{section!r} is not a table"))
             table[leaf] = value
         return scenario_from_dict(data, source=self.source)
+
+    def _raw_with_controller_copy(self) -> dict[str, Any]:
+        """The mapping as written, with a copy of its ``[controller]`` table to change.
+
+        The other tables are shared, not copied: a scenario's mapping is never changed
+        in place (:meth:`with_values` copies it whole before changing it).
+        """
+        raw = dict(self.raw) if self.raw else self.to_dict()
+        table = raw.get("controller", {})
+        raw["controller"] = copy.deepcopy(table) if isinstance(table, dict) else {}
+        return raw
 
     def with_controller(self, b_hat: float, params: dict[str, float]) -> Scenario:
         """The scenario as it runs: a numeric ``controller.b_hat`` and every f-hat value.
@@ -242,15 +253,15 @@ class Scenario:
         """
         ok, expected, _ = RULES["controller.b_hat"]
         if not (np.isfinite(b_hat) and ok(np.float64(b_hat))):
-            raise ScenarioError(Problem("controller.b_hat", f"= {b_hat!r} is invalid: "
+            raise ScenarioError(Finding("controller.b_hat", f"= {b_hat!r} is invalid: "
                                         f"expected {expected}"))
         unknown = sorted(set(params) - set(self.plant.params))
         if unknown:
-            raise ScenarioError(Problem("controller.params", f"{', '.join(unknown)}: not "
+            raise ScenarioError(Finding("controller.params", f"{', '.join(unknown)}: not "
                                         "parameters of plant.f"))
         params = {k: float(params[k]) for k in sorted(params)}
-        raw = copy.deepcopy(self.raw) if self.raw else self.to_dict()
-        table = raw.setdefault("controller", {})
+        raw = self._raw_with_controller_copy()
+        table = raw["controller"]
         table["b_hat"] = float(b_hat)
         if params:
             table["params"] = dict(params)
@@ -264,12 +275,12 @@ class Scenario:
         deadzone, aux_gain, aux_threshold) to their resolved values; each must pass
         its rule.
         """
-        raw = copy.deepcopy(self.raw) if self.raw else self.to_dict()
-        table = raw.setdefault("controller", {})
+        raw = self._raw_with_controller_copy()
+        table = raw["controller"]
         for name, value in gains.items():
             ok, expected, _ = RULES[f"controller.{name}"]
             if not (np.isfinite(value) and ok(np.float64(value))):
-                raise ScenarioError(Problem(f"controller.{name}", f"= {value!r} is invalid: "
+                raise ScenarioError(Finding(f"controller.{name}", f"= {value!r} is invalid: "
                                             f"expected {expected}"))
             table[name] = float(value)
         controller = dataclasses.replace(self.controller,
@@ -286,7 +297,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         Listing every problem found, each naming the key, the value and what was
         expected.
     """
-    problems: list[Problem] = []
+    problems: list[Finding] = []
     values = schema.validate(data, problems)
     if problems:
         raise ScenarioError(problems, source=source or None)

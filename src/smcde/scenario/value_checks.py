@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 import sympy as sp
 
-from ..errors import ExpressionError, Problem, ScenarioError
+from ..errors import ExpressionError, Finding, ScenarioError
+from .compiled import numpy_function
 from .expressions import T, evaluate_on_grid
 from .rules import MAX_STEPS
 from .substitution import substitute
@@ -38,7 +40,7 @@ MAX_POINTS = 2000
 MAX_GRID_SECONDS = 120.0
 
 
-def check_substitutions(problems: list[Problem], parsed: Mapping[str, Any],
+def check_substitutions(problems: list[Finding], parsed: Mapping[str, Any],
                         plant_params: Mapping[str, float],
                         controller_params: Mapping[str, float]) -> None:
     """Append a problem for each expression whose parameter substitution is not finite."""
@@ -65,7 +67,7 @@ def reference_grid(t_final: float, sample_time: float) -> np.ndarray:
 
 def evaluation_time(expr: sp.Expr, t: np.ndarray) -> float:
     """Seconds NumPy takes to evaluate ``expr`` on ``t`` (compiled beforehand)."""
-    fn = sp.lambdify((T,), expr, modules="numpy")
+    fn = numpy_function(expr, (T,))
     with np.errstate(all="ignore"):
         fn(t)  # warm: the first call may allocate caches
         started = time.perf_counter()
@@ -73,9 +75,17 @@ def evaluation_time(expr: sp.Expr, t: np.ndarray) -> float:
     return time.perf_counter() - started
 
 
-def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
+def check_reference(problems: list[Finding], derivatives: tuple[sp.Expr, ...],
                     t_final: float | None, sample_time: float | None) -> None:
-    """Append a problem if y_d or one of its derivatives is not finite on the grid.
+    """Append a problem if y_d or one of its derivatives is not finite on the grid
+    (:func:`reference_findings`, checked once per y_d and grid in a process)."""
+    problems.extend(reference_findings(derivatives, t_final, sample_time))
+
+
+@lru_cache(maxsize=256)
+def reference_findings(derivatives: tuple[sp.Expr, ...], t_final: float | None,
+                       sample_time: float | None) -> tuple[Finding, ...]:
+    """The problems of y_d on the grid: a derivative not finite, or too slow to evaluate.
 
     Parameters
     ----------
@@ -84,8 +94,9 @@ def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
     t_final, sample_time : float or None
         ``[simulation]``; None (already reported invalid) skips the check.
     """
+    problems: list[Finding] = []
     if not t_final or not sample_time or not 1 <= t_final / sample_time <= MAX_STEPS:
-        return  # the grid itself is invalid: reported with simulation.t_final
+        return ()  # the grid itself is invalid: reported with simulation.t_final
     t = reference_grid(t_final, sample_time)
     n = len(derivatives) - 1
     samples = int(round(t_final / sample_time)) + 1
@@ -96,23 +107,24 @@ def check_reference(problems: list[Problem], derivatives: tuple[sp.Expr, ...],
             if samples > len(t):  # time the evaluation alone (not the compile) to scale it
                 seconds += evaluation_time(expr, t)
         except (ExpressionError, ValueError) as exc:
-            problems.append(Problem("reference.y_d", f"its derivative of order {i} cannot be "
+            problems.append(Finding("reference.y_d", f"its derivative of order {i} cannot be "
                                     f"evaluated on the time grid ({exc})"))
-            return
+            return tuple(problems)
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             what = " (y_d itself)" if i == 0 else ""
-            problems.append(Problem(
+            problems.append(Finding(
                 "reference.y_d", f"its derivative of order {i}{what} is not finite at "
                 f"t = {t[bad[0]]:g} s "
                 f"(value {values[bad[0]]}): y_d must be {n} times differentiable with finite "
                 f"values on [0, t_final = {t_final:g} s] (Assumption 2.1), checked on "
                 f"{len(t)} samples of the grid"))
-            return
+            return tuple(problems)
     predicted = seconds * samples / len(t)
     if predicted > MAX_GRID_SECONDS:
-        problems.append(Problem(
+        problems.append(Finding(
             "reference.y_d", f"evaluating y_d and its {n} derivatives on the "
             f"{samples} samples of the run would take about {predicted:.0f} s (measured "
             f"{1e3 * seconds:.3g} ms on {len(t)} samples), more than {MAX_GRID_SECONDS:g} s: "
             "shorten simulation.t_final, lengthen simulation.sample_time, or simplify y_d"))
+    return tuple(problems)

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.batch import BATCH_METRICS, BatchResult, run_variants
-from ..engine.checkpoint import Checkpoint
-from ..engine.lock import hold_folder
-from ..engine.resources import batch_bytes, check_memory
 from ..estimation.pipeline import resolve
 from ..files import atomic_writer
 from ..model.problem import Problem
+from ..runtime.checkpoint import Checkpoint
+from ..runtime.lock import hold_folder
+from ..runtime.resources import batch_bytes, check_memory
 from ..scenario.spec import Scenario
 from .sampling import Distribution, sample_variants
 
@@ -127,7 +127,7 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
         Save each completed chunk of ``chunk_size`` variants there (a Ctrl-C or
         SIGTERM keeps them); with ``resume`` reuse the chunks found there, each
         checked to be this run's and intact. Its parent folder (the output
-        folder) is locked for this process (:func:`smcde.engine.lock.hold_folder`)
+        folder) is locked for this process (:func:`smcde.runtime.lock.hold_folder`)
         until it ends, so a second run on that folder is refused.
 
     Raises

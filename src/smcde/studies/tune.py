@@ -23,14 +23,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..engine.batch import run_variants
-from ..engine.checkpoint import Checkpoint
-from ..engine.lock import hold_folder
-from ..engine.resources import check_memory, tune_bytes
 from ..errors import ResumeError, ScenarioError
-from ..estimation.criterion import Criterion
-from ..estimation.optimizers import FAILED, DESettings, at_bound, minimize
+from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
 from ..estimation.pipeline import resolve
 from ..model.problem import Problem
+from ..runtime.checkpoint import Checkpoint
+from ..runtime.lock import hold_folder
+from ..runtime.resources import check_memory, tune_bytes
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
 from .sampling import parse_vary, sample_variants
@@ -146,7 +145,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         from it (the result equals an uninterrupted run). A resumed state must lie
         inside ``[tune.bounds]`` and the saved cost of its best member must equal
         that cost computed again. Its parent folder is locked for this process
-        (:func:`smcde.engine.lock.hold_folder`) until it ends.
+        (:func:`smcde.runtime.lock.hold_folder`) until it ends.
 
     Returns
     -------
@@ -158,7 +157,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         If no gain has bounds, or ``[tune.vary]`` is malformed.
     ResumeError
         A saved DE state that is not this run's or not intact (see
-        :class:`smcde.engine.checkpoint.Checkpoint`), outside the bounds, or
+        :class:`smcde.runtime.checkpoint.Checkpoint`), outside the bounds, or
         whose best cost is not what it costs.
     FolderLockedError
         Another process holds the folder of ``checkpoint_dir``.
@@ -197,7 +196,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         out[rows] = per_run.reshape(len(rows), count).mean(axis=1)
         return out
 
-    crit = Criterion(names=tuple(names), lower=lower, upper=upper, evaluate=cost, form="tune")
+    crit = Objective(names=tuple(names), lower=lower, upper=upper, evaluate=cost, form="tune")
     settings = DESettings(F=spec.F, CR=spec.CR, population=spec.population,
                           generations=spec.generations, tol=0.0)
     checkpoint = None

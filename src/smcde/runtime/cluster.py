@@ -1,11 +1,11 @@
-"""Running batch chunks on a Dask distributed cluster.
+"""Running tasks on a Dask distributed cluster.
 
-``simulate_batch(..., scheduler=...)`` (and ``montecarlo``/``tune`` with
-``--scheduler ADDRESS`` or ``--workers N``) ships the variants in chunks of at
-least 1000 rows; the shared inputs (signals, compiled f, nominal values) are
-scattered once to every worker. Each chunk runs the same compiled kernel as a
-local run, and the chunks are gathered in order, so the result is identical to
-the local one. Dask is optional: ``pip install "smcde[dask]"``.
+:func:`map_on_dask` scatters one shared input to every worker once, submits one task
+per chunk and hands the results back in order. The engine's batches use it
+(``smcde.simulate_batch(..., scheduler=...)``, and ``montecarlo``/``tune`` with
+``--scheduler ADDRESS`` or ``--workers N``): each chunk runs the same compiled kernel
+as a local run, so the result is identical to the local one. Dask is optional:
+``pip install "smcde[dask]"``.
 
 Connecting to a scheduler address is bounded in time: the address is parsed first,
 then one ``identity`` request must be answered within ``timeout`` seconds (the TCP
@@ -20,15 +20,12 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import contextlib
-from collections.abc import Callable, Iterator
-
-import numpy as np
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
 
 from ..errors import ScenarioError, SmcdeError
-from .checkpoint import Checkpoint
-from .variants import PreparedBatch, chunk_name, load_chunk, rows_of, run_chunk
 
-__all__ = ["CONNECT_TIMEOUT", "cluster_client", "run_on_dask"]
+__all__ = ["CONNECT_TIMEOUT", "cluster_client", "map_on_dask"]
 
 #: Seconds a scheduler has to answer (connection and handshake).
 CONNECT_TIMEOUT = 5.0
@@ -118,37 +115,17 @@ async def _identity(distributed, address: str, timeout: float) -> dict:
         comm.abort()
 
 
-def _run_on_worker(shared, variants, bound):
-    import numba
+def map_on_dask(fn: Callable[..., Any], shared: Any, tasks: Mapping[Any, tuple],
+                scheduler: object, *, done: Callable[[Any, Any], None]) -> None:
+    """``fn(shared, *tasks[key])`` for every key on a Dask cluster; ``done(key, result)``
+    is called in the order of ``tasks`` as the results arrive.
 
-    numba.set_num_threads(1)  # one Dask thread, one kernel thread
-    return run_chunk(shared, variants, bound)
-
-
-def run_on_dask(prep: PreparedBatch, scheduler: object, *, chunk_size: int = 1000,
-                progress: Callable[[int, int], None] | None = None,
-                checkpoint: Checkpoint | None = None) -> dict[str, np.ndarray]:
-    """Run a prepared batch on a Dask cluster in chunks; metrics in row order.
-
-    With a checkpoint, chunks already saved are not shipped again and each
-    gathered chunk is saved.
+    ``shared`` is scattered once to every worker (broadcast); ``fn`` must be a
+    module-level function (it is pickled by reference).
     """
-    starts = list(range(0, prep.size, chunk_size))
-    parts = {s: load_chunk(checkpoint, s, min(chunk_size, prep.size - s)) for s in starts}
     with cluster_client(scheduler) as client:
-        shared = client.scatter(prep.shared, broadcast=True)
-        futures = {}
-        for start in starts:
-            if parts[start] is None:
-                rows = rows_of(prep.variants, start, start + chunk_size)
-                futures[start] = client.submit(_run_on_worker, shared, rows,
-                                               prep.disturbance_bound, pure=False)
-        for i, start in enumerate(starts):
-            if parts[start] is None:
-                parts[start] = futures[start].result()
-                if checkpoint:
-                    checkpoint.save(chunk_name(start), parts[start])
-            if progress is not None:
-                progress(min((i + 1) * chunk_size, prep.size), prep.size)
-    ordered = [parts[s] for s in starts]
-    return {k: np.concatenate([p[k] for p in ordered]) for k in ordered[0]}
+        remote = client.scatter(shared, broadcast=True)
+        futures = {key: client.submit(fn, remote, *args, pure=False)
+                   for key, args in tasks.items()}
+        for key in tasks:
+            done(key, futures[key].result())

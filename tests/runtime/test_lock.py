@@ -8,9 +8,9 @@ import sys
 
 import pytest
 
-from smcde.engine.lock import LOCK_NAME, FolderLock, hold_folder, release_folder
-from smcde.errors import FolderLockedError, ScenarioError
+from smcde.errors import FolderLockedError, OutputError
 from smcde.files import TEMP_PREFIX
+from smcde.runtime.lock import LOCK_NAME, FolderLock, hold_folder, release_folder
 
 #: Another process taking the lock as smcde does (without importing smcde: fast).
 HOLD = ("import fcntl, os, sys; fd = os.open(os.path.join(sys.argv[1], '.smcde.lock'), "
@@ -26,7 +26,7 @@ def test_a_second_lock_is_refused_with_the_holders_pid(tmp_path):
                            match=rf"output folder .*out: in use by another smcde run "
                                  rf"\(PID {os.getpid()}\)") as info:
             FolderLock(tmp_path / "out").acquire()
-        assert info.value.pid == os.getpid() and isinstance(info.value, ScenarioError)
+        assert info.value.pid == os.getpid() and isinstance(info.value, OutputError)
     assert not (tmp_path / "out" / LOCK_NAME).exists()  # released and removed
     FolderLock(tmp_path / "out").acquire().release()
 

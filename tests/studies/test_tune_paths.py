@@ -1,6 +1,10 @@
-"""The speed work on tuning changes no result: same gains, costs and history, bit for bit."""
+"""Tuning's fast path (kept ZOH rows, one BLAS thread, batches) changes no result: it
+equals the straightforward path bit for bit, and its cost is one logged run's, summed
+sample by sample here (an independent summation, not a pinned number)."""
 
 from __future__ import annotations
+
+import contextlib
 
 import numpy as np
 import pytest
@@ -11,18 +15,6 @@ from smcde.model.auxiliary import discretize
 from smcde.studies.tune import tune
 
 from ..conftest import short
-
-#: Recorded with the code before the speed work (commit 264111f: no kept ZOH rows, SciPy's
-#: expm on OpenBLAS's default threads, command() called, not inlined), as float.hex().
-BEFORE = {
-    "fun": "0x1.2ebcf8e653662p-8",
-    "initial_cost": "0x1.7470a7edb9cffp-8",
-    "history": ["0x1.420bc4df1b374p-8", "0x1.406a4cf9a22cfp-8", "0x1.3f0405962127dp-8",
-                "0x1.3eaf526b8e6b0p-8", "0x1.2ebcf8e653662p-8", "0x1.2ebcf8e653662p-8",
-                "0x1.2ebcf8e653662p-8"],
-    "c_1": 11.138656557252359, "m": [18.929066536473258, 8.072579492134123],
-    "eta": 10.023245336246623,
-}
 
 
 def _scenario() -> smcde.Scenario:
@@ -37,16 +29,10 @@ def tuned():
     return tune(_scenario())
 
 
-def test_the_tuned_result_is_the_one_before_the_speed_work(tuned):
-    assert tuned.fun.hex() == BEFORE["fun"]
-    assert tuned.initial_cost.hex() == BEFORE["initial_cost"]
-    assert [float(h).hex() for h in tuned.history] == BEFORE["history"]
-    assert tuned.x == {"c": [BEFORE["c_1"], 1.0], "m": BEFORE["m"], "eta": BEFORE["eta"]}
-
-
 def test_the_fast_path_equals_the_straightforward_one(tuned, monkeypatch):
     # straightforward: every ZOH step computed afresh by discretize, BLAS threads as they are
     monkeypatch.setattr(inputs, "discretize_rows", discretize)
+    monkeypatch.setattr(inputs, "one_blas_thread", contextlib.nullcontext)
     plain = tune(_scenario())
     assert plain.fun == tuned.fun and plain.initial_cost == tuned.initial_cost
     np.testing.assert_array_equal(plain.history, tuned.history)

@@ -13,7 +13,7 @@ another run (another seed, another scenario) and a part whose content changed
 are refused with :class:`~smcde.errors.ResumeError` naming the file and the
 reason; they are never used and never silently recomputed (delete the file to
 compute that part again). The folder's parent (the run's output folder) is
-locked for this process (:func:`smcde.engine.lock.hold_folder`) from the moment
+locked for this process (:func:`smcde.runtime.lock.hold_folder`) from the moment
 the checkpoint is opened, so a second run cannot write into it.
 
 Starting afresh removes only what smcde wrote there (the manifest, its parts,

@@ -1,4 +1,4 @@
-"""Memory predicted before a run (smcde.engine.resources): sizes, the limit, the refusals
+"""Memory predicted before a run (smcde.runtime.resources): sizes, the limit, the refusals
 of every entry point, and the calibration against tracemalloc. The command line's
 ``--max-memory`` is tested in tests/cli/test_options.py."""
 
@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.engine.resources import (
+from smcde.errors import ScenarioError
+from smcde.runtime.resources import (
     DEFAULT_FRACTION,
     MemoryEstimate,
     batch_bytes,
@@ -25,7 +26,6 @@ from smcde.engine.resources import (
     simulation_bytes,
     tune_bytes,
 )
-from smcde.errors import ScenarioError
 from smcde.studies.tune import tune
 
 from ..conftest import short

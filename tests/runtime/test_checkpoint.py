@@ -8,10 +8,10 @@ import shutil
 import numpy as np
 import pytest
 
-from smcde.engine.checkpoint import Checkpoint, identity
-from smcde.engine.lock import FolderLock
 from smcde.errors import FolderError, FolderLockedError, ResumeError, ScenarioError
 from smcde.files import TEMP_PREFIX
+from smcde.runtime.checkpoint import Checkpoint, identity
+from smcde.runtime.lock import FolderLock
 
 FINGERPRINT = {"kind": "montecarlo", "seed": 3, "samples": 100, "vary": ["b=uniform(1, 2)"]}
 
@@ -88,8 +88,16 @@ def test_resume_with_another_fingerprint_is_refused(tmp_path, change, named):
     assert (tmp_path / "cp" / "chunk_0.npz").is_file()
 
 
-def test_resume_error_is_a_scenario_error():
-    assert issubclass(ResumeError, ScenarioError)
+def test_resume_and_folder_errors_are_their_own_kind_with_exit_status_2():
+    from smcde.cli.main import _explain
+    from smcde.errors import OutputError, SmcdeError
+
+    assert issubclass(ResumeError, SmcdeError) and not issubclass(ResumeError, ScenarioError)
+    assert issubclass(FolderError, OutputError) and not issubclass(FolderError, ScenarioError)
+    for exc in (ResumeError("cannot resume: no partial results"),
+                FolderError("cp", "is a symbolic link")):
+        message, status = _explain(exc)
+        assert status == 2 and str(exc) in message
 
 
 def test_not_resuming_clears_old_parts(tmp_path):

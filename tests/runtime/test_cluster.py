@@ -19,7 +19,7 @@ from ..conftest import short
 
 def test_dask_local_cluster_equals_the_local_run():
     pytest.importorskip("distributed")
-    from smcde.engine.cluster import cluster_client
+    from smcde.runtime.cluster import cluster_client
 
     sc = short("liu-motor", 0.5)
     variants = {"plant.b": np.linspace(100.0, 160.0, 2500),
@@ -71,7 +71,7 @@ def closed_port():
 
 
 def _connect(address, timeout=0.5):
-    from smcde.engine.cluster import cluster_client
+    from smcde.runtime.cluster import cluster_client
 
     start = time.perf_counter()
     with pytest.raises(SmcdeError) as info:
@@ -103,7 +103,7 @@ def test_stalled_handshake_fails_within_the_timeout(silent_port):
 def test_cli_stalled_scheduler_is_one_line(silent_port, capsys, tmp_path, monkeypatch):
     pytest.importorskip("distributed")
     from smcde.cli import main
-    from smcde.engine import cluster
+    from smcde.runtime import cluster
 
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 0.5)
     argv = ["montecarlo", "paper-motor", "--samples", "3", "--vary", "b=uniform(15,30)",

@@ -293,4 +293,4 @@ def check_memory(*estimates: MemoryEstimate, limit: int | None = None) -> None:
     raise ScenarioError(
         f"memory: this run needs about {format_bytes(worst.bytes)} ({worst.what}), above the "
         f"limit of {format_bytes(limit)} ({where}); to make it smaller change {change}, or "
-        "raise the limit with --max-memory (smcde.engine.resources.memory_limit in Python)")
+        "raise the limit with --max-memory (smcde.runtime.resources.memory_limit in Python)")

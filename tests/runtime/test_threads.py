@@ -1,0 +1,77 @@
+"""Thread policy: OpenBLAS held to one thread around the ZOH solves, the kernel's threads."""
+
+from __future__ import annotations
+
+import ctypes
+
+import numba
+import numpy as np
+import pytest
+
+from smcde.model.auxiliary import zoh_discretization
+from smcde.runtime import threads
+from smcde.runtime.threads import kernel_threads, one_blas_thread
+
+
+def _openblas_thread_counts() -> list[int]:
+    """The thread count of every OpenBLAS this process loaded (Linux), read with the
+    library's own getter (independent of the setter one_blas_thread uses)."""
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.lower()
+                            and line.split()[-1].startswith("/")})
+    except OSError:
+        return []
+    counts = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        # SciPy's and NumPy's wheels prefix OpenBLAS's symbols (scipy_openblas...64_)
+        for name in ("openblas_get_num_threads", "scipy_openblas_get_num_threads64_",
+                     "scipy_openblas_get_num_threads"):
+            getter = getattr(lib, name, None)
+            if getter is not None:
+                getter.restype = ctypes.c_int
+                counts.append(getter())
+                break
+    return counts
+
+
+def test_one_blas_thread_sets_one_thread_and_restores_the_count():
+    zoh_discretization([5.0, 5.0], 1e-3)  # SciPy and NumPy load their BLAS
+    before = _openblas_thread_counts()
+    if not before:
+        pytest.skip("no OpenBLAS with openblas_get_num_threads in this process: "
+                    "one_blas_thread has nothing to set here")
+    with one_blas_thread():
+        assert _openblas_thread_counts() == [1] * len(before)
+    assert _openblas_thread_counts() == before
+
+
+def test_one_blas_thread_gives_the_same_exponentials():
+    rng = np.random.default_rng(7)
+    for n in (2, 3, 5):
+        m = rng.uniform(0.01, 200.0, (30, n))
+        with one_blas_thread():
+            single = zoh_discretization(m, 1e-3)
+        for a, b in zip(single, zoh_discretization(m, 1e-3)):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_without_openblas_the_block_does_nothing(monkeypatch):
+    monkeypatch.setattr(threads, "_BLAS", [])
+    with one_blas_thread():
+        pass
+
+
+def test_kernel_threads_sets_and_restores_numba_threads():
+    start = numba.get_num_threads()
+    with kernel_threads(1):
+        assert numba.get_num_threads() == 1
+    assert numba.get_num_threads() == start
+    with kernel_threads(10_000):  # at most the threads Numba started with
+        assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
+    with kernel_threads(None):
+        assert numba.get_num_threads() == start
