@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 
-from ..scenario.codes import GAIN_KEYS, Compensation, Law
+from ..scenario.codes import GAIN_KEYS, SUPER_TWISTING_GAINS, Compensation, Law
 
 __all__ = ["perturbation_rate", "resolve_gains", "used_gains"]
 
@@ -60,7 +60,7 @@ def perturbation_rate(d_fine: np.ndarray, step: float) -> float:
 
 def used_gains(law: str, compensation: str) -> tuple[str, ...]:
     """The gain keys the law and compensation use (the others are ignored)."""
-    used = ("k1", "k2", "antiwindup_gain") if law == Law.SUPER_TWISTING.key else ()
+    used = SUPER_TWISTING_GAINS if law == Law.SUPER_TWISTING.key else ()
     if compensation == Compensation.DEADZONE.key:
         used += ("deadzone",)
     if compensation == Compensation.CHEN_GE_REN.key:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["Law", "Compensation", "Switching", "GAIN_KEYS", "allowed_compensations"]
+__all__ = ["Law", "Compensation", "Switching", "GAIN_KEYS", "SUPER_TWISTING_GAINS",
+           "allowed_compensations"]
 
 
 class _Keyed(IntEnum):
@@ -71,8 +72,10 @@ class Switching(_Keyed):
 #: compensations that act on the super-twisting integral w, so need that law
 _INTEGRAL_ONLY = (Compensation.BACK_CALCULATION, Compensation.CLAMPING)
 
+#: the gains of the super-twisting law (``controller.<name>``)
+SUPER_TWISTING_GAINS = ("k1", "k2", "antiwindup_gain")
 #: the optional gains of the laws and compensators (``controller.<name>``)
-GAIN_KEYS = ("k1", "k2", "antiwindup_gain", "deadzone", "aux_gain", "aux_threshold")
+GAIN_KEYS = (*SUPER_TWISTING_GAINS, "deadzone", "aux_gain", "aux_threshold")
 
 
 def allowed_compensations(law: Law) -> tuple[str, ...]:

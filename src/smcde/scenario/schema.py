@@ -13,6 +13,7 @@ from typing import Any
 
 from ..errors import ExpressionError, Finding
 from .checker import Checker, show
+from .codes import SUPER_TWISTING_GAINS
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .names import names_section
@@ -34,11 +35,12 @@ REFERENCE_KEYS = ("y_d", "mu")
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
 ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
                    "excitation", "amplitude", "sample_time", "noise", "disturbance",
-                   "known_disturbance", "tol",
-                   "repeats", "parameters")
+                   "known_disturbance", "tol", "repeats", "parameters")
 TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
              "plants", "bounds", "vary")
-TUNABLE = ("c", "eta", "k", "m", "boundary_layer", "k1", "k2", "antiwindup_gain")
+#: gains ``smcde tune`` may vary (``c`` and ``m`` per component, the others one number)
+TUNABLE = ("c", "eta", "k", "m", "boundary_layer", *SUPER_TWISTING_GAINS)
+SCALAR_TUNABLE = tuple(name for name in TUNABLE if name not in ("c", "m"))
 KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
         "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS}
 _REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d"}

@@ -19,15 +19,9 @@ from ..scenario.rules import suggest_then
 
 __all__ = ["Distribution", "parse_vary", "SHORT_NAMES", "sample_variants", "check_distinct"]
 
-SHORT_NAMES = {
-    "b": "plant.b", "u_max": "plant.u_max", "u_min": "plant.u_min",
-    "disturbance_scale": "plant.disturbance_scale", "x0": "plant.x0",
-    "b_hat": "controller.b_hat", "eta": "controller.eta", "k": "controller.k",
-    "m": "controller.m", "boundary_layer": "controller.boundary_layer",
-    "k1": "controller.k1", "k2": "controller.k2", "antiwindup_gain": "controller.antiwindup_gain",
-    "deadzone": "controller.deadzone", "aux_gain": "controller.aux_gain",
-    "aux_threshold": "controller.aux_threshold",
-}
+#: ``--vary`` short names: the last part of every batch key but ``controller.c``, which is
+#: not drawn at all (independent draws of its components would rarely stay Hurwitz)
+SHORT_NAMES = {key.rsplit(".", 1)[1]: key for key in VARIABLE_KEYS if key != "controller.c"}
 _KINDS = {"uniform": 2, "normal": 2, "loguniform": 2}
 _PATTERN = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*=\s*([a-z]+)\s*\(([^()]*)\)\s*$")
 

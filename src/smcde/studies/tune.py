@@ -30,7 +30,9 @@ from ..model.problem import Problem
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import check_memory, tune_bytes
+from ..scenario.codes import SUPER_TWISTING_GAINS
 from ..scenario.rules import hurwitz_rows
+from ..scenario.schema import SCALAR_TUNABLE
 from ..scenario.spec import Scenario
 from .sampling import parse_vary, sample_variants
 
@@ -82,8 +84,6 @@ class TuneResult:
                 "nfev": self.nfev, "nit": self.nit, "message": self.message}
 
 
-#: gains of the super-twisting law
-_SUPER_TWISTING = ("k1", "k2", "antiwindup_gain")
 
 
 def tuning_variables(scenario: Scenario) -> tuple[list[str], np.ndarray, np.ndarray]:
@@ -95,7 +95,8 @@ def tuning_variables(scenario: Scenario) -> tuple[list[str], np.ndarray, np.ndar
     names, lower, upper = [], [], []
     law = scenario.controller.law
     for gain, bound in bounds.items():
-        needs = "super-twisting" if gain in _SUPER_TWISTING else "smc" if gain == "eta" else law
+        needs = "super-twisting" if gain in SUPER_TWISTING_GAINS else \
+            "smc" if gain == "eta" else law
         if needs != law:
             raise ScenarioError(f"tune.bounds.{gain}: controller.law = \"{law}\" does not use "
                                 f"{gain}; it is a gain of law = \"{needs}\"")
@@ -124,7 +125,7 @@ def _gain_columns(scenario: Scenario, names: list[str], theta: np.ndarray
     if any(k.startswith("m_") for k in names):
         cols["controller.m"] = np.column_stack([theta[:, names.index(f"m_{j + 1}")]
                                                 for j in range(n)])
-    for gain in ("eta", "k", "boundary_layer", "k1", "k2", "antiwindup_gain"):
+    for gain in SCALAR_TUNABLE:
         if gain in names:
             cols[f"controller.{gain}"] = theta[:, names.index(gain)]
     return cols
