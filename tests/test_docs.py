@@ -23,6 +23,7 @@ def _missing() -> list[str]:
     return [name for name in NEEDED if importlib.util.find_spec(name) is None]
 
 
+@pytest.mark.docs
 @pytest.mark.skipif(bool(_missing()), reason=f"the docs need {', '.join(NEEDED)}; missing "
                     f"{', '.join(_missing())}: pip install '.[docs]'")
 def test_docs_build_without_warnings(tmp_path):

@@ -32,6 +32,7 @@ def test_notebook_uses_the_python3_kernel():
     assert meta["kernelspec"]["name"] == "python3"
 
 
+@pytest.mark.docs
 def test_notebook_runs_top_to_bottom(tmp_path):
     nbformat = pytest.importorskip(
         "nbformat", reason="nbformat is not installed: pip install '.[test]' to run the notebook")
