@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import ctypes
 
-import numba
 import numpy as np
 import pytest
 
 from smcde.model.auxiliary import zoh_discretization
 from smcde.runtime import threads
-from smcde.runtime.threads import kernel_threads, one_blas_thread
+from smcde.runtime.threads import (
+    available_cores,
+    current_kernel_threads,
+    kernel_threads,
+    one_blas_thread,
+)
 
 
 def _openblas_thread_counts() -> list[int]:
@@ -66,12 +70,28 @@ def test_without_openblas_the_block_does_nothing(monkeypatch):
         pass
 
 
-def test_kernel_threads_sets_and_restores_numba_threads():
-    start = numba.get_num_threads()
+def test_kernel_threads_sets_and_restores_the_batch_thread_count():
+    start = current_kernel_threads()
+    assert start == available_cores()  # by default every core this process may use
     with kernel_threads(1):
-        assert numba.get_num_threads() == 1
-    assert numba.get_num_threads() == start
-    with kernel_threads(10_000):  # at most the threads Numba started with
-        assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
-    with kernel_threads(None):
-        assert numba.get_num_threads() == start
+        assert current_kernel_threads() == 1
+        with kernel_threads(None):  # None: unchanged
+            assert current_kernel_threads() == 1
+    assert current_kernel_threads() == start
+    with kernel_threads(10_000):  # at most the cores available
+        assert current_kernel_threads() == available_cores()
+
+
+def test_a_batch_on_several_threads_is_the_batch_on_one(monkeypatch):
+    import smcde
+    from smcde.engine import kernel
+
+    monkeypatch.setattr(kernel, "ROWS_PER_TASK", 3)  # many tasks, interleaved threads
+    sc = smcde.load_scenario("liu-motor").with_values({"simulation.t_final": 0.3})
+    b = np.linspace(100.0, 160.0, 20)
+    with kernel_threads(1):
+        one = smcde.simulate_batch(sc, {"plant.b": b})
+    with kernel_threads(4):
+        four = smcde.simulate_batch(sc, {"plant.b": b})
+    for key, value in one.metrics.items():
+        np.testing.assert_array_equal(four.metrics[key], value, err_msg=key)

@@ -173,10 +173,8 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
 
 def _chunk_on_worker(shared, variants, bound):
     """One chunk on a Dask worker: one Dask thread, one kernel thread."""
-    import numba
-
-    numba.set_num_threads(1)
-    return run_chunk(shared, variants, bound)
+    with kernel_threads(1):
+        return run_chunk(shared, variants, bound)
 
 
 def _run_on_dask(prep: PreparedBatch, scheduler: object, chunk_size: int,

@@ -18,11 +18,12 @@ entry ``base + 2 j + q`` holds d at t_i + j h + q h / 2 (q = 0, 1, 2), with
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..model.program import CONST, evaluate
+from ..runtime.threads import current_kernel_threads
 
-__all__ = ["rk4_hold", "open_loop"]
+__all__ = ["rk4_hold", "open_loop", "open_loop_rows"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -84,9 +85,11 @@ def rk4_hold(x, bu, d_fine, base, d_scale, substeps, h, t0, code, consts, p, is_
             x[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
 def open_loop(code, consts, params, b, t, u, x0, substeps, sample_time, d_fine, out):
     """Integrate a population under a zero-order-held input; fills ``out``.
+
+    The members are shared out to the batch threads (:mod:`smcde.runtime.threads`) in
+    blocks, each integrated by the compiled :func:`open_loop_rows` without the GIL.
 
     Parameters
     ----------
@@ -109,11 +112,32 @@ def open_loop(code, consts, params, b, t, u, x0, substeps, sample_time, d_fine, 
     out : ndarray, shape (P, N, n)
         The state at every t_i.
     """
-    members, n = x0.shape
+    members = x0.shape[0]
+    threads = current_kernel_threads()
+    if threads <= 1 or members <= 1:
+        open_loop_rows(code, consts, params, b, t, u, x0, substeps, sample_time, d_fine, out,
+                       0, members)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    step = -(-members // (4 * threads))  # a few blocks per thread balance their loads
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        futures = [pool.submit(open_loop_rows, code, consts, params, b, t, u, x0, substeps,
+                               sample_time, d_fine, out, s, min(s + step, members))
+                   for s in range(0, members, step)]
+        for future in futures:
+            future.result()
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def open_loop_rows(code, consts, params, b, t, u, x0, substeps, sample_time, d_fine, out,
+                   start, stop):
+    """Members ``start:stop`` of :func:`open_loop`, compiled, without the GIL."""
+    n = x0.shape[1]
     count = t.shape[0]
     is_const = code.shape[0] == 1 and code[0, 0] == CONST
     f_const = consts[code[0, 1]] if is_const else 0.0
-    for m in prange(members):
+    for m in range(start, stop):
         x = x0[m].copy()
         stack = np.empty(code.shape[0] + 1)
         k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)

@@ -1,16 +1,17 @@
-"""The compiled closed loop (Numba): one run, or a batch of variants in parallel.
+"""The compiled closed loop (Numba): one run, or a batch of variants on several threads.
 
 One function, :func:`run`, is the sampled-data loop of Theorem 3.1 for every
-caller: a single run is variant 0 of a batch of one, with logging on; the batch
-kernel :func:`run_batch` calls it for each variant (in parallel threads) with
-logging off. Both accumulate the tracking metrics on the fly (see
-:data:`ACCUMULATORS`), so a batch needs memory for its metrics only, and
-:mod:`smcde.engine.metrics` turns the accumulators into the same metrics for
-single runs and batches. Compiled functions are cached on disk (``cache=True``):
-a new process loads them instead of compiling.
+caller: a single run is variant 0 of a batch of one, with logging on; a batch
+(:func:`run_batch`) calls it for each variant with logging off, through the compiled
+:func:`run_rows`, which releases the GIL so that Python threads share the rows. Both
+accumulate the tracking metrics on the fly (see :data:`ACCUMULATORS`), so a batch
+needs memory for its metrics only, and :mod:`smcde.engine.metrics` turns the
+accumulators into the same metrics for single runs and batches. Compiled functions
+are cached on disk (``cache=True``): a new process loads them instead of compiling.
 
-What is compiled is what a call needs: a single run compiles :func:`run` only (the
-parallel :func:`run_batch` on the first batch), and a constant f (``Shared.f_const``
+What is compiled is what a call needs: a single run compiles :func:`run` only (a
+batch adds the small :func:`run_rows` loop around it: no parallel kernel, whose
+compilation took about 10 s), and a constant f (``Shared.f_const``
 a float) compiles a loop without the interpreter of :mod:`smcde.model.program`, the
 typing of which is a fifth of the first compilation (``f_const`` None compiles the
 loop that runs it; each is compiled once per installation, when first needed).
@@ -50,7 +51,7 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..model.controller import (
     ControllerConfig,
@@ -61,7 +62,7 @@ from ..model.controller import (
 )
 from ..model.program import f_value
 
-__all__ = ["Shared", "Variants", "run", "run_batch", "ACCUMULATORS", "SIGNALS"]
+__all__ = ["Shared", "Variants", "run", "run_rows", "run_batch", "ACCUMULATORS", "SIGNALS"]
 
 Shared = namedtuple("Shared", ["yd", "d_fine", "substeps", "limit", "mu",
                                *ControllerConfig._fields])
@@ -82,7 +83,7 @@ _SUM_SQ, _MAX_ABS, _SUM_SQ_H, _MAX_ABS_H, _COUNT_H, _LAST_OUT, _SAT, _TV, _LAM1,
 SIGNALS = ("e", "s", "v", "u", "delta_u", "w", "xi")
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     """Variant ``i`` of ``va``; fills ``acc`` (see ACCUMULATORS) and ``final``.
 
@@ -212,12 +213,40 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     return status
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(sh, va, acc, final, status):
-    """:func:`run` for every row of ``va``, in parallel threads, logging off."""
-    count = va.b.shape[0]
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_rows(sh, va, start, stop, acc, final, status):
+    """:func:`run` for rows ``start:stop`` of ``va``, logging off, without the GIL."""
     n = va.x0.shape[1]
-    for i in prange(count):
-        empty2 = np.empty((0, n))
-        empty7 = np.empty((7, 0))
-        status[i] = run(sh, va, i, False, empty2, empty2, empty7, acc[i], final[i])
+    empty2 = np.empty((0, n))
+    empty7 = np.empty((7, 0))
+    # a run-time False, typed bool: a literal False would compile a second run() for
+    # Literal[bool] beside the bool one that single runs use
+    log = stop < start
+    for i in range(start, stop):
+        status[i] = run(sh, va, i, log, empty2, empty2, empty7, acc[i], final[i])
+
+
+#: Rows per task of a batch on several threads (small enough to balance the threads'
+#: loads, large enough that the task overhead, about 20 us, is negligible).
+ROWS_PER_TASK = 64
+
+
+def run_batch(sh, va, acc, final, status, threads: int = 1) -> None:
+    """:func:`run` for every row of ``va`` on ``threads`` threads, logging off.
+
+    The compiled :func:`run_rows` releases the GIL, so Python threads run the rows in
+    parallel; a batch compiles no parallel (parfor) kernel of its own: the same
+    compiled :func:`run` serves single runs and batches.
+    """
+    count = va.b.shape[0]
+    if threads <= 1 or count <= ROWS_PER_TASK:
+        run_rows(sh, va, 0, count, acc, final, status)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    starts = range(0, count, ROWS_PER_TASK)
+    with ThreadPoolExecutor(max_workers=min(threads, len(starts))) as pool:
+        futures = [pool.submit(run_rows, sh, va, s, min(s + ROWS_PER_TASK, count), acc,
+                               final, status) for s in starts]
+        for future in futures:
+            future.result()

@@ -19,6 +19,7 @@ from ..errors import ResumeError, ScenarioError
 from ..model.plant import authority
 from ..model.problem import Problem
 from ..runtime.checkpoint import Checkpoint
+from ..runtime.threads import current_kernel_threads
 from ..scenario.rules import RULES, follows_u_max, suggest_then
 from .inputs import VECTOR_KEYS, shared_inputs, variant_inputs
 from .kernel import ACCUMULATORS, Shared, Variants, run_batch
@@ -147,7 +148,7 @@ def run_chunk(shared: Shared, variants: Variants, disturbance_bound: float
     acc = np.empty((rows, len(ACCUMULATORS)))
     final = np.empty((rows, n))
     status = np.empty(rows, dtype=np.int64)
-    run_batch(shared, variants, acc, final, status)
+    run_batch(shared, variants, acc, final, status, threads=current_kernel_threads())
     out = summarize(acc, status, shared.ts, shared.mu)
     scaled = disturbance_bound * np.abs(variants.d_scale)
     out["authority_exceeds_disturbance"] = authority(variants.b, variants.u_min,

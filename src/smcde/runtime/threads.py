@@ -4,17 +4,19 @@
 LU solve to OpenBLAS's worker thread, which then spins beside the compiled loop's
 threads (measured: 44-52 ms of overhead per 50-row batch on a busy 2-core machine,
 2.4 ms with one thread; the results are the same bits, tested).
-:func:`kernel_threads`: the number of threads Numba's parallel batch loop uses inside
-a block (``--threads`` / ``workers=``), restored after.
+:func:`kernel_threads`: the number of threads a batch's rows run on inside a block
+(``--threads`` / ``workers=``; by default every core this process may use).
 """
 
 from __future__ import annotations
 
+import contextvars
 import ctypes
+import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["one_blas_thread", "kernel_threads"]
+__all__ = ["one_blas_thread", "kernel_threads", "current_kernel_threads", "available_cores"]
 
 _BLAS: list | None = None
 
@@ -54,16 +56,33 @@ def one_blas_thread() -> Iterator[None]:
                 set_threads(count)
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity where known)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+_KERNEL_THREADS: contextvars.ContextVar[int | None] = contextvars.ContextVar(
+    "kernel_threads", default=None)
+
+
+def current_kernel_threads() -> int:
+    """Threads a batch's rows run on here: :func:`kernel_threads`' value, else every core."""
+    chosen = _KERNEL_THREADS.get()
+    return available_cores() if chosen is None else chosen
+
+
 @contextmanager
 def kernel_threads(workers: int | None) -> Iterator[None]:
-    """Numba's parallel loops on ``workers`` threads in this block (None: unchanged),
-    at least 1 and at most the threads Numba started with."""
-    import numba
-
-    previous = numba.get_num_threads()
-    if workers is not None:
-        numba.set_num_threads(max(1, min(int(workers), numba.config.NUMBA_NUM_THREADS)))
+    """Batches in this block run their rows on ``workers`` threads (None: unchanged), at
+    least 1 and at most the cores available to this process."""
+    if workers is None:
+        yield
+        return
+    token = _KERNEL_THREADS.set(max(1, min(int(workers), available_cores())))
     try:
         yield
     finally:
-        numba.set_num_threads(previous)
+        _KERNEL_THREADS.reset(token)

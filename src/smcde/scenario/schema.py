@@ -240,9 +240,8 @@ def _expressions(chk: Checker, plant: dict[str, Any], reference: dict[str, Any]
     return parsed
 
 
-# Parsing and differentiating are pure functions of their arguments, so an unchanged
-# expression (Scenario.with_values, a parameter loop) is parsed and differentiated once
-# per process; a changed text is a new key. Errors are raised again, never kept.
+# Pure functions of their arguments: an unchanged expression (with_values, a parameter
+# loop) is parsed and differentiated once per process; errors are raised again, not kept.
 @lru_cache(maxsize=1024)
 def _parsed(text: str, key: str, order: int, params: tuple[str, ...], state: bool):
     return parse_expression(text, key=key, order=order, parameters=params, allow_state=state)
