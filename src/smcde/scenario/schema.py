@@ -13,19 +13,17 @@ from typing import Any
 
 from ..errors import ExpressionError, Finding
 from .checker import Checker, show
-from .codes import SUPER_TWISTING_GAINS
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .names import names_section
 from .rules import MAX_STEPS, suggest, suggest_then
+from .study_schema import ESTIMATION_KEYS, TUNE_KEYS, estimation_section, tune_section
 from .value_checks import check_reference, check_substitutions
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
 
 SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune")
 TOP_KEYS = ("name", "description", "notes", "names", *SECTIONS)
-METHODS = ("de", "pso", "lstsq")
-EXCITATIONS = ("multisine", "prbs")
 MAX_ORDER = 12
 _ASCII_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -33,14 +31,6 @@ PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_b
               "params")
 REFERENCE_KEYS = ("y_d", "mu")
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
-ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
-                   "excitation", "amplitude", "sample_time", "noise", "disturbance",
-                   "known_disturbance", "tol", "repeats", "parameters")
-TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
-             "plants", "bounds", "vary")
-#: gains ``smcde tune`` may vary (``c`` and ``m`` per component, the others one number)
-TUNABLE = ("c", "eta", "k", "m", "boundary_layer", *SUPER_TWISTING_GAINS)
-SCALAR_TUNABLE = tuple(name for name in TUNABLE if name not in ("c", "m"))
 KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
         "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS}
 _REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d"}
@@ -91,8 +81,9 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
                                                      plant.get("params", {}))
     out["simulation"] = _simulation(chk, raw["simulation"])
     excitation: dict[str, Any] = {}
-    out["estimation"] = _estimation(chk, raw["estimation"], plant.get("params", {}), excitation)
-    out["tune"] = _tune(chk, raw["tune"], order)
+    out["estimation"] = estimation_section(chk, raw["estimation"], plant.get("params", {}),
+                                           excitation)
+    out["tune"] = tune_section(chk, raw["tune"], order)
     if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
         problems.append(Finding("estimation.parameters", "controller.b_hat = 'estimate' needs "
                                 "bounds for b (and any parameter of f to estimate), e.g. "
@@ -258,143 +249,3 @@ def _notes(chk: Checker, raw: Any) -> dict[str, str]:
         chk.bad("notes", raw, 'a table of "section.key" = "reason" strings')
         return {}
     return dict(raw)
-
-
-def _estimation(chk: Checker, raw: dict[str, Any], params: dict[str, float],
-                parsed: dict[str, Any]) -> dict[str, Any]:
-    """``[estimation]``: the identification experiment and the optimiser (Eqs. 5-10)."""
-    e: dict[str, Any] = {}
-    method = raw.get("method", "de")
-    if method not in METHODS:
-        chk.bad("estimation.method", method, " | ".join(METHODS))
-    e["method"] = method
-    e["F"] = chk.number("estimation.F", raw.get("F", 0.7), lambda v: 0 < v <= 2,
-                        "a scale factor in (0, 2]")
-    e["CR"] = chk.number("estimation.CR", raw.get("CR", 0.6), lambda v: 0 <= v <= 1,
-                         "a crossover probability in [0, 1]")
-    e["population"] = chk.integer("estimation.population", raw.get("population", 50), 5, 100000)
-    e["generations"] = chk.integer("estimation.generations", raw.get("generations", 200), 1,
-                                   1000000)
-    e["seed"] = chk.integer("estimation.seed", raw.get("seed", 1), 0, 2**63 - 1)
-    e["samples"] = chk.integer("estimation.samples", raw.get("samples", 200), 1, 10_000_000)
-    exc = raw.get("excitation", "multisine")
-    if not isinstance(exc, str):
-        chk.bad("estimation.excitation", exc, "multisine, prbs, or an expression of t")
-    elif exc not in EXCITATIONS:
-        try:
-            parsed["estimation.excitation"] = parse_expression(
-                exc, key="estimation.excitation", allow_state=False)
-        except ExpressionError as err:
-            chk.problems.extend(err.problems)
-    e["excitation"] = exc
-    e["amplitude"] = chk.number("estimation.amplitude", raw.get("amplitude", 0.8),
-                                lambda v: 0 < v <= 1, "a fraction of the input limit in (0, 1]")
-    e["sample_time"] = chk.number("estimation.sample_time", raw.get("sample_time", 0.01),
-                                  lambda v: v > 0, "a positive number of seconds")
-    e["noise"] = chk.number("estimation.noise", raw.get("noise", 0.0), lambda v: v >= 0,
-                            "a standard deviation >= 0")
-    dist = raw.get("disturbance", False)
-    if not isinstance(dist, bool):
-        chk.bad("estimation.disturbance", dist, "true or false")
-    e["disturbance"] = dist
-    known = raw.get("known_disturbance", False)
-    if not isinstance(known, bool):
-        chk.bad("estimation.known_disturbance", known, "true or false")
-    e["known_disturbance"] = known
-    e["tol"] = chk.number("estimation.tol", raw.get("tol", 0.0), lambda v: v >= 0,
-                          "a number >= 0 (0: run all generations)")
-    e["repeats"] = chk.integer("estimation.repeats", raw.get("repeats", 30), 1, 100000)
-    e["parameters"] = _bounds(chk, raw.get("parameters", {}), params)
-    return e
-
-
-def _bounds(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, tuple[float, float]]:
-    if not isinstance(raw, dict):
-        chk.bad("estimation.parameters", raw, "a table of name = [lower, upper]")
-        return {}
-    known = ["b", *params]
-    out = {}
-    for name, value in raw.items():
-        key = f"estimation.parameters.{name}"
-        if not isinstance(name, str) or name not in known:
-            chk.problems.append(Finding(key, "unknown parameter" + suggest_then(
-                str(name), known, f"estimable: {', '.join(known)} (b, or a name declared in "
-                "[plant.params])")))
-            continue
-        pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
-        if pair is None:
-            continue
-        lo, hi = pair
-        if not lo < hi:
-            chk.bad(key, value, "lower < upper")
-        elif name == "b" and lo <= 0 <= hi:
-            chk.bad(key, value, "bounds that exclude 0 (b != 0), e.g. [1.0, 50.0]")
-        else:
-            out[name] = (lo, hi)
-    return out
-
-
-def _bound_pair(chk: Checker, key: str, name: str, value: Any) -> tuple[float, float] | None:
-    pair = chk.vector(key, value, 2, expected="finite numbers [lower, upper]")
-    if pair is None:
-        return None
-    if not pair[0] < pair[1]:
-        chk.bad(key, value, "lower < upper")
-    elif name in ("c", "m", "boundary_layer") and pair[0] <= 0:
-        chk.bad(key, value, "a positive lower bound")
-    elif pair[0] < 0:
-        chk.bad(key, value, "a lower bound >= 0")
-    else:
-        return pair
-    return None
-
-
-def _tune(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any]:
-    """``[tune]``: DE over controller gains (``smcde tune``)."""
-    t: dict[str, Any] = {}
-    t["population"] = chk.integer("tune.population", raw.get("population", 50), 5, 100000)
-    t["generations"] = chk.integer("tune.generations", raw.get("generations", 200), 1, 100000)
-    t["F"] = chk.number("tune.F", raw.get("F", 0.7), lambda v: 0 < v <= 2,
-                        "a scale factor in (0, 2]")
-    t["CR"] = chk.number("tune.CR", raw.get("CR", 0.6), lambda v: 0 <= v <= 1,
-                         "a crossover probability in [0, 1]")
-    t["seed"] = chk.integer("tune.seed", raw.get("seed", 1), 0, 2**63 - 1)
-    t["weight_ise"] = chk.number("tune.weight_ise", raw.get("weight_ise", 1.0),
-                                 lambda v: v >= 0, "a weight >= 0")
-    t["weight_tv"] = chk.number("tune.weight_tv", raw.get("weight_tv", 1e-4),
-                                lambda v: v >= 0, "a weight >= 0")
-    t["plants"] = chk.integer("tune.plants", raw.get("plants", 0), 0, 100000)
-    bounds = raw.get("bounds", {})
-    t["bounds"] = {}
-    if not isinstance(bounds, dict):
-        chk.bad("tune.bounds", bounds, "a table of gain = [lower, upper]")
-        bounds = {}
-    for name, value in bounds.items():
-        key = f"tune.bounds.{name}"
-        if name not in TUNABLE:
-            chk.problems.append(Finding(key, "not a tunable gain" + suggest_then(
-                name, TUNABLE, f"tunable: {', '.join(TUNABLE)}")))
-            continue
-        if name in ("c", "m") and isinstance(value, list) and value and \
-                all(isinstance(v, list) for v in value):
-            count = (order - 1 if name == "c" else order) if order else len(value)
-            if len(value) != count:
-                chk.bad(key, value, f"one [lower, upper] pair for every {name} (shared), or "
-                        f"{count} pairs, one per {'c_1..c_{n-1}' if name == 'c' else 'm_i'}")
-                continue
-            pairs = [_bound_pair(chk, f"{key}[{i}]", name, v) for i, v in enumerate(value)]
-            if all(p is not None for p in pairs):
-                t["bounds"][name] = tuple(pairs)
-            continue
-        pair = _bound_pair(chk, key, name, value)
-        if pair is not None:
-            t["bounds"][name] = pair
-    vary = raw.get("vary", {})
-    if not isinstance(vary, dict) or not all(isinstance(v, str) for v in vary.values()):
-        chk.bad("tune.vary", vary, 'a table of key = "uniform(lo, hi)" strings')
-        vary = {}
-    t["vary"] = dict(vary)
-    if t["vary"] and not t["plants"]:
-        chk.problems.append(Finding("tune.plants", "is 0 but [tune.vary] is given: set the "
-                                    "number of sampled plants to average over"))
-    return t

@@ -32,8 +32,8 @@ from ..runtime.lock import hold_folder
 from ..runtime.resources import check_memory, tune_bytes
 from ..scenario.codes import SUPER_TWISTING_GAINS
 from ..scenario.rules import hurwitz_rows
-from ..scenario.schema import SCALAR_TUNABLE
 from ..scenario.spec import Scenario
+from ..scenario.study_schema import SCALAR_TUNABLE
 from .sampling import parse_vary, sample_variants
 
 __all__ = ["TuneResult", "tune", "tuning_variables"]
