@@ -115,8 +115,9 @@ def test_a_column_overrides_only_its_key(problem, key):
     _, nominal = loop_inputs(problem)
     va = variant_inputs(problem, {key: values}, 2)
     for name, got, base in zip(Variants._fields, va, nominal):
-        assert got.shape[0] == 2 and got.flags.c_contiguous and got.dtype == np.float64
-        if name in fields:
+        dtype = np.uint64 if name == "noise_key" else np.float64  # a counter, not a value
+        assert got.shape[0] == 2 and got.flags.c_contiguous and got.dtype == dtype
+        if name in fields or name == "noise_key":  # each variant its own noise stream
             continue
         np.testing.assert_array_equal(got, np.repeat(base, 2, axis=0), err_msg=name)
     if key == "controller.m":

@@ -118,7 +118,8 @@ def _run_logged(problem):
     count, n = sh.yd.shape[0], problem.order
     out_x, out_lam = np.full((count, n), np.nan), np.full((count, n), np.nan)
     out_sig, acc, final = np.full((7, count), np.nan), np.empty(len(ACCUMULATORS)), np.empty(n)
-    status = run(sh, va, 0, True, out_x, out_lam, out_sig, acc, final)
+    no_sensor = np.empty((0, n))  # without [sensor] the state is measured: nothing logged
+    status = run(sh, va, 0, True, out_x, out_lam, out_sig, no_sensor, no_sensor, acc, final)
     return status, dict(zip(ACCUMULATORS, acc)), final, out_x
 
 

@@ -135,7 +135,8 @@ def test_bad_time_and_bad_state_are_refused():
                                                   r"k Ts = 0 s \(k = 0"):
         ctrl.step(0.001, [0.0, 0.0])
     ctrl.step(0.0, [0.0, 0.0])
-    with pytest.raises(smcde.ScenarioError, match="x = \\[0.0\\] must be 2 finite numbers"):
+    with pytest.raises(smcde.ScenarioError,
+                       match="measurement = \\[0.0\\] must be 2 finite numbers"):
         ctrl.step(0.001, [0.0])
     with pytest.raises(smcde.ScenarioError, match="must be 2 finite numbers"):
         ctrl.step(0.001, [0.0, float("nan")])

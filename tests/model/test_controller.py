@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.model.controller import controller_sample, switching, switching_array
+from smcde.model.controller import (
+    controller_sample,
+    scratch_size,
+    switching,
+    switching_array,
+)
 from smcde.model.controller_inputs import controller_config, first_sample, nominal_row
 from smcde.scenario.codes import Switching
 from smcde.scenario.controller_schema import COMPENSATIONS, LAWS
@@ -29,7 +34,9 @@ def sample(problem, k, x, z, yd=None):
     table.setflags(write=False)
     out = controller_sample(cfg, nominal_row(problem), k * problem.sample_time, table,
                             k if yd is None else 0, np.asarray(x, dtype=float), z,
-                            np.empty(problem.order), np.empty(cfg.code.shape[0] + 1))
+                            np.empty(problem.order),
+                            np.empty(scratch_size(problem.order, problem.order)),
+                            np.empty(cfg.code.shape[0] + 1))
     return out, z
 
 

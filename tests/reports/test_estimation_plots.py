@@ -53,6 +53,7 @@ def test_infinite_generations_are_left_out(noisy_estimate):
     assert len(fig.axes[-1].get_lines()[0].get_xdata()) == len(history) - 3
 
 
+@pytest.mark.figures
 def test_estimation_json_adds_fit_and_uncertainty(noisy_estimate, tmp_path):
     written = write_estimation(noisy_estimate, tmp_path)
     assert [p.name for p in written] == ["estimation.json", "history.csv", "estimation.png"]
@@ -66,6 +67,7 @@ def test_estimation_json_adds_fit_and_uncertainty(noisy_estimate, tmp_path):
     assert (tmp_path / "estimation.png").stat().st_size > 10_000
 
 
+@pytest.mark.figures
 def test_output_error_labels(tmp_path):
     sc = smcde.load_scenario("liu-motor").with_values({
         "simulation.t_final": 0.2, "plant.disturbance": "0",

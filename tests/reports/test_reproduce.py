@@ -158,6 +158,7 @@ FIGURES = ("fig3_convergence.png", "harder-identification/fig3_convergence.png",
            "paper-motor-long.png", "compensation/compensation.png")
 
 
+@pytest.mark.figures
 def test_reproduce_draws_every_figure_on_short_runs(tmp_path, monkeypatch):
     """The figures of a reproduction (short runs, so that drawing is what is tested)."""
     from smcde.reports import reproduce as writer

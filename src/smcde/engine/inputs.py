@@ -25,6 +25,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..model.auxiliary import discretize
+from ..model.controller import scratch_size, state_size
 from ..model.controller_inputs import (
     controller_columns,
     controller_config,
@@ -34,6 +35,7 @@ from ..model.controller_inputs import (
 from ..model.problem import Problem
 from ..runtime.threads import one_blas_thread
 from .kernel import Shared, Variants
+from .sensor import noise_keys
 
 __all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "VECTOR_KEYS",
            "discretize_rows"]
@@ -51,8 +53,14 @@ def shared_inputs(problem: Problem) -> Shared:
     if shared is None:
         sc = problem.scenario
         config = controller_config(problem)  # the plant runs the same program of f
+        sensor = sc.sensor
         shared = Shared(yd=problem.yd, d_fine=problem.d_fine, substeps=problem.substeps,
                         limit=float(sc.simulation.state_limit), mu=float(sc.reference.mu),
+                        sensor_delay=int(sensor.delay),
+                        sensor_model=None if sensor.exact else True,
+                        z_size=state_size(problem.order, config.observer,
+                                          len(sensor.measured)),
+                        scratch_size=scratch_size(problem.order, len(sensor.measured)),
                         **config._asdict())
         _SHARED[problem] = shared
     return shared
@@ -84,9 +92,17 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
     tables = discretize_rows(get("controller.m"), problem.sample_time,
                              active=uses_lambda(problem))
     p_hat = _parameters(problem, columns, size, "controller.params.", problem.p_hat)
+    sensor = problem.scenario.sensor
+
+    def channels(values: tuple[float, ...]) -> np.ndarray:
+        return np.array(np.broadcast_to(np.asarray(values, dtype=float),
+                                        (size, len(values))), order="C")
+
     return Variants(
         x0=get("plant.x0"), b=get("plant.b"), d_scale=get("plant.disturbance_scale"),
         p_true=_parameters(problem, columns, size, "plant.params.", problem.p_true),
+        noise_std=channels(sensor.noise_std), quantization=channels(sensor.quantization),
+        bias=channels(sensor.bias), noise_key=noise_keys(sensor.seed, size),
         **controller_columns(problem, get, tables, p_hat))
 
 

@@ -29,21 +29,28 @@ The inputs come in two named tuples, built in one place
 ``Shared`` (the same for every variant)
     ``yd`` (N, n+1) y_d^(0..n) at t_k; ``d_fine`` (2 S (N-1) + 1,) d at the RK4
     stage times; ``substeps`` S; ``limit`` the state limit; ``mu`` the accuracy of
-    Section 2; and the fields of :class:`~smcde.model.controller.ControllerConfig`:
-    ``law``, ``comp``, ``kind`` the codes (fixed for a batch), ``ts`` Ts, ``code``,
-    ``consts`` the stack program of f (:mod:`smcde.model.program`; the plant runs it
-    with the true parameters), ``f_const`` the value of f when it is a constant (the
-    paper's f = 0), else None. (Flat, not nested: Numba's parallel loop takes flat
-    tuples only.)
+    Section 2; ``sensor_delay`` (samples) and ``sensor_model`` (None: the measurement is
+    the state itself, and a run without a sensor model compiles none; else True)
+    of ``[sensor]`` (:mod:`smcde.engine.sensor`); ``z_size`` and
+    ``scratch_size`` the lengths of the controller state and work space
+    (:func:`smcde.model.controller.state_size`, ``scratch_size``); and the fields of
+    :class:`~smcde.model.controller.ControllerConfig`: ``law``, ``comp``, ``kind`` the
+    codes (fixed for a batch), ``ts`` Ts, ``code``, ``consts`` the stack program of f
+    (:mod:`smcde.model.program`; the plant runs it with the true parameters),
+    ``f_const`` the value of f when it is a constant (the paper's f = 0), else None,
+    and the observer's settings. (Flat: the controller's fields are gathered into a
+    ControllerConfig inside the loop.)
 ``Variants`` (one row per variant, leading axis B)
     ``x0`` (B, n); ``b``, ``d_scale`` (multiplies d) (B,); ``p_true`` (B, P) the true
-    parameters of f; and the fields of
+    parameters of f; ``noise_std``, ``quantization``, ``bias`` (B, m) of the sensor and
+    ``noise_key`` (B,) uint64, each variant's noise stream; and the fields of
     :class:`~smcde.model.controller.ControllerRow` with a leading axis B:
     ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl`` (boundary layer),
     ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain``, ``aux_threshold`` (B,);
     ``c`` (B, n); ``rows`` (B, n+1, n) first rows of A^0..A^n; ``phi_m`` (B, n, n),
     ``gamma`` (B, n) the ZOH step of Eq. 11; ``p_hat`` (B, P) the controller's
-    parameters of f.
+    parameters of f; the observer's ``obs_gain`` (B, n), ``obs_lipschitz``, ``obs_q``
+    (B,), ``obs_r`` (B, m), ``obs_p0`` (B, n+1).
 """
 
 from __future__ import annotations
@@ -61,12 +68,15 @@ from ..model.controller import (
     controller_sample,
 )
 from ..model.program import f_value
+from .sensor import measure
 
 __all__ = ["Shared", "Variants", "run", "run_rows", "run_batch", "ACCUMULATORS", "SIGNALS"]
 
-Shared = namedtuple("Shared", ["yd", "d_fine", "substeps", "limit", "mu",
+Shared = namedtuple("Shared", ["yd", "d_fine", "substeps", "limit", "mu", "sensor_delay",
+                               "sensor_model", "z_size", "scratch_size",
                                *ControllerConfig._fields])
-Variants = namedtuple("Variants", ["x0", "b", "d_scale", "p_true", *ControllerRow._fields])
+Variants = namedtuple("Variants", ["x0", "b", "d_scale", "p_true", "noise_std", "quantization",
+                                   "bias", "noise_key", *ControllerRow._fields])
 
 #: Layout of the accumulator vector the kernel fills per run: sums and maxima of
 #: the tracking error y - y_d over the run and its second half (t_k >= t_final / 2),
@@ -84,13 +94,14 @@ SIGNALS = ("e", "s", "v", "u", "delta_u", "w", "xi")
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
+def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final):
     """Variant ``i`` of ``va``; fills ``acc`` (see ACCUMULATORS) and ``final``.
 
     Returns 0 on success, 1 if the state left ``sh.limit`` or became non-finite
     (``final`` then holds that state, ``acc[diverged_at]`` the time). With ``log``
-    true, row k of ``out_x`` and ``out_lam``, and column k of ``out_sig`` (rows
-    SIGNALS), are written for every sample.
+    true, row k of ``out_x``, ``out_lam``, ``out_meas`` (the measurement) and
+    ``out_xhat`` (the state the law used), and column k of ``out_sig`` (rows SIGNALS),
+    are written for every sample.
     """
     x0 = va.x0[i]
     n = x0.shape[0]
@@ -101,13 +112,20 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
     ctl = controller_row(va, i)
     f_const = sh.f_const
     count = yd.shape[0]
+    m = cfg.measured.shape[0]
+    size = sh.z_size
     # np.empty only: each other array constructor is one more function to compile
-    x, z, scratch = np.empty(n), np.empty(n + 2), np.empty(n)
+    x, z, scratch, xhat = np.empty(n), np.empty(size), np.empty(sh.scratch_size), np.empty(n)
+    meas, ring = np.empty(m), np.empty((sh.sensor_delay + 1) * m)  # 1-D: no 2-D empty to compile
     for j in range(n):
         x[j] = x0[j]
-    for j in range(n + 2):
-        z[j] = 0.0  # lambda = 0, w = 0, xi = 0
-    stack = np.empty(code.shape[0] + 1)
+    for j in range(size):
+        z[j] = 0.0  # lambda = 0, w = 0, xi = 0, the observer's states
+    longest = code.shape[0] if code.shape[0] > cfg.jac_code.shape[0] else cfg.jac_code.shape[0]
+    stack = np.empty(longest + 1)  # (not the builtin max: one more function to compile)
+    key, noise_std, quantization, bias = va.noise_key[i], va.noise_std[i], \
+        va.quantization[i], va.bias[i]
+    delay, model, measured = sh.sensor_delay, sh.sensor_model, cfg.measured
     k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     h = ts / substeps
     half = h / 2
@@ -131,8 +149,15 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, acc, final):
             out_sig[6, kk] = z[n + 1]
         a = abs(z[0])
         lam1_max = a if a > lam1_max else lam1_max
-        e0, s, v, u, du = controller_sample(cfg, ctl, tk, yd, kk, x, z, scratch, stack)
+        measure(model, x, measured, kk, key, noise_std, quantization, bias, delay, ring, meas)
+        e0, s, v, u, du = controller_sample(cfg, ctl, tk, yd, kk, meas, z, xhat, scratch,
+                                            stack)
         if log:
+            if out_meas.shape[0] != 0:  # a run with a sensor logs what it measured
+                for j in range(m):
+                    out_meas[kk, j] = meas[j]
+                for j in range(n):
+                    out_xhat[kk, j] = xhat[j]
             out_sig[0, kk] = e0
             out_sig[1, kk] = s
             out_sig[2, kk] = v
@@ -219,11 +244,13 @@ def run_rows(sh, va, start, stop, acc, final, status):
     n = va.x0.shape[1]
     empty2 = np.empty((0, n))
     empty7 = np.empty((7, 0))
+    empty_m = np.empty((0, sh.measured.shape[0]))
     # a run-time False, typed bool: a literal False would compile a second run() for
     # Literal[bool] beside the bool one that single runs use
     log = stop < start
     for i in range(start, stop):
-        status[i] = run(sh, va, i, log, empty2, empty2, empty7, acc[i], final[i])
+        status[i] = run(sh, va, i, log, empty2, empty2, empty7, empty_m, empty2, acc[i],
+                        final[i])
 
 
 #: Rows per task of a batch on several threads (small enough to balance the threads'

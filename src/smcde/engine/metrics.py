@@ -57,6 +57,11 @@ class Metrics:
         When y_d is constant from some time on: ``start``, ``target``, ``overshoot``
         (%), ``rise_time`` (10-90 %) and ``settling_time`` (to mu), seconds
         (:mod:`smcde.engine.step_response`); None otherwise.
+    sensing : dict or None
+        With ``[sensor]``: ``measured`` (1-based states), ``observer`` and its
+        ``observer_source``, and the estimate's error x_hat - x per state:
+        ``max_abs_estimation_error_second_half`` and ``rms_estimation_error`` (lists of
+        n); None without one (the states are measured exactly).
     """
 
     rms_tracking_error: float
@@ -71,13 +76,16 @@ class Metrics:
     max_abs_lambda_1: float
     feasibility: FeasibilityReport
     step_response: dict | None = None
+    sensing: dict | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready mapping with the promised ``metrics.json`` keys
-        (``step_response`` only when the reference has a step)."""
+        (``step_response`` only when the reference has a step, ``sensing`` only with a
+        sensor)."""
         out = asdict(self)
-        if out["step_response"] is None:
-            del out["step_response"]
+        for key in ("step_response", "sensing"):
+            if out[key] is None:
+                del out[key]
         return out
 
     def __repr__(self) -> str:
@@ -217,4 +225,18 @@ def compute_metrics(result: SimulationResult) -> Metrics:
         max_abs_lambda_1=float(m["max_abs_lambda_1"][0]),
         feasibility=feasibility_report(problem),
         step_response=step_metrics(result.t, result.y, result.y_d, mu),
+        sensing=_sensing(result),
     )
+
+
+def _sensing(result: SimulationResult) -> dict | None:
+    """The sensor, the observer and the estimate's error of a run with ``[sensor]``."""
+    if result.x_hat is None:
+        return None
+    error = result.x_hat - result.x
+    half = result.t >= result.t[-1] / 2
+    return {"measured": list(result.scenario.sensor.measured),
+            "observer": result.problem.observer.kind,
+            "observer_source": result.problem.observer.source,
+            "max_abs_estimation_error_second_half": np.max(np.abs(error[half]), axis=0).tolist(),
+            "rms_estimation_error": np.sqrt(np.mean(error ** 2, axis=0)).tolist()}

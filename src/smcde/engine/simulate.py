@@ -53,10 +53,26 @@ def csv_columns(order: int, *, extra: tuple[str, ...] = ()) -> list[str]:
 
 
 def extra_columns(scenario: Scenario) -> tuple[str, ...]:
-    """The optional state columns of a scenario's run: ``w`` and/or ``xi``."""
+    """The optional columns of a scenario's run: ``w`` and/or ``xi``, and with a
+    ``[sensor]`` the measured channels ``meas_1..meas_m`` and the estimate
+    ``xhat_1..xhat_n``."""
     c = scenario.controller
-    return (("w",) if c.law == "super-twisting" else ()) + \
+    out = (("w",) if c.law == "super-twisting" else ()) + \
         (("xi",) if c.compensation == "chen-ge-ren" else ())
+    if scenario.sensor.present:
+        out += tuple(f"meas_{j + 1}" for j in range(len(scenario.sensor.measured)))
+        out += tuple(f"xhat_{i + 1}" for i in range(scenario.plant.order))
+    return out
+
+
+def _extra_values(result: SimulationResult) -> list[np.ndarray]:
+    """The columns of :func:`extra_columns` of a result, in order."""
+    out = []
+    for name in extra_columns(result.scenario):
+        kind, _, index = name.partition("_")
+        table = {"meas": result.measurement, "xhat": result.x_hat}.get(kind)
+        out.append(getattr(result, name) if table is None else table[:, int(index) - 1])
+    return out
 
 
 @dataclass(frozen=True, repr=False)
@@ -90,6 +106,12 @@ class SimulationResult:
         The super-twisting integral w_k (0 for law smc).
     xi : ndarray, shape (N,)
         The ``chen-ge-ren`` compensator's state on s (0 for other compensations).
+    measurement : ndarray, shape (N, m), or None
+        With ``[sensor]``: what the controller received at t_k (the channels of
+        ``sensor.measured``); None without one (the state itself is measured).
+    x_hat : ndarray, shape (N, n), or None
+        With ``[sensor]``: the state the law used at t_k (the observer's estimate, or
+        the measured state with observer ``none``); None without one (x itself).
     disturbance : ndarray, shape (N,)
         d(t_k).
     b_hat : float
@@ -113,6 +135,8 @@ class SimulationResult:
     lambda_: NDArray[np.float64]
     w: NDArray[np.float64]
     xi: NDArray[np.float64]
+    measurement: NDArray[np.float64] | None
+    x_hat: NDArray[np.float64] | None
     disturbance: NDArray[np.float64]
     b_hat: float
     problem: Problem = field(repr=False)
@@ -140,7 +164,7 @@ class SimulationResult:
 
     def table(self) -> NDArray[np.float64]:
         """All logged columns in the order of :func:`csv_columns`, shape (N, columns)."""
-        extra = [getattr(self, name) for name in extra_columns(self.scenario)]
+        extra = _extra_values(self)
         return np.column_stack([self.t, self.x, self.y, self.y_d, self.tracking_error, self.e,
                                 self.s, self.v, self.u, self.delta_u, self.lambda_, *extra])
 
@@ -190,7 +214,7 @@ class SimulationResult:
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ValueError(f"every = {every!r}: expected an integer >= 1")
         header = ",".join(csv_columns(self.x.shape[1], extra=extra_columns(self.scenario)))
-        extra = [getattr(self, name) for name in extra_columns(self.scenario)]
+        extra = _extra_values(self)
         with atomic_writer(path) as handle:
             handle.write(header + "\n")
             # in slices: the whole table at once is a copy of every logged value
@@ -221,9 +245,13 @@ def run_problem(problem: Problem) -> SimulationResult:
     check_memory(simulation_bytes(problem))  # before the trajectory is allocated
     shared, variants = loop_inputs(problem)
     count, n = shared.yd.shape[0], problem.order
+    m = len(problem.scenario.sensor.measured)
     out_x, out_lam = np.empty((count, n)), np.empty((count, n))
     out_sig, acc, final = np.empty((7, count)), np.empty(len(ACCUMULATORS)), np.empty(n)
-    status = run(shared, variants, 0, True, out_x, out_lam, out_sig, acc, final)
+    rows = count if problem.scenario.sensor.present else 0  # else x itself is measured
+    out_meas, out_xhat = np.empty((rows, m)), np.empty((rows, n))
+    status = run(shared, variants, 0, True, out_x, out_lam, out_sig, out_meas, out_xhat, acc,
+                 final)
     if status:
         raise SimulationError(diverged_message(problem, float(acc[-1]), final))
     return SimulationResult(
@@ -231,6 +259,8 @@ def run_problem(problem: Problem) -> SimulationResult:
         e=_frozen(out_sig[0]), s=_frozen(out_sig[1]), v=_frozen(out_sig[2]),
         u=_frozen(out_sig[3]), delta_u=_frozen(out_sig[4]), lambda_=_frozen(out_lam),
         w=_frozen(out_sig[5]), xi=_frozen(out_sig[6]),
+        measurement=_frozen(out_meas) if rows else None,
+        x_hat=_frozen(out_xhat) if rows else None,
         disturbance=_frozen(problem.disturbance.copy()), b_hat=problem.controller.b_hat,
         problem=problem, accumulators=_frozen(acc))
 

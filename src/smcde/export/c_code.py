@@ -167,6 +167,12 @@ def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str
         raise ScenarioError(f"prefix = {prefix!r}: expected a lower-case C identifier "
                             "such as 'smcde' or 'motor'")
     problem = resolve(problem) if isinstance(problem, Scenario) else problem
+    if problem.scenario.sensor.present:
+        raise ScenarioError(f"sensor: the C export generates the full-state controller only "
+                            f"for now; this scenario measures states "
+                            f"{list(problem.scenario.sensor.measured)} with observer "
+                            f"{problem.observer.kind!r}, which the generated C would not run "
+                            "(remove [sensor] to export the full-state controller)")
     sh, va = loop_inputs(problem)
     p, P = prefix, prefix.upper()
     f_text, params, yd_lines, helpers = _expressions(problem, p)

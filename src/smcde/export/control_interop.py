@@ -207,6 +207,12 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
     """
     control = _import_control()
     problem = resolve(scenario_or_problem)
+    if problem.scenario.sensor.present:
+        raise ScenarioError("sensor: to_control builds the full-state controller only for now "
+                            "(inputs x_1..x_n); this scenario measures states "
+                            f"{list(problem.scenario.sensor.measured)} through observer "
+                            f"{problem.observer.kind!r}: use smcde.DiscreteController, which "
+                            "runs it")
     n = problem.order
     names = tuple(f"x_{i}" for i in range(1, n + 1))
     states = (*(f"lambda_{i}" for i in range(1, n + 1)), "w", "xi")

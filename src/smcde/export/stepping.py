@@ -25,7 +25,7 @@ from ..engine.inputs import loop_inputs
 from ..engine.simulate import csv_columns, extra_columns
 from ..errors import ScenarioError
 from ..estimation.pipeline import resolve
-from ..model.controller import controller_sample, state_size
+from ..model.controller import controller_sample, scratch_size, state_size
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
 from ..scenario.compiled import numpy_function
@@ -92,8 +92,13 @@ class DiscreteController:
         self._config = controller_config(problem)
         self._row = row_of(va, 0)
         self._n = problem.order
-        self._stack = np.empty(self._shared.code.shape[0] + 1)
-        self._scratch = np.empty(self._n)
+        self._measured = problem.scenario.sensor.measured
+        self._m = len(self._measured)
+        self._stack = np.empty(max(self._config.code.shape[0],
+                                   self._config.jac_code.shape[0]) + 1)
+        self._scratch = np.empty(scratch_size(self._n, self._m))
+        self._xhat = np.zeros(self._n)
+        self._size = state_size(self._n, self._config.observer, self._m)
         self._beyond = None
         self._log_path = Path(log) if log is not None else None
         self._log = None
@@ -106,8 +111,18 @@ class DiscreteController:
 
     @property
     def order(self) -> int:
-        """n: the length of x."""
+        """n: the plant's order (the length of x_hat)."""
         return self._n
+
+    @property
+    def measured(self) -> tuple[int, ...]:
+        """The 1-based states :meth:`step` receives, in order (``sensor.measured``)."""
+        return self._measured
+
+    @property
+    def x_hat(self) -> NDArray[np.float64]:
+        """The state the law used at the last step (the observer's estimate; a copy)."""
+        return self._xhat.copy()
 
     @property
     def state(self) -> ControllerState:
@@ -121,7 +136,7 @@ class DiscreteController:
     def reset(self) -> None:
         """Back to t = 0: lambda = 0, w = 0, xi = 0; a running log starts again."""
         self._k = 0
-        self._z = np.zeros(state_size(self._n))  # [lambda_1..lambda_n, w, xi]
+        self._z = np.zeros(self._size)  # [lambda_1..lambda_n, w, xi, the observer's]
         self._last = dict.fromkeys(("u", "v", "s", "e", "delta_u"), math.nan)
         if self._log_path is not None:
             self._open_log()
@@ -163,10 +178,11 @@ class DiscreteController:
             raise ScenarioError(f"DiscreteController.evaluate: k = {k!r} must be a sample "
                                 "index, an integer >= 0")
         states = np.array(states, dtype=float)
-        if states.shape != (state_size(self._n),):
+        if states.shape != (self._size,):
             raise ScenarioError(f"DiscreteController.evaluate: states has shape {states.shape}; "
-                                f"expected ({state_size(self._n)},): lambda_1..lambda_{self._n}, "
-                                "w, xi")
+                                f"expected ({self._size},): lambda_1..lambda_{self._n}, w, xi"
+                                + ("" if self._size == self._n + 2 else
+                                   ", then the observer's states"))
         saved = self._k, self._z, self._last, self._log
         try:
             self._k, self._z, self._log = int(k), states, None
@@ -175,15 +191,16 @@ class DiscreteController:
         finally:
             self._k, self._z, self._last, self._log = saved
 
-    def step(self, t: float, x: ArrayLike) -> float:
-        """u_k = sat(v_k) at t = t_k from the measured state x(t_k); advances the states.
+    def step(self, t: float, measurement: ArrayLike) -> float:
+        """u_k = sat(v_k) at t = t_k from the measurement at t_k; advances the states.
 
         Parameters
         ----------
         t : float
             The sample time; must be the next sample, k Ts, k = steps taken so far.
-        x : array_like, shape (n,)
-            Measured state x_1..x_n.
+        measurement : array_like, shape (m,)
+            The measured channels, the states of :attr:`measured` in order: without
+            ``[sensor]`` every state x_1..x_n.
 
         Returns
         -------
@@ -193,7 +210,8 @@ class DiscreteController:
         Raises
         ------
         ScenarioError
-            t is not the next sample time, or x has the wrong length or is not finite.
+            t is not the next sample time, or the measurement has the wrong length or is
+            not finite.
         """
         k, ts = self._k, self.sample_time
         expected = k * ts
@@ -202,17 +220,19 @@ class DiscreteController:
             raise ScenarioError(f"DiscreteController.step: t = {t!r} is not the next sample "
                                 f"t_k = k Ts = {expected:.12g} s (k = {k}, Ts = {ts:g}); "
                                 "call step once per sample, in order, or reset()")
-        state = np.ascontiguousarray(x, dtype=float)
-        if state.shape != (self._n,) or not np.all(np.isfinite(state)):
-            raise ScenarioError(f"DiscreteController.step: x = {np.asarray(x).tolist()!r} "
-                                f"must be {self._n} finite numbers x_1..x_{self._n}")
+        meas = np.ascontiguousarray(measurement, dtype=float)
+        if meas.shape != (self._m,) or not np.all(np.isfinite(meas)):
+            names = ", ".join(f"x_{i}" for i in self._measured)
+            raise ScenarioError(f"DiscreteController.step: measurement = "
+                                f"{np.asarray(measurement).tolist()!r} must be {self._m} "
+                                f"finite numbers ({names})")
         tk = k * ts  # as the kernel computes it
         yd, row = self._reference(k, tk)
         before = self._z.copy() if self._log is not None else None
-        e0, s, v, u, du = controller_sample(self._config, self._row, tk, yd, row,
-                                            state, self._z, self._scratch, self._stack)
+        e0, s, v, u, du = controller_sample(self._config, self._row, tk, yd, row, meas,
+                                            self._z, self._xhat, self._scratch, self._stack)
         if before is not None:
-            self._write_row(tk, state, yd[row], e0, s, v, u, du, before)
+            self._write_row(tk, meas, yd[row], e0, s, v, u, du, before)
         self._last = {"u": float(u), "v": float(v), "s": float(s), "e": float(e0),
                       "delta_u": float(du)}
         self._k = k + 1
@@ -227,10 +247,16 @@ class DiscreteController:
         self._log.write(",".join(columns) + "\n")
         self._extra = extra_columns(self.problem.scenario)
 
-    def _write_row(self, t, x, yd, e0, s, v, u, du, z) -> None:
+    def _write_row(self, t, meas, yd, e0, s, v, u, du, z) -> None:
+        # the columns of simulate's trajectory.csv; what the controller knows of x is
+        # x_hat (the measurement itself without [sensor]), and y is the measured y
         n = self._n
-        values = [t, *x, x[0], yd[0], x[0] - yd[0], e0, s, v, u, du, *z[:n]]
-        values += [{"w": z[n], "xi": z[n + 1]}[name] for name in self._extra]
+        x, y = self._xhat, meas[0]
+        values = [t, *x, y, yd[0], y - yd[0], e0, s, v, u, du, *z[:n]]
+        for name in self._extra:
+            kind, _, index = name.partition("_")
+            values.append({"w": z[n], "xi": z[n + 1]}[name] if not index else
+                          (meas if kind == "meas" else x)[int(index) - 1])
         self._log.write(",".join(f"{float(value):.12g}" for value in values) + "\n")
         self._log.flush()
 

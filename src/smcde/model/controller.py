@@ -33,41 +33,55 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
-from ..scenario.codes import Compensation, Law, Switching
+from ..scenario.codes import Compensation, Law, Observer, Switching
+from .observers import observe, work_size
 from .program import f_value
+from .sensing import observer_state_size
 
 __all__ = ["ControllerConfig", "ControllerRow", "controller_sample", "controller_row",
            "controller_config_of",
            "command", "advance", "switching", "switching_array", "saturate", "state_size",
-           "LAMBDA_COMPENSATIONS"]
+           "scratch_size", "LAMBDA_COMPENSATIONS"]
 
 
 #: compensators that run the lambda chain of Eq. 11
 LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
 
 #: What every variant of a problem shares: the codes, Ts, and the stack program of f
-#: (:mod:`smcde.model.program`; ``f_const`` its value when f is a constant, else None).
-ControllerConfig = namedtuple("ControllerConfig", ["law", "comp", "kind", "ts", "code",
-                                                   "consts", "f_const"])
+#: (:mod:`smcde.model.program`; ``f_const`` its value when f is a constant, else None);
+#: the observer (:mod:`smcde.model.observers`): its code (None for ``none``: a loop without
+#: an observer compiles none), ``measured`` (m,) 0-based state
+#: indices, ``obs_substeps`` RK4 steps per sample of its model, ``levant_lambdas``, and
+#: the stack programs of df/dx_1..df/dx_n (``jac_code`` rows jac_starts[j]:jac_starts[j+1],
+#: ``jac_consts``; empty unless the extended Kalman filter runs).
+ControllerConfig = namedtuple("ControllerConfig", [
+    "law", "comp", "kind", "ts", "code", "consts", "f_const", "observer", "measured",
+    "obs_substeps", "levant_lambdas", "jac_code", "jac_consts", "jac_starts"])
 
 #: One controller's numbers: ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl``
 #: (boundary layer), ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain`` (kappa),
 #: ``aux_threshold`` (floats); ``c`` (n,), ``rows`` (n+1, n) first rows of A^0..A^n,
 #: ``phi_m`` (n, n) and ``gamma`` (n,) the ZOH step of Eq. 11, ``p_hat`` (P,) f-hat's
-#: parameters.
+#: parameters; the observer's: ``obs_gain`` (n,) the high-gain K, ``obs_lipschitz``
+#: Levant's L, ``obs_q`` the disturbance state's variance per sample, ``obs_r`` (m,) the
+#: measurement variances, ``obs_p0`` (n+1,) the initial covariance (Kalman filter).
 ControllerRow = namedtuple("ControllerRow", ["b_hat", "u_min", "u_max", "eta", "k", "c",
                                              "rows", "phi_m", "gamma", "phi_bl", "p_hat",
                                              "k1", "k2", "k_aw", "deadzone", "aux_gain",
-                                             "aux_threshold"])
+                                             "aux_threshold", "obs_gain", "obs_lipschitz",
+                                             "obs_q", "obs_r", "obs_p0"])
 
 
 @njit(cache=True, inline="always")
 def controller_config_of(sh):
     """The :class:`ControllerConfig` fields of a flat tuple that holds them (the kernel's
     ``Shared``: Numba's parallel loops take flat tuples only)."""
-    return ControllerConfig(sh.law, sh.comp, sh.kind, sh.ts, sh.code, sh.consts, sh.f_const)
+    return ControllerConfig(sh.law, sh.comp, sh.kind, sh.ts, sh.code, sh.consts, sh.f_const,
+                            sh.observer, sh.measured, sh.obs_substeps, sh.levant_lambdas,
+                            sh.jac_code, sh.jac_consts, sh.jac_starts)
 
 
 @njit(cache=True, inline="always")
@@ -76,12 +90,58 @@ def controller_row(va, i):
     return ControllerRow(va.b_hat[i], va.u_min[i], va.u_max[i], va.eta[i], va.k[i], va.c[i],
                          va.rows[i], va.phi_m[i], va.gamma[i], va.phi_bl[i], va.p_hat[i],
                          va.k1[i], va.k2[i], va.k_aw[i], va.deadzone[i], va.aux_gain[i],
-                         va.aux_threshold[i])
+                         va.aux_threshold[i], va.obs_gain[i], va.obs_lipschitz[i],
+                         va.obs_q[i], va.obs_r[i], va.obs_p0[i])
 
 
-def state_size(n: int) -> int:
-    """Length of the controller state z = [lambda_1..lambda_n, w, xi]."""
-    return n + 2
+def estimate(observer, cfg, g, t, meas, z, x, scratch, stack):
+    """x <- the state the law uses: the measurement itself (``observer`` None, i.e.
+    ``none``), else the observer's estimate (:func:`smcde.model.observers.observe`).
+    Chosen by the type of ``observer`` when a loop is compiled, so a loop without an
+    observer compiles none of them."""
+    raise NotImplementedError("compiled only (smcde.model.controller.controller_sample)")
+
+
+@overload(estimate, inline="always")
+def _estimate(observer, cfg, g, t, meas, z, x, scratch, stack):
+    if isinstance(observer, (types.NoneType, types.Omitted)):
+        def measured(observer, cfg, g, t, meas, z, x, scratch, stack):
+            for i in range(x.shape[0]):
+                x[i] = meas[i]
+        return measured
+
+    def observed(observer, cfg, g, t, meas, z, x, scratch, stack):
+        n = x.shape[0]
+        observe(cfg, g, t, meas, z, n + 2, x, scratch[n:], stack)
+    return observed
+
+
+def remember(observer, z, n, u):
+    """z[n + 2] <- u, the command the observer's next prediction holds (none: nothing)."""
+    raise NotImplementedError("compiled only (smcde.model.controller.controller_sample)")
+
+
+@overload(remember, inline="always")
+def _remember(observer, z, n, u):
+    if isinstance(observer, (types.NoneType, types.Omitted)):
+        return lambda observer, z, n, u: None
+
+    def store(observer, z, n, u):
+        z[n + 2] = u
+    return store
+
+
+def state_size(n: int, observer: int | None = None, m: int = 0) -> int:
+    """Length of the controller state z = [lambda_1..lambda_n, w, xi] and, with an
+    observer, [u_{k-1}, samples seen, the observer's states]."""
+    if observer is None or observer == Observer.NONE:
+        return n + 2
+    return n + 4 + observer_state_size(Observer(observer).key, n, m)
+
+
+def scratch_size(n: int, m: int) -> int:
+    """Work space of :func:`controller_sample`: Eq. 11's step, then the observer's."""
+    return n + work_size(n, m)
 
 
 @njit(cache=True, error_model="numpy")
@@ -181,28 +241,32 @@ def advance(law, comp, ts, lam, lam_new, phi_m, gamma, b_hat, du, dead, kappa, x
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def controller_sample(cfg, g, t, yd, row, x, z, scratch, stack):
-    """One sample of the controller: u from x(t_k), and its states advanced.
+def controller_sample(cfg, g, t, yd, row, meas, z, x, scratch, stack):
+    """One sample of the controller: u from the measurement, and its states advanced.
 
     Parameters
     ----------
     cfg : ControllerConfig
-        Codes, Ts and the stack program of f.
+        Codes, Ts, the stack program of f and the observer's settings.
     g : ControllerRow
         The controller's numbers.
     t : float
         t_k = k Ts (f-hat is evaluated at it).
     yd : ndarray, shape (N, n + 1)
         y_d^(0..n); row ``row`` is the sample's.
+    meas : ndarray, shape (m,)
+        The measured channels (``cfg.measured``); with observer ``none`` the whole state.
+    z : ndarray, shape (state_size,)
+        [lambda_1..lambda_n, w, xi (, u_{k-1}, samples, the observer's states)] before
+        the sample; overwritten with the states after it.
     x : ndarray, shape (n,)
-        The measured state.
-    z : ndarray, shape (n + 2,)
-        [lambda_1..lambda_n, w, xi] before the sample; overwritten with the states
-        after it.
-    scratch : ndarray, shape (n,)
-        Work space for the Eq. 11 step.
+        Filled with x_hat, the state the law uses (the measurement itself without an
+        observer).
+    scratch : ndarray, shape (scratch_size(n, m),)
+        Work space (Eq. 11's step, the observer's).
     stack : ndarray
-        The interpreter's stack, at least ``len(cfg.code) + 1``.
+        The interpreter's stack, at least ``len(cfg.code) + 1`` and
+        ``len(cfg.jac_code) + 1``.
 
     Returns
     -------
@@ -212,9 +276,10 @@ def controller_sample(cfg, g, t, yd, row, x, z, scratch, stack):
 
     References
     ----------
-    Eqs. 2, 11 and 14; :mod:`smcde.model.laws`.
+    Eqs. 2, 11 and 14; :mod:`smcde.model.laws`; :mod:`smcde.model.observers`.
     """
-    n = x.shape[0]
+    n = g.c.shape[0]
+    estimate(cfg.observer, cfg, g, t, meas, z, x, scratch, stack)
     w = z[n]
     xi = z[n + 1]
     f_hat = f_value(cfg.f_const, cfg.code, cfg.consts, x, t, g.p_hat, stack)
@@ -228,4 +293,5 @@ def controller_sample(cfg, g, t, yd, row, x, z, scratch, stack):
                     g.u_min, g.u_max)
     z[n] = w
     z[n + 1] = xi
+    remember(cfg.observer, z, n, u)
     return e0, s, v, u, du

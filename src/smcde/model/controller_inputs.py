@@ -25,8 +25,10 @@ from .controller import (
     ControllerConfig,
     ControllerRow,
     controller_sample,
+    scratch_size,
     state_size,
 )
+from .observer_inputs import observer_config, observer_row
 from .problem import Problem
 from .program import compile_program, constant_value
 
@@ -61,7 +63,7 @@ def controller_config(problem: Problem) -> ControllerConfig:
                                   comp=int(Compensation.of(cs.compensation)),
                                   kind=int(Switching.of(cs.switching)), ts=problem.sample_time,
                                   code=program.code, consts=program.consts,
-                                  f_const=constant_value(program))
+                                  f_const=constant_value(program), **observer_config(problem))
         _CONFIG[problem] = config
     return config
 
@@ -101,6 +103,9 @@ def controller_columns(problem: Problem, get: Callable[[str], np.ndarray],
     rows, phi_m, gamma = discretized
     columns = {name: get(key) for name, key in _FIELD_KEYS.items()}
     columns.update(rows=rows, phi_m=phi_m, gamma=gamma, p_hat=p_hat)
+    size = len(p_hat)
+    for name, value in observer_row(problem).items():  # the nominal observer in every row
+        columns[name] = np.array(np.broadcast_to(value, (size, *np.shape(value))), order="C")
     return {name: columns[name] for name in ControllerRow._fields}
 
 
@@ -123,15 +128,17 @@ def nominal_row(problem: Problem) -> ControllerRow:
 
 
 def first_sample(problem: Problem) -> tuple[float, float, float, float, float]:
-    """e, s, v, u, delta_u of the controller's first sample: x(0) = x0, t = 0, states 0.
+    """e, s, v, u, delta_u of the controller's first sample: t = 0, states 0, the measured
+    states of x(0) = x0 measured exactly (no noise: the report predicts the law's demand).
 
     The compiled :func:`~smcde.model.controller.controller_sample` itself, as the
     kernel runs it at k = 0 (the feasibility report's v(0)).
     """
     config, n = controller_config(problem), problem.order
-    x0 = np.ascontiguousarray(problem.plant.x0, dtype=float)
-    z = np.zeros(state_size(n))
-    stack = np.empty(config.code.shape[0] + 1)
-    values = controller_sample(config, nominal_row(problem), 0.0, problem.yd, 0, x0, z,
-                               np.empty(n), stack)
+    m = len(problem.scenario.sensor.measured)
+    meas = np.ascontiguousarray(problem.plant.x0[config.measured], dtype=float)
+    z = np.zeros(state_size(n, config.observer, m))
+    stack = np.empty(max(config.code.shape[0], config.jac_code.shape[0]) + 1)
+    values = controller_sample(config, nominal_row(problem), 0.0, problem.yd, 0, meas, z,
+                               np.empty(n), np.empty(scratch_size(n, m)), stack)
     return tuple(float(v) for v in values)

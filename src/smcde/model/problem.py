@@ -24,13 +24,15 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from ..errors import ScenarioError
-from ..scenario.compiled import on_uniform_grid
+from ..scenario.compiled import numpy_function, on_uniform_grid
+from ..scenario.expressions import T, state_symbols
 from ..scenario.schema import MAX_STEPS
 from ..scenario.spec import Scenario
 from ..scenario.value_checks import MAX_GRID_SECONDS, MAX_POINTS, evaluation_time
 from .laws import perturbation_rate, resolve_gains, used_gains
 from .plant import Plant
 from .reference import Reference
+from .sensing import ObserverValues, resolve_observer, used_observer_gains
 from .stiffness import Stiffness, choose_substeps, spectral_radius
 
 #: ``build_problem`` is not exported: it is the builder behind :func:`smcde.resolve`,
@@ -100,6 +102,9 @@ class Problem:
     stiffness : Stiffness
         The plant's fastest mode and the RK4 steps per sample S chosen for it
         (``simulation.substeps``, :mod:`smcde.model.stiffness`).
+    observer : ObserverValues
+        The observer that runs (``controller.observer`` resolved) and its gains
+        (:mod:`smcde.model.sensing`).
     """
 
     scenario: Scenario
@@ -113,6 +118,7 @@ class Problem:
     disturbance_bound: float
     disturbance_bound_source: str
     stiffness: Stiffness
+    observer: ObserverValues = field(default=None, repr=False)
 
     @property
     def order(self) -> int:
@@ -266,11 +272,22 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
         bound, source = float(p.disturbance_bound), "scenario"
     else:
         bound, source = float(np.max(np.abs(d_fine))), "max |d| over the run"
+    rate = perturbation_rate(d_fine, h / 2)
     gains, gain_sources = resolve_gains(
-        ran.controller, disturbance_bound=bound, rate=perturbation_rate(d_fine, h / 2),
-        b_hat=float(b_hat), sample_time=ts, mu=float(ran.reference.mu))
+        ran.controller, disturbance_bound=bound, rate=rate, b_hat=float(b_hat),
+        sample_time=ts, mu=float(ran.reference.mu))
     ran = ran.with_gains({name: gains[name] for name in
                           used_gains(ran.controller.law, ran.controller.compensation)})
+    if not ran.actuator.ideal:
+        raise ScenarioError("actuator: [actuator] (time_constant, rate_limit, dead_zone) is "
+                            "checked but not simulated yet, so a run would ignore it; remove "
+                            "the table (an ideal actuator) until the actuator model lands")
+    observer = resolve_observer(ran, yd=yd, f_hat_max=lambda: _max_on_reference(
+        plant.f_at(params), plant.order, yd, t), b_hat=float(b_hat), disturbance_bound=bound,
+        rate=rate)
+    if ran.sensor.present:  # the scenario as it ran names its observer and gains
+        ran = ran.with_observer(observer.kind, {name: observer.gains[name]
+                                                for name in used_observer_gains(observer.kind)})
     return Problem(
         scenario=ran, plant=plant, reference=reference,
         controller=ControllerValues(b_hat=float(b_hat), params=params, sources=sources,
@@ -278,4 +295,13 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
                                     gain_sources=gain_sources),
         f_hat=plant.f_at(params), t=_readonly(t), yd=_readonly(yd),
         d_fine=_readonly(d_fine), disturbance_bound=bound, disturbance_bound_source=source,
-        stiffness=stiffness)
+        stiffness=stiffness, observer=observer)
+
+
+def _max_on_reference(expr: sp.Expr, n: int, yd: np.ndarray, t: np.ndarray) -> float:
+    """max |expr| at x = (y_d, ..., y_d^(n-1)), over the finite values (0 if none)."""
+    fn = numpy_function(expr, (*state_symbols(n), T))
+    with np.errstate(all="ignore"):
+        values = np.broadcast_to(np.asarray(fn(*yd[:, :n].T, t), dtype=float), t.shape)
+    finite = np.abs(values[np.isfinite(values)])
+    return float(finite.max()) if finite.size else 0.0

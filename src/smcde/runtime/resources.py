@@ -187,6 +187,10 @@ def simulation_bytes(scenario_or_problem, *, figures: bool = False) -> MemoryEst
     count, n, substeps = _grid(scenario_or_problem)
     a, per_state, per_substep = _FIGURES if figures else _RUN
     values = a + per_state * n + per_substep * substeps
+    scenario = getattr(scenario_or_problem, "scenario", scenario_or_problem)
+    sensor = getattr(scenario, "sensor", None)
+    if sensor is not None and sensor.present:  # measurement and x_hat, logged and copied
+        values += per_state * (len(sensor.measured) + n)
     outputs = ", with figures" if figures else ""
     return MemoryEstimate(int(count * values * _DOUBLE),
                           f"a run of {count} samples x {values:.0f} values x 8 bytes "

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["Law", "Compensation", "Switching", "GAIN_KEYS", "SUPER_TWISTING_GAINS",
-           "allowed_compensations"]
+__all__ = ["Law", "Compensation", "Switching", "Observer", "OBSERVER_CHOICES", "GAIN_KEYS",
+           "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "allowed_compensations"]
 
 
 class _Keyed(IntEnum):
@@ -61,6 +61,21 @@ class Compensation(_Keyed):
     CLAMPING = 5          #: super-twisting only
 
 
+class Observer(_Keyed):
+    """``controller.observer``: how the controller estimates the states it does not measure
+    exactly (:mod:`smcde.model.observers`); ``"auto"`` is resolved to one of these."""
+
+    NONE = 0               #: every state measured and used as measured
+    FINITE_DIFFERENCE = 1  #: backward differences of the measured channels
+    LEVANT = 2             #: Levant's arbitrary-order robust exact differentiator
+    HIGH_GAIN = 3          #: discrete high-gain observer on the model (f-hat, b_hat)
+    EXTENDED_KALMAN = 4    #: extended Kalman filter on the model, d as an extra state
+
+
+#: ``controller.observer`` values: the observers and "auto" (chosen at resolution)
+OBSERVER_CHOICES = ("auto", *Observer.keys())
+
+
 class Switching(_Keyed):
     """``controller.switching``: sign (the paper), sat(s / phi) or tanh(s / phi)."""
 
@@ -76,6 +91,9 @@ _INTEGRAL_ONLY = (Compensation.BACK_CALCULATION, Compensation.CLAMPING)
 SUPER_TWISTING_GAINS = ("k1", "k2", "antiwindup_gain")
 #: the optional gains of the laws and compensators (``controller.<name>``)
 GAIN_KEYS = (*SUPER_TWISTING_GAINS, "deadzone", "aux_gain", "aux_threshold")
+#: the optional gains of the observers (``controller.<name>``; :mod:`smcde.model.sensing`)
+OBSERVER_GAINS = ("observer_epsilon", "observer_lipschitz", "observer_process_noise",
+                  "observer_measurement_noise")
 
 
 def allowed_compensations(law: Law) -> tuple[str, ...]:

@@ -13,10 +13,20 @@ from typing import Any
 
 from ..errors import Finding
 from .checker import Checker
-from .codes import GAIN_KEYS, Compensation, Law, Switching, allowed_compensations
+from .codes import (
+    GAIN_KEYS,
+    OBSERVER_CHOICES,
+    OBSERVER_GAINS,
+    Compensation,
+    Law,
+    Observer,
+    Switching,
+    allowed_compensations,
+)
 from .rules import default_c, suggest, surface_problem
 
-__all__ = ["CONTROLLER_KEYS", "SWITCHING", "LAWS", "COMPENSATIONS", "controller_section"]
+__all__ = ["CONTROLLER_KEYS", "SWITCHING", "LAWS", "COMPENSATIONS", "controller_section",
+           "observer_rules"]
 
 #: ``controller.switching`` values (:class:`~smcde.scenario.codes.Switching`)
 SWITCHING = Switching.keys()
@@ -26,7 +36,7 @@ LAWS = Law.keys()
 COMPENSATIONS = {law.key: allowed_compensations(law) for law in Law}
 #: optional gains: ``None`` in the spec means "default it at resolution"
 CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "law",
-                   "compensation", *GAIN_KEYS, "params")
+                   "compensation", *GAIN_KEYS, "observer", *OBSERVER_GAINS, "params")
 
 
 def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: str = ""
@@ -81,7 +91,24 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
         c["b_hat"] = b
     for name in GAIN_KEYS:
         c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw else None
+    c["observer"] = _choice(chk, "controller.observer", raw["observer"], OBSERVER_CHOICES) \
+        if "observer" in raw else None
+    for name in OBSERVER_GAINS:
+        c[name] = chk.number(f"controller.{name}", raw[name], lambda v: v > 0,
+                             "a number > 0") if name in raw else None
     if c["compensation"] == Compensation.BACK_CALCULATION.key and c["antiwindup_gain"] == 0:
         chk.bad("controller.antiwindup_gain", 0, "a positive number for compensation = "
                 "\"back-calculation\" (leave it out for the default 1 / sample_time)")
     return c
+
+
+def observer_rules(chk: Checker, controller: dict[str, Any], sensor: dict[str, Any],
+                   n: int | None) -> None:
+    """``controller.observer`` against ``[sensor]``: "none" needs every state measured."""
+    measured = sensor.get("measured")
+    if controller.get("observer") == Observer.NONE.key and measured is not None and \
+            n is not None and measured != tuple(range(1, n + 1)):
+        chk.problems.append(Finding("controller.observer", f"= \"none\" uses the measurement "
+                                    "as the state, so it needs sensor.measured = \"state\" "
+                                    f"(measured: states {list(measured)} of {n}); choose "
+                                    "another observer or \"auto\""))

@@ -13,16 +13,18 @@ from typing import Any
 
 from ..errors import ExpressionError, Finding
 from .checker import Checker, show
-from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section
+from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section, observer_rules
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .names import names_section
 from .rules import MAX_STEPS, suggest, suggest_then
+from .sensor_schema import ACTUATOR_KEYS, SENSOR_KEYS, actuator_section, sensor_section
 from .study_schema import ESTIMATION_KEYS, TUNE_KEYS, estimation_section, tune_section
 from .value_checks import check_reference, check_substitutions
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
 
-SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune")
+SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune", "sensor",
+            "actuator")
 TOP_KEYS = ("name", "description", "notes", "names", *SECTIONS)
 MAX_ORDER = 12
 _ASCII_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -32,7 +34,8 @@ PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_b
 REFERENCE_KEYS = ("y_d", "mu")
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
 KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
-        "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS}
+        "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS,
+        "sensor": SENSOR_KEYS, "actuator": ACTUATOR_KEYS}
 _REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d"}
 
 
@@ -84,6 +87,9 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
     out["estimation"] = estimation_section(chk, raw["estimation"], plant.get("params", {}),
                                            excitation)
     out["tune"] = tune_section(chk, raw["tune"], order)
+    out["sensor"] = sensor_section(chk, raw["sensor"], "sensor" in data, order)
+    out["actuator"] = actuator_section(chk, raw["actuator"], "actuator" in data)
+    observer_rules(chk, out["controller"], out["sensor"], order)
     if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
         problems.append(Finding("estimation.parameters", "controller.b_hat = 'estimate' needs "
                                 "bounds for b (and any parameter of f to estimate), e.g. "

@@ -31,6 +31,8 @@ __all__ = [
     "SimulationSpec",
     "EstimationSpec",
     "TuneSpec",
+    "SensorSpec",
+    "ActuatorSpec",
     "scenario_from_dict",
 ]
 
@@ -86,7 +88,51 @@ class ControllerSpec:
     deadzone: float | None = None
     aux_gain: float | None = None
     aux_threshold: float | None = None
+    observer: str | None = None
+    observer_epsilon: float | None = None
+    observer_lipschitz: float | None = None
+    observer_process_noise: float | None = None
+    observer_measurement_noise: float | None = None
     params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """``[sensor]``: what the controller measures (:mod:`smcde.scenario.sensor_schema`).
+
+    ``present`` is false when the scenario has no ``[sensor]``: every state measured
+    exactly, the paper's assumption. Per-channel tuples follow ``measured``.
+    """
+
+    measured: tuple[int, ...]
+    noise_std: tuple[float, ...]
+    quantization: tuple[float, ...]
+    bias: tuple[float, ...]
+    delay: int = 0
+    seed: int = 1
+    present: bool = False
+
+    @property
+    def exact(self) -> bool:
+        """No noise, no quantisation, no bias, no delay: the true values are measured."""
+        return not (any(self.noise_std) or any(self.quantization) or any(self.bias)
+                    or self.delay)
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    """``[actuator]``: the actuator between u = sat(v) and the plant (absent: ideal)."""
+
+    time_constant: float = 0.0
+    rate_limit: float = float("inf")
+    dead_zone: float = 0.0
+    present: bool = False
+
+    @property
+    def ideal(self) -> bool:
+        """No lag, no slew limit, no dead zone: u reaches the plant as computed."""
+        return self.time_constant == 0 and self.rate_limit == float("inf") and \
+            self.dead_zone == 0
 
 
 @dataclass(frozen=True)
@@ -163,6 +209,8 @@ class Scenario:
     simulation: SimulationSpec
     estimation: EstimationSpec
     tune: TuneSpec
+    sensor: SensorSpec | None = None
+    actuator: ActuatorSpec = field(default_factory=ActuatorSpec)
     notes: dict[str, str] = field(default_factory=dict)
     names: NamesSpec = field(default_factory=NamesSpec)
     source: str = ""
@@ -194,6 +242,12 @@ class Scenario:
         tune["vary"] = dict(self.tune.vary)
         out.update(plant=plant, reference=dict(vars(self.reference)), controller=controller,
                    simulation=dict(vars(self.simulation)), estimation=estimation, tune=tune)
+        if self.sensor is not None and self.sensor.present:
+            sensor = {k: v for k, v in vars(self.sensor).items() if k != "present"}
+            out["sensor"] = {k: list(v) if isinstance(v, tuple) else v for k, v in sensor.items()}
+        if self.actuator.present:
+            out["actuator"] = {k: v for k, v in vars(self.actuator).items()
+                               if k != "present" and v != float("inf")}
         return out
 
     def to_toml(self) -> str:
@@ -268,6 +322,15 @@ class Scenario:
         controller = dataclasses.replace(self.controller, b_hat=float(b_hat), params=params)
         return dataclasses.replace(self, controller=controller, raw=raw)
 
+    def with_observer(self, kind: str, gains: dict[str, float]) -> Scenario:
+        """The scenario as it runs: ``controller.observer`` resolved and its gains written."""
+        raw = self._raw_with_controller_copy()
+        raw["controller"]["observer"] = kind
+        raw["controller"].update({name: float(value) for name, value in gains.items()})
+        controller = dataclasses.replace(self.controller, observer=kind,
+                                         **{k: float(v) for k, v in gains.items()})
+        return dataclasses.replace(self, controller=controller, raw=raw)
+
     def with_gains(self, gains: dict[str, float]) -> Scenario:
         """The scenario as it runs: the law's and compensator's gains written out.
 
@@ -313,6 +376,8 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         simulation=SimulationSpec(**values["simulation"]),
         estimation=EstimationSpec(**e),
         tune=TuneSpec(**values["tune"]),
+        sensor=SensorSpec(**values["sensor"]),
+        actuator=ActuatorSpec(**values["actuator"]),
         notes=values["notes"],
         names=values["names"],
         source=source,

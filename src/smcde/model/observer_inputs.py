@@ -1,0 +1,75 @@
+"""The observer's inputs to the controller sample, built once per problem.
+
+:func:`observer_config` gives the :class:`~smcde.model.controller.ControllerConfig`
+fields of the observer (its code, the measured states, the model's RK4 steps, Levant's
+lambdas, f-hat's gradient as stack programs for the Kalman filter's Jacobian);
+:func:`observer_row` the :class:`~smcde.model.controller.ControllerRow` fields (the
+high-gain vector K, Levant's L, the Kalman filter's Q, R and initial covariance) from
+the resolved gains of :mod:`smcde.model.sensing`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..scenario.codes import Observer
+from ..scenario.expressions import state_symbols
+from .problem import Problem
+from .program import CONST, compile_program
+from .sensing import LEVANT_LAMBDAS, high_gain_vector
+from .stiffness import state_gradient
+
+__all__ = ["observer_config", "observer_row", "OBSERVER_ROW_FIELDS"]
+
+#: the ControllerRow fields of the observer
+OBSERVER_ROW_FIELDS = ("obs_gain", "obs_lipschitz", "obs_q", "obs_r", "obs_p0")
+
+
+def _gradient_programs(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """df/dx_1..df/dx_n as one concatenated stack program (constants re-indexed)."""
+    states = state_symbols(problem.order)
+    codes, consts, starts = [], [], [0]
+    for symbol in states:
+        program = compile_program(state_gradient(problem.plant.f, symbol), states,
+                                  problem.plant.parameters)
+        code = program.code.copy()
+        code[code[:, 0] == CONST, 1] += sum(len(c) for c in consts)
+        codes.append(code)
+        consts.append(program.consts)
+        starts.append(starts[-1] + len(code))
+    return (np.ascontiguousarray(np.concatenate(codes)), np.concatenate(consts),
+            np.array(starts, dtype=np.int64))
+
+
+def observer_config(problem: Problem) -> dict:
+    """The observer's fields of the ControllerConfig."""
+    kind = Observer.of(problem.observer.kind)
+    n = problem.order
+    if kind == Observer.EXTENDED_KALMAN:
+        jac_code, jac_consts, jac_starts = _gradient_programs(problem)
+    else:
+        jac_code, jac_consts = np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+        jac_starts = np.zeros(n + 1, dtype=np.int64)
+    measured = np.array([i - 1 for i in problem.scenario.sensor.measured], dtype=np.int64)
+    return {"observer": None if kind == Observer.NONE else int(kind), "measured": measured,
+            "obs_substeps": problem.substeps, "levant_lambdas": np.array(LEVANT_LAMBDAS),
+            "jac_code": jac_code, "jac_consts": jac_consts, "jac_starts": jac_starts}
+
+
+def observer_row(problem: Problem) -> dict:
+    """The observer's fields of the ControllerRow (one controller, no batch axis)."""
+    obs, n, ts = problem.observer, problem.order, problem.sample_time
+    gains = obs.gains
+    kind = Observer.of(obs.kind)
+    gain = high_gain_vector(n, ts, gains["observer_epsilon"]) \
+        if kind == Observer.HIGH_GAIN else np.zeros(n)
+    r = np.square(obs.measurement_noise)
+    scale = np.array([1.0 + float(np.max(np.abs(problem.yd[:, i]))) for i in range(n)])
+    p0 = np.append(np.square(scale), max(problem.disturbance_bound, 1.0) ** 2)
+    for c, i in enumerate(problem.scenario.sensor.measured):
+        p0[i - 1] = r[c]  # a measured state starts as uncertain as its channel
+    return {"obs_gain": np.ascontiguousarray(gain, dtype=float),
+            "obs_lipschitz": np.float64(gains["observer_lipschitz"]),
+            "obs_q": np.float64((gains["observer_process_noise"] * ts) ** 2),
+            "obs_r": np.ascontiguousarray(r, dtype=float),
+            "obs_p0": np.ascontiguousarray(p0, dtype=float)}

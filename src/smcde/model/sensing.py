@@ -1,0 +1,194 @@
+"""The observer a scenario runs and its gains: ``controller.observer`` resolved, defaults.
+
+``controller.observer = "auto"`` (the default) is resolved here by one rule: every
+state measured exactly ([sensor] absent, or ``measured = "state"`` without noise,
+quantisation, bias or delay) gives ``"none"`` (the measurement is the state);
+anything else gives ``"extended-kalman"``, the extended Kalman filter on the model
+with the disturbance as an extra state, which tracked best in the measurements of the
+sensors issue (a second-order arm with a 2048-count encoder and 5 mrad noise: 3.0 mm
+against 4.2 mm for a Kalman filter without the disturbance state, 4.5 mm for a
+high-gain observer, 7 mm for finite differences, 10-14 mm for Levant's differentiator;
+the benchmark ``benchmarks/sensing`` measures it on smcde's own loop).
+
+Defaults of the gains (each a ``controller.<name>`` key; the source of each is kept):
+
+``observer_measurement_noise`` (extended Kalman, the std of the measurement noise,
+    every channel): sqrt(noise_std^2 + quantization^2 / 12) per channel (the variance
+    of the noise plus that of a uniform quantisation error), at least 1e-9 x (1 + the
+    channel's largest reference value) so that the filter's innovation covariance
+    stays invertible with an exact sensor.
+``observer_process_noise`` (extended Kalman, L_d: the disturbance state's random walk
+    has the variance (L_d Ts)^2 per sample): 10 max(max |d'|, D) (10 when both are 0).
+    A random walk of step L Ts, L the real bound on |d'|, drifts far less than a smooth
+    d does over the filter's memory, so the filter lags d; the factor 10 is measured,
+    not derived: on ``liu-motor`` and ``paper-motor-feasible`` (y only, a 2048-count
+    encoder, 5 mrad noise, 10 s) the second-half error is 3.9x and 5.2x that of the
+    true states with 10, against 11.3x and 9.3x with 1 (6.1x and 3.4x with 3, 7.6x and
+    17x with 30); other plants may need another value.
+``observer_epsilon`` (high-gain, seconds; the error poles sit at exp(-Ts / epsilon)):
+    max(2 Ts, (sigma / Delta)^(1/n)), sigma the noise std of y (as above) and Delta =
+    max(D, 1) the bound of what the model leaves out; the balance of noise
+    amplification (~ sigma / epsilon^i in the i-th derivative) against the model error
+    (~ epsilon^(n-i) Delta) of Khalil & Praly (2014), Int. J. Robust Nonlinear Control
+    24, Section 5.
+``observer_lipschitz`` (Levant, L >= |y^(n)|, y^(n) = x_n' = f + b u + d): max |f_hat|
+    along the reference + |b_hat| max(u_max, -u_min) + D (Levant 2003, Int. J. Control
+    76, Theorem 5: the differentiator is exact when L bounds the next derivative).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scenario.codes import Observer
+from ..scenario.spec import Scenario
+
+__all__ = ["ObserverValues", "resolve_observer", "measurement_noise", "LEVANT_LAMBDAS",
+           "high_gain_vector", "observer_state_size", "used_observer_gains"]
+
+#: Levant's (2003) differentiator gains lambda_0..lambda_5 (orders up to 5: n <= 6)
+LEVANT_LAMBDAS = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
+
+
+@dataclass(frozen=True)
+class ObserverValues:
+    """The observer that runs and its gains, each with where it came from.
+
+    Attributes
+    ----------
+    kind : str
+        ``controller.observer`` resolved (never ``"auto"``).
+    source : str
+        ``"controller.observer"`` or the rule that chose it.
+    gains : dict of str to float
+        ``observer_epsilon``, ``observer_lipschitz``, ``observer_process_noise`` and
+        ``observer_measurement_noise`` (its largest channel value; the channels are in
+        :attr:`measurement_noise`).
+    gain_sources : dict of str to str
+    measurement_noise : ndarray, shape (m,)
+        The extended Kalman filter's noise std per measured channel.
+    """
+
+    kind: str
+    source: str
+    gains: dict[str, float]
+    gain_sources: dict[str, str]
+    measurement_noise: np.ndarray
+
+
+def measurement_noise(scenario: Scenario) -> np.ndarray:
+    """sqrt(noise_std^2 + quantization^2 / 12) per measured channel."""
+    s = scenario.sensor
+    return np.sqrt(np.square(s.noise_std) + np.square(s.quantization) / 12.0)
+
+
+def _auto(scenario: Scenario) -> tuple[str, str]:
+    s, n = scenario.sensor, scenario.plant.order
+    if s.measured == tuple(range(1, n + 1)) and s.exact:
+        return Observer.NONE.key, "auto: every state measured exactly"
+    return (Observer.EXTENDED_KALMAN.key, "auto: not every state is measured exactly, so the "
+            "extended Kalman filter on the model with the disturbance as a state (the best "
+            "measured observer)")
+
+
+def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[[], float],
+                     b_hat: float, disturbance_bound: float, rate: float) -> ObserverValues:
+    """The observer of a scenario and every gain, given or defaulted (module docstring).
+
+    Parameters
+    ----------
+    yd : ndarray, shape (N, n + 1)
+        y_d^(0..n) on the sample grid.
+    f_hat_max : callable
+        max |f_hat| along the reference (called only when Levant's L is defaulted).
+    b_hat, disturbance_bound, rate : float
+        b_hat, D and max |d'|.
+    """
+    c, s = scenario.controller, scenario.sensor
+    n, ts = scenario.plant.order, float(scenario.simulation.sample_time)
+    if c.observer in (None, "auto"):
+        kind, source = _auto(scenario)
+    else:
+        kind, source = c.observer, "controller.observer"
+    sigma = measurement_noise(scenario)
+    scale = 1.0 + np.array([float(np.max(np.abs(yd[:, i - 1]))) for i in s.measured])
+    given: dict[str, float | None] = {name: getattr(c, name) for name in (
+        "observer_epsilon", "observer_lipschitz", "observer_process_noise",
+        "observer_measurement_noise")}
+    values: dict[str, float] = {}
+    sources: dict[str, str] = {}
+
+    def put(name: str, default: float, rule: str) -> None:
+        if given[name] is not None:
+            values[name], sources[name] = float(given[name]), f"controller.{name}"
+        else:
+            values[name], sources[name] = float(default), f"default: {rule}"
+
+    floor = 1e-9 * scale
+    channel_noise = np.maximum(sigma, floor) if given["observer_measurement_noise"] is None \
+        else np.full(len(s.measured), float(given["observer_measurement_noise"]))
+    put("observer_measurement_noise", float(np.max(channel_noise)),
+        "sqrt(noise_std^2 + quantization^2 / 12) per channel, at least 1e-9 (1 + max |y_d|)")
+    lip = max(rate, disturbance_bound)
+    put("observer_process_noise", 10.0 * (lip if lip > 0 else 1.0),
+        f"10 max(max |d'|, D), max(max |d'|, D) = {lip:.4g} (1 if both are 0)")
+    delta = max(disturbance_bound, 1.0)
+    put("observer_epsilon", max(2.0 * ts, (float(sigma[0]) / delta) ** (1.0 / n)),
+        f"max(2 Ts, (sigma_y / max(D, 1))^(1/n)), sigma_y = {float(sigma[0]):.3g}")
+    u_big = max(scenario.plant.u_max, -scenario.plant.u_min)
+    levant = kind == Observer.LEVANT.key and given["observer_lipschitz"] is None
+    put("observer_lipschitz", (f_hat_max() if levant else 0.0) + abs(b_hat) * u_big
+        + disturbance_bound, "max |f_hat| along y_d + |b_hat| max |u| + D"
+        + ("" if levant else " (max |f_hat| not computed: Levant's differentiator does not run)"))
+    return ObserverValues(kind=kind, source=source, gains=values, gain_sources=sources,
+                          measurement_noise=np.asarray(channel_noise, dtype=float))
+
+
+def high_gain_vector(n: int, sample_time: float, epsilon: float) -> np.ndarray:
+    """K of the discrete high-gain observer: eig((I - K e_1^T) Ad) all at exp(-Ts/epsilon).
+
+    Ad = exp(A Ts) of the chain of n integrators; K by Ackermann's formula for the pair
+    (Ad, e_1^T Ad): K = phi(Ad) O^-1 e_n, phi(z) = (z - p)^n, O's rows e_1^T Ad^(i+1).
+
+    Examples
+    --------
+    >>> k = high_gain_vector(2, 1e-3, 0.01)
+    >>> ad = np.array([[1.0, 1e-3], [0.0, 1.0]])
+    >>> np.allclose(np.linalg.eigvals((np.eye(2) - np.outer(k, [1, 0])) @ ad),
+    ...             np.exp(-0.1), rtol=1e-5)
+    True
+    """
+    ad = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            ad[i, j] = sample_time ** (j - i) / math.factorial(j - i)
+    p = math.exp(-sample_time / epsilon)
+    obs = np.array([np.linalg.matrix_power(ad, i + 1)[0] for i in range(n)])
+    phi = np.linalg.matrix_power(ad - p * np.eye(n), n)
+    unit = np.zeros(n)
+    unit[-1] = 1.0
+    return phi @ np.linalg.solve(obs, unit)
+
+
+def observer_state_size(kind: str, n: int, m: int) -> int:
+    """Entries of the controller state the observer keeps (after lambda, w, xi, u, k)."""
+    code = Observer.of(kind)
+    if code == Observer.FINITE_DIFFERENCE:
+        return n * m
+    if code in (Observer.LEVANT, Observer.HIGH_GAIN):
+        return n
+    if code == Observer.EXTENDED_KALMAN:
+        return (n + 1) + (n + 1) ** 2
+    return 0
+
+
+def used_observer_gains(kind: str) -> tuple[str, ...]:
+    """The ``controller.observer_*`` gains an observer uses."""
+    return {Observer.LEVANT.key: ("observer_lipschitz",),
+            Observer.HIGH_GAIN.key: ("observer_epsilon",),
+            Observer.EXTENDED_KALMAN.key: ("observer_process_noise",
+                                           "observer_measurement_noise")}.get(kind, ())
