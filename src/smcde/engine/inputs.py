@@ -34,6 +34,7 @@ from ..model.controller_inputs import (
 )
 from ..model.problem import Problem
 from ..runtime.threads import one_blas_thread
+from .actuator import actuator_constants
 from .kernel import Shared, Variants
 from .sensor import noise_keys
 
@@ -58,6 +59,9 @@ def shared_inputs(problem: Problem) -> Shared:
                         limit=float(sc.simulation.state_limit), mu=float(sc.reference.mu),
                         sensor_delay=int(sensor.delay),
                         sensor_model=None if sensor.exact else True,
+                        actuator=actuator_constants(
+                            sc.actuator.time_constant, sc.actuator.rate_limit,
+                            sc.actuator.dead_zone, problem.sample_time / problem.substeps),
                         z_size=state_size(problem.order, config.observer,
                                           len(sensor.measured)),
                         scratch_size=scratch_size(problem.order, len(sensor.measured)),

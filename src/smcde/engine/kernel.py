@@ -31,7 +31,8 @@ The inputs come in two named tuples, built in one place
     stage times; ``substeps`` S; ``limit`` the state limit; ``mu`` the accuracy of
     Section 2; ``sensor_delay`` (samples) and ``sensor_model`` (None: the measurement is
     the state itself, and a run without a sensor model compiles none; else True)
-    of ``[sensor]`` (:mod:`smcde.engine.sensor`); ``z_size`` and
+    of ``[sensor]`` (:mod:`smcde.engine.sensor`); ``actuator`` (alpha, r h, delta) of
+    ``[actuator]``, None for an ideal one (:mod:`smcde.engine.actuator`); ``z_size`` and
     ``scratch_size`` the lengths of the controller state and work space
     (:func:`smcde.model.controller.state_size`, ``scratch_size``); and the fields of
     :class:`~smcde.model.controller.ControllerConfig`: ``law``, ``comp``, ``kind`` the
@@ -68,12 +69,13 @@ from ..model.controller import (
     controller_sample,
 )
 from ..model.program import f_value
+from .actuator import actuate, applied
 from .sensor import measure
 
 __all__ = ["Shared", "Variants", "run", "run_rows", "run_batch", "ACCUMULATORS", "SIGNALS"]
 
 Shared = namedtuple("Shared", ["yd", "d_fine", "substeps", "limit", "mu", "sensor_delay",
-                               "sensor_model", "z_size", "scratch_size",
+                               "sensor_model", "actuator", "z_size", "scratch_size",
                                *ControllerConfig._fields])
 Variants = namedtuple("Variants", ["x0", "b", "d_scale", "p_true", "noise_std", "quantization",
                                    "bias", "noise_key", *ControllerRow._fields])
@@ -126,6 +128,7 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final)
     key, noise_std, quantization, bias = va.noise_key[i], va.noise_std[i], \
         va.quantization[i], va.bias[i]
     delay, model, measured = sh.sensor_delay, sh.sensor_model, cfg.measured
+    act, a_act = sh.actuator, 0.0  # the actuator model's constants and its state a
     k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     h = ts / substeps
     half = h / 2
@@ -185,8 +188,8 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final)
         # integrate.rk4_hold (tested bit for bit). Written out here because calling a
         # helper with array arguments at every sample costs atomic reference counts:
         # 6.8-16 ms per paper-motor run against 2.4 ms inline (measured).
-        bu = b * u
         for j in range(substeps):
+            bu = b * applied(act, a_act, u)  # u itself without an actuator model
             i0 = 2 * kk * substeps + 2 * j
             d0 = d_scale * d_fine[i0]
             d1 = d_scale * d_fine[i0 + 1]
@@ -216,6 +219,7 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final)
             k4[n - 1] = fx + bu + d2
             for q in range(n):
                 x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            a_act = actuate(act, a_act, u)
         for r in range(n):
             if not abs(x[r]) <= limit:
                 status = 1

@@ -278,10 +278,6 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
         sample_time=ts, mu=float(ran.reference.mu))
     ran = ran.with_gains({name: gains[name] for name in
                           used_gains(ran.controller.law, ran.controller.compensation)})
-    if not ran.actuator.ideal:
-        raise ScenarioError("actuator: [actuator] (time_constant, rate_limit, dead_zone) is "
-                            "checked but not simulated yet, so a run would ignore it; remove "
-                            "the table (an ideal actuator) until the actuator model lands")
     observer = resolve_observer(ran, yd=yd, f_hat_max=lambda: _max_on_reference(
         plant.f_at(params), plant.order, yd, t), b_hat=float(b_hat), disturbance_bound=bound,
         rate=rate)
