@@ -98,13 +98,21 @@ def step_body(cfg, p: str) -> str:
     locals_ += ["excess"] if comp == Compensation.DEADZONE else []
     locals_ += ["dv", "rho"] if comp == Compensation.CHEN_GE_REN else []
     locals_ += ["step"] if law == Law.SUPER_TWISTING else []
+    observed = cfg.observer is not None
+    if observed:  # x is the observer's estimate from the measurement
+        locals_ = [f"x[{P}_ORDER]", *locals_]
+    head = "const double meas[" + P + "_MEASURED]" if observed else \
+        "const double x[" + P + "_ORDER]"
+    prelude = (f"    {p}_observe(s, t, meas, x);\n    s->count += 1.0;\n" if observed else "")
+    tail = (f"    s->u_prev = u;\n    for (i = 0; i < {P}_ORDER; i++)\n"
+            "        s->x_hat[i] = x[i];\n" if observed else "")
     return f"""\
-double {p}_step({p}_state *s, double t, const double x[{P}_ORDER])
+double {p}_step({p}_state *s, double t, {head})
 {{
     double {", ".join(locals_)};
     int i, j;
 
-    {p}_reference(t, yd);
+{prelude}    {p}_reference(t, yd);
     f_hat = {p}_f_hat(x, t);
     /* e^(i) = x_(i+1) - y_d^(i) - lambda_1^(i), s = sum c_i e^(i-1) (Eq. 2) */
     for (i = 0; i < {P}_ORDER; i++) {{
@@ -125,7 +133,7 @@ double {p}_step({p}_state *s, double t, const double x[{P}_ORDER])
 {reach}    v = (m_eq - reach - {p}_k * sigma{decay}) / {p}_b_hat;
     u = v > {p}_u_max ? {p}_u_max : (v < {p}_u_min ? {p}_u_min : v);
     du = u - v;
-{update}    s->last_u = u;
+{update}{tail}    s->last_u = u;
     s->last_v = v;
     s->last_s = sv;
     s->last_e = e0;

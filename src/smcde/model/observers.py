@@ -105,10 +105,13 @@ def _finite_difference(cfg, meas, z, s0, xhat, n, first):
         r = i - cfg.measured[c]
         total = 0.0
         binom = 1.0
+        scale = 1.0
         for q in range(r + 1):
             total += (-1.0 if q % 2 else 1.0) * binom * z[s0 + c * n + q]
             binom = binom * (r - q) / (q + 1)
-        xhat[i] = total / cfg.ts ** r
+        for _ in range(r):  # Ts^r by products (the C export repeats them exactly)
+            scale = scale * cfg.ts
+        xhat[i] = total / scale
 
 
 @njit(cache=True, error_model="numpy")
