@@ -24,17 +24,20 @@ CASES = [
     ("levant", "liu-motor", {"measured": "y", "noise_std": 1e-4}, "levant"),
     ("hg", "liu-motor", {"measured": "y", "noise_std": 1e-3, "delay": 2}, "high-gain"),
     ("hg3", "third-order", {"measured": "y", "quantization": 1e-4}, "high-gain"),
-    ("ekf", "paper-motor-feasible", {"measured": "y", "noise_std": 5e-3,
-                                     "quantization": 2 * np.pi / 2048}, "extended-kalman"),
+    ("ekf", "liu-motor", {"measured": "y", "noise_std": 5e-3,
+                          "quantization": 2 * np.pi / 2048}, "extended-kalman"),
     ("ekf3", "third-order", {"measured": [1, 2], "noise_std": [1e-3, 1e-2]}, "extended-kalman"),
-    ("none", "paper-motor-feasible", {"measured": "state", "noise_std": 1e-3}, "none"),
 ]
 
 
 def _scenario(name, sensor, observer):
+    # plants with f a program only (one compiled loop with observers for every case);
+    # liu-motor's limit lowered so that the input saturates
     sc = smcde.load_scenario(name)
     values = {"simulation.t_final": 0.5, "controller.observer": observer,
               **{f"sensor.{k}": v for k, v in sensor.items()}}
+    if name == "liu-motor":
+        values["plant.u_max"] = 0.08
     if sc.controller.b_hat == "estimate":
         values["controller.b_hat"] = float(sc.plant.b) * 0.97
     return sc.with_values(values)
@@ -102,13 +105,14 @@ def test_the_c_observer_replays_the_run_bit_for_bit(library, case):
 
 def test_the_cases_exercise_saturation_and_every_observer(library):
     _, runs = library
-    assert np.any(runs["ekf"].delta_u != 0) and np.any(runs["none"].delta_u != 0)
+    assert np.any(runs["ekf"].delta_u != 0) and np.any(runs["hg"].delta_u != 0)
     assert {r.problem.observer.kind for r in runs.values()} == {
-        "none", "finite-difference", "levant", "high-gain", "extended-kalman"}
+        "finite-difference", "levant", "high-gain", "extended-kalman"}
 
 
 def test_the_header_names_the_measured_channels_and_the_limits():
-    r = smcde.simulate(_scenario("third-order", {"measured": [1, 3]}, "finite-difference"))
+    r = smcde.simulate(_scenario("third-order", {"measured": [1, 3], "quantization": 1e-3},
+                                 "finite-difference"))
     header, _ = c_source(r.problem)
     assert "#define SMCDE_MEASURED 2" in header and "x_1, x_3" in header
     assert f"#define SMCDE_U_MIN {r.problem.plant.u_min!r}" in header

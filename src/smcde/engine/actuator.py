@@ -12,65 +12,49 @@ lag is its exact zero-order-hold step; holding a over the RK4 step is first-orde
 accurate in h, so more ``simulation.substeps`` model a fast actuator better. The
 controller does not know the actuator: its saturation deficit delta_u = u - v, which
 drives the compensators, is that of its own command. Without ``[actuator]`` (or with
-an ideal one) the plant gets u itself, bit for bit, and the loop compiles none of this
-(``Shared.actuator`` None; chosen by type).
+an ideal one) the plant gets u itself, bit for bit (``Shared.actuator``'s flag; a run-time
+branch, so an actuator compiles no other loop).
 """
 
 from __future__ import annotations
 
 import math
 
-from numba import types
-from numba.extending import overload
+from numba import njit
 
 __all__ = ["actuator_constants", "applied", "actuate"]
 
 
 def actuator_constants(time_constant: float, rate_limit: float, dead_zone: float,
-                       step: float) -> tuple[float, float, float] | None:
-    """(alpha, r h, delta) of an actuator for the RK4 step h, or None when ideal."""
+                       step: float) -> tuple[float, float, float, bool]:
+    """(alpha, r h, delta, active) of an actuator for the RK4 step h; ``active`` false for
+    an ideal one (then the plant gets u itself)."""
     if time_constant == 0 and math.isinf(rate_limit) and dead_zone == 0:
-        return None
+        return (1.0, math.inf, 0.0, False)
     alpha = 1.0 - math.exp(-step / time_constant) if time_constant > 0 else 1.0
-    return (alpha, rate_limit * step, dead_zone)
+    return (alpha, rate_limit * step, dead_zone, True)
 
 
+@njit(cache=True, inline="always")
 def applied(actuator, a, u):
     """The input the plant gets over an RK4 step: dz(a), or u itself (ideal)."""
-    raise NotImplementedError("compiled only (smcde.engine.kernel.run)")
+    if not actuator[3]:
+        return u
+    delta = actuator[2]
+    if a > delta:
+        return a - delta
+    if a < -delta:
+        return a + delta
+    return 0.0
 
 
-@overload(applied, inline="always")
-def _applied(actuator, a, u):
-    if isinstance(actuator, (types.NoneType, types.Omitted)):
-        return lambda actuator, a, u: u
-
-    def dead_zone(actuator, a, u):
-        delta = actuator[2]
-        if a > delta:
-            return a - delta
-        if a < -delta:
-            return a + delta
-        return 0.0
-    return dead_zone
-
-
+@njit(cache=True, inline="always")
 def actuate(actuator, a, u):
-    """a after one RK4 step toward u (lag, then slew bound), or a (ideal: unused)."""
-    raise NotImplementedError("compiled only (smcde.engine.kernel.run)")
-
-
-@overload(actuate, inline="always")
-def _actuate(actuator, a, u):
-    if isinstance(actuator, (types.NoneType, types.Omitted)):
-        return lambda actuator, a, u: a
-
-    def step(actuator, a, u):
-        change = actuator[0] * (u - a)
-        bound = actuator[1]
-        if change > bound:
-            change = bound
-        elif change < -bound:
-            change = -bound
-        return a + change
-    return step
+    """a after one RK4 step toward u: the lag's step, then the slew bound."""
+    change = actuator[0] * (u - a)
+    bound = actuator[1]
+    if change > bound:
+        change = bound
+    elif change < -bound:
+        change = -bound
+    return a + change

@@ -31,8 +31,8 @@ The inputs come in two named tuples, built in one place
     stage times; ``substeps`` S; ``limit`` the state limit; ``mu`` the accuracy of
     Section 2; ``sensor_delay`` (samples) and ``sensor_model`` (None: the measurement is
     the state itself, and a run without a sensor model compiles none; else True)
-    of ``[sensor]`` (:mod:`smcde.engine.sensor`); ``actuator`` (alpha, r h, delta) of
-    ``[actuator]``, None for an ideal one (:mod:`smcde.engine.actuator`); ``z_size`` and
+    of ``[sensor]`` (:mod:`smcde.engine.sensor`); ``actuator`` (alpha, r h, delta, active)
+    of ``[actuator]`` (:mod:`smcde.engine.actuator`); ``z_size`` and
     ``scratch_size`` the lengths of the controller state and work space
     (:func:`smcde.model.controller.state_size`, ``scratch_size``); and the fields of
     :class:`~smcde.model.controller.ControllerConfig`: ``law``, ``comp``, ``kind`` the
