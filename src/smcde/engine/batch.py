@@ -133,21 +133,8 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
     ----------
     problem : Problem
         A resolved problem (:func:`smcde.resolve`).
-    variants : mapping of str to array_like
-        Dotted keys of :data:`smcde.engine.variants.VARIABLE_KEYS` to arrays with B
-        rows ((B, n) for ``controller.c``, ``controller.m``, ``plant.x0``).
-        ``plant.disturbance_scale`` multiplies d(t) (and D). Varying ``plant.u_max``
-        of a symmetric actuator alone keeps it symmetric.
-    workers : int, optional
-        Threads on this machine (default: all cores).
-    chunk_size : int
-        Variants per call of the kernel (progress is reported per chunk).
-    progress : callable, optional
-        ``progress(done, total)`` after each chunk.
-    scheduler : str or dask.distributed.Client, optional
-        Run the chunks on a Dask cluster (see :mod:`smcde.runtime.cluster`).
-    checkpoint : Checkpoint, optional
-        Save every completed chunk there, and reuse the chunks already saved.
+    variants, workers, chunk_size, progress, scheduler, checkpoint
+        As for :func:`smcde.simulate_batch`.
 
     Returns
     -------

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..scenario.codes import GAIN_KEYS, SUPER_TWISTING_GAINS, Compensation, Law
 
-__all__ = ["perturbation_rate", "resolve_gains", "used_gains"]
+__all__ = ["perturbation_rate", "resolve_gains", "used_gains", "gain_table"]
 
 
 def perturbation_rate(d_fine: np.ndarray, step: float) -> float:
@@ -56,6 +56,21 @@ def perturbation_rate(d_fine: np.ndarray, step: float) -> float:
     if d_fine.size < 2:
         return 0.0
     return float(np.max(np.abs(np.diff(d_fine)))) / step
+
+
+def gain_table(controller, names: tuple[str, ...]):
+    """(values, sources, put): ``put(name, default, rule)`` records ``controller.<name>``
+    when the scenario gives it, else the default and its rule (``"default: <rule>"``)."""
+    given = {name: getattr(controller, name) for name in names}
+    values: dict[str, float] = {}
+    sources: dict[str, str] = {}
+
+    def put(name: str, default: float, rule: str) -> None:
+        if given[name] is not None:
+            values[name], sources[name] = float(given[name]), f"controller.{name}"
+        else:
+            values[name], sources[name] = float(default), f"default: {rule}"
+    return values, sources, put
 
 
 def used_gains(law: str, compensation: str) -> tuple[str, ...]:
@@ -101,15 +116,7 @@ def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: f
     """
     lip = max(rate, disturbance_bound)
     lip = lip if lip > 0 else 1.0
-    given = {name: getattr(controller, name) for name in GAIN_KEYS}
-    values: dict[str, float] = {}
-    sources: dict[str, str] = {}
-
-    def put(name: str, default: float, rule: str) -> None:
-        if given[name] is not None:
-            values[name], sources[name] = float(given[name]), f"controller.{name}"
-        else:
-            values[name], sources[name] = float(default), f"default: {rule}"
+    values, sources, put = gain_table(controller, GAIN_KEYS)
 
     put("k1", 1.5 * math.sqrt(lip), f"1.5 sqrt(L), L = {lip:.4g} (Levant 2003)")
     put("k2", 1.1 * lip, f"1.1 L, L = {lip:.4g} (Levant 2003)")

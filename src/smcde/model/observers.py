@@ -220,18 +220,8 @@ def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
                 fmat[i * big + j] = (1.0 if i == j else 0.0) + ts * jac[i * big + j] \
                     + 0.5 * ts * ts * total
         _predict(cfg, g, state, n, t - ts, u_prev, state[n], work, w, stack)
-        for i in range(big):  # P_bar = F P F^T + Q
-            for j in range(big):
-                total = 0.0
-                for q in range(big):
-                    total += fmat[i * big + q] * cov[q * big + j]
-                tmp[i * big + j] = total
-        for i in range(big):
-            for j in range(big):
-                total = 0.0
-                for q in range(big):
-                    total += tmp[i * big + q] * fmat[j * big + q]
-                pbar[i * big + j] = total
+        _product(fmat, cov, tmp, big, False)  # P_bar = F P F^T + Q
+        _product(tmp, fmat, pbar, big, True)
         pbar[n * big + n] += g.obs_q
     for c in range(m):  # C P_bar (rows of the measured states) and S = C P_bar C^T + R
         row = cfg.measured[c]
@@ -256,22 +246,28 @@ def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
             tmp[i * big + j] = 1.0 if i == j else 0.0
         for c in range(m):
             tmp[i * big + cfg.measured[c]] -= gain[i * m + c]
-    for i in range(big):  # fmat = (I - K C) P_bar
+    _product(tmp, pbar, fmat, big, False)  # (I - K C) P_bar
+    _product(fmat, tmp, cov, big, True)
+    for i in range(big):  # + K R K^T, added term by term as the C export does
         for j in range(big):
-            total = 0.0
-            for q in range(big):
-                total += tmp[i * big + q] * pbar[q * big + j]
-            fmat[i * big + j] = total
-    for i in range(big):
-        for j in range(big):
-            total = 0.0
-            for q in range(big):
-                total += fmat[i * big + q] * tmp[j * big + q]
+            total = cov[i * big + j]
             for c in range(m):
                 total += gain[i * m + c] * g.obs_r[c] * gain[j * m + c]
             cov[i * big + j] = total
     for i in range(n):
         xhat[i] = state[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _product(a, b, out, size, transposed):
+    """out = a b (or a b^T), square row-major matrices, each sum over q in order."""
+    for i in range(size):
+        for j in range(size):
+            total = 0.0
+            for q in range(size):
+                total += a[i * size + q] * (b[j * size + q] if transposed else
+                                            b[q * size + j])
+            out[i * size + j] = total
 
 
 @njit(cache=True, error_model="numpy")

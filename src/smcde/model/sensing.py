@@ -44,8 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..scenario.codes import Observer
+from ..scenario.codes import OBSERVER_GAINS, Observer
 from ..scenario.spec import Scenario
+from .laws import gain_table
 
 __all__ = ["ObserverValues", "resolve_observer", "measurement_noise", "LEVANT_LAMBDAS",
            "high_gain_vector", "observer_state_size", "used_observer_gains"]
@@ -116,21 +117,10 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
         kind, source = c.observer, "controller.observer"
     sigma = measurement_noise(scenario)
     scale = 1.0 + np.array([float(np.max(np.abs(yd[:, i - 1]))) for i in s.measured])
-    given: dict[str, float | None] = {name: getattr(c, name) for name in (
-        "observer_epsilon", "observer_lipschitz", "observer_process_noise",
-        "observer_measurement_noise")}
-    values: dict[str, float] = {}
-    sources: dict[str, str] = {}
-
-    def put(name: str, default: float, rule: str) -> None:
-        if given[name] is not None:
-            values[name], sources[name] = float(given[name]), f"controller.{name}"
-        else:
-            values[name], sources[name] = float(default), f"default: {rule}"
-
+    values, sources, put = gain_table(c, OBSERVER_GAINS)
     floor = 1e-9 * scale
-    channel_noise = np.maximum(sigma, floor) if given["observer_measurement_noise"] is None \
-        else np.full(len(s.measured), float(given["observer_measurement_noise"]))
+    channel_noise = np.maximum(sigma, floor) if c.observer_measurement_noise is None \
+        else np.full(len(s.measured), float(c.observer_measurement_noise))
     put("observer_measurement_noise", float(np.max(channel_noise)),
         "sqrt(noise_std^2 + quantization^2 / 12) per channel, at least 1e-9 (1 + max |y_d|)")
     lip = max(rate, disturbance_bound)
@@ -140,7 +130,7 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
     put("observer_epsilon", max(2.0 * ts, (float(sigma[0]) / delta) ** (1.0 / n)),
         f"max(2 Ts, (sigma_y / max(D, 1))^(1/n)), sigma_y = {float(sigma[0]):.3g}")
     u_big = max(scenario.plant.u_max, -scenario.plant.u_min)
-    levant = kind == Observer.LEVANT.key and given["observer_lipschitz"] is None
+    levant = kind == Observer.LEVANT.key and c.observer_lipschitz is None
     put("observer_lipschitz", (f_hat_max() if levant else 0.0) + abs(b_hat) * u_big
         + disturbance_bound, "max |f_hat| along y_d + |b_hat| max |u| + D"
         + ("" if levant else " (max |f_hat| not computed: Levant's differentiator does not run)"))
