@@ -95,3 +95,18 @@ def test_a_batch_on_several_threads_is_the_batch_on_one(monkeypatch):
         four = smcde.simulate_batch(sc, {"plant.b": b})
     for key, value in one.metrics.items():
         np.testing.assert_array_equal(four.metrics[key], value, err_msg=key)
+
+
+def test_a_small_batch_is_shared_by_the_threads_too():
+    from smcde.engine.kernel import ROWS_PER_TASK, rows_per_task
+
+    # a population of 50 on 2 threads: 8 tasks of at most 7 rows, not one task of 50
+    assert rows_per_task(50, 2) == 7
+    assert -(-50 // rows_per_task(50, 2)) >= 2 * 2
+    assert rows_per_task(1, 8) == 1
+    assert rows_per_task(10**6, 2) == ROWS_PER_TASK  # large batches: the cap
+    for count in range(1, 300, 7):
+        for workers in (2, 3, 8):
+            step = rows_per_task(count, workers)
+            assert 1 <= step <= ROWS_PER_TASK
+            assert -(-count // step) >= min(count, workers)  # every thread has a task

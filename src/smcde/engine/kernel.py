@@ -17,7 +17,8 @@ typing of which is a fifth of the first compilation (``f_const`` None compiles t
 loop that runs it; each is compiled once per installation, when first needed).
 
 Per sample k (t_k = k Ts): the controller sample
-(:func:`smcde.model.controller.controller_sample`: e, s, v of Eq. 14 or
+(:func:`smcde.model.controller.controller_sample`, through its array-argument form
+``sample``: e, s, v of Eq. 14 or
 super-twisting from x(t_k) and the controller's states lambda, w, xi; u = sat(v);
 delta_u = u - v; the states advanced by Eq. 11 and the rules of
 :mod:`smcde.model.laws`), then ``substeps`` RK4 steps of Eq. 1 with u held (the
@@ -72,7 +73,8 @@ from ..model.program import f_value
 from .actuator import actuate, applied
 from .sensor import measure
 
-__all__ = ["Shared", "Variants", "run", "run_rows", "run_batch", "ACCUMULATORS", "SIGNALS"]
+__all__ = ["Shared", "Variants", "run", "run_rows", "run_batch", "rows_per_task",
+           "ACCUMULATORS", "SIGNALS"]
 
 Shared = namedtuple("Shared", ["yd", "d_fine", "substeps", "limit", "mu", "sensor_delay",
                                "sensor_model", "actuator", "z_size", "scratch_size",
@@ -105,6 +107,33 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final)
     ``out_xhat`` (the state the law used), and column k of ``out_sig`` (rows SIGNALS),
     are written for every sample.
     """
+    n = va.x0.shape[1]
+    m = sh.measured.shape[0]
+    longest = sh.code.shape[0] if sh.code.shape[0] > sh.jac_code.shape[0] \
+        else sh.jac_code.shape[0]  # (not the builtin max: one more function to compile)
+    # np.empty only: each other array constructor is one more function to compile
+    x, z, scratch, xhat = np.empty(n), np.empty(sh.z_size), np.empty(sh.scratch_size), \
+        np.empty(n)
+    meas, ring = np.empty(m), np.empty((sh.sensor_delay + 1) * m)  # 1-D: no 2-D empty to compile
+    stack = np.empty(longest + 1)
+    rk4 = np.empty(5 * n)  # k1..k4 and the stage state of RK4
+    return _loop(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
+                 x, z, scratch, xhat, meas, ring, stack, rk4)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+def _loop(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final, x, z,
+          scratch, xhat, meas, ring, stack, rk4):
+    """:func:`run`'s loop, in the arrays :func:`run` allocates.
+
+    Compiled without Numba's reference counting (``_nrt=False``; it allocates
+    nothing). With it, every array bound at a sample (each argument of an inlined
+    helper, the arrays of the tuples ``cfg`` and ``ctl`` included) updated its reference
+    count atomically at every sample whenever LLVM's pruning could not prove the pair
+    redundant, which depended on the shape of the whole loop: 1.7 against 0.67 ms per
+    paper-motor run once the controller became one inlined sample (measured; 6
+    increments and 7 decrements were left inside the loop's LLVM IR).
+    """
     x0 = va.x0[i]
     n = x0.shape[0]
     yd, d_fine, code, consts = sh.yd, sh.d_fine, sh.code, sh.consts
@@ -116,20 +145,15 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final)
     count = yd.shape[0]
     m = cfg.measured.shape[0]
     size = sh.z_size
-    # np.empty only: each other array constructor is one more function to compile
-    x, z, scratch, xhat = np.empty(n), np.empty(size), np.empty(sh.scratch_size), np.empty(n)
-    meas, ring = np.empty(m), np.empty((sh.sensor_delay + 1) * m)  # 1-D: no 2-D empty to compile
+    k1, k2, k3, k4, xs = rk4[:n], rk4[n:2 * n], rk4[2 * n:3 * n], rk4[3 * n:4 * n], rk4[4 * n:]
     for j in range(n):
         x[j] = x0[j]
     for j in range(size):
         z[j] = 0.0  # lambda = 0, w = 0, xi = 0, the observer's states
-    longest = code.shape[0] if code.shape[0] > cfg.jac_code.shape[0] else cfg.jac_code.shape[0]
-    stack = np.empty(longest + 1)  # (not the builtin max: one more function to compile)
     key, noise_std, quantization, bias = va.noise_key[i], va.noise_std[i], \
         va.quantization[i], va.bias[i]
     delay, model, measured = sh.sensor_delay, sh.sensor_model, cfg.measured
     act, a_act = sh.actuator, 0.0  # the actuator model's constants and its state a
-    k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     h = ts / substeps
     half = h / 2
     sixth = h / 6
@@ -257,9 +281,18 @@ def run_rows(sh, va, start, stop, acc, final, status):
                         final[i])
 
 
-#: Rows per task of a batch on several threads (small enough to balance the threads'
-#: loads, large enough that the task overhead, about 20 us, is negligible).
+#: Most rows per task of a batch on several threads (small enough to balance the
+#: threads' loads, large enough that the task overhead, about 20 us, is negligible).
 ROWS_PER_TASK = 64
+
+
+def rows_per_task(count: int, threads: int) -> int:
+    """Rows per task: about four tasks per thread, at most :data:`ROWS_PER_TASK`.
+
+    A small batch (an optimiser's population of 50) is shared by the threads too: with
+    a fixed 64 rows per task it ran on one thread.
+    """
+    return max(1, min(ROWS_PER_TASK, -(-count // (4 * threads))))
 
 
 def run_batch(sh, va, acc, final, status, threads: int = 1) -> None:
@@ -270,14 +303,15 @@ def run_batch(sh, va, acc, final, status, threads: int = 1) -> None:
     compiled :func:`run` serves single runs and batches.
     """
     count = va.b.shape[0]
-    if threads <= 1 or count <= ROWS_PER_TASK:
+    if threads <= 1 or count < 2:
         run_rows(sh, va, 0, count, acc, final, status)
         return
     from concurrent.futures import ThreadPoolExecutor
 
-    starts = range(0, count, ROWS_PER_TASK)
+    step = rows_per_task(count, threads)
+    starts = range(0, count, step)
     with ThreadPoolExecutor(max_workers=min(threads, len(starts))) as pool:
-        futures = [pool.submit(run_rows, sh, va, s, min(s + ROWS_PER_TASK, count), acc,
-                               final, status) for s in starts]
+        futures = [pool.submit(run_rows, sh, va, s, min(s + step, count), acc, final, status)
+                   for s in starts]
         for future in futures:
             future.result()

@@ -116,21 +116,6 @@ def _estimate(observer, cfg, g, t, meas, z, x, scratch, stack):
     return observed
 
 
-def remember(observer, z, n, u):
-    """z[n + 2] <- u, the command the observer's next prediction holds (none: nothing)."""
-    raise NotImplementedError("compiled only (smcde.model.controller.controller_sample)")
-
-
-@overload(remember, inline="always")
-def _remember(observer, z, n, u):
-    if isinstance(observer, (types.NoneType, types.Omitted)):
-        return lambda observer, z, n, u: None
-
-    def store(observer, z, n, u):
-        z[n + 2] = u
-    return store
-
-
 def state_size(n: int, observer: int | None = None, m: int = 0) -> int:
     """Length of the controller state z = [lambda_1..lambda_n, w, xi] and, with an
     observer, [u_{k-1}, samples seen, the observer's states]."""
@@ -293,5 +278,6 @@ def controller_sample(cfg, g, t, yd, row, meas, z, x, scratch, stack):
                     g.u_min, g.u_max)
     z[n] = w
     z[n + 1] = xi
-    remember(cfg.observer, z, n, u)
+    if cfg.observer is not None:  # (pruned when compiled without an observer)
+        z[n + 2] = u  # u_{k-1} of the observer's next prediction
     return e0, s, v, u, du
