@@ -8,10 +8,11 @@ import pytest
 import smcde
 from smcde.engine.inputs import loop_inputs, shared_inputs
 from smcde.engine.integrate import open_loop
-from smcde.engine.kernel import ACCUMULATORS, SIGNALS, run, run_batch
+from smcde.engine.kernel import ACCUMULATORS, SIGNALS, run, run_batch, work_length
 from smcde.engine.simulate import run_problem
 from smcde.errors import SimulationError
 
+from ..conftest import short
 from ..reference_controller import replay
 
 
@@ -119,7 +120,9 @@ def _run_logged(problem):
     out_x, out_lam = np.full((count, n), np.nan), np.full((count, n), np.nan)
     out_sig, acc, final = np.full((7, count), np.nan), np.empty(len(ACCUMULATORS)), np.empty(n)
     no_sensor = np.empty((0, n))  # without [sensor] the state is measured: nothing logged
-    status = run(sh, va, 0, True, out_x, out_lam, out_sig, no_sensor, no_sensor, acc, final)
+    work = np.full(work_length(sh), np.nan)  # run initialises what it reads
+    status = run(sh, va, 0, True, out_x, out_lam, out_sig, no_sensor, no_sensor, acc, final,
+                 work)
     return status, dict(zip(ACCUMULATORS, acc)), final, out_x
 
 
@@ -143,3 +146,26 @@ def test_a_diverging_run_returns_1_and_the_divergence_time(changes, finite):
     assert np.all(np.isnan(out_x[samples:]))  # nothing logged after the divergence
     with pytest.raises(SimulationError, match=rf"diverged at t = {acc['diverged_at']:.6g} s"):
         run_problem(problem)
+
+
+@pytest.mark.parametrize("observer", ["extended-kalman", "high-gain", "levant",
+                                      "finite-difference"])
+def test_the_loop_reads_nothing_of_its_work_space_before_writing_it(observer):
+    sc = short("liu-motor", 0.3, sensor__measured="y", sensor__noise_std=1e-3,
+               sensor__delay=2, controller__observer=observer)
+    sh, va = loop_inputs(smcde.resolve(sc))
+    count, n, m = sh.yd.shape[0], va.x0.shape[1], sh.measured.shape[0]
+    runs = []
+    for fill in (np.nan, 1e300, -3.0):
+        out_x, out_lam, out_sig = np.empty((count, n)), np.empty((count, n)), \
+            np.empty((7, count))
+        out_meas, out_xhat = np.empty((count, m)), np.empty((count, n))
+        acc, final = np.empty(len(ACCUMULATORS)), np.empty(n)
+        status = run(sh, va, 0, True, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
+                     np.full(work_length(sh), fill))
+        assert status == 0
+        runs.append((out_x, out_sig, out_xhat, acc))
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other):
+            np.testing.assert_array_equal(a, b)
+    assert np.isfinite(runs[0][1]).all()

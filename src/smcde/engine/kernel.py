@@ -74,6 +74,7 @@ from .actuator import actuate, applied
 from .sensor import measure
 
 __all__ = ["Shared", "Variants", "run", "run_rows", "run_batch", "rows_per_task",
+           "work_length",
            "ACCUMULATORS", "SIGNALS"]
 
 Shared = namedtuple("Shared", ["yd", "d_fine", "substeps", "limit", "mu", "sensor_delay",
@@ -97,34 +98,30 @@ _SUM_SQ, _MAX_ABS, _SUM_SQ_H, _MAX_ABS_H, _COUNT_H, _LAST_OUT, _SAT, _TV, _LAM1,
 SIGNALS = ("e", "s", "v", "u", "delta_u", "w", "xi")
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final):
+def work_length(sh) -> int:
+    """Length of :func:`run`'s work array for the problem of ``sh``.
+
+    Its layout, in order: x, k1..k4 and the RK4 stage state, x_hat (n each); the
+    controller state z (``z_size``); the controller's scratch (``scratch_size``); the
+    measurement (m); the sensor's delay ring ((delay + 1) m); the interpreter's stack
+    (the longer program of f and df/dx, plus one).
+    """
+    n = sh.yd.shape[1] - 1
+    m = sh.measured.shape[0]
+    longest = max(sh.code.shape[0], sh.jac_code.shape[0])
+    return 7 * n + sh.z_size + sh.scratch_size + (sh.sensor_delay + 2) * m + longest + 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final, work):
     """Variant ``i`` of ``va``; fills ``acc`` (see ACCUMULATORS) and ``final``.
 
     Returns 0 on success, 1 if the state left ``sh.limit`` or became non-finite
     (``final`` then holds that state, ``acc[diverged_at]`` the time). With ``log``
     true, row k of ``out_x``, ``out_lam``, ``out_meas`` (the measurement) and
     ``out_xhat`` (the state the law used), and column k of ``out_sig`` (rows SIGNALS),
-    are written for every sample.
-    """
-    n = va.x0.shape[1]
-    m = sh.measured.shape[0]
-    longest = sh.code.shape[0] if sh.code.shape[0] > sh.jac_code.shape[0] \
-        else sh.jac_code.shape[0]  # (not the builtin max: one more function to compile)
-    # np.empty only: each other array constructor is one more function to compile
-    x, z, scratch, xhat = np.empty(n), np.empty(sh.z_size), np.empty(sh.scratch_size), \
-        np.empty(n)
-    meas, ring = np.empty(m), np.empty((sh.sensor_delay + 1) * m)  # 1-D: no 2-D empty to compile
-    stack = np.empty(longest + 1)
-    rk4 = np.empty(5 * n)  # k1..k4 and the stage state of RK4
-    return _loop(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
-                 x, z, scratch, xhat, meas, ring, stack, rk4)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
-def _loop(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final, x, z,
-          scratch, xhat, meas, ring, stack, rk4):
-    """:func:`run`'s loop, in the arrays :func:`run` allocates.
+    are written for every sample. ``work`` ((:func:`work_length`,)) is its work space,
+    overwritten.
 
     Compiled without Numba's reference counting (``_nrt=False``; it allocates
     nothing). With it, every array bound at a sample (each argument of an inlined
@@ -145,7 +142,17 @@ def _loop(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, fina
     count = yd.shape[0]
     m = cfg.measured.shape[0]
     size = sh.z_size
-    k1, k2, k3, k4, xs = rk4[:n], rk4[n:2 * n], rk4[2 * n:3 * n], rk4[3 * n:4 * n], rk4[4 * n:]
+    x, k1, k2, k3, k4, xs, xhat = work[:n], work[n:2 * n], work[2 * n:3 * n], \
+        work[3 * n:4 * n], work[4 * n:5 * n], work[5 * n:6 * n], work[6 * n:7 * n]
+    at = 7 * n  # the layout of work_length
+    z = work[at:at + size]
+    at += size
+    scratch = work[at:at + sh.scratch_size]
+    at += sh.scratch_size
+    meas = work[at:at + m]
+    at += m
+    ring = work[at:at + (sh.sensor_delay + 1) * m]
+    stack = work[at + (sh.sensor_delay + 1) * m:]
     for j in range(n):
         x[j] = x0[j]
     for j in range(size):
@@ -267,8 +274,11 @@ def _loop(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, fina
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def run_rows(sh, va, start, stop, acc, final, status):
-    """:func:`run` for rows ``start:stop`` of ``va``, logging off, without the GIL."""
+def run_rows(sh, va, start, stop, acc, final, status, work):
+    """:func:`run` for rows ``start:stop`` of ``va``, logging off, without the GIL.
+
+    ``work`` is :func:`run`'s work space, shared by the rows in turn.
+    """
     n = va.x0.shape[1]
     empty2 = np.empty((0, n))
     empty7 = np.empty((7, 0))
@@ -278,7 +288,7 @@ def run_rows(sh, va, start, stop, acc, final, status):
     log = stop < start
     for i in range(start, stop):
         status[i] = run(sh, va, i, log, empty2, empty2, empty7, empty_m, empty2, acc[i],
-                        final[i])
+                        final[i], work)
 
 
 #: Most rows per task of a batch on several threads (small enough to balance the
@@ -303,15 +313,16 @@ def run_batch(sh, va, acc, final, status, threads: int = 1) -> None:
     compiled :func:`run` serves single runs and batches.
     """
     count = va.b.shape[0]
+    length = work_length(sh)
     if threads <= 1 or count < 2:
-        run_rows(sh, va, 0, count, acc, final, status)
+        run_rows(sh, va, 0, count, acc, final, status, np.empty(length))
         return
     from concurrent.futures import ThreadPoolExecutor
 
     step = rows_per_task(count, threads)
     starts = range(0, count, step)
     with ThreadPoolExecutor(max_workers=min(threads, len(starts))) as pool:
-        futures = [pool.submit(run_rows, sh, va, s, min(s + step, count), acc, final, status)
-                   for s in starts]
+        futures = [pool.submit(run_rows, sh, va, s, min(s + step, count), acc, final, status,
+                               np.empty(length)) for s in starts]
         for future in futures:
             future.result()

@@ -26,7 +26,7 @@ from ..runtime.resources import check_memory, simulation_bytes
 from ..scenario.spec import Scenario
 from .frames import dataframe, html_table
 from .inputs import loop_inputs
-from .kernel import ACCUMULATORS, run
+from .kernel import ACCUMULATORS, run, work_length
 
 __all__ = ["SimulationResult", "run_problem", "csv_columns", "extra_columns",
            "diverged_message"]
@@ -251,7 +251,7 @@ def run_problem(problem: Problem) -> SimulationResult:
     rows = count if problem.scenario.sensor.present else 0  # else x itself is measured
     out_meas, out_xhat = np.empty((rows, m)), np.empty((rows, n))
     status = run(shared, variants, 0, True, out_x, out_lam, out_sig, out_meas, out_xhat, acc,
-                 final)
+                 final, np.empty(work_length(shared)))
     if status:
         raise SimulationError(diverged_message(problem, float(acc[-1]), final))
     return SimulationResult(
