@@ -58,8 +58,8 @@ def _times(fn, repeats: int) -> list[float]:
 
 # --- references -------------------------------------------------------------------------
 
-def c_reference(repeats: int) -> tuple[float, np.ndarray]:
-    """Compile reference_loop.c with gcc -O2 and time it; returns (seconds, final x)."""
+def c_reference():
+    """Compile reference_loop.c with gcc -O2; returns (a call of one run, the final x)."""
     build = Path(tempfile.mkdtemp(prefix="smcde-bench-"))
     lib = build / "libref.so"
     subprocess.run(["gcc", "-O2", "-shared", "-fPIC", "-o", str(lib),
@@ -75,8 +75,8 @@ def c_reference(repeats: int) -> tuple[float, np.ndarray]:
     dll.run_loop.argtypes = [ctypes.c_long] + [ctypes.c_double] * 9 + [ptr] * 5
     args = (count, 1e-3, 23.0, 23.0, 0.5, 10.5, 10.0, 5.0, 5.0, 0.05,
             *(a.ctypes.data_as(ptr) for a in (phi_m, gamma, out_x, out_lam, out_sig)))
-    seconds = median_time(lambda: dll.run_loop(*args), repeats)
-    return seconds, out_x[-1].copy()
+    dll.run_loop(*args)
+    return (lambda: dll.run_loop(*args)), out_x[-1].copy()
 
 
 def python_loop() -> float:
@@ -265,9 +265,14 @@ def main(argv: list[str] | None = None) -> int:
     load_start = load_average()
     sc = smcde.resolve(scenario())  # parse and resolve once; time the run itself
     smcde.simulate(sc)  # warm-up
-    single = median_time(lambda: smcde.simulate(sc), 20)
+    run_c, c_final = c_reference()
+    # smcde and C alternately, five rounds of ten runs each: the machine's load, which
+    # changes over seconds, then slows both alike (the medians of the rounds are kept)
+    rounds = [(median_time(lambda: smcde.simulate(sc), 10), median_time(run_c, 10))
+              for _ in range(5)]
+    single = statistics.median(r[0] for r in rounds)
+    c_time = statistics.median(r[1] for r in rounds)
     result = smcde.simulate(sc)
-    c_time, c_final = c_reference(20)
     agreement = float(np.max(np.abs(result.x[-1] - c_final)))
     rows = {"smcde_single_run": single, "c_reference": c_time,
             "python_loop": python_loop(), "python_control": python_control(),
