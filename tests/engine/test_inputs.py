@@ -102,7 +102,33 @@ COLUMNS = {
     "controller.deadzone": (("deadzone",), np.array([0.0, 0.2])),
     "controller.aux_gain": (("aux_gain",), np.array([1.0, 7.0])),
     "controller.aux_threshold": (("aux_threshold",), np.array([1e-3, 0.1])),
+    "controller.observer_epsilon": (("obs_gain",), np.array([0.01, 0.05])),
+    "controller.observer_lipschitz": (("obs_lipschitz",), np.array([10.0, 300.0])),
+    "controller.observer_process_noise": (("obs_q",), np.array([1.0, 50.0])),
+    "controller.observer_measurement_noise": (("obs_r", "obs_p0"), np.array([1e-3, 0.2])),
+    # every state is measured here (no [sensor]): rows of m = 3 channels
+    "sensor.noise_std": (("noise_std",), np.array([[0.0, 1e-3, 2e-3], [0.1, 0.0, 0.0]])),
+    "sensor.quantization": (("quantization",), np.array([[1e-3] * 3, [0.0] * 3])),
+    "sensor.bias": (("bias",), np.array([[0.5, -0.5, 0.0], [0.0, 0.0, 1.0]])),
 }
+
+
+def _observer_field(key: str, values: np.ndarray, ts: float) -> np.ndarray:
+    """The ControllerRow field an observer gain sets, from the rules written out here."""
+    if key.endswith("epsilon"):  # K of the high-gain observer: eig((I - K e1') Ad) = p
+        out = []
+        for eps in values:
+            ad = np.array([[1.0, ts, ts ** 2 / 2], [0.0, 1.0, ts], [0.0, 0.0, 1.0]])
+            p = np.exp(-ts / eps)
+            obs = np.array([np.linalg.matrix_power(ad, i + 1)[0] for i in range(3)])
+            phi = np.linalg.matrix_power(ad - p * np.eye(3), 3)
+            out.append(phi @ np.linalg.solve(obs, [0.0, 0.0, 1.0]))
+        return np.array(out)
+    if key.endswith("lipschitz"):
+        return values
+    if key.endswith("process_noise"):
+        return (values * ts) ** 2
+    return np.repeat(values[:, None] ** 2, 3, axis=1)  # R on every channel
 
 
 def test_every_batch_key_has_a_case():
@@ -120,7 +146,13 @@ def test_a_column_overrides_only_its_key(problem, key):
         if name in fields or name == "noise_key":  # each variant its own noise stream
             continue
         np.testing.assert_array_equal(got, np.repeat(base, 2, axis=0), err_msg=name)
-    if key == "controller.m":
+    if key.startswith("controller.observer_"):
+        np.testing.assert_allclose(getattr(va, fields[0]),
+                                   _observer_field(key, values, problem.sample_time),
+                                   rtol=1e-9)
+        if key.endswith("measurement_noise"):  # a measured state starts as uncertain
+            np.testing.assert_array_equal(va.obs_p0[:, :3], va.obs_r)
+    elif key == "controller.m":
         np.testing.assert_array_equal(va.rows, lambda1_rows(values))
         phi, gamma = zoh_discretization(values, problem.sample_time)
         np.testing.assert_array_equal(va.phi_m, phi)

@@ -34,7 +34,7 @@ ORDER_4 = {"plant": {"order": 4, "b": 2.0, "u_max": 5.0},
 def _with(data, key, value):
     data = copy.deepcopy(data)
     section, name = key.split(".")
-    data[section][name] = value
+    data.setdefault(section, {})[name] = value
     return data
 
 
@@ -72,13 +72,34 @@ CASES = [
     ("controller.deadzone", -0.1, 0.0),
     ("controller.aux_gain", 0.0, 2.0),
     ("controller.aux_threshold", 0.0, 1e-4),
+    ("sensor.noise_std", -1e-3, 2e-3),
+    ("sensor.quantization", -0.5, 1e-3),
+    ("sensor.bias", float("nan"), -0.2),
 ]
+#: observer gains: checked against a problem whose observer uses each (below)
+OBSERVER_CASES = [("high-gain", "controller.observer_epsilon", 0.0, 0.02),
+                  ("levant", "controller.observer_lipschitz", -1.0, 50.0),
+                  ("extended-kalman", "controller.observer_process_noise", 0.0, 5.0),
+                  ("extended-kalman", "controller.observer_measurement_noise", -1.0, 1e-3)]
 IDS = [f"{k}={bad}" for k, bad, _ in CASES]
 
 
 def test_every_batch_key_has_a_rule_and_a_case():
     assert set(VARIABLE_KEYS) <= set(RULES)
-    assert {k for k, _, _ in CASES} == set(VARIABLE_KEYS) - {"plant.disturbance_scale"}
+    assert {k for k, _, _ in CASES} | {k for _, k, _, _ in OBSERVER_CASES} == \
+        set(VARIABLE_KEYS) - {"plant.disturbance_scale"}
+
+
+@pytest.mark.parametrize(("observer", "key", "bad", "good"), OBSERVER_CASES,
+                         ids=[k for _, k, _, _ in OBSERVER_CASES])
+def test_an_observer_gain_is_ruled_alike_in_the_schema_and_a_batch(observer, key, bad, good):
+    base = _with(_with(BASE, "sensor.measured", "y"), "controller.observer", observer)
+    with pytest.raises(ScenarioError, match=re.escape(key)):
+        smcde.scenario_from_dict(_with(base, key, bad))
+    problem = smcde.resolve(smcde.scenario_from_dict(_with(base, key, good)))
+    with pytest.raises(ScenarioError, match=re.escape(f"variants[{key!r}]")):
+        prepare_batch(problem, {key: [good, bad]})
+    assert prepare_batch(problem, {key: [good, good]}).size == 2
 
 
 @pytest.mark.parametrize(("key", "bad", "good"), CASES, ids=IDS)

@@ -37,18 +37,28 @@ GOOD_BAD = {
     "controller.deadzone": ([0.0, 0.4], [-0.1]),
     "controller.aux_gain": ([5.0, 1e-3], [0.0, -2.0]),
     "controller.aux_threshold": ([0.1, 1e-9], [0.0, -1.0]),
+    "controller.observer_epsilon": ([0.02, 1e-6], [0.0, -0.01]),
+    "controller.observer_lipschitz": ([100.0, 1e-3], [0.0, -5.0]),
+    "controller.observer_process_noise": ([10.0, 1e-9], [0.0, -1.0]),
+    "controller.observer_measurement_noise": ([5e-3, 1.0], [0.0, -1e-3]),
+    # channel keys: rows (B, m), one verdict per row
+    "sensor.noise_std": ([[0.0, 1e-3], [0.5, 0.5]], [[-1e-3, 0.0], [0.1, -0.1]]),
+    "sensor.quantization": ([[0.0, 0.0], [2e-3, 1.0]], [[-1.0, 1e-3]]),
 }
 # Keys whose predicate accepts every (finite) value: finiteness is checked elsewhere.
 ANY_VALUE = {
     "plant.disturbance_scale": [-2.0, 0.0, 1.0, 1e6],
     "plant.x0": [[0.5, 0.0], [-1e3, 7.0]],
+    "sensor.bias": [[0.5, -0.5], [0.0, 1e3]],
 }
 # Scalar keys the schema checks with the same rule (Checker.ruled or the same text).
 SCALAR_IN_SCHEMA = ["plant.b", "controller.b_hat", "plant.u_max", "plant.u_min",
                     "controller.eta", "controller.k", "controller.boundary_layer",
                     "plant.disturbance_bound", "controller.k1", "controller.k2",
                     "controller.antiwindup_gain", "controller.deadzone", "controller.aux_gain",
-                    "controller.aux_threshold"]
+                    "controller.aux_threshold", "controller.observer_epsilon",
+                    "controller.observer_lipschitz", "controller.observer_process_noise",
+                    "controller.observer_measurement_noise"]
 
 
 def test_every_rule_has_cases_here():

@@ -4,6 +4,7 @@ study, the observer in every run."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import smcde
 
@@ -31,3 +32,28 @@ def test_compensation_study_and_tuning_run_the_observer():
                                               "tune.generations": 2, "tune.population": 5}))
     assert np.isfinite(tuned.fun) and 5.0 <= tuned.x["eta"] <= 15.0
     assert smcde.resolve(tuned.scenario).observer.kind == "extended-kalman"  # auto, kept
+
+
+def test_an_observer_gain_is_tuned_and_the_tuned_scenario_costs_what_tune_found():
+    sc = short("liu-motor", 0.5, sensor__measured="y", sensor__quantization=2e-3,
+               controller__observer="high-gain")  # deterministic: cost = one run
+    bounds = {"observer_epsilon": [0.005, 0.08]}
+    tuned = smcde.tune(sc.with_values({"tune.bounds": bounds, "tune.generations": 3,
+                                       "tune.population": 6}))
+    assert 0.005 <= tuned.x["observer_epsilon"] <= 0.08
+    assert tuned.fun <= tuned.initial_cost
+    # the cost of the tuned scenario, computed here from its own run
+    run = smcde.simulate(tuned.scenario)
+    ts = tuned.scenario.simulation.sample_time
+    spec = tuned.scenario.tune
+    ise = float(np.sum((run.x[:, 0] - run.reference[:, 0]) ** 2) * ts)
+    tv = float(np.sum(np.abs(np.diff(run.u))))
+    assert spec.weight_ise * ise + spec.weight_tv * tv == pytest.approx(tuned.fun, rel=1e-9)
+
+
+def test_tuning_a_gain_the_observer_does_not_use_is_refused_before_any_run():
+    sc = short("liu-motor", 0.5, sensor__measured="y", controller__observer="levant")
+    with pytest.raises(smcde.ScenarioError, match=r"tune.bounds.observer_epsilon: .*'levant'"):
+        smcde.tune(sc.with_values({"tune.bounds": {"observer_epsilon": [0.01, 0.1]}}))
+    with pytest.raises(smcde.ScenarioError, match="positive lower bound"):
+        sc.with_values({"tune.bounds": {"observer_lipschitz": [0.0, 10.0]}})

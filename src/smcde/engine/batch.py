@@ -108,15 +108,22 @@ class BatchResult:
         """The scenario of one variant, to re-run it with :func:`smcde.simulate`.
 
         The nominal scenario already pins the controller that ran (numeric b_hat,
-        f-hat parameters), so only the varied keys change.
+        f-hat parameters, the observer and its gains), so only the varied keys change;
+        with a sensor, ``sensor.stream`` becomes the variant's noise stream, so the run
+        repeats its very noise.
         """
-        values = {}
+        values: dict = {}
         for key, column in self.variants.items():
             if key == "plant.disturbance_scale":
                 raise ScenarioError("plant.disturbance_scale has no scenario key; scale "
                                     "plant.disturbance by hand")
             value = column[index]
             values[key] = value.tolist() if np.ndim(value) else float(value)
+        sensor = self.scenario.sensor
+        if sensor.present or any(key.startswith("sensor.") for key in values):
+            values["sensor.stream"] = sensor.stream + index  # this variant's noise
+            if not sensor.present:  # a new [sensor] keeps what the batch measured
+                values["sensor.measured"] = "state"
         return self.scenario.with_values(values)
 
 

@@ -38,11 +38,14 @@ from .actuator import actuator_constants
 from .kernel import Shared, Variants
 from .sensor import noise_keys
 
-__all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "VECTOR_KEYS",
+__all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "VECTOR_KEYS", "CHANNEL_KEYS",
            "discretize_rows"]
 
 #: Batch keys whose values are rows of n numbers.
 VECTOR_KEYS = ("controller.c", "controller.m", "plant.x0")
+#: Batch keys with one value per measured channel: rows of m numbers, or one number per
+#: variant for every channel.
+CHANNEL_KEYS = ("sensor.noise_std", "sensor.quantization", "sensor.bias")
 
 _SHARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _SINGLE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -96,18 +99,13 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
     tables = discretize_rows(get("controller.m"), problem.sample_time,
                              active=uses_lambda(problem))
     p_hat = _parameters(problem, columns, size, "controller.params.", problem.p_hat)
-    sensor = problem.scenario.sensor
-
-    def channels(values: tuple[float, ...]) -> np.ndarray:
-        return np.array(np.broadcast_to(np.asarray(values, dtype=float),
-                                        (size, len(values))), order="C")
-
     return Variants(
         x0=get("plant.x0"), b=get("plant.b"), d_scale=get("plant.disturbance_scale"),
         p_true=_parameters(problem, columns, size, "plant.params.", problem.p_true),
-        noise_std=channels(sensor.noise_std), quantization=channels(sensor.quantization),
-        bias=channels(sensor.bias), noise_key=noise_keys(sensor.seed, size),
-        **controller_columns(problem, get, tables, p_hat))
+        noise_std=get("sensor.noise_std"), quantization=get("sensor.quantization"),
+        bias=get("sensor.bias"), noise_key=noise_keys(problem.scenario.sensor.seed, size,
+                                                 problem.scenario.sensor.stream),
+        **controller_columns(problem, get, tables, p_hat, given=columns))
 
 
 #: Discretised rows of m kept (LRU), per (sample time, active, row).

@@ -10,7 +10,8 @@ The noise is a counter-based stream: the Gaussian of (variant key, sample, chann
 the Box-Muller transform of two uniforms from SplitMix64 (Steele, Lea & Flood 2014)
 of that counter, so every variant of a batch has its own stream, whatever the chunks
 and threads, and a run is reproduced from its seed. The variant key is SplitMix64 of
-(``sensor.seed``, the variant's index in its batch; 0 for a single run).
+(``sensor.seed``, the stream index: ``sensor.stream`` (0 unless set) plus the variant's
+index in its batch, 0 for a single run).
 """
 
 from __future__ import annotations
@@ -50,11 +51,12 @@ def gaussian(key, sample, channel):
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-def noise_keys(seed: int, count: int) -> np.ndarray:
-    """The variant keys of a batch of ``count`` (uint64), SplitMix64 of (seed, index)."""
+def noise_keys(seed: int, count: int, start: int = 0) -> np.ndarray:
+    """The keys of streams ``start .. start + count - 1`` of ``seed`` (uint64): SplitMix64
+    of (seed, stream index); variant i of a batch uses stream ``sensor.stream + i``."""
     seed_hash = int(splitmix64(np.uint64(seed)))
     return np.array([int(splitmix64(np.uint64(seed_hash ^ int(splitmix64(np.uint64(i))))))
-                     for i in range(count)], dtype=np.uint64)
+                     for i in range(start, start + count)], dtype=np.uint64)
 
 
 def measure(model, x, measured, k, key, noise_std, quantization, bias, delay, ring, meas):

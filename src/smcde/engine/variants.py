@@ -9,7 +9,7 @@ their metrics. Both the local runner and the Dask runner call :func:`run_chunk`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,14 +20,15 @@ from ..model.plant import authority
 from ..model.problem import Problem
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.threads import current_kernel_threads
+from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
 from ..scenario.rules import RULES, follows_u_max, suggest_then
-from .inputs import VECTOR_KEYS, shared_inputs, variant_inputs
+from .inputs import CHANNEL_KEYS, VECTOR_KEYS, shared_inputs, variant_inputs
 from .kernel import ACCUMULATORS, Shared, Variants, run_batch
 from .metrics import summarize
 from .parameters import check_parameter_columns, parameter_keys
 
 __all__ = ["VARIABLE_KEYS", "BATCH_METRICS", "PreparedBatch", "prepare_batch", "run_chunk",
-           "batch_keys",
+           "batch_keys", "check_observer_keys",
            "rows_of", "chunk_name", "load_chunk"]
 
 #: Keys a batch can vary; vector keys take (B, n) arrays.
@@ -35,7 +36,8 @@ VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "c
                  "controller.k", "controller.c", "controller.m", "controller.boundary_layer",
                  "plant.disturbance_scale", "plant.x0", "controller.k1", "controller.k2",
                  "controller.antiwindup_gain", "controller.deadzone", "controller.aux_gain",
-                 "controller.aux_threshold")
+                 "controller.aux_threshold", *(f"controller.{g}" for g in OBSERVER_GAINS),
+                 *CHANNEL_KEYS)
 
 def batch_keys(problem: Problem) -> tuple[str, ...]:
     """Every key a batch of ``problem`` can vary: :data:`VARIABLE_KEYS` and its model
@@ -82,13 +84,20 @@ class PreparedBatch:
         return len(self.variants.b)
 
 
-def _column(key: str, values: ArrayLike, size: int | None, n: int) -> np.ndarray:
+def _column(key: str, values: ArrayLike, size: int | None, n: int, m: int) -> np.ndarray:
     try:
         arr = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
         raise ScenarioError(f"variants[{key!r}]: expected numbers, got {values!r:.60}") from None
+    if key in CHANNEL_KEYS:  # one number for every channel, or one per channel
+        if arr.ndim == 1:
+            arr = np.repeat(arr[:, None], m, axis=1)
+        elif arr.ndim != 2 or arr.shape[1] != m:
+            raise ScenarioError(f"variants[{key!r}]: shape {arr.shape}, expected (B,) or "
+                                f"(B, {m}) (one value per measured channel)")
     vector = key in VECTOR_KEYS
-    if arr.ndim != (2 if vector else 1) or (vector and arr.shape[1] != n):
+    if key not in CHANNEL_KEYS and (arr.ndim != (2 if vector else 1) or
+                                    (vector and arr.shape[1] != n)):
         shape = f"(B, {n})" if vector else "(B,)"
         raise ScenarioError(f"variants[{key!r}]: shape {arr.shape}, expected {shape}")
     if size is not None and arr.shape[0] != size:
@@ -127,9 +136,11 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
         if key not in known:
             raise ScenarioError(f"variants[{key!r}]: not a batch key"
                                 + suggest_then(key, known, "batch keys: " + ", ".join(known)))
-        cols[key] = _column(key, values, size, problem.order)
+        cols[key] = _column(key, values, size, problem.order,
+                            len(problem.scenario.sensor.measured))
         size = len(cols[key])
     check_parameter_columns(problem, cols)
+    check_observer_keys(problem, cols)
     plant = problem.plant
     derived = {}
     if "plant.u_max" in cols and "plant.u_min" not in cols and \
@@ -137,8 +148,29 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
         derived["plant.u_min"] = -cols["plant.u_max"]  # a symmetric actuator stays symmetric
     # u_min < 0 < u_max holds row by row (RULES), so the limits cannot cross
     inputs = variant_inputs(problem, {**cols, **derived}, size)
-    return PreparedBatch(problem=problem, shared=shared_inputs(problem), variants=inputs,
+    shared = shared_inputs(problem)
+    if shared.sensor_model is None and any(np.any(cols[k] != 0) for k in CHANNEL_KEYS
+                                           if k in cols):
+        shared = shared._replace(sensor_model=True)  # the nominal sensor is exact, these not
+    return PreparedBatch(problem=problem, shared=shared, variants=inputs,
                          disturbance_bound=problem.disturbance_bound, derived=derived)
+
+
+def check_observer_keys(problem: Problem, keys: Iterable[str], where: str = "variants"
+                        ) -> None:
+    """Refuse an observer gain among ``keys`` that the problem's observer does not use
+    (varying it would change nothing); ``where`` names the keys' place in the message."""
+    kind = problem.observer.kind
+    keys = set(keys)
+    for name in OBSERVER_GAINS:
+        user = OBSERVER_OF_GAIN[name]
+        if f"controller.{name}" in keys and Observer.of(kind) != user:
+            place = f"variants['controller.{name}']" if where == "variants" \
+                else f"{where}.{name}"
+            raise ScenarioError(f"{place}: the controller's observer is "
+                                f"{kind!r}, which does not use {name} (a gain of "
+                                f"controller.observer = {user.key!r}); vary that observer's "
+                                "gains, or choose it")
 
 
 def run_chunk(shared: Shared, variants: Variants, disturbance_bound: float

@@ -13,11 +13,11 @@ controller) are both made by it.
 from __future__ import annotations
 
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Container
 
 import numpy as np
 
-from ..scenario.codes import GAIN_KEYS, Compensation, Law, Switching
+from ..scenario.codes import GAIN_KEYS, OBSERVER_GAINS, Compensation, Law, Switching
 from ..scenario.expressions import state_symbols
 from .auxiliary import discretize
 from .controller import (
@@ -28,7 +28,7 @@ from .controller import (
     scratch_size,
     state_size,
 )
-from .observer_inputs import observer_config, observer_row
+from .observer_inputs import observer_columns, observer_config
 from .problem import Problem
 from .program import compile_program, constant_value
 
@@ -80,6 +80,10 @@ def nominal_values(problem: Problem) -> dict[str, np.ndarray]:
         "plant.disturbance_scale": np.float64(1.0), "plant.x0": p.x0.astype(float),
         **{f"controller.{name}": np.float64(problem.controller.gains[name])
            for name in GAIN_KEYS},
+        **{f"controller.{name}": np.float64(problem.observer.gains[name])
+           for name in OBSERVER_GAINS},
+        **{f"sensor.{name}": np.array(getattr(problem.scenario.sensor, name), dtype=float)
+           for name in ("noise_std", "quantization", "bias")},
         **{f"plant.params.{name}": np.float64(p.values[name]) for name in p.parameters},
         **{f"controller.params.{name}": np.float64(problem.controller.params[name])
            for name in p.parameters},
@@ -88,7 +92,8 @@ def nominal_values(problem: Problem) -> dict[str, np.ndarray]:
 
 def controller_columns(problem: Problem, get: Callable[[str], np.ndarray],
                        discretized: tuple[np.ndarray, np.ndarray, np.ndarray],
-                       p_hat: np.ndarray) -> dict[str, np.ndarray]:
+                       p_hat: np.ndarray, given: Container[str] = ()
+                       ) -> dict[str, np.ndarray]:
     """The fields of :class:`ControllerRow`, each with a leading variant axis.
 
     Parameters
@@ -99,13 +104,16 @@ def controller_columns(problem: Problem, get: Callable[[str], np.ndarray],
         The Eq. 11 tables of ``get("controller.m")`` (:func:`~smcde.model.auxiliary.discretize`).
     p_hat : ndarray, shape (B, P)
         f-hat's parameter vectors.
+    given : container of str
+        The batch keys given as columns (an observer gain not given keeps its resolved
+        value, per channel where it has one).
     """
     rows, phi_m, gamma = discretized
     columns = {name: get(key) for name, key in _FIELD_KEYS.items()}
     columns.update(rows=rows, phi_m=phi_m, gamma=gamma, p_hat=p_hat)
-    size = len(p_hat)
-    for name, value in observer_row(problem).items():  # the nominal observer in every row
-        columns[name] = np.array(np.broadcast_to(value, (size, *np.shape(value))), order="C")
+    gains = {f"controller.{name}": get(f"controller.{name}") for name in OBSERVER_GAINS
+             if f"controller.{name}" in given}
+    columns.update(observer_columns(problem, gains, len(p_hat)))
     return {name: columns[name] for name in ControllerRow._fields}
 
 

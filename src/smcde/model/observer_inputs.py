@@ -5,10 +5,13 @@ fields of the observer (its code, the measured states, the model's RK4 steps, Le
 lambdas, f-hat's gradient as stack programs for the Kalman filter's Jacobian);
 :func:`observer_row` the :class:`~smcde.model.controller.ControllerRow` fields (the
 high-gain vector K, Levant's L, the Kalman filter's Q, R and initial covariance) from
-the resolved gains of :mod:`smcde.model.sensing`.
+the resolved gains of :mod:`smcde.model.sensing`, and :func:`observer_columns` the same
+for a batch, where each gain may vary per variant.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -19,7 +22,7 @@ from .program import CONST, compile_program
 from .sensing import LEVANT_LAMBDAS, high_gain_vector
 from .stiffness import state_gradient
 
-__all__ = ["observer_config", "observer_row", "OBSERVER_ROW_FIELDS"]
+__all__ = ["observer_config", "observer_row", "observer_columns", "OBSERVER_ROW_FIELDS"]
 
 #: the ControllerRow fields of the observer
 OBSERVER_ROW_FIELDS = ("obs_gain", "obs_lipschitz", "obs_q", "obs_r", "obs_p0")
@@ -73,3 +76,34 @@ def observer_row(problem: Problem) -> dict:
             "obs_q": np.float64((gains["observer_process_noise"] * ts) ** 2),
             "obs_r": np.ascontiguousarray(r, dtype=float),
             "obs_p0": np.ascontiguousarray(p0, dtype=float)}
+
+
+def observer_columns(problem: Problem, given: Mapping[str, np.ndarray], size: int) -> dict:
+    """The observer's ControllerRow fields for ``size`` variants (leading axis).
+
+    ``given`` maps ``controller.observer_*`` keys to their (size,) values; every other
+    gain keeps its resolved value. Each field follows from its gains by the rules of
+    :func:`observer_row`: K = :func:`~smcde.model.sensing.high_gain_vector` of epsilon,
+    Q = (process noise Ts)^2, R = the measurement noise squared on every channel (which
+    is also the initial variance of a measured state).
+    """
+    nominal = observer_row(problem)
+    out = {name: np.array(np.broadcast_to(value, (size, *np.shape(value))), order="C")
+           for name, value in nominal.items()}
+    n, ts = problem.order, problem.sample_time
+    if "controller.observer_epsilon" in given:
+        eps, inverse = np.unique(given["controller.observer_epsilon"], return_inverse=True)
+        vectors = np.array([high_gain_vector(n, ts, float(e)) for e in eps])
+        out["obs_gain"] = np.ascontiguousarray(vectors[inverse.reshape(-1)])
+    if "controller.observer_lipschitz" in given:
+        out["obs_lipschitz"] = np.array(given["controller.observer_lipschitz"], dtype=float)
+    if "controller.observer_process_noise" in given:
+        out["obs_q"] = np.square(np.asarray(given["controller.observer_process_noise"]) * ts)
+    if "controller.observer_measurement_noise" in given:
+        m = len(problem.scenario.sensor.measured)
+        r = np.repeat(np.square(np.asarray(given["controller.observer_measurement_noise"],
+                                           dtype=float))[:, None], m, axis=1)
+        out["obs_r"] = np.ascontiguousarray(r)
+        for c, i in enumerate(problem.scenario.sensor.measured):
+            out["obs_p0"][:, i - 1] = r[:, c]
+    return out

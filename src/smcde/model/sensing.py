@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..scenario.codes import OBSERVER_GAINS, Observer
+from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
 from ..scenario.spec import Scenario
 from .laws import gain_table
 
@@ -178,7 +178,4 @@ def observer_state_size(kind: str, n: int, m: int) -> int:
 
 def used_observer_gains(kind: str) -> tuple[str, ...]:
     """The ``controller.observer_*`` gains an observer uses."""
-    return {Observer.LEVANT.key: ("observer_lipschitz",),
-            Observer.HIGH_GAIN.key: ("observer_epsilon",),
-            Observer.EXTENDED_KALMAN.key: ("observer_process_noise",
-                                           "observer_measurement_noise")}.get(kind, ())
+    return tuple(name for name in OBSERVER_GAINS if OBSERVER_OF_GAIN[name].key == kind)

@@ -12,7 +12,8 @@ from __future__ import annotations
 from enum import IntEnum
 
 __all__ = ["Law", "Compensation", "Switching", "Observer", "OBSERVER_CHOICES", "GAIN_KEYS",
-           "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "allowed_compensations"]
+           "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "OBSERVER_OF_GAIN",
+           "allowed_compensations"]
 
 
 class _Keyed(IntEnum):
@@ -94,6 +95,11 @@ GAIN_KEYS = (*SUPER_TWISTING_GAINS, "deadzone", "aux_gain", "aux_threshold")
 #: the optional gains of the observers (``controller.<name>``; :mod:`smcde.model.sensing`)
 OBSERVER_GAINS = ("observer_epsilon", "observer_lipschitz", "observer_process_noise",
                   "observer_measurement_noise")
+#: the observer that uses each observer gain (a gain of another observer has no effect)
+OBSERVER_OF_GAIN = {"observer_epsilon": Observer.HIGH_GAIN,
+                    "observer_lipschitz": Observer.LEVANT,
+                    "observer_process_noise": Observer.EXTENDED_KALMAN,
+                    "observer_measurement_noise": Observer.EXTENDED_KALMAN}
 
 
 def allowed_compensations(law: Law) -> tuple[str, ...]:

@@ -94,8 +94,7 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
     c["observer"] = _choice(chk, "controller.observer", raw["observer"], OBSERVER_CHOICES) \
         if "observer" in raw else None
     for name in OBSERVER_GAINS:
-        c[name] = chk.number(f"controller.{name}", raw[name], lambda v: v > 0,
-                             "a number > 0") if name in raw else None
+        c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw else None
     if c["compensation"] == Compensation.BACK_CALCULATION.key and c["antiwindup_gain"] == 0:
         chk.bad("controller.antiwindup_gain", 0, "a positive number for compensation = "
                 "\"back-calculation\" (leave it out for the default 1 / sample_time)")

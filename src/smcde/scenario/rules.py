@@ -89,6 +89,14 @@ RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str, str]] = {
     "controller.c": (hurwitz_rows, "positive numbers with c_n = 1, Hurwitz",
                      "positive, c_n = 1 and Hurwitz"),
     "plant.x0": (_all_true, "finite numbers", "finite"),
+    **{f"controller.{name}": (lambda a: a > 0, "a number > 0", "positive")
+       for name in ("observer_epsilon", "observer_lipschitz", "observer_process_noise",
+                    "observer_measurement_noise")},
+    # channel keys take rows (B, m), one value per measured channel
+    "sensor.noise_std": (lambda a: np.all(a >= 0, axis=-1), "numbers >= 0", ">= 0"),
+    "sensor.quantization": (lambda a: np.all(a >= 0, axis=-1), "numbers >= 0 (0: none)",
+                            ">= 0"),
+    "sensor.bias": (_all_true, "finite numbers", "finite"),
 }
 
 

@@ -9,7 +9,9 @@ paper's assumption) and ``[actuator]`` an ideal actuator: u = sat(v) reaches the
     ``noise_std`` Gaussian noise, one number or one per measured channel [0];
     ``quantization`` the step of the measured value (e.g. 2 pi / counts), 0 for none [0];
     ``bias`` added to each channel [0]; ``delay`` whole samples [0]; ``seed`` of the
-    noise [1].
+    noise [1]; ``stream`` the noise stream of the seed the run uses: variant i of a
+    batch uses stream ``stream + i``, so the scenario of variant i
+    (``BatchResult.scenario_of``) sets ``stream`` to re-run its very noise [0].
 ``[actuator]``
     ``time_constant`` of a first-order lag, seconds, 0 for none [0]; ``rate_limit``
     slew bound on the actuator's output, units per second [none]; ``dead_zone`` half
@@ -25,7 +27,7 @@ from .checker import Checker
 
 __all__ = ["SENSOR_KEYS", "ACTUATOR_KEYS", "sensor_section", "actuator_section", "MAX_DELAY"]
 
-SENSOR_KEYS = ("measured", "noise_std", "quantization", "bias", "delay", "seed")
+SENSOR_KEYS = ("measured", "noise_std", "quantization", "bias", "delay", "seed", "stream")
 ACTUATOR_KEYS = ("time_constant", "rate_limit", "dead_zone")
 #: Largest sensor delay in samples.
 MAX_DELAY = 10_000
@@ -72,6 +74,7 @@ def sensor_section(chk: Checker, raw: dict[str, Any], present: bool, n: int | No
         out[key] = _per_channel(chk, f"sensor.{key}", raw.get(key, 0.0), m, nonnegative)
     out["delay"] = chk.integer("sensor.delay", raw.get("delay", 0), 0, MAX_DELAY)
     out["seed"] = chk.integer("sensor.seed", raw.get("seed", 1), 0, 2**63 - 1)
+    out["stream"] = chk.integer("sensor.stream", raw.get("stream", 0), 0, 2**62)
     return out
 
 

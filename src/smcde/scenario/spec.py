@@ -110,6 +110,7 @@ class SensorSpec:
     bias: tuple[float, ...]
     delay: int = 0
     seed: int = 1
+    stream: int = 0
     present: bool = False
 
     @property

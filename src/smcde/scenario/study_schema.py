@@ -8,7 +8,7 @@ from typing import Any
 
 from ..errors import ExpressionError, Finding
 from .checker import Checker
-from .codes import SUPER_TWISTING_GAINS
+from .codes import OBSERVER_GAINS, SUPER_TWISTING_GAINS
 from .expressions import parse_expression
 from .rules import suggest_then
 
@@ -23,7 +23,7 @@ ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "sa
 TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
              "plants", "bounds", "vary")
 #: gains ``smcde tune`` may vary (``c`` and ``m`` per component, the others one number)
-TUNABLE = ("c", "eta", "k", "m", "boundary_layer", *SUPER_TWISTING_GAINS)
+TUNABLE = ("c", "eta", "k", "m", "boundary_layer", *SUPER_TWISTING_GAINS, *OBSERVER_GAINS)
 SCALAR_TUNABLE = tuple(name for name in TUNABLE if name not in ("c", "m"))
 
 
@@ -107,7 +107,7 @@ def _bound_pair(chk: Checker, key: str, name: str, value: Any) -> tuple[float, f
         return None
     if not pair[0] < pair[1]:
         chk.bad(key, value, "lower < upper")
-    elif name in ("c", "m", "boundary_layer") and pair[0] <= 0:
+    elif name in ("c", "m", "boundary_layer", *OBSERVER_GAINS) and pair[0] <= 0:
         chk.bad(key, value, "a positive lower bound")
     elif pair[0] < 0:
         chk.bad(key, value, "a lower bound >= 0")

@@ -8,9 +8,12 @@ Cost of a gain vector theta (``[tune]`` weights):
 over the nominal plant, or over ``tune.plants`` plants sampled from ``[tune.vary]``
 (for robustness). A diverged run costs +inf. The tunable gains are
 ``c`` (c_1..c_{n-1}; c_n = 1 stays), ``eta``, ``k``, ``m`` (every m_i) and
-``boundary_layer``, and for ``law = "super-twisting"`` ``k1``, ``k2`` and
-``antiwindup_gain``, each inside ``[tune.bounds]``. DE is the same SciPy
-DE/rand/1/bin runner as the estimation, with ``[tune]``'s F, CR, NP, G and seed.
+``boundary_layer``, for ``law = "super-twisting"`` ``k1``, ``k2`` and
+``antiwindup_gain``, and the gain of the controller's observer (``observer_epsilon``
+of ``high-gain``, ``observer_lipschitz`` of ``levant``, ``observer_process_noise`` and
+``observer_measurement_noise`` of ``extended-kalman``), each inside ``[tune.bounds]``.
+DE is the same SciPy DE/rand/1/bin runner as the estimation, with ``[tune]``'s F, CR,
+NP, G and seed.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..engine.batch import run_variants
+from ..engine.variants import check_observer_keys
 from ..errors import ResumeError, ScenarioError
 from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
 from ..estimation.pipeline import resolve
@@ -170,6 +174,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         hold_folder(Path(checkpoint_dir).parent)
     # estimate once, not per generation, and keep the estimated f parameters too
     nominal = resolve(scenario)
+    check_observer_keys(nominal, (f"controller.{name}" for name in names), "tune.bounds")
     plants: dict[str, np.ndarray] = {}
     if spec.plants:
         dists = [parse_vary(f"{k}={v}", source="tune.vary", scenario=scenario)
