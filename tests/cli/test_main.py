@@ -43,6 +43,9 @@ def test_simulate_writes_every_output(tmp_path, capsys):
     # reach mu in these 2 s)
     assert "rms |y - y_d|" in printed and "feasibility: NOT GUARANTEED" in printed
     for name in ["trajectory.csv", "metrics.json", "scenario.toml", *FIGURES]:
+        if name == "sensing.png":  # a run with a [sensor] only
+            assert not (out / name).exists()
+            continue
         assert (out / name).stat().st_size > 0, name
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["feasibility"]["feasible"] is False

@@ -40,9 +40,11 @@ def drawn(monkeypatch):
 
 
 @pytest.mark.parametrize(("make", "expected", "views"), [
-    (_first_order, [name for name in FIGURES if name != "fig6_speed.png"], 1),
-    (lambda: short("third-order", 0.2), list(FIGURES), 2),
-], ids=["n=1-no-fig6", "n=3-all"])
+    (_first_order, [name for name in FIGURES if name not in ("fig6_speed.png", "sensing.png")],
+     1),
+    (lambda: short("third-order", 0.2), [name for name in FIGURES if name != "sensing.png"],
+     2),
+], ids=["n=1-no-fig6", "n=3-no-sensor"])
 def test_write_figures_writes_the_figures_of_its_order(tmp_path, drawn, make, expected, views):
     result = smcde.simulate(make())
     written = write_figures(result, tmp_path)
@@ -58,7 +60,7 @@ def test_write_figures_writes_the_figures_of_its_order(tmp_path, drawn, make, ex
 
 def test_figures_lists_what_each_file_shows():
     assert set(FIGURES) == {"fig4_control.png", "fig5_output.png", "fig6_speed.png",
-                            "fig7_3d.png", "tracking_error.png"}
+                            "fig7_3d.png", "tracking_error.png", "sensing.png"}
     assert "n >= 2" in FIGURES["fig6_speed.png"]
 
 
@@ -67,3 +69,19 @@ def test_a_dollar_in_the_name_is_drawn_as_written():
 
     assert plain("$\\frac{$") == "\\$\\frac{\\$"
     assert plain("motor") == "motor"
+
+
+def test_a_run_with_a_sensor_draws_the_measurement_and_the_estimate(tmp_path, drawn):
+    result = smcde.simulate(short("liu-motor", 0.3, sensor__measured="y",
+                                  sensor__noise_std=1e-3))
+    written = [p.name for p in write_figures(result, tmp_path)]
+    assert written[-1] == "sensing.png" and len(written) == len(FIGURES)
+    axes = drawn["sensing.png"].axes
+    assert len(axes) == 3  # x_1, x_2, the estimation error
+    x1 = {line.get_label(): line for line in axes[0].lines}
+    assert set(x1) == {"x_1 (true)", "measured (channel 1)", "x_hat_1 (extended-kalman)"}
+    assert list(x1["measured (channel 1)"].get_ydata()) == list(result.measurement[:, 0])
+    assert len(axes[1].lines) == 2  # x_2 is not measured: true and estimate
+    error = axes[2].lines[1].get_ydata()
+    expected = abs(result.x_hat[:, 1] - result.x[:, 1])
+    assert max(abs(error - expected.clip(min=plots.error_floor(result)))) == 0.0

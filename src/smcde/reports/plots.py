@@ -24,6 +24,9 @@ FIGURES = {
     "fig6_speed.png": "Figure 6: x_2 against y_d' (n >= 2)",
     "fig7_3d.png": "Figure 7: 3-D views (t, u, y) and (t, u, x_2)",
     "tracking_error.png": "|y - y_d| on a log scale, with mu",
+    "sensing.png": "with a [sensor]: each state (up to 3), true, measured and the "
+                   "observer's estimate, and the estimation error |x_hat_i - x_i| on a "
+                   "log scale",
 }
 
 
@@ -197,10 +200,43 @@ def figure_error(result: SimulationResult) -> Figure:
     return fig
 
 
+def figure_sensing(result: SimulationResult) -> Figure:
+    """The true states, the measurement and the estimate the law used; the estimation
+    error on a log scale (a run with a ``[sensor]``)."""
+    names, sensor = result.scenario.names, result.scenario.sensor
+    shown = min(result.x.shape[1], 3)
+    fig = new_figure(shown + 1, 2.4)
+    axes = fig.subplots(shown + 1, 1, sharex=True)
+    observer = result.problem.observer.kind
+    for i in range(shown):
+        ax = axes[i]
+        ax.plot(result.t, result.x[:, i], "C0", lw=0.9, label=f"x_{i + 1} (true)")
+        if i + 1 in sensor.measured:
+            c = sensor.measured.index(i + 1)
+            ax.plot(result.t, result.measurement[:, c], "C7", lw=0.5, alpha=0.7,
+                    label=f"measured (channel {c + 1})")
+        ax.plot(result.t, result.x_hat[:, i], "C1", lw=0.7, ls="--",
+                label=f"x_hat_{i + 1} ({observer})")
+        ax.set_ylabel(names.state(i))
+        _legend_outside(ax)
+    floor = error_floor(result)
+    ax = axes[shown]
+    for i in range(shown):
+        ax.semilogy(result.t, np.maximum(np.abs(result.x_hat[:, i] - result.x[:, i]), floor),
+                    lw=0.6, label=f"|x_hat_{i + 1} - x_{i + 1}|")
+    ax.set_ylim(bottom=floor)
+    ax.set_xlabel(names.time_label)
+    ax.set_ylabel("estimation error")
+    _legend_outside(ax)
+    axes[0].set_title(f"measurement and estimate ({observer}), {_title(result)}")
+    return fig
+
+
 def write_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
     """Write the figures of :data:`FIGURES` into ``out_dir``; returns their paths.
 
-    Figure 6 is skipped for n = 1 (there is no x_2).
+    Figure 6 is skipped for n = 1 (there is no x_2), ``sensing.png`` without a
+    ``[sensor]``.
     """
     out = Path(out_dir)
     makers = {
@@ -209,5 +245,6 @@ def write_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
         "fig6_speed.png": (lambda r: figure_state(r, 1)) if result.x.shape[1] > 1 else None,
         "fig7_3d.png": figure_3d,
         "tracking_error.png": figure_error,
+        "sensing.png": figure_sensing if result.measurement is not None else None,
     }
     return [save_figure(make(result), out / name) for name, make in makers.items() if make]
