@@ -45,6 +45,7 @@ import numpy as np
 from .controller_inputs import first_sample
 from .feasibility_bounds import quasi_sliding_band, surface_filter
 from .feasibility_law import ControllerDemand, compiled, finite_max, on_grid, predicted_transients
+from .feasibility_sensing import sensing_fields
 from .feasibility_st import super_twisting_fields
 from .feasibility_text import FEASIBLE, INFEASIBLE, NOT_GUARANTEED, SUFFICIENT, verdict_text
 from .problem import Problem
@@ -121,6 +122,17 @@ class FeasibilityReport:
         |s| bound of the sampled law and ||1/c(p)||_1 times it.
     sample_time_fits : bool
         Condition 6: band_error_bound <= mu.
+    sensing_exact, sensing_observer, measurement_noise : bool, str, tuple of float
+        The law sees the exact state (no ``[sensor]``, or an exact full-state one); the
+        observer; sqrt(noise_std^2 + quantization^2 / 12) per measured channel.
+    sensing_s_error, sensing_s_error_bounded, sensed_band_error_bound : float or None, bool
+        The bound on |sum c_i (x_hat_i - x_i)| from the sensor alone (None: not predicted, for a
+        model-based observer or a delay), whether it always holds (no Gaussian part,
+        which is counted at 3 sigma), and ||1/c(p)||_1 (band + that)
+        (:mod:`smcde.model.feasibility_sensing`).
+    sensing_fits : bool
+        Condition 7: the exact state, or a bound that always holds with
+        sensed_band_error_bound <= mu.
     classification : str
         ``"FEASIBLE"``, ``"NOT GUARANTEED"`` or ``"INFEASIBLE"``.
     feasible : bool
@@ -178,6 +190,13 @@ class FeasibilityReport:
     transient_saturation_side: str | None = None
     super_twisting_rate_bound: float = math.nan
     super_twisting_gain_condition: bool = False
+    sensing_exact: bool = True
+    sensing_observer: str = "none"
+    measurement_noise: tuple[float, ...] = ()
+    sensing_s_error: float | None = 0.0
+    sensing_s_error_bounded: bool = True
+    sensed_band_error_bound: float | None = None
+    sensing_fits: bool = True
 
     def to_dict(self) -> dict:
         """JSON-ready mapping (the ``feasibility`` entry of ``metrics.json``)."""
@@ -316,6 +335,10 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         classification="",
         transient_saturation_side=side if saturates else None,
     )
+    r.update(sensing_fields(problem, float(filt.l1[0]), float(s_band)))
+    r["sensing_fits"] = bool(r["sensing_exact"] or (
+        r["sensing_s_error_bounded"] and r["sensed_band_error_bound"] is not None
+        and r["sensed_band_error_bound"] <= mu))
     if ctrl.law == "super-twisting":  # its own conditions (model/feasibility_st.py)
         r.update(super_twisting_fields(problem, ff_m, delta, s0, v0,
                                        exact_model=f_mismatch == 0 and b_term == 0))

@@ -22,7 +22,8 @@ FEASIBLE, NOT_GUARANTEED, INFEASIBLE = "FEASIBLE", "NOT GUARANTEED", "INFEASIBLE
 #: The report's fields that are sufficient conditions of the implemented law (with f
 #: finite on the reference and d(t) within D).
 SUFFICIENT = ("sign_matches", "eta_covers_uncertainty", "switching_fits",
-              "saturation_recovery_guaranteed", "reaching_fits", "sample_time_fits")
+              "saturation_recovery_guaranteed", "reaching_fits", "sample_time_fits",
+              "sensing_fits")
 
 
 def _range(lo: float, hi: float) -> str:
@@ -167,6 +168,28 @@ def _unbounded(r: dict, ctrl, sample_time: float) -> str:
             "|e| can hold.")
 
 
+def _sensing(r: dict, problem, mu: float) -> tuple[bool, str]:
+    """The sentence on the measurement (model/feasibility_sensing.py)."""
+    kind, sensor = r["sensing_observer"], problem.scenario.sensor
+    noise = ", ".join(f"{v:.3g}" for v in r["measurement_noise"])
+    what = (f"With [sensor] (measured states {list(sensor.measured)}, sqrt(sigma^2 + q^2/12) "
+            f"= {noise}) the law acts on x_hat of observer {kind!r}, not on x")
+    if r["sensing_s_error"] is None:
+        why = f"a delay of {sensor.delay} samples" if sensor.delay else \
+            "an estimation error of a model-based observer"
+        return False, (f"{what}; this report does not bound {why}, so the conditions above "
+                       "hold for the exact state only (a run measures the estimation error: "
+                       "metrics.json, sensing).")
+    part = "" if r["sensing_s_error_bounded"] else \
+        " (the noise at 3 standard deviations: 99.7 % of the samples, not a bound)"
+    relation = "<=" if r["sensed_band_error_bound"] <= mu else ">"
+    return r["sensing_fits"], (
+        f"{what}: from the sensor alone |sum c_i (x_hat_i - x_i)| <= "
+        f"{r['sensing_s_error']:.4g}"
+        f"{part}, so |e| <= ||1/c(p)||_1 (band + that) = {r['sensed_band_error_bound']:.4g} "
+        f"{relation} mu = {mu:g}.")
+
+
 def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> str:
     """The classification, then one sentence per finding (failing first)."""
     plant, ctrl = problem.plant, problem.scenario.controller
@@ -191,6 +214,9 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
     if not r["sign_matches"]:
         fail.append(f"b_hat = {b_hat:g} has the opposite sign of b = {plant.b:g}: the law "
                     "pushes the error the wrong way.")
+    if not r["sensing_exact"]:
+        ok, sentence = _sensing(r, problem, mu)
+        (hold if ok else fail).append(sentence)
     if r.get("law") == "super-twisting":
         bad, good = super_twisting_sentences(r, problem, limits)
         return _assemble(r, plant, limits, fail + bad, hold + good, info, undefined_t)
