@@ -176,3 +176,49 @@ def test_the_models_unpack_as_controller_plant_closed_loop():
         {"simulation.t_final": 0.01}))
     controller, plant, loop = models
     assert (controller, plant, loop) == (models.controller, models.plant, models.closed_loop)
+
+
+SENSED = [("extended-kalman", {"noise_std": 2e-3, "quantization": 1e-3, "delay": 2}),
+          ("finite-difference", {"quantization": 2 * np.pi / 2048}),
+          ("high-gain", {"noise_std": 1e-3, "bias": 0.01}),
+          ("levant", {"noise_std": 5e-4})]
+
+
+@pytest.mark.parametrize(("observer", "sensor"), SENSED, ids=[o for o, _ in SENSED])
+def test_with_a_sensor_the_closed_loop_is_simulate_bit_for_bit(observer, sensor):
+    sc = _short("liu-motor", 0.3, **{"sensor.measured": "y", "controller.observer": observer,
+                                     "controller.switching": "tanh",
+                                     **{f"sensor.{k}": v for k, v in sensor.items()}})
+    r = smcde.simulate(sc)
+    m = to_control(r.problem)
+    out = control.input_output_response(m.closed_loop, T=m.problem.t, X0=m.x0)
+    y = np.asarray(out.outputs)
+    np.testing.assert_array_equal(y[:2].T, r.x)
+    np.testing.assert_array_equal(y[2], r.u)
+    # the sensor alone, fed the true states, delivers what simulate measured
+    meas = control.input_output_response(m.sensor, T=r.t, U=r.x.T,
+                                         X0=np.zeros(m.sensor.nstates)).outputs
+    np.testing.assert_array_equal(np.asarray(meas).reshape(-1), r.measurement[:, 0])
+
+
+def test_with_a_sensor_the_systems_have_the_documented_names():
+    m = to_control(_short("third-order", 0.01, **{"sensor.measured": [1, 2],
+                                                  "sensor.delay": 1,
+                                                  "controller.observer": "high-gain"}))
+    assert m.measurement_names == ("meas_1", "meas_2")
+    assert m.sensor.input_labels == ["x_1", "x_2", "x_3"]
+    assert m.sensor.output_labels == ["meas_1", "meas_2"]
+    assert m.sensor.state_labels == ["delay_0_1", "delay_0_2", "delay_1_1", "delay_1_2"]
+    assert m.controller.input_labels == ["meas_1", "meas_2"]
+    assert m.controller.state_labels == ["lambda_1", "lambda_2", "lambda_3", "w", "xi",
+                                         "u_prev", "samples", "observer_1", "observer_2",
+                                         "observer_3"]
+    assert m.x0.shape == (3 + 4 + 10,) and not m.x0[3:].any()
+    assert to_control(_short("third-order", 0.01)).sensor is None
+
+
+def test_a_non_ideal_actuator_is_refused_with_what_runs_it():
+    sc = _short("liu-motor", 0.01, **{"actuator.time_constant": 0.01})
+    with pytest.raises(smcde.ScenarioError, match=r"actuator: to_control's plant has the ideal "
+                                                  r"actuator .*time_constant 0.01"):
+        to_control(sc)

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-__all__ = ["gaussian", "noise_keys", "measure", "splitmix64"]
+__all__ = ["gaussian", "noise_keys", "measure", "sensor_sample", "splitmix64"]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -81,14 +81,18 @@ def _measure(model, x, measured, k, key, noise_std, quantization, bias, delay, r
 
     def modelled(model, x, measured, k, key, noise_std, quantization, bias, delay, ring,
                  meas):
-        _sensor_model(model, x, measured, k, key, noise_std, quantization, bias, delay,
+        sensor_sample(model, x, measured, k, key, noise_std, quantization, bias, delay,
                       ring, meas)
     return modelled
 
 
 @njit(cache=True)
-def _sensor_model(model, x, measured, k, key, noise_std, quantization, bias, delay, ring,
+def sensor_sample(model, x, measured, k, key, noise_std, quantization, bias, delay, ring,
                   meas):
+    """Sample k of the sensor model (the module docstring): writes x's measured values
+    into ``ring`` and the delivered ones into ``meas`` (the loop's ``measure`` with a
+    sensor model, and python-control's sensor system, :mod:`smcde.export.control_sensor`).
+    """
     m = measured.shape[0]
     slot = k % (delay + 1)
     for c in range(m):

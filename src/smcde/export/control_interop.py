@@ -26,8 +26,11 @@ from ..engine.inputs import shared_inputs
 from ..engine.integrate import rk4_hold
 from ..errors import DependencyError, ScenarioError
 from ..estimation.pipeline import resolve
+from ..model.controller import state_size
+from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
 from ..scenario.spec import Scenario
+from .control_sensor import measurement_names, sensor_system
 from .stepping import DiscreteController
 
 __all__ = ["ControlModels", "to_control", "plant_from_control"]
@@ -57,21 +60,30 @@ class ControlModels:
     Attributes
     ----------
     controller : control.NonlinearIOSystem
-        Discrete time (dt = Ts): inputs ``x_names``, output ``u_name``, states
-        ``controller_states`` (lambda_1..lambda_n, w, xi; zero at t = 0).
+        Discrete time (dt = Ts): inputs ``x_names`` (with a ``[sensor]``:
+        ``measurement_names``), output ``u_name``, states ``controller_states``
+        (lambda_1..lambda_n, w, xi, and with an observer u_prev, samples and its own
+        states ``observer_1..``; zero at t = 0).
     plant : control.NonlinearIOSystem
         Eq. 1 sampled with zero-order hold at Ts: input ``u_name``, states and outputs
         ``x_names``.
     closed_loop : control.InterconnectedSystem
-        ``[plant, controller]`` connected by signal name; no input, outputs
-        ``(*x_names, u_name)``; its state is the plant's then the controller's.
-    x0 : ndarray, shape (2 n + 2,)
-        The closed loop's initial state: ``plant.x0`` and zero controller states.
+        ``[plant, controller]`` (with a ``[sensor]`` ``[plant, sensor, controller]``)
+        connected by signal name; no input, outputs ``(*x_names, u_name)``; its state is
+        the plant's, then the sensor's, then the controller's.
+    x0 : ndarray
+        The closed loop's initial state: ``plant.x0`` and zeros.
     problem : Problem
         The resolved problem the systems were built from (``problem.t`` is the grid
         on which the closed loop reproduces ``smcde.simulate``).
     x_names, u_name, controller_states
         The signal and state names used.
+    sensor : control.NonlinearIOSystem or None
+        With a ``[sensor]``: from ``x_names`` to ``measurement_names`` (``meas_1..``),
+        the run's noise, quantisation, bias and delay
+        (:mod:`smcde.export.control_sensor`); None without one.
+    measurement_names : tuple of str
+        The controller's inputs with a ``[sensor]``; empty without one.
     """
 
     controller: Any
@@ -82,6 +94,8 @@ class ControlModels:
     x_names: tuple[str, ...]
     u_name: str
     controller_states: tuple[str, ...]
+    sensor: Any = None
+    measurement_names: tuple[str, ...] = ()
 
     def __iter__(self):
         """``controller, plant, closed_loop = smcde.to_control(...)`` also works."""
@@ -207,23 +221,35 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
     """
     control = _import_control()
     problem = resolve(scenario_or_problem)
-    if problem.scenario.sensor.present:
-        raise ScenarioError("sensor: to_control builds the full-state controller only for now "
-                            "(inputs x_1..x_n); this scenario measures states "
-                            f"{list(problem.scenario.sensor.measured)} through observer "
-                            f"{problem.observer.kind!r}: use smcde.DiscreteController, which "
-                            "runs it")
+    act = problem.scenario.actuator
+    if act.time_constant or act.dead_zone or act.rate_limit != float("inf"):
+        raise ScenarioError("actuator: to_control's plant has the ideal actuator (u reaches "
+                            "Eq. 1 as it is); this scenario's [actuator] (time_constant "
+                            f"{act.time_constant:g}, rate_limit {act.rate_limit:g}, dead_zone "
+                            f"{act.dead_zone:g}) runs in smcde.simulate only")
     n = problem.order
     names = tuple(f"x_{i}" for i in range(1, n + 1))
     states = (*(f"lambda_{i}" for i in range(1, n + 1)), "w", "xi")
-    controller = _controller_system(control, problem, names, states)
+    measurements, sensor = (), None
+    if problem.scenario.sensor.present:
+        measurements = measurement_names(problem)
+        sensor = sensor_system(control, problem, names)
+        size = state_size(n, controller_config(problem).observer, len(measurements))
+        if size > n + 2:
+            states = (*states, "u_prev", "samples",
+                      *(f"observer_{j}" for j in range(1, size - n - 3)))
+    controller = _controller_system(control, problem, measurements or names, states)
     plant = _plant_system(control, problem, names)
-    closed = control.interconnect([plant, controller], inplist=[], outlist=[*names, "u"],
+    systems = [plant, controller] if sensor is None else [plant, sensor, controller]
+    closed = control.interconnect(systems, inplist=[], outlist=[*names, "u"],
                                   outputs=[*names, "u"], name="smcde_closed_loop")
-    x0 = np.concatenate([np.asarray(problem.plant.x0, dtype=float), np.zeros(n + 2)])
+    x0 = np.concatenate([np.asarray(problem.plant.x0, dtype=float),
+                         np.zeros(0 if sensor is None else sensor.nstates),
+                         np.zeros(len(states))])
     return ControlModels(controller=controller, plant=plant, closed_loop=closed, x0=x0,
                          problem=problem, x_names=names, u_name="u",
-                         controller_states=states)
+                         controller_states=states, sensor=sensor,
+                         measurement_names=measurements)
 
 
 def _coefficients(control, sys) -> tuple[np.ndarray, np.ndarray, bool]:
