@@ -30,7 +30,7 @@ from ..model.controller import state_size
 from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
 from ..scenario.spec import Scenario
-from .control_sensor import measurement_names, sensor_system
+from .control_sensor import measurement_names, sample_index, sensor_system
 from .stepping import DiscreteController
 
 __all__ = ["ControlModels", "to_control", "plant_from_control"]
@@ -102,15 +102,6 @@ class ControlModels:
         return iter((self.controller, self.plant, self.closed_loop))
 
 
-def _sample_index(t: float, ts: float, system: str) -> int:
-    k = round(float(t) / ts)
-    if k < 0 or abs(float(t) - k * ts) > 1e-6 * ts:
-        raise ScenarioError(f"{system}: t = {float(t)!r} is not a sample time t_k = k Ts "
-                            f"(Ts = {ts:g} s, k >= 0); simulate on a grid of multiples "
-                            "of Ts starting at 0, such as ControlModels.problem.t")
-    return k
-
-
 def _controller_system(control, problem: Problem, names: tuple[str, ...],
                        states: tuple[str, ...]):
     stepper = DiscreteController(problem)
@@ -121,7 +112,7 @@ def _controller_system(control, problem: Problem, names: tuple[str, ...],
         # interconnect calls the output several times per sample (its first pass with
         # the inputs it starts from, zeros) and the update once more: evaluate each
         # distinct (k, x, states) once
-        k = _sample_index(t, ts, "smcde controller")
+        k = sample_index(t, ts, "smcde controller")
         x = np.asarray(x, dtype=float)
         z = np.asarray(z, dtype=float)
         key = (k, x.tobytes(), z.tobytes())
@@ -169,7 +160,7 @@ def _plant_system(control, problem: Problem, names: tuple[str, ...]):
         return beyond[block], width * first
 
     def update(t, x, u, params):
-        k = _sample_index(t, ts, "smcde plant")
+        k = sample_index(t, ts, "smcde plant")
         table, base = d_table(k)
         state = np.array(x, dtype=float)
         rk4_hold(state, b * float(np.asarray(u).reshape(-1)[0]), table, base, 1.0,

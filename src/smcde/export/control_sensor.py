@@ -18,7 +18,7 @@ from ..engine.sensor import noise_keys, sensor_sample
 from ..errors import ScenarioError
 from ..model.problem import Problem
 
-__all__ = ["sensor_system", "measurement_names"]
+__all__ = ["sensor_system", "measurement_names", "sample_index"]
 
 
 def measurement_names(problem: Problem) -> tuple[str, ...]:
@@ -26,10 +26,11 @@ def measurement_names(problem: Problem) -> tuple[str, ...]:
     return tuple(f"meas_{c + 1}" for c in range(len(problem.scenario.sensor.measured)))
 
 
-def _sample_index(t: float, ts: float) -> int:
+def sample_index(t: float, ts: float, system: str) -> int:
+    """k of t = k Ts; a time off the sample grid is an error naming ``system``."""
     k = round(float(t) / ts)
     if k < 0 or abs(float(t) - k * ts) > 1e-6 * ts:
-        raise ScenarioError(f"smcde sensor: t = {float(t)!r} is not a sample time t_k = k Ts "
+        raise ScenarioError(f"{system}: t = {float(t)!r} is not a sample time t_k = k Ts "
                             f"(Ts = {ts:g} s, k >= 0); simulate on a grid of multiples of Ts "
                             "starting at 0, such as ControlModels.problem.t")
     return k
@@ -47,7 +48,7 @@ def sensor_system(control, problem: Problem, x_names: tuple[str, ...]):
 
     def sample(t, ring, x):
         # the output and the update of one sample both need it: computed once per input
-        k = _sample_index(t, ts)
+        k = sample_index(t, ts, "smcde sensor")
         ring = np.array(ring, dtype=float)
         x = np.ascontiguousarray(x, dtype=float)
         cache = (k, ring.tobytes(), x.tobytes())
