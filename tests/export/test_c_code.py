@@ -80,7 +80,9 @@ def _state_type(n):
     class State(ctypes.Structure):  # struct smcde_state of the header: plain doubles
         _fields_ = [("lambda_", ctypes.c_double * n), ("w", ctypes.c_double),
                     ("xi", ctypes.c_double), ("k", ctypes.c_double),
-                    *[(f"last_{k}", ctypes.c_double) for k in ("u", "v", "s", "e", "delta_u")]]
+                    *[(f"last_{k}", ctypes.c_double) for k in ("u", "v", "s", "e", "delta_u")],
+                    ("good", ctypes.c_double * n), ("good_u", ctypes.c_double),
+                    ("faults", ctypes.c_double)]
     return State
 
 

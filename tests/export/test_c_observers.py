@@ -43,10 +43,12 @@ def _scenario(name, sensor, observer):
     return sc.with_values(values)
 
 
-def _state_type(n, observer_size):
+def _state_type(n, observer_size, m):
     fields = [("lambda_", ctypes.c_double * n), ("w", ctypes.c_double),
               ("xi", ctypes.c_double), ("k", ctypes.c_double),
-              *[(f"last_{k}", ctypes.c_double) for k in ("u", "v", "s", "e", "delta_u")]]
+              *[(f"last_{k}", ctypes.c_double) for k in ("u", "v", "s", "e", "delta_u")],
+              ("good", ctypes.c_double * m), ("good_u", ctypes.c_double),
+              ("faults", ctypes.c_double)]
     if observer_size is not None:
         fields += [("u_prev", ctypes.c_double), ("count", ctypes.c_double),
                    ("obs", ctypes.c_double * observer_size), ("x_hat", ctypes.c_double * n)]
@@ -87,7 +89,7 @@ def test_the_c_observer_replays_the_run_bit_for_bit(library, case):
     name = case[0]
     r = runs[name]
     n, m = r.problem.order, len(r.problem.scenario.sensor.measured)
-    state = _state_type(n, _observer_size(r.problem.observer.kind, n, m))()
+    state = _state_type(n, _observer_size(r.problem.observer.kind, n, m), m)()
     getattr(lib, f"o_{name}_init")(ctypes.byref(state))
     step = getattr(lib, f"o_{name}_step")
     step.restype = ctypes.c_double

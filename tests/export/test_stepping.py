@@ -136,10 +136,15 @@ def test_bad_time_and_bad_state_are_refused():
         ctrl.step(0.001, [0.0, 0.0])
     ctrl.step(0.0, [0.0, 0.0])
     with pytest.raises(smcde.ScenarioError,
-                       match="measurement = \\[0.0\\] must be 2 finite numbers"):
+                       match=r"measurement = \[0.0\] must be 2 numbers \(x_1, x_2\)"):
         ctrl.step(0.001, [0.0])
-    with pytest.raises(smcde.ScenarioError, match="must be 2 finite numbers"):
-        ctrl.step(0.001, [0.0, float("nan")])
+    with pytest.raises(smcde.ScenarioError, match="must be 2 numbers"):
+        ctrl.step(0.001, [[0.0, 0.0]])
+    with pytest.raises(smcde.ScenarioError, match="must be 2 numbers"):
+        ctrl.step(0.001, ["a", "b"])
+    assert ctrl.faults == 0
+    ctrl.step(0.001, [0.0, float("nan")])  # a bad reading is a fault, not an error
+    assert ctrl.faults == 1
     with pytest.raises(smcde.ScenarioError, match="is not the next sample"):
         ctrl.step(0.0035, [0.0, 0.0])
     ctrl.reset()

@@ -31,7 +31,7 @@ from ..model.problem import Problem
 from ..scenario.codes import Observer
 from ..scenario.expressions import T, state_symbols
 from ..scenario.spec import Scenario
-from .c_observer import observer_source, observer_struct_fields
+from .c_observer import observer_length, observer_source, observer_struct_fields
 from .c_printer import (
     HELPERS,
     ReferencePrinter,
@@ -40,7 +40,7 @@ from .c_printer import (
     literal,
     parameter_names,
 )
-from .c_template import comment, constants, step_body
+from .c_template import comment, constants, finite_check, step_body
 
 __all__ = ["export_c", "c_source", "HEADER_NAME", "SOURCE_NAME"]
 
@@ -93,6 +93,7 @@ def _header(problem: Problem, p: str) -> str:
     measured_text = ("x_1..x_n" if measured == tuple(range(1, problem.order + 1)) else
                      ", ".join(f"x_{i}" for i in measured))
     observer_fields = observer_struct_fields(kind, problem.order, m, P)
+    limit = literal(float(sc.simulation.state_limit))
     step_arg = f"x[{P}_ORDER]" if kind == Observer.NONE else f"meas[{P}_MEASURED]"
     x_hat_proto = "" if kind == Observer.NONE else (
         f"double {p}_x_hat(const {p}_state *s, int i); /* x_hat_(i+1) the law used last */\n")
@@ -108,8 +109,12 @@ def _header(problem: Problem, p: str) -> str:
  * (double)k * {P}_SAMPLE_TIME (s->k is k before the call), and the measured
  * {measured_text} at that instant (x_1 = y, x_(i+1) = the i-th derivative of y),
  * {P}_MEASURED values in that order; observer: {kind.key}.
- * y_d^(0..n) and f-hat are evaluated at t. Hold the returned u (already within
- * [u_min, u_max]) until the next sample. smcde's simulation samples at exactly
+ * y_d^(0..n) and f-hat are evaluated at t. Hold the returned u (always finite and
+ * within [u_min, u_max]) until the next sample. A reading that is NaN, inf or
+ * beyond +-{P}_READING_LIMIT (simulation.state_limit) is a fault: the step uses that
+ * channel's last good reading (y_d's value before any); a sample whose result would
+ * be NaN or inf keeps the state it had and returns the last u. {p}_faults(s) counts
+ * the samples with a fault. smcde's simulation samples at exactly
  * these t, so with them the C controller computes the simulation's numbers.
  *
  * Bit-for-bit agreement with smcde needs IEEE doubles, no -ffast-math and no
@@ -125,6 +130,7 @@ def _header(problem: Problem, p: str) -> str:
 #define {P}_SAMPLE_TIME {ts}  /* Ts, seconds */
 #define {P}_U_MIN {literal(problem.plant.u_min)}  /* the returned u is within [U_MIN, U_MAX] */
 #define {P}_U_MAX {literal(problem.plant.u_max)}
+#define {P}_READING_LIMIT {limit}  /* |reading| beyond it (or NaN, inf) is a fault */
 
 /* The controller's state: plain doubles, owned by the caller. */
 struct {p}_state {{
@@ -133,11 +139,15 @@ struct {p}_state {{
     double xi;     /* chen-ge-ren auxiliary state (0 unless that compensation) */
     double k;      /* samples taken: the next step is at t = k * {P}_SAMPLE_TIME */
     double last_u, last_v, last_s, last_e, last_delta_u; /* of the last step (NaN before) */
+    double good[{P}_MEASURED]; /* each channel's last good reading (NaN before) */
+    double good_u;  /* the last u returned (NaN before) */
+    double faults;  /* samples with a fault */
 {observer_fields}}};
 typedef struct {p}_state {p}_state;
 
 void   {p}_init({p}_state *s);                                  /* lambda = 0, integral = 0 */
 double {p}_step({p}_state *s, double t, const double {step_arg}); /* returns u */
+long   {p}_faults(const {p}_state *s);        /* samples with a fault so far */
 
 double {p}_last_v(const {p}_state *s);        /* designed control v (before saturation) */
 double {p}_last_s(const {p}_state *s);        /* sliding variable s (Eq. 2) */
@@ -190,6 +200,9 @@ def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str
     helper_text = "".join("\n" + HELPERS[name].format(p=p) for name in sorted(helpers))
     yd_body = "\n".join(yd_lines)
     name = comment(problem.scenario.name)
+    kind = Observer.of(problem.observer.kind)
+    m = len(problem.scenario.sensor.measured)
+    measured_state = ", ".join(str(i - 1) for i in problem.scenario.sensor.measured)
     x_hat_def = "" if problem.observer.kind == Observer.NONE.key else (
         f"double {p}_x_hat(const {p}_state *s, int i) {{ return s->x_hat[i]; }}\n")
     source = f"""\
@@ -204,6 +217,7 @@ def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str
 
 /* The resolved numbers, as exact double literals. */
 {chr(10).join(constants(problem, controller_config(problem), va, p) + params)}
+static const int {p}_measured_state[{P}_MEASURED] = {{{measured_state}}}; /* 0-based */
 {helper_text}
 double {p}_f_hat(const double x[{P}_ORDER], double t)
 {{
@@ -227,8 +241,13 @@ void {p}_init({p}_state *s)
     s->xi = 0.0;
     s->k = 0.0;
     s->last_u = s->last_v = s->last_s = s->last_e = s->last_delta_u = NAN;
+    for (i = 0; i < {P}_MEASURED; i++)
+        s->good[i] = NAN;
+    s->good_u = NAN;
+    s->faults = 0.0;
 }}
 
+{finite_check(None if kind == Observer.NONE else observer_length(kind, problem.order, m), p)}
 {step_body(controller_config(problem), p)}
 double {p}_last_v(const {p}_state *s) {{ return s->last_v; }}
 double {p}_last_s(const {p}_state *s) {{ return s->last_s; }}
@@ -238,6 +257,7 @@ double {p}_last_delta_u(const {p}_state *s) {{ return s->last_delta_u; }}
 double {p}_lambda(const {p}_state *s, int i) {{ return s->lambda[i]; }}
 double {p}_w(const {p}_state *s) {{ return s->w; }}
 double {p}_xi(const {p}_state *s) {{ return s->xi; }}
+long {p}_faults(const {p}_state *s) {{ return (long)s->faults; }}
 {x_hat_def}"""
     return _header(problem, p), source
 

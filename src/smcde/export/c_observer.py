@@ -19,15 +19,22 @@ from ..scenario.expressions import T, state_symbols
 from .c_printer import StackOrderPrinter, check_printable, parameter_names
 from .c_template import c_array
 
-__all__ = ["observer_source", "observer_struct_fields"]
+__all__ = ["observer_source", "observer_struct_fields", "observer_length"]
+
+
+def observer_length(kind: Observer, n: int, m: int) -> int:
+    """Entries of the struct's ``obs`` array (0 without an observer)."""
+    if kind == Observer.NONE:
+        return 0
+    return {Observer.FINITE_DIFFERENCE: n * m, Observer.EXTENDED_KALMAN: (n + 1) ** 2 + n + 1
+            }.get(kind, n)
 
 
 def observer_struct_fields(kind: Observer, n: int, m: int, P: str) -> str:
     """The struct members of an observer (empty without one)."""
     if kind == Observer.NONE:
         return ""
-    size = {Observer.FINITE_DIFFERENCE: n * m, Observer.EXTENDED_KALMAN: (n + 1) ** 2 + n + 1
-            }.get(kind, n)
+    size = observer_length(kind, n, m)
     return (f"    double u_prev;  /* u of the last step, held by the observer's prediction */\n"
             f"    double count;   /* samples the observer has seen */\n"
             f"    double obs[{size}];  /* the observer's states ({kind.key}) */\n"

@@ -17,7 +17,7 @@ from ..model.problem import Problem
 from ..scenario.codes import Compensation, Law, Switching
 from .c_printer import literal
 
-__all__ = ["step_body", "constants", "comment", "c_array"]
+__all__ = ["step_body", "finite_check", "constants", "comment", "c_array"]
 
 
 def comment(text: object) -> str:
@@ -99,21 +99,33 @@ def step_body(cfg, p: str) -> str:
     locals_ += ["dv", "rho"] if comp == Compensation.CHEN_GE_REN else []
     locals_ += ["step"] if law == Law.SUPER_TWISTING else []
     observed = cfg.observer is not None
-    if observed:  # x is the observer's estimate from the measurement
-        locals_ = [f"x[{P}_ORDER]", *locals_]
-    head = "const double meas[" + P + "_MEASURED]" if observed else \
-        "const double x[" + P + "_ORDER]"
+    # the reading, checked (a fault holds the last good value of the channel), goes to
+    # meas (with an observer: x is its estimate) or to x itself
+    locals_ = [f"meas[{P}_MEASURED]", f"x[{P}_ORDER]", *locals_] if observed else \
+        [f"x[{P}_ORDER]", *locals_]
+    checked = "meas" if observed else "x"
     prelude = (f"    {p}_observe(s, t, meas, x);\n    s->count += 1.0;\n" if observed else "")
     tail = (f"    s->u_prev = u;\n    for (i = 0; i < {P}_ORDER; i++)\n"
             "        s->x_hat[i] = x[i];\n" if observed else "")
     return f"""\
-double {p}_step({p}_state *s, double t, {head})
+double {p}_step({p}_state *s, double t, const double reading[{P}_MEASURED])
 {{
     double {", ".join(locals_)};
-    int i, j;
+    {p}_state saved = *s;  /* restored if the sample would put NaN or inf in the state */
+    int i, j, fault = 0;
 
-{prelude}    {p}_reference(t, yd);
-    f_hat = {p}_f_hat(x, t);
+    {p}_reference(t, yd);
+    for (i = 0; i < {P}_MEASURED; i++) {{ /* a reading outside +-READING_LIMIT (NaN, inf) */
+        double r = reading[i];
+        if (fabs(r) <= {P}_READING_LIMIT) {{
+            s->good[i] = r;
+        }} else {{ /* is a fault: the channel's last good value (y_d's at the start) */
+            fault = 1;
+            r = isnan(s->good[i]) ? yd[{p}_measured_state[i]] : s->good[i];
+        }}
+        {checked}[i] = r;
+    }}
+{prelude}    f_hat = {p}_f_hat(x, t);
     /* e^(i) = x_(i+1) - y_d^(i) - lambda_1^(i), s = sum c_i e^(i-1) (Eq. 2) */
     for (i = 0; i < {P}_ORDER; i++) {{
         double lam1 = 0.0, ei;
@@ -133,13 +145,46 @@ double {p}_step({p}_state *s, double t, {head})
 {reach}    v = (m_eq - reach - {p}_k * sigma{decay}) / {p}_b_hat;
     u = v > {p}_u_max ? {p}_u_max : (v < {p}_u_min ? {p}_u_min : v);
     du = u - v;
-{update}{tail}    s->last_u = u;
+{update}{tail}    if (!isfinite(v) || !{p}_finite(s)) {{ /* a fault: the state before the sample */
+        *s = saved;              /* and the last u (0, within the limits, at first) */
+        fault = 1;
+        u = isfinite(s->good_u) ? s->good_u :
+            (0.0 > {p}_u_max ? {p}_u_max : (0.0 < {p}_u_min ? {p}_u_min : 0.0));
+        v = sv = e0 = du = NAN;
+    }}
+    s->good_u = u;
+    s->last_u = u;
     s->last_v = v;
     s->last_s = sv;
     s->last_e = e0;
     s->last_delta_u = du;
+    s->faults += fault;
     s->k += 1.0;
     return u;
+}}
+"""
+
+
+def finite_check(observed_length: int | None, p: str) -> str:
+    """``{p}_finite``: every state the step advances is finite (lambda, w, xi and the
+    observer's; ``observed_length`` the observer's ``obs`` length, None without one)."""
+    P = p.upper()
+    observer = "" if observed_length is None else (
+        "    if (!isfinite(s->u_prev) || !isfinite(s->count))\n        return 0;\n"
+        f"    for (i = 0; i < {observed_length}; i++)\n"
+        "        if (!isfinite(s->obs[i]))\n            return 0;\n"
+        f"    for (i = 0; i < {P}_ORDER; i++)\n"
+        "        if (!isfinite(s->x_hat[i]))\n            return 0;\n")
+    return f"""\
+static int {p}_finite(const {p}_state *s)
+{{
+    int i;
+    for (i = 0; i < {P}_ORDER; i++)
+        if (!isfinite(s->lambda[i]))
+            return 0;
+    if (!isfinite(s->w) || !isfinite(s->xi))
+        return 0;
+{observer}    return 1;
 }}
 """
 

@@ -9,6 +9,13 @@ states. It calls the controller sample that the closed-loop kernel inlines
 (tested against a loop written in the tests from the update rules). With
 ``log=path`` it writes the ``trajectory.csv`` columns of ``simulate`` as it runs, for
 ``smcde estimate --data``.
+
+A bad sample does not poison it (as in the generated C): a reading that is NaN, inf or
+beyond +-``simulation.state_limit`` is a fault, and the step uses that channel's last
+good reading instead (y_d's value at the start); a sample whose result would be NaN or
+inf (v, or any state) keeps the states it had and returns the last u (0 within the
+limits at the start). :attr:`DiscreteController.faults` counts the samples with a
+fault; the returned u is always finite and within [u_min, u_max].
 """
 
 from __future__ import annotations
@@ -99,6 +106,8 @@ class DiscreteController:
         self._scratch = np.empty(scratch_size(self._n, self._m))
         self._xhat = np.zeros(self._n)
         self._size = state_size(self._n, self._config.observer, self._m)
+        self._limit = float(problem.scenario.simulation.state_limit)  # of a good reading
+        self._channel = np.array([i - 1 for i in self._measured], dtype=np.int64)
         self._beyond = None
         self._log_path = Path(log) if log is not None else None
         self._log = None
@@ -125,6 +134,11 @@ class DiscreteController:
         return self._xhat.copy()
 
     @property
+    def faults(self) -> int:
+        """Samples with a fault so far (a bad reading, or a result that was not finite)."""
+        return self._faults
+
+    @property
     def state(self) -> ControllerState:
         """A snapshot of the controller's state (changing it changes nothing)."""
         n = self._n
@@ -138,6 +152,9 @@ class DiscreteController:
         self._k = 0
         self._z = np.zeros(self._size)  # [lambda_1..lambda_n, w, xi, the observer's]
         self._last = dict.fromkeys(("u", "v", "s", "e", "delta_u"), math.nan)
+        self._good = np.full(self._m, math.nan)  # each channel's last good reading
+        self._good_u = math.nan
+        self._faults = 0
         if self._log_path is not None:
             self._open_log()
 
@@ -183,13 +200,15 @@ class DiscreteController:
                                 f"expected ({self._size},): lambda_1..lambda_{self._n}, w, xi"
                                 + ("" if self._size == self._n + 2 else
                                    ", then the observer's states"))
-        saved = self._k, self._z, self._last, self._log
+        saved = (self._k, self._z, self._last, self._log, self._xhat.copy(), self._good,
+                 self._good_u, self._faults)
         try:
             self._k, self._z, self._log = int(k), states, None
             self.step(int(k) * self.sample_time, x)
             return dict(self._last), self._z.copy()
         finally:
-            self._k, self._z, self._last, self._log = saved
+            (self._k, self._z, self._last, self._log, self._xhat, self._good, self._good_u,
+             self._faults) = saved
 
     def step(self, t: float, measurement: ArrayLike) -> float:
         """u_k = sat(v_k) at t = t_k from the measurement at t_k; advances the states.
@@ -211,7 +230,8 @@ class DiscreteController:
         ------
         ScenarioError
             t is not the next sample time, or the measurement has the wrong length or is
-            not finite.
+            not numbers (a NaN, inf or implausible value is a fault, not an error: see
+            the module docstring).
         """
         k, ts = self._k, self.sample_time
         expected = k * ts
@@ -220,18 +240,36 @@ class DiscreteController:
             raise ScenarioError(f"DiscreteController.step: t = {t!r} is not the next sample "
                                 f"t_k = k Ts = {expected:.12g} s (k = {k}, Ts = {ts:g}); "
                                 "call step once per sample, in order, or reset()")
-        meas = np.ascontiguousarray(measurement, dtype=float)
-        if meas.shape != (self._m,) or not np.all(np.isfinite(meas)):
+        try:
+            meas = np.array(measurement, dtype=float).reshape(-1) \
+                if np.ndim(measurement) == 1 else None
+        except (TypeError, ValueError):
+            meas = None
+        if meas is None or meas.shape != (self._m,):
             names = ", ".join(f"x_{i}" for i in self._measured)
             raise ScenarioError(f"DiscreteController.step: measurement = "
-                                f"{np.asarray(measurement).tolist()!r} must be {self._m} "
-                                f"finite numbers ({names})")
+                                f"{measurement!r:.80} must be {self._m} numbers ({names})")
         tk = k * ts  # as the kernel computes it
         yd, row = self._reference(k, tk)
-        before = self._z.copy() if self._log is not None else None
+        with np.errstate(invalid="ignore"):
+            good = np.abs(meas) <= self._limit  # NaN and inf fail it
+        fault = not good.all()
+        if fault:  # the channel's last good reading (y_d's value before any)
+            held = np.where(np.isnan(self._good), yd[row, self._channel], self._good)
+            meas = np.where(good, meas, held)
+        before, xhat, kept = self._z.copy(), self._xhat.copy(), self._good
+        self._good = np.where(good, meas, self._good)
         e0, s, v, u, du = controller_sample(self._config, self._row, tk, yd, row, meas,
                                             self._z, self._xhat, self._scratch, self._stack)
-        if before is not None:
+        if not (math.isfinite(v) and np.isfinite(self._z).all() and
+                np.isfinite(self._xhat).all()):  # never into the states
+            self._z, self._xhat, self._good, fault = before, xhat, kept, True
+            lo, hi = float(self._row.u_min), float(self._row.u_max)
+            u = self._good_u if math.isfinite(self._good_u) else min(max(0.0, lo), hi)
+            e0 = s = v = du = math.nan
+        self._good_u = u
+        self._faults += fault
+        if self._log is not None:
             self._write_row(tk, meas, yd[row], e0, s, v, u, du, before)
         self._last = {"u": float(u), "v": float(v), "s": float(s), "e": float(e0),
                       "delta_u": float(du)}
