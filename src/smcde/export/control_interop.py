@@ -16,7 +16,6 @@ imported only inside these functions.
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,7 +29,7 @@ from ..model.controller import state_size
 from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
 from ..scenario.spec import Scenario
-from .control_sensor import measurement_names, sample_index, sensor_system
+from .control_sensor import measurement_names, per_sample, sample_index, sensor_system
 from .stepping import DiscreteController
 
 __all__ = ["ControlModels", "to_control", "plant_from_control"]
@@ -106,22 +105,7 @@ def _controller_system(control, problem: Problem, names: tuple[str, ...],
                        states: tuple[str, ...]):
     stepper = DiscreteController(problem)
     ts = stepper.sample_time
-    recent: OrderedDict = OrderedDict()
-
-    def signals(t, z, x):
-        # interconnect calls the output several times per sample (its first pass with
-        # the inputs it starts from, zeros) and the update once more: evaluate each
-        # distinct (k, x, states) once
-        k = sample_index(t, ts, "smcde controller")
-        x = np.asarray(x, dtype=float)
-        z = np.asarray(z, dtype=float)
-        key = (k, x.tobytes(), z.tobytes())
-        if key not in recent:
-            recent[key] = stepper.evaluate(k, x, z)
-            if len(recent) > 4:
-                recent.popitem(last=False)
-        return recent[key]
-
+    signals = per_sample(lambda k, z, x: stepper.evaluate(k, x, z), ts, "smcde controller")
     return control.NonlinearIOSystem(
         lambda t, z, x, params: signals(t, z, x)[1],
         lambda t, z, x, params: np.array([signals(t, z, x)[0]["u"]]),

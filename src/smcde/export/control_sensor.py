@@ -18,7 +18,28 @@ from ..engine.sensor import noise_keys, sensor_sample
 from ..errors import ScenarioError
 from ..model.problem import Problem
 
-__all__ = ["sensor_system", "measurement_names", "sample_index"]
+__all__ = ["sensor_system", "measurement_names", "sample_index", "per_sample"]
+
+
+def per_sample(compute, ts: float, system: str):
+    """``compute(k, *arrays)`` called through ``f(t, *arrays)``, each distinct input once.
+
+    python-control's interconnect calls a discrete system's output several times per
+    sample (its first pass with the inputs it starts from) and its update once more;
+    the last few results are kept, keyed by the sample index and the arrays' bytes.
+    """
+    recent: OrderedDict = OrderedDict()
+
+    def call(t, *arrays):
+        k = sample_index(t, ts, system)
+        arrays = tuple(np.array(a, dtype=float).reshape(-1) for a in arrays)
+        key = (k, *(a.tobytes() for a in arrays))
+        if key not in recent:
+            recent[key] = compute(k, *arrays)
+            if len(recent) > 4:
+                recent.popitem(last=False)
+        return recent[key]
+    return call
 
 
 def measurement_names(problem: Problem) -> tuple[str, ...]:
@@ -44,22 +65,13 @@ def sensor_system(control, problem: Problem, x_names: tuple[str, ...]):
     key = noise_keys(sensor.seed, 1, sensor.stream)[0]
     noise_std, quantization, bias = (np.array(getattr(sensor, name), dtype=float)
                                      for name in ("noise_std", "quantization", "bias"))
-    recent: OrderedDict = OrderedDict()
+    def compute(k, ring, x):
+        meas = np.empty(m)
+        sensor_sample(True, x, measured, k, key, noise_std, quantization, bias, delay, ring,
+                      meas)
+        return ring, meas
 
-    def sample(t, ring, x):
-        # the output and the update of one sample both need it: computed once per input
-        k = sample_index(t, ts, "smcde sensor")
-        ring = np.array(ring, dtype=float)
-        x = np.ascontiguousarray(x, dtype=float)
-        cache = (k, ring.tobytes(), x.tobytes())
-        if cache not in recent:
-            meas = np.empty(m)
-            sensor_sample(True, x, measured, k, key, noise_std, quantization, bias, delay,
-                          ring, meas)
-            recent[cache] = (ring, meas)
-            if len(recent) > 4:
-                recent.popitem(last=False)
-        return recent[cache]
+    sample = per_sample(compute, ts, "smcde sensor")
 
     states = [f"delay_{slot}_{c + 1}" for slot in range(delay + 1) for c in range(m)]
     return control.NonlinearIOSystem(

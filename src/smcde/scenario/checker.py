@@ -43,6 +43,12 @@ class Checker:
         """Record that ``key = value`` is invalid and what was expected."""
         self.problems.append(Finding(key, f"= {show(value)} is invalid: expected {expected}"))
 
+    def boolean(self, key: str, value: Any) -> bool:
+        """true or false; anything else is recorded as a problem (and read as given)."""
+        if not isinstance(value, bool):
+            self.bad(key, value, "true or false")
+        return value
+
     def number(self, key: str, value: Any, ok: Callable[[float], bool] = lambda v: True,
                expected: str = "a finite number") -> float | None:
         """A finite number for which ``ok`` holds, or None (problem recorded)."""

@@ -192,10 +192,8 @@ def _simulation(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
     else:
         chk.bad("simulation.substeps", substeps, '"auto" or an integer from 1 to 1000')
         s["substeps"] = None
-    allow = raw.get("allow_unstable_step", False)
-    if not isinstance(allow, bool):
-        chk.bad("simulation.allow_unstable_step", allow, "true or false")
-    s["allow_unstable_step"] = allow
+    s["allow_unstable_step"] = chk.boolean("simulation.allow_unstable_step",
+                                           raw.get("allow_unstable_step", False))
     s["state_limit"] = chk.number("simulation.state_limit", raw.get("state_limit", 1e6),
                                   lambda v: v > 0, "a positive number")
     tf, ts = s["t_final"], s["sample_time"]

@@ -60,14 +60,9 @@ def estimation_section(chk: Checker, raw: dict[str, Any], params: dict[str, floa
                                   lambda v: v > 0, "a positive number of seconds")
     e["noise"] = chk.number("estimation.noise", raw.get("noise", 0.0), lambda v: v >= 0,
                             "a standard deviation >= 0")
-    dist = raw.get("disturbance", False)
-    if not isinstance(dist, bool):
-        chk.bad("estimation.disturbance", dist, "true or false")
-    e["disturbance"] = dist
-    known = raw.get("known_disturbance", False)
-    if not isinstance(known, bool):
-        chk.bad("estimation.known_disturbance", known, "true or false")
-    e["known_disturbance"] = known
+    e["disturbance"] = chk.boolean("estimation.disturbance", raw.get("disturbance", False))
+    e["known_disturbance"] = chk.boolean("estimation.known_disturbance",
+                                         raw.get("known_disturbance", False))
     e["tol"] = chk.number("estimation.tol", raw.get("tol", 0.0), lambda v: v >= 0,
                           "a number >= 0 (0: run all generations)")
     e["repeats"] = chk.integer("estimation.repeats", raw.get("repeats", 30), 1, 100000)
