@@ -3,12 +3,18 @@ figures are saved as a placeholder PNG except in tests marked ``figures``."""
 
 from __future__ import annotations
 
+import os
+import tempfile
 import zlib
 from pathlib import Path
 
 import pytest
 
 import smcde
+
+# smcde's key (the seal of its bookkeeping) in a folder of this test session, not the
+# user's own; subprocesses of the tests inherit it
+os.environ["SMCDE_STATE_DIR"] = tempfile.mkdtemp(prefix="smcde-state-")
 
 #: The smallest valid scenario file (order 2, defaults elsewhere), for tests of the loader.
 MINIMAL = """

@@ -93,7 +93,7 @@ def test_modules_are_under_400_lines(name):
 
 def test_top_level_is_the_layers_only():
     flat = sorted(p.stem for p in SRC.glob("*.py") if p.stem not in ("__init__", "__main__"))
-    assert flat == ["api", "errors", "files"]
+    assert flat == ["api", "errors"]  # files became a subpackage (smcde.files)
 
 
 def test_every_module_sets_all():

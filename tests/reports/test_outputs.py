@@ -11,7 +11,6 @@ import os
 import numpy as np
 import pytest
 
-from smcde import files
 from smcde.cli import main
 from smcde.errors import FolderLockedError
 from smcde.estimation.comparison import Comparison
@@ -233,18 +232,18 @@ def test_a_set_killed_between_its_renames_is_completed_by_the_next_run(tmp_path,
     with output_set(tmp_path):
         for name in names:
             atomic_write_text(tmp_path / name, "old")
-    real, calls = files.os.replace, [0]
+    real, calls = os.replace, [0]
 
     def replace(source, target):
         calls[0] += 1
         if calls[0] == 3:  # the journal, one rename, then killed
             raise Killed
         return real(source, target)
-    monkeypatch.setattr(files.os, "replace", replace)
+    monkeypatch.setattr(os, "replace", replace)
     with pytest.raises(Killed), output_set(tmp_path):
         for name in names:
             atomic_write_text(tmp_path / name, "new")
-    monkeypatch.setattr(files.os, "replace", real)
+    monkeypatch.setattr(os, "replace", real)
     left = {n: (tmp_path / n).read_text() for n in names}
     assert sorted(left.values()) == ["new", "old", "old"]  # mixed, as after a real SIGKILL
     assert (tmp_path / JOURNAL).is_file() and _temporaries(tmp_path)

@@ -142,7 +142,7 @@ def test_an_edited_part_is_refused(tmp_path):
     arrays["a"] = arrays["a"] + 1.0  # edited values, identity and digest kept
     np.savez(folder / "chunk_0.npz", **arrays)
     with pytest.raises(ResumeError, match=r"chunk_0\.npz: its content was changed after it was "
-                                          r"written \(SHA-256 mismatch\)"):
+                                          r"written, or it was not written by this user's smcde"):
         Checkpoint(folder, FINGERPRINT, resume=True).load("chunk_0")
 
 
@@ -171,12 +171,11 @@ def test_a_manifest_with_a_changed_seed_is_refused(tmp_path):
     changed = {**FINGERPRINT, "seed": 4}
     with pytest.raises(ResumeError, match=r"manifest\.json: was changed after it was written"):
         Checkpoint(folder, changed, resume=True)
-    # with its identity made to match too, the chunks still carry the old one
+    # with its identity made to match too, its seal (of this user's key) does not
     saved["identity"] = identity(saved["fingerprint"])
     manifest.write_text(json.dumps(saved))
-    resumed = Checkpoint(folder, changed, resume=True)
-    with pytest.raises(ResumeError, match="belongs to another run"):
-        resumed.load("chunk_0")
+    with pytest.raises(ResumeError, match=r"manifest\.json: carries no seal of this user"):
+        Checkpoint(folder, changed, resume=True)
 
 
 @pytest.mark.parametrize("text", ["{not json", "[1, 2]", '{"seed": 3}', "\udcff"],

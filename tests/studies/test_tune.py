@@ -99,7 +99,19 @@ def _best(state):
      r"the saved cost .* of the best member \(eta = .*\) is not its cost computed now"),
     (lambda s: s.__setitem__("population", s["population"][:, :0]),
      r"the DE state holds population \(6, 0\) .* expected \(NP, 1\)"),
-], ids=["eta-60-outside-bounds", "nan-gain", "cost-minus-1", "best-cost-halved", "wrong-shape"])
+    (lambda s: s.__setitem__("generation", np.array(538)),  # issue 20: "538 of 400"
+     r"the saved DE state is at generation 538, expected a whole number from 0 to "
+     r"tune.generations = 4"),
+    (lambda s: s.__setitem__("generation", np.array(1.5)),
+     r"the saved DE state is at generation 1.5, expected a whole"),
+    (lambda s: s.__setitem__("history", s["history"][:-1]),
+     r"the saved history of the best cost is not 3 non-increasing costs"),
+    (lambda s: s.__setitem__("nfev", np.array(10**6)),
+     r"the saved evaluation count 1000000 is not possible after 2 generations of 6 members"),
+    (lambda s: s.pop("generation"), r"the saved DE state is at generation None"),
+], ids=["eta-60-outside-bounds", "nan-gain", "cost-minus-1", "best-cost-halved", "wrong-shape",
+        "generation-538-of-4", "generation-not-whole", "history-short", "nfev-impossible",
+        "generation-missing"])
 def test_a_tampered_de_state_is_refused(tmp_path, change, message):
     sc, partial = _interrupted(tmp_path)
     _tamper(sc, partial, change)

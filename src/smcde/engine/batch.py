@@ -30,11 +30,10 @@ from ..runtime.checkpoint import Checkpoint
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.threads import kernel_threads
 from ..scenario.spec import Scenario
+from .chunks import chunk_name, load_chunk
 from .variants import (
     BATCH_METRICS,
     PreparedBatch,
-    chunk_name,
-    load_chunk,
     prepare_batch,
     rows_of,
     run_chunk,
@@ -182,7 +181,7 @@ def _run_on_dask(prep: PreparedBatch, scheduler: object, chunk_size: int,
     from ..runtime.cluster import map_on_dask
 
     starts = list(range(0, prep.size, chunk_size))
-    parts = {s: load_chunk(checkpoint, s, min(chunk_size, prep.size - s)) for s in starts}
+    parts = {s: load_chunk(checkpoint, prep, s, min(chunk_size, prep.size - s)) for s in starts}
     tasks = {s: (rows_of(prep.variants, s, s + chunk_size), prep.disturbance_bound)
              for s in starts if parts[s] is None}
 
@@ -205,7 +204,7 @@ def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,
     parts = []
     with kernel_threads(workers):
         for start in range(0, prep.size, chunk_size):
-            part = load_chunk(checkpoint, start, min(chunk_size, prep.size - start))
+            part = load_chunk(checkpoint, prep, start, min(chunk_size, prep.size - start))
             if part is None:
                 part = run_chunk(prep.shared, rows_of(prep.variants, start, start + chunk_size),
                                  prep.disturbance_bound)

@@ -15,10 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import ResumeError, ScenarioError
+from ..errors import ScenarioError
 from ..model.plant import authority
 from ..model.problem import Problem
-from ..runtime.checkpoint import Checkpoint
 from ..runtime.threads import current_kernel_threads
 from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
 from ..scenario.rules import RULES, follows_u_max, suggest_then
@@ -29,7 +28,7 @@ from .parameters import check_parameter_columns, parameter_keys
 
 __all__ = ["VARIABLE_KEYS", "BATCH_METRICS", "PreparedBatch", "prepare_batch", "run_chunk",
            "batch_keys", "check_observer_keys",
-           "rows_of", "chunk_name", "load_chunk"]
+           "rows_of"]
 
 #: Keys a batch can vary; vector keys take (B, n) arrays.
 VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "controller.eta",
@@ -193,18 +192,3 @@ def rows_of(variants: Variants, start: int, stop: int) -> Variants:
     """Rows ``start:stop`` of every per-variant array, contiguous."""
     return Variants(*(np.ascontiguousarray(a[start:stop]) for a in variants))
 
-
-def chunk_name(start: int) -> str:
-    """Checkpoint part name of the chunk starting at row ``start``."""
-    return f"chunk_{start:012d}"
-
-
-def load_chunk(checkpoint: Checkpoint | None, start: int, rows: int
-               ) -> dict[str, np.ndarray] | None:
-    """A saved chunk of ``rows`` rows, or None; a chunk of another size is an error."""
-    part = checkpoint.load(chunk_name(start)) if checkpoint else None
-    if part is not None and any(len(v) != rows for v in part.values()):
-        raise ResumeError(f"cannot resume: the saved chunk at row {start} in "
-                            f"{checkpoint.directory} has another size than {rows} rows "
-                            "(another chunk size?); start afresh instead of resuming")
-    return part

@@ -7,14 +7,20 @@ each tuning generation. Resuming loads the parts and continues; the final
 result equals that of an uninterrupted run with the same seed.
 
 Integrity: the manifest stores the *identity* of the run, the SHA-256 of its
-canonical fingerprint JSON, and every part stores that identity and the SHA-256
-of its own arrays. On resume a manifest edited after it was written, a part of
-another run (another seed, another scenario) and a part whose content changed
-are refused with :class:`~smcde.errors.ResumeError` naming the file and the
-reason; they are never used and never silently recomputed (delete the file to
-compute that part again). The folder's parent (the run's output folder) is
-locked for this process (:func:`smcde.runtime.lock.hold_folder`) from the moment
-the checkpoint is opened, so a second run cannot write into it.
+canonical fingerprint JSON, sealed with this user's key
+(:mod:`smcde.files.seal`: an HMAC under a key kept outside the folder), and every
+part stores that identity and the seal of the SHA-256 of its own arrays. A digest
+alone proves nothing against someone who can recompute it; the seal cannot be
+recomputed without the key. On resume a manifest edited after it was written, a
+part of another run (another seed, another scenario), a part whose content
+changed or whose seal is not this user's are refused with
+:class:`~smcde.errors.ResumeError` naming the file and the reason; they are never
+used and never silently recomputed (delete the file to compute that part again).
+Each part is then checked as data by the caller's ``validate`` (schema, types,
+ranges; the Monte-Carlo chunks also recompute a randomly chosen row). The
+folder's parent (the run's output folder) is locked for this process
+(:func:`smcde.runtime.lock.hold_folder`) from the moment the checkpoint is
+opened, so a second run cannot write into it.
 
 Starting afresh removes only what smcde wrote there (the manifest, its parts,
 temporary files) and refuses a folder it did not make: a symbolic link, a folder
@@ -36,7 +42,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import FolderError, ResumeError
-from ..files import TEMP_PREFIX, recover
+from ..files import TEMP_PREFIX, recover, untrusted_reason, via
+from ..files.seal import is_sealed, seal
 from .lock import hold_folder, release_folder
 
 __all__ = ["Checkpoint", "remove_partial", "identity", "content_digest", "MANIFEST", "FORMAT"]
@@ -44,9 +51,9 @@ __all__ = ["Checkpoint", "remove_partial", "identity", "content_digest", "MANIFE
 #: The manifest of a checkpoint folder.
 MANIFEST = "manifest.json"
 #: The manifest's ``format``: marks a folder as smcde's partial results.
-FORMAT = "smcde-checkpoint-2"
+FORMAT = "smcde-checkpoint-3"
 #: Entries a part carries besides its arrays.
-_IDENTITY, _DIGEST = "__smcde_identity__", "__smcde_sha256__"
+_IDENTITY, _DIGEST = "__smcde_identity__", "__smcde_seal__"
 _PART = re.compile(r"[A-Za-z0-9_]+\.npz")
 _DAMAGED = (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, UnicodeDecodeError)
 
@@ -126,6 +133,7 @@ class Checkpoint:
                 self._clear()
             self.directory.mkdir(parents=True, exist_ok=True)
             text = json.dumps({"format": FORMAT, "identity": self.identity,
+                               "seal": seal(self.identity),
                                "fingerprint": self.fingerprint}, indent=2)
             self._write(self.directory / MANIFEST, lambda h: h.write(text.encode()))
 
@@ -140,12 +148,15 @@ class Checkpoint:
                                                "removes only partial results it wrote: "
                                                "remove it yourself or choose another folder",
                                what="partial-results folder")
-        if not path.is_file() or path.is_symlink():
+        if not path.exists() and not path.is_symlink():
             if for_resume:
                 raise ResumeError(f"cannot resume: no partial results in {self.directory}")
             raise refuse(f"no {MANIFEST}")
+        reason = untrusted_reason(path) if path.exists() else "is a dangling symbolic link"
+        if reason is not None:
+            raise refuse(f"{MANIFEST} {reason}")
         try:
-            saved = json.loads(path.read_text(encoding="utf-8"))
+            saved = json.loads(Path(via(path)).read_text(encoding="utf-8"))
         except _DAMAGED as exc:
             raise refuse(f"cannot be read ({_short(exc)})") from None
         if not isinstance(saved, dict) or saved.get("format") != FORMAT or \
@@ -155,6 +166,9 @@ class Checkpoint:
         if for_resume and saved.get("identity") != identity(saved["fingerprint"]):
             raise refuse("was changed after it was written (its content does not match its "
                          "identity); start afresh instead")
+        if for_resume and not is_sealed(saved["identity"], saved.get("seal")):
+            raise refuse("carries no seal of this user (written by another user, on another "
+                         "machine, or forged); start afresh instead")
         return saved
 
     def _clear(self) -> None:
@@ -179,14 +193,15 @@ class Checkpoint:
         (self.directory / MANIFEST).unlink()
 
     def _write(self, path: Path, write: Callable[[Any], object]) -> None:
-        fd, name = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", dir=self.directory)
+        fd, name = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.",
+                                    dir=via(self.directory))
         tmp = Path(name)
         try:
             with os.fdopen(fd, "wb") as handle:
                 write(handle)
                 handle.flush()
                 os.fsync(handle.fileno())
-            os.replace(tmp, path)
+            os.replace(tmp, via(path))
         finally:
             tmp.unlink(missing_ok=True)
 
@@ -196,11 +211,12 @@ class Checkpoint:
         return self.directory / f"{name}.npz"
 
     def save(self, name: str, arrays: dict[str, np.ndarray]) -> None:
-        """Write one part atomically, with the run's identity and its own digest."""
+        """Write one part atomically, with the run's identity and the seal of its digest."""
         arrays = {k: np.asarray(v) for k, v in arrays.items()}
         if _IDENTITY in arrays or _DIGEST in arrays:
             raise ValueError(f"checkpoint part {name!r}: {_IDENTITY} and {_DIGEST} are reserved")
-        meta = {_IDENTITY: np.array(self.identity), _DIGEST: np.array(content_digest(arrays))}
+        meta = {_IDENTITY: np.array(self.identity),
+                _DIGEST: np.array(self._seal(arrays))}
         self._write(self._path(name), lambda h: np.savez(h, **arrays, **meta))
 
     def load(self, name: str) -> dict[str, np.ndarray] | None:
@@ -219,10 +235,11 @@ class Checkpoint:
         def refuse(reason: str) -> ResumeError:
             return ResumeError(f"cannot resume: {path}: {reason}; delete it to compute it "
                                "again")
-        if not path.is_file() or path.is_symlink():
-            raise refuse("not a regular file")
+        reason = untrusted_reason(path) if path.exists() else "is a dangling symbolic link"
+        if reason is not None:
+            raise refuse(reason)
         try:
-            with np.load(path, allow_pickle=False) as data:
+            with np.load(via(path), allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
         except _DAMAGED as exc:
             raise refuse(f"cannot be read ({_short(exc)})") from None
@@ -236,11 +253,16 @@ class Checkpoint:
             raise refuse(f"belongs to another run (identity {saved_identity[:12]}..., this "
                          f"run's manifest {self.identity[:12]}...: another seed, scenario or "
                          "setting)")
-        if saved_digest != content_digest(arrays):
-            raise refuse("its content was changed after it was written (SHA-256 mismatch)")
+        if not is_sealed({"identity": self.identity, "sha256": content_digest(arrays)},
+                         saved_digest):
+            raise refuse("its content was changed after it was written, or it was not "
+                         "written by this user's smcde (its seal does not match)")
         if self.validate is not None:
             self.validate(path, arrays)
         return arrays
+
+    def _seal(self, arrays: dict[str, np.ndarray]) -> str:
+        return seal({"identity": self.identity, "sha256": content_digest(arrays)})
 
     def close(self) -> None:
         """Release this checkpoint's hold of the output folder (the lock goes with the last)."""

@@ -4,15 +4,25 @@ The lock is ``fcntl.flock`` on ``<folder>/.smcde.lock``, a file that holds the
 holder's PID (for the message only). The kernel releases a ``flock`` when its
 process ends, however it ends, so a lock file left by a killed run never blocks
 the next one. Where ``fcntl`` does not exist (Windows) the lock is a no-op.
+
+The folder is opened once, and the lock file is opened relative to it without
+following links (``O_NOFOLLOW``, non-blocking): a symbolic link, a hard link (more
+than one name), a FIFO, a directory or another user's file under the lock's name
+is refused with one line and never written through. While the lock is held every
+write of smcde's file functions into the folder goes through that descriptor
+(:mod:`smcde.files.held`), so a swap of the folder mid-run cannot redirect them.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import stat
 from pathlib import Path
 
-from ..errors import FolderLockedError
+from ..errors import FolderError, FolderLockedError
+from ..files import held as held_folders
 from ..files import recover, start_run
 
 try:
@@ -48,18 +58,59 @@ class FolderLock:
         self.folder = Path(folder)
         self.path = self.folder / LOCK_NAME
         self._fd: int | None = None
+        self._folder_fd: int | None = None
 
     @property
     def held(self) -> bool:
         return self._fd is not None
 
     def acquire(self) -> FolderLock:
-        """Take the lock now (never waits)."""
+        """Take the lock now (never waits).
+
+        Raises
+        ------
+        FolderLockedError
+            Another process holds it.
+        FolderError
+            The lock's name is taken by something smcde must not write through.
+        """
         if self._fd is not None:
             return self
         self.folder.mkdir(parents=True, exist_ok=True)
+        folder_fd = os.open(self.folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+        try:
+            fd = self._open_lock(folder_fd)
+        except BaseException:
+            os.close(folder_fd)
+            raise
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd, self._folder_fd = fd, folder_fd
+        held_folders.hold(self.folder, folder_fd)
+        return self
+
+    def _refuse(self, reason: str) -> FolderError:
+        return FolderError(self.folder, f"{LOCK_NAME} {reason}, not a lock file smcde can "
+                                        "use; smcde never writes through it: remove it or "
+                                        "choose another folder", what="output folder")
+
+    def _open_lock(self, folder_fd: int) -> int:
+        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | \
+            getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(LOCK_NAME, flags, 0o644, dir_fd=folder_fd)
+            except OSError as exc:
+                raise self._refuse("is a symbolic link" if exc.errno == errno.ELOOP else
+                                   f"cannot be opened ({exc.strerror})") from None
+            st = os.fstat(fd)
+            reason = ("is not a regular file" if not stat.S_ISREG(st.st_mode) else
+                      f"is a hard link ({st.st_nlink} names)" if st.st_nlink > 1 else
+                      f"belongs to another user (uid {st.st_uid})"
+                      if hasattr(os, "geteuid") and st.st_uid != os.geteuid() else None)
+            if reason is not None:
+                os.close(fd)
+                raise self._refuse(reason)
             if fcntl is not None:
                 try:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -70,25 +121,24 @@ class FolderLock:
             # the holder before us may have removed the file after we opened it: then
             # our lock is on a file nobody else sees, so take the new one
             try:
-                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+                same = os.path.samestat(st, os.stat(LOCK_NAME, dir_fd=folder_fd,
+                                                    follow_symlinks=False))
             except FileNotFoundError:
                 same = False
             if same:
-                break
+                return fd
             os.close(fd)
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        self._fd = fd
-        return self
 
     def release(self) -> None:
         """Give the lock up and remove the lock file."""
         if self._fd is None:
             return
-        with contextlib.suppress(OSError):
-            os.unlink(self.path)  # while still held: nobody can be between open and flock
+        held_folders.drop(self.folder)
+        with contextlib.suppress(OSError):  # while still held: nobody is between open, flock
+            os.unlink(LOCK_NAME, dir_fd=self._folder_fd)
         os.close(self._fd)
-        self._fd = None
+        os.close(self._folder_fd)
+        self._fd = self._folder_fd = None
 
     def __enter__(self) -> FolderLock:
         return self.acquire()
@@ -117,21 +167,25 @@ def hold_folder(folder: str | Path) -> FolderLock:
     FolderLockedError
         Another process holds the folder.
     """
-    key = os.path.realpath(folder)
+    key = held_folders.folder_key(folder)
     entry = _HELD.get(key)
     if entry is not None:
         entry[1] += 1
         return entry[0]
     lock = FolderLock(folder).acquire()
-    _HELD[key] = [lock, 1]
+    try:
+        recover(folder)  # refuses bookkeeping smcde did not write, before any work
+    except BaseException:
+        lock.release()
+        raise
+    _HELD[held_folders.folder_key(folder)] = [lock, 1]  # now it exists: its device and inode
     start_run(folder)
-    recover(folder)
     return lock
 
 
 def release_folder(folder: str | Path, *, all_holds: bool = False) -> None:
     """Drop one hold of ``folder`` (every hold with ``all_holds``); the last one unlocks."""
-    key = os.path.realpath(folder)
+    key = held_folders.folder_key(folder)
     entry = _HELD.get(key)
     if entry is None:
         return

@@ -208,7 +208,8 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     checkpoint = None
     if checkpoint_dir is not None:
         checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
-                                resume=resume, validate=_state_check(names, lower, upper, cost))
+                                resume=resume, validate=_state_check(names, lower, upper, cost,
+                                                      spec.generations))
     run = minimize(crit, settings, "de", np.random.default_rng([spec.seed, 2]),
                    progress=progress, checkpoint=checkpoint)
     nfev = run.nfev
@@ -226,10 +227,37 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
                       history=run.history, message=message, nominal=nominal)
 
 
+def _progress_check(path: Path, state: dict[str, np.ndarray], rows: int, generations: int,
+                    energies: np.ndarray) -> None:
+    """The saved generation, history and evaluation count: whole, in range, consistent."""
+    gen, hist, nfev = (state.get(k) for k in ("generation", "history", "nfev"))
+
+    def whole(a: np.ndarray | None) -> bool:
+        return a is not None and a.shape == () and a.dtype.kind in "iu"
+    if not whole(gen) or not 0 <= int(gen) <= generations:
+        raise ResumeError(f"cannot resume: {path}: the saved DE state is at generation "
+                          f"{None if gen is None else gen.tolist()!r}, expected a whole number "
+                          f"from 0 to tune.generations = {generations}")
+    done = int(gen)
+    if hist is None or hist.shape != (done + 1,) or hist.dtype.kind != "f" or \
+            np.isnan(hist).any() or (np.diff(hist) > 0).any():
+        raise ResumeError(f"cannot resume: {path}: the saved history of the best cost is not "
+                          f"{done + 1} non-increasing costs (one per generation 0..{done})")
+    best = float(np.min(energies))
+    if not (hist[-1] == best or (best >= FAILED and np.isinf(hist[-1]))):
+        raise ResumeError(f"cannot resume: {path}: the saved best cost {hist[-1]:.6g} is not "
+                          f"the lowest cost of the saved population ({best:.6g})")
+    if not whole(nfev) or not rows <= int(nfev) <= rows * (done + 1):
+        raise ResumeError(f"cannot resume: {path}: the saved evaluation count "
+                          f"{None if nfev is None else nfev.tolist()!r} is not possible after "
+                          f"{done} generations of {rows} members (at most {rows * (done + 1)})")
+
+
 def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
-                 cost: Callable[[np.ndarray], np.ndarray]
+                 cost: Callable[[np.ndarray], np.ndarray], generations: int
                  ) -> Callable[[Path, dict[str, np.ndarray]], None]:
-    """A checkpoint validator: a saved DE state inside the bounds, with true energies."""
+    """A checkpoint validator: a saved DE state inside the bounds, with true energies, at a
+    generation the run can have reached."""
     def check(path: Path, state: dict[str, np.ndarray]) -> None:
         pop, energies = state.get("population"), state.get("energies")
         if pop is None or energies is None or pop.ndim != 2 or pop.shape[1] != len(names) \
@@ -259,6 +287,7 @@ def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
             gains = ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, x[best]))
             raise ResumeError(f"cannot resume: {path}: the saved cost {saved:.6g} of the best "
                               f"member ({gains}) is not its cost computed now ({now:.6g})")
+        _progress_check(path, state, pop.shape[0], generations, energies)
     return check
 
 
