@@ -131,7 +131,9 @@ MC = ["montecarlo", "paper-motor", "--samples", "1", "--vary", "b=uniform(15,30)
 def test_numeric_options_are_range_checked(argv, flag, minimum, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert f"error: argument {flag}: expected an integer >= {minimum}, got" in err, err
+    bounded = flag == "--workers"  # from 1 to 4 per core (issue 20)
+    assert f"error: argument {flag}: expected an integer " + (
+        f"from {minimum} to " if bounded else f">= {minimum}, got") in err, err
     assert err.count("\n") == 1, err
 
 

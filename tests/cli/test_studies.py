@@ -125,3 +125,32 @@ def test_resume_refuses_chunks_of_another_size(tmp_path):
     with pytest.raises(ResumeError, match="another size"):
         simulate_batch(sc, variants, chunk_size=15,
                        checkpoint=Checkpoint(tmp_path / "p", {"k": 1}, resume=True))
+
+
+def test_sigterm_during_a_long_chunk_is_honoured_at_once(tmp_path):
+    """A real SIGTERM while the kernel runs a chunk of about a minute (issue 20: it used to
+    be ignored until the chunk ended, 558 s, and the chunk was then lost anyway): the
+    process stops within seconds, with exit 130 and the resume hint."""
+    import subprocess
+    import sys
+    import time
+
+    path = tmp_path / "s.toml"
+    path.write_text(short("paper-motor", 200.0).to_toml())  # ~0.02 s per variant
+    out = tmp_path / "mc"
+    proc = subprocess.Popen([sys.executable, "-m", "smcde", "montecarlo", str(path),
+                             "--samples", "2000", "--vary", "b=uniform(15,30)",
+                             "--out", str(out), "--threads", "1"],
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "partial" / "manifest.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # inside the chunk's compiled call now
+    assert proc.poll() is None, proc.stderr.read()
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    err = proc.communicate(timeout=30)[1]
+    waited = time.monotonic() - sent
+    assert proc.returncode == 130, err
+    assert "interrupted:" in err and "--resume" in err, err
+    assert waited < 10.0, f"SIGTERM took {waited:.1f} s (the chunk is ~40 s of work)"

@@ -121,3 +121,27 @@ def test_cli_address_without_a_port_exits_2(capsys, tmp_path):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "scheduler address 'notanaddress' is not valid" in err, err
+
+
+@pytest.mark.parametrize("workers", [5000, 0, -1, 2.5, True])
+def test_a_local_cluster_is_bounded_by_the_machine(workers):
+    """``--workers 5000`` hung the machine starting 5000 threads (issue 20, point 4)."""
+    from smcde.errors import ScenarioError
+    from smcde.runtime.cluster import cluster_client, max_local_workers
+
+    assert max_local_workers() >= 4
+    with pytest.raises(ScenarioError, match=rf"workers \(--workers\) = {workers!r}: expected a "
+                                            rf"whole number from 1 to {max_local_workers()}"):
+        with cluster_client(workers=workers):
+            pass
+
+
+def test_the_cli_refuses_too_many_workers_before_touching_the_folder(tmp_path, capsys):
+    from smcde.cli import main
+
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "paper-motor", "--samples", "10", "--vary", "b=uniform(15,30)",
+                 "--workers", "5000", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "argument --workers: expected an integer from 1 to" in err and "'5000'" in err, err
+    assert not out.exists()

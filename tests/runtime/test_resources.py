@@ -120,3 +120,40 @@ def test_calibration_covers_a_measured_run(order, substeps):
         tracemalloc.stop()
     predicted = simulation_bytes(sc).bytes
     assert 0.5 * predicted < peak <= predicted, (peak, predicted)
+
+
+# -- every retained trajectory is counted (issue 20, point 4) --
+
+def test_auto_substeps_cannot_get_around_the_limit(tmp_path, capsys):
+    """``substeps = "auto"`` is 1 before resolving; the command checks the resolved run."""
+    from smcde.cli import main
+
+    stiff = {"plant": {"order": 2, "f": "-28000*x2", "b": 28000.0, "u_max": 2.0},
+             "reference": {"y_d": "sin(t)"},
+             "controller": {"eta": 2.0, "switching": "tanh", "boundary_layer": 0.05},
+             "simulation": {"t_final": 20.0, "substeps": "auto"}}
+    sc = smcde.scenario_from_dict(stiff)
+    problem = smcde.resolve(sc)
+    before, after = simulation_bytes(sc, figures=True), simulation_bytes(problem, figures=True)
+    assert problem.substeps > 50 and after.bytes > 2 * before.bytes
+    limit = (before.bytes + after.bytes) // 2  # the scenario fits, the resolved run does not
+    path = tmp_path / "stiff.toml"
+    path.write_text(sc.to_toml())
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o"),
+                 "--max-memory", str(limit)]) == 2
+    err = capsys.readouterr().err
+    assert f"{problem.substeps} RK4 substeps" in err and "above the limit" in err, err
+    assert not (tmp_path / "o" / "metrics.json").exists()
+
+
+def test_compensation_counts_every_trajectory_it_keeps():
+    from smcde.scenario.controller_schema import COMPENSATIONS
+    from smcde.studies.compensation import compare_compensation
+
+    sc = short("paper-motor", 20.0)
+    runs = len(COMPENSATIONS[sc.controller.law])
+    one, kept = simulation_bytes(sc, figures=True), simulation_bytes(sc, figures=True, runs=runs)
+    assert runs > 1 and kept.bytes > 1.5 * one.bytes and f"{runs} runs of" in kept.what
+    with smcde.runtime.resources.memory_limit((one.bytes + kept.bytes) // 2), \
+            pytest.raises(ScenarioError, match=rf"memory: .*\({runs} runs of"):
+        compare_compensation(sc)

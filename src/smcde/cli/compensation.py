@@ -60,8 +60,10 @@ def compensation_command(args: argparse.Namespace) -> int:
     dists = [parse_vary(v, source="--vary", scenario=scenario) for v in args.vary]
     check_distinct(dists, "--vary")
     variants = sum(len(COMPENSATIONS[law]) for law in (laws or [scenario.controller.law]))
-    check_run_memory(scenario, batch_bytes(scenario, (args.samples or 1) * variants)
-                     if args.samples else simulation_bytes(scenario, figures=True))
+    # every variant's trajectory is kept for the figures; a sampled study adds a batch
+    check_run_memory(scenario, simulation_bytes(scenario, figures=True, runs=variants))
+    if args.samples:
+        check_run_memory(scenario, batch_bytes(scenario, args.samples))
     out = prepare_out_dir(args.out or default_out(scenario.name, "compensation"),
                           force=args.force)
     study = compare_compensation(scenario, laws=laws, distributions=dists,

@@ -40,7 +40,9 @@ from ..reports.outputs import (
     write_simulation,
 )
 from ..reports.reproduce import reproduce
-from ..runtime.resources import estimation_bytes, memory_limit, simulation_bytes
+from ..runtime.cluster import max_local_workers
+from ..runtime.resources import check_memory, estimation_bytes, memory_limit, simulation_bytes
+from ..runtime.timing import time_limit
 from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
@@ -145,7 +147,9 @@ def _add_common(p: argparse.ArgumentParser, suffix: str) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on a Dask distributed scheduler, e.g. tcp://host:8786")
-    where.add_argument("--workers", type=at_least(1), default=None,
+    where.add_argument("--workers", type=at_least(1, max_local_workers,
+                                                  " (4 per core of this machine)"),
+                       default=None,
                        help="run on an in-process Dask LocalCluster with N >= 1 workers")
 
 
@@ -158,7 +162,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 2
     previous = _terminate_as_interrupt()
     try:
-        with memory_limit(getattr(args, "max_memory", None)):
+        with memory_limit(getattr(args, "max_memory", None)), \
+                time_limit(getattr(args, "max_time", None), announce=_note):
             status = _COMMANDS[args.command](args)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return status
@@ -186,6 +191,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _note(text: str) -> None:
+    """A statement about the run before it starts (stderr: stdout stays the results)."""
+    print(f"note: {text}", file=sys.stderr, flush=True)
 
 
 def _explain(exc: SmcdeError) -> tuple[str, int]:
@@ -227,6 +237,7 @@ def _simulate(args: argparse.Namespace) -> int:
     check_run_memory(scenario, simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
     problem = resolve(scenario)
+    check_memory(simulation_bytes(problem, figures=True))  # substeps = "auto" known now
     steps = (len(problem.t) - 1) * problem.substeps
     if steps > LONG_RUN and sys.stderr.isatty():  # one compiled call: no bar, a line first
         print(f"simulating {len(problem.t)} samples x {problem.substeps} RK4 steps ...",

@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import re
 from collections.abc import Callable
 from pathlib import Path
 
 from ..runtime.resources import MemoryEstimate, check_memory, estimation_bytes, parse_size
 
-__all__ = ["DEFAULT_ROOT", "OneLineParser", "at_least", "add_max_memory", "check_run_memory",
-           "default_out", "folder_name", "memory_size", "unexpected"]
+__all__ = ["DEFAULT_ROOT", "OneLineParser", "at_least", "add_max_memory", "seconds",
+           "check_run_memory", "default_out", "folder_name", "memory_size", "unexpected"]
 
 #: Where the default output folders go; nothing derived from a scenario leaves it.
 DEFAULT_ROOT = Path("smcde-out")
@@ -33,20 +34,24 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
 
 
-def at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse ``type=``: an integer >= ``minimum``, else argparse's usage error (exit 2).
+def at_least(minimum: int, maximum: Callable[[], int] | None = None,
+             why: str = "") -> Callable[[str], int]:
+    """An argparse ``type=``: an integer >= ``minimum`` (and <= ``maximum()``, with the
+    reason ``why``), else argparse's usage error (exit 2).
 
     argparse prefixes the message with the flag: ``argument --repeats: expected an
     integer >= 1, got '0'``.
     """
     def parse(text: str) -> int:
+        top = None if maximum is None else maximum()
+        expected = f"an integer >= {minimum}" if top is None else \
+            f"an integer from {minimum} to {top}{why}"
         try:
-            value = int(text)
+            value = int(text) if len(text) <= 30 else None
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"expected an integer >= {minimum}, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+            value = None
+        if value is None or value < minimum or (top is not None and value > top):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text[:40]!r}")
         return value
     parse.__name__ = f"integer >= {minimum}"
     return parse
@@ -61,10 +66,26 @@ def memory_size(text: str) -> int:
 
 
 def add_max_memory(parser: argparse.ArgumentParser) -> None:
-    """The ``--max-memory`` option of a command that runs simulations."""
+    """The ``--max-memory`` and ``--max-time`` options of a command that runs simulations."""
     parser.add_argument("--max-memory", type=memory_size, default=None, metavar="SIZE",
                         help="refuse a run predicted to need more memory, e.g. 4G or 512M "
                              "(default: half the physical memory)")
+    parser.add_argument("--max-time", type=seconds, default=None, metavar="SECONDS",
+                        help="refuse a run predicted (from a short calibration run) to take "
+                             "longer; a run predicted over a minute is stated before it "
+                             "starts either way")
+
+
+def seconds(text: str) -> float:
+    """An argparse ``type=``: a positive, finite number of seconds."""
+    try:
+        value = float(text) if len(text) <= 40 else math.nan
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got "
+                                         f"{text[:40]!r}")
+    return value
 
 
 def check_run_memory(scenario, stage: MemoryEstimate | None = None) -> None:

@@ -31,6 +31,7 @@ from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.threads import kernel_threads
 from ..scenario.spec import Scenario
 from .chunks import chunk_name, load_chunk
+from .timing import check_runs_time
 from .variants import (
     BATCH_METRICS,
     PreparedBatch,
@@ -154,6 +155,8 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
         raise ScenarioError(f"chunk_size = {chunk_size!r}: expected a positive integer")
     check_memory(batch_bytes(problem, variants))  # before the kernel inputs are built
     prep = prepare_batch(problem, variants)
+    if scheduler is None:  # stated (over a minute) or refused (--max-time) before it runs
+        check_runs_time(problem, prep.size, threads=workers)
     if scheduler is not None:
         metrics = _run_on_dask(prep, scheduler, max(chunk_size, 1000), progress, checkpoint)
     else:

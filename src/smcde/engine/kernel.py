@@ -58,6 +58,7 @@ The inputs come in two named tuples, built in one place
 from __future__ import annotations
 
 from collections import namedtuple
+from functools import partial
 
 import numpy as np
 from numba import njit
@@ -70,6 +71,7 @@ from ..model.controller import (
     controller_sample,
 )
 from ..model.program import f_value
+from ..runtime.threads import LONG_WORK, run_tasks
 from .actuator import actuate, applied
 from .sensor import measure
 
@@ -310,19 +312,17 @@ def run_batch(sh, va, acc, final, status, threads: int = 1) -> None:
 
     The compiled :func:`run_rows` releases the GIL, so Python threads run the rows in
     parallel; a batch compiles no parallel (parfor) kernel of its own: the same
-    compiled :func:`run` serves single runs and batches.
+    compiled :func:`run` serves single runs and batches. A long batch (over
+    :data:`~smcde.runtime.threads.LONG_WORK` kernel steps) runs on worker threads
+    even with ``threads = 1`` (:func:`~smcde.runtime.threads.run_tasks`), so a
+    Ctrl-C or SIGTERM stops it within a tenth of a second.
     """
     count = va.b.shape[0]
     length = work_length(sh)
-    if threads <= 1 or count < 2:
+    work = count * sh.yd.shape[0] * max(1, sh.substeps)
+    if (threads <= 1 or count < 2) and work <= LONG_WORK:
         run_rows(sh, va, 0, count, acc, final, status, np.empty(length))
         return
-    from concurrent.futures import ThreadPoolExecutor
-
-    step = rows_per_task(count, threads)
-    starts = range(0, count, step)
-    with ThreadPoolExecutor(max_workers=min(threads, len(starts))) as pool:
-        futures = [pool.submit(run_rows, sh, va, s, min(s + step, count), acc, final, status,
-                               np.empty(length)) for s in starts]
-        for future in futures:
-            future.result()
+    step = rows_per_task(count, max(1, threads))
+    run_tasks([partial(run_rows, sh, va, s, min(s + step, count), acc, final, status,
+                       np.empty(length)) for s in range(0, count, step)], threads)

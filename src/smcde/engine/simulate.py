@@ -14,6 +14,7 @@ compiled kernel of :mod:`smcde.engine.kernel`, shared with batches.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,10 +24,12 @@ from ..files import atomic_writer
 from ..model.problem import Problem
 from ..model.stiffness import EXPLICIT_LIMIT
 from ..runtime.resources import check_memory, simulation_bytes
+from ..runtime.threads import LONG_WORK, run_tasks
 from ..scenario.spec import Scenario
 from .frames import dataframe, html_table
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run, work_length
+from .timing import check_runs_time
 
 __all__ = ["SimulationResult", "run_problem", "csv_columns", "extra_columns",
            "diverged_message"]
@@ -243,6 +246,7 @@ def run_problem(problem: Problem) -> SimulationResult:
     Eq. 1 (plant), Eq. 2 (surface), Eq. 11 (auxiliary system), Eq. 14 (control law).
     """
     check_memory(simulation_bytes(problem))  # before the trajectory is allocated
+    check_runs_time(problem, 1, keys=())  # a very long run is stated or refused first
     shared, variants = loop_inputs(problem)
     count, n = shared.yd.shape[0], problem.order
     m = len(problem.scenario.sensor.measured)
@@ -250,8 +254,10 @@ def run_problem(problem: Problem) -> SimulationResult:
     out_sig, acc, final = np.empty((7, count)), np.empty(len(ACCUMULATORS)), np.empty(n)
     rows = count if problem.scenario.sensor.present else 0  # else x itself is measured
     out_meas, out_xhat = np.empty((rows, m)), np.empty((rows, n))
-    status = run(shared, variants, 0, True, out_x, out_lam, out_sig, out_meas, out_xhat, acc,
-                 final, np.empty(work_length(shared)))
+    call = partial(run, shared, variants, 0, True, out_x, out_lam, out_sig, out_meas, out_xhat,
+                   acc, final, np.empty(work_length(shared)))
+    # a long run on a worker thread, so that Ctrl-C and SIGTERM are honoured at once
+    status = call() if count * problem.substeps <= LONG_WORK else run_tasks([call], 1)[0]
     if status:
         raise SimulationError(diverged_message(problem, float(acc[-1]), final))
     return SimulationResult(

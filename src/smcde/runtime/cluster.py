@@ -24,11 +24,21 @@ from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 from ..errors import ScenarioError, SmcdeError
+from .threads import available_cores
 
-__all__ = ["CONNECT_TIMEOUT", "cluster_client", "map_on_dask"]
+__all__ = ["CONNECT_TIMEOUT", "WORKERS_PER_CORE", "max_local_workers", "cluster_client",
+           "map_on_dask"]
 
 #: Seconds a scheduler has to answer (connection and handshake).
 CONNECT_TIMEOUT = 5.0
+#: In-process workers allowed per core (they are threads of this process: more only wait).
+WORKERS_PER_CORE = 4
+
+
+def max_local_workers() -> int:
+    """The most in-process Dask workers this machine is given: :data:`WORKERS_PER_CORE`
+    per core available to this process."""
+    return WORKERS_PER_CORE * available_cores()
 
 
 def _import_distributed():
@@ -51,11 +61,21 @@ def cluster_client(scheduler: object | None = None, workers: int | None = None, 
     Raises
     ------
     ScenarioError
-        ``scheduler`` is not an address (e.g. no port).
+        ``scheduler`` is not an address (e.g. no port), or ``workers`` is not a whole
+        number from 1 to :func:`max_local_workers` (5000 threads hung the machine).
     SmcdeError
         No scheduler answered at the address within ``timeout`` seconds (refused,
         unknown host, or a server that accepts and never answers).
     """
+    if workers is not None:
+        bound = max_local_workers()
+        if isinstance(workers, bool) or not isinstance(workers, int) or \
+                not 1 <= workers <= bound:
+            raise ScenarioError(f"workers (--workers) = {workers!r}: expected a whole number "
+                                f"from 1 to {bound} ({WORKERS_PER_CORE} per core of the "
+                                f"{available_cores()} this process may use: the workers "
+                                "are threads of this process); use --scheduler for a "
+                                "larger cluster")
     distributed = _import_distributed()
     if scheduler is not None and not isinstance(scheduler, str):
         yield scheduler

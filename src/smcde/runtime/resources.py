@@ -174,8 +174,22 @@ def _grid(scenario_or_problem) -> tuple[int, int, int]:
 _RUN_KEYS = ("simulation.t_final", "simulation.sample_time", "simulation.substeps")
 
 
-def simulation_bytes(scenario_or_problem, *, figures: bool = False) -> MemoryEstimate:
-    """Memory of one closed-loop run of N samples (every copy, see the module docstring).
+def _run_values(n: int, substeps: int, sensor, coefficients: tuple[float, float, float]
+                ) -> float:
+    a, per_state, per_substep = coefficients
+    values = a + per_state * n + per_substep * substeps
+    if sensor is not None and sensor.present:  # measurement and x_hat, logged and copied
+        values += per_state * (len(sensor.measured) + n)
+    return values
+
+
+def simulation_bytes(scenario_or_problem, *, figures: bool = False, runs: int = 1
+                     ) -> MemoryEstimate:
+    """Memory of closed-loop runs of N samples (every copy, see the module docstring).
+
+    A scenario with ``simulation.substeps = "auto"`` counts one substep (the number
+    is known once resolved): check a resolved :class:`~smcde.model.problem.Problem`
+    again before it runs.
 
     Parameters
     ----------
@@ -183,17 +197,19 @@ def simulation_bytes(scenario_or_problem, *, figures: bool = False) -> MemoryEst
     figures : bool
         Include the figures of :func:`smcde.reports.write_simulation` (the run, its
         metrics and ``trajectory.csv`` are always counted).
+    runs : int
+        Trajectories kept at once (e.g. one per variant of ``smcde compensation``,
+        which draws them all); the figures' extra memory counts once.
     """
     count, n, substeps = _grid(scenario_or_problem)
-    a, per_state, per_substep = _FIGURES if figures else _RUN
-    values = a + per_state * n + per_substep * substeps
     scenario = getattr(scenario_or_problem, "scenario", scenario_or_problem)
     sensor = getattr(scenario, "sensor", None)
-    if sensor is not None and sensor.present:  # measurement and x_hat, logged and copied
-        values += per_state * (len(sensor.measured) + n)
+    run = _run_values(n, substeps, sensor, _RUN)
+    values = runs * run + (_run_values(n, substeps, sensor, _FIGURES) - run if figures else 0)
     outputs = ", with figures" if figures else ""
+    kept = f"{runs} runs" if runs != 1 else "a run"
     return MemoryEstimate(int(count * values * _DOUBLE),
-                          f"a run of {count} samples x {values:.0f} values x 8 bytes "
+                          f"{kept} of {count} samples x {values / runs:.0f} values x 8 bytes "
                           f"(order {n}, {substeps} RK4 substeps{outputs})", _RUN_KEYS)
 
 

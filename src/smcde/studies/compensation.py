@@ -23,9 +23,12 @@ import numpy as np
 
 from ..engine.batch import run_variants
 from ..engine.simulate import SimulationResult, run_problem
+from ..engine.timing import check_runs_time
 from ..errors import ScenarioError, SimulationError
 from ..estimation.pipeline import resolve
 from ..model.problem import Problem
+from ..runtime.resources import batch_bytes, check_memory, simulation_bytes
+from ..runtime.timing import predicting_inside
 from ..scenario.controller_schema import COMPENSATIONS, LAWS
 from ..scenario.spec import Scenario
 from .sampling import Distribution, check_distinct, sample_variants
@@ -270,6 +273,11 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
         else resolve(scenario)
     estimation = first.controller.estimation
     plan = [(law, comp) for law in laws for comp in COMPENSATIONS[law]]
+    # one trajectory per variant is kept (resolved: substeps = "auto" is known now)
+    check_memory(simulation_bytes(first, figures=True, runs=len(plan)),
+                 *([batch_bytes(first, samples)] if samples else []))
+    check_runs_time(first, len(plan) * (2 + samples), threads=workers,
+                    keys=("--samples", "--laws"))
     columns = sample_variants(list(distributions), samples, first.order,
                               np.random.default_rng(rng)) \
         if samples else None
@@ -278,28 +286,35 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
         changed = scenario.with_values({"controller.law": law, "controller.compensation": comp})
         problem = resolve(changed, estimation=estimation) if estimation is not None \
             else resolve(changed)
-        metrics, diverged = _nominal_metrics(problem)
-        result = None
-        if not diverged:
-            try:
-                result = run_problem(problem)
-            except SimulationError:  # the batch of one said it would not; keep them apart
-                diverged = True
-        sampled = None
-        if columns is not None:
-            batch = run_variants(problem, columns, workers=workers)
-            values = np.asarray(batch.metrics[CRITERION], dtype=float)
-            ok = ~np.asarray(batch.metrics["diverged"], dtype=bool) & np.isfinite(values)
-            sampled = {"success_rate": float(np.mean(batch.metrics["success"])),
-                       "diverged": int(np.sum(batch.metrics["diverged"]))}
-            sampled.update({f"q{int(100 * q):02d}": (float(np.quantile(values[ok], q))
-                                                     if ok.any() else None)
-                            for q in QUANTILES})
-        variants.append(CompensationVariant(law=law, compensation=comp, metrics=metrics,
-                                            diverged=diverged, sampled=sampled, result=result))
+        with predicting_inside():
+            variants.append(_variant(problem, law, comp, columns, workers))
         if progress is not None:
             progress(done, len(plan))
     best = rank(variants)[0]
     return CompensationStudy(scenario=scenario, criterion=CRITERION, variants=tuple(variants),
                              best={"law": best.law, "compensation": best.compensation},
                              samples=samples, distributions=tuple(distributions), seed=rng)
+
+
+def _variant(problem: Problem, law: str, comp: str, columns: dict | None,
+             workers: int | None) -> CompensationVariant:
+    """One law x compensation: its nominal run and metrics, and its sampled plants."""
+    metrics, diverged = _nominal_metrics(problem)
+    result = None
+    if not diverged:
+        try:
+            result = run_problem(problem)
+        except SimulationError:  # the batch of one said it would not; keep them apart
+            diverged = True
+    sampled = None
+    if columns is not None:
+        batch = run_variants(problem, columns, workers=workers)
+        values = np.asarray(batch.metrics[CRITERION], dtype=float)
+        ok = ~np.asarray(batch.metrics["diverged"], dtype=bool) & np.isfinite(values)
+        sampled = {"success_rate": float(np.mean(batch.metrics["success"])),
+                   "diverged": int(np.sum(batch.metrics["diverged"]))}
+        sampled.update({f"q{int(100 * q):02d}": (float(np.quantile(values[ok], q))
+                                                 if ok.any() else None)
+                        for q in QUANTILES})
+    return CompensationVariant(law=law, compensation=comp, metrics=metrics,
+                               diverged=diverged, sampled=sampled, result=result)

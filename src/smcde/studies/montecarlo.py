@@ -16,12 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.batch import BATCH_METRICS, BatchResult, run_variants
+from ..engine.timing import check_runs_time
 from ..estimation.pipeline import resolve
 from ..files import atomic_writer
 from ..model.problem import Problem
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import batch_bytes, check_memory
+from ..runtime.timing import predicting_inside
 from ..scenario.spec import Scenario
 from .sampling import Distribution, sample_variants
 
@@ -144,6 +146,8 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
     problem = resolve(scenario)
     variants = sample_variants(distributions, samples, problem.order,
                                np.random.default_rng(rng))
+    if scheduler is None:  # stated or refused (--max-time) before a checkpoint is made
+        check_runs_time(problem, samples, threads=workers)
     checkpoint = None
     if checkpoint_dir is not None:
         fingerprint = {"kind": "montecarlo", "scenario": problem.scenario.to_dict(),
@@ -151,6 +155,7 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
                        "seed": rng,
                        "samples": samples, "chunk_size": chunk_size}
         checkpoint = Checkpoint(checkpoint_dir, fingerprint, resume=resume)
-    batch = run_variants(problem, variants, workers=workers, scheduler=scheduler,
-                           progress=progress, checkpoint=checkpoint, chunk_size=chunk_size)
+    with predicting_inside():
+        batch = run_variants(problem, variants, workers=workers, scheduler=scheduler,
+                             progress=progress, checkpoint=checkpoint, chunk_size=chunk_size)
     return MonteCarloResult(batch=batch, distributions=tuple(distributions), seed=rng)

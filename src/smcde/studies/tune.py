@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..engine.batch import run_variants
+from ..engine.timing import check_runs_time
 from ..engine.variants import check_observer_keys
 from ..errors import ResumeError, ScenarioError
 from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
@@ -34,6 +35,7 @@ from ..model.problem import Problem
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import check_memory, tune_bytes
+from ..runtime.timing import predicting_inside
 from ..scenario.codes import SUPER_TWISTING_GAINS
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
@@ -210,8 +212,12 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
                                 resume=resume, validate=_state_check(names, lower, upper, cost,
                                                       spec.generations))
-    run = minimize(crit, settings, "de", np.random.default_rng([spec.seed, 2]),
-                   progress=progress, checkpoint=checkpoint)
+    # the whole run stated (over a minute) or refused (--max-time) before it starts
+    check_runs_time(nominal, spec.population * count * (spec.generations + 1), threads=workers,
+                    keys=("tune.population", "tune.generations", "tune.plants"))
+    with predicting_inside():
+        run = minimize(crit, settings, "de", np.random.default_rng([spec.seed, 2]),
+                       progress=progress, checkpoint=checkpoint)
     nfev = run.nfev
     x = _as_gains(scenario, names, run.x)
     tuned = scenario.with_values({f"controller.{k}": v for k, v in x.items()})
