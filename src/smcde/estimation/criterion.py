@@ -6,7 +6,13 @@ J(theta) = 1/2 sum_i (y_i - y_hat_i(theta))^2, with
   y_hat_i = f(x(t_i), t_i; theta) + b u_i; or, when the file gives
   Y = x_n' - f directly, y_i = Y_i and y_hat_i = b u_i (Eq. 9 as printed);
 * output-error data: y_i the logged output and y_hat_i the output of the model
-  simulated under the logged input (zero-order hold) from the logged initial state.
+  simulated under the logged input (zero-order hold) from the logged initial state;
+  or, with ``estimation.formulation = "multiple-shooting"``, restarted from the
+  logged state at the start of every segment (:mod:`smcde.estimation.shooting`).
+
+``estimation.formulation = "auto"`` lets the data decide (a ``t, u, y`` log: output
+error; the experiment or a ``u, Y`` file: equation error); a named form must fit the
+data, or :class:`~smcde.errors.ScenarioError` says what it needs.
 
 The disturbance is unknown to the model (as in the paper) unless
 ``estimation.known_disturbance = true``: then the scenario's d(t) is part of the
@@ -43,6 +49,7 @@ from .identification import (
     model_function,
 )
 from .optimizers import Objective
+from .shooting import shooting_residual
 
 __all__ = ["Criterion", "build_criterion"]
 
@@ -59,7 +66,7 @@ class Criterion(Objective):
         ``[estimation.parameters]``, their bounds, J, and the linear model when y_hat
         = offset + regressors @ theta.
     form : str
-        ``"equation-error"`` or ``"output-error"``.
+        ``"equation-error"``, ``"output-error"`` or ``"multiple-shooting"``.
     residual : callable or None
         ``residual(theta) -> r`` with theta (P, k) and r = y - y_hat(theta) of shape
         (P, N); ``evaluate`` is 1/2 sum r^2 (Eq. 10).
@@ -151,6 +158,7 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         raise ScenarioError("estimation.parameters: no parameter to estimate; give bounds, "
                             "e.g. b = [1.0, 50.0]")
     names = tuple(bounds)
+    _check_formulation(scenario.estimation.formulation, data)
     _check_well_posed(data, names)
     lower = np.array([bounds[k][0] for k in names])
     upper = np.array([bounds[k][1] for k in names])
@@ -158,6 +166,16 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
     b_known = _known_b(scenario, names)
     plant = Plant.from_scenario(scenario)
     known_d = scenario.estimation.known_disturbance
+    if isinstance(data, OutputErrorData) and \
+            scenario.estimation.formulation == "multiple-shooting":
+        integrator = Integrator(plant)
+        substeps = scenario.simulation.substeps
+        if substeps == "auto":
+            substeps = integrator.substeps_for(data.t, data.x0)
+        shooting = shooting_residual(integrator, substeps, known_d, data, names, b_known,
+                                     scenario.estimation.segment_samples)
+        return Criterion(names, lower, upper, _half_sse(shooting), "multiple-shooting",
+                         residual=shooting, measured=data.y)
     if isinstance(data, OutputErrorData):
         from_start = _output_error(plant, scenario.simulation.substeps, known_d, data, names,
                                    b_known)
@@ -206,6 +224,19 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
 
     return Criterion(names, lower, upper, _half_sse(residual_nonlinear), "equation-error",
                      residual=residual_nonlinear, measured=target)
+
+
+def _check_formulation(formulation: str, data: EquationErrorData | OutputErrorData) -> None:
+    """Refuse a named formulation that these data cannot be fitted by."""
+    logged_run = isinstance(data, OutputErrorData)
+    if formulation == "equation-error" and logged_run:
+        raise ScenarioError("estimation.formulation = 'equation-error' needs x_n' (or Y) at "
+                            f"every sample; {data.description} gives t, u, y: use "
+                            "output-error or multiple-shooting")
+    if formulation in ("output-error", "multiple-shooting") and not logged_run:
+        raise ScenarioError(f"estimation.formulation = {formulation!r} needs a logged run "
+                            f"with columns t, u, y (--data FILE); {data.description} is "
+                            "equation-error data: use equation-error or auto")
 
 
 def _check_well_posed(data: EquationErrorData | OutputErrorData,

@@ -2,14 +2,15 @@
 
 Accepted CSV files (comma-separated, one header line, then numbers):
 
-* ``t, u, y`` and optionally ``x_2 .. x_n``: a logged run, fitted by output error;
-  ``trajectory.csv`` written by ``smcde simulate`` is such a file.
+* ``t, u, y`` and optionally ``x_2 .. x_n``: a logged run, fitted by output error
+  (or by multiple shooting, which needs every ``x_k``); ``trajectory.csv`` written by
+  ``smcde simulate`` is such a file.
 * ``u, Y`` (optionally ``t``): equation-error data of Eq. 9, Y = x_n' - f.
 
 Every problem is reported with the file, the line and the column.
 
 The file is read as a stream of rows (the csv module): every cell is checked, only the
-columns the estimation uses (t, u, y, Y, and the first value of every column) are
+columns the estimation uses (t, u, y, Y, x_2..x_n, and the first value of every column) are
 kept, in an array sized from the file's line count before the first row is read, so
 memory is the kept numbers (8 bytes each, at most 4x the file size for a file of
 one-character numbers) plus a chunk of rows; a 50 MB log once took 2.1 GB. The
@@ -60,7 +61,8 @@ def read_log(path: str | Path, *, order: int) -> EquationErrorData | OutputError
         CSV (e.g. a field over the csv module's limit or a NUL byte).
     """
     path = Path(path)
-    header, columns, first = _read_columns(path)
+    states = tuple(f"x_{k}" for k in range(2, order + 1))
+    header, columns, first = _read_columns(path, (*_KEPT, *states))
     names = set(header)
     if {"t", "u", "y"} <= names:
         t, u, y = columns["t"], columns["u"], columns["y"]
@@ -76,8 +78,9 @@ def read_log(path: str | Path, *, order: int) -> EquationErrorData | OutputError
         desc = f"logged output {path.name} ({len(t)} samples, output error)"
         if assumed:
             desc += f"; initial {', '.join(assumed)} not logged, taken as 0"
+        logged = None if assumed else np.column_stack([y, *(columns[k] for k in states)])
         return OutputErrorData(t=t, u=u, y=y, x0=x0, assumed_zero=tuple(assumed),
-                               description=desc)
+                               description=desc, states=logged)
     if {"u", "Y"} <= names:
         t = columns.get("t")
         if t is not None:
@@ -95,8 +98,9 @@ def read_log(path: str | Path, *, order: int) -> EquationErrorData | OutputError
                           f"{shown or 'none'}", line=1)
 
 
-def _read_columns(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict[str, float]]:
-    """The header, the kept columns (:data:`_KEPT`) and the first data row, by name."""
+def _read_columns(path: Path, kept: tuple[str, ...]
+                  ) -> tuple[list[str], dict[str, np.ndarray], dict[str, float]]:
+    """The header, the ``kept`` columns and the first data row, by name."""
     if not path.is_file():
         raise DataError(path, "no such file")
     size = path.stat().st_size
@@ -107,7 +111,7 @@ def _read_columns(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict[st
         reader = csv.reader(handle)
         try:
             header = _header(path, next(reader, None))
-            return header, *_rows(path, reader, header, size)
+            return header, *_rows(path, reader, header, size, kept)
         except csv.Error as exc:
             raise DataError(path, f"not a valid CSV file: {exc}", line=reader.line_num) from None
 
@@ -129,10 +133,10 @@ def _header(path: Path, header: list[str] | None) -> list[str]:
     return header
 
 
-def _rows(path: Path, reader, header: list[str], size: int
+def _rows(path: Path, reader, header: list[str], size: int, kept_names: tuple[str, ...]
           ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     width = len(header)
-    keep = [j for j, name in enumerate(header) if name in _KEPT]
+    keep = [j for j, name in enumerate(header) if name in kept_names]
     table = np.empty((min(_lines(path), size // (2 * width) + 1), len(keep)))
     kept = operator.itemgetter(*keep) if len(keep) > 1 else \
         (lambda v: (v[keep[0]],)) if keep else (lambda v: ())

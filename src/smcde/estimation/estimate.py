@@ -13,6 +13,13 @@ error and 95 % interval per parameter. An estimate whose J is not finite (the
 model failed for every candidate) raises :class:`~smcde.errors.EstimationError`
 naming the likely cause; r2 < 0.9 and an estimate at a bound add a
 ``WARNING:`` line to ``message``.
+
+Then :mod:`smcde.estimation.diagnostics` checks that the estimate is the minimum
+of J (least squares, slices, local refinements from several starts), replaces it by
+the refined minimum when DE stopped outside that minimum's 95 % region, uses the
+profile interval where the Jacobian's is not trustworthy, and sets ``determined``
+to False when distinct minima fit equally or a parameter's profile spans its
+whole bounds; each finding is a ``WARNING:`` line with its numbers.
 """
 
 from __future__ import annotations
@@ -31,16 +38,19 @@ from ..runtime.resources import check_memory, estimation_bytes
 from ..scenario.spec import Scenario
 from .criterion import Criterion, build_criterion
 from .datafile import read_log
+from .diagnostics import GROWTH_WARNING, intervals, region, search, ssr_floor, unstable_growth
 from .fit_quality import (
     R2_WARNING,
     UNCERTAINTY_METHOD,
     fit_quality,
+    jacobian,
     likely_causes,
     milliseconds_evidence,
     unidentifiable,
 )
 from .identification import EquationErrorData, OutputErrorData, run_experiment
 from .optimizers import DESettings, OptimizerRun, at_bound, minimize, streams
+from .shooting import segment_starts
 
 __all__ = ["EstimationResult", "estimate"]
 
@@ -77,6 +87,17 @@ class EstimationResult:
         unknown.
     at_bound : tuple of str
         Parameters whose estimate lies within 1e-6 of the box width of a bound.
+    determined : bool
+        False when the checks of :mod:`smcde.estimation.diagnostics` find that these
+        data do not determine the parameters (distinct minima that fit equally, or a
+        profile within the 95 % threshold over a whole box); ``smcde estimate``
+        then exits 4.
+    diagnostics : dict
+        What the checks computed: ``optimizer_x`` and ``optimizer_fun`` (the optimiser's
+        own best), ``replaced``, ``minima`` (the local refinements' ends: ``x``,
+        ``fun``), ``nfev`` (evaluations spent on the checks), ``growth`` and
+        ``max_real_eigenvalue`` (output error and multiple shooting: the model's
+        open-loop error amplification along the data).
     data : str
         Where the data came from.
     settings : dict
@@ -87,10 +108,12 @@ class EstimationResult:
         ``rmse``, ``nrmse`` (rmse over max - min of the measured y) and ``r2``
         (1 - SSR / SST) of the measured y against the model's y_hat at ``x``.
     uncertainty : dict of str to dict
-        Per parameter, ``stderr`` and ``ci95`` = [lo, hi].
+        Per parameter, ``stderr``, ``ci95`` = [lo, hi] and ``method``.
     uncertainty_method : str
         ``"jacobian"``: Gauss-Newton covariance sigma^2 (J_r^T J_r)^-1 from central
-        differences of the residuals, Student t interval.
+        differences of the residuals, Student t interval, for every parameter;
+        ``"profile"`` when the interval of at least one parameter is its profile
+        interval (widened to hold the Jacobian's), see the ``method`` of each.
     t, measured, predicted : ndarray, shape (N,)
         Sample times, measured y and the model's y_hat at ``x`` (for the figure).
     """
@@ -116,6 +139,8 @@ class EstimationResult:
     t: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     measured: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    determined: bool = True
+    diagnostics: dict = field(default_factory=dict)
 
     @property
     def warnings(self) -> list[str]:
@@ -152,9 +177,12 @@ class EstimationResult:
             "true_values": dict(self.true_values), "at_bound": list(self.at_bound),
             "data": self.data, "settings": dict(self.settings), "wall_time": self.wall_time,
             "fit": dict(self.fit),
-            "uncertainty": {k: {"stderr": v["stderr"], "ci95": list(v["ci95"])}
+            "uncertainty": {k: {"stderr": v["stderr"], "ci95": list(v["ci95"]),
+                                "method": v.get("method", "jacobian")}
                             for k, v in self.uncertainty.items()},
             "uncertainty_method": self.uncertainty_method,
+            "warnings": [w.removeprefix("WARNING: ") for w in self.warnings],
+            "determined": self.determined, "diagnostics": dict(self.diagnostics),
         }
         if not self.true_values:  # a logged CSV: the true values are unknown
             del out["true_values"]
@@ -225,12 +253,12 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
                           generations=spec.generations, tol=spec.tol)
     run = minimize(crit, settings, method, opt_rng, progress=progress)
     elapsed = time.perf_counter() - start
-    return _result(scenario, crit, run, method, data, elapsed, logged=logged)
+    return _result(scenario, crit, run, method, data, elapsed, logged=logged, rng=opt_rng)
 
 
 def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
-            data: EquationErrorData | OutputErrorData, elapsed: float, *, logged: bool = False
-            ) -> EstimationResult:
+            data: EquationErrorData | OutputErrorData, elapsed: float, *, logged: bool = False,
+            rng: np.random.Generator | None = None) -> EstimationResult:
     spec = scenario.estimation
     plant = Plant.from_scenario(scenario)
     if not np.isfinite(run.fun):
@@ -239,18 +267,20 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
             f"the {run.nfev} candidates evaluated: the model diverged or overflowed "
             "everywhere in the bounds; likely causes: "
             + "; ".join(likely_causes(data, crit, plant=plant)))
-    x = {k: float(v) for k, v in zip(crit.names, run.x)}
+    checks = _checks(crit, run, method, data, rng, plant, spec.segment_samples)
+    theta, fun = checks["x"], checks["fun"]
+    x = {k: float(v) for k, v in zip(crit.names, theta)}
     message = run.message
-    outside = [k for k, v, lo, hi in zip(crit.names, run.x, crit.lower, crit.upper)
+    outside = [k for k, v, lo, hi in zip(crit.names, theta, crit.lower, crit.upper)
                if not lo <= v <= hi]
-    near = tuple(k for k in at_bound(crit.names, run.x, crit.lower, crit.upper)
+    near = tuple(k for k in at_bound(crit.names, theta, crit.lower, crit.upper)
                  if k not in outside)
     if crit.form == "output-error" and not scenario.estimation.known_disturbance and \
             scenario.plant.disturbance.strip() not in ("0", "0.0"):
         message += ("; note: the scenario's d(t) is not in the model; if the log was "
                     "recorded with it, set estimation.known_disturbance = true")
-    quality = fit_quality(crit, run.x, data.t)
-    flat = unidentifiable(crit, run.x, quality.measured)
+    quality = fit_quality(crit, theta, data.t)
+    flat = unidentifiable(crit, theta, quality.measured)
     if flat:
         shown = "; ".join(f"{k}: over its bounds the model output changes by at most "
                           f"{change:.3g}, the data span {scale:.3g}" for k, change, scale in flat)
@@ -262,9 +292,31 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
     milliseconds = milliseconds_evidence(data, plant)
     if milliseconds is not None and not quality.r2 >= R2_WARNING:
         raise EstimationError(f"{method.upper()} on {data.description}: r2 = "
-                              f"{quality.r2:.4g} < {R2_WARNING:g} (J = {run.fun:.4g}) and "
+                              f"{quality.r2:.4g} < {R2_WARNING:g} (J = {fun:.4g}) and "
                               f"{milliseconds}")
-    warnings = []
+    warnings = list(checks["warnings"])
+    ci95, methods, more, determined, lower = intervals(crit, theta, 2 * fun, quality.ci95,
+                                                       quality.dof, jacobian(crit, theta))
+    warnings += more
+    determined = determined and checks["determined"]
+    if lower is not None and 2 * fun > region(lower.ssr, len(theta), quality.dof,
+                                               ssr_floor(crit)):
+        determined = False
+        warnings.append(f"the profile found J = {lower.ssr / 2:.4g} at "
+                        f"{_shown(crit.names, lower.x)}, below the 95 % region of the "
+                        f"estimate (J = {fun:.4g}): the estimate is not the minimum of J")
+    growth, rate = checks["growth"], checks["rate"]
+    if growth > GROWTH_WARNING:
+        advice = (f"the model is open-loop unstable along these data (largest real "
+                  f"eigenvalue {rate:.3g} 1/s, an error grows by {growth:.3g} over the log): "
+                  f"{crit.form} J has narrow valleys where DE can stop far from the minimum")
+        if crit.form == "output-error":
+            advice += ("; estimation.formulation = \"multiple-shooting\" restarts the model "
+                       "from the logged states and suits such a plant")
+        if determined and not checks["replaced"]:
+            message += f"; note: {advice}"
+        else:
+            warnings.append(advice)
     if outside:
         warnings.append(f"{', '.join(outside)} outside the bounds of estimation.parameters")
     if near:
@@ -278,9 +330,12 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
                         + "; ".join(likely_causes(data, crit, near, plant)))
     message = "\n".join([message, *(f"WARNING: {w}" for w in warnings)])
     truth = {"b": scenario.plant.b, **scenario.plant.params}
+    uncertainty = quality.uncertainty(crit.names)
+    for entry, (lo, hi), how in zip(uncertainty.values(), ci95, methods):
+        entry.update(ci95=[float(lo), float(hi)], method=how)
     return EstimationResult(
-        x=x, fun=run.fun, nfev=run.nfev, nit=run.nit, method=method,
-        success=bool(np.isfinite(run.fun)),
+        x=x, fun=fun, nfev=run.nfev, nit=run.nit, method=method,
+        success=bool(np.isfinite(fun)),
         message=message, history=run.history, form=crit.form,
         bounds={k: (float(lo), float(hi)) for k, lo, hi in zip(crit.names, crit.lower,
                                                                crit.upper)},
@@ -288,5 +343,46 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         at_bound=near, data=data.description,
         settings={"F": spec.F, "CR": spec.CR, "NP": spec.population, "G": spec.generations,
                   "seed": spec.seed, "tol": spec.tol},
-        wall_time=elapsed, fit=quality.fit(), uncertainty=quality.uncertainty(crit.names),
-        t=quality.t, measured=quality.measured, predicted=quality.predicted)
+        wall_time=elapsed, fit=quality.fit(), uncertainty=uncertainty,
+        uncertainty_method="profile" if "profile" in methods else UNCERTAINTY_METHOD,
+        t=quality.t, measured=quality.measured, predicted=quality.predicted,
+        determined=determined, diagnostics=checks["diagnostics"])
+
+
+def _shown(names: tuple[str, ...], x: np.ndarray) -> str:
+    return ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, x))
+
+
+def _checks(crit: Criterion, run: OptimizerRun, method: str,
+            data: EquationErrorData | OutputErrorData, rng: np.random.Generator | None,
+            plant: Plant, segment: int) -> dict:
+    """The search of :mod:`smcde.estimation.diagnostics` around the optimiser's best."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    label = (f"{method.upper()} ({run.nit} generations, {run.nfev} evaluations)"
+             if method != "lstsq" else "least squares")
+    k = len(crit.names)
+    dof = len(crit.measured) - k - (crit.form == "output-error")
+    found = search(crit, run.x, dof, rng, label)
+    growth, rate = 1.0, 0.0
+    if isinstance(data, OutputErrorData):
+        if data.states is not None:
+            states = data.states
+        else:  # y and its numerical derivatives: enough to see instability
+            columns = [data.y]
+            with np.errstate(all="ignore"):
+                for _ in range(len(data.x0) - 1):
+                    columns.append(np.gradient(columns[-1], data.t))
+            states = np.column_stack(columns)
+        starts = (segment_starts(len(data.t), segment) if crit.form == "multiple-shooting"
+                  else None)
+        growth, rate = unstable_growth(plant, crit, found.x, data.t, states, starts)
+    x, fun = (found.x, found.ssr / 2) if found.replaced else (run.x, run.fun)
+    return {"x": x, "fun": fun, "warnings": found.warnings,
+            "determined": found.determined, "replaced": found.replaced,
+            "growth": growth, "rate": rate,
+            "diagnostics": {
+                "optimizer_x": {n: float(v) for n, v in zip(crit.names, run.x)},
+                "optimizer_fun": float(run.fun), "replaced": found.replaced,
+                "minima": [{"x": {n: float(v) for n, v in zip(crit.names, m.x)},
+                            "fun": m.ssr / 2} for m in found.minima],
+                "nfev": found.nfev, "growth": growth, "max_real_eigenvalue": rate}}

@@ -80,6 +80,10 @@ class OutputErrorData:
     assumed_zero : tuple of str
         Initial states not in the log and taken as 0.
     description : str
+    states : ndarray, shape (N, n), or None
+        The logged state at every sample (column 0 is y, the others ``x_2..x_n``)
+        when the log has every ``x_k``, else None; multiple shooting starts each
+        segment from it.
     """
 
     t: NDArray[np.float64]
@@ -88,6 +92,7 @@ class OutputErrorData:
     x0: NDArray[np.float64]
     assumed_zero: tuple[str, ...]
     description: str
+    states: NDArray[np.float64] | None = None
 
 
 def excitation_signal(kind: str | sp.Expr, t: np.ndarray, amplitude: float,

@@ -176,6 +176,8 @@ class EstimationSpec:
     tol: float
     repeats: int
     parameters: dict[str, tuple[float, float]] = field(default_factory=dict)
+    formulation: str = "auto"
+    segment_samples: int = 10
 
 
 @dataclass(frozen=True)

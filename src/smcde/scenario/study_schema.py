@@ -13,13 +13,17 @@ from .expressions import parse_expression
 from .rules import suggest_then
 
 __all__ = ["ESTIMATION_KEYS", "TUNE_KEYS", "TUNABLE", "SCALAR_TUNABLE", "METHODS",
-           "EXCITATIONS", "estimation_section", "tune_section"]
+           "EXCITATIONS", "FORMULATIONS", "estimation_section", "tune_section"]
 
 METHODS = ("de", "pso", "lstsq")
 EXCITATIONS = ("multisine", "prbs")
+#: ``estimation.formulation``: auto (the data decide: a t, u, y log is fitted by output
+#: error, the experiment and u, Y files by equation error) or one named form.
+FORMULATIONS = ("auto", "output-error", "equation-error", "multiple-shooting")
 ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "samples",
                    "excitation", "amplitude", "sample_time", "noise", "disturbance",
-                   "known_disturbance", "tol", "repeats", "parameters")
+                   "known_disturbance", "tol", "repeats", "parameters", "formulation",
+                   "segment_samples")
 TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
              "plants", "bounds", "vary")
 #: gains ``smcde tune`` may vary (``c`` and ``m`` per component, the others one number)
@@ -67,6 +71,12 @@ def estimation_section(chk: Checker, raw: dict[str, Any], params: dict[str, floa
                           "a number >= 0 (0: run all generations)")
     e["repeats"] = chk.integer("estimation.repeats", raw.get("repeats", 30), 1, 100000)
     e["parameters"] = _bounds(chk, raw.get("parameters", {}), params)
+    formulation = raw.get("formulation", "auto")
+    if formulation not in FORMULATIONS:
+        chk.bad("estimation.formulation", formulation, " | ".join(FORMULATIONS))
+    e["formulation"] = formulation
+    e["segment_samples"] = chk.integer("estimation.segment_samples",
+                                       raw.get("segment_samples", 10), 1, 10_000_000)
     return e
 
 
