@@ -112,8 +112,9 @@ def profile_interval(crit: Criterion, x: np.ndarray, j: int, threshold: float,
     Returns
     -------
     (lo, hi) : tuple of float
-        The crossings, linearly interpolated in SSR between the last point inside and
-        the first outside; a bound where the profile never crosses.
+        The crossings, interpolated linearly in sqrt(SSR - SSR(x)) (exact for a
+        parabola) between the last point inside and the first outside; a bound where
+        the profile never crosses.
     (open_lo, open_hi) : tuple of bool
         True where the profile stayed below the threshold up to the bound.
     lowest : LocalFit or None
@@ -139,8 +140,10 @@ def profile_interval(crit: Criterion, x: np.ndarray, j: int, threshold: float,
             if ssr < base and (lowest is None or ssr < lowest.ssr):
                 lowest = LocalFit(current.copy(), ssr, 0)
             if ssr > threshold:
-                share = (threshold - previous_ssr) / (ssr - previous_ssr) \
-                    if np.isfinite(ssr) else 0.0
+                # linear in sqrt(SSR - SSR(x)): exact where the profile is a parabola
+                rise = np.sqrt(max(previous_ssr - base, 0.0))
+                share = ((np.sqrt(threshold - base) - rise) / (np.sqrt(ssr - base) - rise)
+                         if np.isfinite(ssr) else 0.0)
                 crossed = previous + float(np.clip(share, 0.0, 1.0)) * (value - previous)
                 break
             previous, previous_ssr = value, ssr
