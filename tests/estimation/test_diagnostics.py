@@ -207,7 +207,8 @@ def test_a_formulation_that_does_not_fit_the_data_is_refused(log, tmp_path):
                fmt="%.12g")
     with pytest.raises(DataError, match="x_2 not logged; log every x_k or use output-error"):
         smcde.estimate(_scenario(formulation="multiple-shooting"), data=short)
-    with pytest.raises(ScenarioError, match="estimation.formulation: = 'shooting' is invalid: expected auto"):
+    with pytest.raises(ScenarioError,
+                       match="estimation.formulation: = 'shooting' is invalid: expected auto"):
         _scenario(formulation="shooting")
     with pytest.raises(ScenarioError, match="estimation.segment_samples"):
         _scenario(segment_samples=0)
