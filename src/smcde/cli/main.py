@@ -3,7 +3,7 @@
 Exit status: 0 on success, 2 for invalid input (scenario, expression, data file,
 output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceback.
 ``smcde feasibility`` exits by its verdict: 0 FEASIBLE, 3 NOT GUARANTEED, 4 INFEASIBLE.
-``smcde estimate`` exits 4 when the data do not determine the parameters
+``smcde estimate`` exits 4 when the run did not determine the parameters
 (``determined = false`` in estimation.json; the warnings say why); its files are written.
 """
 
@@ -296,8 +296,9 @@ def _estimate(args: argparse.Namespace) -> int:
     if args.data is None and "noise-free" in result.data and "disturbance off" in result.data:
         print("note     clean data (the paper's setting): J -> 0 at the true parameters")
     if not result.determined:
-        print("result   NOT DETERMINED: these data do not determine the parameters "
-              f"({len(warnings)} warning(s) below); exit status 4")
+        print("result   NOT DETERMINED: this run did not determine the parameters "
+              f"({len(warnings)} warning(s) below, {result.diagnostics.get('nfev', 0)} "
+              "evaluations spent on the checks); exit status 4")
     print(f"\nwrote {out}/ (estimation.json, history.csv, estimation.png)")
     print("\n".join(warnings), file=sys.stderr, end="\n" if warnings else "")
     return 0 if result.determined else 4

@@ -159,7 +159,7 @@ def search(crit: Criterion, x: np.ndarray, dof: int, rng: np.random.Generator,
             f"{label} stopped at J = {ssr_x / 2:.4g} ({_shown(crit, x)}), outside the 95 % "
             f"region of the minimum found by {how}: J = {best.ssr / 2:.4g} "
             f"({_shown(crit, best.x)}), {ssr_x / max(best.ssr, floor):.3g} times lower; the "
-            "estimate is that minimum; raise estimation.generations or estimation.population "
+            "estimate is that point; raise estimation.generations or estimation.population "
             "for DE to find it")
     width = crit.upper - crit.lower
     rivals = [f for f in fits[1:] if f.ssr <= bound and
