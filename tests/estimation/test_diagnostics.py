@@ -23,7 +23,7 @@ from smcde.cli.main import main
 from smcde.errors import DataError, ScenarioError
 from smcde.estimation.criterion import build_criterion
 from smcde.estimation.datafile import read_log
-from smcde.estimation.diagnostics import unstable_growth
+from smcde.estimation.instability import unstable_growth
 from smcde.estimation.profile import profile_interval
 from smcde.estimation.shooting import segment_starts
 from smcde.model.plant import Plant
@@ -212,3 +212,35 @@ def test_a_formulation_that_does_not_fit_the_data_is_refused(log, tmp_path):
         _scenario(formulation="shooting")
     with pytest.raises(ScenarioError, match="estimation.segment_samples"):
         _scenario(segment_samples=0)
+
+
+def test_two_minima_that_fit_equally_are_not_determined():
+    # x2' = -a^2 x2 + b u: a = 5 and a = -5 give the same data exactly.
+    sc = smcde.load_scenario("liu-motor").with_values({
+        "plant.f": "-a**2*x2", "plant.params": {"a": 5.0},
+        "estimation.parameters": {"a": [-6.0, 6.0]},
+        "estimation.population": 10, "estimation.generations": 20})
+    result = smcde.estimate(sc)
+    assert abs(result.x["a"]) == pytest.approx(5.0, rel=1e-9)
+    assert not result.determined
+    found = [m["x"]["a"] for m in result.diagnostics["minima"]]
+    assert min(found) == pytest.approx(-5.0, rel=1e-6) and max(found) == pytest.approx(5.0,
+                                                                                         rel=1e-6)
+    assert any(w.startswith("WARNING: J has distinct minima") and "a = -5" in w and "a = 5" in w
+               for w in result.warnings)
+
+
+def test_a_parameter_the_noise_hides_is_not_determined():
+    # c enters as 1e-5 c^2 x1: with noise 0.05 on x2' the profile of c stays inside the
+    # 95 % threshold over the whole bounds [0.1, 1] (a is determined to 0.03 %).
+    sc = smcde.load_scenario("liu-motor").with_values({
+        "plant.f": "-a*x2 - c**2*1e-5*x1", "plant.params": {"a": 25.0, "c": 0.5},
+        "estimation.noise": 0.05,
+        "estimation.parameters": {"a": [1.0, 50.0], "c": [0.1, 1.0]},
+        "estimation.population": 10, "estimation.generations": 20})
+    result = smcde.estimate(sc)
+    assert not result.determined
+    assert result.x["a"] == pytest.approx(25.0, rel=1e-3)
+    assert any(w.startswith("WARNING: c: J stays within the 95 % threshold") and
+               "over its whole bounds [0.1, 1]" in w for w in result.warnings)
+    assert not any(w.startswith("WARNING: a:") for w in result.warnings)

@@ -298,7 +298,7 @@ def _estimate(args: argparse.Namespace) -> int:
     if not result.determined:
         print("result   NOT DETERMINED: this run did not determine the parameters "
               f"({len(warnings)} warning(s) below, {result.diagnostics.get('nfev', 0)} "
-              "evaluations spent on the checks); exit status 4")
+              "evaluations spent searching for other minima); exit status 4")
     print(f"\nwrote {out}/ (estimation.json, history.csv, estimation.png)")
     print("\n".join(warnings), file=sys.stderr, end="\n" if warnings else "")
     return 0 if result.determined else 4

@@ -11,7 +11,9 @@ result on the same J, with numbers computed in the run:
 * otherwise: a slice of J through the estimate along each parameter
   (:data:`SLICE_POINTS` points over its box), then local least squares
   (:func:`smcde.estimation.profile.refine`) from DE's best, from the lowest slice
-  point and from :data:`RESTARTS` random points of the box. The lowest SSR = 2 J
+  point, from the local minima of each slice that lie inside the estimate's region
+  but away from it (:data:`SLICE_MINIMA` per parameter: another valley as deep), and
+  from :data:`RESTARTS` random points of the box. The lowest SSR = 2 J
   found is SSR_min. DE's estimate is replaced by that point when SSR_DE lies above
   the 95 % joint region of the minimum, SSR_min (1 + k F_{k,dof} / dof) (a
   warning says so); minima of other refinements inside that region but more than
@@ -22,8 +24,9 @@ result on the same J, with numbers computed in the run:
 Jacobian's, when the Jacobian's is not finite or the profile reaches more than
 :data:`PROFILE_WIDER` times farther on a side; a profile that stays below the
 threshold across the whole box means the parameter is not determined.
-:func:`unstable_growth` measures how far the model is open-loop unstable along the
-data, to suggest multiple shooting.
+:func:`check_minimum` runs :func:`search` and measures how far the model is
+open-loop unstable along the data (:mod:`smcde.estimation.instability`), to
+suggest multiple shooting.
 
 All SSR comparisons add a floor N (1e-8 range(y))^2, so that rounding in a
 noise-free fit does not count as a better minimum.
@@ -36,27 +39,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.plant import Plant
-from ..model.stiffness import state_gradient
-from ..scenario.compiled import numpy_function
-from ..scenario.expressions import T, state_symbols
 from .criterion import Criterion
+from .identification import EquationErrorData, OutputErrorData
+from .instability import GROWTH_WARNING, growth_along
 from .profile import LocalFit, profile_interval, refine
 
-__all__ = ["Search", "search", "intervals", "unstable_growth", "ssr_floor", "region", "RESTARTS",
-           "SLICE_POINTS", "DISTINCT", "PROFILE_WIDER", "GROWTH_WARNING"]
+__all__ = ["Checks", "Search", "advice", "check_minimum", "search", "intervals", "ssr_floor",
+           "region", "RESTARTS", "SLICE_POINTS", "SLICE_MINIMA", "DISTINCT", "PROFILE_WIDER"]
 
 #: Random starting points of the local refinements (besides DE's best and the slices).
 RESTARTS = 3
 #: Points of each slice of J along one parameter.
 SLICE_POINTS = 41
+#: Local minima of each slice (away from the estimate, inside its region) refined too.
+SLICE_MINIMA = 2
 #: Two minima farther apart than this fraction of the box width are distinct.
 DISTINCT = 1e-2
 #: The profile interval is used when it reaches this many times farther than the
 #: Jacobian's on a side.
 PROFILE_WIDER = 1.5
-#: A model that amplifies an error by more than this along the data is "unstable".
-GROWTH_WARNING = 1e3
-
 
 @dataclass(frozen=True)
 class Search:
@@ -109,7 +110,7 @@ def _shown(crit: Criterion, x: np.ndarray) -> str:
 
 
 def search(crit: Criterion, x: np.ndarray, dof: int, rng: np.random.Generator,
-           label: str) -> Search:
+           label: str, chunk: int = 50) -> Search:
     """Check that ``x`` (the optimiser's best) is the minimum of J; see the module notes.
 
     Parameters
@@ -122,6 +123,9 @@ def search(crit: Criterion, x: np.ndarray, dof: int, rng: np.random.Generator,
         Draws the random restarts.
     label : str
         Who found ``x`` (``"DE (200 generations, NP = 50)"``), for the warnings.
+    chunk : int
+        Most parameter sets evaluated in one call (the population: the memory of one
+        generation is the memory the run was checked for).
     """
     x = np.asarray(x, dtype=float)
     k, floor = len(x), ssr_floor(crit)
@@ -140,11 +144,21 @@ def search(crit: Criterion, x: np.ndarray, dof: int, rng: np.random.Generator,
         for j in range(k):
             rows[j * SLICE_POINTS:(j + 1) * SLICE_POINTS, j] = crit.lower[j] + grid * width[j]
         with np.errstate(all="ignore"):
-            slices = np.sum(crit.residual(rows) ** 2, axis=1)
+            slices = np.concatenate([np.sum(crit.residual(rows[i:i + chunk]) ** 2, axis=1)
+                                     for i in range(0, len(rows), max(chunk, 1))])
         slices = np.where(np.isfinite(slices), slices, np.inf)
         starts = [x]
         if np.min(slices) < ssr_x:
             starts.append(rows[int(np.argmin(slices))])
+        deep = region(ssr_x, k, dof, floor)
+        for j in range(k):
+            part = slices[j * SLICE_POINTS:(j + 1) * SLICE_POINTS]
+            inner = np.flatnonzero((part[1:-1] <= part[:-2]) & (part[1:-1] <= part[2:])) + 1
+            ends = [i for i in (0, SLICE_POINTS - 1) if part[i] < part[1 if i == 0 else i - 1]]
+            valleys = [i for i in sorted([*inner, *ends], key=lambda i: part[i])
+                       if part[i] <= deep and
+                       abs(rows[j * SLICE_POINTS + i, j] - x[j]) > DISTINCT * width[j]]
+            starts += [rows[j * SLICE_POINTS + i] for i in valleys[:SLICE_MINIMA]]
         starts += list(crit.lower + rng.random((RESTARTS, k)) * width)
         fits = [refine(crit, s) for s in starts]
         nfev = len(rows) + sum(f.nfev for f in fits)
@@ -259,44 +273,76 @@ def intervals(crit: Criterion, x: np.ndarray, ssr: float, ci95: np.ndarray, dof:
     return ci95, tuple(methods), warnings, determined, lowest
 
 
-def unstable_growth(plant: Plant, crit: Criterion, x: np.ndarray, t: np.ndarray,
-                    states: np.ndarray, starts: np.ndarray | None = None
-                    ) -> tuple[float, float]:
-    """How much the model at ``x`` amplifies an error along the data, open loop.
+@dataclass(frozen=True)
+class Checks:
+    """What :func:`check_minimum` found about the optimiser's best.
 
-    The companion Jacobian of Eq. 1 at the given states; with lambda(t) its
-    eigenvalue of largest real part, growth = exp(integral of max(Re lambda, 0) dt)
-    over the whole log, or (``starts``: the segment starts of multiple shooting) the
-    largest over one segment.
-
-    Returns
-    -------
-    growth : float
-    rate : float
-        max Re lambda over the samples (1/s).
+    Attributes
+    ----------
+    x : ndarray, shape (k,)
+        The estimate (the optimiser's unless ``replaced``).
+    fun : float
+        J at ``x``.
+    replaced : bool
+    determined : bool
+    warnings : tuple of str
+    growth, rate : float
+        The model's open-loop error growth along the data and its largest real
+        eigenvalue (1.0 and 0.0 for equation error).
+    diagnostics : dict
+        The ``diagnostics`` of estimation.json.
     """
-    values = {**plant.values, **{k: float(v) for k, v in zip(crit.names, x) if k != "b"}}
-    f = plant.f_at(values)
-    n = plant.order
-    symbols = state_symbols(n)
-    grads = [state_gradient(f, s) for s in symbols]
-    fn = numpy_function(tuple(grads), (*symbols, T))
-    with np.errstate(all="ignore"):
-        rows = [np.broadcast_to(np.asarray(g, dtype=float), t.shape)
-                for g in fn(*states.T, t)]
-    jac = np.zeros((len(t), n, n))
-    jac[:, np.arange(n - 1), np.arange(1, n)] = 1.0
-    jac[:, n - 1, :] = np.column_stack(rows)
-    finite = np.all(np.isfinite(jac.reshape(len(t), -1)), axis=1)
-    if len(t) < 2 or not finite.any():
-        return 1.0, 0.0
-    real = np.full(len(t), 0.0)
-    real[finite] = np.max(np.linalg.eigvals(jac[finite]).real, axis=1)
-    rate = np.maximum(real, 0.0)
-    cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
-    if starts is None:
-        exponent = float(cumulative[-1])
+
+    x: np.ndarray
+    fun: float
+    replaced: bool
+    determined: bool
+    warnings: tuple[str, ...]
+    growth: float
+    rate: float
+    diagnostics: dict
+
+
+def check_minimum(crit: Criterion, run, method: str,
+                  data: EquationErrorData | OutputErrorData, plant: Plant, *,
+                  segment: int, rng: np.random.Generator, chunk: int) -> Checks:
+    """:func:`search` around an :class:`~smcde.estimation.optimizers.OptimizerRun`, and
+    the open-loop growth of the model along the data, with the advice it calls for.
+
+    The advice (multiple shooting for output error) is a warning when the search
+    replaced the estimate or found it not determined, else left to the caller as a note.
+    """
+    label = (f"{method.upper()} ({run.nit} generations, {run.nfev} evaluations)"
+             if method != "lstsq" else "least squares")
+    k = len(crit.names)
+    dof = len(crit.measured) - k - (crit.form == "output-error")
+    found = search(crit, run.x, dof, rng, label, chunk)
+    growth, rate = growth_along(plant, crit, found.x, data, segment)
+    x, fun = (found.x, found.ssr / 2) if found.replaced else (run.x, float(run.fun))
+    names = crit.names
+    return Checks(
+        x=np.asarray(x, dtype=float), fun=float(fun), replaced=found.replaced,
+        determined=found.determined, warnings=found.warnings, growth=growth, rate=rate,
+        diagnostics={
+            "optimizer_x": {n: float(v) for n, v in zip(names, run.x)},
+            "optimizer_fun": float(run.fun), "replaced": found.replaced,
+            "minima": [{"x": {n: float(v) for n, v in zip(names, m.x)}, "fun": m.ssr / 2}
+                       for m in found.minima],
+            "nfev": found.nfev, "growth": growth, "max_real_eigenvalue": rate})
+
+
+def advice(checks: Checks, form: str) -> str | None:
+    """The sentence on an unstable model, when its growth exceeds
+    :data:`~smcde.estimation.instability.GROWTH_WARNING`, else None."""
+    if not checks.growth > GROWTH_WARNING:
+        return None
+    text = (f"the model is open-loop unstable along these data (largest real eigenvalue "
+            f"{checks.rate:.3g} 1/s, an error grows by {checks.growth:.3g} over "
+            f"{'one segment' if form == 'multiple-shooting' else 'the log'}): {form} J has "
+            "narrow valleys where DE can stop far from the minimum")
+    if form == "output-error":
+        text += ("; estimation.formulation = \"multiple-shooting\" restarts the model from "
+                 "the logged states and suits such a plant")
     else:
-        ends = np.append(starts[1:], len(t) - 1)
-        exponent = float(np.max(cumulative[ends] - cumulative[starts]))
-    return float(np.exp(min(exponent, 700.0))), float(np.max(real))
+        text += "; fewer estimation.segment_samples shorten the segments"
+    return text

@@ -38,7 +38,7 @@ from ..runtime.resources import check_memory, estimation_bytes
 from ..scenario.spec import Scenario
 from .criterion import Criterion, build_criterion
 from .datafile import read_log
-from .diagnostics import GROWTH_WARNING, intervals, region, search, ssr_floor, unstable_growth
+from .diagnostics import advice, check_minimum, intervals, region, ssr_floor
 from .fit_quality import (
     R2_WARNING,
     UNCERTAINTY_METHOD,
@@ -50,7 +50,6 @@ from .fit_quality import (
 )
 from .identification import EquationErrorData, OutputErrorData, run_experiment
 from .optimizers import DESettings, OptimizerRun, at_bound, minimize, streams
-from .shooting import segment_starts
 
 __all__ = ["EstimationResult", "estimate"]
 
@@ -95,7 +94,7 @@ class EstimationResult:
     diagnostics : dict
         What the checks computed: ``optimizer_x`` and ``optimizer_fun`` (the optimiser's
         own best), ``replaced``, ``minima`` (the local refinements' ends: ``x``,
-        ``fun``), ``nfev`` (evaluations spent on the checks), ``growth`` and
+        ``fun``), ``nfev`` (evaluations of the slices and refinements), ``growth`` and
         ``max_real_eigenvalue`` (output error and multiple shooting: the model's
         open-loop error amplification along the data).
     data : str
@@ -267,8 +266,10 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
             f"the {run.nfev} candidates evaluated: the model diverged or overflowed "
             "everywhere in the bounds; likely causes: "
             + "; ".join(likely_causes(data, crit, plant=plant)))
-    checks = _checks(crit, run, method, data, rng, plant, spec.segment_samples)
-    theta, fun = checks["x"], checks["fun"]
+    checks = check_minimum(crit, run, method, data, plant, segment=spec.segment_samples,
+                           rng=np.random.default_rng(0) if rng is None else rng,
+                           chunk=spec.population)
+    theta, fun = checks.x, checks.fun
     x = {k: float(v) for k, v in zip(crit.names, theta)}
     message = run.message
     outside = [k for k, v, lo, hi in zip(crit.names, theta, crit.lower, crit.upper)
@@ -294,29 +295,22 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         raise EstimationError(f"{method.upper()} on {data.description}: r2 = "
                               f"{quality.r2:.4g} < {R2_WARNING:g} (J = {fun:.4g}) and "
                               f"{milliseconds}")
-    warnings = list(checks["warnings"])
+    warnings = list(checks.warnings)
     ci95, methods, more, determined, lower = intervals(crit, theta, 2 * fun, quality.ci95,
                                                        quality.dof, jacobian(crit, theta))
     warnings += more
-    determined = determined and checks["determined"]
+    determined = determined and checks.determined
     if lower is not None and 2 * fun > region(lower.ssr, len(theta), quality.dof,
                                                ssr_floor(crit)):
         determined = False
         warnings.append(f"the profile found J = {lower.ssr / 2:.4g} at "
                         f"{_shown(crit.names, lower.x)}, below the 95 % region of the "
                         f"estimate (J = {fun:.4g}): the estimate is not the minimum of J")
-    growth, rate = checks["growth"], checks["rate"]
-    if growth > GROWTH_WARNING:
-        advice = (f"the model is open-loop unstable along these data (largest real "
-                  f"eigenvalue {rate:.3g} 1/s, an error grows by {growth:.3g} over the log): "
-                  f"{crit.form} J has narrow valleys where DE can stop far from the minimum")
-        if crit.form == "output-error":
-            advice += ("; estimation.formulation = \"multiple-shooting\" restarts the model "
-                       "from the logged states and suits such a plant")
-        if determined and not checks["replaced"]:
-            message += f"; note: {advice}"
-        else:
-            warnings.append(advice)
+    unstable = advice(checks, crit.form)
+    if unstable is not None and determined and not checks.replaced:
+        message += f"; note: {unstable}"
+    elif unstable is not None:
+        warnings.append(unstable)
     if outside:
         warnings.append(f"{', '.join(outside)} outside the bounds of estimation.parameters")
     if near:
@@ -346,43 +340,8 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         wall_time=elapsed, fit=quality.fit(), uncertainty=uncertainty,
         uncertainty_method="profile" if "profile" in methods else UNCERTAINTY_METHOD,
         t=quality.t, measured=quality.measured, predicted=quality.predicted,
-        determined=determined, diagnostics=checks["diagnostics"])
+        determined=determined, diagnostics=checks.diagnostics)
 
 
 def _shown(names: tuple[str, ...], x: np.ndarray) -> str:
     return ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, x))
-
-
-def _checks(crit: Criterion, run: OptimizerRun, method: str,
-            data: EquationErrorData | OutputErrorData, rng: np.random.Generator | None,
-            plant: Plant, segment: int) -> dict:
-    """The search of :mod:`smcde.estimation.diagnostics` around the optimiser's best."""
-    rng = np.random.default_rng(0) if rng is None else rng
-    label = (f"{method.upper()} ({run.nit} generations, {run.nfev} evaluations)"
-             if method != "lstsq" else "least squares")
-    k = len(crit.names)
-    dof = len(crit.measured) - k - (crit.form == "output-error")
-    found = search(crit, run.x, dof, rng, label)
-    growth, rate = 1.0, 0.0
-    if isinstance(data, OutputErrorData):
-        if data.states is not None:
-            states = data.states
-        else:  # y and its numerical derivatives: enough to see instability
-            columns = [data.y]
-            with np.errstate(all="ignore"):
-                for _ in range(len(data.x0) - 1):
-                    columns.append(np.gradient(columns[-1], data.t))
-            states = np.column_stack(columns)
-        starts = (segment_starts(len(data.t), segment) if crit.form == "multiple-shooting"
-                  else None)
-        growth, rate = unstable_growth(plant, crit, found.x, data.t, states, starts)
-    x, fun = (found.x, found.ssr / 2) if found.replaced else (run.x, run.fun)
-    return {"x": x, "fun": fun, "warnings": found.warnings,
-            "determined": found.determined, "replaced": found.replaced,
-            "growth": growth, "rate": rate,
-            "diagnostics": {
-                "optimizer_x": {n: float(v) for n, v in zip(crit.names, run.x)},
-                "optimizer_fun": float(run.fun), "replaced": found.replaced,
-                "minima": [{"x": {n: float(v) for n, v in zip(crit.names, m.x)},
-                            "fun": m.ssr / 2} for m in found.minima],
-                "nfev": found.nfev, "growth": growth, "max_real_eigenvalue": rate}}
