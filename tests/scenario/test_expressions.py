@@ -112,6 +112,25 @@ def test_length_and_depth_limits():
         parse_expression(deep, key="plant.f")
 
 
+def test_flat_sums_and_products_are_one_level_but_nesting_is_not():
+    # a 60-harmonic y_d and a 61-term polynomial are flat runs of +; compared with the
+    # same sums built in SymPy term by term (issue 20)
+    harmonics = " + ".join(f"{1 / k:.6g}*sin({k}*t)" for k in range(1, 61))
+    expected = sum(sp.Float(float(f"{1 / k:.6g}")) * sp.sin(k * T) for k in range(1, 61))
+    assert sp.simplify(parse_expression(harmonics, key="reference.y_d").expr - expected) == 0
+    poly = " - ".join(f"{k + 1}*t**{k}" for k in range(61))
+    expected = 2 * sp.Integer(1) - sum((k + 1) * T**k for k in range(61))
+    assert sp.expand(parse_expression(poly, key="reference.y_d").expr - expected) == 0
+    product = "*".join(["t"] * 40) + "/" + "/".join(["2"] * 40)
+    assert parse_expression(product, key="k").expr == T**40 / 2**40
+    assert parse_expression("1 - 2 + 3*t/4*5 - t", key="k").expr - (11 * T / 4 - 1) == 0
+    alternating = "(" * (MAX_DEPTH + 1) + "t" + "".join(")*t+1" for _ in range(MAX_DEPTH + 1))
+    with pytest.raises(ExpressionError, match=f"nested deeper than {MAX_DEPTH}"):
+        parse_expression(alternating, key="plant.f")  # Horner form: real nesting
+    with pytest.raises(ExpressionError, match=f"nested deeper than {MAX_DEPTH}"):
+        parse_expression("-" * (MAX_DEPTH + 5) + "t", key="plant.f")
+
+
 def test_constant_power_bomb_is_refused_quickly():
     # SymPy would try to evaluate 9**(9**9) exactly; the parser must refuse it at once.
     start = time.perf_counter()

@@ -26,22 +26,12 @@ import sympy as sp
 from ..errors import ExpressionError
 from .compiled import numpy_function
 
-__all__ = [
-    "FUNCTIONS",
-    "CONSTANTS",
-    "MAX_LENGTH",
-    "MAX_DEPTH",
-    "Expression",
-    "parse_expression",
-    "state_symbols",
-    "derivatives",
-    "DERIVATIVE_BUDGET",
-    "T",
-]
+__all__ = ["FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_DEPTH", "Expression",
+           "parse_expression", "state_symbols", "derivatives", "DERIVATIVE_BUDGET", "T"]
 
 #: Maximum expression length in characters (checked before parsing).
 MAX_LENGTH = 2000
-#: Maximum nesting depth of the syntax tree.
+#: Maximum nesting depth of the syntax tree (a run of + and - or of * and / is one level).
 MAX_DEPTH = 60
 
 #: Whitelisted functions: name -> (SymPy function, accepted argument counts).
@@ -78,6 +68,9 @@ _BINOPS: dict[type, Callable[[sp.Expr, sp.Expr], sp.Expr]] = {
     ast.Div: lambda a, b: a / b,
     ast.Pow: lambda a, b: a**b,
 }
+
+#: operators of one precedence level, whose runs count as one level of nesting
+_LEVEL = {ast.Add: "sum", ast.Sub: "sum", ast.Mult: "product", ast.Div: "product"}
 
 _FLOAT_BINOPS: dict[type, Callable[[float, float], float]] = {
     ast.Add: lambda a, b: a + b,
@@ -313,14 +306,7 @@ class _Builder:
             operand = self.build(node.operand, depth + 1)
             return -operand if isinstance(node.op, ast.USub) else operand
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-            left = self.build(node.left, depth + 1)
-            right = self.build(node.right, depth + 1)
-            if left.is_number and right.is_number:
-                return self.fold(node, _FLOAT_BINOPS[type(node.op)], left, right)
-            try:
-                return self.checked(node, _BINOPS[type(node.op)](left, right))
-            except ValueError as exc:
-                raise self.fail(node, str(exc)) from None
+            return self.chain(node, depth)
         if isinstance(node, ast.Call):
             return self.call(node, depth)
         if isinstance(node, ast.BinOp):
@@ -328,6 +314,27 @@ class _Builder:
             raise ExpressionError(self.key, self.text, reason, self.operator_offset(node))
         reason = _HINTS.get(type(node), f"{type(node).__name__} is not allowed")
         raise self.fail(node, reason)
+
+    def chain(self, node: ast.BinOp, depth: int) -> sp.Expr:
+        """A run of one precedence level (``a + b - c``, ``a * b / c``) is one level deep
+        (a flat sum of 60 harmonics is not nesting): its left edge walked, then combined."""
+        level = _LEVEL.get(type(node.op))
+        links, head = [], node
+        while isinstance(head, ast.BinOp) and type(head.op) in _BINOPS and (
+                head is node or (level is not None and _LEVEL.get(type(head.op)) == level)):
+            links.append(head)
+            head = head.left
+        value = self.build(head, depth + 1)
+        for link in reversed(links):
+            right = self.build(link.right, depth + 1)
+            if value.is_number and right.is_number:
+                value = self.fold(link, _FLOAT_BINOPS[type(link.op)], value, right)
+                continue
+            try:
+                value = self.checked(link, _BINOPS[type(link.op)](value, right))
+            except ValueError as exc:
+                raise self.fail(link, str(exc)) from None
+        return value
 
     def name(self, node: ast.Name) -> sp.Expr:
         ident = node.id
