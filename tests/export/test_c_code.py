@@ -352,3 +352,21 @@ def test_cli_writes_both_files_that_compile_standalone(tmp_path, capsys):
     with pytest.raises(smcde.SmcdeError, match="folder is not empty"):
         _cli(["export", "c", "liu-motor", "--out", str(out)])
     assert _cli(["export", "c", "liu-motor", "--out", str(out), "--force"]) == 0
+
+
+@needs_cc
+def test_text_in_comments_cannot_break_the_c(tmp_path):
+    # a trigraph (??/ is a backslash to C99: a -Wtrigraphs error under -Werror), a comment
+    # end, a trailing backslash and control characters, in every text printed into comments
+    hostile = "motor ??/ */ /* ??= \x1b[2J \\"
+    data = _scenario("liu-motor", "smc", "paper", "sign").to_dict()
+    sc = smcde.scenario_from_dict({**data, "name": hostile, "description": "ends ??/"})
+    header, source = c_source(sc)
+    for text in (header, source):
+        comments = re.findall(r"/\*.*?\*/", text, flags=re.S)
+        assert all("??" not in c and "\x1b" not in c for c in comments)
+        assert all(c.count("/*") == 1 for c in comments)
+    (tmp_path / HEADER_NAME).write_text(header)
+    (tmp_path / SOURCE_NAME).write_text(source)
+    _compile([CC, *FLAGS, "-Wtrigraphs", "-c", "-o", str(tmp_path / "c.o"),
+              str(tmp_path / SOURCE_NAME)])

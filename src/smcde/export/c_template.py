@@ -21,9 +21,14 @@ __all__ = ["step_body", "finite_check", "constants", "comment", "c_array"]
 
 
 def comment(text: object) -> str:
-    """Text safe inside a C comment: printable ASCII, no comment end, one line."""
+    """Text safe inside a C comment: printable ASCII, no comment end, one line, no
+    trigraph (``??/`` is a backslash to a C99 compiler, an error under -Wall -Werror)
+    and no backslash at the end (a line continuation)."""
     clean = "".join(ch if " " <= ch <= "~" else "?" for ch in " ".join(str(text).split()))
-    return clean.replace("*/", "* /").replace("/*", "/ *")
+    clean = clean.replace("*/", "* /").replace("/*", "/ *")
+    while "??" in clean:
+        clean = clean.replace("??", "? ?")
+    return clean + " " if clean.endswith("\\") else clean
 
 
 def c_array(values) -> str:
