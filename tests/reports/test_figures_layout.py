@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import smcde
 from smcde.reports.plots import (
@@ -95,3 +97,36 @@ def test_names_table_is_validated():
         smcde.scenario_from_dict({**base, "names": {"input": "a\nb"}})
     sc = smcde.scenario_from_dict({**base, "names": {"states": ["p", "v"]}})
     assert sc.to_dict()["names"] == {"states": ["p", "v"]}
+
+
+def test_labels_matplotlib_cannot_draw_are_refused_at_validation():
+    # before: '$\frac{$' passed validation and the computed run was lost at figure writing
+    base = {"plant": {"order": 2, "b": 1.0, "u_max": 1.0}, "reference": {"y_d": "sin(t)"},
+            "controller": {"eta": 0.5}}
+    for names, key in (({"states": ["$\\frac{$", "v"]}, r"names.states\[0\]"),
+                       ({"time_unit": "$x^$"}, "names.time_unit"),
+                       ({"units": ["a$", "$b"]}, r"names.units\[0\]")):  # would pair up
+        with pytest.raises(smcde.ScenarioError, match=f"{key}: .* expected mathtext"):
+            smcde.scenario_from_dict({**base, "names": names})
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.lists(st.text(alphabet="$\\^_{}ab ", max_size=8), min_size=5, max_size=5))
+def test_every_label_that_passes_validation_draws(texts):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    base = {"plant": {"order": 2, "b": 1.0, "u_max": 1.0}, "reference": {"y_d": "sin(t)"},
+            "controller": {"eta": 0.5}}
+    names = {"states": texts[:2], "units": texts[2:4], "input": texts[4] or "u"}
+    try:
+        sc = smcde.scenario_from_dict({**base, "names": names})
+    except smcde.ScenarioError:
+        return
+    fig = Figure()
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.set_xlabel(sc.names.time_label)
+    ax.set_ylabel(sc.names.state(0) + sc.names.state(1) + sc.names.input_label)
+    ax.set_title(f"{sc.names.states[0]} tracking and {sc.names.states[1]}")
+    fig.canvas.draw()  # Matplotlib's own renderer, as in a figure file

@@ -7,6 +7,7 @@ that has neither).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -77,7 +78,39 @@ def _text(chk: Checker, key: str, value: Any) -> str | None:
     if not ok:
         chk.bad(key, value, f"a printable string of at most {_MAX} characters")
         return None
+    problem = mathtext_problem(value)
+    if problem:
+        chk.bad(key, value, problem)
+        return None
     return value
+
+
+def mathtext_problem(text: str) -> str | None:
+    """Why Matplotlib could not draw ``text`` as a label, or None if it can.
+
+    Text between pairs of ``$`` is mathtext, rendered here as it would be in a figure
+    (Matplotlib is imported only when a ``$`` is present), so a label that would fail
+    is refused at validation, not after the run. A lone ``$`` is refused too: in a
+    composed label (``x_1 (name) [unit]``) it would pair with another's.
+    """
+    dollars = text.count("$") - text.count(r"\$")
+    if not dollars:
+        return None
+    if dollars % 2:
+        return r"mathtext between pairs of $ (an odd number here; write \$ for a dollar sign)"
+    try:
+        _mathtext_parser().parse(text)
+    except Exception as exc:  # noqa: BLE001 - Matplotlib's parse errors are ValueErrors, mostly
+        reason = next((line.strip() for line in str(exc).splitlines() if line.strip()), "")
+        return f"mathtext Matplotlib can draw (it stops at {reason!r})"
+    return None
+
+
+@functools.lru_cache(maxsize=1)
+def _mathtext_parser():
+    from matplotlib.mathtext import MathTextParser
+
+    return MathTextParser("path")
 
 
 def names_section(chk: Checker, raw: Any, n: int | None) -> NamesSpec:
