@@ -13,6 +13,7 @@ __all__ = [
     "SmcdeError",
     "ScenarioError",
     "ExpressionError",
+    "ArgumentError",
     "SimulationError",
     "DataError",
     "OutputError",
@@ -23,6 +24,7 @@ __all__ = [
     "EstimationError",
     "DependencyError",
     "Interrupted",
+    "FigureWarning",
 ]
 
 
@@ -89,6 +91,38 @@ class ExpressionError(ScenarioError):
         where = f" at position {position}" if position is not None else ""
         shown = text if len(text) <= 80 else text[:77] + "..."
         super().__init__(Finding(key, f"{reason}{where} in expression {shown!r}"))
+
+
+class ArgumentError(ScenarioError, TypeError):
+    """An argument of a public function has the wrong type or value (input, like a bad
+    scenario key: a ScenarioError, and a TypeError too). Raised by :mod:`smcde.runtime.arguments`.
+
+    Parameters
+    ----------
+    name : str
+        The argument, e.g. ``samples`` or ``variants['plant.b']``.
+    value : object
+        What was given (shown as a repr of at most 60 characters, with its type unless
+        the repr shows it).
+    expected : str
+        What was expected, e.g. ``an integer >= 1``.
+    """
+
+    def __init__(self, name: str, value: object, expected: str):
+        self.name, self.value, self.expected = name, value, expected
+        try:
+            shown = repr(value)
+        except Exception:  # a repr that fails says nothing more than the type does
+            shown = "?"
+        shown = " ".join(shown.split())
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
+        plain = (type(None), bool, int, float, complex, str, bytes, list, tuple, dict)
+        kind = "" if type(value) in plain else f" ({type(value).__name__})"  # what repr hides
+        super().__init__(Finding(name, f"= {shown}{kind}: expected {expected}"))
+        self.args = (f"{name} {self.problems[0].message}",)
+
+    def __str__(self) -> str:
+        return self.args[0]
 
 
 class SimulationError(SmcdeError, RuntimeError):
@@ -196,3 +230,8 @@ class DependencyError(SmcdeError, ImportError):
 class Interrupted(SmcdeError):
     """Ctrl-C or SIGTERM during a long run; the message says where the partial results are
     (the command line exits with status 130)."""
+
+
+class FigureWarning(SmcdeError, UserWarning):
+    """A figure could not be drawn or saved (a warning, not raised): the run's data files
+    are written all the same (:func:`smcde.reports.plots.drawn`)."""

@@ -125,3 +125,23 @@ def test_resume_refuses_chunks_of_another_size(tmp_path):
     with pytest.raises(ResumeError, match="another size"):
         simulate_batch(sc, variants, chunk_size=15,
                        checkpoint=Checkpoint(tmp_path / "p", {"k": 1}, resume=True))
+
+
+@pytest.mark.figures
+def test_a_figure_matplotlib_cannot_draw_costs_no_computed_run(tmp_path, capsys):
+    # before: b in [1e308, 1.7e308] crashed in Matplotlib's tick locator and wrote nothing
+    from smcde.cli import main
+
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "liu-motor", "--vary", "b=uniform(1e308,1.7e308)",
+                 "--samples", "8", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    warned = [line for line in captured.err.splitlines() if line.startswith("warning: ")]
+    assert warned and all(" not drawn (" in line for line in warned), captured.err
+    failed = {line.split()[1] for line in warned}
+    written = {p.name for p in out.iterdir() if not p.name.startswith(".")}
+    assert {"variants.csv", "summary.json", "scenario.toml"} <= written
+    assert not failed & written and failed | written >= {"histograms.png", "worst_cases.png"}
+    assert len((out / "variants.csv").read_text().splitlines()) == 9
+    listed = captured.out.split("wrote ")[1]
+    assert all(name in listed for name in written) and not any(n in listed for n in failed)

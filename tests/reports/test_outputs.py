@@ -13,7 +13,7 @@ import pytest
 
 from smcde import files
 from smcde.cli import main
-from smcde.errors import FolderLockedError
+from smcde.errors import FigureWarning, FolderLockedError
 from smcde.estimation.comparison import Comparison
 from smcde.files import (
     JOURNAL,
@@ -207,6 +207,25 @@ def test_an_interrupted_overwrite_leaves_the_old_set(tmp_path, stub_figures, two
     assert set(after) == set(before)
     assert [n for n in after if after[n] == before[n]] == []  # every file is new
     assert not _temporaries(out)
+
+
+def test_a_figure_that_fails_is_a_warning_and_the_run_is_kept(tmp_path, monkeypatch,
+                                                               two_runs):
+    # before: one Matplotlib error (e.g. ticks over b in [1e308, 1.7e308]) lost every file
+    (run, metrics), _ = two_runs
+
+    def broken(result):
+        raise ValueError("arange: cannot compute length")
+    monkeypatch.setattr(plots, "figure_error", broken)
+    with pytest.warns(FigureWarning, match=r"^tracking_error.png not drawn "
+                                                 r"\(ValueError: arange: cannot compute"):
+        written = write_simulation(run, metrics, tmp_path / "out")
+    names = {p.name for p in written}
+    assert {"metrics.json", "trajectory.csv", "scenario.toml", "fig4_control.png"} <= names
+    assert "tracking_error.png" not in names
+    assert sorted(names) == sorted(p.name for p in (tmp_path / "out").iterdir()
+                                   if not p.name.startswith("."))
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["run"]["b"] == 133
 
 
 def test_a_new_set_removes_only_files_smcde_wrote(tmp_path):

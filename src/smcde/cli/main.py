@@ -18,6 +18,7 @@ from .. import __version__
 from ..engine.metrics import Metrics, compute_metrics
 from ..engine.simulate import run_problem
 from ..errors import (
+    ArgumentError,
     DataError,
     Interrupted,
     OutputDirError,
@@ -40,6 +41,7 @@ from ..reports.outputs import (
     write_simulation,
 )
 from ..reports.reproduce import reproduce
+from ..runtime.arguments import sequence
 from ..runtime.resources import estimation_bytes, memory_limit, simulation_bytes
 from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
@@ -53,7 +55,7 @@ from .options import (
     default_out,
     unexpected,
 )
-from .progress import terminal_progress
+from .progress import printable_output, terminal_progress
 from .simulate import (
     LARGE_CSV,
     LONG_RUN,
@@ -150,7 +152,20 @@ def _add_common(p: argparse.ArgumentParser, suffix: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (argparse's too: it never raises)."""
+    """Run the command line; returns the exit status (argparse's too: it never raises).
+
+    Whatever it prints has its control characters escaped (a scenario named with
+    terminal escape sequences is shown, not obeyed)."""
+    with printable_output():
+        try:
+            sequence("argv", argv, str, what="str", none=True)
+        except ArgumentError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
@@ -238,7 +253,8 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"warning: trajectory.csv will be about {result.csv_bytes(every) / 2**30:.1f} "
               f"GiB ({-(-len(result.t) // every)} rows); --log-every K or --no-trajectory "
               "writes less", file=sys.stderr)
-    write_simulation(result, metrics, out, trajectory_every=every)
+    figures = sum(p.suffix == ".png" for p in write_simulation(result, metrics, out,
+                                                              trajectory_every=every))
     print(_table(scenario.name, metrics))
     if result.estimation is not None:
         est = result.estimation
@@ -249,7 +265,7 @@ def _simulate(args: argparse.Namespace) -> int:
     print(f"\nfeasibility: {metrics.feasibility.verdict}")
     csv = "" if every is None else ("trajectory.csv, " if every == 1 else
                                     f"trajectory.csv (every {every}th sample), ")
-    print(f"\nwrote {out}/ ({csv}metrics.json, scenario.toml, figures)")
+    print(f"\nwrote {out}/ ({csv}metrics.json, scenario.toml, {figures} figures)")
     return 0
 
 

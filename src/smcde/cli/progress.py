@@ -1,11 +1,23 @@
-"""Progress bars for long work (tqdm), drawn on a terminal only and only after 2 s."""
+"""What the command line puts on a terminal: progress bars for long work (tqdm), drawn
+on a terminal only and only after 2 s, and text with its control characters escaped."""
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import warnings
 from typing import TextIO
 
-__all__ = ["terminal_progress", "DELAY", "MININTERVAL"]
+__all__ = ["terminal_progress", "printable_output", "DELAY", "MININTERVAL"]
+
+#: Control characters (C0 but tab and newline; DEL; C1) and the Unicode
+#: line separators and bidirectional overrides, each shown as its escape (``\x1b``), so
+#: that text from a scenario, a file name or a log cannot move the cursor, retitle the
+#: terminal or reorder what is shown.
+_ESCAPED = {c: f"\\x{c:02x}" for c in (*range(0x20), 0x7F, *range(0x80, 0xA0))
+            if chr(c) not in "\t\n"}
+_ESCAPED.update({c: f"\\u{c:04x}" for c in (0x2028, 0x2029, *range(0x202A, 0x202F),
+                                             *range(0x2066, 0x206A))})
 
 #: Seconds before a bar appears: quick commands print their summary line only.
 DELAY = 2.0
@@ -37,4 +49,40 @@ class _Bar:
 def terminal_progress(label: str, stream: TextIO | None = None):
     """A ``progress(done, total)`` callable drawing on ``stream`` if it is a TTY, else None."""
     stream = stream or sys.stderr
+    stream = getattr(stream, "unescaped", stream)  # the bar's own \r and fixed labels
     return _Bar(label, stream) if stream.isatty() else None
+
+
+class _Printable:
+    """A text stream that writes through to ``stream`` with :data:`_ESCAPED` applied."""
+
+    def __init__(self, stream: TextIO):
+        self._stream = self.unescaped = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(text.translate(_ESCAPED))
+        return len(text)
+
+    def __getattr__(self, name: str):  # flush, fileno, isatty, encoding, ...
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def printable_output():
+    """Within the block, everything written to sys.stdout and sys.stderr (messages,
+    tables, argparse's usage errors, warnings) has its control characters escaped, and
+    smcde's own warnings (e.g. a figure not drawn) are one line ``warning: ...``."""
+    saved = sys.stdout, sys.stderr, warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if category.__module__.startswith("smcde"):
+            print(f"warning: {message}", file=sys.stderr)
+        else:
+            saved[2](message, category, filename, lineno, file, line)
+
+    sys.stdout, sys.stderr = _Printable(saved[0]), _Printable(saved[1])
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr, warnings.showwarning = saved

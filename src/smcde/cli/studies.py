@@ -64,7 +64,7 @@ def montecarlo_command(args: argparse.Namespace) -> int:
         result.write_csv(out / "variants.csv")
         atomic_write_text(out / "summary.json", to_json({**result.summary(),
                                                          "versions": versions()}))
-        write_montecarlo_figures(result, out)
+        figures = "".join(f"{path.name}, " for path in write_montecarlo_figures(result, out))
     q = result.quantiles()
     print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
           f"seed {args.seed}")
@@ -77,8 +77,7 @@ def montecarlo_command(args: argparse.Namespace) -> int:
         if row:
             print(f"  {name:36s} " + "  ".join(f"{k} {v:.4g}" for k, v in row.items()))
     _remove(partial)
-    print(f"\nwrote {out}/ (variants.csv, summary.json, histograms.png, worst_cases.png, "
-          "scenario.toml)")
+    print(f"\nwrote {out}/ (variants.csv, summary.json, {figures}scenario.toml)")
     return 0
 
 

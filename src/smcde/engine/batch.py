@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ScenarioError
 from ..model.problem import Problem
+from ..runtime.arguments import function, instance, integer, mapping
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.threads import kernel_threads
@@ -148,11 +149,13 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
     BatchResult
 
     """
-    if not isinstance(problem, Problem):
-        raise TypeError(f"run_variants(problem): expected a resolved Problem, got "
-                        f"{type(problem).__name__}; smcde.simulate_batch takes a scenario")
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
-        raise ScenarioError(f"chunk_size = {chunk_size!r}: expected a positive integer")
+    instance("problem", problem, Problem,
+             what="a resolved Problem (smcde.resolve; smcde.simulate_batch takes a scenario)")
+    variants = mapping("variants", variants, what="a mapping of dotted keys to arrays")
+    integer("workers", workers, minimum=1, none=True)
+    integer("chunk_size", chunk_size, minimum=1)
+    function("progress", progress)
+    instance("checkpoint", checkpoint, Checkpoint, what="a Checkpoint", none=True)
     check_memory(batch_bytes(problem, variants))  # before the kernel inputs are built
     prep = prepare_batch(problem, variants)
     if scheduler is not None:

@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike
 from ..errors import ResumeError, ScenarioError
 from ..model.plant import authority
 from ..model.problem import Problem
+from ..runtime.arguments import real_array
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.threads import current_kernel_threads
 from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
@@ -85,10 +86,7 @@ class PreparedBatch:
 
 
 def _column(key: str, values: ArrayLike, size: int | None, n: int, m: int) -> np.ndarray:
-    try:
-        arr = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise ScenarioError(f"variants[{key!r}]: expected numbers, got {values!r:.60}") from None
+    arr = real_array(f"variants[{key!r}]", values)  # complex or bool refused, not cast
     if key in CHANNEL_KEYS:  # one number for every channel, or one per channel
         if arr.ndim == 1:
             arr = np.repeat(arr[:, None], m, axis=1)

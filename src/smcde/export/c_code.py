@@ -23,11 +23,12 @@ from pathlib import Path
 import sympy as sp
 
 from ..engine.inputs import loop_inputs
-from ..errors import ScenarioError
+from ..errors import ArgumentError
 from ..estimation.pipeline import resolve
 from ..files import atomic_write_text, output_set
 from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
+from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, path
 from ..scenario.codes import Observer
 from ..scenario.expressions import T, state_symbols
 from ..scenario.spec import Scenario
@@ -188,9 +189,10 @@ def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str
         ``prefix`` is not a lower-case identifier, or f-hat or a derivative of y_d
         contains a node the C printer cannot generate (the message names the key).
     """
+    instance("problem", problem, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
     if not isinstance(prefix, str) or not _PREFIX.match(prefix):
-        raise ScenarioError(f"prefix = {prefix!r}: expected a lower-case C identifier "
-                            "such as 'smcde' or 'motor'")
+        raise ArgumentError("prefix", prefix, "a lower-case C identifier such as 'smcde' "
+                                              "or 'motor'")
     problem = resolve(problem) if isinstance(problem, Scenario) else problem
     sh, va = loop_inputs(problem)
     p, P = prefix, prefix.upper()
@@ -281,6 +283,7 @@ def export_c(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
     >>> [p.name for p in export_c(sc, tempfile.mkdtemp())]
     ['smcde_controller.h', 'smcde_controller.c']
     """
+    path("out_dir", out_dir)
     header, source = c_source(problem, prefix=prefix)
     with output_set(out_dir) as out:
         return [atomic_write_text(Path(out) / HEADER_NAME, header),

@@ -28,6 +28,7 @@ from ..estimation.pipeline import resolve
 from ..model.controller import state_size
 from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
+from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, number, real_array
 from ..scenario.spec import Scenario
 from .control_sensor import measurement_names, per_sample, sample_index, sensor_system
 from .stepping import DiscreteController
@@ -195,6 +196,8 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
     (3, 11)
     """
     control = _import_control()
+    instance("scenario_or_problem", scenario_or_problem, Scenario, Problem,
+             what=SCENARIO_OR_PROBLEM)
     problem = resolve(scenario_or_problem)
     act = problem.scenario.actuator
     if act.time_constant or act.dead_zone or act.rate_limit != float("inf"):
@@ -243,9 +246,14 @@ def _coefficients(control, sys) -> tuple[np.ndarray, np.ndarray, bool]:
                             "expected a continuous-time system (dt = 0): smcde samples "
                             "the plant itself")
     converted = isinstance(sys, control.StateSpace)
+    if converted:  # NaN or inf in A, B, C, D: the conversion's LinAlgError, named here
+        for matrix in "ABCD":
+            real_array(f"sys.{matrix}", getattr(sys, matrix), finite=True)
     tf = control.tf(sys) if converted else sys
-    num = np.trim_zeros(np.atleast_1d(np.asarray(tf.num[0][0], dtype=float)), "f")
-    den = np.trim_zeros(np.atleast_1d(np.asarray(tf.den[0][0], dtype=float)), "f")
+    num = np.trim_zeros(np.atleast_1d(real_array("sys numerator", tf.num[0][0], finite=True)),
+                        "f")
+    den = np.trim_zeros(np.atleast_1d(real_array("sys denominator", tf.den[0][0],
+                                                 finite=True)), "f")
     if converted and num.size:
         small = np.abs(num) <= SS_ROUNDOFF * np.max(np.abs(num))
         lead = int(np.argmin(small)) if not small.all() else num.size
@@ -298,6 +306,8 @@ def plant_from_control(sys, *, u_max: float, u_min: float | None = None,
     2
     """
     control = _import_control()
+    number("u_max", u_max)
+    number("u_min", u_min, none=True)
     num, den, converted = _coefficients(control, sys)
     if num.size == 0:
         raise ScenarioError("plant_from_control: sys has a zero numerator (G(s) = 0); "

@@ -35,6 +35,7 @@ from ..estimation.pipeline import resolve
 from ..model.controller import controller_sample, scratch_size, state_size
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
+from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, path
 from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T
 from ..scenario.spec import Scenario
@@ -92,6 +93,8 @@ class DiscreteController:
     """
 
     def __init__(self, problem: Problem | Scenario, *, log: str | os.PathLike | None = None):
+        instance("problem", problem, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
+        path("log", log, none=True)
         if isinstance(problem, Scenario):
             problem = resolve(problem)
         self.problem = problem

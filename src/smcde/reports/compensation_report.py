@@ -11,7 +11,7 @@ from ..files import atomic_write_text
 from ..studies.compensation import CompensationStudy, compensation_state
 from .compensation_plots import ERROR_FLOOR
 from .outputs import to_json
-from .plots import new_figure, plain, save_figure
+from .plots import drawn, new_figure, plain, save_figure
 
 __all__ = ["write_compensation_study", "study_table", "figure_study", "figure_sampled"]
 
@@ -103,7 +103,9 @@ def write_compensation_study(study: CompensationStudy, out_dir: str | Path, *,
     written = [atomic_write_text(out / "compensation.json", to_json(study.to_dict()))]
     if not figures:
         return written
-    written.append(save_figure(figure_study(study), out / "compensation.png"))
+    written.extend(drawn(out / "compensation.png",
+                         lambda path: save_figure(figure_study(study), path)))
     if study.samples:
-        written.append(save_figure(figure_sampled(study), out / "compensation_sampled.png"))
+        written.extend(drawn(out / "compensation_sampled.png",
+                             lambda path: save_figure(figure_sampled(study), path)))
     return written

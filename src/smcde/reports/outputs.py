@@ -26,7 +26,7 @@ from ..estimation.estimate import EstimationResult
 from ..files import TEMP_PREFIX, atomic_write_text, atomic_writer, output_set, start_run
 from ..runtime.lock import hold_folder
 from .estimation_plots import write_convergence, write_history
-from .plots import write_figures
+from .plots import drawn, write_figures
 
 __all__ = ["prepare_out_dir", "write_simulation", "write_estimation", "write_comparison",
            "comparison_rows", "versions", "to_json"]
@@ -154,7 +154,7 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
                    "versions": versions()}
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     if figures:
-        written.extend(write_figures(result, out))
+        written.extend(write_figures(result, out))  # a figure that fails is a warning
     if estimation and result.estimation is not None:
         written.extend(write_estimation(result.estimation, out, figures=figures))
     return written
@@ -178,7 +178,7 @@ def write_estimation(result: EstimationResult, out_dir: str | Path, *,
                 handle.write(f"{g},{value:.17g}\n")
         written.append(out / "history.csv")
         if figures:
-            written.append(write_history(result, out / "estimation.png"))
+            written.extend(drawn(out / "estimation.png", lambda path: write_history(result, path)))
     return written
 
 
@@ -206,5 +206,6 @@ def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int,
     with output_set(out_dir) as out:
         written = [atomic_write_text(out / "comparison.json", to_json(data))]
         if figures:
-            written.append(write_convergence(comparison, out / "fig3_convergence.png"))
+            written.extend(drawn(out / "fig3_convergence.png",
+                                 lambda path: write_convergence(comparison, path)))
         return written

@@ -6,15 +6,19 @@ so no global pyplot state is touched, and saved atomically.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..engine.simulate import SimulationResult
+from ..errors import FigureWarning
 from ..files import atomic_write_with
 
-__all__ = ["write_figures", "FIGURES", "new_figure", "save_figure", "plain", "error_floor"]
+__all__ = ["write_figures", "FIGURES", "new_figure", "save_figure", "drawn",
+           "plain", "error_floor"]
 
 #: File names of the figures :func:`write_figures` writes, and what each shows.
 FIGURES = {
@@ -45,6 +49,21 @@ def new_figure(rows: int = 1, height: float = 3.6) -> Figure:
 
 def save_figure(fig: Figure, path: Path) -> Path:
     return atomic_write_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+
+
+def drawn(path: Path, write: Callable[[Path], Any]) -> list[Path]:
+    """``[path]`` once ``write(path)`` has drawn and saved a figure there; or, if that
+    fails (Matplotlib on extreme data, a full disk), ``[]`` and a :class:`FigureWarning`
+    naming the figure: a figure never costs the computed run (its data files are written
+    first, and the set they belong to is completed)."""
+    try:
+        write(path)
+        return [path]
+    except Exception as exc:  # noqa: BLE001 - any failure of a figure is reported, not fatal
+        reason = " ".join(str(exc).split())[:200]
+        warnings.warn(FigureWarning(f"{path.name} not drawn ({type(exc).__name__}: {reason}); "
+                                    "the other files are written"), stacklevel=2)
+        return []
 
 
 def plain(text: str) -> str:
@@ -236,7 +255,8 @@ def write_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
     """Write the figures of :data:`FIGURES` into ``out_dir``; returns their paths.
 
     Figure 6 is skipped for n = 1 (there is no x_2), ``sensing.png`` without a
-    ``[sensor]``.
+    ``[sensor]``; a figure that cannot be drawn is a :class:`FigureWarning` and missing
+    from the list (:func:`drawn`).
     """
     out = Path(out_dir)
     makers = {
@@ -247,4 +267,5 @@ def write_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
         "tracking_error.png": figure_error,
         "sensing.png": figure_sensing if result.measurement is not None else None,
     }
-    return [save_figure(make(result), out / name) for name, make in makers.items() if make]
+    return [p for name, make in makers.items() if make
+            for p in drawn(out / name, lambda path, make=make: save_figure(make(result), path))]

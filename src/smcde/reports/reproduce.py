@@ -20,6 +20,7 @@ from ..studies.reproduce import LONG_HORIZON, LongHorizon, Reproduction, run_rep
 from .compensation_plots import write_overlay
 from .compensation_report import write_compensation_study
 from .outputs import to_json, versions, write_comparison, write_simulation
+from .plots import drawn
 from .reproduce_text import render_report
 
 __all__ = ["reproduce", "Reproduced", "scalar_metrics"]
@@ -78,14 +79,15 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
         write_simulation(none, m_none, out / name / "without-compensator", figures=False,
                          estimation=False)
         if figures:
-            write_overlay({"Eq. 11 compensator (paper)": paper, "no compensator": none},
-                          out / name / "compensation.png",
-                          title=f"{name}: with and without the Eq. 11 compensator")
+            runs = {"Eq. 11 compensator (paper)": paper, "no compensator": none}
+            drawn(out / name / "compensation.png", lambda path, runs=runs, name=name:
+                  write_overlay(runs, path,
+                                title=f"{name}: with and without the Eq. 11 compensator"))
     if figures:
         long = rep.long_horizon.runs
-        write_overlay({"Eq. 11 compensator (paper)": long["paper"], "no compensator":
-                       long["none"]}, out / "paper-motor-long.png",
-                      title=f"paper-motor over {LONG_HORIZON:g} s, with and without Eq. 11")
+        drawn(out / "paper-motor-long.png", lambda path: write_overlay(
+            {"Eq. 11 compensator (paper)": long["paper"], "no compensator": long["none"]},
+            path, title=f"paper-motor over {LONG_HORIZON:g} s, with and without Eq. 11"))
     write_compensation_study(rep.compensation, out / "compensation", figures=figures)
     summary = atomic_write_text(out / "summary.json", to_json(_summary(rep)))
     text = render_report(rep.scenarios, rep.runs, rep.without, rep.long_horizon,

@@ -10,14 +10,22 @@ from ..engine.simulate import run_problem
 from ..estimation.pipeline import resolve
 from ..studies.montecarlo import MonteCarloResult
 from ..studies.tune import TuneResult
-from .plots import new_figure, plain, save_figure
+from .plots import drawn, new_figure, plain, save_figure
 
 __all__ = ["write_montecarlo_figures", "write_before_after"]
 
 
 def write_montecarlo_figures(result: MonteCarloResult, out_dir: str | Path) -> list[Path]:
-    """``histograms.png`` of key metrics and ``worst_cases.png``."""
+    """``histograms.png`` of key metrics and ``worst_cases.png``: the paths of those drawn
+    (a figure that fails is a warning, :func:`smcde.reports.plots.drawn`)."""
     out = Path(out_dir)
+    return [*drawn(out / "histograms.png",
+                   lambda path: save_figure(_histograms_figure(result), path)),
+            *drawn(out / "worst_cases.png",
+                   lambda path: save_figure(_worst_cases_figure(result), path))]
+
+
+def _histograms_figure(result: MonteCarloResult):
     m = result.batch.metrics
     ok = ~m["diverged"]
     fig = new_figure(2)
@@ -40,9 +48,7 @@ def write_montecarlo_figures(result: MonteCarloResult, out_dir: str | Path) -> l
         ax.set_title(name, fontsize=9)
     fig.suptitle(f"{plain(result.batch.scenario.name)}: {result.batch.size} variants, success "
                  f"{100 * result.success_rate:.1f} %")
-    paths = [save_figure(fig, out / "histograms.png")]
-    paths.append(save_figure(_worst_cases_figure(result), out / "worst_cases.png"))
-    return paths
+    return fig
 
 def _worst_cases_figure(result: MonteCarloResult):
     b, m = result.batch, result.batch.metrics
@@ -65,8 +71,13 @@ def _worst_cases_figure(result: MonteCarloResult):
     return fig
 
 
-def write_before_after(result: TuneResult, path: str | Path) -> Path:
-    """Tracking error and control of the nominal plant before and after tuning."""
+def write_before_after(result: TuneResult, path: str | Path) -> list[Path]:
+    """Tracking error and control of the nominal plant before and after tuning: ``[path]``,
+    or ``[]`` and a warning if the figure cannot be drawn."""
+    return drawn(Path(path), lambda out: save_figure(_before_after_figure(result), out))
+
+
+def _before_after_figure(result: TuneResult):
     # the tune's own nominal problem: its estimate b_hat is not estimated again
     before = run_problem(result.nominal) if result.nominal is not None else \
         run_problem(resolve(result.original))
@@ -87,4 +98,4 @@ def write_before_after(result: TuneResult, path: str | Path) -> Path:
     ax2.set_ylabel("u")
     ax2.set_xlabel("t [s]")
     ax2.legend(fontsize=8)
-    return save_figure(fig, Path(path))
+    return fig

@@ -1,0 +1,153 @@
+"""The one check of a public function's arguments.
+
+Each public function (those :mod:`smcde` and its subpackages export) checks what it
+is given here, once, at its boundary: the type, and for numbers the range. A wrong
+argument is an :class:`~smcde.errors.ArgumentError`, one line naming the argument,
+its value and what was expected, never a raw ``AttributeError`` from deep inside:
+
+>>> from smcde.runtime.arguments import integer
+>>> integer("samples", -5, minimum=1)
+Traceback (most recent call last):
+    ...
+smcde.errors.ArgumentError: samples = -5: expected an integer >= 1
+
+Booleans are not integers here (``samples=True`` is refused), complex numbers are
+not real numbers, and a string is not a sequence of names.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from ..errors import ArgumentError
+
+#: how the common arguments are named in messages
+SCENARIO = "a Scenario (smcde.load_scenario)"
+SCENARIO_OR_PROBLEM = SCENARIO + " or a Problem (smcde.resolve)"
+ESTIMATION = "an EstimationResult (smcde.estimate)"
+
+__all__ = ["SCENARIO", "SCENARIO_OR_PROBLEM", "ESTIMATION", "instance", "integer", "number",
+           "text", "path", "mapping", "sequence", "function", "seed", "flag", "real_array"]
+
+
+def instance(name: str, value: Any, *types: type, what: str, none: bool = False) -> Any:
+    """``value`` if it is one of ``types`` (or None when ``none``); ``what`` names them."""
+    if (none and value is None) or isinstance(value, types):
+        return value
+    raise ArgumentError(name, value, what + (" or None" if none else ""))
+
+
+def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None,
+            none: bool = False) -> int | None:
+    """``value`` as an int (not a bool, not 2.7) within [minimum, maximum]."""
+    if none and value is None:
+        return None
+    bounds = (f" >= {minimum}" if maximum is None else f" in [{minimum}, {maximum}]") \
+        if minimum is not None else (f" <= {maximum}" if maximum is not None else "")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or \
+            (minimum is not None and value < minimum) or \
+            (maximum is not None and value > maximum):
+        raise ArgumentError(name, value, f"an integer{bounds}" + (" or None" if none else ""))
+    return int(value)
+
+
+def number(name: str, value: Any, *, minimum: float | None = None, positive: bool = False,
+           none: bool = False) -> float | None:
+    """``value`` as a finite real float (ints accepted; bools, complex and NaN not)."""
+    if none and value is None:
+        return None
+    expected = "a finite real number" + (" > 0" if positive else "") + \
+        (f" >= {minimum:g}" if minimum is not None else "") + (" or None" if none else "")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ArgumentError(name, value, expected)
+    try:
+        out = float(value)
+    except OverflowError:  # an int beyond the float range
+        raise ArgumentError(name, value, expected) from None
+    if not math.isfinite(out) or (positive and out <= 0) or \
+            (minimum is not None and out < minimum):
+        raise ArgumentError(name, value, expected)
+    return out
+
+
+def text(name: str, value: Any, *, none: bool = False) -> str | None:
+    """``value`` if it is a str."""
+    return instance(name, value, str, what="a string", none=none)
+
+
+def path(name: str, value: Any, *, none: bool = False) -> str | os.PathLike | None:
+    """``value`` if it is a str or a path (``os.PathLike``) without NUL characters."""
+    instance(name, value, str, os.PathLike, what="a path (str or pathlib.Path)", none=none)
+    if value is not None and "\x00" in os.fspath(value):
+        raise ArgumentError(name, value, "a path without NUL characters")
+    return value
+
+
+def mapping(name: str, value: Any, *, what: str = "a mapping of str keys") -> Mapping:
+    """``value`` if it is a mapping whose keys are all strings."""
+    if not isinstance(value, Mapping):
+        raise ArgumentError(name, value, what)
+    bad = next((k for k in value if not isinstance(k, str)), None)
+    if bad is not None:
+        raise ArgumentError(f"{name} key", bad, "a str")
+    return value
+
+
+def sequence(name: str, value: Any, *types: type, what: str, none: bool = False
+             ) -> tuple | None:
+    """``value`` as a tuple of items of ``types`` (a list or tuple; a str is refused)."""
+    if none and value is None:
+        return None
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (list, tuple)):
+        raise ArgumentError(name, value, f"a list of {what}")
+    for i, item in enumerate(value):
+        instance(f"{name}[{i}]", item, *types, what=what)
+    return tuple(value)
+
+
+def function(name: str, value: Any, *, none: bool = True) -> Callable | None:
+    """``value`` if it can be called (or None)."""
+    if (none and value is None) or callable(value):
+        return value
+    raise ArgumentError(name, value, "a callable" + (" or None" if none else ""))
+
+
+def seed(name: str, value: Any, *, generator: bool = True) -> Any:
+    """A seed for :func:`numpy.random.default_rng`: None, an integer >= 0, or (when
+    ``generator``) a ``numpy.random.Generator``."""
+    if generator and (value is None or isinstance(value, np.random.Generator)):
+        return value
+    what = "an integer >= 0" + (", a numpy.random.Generator or None" if generator else "")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or \
+            value < 0:
+        raise ArgumentError(name, value, what)
+    return int(value)
+
+
+def flag(name: str, value: Any) -> bool:
+    """``value`` if it is a bool."""
+    return instance(name, value, bool, np.bool_, what="True or False")
+
+
+def real_array(name: str, value: Any, *, finite: bool = False) -> np.ndarray:
+    """``value`` as a float array: real numbers only (no complex, bool, text or None;
+    with ``finite``, no NaN or inf either)."""
+    if isinstance(value, (str, bytes, Mapping)):
+        raise ArgumentError(name, value, "real numbers")
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):  # ragged
+        raise ArgumentError(name, value, "real numbers (a regular array)") from None
+    if raw.dtype.kind not in "iuf":
+        kind = {"c": "complex numbers", "b": "booleans"}.get(raw.dtype.kind)
+        raise ArgumentError(name, value, "real numbers" + (f", not {kind}" if kind else ""))
+    out = raw.astype(float)
+    if finite and not np.isfinite(out).all():
+        raise ArgumentError(name, value, "finite real numbers (no NaN or inf)")
+    return out
