@@ -10,6 +10,7 @@ import pytest
 
 import smcde
 from smcde.cli import main
+from smcde.estimation.saved import scenario_identity
 
 from .test_main import THIRD_ORDER
 
@@ -40,6 +41,37 @@ def test_estimation_file_gives_the_run_of_b_hat_set_by_hand(tmp_path, capsys):
     assert main(["simulate", str(by_hand), "--out", str(tmp_path / "b")]) == 0
     a, b = _rows(tmp_path / "a" / "trajectory.csv"), _rows(tmp_path / "b" / "trajectory.csv")
     assert a == b
+    assert est["scenario_identity"] == scenario_identity(sc)  # what --estimation checked
+
+
+def test_an_estimate_of_another_scenario_needs_consent(tmp_path, capsys):
+    # before: an estimation.json of another plant was applied without a word
+    motor = smcde.load_scenario("paper-motor").with_values({"simulation.t_final": 0.2})
+    made_for = {"x": {"b": 23.5}, "fun": 0.0, "success": True}
+    others = {"other plant value": motor.with_values({"plant.b": 30.0}),
+              "other controller": motor.with_values({"controller.eta": 11.0}),
+              "other name": smcde.scenario_from_dict({**motor.to_dict(), "name": "m2"})}
+    path = tmp_path / "motor.toml"
+    path.write_text(motor.to_toml())
+    files = {label: tmp_path / f"{i}.json" for i, label in enumerate([*others, "none"])}
+    for label, file in files.items():
+        ident = {} if label == "none" else {"scenario_identity": scenario_identity(others[label])}
+        file.write_text(json.dumps({**made_for, **ident}))
+    expected = {"other plant value": "the plant table (sha256 ", "other name": "the name ('m2'",
+                "other controller": "the controller table", "none": "records no scenario"}
+    for label, file in files.items():
+        argv = ["simulate", str(path), "--estimation", str(file), "--out",
+                str(tmp_path / f"out-{len(label)}")]
+        assert main(argv) == 2, label
+        err = capsys.readouterr().err
+        assert expected[label] in err and "--force-estimation" in err, err
+        assert err.count("\n") == 1 and not (tmp_path / f"out-{len(label)}").exists()
+        assert main([*argv, "--force-estimation"]) == 0, label
+        assert "b_hat = 23.5 from" in capsys.readouterr().out
+    same = tmp_path / "same.json"
+    same.write_text(json.dumps({**made_for, "scenario_identity": scenario_identity(motor)}))
+    assert main(["simulate", str(path), "--estimation", str(same), "--out",
+                 str(tmp_path / "same")]) == 0
 
 
 @pytest.mark.parametrize(("content", "match"), [

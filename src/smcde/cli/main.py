@@ -238,7 +238,8 @@ def _terminate_as_interrupt():
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.estimation is not None:
-        scenario = with_estimate(scenario, read_estimate(args.estimation))
+        scenario = with_estimate(scenario, read_estimate(args.estimation, scenario,
+                                                         force=args.force_estimation))
     check_run_memory(scenario, simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
     problem = resolve(scenario)
@@ -296,7 +297,7 @@ def _estimate(args: argparse.Namespace) -> int:
                             progress=terminal_progress("generations"))
     with output_set(out):  # one set: a signal leaves the old files or the new ones
         atomic_write_text(out / "scenario.toml", scenario.to_toml())
-        write_estimation(result, out)
+        write_estimation(result, out, scenario=scenario)
     print(f"method   {result.method} ({result.form})")
     print(f"data     {result.data}")
     for name, value in result.x.items():

@@ -30,6 +30,9 @@ def add_simulate_parser(sub) -> None:
     sim.add_argument("--estimation", type=Path, default=None, metavar="FILE",
                      help="take b_hat and the f-hat parameters from an estimation.json of "
                           "smcde estimate (the same run as writing them into the scenario)")
+    sim.add_argument("--force-estimation", action="store_true",
+                     help="apply an --estimation file made for another scenario (its "
+                          "name, plant or controller table differ) or recording none")
     sim.add_argument("--log-every", type=at_least(1), default=1, metavar="K",
                      help="write every K-th sample to trajectory.csv, K >= 1 (default 1)")
     sim.add_argument("--no-trajectory", action="store_true",

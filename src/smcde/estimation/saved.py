@@ -1,32 +1,99 @@
 """An ``estimation.json`` written by ``smcde estimate``, read back for a later run.
 
 ``smcde simulate SCENARIO --estimation FILE`` takes b_hat and the f-hat parameters
-from such a file: the same run as writing them into the scenario by hand.
+from such a file: the same run as writing them into the scenario by hand. The file
+records the identity of the scenario it was made for (:func:`scenario_identity`: its
+name and a hash of its plant and controller tables); applying it to another scenario
+(or a file that records none) needs ``force`` (``--force-estimation``).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 from ..errors import DataError
 from ..scenario.spec import Scenario
 
-__all__ = ["read_estimate", "with_estimate"]
+__all__ = ["read_estimate", "with_estimate", "scenario_identity", "check_identity",
+           "IDENTITY_KEY"]
+
+#: The key of ``estimation.json`` that holds :func:`scenario_identity`.
+IDENTITY_KEY = "scenario_identity"
 
 #: Largest estimation.json read (it holds a few numbers; anything bigger is not one).
 MAX_BYTES = 1 << 20
 
 
-def read_estimate(path: str | Path) -> dict[str, float]:
-    """The estimated values ``x`` of an ``estimation.json``, checked.
+def scenario_identity(scenario: Scenario) -> dict[str, str]:
+    """``{"name", "plant", "controller"}``: the scenario's name and the SHA-256 of its
+    resolved ``[plant]`` and ``[controller]`` tables (canonical JSON: sorted keys), so
+    that a change of any value in them, not of their formatting, is seen.
+
+    Examples
+    --------
+    >>> import smcde
+    >>> sc = smcde.load_scenario("liu-motor")
+    >>> ident = scenario_identity(sc)
+    >>> ident["name"], len(ident["plant"])
+    ('liu-motor', 64)
+    >>> scenario_identity(sc.with_values({"plant.b": 120.0}))["plant"] == ident["plant"]
+    False
+    """
+    tables = scenario.to_dict()
+
+    def digest(section: str) -> str:
+        text = json.dumps(tables.get(section, {}), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+    return {"name": scenario.name, "plant": digest("plant"), "controller": digest("controller")}
+
+
+def check_identity(recorded: Any, scenario: Scenario, where: str, *, force: bool = False
+                   ) -> None:
+    """Refuse an estimate made for another scenario (or recording none) unless ``force``.
 
     Raises
     ------
     DataError
-        Not readable, not an estimation.json, not a successful estimate, or a value
-        that is not a finite number.
+        Naming what differs (the name, the plant table, the controller table) and
+        the flag that applies the file anyway.
+    """
+    if force:
+        return
+    consent = "pass --force-estimation to apply it anyway"
+    if not isinstance(recorded, dict) or not all(isinstance(recorded.get(k), str)
+                                                 for k in ("name", "plant", "controller")):
+        raise DataError(where, f"records no scenario identity (\"{IDENTITY_KEY}\": written "
+                               f"by hand or by an older smcde), so it cannot be checked "
+                               f"against scenario {scenario.name!r}; {consent}")
+    ours = scenario_identity(scenario)
+    differ = [f"the name ({recorded['name']!r}, here {ours['name']!r})"
+              if recorded["name"] != ours["name"] else ""]
+    differ += [f"the {table} table (sha256 {recorded[table][:12]}..., here "
+               f"{ours[table][:12]}...)" for table in ("plant", "controller")
+               if recorded[table] != ours[table]]
+    differ = [d for d in differ if d]
+    if differ:
+        raise DataError(where, f"was made for another scenario: {'; '.join(differ)} "
+                               f"differ; {consent}")
+
+
+def read_estimate(path: str | Path, scenario: Scenario | None = None, *,
+                  force: bool = False) -> dict[str, float]:
+    """The estimated values ``x`` of an ``estimation.json``, checked.
+
+    With ``scenario``, the file must record that scenario's identity
+    (:func:`check_identity`) unless ``force``.
+
+    Raises
+    ------
+    DataError
+        Not readable, not an estimation.json, not a successful estimate, a value
+        that is not a finite number, or (with ``scenario``) made for another scenario.
     """
     path = Path(path)
 
@@ -57,6 +124,9 @@ def read_estimate(path: str | Path) -> dict[str, float]:
         values[str(name)] = float(value)
     if not values:
         raise bad("x is empty: nothing was estimated")
+    if scenario is not None:
+        with_estimate(scenario, values)  # a name that is not a parameter: that error first
+        check_identity(data.get(IDENTITY_KEY), scenario, f"--estimation {path}", force=force)
     return values
 
 

@@ -23,8 +23,10 @@ from ..engine.simulate import SimulationResult
 from ..errors import OutputDirError
 from ..estimation.comparison import Comparison
 from ..estimation.estimate import EstimationResult
+from ..estimation.saved import IDENTITY_KEY, scenario_identity
 from ..files import TEMP_PREFIX, atomic_write_text, atomic_writer, output_set, start_run
 from ..runtime.lock import hold_folder
+from ..scenario.spec import Scenario
 from .estimation_plots import write_convergence, write_history
 from .plots import drawn, write_figures
 
@@ -156,19 +158,25 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
     if figures:
         written.extend(write_figures(result, out))  # a figure that fails is a warning
     if estimation and result.estimation is not None:
-        written.extend(write_estimation(result.estimation, out, figures=figures))
+        written.extend(write_estimation(result.estimation, out, figures=figures,
+                                        scenario=result.scenario))
     return written
 
 
 def write_estimation(result: EstimationResult, out_dir: str | Path, *,
-                     figures: bool = True) -> list[Path]:
+                     figures: bool = True, scenario: Scenario | None = None) -> list[Path]:
     """Write ``estimation.json``, ``history.csv`` (best J per generation) and the figure.
 
     ``estimation.json`` holds :meth:`EstimationResult.to_dict` (with ``fit``,
-    ``uncertainty`` and ``uncertainty_method``) and the versions; ``estimation.png``
-    shows the measured against the model output, the residuals and J per generation.
+    ``uncertainty`` and ``uncertainty_method``), the versions and, given the
+    ``scenario`` estimated, its identity (``scenario_identity``: name and table
+    hashes, :func:`smcde.estimation.saved.scenario_identity`), which ``simulate
+    --estimation`` checks; ``estimation.png`` shows the measured against the model
+    output, the residuals and J per generation.
     """
     data = result.to_dict()
+    if scenario is not None:
+        data[IDENTITY_KEY] = scenario_identity(scenario)
     data["versions"] = versions()
     with output_set(out_dir) as out:
         written = [atomic_write_text(out / "estimation.json", to_json(data))]
