@@ -156,6 +156,31 @@ def test_wrong_sign_b_hat_diverges_with_a_clear_message():
         smcde.simulate(sc)
 
 
+@pytest.mark.parametrize(("values", "cause"), [
+    ({"controller__b_hat": 5e-324}, r"controller.b_hat = 4.94e-324 is so small that "
+                                    r"1/b_hat = inf"),
+    ({"controller__c": [1e308, 1.0]}, r"controller.c = \[1e\+308, 1\] times signals"),
+    ({"controller__m": [1e308, 1e308]}, r"controller.m = \[1e\+308, 1e\+308\]: max \|m_i\|\^n"),
+    ({"plant__x0": [1e300, 0.0]}, r"plant.x0 = \[1e\+300, 0\] starts beyond "
+                                  r"simulation.state_limit = 1e\+06$"),
+], ids=["tiny-b_hat", "huge-c", "huge-m", "huge-x0"])
+def test_the_divergence_message_names_the_value_that_overflowed(values, cause):
+    # before: each was blamed on f(x, t) (here -25 x2, finite everywhere) or on the gains
+    with pytest.raises(SimulationError, match=r"diverged at t = .*Likely cause: " + cause) \
+            as caught:
+        smcde.simulate(short("liu-motor", 0.2, **values))
+    assert "f(x, t)" not in str(caught.value)
+
+
+def test_an_undefined_f_is_still_named():
+    # x1 falls below 2 within a few samples: log of a negative number
+    sc = short("liu-motor", 0.5, plant__f="-25*x2 + log(x1 - 2)", plant__x0=[2.01, -5.0],
+               simulation__substeps=1)
+    with pytest.raises(SimulationError, match=r"non-finite\. Likely cause: f\(x, t\) became "
+                                              r"undefined"):
+        smcde.simulate(sc)
+
+
 def test_to_csv_writes_the_promised_columns(tmp_path):
     r = smcde.simulate(short("third-order", 0.5))
     path = tmp_path / "trajectory.csv"

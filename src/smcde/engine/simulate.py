@@ -22,6 +22,7 @@ from ..errors import SimulationError
 from ..files import atomic_writer
 from ..model.problem import Problem
 from ..model.stiffness import EXPLICIT_LIMIT
+from ..runtime.arguments import instance, integer, sequence
 from ..runtime.resources import check_memory, simulation_bytes
 from ..scenario.spec import Scenario
 from .frames import dataframe, html_table
@@ -47,6 +48,8 @@ def csv_columns(order: int, *, extra: tuple[str, ...] = ()) -> list[str]:
     >>> csv_columns(1)
     ['t', 'x_1', 'y', 'y_d', 'tracking_error', 'e', 's', 'v', 'u', 'delta_u', 'lambda_1']
     """
+    integer("order", order, minimum=1)
+    sequence("extra", extra, str, what="column names")
     return (["t"] + [f"x_{i}" for i in range(1, order + 1)]
             + ["y", "y_d", "tracking_error", "e", "s", "v", "u", "delta_u"]
             + [f"lambda_{i}" for i in range(1, order + 1)] + list(extra))
@@ -242,6 +245,8 @@ def run_problem(problem: Problem) -> SimulationResult:
     ----------
     Eq. 1 (plant), Eq. 2 (surface), Eq. 11 (auxiliary system), Eq. 14 (control law).
     """
+    instance("problem", problem, Problem,
+             what="a resolved Problem (smcde.resolve; smcde.simulate takes a scenario)")
     check_memory(simulation_bytes(problem))  # before the trajectory is allocated
     shared, variants = loop_inputs(problem)
     count, n = shared.yd.shape[0], problem.order
@@ -275,6 +280,44 @@ def _fmt(x) -> str:
     return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
 
 
+#: A product beyond this is taken to overflow float64 (1.8e308) within a few operations.
+OVERFLOW = 1e300
+
+
+def _overflowing(problem: Problem) -> list[str]:
+    """The values that make the controller's arithmetic overflow, from the values alone:
+    1 / b_hat (Eq. 14 divides by b_hat), a gain times the size of the signals (the error
+    is at least of the size of x0 and y_d), m_i to the power n (A^n of Eq. 11), and an
+    x0 beyond the state limit."""
+    c, x0 = problem.scenario.controller, np.abs(np.asarray(problem.plant.x0, dtype=float))
+    limit = problem.scenario.simulation.state_limit
+    finite_yd = np.abs(problem.yd[np.isfinite(problem.yd)])
+    size = max(1.0, min(float(x0.max(initial=0.0)), limit), float(finite_yd.max(initial=0.0)))
+    out = []
+    if x0.max(initial=0.0) > limit:
+        out.append(f"plant.x0 = {_fmt(problem.plant.x0)} starts beyond simulation.state_limit "
+                   f"= {limit:g}")
+    b_hat = float(problem.controller.b_hat)
+    with np.errstate(divide="ignore", over="ignore"):
+        inverse = 1.0 / abs(np.float64(b_hat))
+    if inverse > OVERFLOW:
+        out.append(f"controller.b_hat = {b_hat:.3g} is so small that 1/b_hat = {inverse:.3g}: "
+                   "u = (...)/b_hat of Eq. 14 overflows")
+    given = problem.controller  # the gains as written, not those derived from them
+    gains = {"controller.c": np.abs(c.c), "controller.eta": np.abs([c.eta]),
+             **{f"controller.{k}": np.abs([v]) for k, v in given.gains.items()
+                if not given.gain_sources.get(k, "").startswith("default")}}
+    for key, values in gains.items():
+        if values.size and values.max() * size > OVERFLOW:
+            out.append(f"{key} = {_fmt(values)} times signals of size {size:.3g} overflows")
+    with np.errstate(over="ignore"):
+        power = float(np.max(np.abs(c.m), initial=0.0)) ** np.float64(problem.order)
+    if power * size > OVERFLOW:
+        out.append(f"controller.m = {_fmt(c.m)}: max |m_i|^n = {power:.3g} (the rows of A^n "
+                   "of Eq. 11) overflows")
+    return out
+
+
 def diverged_message(problem: Problem, t: float, x) -> str:
     """Why a run may have diverged, from the problem's own numbers."""
     p, c = problem.plant, problem.scenario.controller
@@ -293,7 +336,9 @@ def diverged_message(problem: Problem, t: float, x) -> str:
                          f"long for the plant's fastest mode (rho = {stiff.spectral_radius:.4g} "
                          f"1/s, h rho = {stiff.step_product:.3g}; simulation.substeps = "
                          "\"auto\" chooses a stable step)")
-    if not all(np.isfinite(x)):
+    overflow = _overflowing(problem)
+    causes[:0] = overflow
+    if not all(np.isfinite(x)) and not overflow:
         causes.insert(0, "f(x, t) became undefined or overflowed (e.g. log or sqrt of a "
                          "negative number, or exp of a large one)")
     if not causes:
