@@ -103,3 +103,113 @@ def test_simulate_batch_problem_equals_simulate_batch_scenario(name, variants):
     assert (from_problem.b_hat, from_problem.params_hat) == \
         (from_scenario.b_hat, from_scenario.params_hat)
     assert from_problem.scenario == from_scenario.scenario
+
+
+# -- every public function checks its arguments ------------------------------------------
+class _Wrong:
+    """A value of no type any argument takes."""
+
+    def __repr__(self):
+        return "<wrong>"
+
+
+def _public_calls(tmp):
+    """{name: (function, valid arguments)} for every function and class the package and its
+    subpackages export that takes arguments (scheduler: any object is a Dask client)."""
+    import control
+
+    import smcde.engine
+    import smcde.scenario
+    import smcde.studies
+
+    sc = short("liu-motor", 0.2)
+    problem = smcde.resolve(sc)
+    result = smcde.simulate(problem)
+    dist = [smcde.parse_vary("b=uniform(100,150)")]
+    return {
+        "simulate": (smcde.simulate, {"scenario": sc, "estimation": None}),
+        "simulate_batch": (smcde.simulate_batch, {
+            "scenario": sc, "variants": {"plant.b": [120.0]}, "workers": 1, "chunk_size": 8,
+            "progress": None, "checkpoint": None}),
+        "run_variants": (smcde.engine.run_variants, {"problem": problem,
+                                                     "variants": {"plant.b": [120.0]}}),
+        "run_problem": (smcde.engine.run_problem, {"problem": problem}),
+        "feasibility": (smcde.feasibility, {"scenario": sc, "estimation": None}),
+        "compute_metrics": (smcde.compute_metrics, {"result": result}),
+        "trajectory_columns": (smcde.trajectory_columns, {"order": 2, "extra": ()}),
+        "write_figures": (smcde.write_figures, {"result": result, "out_dir": tmp / "f"}),
+        "export_c": (smcde.export_c, {"problem": problem, "out_dir": tmp / "c",
+                                      "prefix": "m"}),
+        "to_control": (smcde.to_control, {"scenario_or_problem": problem}),
+        "plant_from_control": (smcde.plant_from_control, {
+            "sys": control.tf([133], [1, 25, 0]), "u_max": 0.3, "u_min": None}),
+        "DiscreteController": (smcde.DiscreteController, {"problem": problem, "log": None}),
+        "load_scenario": (smcde.load_scenario, {"path_or_name": "liu-motor"}),
+        "builtin_text": (smcde.scenario.builtin_text, {"name": "liu-motor"}),
+        "scenario_from_dict": (smcde.scenario_from_dict, {"data": sc.to_dict(), "source": ""}),
+        "with_values": (sc.with_values, {"values": {"plant.b": 120.0}}),
+        "parse_vary": (smcde.parse_vary, {"text": "b=uniform(1,2)", "source": "vary",
+                                          "scenario": sc}),
+        "montecarlo": (smcde.montecarlo, {
+            "scenario": sc, "distributions": dist, "samples": 2, "rng": 0, "workers": 1,
+            "progress": None, "checkpoint_dir": None, "resume": False, "chunk_size": 2}),
+        "tune": (smcde.studies.tune, {"scenario": sc, "workers": 1, "progress": None,
+                                      "checkpoint_dir": None, "resume": False}),
+        "compare_compensation": (smcde.compare_compensation, {
+            "scenario": sc, "laws": None, "distributions": (), "samples": 0, "rng": 0,
+            "workers": 1, "progress": None, "estimation": None}),
+    }
+
+
+#: Public functions whose checks belong to the estimation package (issue 20, another
+#: change): they still fail on a wrong type with Python's own error
+NOT_YET = {"resolve", "estimate", "compare_optimizers", "feasibility_report"}
+
+
+@pytest.fixture(scope="module")
+def public_calls(tmp_path_factory):
+    return _public_calls(tmp_path_factory.mktemp("api"))
+
+
+def test_the_sweep_covers_every_exported_callable(public_calls):
+    import importlib
+    import inspect
+
+    exported = set()
+    for module in ("smcde", "smcde.engine", "smcde.estimation", "smcde.export",
+                   "smcde.model", "smcde.scenario", "smcde.studies"):
+        mod = importlib.import_module(module)
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            takes = inspect.isfunction(obj) and inspect.signature(obj).parameters
+            if takes or (inspect.isclass(obj) and not issubclass(obj, BaseException)
+                         and not hasattr(obj, "__dataclass_fields__")):
+                exported.add(name)
+    exported.discard("builtin_scenarios")  # takes nothing
+    names = {"csv_columns": "trajectory_columns"}
+    covered = {names.get(n, n) for n in exported} - NOT_YET
+    # and the method with_values, which the issue named
+    assert covered | {"with_values"} == set(public_calls) == set(CALLS), \
+        covered ^ set(public_calls)
+
+
+CALLS = [
+    "simulate", "simulate_batch", "run_variants", "run_problem", "feasibility",
+    "compute_metrics", "trajectory_columns", "write_figures", "export_c", "to_control",
+    "plant_from_control", "DiscreteController", "load_scenario", "builtin_text",
+    "scenario_from_dict", "with_values", "parse_vary", "montecarlo", "tune",
+    "compare_compensation"]
+
+
+@pytest.mark.parametrize("function", CALLS)
+def test_every_argument_of_the_wrong_type_is_a_one_line_error_naming_it(public_calls,
+                                                                        function):
+    # before: AttributeError, LinAlgError, "cannot create weak reference", OverflowError
+    call, valid = public_calls[function]
+    for name in valid:
+        wrong = {**valid, name: _Wrong()}
+        with pytest.raises(smcde.SmcdeError) as caught:
+            call(**wrong)
+        message = str(caught.value)
+        assert name in message and ("<wrong>" in message or "_Wrong" in message), message
+        assert "\n" not in message, message

@@ -19,6 +19,7 @@ from .estimation.estimate import EstimationResult
 from .estimation.pipeline import resolve
 from .model.feasibility import FeasibilityReport, feasibility_report
 from .model.problem import Problem
+from .runtime.arguments import ESTIMATION, SCENARIO_OR_PROBLEM, instance
 from .runtime.checkpoint import Checkpoint
 from .scenario.spec import Scenario
 
@@ -66,6 +67,7 @@ def simulate(scenario: Scenario | Problem, *, estimation: EstimationResult | Non
     >>> result.x.shape
     (1001, 2)
     """
+    _check(scenario, estimation)
     return run_problem(resolve(scenario, estimation=estimation))
 
 
@@ -111,6 +113,7 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
     >>> res.metrics["success"].tolist()   # b_hat = 133 overestimates b = 100 by a third
     [False, True, True]
     """
+    _check(scenario)
     return run_variants(resolve(scenario), variants, workers=workers, chunk_size=chunk_size,
                         progress=progress, scheduler=scheduler, checkpoint=checkpoint)
 
@@ -130,4 +133,11 @@ def feasibility(scenario: Scenario | Problem, *, estimation: EstimationResult | 
     >>> rep.classification, round(rep.required_u_max, 4)   # (1 + 10) / 23 > 0.43
     ('INFEASIBLE', 0.4783)
     """
+    _check(scenario, estimation)
     return feasibility_report(resolve(scenario, estimation=estimation))
+
+
+def _check(scenario: object, estimation: object = None) -> None:
+    """The arguments every function here takes, checked before anything reads them."""
+    instance("scenario", scenario, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
+    instance("estimation", estimation, EstimationResult, what=ESTIMATION, none=True)

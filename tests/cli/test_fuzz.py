@@ -25,6 +25,7 @@ from smcde.scenario.load import load_scenario
 cli_main = importlib.import_module("smcde.cli.main")
 cli_studies = importlib.import_module("smcde.cli.studies")
 cli_compensation = importlib.import_module("smcde.cli.compensation")
+cli_export = importlib.import_module("smcde.cli.export")
 
 COMMANDS = ["simulate", "feasibility", "estimate", "compare", "reproduce", "montecarlo",
             "tune", "compensation", "scenarios", "bogus"]
@@ -138,3 +139,45 @@ def test_fuzz_cli_arguments(data, folder, stubbed, capsys):
     assert err.count("\n") <= 1 and "Traceback" not in err, (argv, err)
     if status != 0:
         assert err.startswith(("error: ", "smcde")), (argv, err)
+
+
+def _commands() -> list[tuple[tuple[str, ...], bool, list[str]]]:
+    """(subcommand path, takes a scenario, its flags) for every (sub)subcommand."""
+    import argparse
+
+    found, todo = [], [((), cli_main._parser())]
+    while todo:
+        path, parser = todo.pop()
+        positional = [a.dest for a in parser._actions if not a.option_strings
+                      and not isinstance(a, argparse._SubParsersAction)]
+        found.append((path, "scenario" in positional,
+                      sorted(s for a in parser._actions for s in a.option_strings)))
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                todo.extend(((*path, name), sub) for name, sub in action.choices.items())
+    return sorted(found)
+
+
+#: hostile values for every flag: empty, negative, zero, a 400-digit number (an
+#: OverflowError of --max-memory before), text, a terminal escape, a NUL, a flag
+HOSTILE = ["", "-1", "0", "9" * 400, "abc", "\x1b]0;title\x07\x1b[2J", "a\x00b", "--out"]
+
+
+@pytest.mark.parametrize(("path", "scenario", "flags"), _commands(),
+                         ids=lambda v: " ".join(v) or "smcde" if isinstance(v, tuple) else None)
+def test_every_flag_of_every_subcommand_with_hostile_values(path, scenario, flags, folder,
+                                                            stubbed, capsys, monkeypatch):
+    for name in ("export_c", "resolve"):
+        monkeypatch.setattr(cli_export, name, _stop)
+    monkeypatch.chdir(folder)
+    head = [*path, "paper-motor"] if scenario else list(path)
+    for flag in flags:
+        for value in [None, *HOSTILE]:
+            argv = [*head, flag] + ([] if value is None else [value])
+            status = cli_main.main(argv)
+            out, err = capsys.readouterr()
+            assert isinstance(status, int) and status in (0, 1, 2, 3, 4), (argv, status)
+            assert err.count("\n") <= 1 and "Traceback" not in err, (argv, err)
+            assert "\x1b" not in out + err and "\x00" not in out + err, (argv, out, err)
+            if status != 0:
+                assert err.startswith(("error: ", "smcde")), (argv, err)

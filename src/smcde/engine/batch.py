@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ScenarioError
 from ..model.problem import Problem
-from ..runtime.arguments import function, instance, integer, mapping
+from ..runtime.arguments import instance, mapping, options
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.threads import kernel_threads
@@ -152,9 +152,7 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
     instance("problem", problem, Problem,
              what="a resolved Problem (smcde.resolve; smcde.simulate_batch takes a scenario)")
     variants = mapping("variants", variants, what="a mapping of dotted keys to arrays")
-    integer("workers", workers, minimum=1, none=True)
-    integer("chunk_size", chunk_size, minimum=1)
-    function("progress", progress)
+    options(workers=workers, chunk_size=chunk_size, progress=progress)
     instance("checkpoint", checkpoint, Checkpoint, what="a Checkpoint", none=True)
     check_memory(batch_bytes(problem, variants))  # before the kernel inputs are built
     prep = prepare_batch(problem, variants)

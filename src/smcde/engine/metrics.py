@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..model.feasibility import FeasibilityReport, feasibility_report
+from ..runtime.arguments import instance
 from .kernel import ACCUMULATORS
 from .simulate import SimulationResult
 from .step_response import step_metrics
@@ -208,6 +209,7 @@ def compute_metrics(result: SimulationResult) -> Metrics:
     -------
     Metrics
     """
+    instance("result", result, SimulationResult, what="a SimulationResult (smcde.simulate)")
     problem = result.problem
     mu = float(problem.scenario.reference.mu)
     m = summarize(result.accumulators[None, :], np.zeros(1), problem.sample_time, mu)

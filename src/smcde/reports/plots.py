@@ -16,6 +16,8 @@ import numpy as np
 from ..engine.simulate import SimulationResult
 from ..errors import FigureWarning
 from ..files import atomic_write_with
+from ..runtime.arguments import instance
+from ..runtime.arguments import path as path_arg
 
 __all__ = ["write_figures", "FIGURES", "new_figure", "save_figure", "drawn",
            "plain", "error_floor"]
@@ -258,7 +260,8 @@ def write_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
     ``[sensor]``; a figure that cannot be drawn is a :class:`FigureWarning` and missing
     from the list (:func:`drawn`).
     """
-    out = Path(out_dir)
+    instance("result", result, SimulationResult, what="a SimulationResult (smcde.simulate)")
+    out = Path(path_arg("out_dir", out_dir))
     makers = {
         "fig4_control.png": figure_control,
         "fig5_output.png": lambda r: figure_state(r, 0),

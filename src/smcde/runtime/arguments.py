@@ -33,7 +33,8 @@ SCENARIO_OR_PROBLEM = SCENARIO + " or a Problem (smcde.resolve)"
 ESTIMATION = "an EstimationResult (smcde.estimate)"
 
 __all__ = ["SCENARIO", "SCENARIO_OR_PROBLEM", "ESTIMATION", "instance", "integer", "number",
-           "text", "path", "mapping", "sequence", "function", "seed", "flag", "real_array"]
+           "text", "path", "mapping", "sequence", "function", "seed", "flag", "real_array",
+           "options"]
 
 
 def instance(name: str, value: Any, *types: type, what: str, none: bool = False) -> Any:
@@ -95,7 +96,7 @@ def mapping(name: str, value: Any, *, what: str = "a mapping of str keys") -> Ma
         raise ArgumentError(name, value, what)
     bad = next((k for k in value if not isinstance(k, str)), None)
     if bad is not None:
-        raise ArgumentError(f"{name} key", bad, "a str")
+        raise ArgumentError(f"a key of {name}", bad, "a str")
     return value
 
 
@@ -151,3 +152,26 @@ def real_array(name: str, value: Any, *, finite: bool = False) -> np.ndarray:
     if finite and not np.isfinite(out).all():
         raise ArgumentError(name, value, "finite real numbers (no NaN or inf)")
     return out
+
+
+#: The options several public functions share, each checked one way wherever it appears.
+_OPTIONS: dict[str, Callable[[str, Any], Any]] = {
+    "workers": lambda name, v: integer(name, v, minimum=1, none=True),
+    "chunk_size": lambda name, v: integer(name, v, minimum=1),
+    "samples": lambda name, v: integer(name, v, minimum=1),
+    "repeats": lambda name, v: integer(name, v, minimum=1, none=True),
+    "progress": function,
+    "resume": flag,
+    "checkpoint_dir": lambda name, v: path(name, v, none=True),
+    "rng": seed,
+}
+
+
+def options(**values: Any) -> None:
+    """Check the shared options by name: ``options(workers=workers, progress=progress)``.
+
+    ``rng`` is any seed of :func:`numpy.random.default_rng` (None, an integer >= 0, a
+    Generator); a study that records its seed checks ``seed(name, rng, generator=False)``.
+    """
+    for name, value in values.items():
+        _OPTIONS[name](name, value)

@@ -129,6 +129,10 @@ def memory_limit(limit: int | str | None) -> Iterator[int | None]:
         _LIMIT.reset(token)
 
 
+#: Sizes from 1 EiB up are refused: far beyond any machine, and near the end of int64.
+MAX_SIZE = 2**60
+
+
 def parse_size(text: str) -> int:
     """Bytes of a size: a number with an optional K, M, G or T (powers of 1024).
 
@@ -147,10 +151,18 @@ def parse_size(text: str) -> int:
     match = _SIZE.match(str(text))
     if not match:
         raise ValueError(f"expected a size such as 4G, 512M or a number of bytes, got {text!r}")
-    value = int(float(match.group(1)) * _UNITS[match.group(2).upper()])
-    if value <= 0:
+    value = float(match.group(1)) * _UNITS[match.group(2).upper()]
+    if not value < MAX_SIZE:  # a 400-digit number is inf as a float, and no machine's size
+        raise ValueError(f"expected a size below 2**60 bytes (1 EiB), got {_shown(text)}")
+    if int(value) <= 0:
         raise ValueError(f"expected a size above 0, got {text!r}")
-    return value
+    return int(value)
+
+
+def _shown(text: object, limit: int = 40) -> str:
+    """``repr(text)``, shortened to ``limit`` characters."""
+    out = repr(text)
+    return out if len(out) <= limit else out[:limit - 4] + "...'"
 
 
 def format_bytes(size: float) -> str:

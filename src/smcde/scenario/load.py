@@ -14,7 +14,8 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
-from ..errors import ScenarioError
+from ..errors import ArgumentError, ScenarioError
+from ..runtime.arguments import path
 from .rules import suggest
 from .spec import Scenario, scenario_from_dict
 
@@ -31,6 +32,9 @@ MAX_KEY_PARTS = 8
 
 def builtin_text(name: str) -> str:
     """The TOML text of a built-in scenario."""
+    known = builtin_scenarios()
+    if name not in known:  # also a name with a path in it, and a non-string
+        raise ArgumentError("name", name, f"a built-in scenario: {', '.join(known)}")
     return resources.files("smcde.scenario").joinpath("builtin", f"{name}.toml").read_text(
         encoding="utf-8")
 
@@ -69,6 +73,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     >>> load_scenario("paper-motor").plant.b
     23.0
     """
+    path("path_or_name", path_or_name)
     text, source = _read_source(path_or_name)
     check_toml_bounds(text, source)
     try:

@@ -19,6 +19,7 @@ import numpy as np
 import tomli_w
 
 from ..errors import Finding, ScenarioError
+from ..runtime.arguments import mapping, text
 from . import schema
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
@@ -266,6 +267,8 @@ class Scenario:
         :func:`smcde.scenario.rules.follows_u_max`). Tuples and arrays are accepted
         where TOML has lists.
         """
+        mapping("values", values, what="a mapping of dotted keys to values, e.g. "
+                                       "{'plant.b': 20.0}")
         data = copy.deepcopy(self.raw) if self.raw else self.to_dict()
         if "plant.u_max" in values and "plant.u_min" not in values and \
                 follows_u_max(self.plant.u_min, self.plant.u_max):
@@ -361,6 +364,8 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         Listing every problem found, each naming the key, the value and what was
         expected.
     """
+    mapping("data", data, what="a mapping of the scenario's tables (as read from TOML)")
+    text("source", source)
     problems: list[Finding] = []
     values = schema.validate(data, problems)
     if problems:

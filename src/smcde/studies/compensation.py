@@ -24,8 +24,18 @@ import numpy as np
 from ..engine.batch import run_variants
 from ..engine.simulate import SimulationResult, run_problem
 from ..errors import ScenarioError, SimulationError
+from ..estimation.estimate import EstimationResult
 from ..estimation.pipeline import resolve
 from ..model.problem import Problem
+from ..runtime.arguments import (
+    ESTIMATION,
+    SCENARIO,
+    instance,
+    integer,
+    options,
+    seed,
+    sequence,
+)
 from ..scenario.controller_schema import COMPENSATIONS, LAWS
 from ..scenario.spec import Scenario
 from .sampling import Distribution, check_distinct, sample_variants
@@ -255,7 +265,15 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     >>> [v.compensation for v in study.variants]
     ['none', 'paper', 'deadzone', 'chen-ge-ren']
     """
-    laws = tuple(laws) if laws else (scenario.controller.law,)
+    instance("scenario", scenario, Scenario, what=SCENARIO)
+    laws = sequence("laws", laws, str, what="law names", none=True)
+    distributions = sequence("distributions", distributions, Distribution,
+                             what="Distribution (smcde.parse_vary('b=uniform(15,30)'))")
+    integer("samples", samples, minimum=0)
+    seed("rng", rng, generator=False)  # recorded: an integer
+    options(workers=workers, progress=progress)
+    instance("estimation", estimation, EstimationResult, what=ESTIMATION, none=True)
+    laws = laws or (scenario.controller.law,)
     for law in laws:
         if law not in LAWS:
             raise ScenarioError(f"laws: {law!r} is not a law; expected "

@@ -19,6 +19,7 @@ from ..engine.batch import BATCH_METRICS, BatchResult, run_variants
 from ..estimation.pipeline import resolve
 from ..files import atomic_writer
 from ..model.problem import Problem
+from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, options, seed, sequence
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import batch_bytes, check_memory
@@ -138,6 +139,12 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
         ``checkpoint_dir`` is not smcde's (see :class:`Checkpoint`), or another
         process holds its parent folder.
     """
+    instance("scenario", scenario, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
+    sequence("distributions", distributions, Distribution,
+             what="Distribution (smcde.parse_vary('b=uniform(15,30)'))")
+    seed("rng", rng, generator=False)  # recorded: an integer
+    options(samples=samples, workers=workers, progress=progress,
+            checkpoint_dir=checkpoint_dir, resume=resume, chunk_size=chunk_size)
     if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
         hold_folder(Path(checkpoint_dir).parent)
     check_memory(batch_bytes(scenario, samples))  # before the samples are drawn

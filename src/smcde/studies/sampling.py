@@ -15,7 +15,10 @@ import numpy as np
 
 from ..engine.variants import VARIABLE_KEYS
 from ..errors import ScenarioError
+from ..runtime.arguments import SCENARIO, instance
+from ..runtime.arguments import text as text_arg
 from ..scenario.rules import suggest_then
+from ..scenario.spec import Scenario
 
 __all__ = ["Distribution", "parse_vary", "SHORT_NAMES", "sample_variants", "check_distinct"]
 
@@ -77,6 +80,9 @@ def parse_vary(text: str, *, source: str = "vary", scenario=None) -> Distributio
     >>> str(parse_vary("plant.params.beta=normal(0.5, 0.1)"))
     'plant.params.beta=normal(0.5, 0.1)'
     """
+    text_arg("text", text)
+    text_arg("source", source)
+    instance("scenario", scenario, Scenario, what=SCENARIO, none=True)
     match = _PATTERN.match(text)
     if not match:
         raise ScenarioError(f"{source} {text!r}: expected KEY=uniform(lo, hi), "

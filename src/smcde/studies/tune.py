@@ -31,6 +31,7 @@ from ..errors import ResumeError, ScenarioError
 from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
 from ..estimation.pipeline import resolve
 from ..model.problem import Problem
+from ..runtime.arguments import SCENARIO, instance, options
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import check_memory, tune_bytes
@@ -167,6 +168,8 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     FolderLockedError
         Another process holds the folder of ``checkpoint_dir``.
     """
+    instance("scenario", scenario, Scenario, what=SCENARIO)
+    options(workers=workers, progress=progress, checkpoint_dir=checkpoint_dir, resume=resume)
     spec = scenario.tune
     check_memory(tune_bytes(scenario))  # population x plants per generation
     names, lower, upper = tuning_variables(scenario)
