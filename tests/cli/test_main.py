@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 
+import smcde
 from smcde.cli import main
 from smcde.reports.plots import FIGURES
 
@@ -53,6 +54,23 @@ def test_simulate_writes_every_output(tmp_path, capsys):
     assert metrics["run"]["versions"]["smcde"]
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     assert header.startswith("t,x_1,x_2,x_3,y,y_d,tracking_error,e,s,v,u,delta_u,lambda_1")
+
+
+def test_terminal_control_characters_in_a_scenario_are_shown_not_obeyed(tmp_path, capsys):
+    # before: a name holding escape sequences (retitle the terminal, clear the screen) was
+    # printed raw; now every character below U+0020 but tab and newline, DEL, C1 and the
+    # bidirectional overrides are printed as their escapes, wherever the text came from
+    name = "evil\x1b]0;pwned\x07\x1b[2J\r\u202e\x9b"
+    data = smcde.scenario_from_dict({**short("liu-motor", 0.05).to_dict(), "name": name})
+    path = tmp_path / "e.toml"
+    path.write_text(data.to_toml())
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 0
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2  # not empty
+    assert main(["simulate", str(tmp_path / "missing\x1b[2J.toml")]) == 2
+    out, err = capsys.readouterr()
+    assert "evil\\x1b]0;pwned\\x07\\x1b[2J\\x0d\\u202e\\x9b" in out
+    assert "missing\\x1b[2J.toml" in err
+    assert not any(c in out + err for c in "\x1b\x07\r\u202e\x9b")
 
 
 def test_builtin_infeasible_verdict_is_printed(tmp_path, capsys):

@@ -87,8 +87,13 @@ def test_symmetric_actuator_stays_symmetric():
      ({"controller.c": [[-1.0, 1.0]]}, "Hurwitz"),
      ({"controller.m": [1.0, 2.0]}, r"shape \(2,\), expected \(B, 2\)"),
      ({"plant.u_max": [float("nan")]}, "non-finite"),
-     ({}, "at least one key")],
-    ids=["unknown", "b=0", "rows", "hurwitz", "shape", "nan", "empty"],
+     ({}, "at least one key"),
+     # before: cast to float with a ComplexWarning (the imaginary part dropped), or True = 1
+     ({"plant.b": np.array([20.0 + 3j, 23.0])}, r"variants\['plant.b'\] = array\(\[20.\+3.j, "
+                                                r"23.\+0.j\]\) \(ndarray\): expected real "
+                                                r"numbers, not complex numbers"),
+     ({"controller.eta": [True, False]}, "expected real numbers, not booleans")],
+    ids=["unknown", "b=0", "rows", "hurwitz", "shape", "nan", "empty", "complex", "bool"],
 )
 def test_bad_variants_are_refused(variants, match):
     with pytest.raises(ScenarioError, match=match):

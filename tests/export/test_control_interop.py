@@ -152,7 +152,14 @@ def test_leading_coefficient_is_normalised_and_state_space_is_converted():
     (lambda: control.tf([3], [1]), "static gain"),
     (lambda: control.nlsys(lambda t, x, u, p: -x, states=1, inputs=1, outputs=1),
      "sys is a NonlinearIOSystem; expected a control.TransferFunction"),
-], ids=["zero", "mimo", "discrete", "improper", "zero-numerator", "static", "nonlinear"])
+    # before: a LinAlgError from the conversion, or b = nan in the plant table
+    (lambda: control.tf([float("nan")], [1, 1, 0]), r"sys numerator = array\(\[nan\]\) "
+                                                     r"\(ndarray\): expected finite real"),
+    (lambda: control.tf([1], [1, float("inf"), 0]), "sys denominator = .*: expected finite"),
+    (lambda: control.ss([[0, 1], [0, float("nan")]], [[0], [1]], [[1, 0]], 0),
+     r"sys.A = .*: expected finite real numbers \(no NaN or inf\)"),
+], ids=["zero", "mimo", "discrete", "improper", "zero-numerator", "static", "nonlinear",
+        "nan-numerator", "inf-denominator", "nan-state-space"])
 def test_systems_that_are_not_eq_1_are_refused_with_the_reason(sys, match):
     with pytest.raises(smcde.ScenarioError, match=match):
         plant_from_control(sys(), u_max=1.0)
