@@ -72,6 +72,8 @@ def test_an_estimate_of_another_scenario_needs_consent(tmp_path, capsys):
     same.write_text(json.dumps({**made_for, "scenario_identity": scenario_identity(motor)}))
     assert main(["simulate", str(path), "--estimation", str(same), "--out",
                  str(tmp_path / "same")]) == 0
+    assert main(["simulate", str(path), "--force-estimation"]) == 2
+    assert "none was given" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(("content", "match"), [

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from smcde.errors import ScenarioError
-from smcde.studies.sampling import SHORT_NAMES, parse_vary, sample_variants
+from smcde.studies.sampling import SHORT_NAMES, Distribution, parse_vary, sample_variants
 
 
 @pytest.mark.parametrize(
@@ -47,6 +47,22 @@ def test_parse_vary_refuses_bad_arguments(text, match):
         parse_vary(text, source="tune.vary")
     with pytest.raises(ScenarioError, match=r"^tune\.vary "):
         parse_vary(text, source="tune.vary")
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (("plant.b", "uniform", (30.0, 15.0)), "expected lo < hi"),
+    (("plant.b", "loguniform", (0.0, 2.0)), "loguniform needs 0 < lo < hi"),
+    (("plant.b", "normal", (1.0, float("nan"))), "normal takes two finite numbers"),
+    (("plant.bb", "uniform", (1.0, 2.0)), "'plant.bb' is not a key that can be varied"),
+    (("controller.c", "uniform", (1.0, 2.0)), "'controller.c' is not a key that can be"),
+    (("plant.b", "gauss", (1.0, 2.0)), "expected kind uniform, normal or loguniform"),
+    (("plant.b", "uniform", ("1", 2)), r"expected args = \(a, b\), two numbers"),
+], ids=["reversed", "log-at-0", "nan", "unknown-key", "c", "kind", "text"])
+def test_a_distribution_made_directly_is_checked_like_its_text(args, match):
+    # before: Distribution("plant.b", "uniform", (30, 15)) sampled from a reversed range
+    with pytest.raises(ScenarioError, match=r"^Distribution\(.*\): " + match):
+        Distribution(*args)
+    assert Distribution("plant.b", "uniform", (15.0, 30.0)) == parse_vary("b=uniform(15,30)")
 
 
 def test_every_short_name_is_a_variable_key():

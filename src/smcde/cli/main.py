@@ -237,6 +237,8 @@ def _terminate_as_interrupt():
 
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if args.force_estimation and args.estimation is None:
+        raise ScenarioError("--force-estimation applies an --estimation FILE; none was given")
     if args.estimation is not None:
         scenario = with_estimate(scenario, read_estimate(args.estimation, scenario,
                                                          force=args.force_estimation))

@@ -46,6 +46,22 @@ class Distribution:
     kind: str
     args: tuple[float, float]
 
+    def __post_init__(self) -> None:
+        """A distribution made directly is checked as :func:`parse_vary` checks its text."""
+        where = f"Distribution({self.key!r}, {self.kind!r}, {self.args!r})"
+        model = isinstance(self.key, str) and \
+            self.key.startswith(("plant.params.", "controller.params."))
+        if not model and (self.key not in VARIABLE_KEYS or self.key == "controller.c"):
+            raise ScenarioError(f"{where}: {self.key!r} is not a key that can be varied")
+        if self.kind not in _KINDS:
+            raise ScenarioError(f"{where}: expected kind uniform, normal or loguniform")
+        if not isinstance(self.args, tuple) or len(self.args) != 2 or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) for v in self.args):
+            raise ScenarioError(f"{where}: expected args = (a, b), two numbers")
+        reason = _args_problem(self.kind, self.args)
+        if reason:
+            raise ScenarioError(f"{where}: {reason}")
+
     def sample(self, rng: np.random.Generator, size: int, order: int) -> np.ndarray:
         """Draw ``size`` rows ((size, order) for vector keys)."""
         shape = (size, order) if self.key in ("controller.m", "plant.x0") else (size,)
@@ -109,16 +125,25 @@ def parse_vary(text: str, *, source: str = "vary", scenario=None) -> Distributio
         args = tuple(float(v) for v in raw_args.split(","))
     except ValueError:
         raise ScenarioError(f"{source} {text!r}: the arguments must be numbers") from None
-    if len(args) != 2 or not all(np.isfinite(args)):
-        raise ScenarioError(f"{source} {text!r}: {kind} takes two finite numbers")
+    reason = "" if len(args) == 2 else f"{kind} takes two finite numbers"
+    reason = reason or _args_problem(kind, args)
+    if reason:
+        raise ScenarioError(f"{source} {text!r}: {reason}")
+    return Distribution(key=key, kind=kind, args=args)
+
+
+def _args_problem(kind: str, args: tuple[float, float]) -> str:
+    """What is wrong with the two arguments of a distribution ("" if nothing)."""
     lo, hi = args
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return f"{kind} takes two finite numbers"
     if kind in ("uniform", "loguniform") and not lo < hi:
-        raise ScenarioError(f"{source} {text!r}: expected lo < hi")
+        return "expected lo < hi"
     if kind == "loguniform" and lo <= 0:
-        raise ScenarioError(f"{source} {text!r}: loguniform needs 0 < lo < hi")
+        return "loguniform needs 0 < lo < hi"
     if kind == "normal" and hi < 0:
-        raise ScenarioError(f"{source} {text!r}: the standard deviation must be >= 0")
-    return Distribution(key=key, kind=kind, args=(lo, hi))
+        return "the standard deviation must be >= 0"
+    return ""
 
 
 def check_distinct(distributions: list[Distribution], source: str = "distributions") -> None:
