@@ -78,8 +78,9 @@ def check_identity(recorded: Any, scenario: Scenario, where: str, *, force: bool
                if recorded[table] != ours[table]]
     differ = [d for d in differ if d]
     if differ:
-        raise DataError(where, f"was made for another scenario: {'; '.join(differ)} "
-                               f"differ; {consent}")
+        verb = "differs" if len(differ) == 1 else "differ"
+        raise DataError(where, f"was made for another scenario: {'; '.join(differ)} {verb}; "
+                               f"{consent}")
 
 
 def read_estimate(path: str | Path, scenario: Scenario | None = None, *,
