@@ -164,6 +164,7 @@ def test_wrong_sign_b_hat_diverges_with_a_clear_message():
     ({"plant__x0": [1e300, 0.0]}, r"plant.x0 = \[1e\+300, 0\] starts beyond "
                                   r"simulation.state_limit = 1e\+06$"),
 ], ids=["tiny-b_hat", "huge-c", "huge-m", "huge-x0"])
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # m^n, resolving
 def test_the_divergence_message_names_the_value_that_overflowed(values, cause):
     # before: each was blamed on f(x, t) (here -25 x2, finite everywhere) or on the gains
     with pytest.raises(SimulationError, match=r"diverged at t = .*Likely cause: " + cause) \

@@ -142,6 +142,9 @@ def test_bad_time_and_bad_state_are_refused():
         ctrl.step(0.001, [[0.0, 0.0]])
     with pytest.raises(smcde.ScenarioError, match="must be 2 numbers"):
         ctrl.step(0.001, ["a", "b"])
+    for wrong in ([True, False], np.array([0.1 + 2j, 0.0])):  # not cast to 1.0 / 0.1
+        with pytest.raises(smcde.ScenarioError, match="must be 2 numbers"):
+            ctrl.step(0.001, wrong)
     assert ctrl.faults == 0
     ctrl.step(0.001, [0.0, float("nan")])  # a bad reading is a fault, not an error
     assert ctrl.faults == 1

@@ -243,9 +243,9 @@ class DiscreteController:
             raise ScenarioError(f"DiscreteController.step: t = {t!r} is not the next sample "
                                 f"t_k = k Ts = {expected:.12g} s (k = {k}, Ts = {ts:g}); "
                                 "call step once per sample, in order, or reset()")
-        try:
-            meas = np.array(measurement, dtype=float).reshape(-1) \
-                if np.ndim(measurement) == 1 else None
+        try:  # real numbers only: complex (its imaginary part cast away) and bool refused
+            raw = np.asarray(measurement) if np.ndim(measurement) == 1 else None
+            meas = raw.astype(float) if raw is not None and raw.dtype.kind in "iuf" else None
         except (TypeError, ValueError):
             meas = None
         if meas is None or meas.shape != (self._m,):
