@@ -161,8 +161,8 @@ def _public_calls(tmp):
     }
 
 
-#: Public functions whose checks belong to the estimation package (issue 20, another
-#: change): they still fail on a wrong type with Python's own error
+#: Public functions in smcde.estimation and model/feasibility.py, changed elsewhere for
+#: issue 20: called directly with a wrong type they still raise Python's own error
 NOT_YET = {"resolve", "estimate", "compare_optimizers", "feasibility_report"}
 
 
