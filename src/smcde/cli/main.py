@@ -10,7 +10,6 @@ output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceb
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -20,6 +19,7 @@ from .. import __version__
 from ..engine.metrics import Metrics, compute_metrics
 from ..engine.simulate import run_problem
 from ..errors import (
+    ArgumentError,
     DataError,
     Interrupted,
     OutputDirError,
@@ -42,6 +42,7 @@ from ..reports.outputs import (
     write_simulation,
 )
 from ..reports.reproduce import reproduce
+from ..runtime.arguments import sequence
 from ..runtime.cluster import max_local_workers
 from ..runtime.resources import check_memory, estimation_bytes, memory_limit, simulation_bytes
 from ..runtime.timing import time_limit
@@ -57,7 +58,13 @@ from .options import (
     default_out,
     unexpected,
 )
-from .progress import terminal_progress
+from .progress import (
+    note,
+    printable_output,
+    silence_stdout,
+    terminal_progress,
+    terminate_as_interrupt,
+)
 from .simulate import (
     LARGE_CSV,
     LONG_RUN,
@@ -156,21 +163,34 @@ def _add_common(p: argparse.ArgumentParser, suffix: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (argparse's too: it never raises)."""
+    """Run the command line; returns the exit status (argparse's too: it never raises).
+
+    Whatever it prints has its control characters escaped (a scenario named with
+    terminal escape sequences is shown, not obeyed)."""
+    with printable_output():
+        try:
+            sequence("argv", argv, str, what="str", none=True)
+        except ArgumentError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # a usage error (one line, exit 2), --help or --version (0)
         return exc.code if isinstance(exc.code, int) else 2
-    previous = _terminate_as_interrupt()
+    previous = terminate_as_interrupt()
     try:
         with memory_limit(getattr(args, "max_memory", None)), \
-                time_limit(getattr(args, "max_time", None), announce=_note):
+                time_limit(getattr(args, "max_time", None), announce=note):
             status = _COMMANDS[args.command](args)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return status
     except BrokenPipeError:  # `smcde ... | head`: the reader has all it wants
-        _silence_stdout()
+        silence_stdout()
         return 0
     except Interrupted as exc:
         print(f"interrupted: {exc}", file=sys.stderr)
@@ -195,11 +215,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _note(text: str) -> None:
-    """A statement about the run before it starts (stderr: stdout stays the results)."""
-    print(f"note: {text}", file=sys.stderr, flush=True)
-
-
 def _explain(exc: SmcdeError) -> tuple[str, int]:
     """The message (in terms of the command line's flags) and the exit status of an error."""
     if isinstance(exc, ResumeError):
@@ -213,29 +228,13 @@ def _explain(exc: SmcdeError) -> tuple[str, int]:
     return str(exc), 2 if isinstance(exc, (ScenarioError, DataError, OutputError)) else 1
 
 
-def _silence_stdout() -> None:
-    """Point stdout at devnull so the interpreter's final flush does not fail again."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError, AttributeError):  # stdout is not a real file (tests)
-        pass
-
-
-def _terminate_as_interrupt():
-    """Make SIGTERM behave like Ctrl-C (KeyboardInterrupt) while a command runs."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-    try:
-        return signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not in the main thread (e.g. called from a worker thread)
-        return None
-
-
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if args.force_estimation and args.estimation is None:
+        raise ScenarioError("--force-estimation applies an --estimation FILE; none was given")
     if args.estimation is not None:
-        scenario = with_estimate(scenario, read_estimate(args.estimation))
+        scenario = with_estimate(scenario, read_estimate(args.estimation, scenario,
+                                                         force=args.force_estimation))
     check_run_memory(scenario, simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
     problem = resolve(scenario)
@@ -251,7 +250,8 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"warning: trajectory.csv will be about {result.csv_bytes(every) / 2**30:.1f} "
               f"GiB ({-(-len(result.t) // every)} rows); --log-every K or --no-trajectory "
               "writes less", file=sys.stderr)
-    write_simulation(result, metrics, out, trajectory_every=every)
+    figures = sum(p.suffix == ".png" for p in write_simulation(result, metrics, out,
+                                                              trajectory_every=every))
     print(_table(scenario.name, metrics))
     if result.estimation is not None:
         est = result.estimation
@@ -262,7 +262,7 @@ def _simulate(args: argparse.Namespace) -> int:
     print(f"\nfeasibility: {metrics.feasibility.verdict}")
     csv = "" if every is None else ("trajectory.csv, " if every == 1 else
                                     f"trajectory.csv (every {every}th sample), ")
-    print(f"\nwrote {out}/ ({csv}metrics.json, scenario.toml, figures)")
+    print(f"\nwrote {out}/ ({csv}metrics.json, scenario.toml, {figures} figures)")
     return 0
 
 
@@ -293,7 +293,7 @@ def _estimate(args: argparse.Namespace) -> int:
                             progress=terminal_progress("generations"))
     with output_set(out):  # one set: a signal leaves the old files or the new ones
         atomic_write_text(out / "scenario.toml", scenario.to_toml())
-        write_estimation(result, out)
+        write_estimation(result, out, scenario=scenario)
     print(f"method   {result.method} ({result.form})")
     print(f"data     {result.data}")
     for name, value in result.x.items():

@@ -35,6 +35,7 @@ from ..estimation.pipeline import resolve
 from ..model.controller import controller_sample, scratch_size, state_size
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
+from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, path
 from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T
 from ..scenario.spec import Scenario
@@ -92,6 +93,8 @@ class DiscreteController:
     """
 
     def __init__(self, problem: Problem | Scenario, *, log: str | os.PathLike | None = None):
+        instance("problem", problem, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
+        path("log", log, none=True)
         if isinstance(problem, Scenario):
             problem = resolve(problem)
         self.problem = problem
@@ -240,9 +243,9 @@ class DiscreteController:
             raise ScenarioError(f"DiscreteController.step: t = {t!r} is not the next sample "
                                 f"t_k = k Ts = {expected:.12g} s (k = {k}, Ts = {ts:g}); "
                                 "call step once per sample, in order, or reset()")
-        try:
-            meas = np.array(measurement, dtype=float).reshape(-1) \
-                if np.ndim(measurement) == 1 else None
+        try:  # real numbers only: complex (its imaginary part cast away) and bool refused
+            raw = np.asarray(measurement) if np.ndim(measurement) == 1 else None
+            meas = raw.astype(float) if raw is not None and raw.dtype.kind in "iuf" else None
         except (TypeError, ValueError):
             meas = None
         if meas is None or meas.shape != (self._m,):

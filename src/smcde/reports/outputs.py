@@ -23,10 +23,12 @@ from ..engine.simulate import SimulationResult
 from ..errors import OutputDirError
 from ..estimation.comparison import Comparison
 from ..estimation.estimate import EstimationResult
+from ..estimation.saved import IDENTITY_KEY, scenario_identity
 from ..files import TEMP_PREFIX, atomic_write_text, atomic_writer, output_set, start_run
 from ..runtime.lock import hold_folder
+from ..scenario.spec import Scenario
 from .estimation_plots import write_convergence, write_history
-from .plots import write_figures
+from .plots import drawn, write_figures
 
 __all__ = ["prepare_out_dir", "write_simulation", "write_estimation", "write_comparison",
            "comparison_rows", "versions", "to_json"]
@@ -154,21 +156,27 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
                    "versions": versions()}
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     if figures:
-        written.extend(write_figures(result, out))
+        written.extend(write_figures(result, out))  # a figure that fails is a warning
     if estimation and result.estimation is not None:
-        written.extend(write_estimation(result.estimation, out, figures=figures))
+        written.extend(write_estimation(result.estimation, out, figures=figures,
+                                        scenario=result.scenario))
     return written
 
 
 def write_estimation(result: EstimationResult, out_dir: str | Path, *,
-                     figures: bool = True) -> list[Path]:
+                     figures: bool = True, scenario: Scenario | None = None) -> list[Path]:
     """Write ``estimation.json``, ``history.csv`` (best J per generation) and the figure.
 
     ``estimation.json`` holds :meth:`EstimationResult.to_dict` (with ``fit``,
-    ``uncertainty`` and ``uncertainty_method``) and the versions; ``estimation.png``
-    shows the measured against the model output, the residuals and J per generation.
+    ``uncertainty`` and ``uncertainty_method``), the versions and, given the
+    ``scenario`` estimated, its identity (``scenario_identity``: name and table
+    hashes, :func:`smcde.estimation.saved.scenario_identity`), which ``simulate
+    --estimation`` checks; ``estimation.png`` shows the measured against the model
+    output, the residuals and J per generation.
     """
     data = result.to_dict()
+    if scenario is not None:
+        data[IDENTITY_KEY] = scenario_identity(scenario)
     data["versions"] = versions()
     with output_set(out_dir) as out:
         written = [atomic_write_text(out / "estimation.json", to_json(data))]
@@ -178,7 +186,7 @@ def write_estimation(result: EstimationResult, out_dir: str | Path, *,
                 handle.write(f"{g},{value:.17g}\n")
         written.append(out / "history.csv")
         if figures:
-            written.append(write_history(result, out / "estimation.png"))
+            written.extend(drawn(out / "estimation.png", lambda path: write_history(result, path)))
     return written
 
 
@@ -206,5 +214,6 @@ def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int,
     with output_set(out_dir) as out:
         written = [atomic_write_text(out / "comparison.json", to_json(data))]
         if figures:
-            written.append(write_convergence(comparison, out / "fig3_convergence.png"))
+            written.extend(drawn(out / "fig3_convergence.png",
+                                 lambda path: write_convergence(comparison, path)))
         return written
