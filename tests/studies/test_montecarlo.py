@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import numpy as np
@@ -103,3 +104,30 @@ def test_resuming_an_intact_run_still_works(tmp_path):
     full = montecarlo(sc, dists, 40, rng=1, chunk_size=20)
     np.testing.assert_array_equal(resumed.batch.metrics["rms_tracking_error"],
                                   full.batch.metrics["rms_tracking_error"])
+
+
+def test_each_quantile_says_how_many_variants_it_covers(tmp_path, capsys):
+    """Issue 19 point 5: settling-time quantiles over the variants that settled, said."""
+    path = tmp_path / "s.toml"
+    path.write_text(short("paper-motor-feasible", 2.0, controller__b_hat=23.0).to_toml())
+    out = tmp_path / "mc"
+    assert main(["montecarlo", str(path), "--samples", "40", "--vary", "b=uniform(8,30)",
+                 "--seed", "3", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    rows = (out / "variants.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    table = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+    col = {name: table[:, header.index(name)] for name in header}
+    live = col["diverged"] == 0
+    settled = int(np.sum(live & np.isfinite(col["time_to_accuracy"])))
+    assert 0 < settled < 40  # the case of the issue: quantiles over part of the variants
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["quantile_variants"]["time_to_accuracy"] == settled
+    assert summary["quantile_variants"]["rms_tracking_error"] == int(live.sum())
+    never = int(np.sum(live & np.isnan(col["time_to_accuracy"])))
+    assert re.search(rf"time_to_accuracy +{settled} of 40, {never} never within mu: q05 ",
+                     printed)
+    assert re.search(rf"rms_tracking_error +{int(live.sum())} of 40: q05 ", printed)
+    q = summary["quantiles"]["time_to_accuracy"]
+    assert q["q50"] == pytest.approx(np.quantile(col["time_to_accuracy"][
+        live & np.isfinite(col["time_to_accuracy"])], 0.5), rel=1e-9)

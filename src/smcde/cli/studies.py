@@ -6,6 +6,8 @@ import argparse
 import contextlib
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import Interrupted, ScenarioError
 from ..files import atomic_write_text, atomic_writer, output_set
 from ..reports.outputs import prepare_out_dir, to_json, versions
@@ -71,11 +73,16 @@ def montecarlo_command(args: argparse.Namespace) -> int:
     diverged = int(result.batch.metrics["diverged"].sum())
     print(f"success rate (|y - y_d| <= mu = {scenario.reference.mu:g} over the second half): "
           f"{100 * result.success_rate:.1f} %; diverged: {diverged}")
+    covered, total = result.quantile_variants(), result.batch.size
+    never = int(np.sum(~result.batch.metrics["diverged"]
+                       & np.isnan(result.batch.metrics["time_to_accuracy"])))
+    print(f"quantiles over the variants with a value (of {total}; diverged ones excluded):")
     for name in ("max_abs_tracking_error_second_half", "rms_tracking_error",
                  "time_to_accuracy", "saturated_fraction", "control_total_variation"):
         row = q[name]
-        if row:
-            print(f"  {name:36s} " + "  ".join(f"{k} {v:.4g}" for k, v in row.items()))
+        why = f", {never} never within mu" if name == "time_to_accuracy" and never else ""
+        values = "  ".join(f"{k} {v:.4g}" for k, v in row.items()) if row else "none"
+        print(f"  {name:36s} {covered[name]:>{len(str(total))}d} of {total}{why}: {values}")
     _remove(partial)
     print(f"\nwrote {out}/ (variants.csv, summary.json, histograms.png, worst_cases.png, "
           "scenario.toml)")

@@ -52,27 +52,40 @@ class MonteCarloResult:
         """Share of variants that did not diverge and kept |y - y_d| <= mu in the second half."""
         return float(np.mean(self.batch.metrics["success"]))
 
-    def quantiles(self) -> dict[str, dict[str, float]]:
-        """Quantiles of every numeric metric over the variants that did not diverge."""
+    def _covered(self, name: str) -> np.ndarray:
+        """The values of metric ``name`` the quantiles are taken over: the variants that
+        did not diverge and whose value is finite (``time_to_accuracy`` is NaN where the
+        error never came within mu)."""
         m = self.batch.metrics
-        ok = ~m["diverged"]
+        values = np.asarray(m[name], dtype=float)[~m["diverged"]]
+        return values[np.isfinite(values)]
+
+    def quantiles(self) -> dict[str, dict[str, float]]:
+        """Quantiles of every numeric metric over the variants that did not diverge and
+        have a finite value (how many: :meth:`quantile_variants`)."""
         out = {}
         for name in BATCH_METRICS:
-            values = np.asarray(m[name], dtype=float)[ok]
-            values = values[np.isfinite(values)]
+            values = self._covered(name)
             out[name] = ({f"q{int(100 * q):02d}": float(np.quantile(values, q))
                           for q in QUANTILES} if values.size else {})
         return out
 
+    def quantile_variants(self) -> dict[str, int]:
+        """For every metric, how many of the variants its quantiles cover (e.g. the
+        settling-time quantiles cover only the variants that came within mu)."""
+        return {name: int(self._covered(name).size) for name in BATCH_METRICS}
+
     def summary(self) -> dict:
-        """JSON-ready summary: settings, success rate, divergences, quantiles."""
+        """JSON-ready summary: settings, success rate, divergences, quantiles, and for each
+        metric the number of variants its quantiles cover (``quantile_variants``)."""
         m = self.batch.metrics
         return {"scenario": self.batch.scenario.name, "samples": self.batch.size,
                 "seed": self.seed, "vary": [str(d) for d in self.distributions],
                 "success_rate": self.success_rate,
                 "diverged": int(np.sum(m["diverged"])),
                 "never_within_mu": int(np.sum(np.isnan(m["time_to_accuracy"]))),
-                "quantiles": self.quantiles()}
+                "quantiles": self.quantiles(),
+                "quantile_variants": self.quantile_variants()}
 
     def _columns(self) -> dict[str, np.ndarray]:
         """``variants.csv``'s columns: the variant number, then the batch's columns."""
