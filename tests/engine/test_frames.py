@@ -28,7 +28,9 @@ def test_simulation_frame_equals_the_csv(tmp_path, scenario):
     csv = pd.read_csv(tmp_path / "t.csv")
     assert list(frame.columns) == list(csv.columns) == \
         smcde.trajectory_columns(3, extra=("w",))
-    np.testing.assert_allclose(frame.to_numpy(), csv.to_numpy(), rtol=1e-11, atol=1e-12)
+    # pandas' default parser reads the exactly written doubles back bit for bit
+    np.testing.assert_array_equal(frame.to_numpy().view(np.uint64),
+                                  csv.to_numpy(float).view(np.uint64))
     np.testing.assert_array_equal(frame["u"].to_numpy(), r.u)
 
 

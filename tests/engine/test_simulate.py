@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import smcde
-from smcde.engine.simulate import csv_columns
+from smcde.engine.simulate import csv_columns, csv_rows
 from smcde.errors import SimulationError
 
 from ..conftest import short
@@ -164,9 +164,34 @@ def test_to_csv_writes_the_promised_columns(tmp_path):
     assert header == csv_columns(3) == [
         "t", "x_1", "x_2", "x_3", "y", "y_d", "tracking_error", "e", "s", "v", "u",
         "delta_u", "lambda_1", "lambda_2", "lambda_3"]
+    # every double written so that reading it back gives the same bits (issue 19 point 6)
     table = np.loadtxt(path, delimiter=",", skiprows=1)
-    np.testing.assert_allclose(table, r.table(), rtol=1e-11, atol=1e-300)
+    np.testing.assert_array_equal(table.view(np.uint64), r.table().view(np.uint64))
+    rows = [[float(v) for v in line.split(",")] for line in path.read_text().splitlines()[1:]]
+    np.testing.assert_array_equal(np.array(rows).view(np.uint64), r.table().view(np.uint64))
     assert not list(tmp_path.glob(".*tmp"))
+
+
+def _bits(values):
+    """The bit patterns of doubles, every NaN as one pattern (its payload is not data)."""
+    a = np.array(values, dtype=float)
+    return np.where(np.isnan(a), np.uint64(0x7FF8000000000000), a.view(np.uint64))
+
+
+@settings(max_examples=200, deadline=None)
+@given(rows=st.lists(st.lists(st.floats(allow_nan=True, allow_infinity=True,
+                                        allow_subnormal=True, width=64),
+                              min_size=3, max_size=3), min_size=1, max_size=20))
+def test_property_csv_rows_read_back_bit_for_bit(rows):
+    """Any double, written by trajectory.csv's formatter, reads back as the same bits:
+    with Python's float() and with NumPy's loadtxt (signed zeros, subnormals, inf)."""
+    import io
+
+    text = csv_rows(np.array(rows, dtype=float))
+    back = [[float(v) for v in line.split(",")] for line in text.splitlines()]
+    np.testing.assert_array_equal(_bits(back), _bits(rows))
+    loaded = np.loadtxt(io.StringIO(text), delimiter=",", ndmin=2)
+    np.testing.assert_array_equal(_bits(loaded), _bits(rows))
 
 
 def test_result_arrays_are_read_only():
@@ -218,7 +243,8 @@ def test_trajectory_csv_is_written_in_slices_with_the_same_text(tmp_path, monkey
     monkeypatch.setattr(module, "CSV_ROWS", 333)
     r.to_csv(tmp_path / "sliced.csv")
     buffer = io.StringIO()
-    np.savetxt(buffer, r.table(), delimiter=",", fmt="%.12g")
+    for row in r.table():
+        buffer.write(",".join(repr(float(v)) for v in row) + "\n")
     header, body = (tmp_path / "sliced.csv").read_text().split("\n", 1)
     assert header.split(",") == module.csv_columns(3, extra=("w",))
     assert body == buffer.getvalue()

@@ -180,8 +180,7 @@ def test_stream_log_has_the_simulate_columns_and_values(tmp_path):
     with open(path) as a, open(tmp_path / "sim.csv") as b:
         rig, sim = list(csv.reader(a)), list(csv.reader(b))
     assert rig[0] == sim[0] and rig[0][-1] == "w"
-    np.testing.assert_allclose(np.array(rig[1:], float), np.array(sim[1:], float),
-                               rtol=1e-11, atol=1e-12)
+    assert rig[1:] == sim[1:]  # the same doubles, written exactly by both
 
 
 def test_evaluate_is_step_without_side_effects():

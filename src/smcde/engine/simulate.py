@@ -28,7 +28,7 @@ from .frames import dataframe, html_table
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run, work_length
 
-__all__ = ["SimulationResult", "run_problem", "csv_columns", "extra_columns",
+__all__ = ["SimulationResult", "run_problem", "csv_columns", "csv_rows", "extra_columns",
            "diverged_message"]
 
 
@@ -200,16 +200,18 @@ class SimulationResult:
                 f"{self.scenario.controller.compensation})")
 
     def csv_bytes(self, every: int = 1) -> int:
-        """About how many bytes :meth:`to_csv` writes (each value is at most 19 characters
-        with ``%.12g``; this counts 14, typical of a run)."""
+        """About how many bytes :meth:`to_csv` writes (each value is at most 25 characters
+        written exactly; this counts 19, measured 16-19 on the built-in scenarios)."""
         columns = len(csv_columns(self.x.shape[1], extra=extra_columns(self.scenario)))
-        return int(-(-len(self.t) // every) * columns * 14)
+        return int(-(-len(self.t) // every) * columns * 19)
 
     def to_csv(self, path, *, every: int = 1) -> None:
         """Write ``trajectory.csv`` (columns of :func:`csv_columns`) atomically.
 
         ``every = K`` keeps every K-th sample (t_0, t_K, ...): a smaller file of the same
-        run (the metrics are computed from every sample regardless).
+        run (the metrics are computed from every sample regardless). Every value is
+        written as the shortest text that reads back as the same double
+        (:func:`csv_rows`), so a logged run can be replayed from the file bit for bit.
         """
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ValueError(f"every = {every!r}: expected an integer >= 1")
@@ -226,7 +228,19 @@ class SimulationResult:
                     x[:, 0] - self.reference[rows, 0], self.e[rows], self.s[rows],
                     self.v[rows], self.u[rows], self.delta_u[rows], self.lambda_[rows],
                     *(column[rows] for column in extra)])
-                np.savetxt(handle, block, delimiter=",", fmt="%.12g")
+                handle.write(csv_rows(block))
+
+
+def csv_rows(block: np.ndarray) -> str:
+    r"""Rows of doubles as CSV text, each the shortest literal that reads back as the
+    same double (Python's ``repr``: ``float(text)`` gives the very bits again).
+
+    Examples
+    --------
+    >>> csv_rows(np.array([[0.1 + 0.2, -0.0, 1e-300], [2.0, np.nan, -np.inf]]))
+    '0.30000000000000004,-0.0,1e-300\n2.0,nan,-inf\n'
+    """
+    return "".join(",".join(map(float.__repr__, row)) + "\n" for row in block.tolist())
 
 
 def run_problem(problem: Problem) -> SimulationResult:

@@ -295,7 +295,7 @@ class DiscreteController:
             kind, _, index = name.partition("_")
             values.append({"w": z[n], "xi": z[n + 1]}[name] if not index else
                           (meas if kind == "meas" else x)[int(index) - 1])
-        self._log.write(",".join(f"{float(value):.12g}" for value in values) + "\n")
+        self._log.write(",".join(repr(float(value)) for value in values) + "\n")  # exact
         self._log.flush()
 
     def _close_handle(self) -> None:
