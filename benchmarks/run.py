@@ -345,7 +345,7 @@ def render(r: dict) -> str:
               f"{r['peak_memory_mb']:.0f} MB | < 2048 MB | {verdict(r['peak_memory_mb'], 2048)} |"]
     command = r.get("tune_command")
     if command is not None:
-        lines.append(f"| smcde tune paper-motor-feasible (NP = 50, G = 200, 10 050 runs; "
+        lines.append(f"| smcde tune paper-motor-feasible (NP = 50, G = 200, 10 050 gain vectors; "
                      f"fresh process, with its outputs) | {command['wall_s']:.1f} s "
                      f"({command['cpu_s']:.1f} s CPU) | < 12 s | "
                      f"{verdict(command['wall_s'], 12.0)} |")

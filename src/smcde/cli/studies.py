@@ -109,8 +109,15 @@ def tune_command(args: argparse.Namespace) -> int:
             for g, value in enumerate(result.history):
                 handle.write(f"{g},{value:.17g}\n")
         write_before_after(result, out / "before_after.png")
+    plants = len(result.second_half)
+    where = "in this process" if args.resume else f"{plants} plant(s) each"
     print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
-          f"{result.nit} generations, {result.nfev} closed-loop runs")
+          f"{result.nit} generations: {result.nfev} gain vectors, {result.runs} closed-loop "
+          f"runs ({where})")
+    worst = "nominal plant" if plants == 1 else f"worst of {plants} plants"
+    print(f"max |y - y_d| over the second half ({worst}): "
+          f"{max(result.initial_second_half):.4g} untuned -> {max(result.second_half):.4g}"
+          + (" (the untuned gains kept)" if result.kept_untuned else ""))
     for name, value in result.x.items():
         before = getattr(scenario.controller, name)
         print(f"  {name:16s} {before} -> {value}")

@@ -192,6 +192,7 @@ class TuneSpec:
     plants: int
     bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     vary: dict[str, str] = field(default_factory=dict)
+    second_half: str = "no-worse"
 
 
 @dataclass(frozen=True)

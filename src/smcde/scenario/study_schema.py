@@ -13,7 +13,7 @@ from .expressions import parse_expression
 from .rules import suggest_then
 
 __all__ = ["ESTIMATION_KEYS", "TUNE_KEYS", "TUNABLE", "SCALAR_TUNABLE", "METHODS",
-           "EXCITATIONS", "estimation_section", "tune_section"]
+           "SECOND_HALF", "EXCITATIONS", "estimation_section", "tune_section"]
 
 METHODS = ("de", "pso", "lstsq")
 EXCITATIONS = ("multisine", "prbs")
@@ -21,7 +21,10 @@ ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "sa
                    "excitation", "amplitude", "sample_time", "noise", "disturbance",
                    "known_disturbance", "tol", "repeats", "parameters")
 TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
-             "plants", "bounds", "vary")
+             "plants", "bounds", "vary", "second_half")
+#: ``tune.second_half``: the tuned gains may not worsen the untuned gains' max |y - y_d|
+#: over the second half on any tuned plant ("no-worse", the default), or may ("free")
+SECOND_HALF = ("no-worse", "free")
 #: gains ``smcde tune`` may vary (``c`` and ``m`` per component, the others one number)
 TUNABLE = ("c", "eta", "k", "m", "boundary_layer", *SUPER_TWISTING_GAINS, *OBSERVER_GAINS)
 SCALAR_TUNABLE = tuple(name for name in TUNABLE if name not in ("c", "m"))
@@ -126,6 +129,14 @@ def tune_section(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any
     t["weight_tv"] = chk.number("tune.weight_tv", raw.get("weight_tv", 1e-4),
                                 lambda v: v >= 0, "a weight >= 0")
     t["plants"] = chk.integer("tune.plants", raw.get("plants", 0), 0, 100000)
+    second_half = raw.get("second_half", "no-worse")
+    if second_half in SECOND_HALF:
+        t["second_half"] = second_half
+    else:
+        chk.bad("tune.second_half", second_half, " | ".join(f'"{c}"' for c in SECOND_HALF)
+                + ": whether the tuned gains may worsen the untuned max |y - y_d| over the "
+                "second half")
+        t["second_half"] = None
     bounds = raw.get("bounds", {})
     t["bounds"] = {}
     if not isinstance(bounds, dict):

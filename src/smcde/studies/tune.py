@@ -6,7 +6,16 @@ Cost of a gain vector theta (``[tune]`` weights):
                                      + weight_tv * sum |u_{k+1} - u_k| ),
 
 over the nominal plant, or over ``tune.plants`` plants sampled from ``[tune.vary]``
-(for robustness). A diverged run costs +inf. The tunable gains are
+(for robustness). A diverged run costs +inf.
+
+With ``tune.second_half = "no-worse"`` (the default) the tuned gains may not worsen
+the untuned gains' max |y - y_d| over the second half of the run, e_0,p, on any tuned
+plant p: a candidate with r = max_p e_p / e_0,p > 1 costs J + J_0 r, above the
+untuned cost J_0, so it never wins over the untuned gains. ``"free"`` minimises J
+alone. Either way the result is the better of DE's best and the untuned gains (by
+that cost): when no candidate beats them, the untuned gains are kept and the
+message says so; when every cost, the untuned gains' included, is +inf, tuning
+fails (:class:`smcde.SimulationError`). The tunable gains are
 ``c`` (c_1..c_{n-1}; c_n = 1 stays), ``eta``, ``k``, ``m`` (every m_i) and
 ``boundary_layer``, for ``law = "super-twisting"`` ``k1``, ``k2`` and
 ``antiwindup_gain``, and the gain of the controller's observer (``observer_epsilon``
@@ -27,7 +36,7 @@ from numpy.typing import NDArray
 
 from ..engine.batch import run_variants
 from ..engine.variants import check_observer_keys
-from ..errors import ResumeError, ScenarioError
+from ..errors import ResumeError, ScenarioError, SimulationError
 from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
 from ..estimation.pipeline import resolve
 from ..model.problem import Problem
@@ -57,11 +66,21 @@ class TuneResult:
     fun, initial_cost : float
         Cost of the tuned and of the original gains.
     nfev, nit : int
-        Gain vectors evaluated (each costs ``max(tune.plants, 1)`` closed-loop runs,
+        Gain vectors DE evaluated (each costs ``max(tune.plants, 1)`` closed-loop runs,
         except non-Hurwitz ones, which cost +inf without a run) and generations.
     history : ndarray, shape (nit + 1,)
         Best cost per generation, generation 0 first.
     message : str
+    runs : int
+        Closed-loop runs simulated by this call: DE's (after a resume, only those of
+        this call), the untuned gains' and the result's (evaluated once more each),
+        and a resumed state's check.
+    second_half, initial_second_half : ndarray, shape (plants,)
+        max |y - y_d| over the second half of the run on each tuned plant (the nominal
+        one when ``tune.plants = 0``) with the result's and with the untuned gains
+        (+inf where diverged).
+    kept_untuned : bool
+        No candidate cost less than the untuned gains: the result is the untuned gains.
     """
 
     scenario: Scenario
@@ -74,6 +93,10 @@ class TuneResult:
     history: NDArray[np.float64]
     message: str
     nominal: Problem | None = field(default=None, repr=False, compare=False)
+    runs: int = 0
+    second_half: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    initial_second_half: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    kept_untuned: bool = False
 
     def tuned_problem(self) -> Problem:
         """The nominal problem with the tuned gains (its estimate b_hat kept, not redone)."""
@@ -85,7 +108,10 @@ class TuneResult:
     def to_dict(self) -> dict:
         """JSON-ready summary (history left to ``tune_history.csv``)."""
         return {"x": self.x, "fun": self.fun, "initial_cost": self.initial_cost,
-                "nfev": self.nfev, "nit": self.nit, "message": self.message}
+                "nfev": self.nfev, "nit": self.nit, "message": self.message,
+                "runs": self.runs, "kept_untuned": self.kept_untuned,
+                "second_half_error": self.second_half.tolist(),
+                "initial_second_half_error": self.initial_second_half.tolist()}
 
 
 
@@ -182,25 +208,43 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         plants = sample_variants(dists, spec.plants, scenario.plant.order,
                                  np.random.default_rng([spec.seed, 1]))
     count = max(spec.plants, 1)
+    runs = [0]  # closed-loop runs simulated by this call
 
-    def cost(theta: np.ndarray) -> np.ndarray:
+    def evaluate(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """J per candidate row, and max |y - y_d| over the second half per row and plant."""
         gains = _gain_columns(scenario, names, theta)
         ok = hurwitz_rows(gains["controller.c"]) if "controller.c" in gains else \
             np.ones(len(theta), dtype=bool)
-        out = np.full(len(theta), np.inf)
+        out, half = np.full(len(theta), np.inf), np.full((len(theta), count), np.inf)
         if not ok.any():
-            return out
+            return out, half
         rows = np.flatnonzero(ok)
         variants = {k: np.repeat(v[rows], count, axis=0) for k, v in gains.items()}
         for key, values in plants.items():
             variants[key] = np.tile(values, (len(rows),) + (1,) * (values.ndim - 1))
         res = run_variants(nominal, variants, workers=workers, scheduler=scheduler)
+        runs[0] += len(rows) * count
         m = res.metrics
         per_run = spec.weight_ise * m["integral_squared_error"] + \
             spec.weight_tv * m["control_total_variation"]
-        per_run = np.where(m["diverged"] | ~np.isfinite(per_run), np.inf, per_run)
+        bad = m["diverged"] | ~np.isfinite(per_run)
+        per_run = np.where(bad, np.inf, per_run)
         out[rows] = per_run.reshape(len(rows), count).mean(axis=1)
-        return out
+        second = np.where(bad, np.inf, m["max_abs_tracking_error_second_half"])
+        half[rows] = second.reshape(len(rows), count)
+        return out, half
+
+    initial = _initial_theta(nominal.scenario, names)  # defaulted gains written out
+    initial_j, initial_half = (a[0] for a in evaluate(initial[None, :]))
+    # the constraint holds where the untuned gains have a finite cost to keep
+    constrained = spec.second_half == "no-worse" and bool(np.isfinite(initial_j))
+
+    def cost(theta: np.ndarray) -> np.ndarray:
+        j, half = evaluate(theta)
+        if not constrained:
+            return j
+        ratio = _worst_ratio(half, initial_half)
+        return np.where(ratio > 1.0, j + initial_j * ratio, j)
 
     crit = Objective(names=tuple(names), lower=lower, upper=upper, evaluate=cost, form="tune")
     settings = DESettings(F=spec.F, CR=spec.CR, population=spec.population,
@@ -211,19 +255,51 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
                                 resume=resume, validate=_state_check(names, lower, upper, cost))
     run = minimize(crit, settings, "de", np.random.default_rng([spec.seed, 2]),
                    progress=progress, checkpoint=checkpoint)
-    nfev = run.nfev
-    x = _as_gains(scenario, names, run.x)
+    initial_cost = float(initial_j)  # the untuned gains' cost (ratio 1: no penalty)
+    if not np.isfinite(run.fun) and not np.isfinite(initial_cost):
+        raise SimulationError(
+            f"tune: every cost is +inf: the untuned gains and all {run.nfev} gain vectors DE "
+            f"tried diverged (or have a non-Hurwitz c) on at least one of the {count} "
+            "tuned plant(s); nothing tuned, no tuned.toml: check the scenario with "
+            "smcde simulate, or move tune.bounds")
+    kept = not run.fun < initial_cost
+    best = initial if kept else run.x
+    x = _as_gains(scenario, names, best)
     tuned = scenario.with_values({f"controller.{k}": v for k, v in x.items()})
-    initial = _initial_theta(nominal.scenario, names)  # defaulted gains written out
-    initial_cost = float(cost(initial[None, :])[0])
-    near = at_bound(names, run.x, lower, upper)
+    half = initial_half if kept else evaluate(best[None, :])[1][0]
     message = run.message
-    if near:
-        message += (f"; {', '.join(near)} at a bound of tune.bounds: the optimum may lie "
-                    "outside, consider widening them")
-    return TuneResult(scenario=tuned, original=scenario, x=x, fun=run.fun,
-                      initial_cost=initial_cost, nfev=nfev, nit=run.nit,
-                      history=run.history, message=message, nominal=nominal)
+    if kept:
+        message += (f"; no gain vector cost less than the untuned gains ({initial_cost:.6g}"
+                    + (" with the second half no worse" if constrained else "")
+                    + "): the untuned gains are kept")
+    else:
+        near = at_bound(names, run.x, lower, upper)
+        if near:
+            message += (f"; {', '.join(near)} at a bound of tune.bounds: the optimum may lie "
+                        "outside, consider widening them")
+    if spec.second_half == "no-worse" and not constrained:
+        message += ("; the untuned gains cost +inf, so the second half was not constrained "
+                    "(tune.second_half = \"no-worse\" needs a finite untuned cost)")
+    return TuneResult(scenario=tuned, original=scenario, x=x,
+                      fun=initial_cost if kept else run.fun, initial_cost=initial_cost,
+                      nfev=run.nfev, nit=run.nit, history=run.history, message=message,
+                      nominal=nominal, runs=runs[0], second_half=_frozen(half),
+                      initial_second_half=_frozen(initial_half), kept_untuned=kept)
+
+
+def _worst_ratio(half: np.ndarray, initial: np.ndarray) -> np.ndarray:
+    """max over plants of e_p / e_0,p per row (e_0,p = 0: 1 if e_p = 0 too, else inf);
+    plants where the untuned gains diverged (e_0,p = inf) do not constrain."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(initial > 0, half / initial, np.where(half > 0, np.inf, 1.0))
+    ratio = np.where(np.isfinite(initial), ratio, 1.0)
+    return ratio.max(axis=1)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
 
 
 def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
