@@ -45,12 +45,20 @@ EXPRESSIONS = {
 FIRST_ORDER = {"name": "first-order", "plant": {"order": 1, "b": 2.0, "u_max": 0.6},
                "reference": {"y_d": "sin(t)"}, "controller": {"eta": 0.5},
                "simulation": {"t_final": 0.5}}
+#: Issue 19's case: a 4th-order chain, 10 001 samples, super-twisting with clamping
+#: (saturated 8.6 % of the samples). With y_d^(2..4) printed from other doubles than the
+#: simulation's table (15-digit coefficients, NumPy's functions), u differed in 9089 of
+#: 10 001 samples (measured before the fix).
+CHAIN4 = {"name": "chain4", "plant": {"order": 4, "f": "0", "b": 1.0, "u_max": 50.0,
+                                      "x0": [0.2, 0.0, 0.0, 0.0]},
+          "reference": {"y_d": "0.5*sin(1.3*t)"}, "controller": {"eta": 1.0},
+          "simulation": {"t_final": 10.0}}
 
 
 def _scenario(name, law, comp, switching):
-    custom = {"expressions": EXPRESSIONS, "first-order": FIRST_ORDER}
+    custom = {"expressions": EXPRESSIONS, "first-order": FIRST_ORDER, "chain4": CHAIN4}
     sc = smcde.scenario_from_dict(custom[name]) if name in custom else smcde.load_scenario(name)
-    changes = {"simulation.t_final": 0.5, "controller.law": law,
+    changes = {"simulation.t_final": 10.0 if name == "chain4" else 0.5, "controller.law": law,
                "controller.compensation": comp, "controller.switching": switching}
     if sc.controller.b_hat == "estimate":
         changes["controller.b_hat"] = float(sc.plant.b) * 0.97
@@ -68,7 +76,8 @@ def _variants():
     out += [("expressions", "smc", "paper", "tanh"), ("expressions", "super-twisting",
                                                       "clamping", "sign"),
             ("first-order", "smc", "deadzone", "sat"), ("first-order", "super-twisting",
-                                                        "back-calculation", "sign")]
+                                                        "back-calculation", "sign"),
+            ("chain4", "super-twisting", "clamping", "sign")]
     return out
 
 
@@ -164,23 +173,20 @@ def _replay(result, ctrl):
 @needs_cc
 @pytest.mark.parametrize("variant", VARIANTS, ids=IDS)
 def test_replay_reproduces_every_sample(built, variant):
+    """Fed the logged states, the C controller computes the simulation's doubles: y_d^(i)
+    are the table's, and u, v, s and every state are equal at every sample."""
     result, ctrl = built[variant]
     got = _replay(result, ctrl)
-    signs = variant[3] == "sign" or variant[1] == "super-twisting"
-    # sign(0) may flip on a last-ulp difference of y_d: those samples are counted, not hidden
-    near_zero = np.abs(result.s) < 1e-12 if signs else np.zeros(len(result.s), bool)
-    assert near_zero.sum() <= 3
-    ok = ~near_zero
-    # with the same y_d doubles as the simulation's table, every sample is bit for bit equal
-    exact = np.array_equal(got["yd"], result.problem.yd)
+    np.testing.assert_array_equal(got["yd"], result.problem.yd, err_msg="y_d^(0..n)")
     for key, logged in (("u", result.u), ("v", result.v), ("s", result.s), ("w", result.w),
                         ("xi", result.xi), ("lam", result.lambda_)):
-        if exact:
-            np.testing.assert_array_equal(got[key][ok], logged[ok], err_msg=key)
-        else:  # another libm than NumPy's: 1e-12 of the signal's size
-            np.testing.assert_allclose(got[key][ok], logged[ok], rtol=1e-12,
-                                       atol=1e-12 * np.max(np.abs(logged)), err_msg=key)
-    np.testing.assert_allclose(got["yd"], result.problem.yd, rtol=1e-14, atol=1e-14)
+        np.testing.assert_array_equal(got[key], logged, err_msg=key)
+
+
+def test_the_variants_saturate_and_the_chain_is_the_issues():
+    result = smcde.simulate(_scenario("chain4", "super-twisting", "clamping", "sign"))
+    assert len(result.t) == 10001 and result.problem.order == 4
+    assert 0.05 < np.mean(result.delta_u != 0) < 0.5
 
 
 @needs_cc
@@ -221,24 +227,15 @@ def _closed_loop(problem, ctrl):
     return np.array(xs), np.array(us)
 
 
-def _half_metrics(t, err):
-    half = t >= t[-1] / 2
-    return np.sqrt(np.mean(err[half] ** 2)), np.max(np.abs(err[half]))
-
-
 @needs_cc
 @pytest.mark.parametrize("variant", VARIANTS, ids=IDS)
 def test_closed_loop_reproduces_the_simulation(built, variant):
+    """The C controller in a loop with the simulation's RK4 step: the same trajectory,
+    bit for bit (the same doubles at every sample, so no switching decision flips)."""
     result, ctrl = built[variant]
     x, u = _closed_loop(result.problem, ctrl)
-    if variant[3] in ("sat", "tanh") and variant[1] == "smc":
-        np.testing.assert_allclose(x, result.x, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(u, result.u, rtol=1e-9, atol=1e-9)
-    elif not (np.array_equal(x, result.x) and np.array_equal(u, result.u)):
-        # sign: one flipped switching decision changes the chattering, not the metrics
-        got, ref = (_half_metrics(result.t, e) for e in (x[:, 0] - result.y_d,
-                                                           result.tracking_error))
-        np.testing.assert_allclose(got, ref, rtol=1e-6)
+    np.testing.assert_array_equal(u, result.u)
+    np.testing.assert_array_equal(x, result.x)
 
 
 # -- the source itself ---------------------------------------------------------------

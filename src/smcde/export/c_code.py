@@ -6,7 +6,8 @@ sampled controller that ``smcde.simulate`` runs
 the same floating-point operations in the same order, branching on the same named
 codes (:mod:`smcde.scenario.codes`), with the resolved numbers of the scenario (b_hat included, as
 estimated) baked in as exact double literals and f-hat and y_d^(0..n) printed by
-SymPy's C code printer (:mod:`smcde.export.c_printer`). C99, ``<math.h>`` only, no
+SymPy's C code printer in the order of the stack program that computes them in the
+simulation (:mod:`smcde.export.c_printer`). C99, ``<math.h>`` only, no
 dynamic allocation, no variables outside functions except ``static const``
 tables: all state lives in a ``smcde_state`` struct the caller owns. A replay of
 a logged run and a closed loop with the simulation's plant integration reproduce
@@ -34,7 +35,6 @@ from ..scenario.spec import Scenario
 from .c_observer import observer_length, observer_source, observer_struct_fields
 from .c_printer import (
     HELPERS,
-    ReferencePrinter,
     StackOrderPrinter,
     check_printable,
     literal,
@@ -74,7 +74,9 @@ def _expressions(problem: Problem, p: str) -> tuple[str, list[str], list[str], s
                  f"/* f-hat parameter {comment(name)} "
                  f"({comment(problem.controller.sources.get(name, ''))}) */"
                  for name, c in zip(plant.parameters, c_names) if params[name] in used]
-    y_printer = ReferencePrinter({T: "t"}, p)
+    # y_d^(i) as the simulation's table computes it: the same stack program as f
+    # (smcde.model.reference), hence the same printer
+    y_printer = StackOrderPrinter({T: "t"}, p)
     lines = []
     for i, expr in enumerate(problem.reference.derivatives):
         check_printable(expr, "reference.y_d", {T}, f"its derivative {i}")

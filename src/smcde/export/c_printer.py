@@ -1,22 +1,21 @@
 """C99 text of f-hat and of y_d^(0..n), by SymPy's C code printer, bit for bit.
 
-The generated controller must compute the same doubles as the compiled loop, so
-each expression is printed in the order of operations of the code smcde itself
-runs for it:
+The generated controller must compute the same doubles as the compiled loop. The
+loop runs f-hat, and the table of y_d^(i) on the sample grid is made, by the stack
+program of the expression (:func:`smcde.model.program.compile_program`): the tree
+as SymPy holds it, the arguments of a sum or product combined left to right,
+``x**-1`` as ``1.0 / x``, ``x**2`` as ``x*x``, ``x**(1/2)`` as ``sqrt(x)``, every
+other power by ``pow``, the numbers as the doubles ``float`` gives and a
+sub-expression without symbols (``exp(2)``) as the one double the program computes
+for it (a C compiler would fold it itself, correctly rounded, where the C library
+need not be). :class:`StackOrderPrinter` prints
+exactly that tree, every operation in parentheses, the parameters as named
+constants, so C performs the program's operations with the same C library
+functions.
 
-- f-hat is run by the kernel as the stack program of ``plant.f``
-  (:func:`smcde.model.program.compile_program`): the tree as SymPy holds it, the
-  arguments of a sum or product combined left to right, ``x**-1`` as ``1.0 / x``,
-  ``x**(1/2)`` as ``sqrt(x)``, every other power by ``pow``, the parameters as
-  numbers. :class:`StackOrderPrinter` prints exactly that tree, every operation in
-  parentheses, the parameters as named constants.
-- y_d^(i) is evaluated on the grid by :func:`sympy.lambdify` with NumPy, whose
-  printer shares SymPy's term order with the C printer; :class:`ReferencePrinter`
-  keeps that order and prints only the leaves differently.
-
-Both print every number as the shortest literal that reads back as the same double
-(Python's ``repr``), never a ``M_PI``-style macro (not in C99), and refuse any
-node they cannot print (:func:`check_printable`).
+Every number is printed as the shortest literal that reads back as the same double
+(Python's ``repr``), never a ``M_PI``-style macro (not in C99), and any node the
+printer cannot print is refused (:func:`check_printable`).
 """
 
 from __future__ import annotations
@@ -26,12 +25,11 @@ import re
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
-from sympy.printing.codeprinter import CodePrinter
 
 from ..errors import ScenarioError
+from ..model.program import constant_double
 
-__all__ = ["StackOrderPrinter", "ReferencePrinter", "check_printable", "literal", "HELPERS",
-           "parameter_names"]
+__all__ = ["StackOrderPrinter", "check_printable", "literal", "HELPERS", "parameter_names"]
 
 #: Functions of the expression grammar and their C99 names.
 _C_FUNCTIONS = {sp.sin: "sin", sp.cos: "cos", sp.tan: "tan", sp.asin: "asin",
@@ -172,6 +170,16 @@ class StackOrderPrinter(_LeafPrinter):
     '((0.5*sin(x[0])) + ((-2.0)*x[1]))'
     """
 
+    def _print(self, expr, **kwargs):
+        if isinstance(expr, sp.Expr) and not expr.free_symbols and not (
+                expr.is_Number or expr.is_NumberSymbol):
+            # one constant, as the program folds it (model.program.constant_double)
+            value = constant_double(expr)
+            if math.isfinite(value):
+                return self._number(value)
+            return "NAN" if math.isnan(value) else ("INFINITY" if value > 0 else "(-INFINITY)")
+        return super()._print(expr, **kwargs)
+
     def _print_Add(self, expr, order=None):
         return "(" + " + ".join(self._print(a) for a in expr.args) + ")"
 
@@ -182,32 +190,11 @@ class StackOrderPrinter(_LeafPrinter):
         base, exponent = expr.args
         if exponent == -1:
             return f"(1.0/{self._print(base)})"
+        if exponent == 2:  # the program's b*b
+            text = self._print(base)
+            return f"({text}*{text})"
         if exponent == sp.Rational(1, 2):
             return f"sqrt({self._print(base)})"
-        return f"pow({self._print(base)}, {self._print(exponent)})"
-
-
-class ReferencePrinter(_LeafPrinter):
-    """y_d^(i) in C99, in the term order lambdify's NumPy printer uses.
-
-    Examples
-    --------
-    >>> t = sp.Symbol("t", real=True)
-    >>> ReferencePrinter({t: "t"}, "smcde").doprint(-sp.sin(3 * t) / 2 + t**2)
-    'pow(t, 2.0) - 0.5*sin(3.0*t)'
-    """
-
-    def _print_Mul(self, expr, **kwargs):
-        return CodePrinter._print_Mul(self, expr, **kwargs)
-
-    def _print_Pow(self, expr, rational=False):
-        base, exponent = expr.args
-        if exponent == -1:
-            return f"1.0/{self.parenthesize(base, sp.printing.precedence.precedence(expr))}"
-        if exponent == sp.Rational(1, 2):
-            return f"sqrt({self._print(base)})"
-        if exponent == sp.Rational(-1, 2):
-            return f"1.0/sqrt({self._print(base)})"
         return f"pow({self._print(base)}, {self._print(exponent)})"
 
 

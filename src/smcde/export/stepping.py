@@ -35,8 +35,6 @@ from ..estimation.pipeline import resolve
 from ..model.controller import controller_sample, scratch_size, state_size
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
-from ..scenario.compiled import numpy_function
-from ..scenario.expressions import T
 from ..scenario.spec import Scenario
 
 __all__ = ["DiscreteController", "ControllerState"]
@@ -108,7 +106,6 @@ class DiscreteController:
         self._size = state_size(self._n, self._config.observer, self._m)
         self._limit = float(problem.scenario.simulation.state_limit)  # of a good reading
         self._channel = np.array([i - 1 for i in self._measured], dtype=np.int64)
-        self._beyond = None
         self._log_path = Path(log) if log is not None else None
         self._log = None
         self.reset()
@@ -162,13 +159,9 @@ class DiscreteController:
         yd = self._shared.yd
         if k < yd.shape[0]:
             return yd, k
-        if self._beyond is None:  # past t_final: y_d^(0..n) compiled once, as on the grid
-            self._beyond = [numpy_function(d, (T,)) for d in self.problem.reference.derivatives]
-        grid = np.array([t])
-        with np.errstate(all="ignore"):
-            row = [np.broadcast_to(np.asarray(fn(grid), dtype=float), grid.shape)[0]
-                   for fn in self._beyond]
-        table = np.array([row])
+        # past t_final: y_d^(0..n) by the programs that made the grid's table (and that
+        # the C export prints), so the values are those of the C controller
+        table = np.ascontiguousarray(self.problem.reference.evaluate(np.array([t])))
         table.setflags(write=False)  # the type of the grid's table: one compiled sample
         return table, 0
 

@@ -25,12 +25,13 @@ from numba.extending import overload
 
 from ..errors import SmcdeError
 
-__all__ = ["Program", "compile_program", "evaluate", "f_value", "constant_value"]
+__all__ = ["Program", "compile_program", "evaluate", "evaluate_times", "f_value",
+           "constant_value", "constant_double"]
 
 # opcodes
 CONST, STATE, TIME, PARAM, ADD, MUL, POW = 0, 1, 2, 3, 4, 5, 6
 SIN, COS, TAN, ASIN, ACOS, ATAN, SINH, COSH, TANH, EXP, LOG, SQRT, ABS, SIGN = range(8, 22)
-ATAN2, MIN, MAX, INV = 22, 23, 24, 25
+ATAN2, MIN, MAX, INV, HEAVISIDE = 22, 23, 24, 25, 26
 
 _UNARY = {sp.sin: SIN, sp.cos: COS, sp.tan: TAN, sp.asin: ASIN, sp.acos: ACOS,
           sp.atan: ATAN, sp.sinh: SINH, sp.cosh: COSH, sp.tanh: TANH, sp.exp: EXP,
@@ -55,8 +56,15 @@ class Program:
 
 
 def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
-                    params: tuple[str, ...] = ()) -> Program:
+                    params: tuple[str, ...] = (), *, fold: bool = True) -> Program:
     """Translate ``expr`` over ``t``, the state symbols and parameters into a Program.
+
+    Two rules keep the program's doubles those of the C the export prints (a C
+    compiler may rewrite exact cases, ``pow(x, 2.0)`` as ``x*x``, and evaluates calls
+    on constants itself, correctly rounded, where the C library need not be):
+    ``b**2`` is ``b*b``, and with ``fold`` a sub-expression without symbols
+    (``exp(2)``, ``sqrt(3)``, ``2*pi``) is one constant, its value computed by this
+    program (:func:`constant_double`).
 
     Raises
     ------
@@ -75,6 +83,9 @@ def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
         if node.is_Number or node in (sp.pi, sp.E) or node.is_NumberSymbol:
             consts.append(float(node))
             push(CONST, len(consts) - 1)
+        elif fold and not node.free_symbols:
+            consts.append(constant_double(node))
+            push(CONST, len(consts) - 1)
         elif node in state_index:
             push(STATE, state_index[node])
         elif node.is_Symbol and node.name == "t":
@@ -92,6 +103,10 @@ def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
             if exponent == -1:
                 emit(base)
                 push(INV)
+            elif exponent == 2:  # as a C compiler computes pow(b, 2.0): b*b
+                emit(base)
+                emit(base)
+                push(MUL)
             elif exponent == sp.Rational(1, 2):
                 emit(base)
                 push(SQRT)
@@ -106,6 +121,10 @@ def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
             emit(node.args[0])
             emit(node.args[1])
             push(ATAN2)
+        elif node.func == sp.Heaviside:  # in derivatives of y_d with min or max
+            emit(node.args[0])
+            emit(node.args[1] if len(node.args) > 1 else sp.S.Half)  # SymPy's H(0) = 1/2
+            push(HEAVISIDE)
         elif node.func in (sp.Min, sp.Max):
             emit(node.args[0])
             for a in node.args[1:]:
@@ -191,7 +210,38 @@ def evaluate(code, consts, x, t, params, stack):
             top -= 1
             a, b = stack[top], stack[top + 1]
             stack[top] = a + b if (a != a or b != b) else (b if b > a else a)
+        elif op == HEAVISIDE:  # as numpy.heaviside(v, h0): NaN stays NaN
+            top -= 1
+            v = stack[top]
+            stack[top] = 1.0 if v > 0 else (0.0 if v < 0 else (stack[top + 1] if v == 0
+                                                                 else np.nan))
     return stack[0]
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate_times(code, consts, t):
+    """A Program of t only, run at every t[k]: the same operations as :func:`evaluate`
+    (and as the C export prints), so a table of y_d made here is what C computes."""
+    out = np.empty(t.shape[0])
+    stack = np.empty(code.shape[0] + 1)
+    x = np.empty(0)
+    for k in range(t.shape[0]):
+        out[k] = evaluate(code, consts, x, t[k], x, stack)
+    return out
+
+
+def constant_double(expr: sp.Expr) -> float:
+    """The double the program computes for an expression without symbols.
+
+    Examples
+    --------
+    >>> constant_double(sp.sqrt(2)) == 2 ** 0.5
+    True
+    """
+    program = compile_program(expr, (), fold=False)
+    empty = np.empty(0)
+    return float(evaluate(program.code, program.consts, empty, 0.0, empty,
+                          np.empty(program.code.shape[0] + 1)))
 
 
 def constant_value(program: Program) -> float | None:

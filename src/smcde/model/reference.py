@@ -2,18 +2,23 @@
 
 Every derivative up to order n is computed symbolically with SymPy when the
 scenario is validated (never by finite differences) and evaluated on the sample
-grid at once.
+grid at once, by the stack program that runs f (:mod:`smcde.model.program`): the
+same operations, the same exact constants and the same C library functions as the
+generated C controller's ``smcde_reference``, so the two give the same doubles.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import sympy as sp
 
+from ..errors import SmcdeError
 from ..scenario.expressions import derivatives, evaluate_on_grid
 from ..scenario.spec import Scenario
+from .program import Program, compile_program, evaluate_times
 
 __all__ = ["Reference"]
 
@@ -64,4 +69,21 @@ class Reference:
         ndarray, shape (N, n + 1)
             Column i is the i-th derivative.
         """
-        return np.column_stack([evaluate_on_grid(d, t) for d in self.derivatives])
+        t = np.ascontiguousarray(t, dtype=float)
+        columns = []
+        for d in self.derivatives:
+            program = _program(d)
+            if program is None:  # a node the program lacks: NumPy (the C export refuses it)
+                columns.append(evaluate_on_grid(d, t))
+            else:
+                columns.append(evaluate_times(program.code, program.consts, t))
+        return np.column_stack(columns)
+
+
+@lru_cache(maxsize=256)
+def _program(expr: sp.Expr) -> Program | None:
+    """The stack program of a derivative of y_d (a function of t only), or None."""
+    try:
+        return compile_program(expr, ())
+    except SmcdeError:
+        return None
