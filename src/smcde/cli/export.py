@@ -1,8 +1,10 @@
 """The ``export`` command: the scenario's controller for the user's own loop.
 
 ``smcde export c SCENARIO --out DIR`` writes ``smcde_controller.h`` and
-``smcde_controller.c`` (:func:`smcde.export.c_code.export_c`). The targets are
-subcommands, so that others (``control``) can join ``c``.
+``smcde_controller.c`` (:func:`smcde.export.c_code.export_c`), then compiles them and
+replays the first samples of the simulated run through them when a C compiler is
+found (:func:`smcde.export.c_check.replay_check`), and says what it found. The
+targets are subcommands, so that others (``control``) can join ``c``.
 """
 
 from __future__ import annotations
@@ -11,10 +13,11 @@ import argparse
 from pathlib import Path
 
 from ..estimation.pipeline import resolve
+from ..export.c_check import replay_check
 from ..export.c_code import HEADER_NAME, SOURCE_NAME, export_c
 from ..reports.outputs import prepare_out_dir
 from ..scenario.load import load_scenario
-from .options import add_max_memory, check_run_memory, default_out
+from .options import add_max_memory, at_least, check_run_memory, default_out
 
 __all__ = ["add_export_parser", "export_command"]
 
@@ -29,6 +32,11 @@ def add_export_parser(sub) -> None:
     c.add_argument("--out", type=Path, default=None,
                    help="output folder (default: smcde-out/<scenario name>-c)")
     c.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    c.add_argument("--check-samples", type=at_least(1), default=2000, metavar="N",
+                   help="replay the first N samples of the simulated run through the "
+                        "compiled files (default 2000)")
+    c.add_argument("--no-check", action="store_true",
+                   help="do not compile and replay the files (e.g. no host compiler)")
     add_max_memory(c)  # b_hat = "estimate" runs the estimation first
 
 
@@ -52,4 +60,10 @@ def _export_c(args: argparse.Namespace) -> int:
     print(f"{scenario.name}: n = {problem.order}, Ts = {problem.sample_time:g} s, "
           f"law = {cs.law}, compensation = {cs.compensation}, switching = {cs.switching}")
     print(f"\nwrote {out}/ ({HEADER_NAME}, {SOURCE_NAME})")
-    return 0
+    if args.no_check:
+        print("replay: not checked (--no-check)")
+        return 0
+    check = replay_check(problem, out, samples=args.check_samples)
+    print(f"replay: {check.message}")
+    # exit 1 when the files failed the check (not compiled, not run through, u differs)
+    return 1 if check.failed else 0
