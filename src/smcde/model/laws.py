@@ -19,11 +19,13 @@ Compensators (``controller.compensation``)
     2011, 452-465) applied to s: sigma = s - xi replaces s in the reaching terms, and
     xi' = -(kappa + rho) xi + b_hat delta_u with rho = (|sigma Dv| + Dv^2 / 2) / xi^2
     for |xi| >= aux_threshold (rho = 0 inside; the paper's xi' = 0 there would never
-    leave xi = 0). The law adds -(kappa + rho) xi / b_hat so that
-    sigma' = -eta sw(sigma) - k sigma + d, as in the paper's proof; xi is stepped
-    semi-implicitly, xi_{k+1} = (xi_k + Ts Dv_k) / (1 + Ts (kappa + rho_k)), rho_k from
-    the previous deficit (the law needs it before u_k is known). It guarantees
-    boundedness of xi, not tracking during saturation.
+    leave xi = 0). The law adds -kappa xi / b_hat, so that (exact model, b_hat = b)
+    sigma' = -eta sw(sigma) - k sigma + d while u is not saturated (then Dv = 0 and
+    rho = 0). The paper's proof cancels -(kappa + rho) xi / b_hat, which differs only
+    while u saturates; it is left out of v (measured on the paper's motor it gains
+    nothing reliable: benchmarks/chen_ge_ren_rho.py). xi is stepped semi-implicitly,
+    xi_{k+1} = (xi_k + Ts Dv_k) / (1 + Ts (kappa + rho_k)), rho_k from sigma_k, Dv_k
+    and xi_k. It guarantees boundedness of xi, not tracking during saturation.
     ``"back-calculation"`` (super-twisting only): k_aw > 0 unwinds w by the deficit.
     ``"clamping"`` (super-twisting only): the -k2 sign(s) increment of w is skipped
     while v is beyond a limit and the increment would push v further out (conditional
