@@ -17,7 +17,7 @@ import pytest
 import sympy as sp
 
 from smcde.export.c_printer import HELPERS, StackOrderPrinter
-from smcde.model.program import compile_program, evaluate_times
+from smcde.model.program import GRID_BLOCK, compile_program, evaluate_times
 from smcde.model.reference import Reference
 
 CC = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
@@ -67,7 +67,9 @@ def test_the_printed_c_computes_the_programs_doubles(library, index):
     fn.restype, fn.argtypes = ctypes.c_double, [ctypes.c_double]
     grid = np.arange(4001) * 2.5e-3 - 1.0  # -1 .. 9 s, both signs of t
     program = compile_program(_expr(TEXTS[index]), ())
-    table = evaluate_times(program.code, program.consts, grid)
+    table = evaluate_times(program.code, program.consts, grid, GRID_BLOCK)
+    # one sample at a time (the block of 1) and in blocks: the same doubles
+    np.testing.assert_array_equal(table, evaluate_times(program.code, program.consts, grid, 1))
     c_values = np.array([fn(float(t)) for t in grid])
     same = (c_values == table) | (np.isnan(c_values) & np.isnan(table))
     assert same.all(), f"{TEXTS[index]}: {np.sum(~same)} of {grid.size} differ"
@@ -82,6 +84,6 @@ def test_the_reference_table_is_the_programs():
     for i, d in enumerate(ref.derivatives):
         program = compile_program(d, ())
         np.testing.assert_array_equal(table[:, i], evaluate_times(program.code,
-                                                                  program.consts, grid))
+                                                                  program.consts, grid, 1))
     assert "(-1.0985000000000003)" in StackOrderPrinter({T: "t"}, "p").doprint(
         ref.derivatives[3])

@@ -20,18 +20,22 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
-from numba import njit, types
+from numba import config, njit, types
 from numba.extending import overload
 
 from ..errors import SmcdeError
 
 __all__ = ["Program", "compile_program", "evaluate", "evaluate_times", "f_value",
-           "constant_value", "constant_double"]
+           "constant_value", "constant_double", "GRID_BLOCK"]
 
 # opcodes
 CONST, STATE, TIME, PARAM, ADD, MUL, POW = 0, 1, 2, 3, 4, 5, 6
 SIN, COS, TAN, ASIN, ACOS, ATAN, SINH, COSH, TANH, EXP, LOG, SQRT, ABS, SIGN = range(8, 22)
 ATAN2, MIN, MAX, INV, HEAVISIDE = 22, 23, 24, 25, 26
+
+#: Samples :func:`evaluate_times` runs one operation over: 1 where Numba would vectorise
+#: the loops of math functions with Intel's SVML (other doubles than the C library's).
+GRID_BLOCK = 1 if config.USING_SVML else 1024
 
 _UNARY = {sp.sin: SIN, sp.cos: COS, sp.tan: TAN, sp.asin: ASIN, sp.acos: ACOS,
           sp.atan: ATAN, sp.sinh: SINH, sp.cosh: COSH, sp.tanh: TANH, sp.exp: EXP,
@@ -139,6 +143,62 @@ def compile_program(expr: sp.Expr, states: tuple[sp.Symbol, ...],
                    consts=np.array(consts, dtype=np.float64))
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _operate(op, a, b):
+    """One operation of a Program on its operand a (and b, for the binary ones)."""
+    if op == ADD:
+        return a + b
+    if op == MUL:
+        return a * b
+    if op == POW:
+        return a ** b
+    if op == INV:
+        return 1.0 / a
+    if op == SQRT:
+        return math.sqrt(a) if a >= 0 else np.nan
+    if op == SIN:
+        return math.sin(a)
+    if op == COS:
+        return math.cos(a)
+    if op == TAN:
+        return math.tan(a)
+    if op == ASIN:
+        return math.asin(a) if abs(a) <= 1 else np.nan
+    if op == ACOS:
+        return math.acos(a) if abs(a) <= 1 else np.nan
+    if op == ATAN:
+        return math.atan(a)
+    if op == SINH:
+        return math.sinh(a)
+    if op == COSH:
+        return math.cosh(a)
+    if op == TANH:
+        return math.tanh(a)
+    if op == EXP:
+        return math.exp(a)
+    if op == LOG:
+        return math.log(a) if a > 0 else (-np.inf if a == 0 else np.nan)
+    if op == ABS:
+        return abs(a)
+    if op == SIGN:
+        return 1.0 if a > 0 else (-1.0 if a < 0 else (0.0 if a == 0 else np.nan))
+    if op == ATAN2:
+        return math.atan2(a, b)
+    if op == MIN:  # NaN propagates, as in NumPy; min(a, b) as Numba's builtin computes it
+        return a + b if (a != a or b != b) else (b if b < a else a)
+    if op == MAX:
+        return a + b if (a != a or b != b) else (b if b > a else a)
+    if op == HEAVISIDE:  # as numpy.heaviside(a, b): NaN stays NaN
+        return 1.0 if a > 0 else (0.0 if a < 0 else (b if a == 0 else np.nan))
+    return np.nan
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _binary(op):
+    return op == ADD or op == MUL or op == POW or op == ATAN2 or op == MIN or op == MAX \
+        or op == HEAVISIDE
+
+
 @njit(cache=True, error_model="numpy")
 def evaluate(code, consts, x, t, params, stack):
     """Run a Program: f(x, t; params). ``stack`` has at least ``len(code) + 1`` entries."""
@@ -157,76 +217,45 @@ def evaluate(code, consts, x, t, params, stack):
         elif op == PARAM:
             top += 1
             stack[top] = params[code[i, 1]]
-        elif op == ADD:
+        elif _binary(op):
             top -= 1
-            stack[top] = stack[top] + stack[top + 1]
-        elif op == MUL:
-            top -= 1
-            stack[top] = stack[top] * stack[top + 1]
-        elif op == POW:
-            top -= 1
-            stack[top] = stack[top] ** stack[top + 1]
-        elif op == INV:
-            stack[top] = 1.0 / stack[top]
-        elif op == SQRT:
-            stack[top] = math.sqrt(stack[top]) if stack[top] >= 0 else np.nan
-        elif op == SIN:
-            stack[top] = math.sin(stack[top])
-        elif op == COS:
-            stack[top] = math.cos(stack[top])
-        elif op == TAN:
-            stack[top] = math.tan(stack[top])
-        elif op == ASIN:
-            stack[top] = math.asin(stack[top]) if abs(stack[top]) <= 1 else np.nan
-        elif op == ACOS:
-            stack[top] = math.acos(stack[top]) if abs(stack[top]) <= 1 else np.nan
-        elif op == ATAN:
-            stack[top] = math.atan(stack[top])
-        elif op == SINH:
-            stack[top] = math.sinh(stack[top])
-        elif op == COSH:
-            stack[top] = math.cosh(stack[top])
-        elif op == TANH:
-            stack[top] = math.tanh(stack[top])
-        elif op == EXP:
-            stack[top] = math.exp(stack[top])
-        elif op == LOG:
-            v = stack[top]
-            stack[top] = math.log(v) if v > 0 else (-np.inf if v == 0 else np.nan)
-        elif op == ABS:
-            stack[top] = abs(stack[top])
-        elif op == SIGN:
-            v = stack[top]
-            stack[top] = 1.0 if v > 0 else (-1.0 if v < 0 else (0.0 if v == 0 else np.nan))
-        elif op == ATAN2:
-            top -= 1
-            stack[top] = math.atan2(stack[top], stack[top + 1])
-        elif op == MIN:  # NaN propagates, as in NumPy
-            top -= 1
-            a, b = stack[top], stack[top + 1]
-            # min(a, b) as Numba's builtin computes it, without compiling that builtin
-            stack[top] = a + b if (a != a or b != b) else (b if b < a else a)
-        elif op == MAX:
-            top -= 1
-            a, b = stack[top], stack[top + 1]
-            stack[top] = a + b if (a != a or b != b) else (b if b > a else a)
-        elif op == HEAVISIDE:  # as numpy.heaviside(v, h0): NaN stays NaN
-            top -= 1
-            v = stack[top]
-            stack[top] = 1.0 if v > 0 else (0.0 if v < 0 else (stack[top + 1] if v == 0
-                                                                 else np.nan))
+            stack[top] = _operate(op, stack[top], stack[top + 1])
+        else:
+            stack[top] = _operate(op, stack[top], 0.0)
     return stack[0]
 
 
 @njit(cache=True, error_model="numpy")
-def evaluate_times(code, consts, t):
-    """A Program of t only, run at every t[k]: the same operations as :func:`evaluate`
-    (and as the C export prints), so a table of y_d made here is what C computes."""
-    out = np.empty(t.shape[0])
-    stack = np.empty(code.shape[0] + 1)
-    x = np.empty(0)
-    for k in range(t.shape[0]):
-        out[k] = evaluate(code, consts, x, t[k], x, stack)
+def evaluate_times(code, consts, t, block):
+    """A Program of t only, run at every t[k]: the operations of :func:`evaluate` (and of
+    the C the export prints), one operation at a time over ``block`` samples (1: one
+    sample at a time, so that no loop is vectorised into a vector math library), so a
+    table of y_d made here holds the doubles C computes."""
+    count = t.shape[0]
+    out = np.empty(count)
+    stack = np.empty((code.shape[0] + 1, block))
+    for start in range(0, count, block):
+        size = min(block, count - start)
+        top = -1
+        for i in range(code.shape[0]):
+            op = code[i, 0]
+            if op == CONST:
+                top += 1
+                stack[top, :size] = consts[code[i, 1]]
+            elif op == TIME:
+                top += 1
+                stack[top, :size] = t[start:start + size]
+            elif op == STATE or op == PARAM:  # not in a program of t only
+                top += 1
+                stack[top, :size] = np.nan
+            elif _binary(op):
+                top -= 1
+                for j in range(size):
+                    stack[top, j] = _operate(op, stack[top, j], stack[top + 1, j])
+            else:
+                for j in range(size):
+                    stack[top, j] = _operate(op, stack[top, j], 0.0)
+        out[start:start + size] = stack[0, :size]
     return out
 
 

@@ -18,7 +18,7 @@ import sympy as sp
 from ..errors import SmcdeError
 from ..scenario.expressions import derivatives, evaluate_on_grid
 from ..scenario.spec import Scenario
-from .program import Program, compile_program, evaluate_times
+from .program import GRID_BLOCK, Program, compile_program, evaluate_times
 
 __all__ = ["Reference"]
 
@@ -76,7 +76,7 @@ class Reference:
             if program is None:  # a node the program lacks: NumPy (the C export refuses it)
                 columns.append(evaluate_on_grid(d, t))
             else:
-                columns.append(evaluate_times(program.code, program.consts, t))
+                columns.append(evaluate_times(program.code, program.consts, t, GRID_BLOCK))
         return np.column_stack(columns)
 
 
