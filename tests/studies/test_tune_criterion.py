@@ -100,7 +100,7 @@ def test_the_printed_run_count_is_the_number_of_runs(pendulum, tmp_path, capsys,
     # DE's, the untuned gains', and the result's when it is not the untuned gains
     assert sum(simulated) == 70 * 8 + 8 + (0 if kept else 8)
     assert re.search(rf"after 9 generations: 70 gain vectors, {sum(simulated)} closed-loop "
-                     r"runs \(8 plant\(s\) each\)", printed), printed
+                     r"runs \(8 plant\(s\) per gain vector\)", printed), printed
     assert re.search(r"max \|y - y_d\| over the second half \(worst of 8 plants\): "
                      r"\S+ untuned -> \S+", printed)
 

@@ -110,7 +110,7 @@ def tune_command(args: argparse.Namespace) -> int:
                 handle.write(f"{g},{value:.17g}\n")
         write_before_after(result, out / "before_after.png")
     plants = len(result.second_half)
-    where = "in this process" if args.resume else f"{plants} plant(s) each"
+    where = "in this process" if args.resume else f"{plants} plant(s) per gain vector"
     print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
           f"{result.nit} generations: {result.nfev} gain vectors, {result.runs} closed-loop "
           f"runs ({where})")
