@@ -6,6 +6,8 @@ import argparse
 import contextlib
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import Interrupted, ScenarioError
 from ..files import atomic_write_text, atomic_writer, output_set
 from ..reports.outputs import prepare_out_dir, to_json, versions
@@ -71,11 +73,16 @@ def montecarlo_command(args: argparse.Namespace) -> int:
     diverged = int(result.batch.metrics["diverged"].sum())
     print(f"success rate (|y - y_d| <= mu = {scenario.reference.mu:g} over the second half): "
           f"{100 * result.success_rate:.1f} %; diverged: {diverged}")
+    covered, total = result.quantile_variants(), result.batch.size
+    never = int(np.sum(~result.batch.metrics["diverged"]
+                       & np.isnan(result.batch.metrics["time_to_accuracy"])))
+    print(f"quantiles over the variants with a value (of {total}; diverged ones excluded):")
     for name in ("max_abs_tracking_error_second_half", "rms_tracking_error",
                  "time_to_accuracy", "saturated_fraction", "control_total_variation"):
         row = q[name]
-        if row:
-            print(f"  {name:36s} " + "  ".join(f"{k} {v:.4g}" for k, v in row.items()))
+        why = f", {never} never within mu" if name == "time_to_accuracy" and never else ""
+        values = "  ".join(f"{k} {v:.4g}" for k, v in row.items()) if row else "none"
+        print(f"  {name:36s} {covered[name]:>{len(str(total))}d} of {total}{why}: {values}")
     _remove(partial)
     print(f"\nwrote {out}/ (variants.csv, summary.json, {figures}scenario.toml)")
     return 0
@@ -101,8 +108,15 @@ def tune_command(args: argparse.Namespace) -> int:
             for g, value in enumerate(result.history):
                 handle.write(f"{g},{value:.17g}\n")
         write_before_after(result, out / "before_after.png")
+    plants = len(result.second_half)
+    where = "in this process" if args.resume else f"{plants} plant(s) per gain vector"
     print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
-          f"{result.nit} generations, {result.nfev} closed-loop runs")
+          f"{result.nit} generations: {result.nfev} gain vectors, {result.runs} closed-loop "
+          f"runs ({where})")
+    worst = "nominal plant" if plants == 1 else f"worst of {plants} plants"
+    print(f"max |y - y_d| over the second half ({worst}): "
+          f"{max(result.initial_second_half):.4g} untuned -> {max(result.second_half):.4g}"
+          + (" (the untuned gains kept)" if result.kept_untuned else ""))
     for name, value in result.x.items():
         before = getattr(scenario.controller, name)
         print(f"  {name:16s} {before} -> {value}")
