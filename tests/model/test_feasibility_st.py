@@ -25,16 +25,18 @@ def test_levant_condition_with_L_the_disturbance_rate():
     assert rep.law == "super-twisting"
     assert rep.super_twisting_rate_bound == pytest.approx(1.0, rel=1e-5)
     assert rep.super_twisting_gain_condition and rep.eta_covers_uncertainty
-    assert "finite-time convergence of s is guaranteed" in rep.verdict
+    assert not rep.transient_saturates  # so the condition speaks: without "guaranteed"
+    assert "s converges in finite time while the input stays unsaturated" in rep.verdict
+    assert "is guaranteed" not in rep.verdict
     weak = feasibility(_scenario(k1=2.0, k2=3.0))  # 4 < 8
     assert not weak.super_twisting_gain_condition
-    assert "k1^2 = 4 < 4 L (k2 + L) / (k2 - L) = 8" in weak.verdict
+    assert "k1^2 = 4 < 8" in weak.verdict
 
 
 def test_never_feasible_and_says_why():
     rep = feasibility(_scenario(k1=3.0, k2=3.0))
     assert rep.classification == "NOT GUARANTEED" and not rep.feasible
-    assert "predicted for law \"smc\" only" in rep.verdict
+    assert "not bounded for super-twisting" in rep.verdict
     assert not rep.reaching_fits and rep.predicted_time_to_accuracy is None
 
 

@@ -15,7 +15,7 @@ Sufficient conditions of the implemented law (all needed for FEASIBLE; see
 :mod:`smcde.model.feasibility_bounds` for the derivations):
 
 1. sign(b_hat) = sign(b), f finite on the reference, D not exceeded by d(t);
-2. eta >= Delta = D + max|f - f_hat| (along the reference) + |b - b_hat| max|u|;
+2. eta >= Delta = D + max|f - f_hat| (reference and tube) + |b - b_hat| max|u|;
 3. the full v of Eq. 14 on the quasi-sliding band stays inside the limits: the
    feed-forward with f_hat, the switching term, and the band's share of the
    -c_i e^(i), f_hat (first order) and k s terms;
@@ -28,7 +28,13 @@ Sufficient conditions of the implemented law (all needed for FEASIBLE; see
    without the compensator the saturation enters s' itself;
 5. the error is predicted within mu (worst-case reaching, then the surface filter)
    by t_final / 2, so at least half of the run is left at the accuracy;
-6. the sampled law's band is small enough for mu: ||1/c(p)||_1 |s|_band <= mu.
+6. the sampled law's band is small enough for mu: ||1/c(p)||_1 |s|_band <= mu;
+7. the measurement (:mod:`smcde.model.feasibility_sensing`);
+8. the held linear loop is stable at Ts (:mod:`smcde.model.feasibility_sampled`).
+
+Delta of condition 2 bounds |f - f_hat| on the reference and over the tube the
+predicted transient can reach (:mod:`smcde.model.feasibility_tube`), and conditions 3-6
+use that Delta.
 
 The verdict is FEASIBLE, NOT GUARANTEED (the limits allow tracking, a sufficient
 condition fails) or INFEASIBLE (a necessary condition fails), then one sentence per
@@ -38,175 +44,23 @@ finding with its numbers (:mod:`smcde.model.feasibility_text`).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..scenario.expressions import state_symbols
 from .controller_inputs import first_sample
-from .feasibility_bounds import quasi_sliding_band, surface_filter
+from .feasibility_bounds import quasi_sliding_band, surface_filter, switching_values
 from .feasibility_law import ControllerDemand, compiled, finite_max, on_grid, predicted_transients
+from .feasibility_result import FeasibilityReport
+from .feasibility_sampled import sampled_loop
 from .feasibility_sensing import sensing_fields
-from .feasibility_st import super_twisting_fields
+from .feasibility_st import predicted_super_twisting, super_twisting_fields
 from .feasibility_text import FEASIBLE, INFEASIBLE, NOT_GUARANTEED, SUFFICIENT, verdict_text
+from .feasibility_tube import reaching_envelope, transient_mismatch
 from .problem import Problem
 
 __all__ = ["FeasibilityReport", "feasibility_report", "FEASIBLE", "NOT_GUARANTEED",
            "INFEASIBLE"]
-
-
-@dataclass(frozen=True)
-class FeasibilityReport:
-    """What exact tracking needs from the actuator, and the law's sufficient conditions.
-
-    Attributes
-    ----------
-    disturbance_bound, disturbance_bound_source, max_abs_disturbance
-        D, where it came from (``"scenario"`` or ``"max |d| over the run"``), and
-        max |d(t)| of the scenario's own d over the run.
-    disturbance_bound_understated : bool
-        d(t) exceeds the stated D somewhere.
-    authority, authority_exceeds_disturbance
-        |b| min(u_max, -u_min) and whether it exceeds D (informational only).
-    peak_required_u, required_exceeds_limit_fraction
-        max |u_req| over t and d in [-D, D]; share of samples where that need leaves
-        [u_min, u_max] (either side).
-    required_u_min, required_u_max : float
-        Range of the worst-case need u_req over the run.
-    required_above_u_max_fraction, required_below_u_min_fraction : float
-        Share of samples where the need exceeds u_max, falls below u_min.
-    peak_required_u_actual, actual_exceeds_limit_fraction
-        The same with the scenario's actual d(t).
-    undefined_fraction : float
-        Share of samples where f(y_d, t) or f_hat(y_d, t) is not finite.
-    eta_covers_disturbance, eta_covers_mismatch : bool
-        eta >= D; eta >= D + |b - b_hat| max|u|.
-    f_mismatch, b_mismatch_term, uncertainty_bound : float
-        max |f - f_hat| along the reference; |b - b_hat| max(u_max, -u_min); their sum
-        with D, Delta.
-    eta_covers_uncertainty : bool
-        eta >= Delta (condition 2).
-    sign_matches : bool
-        sign(b_hat) = sign(b).
-    switching_demand : float
-        eta / |b_hat|.
-    manifold_control_min, manifold_control_max, peak_nominal_control : float
-        Range and peak |.| of the full v on the quasi-sliding band along the reference
-        (NaN when the band is unbounded).
-    band_control_terms : float
-        The largest share of that demand due to the band's -c_i e^(i), f_hat and k s
-        terms (already included in the range).
-    manifold_headroom : float
-        Distance of that range to the nearer limit (negative: outside).
-    switching_fits : bool
-        The range lies inside [u_min, u_max] (condition 3).
-    initial_sliding_variable, initial_control : float
-        s(0) and v(0) of Eq. 14 (lambda(0) = 0).
-    peak_transient_control : float
-        max |v| along the predicted transients.
-    transient_saturation_time : float or None
-        First time the predicted v leaves the limits (None: it does not).
-    transient_saturates : bool
-    compensator : bool
-        ``controller.compensation`` is not ``"none"``.
-    saturation_recovery_guaranteed : bool
-        Condition 4: no predicted saturation, or the compensator with n <= 2 and
-        positive headroom.
-    reaching_time : float
-        Worst-case time for |s| to come down from |s(0)| to the reaching level
-        max(2 |s|_band, mu / (2 ||1/c(p)||_1)) (inf: never).
-    predicted_time_to_accuracy : float or None
-        Predicted time after which |e| + the band bound <= mu (None: not in the run).
-    reaching_fits : bool
-        Condition 5: ``predicted_time_to_accuracy <= t_final / 2``.
-    quasi_sliding_band, band_error_bound : float
-        |s| bound of the sampled law and ||1/c(p)||_1 times it.
-    sample_time_fits : bool
-        Condition 6: band_error_bound <= mu.
-    sensing_exact, sensing_observer, measurement_noise : bool, str, tuple of float
-        The law sees the exact state (no ``[sensor]``, or an exact full-state one); the
-        observer; sqrt(noise_std^2 + quantization^2 / 12) per measured channel.
-    sensing_s_error, sensing_s_error_bounded, sensed_band_error_bound : float or None, bool
-        The bound on |sum c_i (x_hat_i - x_i)| from the sensor alone (None: not predicted, for a
-        model-based observer or a delay), whether it always holds (no Gaussian part,
-        which is counted at 3 sigma), and ||1/c(p)||_1 (band + that)
-        (:mod:`smcde.model.feasibility_sensing`).
-    sensing_fits : bool
-        Condition 7: the exact state, or a bound that always holds with
-        sensed_band_error_bound <= mu.
-    classification : str
-        ``"FEASIBLE"``, ``"NOT GUARANTEED"`` or ``"INFEASIBLE"``.
-    feasible : bool
-        classification == "FEASIBLE".
-    verdict : str
-        The classification, then one sentence per finding.
-    """
-
-    disturbance_bound: float
-    disturbance_bound_source: str
-    max_abs_disturbance: float
-    disturbance_bound_understated: bool
-    authority: float
-    authority_exceeds_disturbance: bool
-    peak_required_u: float
-    required_exceeds_limit_fraction: float
-    peak_required_u_actual: float
-    actual_exceeds_limit_fraction: float
-    undefined_fraction: float
-    eta_covers_disturbance: bool
-    sign_matches: bool
-    eta_covers_mismatch: bool
-    switching_demand: float
-    peak_nominal_control: float
-    switching_fits: bool
-    feasible: bool
-    verdict: str
-    required_u_min: float
-    required_u_max: float
-    required_above_u_max_fraction: float
-    required_below_u_min_fraction: float
-    f_mismatch: float
-    b_mismatch_term: float
-    uncertainty_bound: float
-    eta_covers_uncertainty: bool
-    manifold_control_min: float
-    manifold_control_max: float
-    band_control_terms: float
-    manifold_headroom: float
-    initial_sliding_variable: float
-    initial_control: float
-    peak_transient_control: float
-    transient_saturation_time: float | None
-    transient_saturates: bool
-    compensator: bool
-    saturation_recovery_guaranteed: bool
-    reaching_time: float
-    predicted_time_to_accuracy: float | None
-    reaching_fits: bool
-    quasi_sliding_band: float
-    band_error_bound: float
-    sample_time_fits: bool
-    classification: str
-    law: str = "smc"
-    transient_saturation_side: str | None = None
-    super_twisting_rate_bound: float = math.nan
-    super_twisting_gain_condition: bool = False
-    sensing_exact: bool = True
-    sensing_observer: str = "none"
-    measurement_noise: tuple[float, ...] = ()
-    sensing_s_error: float | None = 0.0
-    sensing_s_error_bounded: bool = True
-    sensed_band_error_bound: float | None = None
-    sensing_fits: bool = True
-
-    def to_dict(self) -> dict:
-        """JSON-ready mapping (the ``feasibility`` entry of ``metrics.json``)."""
-        return asdict(self)
-
-    @property
-    def headline(self) -> str:
-        """The first sentence of the verdict."""
-        first = self.verdict.split(". ")[0]
-        return first if first.endswith(".") else first + "."
 
 
 def feasibility_report(problem: Problem) -> FeasibilityReport:
@@ -243,8 +97,8 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     b_hat = problem.controller.b_hat
     t, yd, n = problem.t, problem.yd, plant.order
     mu, t_final = float(problem.scenario.reference.mu), float(problem.t[-1])
-    f_true = on_grid(compiled(plant.f_true, n), yd[:, :n], t)
-    f_model = on_grid(compiled(problem.f_hat, n), yd[:, :n], t)
+    f_true_fn, f_model_fn = compiled(plant.f_true, n), compiled(problem.f_hat, n)
+    f_true, f_model = on_grid(f_true_fn, yd[:, :n], t), on_grid(f_model_fn, yd[:, :n], t)
     base, ff_m = yd[:, n] - f_true, yd[:, n] - f_model
     undefined = ~np.isfinite(base) | ~np.isfinite(ff_m)
     max_d = float(np.max(np.abs(problem.d_fine)))
@@ -255,27 +109,47 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     with np.errstate(invalid="ignore"):
         above, below = need.max(axis=0) > hi, need.min(axis=0) < lo
         out_actual = (actual < lo) | (actual > hi)
-    # condition 2: everything the switching gain has to cover (Eq. 16)
+    # condition 2: everything the switching gain has to cover (Eq. 16), on the reference
+    # and over the tube the predicted transient can reach (model/feasibility_tube.py)
     f_mismatch = finite_max(np.abs(f_true - f_model))
     f_mismatch = 0.0 if math.isnan(f_mismatch) else f_mismatch
     b_term = abs(plant.b - b_hat) * max(hi, -lo)
-    delta = bound + f_mismatch + b_term
-    # conditions 6 and 3: the sampled band and the full law on it
-    s_band = quasi_sliding_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
-                                problem.sample_time)
     filt = surface_filter(ctrl.c)
+    e0 = plant.x0 - yd[0, :n]
+    _, s0, v0, _, _ = first_sample(problem)  # the controller's own first sample
+    st = ctrl.law == "super-twisting"
+
+    def band_of(delta: float) -> float:
+        return quasi_sliding_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
+                                  problem.sample_time)
+
+    def envelope_of(delta: float):
+        if st:
+            return predicted_super_twisting(problem, s0, delta)["envelope"]
+        band = band_of(delta)
+        if not math.isfinite(band):
+            return None
+        return reaching_envelope(s0, max(2.0 * band, mu / (2.0 * filt.l1[0])), lambda r: (
+            ctrl.eta * switching_values(ctrl.switching, r, ctrl.boundary_layer) + ctrl.k * r
+            - delta))
+
+    tube = transient_mismatch(problem, f_true_fn, f_model_fn, filt, e0=e0,
+                              base_delta=bound + b_term, reference_mismatch=f_mismatch,
+                              envelope_of=envelope_of)
+    tube_bounded = math.isfinite(tube.delta)
+    delta = tube.delta if tube_bounded else bound + f_mismatch + b_term
+    # conditions 6 and 3: the sampled band and the full law on it
+    s_band = band_of(delta)
     e_band = float(filt.l1[0] * s_band)
     v_min = v_max = band_share = float("nan")
     law = None
-    if math.isfinite(s_band):
+    if math.isfinite(s_band) and not st:
         law = ControllerDemand(problem, s_band)
         v_lo, v_hi = law.envelope(ff_m, yd[:, :n], t)
         v_min, v_max = -finite_max(-v_lo), finite_max(v_hi)
         band_share = finite_max(law.band_terms(yd[:, :n], t)) / abs(b_hat)
     headroom = min(hi - v_max, v_min - lo)
     # conditions 4 and 5: the start, the transients, the reaching time
-    e0 = plant.x0 - yd[0, :n]
-    _, s0, v0, _, _ = first_sample(problem)  # the controller's own first sample
     target = max(2.0 * s_band, mu / (2.0 * filt.l1[0]))
     reach, peak, first_out, settle, side = math.inf, abs(v0), math.inf, math.inf, None
     if law is not None and math.isfinite(v0):
@@ -285,6 +159,12 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         side = "u_max" if v0 > hi else "u_min"
     starts_outside = not lo <= v0 <= hi
     saturates = bool(starts_outside or first_out < math.inf)
+    # while the input saturates the state leaves the tube by lambda: only a mismatch that
+    # does not depend on the state is still bounded there
+    state_free = not (set(state_symbols(n)) & (plant.f_true - problem.f_hat).free_symbols)
+    loop = sampled_loop(problem)
+    with np.errstate(invalid="ignore"):  # the largest D the limits allow with feed-forward
+        room = abs(plant.b) * np.minimum(hi - base / plant.b, base / plant.b - lo)
     r = dict(
         disturbance_bound=bound,
         disturbance_bound_source=problem.disturbance_bound_source,
@@ -312,7 +192,7 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         f_mismatch=f_mismatch,
         b_mismatch_term=b_term,
         uncertainty_bound=delta,
-        eta_covers_uncertainty=bool(ctrl.eta >= delta),
+        eta_covers_uncertainty=bool(tube_bounded and ctrl.eta >= delta),
         manifold_control_min=v_min,
         manifold_control_max=v_max,
         band_control_terms=band_share,
@@ -324,8 +204,8 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
                                    first_out if first_out < math.inf else None),
         transient_saturates=saturates,
         compensator=ctrl.compensation != "none",
-        saturation_recovery_guaranteed=bool(
-            not saturates or (ctrl.compensation == "paper" and n <= 2 and headroom > 0)),
+        saturation_recovery_guaranteed=bool(not saturates or (
+            ctrl.compensation == "paper" and n <= 2 and headroom > 0 and state_free)),
         reaching_time=float(reach),
         predicted_time_to_accuracy=settle if math.isfinite(settle) else None,
         reaching_fits=bool(settle <= t_final / 2),
@@ -334,6 +214,20 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         sample_time_fits=bool(e_band <= mu),
         classification="",
         transient_saturation_side=side if saturates else None,
+        f_mismatch_transient=float(tube.mismatch),
+        transient_tube_radius=tube.radius,
+        transient_tube_bounded=tube_bounded,
+        mismatch_depends_on_state=not state_free,
+        sampled_loop_radius=loop.radius,
+        c1_sample_time=loop.c1_sample_time,
+        sampled_loop_stable=loop.stable,
+        suggested_sample_time=loop.suggested_sample_time,
+        suggested_c=loop.suggested_c,
+        disturbance_bound_limit=max(float(np.nanmin(room)), 0.0) if room.size else math.nan,
+        required_u_actual_min=-finite_max(-actual),
+        required_u_actual_max=finite_max(actual),
+        predicted_saturated_fraction=None,
+        windup_risk=False,
     )
     r.update(sensing_fields(problem, float(filt.l1[0]), float(s_band)))
     r["sensing_fits"] = bool(r["sensing_exact"] or (
@@ -341,7 +235,10 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         and r["sensed_band_error_bound"] <= mu))
     if ctrl.law == "super-twisting":  # its own conditions (model/feasibility_st.py)
         r.update(super_twisting_fields(problem, ff_m, delta, s0, v0,
-                                       exact_model=f_mismatch == 0 and b_term == 0))
+                                       exact_model=f_mismatch == 0 and b_term == 0
+                                       and tube.mismatch == 0,
+                                       predicted=predicted_super_twisting(problem, s0, delta)))
+        r["windup_risk"] = bool(r["transient_saturates"] and ctrl.compensation != "clamping")
     necessary = not (np.any(above | below) or np.any(out_actual))
     sufficient = (not undefined.any() and not r["disturbance_bound_understated"]
                   and all(r[key] for key in SUFFICIENT))

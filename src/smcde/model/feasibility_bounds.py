@@ -198,7 +198,9 @@ def comparison_profile(s0: float, target: float, rate, samples: int = 3000
     g = np.asarray(rate(levels), dtype=float)
     if not np.all(g > 0):
         stall = int(np.argmax(~(g > 0)))
-        levels, g = levels[:max(stall, 1)], g[:max(stall, 1)]
+        if stall == 0:  # no decrease from the start: nothing to integrate (and no 1/0)
+            return np.array([0.0]), np.array([start]), math.inf
+        levels, g = levels[:stall], g[:stall]
         reach = math.inf
     else:
         reach = None
