@@ -342,3 +342,33 @@ def test_a_saturating_transient_names_the_limit_it_leaves():
     down = smcde.feasibility(smcde.scenario_from_dict(
         {**base, "plant": {**base["plant"], "x0": [-2.0, 3.0]}}))
     assert down.transient_saturation_side == "u_min" and "below u_min = -2 from t" in down.verdict
+
+
+def test_a_stated_bound_far_above_the_actual_d_is_named_as_what_fails():
+    # Issue 19 (d): D = 10 but d = 0.5 sin t. Against every |d| <= 10 the need (1 + 10) / 23
+    # = 0.478 leaves u_max = 0.43: INFEASIBLE, and rightly so for that D, but the verdict
+    # must say that D is what fails. Analytic: the limits allow D <= 23 x 0.43 - 1 = 8.89.
+    sc = smcde.load_scenario("paper-motor").with_values(
+        {**B_HAT_23, "plant.disturbance": "0.5*sin(t)", "controller.eta": 1.0})
+    rep = smcde.feasibility(sc)
+    assert rep.classification == "INFEASIBLE" and rep.actual_exceeds_limit_fraction == 0
+    assert rep.max_abs_disturbance == pytest.approx(0.5, rel=1e-6)
+    assert rep.disturbance_bound_limit == pytest.approx(23 * 0.43 - 1, rel=1e-6)
+    assert rep.required_u_actual_max == pytest.approx(1.5 / 23, rel=1e-4)
+    assert "It is the stated D that fails" in rep.verdict and "peaks at 0.5" in rep.verdict
+    m = smcde.compute_metrics(smcde.simulate(sc))
+    assert m.max_abs_tracking_error_second_half < m.mu  # the loop does track
+    # with D at the limit the need fits
+    ok = smcde.feasibility(sc.with_values({"plant.disturbance_bound": 8.8}))
+    assert ok.classification != "INFEASIBLE"
+
+
+@pytest.mark.parametrize("name", ["paper-motor", "paper-motor-feasible", "liu-motor",
+                                  "third-order"])
+def test_verdict_is_one_short_sentence_per_condition(name):
+    sc = smcde.load_scenario(name)
+    rep = smcde.feasibility(sc.with_values(B_HAT_23) if name.startswith("paper") else sc)
+    sentences = [s for s in rep.verdict.split(". ") if s]
+    assert len(rep.verdict) < 1500, len(rep.verdict)
+    assert max(len(s) for s in sentences) < 300
+    assert "NOT GUARANTEED: NOT GUARANTEED" not in rep.verdict

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 import pytest
 
 import smcde
@@ -60,3 +62,59 @@ def test_the_necessary_condition_does_not_depend_on_the_law():
     st = feasibility(printed.with_values({"controller.law": "super-twisting"}))
     assert smc.classification == st.classification == "INFEASIBLE"
     assert (smc.required_u_min, smc.required_u_max) == (st.required_u_min, st.required_u_max)
+
+
+# ------------------------------------- issue 19 (c): the transient, not v(0) alone
+
+def _unstable(**values):
+    # x2' = 3 x1 + u + d with |u| <= 4.6: exact tracking of sin t needs |u| <= 4.5
+    data = {"plant": {"order": 2, "f": "3*x1", "b": 1.0, "u_max": 4.6, "x0": [0.3, 0.0],
+                      "disturbance": "0.5*sin(5*t)"},
+            "reference": {"y_d": "sin(t)"}, "controller": {"law": "super-twisting"},
+            "simulation": {"t_final": 10.0}}
+    for dotted, value in values.items():
+        section, key = dotted.split("__")
+        data[section][key] = value
+    return smcde.scenario_from_dict(data)
+
+
+@pytest.mark.parametrize(("values", "saturates"), [
+    ({}, True), ({"plant__u_max": 20.0}, False),
+    ({"plant__x0": [0.0, 1.0]}, False), ({"plant__u_max": 1.2, "plant__f": "0"}, True)],
+    ids=["saturates", "wide-limit", "on-reference", "tight-limit"])
+def test_predicted_saturation_agrees_with_the_run(values, saturates):
+    sc = _unstable(**values)
+    rep = feasibility(sc)
+    r = smcde.simulate(sc)
+    measured = np.flatnonzero(r.u != r.v)
+    assert bool(measured.size) == saturates == rep.transient_saturates, rep.verdict
+    assert "is guaranteed" not in rep.verdict and not rep.feasible
+    if saturates:
+        # the prediction starts no later than the run (both from the same first sample)
+        assert rep.transient_saturation_time <= r.t[measured[0]] + 1e-9
+        assert not rep.saturation_recovery_guaranteed
+        assert rep.windup_risk and "Windup" in rep.verdict
+        assert "convergence is not shown" in rep.verdict or \
+            not rep.super_twisting_gain_condition
+    else:
+        assert rep.transient_saturation_time is None and not rep.windup_risk
+
+
+def test_clamping_is_not_warned_of_windup_back_calculation_is():
+    clamped = feasibility(_unstable(controller__compensation="clamping"))
+    assert clamped.transient_saturates and not clamped.windup_risk
+    back = feasibility(_unstable(controller__compensation="back-calculation"))
+    assert back.windup_risk and "k_aw b_hat (u - v)" in back.verdict
+
+
+def test_no_runtime_warning_with_d_zero(recwarn):
+    import warnings
+
+    sc = smcde.scenario_from_dict({
+        "plant": {"order": 2, "b": 1.0, "u_max": 5.0, "x0": [0.5, 0.0]},
+        "reference": {"y_d": "sin(t)"}, "controller": {"law": "super-twisting"},
+        "simulation": {"t_final": 5.0}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rep = feasibility(sc)
+    assert rep.super_twisting_rate_bound == 0.0 and rep.classification == "NOT GUARANTEED"
