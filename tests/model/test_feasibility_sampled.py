@@ -41,8 +41,12 @@ def test_radius_against_a_hand_written_held_loop():
     e = 1.0
     for _ in range(30):
         state = np.array([e, -c1 * e])  # s = c_1 e + e' = 0 at the sample
-        u = -c1 * state[1] - k * 0.0
-        sol = solve_ivp(lambda t, x: [x[1], u], (0, ts), state, rtol=1e-12, atol=1e-14)
+        held = -c1 * state[1] - k * 0.0
+
+        def rhs(t, x, u=held):
+            return [x[1], u]
+
+        sol = solve_ivp(rhs, (0, ts), state, rtol=1e-12, atol=1e-14)
         ratio, e = sol.y[0, -1] / state[0], sol.y[0, -1]
     z = np.zeros(2)
     rho = held_surface_radius(np.array([c1, 1.0]), z, z, 1.0, 1.0, k, ts)

@@ -152,12 +152,13 @@ def windup_sentence(r: dict, problem: Problem) -> str | None:
     if not r.get("windup_risk"):
         return None
     comp, g = problem.scenario.controller.compensation, problem.controller.gains
+    k_aw = g["antiwindup_gain"]
     share = 100 * r["predicted_saturated_fraction"]
     when = (f"Windup: the predicted transient saturates from t = "
             f"{r['transient_saturation_time']:.3g} s ({share:.0f} % of the predicted samples) "
             "while the integral w")
     if comp == "back-calculation":
-        return (f"{when} is pulled by k_aw b_hat (u - v) with k_aw = {g['antiwindup_gain']:.4g} 1/s, "
+        return (f"{when} is pulled by k_aw b_hat (u - v) with k_aw = {k_aw:.4g} 1/s, "
                 f"which loads w with the deficit and unwinds only at k2 = {g['k2']:.4g} per "
                 "second; compensation = \"clamping\" stops the integration instead.")
     return (f"{when} integrates -k2 sign(s) unchecked (compensation = \"{comp}\" does not act "

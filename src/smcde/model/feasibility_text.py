@@ -191,10 +191,8 @@ def _common(r: dict, problem, limits: str, undefined_t: np.ndarray
     if not r["sign_matches"]:
         fail.append(f"b_hat = {problem.controller.b_hat:g} has the opposite sign of b = "
                     f"{plant.b:g}.")
-    checks = [_sampled(r, problem.sample_time)]
     if not r["sensing_exact"]:
-        checks.append(_sensing(r, problem, mu))
-    for ok, sentence in checks:
+        ok, sentence = _sensing(r, problem, mu)
         (hold if ok else fail).append(sentence)
     return fail, hold
 
@@ -206,8 +204,10 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
     limits = f"[{lo:g}, {hi:g}]"
     mu, t_final = float(problem.scenario.reference.mu), float(problem.t[-1])
     fail, hold = _common(r, problem, limits, undefined_t)
+    sampled = _sampled(r, problem.sample_time)
     if r.get("law") == "super-twisting":
         bad, good = super_twisting_sentences(r, problem, limits)
+        (good if sampled[0] else bad).append(sampled[1])
         return _assemble(r, plant, limits, fail + bad, hold + good, undefined_t)
     found = [_eta(r, ctrl.eta)]
     if math.isfinite(r["quasi_sliding_band"]):
@@ -217,7 +217,7 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
     else:
         found += [_transient(r, limits, n, lo, hi), (False, _unbounded(r, ctrl,
                                                                        problem.sample_time))]
-    for ok, sentence in found:
+    for ok, sentence in [*found, sampled]:
         (hold if ok else fail).append(sentence)
     return _assemble(r, plant, limits, fail, hold, undefined_t)
 

@@ -23,6 +23,12 @@ def _fmt(value: float | None, spec: str = ".4g") -> str:
     return format(value, spec)
 
 
+def _seconds(value: float | None) -> str:
+    """A time with its unit, or "never" (without one)."""
+    text = _fmt(value)
+    return text if text == "never" else f"{text} s"
+
+
 def render_report(scenarios: dict[str, Scenario], runs: dict[str, Run],
                   without: dict[str, Run], horizon, comparison: Comparison,
                   harder: Comparison, study=None) -> str:
@@ -64,7 +70,8 @@ def _compare(name: str, paper: Metrics, none: Metrics) -> str:
         verdict = "the same with and without"
     return (f"- **{name}: Eq. 11 on / off.** max |y - y_d| over the second half = {a:.3g} / "
             f"{b:.3g} (mu = {paper.mu:g}); {verdict}. Time to mu: "
-            f"{_fmt(paper.time_to_accuracy)} / {_fmt(none.time_to_accuracy)} s; max |lambda_1| "
+            f"{_seconds(paper.time_to_accuracy)} / {_seconds(none.time_to_accuracy)}; "
+            f"max |lambda_1| "
             f"with it {paper.max_abs_lambda_1:.3g}.")
 
 
@@ -89,9 +96,10 @@ def _findings(runs, without, horizon, comparison, harder, names) -> list[str]:
         f"max |lambda_i| reaches {horizon.max_lambda['paper'][-1]:.3g}; without it "
         f"{err['none'][1]:.3g} and {err['none'][-1]:.3g}.",
         f"- **The feasible variant tracks** (u_max = 0.5; verdict "
-        f"{fm.feasibility.classification}: {fm.feasibility.headline}) Measured: max |y - y_d| "
-        f"over the second half = {fm.max_abs_tracking_error_second_half:.3g}, |y - y_d| <= mu "
-        f"from t = {_fmt(fm.time_to_accuracy)} s on.",
+        f"{fm.feasibility.headline}) Measured: max |y - y_d| "
+        f"over the second half = {fm.max_abs_tracking_error_second_half:.3g}, " + (
+            "|y - y_d| never stays within mu." if fm.time_to_accuracy is None else
+            f"|y - y_d| <= mu from t = {_fmt(fm.time_to_accuracy)} s on."),
         _compare(feasible, fm, without[feasible][1]),
         f"- **Estimation (Figure 3).** {_speed(comparison)}",
         f"- **Estimation, two unknowns with noisy data** (b and tau; J is not quadratic in tau, "
