@@ -102,10 +102,10 @@ def test_tube_radius_bounds_the_filter_for_any_s_inside_the_envelope(c):
         switches = np.sort(rng.uniform(0, 4, 12))
         signs = rng.choice([-1.0, 1.0], 13)
 
-        def s_of(t):
+        def s_of(t, signs=signs, switches=switches):
             return signs[np.searchsorted(switches, t)] * (1.0 + np.exp(-t))
 
-        def rhs(t, z):
+        def rhs(t, z, s_of=s_of):
             top = s_of(t) - np.dot(c[:-1], z)  # e^(n-1) = s - sum c_i e^(i-1)
             return np.append(z[1:], top)
 
