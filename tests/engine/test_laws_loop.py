@@ -111,10 +111,10 @@ def test_every_compensator_is_none_when_the_limits_are_never_reached(order, law,
 
 def test_back_calculation_unwinds_the_deficit():
     plain = smcde.simulate(_scenario(2, "super-twisting", "none", 0.6))
-    back = smcde.simulate(_scenario(2, "super-twisting", "back-calculation", 0.6))
-    assert back.problem.controller.gains["antiwindup_gain"] == pytest.approx(1 / 0.002)
-    # k_aw = 1 / Ts (conditioning): w takes up the whole deficit of a sample, so v comes
-    # back to the limit; without it the deficit persists
+    back = smcde.simulate(_scenario(2, "super-twisting", "back-calculation", 0.6,
+                                    antiwindup_gain=1 / 0.002))
+    # k_aw = 1 / Ts (conditioning, given here; not the default): w takes up the whole
+    # deficit of a sample, so v comes back to the limit; without it the deficit persists
     assert np.mean(np.abs(back.delta_u[1:])) < 0.1 * np.mean(np.abs(plain.delta_u[1:]))
 
 

@@ -69,7 +69,8 @@ def _unstable(**values):
     # x2' = 3 x1 + u + d with |u| <= 4.6: exact tracking of sin t needs |u| <= 4.5
     data = {"plant": {"order": 2, "f": "3*x1", "b": 1.0, "u_max": 4.6, "x0": [0.3, 0.0],
                       "disturbance": "0.5*sin(5*t)"},
-            "reference": {"y_d": "sin(t)"}, "controller": {"law": "super-twisting"},
+            "reference": {"y_d": "sin(t)"},
+            "controller": {"law": "super-twisting", "compensation": "none"},
             "simulation": {"t_final": 10.0}}
     for dotted, value in values.items():
         section, key = dotted.split("__")
@@ -102,6 +103,9 @@ def test_predicted_saturation_agrees_with_the_run(values, saturates):
 def test_clamping_is_not_warned_of_windup_back_calculation_is():
     clamped = feasibility(_unstable(controller__compensation="clamping"))
     assert clamped.transient_saturates and not clamped.windup_risk
+    data = {"plant": {"order": 2, "b": 1.0, "u_max": 1.0}, "reference": {"y_d": "sin(t)"},
+            "controller": {"law": "super-twisting"}}
+    assert smcde.scenario_from_dict(data).controller.compensation == "clamping"  # default
     back = feasibility(_unstable(controller__compensation="back-calculation"))
     assert back.windup_risk and "k_aw b_hat (u - v)" in back.verdict
 

@@ -59,10 +59,15 @@ def test_given_gains_win_and_name_their_key():
     assert p.controller.gain_sources["k2"] == "controller.k2"
 
 
-def test_back_calculation_defaults_to_conditioning():
+def test_back_calculation_defaults_to_k2_over_the_input_span():
+    # issue 19 point 3: k_aw = 1 / Ts wound w up after large initial errors; the default
+    # is k2 / (|b_hat| (u_max - u_min)) (model/laws.py), here 1.1 L / (4 x 2)
     p = smcde.resolve(smcde.scenario_from_dict(_data(law="super-twisting",
                                                      compensation="back-calculation")))
-    assert p.controller.gains["antiwindup_gain"] == pytest.approx(1 / 0.002)
+    k2 = p.controller.gains["k2"]
+    assert p.controller.gains["antiwindup_gain"] == pytest.approx(k2 / (4.0 * 2.0))
+    assert p.controller.gain_sources["antiwindup_gain"] == \
+        "default: k2 / (|b_hat| (u_max - u_min))"
 
 
 def test_deadzone_and_chen_ge_ren_defaults():

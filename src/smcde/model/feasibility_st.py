@@ -70,7 +70,8 @@ def predicted_super_twisting(problem: Problem, s0: float, delta: float) -> dict:
     -------
     dict
         ``first_outside`` (s, inf: never), ``side`` (``"u_max"``/``"u_min"``/None),
-        ``peak`` (max |v|), ``fraction`` (largest share of samples with v outside),
+        ``peak`` (max |v|), ``fraction`` (largest share of samples with v outside; the
+        prediction ignores the saturation, so a run can saturate longer),
         ``envelope`` ((times, levels): max |s| over the three cases, for the tube).
     """
     ctrl, n = problem.scenario.controller, problem.order
@@ -153,10 +154,8 @@ def windup_sentence(r: dict, problem: Problem) -> str | None:
         return None
     comp, g = problem.scenario.controller.compensation, problem.controller.gains
     k_aw = g["antiwindup_gain"]
-    share = 100 * r["predicted_saturated_fraction"]
     when = (f"Windup: the predicted transient saturates from t = "
-            f"{r['transient_saturation_time']:.3g} s ({share:.0f} % of the predicted samples) "
-            "while the integral w")
+            f"{r['transient_saturation_time']:.3g} s while the integral w")
     if comp == "back-calculation":
         return (f"{when} is pulled by k_aw b_hat (u - v) with k_aw = {k_aw:.4g} 1/s, "
                 f"which loads w with the deficit and unwinds only at k2 = {g['k2']:.4g} per "
@@ -201,8 +200,7 @@ def super_twisting_sentences(r: dict, problem: Problem, limits: str
     if saturates:
         side = {"u_max": "above u_max", "u_min": "below u_min"}.get(
             r["transient_saturation_side"], "outside the limits")
-        fail.append(f"{start}, {side} from t = {r['transient_saturation_time']:.3g} s for "
-                    f"{100 * r['predicted_saturated_fraction']:.0f} % of the samples.")
+        fail.append(f"{start}, {side} from t = {r['transient_saturation_time']:.3g} s.")
     else:
         hold.append(f"{start}, inside {limits}.")
     windup = windup_sentence(r, problem)

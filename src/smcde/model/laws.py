@@ -24,10 +24,13 @@ Compensators (``controller.compensation``)
     semi-implicitly, xi_{k+1} = (xi_k + Ts Dv_k) / (1 + Ts (kappa + rho_k)), rho_k from
     the previous deficit (the law needs it before u_k is known). It guarantees
     boundedness of xi, not tracking during saturation.
-    ``"back-calculation"`` (super-twisting only): k_aw > 0 unwinds w by the deficit.
+    ``"back-calculation"`` (super-twisting only): k_aw > 0 unwinds w by the deficit
+    (default k_aw = k2 / (|b_hat| (u_max - u_min)), :func:`resolve_gains`).
     ``"clamping"`` (super-twisting only): the -k2 sign(s) increment of w is skipped
     while v is beyond a limit and the increment would push v further out (conditional
-    integration, as MATLAB's PID block calls it).
+    integration, as MATLAB's PID block calls it). It is the default compensation of
+    the super-twisting law (``"paper"`` for Eq. 14): after large initial errors it
+    measured no worse than ``"none"``, where ``"paper"`` and back-calculation did not.
 
 Every compensator leaves the loop equal to ``"none"`` when the limits are never
 reached: its drive is b_hat delta_u = 0 (tested).
@@ -84,7 +87,8 @@ def used_gains(law: str, compensation: str) -> tuple[str, ...]:
 
 
 def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: float,
-                  sample_time: float, mu: float) -> tuple[dict[str, float], dict[str, str]]:
+                  sample_time: float, mu: float, input_span: float = math.inf
+                  ) -> tuple[dict[str, float], dict[str, str]]:
     """Every gain of :data:`~smcde.scenario.codes.GAIN_KEYS`: the scenario's value or default.
 
     Parameters
@@ -96,6 +100,8 @@ def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: f
         max |d'| over the run (:func:`perturbation_rate`).
     b_hat, sample_time, mu : float
         The controller's b_hat, Ts and the accuracy of Section 2.
+    input_span : float
+        u_max - u_min.
 
     Returns
     -------
@@ -108,8 +114,13 @@ def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: f
     Automatica 34, and 2003, Int. J. Control 76), with L = max(max |d'|, D): the
     super-twisting integral w absorbs d, so k2 must dominate d'; D enters so that a
     slow disturbance still leaves gains that cover a model error of its size; when both
-    are 0, L = 1. k_aw = 1 / Ts for back-calculation (the conditioning technique of
-    Hanus, Kinnaert & Henrotte 1987: one sample puts v back on the limit), else 0.
+    are 0, L = 1. k_aw = k2 / (|b_hat| (u_max - u_min)) for back-calculation, else 0:
+    a deficit as large as the whole input range moves w at the law's own integration
+    rate k2, so back-calculation unwinds what w integrated while saturated but cannot
+    load w with the deficit of a large initial error. The conditioning gain 1 / Ts
+    (Hanus, Kinnaert & Henrotte 1987: one sample puts v back on the limit) does exactly
+    that: after a large initial error w takes up the proportional part of the deficit
+    and then unwinds at only k2 per second (README, "Compensation", has the numbers).
     deadzone = A / |b_hat| (see the module text), aux_gain = m_1 (the decay of the
     paper's first auxiliary pole), aux_threshold = c_1 mu (s of an error at the
     accuracy band).
@@ -121,8 +132,9 @@ def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: f
     put("k1", 1.5 * math.sqrt(lip), f"1.5 sqrt(L), L = {lip:.4g} (Levant 2003)")
     put("k2", 1.1 * lip, f"1.1 L, L = {lip:.4g} (Levant 2003)")
     backcalc = controller.compensation == Compensation.BACK_CALCULATION.key
-    put("antiwindup_gain", 1.0 / sample_time if backcalc else 0.0,
-        "1 / sample_time (conditioning)" if backcalc else "0 (no back-calculation)")
+    k_aw = values["k2"] / (abs(b_hat) * input_span) if backcalc else 0.0
+    put("antiwindup_gain", k_aw, "k2 / (|b_hat| (u_max - u_min))" if backcalc
+        else "0 (no back-calculation)")
     if controller.law == Law.SUPER_TWISTING.key:
         amplitude = values["k1"] * math.sqrt(values["k2"]) * sample_time \
             + values["k2"] * sample_time

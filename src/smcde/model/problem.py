@@ -275,7 +275,7 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
     rate = perturbation_rate(d_fine, h / 2)
     gains, gain_sources = resolve_gains(
         ran.controller, disturbance_bound=bound, rate=rate, b_hat=float(b_hat),
-        sample_time=ts, mu=float(ran.reference.mu))
+        sample_time=ts, mu=float(ran.reference.mu), input_span=plant.u_max - plant.u_min)
     ran = ran.with_gains({name: gains[name] for name in
                           used_gains(ran.controller.law, ran.controller.compensation)})
     observer = resolve_observer(ran, yd=yd, f_hat_max=lambda: _max_on_reference(

@@ -64,7 +64,9 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
                                     "controller.compensation: write compensation = \"paper\" "
                                     "for auxiliary = true, compensation = \"none\" for false"))
     law = c["law"] = _choice(chk, "controller.law", raw.get("law", "smc"), LAWS)
-    comp = raw.get("compensation", "paper")
+    # super-twisting's integral w winds up in a saturated transient; clamping stops that
+    # and measured no worse than "none" after large initial errors (README, Compensation)
+    comp = raw.get("compensation", "clamping" if law == "super-twisting" else "paper")
     allowed = COMPENSATIONS.get(law or "super-twisting", COMPENSATIONS["super-twisting"])
     c["compensation"] = _choice(chk, "controller.compensation", comp, allowed,
                                 f' (for law = "{law}")' if law else "")
@@ -97,7 +99,7 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
         c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw else None
     if c["compensation"] == Compensation.BACK_CALCULATION.key and c["antiwindup_gain"] == 0:
         chk.bad("controller.antiwindup_gain", 0, "a positive number for compensation = "
-                "\"back-calculation\" (leave it out for the default 1 / sample_time)")
+                "\"back-calculation\" (leave it out for the default k2 / (|b_hat| (u_max - u_min)))")
     return c
 
 
