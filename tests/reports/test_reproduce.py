@@ -36,6 +36,12 @@ def test_report_and_files(reproduced):
                     "## Estimation of b: DE against PSO", "## Unprinted choices and why"):
         assert heading in text
     assert "9.89 <= D = 10" in text and "does not hold for its own printed numbers" in text
+    # issue 19 point 7: no unit after "never", no verdict word twice, short verdicts
+    assert "never s" not in text and "never / never" not in text
+    for word in ("FEASIBLE", "NOT GUARANTEED", "INFEASIBLE"):
+        assert f"{word}: {word}" not in text
+    verdicts = [line for line in text.splitlines() if line.startswith("- **paper-motor")]
+    assert verdicts and max(len(line) for line in verdicts) < 1500
     assert "`reference.y_d` (paper-motor)" in text
     assert "`plant.u_max` (paper-motor-feasible)" in text
     for data in ("paper-motor/history.csv", "paper-motor/estimation.json",

@@ -68,9 +68,13 @@ def _compare(name: str, paper: Metrics, none: Metrics) -> str:
         verdict = f"the compensator makes it {b / a:.3g} times smaller"
     else:
         verdict = "the same with and without"
+    if paper.time_to_accuracy is None and none.time_to_accuracy is None:
+        times = "|y - y_d| stays within mu neither with nor without it"
+    else:
+        times = (f"time to mu {_seconds(paper.time_to_accuracy)} with it, "
+                 f"{_seconds(none.time_to_accuracy)} without")
     return (f"- **{name}: Eq. 11 on / off.** max |y - y_d| over the second half = {a:.3g} / "
-            f"{b:.3g} (mu = {paper.mu:g}); {verdict}. Time to mu: "
-            f"{_seconds(paper.time_to_accuracy)} / {_seconds(none.time_to_accuracy)}; "
+            f"{b:.3g} (mu = {paper.mu:g}); {verdict}. {times.capitalize()}; "
             f"max |lambda_1| "
             f"with it {paper.max_abs_lambda_1:.3g}.")
 
