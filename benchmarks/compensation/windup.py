@@ -4,9 +4,10 @@
 
 Issue 19 point 3: with k_aw = 1 / Ts (conditioning) one saturated sample loads w with
 the whole deficit, which then unwinds at only k2 per second. This runs the paper's
-feasible motor and a rotary arm (benchmarks/sensing/scenarios/arm.toml with u_max = 1 V and d = 1.5 sin t)
-from large initial errors with compensation none, clamping, back-calculation at its
-default gain k2 / (|b_hat| (u_max - u_min)) and at 1 / Ts, and writes the criterion
+feasible motor and a rotary arm (benchmarks/sensing/scenarios/arm.toml with u_max = 1 V
+and d = 1.5 sin t) from large initial errors with compensation none, clamping,
+back-calculation at its default gain k2 / (|b_hat| (u_max - u_min)) and at 1 / Ts, and
+writes the criterion
 max |y - y_d| over the second half of the run. Nothing is copied from elsewhere.
 """
 
@@ -42,8 +43,10 @@ CASES = {
     "paper motor, x0 = [-5, 0]": lambda: _motor([-5.0, 0.0]),
     "paper motor, x0 = [10, 0]": lambda: _motor([10.0, 0.0]),
     "paper motor, x0 = [0, 20]": lambda: _motor([0.0, 20.0]),
-    "arm, y_d = 1.5 sin 4t, d = 1.5 sin t, x0 = [-3, 5]": lambda: _arm([-3.0, 5.0], "1.5*sin(4*t)", "1.5*sin(t)"),
-    "arm, y_d = 0, d = 1.5 sin t, x0 = [20, 0]": lambda: _arm([20.0, 0.0], "0", "1.5*sin(t)"),
+    "arm, y_d = 1.5 sin 4t, d = 1.5 sin t, x0 = [-3, 5]":
+        lambda: _arm([-3.0, 5.0], "1.5*sin(4*t)", "1.5*sin(t)"),
+    "arm, y_d = 0, d = 1.5 sin t, x0 = [20, 0]":
+        lambda: _arm([20.0, 0.0], "0", "1.5*sin(t)"),
 }
 
 

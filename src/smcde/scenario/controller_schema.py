@@ -99,7 +99,8 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
         c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw else None
     if c["compensation"] == Compensation.BACK_CALCULATION.key and c["antiwindup_gain"] == 0:
         chk.bad("controller.antiwindup_gain", 0, "a positive number for compensation = "
-                "\"back-calculation\" (leave it out for the default k2 / (|b_hat| (u_max - u_min)))")
+                "\"back-calculation\" (leave it out for the default "
+                "k2 / (|b_hat| (u_max - u_min)))")
     return c
 
 
