@@ -8,6 +8,7 @@ against a simulation of the same scenario.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -25,6 +26,10 @@ def _run(sc):
         return smcde.compute_metrics(smcde.simulate(sc)), ""
     except SimulationError as err:
         return None, str(err)
+
+
+def _diverged_at(message: str) -> float:
+    return float(re.search(r"diverged at t = ([0-9.]+) s", message).group(1))
 
 
 def _square(x0):
@@ -54,6 +59,7 @@ def test_square_mismatch_off_the_reference_is_not_feasible_and_the_run_diverges(
     assert "does not bound a tube" in rep.verdict
     metrics, message = _run(sc)
     assert metrics is None and "diverged" in message
+    assert 2.7 < _diverged_at(message) < 3.1  # the README quotes 2.9 s
 
 
 def test_wrong_sign_f_hat_is_not_feasible_and_the_run_diverges():
@@ -64,6 +70,7 @@ def test_wrong_sign_f_hat_is_not_feasible_and_the_run_diverges():
     assert not rep.eta_covers_uncertainty
     metrics, message = _run(sc)
     assert metrics is None and "diverged" in message
+    assert 4.3 < _diverged_at(message) < 4.7  # the README quotes 4.5 s
 
 
 def test_a_small_initial_error_stays_feasible_and_tracks():
