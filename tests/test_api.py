@@ -213,3 +213,47 @@ def test_every_argument_of_the_wrong_type_is_a_one_line_error_naming_it(public_c
         message = str(caught.value)
         assert name in message and ("<wrong>" in message or "_Wrong" in message), message
         assert "\n" not in message, message
+
+
+# -- a scenario is resolved once (issue 21, point 3) --
+
+def test_resolving_the_same_scenario_again_is_a_look_up(monkeypatch):
+    from smcde.estimation import pipeline
+
+    calls = []
+    real = pipeline.estimate
+    monkeypatch.setattr(pipeline, "estimate", lambda sc: calls.append(sc) or real(sc))
+    sc = short("paper-motor", 0.5)  # b_hat = "estimate": resolving runs DE
+    assert sc.controller.b_hat == "estimate"
+    first = smcde.resolve(sc)
+    assert smcde.resolve(sc) is first and len(calls) == 1
+    a, b = smcde.simulate(sc), smcde.simulate(first)
+    assert len(calls) == 1 and np.array_equal(a.u, b.u) and a.problem is first
+    other = sc.with_values({"controller.eta": sc.controller.eta})  # equal, another object
+    assert smcde.resolve(other) is not first and len(calls) == 2
+    # the same values as resolving afresh, bit for bit
+    pipeline._RESOLVED.clear()
+    fresh = smcde.simulate(sc)
+    assert np.array_equal(fresh.u, a.u) and fresh.b_hat == a.b_hat
+
+
+def test_problems_are_kept_only_for_living_scenarios_and_a_few():
+    import gc
+
+    from smcde.estimation import pipeline
+
+    pipeline._RESOLVED.clear()
+    kept = [short("liu-motor", 0.1 + 0.01 * i) for i in range(pipeline.KEPT_PROBLEMS + 3)]
+    for sc in kept:
+        smcde.resolve(sc)
+    assert len(pipeline._RESOLVED) == pipeline.KEPT_PROBLEMS
+    sc = short("liu-motor", 0.05)
+    smcde.resolve(sc)
+    key = id(sc)
+    del sc
+    gc.collect()
+    newcomer = short("liu-motor", 0.06)  # may reuse the id: its own problem all the same
+    problem = smcde.resolve(newcomer)
+    assert problem.scenario.simulation.t_final == 0.06
+    assert key not in pipeline._RESOLVED or pipeline._RESOLVED[key][0]() is newcomer
+    assert all(ref() is not None for ref, _ in pipeline._RESOLVED.values())  # no dead ones

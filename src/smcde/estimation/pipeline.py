@@ -10,6 +10,9 @@ resolves through it.
 
 from __future__ import annotations
 
+import weakref
+from collections import OrderedDict
+
 from ..errors import EstimationError, ScenarioError
 from ..model.problem import Problem, build_problem
 from ..runtime.resources import check_memory, simulation_bytes
@@ -17,6 +20,38 @@ from ..scenario.spec import Scenario
 from .estimate import EstimationResult, estimate
 
 __all__ = ["resolve"]
+
+#: Scenarios whose problem is kept: a scenario is immutable and its resolution is
+#: deterministic (the estimation is seeded), so resolving the same scenario object
+#: again is a look-up (``simulate(scenario)`` in a loop costs ``simulate(problem)``).
+#: At most this many (the least recently resolved go first), each only while the
+#: scenario itself is alive.
+KEPT_PROBLEMS = 8
+_RESOLVED: OrderedDict[int, tuple[weakref.ref, Problem]] = OrderedDict()
+
+
+def _remembered(scenario: Scenario) -> Problem | None:
+    entry = _RESOLVED.get(id(scenario))
+    if entry is None or entry[0]() is not scenario:  # another object that had this id
+        return None
+    _RESOLVED.move_to_end(id(scenario))
+    return entry[1]
+
+
+def _forget(key: int, ref: weakref.ref) -> None:
+    """A kept scenario was collected: its problem goes too."""
+    entry = _RESOLVED.get(key)
+    if entry is not None and entry[0] is ref:
+        del _RESOLVED[key]
+
+
+def _remember(scenario: Scenario, problem: Problem) -> Problem:
+    key = id(scenario)
+    _RESOLVED[key] = (weakref.ref(scenario, lambda ref: _forget(key, ref)), problem)
+    _RESOLVED.move_to_end(id(scenario))
+    while len(_RESOLVED) > KEPT_PROBLEMS:
+        _RESOLVED.popitem(last=False)
+    return problem
 
 
 def resolve(scenario: Scenario | Problem, *, estimation: EstimationResult | None = None
@@ -57,6 +92,15 @@ def resolve(scenario: Scenario | Problem, *, estimation: EstimationResult | None
             raise ScenarioError("estimation: the problem is already resolved; pass the "
                                 "scenario to use another estimate")
         return scenario
+    if estimation is None:
+        known = _remembered(scenario)
+        if known is not None:
+            return known
+        return _remember(scenario, _resolve(scenario, None))
+    return _resolve(scenario, estimation)
+
+
+def _resolve(scenario: Scenario, estimation: EstimationResult | None) -> Problem:
     check_memory(simulation_bytes(scenario))  # the grid and the run, before either exists
     if scenario.controller.b_hat != "estimate":
         if estimation is not None:

@@ -239,15 +239,21 @@ def evaluate_times(code, consts, t, block):
         top = -1
         for i in range(code.shape[0]):
             op = code[i, 0]
+            # element loops, not slice assignments: those compile Numba's shape-error
+            # formatting (seconds of the first call after installation)
             if op == CONST:
                 top += 1
-                stack[top, :size] = consts[code[i, 1]]
+                value = consts[code[i, 1]]
+                for j in range(size):
+                    stack[top, j] = value
             elif op == TIME:
                 top += 1
-                stack[top, :size] = t[start:start + size]
+                for j in range(size):
+                    stack[top, j] = t[start + j]
             elif op == STATE or op == PARAM:  # not in a program of t only
                 top += 1
-                stack[top, :size] = np.nan
+                for j in range(size):
+                    stack[top, j] = np.nan
             elif _binary(op):
                 top -= 1
                 for j in range(size):
@@ -255,7 +261,8 @@ def evaluate_times(code, consts, t, block):
             else:
                 for j in range(size):
                     stack[top, j] = _operate(op, stack[top, j], 0.0)
-        out[start:start + size] = stack[0, :size]
+        for j in range(size):
+            out[start + j] = stack[0, j]
     return out
 
 
