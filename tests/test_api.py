@@ -126,6 +126,7 @@ def _public_calls(tmp):
     problem = smcde.resolve(sc)
     result = smcde.simulate(problem)
     dist = [smcde.parse_vary("b=uniform(100,150)")]
+    estimated = short("paper-motor", 0.2, estimation__generations=2, estimation__population=6)
     return {
         "simulate": (smcde.simulate, {"scenario": sc, "estimation": None}),
         "simulate_batch": (smcde.simulate_batch, {
@@ -158,12 +159,18 @@ def _public_calls(tmp):
         "compare_compensation": (smcde.compare_compensation, {
             "scenario": sc, "laws": None, "distributions": (), "samples": 0, "rng": 0,
             "workers": 1, "progress": None, "estimation": None}),
+        "resolve": (smcde.resolve, {"scenario": sc, "estimation": None}),
+        "estimate": (smcde.estimate, {"scenario": estimated, "data": None, "method": None,
+                                      "rng": None, "progress": None}),
+        "compare_optimizers": (smcde.compare_optimizers, {"scenario": estimated,
+                                                          "repeats": 1, "progress": None}),
+        "feasibility_report": (smcde.model.feasibility_report, {"problem": problem}),
     }
 
 
-#: Public functions in smcde.estimation and model/feasibility.py, changed elsewhere for
-#: issue 20: called directly with a wrong type they still raise Python's own error
-NOT_YET = {"resolve", "estimate", "compare_optimizers", "feasibility_report"}
+#: Public functions not swept here (none left: resolve, estimate, compare_optimizers and
+#: feasibility_report were added to the sweep after the estimation and feasibility work)
+NOT_YET: set[str] = set()
 
 
 @pytest.fixture(scope="module")
@@ -198,7 +205,7 @@ CALLS = [
     "compute_metrics", "trajectory_columns", "write_figures", "export_c", "to_control",
     "plant_from_control", "DiscreteController", "load_scenario", "builtin_text",
     "scenario_from_dict", "with_values", "parse_vary", "montecarlo", "tune",
-    "compare_compensation"]
+    "compare_compensation", "resolve", "estimate", "compare_optimizers", "feasibility_report"]
 
 
 @pytest.mark.parametrize("function", CALLS)

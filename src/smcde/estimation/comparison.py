@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ..runtime.arguments import SCENARIO, instance, options
 from ..scenario.spec import Scenario
 from .criterion import build_criterion
 from .identification import run_experiment
@@ -127,6 +128,8 @@ def compare_optimizers(scenario: Scenario, *, repeats: int | None = None,
     ----------
     Figure 3 (a) DE and (b) PSO; Eqs. 5-10.
     """
+    instance("scenario", scenario, Scenario, what=SCENARIO)
+    options(repeats=repeats, progress=progress)
     spec = replace(scenario.estimation, tol=0.0)  # full histories for both
     repeats = repeats or spec.repeats
     exp_rng, _ = streams(spec.seed)

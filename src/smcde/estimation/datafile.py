@@ -102,7 +102,9 @@ def _read_columns(path: Path, kept: tuple[str, ...]
                   ) -> tuple[list[str], dict[str, np.ndarray], dict[str, float]]:
     """The header, the ``kept`` columns and the first data row, by name."""
     if not path.is_file():
-        raise DataError(path, "no such file")
+        raise DataError(path, "no such file" if not path.exists() else
+                        "not a regular file (a FIFO, a device or a folder is not read: it "
+                        "could block for ever)")
     size = path.stat().st_size
     if size > MAX_BYTES:
         raise DataError(path, f"file is {size / 2**20:.0f} MiB, above the limit of "

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import EstimationError, ScenarioError
 from ..model.plant import Plant
+from ..runtime.arguments import SCENARIO, instance, options, text
 from ..runtime.resources import check_memory, estimation_bytes
 from ..scenario.spec import Scenario
 from .criterion import Criterion, build_criterion
@@ -233,6 +234,11 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
     >>> round(smcde.estimate(sc).x["b"], 6)
     23.0
     """
+    instance("scenario", scenario, Scenario, what=SCENARIO)
+    instance("data", data, str, Path, EquationErrorData, OutputErrorData,
+             what="a path of a CSV log or identification data (run_experiment)", none=True)
+    text("method", method, none=True)
+    options(rng=rng, progress=progress)
     spec = scenario.estimation
     method = method or spec.method
     if method not in ("de", "pso", "lstsq"):

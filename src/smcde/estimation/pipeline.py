@@ -15,6 +15,7 @@ from collections import OrderedDict
 
 from ..errors import EstimationError, ScenarioError
 from ..model.problem import Problem, build_problem
+from ..runtime.arguments import ESTIMATION, SCENARIO_OR_PROBLEM, instance
 from ..runtime.resources import check_memory, simulation_bytes
 from ..scenario.spec import Scenario
 from .estimate import EstimationResult, estimate
@@ -87,6 +88,8 @@ def resolve(scenario: Scenario | Problem, *, estimation: EstimationResult | None
     >>> round(problem.controller.b_hat, 6), problem.controller.sources["b_hat"]
     (23.0, 'estimated (de)')
     """
+    instance("scenario", scenario, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
+    instance("estimation", estimation, EstimationResult, what=ESTIMATION, none=True)
     if isinstance(scenario, Problem):
         if estimation is not None:
             raise ScenarioError("estimation: the problem is already resolved; pass the "

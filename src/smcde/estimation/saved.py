@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DataError
+from ..files.inputs import read_regular
 from ..scenario.spec import Scenario
 
 __all__ = ["read_estimate", "with_estimate", "scenario_identity", "check_identity",
@@ -102,8 +103,7 @@ def read_estimate(path: str | Path, scenario: Scenario | None = None, *,
         return DataError(f"--estimation {path}", reason)
 
     try:
-        with open(path, "rb") as handle:
-            raw = handle.read(MAX_BYTES + 1)
+        raw = read_regular(path, MAX_BYTES)  # a FIFO is refused, not waited on
     except OSError as exc:
         raise bad(f"cannot be read ({exc.strerror or exc})") from None
     if len(raw) > MAX_BYTES:

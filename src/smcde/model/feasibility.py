@@ -47,6 +47,7 @@ import math
 
 import numpy as np
 
+from ..runtime.arguments import instance
 from ..scenario.expressions import state_symbols
 from .controller_inputs import first_sample
 from .feasibility_bounds import quasi_sliding_band, surface_filter, switching_values
@@ -89,10 +90,8 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     >>> rep.classification, round(rep.required_u_max, 4)   # (1 + 10) / 23 > 0.43
     ('INFEASIBLE', 0.4783)
     """
-    if not isinstance(problem, Problem):
-        raise TypeError(f"feasibility_report(problem): expected a resolved Problem "
-                        f"(smcde.resolve), got {type(problem).__name__}; smcde.feasibility "
-                        "takes a scenario too")
+    instance("problem", problem, Problem, what="a resolved Problem (smcde.resolve; "
+                                              "smcde.feasibility takes a scenario too)")
     plant, ctrl = problem.plant, problem.scenario.controller
     b_hat = problem.controller.b_hat
     t, yd, n = problem.t, problem.yd, plant.order
