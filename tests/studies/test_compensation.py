@@ -120,6 +120,21 @@ def test_diverged_and_undefined_variants_rank_last_in_run_order():
     assert [v.compensation for v in rank(variants)] == ["d", "b", "a", "c", "e", "f"]
 
 
+def test_ties_are_ranked_by_the_documented_second_keys():
+    """Equal criteria (issue 22: ordered arbitrarily before): the whole-run RMS error,
+    then the input's total variation, then the run order."""
+    from smcde.studies.compensation import TIE_BREAKERS
+
+    assert TIE_BREAKERS == ("rms_tracking_error", "control_total_variation")
+
+    def tied(comp, rms, tv):
+        return CompensationVariant(law="smc", compensation=comp, diverged=False, metrics={
+            CRITERION: 0.2, "rms_tracking_error": rms, "control_total_variation": tv})
+    variants = [tied("a", 0.3, 5.0), tied("b", 0.1, 9.0), tied("c", 0.1, 2.0),
+                tied("d", None, 1.0), tied("e", 0.1, 2.0), _variant("f", 0.05)]
+    assert [v.compensation for v in rank(variants)] == ["f", "c", "e", "b", "a", "d"]
+
+
 def test_json_schema(study):
     data = json.loads(json.dumps(study.to_dict()))
     assert data["criterion"] == "max_abs_tracking_error_second_half"

@@ -48,6 +48,9 @@ __all__ = ["CRITERION", "SCALAR_METRICS", "CompensationVariant", "CompensationSt
 
 #: The ranking criterion (a ``metrics.json`` key; smaller is better).
 CRITERION = "max_abs_tracking_error_second_half"
+#: Metrics that order variants of equal criterion, in turn (then the run order): the
+#: error over the whole run, then the input's total variation (less chattering first).
+TIE_BREAKERS = ("rms_tracking_error", "control_total_variation")
 #: The scalar ``metrics.json`` keys reported per variant.
 SCALAR_METRICS = ("rms_tracking_error", "max_abs_tracking_error",
                   "rms_tracking_error_second_half", "max_abs_tracking_error_second_half",
@@ -180,9 +183,16 @@ class CompensationStudy:
 
 
 def rank(variants: Sequence[CompensationVariant]) -> list[CompensationVariant]:
-    """Smallest criterion first; diverged (or undefined) variants last, in run order."""
-    order = sorted(range(len(variants)), key=lambda i: (variants[i].criterion, i))
-    return [variants[i] for i in order]
+    """Smallest criterion first; equal criteria by :data:`TIE_BREAKERS` in turn, then in
+    run order; diverged (or undefined) variants last, in run order."""
+    def key(i: int) -> tuple:
+        v = variants[i]
+        if v.criterion == math.inf:
+            return (math.inf,) * (1 + len(TIE_BREAKERS)) + (i,)
+        ties = [v.metrics.get(name) for name in TIE_BREAKERS]
+        return (v.criterion, *(float(t) if t is not None and math.isfinite(t) else math.inf
+                               for t in ties), i)
+    return [variants[i] for i in sorted(range(len(variants)), key=key)]
 
 
 def compensation_state(result: SimulationResult) -> np.ndarray:
