@@ -287,6 +287,6 @@ def export_c(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
     """
     path("out_dir", out_dir)
     header, source = c_source(problem, prefix=prefix)
-    with output_set(out_dir) as out:
+    with output_set(out_dir, record=False) as out:  # no bookkeeping among the C files
         return [atomic_write_text(Path(out) / HEADER_NAME, header),
                 atomic_write_text(Path(out) / SOURCE_NAME, source)]

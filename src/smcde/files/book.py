@@ -39,8 +39,9 @@ _RUNS: dict[str, str] = {}
 class Stage:
     """The files of a set being written (see :func:`smcde.files.output_set`)."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, *, record: bool = True):
         self.folder = folder
+        self.record = record  # False: no file list (an export folder holds its files only)
         self.key = folder_key(folder)
         self.staged: dict[str, str] = {}  # final name -> temporary path
 

@@ -86,6 +86,12 @@ def _checked_journal(folder: Path, journal: dict) -> dict:
 
 def _commit(stage: Stage) -> None:
     folder = stage.folder
+    if not stage.record:  # the renames only: no journal, no list, nothing removed
+        with _held_signals():
+            for name, tmp in stage.staged.items():
+                os.replace(tmp, via(folder / name))
+            stage.staged.clear()
+        return
     token = run_token(folder) or uuid.uuid4().hex
     old = {name: entry.get("id") for name, entry in read_files(folder, strict=False).items()
            if entry["run"] != token and name not in stage.staged}
@@ -98,7 +104,7 @@ def _commit(stage: Stage) -> None:
 
 
 @contextlib.contextmanager
-def output_set(folder: str | Path) -> Iterator[Path]:
+def output_set(folder: str | Path, *, record: bool = True) -> Iterator[Path]:
     """Write the files of ``folder`` made inside the block as one set (all or nothing).
 
     Inside the block, :func:`atomic_writer`, :func:`atomic_write_text` and
@@ -108,6 +114,11 @@ def output_set(folder: str | Path) -> Iterator[Path]:
     removed (each only if it is still the file smcde wrote). If the block raises
     (or is interrupted), the temporary files are removed and the folder keeps its
     old set. A set inside a set of the same folder joins the outer one.
+
+    ``record = False`` keeps no bookkeeping in the folder (no file list, no journal:
+    for folders whose every file is the user's to copy, such as the C export); the
+    renames still happen together with signals held back, but a kill between two of
+    them can leave a mix, and files of an earlier run are never removed.
     """
     folder = Path(folder)
     Path(via(folder)).mkdir(parents=True, exist_ok=True)
@@ -115,7 +126,7 @@ def output_set(folder: str | Path) -> Iterator[Path]:
     if outer is not None and outer.key == folder_key(folder):
         yield folder
         return
-    stage = Stage(folder)
+    stage = Stage(folder, record=record)
     reset = current_stage.set(stage)
     try:
         yield folder

@@ -15,6 +15,7 @@ write of smcde's file functions into the folder goes through that descriptor
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
 import os
@@ -193,3 +194,13 @@ def release_folder(folder: str | Path, *, all_holds: bool = False) -> None:
     if entry[1] <= 0:
         del _HELD[key]
         entry[0].release()
+
+
+@atexit.register
+def _release_all() -> None:
+    """At a normal exit, give every held folder up, so no lock file is left behind (a
+    killed process leaves its lock file, which never blocks: see the module docstring)."""
+    for lock, _ in list(_HELD.values()):
+        with contextlib.suppress(OSError):
+            lock.release()
+    _HELD.clear()
