@@ -36,6 +36,7 @@ from .estimation.estimate import EstimationResult, estimate
 from .estimation.pipeline import resolve
 from .export.c_code import export_c
 from .export.control_interop import ControlModels, plant_from_control, to_control
+from .export.fmu import FmuExport, write_fmu
 from .export.stepping import ControllerState, DiscreteController
 from .model.feasibility import FeasibilityReport
 from .model.problem import Problem
@@ -60,6 +61,7 @@ __all__ = [
     "EstimationResult",
     "ExpressionError",
     "FeasibilityReport",
+    "FmuExport",
     "Metrics",
     "MonteCarloResult",
     "Problem",
@@ -88,4 +90,5 @@ __all__ = [
     "trajectory_columns",
     "tune",
     "write_figures",
+    "write_fmu",
 ]

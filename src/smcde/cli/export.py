@@ -1,8 +1,9 @@
 """The ``export`` command: the scenario's controller for the user's own loop.
 
 ``smcde export c SCENARIO --out DIR`` writes ``smcde_controller.h`` and
-``smcde_controller.c`` (:func:`smcde.export.c_code.export_c`). The targets are
-subcommands, so that others (``control``) can join ``c``.
+``smcde_controller.c`` (:func:`smcde.export.c_code.export_c`); ``smcde export fmu
+SCENARIO --out DIR`` writes ``DIR/<name>.fmu``, an FMI 2.0 Co-Simulation FMU of the
+same controller (:func:`smcde.export.fmu.write_fmu`). The targets are subcommands.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from pathlib import Path
 
 from ..estimation.pipeline import resolve
 from ..export.c_code import HEADER_NAME, SOURCE_NAME, export_c
+from ..export.fmu import write_fmu
+from ..export.fmu_xml import TIMING
 from ..reports.outputs import prepare_out_dir
 from ..scenario.load import load_scenario
 from .options import add_max_memory, check_run_memory, default_out
@@ -30,26 +33,59 @@ def add_export_parser(sub) -> None:
                    help="output folder (default: smcde-out/<scenario name>-c)")
     c.add_argument("--force", action="store_true", help="write into a non-empty folder")
     add_max_memory(c)  # b_hat = "estimate" runs the estimation first
+    f = targets.add_parser("fmu", help="FMI 2.0 Co-Simulation FMU of the controller "
+                                       "(<name>.fmu), for Simulink, OpenModelica, FMPy")
+    f.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    f.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: smcde-out/<scenario name>-fmu)")
+    f.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    f.add_argument("--no-binary", action="store_true",
+                   help="sources only: do not compile the binary for this platform")
+    add_max_memory(f)
 
 
 def export_command(args: argparse.Namespace) -> int:
     """``smcde export TARGET``: the command of the target."""
-    return {"c": _export_c}[args.target](args)
+    return {"c": _export_c, "fmu": _export_fmu}[args.target](args)
 
 
-def _export_c(args: argparse.Namespace) -> int:
-    """Resolve the scenario (estimating b_hat if it says "estimate"), write the C files."""
+def _resolved(args: argparse.Namespace, suffix: str, what: str):
+    """The scenario resolved (estimating b_hat if it says "estimate"), its out folder."""
     scenario = load_scenario(args.scenario)
     check_run_memory(scenario)  # the estimation, when b_hat = "estimate"
-    out = prepare_out_dir(args.out or default_out(scenario.name, "c"), force=args.force)
+    out = prepare_out_dir(args.out or default_out(scenario.name, suffix), force=args.force)
     problem = resolve(scenario)
-    export_c(problem, out)
     est = problem.controller.estimation
     if est is not None:
         print(f"b_hat = {problem.controller.b_hat:.10g} estimated by {est.method.upper()} "
-              f"(controller.b_hat = \"estimate\"), baked into the C code")
+              f"(controller.b_hat = \"estimate\"), baked into {what}")
     cs = problem.scenario.controller
     print(f"{scenario.name}: n = {problem.order}, Ts = {problem.sample_time:g} s, "
           f"law = {cs.law}, compensation = {cs.compensation}, switching = {cs.switching}")
+    return problem, out
+
+
+def _export_c(args: argparse.Namespace) -> int:
+    """Resolve the scenario, write the C files."""
+    problem, out = _resolved(args, "c", "the C code")
+    export_c(problem, out)
     print(f"\nwrote {out}/ ({HEADER_NAME}, {SOURCE_NAME})")
+    return 0
+
+
+def _export_fmu(args: argparse.Namespace) -> int:
+    """Resolve the scenario, write ``<name>.fmu``; say whether it has a binary."""
+    problem, out = _resolved(args, "fmu", "the FMU")
+    fmu = write_fmu(problem, out, compiler=False if args.no_binary else None)
+    print(f"inputs: {', '.join(fmu.inputs)}; output: u, faults; tunable parameters: "
+          f"{', '.join(fmu.parameters)}; default step {fmu.sample_time:g} s")
+    if fmu.binary is not None:
+        print(f"binary {fmu.binary} compiled with {fmu.compiler}")
+    elif args.no_binary:
+        print("sources only (--no-binary): the importer compiles sources/smcde_fmu.c")
+    else:
+        print("no C compiler (gcc, cc or clang) on PATH: a source-only FMU, the importer "
+              "compiles sources/smcde_fmu.c")
+    print(f"timing: {TIMING}")
+    print(f"\nwrote {fmu.path}")
     return 0
