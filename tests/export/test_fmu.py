@@ -156,6 +156,23 @@ def test_a_parameter_set_before_the_run_is_the_scenario_with_it(tmp_path):
 
 
 @needs_cc
+def test_two_instances_stepped_in_turn_keep_their_own_parameters(tmp_path):
+    base = VARIANTS["paper-st-clamping"]
+    other = base.with_values({"controller.b_hat": 1.1 * float(base.plant.b)})
+    runs = [smcde.simulate(base), smcde.simulate(other)]
+    fmu = write_fmu(runs[0].problem, tmp_path)
+    first = Instance(fmu.path, tmp_path / "a")
+    second = Instance(fmu.path, tmp_path / "b", start={"b_hat": other.controller.b_hat})
+    u = np.array([[inst.step(run.x[k]) for inst, run in zip((first, second), runs)]
+                  for k in range(len(runs[0].t))])
+    np.testing.assert_array_equal(u[:, 0], runs[0].u)
+    np.testing.assert_array_equal(u[:, 1], runs[1].u)
+    assert not np.array_equal(runs[0].u, runs[1].u)
+    first.close()
+    second.close()
+
+
+@needs_cc
 def test_a_parameter_changed_between_steps_takes_effect_at_the_next_sample(tmp_path):
     """Tuning k at sample j: samples before j are the old scenario's, the sample j is
     the stepping controller's with the new k started from the old one's states."""
