@@ -124,7 +124,9 @@ def test_the_command_writes_the_fmu_and_says_what_it_holds(tmp_path, capsys):
     assert "inputs: x_1, x_2; output: u, faults; tunable parameters: b_hat, k, eta; " \
            "default step 0.001 s" in text
     assert "binary binaries/linux64/liu_motor.so compiled with " in text
-    assert "u read at t_k + Ts is smcde simulate's u at t_k" in text
+    assert ("timing: doStep from t_k over Ts = 0.001 s reads the inputs set before it; u "
+            "after the step is u_k, held by the plant over [t_k, t_k + 0.001 s) (simulate's "
+            "u at t_k)") in text
     assert f"wrote {fmu}" in text
 
 

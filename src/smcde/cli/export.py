@@ -14,7 +14,6 @@ from pathlib import Path
 from ..estimation.pipeline import resolve
 from ..export.c_code import HEADER_NAME, SOURCE_NAME, export_c
 from ..export.fmu import write_fmu
-from ..export.fmu_xml import TIMING
 from ..reports.outputs import prepare_out_dir
 from ..scenario.load import load_scenario
 from .options import add_max_memory, check_run_memory, default_out
@@ -86,6 +85,8 @@ def _export_fmu(args: argparse.Namespace) -> int:
     else:
         print("no C compiler (gcc, cc or clang) on PATH: a source-only FMU, the importer "
               "compiles sources/smcde_fmu.c")
-    print(f"timing: {TIMING}")
+    ts = f"{fmu.sample_time:g} s"
+    print(f"timing: doStep from t_k over Ts = {ts} reads the inputs set before it; u after "
+          f"the step is u_k, held by the plant over [t_k, t_k + {ts}) (simulate's u at t_k)")
     print(f"\nwrote {fmu.path}")
     return 0

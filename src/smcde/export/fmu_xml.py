@@ -20,8 +20,8 @@ from .fmu_wrapper import WRAPPER_NAME, value_references
 __all__ = ["FmuInterface", "interface", "model_description", "build_description",
            "TIMING"]
 
-#: the output-timing convention, written into README, the model's description and
-#: the wrapper's comments
+#: the output-timing convention, in the model's description (README's FMU section and the
+#: wrapper's comment say the same)
 TIMING = ("fmi2DoStep from t_k = startTime + k Ts over Ts runs the controller sample k on "
           "the inputs set before the step (the measurement at t_k); after the step u holds "
           "u_k, the input the plant holds over [t_k, t_k + Ts): u read at t_k + Ts is "
