@@ -165,6 +165,8 @@ def _public_calls(tmp):
         "compare_optimizers": (smcde.compare_optimizers, {"scenario": estimated,
                                                           "repeats": 1, "progress": None}),
         "feasibility_report": (smcde.model.feasibility_report, {"problem": problem}),
+        "write_fmu": (smcde.write_fmu, {"problem": problem, "out_dir": tmp / "fmu",
+                                        "compiler": False}),
     }
 
 
@@ -205,7 +207,8 @@ CALLS = [
     "compute_metrics", "trajectory_columns", "write_figures", "export_c", "to_control",
     "plant_from_control", "DiscreteController", "load_scenario", "builtin_text",
     "scenario_from_dict", "with_values", "parse_vary", "montecarlo", "tune",
-    "compare_compensation", "resolve", "estimate", "compare_optimizers", "feasibility_report"]
+    "compare_compensation", "resolve", "estimate", "compare_optimizers", "feasibility_report",
+    "write_fmu"]
 
 
 @pytest.mark.parametrize("function", CALLS)

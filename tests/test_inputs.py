@@ -8,7 +8,7 @@ import os
 import pytest
 
 from smcde.cli import main
-from smcde.files.inputs import NotRegularFile, read_regular
+from smcde.files.inputs import read_regular
 
 
 @pytest.fixture
@@ -19,7 +19,7 @@ def fifo(tmp_path):
 
 
 def test_read_regular_refuses_a_fifo_and_a_folder(fifo, tmp_path):
-    with pytest.raises(NotRegularFile, match="a FIFO, not a regular file"):
+    with pytest.raises(OSError, match="a FIFO, not a regular file"):
         read_regular(fifo, 100)
     with pytest.raises(OSError):
         read_regular(tmp_path, 100)

@@ -80,8 +80,10 @@ def test_a_failed_estimation_is_refused(estimated, monkeypatch):
                        r"failed \(J = inf; every candidate failed\); the controller is not "
                        r"built on it"):
         resolve(scenario, estimation=failed)
-    # The same when the failed estimation is the one the pipeline runs.
+    # The same when the failed estimation is the one the pipeline runs (not the problem
+    # kept from the fixture's resolve of this very scenario).
     monkeypatch.setattr(pipeline, "estimate", lambda sc: failed)
+    pipeline._RESOLVED.clear()
     with pytest.raises(EstimationError, match=r"the estimation failed \(J = inf"):
         resolve(scenario)
 

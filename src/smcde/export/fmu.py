@@ -24,10 +24,12 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import OutputError
+from ..errors import ArgumentError, OutputError
 from ..estimation.pipeline import resolve
 from ..files import atomic_write_with, output_set
 from ..model.problem import Problem
+from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance
+from ..runtime.arguments import path as path_argument
 from ..scenario.spec import Scenario
 from .c_code import HEADER_NAME, SOURCE_NAME, _version, c_source
 from .fmi2_header import FMI2_HEADER, FMI2_HEADER_NAME
@@ -180,6 +182,11 @@ def write_fmu(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
     >>> fmu.path.name, fmu.inputs, fmu.binary
     ('liu-motor.fmu', ('x_1', 'x_2'), None)
     """
+    instance("problem", problem, Problem, Scenario, what=SCENARIO_OR_PROBLEM)
+    path_argument("out_dir", out_dir)
+    instance("compiler", compiler, str, bool, what="a compiler name, False or None", none=True)
+    if compiler is True:
+        raise ArgumentError("compiler", compiler, "a compiler name, False or None")
     problem = resolve(problem) if isinstance(problem, Scenario) else problem
     files, iface, ident = fmu_files(problem)
     found = _find_compiler(compiler)

@@ -3,15 +3,12 @@ for ever, or never end)."""
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 from pathlib import Path
 
-__all__ = ["NotRegularFile", "read_regular"]
-
-
-class NotRegularFile(OSError):
-    """The path names a FIFO, a device, a socket or a folder, not a regular file."""
+__all__ = ["read_regular"]
 
 
 def _kind(mode: int) -> str:
@@ -28,18 +25,17 @@ def read_regular(path: str | Path, limit: int) -> bytes:
 
     Raises
     ------
-    NotRegularFile
-        ``path`` is not a regular file (its strerror says what it is).
     OSError
-        It cannot be opened or read.
+        It cannot be opened or read, or it is not a regular file (``errno.EINVAL``,
+        its ``strerror`` saying what it is: ``a FIFO, not a regular file``).
     """
     fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     try:
         mode = os.fstat(fd).st_mode
         if not stat.S_ISREG(mode):
             kind = _kind(mode)
-            raise NotRegularFile(0, f"{kind}, not a regular file" if kind.startswith("a ")
-                                 else kind, str(path))
+            raise OSError(errno.EINVAL, f"{kind}, not a regular file" if kind.startswith("a ")
+                          else kind, str(path))
         os.set_blocking(fd, True)
         chunks, size = [], 0
         while size <= limit:
