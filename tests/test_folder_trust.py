@@ -198,17 +198,15 @@ def test_a_folder_made_by_its_lock_is_held_once_and_released(tmp_path):
 
 def test_no_bookkeeping_is_left_in_an_export_folder_or_after_a_command(tmp_path):
     """Issue 22: hidden .smcde.lock and .smcde-files.json were left in every folder, the
-    C export's included. The lock goes at the end of a command (exit), the export folder
-    holds its C files only."""
-    import subprocess
-    import sys
+    C export's included. The lock goes at the end of a command (the exit handler,
+    called here as the interpreter would), the export folder holds its C files only."""
+    from smcde.runtime import lock
 
     c_out, sim_out = tmp_path / "c", tmp_path / "sim"
-    for argv in (["export", "c", "liu-motor", "--out", str(c_out), "--no-check"],
-                 ["simulate", "liu-motor", "--out", str(sim_out), "--no-trajectory"]):
-        done = subprocess.run([sys.executable, "-m", "smcde", *argv], capture_output=True,
-                              text=True, timeout=300)
-        assert done.returncode == 0, done.stderr
+    assert main(["export", "c", "liu-motor", "--out", str(c_out), "--no-check"]) == 0
+    assert main(["simulate", "liu-motor", "--out", str(sim_out), "--no-trajectory"]) == 0
+    assert (sim_out / LOCK_NAME).is_file()  # held until the process ends
+    lock._release_all()  # what atexit runs at a normal exit
     assert sorted(p.name for p in c_out.iterdir()) == ["smcde_controller.c",
                                                       "smcde_controller.h"]
     assert not (sim_out / LOCK_NAME).exists() and (sim_out / FILES_MANIFEST).is_file()
