@@ -27,7 +27,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.signal import fftconvolve
 
 from .feasibility_bounds import comparison_profile, filter_response
 from .feasibility_law import on_grid
@@ -92,6 +91,7 @@ def tube_radius(filt, envelope: np.ndarray, dt: float, e0: np.ndarray) -> np.nda
     zeros = np.zeros_like(envelope)
     free = np.abs(filter_response(filt, zeros, dt, e0[:m]))[:, :m + 1]
     impulse = np.abs(filter_response(filt, zeros, dt, filt.b))[:, :m + 1]
+    from scipy.signal import fftconvolve  # 1 s of import, only here
     conv = np.column_stack([fftconvolve(impulse[:, j], envelope)[: envelope.size] * dt
                             for j in range(m + 1)])
     return free + np.clip(conv, 0.0, None) + np.abs(filt.d[: m + 1]) * envelope[:, None]
