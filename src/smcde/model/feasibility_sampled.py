@@ -30,6 +30,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import expm
 
+from ..runtime.threads import one_blas_thread
 from ..scenario.expressions import state_symbols
 from .feasibility_law import compiled, on_grid
 from .problem import Problem
@@ -98,15 +99,27 @@ def _scaled(c: np.ndarray, factor: float) -> np.ndarray:
 
 
 def _boundary(radius_of, good: float, bad: float) -> float:
-    """The x between ``good`` (radius < 1) and ``bad`` (>= 1) where the radius reaches 1."""
-    for _ in range(60):
+    """The x between ``good`` (radius < 1) and ``bad`` (>= 1) where the radius reaches 1
+    (geometric bisection: 30 halvings of log(bad / good) leave it within 1e-8 of it,
+    relatively, for any ratio below 1e4; each costs one matrix exponential per row)."""
+    for _ in range(30):
         mid = math.sqrt(good * bad)
         good, bad = (mid, bad) if radius_of(mid) < 1.0 else (good, mid)
     return good
 
 
 def sampled_loop(problem: Problem) -> SampledLoop:
-    """The check of the held linear loop for the resolved problem."""
+    """The check of the held linear loop for the resolved problem.
+
+    Its small matrix exponentials run with one OpenBLAS thread
+    (:func:`smcde.runtime.threads.one_blas_thread`): with its worker thread spinning
+    beside them one 4 x 4 ``expm`` took 16 ms on a busy 2-core machine.
+    """
+    with one_blas_thread():
+        return _sampled_loop(problem)
+
+
+def _sampled_loop(problem: Problem) -> SampledLoop:
     ctrl, n = problem.scenario.controller, problem.order
     c = np.asarray(ctrl.c, dtype=float)
     ts = float(problem.sample_time)
