@@ -175,7 +175,8 @@ def first_call_times() -> dict[str, float]:
     """
     cache = tempfile.mkdtemp(prefix="smcde-numba-cache-")
     env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-    out = {}
+    out = {"numpy_start": median_time(lambda: subprocess.run(
+        [sys.executable, "-c", "import numpy"], check=True), 3)}
     for label in ("compile", "cache_load"):
         done = subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, capture_output=True,
                               text=True, check=True)
@@ -268,13 +269,24 @@ def main(argv: list[str] | None = None) -> int:
     run_c, c_final = c_reference()
     # smcde and C alternately, five rounds of ten runs each: the machine's load, which
     # changes over seconds, then slows both alike (the medians of the rounds are kept)
-    rounds = [(median_time(lambda: smcde.simulate(sc), 10), median_time(run_c, 10))
+    parsed = scenario()  # a parsed scenario: simulate(scenario) resolves it (issue 21)
+    smcde.simulate(parsed)
+
+    def fresh():  # a new scenario object per call: resolve included every time
+        return smcde.simulate(parsed.with_values({"controller.eta": parsed.controller.eta}))
+    fresh()
+    rounds = [(median_time(lambda: smcde.simulate(sc), 10), median_time(run_c, 10),
+               median_time(lambda: smcde.simulate(parsed), 10), median_time(fresh, 10))
               for _ in range(5)]
     single = statistics.median(r[0] for r in rounds)
     c_time = statistics.median(r[1] for r in rounds)
+    from_scenario = statistics.median(r[2] for r in rounds)
+    from_new_scenario = statistics.median(r[3] for r in rounds)
     result = smcde.simulate(sc)
     agreement = float(np.max(np.abs(result.x[-1] - c_final)))
     rows = {"smcde_single_run": single, "c_reference": c_time,
+            "smcde_simulate_scenario": from_scenario,
+            "smcde_simulate_new_scenario": from_new_scenario,
             "python_loop": python_loop(), "python_control": python_control(),
             "opensmc": opensmc()}
     first = first_call_times()
@@ -290,6 +302,7 @@ def main(argv: list[str] | None = None) -> int:
         "tune_command": command, "load_average": {"start": load_start, "end": load_average()},
         "targets": {
             "single_run_within_2x_c": single / c_time,
+            "simulate_scenario_within_1_5x_c": from_scenario / c_time,
             "first_call_cache_load_under_3s": first["cache_load"],
             "first_call_compile_under_3s": first["compile"],
             "batch_per_variant_within_1_5x_c": batch["per_variant_1_core"] / c_time,
@@ -311,12 +324,16 @@ def render(r: dict) -> str:
              f"{load.get('end')} at the end", "",
              "| way to run the paper motor loop (20 s, Ts = 1 ms) | time per run | vs C |",
              "|---|---|---|"]
-    names = {"c_reference": "hand-written C, gcc -O2", "smcde_single_run": "smcde.simulate",
+    names = {"c_reference": "hand-written C, gcc -O2",
+             "smcde_single_run": "smcde.simulate(problem) (resolved once)",
+             "smcde_simulate_scenario": "smcde.simulate(scenario) (the same scenario object)",
+             "smcde_simulate_new_scenario": "smcde.simulate(sc.with_values(...)) (a new "
+                                            "scenario per call: resolved every time)",
              "python_loop": "plain Python loop",
              "python_control": "python-control input_output_response (RK45)",
              "opensmc": "OpenSMC 2.0 Simulator + ClassicalSMC"}
     for key, label in names.items():
-        value = t[key]
+        value = t.get(key)
         lines.append(f"| {label} | " + ("not installed | |" if value is None else
                                          f"{value * 1e3:.2f} ms | {value / c:.2f}x |"))
     b = r["batch"]
@@ -330,6 +347,13 @@ def render(r: dict) -> str:
     first = r["first_call_s"]
     lines += ["", "| measure | value | target | |", "|---|---|---|---|",
               f"| smcde single run / C | {single:.2f}x | <= 2x | {verdict(single, 2.0)} |",
+              *([f"| simulate(scenario) / C (resolve kept on the scenario) | "
+                 f"{t['smcde_simulate_scenario'] / c:.2f}x | <= 1.5x | "
+                 f"{verdict(t['smcde_simulate_scenario'] / c, 1.5)} |"]
+                if t.get("smcde_simulate_scenario") else []),
+              *([f"| first call, empty cache / a bare `python -c \"import numpy\"` | "
+                 f"{first['compile'] / first['numpy_start']:.1f}x "
+                 f"({first['numpy_start']:.2f} s) | | |"] if first.get("numpy_start") else []),
               f"| first call, fresh process, Numba cache empty (compiles once per "
               f"installation) | {first['compile']:.2f} s (import {first['compile_import']:.2f}"
               f" s) | < 3 s | {verdict(first['compile'], 3.0)} |",
