@@ -29,27 +29,28 @@ def add_export_parser(sub) -> None:
     """Register ``smcde export <target>`` on the subcommand parsers ``sub``."""
     p = sub.add_parser("export", help="the scenario's controller for your own loop (C code)")
     targets = p.add_subparsers(dest="target", required=True, metavar="TARGET")
-    c = targets.add_parser("c", help="C99 source of the controller (smcde_controller.h/.c), "
-                                     "for a microcontroller")
-    c.add_argument("scenario", help="a scenario TOML file or a built-in name")
-    c.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: smcde-out/<scenario name>-c)")
-    c.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    c = _target(targets, "c", "C99 source of the controller (smcde_controller.h/.c), for a "
+                              "microcontroller")
     c.add_argument("--check-samples", type=at_least(1), default=2000, metavar="N",
                    help="replay the first N samples of the simulated run through the "
                         "compiled files (default 2000)")
     c.add_argument("--no-check", action="store_true",
                    help="do not compile and replay the files (e.g. no host compiler)")
-    add_max_memory(c)  # b_hat = "estimate" runs the estimation first
-    f = targets.add_parser("fmu", help="FMI 2.0 Co-Simulation FMU of the controller "
-                                       "(<name>.fmu), for Simulink, OpenModelica, FMPy")
-    f.add_argument("scenario", help="a scenario TOML file or a built-in name")
-    f.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: smcde-out/<scenario name>-fmu)")
-    f.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    f = _target(targets, "fmu", "FMI 2.0 Co-Simulation FMU of the controller (<name>.fmu), "
+                                "for Simulink, OpenModelica, FMPy")
     f.add_argument("--no-binary", action="store_true",
                    help="sources only: do not compile the binary for this platform")
-    add_max_memory(f)
+
+
+def _target(targets, name: str, help: str) -> argparse.ArgumentParser:
+    """An export target's parser with the options every target has."""
+    p = targets.add_parser(name, help=help)
+    p.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: smcde-out/<scenario name>-{name})")
+    p.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    add_max_memory(p)  # b_hat = "estimate" runs the estimation first
+    return p
 
 
 def export_command(args: argparse.Namespace) -> int:
