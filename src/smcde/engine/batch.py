@@ -54,7 +54,9 @@ class BatchResult:
         The nominal scenario as it ran (numeric b_hat and f-hat parameters).
     variants : dict of str to ndarray
         The varied values, shape (B,) or (B, n), as given, plus ``plant.u_min`` when it
-        was derived from a varied ``plant.u_max`` (symmetric actuator).
+        was derived from a varied ``plant.u_max`` (symmetric actuator), and ``plant.b``
+        / ``controller.b_hat`` when they follow varied parameters (``plant.b`` an
+        expression, :func:`smcde.engine.parameters.derived_gains`).
     metrics : dict of str to ndarray, shape (B,)
         See :data:`BATCH_METRICS`. ``time_to_accuracy`` is NaN where never reached;
         ``success`` means not diverged and max |y - y_d| <= mu over the second half;
@@ -115,6 +117,8 @@ class BatchResult:
         """
         values: dict = {}
         for key, column in self.variants.items():
+            if key == "plant.b" and self.scenario.plant.b_expression:
+                continue  # derived: the scenario's expression gives it from the parameters
             if key == "plant.disturbance_scale":
                 raise ScenarioError("plant.disturbance_scale has no scenario key; scale "
                                     "plant.disturbance by hand")

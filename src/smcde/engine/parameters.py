@@ -10,6 +10,13 @@ and ``p_hat``), so varying them compiles nothing. Two limits, checked here:
   plant's fastest mode is checked at the smallest and the largest value of each
   column (the other parameters nominal): an RK4 step that would be unstable there
   (h rho > 1, :mod:`smcde.model.stiffness`) is refused, naming the value.
+
+When ``plant.b`` is an expression of the parameters (b = kt / (Rm Jr)), a column of a
+parameter it depends on changes each variant's b with it (:func:`derived_gains`); a
+``plant.b`` column is then refused, as it would describe a plant whose b does not
+follow its parameters. A b_hat that is the expression at the controller's values
+(not given as a number) follows ``controller.params.NAME`` columns the same way,
+unless ``controller.b_hat`` is given as a column.
 """
 
 from __future__ import annotations
@@ -19,10 +26,12 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..errors import ScenarioError
-from ..model.problem import Problem
+from ..model.problem import B_AT_PARAMS, Problem
 from ..model.stiffness import EXPLICIT_LIMIT, spectral_radius
+from ..scenario.input_gain import gain_rows
 
-__all__ = ["parameter_keys", "check_parameter_columns", "PLANT", "CONTROLLER"]
+__all__ = ["parameter_keys", "check_parameter_columns", "derived_gains", "PLANT",
+           "CONTROLLER"]
 
 PLANT, CONTROLLER = "plant.params.", "controller.params."
 
@@ -58,3 +67,47 @@ def check_parameter_columns(problem: Problem, columns: Mapping[str, np.ndarray])
                     f"nominal {name} = {plant.values[name]:g}) gives h rho = {h * radius:.3g}"
                     f" > {EXPLICIT_LIMIT:g}, unstable; narrow the range or raise "
                     "simulation.substeps")
+
+
+def derived_gains(problem: Problem, columns: Mapping[str, np.ndarray], size: int
+                  ) -> dict[str, np.ndarray]:
+    """``plant.b`` (and ``controller.b_hat``) per variant when they follow parameter
+    columns through the expression of ``plant.b``; empty for a numeric b.
+
+    Raises
+    ------
+    ScenarioError
+        A ``plant.b`` column for an expression b, or a row where the expression is not
+        a finite nonzero number.
+    """
+    plant = problem.plant
+    if plant.b_expression is None:
+        return {}
+    text = problem.scenario.plant.b_expression
+    inside = plant.b_parameters
+    if "plant.b" in columns:
+        keys = ", ".join(PLANT + k for k in inside) or "none: it is a constant"
+        raise ScenarioError(f"variants['plant.b']: plant.b = {text!r} is an expression of "
+                            f"[plant.params], so b follows them; vary the parameters it "
+                            f"depends on ({keys}) instead of b")
+    out = {}
+    controller = problem.controller
+    follows = controller.sources.get("b_hat", "").startswith(B_AT_PARAMS) and \
+        "controller.b_hat" not in columns
+    for key, prefix, nominal, applies in (("plant.b", PLANT, plant.values, True),
+                                          ("controller.b_hat", CONTROLLER, controller.params,
+                                           follows)):
+        if not applies or not any(prefix + k in columns for k in inside):
+            continue
+        values = gain_rows(plant.b_expression, {k: columns.get(prefix + k, nominal[k])
+                                                for k in inside}, size)
+        bad = np.flatnonzero(~np.isfinite(values) | (values == 0))
+        if bad.size:
+            row = bad[0]
+            shown = ", ".join(f"{k} = {float(np.broadcast_to(columns.get(prefix + k, nominal[k]), (size,))[row]):g}"
+                              for k in inside)
+            raise ScenarioError(f"variants: {key} = {text!r} is {values[row]!r} at rows "
+                                f"{bad[:5].tolist()} (row {row}: {shown}): expected a finite "
+                                "nonzero number")
+        out[key] = values
+    return out

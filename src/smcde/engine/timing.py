@@ -62,7 +62,7 @@ def predict_runs(problem: Problem, runs: int, *, threads: int | None = None,
     cut = min(samples, CALIBRATION_SAMPLES)
     short = problem if cut == samples else _calibration_problem(problem, cut)
     rows = CALIBRATION_ROWS * threads  # the threads of the real run, each with its rows
-    prep = prepare_batch(short, {"plant.b": np.full(rows, float(problem.scenario.plant.b))})
+    prep = prepare_batch(short, {"plant.disturbance_scale": np.ones(rows)})  # nominal rows
     best = np.inf
     with kernel_threads(threads):
         run_chunk(prep.shared, prep.variants, prep.disturbance_bound)  # compiled, warm

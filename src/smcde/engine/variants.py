@@ -25,7 +25,7 @@ from ..scenario.rules import RULES, follows_u_max, suggest_then
 from .inputs import CHANNEL_KEYS, VECTOR_KEYS, shared_inputs, variant_inputs
 from .kernel import ACCUMULATORS, Shared, Variants, run_batch
 from .metrics import summarize
-from .parameters import check_parameter_columns, parameter_keys
+from .parameters import check_parameter_columns, derived_gains, parameter_keys
 
 __all__ = ["VARIABLE_KEYS", "BATCH_METRICS", "PreparedBatch", "prepare_batch", "run_chunk",
            "batch_keys", "check_observer_keys",
@@ -69,7 +69,8 @@ class PreparedBatch:
         The nominal D (scaled per variant by ``plant.disturbance_scale``).
     derived : dict of str to ndarray
         Columns derived from the given ones (``plant.u_min`` of a symmetric actuator
-        whose ``plant.u_max`` varies).
+        whose ``plant.u_max`` varies; ``plant.b`` and ``controller.b_hat`` that follow
+        parameter columns through the expression of ``plant.b``).
     """
 
     problem: Problem = field(repr=False)
@@ -143,6 +144,7 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
     if "plant.u_max" in cols and "plant.u_min" not in cols and \
             follows_u_max(plant.u_min, plant.u_max):
         derived["plant.u_min"] = -cols["plant.u_max"]  # a symmetric actuator stays symmetric
+    derived.update(derived_gains(problem, cols, size))  # b = kt / (Rm Jr) follows Jr
     # u_min < 0 < u_max holds row by row (RULES), so the limits cannot cross
     inputs = variant_inputs(problem, {**cols, **derived}, size)
     shared = shared_inputs(problem)

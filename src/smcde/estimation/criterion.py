@@ -19,7 +19,11 @@ The disturbance is unknown to the model (as in the paper) unless
 model (subtracted from the equation-error target, added in the output-error
 simulation).
 
-theta holds b and/or named parameters of f. Where y_hat is linear in theta (the
+theta holds b and/or named parameters of f. When ``plant.b`` is an expression of the
+parameters (b = kt / (Rm Jr)), estimating a parameter b depends on moves b with it:
+b(theta) is the expression with the estimated values and the others at
+``[plant.params]``, as f takes them (:func:`input_gain`); b itself and a parameter of
+its expression cannot both be estimated. Where y_hat is linear in theta (the
 equation-error form with f linear in its unknown parameters), the criterion also
 carries the regressors, so least squares gives the exact minimiser.
 
@@ -40,6 +44,7 @@ from numpy.typing import NDArray
 
 from ..errors import DataError, ScenarioError
 from ..model.plant import Plant, substitute
+from ..scenario.input_gain import gain_rows
 from ..scenario.spec import Scenario
 from .identification import (
     EquationErrorData,
@@ -51,7 +56,7 @@ from .identification import (
 from .optimizers import Objective
 from .shooting import shooting_residual
 
-__all__ = ["Criterion", "build_criterion"]
+__all__ = ["Criterion", "build_criterion", "input_gain"]
 
 
 @dataclass(frozen=True)
@@ -165,6 +170,7 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
     free = [k for k in names if k != "b"]
     b_known = _known_b(scenario, names)
     plant = Plant.from_scenario(scenario)
+    gain = input_gain(plant, names, b_known)
     known_d = scenario.estimation.known_disturbance
     if isinstance(data, OutputErrorData) and \
             scenario.estimation.formulation == "multiple-shooting":
@@ -172,13 +178,13 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         substeps = scenario.simulation.substeps
         if substeps == "auto":
             substeps = integrator.substeps_for(data.t, data.x0)
-        shooting = shooting_residual(integrator, substeps, known_d, data, names, b_known,
+        shooting = shooting_residual(integrator, substeps, known_d, data, names, gain,
                                      scenario.estimation.segment_samples)
         return Criterion(names, lower, upper, _half_sse(shooting), "multiple-shooting",
                          residual=shooting, measured=data.y)
     if isinstance(data, OutputErrorData):
         from_start = _output_error(plant, scenario.simulation.substeps, known_d, data, names,
-                                   b_known)
+                                   gain)
 
         def residual(theta: np.ndarray) -> np.ndarray:
             return from_start(theta, None)
@@ -211,11 +217,10 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
                          regressors, offset, target, residual=residual_linear, measured=target)
     f = experiment_model(plant, free)
     x_cols = list(data.x.T)
-    b_col = names.index("b") if "b" in names else None
     f_cols = [names.index(k) for k in free]
 
     def residual_nonlinear(theta: np.ndarray) -> np.ndarray:
-        b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
+        b = gain(theta)
         params = [theta[:, j][:, None] for j in f_cols]
         with np.errstate(all="ignore"):
             pred = f(*[c[None, :] for c in x_cols], data.t[None, :], *params) \
@@ -255,9 +260,45 @@ def _check_well_posed(data: EquationErrorData | OutputErrorData,
                         "excitation")
 
 
+def input_gain(plant: Plant, names: tuple[str, ...], b_known: float
+               ) -> Callable[[np.ndarray], np.ndarray]:
+    """``gain(theta) -> b`` (P,) for candidates theta (P, k) in the order of ``names``.
+
+    b is theta's column when b is estimated; the expression of ``plant.b`` at each
+    candidate's parameters (the others at ``[plant.params]``) when it depends on an
+    estimated parameter; otherwise ``b_known``.
+
+    Raises
+    ------
+    ScenarioError
+        b and a parameter of its expression are both estimated.
+    """
+    inside = [k for k in names if k in plant.b_parameters]
+    if "b" in names:
+        if inside:
+            raise ScenarioError(f"estimation.parameters: b and {', '.join(inside)} are both "
+                                "estimated, but plant.b depends on "
+                                f"{', '.join(inside)}: estimate b or the parameters b "
+                                "depends on")
+        column = names.index("b")
+        return lambda theta: theta[:, column]
+    if not inside:
+        return lambda theta: np.full(len(theta), b_known)
+    columns = {k: names.index(k) for k in inside}
+    known = {k: v for k, v in plant.values.items() if k not in columns}
+
+    def gain(theta: np.ndarray) -> np.ndarray:
+        return gain_rows(plant.b_expression, {**known, **{k: theta[:, j] for k, j in
+                                                          columns.items()}}, len(theta))
+
+    return gain
+
+
 def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
     if "b" in names:
         return float("nan")
+    if scenario.plant.b_expression:  # b = the expression, at [plant.params] as f's values
+        return float(scenario.plant.b)
     b_hat = scenario.controller.b_hat
     if b_hat == "estimate":
         raise ScenarioError("estimation.parameters: controller.b_hat = 'estimate' but b has no "
@@ -268,7 +309,8 @@ def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
 def _linear_parts(plant: Plant, data: EquationErrorData, names: tuple[str, ...],
                   free: list[str], b_known: float
                   ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Offset and regressors if f(x, t; theta) + b u is linear in theta, else (.., None).
+    """Offset and regressors if f(x, t; theta) + b u is linear in theta, else (.., None)
+    (b included: an expression of ``plant.b`` linear in theta adds its slopes times u).
 
     The test is bounded in time (no ``sp.simplify`` of user input, which never ends on
     e.g. sin(a*x1 + cos(a*x2 + ...))). f is linear in theta iff every first derivative
@@ -309,28 +351,53 @@ def _linear_parts(plant: Plant, data: EquationErrorData, names: tuple[str, ...],
         mid = dict(zip(free, (float(v) for v in points[0])))
         firsts = {k: substitute(d, mid) for k, d in firsts.items()}
 
+    gain = _linear_gain(plant, free, known, syms)
+    if gain is None:
+        return np.zeros_like(data.u), None
+    b_offset, b_slopes = gain
     offset = on_data(substitute(expr, dict.fromkeys(free, 0.0)))
     columns = []
     for name in names:
-        columns.append(data.u if name == "b" else on_data(firsts[name]))
+        columns.append(data.u if name == "b" else
+                       on_data(firsts[name]) + b_slopes.get(name, 0.0) * data.u)
     if "b" not in names:
-        offset = offset + b_known * data.u
+        offset = offset + (b_known if b_offset is None else b_offset) * data.u
     return offset, np.column_stack(columns)
 
 
+def _linear_gain(plant: Plant, free: list[str], known: dict[str, float],
+                 syms: dict[str, sp.Symbol]
+                 ) -> tuple[float | None, dict[str, float]] | None:
+    """b(theta) = b0 + sum_k slope_k theta_k when b's expression is linear in the free
+    parameters it depends on: (b0, slopes); (None, {}) when it depends on none of them;
+    None when it is not linear (b = kt / (Rm Jr) in Jr: the criterion is then the
+    nonlinear one, minimised by DE or PSO)."""
+    inside = [k for k in free if k in plant.b_parameters]
+    if not inside:
+        return None, {}
+    expr = substitute(plant.b_expression, known)
+    slopes = {k: sp.diff(expr, syms[k]) for k in inside}
+    if any(d.free_symbols for d in slopes.values()):
+        return None
+    try:
+        b0 = float(substitute(expr, dict.fromkeys(free, 0.0)))
+    except (ScenarioError, TypeError):
+        return None
+    return b0, {k: float(d) for k, d in slopes.items()}
+
+
 def _output_error(plant: Plant, substeps: int | str, known_d: bool, data: OutputErrorData,
-                  names: tuple[str, ...], b_known: float
+                  names: tuple[str, ...], gain: Callable[[np.ndarray], np.ndarray]
                   ) -> Callable[[np.ndarray, np.ndarray | None], np.ndarray]:
     """Residuals y_i - x_1(t_i; theta) of the model simulated under the logged input,
     from the logged initial state or (``y0`` not None) with x_1(0) = y0."""
     integrator = Integrator(plant)
     if substeps == "auto":  # chosen once for the log, not again at every evaluation
         substeps = integrator.substeps_for(data.t, data.x0)
-    b_col = names.index("b") if "b" in names else None
     f_cols = {k: names.index(k) for k in names if k != "b"}
 
     def residual(theta: np.ndarray, y0: np.ndarray | None) -> np.ndarray:
-        b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
+        b = gain(theta)
         x0 = data.x0
         if y0 is not None:
             x0 = np.tile(np.asarray(data.x0, dtype=float), (len(theta), 1))

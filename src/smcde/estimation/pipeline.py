@@ -3,7 +3,8 @@
 ``controller.b_hat = "estimate"`` means: run the identification of
 ``[estimation]`` (Section 3.2), then let the controller use the estimates (b_hat,
 and the estimated parameters of f in f-hat). :func:`resolve` (``smcde.resolve``)
-estimates when needed, then builds the problem
+estimates when needed (with ``plant.b`` an expression of the parameters, estimating
+them in place of b gives b_hat = the expression at the estimates), then builds the problem
 (:func:`smcde.model.problem.build_problem`); every command, study and export
 resolves through it.
 """
@@ -71,6 +72,6 @@ def resolve(scenario: Scenario | Problem, *, estimation: EstimationResult | None
                               "controller is not built on it")
     values = dict(estimation.x)
     b_hat = values.pop("b", None)
-    if b_hat is None:
+    if b_hat is None and not scenario.plant.b_expression:
         raise EstimationError("controller.b_hat = 'estimate' but the estimation has no b")
     return build_problem(scenario, b_hat=b_hat, params_hat=values, estimation=estimation)

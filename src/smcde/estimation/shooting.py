@@ -45,8 +45,8 @@ def segment_starts(count: int, segment: int) -> np.ndarray:
 
 
 def shooting_residual(integrator: Integrator, substeps: int, known_d: bool,
-                      data: OutputErrorData, names: tuple[str, ...], b_known: float,
-                      segment: int) -> Callable[[np.ndarray], np.ndarray]:
+                      data: OutputErrorData, names: tuple[str, ...],
+                      gain: Callable[[np.ndarray], np.ndarray], segment: int) -> Callable[[np.ndarray], np.ndarray]:
     """Residuals y_i - x_1(t_i; theta) of the model restarted from the logged state at
     every segment start.
 
@@ -61,8 +61,9 @@ def shooting_residual(integrator: Integrator, substeps: int, known_d: bool,
         With ``states`` (every ``x_k`` logged).
     names : tuple of str
         The estimated parameters, in the column order of theta.
-    b_known : float
-        b when it is not estimated.
+    gain : callable
+        ``gain(theta) -> b`` of shape (P,): b of each candidate (estimated, derived
+        from the estimated parameters, or known).
     segment : int
         Sample intervals per segment.
 
@@ -81,13 +82,12 @@ def shooting_residual(integrator: Integrator, substeps: int, known_d: bool,
                         "restarts the model from the logged state at every segment, but "
                         f"{', '.join(data.assumed_zero)} not logged; log every x_k or use "
                         "output-error")
-    b_col = names.index("b") if "b" in names else None
     f_cols = {k: names.index(k) for k in names if k != "b"}
     starts = segment_starts(len(data.t), segment)
     ends = np.append(starts[1:], len(data.t) - 1)
 
     def residual(theta: np.ndarray) -> np.ndarray:
-        b = theta[:, b_col] if b_col is not None else np.full(len(theta), b_known)
+        b = gain(theta)
         params = {k: theta[:, j] for k, j in f_cols.items()}
         out = np.zeros((len(theta), len(data.t)))
         for first, last in zip(starts, ends):

@@ -14,6 +14,7 @@ import sympy as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ..scenario.expressions import evaluate_on_grid
+from ..scenario.input_gain import gain_names, gain_value
 from ..scenario.spec import Scenario
 from ..scenario.substitution import substitute as substitute_values
 
@@ -71,6 +72,9 @@ class Plant:
         :class:`smcde.model.problem.Problem`).
     x0 : ndarray, shape (n,)
         Initial state.
+    b_expression : sympy.Expr or None
+        ``plant.b`` written as an expression of the parameters (``b`` is its value at
+        ``values``), or None for a number (:mod:`smcde.scenario.input_gain`).
     """
 
     order: int
@@ -83,6 +87,7 @@ class Plant:
     disturbance: sp.Expr
     disturbance_bound: float | None
     x0: NDArray[np.float64] = field(repr=False)
+    b_expression: sp.Expr | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> Plant:
@@ -99,7 +104,19 @@ class Plant:
             disturbance=substitute(scenario.parsed["plant.disturbance"].expr, p.params),
             disturbance_bound=p.disturbance_bound,
             x0=np.array(p.x0, dtype=float),
+            b_expression=scenario.parsed["plant.b"].expr if p.b_expression else None,
         )
+
+    @property
+    def b_parameters(self) -> tuple[str, ...]:
+        """The parameters b depends on (empty when ``plant.b`` is a number)."""
+        return () if self.b_expression is None else gain_names(self.b_expression)
+
+    def b_at(self, values: Mapping[str, float]) -> float:
+        """b with the given parameter values (the others true); ``b`` if b is a number."""
+        if self.b_expression is None:
+            return self.b
+        return gain_value(self.b_expression, {**self.values, **values})
 
     def f_at(self, values: Mapping[str, float]) -> sp.Expr:
         """f with the given parameter values substituted (others stay symbols)."""

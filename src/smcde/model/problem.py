@@ -37,7 +37,11 @@ from .stiffness import Stiffness, choose_substeps, spectral_radius
 
 #: ``build_problem`` is not exported: it is the builder behind :func:`smcde.resolve`,
 #: the one public resolver (which estimates first when ``b_hat = "estimate"``)
-__all__ = ["Problem", "ControllerValues"]
+__all__ = ["Problem", "ControllerValues", "B_AT_PARAMS"]
+
+#: The source of a b_hat computed from ``plant.b``'s expression at the controller's
+#: parameter values (f-hat's): a batch that varies those values changes b_hat with them.
+B_AT_PARAMS = "plant.b at the controller's parameters"
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,8 @@ class ControllerValues:
     sources : dict of str to str
         ``"b_hat"`` and each parameter name -> ``"controller.b_hat"`` /
         ``"controller.params"`` (given), ``"plant.b (default)"`` /
+        :data:`B_AT_PARAMS` (``plant.b`` an expression, evaluated at ``params``, with
+        `` (de)`` when they were estimated) /
         ``"plant.params (default)"`` (a perfect model, as in the paper), or
         ``"estimated (de)"`` (the method that produced it).
     estimation : object or None
@@ -219,7 +225,10 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
     2.0
     """
     c, p = scenario.controller, scenario.plant
-    if (c.b_hat == "estimate") != (b_hat is not None):
+    # with b an expression of the parameters, estimating them estimates b_hat too
+    through = c.b_hat == "estimate" and b_hat is None and p.b_expression != "" and \
+        bool(set(params_hat or {}) & set(Plant.from_scenario(scenario).b_parameters))
+    if (c.b_hat == "estimate") != (b_hat is not None or through):
         raise ScenarioError(
             "controller.b_hat = 'estimate': an estimate of b is needed first "
             "(smcde.resolve and smcde.simulate run the estimation)" if b_hat is None else
@@ -228,11 +237,6 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
     written = scenario.raw.get("controller", {}) if isinstance(scenario.raw, dict) else {}
     est_method = method or getattr(estimation, "method", None) or "estimate"
     sources = {}
-    if b_hat is None:
-        b_hat = float(c.b_hat)
-        sources["b_hat"] = "controller.b_hat" if "b_hat" in written else "plant.b (default)"
-    else:
-        sources["b_hat"] = f"estimated ({est_method})"
     params_hat = dict(params_hat or {})
     params = {}
     for name in sorted(p.params):
@@ -242,6 +246,15 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
             params[name], sources[name] = float(c.params[name]), "controller.params"
         else:
             params[name], sources[name] = float(p.params[name]), "plant.params (default)"
+    if through:  # the expression of b at the estimated (and the controller's) values
+        b_hat = Plant.from_scenario(scenario).b_at(params)
+        sources["b_hat"] = f"{B_AT_PARAMS} ({est_method})"
+    elif b_hat is None:
+        b_hat = float(c.b_hat)
+        sources["b_hat"] = "controller.b_hat" if "b_hat" in written else \
+            B_AT_PARAMS if p.b_expression else "plant.b (default)"
+    else:
+        sources["b_hat"] = f"estimated ({est_method})"
     ran = scenario.with_controller(b_hat, params)
     plant, reference = Plant.from_scenario(ran), Reference.from_scenario(ran)
     sim = ran.simulation

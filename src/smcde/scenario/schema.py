@@ -15,6 +15,7 @@ from ..errors import ExpressionError, Finding
 from .checker import Checker, show
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section, observer_rules
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
+from .input_gain import gain_names, gain_problem, gain_value, parse_gain
 from .names import names_section
 from .rules import MAX_STEPS, suggest, suggest_then
 from .sensor_schema import ACTUATOR_KEYS, SENSOR_KEYS, actuator_section, sensor_section
@@ -90,11 +91,12 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
     out["sensor"] = sensor_section(chk, raw["sensor"], "sensor" in data, order)
     out["actuator"] = actuator_section(chk, raw["actuator"], "actuator" in data)
     observer_rules(chk, out["controller"], out["sensor"], order)
-    if out["controller"]["b_hat"] == "estimate" and "b" not in out["estimation"]["parameters"]:
-        problems.append(Finding("estimation.parameters", "controller.b_hat = 'estimate' needs "
-                                "bounds for b (and any parameter of f to estimate), e.g. "
-                                "b = [1.0, 50.0]"))
+    _gain_defaults(chk, plant, raw["controller"], out["controller"],
+                   out["estimation"]["parameters"])
     out["parsed"] = _expressions(chk, plant, out["reference"]) if plant.get("order") else {}
+    if plant.get("b_parsed") is not None:
+        out["parsed"]["plant.b"] = plant.pop("b_parsed")
+    plant.pop("b_parsed", None)
     check_substitutions(problems, out["parsed"], plant["params"], out["controller"]["params"])
     if "reference.derivatives" in out["parsed"]:
         check_reference(problems, out["parsed"]["reference.derivatives"],
@@ -116,7 +118,8 @@ def _plant(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
     n = p["order"]
     p["f"] = raw.get("f", "0")
     p["disturbance"] = raw.get("disturbance", "0")
-    p["b"] = chk.ruled("plant.b", raw["b"]) if "b" in raw else None
+    p["params"] = _params(chk, raw.get("params", {}))
+    p["b"], p["b_expression"], p["b_parsed"] = _gain(chk, raw, n, p["params"])
     p["u_max"] = chk.ruled("plant.u_max", raw["u_max"]) if "u_max" in raw else None
     if "u_min" in raw:
         p["u_min"] = chk.ruled("plant.u_min", raw["u_min"])
@@ -126,8 +129,68 @@ def _plant(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
                               if "disturbance_bound" in raw else None)
     p["x0"] = (chk.vector("plant.x0", raw["x0"], n) if "x0" in raw else
                tuple(0.0 for _ in range(n or 0)))
-    p["params"] = _params(chk, raw.get("params", {}))
     return p
+
+
+def _gain(chk: Checker, raw: dict[str, Any], order: int | None, params: dict[str, float]
+          ) -> tuple[float | None, str, Any]:
+    """``plant.b``: a number, or an expression of ``[plant.params]`` and its value."""
+    if "b" not in raw:
+        return None, "", None
+    if not isinstance(raw["b"], str):
+        return chk.ruled("plant.b", raw["b"]), "", None
+    try:
+        parsed = _parsed_gain(raw["b"], order or 0, tuple(params))
+    except ExpressionError as exc:
+        chk.bad("plant.b", raw["b"], "a finite nonzero number or an expression of "
+                f"[plant.params] ({exc.reason})")
+        return None, "", None
+    names = gain_names(parsed.expr)
+    value = gain_value(parsed.expr, params)
+    problem = gain_problem("plant.b", raw["b"], value, {k: params[k] for k in names})
+    if problem is not None:
+        chk.problems.append(problem)
+        return None, "", None
+    return value, raw["b"], parsed
+
+
+@lru_cache(maxsize=256)
+def _parsed_gain(text: str, order: int, params: tuple[str, ...]):
+    return parse_gain(text, "plant.b", order, params)
+
+
+def _gain_defaults(chk: Checker, plant: dict[str, Any], raw: dict[str, Any],
+                   controller: dict[str, Any], estimated: dict[str, Any]) -> None:
+    """b_hat of an expression b: the expression at the controller's parameter values
+    (``[controller.params]``, else ``[plant.params]``), as f-hat takes them; and what
+    ``b_hat = "estimate"`` needs of ``[estimation.parameters]``."""
+    parsed = plant.get("b_parsed")
+    inside = set(gain_names(parsed.expr)) if parsed is not None else set()
+    if controller.get("b_hat") == "estimate":
+        both = sorted(inside & set(estimated))
+        if "b" in estimated and both:
+            chk.problems.append(Finding("estimation.parameters", f"b and {', '.join(both)} "
+                                        f"are both estimated, but plant.b = "
+                                        f"{plant['b_expression']!r} depends on {', '.join(both)}"
+                                        ": estimate b or the parameters b depends on"))
+        elif "b" not in estimated and not inside & set(estimated):
+            needed = f"b or a parameter of plant.b ({', '.join(sorted(inside))})" if inside \
+                else "b"
+            chk.problems.append(Finding("estimation.parameters", "controller.b_hat = "
+                                        f"'estimate' needs bounds for {needed} (and any "
+                                        "parameter of f to estimate), e.g. b = [1.0, 50.0]"))
+        return
+    if parsed is None or "b_hat" in raw:
+        return
+    values = {**plant["params"], **controller.get("params", {})}
+    value = gain_value(parsed.expr, values)
+    problem = gain_problem("controller.b_hat", plant["b_expression"], value,
+                           {k: values[k] for k in sorted(inside)})
+    if problem is not None:  # plant.b is finite at [plant.params]: a controller value isn't
+        chk.problems.append(Finding(problem.key, "(the default, plant.b at "
+                                    "[controller.params]) " + problem.message))
+        value = None
+    controller["b_hat"] = value
 
 
 def _params(chk: Checker, raw: Any) -> dict[str, float]:

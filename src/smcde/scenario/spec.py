@@ -40,7 +40,12 @@ __all__ = [
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """``[plant]``: the plant of Eq. 1 and its actuator (Figure 1)."""
+    """``[plant]``: the plant of Eq. 1 and its actuator (Figure 1).
+
+    ``b`` is the number the plant runs with; when ``plant.b`` is written as an
+    expression of ``[plant.params]`` (:mod:`smcde.scenario.input_gain`), ``b`` is its
+    value and ``b_expression`` the text (``""`` for a number).
+    """
 
     order: int
     f: str
@@ -51,6 +56,7 @@ class PlantSpec:
     disturbance_bound: float | None
     x0: tuple[float, ...]
     params: dict[str, float] = field(default_factory=dict)
+    b_expression: str = ""
 
 
 @dataclass(frozen=True)
@@ -224,7 +230,10 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as a TOML-ready mapping (``source`` left out)."""
-        plant = {k: v for k, v in vars(self.plant).items() if k != "params"}
+        plant = {k: v for k, v in vars(self.plant).items() if k not in ("params",
+                                                                       "b_expression")}
+        if self.plant.b_expression:  # loaded again, b follows the parameters
+            plant["b"] = self.plant.b_expression
         if plant["disturbance_bound"] is None:
             del plant["disturbance_bound"]
         plant["x0"] = list(plant["x0"])
@@ -375,7 +384,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         raise ScenarioError(problems, source=source or None)
     p, r, c = values["plant"], values["reference"], values["controller"]
     e = values["estimation"]
-    plant = PlantSpec(**{k: p[k] for k in schema.PLANT_KEYS})
+    plant = PlantSpec(**{k: p[k] for k in schema.PLANT_KEYS}, b_expression=p["b_expression"])
     return Scenario(
         name=values["name"],
         description=values["description"],

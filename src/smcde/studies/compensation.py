@@ -211,7 +211,7 @@ def _scalar(value: Any) -> Any:
 
 def _nominal_metrics(problem: Problem) -> tuple[dict[str, Any], bool]:
     """The scalar metrics of one run from the kernel's accumulators (as for batches)."""
-    batch = run_variants(problem, {"plant.b": [problem.plant.b]}, workers=1)
+    batch = run_variants(problem, {"plant.disturbance_scale": [1.0]}, workers=1)  # nominal
     m = batch.metrics
     diverged = bool(m["diverged"][0])
     metrics = {name: _scalar(m[name][0]) for name in SCALAR_METRICS if name in m}
