@@ -104,10 +104,15 @@ def derived_gains(problem: Problem, columns: Mapping[str, np.ndarray], size: int
         bad = np.flatnonzero(~np.isfinite(values) | (values == 0))
         if bad.size:
             row = bad[0]
-            shown = ", ".join(f"{k} = {float(np.broadcast_to(columns.get(prefix + k, nominal[k]), (size,))[row]):g}"
+            shown = ", ".join(f"{k} = {_row(columns.get(prefix + k, nominal[k]), row):g}"
                               for k in inside)
-            raise ScenarioError(f"variants: {key} = {text!r} is {values[row]!r} at rows "
+            raise ScenarioError(f"variants: {key} = {text!r} is {float(values[row])!r} at rows "
                                 f"{bad[:5].tolist()} (row {row}: {shown}): expected a finite "
                                 "nonzero number")
         out[key] = values
     return out
+
+
+def _row(value, row: int) -> float:
+    """Row ``row`` of a column, or the nominal value (a scalar)."""
+    return float(value[row]) if np.ndim(value) else float(value)

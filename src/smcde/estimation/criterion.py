@@ -22,7 +22,7 @@ simulation).
 theta holds b and/or named parameters of f. When ``plant.b`` is an expression of the
 parameters (b = kt / (Rm Jr)), estimating a parameter b depends on moves b with it:
 b(theta) is the expression with the estimated values and the others at
-``[plant.params]``, as f takes them (:func:`input_gain`); b itself and a parameter of
+``[plant.params]``, as f takes them (:mod:`smcde.estimation.gain`); b itself and a parameter of
 its expression cannot both be estimated. Where y_hat is linear in theta (the
 equation-error form with f linear in its unknown parameters), the criterion also
 carries the regressors, so least squares gives the exact minimiser.
@@ -44,8 +44,8 @@ from numpy.typing import NDArray
 
 from ..errors import DataError, ScenarioError
 from ..model.plant import Plant, substitute
-from ..scenario.input_gain import gain_rows
 from ..scenario.spec import Scenario
+from .gain import input_gain, linear_gain
 from .identification import (
     EquationErrorData,
     Integrator,
@@ -56,7 +56,7 @@ from .identification import (
 from .optimizers import Objective
 from .shooting import shooting_residual
 
-__all__ = ["Criterion", "build_criterion", "input_gain"]
+__all__ = ["Criterion", "build_criterion"]
 
 
 @dataclass(frozen=True)
@@ -260,40 +260,6 @@ def _check_well_posed(data: EquationErrorData | OutputErrorData,
                         "excitation")
 
 
-def input_gain(plant: Plant, names: tuple[str, ...], b_known: float
-               ) -> Callable[[np.ndarray], np.ndarray]:
-    """``gain(theta) -> b`` (P,) for candidates theta (P, k) in the order of ``names``.
-
-    b is theta's column when b is estimated; the expression of ``plant.b`` at each
-    candidate's parameters (the others at ``[plant.params]``) when it depends on an
-    estimated parameter; otherwise ``b_known``.
-
-    Raises
-    ------
-    ScenarioError
-        b and a parameter of its expression are both estimated.
-    """
-    inside = [k for k in names if k in plant.b_parameters]
-    if "b" in names:
-        if inside:
-            raise ScenarioError(f"estimation.parameters: b and {', '.join(inside)} are both "
-                                "estimated, but plant.b depends on "
-                                f"{', '.join(inside)}: estimate b or the parameters b "
-                                "depends on")
-        column = names.index("b")
-        return lambda theta: theta[:, column]
-    if not inside:
-        return lambda theta: np.full(len(theta), b_known)
-    columns = {k: names.index(k) for k in inside}
-    known = {k: v for k, v in plant.values.items() if k not in columns}
-
-    def gain(theta: np.ndarray) -> np.ndarray:
-        return gain_rows(plant.b_expression, {**known, **{k: theta[:, j] for k, j in
-                                                          columns.items()}}, len(theta))
-
-    return gain
-
-
 def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
     if "b" in names:
         return float("nan")
@@ -351,7 +317,7 @@ def _linear_parts(plant: Plant, data: EquationErrorData, names: tuple[str, ...],
         mid = dict(zip(free, (float(v) for v in points[0])))
         firsts = {k: substitute(d, mid) for k, d in firsts.items()}
 
-    gain = _linear_gain(plant, free, known, syms)
+    gain = linear_gain(plant, free, known, syms)
     if gain is None:
         return np.zeros_like(data.u), None
     b_offset, b_slopes = gain
@@ -363,27 +329,6 @@ def _linear_parts(plant: Plant, data: EquationErrorData, names: tuple[str, ...],
     if "b" not in names:
         offset = offset + (b_known if b_offset is None else b_offset) * data.u
     return offset, np.column_stack(columns)
-
-
-def _linear_gain(plant: Plant, free: list[str], known: dict[str, float],
-                 syms: dict[str, sp.Symbol]
-                 ) -> tuple[float | None, dict[str, float]] | None:
-    """b(theta) = b0 + sum_k slope_k theta_k when b's expression is linear in the free
-    parameters it depends on: (b0, slopes); (None, {}) when it depends on none of them;
-    None when it is not linear (b = kt / (Rm Jr) in Jr: the criterion is then the
-    nonlinear one, minimised by DE or PSO)."""
-    inside = [k for k in free if k in plant.b_parameters]
-    if not inside:
-        return None, {}
-    expr = substitute(plant.b_expression, known)
-    slopes = {k: sp.diff(expr, syms[k]) for k in inside}
-    if any(d.free_symbols for d in slopes.values()):
-        return None
-    try:
-        b0 = float(substitute(expr, dict.fromkeys(free, 0.0)))
-    except (ScenarioError, TypeError):
-        return None
-    return b0, {k: float(d) for k, d in slopes.items()}
 
 
 def _output_error(plant: Plant, substeps: int | str, known_d: bool, data: OutputErrorData,

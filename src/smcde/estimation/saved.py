@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DataError
+from ..model.plant import Plant
 from ..scenario.spec import Scenario
 
 __all__ = ["read_estimate", "with_estimate", "scenario_identity", "check_identity",
@@ -132,15 +133,21 @@ def read_estimate(path: str | Path, scenario: Scenario | None = None, *,
 
 
 def with_estimate(scenario: Scenario, values: dict[str, float]) -> Scenario:
-    """The scenario with ``b`` as ``controller.b_hat`` and the rest as ``[controller.params]``.
+    """The scenario with ``b`` as ``controller.b_hat`` and the rest as ``[controller.params]``
+    (``plant.b`` an expression and ``b_hat = "estimate"``: b_hat is the expression at them).
 
     Validated again (:meth:`Scenario.with_values`): a name that is not a parameter of
     ``plant.f`` is refused.
     """
     values = dict(values)
     changes: dict = {}
+    through = sorted(set(values) & set(Plant.from_scenario(scenario).b_parameters))
     if "b" in values:
         changes["controller.b_hat"] = values.pop("b")
+    elif scenario.controller.b_hat == "estimate" and through:
+        # b = the expression of plant.b at the estimated (and the controller's) values
+        params = {**scenario.plant.params, **scenario.controller.params, **values}
+        changes["controller.b_hat"] = Plant.from_scenario(scenario).b_at(params)
     elif scenario.controller.b_hat == "estimate":
         raise DataError("--estimation", "the file has no estimate of b, but "
                         "controller.b_hat = \"estimate\" needs one")

@@ -46,7 +46,8 @@ def segment_starts(count: int, segment: int) -> np.ndarray:
 
 def shooting_residual(integrator: Integrator, substeps: int, known_d: bool,
                       data: OutputErrorData, names: tuple[str, ...],
-                      gain: Callable[[np.ndarray], np.ndarray], segment: int) -> Callable[[np.ndarray], np.ndarray]:
+                      gain: Callable[[np.ndarray], np.ndarray], segment: int
+                      ) -> Callable[[np.ndarray], np.ndarray]:
     """Residuals y_i - x_1(t_i; theta) of the model restarted from the logged state at
     every segment start.
 

@@ -143,7 +143,10 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
     data = metrics.to_dict()
     controller = result.problem.controller
     data["run"] = {"scenario": result.scenario.name, "source": result.scenario.source,
-                   "b": result.scenario.plant.b, "b_hat": result.b_hat,
+                   "b": result.scenario.plant.b,
+                   **({"b_expression": result.scenario.plant.b_expression}
+                      if result.scenario.plant.b_expression else {}),
+                   "b_hat": result.b_hat,
                    "b_hat_method": result.estimation.method if result.estimation else "given",
                    "params_hat": dict(controller.params), "sources": dict(controller.sources),
                    "disturbance_bound": result.problem.disturbance_bound,

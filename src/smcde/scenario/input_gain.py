@@ -24,7 +24,7 @@ import sympy as sp
 
 from ..errors import ExpressionError, Finding
 from .compiled import numpy_function
-from .expressions import T, Expression, parse_expression
+from .expressions import Expression, T, parse_expression
 
 __all__ = ["parse_gain", "gain_value", "gain_rows", "gain_names", "GAIN_REFUSAL"]
 
@@ -45,10 +45,10 @@ def parse_gain(text: str, key: str, order: int, parameters: Sequence[str]) -> Ex
     --------
     >>> parse_gain("kt / (Rm * Jr)", "plant.b", 2, ("Jr", "Rm", "kt")).expr
     kt/(Jr*Rm)
-    >>> parse_gain("kt * t", "plant.b", 2, ("kt",))
+    >>> parse_gain("kt * t", "plant.b", 2, ("kt",))  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    smcde.errors.ExpressionError: plant.b: depends on t, but b may depend only on [plant.params]: the compiled loop, the feasibility bounds, the estimators and the C export take b as one number per run in expression 'kt * t'
+    smcde.errors.ExpressionError: plant.b: depends on t, but b may depend only on ...
     """
     parsed = parse_expression(text, key=key, order=order, parameters=tuple(parameters),
                               allow_state=True)
@@ -105,5 +105,5 @@ def gain_problem(key: str, text: str, value: float, values: Mapping[str, float]
     if np.isfinite(value) and value != 0:
         return None
     given = ", ".join(f"{k} = {values[k]!r}" for k in sorted(values))
-    return Finding(key, f"= {text!r} is {value!r} at {given}: expected a finite nonzero "
-                        "number (b != 0)")
+    return Finding(key, f"= {text!r} is {value!r}{' at ' + given if given else ''}: "
+                        "expected a finite nonzero number (b != 0)")

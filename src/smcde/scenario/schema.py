@@ -142,8 +142,11 @@ def _gain(chk: Checker, raw: dict[str, Any], order: int | None, params: dict[str
     try:
         parsed = _parsed_gain(raw["b"], order or 0, tuple(params))
     except ExpressionError as exc:
-        chk.bad("plant.b", raw["b"], "a finite nonzero number or an expression of "
-                f"[plant.params] ({exc.reason})")
+        if exc.reason.startswith("depends on"):  # t or a state: refused, saying why
+            chk.problems.append(Finding("plant.b", f"= {show(raw['b'])} {exc.reason}"))
+        else:
+            chk.bad("plant.b", raw["b"], "a finite nonzero number or an expression of "
+                    f"[plant.params] ({exc.reason})")
         return None, "", None
     names = gain_names(parsed.expr)
     value = gain_value(parsed.expr, params)

@@ -40,12 +40,8 @@ __all__ = [
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """``[plant]``: the plant of Eq. 1 and its actuator (Figure 1).
-
-    ``b`` is the number the plant runs with; when ``plant.b`` is written as an
-    expression of ``[plant.params]`` (:mod:`smcde.scenario.input_gain`), ``b`` is its
-    value and ``b_expression`` the text (``""`` for a number).
-    """
+    """``[plant]``: the plant of Eq. 1 and its actuator (Figure 1); ``b`` is a number,
+    the value of ``b_expression`` when that is not ``""`` (:mod:`~smcde.scenario.input_gain`)."""
 
     order: int
     f: str
@@ -230,10 +226,9 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as a TOML-ready mapping (``source`` left out)."""
-        plant = {k: v for k, v in vars(self.plant).items() if k not in ("params",
-                                                                       "b_expression")}
-        if self.plant.b_expression:  # loaded again, b follows the parameters
-            plant["b"] = self.plant.b_expression
+        plant = {k: v for k, v in vars(self.plant).items() if k != "b_expression"}
+        plant["b"] = self.plant.b_expression or plant["b"]  # an expression stays one
+        del plant["params"]
         if plant["disturbance_bound"] is None:
             del plant["disturbance_bound"]
         plant["x0"] = list(plant["x0"])
