@@ -70,6 +70,10 @@ def montecarlo_command(args: argparse.Namespace) -> int:
     q = result.quantiles()
     print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
           f"seed {args.seed}")
+    for entry in result.correlations():
+        print(f"correlation of {', '.join(entry['keys'])}: requested "
+              f"{_matrix(entry['requested'])}, drawn ({entry['samples']} samples) "
+              f"{_matrix(entry['sample'])}")
     diverged = int(result.batch.metrics["diverged"].sum())
     print(f"success rate (|y - y_d| <= mu = {scenario.reference.mu:g} over the second half): "
           f"{100 * result.success_rate:.1f} %; diverged: {diverged}")
@@ -125,6 +129,14 @@ def tune_command(args: argparse.Namespace) -> int:
     print(f"\nwrote {out}/ (tuned.toml, tune.json, tune_history.csv, before_after.png, "
           "scenario.toml)")
     return 0
+
+
+def _matrix(rows: list | None) -> str:
+    """A correlation matrix on one line, 3 decimals (None: undefined, shown as nan)."""
+    if rows is None:
+        return "none (one sample)"
+    return "[" + "; ".join(" ".join("nan" if v is None else f"{v:.3f}" for v in row)
+                           for row in rows) + "]"
 
 
 def _remove(partial: Path) -> None:

@@ -41,7 +41,7 @@ from ..runtime.resources import batch_bytes, check_memory, simulation_bytes
 from ..runtime.timing import predicting_inside
 from ..scenario.controller_schema import COMPENSATIONS, LAWS
 from ..scenario.spec import Scenario
-from .sampling import Distribution, check_distinct, sample_variants
+from .sampling import Distribution, JointNormal, check_distinct, sample_variants
 
 __all__ = ["CRITERION", "SCALAR_METRICS", "CompensationVariant", "CompensationStudy",
            "compare_compensation", "compensation_state", "rank"]
@@ -270,8 +270,9 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     """
     instance("scenario", scenario, Scenario, what=SCENARIO)
     laws = sequence("laws", laws, str, what="law names", none=True)
-    distributions = sequence("distributions", distributions, Distribution,
-                             what="Distribution (smcde.parse_vary('b=uniform(15,30)'))")
+    distributions = sequence("distributions", distributions, Distribution, JointNormal,
+                             what="Distribution or JointNormal "
+                                  "(smcde.parse_vary('b=uniform(15,30)'))")
     integer("samples", samples, minimum=0)
     seed("rng", rng, generator=False)  # recorded: an integer
     options(workers=workers, progress=progress)

@@ -26,7 +26,8 @@ from ..runtime.lock import hold_folder
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.timing import predicting_inside
 from ..scenario.spec import Scenario
-from .sampling import Distribution, sample_variants
+from .sampling import Distribution, JointNormal, correlations, sample_variants
+from .sampling import fingerprint as vary_fingerprint
 
 __all__ = ["MonteCarloResult", "montecarlo", "QUANTILES"]
 
@@ -42,12 +43,12 @@ class MonteCarloResult:
     ----------
     batch : BatchResult
         Variants and their metrics.
-    distributions : tuple of Distribution
+    distributions : tuple of Distribution or JointNormal
     seed : int
     """
 
     batch: BatchResult
-    distributions: tuple[Distribution, ...]
+    distributions: tuple[Distribution | JointNormal, ...]
     seed: int
 
     @property
@@ -78,12 +79,19 @@ class MonteCarloResult:
         settling-time quantiles cover only the variants that came within mu)."""
         return {name: int(self._covered(name).size) for name in BATCH_METRICS}
 
+    def correlations(self) -> list[dict]:
+        """For each joint normal of ``--vary``: ``keys``, the ``requested`` correlation
+        matrix, the ``sample`` correlation matrix of the values drawn and ``samples``."""
+        return correlations(list(self.distributions), self.batch.variants)
+
     def summary(self) -> dict:
         """JSON-ready summary: settings, success rate, divergences, quantiles, and for each
-        metric the number of variants its quantiles cover (``quantile_variants``)."""
+        metric the number of variants its quantiles cover (``quantile_variants``), and
+        the correlations of the joint normals (:meth:`correlations`)."""
         m = self.batch.metrics
         return {"scenario": self.batch.scenario.name, "samples": self.batch.size,
                 "seed": self.seed, "vary": [str(d) for d in self.distributions],
+                "correlations": self.correlations(),
                 "success_rate": self.success_rate,
                 "diverged": int(np.sum(m["diverged"])),
                 "never_within_mu": int(np.sum(np.isnan(m["time_to_accuracy"]))),
@@ -121,7 +129,8 @@ class MonteCarloResult:
         return Path(path)
 
 
-def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], samples: int, *,
+def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution | JointNormal],
+               samples: int, *,
                rng: int = 0, workers: int | None = None, scheduler: object | None = None,
                progress: Callable[[int, int], None] | None = None,
                checkpoint_dir: str | Path | None = None, resume: bool = False,
@@ -131,8 +140,9 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
     Parameters
     ----------
     scenario : Scenario
-    distributions : list of Distribution
-        From :func:`smcde.sampling.parse_vary`.
+    distributions : list of Distribution or JointNormal
+        From :func:`smcde.sampling.parse_vary` (``KEY1,KEY2=mvnormal(...)``: a
+        :class:`~smcde.studies.joint.JointNormal`).
     samples : int
         N.
     rng : int
@@ -155,8 +165,8 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
         process holds its parent folder.
     """
     instance("scenario", scenario, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
-    sequence("distributions", distributions, Distribution,
-             what="Distribution (smcde.parse_vary('b=uniform(15,30)'))")
+    sequence("distributions", distributions, Distribution, JointNormal,
+             what="Distribution or JointNormal (smcde.parse_vary('b=uniform(15,30)'))")
     seed("rng", rng, generator=False)  # recorded: an integer
     options(samples=samples, workers=workers, progress=progress,
             checkpoint_dir=checkpoint_dir, resume=resume, chunk_size=chunk_size)
@@ -171,7 +181,7 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution], 
     checkpoint = None
     if checkpoint_dir is not None:
         fingerprint = {"kind": "montecarlo", "scenario": problem.scenario.to_dict(),
-                       "vary": [[d.key, d.kind, list(d.args)] for d in distributions],
+                       "vary": vary_fingerprint(distributions),
                        "seed": rng,
                        "samples": samples, "chunk_size": chunk_size}
         checkpoint = Checkpoint(checkpoint_dir, fingerprint, resume=resume)

@@ -3,7 +3,8 @@
 Used by ``smcde montecarlo --vary`` and by the sampled plants of ``[tune.vary]``.
 Short names map to batch keys (``b`` -> ``plant.b``, ``eta`` -> ``controller.eta``);
 dotted keys are accepted as they are. Vector keys (``m``, ``x0``) draw every
-component independently from the same distribution.
+component independently from the same distribution. ``KEY1,KEY2=mvnormal([..], [[..]])``
+draws scalar keys together from a joint normal (:mod:`smcde.studies.joint`).
 """
 
 from __future__ import annotations
@@ -13,20 +14,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..engine.inputs import CHANNEL_KEYS, VECTOR_KEYS
 from ..engine.variants import VARIABLE_KEYS
 from ..errors import ScenarioError
 from ..runtime.arguments import SCENARIO, instance
 from ..runtime.arguments import text as text_arg
 from ..scenario.rules import suggest_then
 from ..scenario.spec import Scenario
+from .joint import JointNormal, correlation, parse_joint
 
-__all__ = ["Distribution", "parse_vary", "SHORT_NAMES", "sample_variants", "check_distinct"]
+__all__ = ["Distribution", "JointNormal", "parse_vary", "SHORT_NAMES", "sample_variants",
+           "check_distinct", "fingerprint", "correlations"]
 
 #: ``--vary`` short names: the last part of every batch key but ``controller.c``, which is
 #: not drawn at all (independent draws of its components would rarely stay Hurwitz)
 SHORT_NAMES = {key.rsplit(".", 1)[1]: key for key in VARIABLE_KEYS if key != "controller.c"}
 _KINDS = {"uniform": 2, "normal": 2, "loguniform": 2}
 _PATTERN = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*=\s*([a-z]+)\s*\(([^()]*)\)\s*$")
+_JOINT = re.compile(r"^\s*([A-Za-z_][\w.]*(?:\s*,\s*[A-Za-z_][\w.]*)*)\s*=\s*mvnormal\s*"
+                    r"\(([^()]*)\)\s*$")
 
 
 @dataclass(frozen=True)
@@ -99,25 +105,18 @@ def parse_vary(text: str, *, source: str = "vary", scenario=None) -> Distributio
     text_arg("text", text)
     text_arg("source", source)
     instance("scenario", scenario, Scenario, what=SCENARIO, none=True)
+    params = sorted(scenario.plant.params) if scenario is not None else None
+    joint = _JOINT.match(text)
+    if joint:
+        return parse_joint(text, joint.group(1), joint.group(2), source=source,
+                           key_of=lambda name: _key(name, text, source, params, scalar=True))
     match = _PATTERN.match(text)
     if not match:
         raise ScenarioError(f"{source} {text!r}: expected KEY=uniform(lo, hi), "
-                            "KEY=normal(mean, std) or KEY=loguniform(lo, hi)")
+                            "KEY=normal(mean, std), KEY=loguniform(lo, hi) or "
+                            "KEY1,KEY2=mvnormal([means], [[covariance rows]])")
     name, kind, raw_args = match.groups()
-    params = sorted(scenario.plant.params) if scenario is not None else []
-    if name in params and name not in SHORT_NAMES:
-        key = f"plant.params.{name}"
-    else:
-        key = SHORT_NAMES.get(name, name)
-    model = key.startswith(("plant.params.", "controller.params."))
-    if model and scenario is not None and key.split(".", 2)[2] not in params:
-        raise ScenarioError(f"{source} {text!r}: {key.split('.', 2)[2]!r} is not a parameter "
-                            f"of plant.f" + suggest_then(key.split(".", 2)[2], params,
-                                                         "parameters: " + ", ".join(params)))
-    if not model and (key not in VARIABLE_KEYS or key == "controller.c"):
-        known = sorted(SHORT_NAMES) + params
-        raise ScenarioError(f"{source} {text!r}: {name!r} cannot be varied"
-                            f"{suggest_then(name, known, 'keys: ' + ', '.join(known))}")
+    key = _key(name, text, source, params)
     if kind not in _KINDS:
         raise ScenarioError(f"{source} {text!r}: unknown distribution {kind!r}"
                             + suggest_then(kind, _KINDS, "expected uniform, normal or loguniform"))
@@ -130,6 +129,30 @@ def parse_vary(text: str, *, source: str = "vary", scenario=None) -> Distributio
     if reason:
         raise ScenarioError(f"{source} {text!r}: {reason}")
     return Distribution(key=key, kind=kind, args=args)
+
+
+def _key(name: str, text: str, source: str, params: list[str] | None, *,
+         scalar: bool = False) -> str:
+    """The batch key a ``--vary`` name stands for (a short name, a parameter, a dotted key);
+    ``params`` None: no scenario to check parameter names against."""
+    checked, params = params is not None, params or []
+    if name in params and name not in SHORT_NAMES:
+        key = f"plant.params.{name}"
+    else:
+        key = SHORT_NAMES.get(name, name)
+    model = key.startswith(("plant.params.", "controller.params."))
+    if model and checked and key.split(".", 2)[2] not in params:
+        raise ScenarioError(f"{source} {text!r}: {key.split('.', 2)[2]!r} is not a parameter "
+                            f"of plant.f" + suggest_then(key.split(".", 2)[2], params,
+                                                         "parameters: " + ", ".join(params)))
+    if not model and (key not in VARIABLE_KEYS or key == "controller.c"):
+        known = sorted(SHORT_NAMES) + params
+        raise ScenarioError(f"{source} {text!r}: {name!r} cannot be varied"
+                            f"{suggest_then(name, known, 'keys: ' + ', '.join(known))}")
+    if scalar and key in (*VECTOR_KEYS, *CHANNEL_KEYS):
+        raise ScenarioError(f"{source} {text!r}: {key} has one value per component or "
+                            "channel; mvnormal draws scalar keys")
+    return key
 
 
 def _args_problem(kind: str, args: tuple[float, float]) -> str:
@@ -146,16 +169,45 @@ def _args_problem(kind: str, args: tuple[float, float]) -> str:
     return ""
 
 
-def check_distinct(distributions: list[Distribution], source: str = "distributions") -> None:
+def check_distinct(distributions: list[Distribution | JointNormal],
+                   source: str = "distributions") -> None:
     """Refuse a key given more than once (``source`` names where they came from)."""
-    keys = [d.key for d in distributions]
+    keys = [k for d in distributions for k in _keys(d)]
     dupes = {k for k in keys if keys.count(k) > 1}
     if dupes:
         raise ScenarioError(f"{source}: {', '.join(sorted(dupes))} given more than once")
 
 
-def sample_variants(distributions: list[Distribution], size: int, order: int,
+def _keys(d: Distribution | JointNormal) -> tuple[str, ...]:
+    return d.keys if isinstance(d, JointNormal) else (d.key,)
+
+
+def sample_variants(distributions: list[Distribution | JointNormal], size: int, order: int,
                     rng: np.random.Generator) -> dict[str, np.ndarray]:
     """Draw ``size`` variants, one distribution after the other from one generator."""
     check_distinct(distributions)
-    return {d.key: d.sample(rng, size, order) for d in distributions}
+    out: dict[str, np.ndarray] = {}
+    for d in distributions:
+        out.update(d.sample(rng, size) if isinstance(d, JointNormal) else
+                   {d.key: d.sample(rng, size, order)})
+    return out
+
+
+def fingerprint(distributions: list[Distribution | JointNormal]) -> list:
+    """The distributions as JSON, for a checkpoint's fingerprint."""
+    return [d.spec() if isinstance(d, JointNormal) else [d.key, d.kind, list(d.args)]
+            for d in distributions]
+
+
+def correlations(distributions: list[Distribution | JointNormal],
+                 variants: dict[str, np.ndarray]) -> list[dict]:
+    """For each joint normal: its keys, the requested correlation matrix and the sample
+    correlation matrix of the drawn values (None where a variance is 0)."""
+    out = []
+    for d in distributions:
+        if isinstance(d, JointNormal):
+            drawn = np.column_stack([variants[k] for k in d.keys])
+            sample = correlation(np.cov(drawn, rowvar=False)) if len(drawn) > 1 else None
+            out.append({"keys": list(d.keys), "requested": d.correlation(),
+                        "sample": sample, "samples": int(len(drawn))})
+    return out
