@@ -4,4 +4,5 @@ from .montecarlo import MonteCarloResult, montecarlo
 from .sampling import Distribution, JointNormal, parse_vary
 from .tune import TuneResult, tune
 
-__all__ = ["Distribution", "JointNormal", "MonteCarloResult", "TuneResult", "montecarlo", "parse_vary", "tune"]
+__all__ = ["Distribution", "JointNormal", "MonteCarloResult",
+           "TuneResult", "montecarlo", "parse_vary", "tune"]
