@@ -154,3 +154,64 @@ def test_the_python_api_takes_a_joint_normal():
                         rng=2)
     assert set(result.batch.variants) == {"plant.b", "controller.eta"}
     assert result.summary()["correlations"][0]["samples"] == 30
+
+
+# -- [montecarlo.derived]: keys computed per sample from the drawn parameters --
+
+def _split_motor(**changes):
+    params = {"kt": 0.042, "Rm": 8.4, "Jr": 4.0e-5, "br": 1.0e-6, "Jm": 1.5e-5, "Jl": 2.5e-5}
+    values = {"plant__params": params, "simulation__t_final": 0.2,
+              "montecarlo__derived": {"plant.params.Jr": "Jm + Jl"}, **changes}
+    return motor(**values)
+
+
+def test_derived_inertia_is_the_sum_of_each_sample_draws_and_b_follows():
+    sc = _split_motor()
+    dists = [parse_vary("Jm,Jl=mvnormal([1.5e-5, 2.5e-5], [[1e-12, -5e-13], [-5e-13, 1e-12]])",
+                        scenario=sc)]
+    result = montecarlo(sc, dists, 30, rng=8)
+    v = result.batch.variants
+    np.testing.assert_array_equal(v["plant.params.Jr"],
+                                  v["plant.params.Jm"] + v["plant.params.Jl"])
+    np.testing.assert_allclose(v["plant.b"], 0.042 / (8.4 * v["plant.params.Jr"]), rtol=1e-15)
+    assert result.summary()["derived"] == {"plant.params.Jr": "Jm + Jl"}
+    again = result.batch.scenario_of(3)
+    assert again.plant.params["Jr"] == v["plant.params.Jr"][3]
+    assert smcde.scenario_from_dict(sc.to_dict()).montecarlo.derived == sc.montecarlo.derived
+
+
+def test_a_parameter_not_drawn_takes_its_scenario_value():
+    sc = _split_motor()
+    result = montecarlo(sc, [parse_vary("Jm=uniform(1e-5, 2e-5)", scenario=sc)], 10, rng=1)
+    v = result.batch.variants
+    np.testing.assert_array_equal(v["plant.params.Jr"], v["plant.params.Jm"] + 2.5e-5)
+
+
+@pytest.mark.parametrize(("derived", "match"), [
+    ({"plant.params.Jx": "Jm"}, r"montecarlo.derived.plant.params.Jx: not a scalar batch key"),
+    ({"plant.params.Jr": "Jm * t"}, r"montecarlo.derived.plant.params.Jr: = 'Jm \* t' "
+                                    r"depends on t, but a derived value is one number"),
+    ({"plant.params.Jr": 3.0}, r"montecarlo.derived.plant.params.Jr: = 3.0 is invalid: "
+                               r"expected an expression"),
+    ({"plant.params.Jr": "Jm + Jl", "plant.params.br": "Jr * 0.01"},
+     r"montecarlo.derived.plant.params.Jr: is derived, and montecarlo.derived."
+     r"plant.params.br uses Jr"),
+    ({"controller.m": "Jm"}, r"montecarlo.derived.controller.m: not a scalar batch key"),
+], ids=["unknown-target", "time", "number", "chain", "vector"])
+def test_bad_derived_tables_are_refused_naming_the_key(derived, match):
+    with pytest.raises(ScenarioError, match=match):
+        _split_motor(montecarlo__derived=derived)
+
+
+def test_a_derived_key_that_is_also_drawn_is_refused():
+    sc = _split_motor()
+    with pytest.raises(ScenarioError, match=r"montecarlo.derived.plant.params.Jr: "
+                                            r"plant.params.Jr is also drawn"):
+        montecarlo(sc, [parse_vary("Jr=uniform(1e-5, 2e-5)", scenario=sc)], 5, rng=1)
+
+
+def test_a_derived_value_that_is_not_finite_is_refused():
+    sc = _split_motor(montecarlo__derived={"plant.params.br": "1 / (Jm - 1.5e-5)"})
+    with pytest.raises(ScenarioError, match=r"is inf at samples \[0, 1, 2\] \(sample 0: "
+                                            r"Jm = 1.5e-05\)"):
+        montecarlo(sc, [parse_vary("Jl=uniform(1e-5, 2e-5)", scenario=sc)], 3, rng=1)

@@ -70,6 +70,8 @@ def montecarlo_command(args: argparse.Namespace) -> int:
     q = result.quantiles()
     print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
           f"seed {args.seed}")
+    for target, text in result.batch.scenario.montecarlo.derived.items():
+        print(f"derived per variant ([montecarlo.derived]): {target} = {text}")
     for entry in result.correlations():
         print(f"correlation of {', '.join(entry['keys'])}: requested "
               f"{_matrix(entry['requested'])}, drawn ({entry['samples']} samples) "

@@ -16,6 +16,7 @@ from .checker import Checker, show
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section, observer_rules
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .input_gain import gain_names, gain_problem, gain_value, parse_gain
+from .montecarlo_schema import MONTECARLO_KEYS, montecarlo_section
 from .names import names_section
 from .rules import MAX_STEPS, suggest, suggest_then
 from .sensor_schema import ACTUATOR_KEYS, SENSOR_KEYS, actuator_section, sensor_section
@@ -25,7 +26,7 @@ from .value_checks import check_reference, check_substitutions
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
 
 SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune", "sensor",
-            "actuator")
+            "actuator", "montecarlo")
 TOP_KEYS = ("name", "description", "notes", "names", *SECTIONS)
 MAX_ORDER = 12
 _ASCII_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -36,7 +37,7 @@ REFERENCE_KEYS = ("y_d", "mu")
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
 KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
         "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS,
-        "sensor": SENSOR_KEYS, "actuator": ACTUATOR_KEYS}
+        "sensor": SENSOR_KEYS, "actuator": ACTUATOR_KEYS, "montecarlo": MONTECARLO_KEYS}
 _REQUIRED = {"plant.order", "plant.b", "plant.u_max", "reference.y_d"}
 
 
@@ -88,6 +89,8 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
     out["estimation"] = estimation_section(chk, raw["estimation"], plant.get("params", {}),
                                            excitation)
     out["tune"] = tune_section(chk, raw["tune"], order)
+    out["montecarlo"] = montecarlo_section(chk, raw["montecarlo"], plant.get("params", {}),
+                                           excitation)
     out["sensor"] = sensor_section(chk, raw["sensor"], "sensor" in data, order)
     out["actuator"] = actuator_section(chk, raw["actuator"], "actuator" in data)
     observer_rules(chk, out["controller"], out["sensor"], order)

@@ -24,18 +24,9 @@ from . import schema
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
 
-__all__ = [
-    "Scenario",
-    "PlantSpec",
-    "ReferenceSpec",
-    "ControllerSpec",
-    "SimulationSpec",
-    "EstimationSpec",
-    "TuneSpec",
-    "SensorSpec",
-    "ActuatorSpec",
-    "scenario_from_dict",
-]
+__all__ = ["Scenario", "PlantSpec", "ReferenceSpec", "ControllerSpec", "SimulationSpec",
+           "EstimationSpec", "TuneSpec", "SensorSpec", "ActuatorSpec", "MonteCarloSpec",
+           "scenario_from_dict"]
 
 
 @dataclass(frozen=True)
@@ -201,6 +192,13 @@ class TuneSpec:
 
 
 @dataclass(frozen=True)
+class MonteCarloSpec:
+    """``[montecarlo]``: ``derived`` maps batch keys to expressions evaluated per sample."""
+
+    derived: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario with every default resolved.
 
@@ -219,6 +217,7 @@ class Scenario:
     sensor: SensorSpec | None = None
     actuator: ActuatorSpec = field(default_factory=ActuatorSpec)
     notes: dict[str, str] = field(default_factory=dict)
+    montecarlo: MonteCarloSpec = field(default_factory=MonteCarloSpec)
     names: NamesSpec = field(default_factory=NamesSpec)
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -254,6 +253,8 @@ class Scenario:
         if self.sensor is not None and self.sensor.present:
             sensor = {k: v for k, v in vars(self.sensor).items() if k != "present"}
             out["sensor"] = {k: list(v) if isinstance(v, tuple) else v for k, v in sensor.items()}
+        if self.montecarlo.derived:
+            out["montecarlo"] = {"derived": dict(self.montecarlo.derived)}
         if self.actuator.present:
             out["actuator"] = {k: v for k, v in vars(self.actuator).items()
                                if k != "present" and v != float("inf")}
@@ -268,11 +269,10 @@ class Scenario:
     def with_values(self, values: dict[str, Any]) -> Scenario:
         """A copy with dotted keys replaced, e.g. ``{"plant.b": 20.0}``, validated again.
 
-        The change applies to the scenario as written, so defaults derived from other
-        keys (``b_hat = b``) follow the new values, and a symmetric actuator stays
-        symmetric when only ``plant.u_max`` changes (the rule batches follow too,
-        :func:`smcde.scenario.rules.follows_u_max`). Tuples and arrays are accepted
-        where TOML has lists.
+        The change applies to the scenario as written: derived defaults (``b_hat = b``,
+        b of an expression) follow, a symmetric actuator stays symmetric when only
+        ``plant.u_max`` changes (:func:`~smcde.scenario.rules.follows_u_max`, as batches
+        do). Tuples and arrays are accepted where TOML has lists.
         """
         mapping("values", values, what="a mapping of dotted keys to values, e.g. "
                                        "{'plant.b': 20.0}")
@@ -391,7 +391,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
         tune=TuneSpec(**values["tune"]),
         sensor=SensorSpec(**values["sensor"]),
         actuator=ActuatorSpec(**values["actuator"]),
-        notes=values["notes"],
+        notes=values["notes"], montecarlo=MonteCarloSpec(**values["montecarlo"]),
         names=values["names"],
         source=source,
         raw=copy.deepcopy(data),

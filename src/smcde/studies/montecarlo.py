@@ -26,7 +26,7 @@ from ..runtime.lock import hold_folder
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.timing import predicting_inside
 from ..scenario.spec import Scenario
-from .sampling import Distribution, JointNormal, correlations, sample_variants
+from .sampling import Distribution, JointNormal, correlations, derived_columns, sample_variants
 from .sampling import fingerprint as vary_fingerprint
 
 __all__ = ["MonteCarloResult", "montecarlo", "QUANTILES"]
@@ -92,6 +92,7 @@ class MonteCarloResult:
         return {"scenario": self.batch.scenario.name, "samples": self.batch.size,
                 "seed": self.seed, "vary": [str(d) for d in self.distributions],
                 "correlations": self.correlations(),
+                "derived": dict(self.batch.scenario.montecarlo.derived),
                 "success_rate": self.success_rate,
                 "diverged": int(np.sum(m["diverged"])),
                 "never_within_mu": int(np.sum(np.isnan(m["time_to_accuracy"]))),
@@ -176,12 +177,14 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution | 
     problem = resolve(scenario)
     variants = sample_variants(distributions, samples, problem.order,
                                np.random.default_rng(rng))
+    variants.update(derived_columns(problem.scenario, variants, samples))
     if scheduler is None:  # stated or refused (--max-time) before a checkpoint is made
         check_runs_time(problem, samples, threads=workers)
     checkpoint = None
     if checkpoint_dir is not None:
         fingerprint = {"kind": "montecarlo", "scenario": problem.scenario.to_dict(),
                        "vary": vary_fingerprint(distributions),
+                       "derived": dict(problem.scenario.montecarlo.derived),
                        "seed": rng,
                        "samples": samples, "chunk_size": chunk_size}
         checkpoint = Checkpoint(checkpoint_dir, fingerprint, resume=resume)

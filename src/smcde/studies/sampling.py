@@ -13,18 +13,20 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
+import sympy as sp
 
 from ..engine.inputs import CHANNEL_KEYS, VECTOR_KEYS
 from ..engine.variants import VARIABLE_KEYS
 from ..errors import ScenarioError
 from ..runtime.arguments import SCENARIO, instance
 from ..runtime.arguments import text as text_arg
+from ..scenario.compiled import numpy_function
 from ..scenario.rules import suggest_then
 from ..scenario.spec import Scenario
 from .joint import JointNormal, correlation, parse_joint
 
 __all__ = ["Distribution", "JointNormal", "parse_vary", "SHORT_NAMES", "sample_variants",
-           "check_distinct", "fingerprint", "correlations"]
+           "check_distinct", "fingerprint", "correlations", "derived_columns"]
 
 #: ``--vary`` short names: the last part of every batch key but ``controller.c``, which is
 #: not drawn at all (independent draws of its components would rarely stay Hurwitz)
@@ -210,4 +212,41 @@ def correlations(distributions: list[Distribution | JointNormal],
             sample = correlation(np.cov(drawn, rowvar=False)) if len(drawn) > 1 else None
             out.append({"keys": list(d.keys), "requested": d.correlation(),
                         "sample": sample, "samples": int(len(drawn))})
+    return out
+
+
+def derived_columns(scenario: Scenario, variants: dict[str, np.ndarray], size: int
+                    ) -> dict[str, np.ndarray]:
+    """The ``[montecarlo.derived]`` keys of each sample, from its drawn parameters.
+
+    A name in an expression is ``plant.params.NAME`` of the sample where that key was
+    drawn, else the scenario's value.
+
+    Raises
+    ------
+    ScenarioError
+        A derived key that is also drawn, or a sample where an expression is not finite.
+    """
+    out = {}
+    for target, text in scenario.montecarlo.derived.items():
+        key = f"montecarlo.derived.{target}"
+        if target in variants:
+            raise ScenarioError(f"{key}: {target} is also drawn (--vary); draw it or derive "
+                                "it, not both")
+        expr = scenario.parsed[key].expr
+        names = sorted(s.name for s in expr.free_symbols)
+        columns = [np.broadcast_to(np.asarray(variants.get(f"plant.params.{n}",
+                                                           scenario.plant.params[n]),
+                                              dtype=float), (size,)) for n in names]
+        with np.errstate(all="ignore"):
+            values = np.array(np.broadcast_to(numpy_function(
+                expr, tuple(sp.Symbol(n, real=True) for n in names))(*columns), (size,)),
+                dtype=float)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            shown = ", ".join(f"{n} = {c[bad[0]]:g}" for n, c in zip(names, columns))
+            raise ScenarioError(f"{key} = {text!r} is {values[bad[0]]} at samples "
+                                f"{bad[:5].tolist()} (sample {bad[0]}: {shown}); expected "
+                                "finite numbers")
+        out[target] = values
     return out
