@@ -215,3 +215,12 @@ def test_a_derived_value_that_is_not_finite_is_refused():
     with pytest.raises(ScenarioError, match=r"is inf at samples \[0, 1, 2\] \(sample 0: "
                                             r"Jm = 1.5e-05\)"):
         montecarlo(sc, [parse_vary("Jl=uniform(1e-5, 2e-5)", scenario=sc)], 3, rng=1)
+
+
+@pytest.mark.parametrize("text", ["b=uniform(100, 150)",
+                                  "b,eta=mvnormal([125, 2], [[1, 0], [0, 1]])"],
+                         ids=["alone", "joint"])
+def test_varying_an_expression_b_is_refused_when_parsed(text):
+    with pytest.raises(ScenarioError, match=r"^--vary '.*': plant.b = 'kt / \(Rm \* Jr\)' "
+                                            r"follows \[plant.params\]; vary the parameters"):
+        parse_vary(text, source="--vary", scenario=motor())

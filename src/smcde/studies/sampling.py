@@ -110,8 +110,15 @@ def parse_vary(text: str, *, source: str = "vary", scenario=None) -> Distributio
     params = sorted(scenario.plant.params) if scenario is not None else None
     joint = _JOINT.match(text)
     if joint:
-        return parse_joint(text, joint.group(1), joint.group(2), source=source,
-                           key_of=lambda name: _key(name, text, source, params, scalar=True))
+        joint_normal = parse_joint(text, joint.group(1), joint.group(2), source=source,
+                                   key_of=lambda name: _key(name, text, source, params,
+                                                            scalar=True))
+        if "plant.b" in joint_normal.keys and scenario is not None and \
+                scenario.plant.b_expression:
+            raise ScenarioError(f"{source} {text!r}: plant.b = "
+                                f"{scenario.plant.b_expression!r} follows [plant.params]; "
+                                "vary the parameters it depends on")
+        return joint_normal
     match = _PATTERN.match(text)
     if not match:
         raise ScenarioError(f"{source} {text!r}: expected KEY=uniform(lo, hi), "
@@ -119,6 +126,9 @@ def parse_vary(text: str, *, source: str = "vary", scenario=None) -> Distributio
                             "KEY1,KEY2=mvnormal([means], [[covariance rows]])")
     name, kind, raw_args = match.groups()
     key = _key(name, text, source, params)
+    if key == "plant.b" and scenario is not None and scenario.plant.b_expression:
+        raise ScenarioError(f"{source} {text!r}: plant.b = {scenario.plant.b_expression!r} "
+                            "follows [plant.params]; vary the parameters it depends on")
     if kind not in _KINDS:
         raise ScenarioError(f"{source} {text!r}: unknown distribution {kind!r}"
                             + suggest_then(kind, _KINDS, "expected uniform, normal or loguniform"))
