@@ -41,7 +41,7 @@ from ..runtime.resources import batch_bytes, check_memory, simulation_bytes
 from ..runtime.timing import predicting_inside
 from ..scenario.controller_schema import COMPENSATIONS, LAWS
 from ..scenario.spec import Scenario
-from .sampling import Distribution, check_distinct, sample_variants
+from .sampling import Distribution, JointNormal, check_distinct, sample_variants
 
 __all__ = ["CRITERION", "SCALAR_METRICS", "CompensationVariant", "CompensationStudy",
            "compare_compensation", "compensation_state", "rank"]
@@ -221,7 +221,7 @@ def _scalar(value: Any) -> Any:
 
 def _nominal_metrics(problem: Problem) -> tuple[dict[str, Any], bool]:
     """The scalar metrics of one run from the kernel's accumulators (as for batches)."""
-    batch = run_variants(problem, {"plant.b": [problem.plant.b]}, workers=1)
+    batch = run_variants(problem, {"plant.disturbance_scale": [1.0]}, workers=1)  # nominal
     m = batch.metrics
     diverged = bool(m["diverged"][0])
     metrics = {name: _scalar(m[name][0]) for name in SCALAR_METRICS if name in m}
@@ -280,8 +280,9 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     """
     instance("scenario", scenario, Scenario, what=SCENARIO)
     laws = sequence("laws", laws, str, what="law names", none=True)
-    distributions = sequence("distributions", distributions, Distribution,
-                             what="Distribution (smcde.parse_vary('b=uniform(15,30)'))")
+    distributions = sequence("distributions", distributions, Distribution, JointNormal,
+                             what="Distribution or JointNormal "
+                                  "(smcde.parse_vary('b=uniform(15,30)'))")
     integer("samples", samples, minimum=0)
     seed("rng", rng, generator=False)  # recorded: an integer
     options(workers=workers, progress=progress)
