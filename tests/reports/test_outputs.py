@@ -89,15 +89,16 @@ def _comparison(reached: bool) -> Comparison:
         population=5, threshold=threshold, lstsq=np.array([23.0]), data="by hand")
 
 
-def _stub_figure(comparison, path):
+def _stub_figure(comparison):
     """Figure 3 costs about a second to draw; the reproduce test checks the real one."""
-    path.write_bytes(b"stub")
-    return path
+    from smcde.reports.plots import new_figure
+
+    return new_figure()
 
 
 @pytest.fixture
 def no_figure(monkeypatch):
-    monkeypatch.setattr(outputs, "write_convergence", _stub_figure)
+    monkeypatch.setattr(outputs, "figure_convergence", _stub_figure)
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +110,7 @@ def compared(tmp_path_factory):
     out = root / "out"
     with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(io.StringIO()), \
             contextlib.redirect_stderr(io.StringIO()):
-        patch.setattr(outputs, "write_convergence", _stub_figure)
+        patch.setattr(outputs, "figure_convergence", _stub_figure)
         assert main(["compare", str(path), "--repeats", "2", "--out", str(out)]) == 0
     return out
 

@@ -6,12 +6,18 @@ same J. Both run all G generations, so the whole convergence history is
 recorded; "generations until J <= tol" is read off the history. Where J is
 linear in the parameters, the closed-form least-squares estimate is the exact
 reference.
+
+The seeds are independent: with an ``executor`` (e.g. a process pool,
+:func:`smcde.runtime.processes.process_pool`) each seed runs as one task, the
+criterion built again there from the scenario (a millisecond), and the result is the
+same, bit for bit, as in one process.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -22,7 +28,8 @@ from .criterion import build_criterion
 from .identification import run_experiment
 from .optimizers import initial_population, minimize, streams
 
-__all__ = ["Comparison", "compare_optimizers", "DEFAULT_THRESHOLD"]
+__all__ = ["Comparison", "compare_optimizers", "start_comparison", "PendingComparison",
+           "DEFAULT_THRESHOLD"]
 
 #: J threshold for "converged" when ``estimation.tol`` is 0.
 DEFAULT_THRESHOLD = 1e-10
@@ -107,7 +114,8 @@ class Comparison:
 
 
 def compare_optimizers(scenario: Scenario, *, repeats: int | None = None,
-                       progress: Callable[[int, int], None] | None = None) -> Comparison:
+                       progress: Callable[[int, int], None] | None = None,
+                       executor: Executor | None = None) -> Comparison:
     """Run DE and PSO from R shared initial populations on the scenario's experiment.
 
     Parameters
@@ -118,6 +126,9 @@ def compare_optimizers(scenario: Scenario, *, repeats: int | None = None,
         R; default ``estimation.repeats``.
     progress : callable, optional
         Called as ``progress(done, total)`` after each seed (the CLI draws a bar).
+    executor : concurrent.futures.Executor, optional
+        Runs each seed as a task (a process pool: the seeds on several cores); default
+        one after the other here. The result is the same (only ``wall_time`` differs).
 
     Returns
     -------
@@ -127,36 +138,81 @@ def compare_optimizers(scenario: Scenario, *, repeats: int | None = None,
     ----------
     Figure 3 (a) DE and (b) PSO; Eqs. 5-10.
     """
+    return start_comparison(scenario, repeats=repeats, executor=executor).result(progress)
+
+
+def _setup(scenario: Scenario):
+    """The settings (full histories), the identification data and its criterion."""
     spec = replace(scenario.estimation, tol=0.0)  # full histories for both
-    repeats = repeats or spec.repeats
     exp_rng, _ = streams(spec.seed)
     data = run_experiment(scenario, exp_rng)
-    crit = build_criterion(scenario, data)
-    truth = np.array([scenario.plant.b if k == "b" else scenario.plant.params[k]
-                      for k in crit.names])
-    hist: dict[str, list] = {"de": [], "pso": []}
-    est: dict[str, list] = {"de": [], "pso": []}
-    nfev: dict[str, list] = {"de": [], "pso": []}
-    wall: dict[str, list] = {"de": [], "pso": []}
-    for r in range(repeats):
-        seeds = np.random.SeedSequence([spec.seed, r]).spawn(3)
-        init = initial_population(crit, spec.population, np.random.default_rng(seeds[0]))
-        for method, seed in (("de", seeds[1]), ("pso", seeds[2])):
-            start = time.perf_counter()
-            run = minimize(crit, spec, method, np.random.default_rng(seed), init=init.copy())
-            wall[method].append(time.perf_counter() - start)
-            hist[method].append(run.history)
-            est[method].append(run.x)
-            nfev[method].append(run.nfev)
-        if progress is not None:
-            progress(r + 1, repeats)
-    lstsq = minimize(crit, spec, "lstsq", np.random.default_rng(0)).x if crit.linear else None
-    return Comparison(
-        names=crit.names, true_values=truth,
-        histories={k: np.array(v) for k, v in hist.items()},
-        estimates={k: np.array(v) for k, v in est.items()},
-        nfev={k: np.array(v) for k, v in nfev.items()},
-        wall_time={k: np.array(v) for k, v in wall.items()},
-        population=spec.population,
-        threshold=scenario.estimation.tol or DEFAULT_THRESHOLD,
-        lstsq=lstsq, data=data.description)
+    return spec, data, build_criterion(scenario, data)
+
+
+def _seed(crit, spec, r: int) -> dict[str, tuple]:
+    """Seed r: DE and PSO from its shared initial population; per method
+    (history, x, nfev, wall seconds)."""
+    seeds = np.random.SeedSequence([spec.seed, r]).spawn(3)
+    init = initial_population(crit, spec.population, np.random.default_rng(seeds[0]))
+    out = {}
+    for method, seed in (("de", seeds[1]), ("pso", seeds[2])):
+        start = time.perf_counter()
+        run = minimize(crit, spec, method, np.random.default_rng(seed), init=init.copy())
+        out[method] = (run.history, run.x, run.nfev, time.perf_counter() - start)
+    return out
+
+
+def _seed_task(scenario: Scenario, r: int) -> dict[str, tuple]:
+    """:func:`_seed` in a worker: the criterion is built there (it is not picklable)."""
+    spec, _, crit = _setup(scenario)
+    return _seed(crit, spec, r)
+
+
+class PendingComparison:
+    """A comparison whose seeds run (or wait to run); :meth:`result` collects them."""
+
+    def __init__(self, scenario: Scenario, repeats: int | None, executor: Executor | None):
+        self._scenario = scenario
+        self._spec, self._data, self._crit = _setup(scenario)
+        self._repeats = repeats or self._spec.repeats
+        self._futures: list[Future] | None = None if executor is None else [
+            executor.submit(_seed_task, scenario, r) for r in range(self._repeats)]
+
+    def result(self, progress: Callable[[int, int], None] | None = None) -> Comparison:
+        """The :class:`Comparison`, once every seed has run (here, without an executor);
+        ``progress(done, total)`` after each seed."""
+        scenario, spec, crit, repeats = self._scenario, self._spec, self._crit, self._repeats
+        truth = np.array([scenario.plant.b if k == "b" else scenario.plant.params[k]
+                          for k in crit.names])
+        hist: dict[str, list] = {"de": [], "pso": []}
+        est: dict[str, list] = {"de": [], "pso": []}
+        nfev: dict[str, list] = {"de": [], "pso": []}
+        wall: dict[str, list] = {"de": [], "pso": []}
+        for r in range(repeats):
+            runs = _seed(crit, spec, r) if self._futures is None else self._futures[r].result()
+            for method, (history, x, count, seconds) in runs.items():
+                hist[method].append(history)
+                est[method].append(x)
+                nfev[method].append(count)
+                wall[method].append(seconds)
+            if progress is not None:
+                progress(r + 1, repeats)
+        lstsq = minimize(crit, spec, "lstsq", np.random.default_rng(0)).x if crit.linear \
+            else None
+        return Comparison(
+            names=crit.names, true_values=truth,
+            histories={k: np.array(v) for k, v in hist.items()},
+            estimates={k: np.array(v) for k, v in est.items()},
+            nfev={k: np.array(v) for k, v in nfev.items()},
+            wall_time={k: np.array(v) for k, v in wall.items()},
+            population=spec.population,
+            threshold=scenario.estimation.tol or DEFAULT_THRESHOLD,
+            lstsq=lstsq, data=self._data.description)
+
+
+def start_comparison(scenario: Scenario, *, repeats: int | None = None,
+                     executor: Executor | None = None) -> PendingComparison:
+    """:func:`compare_optimizers` in two steps: with an ``executor`` every seed is
+    submitted now, and :meth:`PendingComparison.result` collects them (so that two
+    comparisons, or other work, can run at the same time)."""
+    return PendingComparison(scenario, repeats, executor)

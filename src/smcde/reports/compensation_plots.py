@@ -9,13 +9,18 @@ import numpy as np
 from ..engine.simulate import SimulationResult
 from .plots import new_figure, plain, save_figure
 
-__all__ = ["write_overlay"]
+__all__ = ["write_overlay", "figure_overlay"]
 
 #: Below this |y - y_d| the log-scale axis is clipped (round-off, not tracking).
 ERROR_FLOOR = 1e-9
 
 
 def write_overlay(runs: dict[str, SimulationResult], path: str | Path, *, title: str) -> Path:
+    """Write :func:`figure_overlay` of ``runs`` at ``path``."""
+    return save_figure(figure_overlay(runs, title), Path(path))
+
+
+def figure_overlay(runs: dict[str, SimulationResult], title: str):
     """|y - y_d| (log scale, with mu), u, and lambda_1 of each run, on shared time axes.
 
     Parameters
@@ -41,4 +46,4 @@ def write_overlay(runs: dict[str, SimulationResult], path: str | Path, *, title:
     ax2.set_ylabel("u")
     ax3.set_ylabel("lambda_1")
     ax3.set_xlabel("t [s]")
-    return save_figure(fig, Path(path))
+    return fig

@@ -10,8 +10,9 @@ import numpy as np
 from ..files import atomic_write_text
 from ..studies.compensation import CompensationStudy, compensation_state
 from .compensation_plots import ERROR_FLOOR
+from .drawing import Drawing
 from .outputs import to_json
-from .plots import drawn, new_figure, plain, save_figure
+from .plots import new_figure, plain
 
 __all__ = ["write_compensation_study", "study_table", "figure_study", "figure_sampled"]
 
@@ -96,16 +97,15 @@ def figure_sampled(study: CompensationStudy):
 
 
 def write_compensation_study(study: CompensationStudy, out_dir: str | Path, *,
-                             figures: bool = True) -> list[Path]:
+                             figures: bool = True, drawing: Drawing | None = None) -> list[Path]:
     """``compensation.json``, ``compensation.png`` (and ``compensation_sampled.png``); the
-    figures only if ``figures``."""
+    figures only if ``figures`` (drawn ahead by ``drawing`` if it was given them)."""
     out = Path(out_dir)
     written = [atomic_write_text(out / "compensation.json", to_json(study.to_dict()))]
     if not figures:
         return written
-    written.extend(drawn(out / "compensation.png",
-                         lambda path: save_figure(figure_study(study), path)))
+    drawing = drawing or Drawing()
+    written.extend(drawing.write(out / "compensation.png", figure_study, study))
     if study.samples:
-        written.extend(drawn(out / "compensation_sampled.png",
-                             lambda path: save_figure(figure_sampled(study), path)))
+        written.extend(drawing.write(out / "compensation_sampled.png", figure_sampled, study))
     return written

@@ -12,7 +12,8 @@ from ..estimation.comparison import Comparison
 from ..estimation.estimate import EstimationResult
 from .plots import new_figure, save_figure
 
-__all__ = ["figure_estimation", "write_convergence", "write_history", "J_FLOOR", "SIGNALS"]
+__all__ = ["figure_estimation", "figure_convergence", "write_convergence", "write_history",
+           "J_FLOOR", "SIGNALS"]
 
 if TYPE_CHECKING:  # Matplotlib is imported when a figure is drawn
     from matplotlib.figure import Figure
@@ -22,6 +23,11 @@ J_FLOOR = 1e-32
 
 
 def write_convergence(comparison: Comparison, path: str | Path) -> Path:
+    """Write :func:`figure_convergence` (``fig3_convergence.png``)."""
+    return save_figure(figure_convergence(comparison), Path(path))
+
+
+def figure_convergence(comparison: Comparison) -> Figure:
     """Figure 3: median and interquartile band of best J per generation, (a) DE, (b) PSO."""
     fig = new_figure(2)
     axes = fig.subplots(2, 1, sharex=True, sharey=True)
@@ -38,7 +44,7 @@ def write_convergence(comparison: Comparison, path: str | Path) -> Path:
         ax.set_title(f"{label}: best J per generation over {comparison.repeats} seeds")
         ax.legend(loc="upper right", fontsize=8)
     axes[1].set_xlabel("generation")
-    return save_figure(fig, Path(path))
+    return fig
 
 
 #: Labels of the measured and the model signal, by criterion form.

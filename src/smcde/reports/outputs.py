@@ -27,8 +27,9 @@ from ..estimation.saved import IDENTITY_KEY, scenario_identity
 from ..files import TEMP_PREFIX, atomic_write_text, atomic_writer, output_set, start_run
 from ..runtime.lock import hold_folder
 from ..scenario.spec import Scenario
-from .estimation_plots import write_convergence, write_history
-from .plots import drawn, write_figures
+from .drawing import Drawing
+from .estimation_plots import figure_convergence, figure_estimation
+from .plots import write_figures
 
 __all__ = ["prepare_out_dir", "write_simulation", "write_estimation", "write_comparison",
            "comparison_rows", "versions", "to_json"]
@@ -114,14 +115,16 @@ def to_json(data: Any) -> str:
 
 def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | Path, *,
                      figures: bool = True, estimation: bool = True,
-                     trajectory_every: int | None = 1) -> list[Path]:
+                     trajectory_every: int | None = 1,
+                     drawing: Drawing | None = None) -> list[Path]:
     """Write ``scenario.toml``, ``trajectory.csv``, ``metrics.json``, the figures and the
     estimation's files (when b_hat was estimated).
 
     ``figures = False`` leaves out every figure; ``estimation = False`` the estimation's
     files (which another folder of the same run already holds). ``trajectory_every = K``
     writes every K-th
-    sample to ``trajectory.csv``; None writes no trajectory. The files are written as one set
+    sample to ``trajectory.csv``; None writes no trajectory. ``drawing`` has figures drawn
+    ahead (:class:`smcde.reports.drawing.Drawing`). The files are written as one set
     (:func:`smcde.files.output_set`): all of them or, if interrupted, none; files
     smcde wrote into the folder in an earlier run and not written again go.
 
@@ -131,11 +134,13 @@ def write_simulation(result: SimulationResult, metrics: Metrics, out_dir: str | 
         Every file written.
     """
     with output_set(out_dir) as out:
-        return _write_simulation(result, metrics, out, figures, estimation, trajectory_every)
+        return _write_simulation(result, metrics, out, figures, estimation, trajectory_every,
+                                 drawing)
 
 
 def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
-                      figures: bool, estimation: bool, every: int | None) -> list[Path]:
+                      figures: bool, estimation: bool, every: int | None,
+                      drawing: Drawing | None) -> list[Path]:
     written = [atomic_write_text(out / "scenario.toml", result.scenario.to_toml())]
     if every is not None:
         result.to_csv(out / "trajectory.csv", every=every)
@@ -156,15 +161,16 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
                    "versions": versions()}
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     if figures:
-        written.extend(write_figures(result, out))  # a figure that fails is a warning
+        written.extend(write_figures(result, out, drawing=drawing))  # a failure: a warning
     if estimation and result.estimation is not None:
         written.extend(write_estimation(result.estimation, out, figures=figures,
-                                        scenario=result.scenario))
+                                        scenario=result.scenario, drawing=drawing))
     return written
 
 
 def write_estimation(result: EstimationResult, out_dir: str | Path, *,
-                     figures: bool = True, scenario: Scenario | None = None) -> list[Path]:
+                     figures: bool = True, scenario: Scenario | None = None,
+                     drawing: Drawing | None = None) -> list[Path]:
     """Write ``estimation.json``, ``history.csv`` (best J per generation) and the figure.
 
     ``estimation.json`` holds :meth:`EstimationResult.to_dict` (with ``fit``,
@@ -186,7 +192,8 @@ def write_estimation(result: EstimationResult, out_dir: str | Path, *,
                 handle.write(f"{g},{value:.17g}\n")
         written.append(out / "history.csv")
         if figures:
-            written.extend(drawn(out / "estimation.png", lambda path: write_history(result, path)))
+            written.extend((drawing or Drawing()).write(out / "estimation.png",
+                                                        figure_estimation, result))
     return written
 
 
@@ -202,9 +209,9 @@ def _number(value: float, spec: str) -> str:
 
 
 def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int,
-                     figures: bool = True) -> list[Path]:
+                     figures: bool = True, drawing: Drawing | None = None) -> list[Path]:
     """Write ``comparison.json`` (one schema for ``compare`` and ``reproduce``) and Figure 3
-    (unless ``figures`` is false)."""
+    (unless ``figures`` is false; drawn ahead by ``drawing`` if it was given it)."""
     data = {"summary": comparison.summary(), "threshold": comparison.threshold,
             "repeats": comparison.repeats, "population": comparison.population,
             "names": list(comparison.names),
@@ -214,6 +221,6 @@ def write_comparison(comparison: Comparison, out_dir: str | Path, *, seed: int,
     with output_set(out_dir) as out:
         written = [atomic_write_text(out / "comparison.json", to_json(data))]
         if figures:
-            written.extend(drawn(out / "fig3_convergence.png",
-                                 lambda path: write_convergence(comparison, path)))
+            written.extend((drawing or Drawing()).write(out / "fig3_convergence.png",
+                                                        figure_convergence, comparison))
         return written

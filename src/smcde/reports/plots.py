@@ -19,8 +19,11 @@ from ..files import atomic_write_with
 from ..runtime.arguments import instance
 from ..runtime.arguments import path as path_arg
 
-__all__ = ["write_figures", "FIGURES", "new_figure", "save_figure", "drawn",
-           "plain", "error_floor"]
+__all__ = ["write_figures", "figure_makers", "FIGURES", "DPI", "new_figure", "save_figure",
+           "drawn", "draw", "plain", "error_floor"]
+
+#: Resolution of every figure written (dots per inch).
+DPI = 120
 
 #: File names of the figures :func:`write_figures` writes, and what each shows.
 FIGURES = {
@@ -50,7 +53,7 @@ def new_figure(rows: int = 1, height: float = 3.6) -> Figure:
 
 
 def save_figure(fig: Figure, path: Path) -> Path:
-    return atomic_write_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    return atomic_write_with(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
 
 
 def drawn(path: Path, write: Callable[[Path], Any]) -> list[Path]:
@@ -66,6 +69,11 @@ def drawn(path: Path, write: Callable[[Path], Any]) -> list[Path]:
         warnings.warn(FigureWarning(f"{path.name} not drawn ({type(exc).__name__}: {reason}); "
                                     "the other files are written"), stacklevel=2)
         return []
+
+
+def draw(path: Path, make: Callable[..., Figure], *args: Any) -> list[Path]:
+    """:func:`drawn` of the figure ``make(*args)``, saved at ``path``."""
+    return drawn(path, lambda target: save_figure(make(*args), target))
 
 
 def plain(text: str) -> str:
@@ -253,22 +261,36 @@ def figure_sensing(result: SimulationResult) -> Figure:
     return fig
 
 
-def write_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
+def figure_makers(result: SimulationResult) -> dict[str, tuple[Callable[..., Figure], tuple]]:
+    """The figures of :data:`FIGURES` that ``result`` has: file name -> (maker, arguments).
+
+    Figure 6 is left out for n = 1 (there is no x_2), ``sensing.png`` without a
+    ``[sensor]``. Makers are module-level functions (a worker process can draw them).
+    """
+    makers = {"fig4_control.png": (figure_control, (result,)),
+              "fig5_output.png": (figure_state, (result, 0)),
+              "fig6_speed.png": (figure_state, (result, 1)),
+              "fig7_3d.png": (figure_3d, (result,)),
+              "tracking_error.png": (figure_error, (result,)),
+              "sensing.png": (figure_sensing, (result,))}
+    if result.x.shape[1] == 1:
+        del makers["fig6_speed.png"]
+    if result.measurement is None:
+        del makers["sensing.png"]
+    return makers
+
+
+def write_figures(result: SimulationResult, out_dir: str | Path, *,
+                  drawing: Any = None) -> list[Path]:
     """Write the figures of :data:`FIGURES` into ``out_dir``; returns their paths.
 
     Figure 6 is skipped for n = 1 (there is no x_2), ``sensing.png`` without a
     ``[sensor]``; a figure that cannot be drawn is a :class:`FigureWarning` and missing
-    from the list (:func:`drawn`).
+    from the list (:func:`drawn`). ``drawing`` (a :class:`smcde.reports.drawing.Drawing`)
+    has the figures it was given drawn ahead; default: drawn here, now.
     """
     instance("result", result, SimulationResult, what="a SimulationResult (smcde.simulate)")
     out = Path(path_arg("out_dir", out_dir))
-    makers = {
-        "fig4_control.png": figure_control,
-        "fig5_output.png": lambda r: figure_state(r, 0),
-        "fig6_speed.png": (lambda r: figure_state(r, 1)) if result.x.shape[1] > 1 else None,
-        "fig7_3d.png": figure_3d,
-        "tracking_error.png": figure_error,
-        "sensing.png": figure_sensing if result.measurement is not None else None,
-    }
-    return [p for name, make in makers.items() if make
-            for p in drawn(out / name, lambda path, make=make: save_figure(make(result), path))]
+    write = draw if drawing is None else drawing.write
+    return [p for name, (make, args) in figure_makers(result).items()
+            for p in write(out / name, make, *args)]

@@ -6,6 +6,11 @@ trajectory) and the run without it (``without-compensator/``), their overlay
 (``compensation.png``), the long-horizon overlay, the DE-versus-PSO comparisons
 (Figure 3), the compensation table, ``summary.json`` and a report whose every
 conclusion is a number from these runs, whichever way it falls.
+
+On a machine with several cores the comparisons' seeds and then the figures run in
+worker processes (:func:`smcde.runtime.processes.process_pool`), while this process
+runs the closed loops and writes every file: the same files, the same numbers (only
+the measured wall times per optimiser run differ).
 """
 
 from __future__ import annotations
@@ -16,11 +21,14 @@ from pathlib import Path
 
 from ..engine.metrics import Metrics
 from ..files import atomic_write_text
-from ..studies.reproduce import LONG_HORIZON, LongHorizon, Reproduction, run_reproduction
-from .compensation_plots import write_overlay
-from .compensation_report import write_compensation_study
+from ..runtime.processes import process_pool
+from ..studies.reproduce import LongHorizon, Reproduction, run_reproduction
+from .compensation_plots import figure_overlay
+from .compensation_report import figure_study, write_compensation_study
+from .drawing import Drawing
+from .estimation_plots import figure_convergence, figure_estimation
 from .outputs import to_json, versions, write_comparison, write_simulation
-from .plots import drawn
+from .plots import figure_makers
 from .reproduce_text import render_report
 
 __all__ = ["reproduce", "Reproduced", "scalar_metrics"]
@@ -50,7 +58,7 @@ def scalar_metrics(m: Metrics) -> dict:
 
 def reproduce(out_dir: str | Path, *, repeats: int | None = None,
               progress: Callable[[int, int], None] | None = None,
-              figures: bool = True) -> Reproduced:
+              figures: bool = True, workers: int | None = None) -> Reproduced:
     """Run Section 4 as printed and its feasible variant; write figures and REPORT.md.
 
     Parameters
@@ -66,29 +74,70 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
     figures : bool
         Draw the figures (default); without, every data file and the report are
         written all the same.
+    workers : int, optional
+        Worker processes for the seeds and the figures (default: one per core; 1 runs
+        everything in this process).
     """
     out = Path(out_dir)
-    rep = run_reproduction(repeats=repeats, progress=progress)
+    with process_pool(workers) as pool:
+        rep = run_reproduction(repeats=repeats, progress=progress, executor=pool)
+        drawing = Drawing(pool)
+        if figures:
+            for path, make, *args in _figures(rep, out):
+                drawing.submit(path, make, *args)
+        return _write(rep, out, figures, drawing)
+
+
+def _overlays(rep: Reproduction) -> dict[str, tuple]:
+    """``compensation.png`` of each scenario and the long-horizon overlay: (runs, title)."""
+    out = {f"{name}/compensation.png": (
+        {"Eq. 11 compensator (paper)": rep.runs[name][0], "no compensator": rep.without[name][0]},
+        f"{name}: with and without the Eq. 11 compensator") for name in rep.scenarios}
+    long = rep.long_horizon
+    out["paper-motor-long.png"] = (
+        {"Eq. 11 compensator (paper)": long.runs["paper"], "no compensator": long.runs["none"]},
+        f"paper-motor over {long.t_final:g} s, with and without Eq. 11")
+    return out
+
+
+def _figures(rep: Reproduction, out: Path) -> list[tuple]:
+    """Every figure of the reproduction as (path, maker, arguments), the longest to draw
+    first (so that the last to finish are short)."""
+    jobs = [(out / "compensation" / "compensation.png", figure_study, rep.compensation)]
+    jobs += [(out / name, figure_overlay, runs, title)
+             for name, (runs, title) in _overlays(rep).items()]
+    for name in rep.scenarios:
+        result = rep.runs[name][0]
+        if result.estimation is not None:
+            jobs.append((out / name / "estimation.png", figure_estimation, result.estimation))
+        jobs += [(out / name / file, make, *args)
+                 for file, (make, args) in figure_makers(result).items()]
+    jobs += [(out / "fig3_convergence.png", figure_convergence, rep.comparison),
+             (out / "harder-identification" / "fig3_convergence.png", figure_convergence,
+              rep.harder)]
+    return jobs
+
+
+def _write(rep: Reproduction, out: Path, figures: bool, drawing: Drawing) -> Reproduced:
     printed = rep.scenarios["paper-motor"]
-    write_comparison(rep.comparison, out, seed=printed.estimation.seed, figures=figures)
+    write_comparison(rep.comparison, out, seed=printed.estimation.seed, figures=figures,
+                     drawing=drawing)
     write_comparison(rep.harder, out / "harder-identification",
-                     seed=rep.harder_scenario.estimation.seed, figures=figures)
+                     seed=rep.harder_scenario.estimation.seed, figures=figures, drawing=drawing)
+    overlays = _overlays(rep)
     for name in rep.scenarios:
         (paper, m_paper), (none, m_none) = rep.runs[name], rep.without[name]
-        write_simulation(paper, m_paper, out / name, figures=figures)
+        write_simulation(paper, m_paper, out / name, figures=figures, drawing=drawing)
         write_simulation(none, m_none, out / name / "without-compensator", figures=False,
                          estimation=False)
         if figures:
-            runs = {"Eq. 11 compensator (paper)": paper, "no compensator": none}
-            drawn(out / name / "compensation.png", lambda path, runs=runs, name=name:
-                  write_overlay(runs, path,
-                                title=f"{name}: with and without the Eq. 11 compensator"))
+            drawing.write(out / name / "compensation.png", figure_overlay,
+                          *overlays[f"{name}/compensation.png"])
     if figures:
-        long = rep.long_horizon.runs
-        drawn(out / "paper-motor-long.png", lambda path: write_overlay(
-            {"Eq. 11 compensator (paper)": long["paper"], "no compensator": long["none"]},
-            path, title=f"paper-motor over {LONG_HORIZON:g} s, with and without Eq. 11"))
-    write_compensation_study(rep.compensation, out / "compensation", figures=figures)
+        drawing.write(out / "paper-motor-long.png", figure_overlay,
+                      *overlays["paper-motor-long.png"])
+    write_compensation_study(rep.compensation, out / "compensation", figures=figures,
+                             drawing=drawing)
     summary = atomic_write_text(out / "summary.json", to_json(_summary(rep)))
     text = render_report(rep.scenarios, rep.runs, rep.without, rep.long_horizon,
                          rep.comparison, rep.harder, rep.compensation)

@@ -13,13 +13,14 @@ writes nothing: :func:`smcde.reports.reproduce.reproduce` writes the figures,
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..engine.metrics import Metrics, compute_metrics
 from ..engine.simulate import SimulationResult, run_problem
-from ..estimation.comparison import Comparison, compare_optimizers
+from ..estimation.comparison import Comparison, start_comparison
 from ..estimation.criterion import build_criterion
 from ..estimation.identification import run_experiment
 from ..estimation.optimizers import streams
@@ -133,9 +134,11 @@ def _windows(r: SimulationResult, window: float) -> tuple[np.ndarray, np.ndarray
     return err, lam
 
 
-def _pair(scenario: Scenario) -> tuple[_Run, _Run]:
-    """The scenario with the compensator and without it, with one and the same estimate."""
-    paper = resolve(scenario)
+def _pair(scenario: Scenario, estimation=None) -> tuple[_Run, _Run]:
+    """The scenario with the compensator and without it, with one and the same estimate
+    (``estimation``, else estimated here when b_hat = "estimate")."""
+    paper = resolve(scenario, estimation=estimation) if estimation is not None \
+        else resolve(scenario)
     off = scenario.with_values({"controller.compensation": "none"})
     none = resolve(off, estimation=paper.controller.estimation) \
         if paper.controller.estimation is not None else resolve(off)
@@ -147,7 +150,8 @@ def _pair(scenario: Scenario) -> tuple[_Run, _Run]:
 
 
 def run_reproduction(*, repeats: int | None = None,
-                     progress: Callable[[int, int], None] | None = None) -> Reproduction:
+                     progress: Callable[[int, int], None] | None = None,
+                     executor: Executor | None = None) -> Reproduction:
     """Run Section 4 as printed and its feasible variant (see the module docstring).
 
     Parameters
@@ -157,24 +161,30 @@ def run_reproduction(*, repeats: int | None = None,
         (30). The harder identification uses min(R, :data:`HARDER_REPEATS`).
     progress : callable, optional
         ``progress(done, total)`` after each comparison seed.
+    executor : concurrent.futures.Executor, optional
+        Runs the comparisons' seeds (a process pool: on the other cores, while the closed
+        loops run here); default here, one after the other. The same results either way
+        (only the comparisons' wall times differ).
     """
     scenarios = {name: load_scenario(name) for name in SCENARIOS}
-    comparison = compare_optimizers(scenarios["paper-motor"], repeats=repeats,
-                                    progress=progress)
     hard = harder_scenario()
-    harder = compare_optimizers(hard, repeats=min(repeats or hard.estimation.repeats,
-                                                  HARDER_REPEATS), progress=progress)
+    # the seeds go first: they are most of the work, and the closed loops run meanwhile
+    pending = [start_comparison(scenarios["paper-motor"], repeats=repeats, executor=executor),
+               start_comparison(hard, repeats=min(repeats or hard.estimation.repeats,
+                                                  HARDER_REPEATS), executor=executor)]
     runs, without = {}, {}
     for name, scenario in scenarios.items():
         runs[name], without[name] = _pair(scenario)
+    estimate = runs["paper-motor"][0].estimation  # the experiment does not depend on t_final
     long = scenarios["paper-motor"].with_values({"simulation.t_final": LONG_HORIZON})
-    (lp, _), (ln, _) = _pair(long)
+    (lp, _), (ln, _) = _pair(long, estimate)
     horizon = LongHorizon(t_final=LONG_HORIZON, window=WINDOW, max_error={}, max_lambda={},
                           runs={"paper": lp, "none": ln})
     for key, r in horizon.runs.items():
         horizon.max_error[key], horizon.max_lambda[key] = _windows(r, WINDOW)
     study = compare_compensation(scenarios["paper-motor"], laws=("smc", "super-twisting"),
-                                 estimation=runs["paper-motor"][0].estimation)
+                                 estimation=estimate)
+    comparison, harder = (p.result(progress) for p in pending)
     return Reproduction(scenarios=scenarios, harder_scenario=hard, runs=runs, without=without,
                         long_horizon=horizon, comparison=comparison, harder=harder,
                         compensation=study)

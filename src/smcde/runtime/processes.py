@@ -1,0 +1,58 @@
+"""Worker processes for work that holds the GIL (Matplotlib's drawing, pymoo's PSO).
+
+:func:`process_pool` gives a :class:`concurrent.futures.ProcessPoolExecutor` whose
+workers are started by a fork server (or spawned where there is none, e.g. on Windows
+and macOS), never forked from the calling process: a fork copies that process's
+threads' locks (Numba's, OpenBLAS's, the kernel's worker threads) in whatever state
+they are. The fork server imports :data:`PRELOAD` once, so a worker starts without
+importing smcde, NumPy, SciPy, pymoo and Matplotlib again (about 2 s of CPU each).
+
+A task and its arguments are pickled: it must be a module-level function, and a
+monkeypatch of the calling process does not reach it (pass the values, not names).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+from collections.abc import Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor
+
+from .threads import available_cores
+
+__all__ = ["process_pool", "PRELOAD"]
+
+#: Modules the fork server imports before it starts the workers.
+PRELOAD = ("smcde.estimation.comparison", "smcde.reports.drawing",
+           "pymoo.algorithms.soo.nonconvex.pso", "matplotlib.figure",
+           "matplotlib.backends.backend_agg")
+
+
+@contextlib.contextmanager
+def process_pool(workers: int | None = None) -> Iterator[Executor | None]:
+    """A pool of ``workers`` processes (default: every core this process may use), or
+    None for one worker (run the tasks here: a pool of one is only slower).
+
+    On leaving the block, tasks not started are cancelled (after an error or Ctrl-C,
+    nothing more runs) and the workers end.
+
+    Examples
+    --------
+    >>> with process_pool(1) as pool:
+    ...     pool is None
+    True
+    """
+    count = available_cores() if workers is None else int(workers)
+    if count <= 1:
+        yield None
+        return
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(list(PRELOAD))
+    else:  # pragma: no cover - Windows, macOS
+        context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=count, mp_context=context)
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
