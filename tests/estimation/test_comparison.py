@@ -30,3 +30,22 @@ def test_summary_is_read_off_the_histories(comparison):
     assert s["de"]["median_generations_to_threshold"] == np.median(gens)
     for g, row in zip(gens, comparison.histories["de"]):
         assert row[int(g)] <= comparison.threshold < row[int(g) - 1]
+
+
+def test_seeds_in_worker_processes_give_the_same_comparison():
+    from smcde.runtime.processes import process_pool
+
+    sc = smcde.load_scenario("paper-motor").with_values({"estimation.generations": 15})
+    calls = ([], [])
+    here = smcde.compare_optimizers(sc, repeats=3, progress=lambda *a: calls[0].append(a))
+    with process_pool(2) as pool:
+        there = smcde.compare_optimizers(sc, repeats=3, executor=pool,
+                                         progress=lambda *a: calls[1].append(a))
+    assert calls[0] == calls[1] == [(1, 3), (2, 3), (3, 3)]
+    for method in ("de", "pso"):
+        np.testing.assert_array_equal(here.histories[method], there.histories[method])
+        np.testing.assert_array_equal(here.estimates[method], there.estimates[method])
+        np.testing.assert_array_equal(here.nfev[method], there.nfev[method])
+        assert there.wall_time[method].shape == (3,) and np.all(there.wall_time[method] > 0)
+    assert here.summary()["de"]["median_final_J"] == there.summary()["de"]["median_final_J"]
+    np.testing.assert_array_equal(here.lstsq, there.lstsq)

@@ -164,9 +164,34 @@ FIGURES = ("fig3_convergence.png", "harder-identification/fig3_convergence.png",
            "paper-motor-long.png", "compensation/compensation.png")
 
 
+def _no_figure(*args):
+    """A figure maker that fails (module level: a worker process can import it)."""
+    raise ValueError("failing on purpose, in a worker process")
+
+
+#: wall times measured per optimiser run: the only numbers that differ between two runs
+WALL = re.compile(r'("(median_)?wall_time": )[0-9.e-]+|(\| median wall time per run \[s\] '
+                  r'\|)[^\n]*')
+
+
+def _contents(folder):
+    """Every file under ``folder`` but smcde's bookkeeping, wall times blanked."""
+    out = {}
+    for path in sorted(folder.rglob("*")):
+        if path.is_file() and not path.name.startswith(".smcde"):
+            data = path.read_bytes()
+            if path.suffix in (".json", ".md"):
+                data = WALL.sub(lambda m: (m.group(1) or m.group(3)) + "~", data.decode())
+            out[path.relative_to(folder).as_posix()] = data
+    return out
+
+
 @pytest.mark.figures
 def test_reproduce_draws_every_figure_on_short_runs(tmp_path, monkeypatch):
-    """The figures of a reproduction (short runs, so that drawing is what is tested)."""
+    """The figures of a reproduction (short runs, so that drawing is what is tested), in
+    this process and in two worker processes: the same files, byte for byte (wall times
+    aside); a figure that fails in a worker is a warning and every other file is there."""
+    from smcde.errors import FigureWarning
     from smcde.reports import reproduce as writer
     from smcde.studies import reproduce as study
 
@@ -175,8 +200,25 @@ def test_reproduce_draws_every_figure_on_short_runs(tmp_path, monkeypatch):
         {"simulation.t_final": 1.0, "estimation.generations": 5}))
     monkeypatch.setattr(study, "LONG_HORIZON", 2.0)
     monkeypatch.setattr(study, "WINDOW", 1.0)
-    written = writer.reproduce(tmp_path / "r", repeats=1)
+    written = writer.reproduce(tmp_path / "r", repeats=1, workers=1)
     for name in FIGURES:
         data = (tmp_path / "r" / name).read_bytes()
         assert data.startswith(b"\x89PNG") and len(data) > 10_000, name
     assert written.report.is_file() and written.results.long_horizon.t_final == 2.0
+    serial = _contents(tmp_path / "r")
+    assert len([n for n in serial if n.endswith(".png")]) == 18
+
+    figures = writer._figures
+    failing = "paper-motor/fig5_output.png"
+
+    def one_fails(rep, out):  # what the workers are given to draw
+        return [(path, _no_figure, *args) if path == out / failing else (path, make, *args)
+                for path, make, *args in figures(rep, out)]
+
+    monkeypatch.setattr(writer, "_figures", one_fails)
+    with pytest.warns(FigureWarning, match=r"fig5_output\.png not drawn \(ValueError: "
+                                           r"failing on purpose, in a worker process\)"):
+        writer.reproduce(tmp_path / "p", repeats=1, workers=2)
+    parallel = _contents(tmp_path / "p")
+    assert set(parallel) == set(serial) - {failing}
+    assert parallel == {k: v for k, v in serial.items() if k != failing}

@@ -1,14 +1,17 @@
 """Worker processes for work that holds the GIL (Matplotlib's drawing, pymoo's PSO).
 
 :func:`process_pool` gives a :class:`concurrent.futures.ProcessPoolExecutor` whose
-workers are started by a fork server (or spawned where there is none, e.g. on Windows
-and macOS), never forked from the calling process: a fork copies that process's
+workers are started by a fork server (or spawned where there is none: Windows), never
+forked from the calling process: a fork copies that process's
 threads' locks (Numba's, OpenBLAS's, the kernel's worker threads) in whatever state
 they are. The fork server imports :data:`PRELOAD` once, so a worker starts without
 importing smcde, NumPy, SciPy, pymoo and Matplotlib again (about 2 s of CPU each).
 
 A task and its arguments are pickled: it must be a module-level function, and a
 monkeypatch of the calling process does not reach it (pass the values, not names).
+As for every process pool, a script's main module is imported again in each worker:
+a script that calls smcde with workers must do so under ``if __name__ == "__main__":``
+(a worker that fails to start is an :class:`~smcde.errors.SmcdeError` saying so).
 """
 
 from __future__ import annotations
@@ -17,7 +20,9 @@ import contextlib
 import multiprocessing
 from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
+from ..errors import SmcdeError
 from .threads import available_cores
 
 __all__ = ["process_pool", "PRELOAD"]
@@ -36,6 +41,12 @@ def process_pool(workers: int | None = None) -> Iterator[Executor | None]:
     On leaving the block, tasks not started are cancelled (after an error or Ctrl-C,
     nothing more runs) and the workers end.
 
+    Raises
+    ------
+    SmcdeError
+        A worker ended before its task did (:class:`BrokenProcessPool` in the block):
+        killed, out of memory, or a script without the ``__main__`` guard.
+
     Examples
     --------
     >>> with process_pool(1) as pool:
@@ -49,10 +60,14 @@ def process_pool(workers: int | None = None) -> Iterator[Executor | None]:
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(list(PRELOAD))
-    else:  # pragma: no cover - Windows, macOS
+    else:  # pragma: no cover - Windows
         context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=count, mp_context=context)
     try:
         yield pool
+    except BrokenProcessPool as exc:
+        raise SmcdeError(f"a worker process ended before its task did ({exc}); in a script, "
+                         "call smcde under if __name__ == \"__main__\": (each worker imports "
+                         "the script again), or pass workers=1") from exc
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
