@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from reproduce_times import reproduce_times
 
 import smcde
 from smcde.model.auxiliary import zoh_discretization
@@ -283,11 +284,13 @@ def main(argv: list[str] | None = None) -> int:
     memory = peak_memory(memory_size, 2.0)
     tuned = None if args.quick else tune_time()
     command = None if args.quick else tune_command_time()
+    reproduced = None if args.quick else reproduce_times()
     results = {
         "machine": machine(), "times_per_run_s": rows, "smcde_vs_c_final_state_diff": agreement,
         "first_call_s": first, "batch": batch, "peak_memory_mb": memory,
         "peak_memory_variants": memory_size, "tune_wall_time_s": tuned,
-        "tune_command": command, "load_average": {"start": load_start, "end": load_average()},
+        "tune_command": command, "reproduce": reproduced,
+        "load_average": {"start": load_start, "end": load_average()},
         "targets": {
             "single_run_within_2x_c": single / c_time,
             "first_call_cache_load_under_3s": first["cache_load"],
@@ -296,6 +299,10 @@ def main(argv: list[str] | None = None) -> int:
             "two_cores_at_least_1_7x": batch["speedup_2_cores"],
             "batch_100000_under_2gb_mb": memory,
             "tune_command_under_12s": None if command is None else command["wall_s"],
+            "reproduce_under_20s": None if reproduced is None else
+            reproduced["all_cores"]["wall_s"],
+            "reproduce_all_cores_vs_one_process": None if reproduced is None else
+            reproduced["all_cores"]["wall_s"] / reproduced["one_process"]["wall_s"],
         },
     }
     (HERE / "results.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -349,6 +356,19 @@ def render(r: dict) -> str:
                      f"fresh process, with its outputs) | {command['wall_s']:.1f} s "
                      f"({command['cpu_s']:.1f} s CPU) | < 12 s | "
                      f"{verdict(command['wall_s'], 12.0)} |")
+    rep = r.get("reproduce")
+    if rep is not None:
+        one, every = rep["one_process"], rep["all_cores"]
+
+        def cpu(row: dict) -> str:
+            return "" if row["cpu_s"] is None else f", {row['cpu_s']:.1f} s CPU"
+        lines += [f"| smcde reproduce, every core ({r['machine']['cores']}; fresh process, "
+                  f"with its outputs) | {every['wall_s']:.1f} s{cpu(every)} | < 20 s | "
+                  f"{verdict(every['wall_s'], 20.0)} |",
+                  f"| smcde reproduce in one process (baseline, same script) | "
+                  f"{one['wall_s']:.1f} s{cpu(one)} | | |",
+                  f"| reproduce, every core / one process | "
+                  f"{every['wall_s'] / one['wall_s']:.2f}x | | |"]
     if r["tune_wall_time_s"] is not None:
         lines.append(f"| tune() of the same, in this process | {r['tune_wall_time_s']:.1f} s "
                      "| | |")

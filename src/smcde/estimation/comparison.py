@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ..runtime.arguments import SCENARIO, instance, options
 from ..scenario.spec import Scenario
 from .criterion import build_criterion
 from .identification import run_experiment
@@ -138,6 +139,8 @@ def compare_optimizers(scenario: Scenario, *, repeats: int | None = None,
     ----------
     Figure 3 (a) DE and (b) PSO; Eqs. 5-10.
     """
+    instance("scenario", scenario, Scenario, what=SCENARIO)
+    options(repeats=repeats, progress=progress)
     return start_comparison(scenario, repeats=repeats, executor=executor).result(progress)
 
 
@@ -215,4 +218,7 @@ def start_comparison(scenario: Scenario, *, repeats: int | None = None,
     """:func:`compare_optimizers` in two steps: with an ``executor`` every seed is
     submitted now, and :meth:`PendingComparison.result` collects them (so that two
     comparisons, or other work, can run at the same time)."""
+    instance("scenario", scenario, Scenario, what=SCENARIO)
+    options(repeats=repeats)
+    instance("executor", executor, Executor, what="a concurrent.futures.Executor", none=True)
     return PendingComparison(scenario, repeats, executor)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from ..engine.metrics import Metrics
 from ..files import atomic_write_text
+from ..runtime.arguments import options
 from ..runtime.processes import process_pool
 from ..studies.reproduce import LongHorizon, Reproduction, run_reproduction
 from .compensation_plots import figure_overlay
@@ -78,6 +79,7 @@ def reproduce(out_dir: str | Path, *, repeats: int | None = None,
         Worker processes for the seeds and the figures (default: one per core; 1 runs
         everything in this process).
     """
+    options(repeats=repeats, progress=progress, workers=workers)
     out = Path(out_dir)
     with process_pool(workers) as pool:
         rep = run_reproduction(repeats=repeats, progress=progress, executor=pool)

@@ -7,6 +7,10 @@ threads' locks (Numba's, OpenBLAS's, the kernel's worker threads) in whatever st
 they are. The fork server imports :data:`PRELOAD` once, so a worker starts without
 importing smcde, NumPy, SciPy, pymoo and Matplotlib again (about 2 s of CPU each).
 
+A worker whose pool's process is gone (killed, so it never shut the pool down) ends
+within :data:`WATCH` seconds: left alone it would wait for tasks for ever, and the fork
+server with it (POSIX; Windows keeps Python's own behaviour).
+
 A task and its arguments are pickled: it must be a module-level function, and a
 monkeypatch of the calling process does not reach it (pass the values, not names).
 As for every process pool, a script's main module is imported again in each worker:
@@ -18,6 +22,9 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
+import threading
+import time
 from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -25,12 +32,36 @@ from concurrent.futures.process import BrokenProcessPool
 from ..errors import SmcdeError
 from .threads import available_cores
 
-__all__ = ["process_pool", "PRELOAD"]
+__all__ = ["process_pool", "PRELOAD", "WATCH"]
 
 #: Modules the fork server imports before it starts the workers.
 PRELOAD = ("smcde.estimation.comparison", "smcde.reports.drawing",
            "pymoo.algorithms.soo.nonconvex.pso", "matplotlib.figure",
            "matplotlib.backends.backend_agg")
+
+#: Seconds between two looks of a worker for the process that started its pool.
+WATCH = 0.5
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)  # signal 0: no signal, only the check (POSIX)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # a process of another user has the number: taken as alive
+        return True
+    return True
+
+
+def _watch(pid: int) -> None:
+    """Worker initializer: a daemon thread ends this worker once process ``pid`` is gone."""
+    def watch() -> None:
+        while _alive(pid):
+            time.sleep(WATCH)
+        os._exit(1)
+
+    if os.name == "posix":
+        threading.Thread(target=watch, daemon=True, name="smcde-watch-parent").start()
 
 
 @contextlib.contextmanager
@@ -62,7 +93,8 @@ def process_pool(workers: int | None = None) -> Iterator[Executor | None]:
         context.set_forkserver_preload(list(PRELOAD))
     else:  # pragma: no cover - Windows
         context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=count, mp_context=context)
+    pool = ProcessPoolExecutor(max_workers=count, mp_context=context, initializer=_watch,
+                               initargs=(os.getpid(),))
     try:
         yield pool
     except BrokenProcessPool as exc:
