@@ -356,6 +356,9 @@ def render(r: dict) -> str:
                      f"fresh process, with its outputs) | {command['wall_s']:.1f} s "
                      f"({command['cpu_s']:.1f} s CPU) | < 12 s | "
                      f"{verdict(command['wall_s'], 12.0)} |")
+    if r["tune_wall_time_s"] is not None:
+        lines.append(f"| tune() of the same, in this process | {r['tune_wall_time_s']:.1f} s "
+                     "| | |")
     rep = r.get("reproduce")
     if rep is not None:
         one, every = rep["one_process"], rep["all_cores"]
@@ -369,9 +372,6 @@ def render(r: dict) -> str:
                   f"{one['wall_s']:.1f} s{cpu(one)} | | |",
                   f"| reproduce, every core / one process | "
                   f"{every['wall_s'] / one['wall_s']:.2f}x | | |"]
-    if r["tune_wall_time_s"] is not None:
-        lines.append(f"| tune() of the same, in this process | {r['tune_wall_time_s']:.1f} s "
-                     "| | |")
     lines.append(f"| max difference of final state smcde vs C | "
                  f"{r['smcde_vs_c_final_state_diff']:.1e} | | |")
     return "\n".join(lines)
