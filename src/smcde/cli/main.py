@@ -333,7 +333,7 @@ def _compare(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     out = prepare_out_dir(args.out, force=args.force)
     written = reproduce(out, repeats=args.repeats, figures=not args.no_figures,
-                        progress=terminal_progress("DE vs PSO seeds"))
+                        progress=terminal_progress("DE vs PSO seeds"), workers=None)
     rep = written.results
     for name, (result, m) in rep.runs.items():
         print(f"{name}: b = {result.scenario.plant.b:g}, b_hat = {result.b_hat:.10g}, "
