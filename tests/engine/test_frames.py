@@ -40,8 +40,9 @@ def test_montecarlo_frame_equals_variants_csv(tmp_path, scenario):
     csv = pd.read_csv(tmp_path / "v.csv")
     frame = mc.to_dataframe()
     assert list(frame.columns) == list(csv.columns)
-    np.testing.assert_allclose(frame.to_numpy(float), csv.to_numpy(float), rtol=1e-9,
-                               equal_nan=True)
+    # every double written exactly: read back bit for bit (was %.10g, 1e-9 apart)
+    np.testing.assert_array_equal(frame.to_numpy(float).view(np.uint64),
+                                  csv.to_numpy(float).view(np.uint64))
 
 
 def test_compensation_frame_has_one_row_per_variant(scenario):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.batch import BATCH_METRICS, BatchResult, run_variants
+from ..engine.simulate import csv_rows
 from ..engine.timing import check_runs_time
 from ..estimation.pipeline import resolve
 from ..files import atomic_writer
@@ -122,11 +123,14 @@ class MonteCarloResult:
         return dataframe(self._columns())
 
     def write_csv(self, path: str | Path) -> Path:
-        """``variants.csv``: one row per variant, varied values then every metric."""
+        """``variants.csv``: one row per variant, varied values then every metric, each
+        value the shortest text that reads back as the same double (as trajectory.csv;
+        flags as 0.0 / 1.0)."""
         data = self._columns()
+        table = np.column_stack([np.asarray(v, dtype=float) for v in data.values()])
         with atomic_writer(path) as handle:
-            np.savetxt(handle, np.column_stack(list(data.values())), delimiter=",",
-                       header=",".join(data), comments="", fmt="%.10g")
+            handle.write(",".join(data) + "\n")
+            handle.write(csv_rows(table))
         return Path(path)
 
 
