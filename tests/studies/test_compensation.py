@@ -12,6 +12,7 @@ from scipy.linalg import expm
 
 import smcde
 from smcde.cli.main import main
+from smcde.reports.compensation_report import study_table
 from smcde.studies.compensation import (
     CRITERION,
     SCALAR_METRICS,
@@ -154,6 +155,12 @@ def test_sampled_plants_are_the_same_for_every_variant(scenario):
         assert v.sampled["success_rate"] == float(np.mean(direct.metrics["success"]))
         values = direct.metrics[CRITERION][~direct.metrics["diverged"]]
         assert v.sampled["q50"] == pytest.approx(float(np.quantile(values, 0.5)))
+        # the quantiles say how many variants they cover (issue 19 point 5, here too)
+        assert (v.sampled["quantile_variants"], v.sampled["variants"]) == \
+            (int(np.sum(np.isfinite(values))), 12)
+    table = "\n".join(study_table(st))
+    assert "quantiles over" in table and f"{st.variants[0].sampled['quantile_variants']} of 12" \
+        in table
 
 
 def test_refuses_unknown_law_and_samples_without_distributions(scenario):

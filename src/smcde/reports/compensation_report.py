@@ -29,7 +29,7 @@ def study_table(study: CompensationStudy) -> list[str]:
     head = ["rank", "law", "compensation", f"{study.criterion}", "rms_tracking_error",
             "saturated", "time_to_accuracy", "diverged"]
     if sampled:
-        head += ["success (sampled)", "q50", "q95"]
+        head += ["success (sampled)", "q50", "q95", "quantiles over"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, v in enumerate(study.ranked(), start=1):
         m = v.metrics
@@ -41,7 +41,8 @@ def study_table(study: CompensationStudy) -> list[str]:
         if sampled:
             s = v.sampled or {}
             row += [f"{100 * s.get('success_rate', 0.0):.1f} %", _fmt(s.get("q50")),
-                    _fmt(s.get("q95"))]
+                    _fmt(s.get("q95")),
+                    f"{s.get('quantile_variants', 0)} of {s.get('variants', 0)}"]
         lines.append("| " + " | ".join(row) + " |")
     return lines
 

@@ -341,7 +341,9 @@ def _variant(problem: Problem, law: str, comp: str, columns: dict | None,
         values = np.asarray(batch.metrics[CRITERION], dtype=float)
         ok = ~np.asarray(batch.metrics["diverged"], dtype=bool) & np.isfinite(values)
         sampled = {"success_rate": float(np.mean(batch.metrics["success"])),
-                   "diverged": int(np.sum(batch.metrics["diverged"]))}
+                   "diverged": int(np.sum(batch.metrics["diverged"])),
+                   # the quantiles are over these variants only (not diverged, finite)
+                   "quantile_variants": int(np.sum(ok)), "variants": int(ok.size)}
         sampled.update({f"q{int(100 * q):02d}": (float(np.quantile(values[ok], q))
                                                  if ok.any() else None)
                         for q in QUANTILES})
