@@ -275,9 +275,12 @@ class ExtendedKalman(_Observer):
     r : sequence of float
         Measurement-noise variances, one per measured channel.
     p0 : sequence of float
-        The ``n + 1`` diagonal entries of the initial covariance.
+        The ``n + order`` diagonal entries of the initial covariance.
     substeps : int, optional
         RK4 steps per sample in the prediction (default 1).
+    order : int, optional
+        The disturbance model: 1, d held (d' = 0), or 2, d and d' (d'' = 0); ``q_d`` is the
+        variance on the last of them.
 
     Notes
     -----
@@ -287,20 +290,21 @@ class ExtendedKalman(_Observer):
     """
 
     def __init__(self, n: int, Ts: float, measured, model: Model, q_x: float, q_d: float,
-                 r, p0, substeps: int = 1) -> None:
+                 r, p0, substeps: int = 1, order: int = 1) -> None:
         super().__init__(n, Ts, measured)
         if model.grad_f_hat is None:
             raise ValueError("the extended Kalman filter needs model.grad_f_hat")
-        self.model, self.substeps = model, int(substeps)
+        self.model, self.substeps, self.order = model, int(substeps), int(order)
+        self.size = size = self.n + self.order
         self.R = np.diag(np.asarray(r, dtype=float).reshape(-1))
         self.P0 = np.diag(np.asarray(p0, dtype=float).reshape(-1))
-        if self.R.shape[0] != len(self.measured) or self.P0.shape[0] != self.n + 1:
-            raise ValueError("r needs one value per measured channel, p0 needs n + 1")
-        self.Q = np.zeros((self.n + 1, self.n + 1))
-        self.Q[self.n - 1, self.n - 1], self.Q[self.n, self.n] = float(q_x), float(q_d)
-        self.C = np.zeros((len(self.measured), self.n + 1))
+        if self.R.shape[0] != len(self.measured) or self.P0.shape[0] != size:
+            raise ValueError("r needs one value per measured channel, p0 needs n + order")
+        self.Q = np.zeros((size, size))
+        self.Q[self.n - 1, self.n - 1], self.Q[-1, -1] = float(q_x), float(q_d)
+        self.C = np.zeros((len(self.measured), size))
         self.C[np.arange(len(self.measured)), self.idx] = 1.0
-        self.X, self.P = np.zeros(self.n + 1), self.P0.copy()
+        self.X, self.P = np.zeros(size), self.P0.copy()
 
     @property
     def d_hat(self) -> float:
@@ -311,21 +315,25 @@ class ExtendedKalman(_Observer):
         f, b, n = self.model.f_hat, float(self.model.b_hat), self.n
 
         def rhs(X, t):
-            dX = np.zeros(n + 1)
+            dX = np.zeros(len(X))
             dX[: n - 1] = X[1:n]
             dX[n - 1] = f(X[:n], t) + b * u + X[n]
-            return dX  # dX[n] = 0: d is held
+            if len(X) > n + 1:
+                dX[n] = X[n + 1]  # d' = d_1, d_1' = 0
+            return dX  # the last entry 0: held
 
         return rhs
 
     def jacobian(self, X: np.ndarray, t: float) -> np.ndarray:
-        """The ``(n+1) x (n+1)`` Jacobian of the continuous model at ``X``, ``t``."""
+        """The ``(n+r) x (n+r)`` Jacobian of the continuous model at ``X``, ``t``."""
         n = self.n
-        J = np.zeros((n + 1, n + 1))
+        J = np.zeros((self.size, self.size))
         for i in range(n - 1):
             J[i, i + 1] = 1.0
         J[n - 1, :n] = np.asarray(self.model.grad_f_hat(X[:n], t), dtype=float).reshape(-1)
         J[n - 1, n] = 1.0
+        if self.order == 2:
+            J[n, n + 1] = 1.0
         return J
 
     def _update(self, X_bar: np.ndarray, P_bar: np.ndarray, m: np.ndarray) -> None:
@@ -333,20 +341,20 @@ class ExtendedKalman(_Observer):
         S = C @ P_bar @ C.T + R
         K = np.linalg.solve(S.T, (P_bar @ C.T).T).T  # P_bar C^T S^{-1}
         self.X = X_bar + K @ (m - C @ X_bar)
-        IKC = np.eye(self.n + 1) - K @ C
+        IKC = np.eye(self.size) - K @ C
         self.P = IKC @ P_bar @ IKC.T + K @ R @ K.T
 
     def step(self, k: int, m_k, u_prev: float = 0.0) -> np.ndarray:
         """``x_hat_k`` (the posterior) from ``m_k`` and the held command ``u_prev``."""
         m = np.asarray(m_k, dtype=float).reshape(-1)
         if k == 0:
-            X_bar = np.zeros(self.n + 1)
+            X_bar = np.zeros(self.size)
             X_bar[self.idx] = m
             self._update(X_bar, self.P0.copy(), m)
             return self.X[: self.n].copy()
         t0, h = (k - 1) * self.Ts, self.Ts / self.substeps
         J = self.jacobian(self.X, t0)
-        F = np.eye(self.n + 1) + self.Ts * J + self.Ts**2 * (J @ J) / 2
+        F = np.eye(self.size) + self.Ts * J + self.Ts**2 * (J @ J) / 2
         X_bar = rk4(self._rhs(float(u_prev)), self.X, t0, h, self.substeps)
         P_bar = F @ self.P @ F.T + self.Q
         self._update(X_bar, P_bar, m)

@@ -16,6 +16,7 @@ with v outside the limits. Every number is computed in the run.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import sys
@@ -35,6 +36,23 @@ METRICS = ("max_abs_tracking_error_second_half", "rms_tracking_error_second_half
            "control_total_variation", "saturated_fraction")
 
 
+#: ablations of the default extended Kalman filter: (label, scenario values)
+VARIANTS = (("extended-kalman, d_hat in the law", {"controller.disturbance_feedforward": True}),
+            ("extended-kalman, d_hat not in the law", {"controller.disturbance_feedforward":
+                                                       False}),
+            ("extended-kalman, r = 1, no d_hat (the default before)",
+             {"controller.observer_disturbance_order": 1,
+              "controller.disturbance_feedforward": False}))
+
+
+def without_layer(scenario: smcde.Scenario) -> smcde.Scenario:
+    """The scenario with ``controller.boundary_layer`` left out (its default then
+    applies: 0.05, widened for a noisy sensor with the Kalman filter)."""
+    raw = copy.deepcopy(scenario.raw)
+    raw["controller"].pop("boundary_layer", None)
+    return smcde.scenario_from_dict(raw, source=f"{scenario.name} without boundary_layer")
+
+
 def _median(batch: smcde.BatchResult) -> dict[str, float]:
     diverged = bool(np.any(batch.metrics["diverged"]))
     out = {key: float(np.median(batch.metrics[key])) for key in METRICS}
@@ -45,16 +63,21 @@ def _median(batch: smcde.BatchResult) -> dict[str, float]:
 def measure(scenario: smcde.Scenario) -> dict:
     """The true-state run and every observer x noise level of one scenario."""
     true = smcde.simulate_batch(scenario, {"plant.b": [scenario.plant.b]})
-    results: dict = {"true": _median(true), "observers": {}}
-    for observer in OBSERVERS:
+    results: dict = {"true": _median(true), "observers": {}, "layers": {}}
+    cases = [(o, {"controller.observer": o}) for o in OBSERVERS] + list(VARIANTS)
+    for label, values in cases:
         rows = []
         for sigma in NOISE:
             sensed = scenario.with_values({
                 "sensor.measured": "y", "sensor.quantization": QUANTIZATION,
-                "sensor.noise_std": sigma, "controller.observer": observer})
+                "sensor.noise_std": sigma, **values})
             batch = smcde.simulate_batch(sensed, {"sensor.noise_std": [sigma] * SEEDS})
             rows.append(_median(batch))
-        results["observers"][observer] = rows
+            if label == "extended-kalman":
+                ran = smcde.resolve(sensed).scenario.controller
+                results["layers"].setdefault(label, []).append(ran.boundary_layer)
+                results.setdefault("feedforward", []).append(ran.disturbance_feedforward)
+        results["observers"][label] = rows
     return results
 
 
@@ -99,8 +122,16 @@ def render(all_results: dict[str, dict], seconds: float) -> str:
                   "| observer | " + " | ".join(f"sigma = {s:g}" for s in NOISE) + " |",
                   "|---|" + "---|" * len(NOISE)]
         for observer, rows in res["observers"].items():
-            label = observer + (" (auto)" if observer == "extended-kalman" else "")
+            label = observer + (" (auto, the default)" if observer == "extended-kalman"
+                                else "")
             lines.append(f"| {label} | " + " | ".join(_cell(r, true) for r in rows) + " |")
+        phis = res["layers"].get("extended-kalman", [])
+        lines += ["", "The default filter (disturbance order r = 2) ran with the boundary "
+                  "layer phi = " + ", ".join(f"{v:.3g}" for v in phis) + " per sigma"
+                  + (" (left out of the scenario, so widened to max(0.05, 5 sigma_s))"
+                     if res.get("layer_left_out") else " (as the scenario gives it)")
+                  + " and d_hat in the law: " + ", ".join(
+                      "yes" if v else "no" for v in res.get("feedforward", [])) + "."]
         lines.append("")
     layers = all_results.get("arm", {}).get("boundary_layers")
     if layers:
@@ -130,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         scenario = smcde.load_scenario(path)
         all_results[scenario.name] = measure(scenario)
+        all_results[scenario.name]["layer_left_out"] = \
+            scenario.controller.boundary_layer_default
         if scenario.name == "arm":
             all_results["arm"]["boundary_layers"] = boundary_layers(scenario)
         print(f"{scenario.name}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)

@@ -28,14 +28,23 @@ CASES = [
                           "quantization": 2 * np.pi / 2048}, "extended-kalman"),
     ("ekf3", "third-order", {"measured": [1, 2], "noise_std": [1e-3, 1e-2]}, "extended-kalman"),
 ]
+#: Kalman filter settings of some cases (disturbance order r, d_hat in the law, the
+#: boundary layer left out so that the noise widens it)
+SETTINGS = {"ekf": {"controller.disturbance_feedforward": True},
+            "ekf1": {"controller.observer_disturbance_order": 1},
+            "ekf1ff": {"controller.observer_disturbance_order": 1,
+                       "controller.disturbance_feedforward": True}}
+CASES += [("ekf1", "liu-motor", {"measured": "y", "noise_std": 5e-3}, "extended-kalman"),
+          ("ekf1ff", "third-order", {"measured": [1, 2], "noise_std": [1e-3, 1e-2]},
+           "extended-kalman")]
 
 
-def _scenario(name, sensor, observer):
+def _scenario(name, sensor, observer, settings=None):
     # plants with f a program only (one compiled loop with observers for every case);
     # liu-motor's limit lowered so that the input saturates
     sc = smcde.load_scenario(name)
     values = {"simulation.t_final": 0.5, "controller.observer": observer,
-              **{f"sensor.{k}": v for k, v in sensor.items()}}
+              **{f"sensor.{k}": v for k, v in sensor.items()}, **(settings or {})}
     if name == "liu-motor":
         values["plant.u_max"] = 0.08
     if sc.controller.b_hat == "estimate":
@@ -58,9 +67,10 @@ def _state_type(n, observer_size, m):
     return State
 
 
-def _observer_size(kind, n, m):
+def _observer_size(kind, n, m, order):
+    big = n + order  # the Kalman filter's state: x, d (and d' for r = 2)
     return {"none": None, "finite-difference": n * m,
-            "extended-kalman": (n + 1) ** 2 + n + 1}.get(kind, n)
+            "extended-kalman": big * big + big}.get(kind, n)
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +79,7 @@ def library(tmp_path_factory):
     folder = tmp_path_factory.mktemp("c-observers")
     runs, sources = {}, []
     for name, scenario, sensor, observer in CASES:
-        r = smcde.simulate(_scenario(scenario, sensor, observer))
+        r = smcde.simulate(_scenario(scenario, sensor, observer, SETTINGS.get(name)))
         header, source = c_source(r.problem, prefix=f"o_{name}")
         (folder / f"o_{name}.h").write_text(header)
         path = folder / f"o_{name}.c"
@@ -89,7 +99,8 @@ def test_the_c_observer_replays_the_run_bit_for_bit(library, case):
     name = case[0]
     r = runs[name]
     n, m = r.problem.order, len(r.problem.scenario.sensor.measured)
-    state = _state_type(n, _observer_size(r.problem.observer.kind, n, m), m)()
+    state = _state_type(n, _observer_size(r.problem.observer.kind, n, m,
+                                          r.problem.observer.disturbance_order), m)()
     getattr(lib, f"o_{name}_init")(ctypes.byref(state))
     step = getattr(lib, f"o_{name}_step")
     step.restype = ctypes.c_double

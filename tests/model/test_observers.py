@@ -54,7 +54,8 @@ def _reference(problem):
                         substeps=problem.substeps)
     row = nominal_row(problem)
     return ExtendedKalman(n, ts, measured, _model(problem), q_x=0.0, q_d=float(row.obs_q),
-                          r=list(row.obs_r), p0=list(row.obs_p0), substeps=problem.substeps)
+                          r=list(row.obs_r), p0=list(row.obs_p0), substeps=problem.substeps,
+                          order=obs.disturbance_order)
 
 
 def _compiled(problem, measurements, u):
@@ -62,7 +63,7 @@ def _compiled(problem, measurements, u):
     cfg, g = controller_config(problem), nominal_row(problem)
     n, m = problem.order, measurements.shape[1]
     base = n + 2
-    z = np.zeros(base + 2 + 2 * (n + 1) ** 2 + n * m)
+    z = np.zeros(base + 2 + (n + 2) + (n + 2) ** 2 + n * m)
     xhat, work = np.empty(n), np.empty(work_size(n, m))
     stack = np.empty(max(cfg.code.shape[0], cfg.jac_code.shape[0]) + 1)
     out = np.empty((len(measurements), n))
@@ -75,17 +76,27 @@ def _compiled(problem, measurements, u):
 
 
 CASES = [(kind, n, measured) for kind in ("finite-difference", "levant", "high-gain",
-                                          "extended-kalman")
+                                          "extended-kalman", "extended-kalman-r1")
          for n, measured in ((1, "y"), (2, "y"), (3, "y"), (3, [1, 3]))
          if not (kind == "high-gain" and measured == [1, 3])]
+
+
+def _kind(kind):
+    """(observer, its settings): ``extended-kalman-r1`` is the filter of disturbance
+    order 1, ``extended-kalman`` the default order 2."""
+    if kind == "extended-kalman-r1":
+        return "extended-kalman", {"observer_disturbance_order": 1}
+    return kind, {}
 
 
 @pytest.mark.parametrize(("kind", "n", "measured"), CASES,
                          ids=[f"{k}-n{n}-{m if isinstance(m, str) else 'y-and-x3'}"
                               for k, n, m in CASES])
 def test_open_loop_on_a_known_signal_follows_the_update_rules(kind, n, measured):
-    problem = _problem(n, measured, kind)
+    kind, settings = _kind(kind)
+    problem = _problem(n, measured, kind, **settings)
     assert problem.observer.kind == kind
+    assert problem.observer.disturbance_order == settings.get("observer_disturbance_order", 2)
     t = np.arange(400) * problem.sample_time
     rng = np.random.default_rng(3)
     states = np.column_stack([np.sin(2 * t + i * math.pi / 2) * 2 ** i for i in range(n)])
@@ -100,11 +111,12 @@ def test_open_loop_on_a_known_signal_follows_the_update_rules(kind, n, measured)
 
 
 @pytest.mark.parametrize("kind", ["finite-difference", "levant", "high-gain",
-                                  "extended-kalman"])
+                                  "extended-kalman", "extended-kalman-r1"])
 def test_in_the_loop_the_estimates_follow_the_update_rules(kind):
     """The run's logged measurements and commands through the reference observer give
     the x_hat the run logged (the controller's arithmetic is checked elsewhere)."""
-    problem = _problem(2, "y", kind)
+    kind, settings = _kind(kind)
+    problem = _problem(2, "y", kind, **settings)
     r = smcde.simulate(problem)
     assert r.measurement.shape == (len(r.t), 1) and r.x_hat.shape == r.x.shape
     ref = _reference(problem)

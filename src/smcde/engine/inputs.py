@@ -66,7 +66,8 @@ def shared_inputs(problem: Problem) -> Shared:
                             sc.actuator.time_constant, sc.actuator.rate_limit,
                             sc.actuator.dead_zone, problem.sample_time / problem.substeps),
                         z_size=state_size(problem.order, config.observer,
-                                          len(sensor.measured)),
+                                          len(sensor.measured),
+                                          problem.observer.disturbance_order),
                         scratch_size=scratch_size(problem.order, len(sensor.measured)),
                         **config._asdict())
         _SHARED[problem] = shared

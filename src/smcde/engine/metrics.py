@@ -231,6 +231,20 @@ def compute_metrics(result: SimulationResult) -> Metrics:
     )
 
 
+def _kalman_settings(problem) -> dict:
+    """The Kalman filter's disturbance order and d_hat setting, and the boundary layer
+    with its source (widened for the noise when the scenario left it out)."""
+    obs, c = problem.observer, problem.scenario.controller
+    out = {"boundary_layer": float(c.boundary_layer),
+           "boundary_layer_source": obs.gain_sources.get(
+               "boundary_layer", "default: 0.05" if c.boundary_layer_default
+               else "controller.boundary_layer")}
+    if obs.kind == "extended-kalman":
+        out.update(observer_disturbance_order=obs.disturbance_order,
+                   disturbance_feedforward=obs.feedforward)
+    return out
+
+
 def _sensing(result: SimulationResult) -> dict | None:
     """The sensor, the observer and the estimate's error of a run with ``[sensor]``."""
     if result.x_hat is None:
@@ -240,5 +254,6 @@ def _sensing(result: SimulationResult) -> dict | None:
     return {"measured": list(result.scenario.sensor.measured),
             "observer": result.problem.observer.kind,
             "observer_source": result.problem.observer.source,
+            **_kalman_settings(result.problem),
             "max_abs_estimation_error_second_half": np.max(np.abs(error[half]), axis=0).tolist(),
             "rms_estimation_error": np.sqrt(np.mean(error ** 2, axis=0)).tolist()}

@@ -95,7 +95,8 @@ def _header(problem: Problem, p: str) -> str:
     m = len(measured)
     measured_text = ("x_1..x_n" if measured == tuple(range(1, problem.order + 1)) else
                      ", ".join(f"x_{i}" for i in measured))
-    observer_fields = observer_struct_fields(kind, problem.order, m, P)
+    observer_fields = observer_struct_fields(kind, problem.order, m, P,
+                                             problem.observer.disturbance_order)
     limit = literal(float(sc.simulation.state_limit))
     step_arg = f"x[{P}_ORDER]" if kind == Observer.NONE else f"meas[{P}_MEASURED]"
     x_hat_proto = "" if kind == Observer.NONE else (
@@ -251,7 +252,8 @@ void {p}_init({p}_state *s)
     s->faults = 0.0;
 }}
 
-{finite_check(None if kind == Observer.NONE else observer_length(kind, problem.order, m), p)}
+{finite_check(None if kind == Observer.NONE else observer_length(kind, problem.order, m,
+                                                    problem.observer.disturbance_order), p)}
 {step_body(controller_config(problem), p)}
 double {p}_last_v(const {p}_state *s) {{ return s->last_v; }}
 double {p}_last_s(const {p}_state *s) {{ return s->last_s; }}

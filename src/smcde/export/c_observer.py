@@ -22,19 +22,21 @@ from .c_template import c_array
 __all__ = ["observer_source", "observer_struct_fields", "observer_length"]
 
 
-def observer_length(kind: Observer, n: int, m: int) -> int:
-    """Entries of the struct's ``obs`` array (0 without an observer)."""
+def observer_length(kind: Observer, n: int, m: int, order: int = 1) -> int:
+    """Entries of the struct's ``obs`` array (0 without an observer; ``order`` the Kalman
+    filter's disturbance order r)."""
     if kind == Observer.NONE:
         return 0
-    return {Observer.FINITE_DIFFERENCE: n * m, Observer.EXTENDED_KALMAN: (n + 1) ** 2 + n + 1
+    big = n + order
+    return {Observer.FINITE_DIFFERENCE: n * m, Observer.EXTENDED_KALMAN: big * big + big
             }.get(kind, n)
 
 
-def observer_struct_fields(kind: Observer, n: int, m: int, P: str) -> str:
+def observer_struct_fields(kind: Observer, n: int, m: int, P: str, order: int = 1) -> str:
     """The struct members of an observer (empty without one)."""
     if kind == Observer.NONE:
         return ""
-    size = observer_length(kind, n, m)
+    size = observer_length(kind, n, m, order)
     return (f"    double u_prev;  /* u of the last step, held by the observer's prediction */\n"
             f"    double count;   /* samples the observer has seen */\n"
             f"    double obs[{size}];  /* the observer's states ({kind.key}) */\n"
@@ -89,10 +91,11 @@ def observer_source(problem: Problem, p: str) -> tuple[str, set[str]]:
         else:
             out.append(f"static const double {p}_obs_q = {c_array([row.obs_q])[1:-1]};")
             out.append(f"static const double {p}_obs_r[{P}_MEASURED] = {c_array(row.obs_r)};")
-            out.append(f"static const double {p}_obs_p0[{P}_ORDER + 1] = "
+            order = problem.observer.disturbance_order
+            out.append(f"static const double {p}_obs_p0[{P}_ORDER + {order}] = "
                        f"{c_array(row.obs_p0)};")
             out.append(_gradients(problem, p, helpers))
-            out.append(_kalman(p, n, m))
+            out.append(_kalman(p, n, m, order))
     return "\n".join(out) + "\n", helpers
 
 
@@ -182,23 +185,26 @@ static void {p}_model_rate(const double x[], double t, double u, double d, doubl
     out[{n} - 1] = {p}_f_hat(x, t) + {p}_b_hat * u + d;
 }}
 
-static void {p}_predict(double x[], double t0, double u, double d)
+static void {p}_predict(double x[], double t0, double u, double d, double d_rate)
 {{
     double k1[{n}], k2[{n}], k3[{n}], k4[{n}], xs[{n}];
     const double h = {P}_SAMPLE_TIME / {substeps};
     int i, j;
     for (j = 0; j < {substeps}; j++) {{
         double tj = t0 + j * h;
-        {p}_model_rate(x, tj, u, d, k1);
+        double d0 = d + d_rate * (j * h);
+        double d1 = d + d_rate * (j * h + 0.5 * h);
+        double d2 = d + d_rate * (j * h + h);
+        {p}_model_rate(x, tj, u, d0, k1);
         for (i = 0; i < {n}; i++)
             xs[i] = x[i] + 0.5 * h * k1[i];
-        {p}_model_rate(xs, tj + 0.5 * h, u, d, k2);
+        {p}_model_rate(xs, tj + 0.5 * h, u, d1, k2);
         for (i = 0; i < {n}; i++)
             xs[i] = x[i] + 0.5 * h * k2[i];
-        {p}_model_rate(xs, tj + 0.5 * h, u, d, k3);
+        {p}_model_rate(xs, tj + 0.5 * h, u, d1, k3);
         for (i = 0; i < {n}; i++)
             xs[i] = x[i] + h * k3[i];
-        {p}_model_rate(xs, tj + h, u, d, k4);
+        {p}_model_rate(xs, tj + h, u, d2, k4);
         for (i = 0; i < {n}; i++)
             x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }}
@@ -219,7 +225,7 @@ static void {p}_observe({p}_state *s, double t, const double meas[], double xhat
             s->obs[{p}_measured[i]] = meas[i];
     }} else {{
         double innovation;
-        {p}_predict(s->obs, t - {P}_SAMPLE_TIME, s->u_prev, 0.0);
+        {p}_predict(s->obs, t - {P}_SAMPLE_TIME, s->u_prev, 0.0, 0.0);
         innovation = meas[0] - s->obs[0];
         for (i = 0; i < {n}; i++)
             s->obs[i] = s->obs[i] + {p}_obs_gain[i] * innovation;
@@ -232,9 +238,12 @@ static void {p}_observe({p}_state *s, double t, const double meas[], double xhat
 """
 
 
-def _kalman(p: str, n: int, m: int) -> str:
+def _kalman(p: str, n: int, m: int, order: int) -> str:
     P = p.upper()
-    big = n + 1
+    big = n + order
+    rate = f"state[{n + 1}]" if order == 2 else "0.0"
+    ramp = (f"        state[{n}] = state[{n}] + ts * {rate};\n" if order == 2 else "")
+    chain = (f"        jac[{n} * {big} + {n + 1}] = 1.0;\n" if order == 2 else "")
     return f"""\
 static void {p}_cholesky_solve(double a[], double rhs[], int m, int cols)
 {{
@@ -293,7 +302,7 @@ static void {p}_observe({p}_state *s, double t, const double meas[], double xhat
             jac[i * {big} + i + 1] = 1.0;
         {p}_gradient(state, t - ts, jac + ({n} - 1) * {big});
         jac[({n} - 1) * {big} + {n}] = 1.0;
-        for (i = 0; i < {big}; i++)  /* F = I + Ts J + Ts^2 J^2 / 2 */
+{chain}        for (i = 0; i < {big}; i++)  /* F = I + Ts J + Ts^2 J^2 / 2 */
             for (j = 0; j < {big}; j++) {{
                 double total = 0.0;
                 for (q = 0; q < {big}; q++)
@@ -301,8 +310,8 @@ static void {p}_observe({p}_state *s, double t, const double meas[], double xhat
                 fmat[i * {big} + j] = (i == j ? 1.0 : 0.0) + ts * jac[i * {big} + j]
                     + 0.5 * ts * ts * total;
             }}
-        {p}_predict(state, t - ts, s->u_prev, state[{n}]);
-        for (i = 0; i < {big}; i++)  /* P_bar = F P F^T + Q */
+        {p}_predict(state, t - ts, s->u_prev, state[{n}], {rate});
+{ramp}        for (i = 0; i < {big}; i++)  /* P_bar = F P F^T + Q */
             for (j = 0; j < {big}; j++) {{
                 double total = 0.0;
                 for (q = 0; q < {big}; q++)
@@ -316,7 +325,7 @@ static void {p}_observe({p}_state *s, double t, const double meas[], double xhat
                     total += tmp[i * {big} + q] * fmat[j * {big} + q];
                 pbar[i * {big} + j] = total;
             }}
-        pbar[{n} * {big} + {n}] += {p}_obs_q;
+        pbar[{big - 1} * {big} + {big - 1}] += {p}_obs_q;
     }}
     for (c = 0; c < {m}; c++) {{
         int row = {p}_measured[c];

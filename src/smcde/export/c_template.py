@@ -109,6 +109,8 @@ def step_body(cfg, p: str) -> str:
     locals_ = [f"meas[{P}_MEASURED]", f"x[{P}_ORDER]", *locals_] if observed else \
         [f"x[{P}_ORDER]", *locals_]
     checked = "meas" if observed else "x"
+    # the Kalman filter's d_hat added to f_hat (controller.disturbance_feedforward)
+    feedforward = f" + s->obs[{P}_ORDER]" if cfg.feedforward else ""
     prelude = (f"    {p}_observe(s, t, meas, x);\n    s->count += 1.0;\n" if observed else "")
     tail = (f"    s->u_prev = u;\n    for (i = 0; i < {P}_ORDER; i++)\n"
             "        s->x_hat[i] = x[i];\n" if observed else "")
@@ -130,7 +132,7 @@ double {p}_step({p}_state *s, double t, const double reading[{P}_MEASURED])
         }}
         {checked}[i] = r;
     }}
-{prelude}    f_hat = {p}_f_hat(x, t);
+{prelude}    f_hat = {p}_f_hat(x, t){feedforward};
     /* e^(i) = x_(i+1) - y_d^(i) - lambda_1^(i), s = sum c_i e^(i-1) (Eq. 2) */
     for (i = 0; i < {P}_ORDER; i++) {{
         double lam1 = 0.0, ei;

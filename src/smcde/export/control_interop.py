@@ -212,7 +212,8 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
     if problem.scenario.sensor.present:
         measurements = measurement_names(problem)
         sensor = sensor_system(control, problem, names)
-        size = state_size(n, controller_config(problem).observer, len(measurements))
+        size = state_size(n, controller_config(problem).observer, len(measurements),
+                          problem.observer.disturbance_order)
         if size > n + 2:
             states = (*states, "u_prev", "samples",
                       *(f"observer_{j}" for j in range(1, size - n - 3)))

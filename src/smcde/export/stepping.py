@@ -106,7 +106,8 @@ class DiscreteController:
                                    self._config.jac_code.shape[0]) + 1)
         self._scratch = np.empty(scratch_size(self._n, self._m))
         self._xhat = np.zeros(self._n)
-        self._size = state_size(self._n, self._config.observer, self._m)
+        self._size = state_size(self._n, self._config.observer, self._m,
+                                problem.observer.disturbance_order)
         self._limit = float(problem.scenario.simulation.state_limit)  # of a good reading
         self._channel = np.array([i - 1 for i in self._measured], dtype=np.int64)
         self._log_path = Path(log) if log is not None else None

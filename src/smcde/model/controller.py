@@ -8,6 +8,7 @@ state xi) it computes::
     e^(i) = x_{i+1} - y_d^(i) - lambda_1^(i)
     s     = sum_{i=1}^{n} c_i e^(i-1)                                        (Eq. 2)
     M_eq  = -sum_{i=1}^{n-1} c_i e^(i) + y_d^(n) + (A^n)[0,:] lambda - f_hat(x, t)
+            (- d_hat, the Kalman filter's, with controller.disturbance_feedforward)
     sigma = s - xi
     v     = (M_eq - eta sw(sigma) - k sigma - kappa xi) / b_hat             (Eq. 14)
     v     = (M_eq - k1 |sigma|^(1/2) sign(sigma) + w - k sigma - kappa xi) / b_hat
@@ -56,10 +57,13 @@ LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
 #: an observer compiles none), ``measured`` (m,) 0-based state
 #: indices, ``obs_substeps`` RK4 steps per sample of its model, ``levant_lambdas``, and
 #: the stack programs of df/dx_1..df/dx_n (``jac_code`` rows jac_starts[j]:jac_starts[j+1],
-#: ``jac_consts``; empty unless the extended Kalman filter runs).
+#: ``jac_consts``; empty unless the extended Kalman filter runs); ``feedforward`` True when
+#: the law adds the Kalman filter's disturbance estimate d_hat to f_hat
+#: (``controller.disturbance_feedforward``).
 ControllerConfig = namedtuple("ControllerConfig", [
     "law", "comp", "kind", "ts", "code", "consts", "f_const", "observer", "measured",
-    "obs_substeps", "levant_lambdas", "jac_code", "jac_consts", "jac_starts"])
+    "obs_substeps", "levant_lambdas", "jac_code", "jac_consts", "jac_starts",
+    "feedforward"])
 
 #: One controller's numbers: ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl``
 #: (boundary layer), ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain`` (kappa),
@@ -81,7 +85,7 @@ def controller_config_of(sh):
     ``Shared``: Numba's parallel loops take flat tuples only)."""
     return ControllerConfig(sh.law, sh.comp, sh.kind, sh.ts, sh.code, sh.consts, sh.f_const,
                             sh.observer, sh.measured, sh.obs_substeps, sh.levant_lambdas,
-                            sh.jac_code, sh.jac_consts, sh.jac_starts)
+                            sh.jac_code, sh.jac_consts, sh.jac_starts, sh.feedforward)
 
 
 @njit(cache=True, inline="always")
@@ -116,12 +120,13 @@ def _estimate(observer, cfg, g, t, meas, z, x, scratch, stack):
     return observed
 
 
-def state_size(n: int, observer: int | None = None, m: int = 0) -> int:
+def state_size(n: int, observer: int | None = None, m: int = 0, order: int = 1) -> int:
     """Length of the controller state z = [lambda_1..lambda_n, w, xi] and, with an
-    observer, [u_{k-1}, samples seen, the observer's states]."""
+    observer, [u_{k-1}, samples seen, the observer's states] (``order``: the Kalman
+    filter's disturbance order r)."""
     if observer is None or observer == Observer.NONE:
         return n + 2
-    return n + 4 + observer_state_size(Observer(observer).key, n, m)
+    return n + 4 + observer_state_size(Observer(observer).key, n, m, order)
 
 
 def scratch_size(n: int, m: int) -> int:
@@ -268,6 +273,8 @@ def controller_sample(cfg, g, t, yd, row, meas, z, x, scratch, stack):
     w = z[n]
     xi = z[n + 1]
     f_hat = f_value(cfg.f_const, cfg.code, cfg.consts, x, t, g.p_hat, stack)
+    if cfg.feedforward:  # the Kalman filter's d_hat, X[n] of its state after lambda, w, xi, u, k
+        f_hat = f_hat + z[2 * n + 4]
     decay = g.aux_gain if cfg.comp == Compensation.CHEN_GE_REN else 0.0
     e0, s, sigma, v = command(cfg.law, cfg.kind, x, yd, row, z, g.c, g.rows, g.eta, g.k,
                               g.phi_bl, g.b_hat, f_hat, g.k1, w, xi, decay)

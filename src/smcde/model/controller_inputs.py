@@ -145,7 +145,7 @@ def first_sample(problem: Problem) -> tuple[float, float, float, float, float]:
     config, n = controller_config(problem), problem.order
     m = len(problem.scenario.sensor.measured)
     meas = np.ascontiguousarray(problem.plant.x0[config.measured], dtype=float)
-    z = np.zeros(state_size(n, config.observer, m))
+    z = np.zeros(state_size(n, config.observer, m, problem.observer.disturbance_order))
     stack = np.empty(max(config.code.shape[0], config.jac_code.shape[0]) + 1)
     values = controller_sample(config, nominal_row(problem), 0.0, problem.yd, 0, meas, z,
                                np.empty(n), np.empty(scratch_size(n, m)), stack)

@@ -56,7 +56,9 @@ def observer_config(problem: Problem) -> dict:
     measured = np.array([i - 1 for i in problem.scenario.sensor.measured], dtype=np.int64)
     return {"observer": None if kind == Observer.NONE else int(kind), "measured": measured,
             "obs_substeps": problem.substeps, "levant_lambdas": np.array(LEVANT_LAMBDAS),
-            "jac_code": jac_code, "jac_consts": jac_consts, "jac_starts": jac_starts}
+            "jac_code": jac_code, "jac_consts": jac_consts, "jac_starts": jac_starts,
+            "feedforward": bool(problem.observer.feedforward)
+            and kind == Observer.EXTENDED_KALMAN}
 
 
 def observer_row(problem: Problem) -> dict:
@@ -69,6 +71,8 @@ def observer_row(problem: Problem) -> dict:
     r = np.square(obs.measurement_noise)
     scale = np.array([1.0 + float(np.max(np.abs(problem.yd[:, i]))) for i in range(n)])
     p0 = np.append(np.square(scale), max(problem.disturbance_bound, 1.0) ** 2)
+    if kind == Observer.EXTENDED_KALMAN and obs.disturbance_order == 2:  # d' starts as |d'|
+        p0 = np.append(p0, max(problem.disturbance_rate, 1.0) ** 2)
     for c, i in enumerate(problem.scenario.sensor.measured):
         p0[i - 1] = r[c]  # a measured state starts as uncertain as its channel
     return {"obs_gain": np.ascontiguousarray(gain, dtype=float),

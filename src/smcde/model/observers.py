@@ -24,10 +24,13 @@ The rules (:class:`~smcde.scenario.codes.Observer`):
     x_i' = x_(i+1), x_n' = f_hat(x, t) + b_hat u), correct x_hat = x_bar + K (y_k -
     x_bar_1), K of :func:`smcde.model.sensing.high_gain_vector`.
 ``extended-kalman``
-    X = [x, d], d' = 0 with a random walk of variance ``obs_q`` per sample: predict X
-    with the model (RK4, d held), F = I + Ts J + Ts^2 J^2 / 2 (J the Jacobian of the
-    model at the previous estimate: f-hat's gradient from SymPy), P = F P F^T + Q; update
-    with every measured channel (R = diag ``obs_r``), Joseph form; x_hat = X[:n].
+    X = [x, d] (disturbance order r = 1: d' = 0) or X = [x, d, d'] (r = 2: d'' = 0),
+    the last state a random walk of variance ``obs_q`` per sample; r is the length of
+    ``obs_p0`` minus n. Predict X with the model (RK4; d held for r = 1, d + d' tau at
+    the stage time t0 + tau for r = 2, after which d <- d + Ts d'), F = I + Ts J + Ts^2
+    J^2 / 2 (J the Jacobian of the augmented model at the previous estimate: f-hat's
+    gradient from SymPy), P = F P F^T + Q; update with every measured channel (R = diag
+    ``obs_r``), Joseph form; x_hat = X[:n].
 
 The first three overwrite the measured states of x_hat with their measurements; the
 Kalman filter returns its posterior. At k = 0 every observer starts from the measured
@@ -49,7 +52,7 @@ __all__ = ["observe", "work_size"]
 
 def work_size(n: int, m: int) -> int:
     """Scratch entries :func:`observe` needs for a plant of order n and m channels."""
-    big = n + 1
+    big = n + 2  # the largest augmented state: x, d, d'
     return 4 * big * big + m * m + 2 * m * big + m + 6 * big
 
 
@@ -63,24 +66,28 @@ def _model_rate(cfg, g, x, t, u, d, n, out, stack):
 
 
 @njit(cache=True, error_model="numpy")
-def _predict(cfg, g, x, n, t0, u, d, work, w0, stack):
-    """x <- the model over one sample (RK4, cfg.obs_substeps steps, u and d held)."""
+def _predict(cfg, g, x, n, t0, u, d, d_rate, work, w0, stack):
+    """x <- the model over one sample (RK4, cfg.obs_substeps steps, u held, the
+    disturbance d + d_rate tau at t0 + tau)."""
     steps = cfg.obs_substeps
     h = cfg.ts / steps
     k1, k2, k3 = work[w0:w0 + n], work[w0 + n:w0 + 2 * n], work[w0 + 2 * n:w0 + 3 * n]
     k4, xs = work[w0 + 3 * n:w0 + 4 * n], work[w0 + 4 * n:w0 + 5 * n]
     for j in range(steps):
         tj = t0 + j * h
-        _model_rate(cfg, g, x, tj, u, d, n, k1, stack)
+        d0 = d + d_rate * (j * h)
+        d1 = d + d_rate * (j * h + 0.5 * h)
+        d2 = d + d_rate * (j * h + h)
+        _model_rate(cfg, g, x, tj, u, d0, n, k1, stack)
         for i in range(n):
             xs[i] = x[i] + 0.5 * h * k1[i]
-        _model_rate(cfg, g, xs, tj + 0.5 * h, u, d, n, k2, stack)
+        _model_rate(cfg, g, xs, tj + 0.5 * h, u, d1, n, k2, stack)
         for i in range(n):
             xs[i] = x[i] + 0.5 * h * k2[i]
-        _model_rate(cfg, g, xs, tj + 0.5 * h, u, d, n, k3, stack)
+        _model_rate(cfg, g, xs, tj + 0.5 * h, u, d1, n, k3, stack)
         for i in range(n):
             xs[i] = x[i] + h * k3[i]
-        _model_rate(cfg, g, xs, tj + h, u, d, n, k4, stack)
+        _model_rate(cfg, g, xs, tj + h, u, d2, n, k4, stack)
         for i in range(n):
             x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
@@ -152,7 +159,7 @@ def _high_gain(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
         for c in range(meas.shape[0]):
             x[cfg.measured[c]] = meas[c]
     else:
-        _predict(cfg, g, x, n, t - cfg.ts, u_prev, 0.0, work, n - n, stack)  # not Literal[0]
+        _predict(cfg, g, x, n, t - cfg.ts, u_prev, 0.0, 0.0, work, n - n, stack)  # not Literal[0]
         innovation = meas[0] - x[0]
         for i in range(n):
             x[i] = x[i] + g.obs_gain[i] * innovation
@@ -161,9 +168,8 @@ def _high_gain(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
 
 
 @njit(cache=True, error_model="numpy")
-def _jacobian(cfg, g, x, t, n, jac, stack):
-    """The (n+1) x (n+1) Jacobian of the augmented model, row-major in ``jac``."""
-    big = n + 1
+def _jacobian(cfg, g, x, t, n, big, jac, stack):
+    """The big x big Jacobian of the augmented model (big = n + r), row-major in ``jac``."""
     for i in range(big * big):
         jac[i] = 0.0
     for i in range(n - 1):
@@ -173,11 +179,13 @@ def _jacobian(cfg, g, x, t, n, jac, stack):
         jac[(n - 1) * big + j] = evaluate(cfg.jac_code[start:stop], cfg.jac_consts, x, t,
                                           g.p_hat, stack)
     jac[(n - 1) * big + n] = 1.0
+    if big > n + 1:  # d' = d_1
+        jac[n * big + n + 1] = 1.0
 
 
 @njit(cache=True, error_model="numpy")
 def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
-    big = n + 1
+    big = g.obs_p0.shape[0]  # n + r
     m = meas.shape[0]
     state = z[s0:s0 + big]
     cov = z[s0 + big:s0 + big + big * big]
@@ -210,7 +218,7 @@ def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
         for i in range(big * big):
             pbar[i] = cov[i]
     else:
-        _jacobian(cfg, g, state, t - cfg.ts, n, jac, stack)
+        _jacobian(cfg, g, state, t - cfg.ts, n, big, jac, stack)
         ts = cfg.ts
         for i in range(big):  # F = I + Ts J + Ts^2 J^2 / 2
             for j in range(big):
@@ -219,10 +227,13 @@ def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
                     total += jac[i * big + q] * jac[q * big + j]
                 fmat[i * big + j] = (1.0 if i == j else 0.0) + ts * jac[i * big + j] \
                     + 0.5 * ts * ts * total
-        _predict(cfg, g, state, n, t - ts, u_prev, state[n], work, w, stack)
+        rate = state[n + 1] if big > n + 1 else 0.0
+        _predict(cfg, g, state, n, t - ts, u_prev, state[n], rate, work, w, stack)
+        if big > n + 1:
+            state[n] = state[n] + ts * rate
         _product(fmat, cov, tmp, big, False)  # P_bar = F P F^T + Q
         _product(tmp, fmat, pbar, big, True)
-        pbar[n * big + n] += g.obs_q
+        pbar[(big - 1) * big + big - 1] += g.obs_q
     for c in range(m):  # C P_bar (rows of the measured states) and S = C P_bar C^T + R
         row = cfg.measured[c]
         innov[c] = meas[c] - state[row]

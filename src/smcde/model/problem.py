@@ -30,6 +30,7 @@ from ..scenario.schema import MAX_STEPS
 from ..scenario.spec import Scenario
 from ..scenario.value_checks import MAX_GRID_SECONDS, MAX_POINTS, evaluation_time
 from .laws import perturbation_rate, resolve_gains, used_gains
+from .noise_layer import layer_widens, noise_layer, stationary_s_std
 from .plant import Plant
 from .reference import Reference
 from .sensing import ObserverValues, resolve_observer, used_observer_gains
@@ -145,6 +146,11 @@ class Problem:
     def disturbance(self) -> NDArray[np.float64]:
         """d(t_k) at the sample times, shape (N,)."""
         return self.d_fine[:: 2 * self.substeps]
+
+    @cached_property
+    def disturbance_rate(self) -> float:
+        """max |d'| over the run (:func:`~smcde.model.laws.perturbation_rate` of d_fine)."""
+        return perturbation_rate(self.d_fine, self.sample_time / self.substeps / 2)
 
     @cached_property
     def p_true(self) -> NDArray[np.float64]:
@@ -286,6 +292,7 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
     else:
         bound, source = float(np.max(np.abs(d_fine))), "max |d| over the run"
     rate = perturbation_rate(d_fine, h / 2)
+    rate2 = perturbation_rate(np.diff(d_fine) / (h / 2), h / 2) if d_fine.size > 2 else 0.0
     gains, gain_sources = resolve_gains(
         ran.controller, disturbance_bound=bound, rate=rate, b_hat=float(b_hat),
         sample_time=ts, mu=float(ran.reference.mu), input_span=plant.u_max - plant.u_min)
@@ -293,10 +300,11 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
                           used_gains(ran.controller.law, ran.controller.compensation)})
     observer = resolve_observer(ran, yd=yd, f_hat_max=lambda: _max_on_reference(
         plant.f_at(params), plant.order, yd, t), b_hat=float(b_hat), disturbance_bound=bound,
-        rate=rate)
-    if ran.sensor.present:  # the scenario as it ran names its observer and gains
+        rate=rate, rate2=rate2)
+    if ran.sensor.present:  # the scenario as it ran names its observer and its settings
         ran = ran.with_observer(observer.kind, {name: observer.gains[name]
-                                                for name in used_observer_gains(observer.kind)})
+                                                for name in used_observer_gains(observer.kind)},
+                                _observer_settings(ran, observer, plant.f_at(params), yd, t))
     return Problem(
         scenario=ran, plant=plant, reference=reference,
         controller=ControllerValues(b_hat=float(b_hat), params=params, sources=sources,
@@ -305,6 +313,27 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
         f_hat=plant.f_at(params), t=_readonly(t), yd=_readonly(yd),
         d_fine=_readonly(d_fine), disturbance_bound=bound, disturbance_bound_source=source,
         stiffness=stiffness, observer=observer)
+
+
+def _observer_settings(ran: Scenario, observer: ObserverValues, f_hat: sp.Expr,
+                       yd: np.ndarray, t: np.ndarray) -> dict[str, Any]:
+    """The Kalman filter's disturbance order and d_hat setting, and the boundary layer a
+    noisy sensor needs when the scenario leaves it out (:mod:`smcde.model.noise_layer`)."""
+    if observer.kind != "extended-kalman":
+        return {}
+    c = ran.controller
+    out: dict[str, Any] = {"observer_disturbance_order": observer.disturbance_order,
+                           "disturbance_feedforward": observer.feedforward}
+    if layer_widens(ran, observer.kind):
+        ts = float(ran.simulation.sample_time)
+        q = (observer.gains["observer_process_noise"] * ts) ** 2
+        sigma_s = stationary_s_std(f_hat, c.c, ran.sensor.measured,
+                                   observer.disturbance_order, ts, q,
+                                   np.square(observer.measurement_noise), yd, t)
+        phi, rule = noise_layer(sigma_s)
+        observer.gain_sources["boundary_layer"] = rule
+        out["boundary_layer"] = float(phi)
+    return out
 
 
 def _max_on_reference(expr: sp.Expr, n: int, yd: np.ndarray, t: np.ndarray) -> float:

@@ -17,14 +17,27 @@ Defaults of the gains (each a ``controller.<name>`` key; the source of each is k
     of the noise plus that of a uniform quantisation error), at least 1e-9 x (1 + the
     channel's largest reference value) so that the filter's innovation covariance
     stays invertible with an exact sensor.
-``observer_process_noise`` (extended Kalman, L_d: the disturbance state's random walk
-    has the variance (L_d Ts)^2 per sample): 10 max(max |d'|, D) (10 when both are 0).
+``observer_disturbance_order`` (extended Kalman, r): 2, the disturbance and its rate
+    as states (d'' a random walk), or 1, d alone (d' a random walk). Measured on
+    ``benchmarks/sensing``'s arm at 5 mrad: r = 2 tracks a smooth d with less lag at the
+    same noise (1.9x the true-state error and TV(u) 28x, against 3.6x and 44x with r = 1,
+    at phi = 0.05 without d_hat in the law).
+``observer_process_noise`` (extended Kalman, L_d: the last disturbance state's random
+    walk has the variance (L_d Ts)^2 per sample): for r = 1, 10 max(max |d'|, D); for
+    r = 2, 10 max(max |d''|, max |d'|, D) (10 when all are 0).
     A random walk of step L Ts, L the real bound on |d'|, drifts far less than a smooth
     d does over the filter's memory, so the filter lags d; the factor 10 is measured,
     not derived: on ``liu-motor`` and ``paper-motor-feasible`` (y only, a 2048-count
     encoder, 5 mrad noise, 10 s) the second-half error is 3.9x and 5.2x that of the
     true states with 10, against 11.3x and 9.3x with 1 (6.1x and 3.4x with 3, 7.6x and
-    17x with 30); other plants may need another value.
+    17x with 30, each with r = 1); other plants may need another value.
+``disturbance_feedforward`` (extended Kalman): true adds the filter's d_hat to f_hat in
+    the law, so the disturbance is cancelled by its estimate rather than by the switching
+    term alone. Default: true when the boundary layer is widened for the sensor's noise
+    (:mod:`smcde.model.noise_layer`), else false (always false for the other observers,
+    which estimate no disturbance). Measured in ``benchmarks/sensing`` (arm, 5 mrad,
+    widened layer: 3.0x the true-state error with d_hat, 6.1x without; with the layers
+    the chain and the pendulum give, d_hat measured worse).
 ``observer_epsilon`` (high-gain, seconds; the error poles sit at exp(-Ts / epsilon)):
     max(2 Ts, (sigma / Delta)^(1/n)), sigma the noise std of y (as above) and Delta =
     max(D, 1) the bound of what the model leaves out; the balance of noise
@@ -44,9 +57,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import Finding, ScenarioError
 from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
 from ..scenario.spec import Scenario
 from .laws import gain_table
+from .noise_layer import layer_widens
 
 __all__ = ["ObserverValues", "resolve_observer", "measurement_noise", "LEVANT_LAMBDAS",
            "high_gain_vector", "observer_state_size", "used_observer_gains"]
@@ -72,6 +87,10 @@ class ObserverValues:
     gain_sources : dict of str to str
     measurement_noise : ndarray, shape (m,)
         The extended Kalman filter's noise std per measured channel.
+    disturbance_order : int
+        The Kalman filter's disturbance order r (1 or 2; kept for the other observers).
+    feedforward : bool
+        Whether the law adds the Kalman filter's d_hat to f_hat.
     """
 
     kind: str
@@ -79,6 +98,8 @@ class ObserverValues:
     gains: dict[str, float]
     gain_sources: dict[str, str]
     measurement_noise: np.ndarray
+    disturbance_order: int = 1
+    feedforward: bool = False
 
 
 def measurement_noise(scenario: Scenario) -> np.ndarray:
@@ -93,11 +114,12 @@ def _auto(scenario: Scenario) -> tuple[str, str]:
         return Observer.NONE.key, "auto: every state measured exactly"
     return (Observer.EXTENDED_KALMAN.key, "auto: not every state is measured exactly, so the "
             "extended Kalman filter on the model with the disturbance as a state (the best "
-            "measured observer)")
+            "measured observer; by default with the disturbance's rate as a state too)")
 
 
 def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[[], float],
-                     b_hat: float, disturbance_bound: float, rate: float) -> ObserverValues:
+                     b_hat: float, disturbance_bound: float, rate: float,
+                     rate2: float = 0.0) -> ObserverValues:
     """The observer of a scenario and every gain, given or defaulted (module docstring).
 
     Parameters
@@ -106,8 +128,8 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
         y_d^(0..n) on the sample grid.
     f_hat_max : callable
         max |f_hat| along the reference (called only when Levant's L is defaulted).
-    b_hat, disturbance_bound, rate : float
-        b_hat, D and max |d'|.
+    b_hat, disturbance_bound, rate, rate2 : float
+        b_hat, D, max |d'| and max |d''|.
     """
     c, s = scenario.controller, scenario.sensor
     n, ts = scenario.plant.order, float(scenario.simulation.sample_time)
@@ -123,9 +145,12 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
         else np.full(len(s.measured), float(c.observer_measurement_noise))
     put("observer_measurement_noise", float(np.max(channel_noise)),
         "sqrt(noise_std^2 + quantization^2 / 12) per channel, at least 1e-9 (1 + max |y_d|)")
-    lip = max(rate, disturbance_bound)
+    order = c.observer_disturbance_order or 2
+    lip = max(rate, disturbance_bound) if order == 1 else max(rate2, rate, disturbance_bound)
+    terms = "max |d'|, D" if order == 1 else "max |d''|, max |d'|, D"
     put("observer_process_noise", 10.0 * (lip if lip > 0 else 1.0),
-        f"10 max(max |d'|, D), max(max |d'|, D) = {lip:.4g} (1 if both are 0)")
+        f"10 max({terms}), max({terms}) = {lip:.4g} (1 if all are 0; disturbance order "
+        f"{order})")
     delta = max(disturbance_bound, 1.0)
     put("observer_epsilon", max(2.0 * ts, (float(sigma[0]) / delta) ** (1.0 / n)),
         f"max(2 Ts, (sigma_y / max(D, 1))^(1/n)), sigma_y = {float(sigma[0]):.3g}")
@@ -134,8 +159,16 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
     put("observer_lipschitz", (f_hat_max() if levant else 0.0) + abs(b_hat) * u_big
         + disturbance_bound, "max |f_hat| along y_d + |b_hat| max |u| + D"
         + ("" if levant else " (max |f_hat| not computed: Levant's differentiator does not run)"))
+    kalman = kind == Observer.EXTENDED_KALMAN.key
+    if c.disturbance_feedforward and not kalman:
+        raise ScenarioError(Finding("controller.disturbance_feedforward", f"= true needs the "
+                                    f"extended Kalman filter's d_hat, but the observer is "
+                                    f"\"{kind}\" ({source}), which estimates no disturbance"))
+    feedforward = layer_widens(scenario, kind) if c.disturbance_feedforward is None \
+        else c.disturbance_feedforward
     return ObserverValues(kind=kind, source=source, gains=values, gain_sources=sources,
-                          measurement_noise=np.asarray(channel_noise, dtype=float))
+                          measurement_noise=np.asarray(channel_noise, dtype=float),
+                          disturbance_order=order, feedforward=bool(feedforward))
 
 
 def high_gain_vector(n: int, sample_time: float, epsilon: float) -> np.ndarray:
@@ -164,15 +197,16 @@ def high_gain_vector(n: int, sample_time: float, epsilon: float) -> np.ndarray:
     return phi @ np.linalg.solve(obs, unit)
 
 
-def observer_state_size(kind: str, n: int, m: int) -> int:
-    """Entries of the controller state the observer keeps (after lambda, w, xi, u, k)."""
+def observer_state_size(kind: str, n: int, m: int, order: int = 1) -> int:
+    """Entries of the controller state the observer keeps (after lambda, w, xi, u, k);
+    ``order`` is the Kalman filter's disturbance order r (its state is n + r long)."""
     code = Observer.of(kind)
     if code == Observer.FINITE_DIFFERENCE:
         return n * m
     if code in (Observer.LEVANT, Observer.HIGH_GAIN):
         return n
     if code == Observer.EXTENDED_KALMAN:
-        return (n + 1) + (n + 1) ** 2
+        return (n + order) + (n + order) ** 2
     return 0
 
 

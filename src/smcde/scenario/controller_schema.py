@@ -36,7 +36,8 @@ LAWS = Law.keys()
 COMPENSATIONS = {law.key: allowed_compensations(law) for law in Law}
 #: optional gains: ``None`` in the spec means "default it at resolution"
 CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "law",
-                   "compensation", *GAIN_KEYS, "observer", *OBSERVER_GAINS, "params")
+                   "compensation", *GAIN_KEYS, "observer", *OBSERVER_GAINS,
+                   "observer_disturbance_order", "disturbance_feedforward", "params")
 
 
 def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: str = ""
@@ -84,6 +85,8 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
     c["switching"] = _choice(chk, "controller.switching", raw.get("switching", "sign"),
                              SWITCHING)
     c["boundary_layer"] = chk.ruled("controller.boundary_layer", raw.get("boundary_layer", 0.05))
+    # left out: a noisy sensor with the Kalman filter widens it (model/noise_layer.py)
+    c["boundary_layer_default"] = "boundary_layer" not in raw
     if raw.get("b_hat") == "estimate":
         c["b_hat"] = "estimate"
     elif "b_hat" in raw:
@@ -97,6 +100,12 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
         if "observer" in raw else None
     for name in OBSERVER_GAINS:
         c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw else None
+    c["observer_disturbance_order"] = chk.integer(
+        "controller.observer_disturbance_order", raw["observer_disturbance_order"], 1, 2) \
+        if "observer_disturbance_order" in raw else None
+    c["disturbance_feedforward"] = chk.boolean("controller.disturbance_feedforward",
+                                               raw["disturbance_feedforward"]) \
+        if "disturbance_feedforward" in raw else None
     if c["compensation"] == Compensation.BACK_CALCULATION.key and c["antiwindup_gain"] == 0:
         chk.bad("controller.antiwindup_gain", 0, "a positive number for compensation = "
                 "\"back-calculation\" (leave it out for the default "

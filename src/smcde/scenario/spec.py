@@ -87,7 +87,10 @@ class ControllerSpec:
     observer_lipschitz: float | None = None
     observer_process_noise: float | None = None
     observer_measurement_noise: float | None = None
+    observer_disturbance_order: int | None = None
+    disturbance_feedforward: bool | None = None
     params: dict[str, float] = field(default_factory=dict)
+    boundary_layer_default: bool = False
 
 
 @dataclass(frozen=True)
@@ -225,40 +228,9 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as a TOML-ready mapping (``source`` left out)."""
-        plant = {k: v for k, v in vars(self.plant).items() if k != "b_expression"}
-        plant["b"] = self.plant.b_expression or plant["b"]  # an expression stays one
-        del plant["params"]
-        if plant["disturbance_bound"] is None:
-            del plant["disturbance_bound"]
-        plant["x0"] = list(plant["x0"])
-        if self.plant.params:
-            plant["params"] = dict(self.plant.params)
-        controller = {k: v for k, v in vars(self.controller).items() if v is not None}
-        controller["c"], controller["m"] = list(controller["c"]), list(controller["m"])
-        if not controller["params"]:
-            del controller["params"]
-        estimation = dict(vars(self.estimation))
-        estimation["parameters"] = {k: list(v) for k, v in self.estimation.parameters.items()}
-        out = {"name": self.name, "description": self.description}
-        if self.notes:
-            out["notes"] = dict(self.notes)
-        if self.names.to_dict():
-            out["names"] = self.names.to_dict()
-        tune = dict(vars(self.tune))
-        tune["bounds"] = {k: ([list(p) for p in v] if isinstance(v[0], tuple) else list(v))
-                          for k, v in self.tune.bounds.items()}
-        tune["vary"] = dict(self.tune.vary)
-        out.update(plant=plant, reference=dict(vars(self.reference)), controller=controller,
-                   simulation=dict(vars(self.simulation)), estimation=estimation, tune=tune)
-        if self.sensor is not None and self.sensor.present:
-            sensor = {k: v for k, v in vars(self.sensor).items() if k != "present"}
-            out["sensor"] = {k: list(v) if isinstance(v, tuple) else v for k, v in sensor.items()}
-        if self.montecarlo.derived:
-            out["montecarlo"] = {"derived": dict(self.montecarlo.derived)}
-        if self.actuator.present:
-            out["actuator"] = {k: v for k, v in vars(self.actuator).items()
-                               if k != "present" and v != float("inf")}
-        return out
+        from .serialise import scenario_dict
+
+        return scenario_dict(self)
 
     def to_toml(self) -> str:
         """The resolved scenario as TOML text, loadable by :func:`load_scenario`."""
@@ -333,13 +305,19 @@ class Scenario:
         controller = dataclasses.replace(self.controller, b_hat=float(b_hat), params=params)
         return dataclasses.replace(self, controller=controller, raw=raw)
 
-    def with_observer(self, kind: str, gains: dict[str, float]) -> Scenario:
-        """The scenario as it runs: ``controller.observer`` resolved and its gains written."""
+    def with_observer(self, kind: str, gains: dict[str, float],
+                      settings: dict[str, Any] | None = None) -> Scenario:
+        """The scenario as it runs: ``controller.observer`` resolved and its gains written
+        (``settings``: other resolved ``[controller]`` values, written as they are)."""
         raw = self._raw_with_controller_copy()
         raw["controller"]["observer"] = kind
         raw["controller"].update({name: float(value) for name, value in gains.items()})
+        settings = dict(settings or {})
+        raw["controller"].update(settings)
+        if "boundary_layer" in settings:
+            settings["boundary_layer_default"] = False
         controller = dataclasses.replace(self.controller, observer=kind,
-                                         **{k: float(v) for k, v in gains.items()})
+                                         **{k: float(v) for k, v in gains.items()}, **settings)
         return dataclasses.replace(self, controller=controller, raw=raw)
 
     def with_gains(self, gains: dict[str, float]) -> Scenario:
