@@ -44,6 +44,22 @@ def test_the_short_run_is_the_start_of_the_whole_run(tmp_path):
         np.testing.assert_array_equal(getattr(start, key), getattr(whole, key)[:300], key)
 
 
+@pytest.mark.parametrize("values", [{}, {"controller.observer_disturbance_order": 1}],
+                         ids=["order-2", "order-1"])
+def test_the_short_run_keeps_the_whole_runs_controller(values):
+    """Every number of the controller is resolved for the whole run: the run cut short
+    for the replay has the same row (the Kalman filter's initial covariance included,
+    whose y_d and d' maxima over a shorter run differ in the last bits)."""
+    from smcde.model.controller_inputs import nominal_row
+    sc = smcde.load_scenario("liu-motor").with_values({
+        "simulation.t_final": 7.0, "sensor.measured": "y", "sensor.noise_std": 5e-3,
+        "plant.disturbance": "t*sin(3*t)", **values})
+    problem = smcde.resolve(sc)
+    whole, short = nominal_row(problem), nominal_row(_short(problem, 300))
+    for name, value in whole._asdict().items():
+        np.testing.assert_array_equal(getattr(short, name), value, name)
+
+
 @needs_cc
 @pytest.mark.parametrize("name", ["liu-motor", "third-order", "sensed"])
 def test_cli_replays_the_run_bit_for_bit(tmp_path, capsys, name):

@@ -69,12 +69,7 @@ def observer_row(problem: Problem) -> dict:
     gain = high_gain_vector(n, ts, gains["observer_epsilon"]) \
         if kind == Observer.HIGH_GAIN else np.zeros(n)
     r = np.square(obs.measurement_noise)
-    scale = np.array([1.0 + float(np.max(np.abs(problem.yd[:, i]))) for i in range(n)])
-    p0 = np.append(np.square(scale), max(problem.disturbance_bound, 1.0) ** 2)
-    if kind == Observer.EXTENDED_KALMAN and obs.disturbance_order == 2:  # d' starts as |d'|
-        p0 = np.append(p0, max(problem.disturbance_rate, 1.0) ** 2)
-    for c, i in enumerate(problem.scenario.sensor.measured):
-        p0[i - 1] = r[c]  # a measured state starts as uncertain as its channel
+    p0 = obs.initial_variance
     return {"obs_gain": np.ascontiguousarray(gain, dtype=float),
             "obs_lipschitz": np.float64(gains["observer_lipschitz"]),
             "obs_q": np.float64((gains["observer_process_noise"] * ts) ** 2),

@@ -148,11 +148,6 @@ class Problem:
         return self.d_fine[:: 2 * self.substeps]
 
     @cached_property
-    def disturbance_rate(self) -> float:
-        """max |d'| over the run (:func:`~smcde.model.laws.perturbation_rate` of d_fine)."""
-        return perturbation_rate(self.d_fine, self.sample_time / self.substeps / 2)
-
-    @cached_property
     def p_true(self) -> NDArray[np.float64]:
         """True parameter values in the order of ``plant.parameters``."""
         return np.array([self.plant.values[k] for k in self.plant.parameters], dtype=float)

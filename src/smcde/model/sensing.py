@@ -91,6 +91,10 @@ class ObserverValues:
         The Kalman filter's disturbance order r (1 or 2; kept for the other observers).
     feedforward : bool
         Whether the law adds the Kalman filter's d_hat to f_hat.
+    initial_variance : ndarray, shape (n + r,)
+        The Kalman filter's initial covariance diagonal: (1 + max |y_d^(i-1)|)^2 for
+        x_i, its channel's variance for a measured state, max(D, 1)^2 for d and max(max
+        |d'|, 1)^2 for d'. Resolved once for the whole run (a problem cut short keeps it).
     """
 
     kind: str
@@ -100,6 +104,7 @@ class ObserverValues:
     measurement_noise: np.ndarray
     disturbance_order: int = 1
     feedforward: bool = False
+    initial_variance: np.ndarray | None = None
 
 
 def measurement_noise(scenario: Scenario) -> np.ndarray:
@@ -166,9 +171,14 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
                                     f"\"{kind}\" ({source}), which estimates no disturbance"))
     feedforward = layer_widens(scenario, kind) if c.disturbance_feedforward is None \
         else c.disturbance_feedforward
+    p0 = np.square(1.0 + np.max(np.abs(yd[:, :n]), axis=0))
+    p0 = np.append(p0, [max(disturbance_bound, 1.0) ** 2, max(rate, 1.0) ** 2][:order])
+    for ch, i in enumerate(s.measured):
+        p0[i - 1] = channel_noise[ch] ** 2  # a measured state starts as uncertain as its channel
     return ObserverValues(kind=kind, source=source, gains=values, gain_sources=sources,
                           measurement_noise=np.asarray(channel_noise, dtype=float),
-                          disturbance_order=order, feedforward=bool(feedforward))
+                          disturbance_order=order, feedforward=bool(feedforward),
+                          initial_variance=p0)
 
 
 def high_gain_vector(n: int, sample_time: float, epsilon: float) -> np.ndarray:
