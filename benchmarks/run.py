@@ -169,8 +169,37 @@ print(imported - start, time.perf_counter() - start)
 """
 
 
+def _first_call(env: dict) -> tuple[float, float]:
+    done = subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, capture_output=True,
+                          text=True, check=True)
+    imported, total = map(float, done.stdout.strip().splitlines()[-1].split())
+    return imported, total
+
+
+def installed_first_call() -> tuple[float, float, float]:
+    """The first call as a fresh installation makes it: the package copied as the build
+    copies it, the build's ahead-of-time step (``python -m smcde.runtime.warmup
+    --stamp``) run on the copy, then a fresh process on the copy without
+    ``NUMBA_CACHE_DIR``. Returns (import, first call, the build step's seconds)."""
+    import shutil
+
+    root = Path(tempfile.mkdtemp(prefix="smcde-installed-"))
+    shutil.copytree(Path(smcde.__file__).parent, root / "smcde",
+                    ignore=shutil.ignore_patterns("__pycache__", "_kernels.json"))
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(root)
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "smcde.runtime.warmup", "--stamp"], env=env,
+                   cwd=str(root), check=True, capture_output=True)
+    build = time.perf_counter() - start
+    imported, total = _first_call(env)
+    shutil.rmtree(root, ignore_errors=True)
+    return imported, total, build
+
+
 def first_call_times() -> dict[str, float]:
-    """Fresh processes: import + first simulate, with an empty and a warm Numba cache.
+    """Fresh processes: import + first simulate, with an empty and a warm Numba cache,
+    and as installed (the build's ahead-of-time loops, :func:`installed_first_call`).
 
     Also the import alone (``*_import``), which is part of every first call.
     """
@@ -179,11 +208,8 @@ def first_call_times() -> dict[str, float]:
     out = {"numpy_start": median_time(lambda: subprocess.run(
         [sys.executable, "-c", "import numpy"], check=True), 3)}
     for label in ("compile", "cache_load"):
-        done = subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, capture_output=True,
-                              text=True, check=True)
-        imported, total = map(float, done.stdout.strip().splitlines()[-1].split())
-        out[label] = total
-        out[f"{label}_import"] = imported
+        out[f"{label}_import"], out[label] = _first_call(env)
+    out["installed_import"], out["installed"], out["build_step"] = installed_first_call()
     return out
 
 
@@ -307,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
             "single_run_within_2x_c": single / c_time,
             "simulate_scenario_within_1_5x_c": from_scenario / c_time,
             "first_call_cache_load_under_3s": first["cache_load"],
+            "first_call_installed_under_3s": first["installed"],
             "first_call_compile_under_3s": first["compile"],
             "batch_per_variant_within_1_5x_c": batch["per_variant_1_core"] / c_time,
             "two_cores_at_least_1_7x": batch["speedup_2_cores"],
@@ -361,9 +388,14 @@ def render(r: dict) -> str:
               *([f"| first call, empty cache / a bare `python -c \"import numpy\"` | "
                  f"{first['compile'] / first['numpy_start']:.1f}x "
                  f"({first['numpy_start']:.2f} s) | | |"] if first.get("numpy_start") else []),
-              f"| first call, fresh process, Numba cache empty (compiles once per "
-              f"installation) | {first['compile']:.2f} s (import {first['compile_import']:.2f}"
-              f" s) | < 3 s | {verdict(first['compile'], 3.0)} |",
+              *([f"| first call after installation (fresh process; the build compiled the "
+                 f"loops ahead of time, {first['build_step']:.0f} s) | "
+                 f"{first['installed']:.2f} s (import {first['installed_import']:.2f} s) | "
+                 f"< 3 s | {verdict(first['installed'], 3.0)} |"]
+                if first.get("installed") else []),
+              f"| first call, fresh process, Numba cache empty (no build-time loops: "
+              f"another CPU or Numba, or NUMBA_CACHE_DIR) | {first['compile']:.2f} s "
+              f"(import {first['compile_import']:.2f} s) | | |",
               f"| first call, fresh process, cache present | {first['cache_load']:.2f} s "
               f"(import {first['cache_load_import']:.2f} s) | < 3 s | "
               f"{verdict(first['cache_load'], 3.0)} |",

@@ -9,6 +9,7 @@ bit for bit). The pin stays the range the suite was verified with.
 from __future__ import annotations
 
 import ast
+import json
 import tomllib
 import warnings
 from importlib import metadata
@@ -83,3 +84,43 @@ def test_deprecations_reached_from_smcde_fail():
         warnings.warn_explicit("changing API", FutureWarning, "x.py", 1, module="smcde")
 
 
+
+
+# --- the loops compiled at build time (setup.py, smcde/runtime/warmup.py) -------------
+
+
+def test_the_build_requires_the_runtime_dependencies_with_the_same_bounds():
+    """The build imports smcde to compile the first call's loops: every runtime
+    dependency is a build dependency, with the same specifier."""
+    build = {Requirement(r).name: str(Requirement(r).specifier)
+             for r in PYPROJECT["build-system"]["requires"]}
+    for text in PROJECT["dependencies"]:
+        req = Requirement(text)
+        assert build.get(req.name) == str(req.specifier), req.name
+
+
+def test_a_stamp_of_other_versions_drops_the_builds_entries(tmp_path):
+    from smcde.runtime.warmup import STAMP, check_stamp, versions
+
+    (tmp_path / "engine" / "__pycache__").mkdir(parents=True)
+    entries = [tmp_path / "engine" / "__pycache__" / name
+               for name in ("kernel.run-1.py311.nbi", "kernel.run-1.py311.1.nbc")]
+    for entry in entries:
+        entry.write_bytes(b"compiled")
+    stamp = tmp_path / STAMP
+    stamp.write_text(json.dumps({"versions": versions()}))
+    assert not check_stamp(tmp_path) and all(e.exists() for e in entries)  # same: kept
+    stamp.write_text(json.dumps({"versions": {**versions(), "numpy": "0.0.1"}}))
+    assert check_stamp(tmp_path)
+    assert not any(e.exists() for e in entries) and not stamp.exists()
+    assert not check_stamp(tmp_path)  # no stamp (a source tree): nothing to do
+
+
+@pytest.mark.skipif(not (Path(smcde.__file__).parent / "_kernels.json").exists(),
+                    reason="smcde runs from a source tree, not from a built wheel")
+def test_an_installed_wheel_carries_its_compiled_loops():
+    package = Path(smcde.__file__).parent
+    record = json.loads((package / "_kernels.json").read_text())
+    from smcde.runtime.warmup import versions
+    assert record["versions"] == versions()
+    assert list((package / "engine" / "__pycache__").glob("kernel.run-*.nbi"))

@@ -92,3 +92,9 @@ __all__ = [
     "write_figures",
     "write_fmu",
 ]
+
+# a wheel's ahead-of-time loops (smcde/runtime/warmup.py), dropped if NumPy, Numba or
+# llvmlite changed since the build (Numba loads a cached loop only when first called)
+from .runtime.warmup import check_stamp as _check_stamp  # noqa: E402
+
+_check_stamp()
