@@ -32,7 +32,9 @@ class BuildPyWithKernels(build_py):
             for stale in package.rglob(pattern):
                 stale.unlink()
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-        env["PYTHONPATH"] = str(root)
+        # the built tree first, then everything this build process sees: pip's isolated
+        # build environment reaches its packages through PYTHONPATH
+        env["PYTHONPATH"] = os.pathsep.join([str(root), *sys.path])
         env["MPLBACKEND"] = "Agg"
         try:
             done = subprocess.run([sys.executable, "-m", "smcde.runtime.warmup", "--stamp"],

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import json
+import os
 import tomllib
 import warnings
 from importlib import metadata
@@ -116,10 +117,14 @@ def test_a_stamp_of_other_versions_drops_the_builds_entries(tmp_path):
     assert not check_stamp(tmp_path)  # no stamp (a source tree): nothing to do
 
 
-@pytest.mark.skipif(not (Path(smcde.__file__).parent / "_kernels.json").exists(),
-                    reason="smcde runs from a source tree, not from a built wheel")
+@pytest.mark.skipif(Path(smcde.__file__).resolve().parent == ROOT / "src" / "smcde"
+                    or os.environ.get("SMCDE_BUILD_KERNELS") == "0",
+                    reason="smcde runs from its source tree (an editable installation)")
 def test_an_installed_wheel_carries_its_compiled_loops():
+    """Installed from a wheel built here (CI's pip install): the build compiled the
+    loops (a silent failure of setup.py's step would otherwise go unnoticed)."""
     package = Path(smcde.__file__).parent
+    assert (package / "_kernels.json").exists(), "the build did not compile the loops"
     record = json.loads((package / "_kernels.json").read_text())
     from smcde.runtime.warmup import versions
     assert record["versions"] == versions()

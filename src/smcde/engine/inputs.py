@@ -36,7 +36,7 @@ from ..model.problem import Problem
 from ..runtime.threads import one_blas_thread
 from .actuator import actuator_constants
 from .kernel import Shared, Variants
-from .sensor import noise_keys
+from .sensor import noise_keys, sensor_model
 
 __all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "VECTOR_KEYS", "CHANNEL_KEYS",
            "discretize_rows"]
@@ -61,7 +61,7 @@ def shared_inputs(problem: Problem) -> Shared:
         shared = Shared(yd=problem.yd, d_fine=problem.d_fine, substeps=problem.substeps,
                         limit=float(sc.simulation.state_limit), mu=float(sc.reference.mu),
                         sensor_delay=int(sensor.delay),
-                        sensor_model=None if sensor.exact else True,
+                        sensor_model=sensor_model(sensor),
                         actuator=actuator_constants(
                             sc.actuator.time_constant, sc.actuator.rate_limit,
                             sc.actuator.dead_zone, problem.sample_time / problem.substeps),

@@ -3,6 +3,9 @@
 At sample k the sensor takes the measured states of the true x(t_k), adds its bias and
 Gaussian noise, rounds to its quantisation step (``q * floor(value / q + 1/2)``), and
 delivers the value ``delay`` samples later (before that, the value taken at k = 0).
+With ``outlier_probability`` p > 0, before the rounding a channel's value also gets,
+with probability p (a uniform of the counter's channel + 16 below p), a Gaussian error
+of ``outlier_std`` (the counter's channel + 32).
 With an exact sensor (no noise, bias, quantisation or delay) the measurement is x(t_k)
 itself, bit for bit.
 
@@ -22,7 +25,8 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-__all__ = ["gaussian", "noise_keys", "measure", "sensor_sample", "splitmix64"]
+__all__ = ["gaussian", "uniform", "noise_keys", "measure", "sensor_sample", "splitmix64",
+           "sensor_model"]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -38,6 +42,13 @@ def splitmix64(z):
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
+
+
+@njit(cache=True, inline="always")
+def uniform(key, sample, channel):
+    """A uniform number in [0, 1) of the counter (key, sample, channel)."""
+    counter = np.uint64(sample) * np.uint64(64) + np.uint64(channel)
+    return float(splitmix64(key ^ splitmix64(counter)) >> _S11) * _UNIT
 
 
 @njit(cache=True, inline="always")
@@ -59,13 +70,20 @@ def noise_keys(seed: int, count: int, start: int = 0) -> np.ndarray:
                      for i in range(start, start + count)], dtype=np.uint64)
 
 
+def sensor_model(sensor) -> tuple[float, float] | None:
+    """The ``model`` argument of :func:`measure` for a ``SensorSpec``: None when exact."""
+    if sensor.exact:
+        return None
+    return (float(sensor.outlier_probability), float(sensor.outlier_std))
+
+
 def measure(model, x, measured, k, key, noise_std, quantization, bias, delay, ring, meas):
     """Fill ``meas`` with sample k's measurement (see the module docstring).
 
     ``model`` is None for an exact sensor (the measurement is x itself: chosen by type
     when the loop is compiled, so a loop without a sensor model compiles none of it),
-    else True. ``ring`` ((delay + 1) m,) keeps the values taken in the last delay + 1
-    samples, row by row.
+    else (outlier probability, outlier std). ``ring`` ((delay + 1) m,) keeps the values
+    taken in the last delay + 1 samples, row by row.
     """
     raise NotImplementedError("compiled only (smcde.engine.kernel.run)")
 
@@ -99,6 +117,8 @@ def sensor_sample(model, x, measured, k, key, noise_std, quantization, bias, del
         value = x[measured[c]] + bias[c]
         if noise_std[c] > 0.0:
             value += noise_std[c] * gaussian(key, k, c)
+        if model[0] > 0.0 and uniform(key, k, c + 16) < model[0]:  # an outlier
+            value += model[1] * gaussian(key, k, c + 32)
         q = quantization[c]
         if q > 0.0:
             value = q * math.floor(value / q + 0.5)

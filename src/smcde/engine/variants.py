@@ -150,7 +150,8 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
     shared = shared_inputs(problem)
     if shared.sensor_model is None and any(np.any(cols[k] != 0) for k in CHANNEL_KEYS
                                            if k in cols):
-        shared = shared._replace(sensor_model=True)  # the nominal sensor is exact, these not
+        # the nominal sensor is exact, these not: the model runs, without outliers
+        shared = shared._replace(sensor_model=(0.0, 0.0))
     return PreparedBatch(problem=problem, shared=shared, variants=inputs,
                          disturbance_bound=problem.disturbance_bound, derived=derived)
 

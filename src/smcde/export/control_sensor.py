@@ -14,7 +14,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from ..engine.sensor import noise_keys, sensor_sample
+from ..engine.sensor import noise_keys, sensor_model, sensor_sample
 from ..errors import ScenarioError
 from ..model.problem import Problem
 
@@ -65,9 +65,11 @@ def sensor_system(control, problem: Problem, x_names: tuple[str, ...]):
     key = noise_keys(sensor.seed, 1, sensor.stream)[0]
     noise_std, quantization, bias = (np.array(getattr(sensor, name), dtype=float)
                                      for name in ("noise_std", "quantization", "bias"))
+    model = sensor_model(sensor) or (0.0, 0.0)  # (an exact sensor runs the model too)
+
     def compute(k, ring, x):
         meas = np.empty(m)
-        sensor_sample(True, x, measured, k, key, noise_std, quantization, bias, delay, ring,
+        sensor_sample(model, x, measured, k, key, noise_std, quantization, bias, delay, ring,
                       meas)
         return ring, meas
 

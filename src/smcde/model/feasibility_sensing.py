@@ -8,7 +8,8 @@ error) is bounded by the band plus the size of that sum.
 That size is known from the sensor alone when x_hat is a linear function of the last
 measurements: observer ``none`` (x_hat = the measurement) and ``finite-difference``
 (x_hat_i = the r-th backward difference of the nearest lower measured channel, over
-Ts^r). Then sum c_i (x_hat_i - x_i) = sum over channels and lags of coef_k eps_{k}, with eps the
+Ts^r), without outliers (their error is not bounded). Then sum c_i (x_hat_i - x_i) =
+sum over channels and lags of coef_k eps_{k}, with eps the
 measurement error of a channel at lag k, and::
 
     |sum c_i (x_hat_i - x_i)| <= sum_c [ (q_c / 2) ||coef_c||_1 + |bias_c sum_k coef_c,k| ]
@@ -82,8 +83,8 @@ def sensing_fields(problem: Problem, l1: float, band: float) -> dict:
         out.update(sensing_s_error=0.0, sensing_s_error_bounded=True,
                    sensed_band_error_bound=float(l1 * band))
         return out
-    if kind not in LINEAR_OBSERVERS or sensor.delay:
-        return out
+    if kind not in LINEAR_OBSERVERS or sensor.delay or sensor.outlier_probability:
+        return out  # (an outlier's error is unbounded: not predicted, as a delay)
     coefs = _coefficients(tuple(problem.scenario.controller.c), sensor.measured,
                           problem.sample_time)
     worst = sum(q / 2 * float(np.sum(np.abs(w))) + abs(bias * float(np.sum(w)))

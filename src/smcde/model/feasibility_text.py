@@ -162,8 +162,11 @@ def _sensing(r: dict, problem, mu: float) -> tuple[bool, str]:
     what = (f"With [sensor] (measured {list(sensor.measured)}, sqrt(sigma^2 + q^2/12) "
             f"= {noise}) the law acts on x_hat of observer {kind!r}")
     if r["sensing_s_error"] is None:
-        why = f"a delay of {sensor.delay} samples" if sensor.delay else \
-            "an estimation error of a model-based observer"
+        why = f"a delay of {sensor.delay} samples" if sensor.delay else (
+            f"outliers (probability {sensor.outlier_probability:g}, std "
+            f"{sensor.outlier_std:g})" if sensor.outlier_probability and kind in
+            ("none", "finite-difference") else
+            "an estimation error of a model-based observer")
         return False, (f"{what}; this report does not bound {why}, so the conditions above "
                        "hold for the exact state only (metrics.json, sensing, measures it).")
     part = "" if r["sensing_s_error_bounded"] else " (noise at 3 sigma: 99.7 %, not a bound)"

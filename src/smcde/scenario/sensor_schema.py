@@ -11,7 +11,10 @@ paper's assumption) and ``[actuator]`` an ideal actuator: u = sat(v) reaches the
     ``bias`` added to each channel [0]; ``delay`` whole samples [0]; ``seed`` of the
     noise [1]; ``stream`` the noise stream of the seed the run uses: variant i of a
     batch uses stream ``stream + i``, so the scenario of variant i
-    (``BatchResult.scenario_of``) sets ``stream`` to re-run its very noise [0].
+    (``BatchResult.scenario_of``) sets ``stream`` to re-run its very noise [0];
+    ``outlier_probability`` the chance, per sample and channel, of an outlier [0] and
+    ``outlier_std`` the standard deviation of the Gaussian error an outlier adds
+    (required, > 0, with a probability above 0).
 ``[actuator]``
     ``time_constant`` of a first-order lag, seconds, 0 for none [0]; ``rate_limit``
     slew bound on the actuator's output, units per second [none]; ``dead_zone`` half
@@ -27,7 +30,8 @@ from .checker import Checker
 
 __all__ = ["SENSOR_KEYS", "ACTUATOR_KEYS", "sensor_section", "actuator_section", "MAX_DELAY"]
 
-SENSOR_KEYS = ("measured", "noise_std", "quantization", "bias", "delay", "seed", "stream")
+SENSOR_KEYS = ("measured", "noise_std", "quantization", "bias", "delay", "seed", "stream",
+               "outlier_probability", "outlier_std")
 ACTUATOR_KEYS = ("time_constant", "rate_limit", "dead_zone")
 #: Largest sensor delay in samples.
 MAX_DELAY = 10_000
@@ -75,6 +79,15 @@ def sensor_section(chk: Checker, raw: dict[str, Any], present: bool, n: int | No
     out["delay"] = chk.integer("sensor.delay", raw.get("delay", 0), 0, MAX_DELAY)
     out["seed"] = chk.integer("sensor.seed", raw.get("seed", 1), 0, 2**63 - 1)
     out["stream"] = chk.integer("sensor.stream", raw.get("stream", 0), 0, 2**62)
+    p = out["outlier_probability"] = chk.number(
+        "sensor.outlier_probability", raw.get("outlier_probability", 0.0),
+        lambda v: 0 <= v <= 1, "a probability from 0 to 1 (per sample and channel)")
+    out["outlier_std"] = chk.number("sensor.outlier_std", raw.get("outlier_std", 0.0),
+                                    lambda v: v >= 0, "a number >= 0")
+    if p and not out["outlier_std"]:
+        chk.bad("sensor.outlier_std", raw.get("outlier_std", 0.0),
+                f"a number > 0 for outlier_probability = {p:g} (the std of the error an "
+                "outlier adds)")
     return out
 
 

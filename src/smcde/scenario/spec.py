@@ -109,12 +109,14 @@ class SensorSpec:
     seed: int = 1
     stream: int = 0
     present: bool = False
+    outlier_probability: float = 0.0
+    outlier_std: float = 0.0
 
     @property
     def exact(self) -> bool:
-        """No noise, no quantisation, no bias, no delay: the true values are measured."""
+        """No noise, quantisation, bias, delay or outliers: the true values are measured."""
         return not (any(self.noise_std) or any(self.quantization) or any(self.bias)
-                    or self.delay)
+                    or self.delay or self.outlier_probability)
 
 
 @dataclass(frozen=True)
