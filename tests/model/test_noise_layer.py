@@ -168,3 +168,12 @@ def test_the_arm_with_an_encoder_meets_the_sensing_target():
     old_err, _ = median(noisy.with_values({"controller.observer_disturbance_order": 1,
                                            "controller.disturbance_feedforward": False}))
     assert err < 0.5 * old_err
+
+
+def test_the_report_says_when_the_layer_was_widened_and_d_hat_is_in_the_law():
+    widened = smcde.feasibility(_scenario(sensor={"noise_std": 0.05})).verdict
+    assert "phi was widened for the sensor's noise, max(0.05, 5 sigma_s), sigma_s = " in widened
+    assert "set by d - d_hat, which this report does not bound" in widened
+    given = smcde.feasibility(_scenario({"boundary_layer": 0.3},
+                                        sensor={"noise_std": 0.05})).verdict
+    assert "widened" not in given

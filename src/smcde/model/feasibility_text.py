@@ -122,7 +122,8 @@ def _reaching(r: dict, t_final: float, target: float, mu: float) -> tuple[bool, 
                                 f"{relation} t_final / 2 = {t_final / 2:g} s.")
 
 
-def _band(r: dict, ctrl, sample_time: float, mu: float, l1: float) -> tuple[bool, str]:
+def _band(r: dict, ctrl, sample_time: float, mu: float, l1: float, widened: str = ""
+          ) -> tuple[bool, str]:
     sb, eb = r["quasi_sliding_band"], r["band_error_bound"]
     gain = sample_time * (ctrl.eta / ctrl.boundary_layer + ctrl.k)
     if ctrl.switching == "sign":
@@ -133,8 +134,21 @@ def _band(r: dict, ctrl, sample_time: float, mu: float, l1: float) -> tuple[bool
         how, cause = (f"{ctrl.switching} layer thinner than a step at Ts = {sample_time:g} s "
                       f"(Ts (eta/phi + k) = {gain:.3g})"), "Ts too long"
     ok = r["sample_time_fits"]
+    note = ("" if not widened else
+            f" (phi was widened for the sensor's noise, {widened}, and the law adds the "
+            "Kalman filter's d_hat: the band it must hold is then set by d - d_hat, which "
+            "this report does not bound, not by D)")
     return ok, (f"Band ({how}): |s| <= {sb:.4g}, |e| <= {l1:.4g} x {sb:.4g} = {eb:.4g} "
-                f"{'<=' if ok else '>'} mu = {mu:g}{'' if ok else ': ' + cause}.")
+                f"{'<=' if ok else '>'} mu = {mu:g}{'' if ok else ': ' + cause}{note}.")
+
+
+def _widened(problem) -> str:
+    """The noise rule's text when it set phi and d_hat is in the law, else ''."""
+    obs = problem.observer
+    rule = obs.gain_sources.get("boundary_layer", "") if obs is not None else ""
+    if not (obs is not None and obs.feedforward and "sigma_s" in rule):
+        return ""
+    return rule.split(": ", 1)[-1].split(" the Kalman")[0]
 
 
 def _unbounded(r: dict, ctrl, sample_time: float) -> str:
@@ -216,7 +230,8 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
     if math.isfinite(r["quasi_sliding_band"]):
         found += [_manifold(r, limits), _transient(r, limits, n, lo, hi),
                   _reaching(r, t_final, target, mu),
-                  _band(r, ctrl, problem.sample_time, mu, float(surface_filter(ctrl.c).l1[0]))]
+                  _band(r, ctrl, problem.sample_time, mu, float(surface_filter(ctrl.c).l1[0]),
+                        _widened(problem))]
     else:
         found += [_transient(r, limits, n, lo, hi), (False, _unbounded(r, ctrl,
                                                                        problem.sample_time))]
