@@ -213,11 +213,21 @@ def first_call_times() -> dict[str, float]:
     return out
 
 
-def batch_times(size: int) -> dict[str, float]:
+def batch_times(size: int, c_call=None) -> dict[str, float]:
+    """Per-variant batch times on 1 and 2 cores; with ``c_call`` (the C loop) also the
+    1-core batch against C timed alternately in 7 rounds (the median of the rounds'
+    ratios: the load of this shared machine changes over seconds)."""
     sc = smcde.resolve(scenario())  # resolved once, as a study does
     b = np.linspace(18.0, 28.0, size)
     smcde.simulate_batch(sc, {"plant.b": b[:8]})  # warm-up (compile or cache load)
     out = {}
+    if c_call is not None:
+        ratios = []
+        for _ in range(7):
+            per_variant = best_time(lambda: smcde.simulate_batch(
+                sc, {"plant.b": b}, workers=1, chunk_size=size), 1) / size
+            ratios.append(per_variant / median_time(c_call, 20))
+        out["per_variant_1_core_vs_c_alternating"] = statistics.median(ratios)
     for workers in (1, 2):
         seconds = best_time(lambda w=workers: smcde.simulate_batch(
             sc, {"plant.b": b}, workers=w, chunk_size=size), 5)
@@ -317,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
             "python_loop": python_loop(), "python_control": python_control(),
             "opensmc": opensmc()}
     first = first_call_times()
-    batch = batch_times(500 if args.quick else 4000)
+    batch = batch_times(500 if args.quick else 4000, run_c)
     memory_size = 20000 if args.quick else 100000
     memory = peak_memory(memory_size, 2.0)
     tuned = None if args.quick else tune_time()
@@ -335,8 +345,9 @@ def main(argv: list[str] | None = None) -> int:
             "first_call_cache_load_under_3s": first["cache_load"],
             "first_call_installed_under_3s": first["installed"],
             "first_call_compile_under_3s": first["compile"],
-            "batch_per_variant_within_1_5x_c": batch["per_variant_1_core"] / c_time,
-            "two_cores_at_least_1_7x": batch["speedup_2_cores"],
+            "batch_per_variant_within_1_1x_c": batch.get(
+                "per_variant_1_core_vs_c_alternating", batch["per_variant_1_core"] / c_time),
+            "two_cores_at_least_1_8x": batch["speedup_2_cores"],
             "batch_100000_under_2gb_mb": memory,
             "tune_command_under_12s": None if command is None else command["wall_s"],
             "reproduce_under_20s": None if reproduced is None else
@@ -400,10 +411,14 @@ def render(r: dict) -> str:
               f"(import {first['cache_load_import']:.2f} s) | < 3 s | "
               f"{verdict(first['cache_load'], 3.0)} |",
               f"| batch per variant, 1 core / C | {per_variant:.2f}x "
-              f"({b['per_variant_1_core'] * 1e3:.2f} ms) | <= 1.5x | "
-              f"{verdict(per_variant, 1.5)} |",
-              f"| batch, 2 cores vs 1 | {b['speedup_2_cores']:.2f}x faster | >= 1.7x | "
-              f"{verdict(b['speedup_2_cores'], 1.7, below=False)} |",
+              f"({b['per_variant_1_core'] * 1e3:.2f} ms) | <= 1.1x | "
+              f"{verdict(per_variant, 1.1)} |",
+              *([f"| batch per variant, 1 core / C, timed alternately (median of 7 rounds) | "
+                 f"{b['per_variant_1_core_vs_c_alternating']:.2f}x | <= 1.1x | "
+                 f"{verdict(b['per_variant_1_core_vs_c_alternating'], 1.1)} |"]
+                if b.get("per_variant_1_core_vs_c_alternating") else []),
+              f"| batch, 2 cores vs 1 | {b['speedup_2_cores']:.2f}x faster | >= 1.8x | "
+              f"{verdict(b['speedup_2_cores'], 1.8, below=False)} |",
               f"| peak memory, batch of {r['peak_memory_variants']} variants (t_final 2 s) | "
               f"{r['peak_memory_mb']:.0f} MB | < 2048 MB | {verdict(r['peak_memory_mb'], 2048)} |"]
     command = r.get("tune_command")
