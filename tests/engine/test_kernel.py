@@ -169,3 +169,25 @@ def test_the_loop_reads_nothing_of_its_work_space_before_writing_it(observer):
         for a, b in zip(runs[0], other):
             np.testing.assert_array_equal(a, b)
     assert np.isfinite(runs[0][1]).all()
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("f", ["constant", "program"])
+def test_every_order_replays_through_open_loop_bit_for_bit(order, f):
+    """Orders 1-3 step on scalars (engine/stages.py), higher ones on the work array:
+    both are rk4_hold's operations, so the logged u integrated open loop (the generic
+    rk4_hold) gives the same state to the last bit, with 1 and 3 RK4 steps a sample."""
+    c = {1: [1.0], 2: [6.0, 1.0], 3: [12.0, 7.0, 1.0], 4: [24.0, 26.0, 9.0, 1.0],
+         5: [120.0, 154.0, 71.0, 14.0, 1.0]}[order]
+    expr = "0.5" if f == "constant" else \
+        " + ".join(f"-{i + 1}*x{i + 1}" for i in range(order)) + " + 0.3*sin(x1)"
+    for substeps in (1, 3):
+        problem = smcde.resolve(smcde.scenario_from_dict({
+            "plant": {"order": order, "f": expr, "b": 2.0, "u_max": 1.5,
+                      "disturbance": "0.2*sin(3*t)", "x0": [0.3] + [0.0] * (order - 1)},
+            "reference": {"y_d": "0.5*sin(t)"},
+            "controller": {"c": c, "eta": 0.4, "switching": "sat", "b_hat": 1.8},
+            "simulation": {"t_final": 1.5, "sample_time": 0.005, "substeps": substeps}}))
+        r = run_problem(problem)
+        assert np.all(np.isfinite(r.x)) and np.any(r.x != r.x[0])
+        np.testing.assert_array_equal(_replay(problem, r.u), r.x)
