@@ -224,33 +224,23 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
         # 6.8-16 ms per paper-motor run against 2.4 ms inline (measured). Orders 1-3
         # step on scalars (engine/stages.py: the work array's slices alias, so the
         # generic step reloads every stage after every store).
-        if n <= SCALAR_ORDERS:
-            for j in range(substeps):
-                bu = b * applied(act, a_act, u)  # u itself without an actuator model
-                i0 = 2 * kk * substeps + 2 * j
-                d0 = d_scale * d_fine[i0]
-                d1 = d_scale * d_fine[i0 + 1]
-                d2 = d_scale * d_fine[i0 + 2]
-                tj = tk + j * h
-                if n == 1:
-                    x[0] = step_1(f_const, code, consts, p_true, stack, xs, tj, h, half,
-                                  sixth, bu, d0, d1, d2, x[0])
-                elif n == 2:
-                    x[0], x[1] = step_2(f_const, code, consts, p_true, stack, xs, tj, h,
-                                        half, sixth, bu, d0, d1, d2, x[0], x[1])
-                else:
-                    x[0], x[1], x[2] = step_3(f_const, code, consts, p_true, stack, xs, tj,
-                                              h, half, sixth, bu, d0, d1, d2, x[0], x[1],
-                                              x[2])
-                a_act = actuate(act, a_act, u)
-        else:
-            for j in range(substeps):
-                bu = b * applied(act, a_act, u)  # u itself without an actuator model
-                i0 = 2 * kk * substeps + 2 * j
-                d0 = d_scale * d_fine[i0]
-                d1 = d_scale * d_fine[i0 + 1]
-                d2 = d_scale * d_fine[i0 + 2]
-                tj = tk + j * h
+        for j in range(substeps):
+            bu = b * applied(act, a_act, u)  # u itself without an actuator model
+            i0 = 2 * kk * substeps + 2 * j
+            d0 = d_scale * d_fine[i0]
+            d1 = d_scale * d_fine[i0 + 1]
+            d2 = d_scale * d_fine[i0 + 2]
+            tj = tk + j * h
+            if n == 1:
+                x[0] = step_1(f_const, code, consts, p_true, stack, xs, tj, h, half, sixth,
+                              bu, d0, d1, d2, x[0])
+            elif n == 2:
+                x[0], x[1] = step_2(f_const, code, consts, p_true, stack, xs, tj, h, half,
+                                    sixth, bu, d0, d1, d2, x[0], x[1])
+            elif n == SCALAR_ORDERS:
+                x[0], x[1], x[2] = step_3(f_const, code, consts, p_true, stack, xs, tj, h,
+                                          half, sixth, bu, d0, d1, d2, x[0], x[1], x[2])
+            else:
                 for q in range(n - 1):
                     k1[q] = x[q + 1]
                 fx = f_value(f_const, code, consts, x, tj, p_true, stack)
@@ -275,7 +265,7 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
                 k4[n - 1] = fx + bu + d2
                 for q in range(n):
                     x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-                a_act = actuate(act, a_act, u)
+            a_act = actuate(act, a_act, u)
         for r in range(n):
             if not abs(x[r]) <= limit:
                 status = 1
