@@ -57,3 +57,26 @@ def test_tuning_a_gain_the_observer_does_not_use_is_refused_before_any_run():
         smcde.tune(sc.with_values({"tune.bounds": {"observer_epsilon": [0.01, 0.1]}}))
     with pytest.raises(smcde.ScenarioError, match="positive lower bound"):
         sc.with_values({"tune.bounds": {"observer_lipschitz": [0.0, 10.0]}})
+
+
+def test_a_tuned_filter_keeps_the_layer_its_candidates_ran_with():
+    """With the boundary layer left out and widened for the noise, tune's candidates run
+    with the nominal filter's layer and d_hat setting; tuned.toml pins them, so its own
+    run costs what tune found even though the tuned Q would widen it otherwise."""
+    sc = short("liu-motor", 0.5, sensor__measured="y", sensor__quantization=0.05,
+               controller__switching="sat")
+    nominal = smcde.resolve(sc)
+    assert "sigma_s" in nominal.observer.gain_sources["boundary_layer"]
+    assert nominal.scenario.controller.boundary_layer > 0.1  # widened
+    bounds = {"observer_process_noise": [1.0, 100.0]}
+    tuned = smcde.tune(sc.with_values({"tune.bounds": bounds, "tune.generations": 3,
+                                       "tune.population": 6}))
+    c = tuned.scenario.controller
+    assert c.boundary_layer == nominal.scenario.controller.boundary_layer
+    assert not c.boundary_layer_default and c.disturbance_feedforward is True
+    run = smcde.simulate(tuned.scenario)
+    ts = tuned.scenario.simulation.sample_time
+    spec = tuned.scenario.tune
+    ise = float(np.sum((run.x[:, 0] - run.reference[:, 0]) ** 2) * ts)
+    tv = float(np.sum(np.abs(np.diff(run.u))))
+    assert spec.weight_ise * ise + spec.weight_tv * tv == pytest.approx(tuned.fun, rel=1e-9)

@@ -34,7 +34,7 @@ from ..scenario.expressions import T, state_symbols
 from .stiffness import state_gradient
 
 __all__ = ["DEFAULT_LAYER", "LAYER_FACTOR", "stationary_s_std", "noise_layer",
-           "layer_widens"]
+           "layer_widens", "pinned_settings"]
 
 #: the boundary layer without a sensor (``controller.boundary_layer``'s default)
 DEFAULT_LAYER = 0.05
@@ -133,3 +133,18 @@ def noise_layer(sigma_s: float | None) -> tuple[float, str]:
     phi = max(DEFAULT_LAYER, LAYER_FACTOR * sigma_s)
     return phi, (f"default with a noisy sensor: max(0.05, 5 sigma_s), sigma_s = "
                  f"{sigma_s:.4g} the Kalman filter's stationary std of s")
+
+
+def pinned_settings(problem, tuned=()) -> dict:
+    """The ``controller.*`` values a study writes into a scenario whose gains it changed,
+    so that the scenario runs as its candidates did: a layer this rule widened for the
+    nominal sensor (from the Kalman filter's Q and R, which may be among the changed
+    gains ``tuned``), and the d_hat setting and disturbance order that came with it."""
+    c = problem.scenario.controller
+    if "boundary_layer" not in problem.observer.gain_sources:
+        return {}
+    out = {"controller.disturbance_feedforward": bool(c.disturbance_feedforward),
+           "controller.observer_disturbance_order": int(c.observer_disturbance_order)}
+    if "boundary_layer" not in tuned:
+        out["controller.boundary_layer"] = float(c.boundary_layer)
+    return out

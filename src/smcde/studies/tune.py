@@ -40,6 +40,7 @@ from ..engine.variants import check_observer_keys
 from ..errors import ResumeError, ScenarioError, SimulationError
 from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
 from ..estimation.pipeline import resolve
+from ..model.noise_layer import pinned_settings
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO, instance, options
 from ..runtime.checkpoint import Checkpoint
@@ -275,7 +276,8 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     kept = not run.fun < initial_cost
     best = initial if kept else run.x
     x = _as_gains(scenario, names, best)
-    tuned = scenario.with_values({f"controller.{k}": v for k, v in x.items()})
+    tuned = scenario.with_values({**pinned_settings(nominal, names),
+                                  **{f"controller.{k}": v for k, v in x.items()}})
     half = initial_half if kept else evaluate(best[None, :])[1][0]
     message = run.message
     if kept:
