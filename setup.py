@@ -24,8 +24,9 @@ class BuildPyWithKernels(build_py):
 
     def run(self):
         super().run()
-        if os.environ.get("SMCDE_BUILD_KERNELS", "1") == "0" or self.dry_run:
-            return
+        if os.environ.get("SMCDE_BUILD_KERNELS", "1") == "0" or self.dry_run or \
+                getattr(self, "editable_mode", False):
+            return  # (an editable installation runs the source tree: nothing is built)
         root = Path(self.build_lib).resolve()
         package = root / "smcde"
         for pattern in ("*.nbi", "*.nbc", "_kernels.json"):  # never a stale entry
@@ -41,13 +42,16 @@ class BuildPyWithKernels(build_py):
                                   env=env, cwd=str(root), timeout=900,
                                   capture_output=True, text=True)
         except (OSError, subprocess.TimeoutExpired) as exc:
-            print(f"smcde build: loops not compiled ahead of time ({exc})", file=sys.stderr)
-            return
-        if done.returncode != 0:
+            done, failure = None, str(exc)
+        else:
+            failure = None if done.returncode == 0 else \
+                ((done.stderr or "").strip().splitlines()[-1:] or ["no output"])[0]
+            if failure is None and not (package / "_kernels.json").exists():
+                failure = "the warm-up ran another smcde than the built one"
+        if failure is not None:  # no partial caches without their stamp
             for stale in [*package.rglob("*.nbi"), *package.rglob("*.nbc")]:
                 stale.unlink()
-            tail = (done.stderr or "").strip().splitlines()[-1:] or ["no output"]
-            print(f"smcde build: loops not compiled ahead of time ({tail[0]})",
+            print(f"smcde build: loops not compiled ahead of time ({failure})",
                   file=sys.stderr)
         else:
             print(done.stderr, file=sys.stderr)

@@ -95,3 +95,20 @@ def test_the_scenario_of_a_noisy_variant_reruns_its_very_noise():
     plain = short("liu-motor", 0.5)
     of = smcde.simulate_batch(plain, {"sensor.noise_std": [[1e-3, 1e-3]]}).scenario_of(0)
     assert of.sensor.measured == (1, 2) and of.sensor.stream == 0
+
+
+@pytest.mark.parametrize("nominal", ["exact y", "no sensor"])
+def test_the_scenario_of_a_variant_that_adds_noise_reruns_that_variant(nominal):
+    """A batch that adds noise to an exactly measured nominal keeps the nominal's
+    controller (its boundary layer, its observer); the scenario of the variant must
+    too, or re-running it gives another run (the layer was widened, or the EKF chosen)."""
+    values = {"simulation.t_final": 1.0, "controller.switching": "sat"}
+    columns = {"sensor.noise_std": [0.0, 1e-2]}
+    if nominal == "exact y":
+        values["sensor.measured"] = "y"
+        columns["controller.observer_measurement_noise"] = [1e-3, 1e-2]
+    batch = smcde.simulate_batch(smcde.load_scenario("liu-motor").with_values(values),
+                                 columns)
+    again = smcde.compute_metrics(smcde.simulate(batch.scenario_of(1))).to_dict()
+    for key in ("rms_tracking_error", "control_total_variation"):
+        assert again[key] == batch.metrics[key][1], key

@@ -101,6 +101,8 @@ def test_the_c_observer_replays_the_run_bit_for_bit(library, case):
     n, m = r.problem.order, len(r.problem.scenario.sensor.measured)
     state = _state_type(n, _observer_size(r.problem.observer.kind, n, m,
                                           r.problem.observer.disturbance_order), m)()
+    # a struct that starts as garbage (a stack variable): init must set every state
+    ctypes.memset(ctypes.byref(state), 0x7F, ctypes.sizeof(state))
     getattr(lib, f"o_{name}_init")(ctypes.byref(state))
     step = getattr(lib, f"o_{name}_step")
     step.restype = ctypes.c_double

@@ -127,8 +127,9 @@ class BatchResult:
         sensor = self.scenario.sensor
         if sensor.present or any(key.startswith("sensor.") for key in values):
             values["sensor.stream"] = sensor.stream + index  # this variant's noise
-            if not sensor.present:  # a new [sensor] keeps what the batch measured
-                values["sensor.measured"] = "state"
+            if not sensor.present:  # a new [sensor] keeps what the batch measured, and
+                values["sensor.measured"] = "state"  # the observer the batch ran
+                values["controller.observer"] = "none"
         return self.scenario.with_values(values)
 
 

@@ -208,6 +208,13 @@ def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str
     kind = Observer.of(problem.observer.kind)
     m = len(problem.scenario.sensor.measured)
     measured_state = ", ".join(str(i - 1) for i in problem.scenario.sensor.measured)
+    obs_length = observer_length(kind, problem.order, m, problem.observer.disturbance_order)
+    # the observer starts where the compiled controller's does: every state 0 (its first
+    # sample is the one with count == 0)
+    observer_init = "" if kind == Observer.NONE else (
+        f"    s->u_prev = 0.0;\n    s->count = 0.0;\n"
+        f"    for (i = 0; i < {obs_length}; i++)\n        s->obs[i] = 0.0;\n"
+        f"    for (i = 0; i < {P}_ORDER; i++)\n        s->x_hat[i] = 0.0;\n")
     x_hat_def = "" if problem.observer.kind == Observer.NONE.key else (
         f"double {p}_x_hat(const {p}_state *s, int i) {{ return s->x_hat[i]; }}\n")
     source = f"""\
@@ -250,10 +257,9 @@ void {p}_init({p}_state *s)
         s->good[i] = NAN;
     s->good_u = NAN;
     s->faults = 0.0;
-}}
+{observer_init}}}
 
-{finite_check(None if kind == Observer.NONE else observer_length(kind, problem.order, m,
-                                                    problem.observer.disturbance_order), p)}
+{finite_check(None if kind == Observer.NONE else obs_length, p)}
 {step_body(controller_config(problem), p)}
 double {p}_last_v(const {p}_state *s) {{ return s->last_v; }}
 double {p}_last_s(const {p}_state *s) {{ return s->last_s; }}

@@ -13,14 +13,15 @@ points of the reference (J at x = y_d^(0..n-1)(t_j)), and c the surface of Eq. 2
 wider layer costs tracking unless the disturbance is cancelled otherwise: the Kalman
 filter's d_hat in the law (``controller.disturbance_feedforward``) does that. The factor
 5 is measured, not derived: on ``benchmarks/sensing``'s arm (a 2048-count encoder, 5 mrad
-noise) factor 3 gave TV(u) 9.4x that of the true states, 5 gave 6.2x, each at 3.0x the
+noise) factor 3 gave TV(u) 9.4x that of the true states, 5 gives 6.3x, at about 3x the
 true-state error with d_hat in the law (Slotine & Li 1991, Applied Nonlinear Control,
 Section 7.3: the layer's thickness is chosen against the noise and the unmodelled
 dynamics). 0.05, the layer without a sensor, is kept as the least value, so an exact
 sensor leaves phi as it was. Other observers keep 0.05: their noise is not modelled.
-When the layer is widened, ``controller.disturbance_feedforward`` defaults to true (the
-two were measured together; with a layer the scenario gives, d_hat in the law measured
-worse on two of the three benchmark plants, so it then defaults to false).
+When the rule sets the layer (even where max() keeps 0.05),
+``controller.disturbance_feedforward`` defaults to true: the two were measured
+together; with a layer the scenario gives, d_hat in the law measured worse on two of
+the three benchmark plants, so it then defaults to false.
 """
 
 from __future__ import annotations
@@ -141,8 +142,8 @@ def pinned_settings(problem, tuned=()) -> dict:
     nominal sensor (from the Kalman filter's Q and R, which may be among the changed
     gains ``tuned``), and the d_hat setting and disturbance order that came with it."""
     c = problem.scenario.controller
-    if "boundary_layer" not in problem.observer.gain_sources:
-        return {}
+    if problem.observer.gain_sources.get("boundary_layer", "default: 0.05") == "default: 0.05":
+        return {}  # the rule did not apply (it depends on the sensor and law, not on Q)
     out = {"controller.disturbance_feedforward": bool(c.disturbance_feedforward),
            "controller.observer_disturbance_order": int(c.observer_disturbance_order)}
     if "boundary_layer" not in tuned:

@@ -313,12 +313,18 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
 def _observer_settings(ran: Scenario, observer: ObserverValues, f_hat: sp.Expr,
                        yd: np.ndarray, t: np.ndarray) -> dict[str, Any]:
     """The Kalman filter's disturbance order and d_hat setting, and the boundary layer a
-    noisy sensor needs when the scenario leaves it out (:mod:`smcde.model.noise_layer`)."""
-    if observer.kind != "extended-kalman":
-        return {}
+    noisy sensor needs when the scenario leaves it out (:mod:`smcde.model.noise_layer`).
+    A layer left out is pinned even where the rule does not apply, so that a variant
+    whose sensor or filter gains change (``BatchResult.scenario_of``) keeps it."""
     c = ran.controller
-    out: dict[str, Any] = {"observer_disturbance_order": observer.disturbance_order,
-                           "disturbance_feedforward": observer.feedforward}
+    out: dict[str, Any] = {}
+    if c.boundary_layer_default:
+        out["boundary_layer"] = float(c.boundary_layer)
+        observer.gain_sources["boundary_layer"] = "default: 0.05"
+    if observer.kind != "extended-kalman":
+        return out
+    out.update(observer_disturbance_order=observer.disturbance_order,
+               disturbance_feedforward=observer.feedforward)
     if layer_widens(ran, observer.kind):
         ts = float(ran.simulation.sample_time)
         q = (observer.gains["observer_process_noise"] * ts) ** 2

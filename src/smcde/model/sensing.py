@@ -33,8 +33,9 @@ Defaults of the gains (each a ``controller.<name>`` key; the source of each is k
     17x with 30, each with r = 1); other plants may need another value.
 ``disturbance_feedforward`` (extended Kalman): true adds the filter's d_hat to f_hat in
     the law, so the disturbance is cancelled by its estimate rather than by the switching
-    term alone. Default: true when the boundary layer is widened for the sensor's noise
-    (:mod:`smcde.model.noise_layer`), else false (always false for the other observers,
+    term alone. Default: true when the rule of :mod:`smcde.model.noise_layer` sets the
+    boundary layer (left out, a noisy sensor, sat or tanh), even where its max() keeps
+    0.05, else false (always false for the other observers,
     which estimate no disturbance). Measured in ``benchmarks/sensing`` (arm, 5 mrad,
     widened layer: 3.0x the true-state error with d_hat, 6.1x without; with the layers
     the chain and the pendulum give, d_hat measured worse).
