@@ -15,6 +15,16 @@ def _sensed():
     return short("liu-motor", 0.5, sensor__measured="y", sensor__noise_std=1e-3)
 
 
+def _own_cost(scenario):
+    """tune's cost of a scenario, computed here from its own run: weight_ise ISE +
+    weight_tv TV(u)."""
+    run = smcde.simulate(scenario)
+    ts, spec = scenario.simulation.sample_time, scenario.tune
+    ise = float(np.sum((run.x[:, 0] - run.reference[:, 0]) ** 2) * ts)
+    tv = float(np.sum(np.abs(np.diff(run.u))))
+    return spec.weight_ise * ise + spec.weight_tv * tv
+
+
 def test_montecarlo_with_a_sensor_is_reproducible_and_noisy_per_variant():
     dists = [smcde.parse_vary("b=uniform(120,150)")]
     a = smcde.montecarlo(_sensed(), dists, 12, rng=3)
@@ -43,12 +53,7 @@ def test_an_observer_gain_is_tuned_and_the_tuned_scenario_costs_what_tune_found(
     assert 0.005 <= tuned.x["observer_epsilon"] <= 0.08
     assert tuned.fun <= tuned.initial_cost
     # the cost of the tuned scenario, computed here from its own run
-    run = smcde.simulate(tuned.scenario)
-    ts = tuned.scenario.simulation.sample_time
-    spec = tuned.scenario.tune
-    ise = float(np.sum((run.x[:, 0] - run.reference[:, 0]) ** 2) * ts)
-    tv = float(np.sum(np.abs(np.diff(run.u))))
-    assert spec.weight_ise * ise + spec.weight_tv * tv == pytest.approx(tuned.fun, rel=1e-9)
+    assert _own_cost(tuned.scenario) == pytest.approx(tuned.fun, rel=1e-9)
 
 
 def test_tuning_a_gain_the_observer_does_not_use_is_refused_before_any_run():
@@ -74,9 +79,4 @@ def test_a_tuned_filter_keeps_the_layer_its_candidates_ran_with():
     c = tuned.scenario.controller
     assert c.boundary_layer == nominal.scenario.controller.boundary_layer
     assert not c.boundary_layer_default and c.disturbance_feedforward is True
-    run = smcde.simulate(tuned.scenario)
-    ts = tuned.scenario.simulation.sample_time
-    spec = tuned.scenario.tune
-    ise = float(np.sum((run.x[:, 0] - run.reference[:, 0]) ** 2) * ts)
-    tv = float(np.sum(np.abs(np.diff(run.u))))
-    assert spec.weight_ise * ise + spec.weight_tv * tv == pytest.approx(tuned.fun, rel=1e-9)
+    assert _own_cost(tuned.scenario) == pytest.approx(tuned.fun, rel=1e-9)
