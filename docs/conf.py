@@ -1,8 +1,8 @@
 """Sphinx configuration of the smcde documentation.
 
 Build: ``python -m sphinx docs docs/_build/html`` (``-W`` turns warnings into errors, as
-``tests/test_docs.py`` does). The pages are Markdown (MyST) and include the README's
-sections, so the README stays the one source of that text; the CLI reference is
+``tests/test_docs.py`` does). The pages are Markdown (MyST) and own their text (the
+README is the project's front page and links to them); the CLI reference is
 generated from the argparse parser and the API reference from the docstrings
 (``_ext/``); the tutorial is ``examples/tutorial.ipynb``, rendered without executing it
 (``tests/test_notebook.py`` executes it).
@@ -38,7 +38,7 @@ exclude_patterns = ["_build", "Thumbs.db", ".DS_Store", "**/.ipynb_checkpoints"]
 root_doc = "index"
 
 # -- MyST and the notebook ------------------------------------------------------------
-myst_enable_extensions = ["colon_fence"]
+myst_enable_extensions = ["colon_fence", "dollarmath"]  # dollarmath: the formulas of observers.md
 myst_heading_anchors = 3
 nb_execution_mode = "off"   # rendered as committed (without outputs); CI executes it
 nb_merge_streams = True

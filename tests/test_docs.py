@@ -1,8 +1,8 @@
 """The documentation site (docs/) builds without a single warning.
 
 ``python -m sphinx -W -b html docs OUT`` in a subprocess, as a user builds it, into a
-temporary folder: every README section the pages include must still be found, every
-docstring must parse, the CLI reference is generated from the parser. About 20 s.
+temporary folder: every page and its links and formulas must parse, every docstring
+must parse, the CLI reference is generated from the parser. About 20 s on a quiet machine.
 """
 
 from __future__ import annotations
@@ -35,10 +35,12 @@ def test_docs_build_without_warnings(tmp_path):
     assert proc.returncode == 0, f"sphinx failed ({proc.returncode}):\n{proc.stderr[-6000:]}"
     assert proc.stderr.strip() == "", proc.stderr[-6000:]
     for page in ("index", "getting-started", "tutorial", "cli", "api/toplevel", "scenarios",
-                 "paper", "benchmarks"):
+                 "paper", "benchmarks", "byop", "observers", "outputs", "design"):
         assert (out / f"{page}.html").is_file(), page
     cli = (out / "cli.html").read_text(encoding="utf-8")
     for command in ("smcde simulate", "smcde montecarlo", "--vary", "--max-memory"):
         assert command in cli, f"{command!r} is not in the generated CLI reference"
+    observers = (out / "observers.html").read_text(encoding="utf-8")
+    assert 'class="math' in observers, "the observers' formulas are not rendered as maths"
     api = (out / "api" / "toplevel.html").read_text(encoding="utf-8")
     assert 'id="smcde.simulate"' in api and 'id="smcde.DiscreteController"' in api

@@ -1,9 +1,12 @@
-"""Numbers README.md states about runs are the ones the tool computes (issue 19 point 7).
+"""Numbers the documentation states about runs are the ones the tool computes (issue 19
+point 7).
 
-Each test reads the number out of the README's sentence and computes it again: the
-paper motor with and without Eq. 11 over 20 s and 200 s (per 20-s window), and the
-Chen-Ge-Ren rho-term comparison of benchmarks/chen_ge_ren_rho.py. ``b_hat = 23`` is the
-value the paper motor's own estimation finds (J = 0); fixing it skips that DE.
+Each test reads the number out of the sentence of the page that holds it and computes it
+again: the paper motor with and without Eq. 11 over 20 s and 200 s (per 20-s window;
+docs/design.md, "Decisions where the paper is silent or wrong"), and the Chen-Ge-Ren
+rho-term comparison of benchmarks/chen_ge_ren_rho.py (docs/compensation.md).
+``b_hat = 23`` is the value the paper motor's own estimation finds (J = 0); fixing it
+skips that DE.
 """
 
 from __future__ import annotations
@@ -18,16 +21,27 @@ import pytest
 import smcde
 
 ROOT = Path(__file__).resolve().parents[1]
-README = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+DOCS = ROOT / "docs"
+
+
+def _page(name: str) -> str:
+    """A page's text with its line breaks and runs of blanks as single spaces."""
+    return " ".join((DOCS / name).read_text(encoding="utf-8").split())
+
+
+DESIGN, COMPENSATION = _page("design.md"), _page("compensation.md")
+#: every page a reader reads: the front page and the documentation's own pages
+EVERY_PAGE = " ".join([" ".join((ROOT / "README.md").read_text(encoding="utf-8").split()),
+                       *(_page(p.name) for p in sorted(DOCS.glob("*.md")))])
 
 
 def _motor(name="paper-motor", **values):
     return smcde.load_scenario(name).with_values({"controller.b_hat": 23.0, **values})
 
 
-def _number(pattern: str) -> list[str]:
-    found = re.search(pattern, README)
-    assert found, f"README.md no longer says {pattern!r}"
+def _number(pattern: str, page: str = DESIGN) -> list[str]:
+    found = re.search(pattern, page)
+    assert found, f"the page no longer says {pattern!r}"
     return list(found.groups())
 
 
@@ -81,16 +95,16 @@ def test_the_chen_ge_ren_rho_comparison():
     base, base_xi, previous, previous_xi, current, current_xi = _number(
         r"is (\S+) without the rho term \(max \|xi\| (\S+)\), (\S+) with the rho of the "
         r"last xi update \(max \|xi\| (\S+)\), and (\S+) with rho from the last deficit over "
-        r"the current xi\^2 \(max \|xi\| (\S+)\)")
+        r"the current xi\^2 \(max \|xi\| (\S+)\)", COMPENSATION)
     for key, crit, xi in (("kappa_only", base, base_xi),
                           ("kappa_plus_rho_previous", previous, previous_xi),
                           ("kappa_plus_rho_current", current, current_xi)):
         run = out[key]
         assert run["finite"], key
         assert (f"{run['criterion']:.3g}", f"{run['max_abs_xi']:.3g}") == (crit, xi), key
-    assert "every variant runs to the end" in README
+    assert "every variant runs to the end" in COMPENSATION
 
 
 @pytest.mark.parametrize("claim", ["overflowed within 0.03 s", "keeps growing"])
 def test_the_words_that_did_not_reproduce_are_gone(claim):
-    assert claim not in README
+    assert claim not in EVERY_PAGE
