@@ -1,6 +1,6 @@
 """The build's one addition to pyproject.toml: compile the first call's loops ahead of time.
 
-After the sources are copied into the build tree, ``python -m smcde.runtime.warmup
+After the sources are copied into the build tree, ``python -m smcde.warmup
 --stamp`` runs on that tree, so Numba's caches (``__pycache__/*.nbi``, ``*.nbc``) are
 part of the wheel and the first call after installation loads them instead of
 compiling (about 5 s on a 2-core machine). Best effort: without the dependencies in the
@@ -20,7 +20,7 @@ from setuptools.command.build_py import build_py
 
 
 class BuildPyWithKernels(build_py):
-    """build_py, then the ahead-of-time compilation of :mod:`smcde.runtime.warmup`."""
+    """build_py, then the ahead-of-time compilation of :mod:`smcde.warmup`."""
 
     def run(self):
         super().run()
@@ -38,7 +38,7 @@ class BuildPyWithKernels(build_py):
         env["PYTHONPATH"] = os.pathsep.join([str(root), *sys.path])
         env["MPLBACKEND"] = "Agg"
         try:
-            done = subprocess.run([sys.executable, "-m", "smcde.runtime.warmup", "--stamp"],
+            done = subprocess.run([sys.executable, "-m", "smcde.warmup", "--stamp"],
                                   env=env, cwd=str(root), timeout=900,
                                   capture_output=True, text=True)
         except (OSError, subprocess.TimeoutExpired) as exc:

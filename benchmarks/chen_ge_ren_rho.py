@@ -3,11 +3,11 @@
     python benchmarks/chen_ge_ren_rho.py [--t-final 20]
 
 smcde's ``chen-ge-ren`` compensation cancels only kappa xi in the law
-(v = (M_eq - eta sw(sigma) - k sigma - kappa xi) / b_hat, smcde.model.laws). The
+(v = (M_eq - eta sw(sigma) - k sigma - kappa xi) / b_hat, smcde.control.laws). The
 recipe of Chen, Ge & Ren's proof also cancels rho xi: v gains -(kappa + rho) xi / b_hat.
 This script runs both on ``paper-motor`` (b_hat = 23, the estimate the scenario finds)
 with the same sampled loop: the controller sample written here from the update rules
-of smcde.model.laws (rho_k of the law is the rho of the previous xi update, the only
+of smcde.control.laws (rho_k of the law is the rho of the previous xi update, the only
 one known before u_k), the plant stepped by the simulation's own RK4 step
 (smcde.engine.integrate.rk4_hold). Without the rho term the loop must equal
 ``smcde.simulate`` bit for bit (checked, so the comparison is of the law alone). It
@@ -26,7 +26,7 @@ import numpy as np
 import smcde
 from smcde.engine.inputs import loop_inputs
 from smcde.engine.integrate import rk4_hold
-from smcde.model.program import CONST, evaluate
+from smcde.scenario.program import CONST, evaluate
 
 
 def run(problem, with_rho: str | None) -> dict:

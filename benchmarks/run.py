@@ -29,7 +29,7 @@ import numpy as np
 from reproduce_times import reproduce_times
 
 import smcde
-from smcde.model.auxiliary import zoh_discretization
+from smcde.control.auxiliary import zoh_discretization
 
 HERE = Path(__file__).resolve().parent
 SCENARIO = {"controller.b_hat": 23.0, "controller.switching": "sat"}
@@ -178,7 +178,7 @@ def _first_call(env: dict) -> tuple[float, float]:
 
 def installed_first_call() -> tuple[float, float, float]:
     """The first call as a fresh installation makes it: the package copied as the build
-    copies it, the build's ahead-of-time step (``python -m smcde.runtime.warmup
+    copies it, the build's ahead-of-time step (``python -m smcde.warmup
     --stamp``) run on the copy, then a fresh process on the copy without
     ``NUMBA_CACHE_DIR``. Returns (import, first call, the build step's seconds)."""
     import shutil
@@ -189,7 +189,7 @@ def installed_first_call() -> tuple[float, float, float]:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PYTHONPATH"] = str(root)
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "smcde.runtime.warmup", "--stamp"], env=env,
+    subprocess.run([sys.executable, "-m", "smcde.warmup", "--stamp"], env=env,
                    cwd=str(root), check=True, capture_output=True)
     build = time.perf_counter() - start
     imported, total = _first_call(env)

@@ -3,7 +3,7 @@
 Nothing here calls smcde's controller code: e and M come from matrix powers of A
 (Eqs. 13-14), Eq. 11 is stepped with SciPy's ``expm`` of the augmented matrix,
 f-hat is SymPy's ``lambdify`` (math module, not the stack program), and the
-compensators and the super-twisting integral follow smcde.model.laws' text. Only
+compensators and the super-twisting integral follow smcde.control.laws' text. Only
 data is taken from the resolved problem: the gains, b_hat, the limits and the y_d
 table (y_d^(0..n) on the grid).
 

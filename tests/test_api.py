@@ -117,7 +117,6 @@ def _public_calls(tmp):
     """{name: (function, valid arguments)} for every function and class the package and its
     subpackages export that takes arguments (scheduler: any object is a Dask client)."""
     import control
-
     import smcde.engine
     import smcde.scenario
     import smcde.studies
@@ -164,7 +163,7 @@ def _public_calls(tmp):
                                       "rng": None, "progress": None}),
         "compare_optimizers": (smcde.compare_optimizers, {"scenario": estimated,
                                                           "repeats": 1, "progress": None}),
-        "feasibility_report": (smcde.model.feasibility_report, {"problem": problem}),
+        "feasibility_report": (smcde.analysis.feasibility_report, {"problem": problem}),
         "write_fmu": (smcde.write_fmu, {"problem": problem, "out_dir": tmp / "fmu",
                                         "compiler": False}),
     }
@@ -229,6 +228,7 @@ def test_every_argument_of_the_wrong_type_is_a_one_line_error_naming_it(public_c
 
 def test_resolving_the_same_scenario_again_is_a_look_up(monkeypatch):
     from smcde.estimation import pipeline
+    from smcde.model import resolution
 
     calls = []
     real = pipeline.estimate
@@ -242,7 +242,7 @@ def test_resolving_the_same_scenario_again_is_a_look_up(monkeypatch):
     other = sc.with_values({"controller.eta": sc.controller.eta})  # equal, another object
     assert smcde.resolve(other) is not first and len(calls) == 2
     # the same values as resolving afresh, bit for bit
-    pipeline._RESOLVED.clear()
+    resolution._RESOLVED.clear()
     fresh = smcde.simulate(sc)
     assert np.array_equal(fresh.u, a.u) and fresh.b_hat == a.b_hat
 
@@ -250,7 +250,7 @@ def test_resolving_the_same_scenario_again_is_a_look_up(monkeypatch):
 def test_problems_are_kept_only_for_living_scenarios_and_a_few():
     import gc
 
-    from smcde.estimation import pipeline
+    from smcde.model import resolution as pipeline  # the resolver keeps the problems
 
     pipeline._RESOLVED.clear()
     kept = [short("liu-motor", 0.1 + 0.01 * i) for i in range(pipeline.KEPT_PROBLEMS + 3)]

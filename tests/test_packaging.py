@@ -87,7 +87,7 @@ def test_deprecations_reached_from_smcde_fail():
 
 
 
-# --- the loops compiled at build time (setup.py, smcde/runtime/warmup.py) -------------
+# --- the loops compiled at build time (setup.py, smcde/warmup.py) ---------------------
 
 
 def test_the_build_requires_the_runtime_dependencies_with_the_same_bounds():
@@ -101,7 +101,7 @@ def test_the_build_requires_the_runtime_dependencies_with_the_same_bounds():
 
 
 def test_a_stamp_of_other_versions_drops_the_builds_entries(tmp_path):
-    from smcde.runtime.warmup import STAMP, check_stamp, versions
+    from smcde.runtime.stamp import STAMP, check_stamp, versions
 
     (tmp_path / "engine" / "__pycache__").mkdir(parents=True)
     entries = [tmp_path / "engine" / "__pycache__" / name
@@ -126,6 +126,6 @@ def test_an_installed_wheel_carries_its_compiled_loops():
     package = Path(smcde.__file__).parent
     assert (package / "_kernels.json").exists(), "the build did not compile the loops"
     record = json.loads((package / "_kernels.json").read_text())
-    from smcde.runtime.warmup import versions
+    from smcde.runtime.stamp import versions
     assert record["versions"] == versions()
     assert list((package / "engine" / "__pycache__").glob("kernel.run-*.nbi"))

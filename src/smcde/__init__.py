@@ -17,6 +17,7 @@ validation, expressions) -> ``model`` (the resolved :class:`Problem`) -> ``engin
 #: time ([tool.setuptools.dynamic], without importing smcde), so keep it a plain string.
 __version__ = "0.1.0"
 
+from .analysis.feasibility import FeasibilityReport
 from .api import feasibility, simulate, simulate_batch
 from .engine.batch import BatchResult
 from .engine.metrics import Metrics, compute_metrics
@@ -38,7 +39,6 @@ from .export.c_code import export_c
 from .export.control_interop import ControlModels, plant_from_control, to_control
 from .export.fmu import FmuExport, write_fmu
 from .export.stepping import ControllerState, DiscreteController
-from .model.feasibility import FeasibilityReport
 from .model.problem import Problem
 from .reports.plots import write_figures
 from .scenario.load import builtin_scenarios, load_scenario
@@ -93,8 +93,9 @@ __all__ = [
     "write_fmu",
 ]
 
-# a wheel's ahead-of-time loops (smcde/runtime/warmup.py), dropped if NumPy, Numba or
-# llvmlite changed since the build (Numba loads a cached loop only when first called)
-from .runtime.warmup import check_stamp as _check_stamp  # noqa: E402
+# a wheel's ahead-of-time loops (smcde/warmup.py; the stamp: smcde/runtime/stamp.py), dropped
+# if NumPy, Numba or llvmlite changed since the build (Numba loads a cached loop only when
+# first called)
+from .runtime.stamp import check_stamp as _check_stamp  # noqa: E402
 
 _check_stamp()

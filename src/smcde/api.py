@@ -13,11 +13,11 @@ from collections.abc import Callable, Mapping
 
 from numpy.typing import ArrayLike
 
+from .analysis.feasibility import FeasibilityReport, feasibility_report
 from .engine.batch import BatchResult, run_variants
 from .engine.simulate import SimulationResult, run_problem
 from .estimation.estimate import EstimationResult
 from .estimation.pipeline import resolve
-from .model.feasibility import FeasibilityReport, feasibility_report
 from .model.problem import Problem
 from .runtime.arguments import ESTIMATION, SCENARIO_OR_PROBLEM, instance
 from .runtime.checkpoint import Checkpoint
@@ -124,7 +124,7 @@ def feasibility(scenario: Scenario | Problem, *, estimation: EstimationResult | 
 
     A scenario is resolved first (:func:`smcde.resolve`, estimating b_hat when it
     says "estimate", or taking it from ``estimation``); see
-    :func:`smcde.model.feasibility.feasibility_report` for what the report holds.
+    :func:`smcde.analysis.feasibility.feasibility_report` for what the report holds.
 
     Examples
     --------

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import smcde
+from smcde.control.auxiliary import lambda1_rows, zoh_discretization
+from smcde.control.controller import ControllerRow
 from smcde.engine.inputs import loop_inputs, shared_inputs, variant_inputs
 from smcde.engine.kernel import Variants
 from smcde.engine.variants import VARIABLE_KEYS
-from smcde.model.auxiliary import lambda1_rows, zoh_discretization
-from smcde.model.controller import ControllerRow
 from smcde.model.controller_inputs import nominal_row, nominal_values, row_of
 from smcde.scenario.codes import Compensation, Law, Switching
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from smcde.control.auxiliary import discretize, zoh_discretization
 from smcde.engine import inputs
 from smcde.engine.inputs import discretize_rows
-from smcde.model.auxiliary import discretize, zoh_discretization
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4])

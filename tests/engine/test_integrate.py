@@ -9,8 +9,8 @@ import pytest
 import sympy as sp
 
 from smcde.engine.integrate import open_loop, rk4_hold
-from smcde.model.program import compile_program
 from smcde.scenario.expressions import state_symbols
+from smcde.scenario.program import compile_program
 
 X1, X2 = state_symbols(2)
 A = sp.Symbol("a", real=True)

@@ -1,6 +1,6 @@
 """The closed loop with each law and compensation, against a loop written here.
 
-The reference loop is written from the update rules of smcde.model.laws, not from
+The reference loop is written from the update rules of smcde.control.laws, not from
 the kernel: the controller of tests/reference_controller.py (matrix powers of A,
 Eq. 11 stepped with scipy's expm) and Eq. 1 by RK4 with d at the stage times.
 """

@@ -7,7 +7,7 @@ import pytest
 
 import smcde
 from smcde.engine.kernel import ACCUMULATORS
-from smcde.engine.metrics import settling, summarize, time_to_accuracy
+from smcde.engine.summary import settling, summarize, time_to_accuracy
 
 from ..conftest import short
 

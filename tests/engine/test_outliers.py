@@ -1,7 +1,7 @@
 """Sensor outliers (``sensor.outlier_probability``, ``sensor.outlier_std``).
 
 The samples hit and the errors added are predicted here from the rule the module
-docstring of smcde.engine.sensor states, with SplitMix64 written in plain Python.
+docstring of smcde.control.sensor states, with SplitMix64 written in plain Python.
 """
 
 from __future__ import annotations

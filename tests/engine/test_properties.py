@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import smcde
-from smcde.model.auxiliary import auxiliary_matrix, lambda1_rows
+from smcde.control.auxiliary import auxiliary_matrix, lambda1_rows
 
 from ..conftest import short
 

@@ -10,7 +10,7 @@ import pytest
 
 import smcde
 from smcde.engine.kernel import ACCUMULATORS, Variants, run_batch
-from smcde.engine.metrics import summarize
+from smcde.engine.summary import summarize
 from smcde.engine.variants import BATCH_METRICS, VARIABLE_KEYS, prepare_batch, rows_of, run_chunk
 from smcde.errors import ScenarioError
 from smcde.scenario.rules import RULES

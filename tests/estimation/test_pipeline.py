@@ -10,6 +10,7 @@ import smcde
 import smcde.estimation.pipeline as pipeline
 from smcde.errors import EstimationError, ScenarioError
 from smcde.estimation.pipeline import resolve
+from smcde.model import resolution
 from smcde.model.problem import build_problem
 
 from ..conftest import short
@@ -83,7 +84,7 @@ def test_a_failed_estimation_is_refused(estimated, monkeypatch):
     # The same when the failed estimation is the one the pipeline runs (not the problem
     # kept from the fixture's resolve of this very scenario).
     monkeypatch.setattr(pipeline, "estimate", lambda sc: failed)
-    pipeline._RESOLVED.clear()
+    resolution._RESOLVED.clear()  # the model's resolver keeps the problems
     with pytest.raises(EstimationError, match=r"the estimation failed \(J = inf"):
         resolve(scenario)
 

@@ -21,8 +21,8 @@ import smcde
 from smcde.engine.inputs import loop_inputs
 from smcde.engine.integrate import rk4_hold
 from smcde.export.c_code import HEADER_NAME, SOURCE_NAME, c_source, export_c
-from smcde.model.program import CONST
 from smcde.scenario.controller_schema import COMPENSATIONS, SWITCHING
+from smcde.scenario.program import CONST
 
 BUILTIN = ("paper-motor", "paper-motor-feasible", "liu-motor", "third-order")
 FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-pedantic"]  # the issue's, + ISO C

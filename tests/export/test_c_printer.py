@@ -1,7 +1,7 @@
 """The C printer and the stack program compute one expression with the same doubles.
 
 The simulation's y_d^(i) table and f-hat are the stack program's
-(smcde.model.program); the C export prints the same tree with StackOrderPrinter. Each
+(smcde.scenario.program); the C export prints the same tree with StackOrderPrinter. Each
 expression below is compiled as a C function and run on a grid against
 ``evaluate_times``: equal bit for bit (the same operations in the same order, the same
 constants, the same C library)."""
@@ -17,8 +17,8 @@ import pytest
 import sympy as sp
 
 from smcde.export.c_printer import HELPERS, StackOrderPrinter
-from smcde.model.program import GRID_BLOCK, compile_program, evaluate_times
 from smcde.model.reference import Reference
+from smcde.scenario.program import GRID_BLOCK, compile_program, evaluate_times
 
 CC = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
 FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-pedantic"]

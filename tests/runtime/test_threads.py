@@ -7,7 +7,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from smcde.model.auxiliary import zoh_discretization
+from smcde.control.auxiliary import zoh_discretization
 from smcde.runtime import threads
 from smcde.runtime.threads import (
     available_cores,

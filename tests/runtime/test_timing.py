@@ -6,11 +6,16 @@ from __future__ import annotations
 import pytest
 
 import smcde
-from smcde.engine import timing as engine_timing
-from smcde.engine.timing import PREDICT_ABOVE, predict_runs
+from smcde.engine.calibration import predict_problem_runs as predict_runs
 from smcde.errors import ScenarioError
 from smcde.runtime import timing
-from smcde.runtime.timing import TimePrediction, check_time, format_seconds, time_limit
+from smcde.runtime.timing import (
+    PREDICT_ABOVE,
+    TimePrediction,
+    check_time,
+    format_seconds,
+    time_limit,
+)
 
 from ..conftest import short
 
@@ -56,7 +61,7 @@ def test_short_runs_are_not_predicted_and_long_ones_are_calibrated():
 def test_the_cli_refuses_a_run_over_max_time_before_it_starts(tmp_path, capsys, monkeypatch):
     from smcde.cli import main
 
-    monkeypatch.setattr(engine_timing, "PREDICT_ABOVE", 0)  # predict even this small study
+    monkeypatch.setattr(timing, "PREDICT_ABOVE", 0)  # predict even this small study
     out = tmp_path / "mc"
     assert main(["montecarlo", "paper-motor", "--samples", "20", "--vary", "b=uniform(15,30)",
                  "--out", str(out), "--max-time", "1e-9"]) == 2
@@ -68,7 +73,7 @@ def test_the_cli_refuses_a_run_over_max_time_before_it_starts(tmp_path, capsys, 
 def test_the_cli_states_a_long_run_before_it_starts(tmp_path, capsys, monkeypatch):
     from smcde.cli import main
 
-    monkeypatch.setattr(engine_timing, "PREDICT_ABOVE", 0)
+    monkeypatch.setattr(timing, "PREDICT_ABOVE", 0)
     monkeypatch.setattr(timing, "ANNOUNCE_AFTER", 0.0)
     assert main(["montecarlo", "paper-motor-feasible", "--samples", "20", "--vary",
                  "b=uniform(15,30)", "--out", str(tmp_path / "mc"), "--threads", "1"]) == 0

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import smcde
+from smcde.control.auxiliary import discretize
 from smcde.engine import inputs
-from smcde.model.auxiliary import discretize
 from smcde.studies.tune import tune
 
 from ..conftest import short

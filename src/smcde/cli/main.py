@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .. import __version__
+from ..analysis.feasibility import feasibility_report
 from ..engine.metrics import Metrics, compute_metrics
 from ..engine.simulate import run_problem
 from ..errors import (
@@ -33,7 +34,6 @@ from ..estimation.estimate import estimate as smcde_estimate
 from ..estimation.pipeline import resolve
 from ..estimation.saved import read_estimate, with_estimate
 from ..files import atomic_write_text, output_set
-from ..model.feasibility import feasibility_report
 from ..reports.outputs import (
     comparison_rows,
     prepare_out_dir,

@@ -7,7 +7,7 @@ threads (or on a Dask cluster, :mod:`smcde.runtime.cluster`), and returns the
 tracking metrics per variant without storing trajectories, so memory grows with B
 only through the metrics. Each variant runs exactly the code of a single run with
 its values, and the metrics come from the same accumulators by the same code
-(:func:`smcde.engine.metrics.summarize`), so they equal those of one-by-one runs.
+(:func:`smcde.engine.summary.summarize`), so they equal those of one-by-one runs.
 
 Every variant's controller uses the nominal problem's b_hat and f-hat parameters
 (unless ``controller.b_hat`` itself is varied): with ``b_hat = "estimate"`` the
@@ -28,20 +28,21 @@ from ..errors import ScenarioError
 from ..model.problem import Problem
 from ..runtime.arguments import instance, mapping, options
 from ..runtime.checkpoint import Checkpoint
+from ..runtime.chunks import chunk_name, load_chunk
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.threads import kernel_threads
 from ..scenario.spec import Scenario
-from .chunks import chunk_name, load_chunk
-from .timing import check_runs_time
+from .calibration import check_runs_time
 from .variants import (
     BATCH_METRICS,
     PreparedBatch,
+    check_chunk,
     prepare_batch,
     rows_of,
     run_chunk,
 )
 
-__all__ = ["BatchResult", "run_variants", "BATCH_METRICS"]
+__all__ = ["BatchResult", "run_variants", "BATCH_METRICS", "load_batch_chunk"]
 
 
 @dataclass(frozen=True, repr=False)
@@ -97,7 +98,7 @@ class BatchResult:
 
     def to_dataframe(self):
         """:meth:`columns` as a DataFrame."""
-        from .frames import dataframe
+        from ..runtime.frames import dataframe
 
         return dataframe(self.columns())
 
@@ -173,6 +174,17 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
                        params_hat=dict(problem.controller.params), problem=problem)
 
 
+def load_batch_chunk(checkpoint, prep: PreparedBatch, start: int, rows: int
+                     ) -> dict[str, np.ndarray] | None:
+    """A saved chunk of the batch ``prep`` (:func:`smcde.runtime.chunks.load_chunk`),
+    checked by :func:`~smcde.engine.variants.check_chunk`, one row run again."""
+    def run_row(row: int) -> dict[str, np.ndarray]:
+        return run_chunk(prep.shared, rows_of(prep.variants, row, row + 1),
+                         prep.disturbance_bound)
+
+    return load_chunk(checkpoint, start, rows, check=check_chunk, run_row=run_row)
+
+
 def _chunk_on_worker(shared, variants, bound):
     """One chunk on a Dask worker: one Dask thread, one kernel thread."""
     with kernel_threads(1):
@@ -190,7 +202,8 @@ def _run_on_dask(prep: PreparedBatch, scheduler: object, chunk_size: int,
     from ..runtime.cluster import map_on_dask
 
     starts = list(range(0, prep.size, chunk_size))
-    parts = {s: load_chunk(checkpoint, prep, s, min(chunk_size, prep.size - s)) for s in starts}
+    parts = {s: load_batch_chunk(checkpoint, prep, s, min(chunk_size, prep.size - s))
+             for s in starts}
     tasks = {s: (rows_of(prep.variants, s, s + chunk_size), prep.disturbance_bound)
              for s in starts if parts[s] is None}
 
@@ -213,7 +226,7 @@ def _run_local(prep: PreparedBatch, workers: int | None, chunk_size: int,
     parts = []
     with kernel_threads(workers):
         for start in range(0, prep.size, chunk_size):
-            part = load_chunk(checkpoint, prep, start, min(chunk_size, prep.size - start))
+            part = load_batch_chunk(checkpoint, prep, start, min(chunk_size, prep.size - start))
             if part is None:
                 part = run_chunk(prep.shared, rows_of(prep.variants, start, start + chunk_size),
                                  prep.disturbance_bound)

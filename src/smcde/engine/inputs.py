@@ -24,8 +24,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..model.auxiliary import discretize
-from ..model.controller import scratch_size, state_size
+from ..control.auxiliary import discretize
+from ..control.controller import scratch_size, state_size
+from ..control.sensor import noise_keys, sensor_model
 from ..model.controller_inputs import (
     controller_columns,
     controller_config,
@@ -36,7 +37,6 @@ from ..model.problem import Problem
 from ..runtime.threads import one_blas_thread
 from .actuator import actuator_constants
 from .kernel import Shared, Variants
-from .sensor import noise_keys, sensor_model
 
 __all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "VECTOR_KEYS", "CHANNEL_KEYS",
            "discretize_rows"]
@@ -116,7 +116,7 @@ _ZOH: OrderedDict = OrderedDict()
 
 def discretize_rows(m: np.ndarray, sample_time: float, *, active: bool = True
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`smcde.model.auxiliary.discretize` of the rows of m (B, n), each row kept.
+    """:func:`smcde.control.auxiliary.discretize` of the rows of m (B, n), each row kept.
 
     Every row's result depends on that row only, so rows computed in an earlier call
     are reused as they are; the rest go through ``discretize`` in one call, with one

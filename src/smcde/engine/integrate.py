@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..model.program import CONST, evaluate
 from ..runtime.threads import current_kernel_threads
+from ..scenario.program import CONST, evaluate
 
 __all__ = ["rk4_hold", "open_loop", "open_loop_rows"]
 

@@ -12,16 +12,16 @@ are cached on disk (``cache=True``): a new process loads them instead of compili
 What is compiled is what a call needs: a single run compiles :func:`run` only (a
 batch adds the small :func:`run_rows` loop around it: no parallel kernel, whose
 compilation took about 10 s), and a constant f (``Shared.f_const``
-a float) compiles a loop without the interpreter of :mod:`smcde.model.program`, the
+a float) compiles a loop without the interpreter of :mod:`smcde.scenario.program`, the
 typing of which is a fifth of the first compilation (``f_const`` None compiles the
 loop that runs it; each is compiled once per installation, when first needed).
 
 Per sample k (t_k = k Ts): the controller sample
-(:func:`smcde.model.controller.controller_sample`, through its array-argument form
+(:func:`smcde.control.controller.controller_sample`, through its array-argument form
 ``sample``: e, s, v of Eq. 14 or
 super-twisting from x(t_k) and the controller's states lambda, w, xi; u = sat(v);
 delta_u = u - v; the states advanced by Eq. 11 and the rules of
-:mod:`smcde.model.laws`), then ``substeps`` RK4 steps of Eq. 1 with u held (the
+:mod:`smcde.control.laws`), then ``substeps`` RK4 steps of Eq. 1 with u held (the
 operations of :func:`smcde.engine.integrate.rk4_hold`, written out).
 
 The inputs come in two named tuples, built in one place
@@ -32,13 +32,13 @@ The inputs come in two named tuples, built in one place
     stage times; ``substeps`` S; ``limit`` the state limit; ``mu`` the accuracy of
     Section 2; ``sensor_delay`` (samples) and ``sensor_model`` (None: the measurement is
     the state itself, and a run without a sensor model compiles none; else True)
-    of ``[sensor]`` (:mod:`smcde.engine.sensor`); ``actuator`` (alpha, r h, delta, active)
+    of ``[sensor]`` (:mod:`smcde.control.sensor`); ``actuator`` (alpha, r h, delta, active)
     of ``[actuator]`` (:mod:`smcde.engine.actuator`); ``z_size`` and
     ``scratch_size`` the lengths of the controller state and work space
-    (:func:`smcde.model.controller.state_size`, ``scratch_size``); and the fields of
-    :class:`~smcde.model.controller.ControllerConfig`: ``law``, ``comp``, ``kind`` the
+    (:func:`smcde.control.controller.state_size`, ``scratch_size``); and the fields of
+    :class:`~smcde.control.controller.ControllerConfig`: ``law``, ``comp``, ``kind`` the
     codes (fixed for a batch), ``ts`` Ts, ``code``, ``consts`` the stack program of f
-    (:mod:`smcde.model.program`; the plant runs it with the true parameters),
+    (:mod:`smcde.scenario.program`; the plant runs it with the true parameters),
     ``f_const`` the value of f when it is a constant (the paper's f = 0), else None,
     and the observer's settings. (Flat: the controller's fields are gathered into a
     ControllerConfig inside the loop.)
@@ -46,7 +46,7 @@ The inputs come in two named tuples, built in one place
     ``x0`` (B, n); ``b``, ``d_scale`` (multiplies d) (B,); ``p_true`` (B, P) the true
     parameters of f; ``noise_std``, ``quantization``, ``bias`` (B, m) of the sensor and
     ``noise_key`` (B,) uint64, each variant's noise stream; and the fields of
-    :class:`~smcde.model.controller.ControllerRow` with a leading axis B:
+    :class:`~smcde.control.controller.ControllerRow` with a leading axis B:
     ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl`` (boundary layer),
     ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain``, ``aux_threshold`` (B,);
     ``c`` (B, n); ``rows`` (B, n+1, n) first rows of A^0..A^n; ``phi_m`` (B, n, n),
@@ -63,17 +63,17 @@ from functools import partial
 import numpy as np
 from numba import njit
 
-from ..model.controller import (
+from ..control.controller import (
     ControllerConfig,
     ControllerRow,
     controller_config_of,
     controller_row,
     controller_sample,
 )
-from ..model.program import f_value
+from ..control.sensor import measure
 from ..runtime.threads import LONG_WORK, run_tasks
+from ..scenario.program import f_value
 from .actuator import actuate, applied
-from .sensor import measure
 from .stages import SCALAR_ORDERS, step_1, step_2, step_3
 
 __all__ = ["Shared", "Variants", "run", "run_rows", "run_batch", "rows_per_task",

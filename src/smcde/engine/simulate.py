@@ -24,13 +24,13 @@ from ..files import atomic_writer
 from ..model.problem import Problem
 from ..model.stiffness import EXPLICIT_LIMIT
 from ..runtime.arguments import instance, integer, sequence
+from ..runtime.frames import dataframe, html_table
 from ..runtime.resources import check_memory, simulation_bytes
 from ..runtime.threads import LONG_WORK, run_tasks
 from ..scenario.spec import Scenario
-from .frames import dataframe, html_table
+from .calibration import check_runs_time
 from .inputs import loop_inputs
 from .kernel import ACCUMULATORS, run, work_length
-from .timing import check_runs_time
 
 __all__ = ["SimulationResult", "run_problem", "csv_columns", "csv_rows", "extra_columns",
            "diverged_message"]

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..model.program import f_value
+from ..scenario.program import f_value
 
 __all__ = ["step_1", "step_2", "step_3", "SCALAR_ORDERS"]
 

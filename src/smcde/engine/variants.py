@@ -24,12 +24,11 @@ from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
 from ..scenario.rules import RULES, follows_u_max, suggest_then
 from .inputs import CHANNEL_KEYS, VECTOR_KEYS, shared_inputs, variant_inputs
 from .kernel import ACCUMULATORS, Shared, Variants, run_batch
-from .metrics import summarize
 from .parameters import check_parameter_columns, derived_gains, parameter_keys
+from .summary import summarize
 
 __all__ = ["VARIABLE_KEYS", "BATCH_METRICS", "PreparedBatch", "prepare_batch", "run_chunk",
-           "batch_keys", "check_observer_keys",
-           "rows_of"]
+           "batch_keys", "check_observer_keys", "rows_of", "check_chunk", "FLAGS"]
 
 #: Keys a batch can vary; vector keys take (B, n) arrays.
 VARIABLE_KEYS = ("plant.b", "controller.b_hat", "plant.u_max", "plant.u_min", "controller.eta",
@@ -193,3 +192,56 @@ def rows_of(variants: Variants, start: int, stop: int) -> Variants:
     """Rows ``start:stop`` of every per-variant array, contiguous."""
     return Variants(*(np.ascontiguousarray(a[start:stop]) for a in variants))
 
+
+#: The true/false metrics of a batch; the others are float64.
+FLAGS = ("settled", "diverged", "success", "authority_exceeds_disturbance",
+         "eta_covers_disturbance")
+#: Metrics that are times, NaN where the event did not happen.
+_TIMES = ("time_to_accuracy", "diverged_at")
+
+
+def check_chunk(part: dict[str, np.ndarray], rows: int) -> str | None:
+    """What is wrong with a chunk of ``rows`` rows of batch metrics, or None.
+
+    Examples
+    --------
+    >>> check_chunk({"settled": np.ones(2, bool)}, 2)[:29]
+    'it lacks rms_tracking_error, '
+    """
+    missing = [k for k in BATCH_METRICS if k not in part]
+    extra = sorted(set(part) - set(BATCH_METRICS))
+    if missing or extra:
+        return (f"it lacks {', '.join(missing)}" if missing else
+                f"it holds {', '.join(extra)}, which is no batch metric")
+    for key in BATCH_METRICS:
+        value = part[key]
+        dtype = np.dtype(bool) if key in FLAGS else np.dtype(np.float64)
+        if value.shape != (rows,) or value.dtype != dtype:
+            return f"{key} has shape {value.shape} and type {value.dtype}, expected " \
+                   f"({rows},) and {dtype}"
+    diverged, settled = part["diverged"], part["settled"]
+    for key in BATCH_METRICS:
+        if key in FLAGS or key in _TIMES:
+            continue
+        value = part[key]
+        bad = (value < 0) | (~diverged & ~np.isfinite(value))  # NaN < 0 is False
+        if key == "saturated_fraction":
+            bad = ~((value >= 0) & (value <= 1))
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            return f"{key} = {float(value[row])!r} in row {row}, outside its range"
+    tta, at = part["time_to_accuracy"], part["diverged_at"]
+    checks = (
+        (settled & diverged, "settled and diverged at once"),
+        (part["success"] & diverged, "a success that diverged"),
+        (settled != np.isfinite(tta),
+         "time_to_accuracy and settled in disagreement (a time is finite exactly where settled)"),
+        (np.isfinite(tta) & (tta < 0), "a negative time_to_accuracy"),
+        (diverged != np.isfinite(at),
+         "diverged_at and diverged in disagreement (a time is finite exactly where diverged)"),
+        (np.isfinite(at) & (at < 0), "a negative diverged_at"),
+    )
+    for bad, what in checks:
+        if bad.any():
+            return f"row {int(np.flatnonzero(bad)[0])} has {what}"
+    return None

@@ -150,13 +150,13 @@ class EstimationResult:
     def to_dataframe(self):
         """The convergence history as a DataFrame: ``generation``, ``best_J``
         (the content of ``history.csv``)."""
-        from ..engine.frames import dataframe
+        from ..runtime.frames import dataframe
 
         return dataframe({"generation": np.arange(len(self.history)),
                           "best_J": np.asarray(self.history, dtype=float)})
 
     def _repr_html_(self) -> str:
-        from ..engine.frames import html_table
+        from ..runtime.frames import html_table
 
         return html_table(f"EstimationResult ({self.method}, {self.form})", [
             *self.x.items(), ("J", self.fun), ("generations", self.nit),

@@ -25,10 +25,10 @@ from numpy.typing import NDArray
 
 from ..engine.integrate import open_loop
 from ..model.plant import Plant
-from ..model.program import compile_program
 from ..model.stiffness import choose_substeps, spectral_radius
 from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T, evaluate_on_grid, parse_expression, state_symbols
+from ..scenario.program import compile_program
 from ..scenario.spec import Scenario
 
 __all__ = [

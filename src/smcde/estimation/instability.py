@@ -15,9 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.plant import Plant
-from ..model.stiffness import state_gradient
 from ..scenario.compiled import numpy_function
-from ..scenario.expressions import T, state_symbols
+from ..scenario.expressions import T, state_gradient, state_symbols
 from .criterion import Criterion
 from .identification import EquationErrorData, OutputErrorData
 from .shooting import segment_starts

@@ -2,7 +2,7 @@
 
 :func:`export_c` writes ``smcde_controller.h`` and ``smcde_controller.c``: the
 sampled controller that ``smcde.simulate`` runs
-(:func:`smcde.model.controller.controller_sample`: the law, then the state update),
+(:func:`smcde.control.controller.controller_sample`: the law, then the state update),
 the same floating-point operations in the same order, branching on the same named
 codes (:mod:`smcde.scenario.codes`), with the resolved numbers of the scenario (b_hat included, as
 estimated) baked in as exact double literals and f-hat and y_d^(0..n) printed by

@@ -1,4 +1,4 @@
-"""The observers of :mod:`smcde.model.observers` in C99, the same operations in order.
+"""The observers of :mod:`smcde.control.observers.steps` in C99, the same operations in order.
 
 :func:`observer_source` prints the static functions the step calls to turn the
 measurement into x_hat (``{p}_observe``), with the observer's numbers as exact
@@ -13,9 +13,8 @@ from __future__ import annotations
 import sympy as sp
 
 from ..model.problem import Problem
-from ..model.stiffness import state_gradient
 from ..scenario.codes import Observer
-from ..scenario.expressions import T, state_symbols
+from ..scenario.expressions import T, state_gradient, state_symbols
 from .c_printer import StackOrderPrinter, check_printable, parameter_names
 from .c_template import c_array
 

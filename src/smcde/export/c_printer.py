@@ -2,7 +2,7 @@
 
 The generated controller must compute the same doubles as the compiled loop. The
 loop runs f-hat, and the table of y_d^(i) on the sample grid is made, by the stack
-program of the expression (:func:`smcde.model.program.compile_program`): the tree
+program of the expression (:func:`smcde.scenario.program.compile_program`): the tree
 as SymPy holds it, the arguments of a sum or product combined left to right,
 ``x**-1`` as ``1.0 / x``, ``x**2`` as ``x*x``, ``x**(1/2)`` as ``sqrt(x)``, every
 other power by ``pow``, the numbers as the doubles ``float`` gives and a
@@ -27,7 +27,7 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from ..errors import ScenarioError
-from ..model.program import constant_double
+from ..scenario.program import constant_double
 
 __all__ = ["StackOrderPrinter", "check_printable", "literal", "HELPERS", "parameter_names"]
 

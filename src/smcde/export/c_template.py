@@ -1,7 +1,7 @@
 """The C template of the controller sample: its step function and constants, in C99.
 
 :func:`step_body` prints the operations of
-:func:`smcde.model.controller.controller_sample` (the law, then the state update) for
+:func:`smcde.control.controller.controller_sample` (the law, then the state update) for
 one law x compensation x switching function, branching on the same named codes
 (:mod:`smcde.scenario.codes`); :func:`constants` prints the numbers it uses as exact
 double literals. :mod:`smcde.export.c_code` assembles the files; the tests compile
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.controller import LAMBDA_COMPENSATIONS
+from ..control.controller import LAMBDA_COMPENSATIONS
 from ..model.problem import Problem
 from ..scenario.codes import Compensation, Law, Switching
 from .c_printer import literal
@@ -40,7 +40,7 @@ def c_array(values) -> str:
 
 
 def _switching(kind: Switching, p: str) -> str:
-    """sw(sigma) as :func:`smcde.model.controller.switching` computes it."""
+    """sw(sigma) as :func:`smcde.control.controller.switching` computes it."""
     if kind == Switching.SIGN:  # 0 at 0 (and for NaN)
         return "sigma > 0 ? 1.0 : (sigma < 0 ? -1.0 : 0.0)"
     if kind == Switching.SAT:  # q = sigma / phi, set by the caller

@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from ..control.controller import state_size
 from ..engine.inputs import shared_inputs
 from ..engine.integrate import rk4_hold
 from ..errors import DependencyError, ScenarioError
 from ..estimation.pipeline import resolve
-from ..model.controller import state_size
 from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, number, real_array

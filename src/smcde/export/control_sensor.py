@@ -2,7 +2,7 @@
 
 A discrete-time ``control.NonlinearIOSystem`` (dt = Ts) from the plant's states
 x_1..x_n to the measured channels ``meas_1..meas_m``: each sample calls
-:func:`smcde.engine.sensor.sensor_sample`, the compiled sensor model of the closed loop,
+:func:`smcde.control.sensor.sensor_sample`, the compiled sensor model of the closed loop,
 with the run's noise stream (``sensor.seed``, ``sensor.stream``), so the measurement
 is the one ``smcde.simulate`` logs. Its states are the delay line: ``(delay + 1) m``
 values, zero at t = 0.
@@ -14,7 +14,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from ..engine.sensor import noise_keys, sensor_model, sensor_sample
+from ..control.sensor import noise_keys, sensor_model, sensor_sample
 from ..errors import ScenarioError
 from ..model.problem import Problem
 

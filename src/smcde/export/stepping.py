@@ -3,7 +3,7 @@
 ``ctrl = DiscreteController(scenario)``; at every t_k = k Ts, ``u = ctrl.step(t, x)``
 computes u_k = sat(v_k) from the measured state and advances the compensation
 states. It calls the controller sample that the closed-loop kernel inlines
-(:func:`smcde.model.controller.controller_sample`), with the kernel's own inputs
+(:func:`smcde.control.controller.controller_sample`), with the kernel's own inputs
 (:func:`smcde.engine.inputs.loop_inputs`), so it is the controller that
 ``smcde.simulate`` ran: a replay of a logged run reproduces u, v, s and every state
 (tested against a loop written in the tests from the update rules). With
@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..control.controller import controller_sample, scratch_size, state_size
 from ..engine.inputs import loop_inputs
 from ..engine.simulate import csv_columns, extra_columns
 from ..errors import ScenarioError
 from ..estimation.pipeline import resolve
-from ..model.controller import controller_sample, scratch_size, state_size
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, path

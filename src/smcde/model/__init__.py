@@ -1,12 +1,12 @@
-"""The model: plant (Eq. 1), reference (Assumption 2.1), auxiliary system (Eq. 11),
-the controller sample (Eqs. 2, 11 and 14, super-twisting, compensators),
-feasibility, and the resolved :class:`Problem`.
+"""The model: the plant (Eq. 1), the reference (Assumption 2.1), the stiffness of f,
+and the resolved :class:`Problem` built from the plant and the controller's
+declarations (:mod:`smcde.control`).
 
 Pure mathematics on a validated scenario; no simulation loop (that is
-:mod:`smcde.engine`).
+:mod:`smcde.engine`) and no questions asked of the problem (that is
+:mod:`smcde.analysis`).
 """
 
-from .feasibility import FeasibilityReport, feasibility_report
 from .problem import ControllerValues, Problem
 
-__all__ = ["ControllerValues", "FeasibilityReport", "Problem", "feasibility_report"]
+__all__ = ["ControllerValues", "Problem"]

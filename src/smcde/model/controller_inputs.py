@@ -1,10 +1,10 @@
 """The controller's inputs, built in one place from a resolved :class:`~smcde.model.Problem`.
 
-:func:`controller_config` gives the :class:`~smcde.model.controller.ControllerConfig`
+:func:`controller_config` gives the :class:`~smcde.control.controller.ControllerConfig`
 every variant of a problem shares (the codes, Ts, the stack program of f), once per
 problem. :func:`nominal_values` is the value of every batch key in the problem, and
 :func:`controller_columns` turns values of those keys into the fields of
-:class:`~smcde.model.controller.ControllerRow` with a leading variant axis: the
+:class:`~smcde.control.controller.ControllerRow` with a leading variant axis: the
 engine's batch inputs (:func:`smcde.engine.inputs.variant_inputs`) and the nominal
 controller (:func:`nominal_row`, used by the feasibility report and the stepping
 controller) are both made by it.
@@ -17,10 +17,8 @@ from collections.abc import Callable, Container
 
 import numpy as np
 
-from ..scenario.codes import GAIN_KEYS, OBSERVER_GAINS, Compensation, Law, Switching
-from ..scenario.expressions import state_symbols
-from .auxiliary import discretize
-from .controller import (
+from ..control.auxiliary import discretize
+from ..control.controller import (
     LAMBDA_COMPENSATIONS,
     ControllerConfig,
     ControllerRow,
@@ -28,9 +26,11 @@ from .controller import (
     scratch_size,
     state_size,
 )
+from ..scenario.codes import GAIN_KEYS, OBSERVER_GAINS, Compensation, Law, Switching
+from ..scenario.expressions import state_symbols
+from ..scenario.program import compile_program, constant_value
 from .observer_inputs import observer_columns, observer_config
 from .problem import Problem
-from .program import compile_program, constant_value
 
 __all__ = ["controller_config", "nominal_values", "controller_columns", "nominal_row",
            "row_of", "uses_lambda", "first_sample"]
@@ -101,7 +101,7 @@ def controller_columns(problem: Problem, get: Callable[[str], np.ndarray],
     get : callable
         ``get(key)`` is the (B, ...) array of a batch key.
     discretized : (rows, phi_m, gamma)
-        The Eq. 11 tables of ``get("controller.m")`` (:func:`~smcde.model.auxiliary.discretize`).
+        The Eq. 11 tables of ``get("controller.m")`` (:func:`~smcde.control.auxiliary.discretize`).
     p_hat : ndarray, shape (B, P)
         f-hat's parameter vectors.
     given : container of str
@@ -139,7 +139,7 @@ def first_sample(problem: Problem) -> tuple[float, float, float, float, float]:
     """e, s, v, u, delta_u of the controller's first sample: t = 0, states 0, the measured
     states of x(0) = x0 measured exactly (no noise: the report predicts the law's demand).
 
-    The compiled :func:`~smcde.model.controller.controller_sample` itself, as the
+    The compiled :func:`~smcde.control.controller.controller_sample` itself, as the
     kernel runs it at k = 0 (the feasibility report's v(0)).
     """
     config, n = controller_config(problem), problem.order

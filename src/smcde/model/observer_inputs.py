@@ -1,11 +1,11 @@
 """The observer's inputs to the controller sample, built once per problem.
 
-:func:`observer_config` gives the :class:`~smcde.model.controller.ControllerConfig`
+:func:`observer_config` gives the :class:`~smcde.control.controller.ControllerConfig`
 fields of the observer (its code, the measured states, the model's RK4 steps, Levant's
 lambdas, f-hat's gradient as stack programs for the Kalman filter's Jacobian);
-:func:`observer_row` the :class:`~smcde.model.controller.ControllerRow` fields (the
+:func:`observer_row` the :class:`~smcde.control.controller.ControllerRow` fields (the
 high-gain vector K, Levant's L, the Kalman filter's Q, R and initial covariance) from
-the resolved gains of :mod:`smcde.model.sensing`, and :func:`observer_columns` the same
+the resolved gains of :mod:`smcde.control.sensing`, and :func:`observer_columns` the same
 for a batch, where each gain may vary per variant.
 """
 
@@ -15,12 +15,11 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..control.sensing import LEVANT_LAMBDAS, high_gain_vector
 from ..scenario.codes import Observer
-from ..scenario.expressions import state_symbols
+from ..scenario.expressions import state_gradient, state_symbols
+from ..scenario.program import CONST, compile_program
 from .problem import Problem
-from .program import CONST, compile_program
-from .sensing import LEVANT_LAMBDAS, high_gain_vector
-from .stiffness import state_gradient
 
 __all__ = ["observer_config", "observer_row", "observer_columns", "OBSERVER_ROW_FIELDS"]
 
@@ -82,7 +81,7 @@ def observer_columns(problem: Problem, given: Mapping[str, np.ndarray], size: in
 
     ``given`` maps ``controller.observer_*`` keys to their (size,) values; every other
     gain keeps its resolved value. Each field follows from its gains by the rules of
-    :func:`observer_row`: K = :func:`~smcde.model.sensing.high_gain_vector` of epsilon,
+    :func:`observer_row`: K = :func:`~smcde.control.sensing.high_gain_vector` of epsilon,
     Q = (process noise Ts)^2, R = the measurement noise squared on every channel (which
     is also the initial variance of a measured state).
     """

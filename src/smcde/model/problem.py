@@ -23,17 +23,17 @@ import numpy as np
 import sympy as sp
 from numpy.typing import NDArray
 
+from ..control.laws import perturbation_rate, resolve_gains, used_gains
+from ..control.noise_layer import layer_widens, noise_layer, stationary_s_std
+from ..control.sensing import ObserverValues, resolve_observer, used_observer_gains
 from ..errors import ScenarioError
 from ..scenario.compiled import numpy_function, on_uniform_grid
 from ..scenario.expressions import T, state_symbols
 from ..scenario.schema import MAX_STEPS
 from ..scenario.spec import Scenario
 from ..scenario.value_checks import MAX_GRID_SECONDS, MAX_POINTS, evaluation_time
-from .laws import perturbation_rate, resolve_gains, used_gains
-from .noise_layer import layer_widens, noise_layer, stationary_s_std
 from .plant import Plant
 from .reference import Reference
-from .sensing import ObserverValues, resolve_observer, used_observer_gains
 from .stiffness import Stiffness, choose_substeps, spectral_radius
 
 #: ``build_problem`` is not exported: it is the builder behind :func:`smcde.resolve`,
@@ -68,7 +68,7 @@ class ControllerValues:
     gains : dict of str to float
         Every gain of :data:`smcde.scenario.codes.GAIN_KEYS` (k1, k2, antiwindup_gain,
         deadzone, aux_gain, aux_threshold): given, or defaulted
-        (:func:`smcde.model.laws.resolve_gains`).
+        (:func:`smcde.control.laws.resolve_gains`).
     gain_sources : dict of str to str
         For each gain, ``"controller.<name>"`` or the rule of its default.
     """
@@ -111,7 +111,7 @@ class Problem:
         (``simulation.substeps``, :mod:`smcde.model.stiffness`).
     observer : ObserverValues
         The observer that runs (``controller.observer`` resolved) and its gains
-        (:mod:`smcde.model.sensing`).
+        (:mod:`smcde.control.sensing`).
     """
 
     scenario: Scenario
@@ -313,7 +313,7 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
 def _observer_settings(ran: Scenario, observer: ObserverValues, f_hat: sp.Expr,
                        yd: np.ndarray, t: np.ndarray) -> dict[str, Any]:
     """The Kalman filter's disturbance order and d_hat setting, and the boundary layer a
-    noisy sensor needs when the scenario leaves it out (:mod:`smcde.model.noise_layer`).
+    noisy sensor needs when the scenario leaves it out (:mod:`smcde.control.noise_layer`).
     A layer left out is pinned even where the rule does not apply, so that a variant
     whose sensor or filter gains change (``BatchResult.scenario_of``) keeps it."""
     c = ran.controller

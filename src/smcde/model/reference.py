@@ -2,7 +2,7 @@
 
 Every derivative up to order n is computed symbolically with SymPy when the
 scenario is validated (never by finite differences) and evaluated on the sample
-grid at once, by the stack program that runs f (:mod:`smcde.model.program`): the
+grid at once, by the stack program that runs f (:mod:`smcde.scenario.program`): the
 same operations, the same exact constants and the same C library functions as the
 generated C controller's ``smcde_reference``, so the two give the same doubles.
 """
@@ -17,8 +17,8 @@ import sympy as sp
 
 from ..errors import SmcdeError
 from ..scenario.expressions import derivatives, evaluate_on_grid
+from ..scenario.program import GRID_BLOCK, Program, compile_program, evaluate_times
 from ..scenario.spec import Scenario
-from .program import GRID_BLOCK, Program, compile_program, evaluate_times
 
 __all__ = ["Reference"]
 

@@ -19,16 +19,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import sympy as sp
 
 from ..errors import Finding, ScenarioError
 from ..scenario.compiled import numpy_function
-from ..scenario.expressions import T, state_symbols
+from ..scenario.expressions import T, state_gradient, state_symbols
 
-__all__ = ["Stiffness", "spectral_radius", "state_gradient", "choose_substeps", "AUTO_TARGET",
+__all__ = ["Stiffness", "spectral_radius", "choose_substeps", "AUTO_TARGET",
            "EXPLICIT_LIMIT", "MAX_SUBSTEPS", "RK4_STABILITY"]
 
 #: h rho that ``"auto"`` keeps to (accuracy, not only stability).
@@ -66,23 +65,6 @@ class Stiffness:
     substeps: int
     step_product: float
     chosen: str
-
-
-@lru_cache(maxsize=1024)
-def state_gradient(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
-    """d expr / d symbol where it is defined: the DiracDelta of a sign() switch is 0.
-
-    A switch has no linear rate, and NumPy cannot evaluate DiracDelta. Kept per
-    (expression, symbol) for the process (SymPy expressions are immutable).
-
-    Examples
-    --------
-    >>> x = state_symbols(1)[0]
-    >>> state_gradient(-2 * sp.sign(x) - 3 * x, x)
-    -3
-    """
-    return sp.diff(expr, symbol).replace(lambda e: isinstance(e, sp.DiracDelta),
-                                         lambda e: sp.S.Zero)
 
 
 def spectral_radius(f: sp.Expr, order: int, yd: np.ndarray, t: np.ndarray,

@@ -2,7 +2,8 @@
 
 A long command (a Monte-Carlo study, a tuning run, a compensation study, a very
 long simulation) is timed before it starts from a short calibration run of the
-same compiled loop (:func:`smcde.engine.timing.predict_runs`). A prediction above
+same compiled loop (:func:`predict_runs`, with the calibration the engine supplies:
+:func:`smcde.engine.calibration.predict_problem_runs`). A prediction above
 :data:`ANNOUNCE_AFTER` seconds is stated before the work starts (the command line
 prints it); inside a ``with time_limit(seconds)`` block (the command line's
 ``--max-time``) a prediction above the limit is refused with
@@ -14,16 +15,24 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import math
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from ..errors import ScenarioError
 
 __all__ = ["ANNOUNCE_AFTER", "TimePrediction", "time_limit", "check_time", "format_seconds",
-           "predicting_inside", "nested"]
+           "predicting_inside", "nested", "predict_runs", "best_time", "CALIBRATION_SAMPLES",
+           "CALIBRATION_ROWS", "PREDICT_ABOVE"]
 
 #: Seconds above which a predicted run is announced before it starts.
 ANNOUNCE_AFTER = 60.0
+#: Samples of the calibration run.
+CALIBRATION_SAMPLES = 20_000
+#: Variants of the calibration run (per thread).
+CALIBRATION_ROWS = 4
+#: Kernel steps (runs x samples x substeps) below which nothing is predicted.
+PREDICT_ABOVE = 20_000_000
 
 _LIMIT: contextvars.ContextVar[tuple[float | None, Callable[[str], None] | None]] = \
     contextvars.ContextVar("smcde_time_limit", default=(None, None))
@@ -124,3 +133,52 @@ def check_time(prediction: TimePrediction | None) -> None:
     if announce is not None and prediction.seconds > ANNOUNCE_AFTER:
         announce(f"this run is predicted to take {text}; --max-time SECONDS refuses "
                  "longer runs")
+
+
+def best_time(work: Callable[[], object], repeats: int = 3) -> float:
+    """Least wall time of ``repeats`` calls of ``work``, after one call that is not timed
+    (it compiles and warms the caches)."""
+    work()
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        work()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def predict_runs(runs: int, samples: int, substeps: int,
+                 calibrate: Callable[[int, int, int], float], *, threads: int,
+                 keys: tuple[str, ...] = ("--samples",)) -> TimePrediction | None:
+    """Predicted seconds of ``runs`` runs of ``samples`` samples (None if short).
+
+    Runs under :data:`PREDICT_ABOVE` steps (runs x samples x substeps) are not
+    predicted (they take seconds at most, and the calibration would cost more than it
+    says). Otherwise ``calibrate(cut, rows, threads)`` times ``rows`` =
+    :data:`CALIBRATION_ROWS` x threads variants of the first ``cut`` samples (at most
+    :data:`CALIBRATION_SAMPLES`) on ``threads`` threads, and the time per
+    variant-sample is scaled to the runs asked for.
+
+    Parameters
+    ----------
+    runs, samples, substeps : int
+        Closed-loop runs, samples per run and integration steps per sample.
+    calibrate : callable
+        ``calibrate(cut, rows, threads) -> seconds`` of the calibration run.
+    threads : int
+        Threads the runs share (at least 1; at most ``runs`` are used).
+    keys : tuple of str
+        What shortens the run, for the message.
+    """
+    if runs * samples * substeps < PREDICT_ABOVE:
+        return None
+    threads = min(max(1, threads), max(1, runs))
+    cut = min(samples, CALIBRATION_SAMPLES)
+    rows = CALIBRATION_ROWS * threads  # the threads of the real run, each with its rows
+    per_sample = calibrate(cut, rows, threads) / (rows * cut)  # per variant-sample
+    seconds = per_sample * runs * samples
+    return TimePrediction(seconds, f"{runs} runs x {samples} samples at "
+                                   f"{1e6 * per_sample:.3g} us per sample on {threads} "
+                                   f"thread{'s' if threads > 1 else ''}, from a calibration "
+                                   f"run of {rows} x {cut} samples now",
+                          keys + ("simulation.t_final",))

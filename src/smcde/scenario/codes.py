@@ -1,7 +1,7 @@
 """The named choices of ``[controller]`` and their integer codes, written once.
 
 ``controller.law``, ``controller.compensation`` and ``controller.switching`` are chosen
-by name in a scenario; the compiled controller (:mod:`smcde.model.controller`), the
+by name in a scenario; the compiled controller (:mod:`smcde.control.controller`), the
 kernel and the C template branch on the integer code of each name. Both come from
 these enumerations: the schema's lists of valid values are their keys, and Numba
 compiles a comparison with a member as one with its integer.
@@ -52,7 +52,7 @@ class Law(_Keyed):
 
 
 class Compensation(_Keyed):
-    """``controller.compensation`` (see :mod:`smcde.model.laws` for the rules)."""
+    """``controller.compensation`` (see :mod:`smcde.control.laws` for the rules)."""
 
     NONE = 0
     PAPER = 1             #: Eq. 11 driven by b_hat delta_u
@@ -64,7 +64,7 @@ class Compensation(_Keyed):
 
 class Observer(_Keyed):
     """``controller.observer``: how the controller estimates the states it does not measure
-    exactly (:mod:`smcde.model.observers`); ``"auto"`` is resolved to one of these."""
+    exactly (:mod:`smcde.control.observers.steps`); ``"auto"`` is resolved to one of these."""
 
     NONE = 0               #: every state measured and used as measured
     FINITE_DIFFERENCE = 1  #: backward differences of the measured channels
@@ -92,7 +92,7 @@ _INTEGRAL_ONLY = (Compensation.BACK_CALCULATION, Compensation.CLAMPING)
 SUPER_TWISTING_GAINS = ("k1", "k2", "antiwindup_gain")
 #: the optional gains of the laws and compensators (``controller.<name>``)
 GAIN_KEYS = (*SUPER_TWISTING_GAINS, "deadzone", "aux_gain", "aux_threshold")
-#: the optional gains of the observers (``controller.<name>``; :mod:`smcde.model.sensing`)
+#: the optional gains of the observers (``controller.<name>``; :mod:`smcde.control.sensing`)
 OBSERVER_GAINS = ("observer_epsilon", "observer_lipschitz", "observer_process_noise",
                   "observer_measurement_noise")
 #: the observer that uses each observer gain (a gain of another observer has no effect)

@@ -2,7 +2,7 @@
 
 The law and the compensation are chosen by name; their gains are scenario keys. A
 gain left out is defaulted when the scenario is resolved (it may depend on the
-disturbance bound D, :mod:`smcde.model.laws`), so the spec holds ``None`` for it.
+disturbance bound D, :mod:`smcde.control.laws`), so the spec holds ``None`` for it.
 Keys of another law or compensation are kept and not used, so one scenario can be
 run with every law and compensation (``smcde compensation``).
 """

@@ -19,6 +19,7 @@ import math
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import sympy as sp
@@ -26,7 +27,7 @@ import sympy as sp
 from ..errors import ExpressionError
 from .compiled import numpy_function
 
-__all__ = ["FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_DEPTH", "Expression",
+__all__ = ["state_gradient", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_DEPTH", "Expression",
            "parse_expression", "state_symbols", "derivatives", "DERIVATIVE_BUDGET", "T"]
 
 #: Maximum expression length in characters (checked before parsing).
@@ -394,3 +395,20 @@ class _Builder:
 def _looks_like_state(ident: str) -> bool:
     rest = ident[2:] if ident.startswith("x_") else ident[1:]
     return ident.startswith("x") and rest.isdigit()
+
+
+@lru_cache(maxsize=1024)
+def state_gradient(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
+    """d expr / d symbol where it is defined: the DiracDelta of a sign() switch is 0.
+
+    A switch has no linear rate, and NumPy cannot evaluate DiracDelta. Kept per
+    (expression, symbol) for the process (SymPy expressions are immutable).
+
+    Examples
+    --------
+    >>> x = state_symbols(1)[0]
+    >>> state_gradient(-2 * sp.sign(x) - 3 * x, x)
+    -3
+    """
+    return sp.diff(expr, symbol).replace(lambda e: isinstance(e, sp.DiracDelta),
+                                         lambda e: sp.S.Zero)

@@ -2,7 +2,7 @@
 
 Every default is written out, so the file says exactly what ran, except
 ``controller.boundary_layer`` when the scenario left it out: its default depends on the
-sensor (:mod:`smcde.model.noise_layer`), and writing 0.05 would fix it.
+sensor (:mod:`smcde.control.noise_layer`), and writing 0.05 would fix it.
 """
 
 from __future__ import annotations

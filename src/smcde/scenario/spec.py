@@ -63,7 +63,7 @@ class ControllerSpec:
     ``compensation`` is ``"none"``, ``"paper"`` (Eq. 11 with poles ``m``),
     ``"deadzone"`` (Eq. 11 driven past ``deadzone``), ``"chen-ge-ren"`` (an auxiliary
     state on s: ``aux_gain``, ``aux_threshold``), and for super-twisting also
-    ``"back-calculation"`` and ``"clamping"`` (:mod:`smcde.model.laws`). A gain that is
+    ``"back-calculation"`` and ``"clamping"`` (:mod:`smcde.control.laws`). A gain that is
     ``None`` was left out and is defaulted when the scenario is resolved.
     """
 

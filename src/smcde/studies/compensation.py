@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from ..engine.batch import run_variants
+from ..engine.calibration import check_runs_time
 from ..engine.simulate import SimulationResult, run_problem
-from ..engine.timing import check_runs_time
 from ..errors import ScenarioError, SimulationError
 from ..estimation.estimate import EstimationResult
 from ..estimation.pipeline import resolve
@@ -141,7 +141,7 @@ class CompensationStudy:
         return rank(self.variants)
 
     def _repr_html_(self) -> str:
-        from ..engine.frames import html_table
+        from ..runtime.frames import html_table
 
         return html_table(f"CompensationStudy: {self.scenario.name}, best {self.best['law']}"
                           f" / {self.best['compensation']}",
@@ -151,7 +151,7 @@ class CompensationStudy:
     def to_dataframe(self):
         """One row per variant: law, compensation, diverged, the metrics (and the sampled
         success rate and quantiles as ``sampled_*``), in run order."""
-        from ..engine.frames import dataframe
+        from ..runtime.frames import dataframe
 
         rows = [v.to_dict() for v in self.variants]
         columns: dict[str, list] = {"law": [], "compensation": [], "diverged": []}

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.batch import BATCH_METRICS, BatchResult, run_variants
+from ..engine.calibration import check_runs_time
 from ..engine.simulate import csv_rows
-from ..engine.timing import check_runs_time
 from ..estimation.pipeline import resolve
 from ..files import atomic_writer
 from ..model.problem import Problem
@@ -108,7 +108,7 @@ class MonteCarloResult:
         return columns
 
     def _repr_html_(self) -> str:
-        from ..engine.frames import html_table
+        from ..runtime.frames import html_table
 
         return html_table(f"MonteCarloResult: {self.batch.scenario.name}", [
             ("variants", self.batch.size), ("seed", self.seed),
@@ -118,7 +118,7 @@ class MonteCarloResult:
 
     def to_dataframe(self):
         """``variants.csv`` as a DataFrame: the varied values, then every metric."""
-        from ..engine.frames import dataframe
+        from ..runtime.frames import dataframe
 
         return dataframe(self._columns())
 

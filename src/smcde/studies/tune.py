@@ -34,13 +34,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ..control.noise_layer import pinned_settings
 from ..engine.batch import run_variants
-from ..engine.timing import check_runs_time
+from ..engine.calibration import check_runs_time
 from ..engine.variants import check_observer_keys
 from ..errors import ResumeError, ScenarioError, SimulationError
 from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
 from ..estimation.pipeline import resolve
-from ..model.noise_layer import pinned_settings
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO, instance, options
 from ..runtime.checkpoint import Checkpoint

@@ -1,0 +1,156 @@
+"""The boundary layer a noisy sensor needs: phi from the Kalman filter's own covariance.
+
+With ``switching = "sat"`` or ``"tanh"`` the law's slope in s is eta / phi + k (Eq. 14),
+so the noise of the estimated s reaches u multiplied by eta / phi. When a scenario
+leaves ``controller.boundary_layer`` out, has a ``[sensor]`` and runs the extended
+Kalman filter, the layer is widened so that the estimate's noise stays inside it::
+
+    phi = max(0.05, 5 sigma_s),   sigma_s^2 = c^T P[:n, :n] c
+
+P the stationary posterior covariance of the filter (the discrete algebraic Riccati
+equation of its F = I + Ts J + Ts^2 J^2 / 2, measured rows, Q and R), the largest over 16
+points of the reference (J at x = y_d^(0..n-1)(t_j)), and c the surface of Eq. 2. A
+wider layer costs tracking unless the disturbance is cancelled otherwise: the Kalman
+filter's d_hat in the law (``controller.disturbance_feedforward``) does that. The factor
+5 is measured, not derived: on ``benchmarks/sensing``'s arm (a 2048-count encoder, 5 mrad
+noise) factor 3 gave TV(u) 9.4x that of the true states, 5 gives 6.3x, at about 3x the
+true-state error with d_hat in the law (Slotine & Li 1991, Applied Nonlinear Control,
+Section 7.3: the layer's thickness is chosen against the noise and the unmodelled
+dynamics). 0.05, the layer without a sensor, is kept as the least value, so an exact
+sensor leaves phi as it was. Other observers keep 0.05: their noise is not modelled.
+When the rule sets the layer (even where max() keeps 0.05),
+``controller.disturbance_feedforward`` defaults to true: the two were measured
+together; with a layer the scenario gives, d_hat in the law measured worse on two of
+the three benchmark plants, so it then defaults to false.
+
+It lives in :mod:`smcde.control`, not in :mod:`smcde.analysis`: the widened layer is a
+default of the controller (``controller.boundary_layer`` left out), so the resolution
+of the problem (:mod:`smcde.model.problem`) and of the observer's settings
+(:mod:`smcde.control.sensing`) need it; a module above the resolver could not supply it.
+It asks only the controller's f-hat, gains and Ts and the sensor's noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import sympy as sp
+
+from ..scenario.compiled import numpy_function
+from ..scenario.expressions import T, state_gradient, state_symbols
+
+__all__ = ["DEFAULT_LAYER", "LAYER_FACTOR", "stationary_s_std", "noise_layer",
+           "layer_widens", "pinned_settings"]
+
+#: the boundary layer without a sensor (``controller.boundary_layer``'s default)
+DEFAULT_LAYER = 0.05
+#: phi = LAYER_FACTOR sigma_s (measured, see the module docstring)
+LAYER_FACTOR = 5.0
+#: reference points at which the filter is linearised
+POINTS = 16
+
+
+def layer_widens(scenario, kind: str) -> bool:
+    """Whether the rule applies: ``controller.boundary_layer`` left out, law ``smc`` with
+    ``sat`` or ``tanh``, a sensor with noise or quantisation, and the Kalman filter."""
+    c = scenario.controller
+    return (kind == "extended-kalman" and c.boundary_layer_default and c.law == "smc"
+            and c.switching in ("sat", "tanh") and scenario.sensor.present
+            and not scenario.sensor.exact)
+
+
+def _transition(jac_row: np.ndarray, n: int, order: int, ts: float) -> np.ndarray:
+    big = n + order
+    j = np.zeros((big, big))
+    for i in range(n - 1):
+        j[i, i + 1] = 1.0
+    j[n - 1, :n] = jac_row
+    j[n - 1, n] = 1.0
+    if order == 2:
+        j[n, n + 1] = 1.0
+    return np.eye(big) + ts * j + 0.5 * ts * ts * (j @ j)
+
+
+def stationary_s_std(f_hat: sp.Expr, c, measured, order: int, ts: float, q: float,
+                     r: np.ndarray, yd: np.ndarray, t: np.ndarray) -> float | None:
+    """max over reference points of sqrt(c^T P c), P the filter's stationary posterior.
+
+    Parameters
+    ----------
+    f_hat : sympy expression
+        f with the controller's parameters (in x1..xn and t).
+    c : sequence of float
+        The surface coefficients (Eq. 2).
+    measured : sequence of int
+        1-based measured states.
+    order : int
+        The filter's disturbance order r.
+    ts, q : float
+        The sample time and the last state's variance per sample (``obs_q``).
+    r : ndarray, shape (m,)
+        The measurement variances.
+    yd, t : ndarray
+        y_d^(0..n) on the sample grid and the sample times.
+
+    Returns
+    -------
+    float or None
+        None when the Riccati equation has no stabilising solution at some point.
+    """
+    n = len(c)
+    states = state_symbols(n)
+    grads = tuple(state_gradient(f_hat, s) for s in states)
+    fn = numpy_function(tuple(sp.sympify(g) for g in grads), (*states, T))
+    big = n + order
+    h = np.zeros((len(measured), big))
+    for row, i in enumerate(measured):
+        h[row, i - 1] = 1.0
+    qm = np.zeros((big, big))
+    qm[-1, -1] = q
+    qm += 1e-300 * np.eye(big)
+    cv = np.zeros(big)
+    cv[:n] = c
+    worst = 0.0
+    for k in np.unique(np.linspace(0, len(t) - 1, POINTS).astype(int)):
+        with np.errstate(all="ignore"):
+            row = np.array([float(np.broadcast_to(v, ())) for v in
+                            fn(*yd[k, :n], t[k])], dtype=float)
+        if not np.all(np.isfinite(row)):
+            return None
+        f = _transition(row, n, order, ts)
+        try:
+            prior = scipy.linalg.solve_discrete_are(f.T, h.T, qm, np.diag(r))
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        gain = prior @ h.T @ np.linalg.inv(h @ prior @ h.T + np.diag(r))
+        post = prior - gain @ h @ prior
+        value = float(cv @ post @ cv)
+        if not np.isfinite(value):
+            return None
+        worst = max(worst, np.sqrt(max(value, 0.0)))
+    return worst
+
+
+def noise_layer(sigma_s: float | None) -> tuple[float, str]:
+    """The widened layer and its rule, from :func:`stationary_s_std`."""
+    if sigma_s is None:
+        return DEFAULT_LAYER, ("default: 0.05 (the Kalman filter's stationary covariance "
+                               "has no solution here, so the layer is not widened)")
+    phi = max(DEFAULT_LAYER, LAYER_FACTOR * sigma_s)
+    return phi, (f"default with a noisy sensor: max(0.05, 5 sigma_s), sigma_s = "
+                 f"{sigma_s:.4g} the Kalman filter's stationary std of s")
+
+
+def pinned_settings(problem, tuned=()) -> dict:
+    """The ``controller.*`` values a study writes into a scenario whose gains it changed,
+    so that the scenario runs as its candidates did: a layer this rule widened for the
+    nominal sensor (from the Kalman filter's Q and R, which may be among the changed
+    gains ``tuned``), and the d_hat setting and disturbance order that came with it."""
+    c = problem.scenario.controller
+    if problem.observer.gain_sources.get("boundary_layer", "default: 0.05") == "default: 0.05":
+        return {}  # the rule did not apply (it depends on the sensor and law, not on Q)
+    out = {"controller.disturbance_feedforward": bool(c.disturbance_feedforward),
+           "controller.observer_disturbance_order": int(c.observer_disturbance_order)}
+    if "boundary_layer" not in tuned:
+        out["controller.boundary_layer"] = float(c.boundary_layer)
+    return out

@@ -1,0 +1,226 @@
+"""The observer a scenario runs and its gains: ``controller.observer`` resolved, defaults.
+
+``controller.observer = "auto"`` (the default) is resolved here by one rule: every
+state measured exactly ([sensor] absent, or ``measured = "state"`` without noise,
+quantisation, bias or delay) gives ``"none"`` (the measurement is the state);
+anything else gives ``"extended-kalman"``, the extended Kalman filter on the model
+with the disturbance as an extra state, which tracked best in the measurements of the
+sensors issue (a second-order arm with a 2048-count encoder and 5 mrad noise: 3.0 mm
+against 4.2 mm for a Kalman filter without the disturbance state, 4.5 mm for a
+high-gain observer, 7 mm for finite differences, 10-14 mm for Levant's differentiator;
+the benchmark ``benchmarks/sensing`` measures it on smcde's own loop).
+
+Defaults of the gains (each a ``controller.<name>`` key; the source of each is kept):
+
+``observer_measurement_noise`` (extended Kalman, the std of the measurement noise,
+    every channel): sqrt(noise_std^2 + quantization^2 / 12) per channel (the variance
+    of the noise plus that of a uniform quantisation error), at least 1e-9 x (1 + the
+    channel's largest reference value) so that the filter's innovation covariance
+    stays invertible with an exact sensor.
+``observer_disturbance_order`` (extended Kalman, r): 2, the disturbance and its rate
+    as states (d'' a random walk), or 1, d alone (d' a random walk). Measured on
+    ``benchmarks/sensing``'s arm at 5 mrad: r = 2 tracks a smooth d with less lag at the
+    same noise (1.9x the true-state error and TV(u) 28x, against 3.6x and 44x with r = 1,
+    at phi = 0.05 without d_hat in the law).
+``observer_process_noise`` (extended Kalman, L_d: the last disturbance state's random
+    walk has the variance (L_d Ts)^2 per sample): for r = 1, 10 max(max |d'|, D); for
+    r = 2, 10 max(max |d''|, max |d'|, D) (10 when all are 0).
+    A random walk of step L Ts, L the real bound on |d'|, drifts far less than a smooth
+    d does over the filter's memory, so the filter lags d; the factor 10 is measured,
+    not derived: on ``liu-motor`` and ``paper-motor-feasible`` (y only, a 2048-count
+    encoder, 5 mrad noise, 10 s) the second-half error is 3.9x and 5.2x that of the
+    true states with 10, against 11.3x and 9.3x with 1 (6.1x and 3.4x with 3, 7.6x and
+    17x with 30, each with r = 1); other plants may need another value.
+``disturbance_feedforward`` (extended Kalman): true adds the filter's d_hat to f_hat in
+    the law, so the disturbance is cancelled by its estimate rather than by the switching
+    term alone. Default: true when the rule of :mod:`smcde.control.noise_layer` sets the
+    boundary layer (left out, a noisy sensor, sat or tanh), even where its max() keeps
+    0.05, else false (always false for the other observers,
+    which estimate no disturbance). Measured in ``benchmarks/sensing`` (arm, 5 mrad,
+    widened layer: 3.0x the true-state error with d_hat, 6.1x without; with the layers
+    the chain and the pendulum give, d_hat measured worse).
+``observer_epsilon`` (high-gain, seconds; the error poles sit at exp(-Ts / epsilon)):
+    max(2 Ts, (sigma / Delta)^(1/n)), sigma the noise std of y (as above) and Delta =
+    max(D, 1) the bound of what the model leaves out; the balance of noise
+    amplification (~ sigma / epsilon^i in the i-th derivative) against the model error
+    (~ epsilon^(n-i) Delta) of Khalil & Praly (2014), Int. J. Robust Nonlinear Control
+    24, Section 5.
+``observer_lipschitz`` (Levant, L >= |y^(n)|, y^(n) = x_n' = f + b u + d): max |f_hat|
+    along the reference + |b_hat| max(u_max, -u_min) + D (Levant 2003, Int. J. Control
+    76, Theorem 5: the differentiator is exact when L bounds the next derivative).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import Finding, ScenarioError
+from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
+from ..scenario.spec import Scenario
+from .laws import gain_table
+from .noise_layer import layer_widens
+
+__all__ = ["ObserverValues", "resolve_observer", "measurement_noise", "LEVANT_LAMBDAS",
+           "high_gain_vector", "observer_state_size", "used_observer_gains"]
+
+#: Levant's (2003) differentiator gains lambda_0..lambda_5 (orders up to 5: n <= 6)
+LEVANT_LAMBDAS = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
+
+
+@dataclass(frozen=True)
+class ObserverValues:
+    """The observer that runs and its gains, each with where it came from.
+
+    Attributes
+    ----------
+    kind : str
+        ``controller.observer`` resolved (never ``"auto"``).
+    source : str
+        ``"controller.observer"`` or the rule that chose it.
+    gains : dict of str to float
+        ``observer_epsilon``, ``observer_lipschitz``, ``observer_process_noise`` and
+        ``observer_measurement_noise`` (its largest channel value; the channels are in
+        :attr:`measurement_noise`).
+    gain_sources : dict of str to str
+    measurement_noise : ndarray, shape (m,)
+        The extended Kalman filter's noise std per measured channel.
+    disturbance_order : int
+        The Kalman filter's disturbance order r (1 or 2; kept for the other observers).
+    feedforward : bool
+        Whether the law adds the Kalman filter's d_hat to f_hat.
+    initial_variance : ndarray, shape (n + r,)
+        The Kalman filter's initial covariance diagonal: (1 + max |y_d^(i-1)|)^2 for
+        x_i, its channel's variance for a measured state, max(D, 1)^2 for d and max(max
+        |d'|, 1)^2 for d'. Resolved once for the whole run (a problem cut short keeps it).
+    """
+
+    kind: str
+    source: str
+    gains: dict[str, float]
+    gain_sources: dict[str, str]
+    measurement_noise: np.ndarray
+    disturbance_order: int = 1
+    feedforward: bool = False
+    initial_variance: np.ndarray | None = None
+
+
+def measurement_noise(scenario: Scenario) -> np.ndarray:
+    """sqrt(noise_std^2 + quantization^2 / 12) per measured channel."""
+    s = scenario.sensor
+    return np.sqrt(np.square(s.noise_std) + np.square(s.quantization) / 12.0)
+
+
+def _auto(scenario: Scenario) -> tuple[str, str]:
+    s, n = scenario.sensor, scenario.plant.order
+    if s.measured == tuple(range(1, n + 1)) and s.exact:
+        return Observer.NONE.key, "auto: every state measured exactly"
+    return (Observer.EXTENDED_KALMAN.key, "auto: not every state is measured exactly, so the "
+            "extended Kalman filter on the model with the disturbance as a state (the best "
+            "measured observer; by default with the disturbance's rate as a state too)")
+
+
+def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[[], float],
+                     b_hat: float, disturbance_bound: float, rate: float,
+                     rate2: float = 0.0) -> ObserverValues:
+    """The observer of a scenario and every gain, given or defaulted (module docstring).
+
+    Parameters
+    ----------
+    yd : ndarray, shape (N, n + 1)
+        y_d^(0..n) on the sample grid.
+    f_hat_max : callable
+        max |f_hat| along the reference (called only when Levant's L is defaulted).
+    b_hat, disturbance_bound, rate, rate2 : float
+        b_hat, D, max |d'| and max |d''|.
+    """
+    c, s = scenario.controller, scenario.sensor
+    n, ts = scenario.plant.order, float(scenario.simulation.sample_time)
+    if c.observer in (None, "auto"):
+        kind, source = _auto(scenario)
+    else:
+        kind, source = c.observer, "controller.observer"
+    sigma = measurement_noise(scenario)
+    scale = 1.0 + np.array([float(np.max(np.abs(yd[:, i - 1]))) for i in s.measured])
+    values, sources, put = gain_table(c, OBSERVER_GAINS)
+    floor = 1e-9 * scale
+    channel_noise = np.maximum(sigma, floor) if c.observer_measurement_noise is None \
+        else np.full(len(s.measured), float(c.observer_measurement_noise))
+    put("observer_measurement_noise", float(np.max(channel_noise)),
+        "sqrt(noise_std^2 + quantization^2 / 12) per channel, at least 1e-9 (1 + max |y_d|)")
+    order = c.observer_disturbance_order or 2
+    lip = max(rate, disturbance_bound) if order == 1 else max(rate2, rate, disturbance_bound)
+    terms = "max |d'|, D" if order == 1 else "max |d''|, max |d'|, D"
+    put("observer_process_noise", 10.0 * (lip if lip > 0 else 1.0),
+        f"10 max({terms}), max({terms}) = {lip:.4g} (1 if all are 0; disturbance order "
+        f"{order})")
+    delta = max(disturbance_bound, 1.0)
+    put("observer_epsilon", max(2.0 * ts, (float(sigma[0]) / delta) ** (1.0 / n)),
+        f"max(2 Ts, (sigma_y / max(D, 1))^(1/n)), sigma_y = {float(sigma[0]):.3g}")
+    u_big = max(scenario.plant.u_max, -scenario.plant.u_min)
+    levant = kind == Observer.LEVANT.key and c.observer_lipschitz is None
+    put("observer_lipschitz", (f_hat_max() if levant else 0.0) + abs(b_hat) * u_big
+        + disturbance_bound, "max |f_hat| along y_d + |b_hat| max |u| + D"
+        + ("" if levant else " (max |f_hat| not computed: Levant's differentiator does not run)"))
+    kalman = kind == Observer.EXTENDED_KALMAN.key
+    if c.disturbance_feedforward and not kalman:
+        raise ScenarioError(Finding("controller.disturbance_feedforward", f"= true needs the "
+                                    f"extended Kalman filter's d_hat, but the observer is "
+                                    f"\"{kind}\" ({source}), which estimates no disturbance"))
+    feedforward = layer_widens(scenario, kind) if c.disturbance_feedforward is None \
+        else c.disturbance_feedforward
+    p0 = np.square(1.0 + np.max(np.abs(yd[:, :n]), axis=0))
+    p0 = np.append(p0, [max(disturbance_bound, 1.0) ** 2, max(rate, 1.0) ** 2][:order])
+    for ch, i in enumerate(s.measured):
+        p0[i - 1] = channel_noise[ch] ** 2  # a measured state starts as uncertain as its channel
+    return ObserverValues(kind=kind, source=source, gains=values, gain_sources=sources,
+                          measurement_noise=np.asarray(channel_noise, dtype=float),
+                          disturbance_order=order, feedforward=bool(feedforward),
+                          initial_variance=p0)
+
+
+def high_gain_vector(n: int, sample_time: float, epsilon: float) -> np.ndarray:
+    """K of the discrete high-gain observer: eig((I - K e_1^T) Ad) all at exp(-Ts/epsilon).
+
+    Ad = exp(A Ts) of the chain of n integrators; K by Ackermann's formula for the pair
+    (Ad, e_1^T Ad): K = phi(Ad) O^-1 e_n, phi(z) = (z - p)^n, O's rows e_1^T Ad^(i+1).
+
+    Examples
+    --------
+    >>> k = high_gain_vector(2, 1e-3, 0.01)
+    >>> ad = np.array([[1.0, 1e-3], [0.0, 1.0]])
+    >>> np.allclose(np.linalg.eigvals((np.eye(2) - np.outer(k, [1, 0])) @ ad),
+    ...             np.exp(-0.1), rtol=1e-5)
+    True
+    """
+    ad = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            ad[i, j] = sample_time ** (j - i) / math.factorial(j - i)
+    p = math.exp(-sample_time / epsilon)
+    obs = np.array([np.linalg.matrix_power(ad, i + 1)[0] for i in range(n)])
+    phi = np.linalg.matrix_power(ad - p * np.eye(n), n)
+    unit = np.zeros(n)
+    unit[-1] = 1.0
+    return phi @ np.linalg.solve(obs, unit)
+
+
+def observer_state_size(kind: str, n: int, m: int, order: int = 1) -> int:
+    """Entries of the controller state the observer keeps (after lambda, w, xi, u, k);
+    ``order`` is the Kalman filter's disturbance order r (its state is n + r long)."""
+    code = Observer.of(kind)
+    if code == Observer.FINITE_DIFFERENCE:
+        return n * m
+    if code in (Observer.LEVANT, Observer.HIGH_GAIN):
+        return n
+    if code == Observer.EXTENDED_KALMAN:
+        return (n + order) + (n + order) ** 2
+    return 0
+
+
+def used_observer_gains(kind: str) -> tuple[str, ...]:
+    """The ``controller.observer_*`` gains an observer uses."""
+    return tuple(name for name in OBSERVER_GAINS if OBSERVER_OF_GAIN[name].key == kind)
