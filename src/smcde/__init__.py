@@ -7,9 +7,11 @@ further input-saturation compensators, compared on the user's own plant
 (:func:`compare_compensation`).
 
 The layers, each a subpackage, with data flowing one way: ``scenario`` (TOML,
-validation, expressions) -> ``model`` (the resolved :class:`Problem`) -> ``engine``
-(compiled loop, batches, metrics) -> ``estimation`` -> ``studies`` -> ``reports``
--> ``cli``. The names below are the public API.
+validation, expressions) -> ``control`` (the law, the controller sample, the auxiliary
+system, the sensor model, the observers) -> ``model`` (the plant and the resolved
+:class:`Problem`) -> ``analysis`` (feasibility) -> ``engine`` (compiled loop, batches,
+metrics) -> ``estimation`` -> ``studies`` -> ``reports`` -> ``cli``, on the
+infrastructure of ``runtime`` and ``files``. The names below are the public API.
 """
 
 #: set before the submodules are imported: some of them (generated code) record it.

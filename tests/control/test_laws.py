@@ -61,7 +61,7 @@ def test_given_gains_win_and_name_their_key():
 
 def test_back_calculation_defaults_to_k2_over_the_input_span():
     # issue 19 point 3: k_aw = 1 / Ts wound w up after large initial errors; the default
-    # is k2 / (|b_hat| (u_max - u_min)) (model/laws.py), here 1.1 L / (4 x 2)
+    # is k2 / (|b_hat| (u_max - u_min)) (control/laws.py), here 1.1 L / (4 x 2)
     p = smcde.resolve(smcde.scenario_from_dict(_data(law="super-twisting",
                                                      compensation="back-calculation")))
     k2 = p.controller.gains["k2"]

@@ -38,3 +38,14 @@ def test_the_estimate_passed_in_is_the_one_used():
     assert calls == [sc] and problem.controller.b_hat == 21.5
     again = resolve(sc.with_values({"simulation.t_final": 0.4}), estimation=Estimate())
     assert again.controller.b_hat == 21.5
+
+
+def test_a_problem_not_kept_is_resolved_afresh_and_leaves_the_kept_ones():
+    from smcde.model import resolution
+
+    sc = short("third-order", 0.3)
+    before = dict(resolution._RESOLVED)
+    first = resolve(sc, keep=False)
+    assert resolve(sc, keep=False) is not first and id(sc) not in resolution._RESOLVED
+    assert dict(resolution._RESOLVED) == before
+    assert np.array_equal(first.yd, resolve(sc).yd)

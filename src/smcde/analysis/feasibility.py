@@ -109,7 +109,7 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         above, below = need.max(axis=0) > hi, need.min(axis=0) < lo
         out_actual = (actual < lo) | (actual > hi)
     # condition 2: everything the switching gain has to cover (Eq. 16), on the reference
-    # and over the tube the predicted transient can reach (model/feasibility_tube.py)
+    # and over the tube the predicted transient can reach (analysis/feasibility_tube.py)
     f_mismatch = finite_max(np.abs(f_true - f_model))
     f_mismatch = 0.0 if math.isnan(f_mismatch) else f_mismatch
     b_term = abs(plant.b - b_hat) * max(hi, -lo)
@@ -232,7 +232,7 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     r["sensing_fits"] = bool(r["sensing_exact"] or (
         r["sensing_s_error_bounded"] and r["sensed_band_error_bound"] is not None
         and r["sensed_band_error_bound"] <= mu))
-    if ctrl.law == "super-twisting":  # its own conditions (model/feasibility_st.py)
+    if ctrl.law == "super-twisting":  # its own conditions (analysis/feasibility_st.py)
         r.update(super_twisting_fields(problem, ff_m, delta, s0, v0,
                                        exact_model=f_mismatch == 0 and b_term == 0
                                        and tube.mismatch == 0,

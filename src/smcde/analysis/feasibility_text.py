@@ -170,7 +170,7 @@ def _sampled(r: dict, sample_time: float) -> tuple[bool, str]:
 
 
 def _sensing(r: dict, problem, mu: float) -> tuple[bool, str]:
-    """The sentence on the measurement (model/feasibility_sensing.py)."""
+    """The sentence on the measurement (analysis/feasibility_sensing.py)."""
     kind, sensor = r["sensing_observer"], problem.scenario.sensor
     noise = ", ".join(f"{v:.3g}" for v in r["measurement_noise"])
     what = (f"With [sensor] (measured {list(sensor.measured)}, sqrt(sigma^2 + q^2/12) "

@@ -80,25 +80,28 @@ ControllerRow = namedtuple("ControllerRow", ["b_hat", "u_min", "u_max", "eta", "
 
 
 @njit(cache=True, inline="always")
-def controller_config_of(sh):
+def controller_config_of(shared):
     """The :class:`ControllerConfig` fields of a flat tuple that holds them (the kernel's
     ``Shared``: Numba's parallel loops take flat tuples only)."""
-    return ControllerConfig(sh.law, sh.comp, sh.kind, sh.ts, sh.code, sh.consts, sh.f_const,
-                            sh.observer, sh.measured, sh.obs_substeps, sh.levant_lambdas,
-                            sh.jac_code, sh.jac_consts, sh.jac_starts, sh.feedforward)
+    return ControllerConfig(shared.law, shared.comp, shared.kind, shared.ts, shared.code,
+                            shared.consts, shared.f_const, shared.observer, shared.measured,
+                            shared.obs_substeps, shared.levant_lambdas, shared.jac_code,
+                            shared.jac_consts, shared.jac_starts, shared.feedforward)
 
 
 @njit(cache=True, inline="always")
-def controller_row(va, i):
+def controller_row(variants, i):
     """Variant ``i`` of a tuple with the :class:`ControllerRow` fields (leading axis B)."""
-    return ControllerRow(va.b_hat[i], va.u_min[i], va.u_max[i], va.eta[i], va.k[i], va.c[i],
-                         va.rows[i], va.phi_m[i], va.gamma[i], va.phi_bl[i], va.p_hat[i],
-                         va.k1[i], va.k2[i], va.k_aw[i], va.deadzone[i], va.aux_gain[i],
-                         va.aux_threshold[i], va.obs_gain[i], va.obs_lipschitz[i],
-                         va.obs_q[i], va.obs_r[i], va.obs_p0[i])
+    return ControllerRow(variants.b_hat[i], variants.u_min[i], variants.u_max[i],
+                         variants.eta[i], variants.k[i], variants.c[i], variants.rows[i],
+                         variants.phi_m[i], variants.gamma[i], variants.phi_bl[i],
+                         variants.p_hat[i], variants.k1[i], variants.k2[i], variants.k_aw[i],
+                         variants.deadzone[i], variants.aux_gain[i], variants.aux_threshold[i],
+                         variants.obs_gain[i], variants.obs_lipschitz[i], variants.obs_q[i],
+                         variants.obs_r[i], variants.obs_p0[i])
 
 
-def estimate(observer, cfg, g, t, meas, z, x, scratch, stack):
+def estimate(observer, config, controller, t, meas, z, x, scratch, stack):
     """x <- the state the law uses: the measurement itself (``observer`` None, i.e.
     ``none``), else the observer's estimate (:func:`smcde.control.observers.steps.observe`).
     Chosen by the type of ``observer`` when a loop is compiled, so a loop without an
@@ -107,16 +110,16 @@ def estimate(observer, cfg, g, t, meas, z, x, scratch, stack):
 
 
 @overload(estimate, inline="always")
-def _estimate(observer, cfg, g, t, meas, z, x, scratch, stack):
+def _estimate(observer, config, controller, t, meas, z, x, scratch, stack):
     if isinstance(observer, (types.NoneType, types.Omitted)):
-        def measured(observer, cfg, g, t, meas, z, x, scratch, stack):
+        def measured(observer, config, controller, t, meas, z, x, scratch, stack):
             for i in range(x.shape[0]):
                 x[i] = meas[i]
         return measured
 
-    def observed(observer, cfg, g, t, meas, z, x, scratch, stack):
+    def observed(observer, config, controller, t, meas, z, x, scratch, stack):
         n = x.shape[0]
-        observe(cfg, g, t, meas, z, n + 2, x, scratch[n:], stack)
+        observe(config, controller, t, meas, z, n + 2, x, scratch[n:], stack)
     return observed
 
 
@@ -161,10 +164,10 @@ def saturate(v, u_min, u_max):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def command(law, kind, x, yd, row, lam, c, rows, eta, k, phi, b_hat, f_hat, k1, w, xi, decay):
+def command(law, kind, x, yd, sample, lam, c, rows, eta, k, phi, b_hat, f_hat, k1, w, xi, decay):
     """e, s (Eq. 2), sigma = s - xi and v, for either law (see the module docstring).
 
-    Row ``row`` of ``yd`` holds y_d^(0..n) (the whole table is passed, not a row view:
+    Row ``sample`` of ``yd`` holds y_d^(0..n) (the whole table is passed, not a row view:
     creating a view of an array shared by parallel threads updates its reference count
     atomically at every sample). ``decay`` is kappa for ``chen-ge-ren``, else 0. ``lam``
     may be longer than n (the controller state z): its first n entries are read.
@@ -177,7 +180,7 @@ def command(law, kind, x, yd, row, lam, c, rows, eta, k, phi, b_hat, f_hat, k1, 
         lam1 = 0.0
         for j in range(n):
             lam1 += rows[i, j] * lam[j]
-        ei = x[i] - yd[row, i] - lam1
+        ei = x[i] - yd[sample, i] - lam1
         if i == 0:
             e0 = ei
         else:
@@ -186,7 +189,7 @@ def command(law, kind, x, yd, row, lam, c, rows, eta, k, phi, b_hat, f_hat, k1, 
     lam1_n = 0.0
     for j in range(n):
         lam1_n += rows[n, j] * lam[j]
-    m_eq = -lower + yd[row, n] + lam1_n - f_hat
+    m_eq = -lower + yd[sample, n] + lam1_n - f_hat
     sigma = s - xi
     if law == Law.SMC:
         reach = eta * switching(kind, sigma, phi)
@@ -231,21 +234,21 @@ def advance(law, comp, ts, lam, lam_new, phi_m, gamma, b_hat, du, dead, kappa, x
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def controller_sample(cfg, g, t, yd, row, meas, z, x, scratch, stack):
+def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, stack):
     """One sample of the controller: u from the measurement, and its states advanced.
 
     Parameters
     ----------
-    cfg : ControllerConfig
+    config : ControllerConfig
         Codes, Ts, the stack program of f and the observer's settings.
-    g : ControllerRow
+    controller : ControllerRow
         The controller's numbers.
     t : float
         t_k = k Ts (f-hat is evaluated at it).
     yd : ndarray, shape (N, n + 1)
-        y_d^(0..n); row ``row`` is the sample's.
+        y_d^(0..n); row ``sample`` is the sample's.
     meas : ndarray, shape (m,)
-        The measured channels (``cfg.measured``); with observer ``none`` the whole state.
+        The measured channels (``config.measured``); with observer ``none`` the whole state.
     z : ndarray, shape (state_size,)
         [lambda_1..lambda_n, w, xi (, u_{k-1}, samples, the observer's states)] before
         the sample; overwritten with the states after it.
@@ -255,8 +258,8 @@ def controller_sample(cfg, g, t, yd, row, meas, z, x, scratch, stack):
     scratch : ndarray, shape (scratch_size(n, m),)
         Work space (Eq. 11's step, the observer's).
     stack : ndarray
-        The interpreter's stack, at least ``len(cfg.code) + 1`` and
-        ``len(cfg.jac_code) + 1``.
+        The interpreter's stack, at least ``len(config.code) + 1`` and
+        ``len(config.jac_code) + 1``.
 
     Returns
     -------
@@ -268,23 +271,25 @@ def controller_sample(cfg, g, t, yd, row, meas, z, x, scratch, stack):
     ----------
     Eqs. 2, 11 and 14; :mod:`smcde.control.laws`; :mod:`smcde.control.observers.steps`.
     """
-    n = g.c.shape[0]
-    estimate(cfg.observer, cfg, g, t, meas, z, x, scratch, stack)
+    n = controller.c.shape[0]
+    estimate(config.observer, config, controller, t, meas, z, x, scratch, stack)
     w = z[n]
     xi = z[n + 1]
-    f_hat = f_value(cfg.f_const, cfg.code, cfg.consts, x, t, g.p_hat, stack)
-    if cfg.feedforward:  # the Kalman filter's d_hat, X[n] of its state after lambda, w, xi, u, k
+    f_hat = f_value(config.f_const, config.code, config.consts, x, t, controller.p_hat, stack)
+    if config.feedforward:  # the Kalman filter's d_hat, X[n] of its state after lambda, w, xi, u, k
         f_hat = f_hat + z[2 * n + 4]
-    decay = g.aux_gain if cfg.comp == Compensation.CHEN_GE_REN else 0.0
-    e0, s, sigma, v = command(cfg.law, cfg.kind, x, yd, row, z, g.c, g.rows, g.eta, g.k,
-                              g.phi_bl, g.b_hat, f_hat, g.k1, w, xi, decay)
-    u = saturate(v, g.u_min, g.u_max)
+    decay = controller.aux_gain if config.comp == Compensation.CHEN_GE_REN else 0.0
+    e0, s, sigma, v = command(config.law, config.kind, x, yd, sample, z, controller.c,
+                              controller.rows, controller.eta, controller.k, controller.phi_bl,
+                              controller.b_hat, f_hat, controller.k1, w, xi, decay)
+    u = saturate(v, controller.u_min, controller.u_max)
     du = u - v
-    xi, w = advance(cfg.law, cfg.comp, cfg.ts, z, scratch, g.phi_m, g.gamma, g.b_hat, du,
-                    g.deadzone, g.aux_gain, g.aux_threshold, sigma, xi, w, g.k2, g.k_aw, v,
-                    g.u_min, g.u_max)
+    xi, w = advance(config.law, config.comp, config.ts, z, scratch, controller.phi_m,
+                    controller.gamma, controller.b_hat, du, controller.deadzone,
+                    controller.aux_gain, controller.aux_threshold, sigma, xi, w, controller.k2,
+                    controller.k_aw, v, controller.u_min, controller.u_max)
     z[n] = w
     z[n + 1] = xi
-    if cfg.observer is not None:  # (pruned when compiled without an observer)
+    if config.observer is not None:  # (pruned when compiled without an observer)
         z[n + 2] = u  # u_{k-1} of the observer's next prediction
     return e0, s, v, u, du

@@ -29,7 +29,7 @@ def _calibration_problem(problem: Problem, samples: int) -> Problem:
     short = sc.with_values({"simulation.t_final": sc.simulation.sample_time * (samples - 1)})
     estimation = problem.controller.estimation
     return resolve(short, estimation=estimation if short.controller.b_hat == "estimate"
-                   else None)
+                   else None, keep=False)
 
 
 def _calibration_seconds(problem: Problem, cut: int, rows: int, threads: int) -> float:

@@ -101,26 +101,27 @@ _SUM_SQ, _MAX_ABS, _SUM_SQ_H, _MAX_ABS_H, _COUNT_H, _LAST_OUT, _SAT, _TV, _LAM1,
 SIGNALS = ("e", "s", "v", "u", "delta_u", "w", "xi")
 
 
-def work_length(sh) -> int:
-    """Length of :func:`run`'s work array for the problem of ``sh``.
+def work_length(shared) -> int:
+    """Length of :func:`run`'s work array for the problem of ``shared``.
 
     Its layout, in order: x, k1..k4 and the RK4 stage state, x_hat (n each); the
     controller state z (``z_size``); the controller's scratch (``scratch_size``); the
     measurement (m); the sensor's delay ring ((delay + 1) m); the interpreter's stack
     (the longer program of f and df/dx, plus one).
     """
-    n = sh.yd.shape[1] - 1
-    m = sh.measured.shape[0]
-    longest = max(sh.code.shape[0], sh.jac_code.shape[0])
-    return 7 * n + sh.z_size + sh.scratch_size + (sh.sensor_delay + 2) * m + longest + 1
+    n = shared.yd.shape[1] - 1
+    m = shared.measured.shape[0]
+    longest = max(shared.code.shape[0], shared.jac_code.shape[0])
+    return 7 * n + shared.z_size + shared.scratch_size + (shared.sensor_delay + 2) * m + longest + 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
-def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final, work):
-    """Variant ``i`` of ``va``; fills ``acc`` (see ACCUMULATORS) and ``final``.
+def run(shared, variants, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, accumulators,
+        final, work):
+    """Variant ``i`` of ``variants``; fills ``accumulators`` (see ACCUMULATORS) and ``final``.
 
-    Returns 0 on success, 1 if the state left ``sh.limit`` or became non-finite
-    (``final`` then holds that state, ``acc[diverged_at]`` the time). With ``log``
+    Returns 0 on success, 1 if the state left ``shared.limit`` or became non-finite
+    (``final`` then holds that state, ``accumulators[diverged_at]`` the time). With ``log``
     true, row k of ``out_x``, ``out_lam``, ``out_meas`` (the measurement) and
     ``out_xhat`` (the state the law used), and column k of ``out_sig`` (rows SIGNALS),
     are written for every sample. ``work`` ((:func:`work_length`,)) is its work space,
@@ -128,42 +129,42 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
 
     Compiled without Numba's reference counting (``_nrt=False``; it allocates
     nothing). With it, every array bound at a sample (each argument of an inlined
-    helper, the arrays of the tuples ``cfg`` and ``ctl`` included) updated its reference
+    helper, the arrays of the tuples ``config`` and ``controller`` included) updated its reference
     count atomically at every sample whenever LLVM's pruning could not prove the pair
     redundant, which depended on the shape of the whole loop: 1.7 against 0.67 ms per
     paper-motor run once the controller became one inlined sample (measured; 6
     increments and 7 decrements were left inside the loop's LLVM IR).
     """
-    x0 = va.x0[i]
+    x0 = variants.x0[i]
     n = x0.shape[0]
-    yd, d_fine, code, consts = sh.yd, sh.d_fine, sh.code, sh.consts
-    ts, substeps, limit, mu = sh.ts, sh.substeps, sh.limit, sh.mu
-    b, d_scale, p_true = va.b[i], va.d_scale[i], va.p_true[i]
-    cfg = controller_config_of(sh)
-    ctl = controller_row(va, i)
-    f_const = sh.f_const
+    yd, d_fine, code, consts = shared.yd, shared.d_fine, shared.code, shared.consts
+    ts, substeps, limit, mu = shared.ts, shared.substeps, shared.limit, shared.mu
+    b, d_scale, p_true = variants.b[i], variants.d_scale[i], variants.p_true[i]
+    config = controller_config_of(shared)
+    controller = controller_row(variants, i)
+    f_const = shared.f_const
     count = yd.shape[0]
-    m = cfg.measured.shape[0]
-    size = sh.z_size
+    m = config.measured.shape[0]
+    size = shared.z_size
     x, k1, k2, k3, k4, xs, xhat = work[:n], work[n:2 * n], work[2 * n:3 * n], \
         work[3 * n:4 * n], work[4 * n:5 * n], work[5 * n:6 * n], work[6 * n:7 * n]
     at = 7 * n  # the layout of work_length
     z = work[at:at + size]
     at += size
-    scratch = work[at:at + sh.scratch_size]
-    at += sh.scratch_size
+    scratch = work[at:at + shared.scratch_size]
+    at += shared.scratch_size
     meas = work[at:at + m]
     at += m
-    ring = work[at:at + (sh.sensor_delay + 1) * m]
-    stack = work[at + (sh.sensor_delay + 1) * m:]
+    ring = work[at:at + (shared.sensor_delay + 1) * m]
+    stack = work[at + (shared.sensor_delay + 1) * m:]
     for j in range(n):
         x[j] = x0[j]
     for j in range(size):
         z[j] = 0.0  # lambda = 0, w = 0, xi = 0, the observer's states
-    key, noise_std, quantization, bias = va.noise_key[i], va.noise_std[i], \
-        va.quantization[i], va.bias[i]
-    delay, model, measured = sh.sensor_delay, sh.sensor_model, cfg.measured
-    act, a_act = sh.actuator, 0.0  # the actuator model's constants and its state a
+    key, noise_std, quantization, bias = variants.noise_key[i], variants.noise_std[i], \
+        variants.quantization[i], variants.bias[i]
+    delay, model, measured = shared.sensor_delay, shared.sensor_model, config.measured
+    act, a_act = shared.actuator, 0.0  # the actuator model's constants and its state a
     h = ts / substeps
     half = h / 2
     sixth = h / 6
@@ -176,31 +177,31 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
     diverged_at = np.nan
     u_prev = 0.0
     status = 0
-    for kk in range(count):
-        tk = kk * ts
+    for k in range(count):
+        tk = k * ts
         if log:  # the states at t_k, before the sample advances them
             for j in range(n):
-                out_x[kk, j] = x[j]
-                out_lam[kk, j] = z[j]
-            out_sig[5, kk] = z[n]
-            out_sig[6, kk] = z[n + 1]
+                out_x[k, j] = x[j]
+                out_lam[k, j] = z[j]
+            out_sig[5, k] = z[n]
+            out_sig[6, k] = z[n + 1]
         a = abs(z[0])
         lam1_max = a if a > lam1_max else lam1_max
-        measure(model, x, measured, kk, key, noise_std, quantization, bias, delay, ring, meas)
-        e0, s, v, u, du = controller_sample(cfg, ctl, tk, yd, kk, meas, z, xhat, scratch,
+        measure(model, x, measured, k, key, noise_std, quantization, bias, delay, ring, meas)
+        e0, s, v, u, du = controller_sample(config, controller, tk, yd, k, meas, z, xhat, scratch,
                                             stack)
         if log:
             if out_meas.shape[0] != 0:  # a run with a sensor logs what it measured
                 for j in range(m):
-                    out_meas[kk, j] = meas[j]
+                    out_meas[k, j] = meas[j]
                 for j in range(n):
-                    out_xhat[kk, j] = xhat[j]
-            out_sig[0, kk] = e0
-            out_sig[1, kk] = s
-            out_sig[2, kk] = v
-            out_sig[3, kk] = u
-            out_sig[4, kk] = du
-        err = x[0] - yd[kk, 0]
+                    out_xhat[k, j] = xhat[j]
+            out_sig[0, k] = e0
+            out_sig[1, k] = s
+            out_sig[2, k] = v
+            out_sig[3, k] = u
+            out_sig[4, k] = du
+        err = x[0] - yd[k, 0]
         a = abs(err)
         sum_sq += err * err
         max_abs = a if a > max_abs else max_abs  # = max(max_abs, a), NaN included
@@ -209,14 +210,14 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
             max_abs_h = a if a > max_abs_h else max_abs_h
             count_h += 1.0
         if a > mu:
-            last_out = kk
-        if v > ctl.u_max or v < ctl.u_min:
+            last_out = k
+        if v > controller.u_max or v < controller.u_min:
             saturated += 1.0
-        if kk > 0:
+        if k > 0:
             tv += abs(u - u_prev)
         u_prev = u
-        samples = kk + 1.0
-        if kk == count - 1:
+        samples = k + 1.0
+        if k == count - 1:
             break
         # Eq. 1 over the hold interval: the same operations, in the same order, as
         # integrate.rk4_hold (tested bit for bit). Written out here because calling a
@@ -226,7 +227,7 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
         # generic step reloads every stage after every store).
         for j in range(substeps):
             bu = b * applied(act, a_act, u)  # u itself without an actuator model
-            i0 = 2 * kk * substeps + 2 * j
+            i0 = 2 * k * substeps + 2 * j
             d0 = d_scale * d_fine[i0]
             d1 = d_scale * d_fine[i0 + 1]
             d2 = d_scale * d_fine[i0 + 2]
@@ -270,40 +271,40 @@ def run(sh, va, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, acc, final,
             if not abs(x[r]) <= limit:
                 status = 1
         if status:
-            diverged_at = (kk + 1) * ts
+            diverged_at = (k + 1) * ts
             break
-    acc[_SUM_SQ] = sum_sq
-    acc[_MAX_ABS] = max_abs
-    acc[_SUM_SQ_H] = sum_sq_h
-    acc[_MAX_ABS_H] = max_abs_h
-    acc[_COUNT_H] = count_h
-    acc[_LAST_OUT] = last_out
-    acc[_SAT] = saturated
-    acc[_TV] = tv
-    acc[_LAM1] = lam1_max
-    acc[_SAMPLES] = samples
-    acc[_DIVERGED] = diverged_at
+    accumulators[_SUM_SQ] = sum_sq
+    accumulators[_MAX_ABS] = max_abs
+    accumulators[_SUM_SQ_H] = sum_sq_h
+    accumulators[_MAX_ABS_H] = max_abs_h
+    accumulators[_COUNT_H] = count_h
+    accumulators[_LAST_OUT] = last_out
+    accumulators[_SAT] = saturated
+    accumulators[_TV] = tv
+    accumulators[_LAM1] = lam1_max
+    accumulators[_SAMPLES] = samples
+    accumulators[_DIVERGED] = diverged_at
     for r in range(n):
         final[r] = x[r]
     return status
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def run_rows(sh, va, start, stop, acc, final, status, work):
-    """:func:`run` for rows ``start:stop`` of ``va``, logging off, without the GIL.
+def run_rows(shared, variants, start, stop, accumulators, final, status, work):
+    """:func:`run` for rows ``start:stop`` of ``variants``, logging off, without the GIL.
 
     ``work`` is :func:`run`'s work space, shared by the rows in turn.
     """
-    n = va.x0.shape[1]
+    n = variants.x0.shape[1]
     empty2 = np.empty((0, n))
     empty7 = np.empty((7, 0))
-    empty_m = np.empty((0, sh.measured.shape[0]))
+    empty_m = np.empty((0, shared.measured.shape[0]))
     # a run-time False, typed bool: a literal False would compile a second run() for
     # Literal[bool] beside the bool one that single runs use
     log = stop < start
     for i in range(start, stop):
-        status[i] = run(sh, va, i, log, empty2, empty2, empty7, empty_m, empty2, acc[i],
-                        final[i], work)
+        status[i] = run(shared, variants, i, log, empty2, empty2, empty7, empty_m, empty2,
+                        accumulators[i], final[i], work)
 
 
 #: Most rows per task of a batch on several threads (small enough to balance the
@@ -320,8 +321,8 @@ def rows_per_task(count: int, threads: int) -> int:
     return max(1, min(ROWS_PER_TASK, -(-count // (4 * threads))))
 
 
-def run_batch(sh, va, acc, final, status, threads: int = 1) -> None:
-    """:func:`run` for every row of ``va`` on ``threads`` threads, logging off.
+def run_batch(shared, variants, accumulators, final, status, threads: int = 1) -> None:
+    """:func:`run` for every row of ``variants`` on ``threads`` threads, logging off.
 
     The compiled :func:`run_rows` releases the GIL, so Python threads run the rows in
     parallel; a batch compiles no parallel (parfor) kernel of its own: the same
@@ -330,12 +331,12 @@ def run_batch(sh, va, acc, final, status, threads: int = 1) -> None:
     even with ``threads = 1`` (:func:`~smcde.runtime.threads.run_tasks`), so a
     Ctrl-C or SIGTERM stops it within a tenth of a second.
     """
-    count = va.b.shape[0]
-    length = work_length(sh)
-    work = count * sh.yd.shape[0] * max(1, sh.substeps)
+    count = variants.b.shape[0]
+    length = work_length(shared)
+    work = count * shared.yd.shape[0] * max(1, shared.substeps)
     if (threads <= 1 or count < 2) and work <= LONG_WORK:
-        run_rows(sh, va, 0, count, acc, final, status, np.empty(length))
+        run_rows(shared, variants, 0, count, accumulators, final, status, np.empty(length))
         return
     step = rows_per_task(count, max(1, threads))
-    run_tasks([partial(run_rows, sh, va, s, min(s + step, count), acc, final, status,
-                       np.empty(length)) for s in range(0, count, step)], threads)
+    run_tasks([partial(run_rows, shared, variants, s, min(s + step, count), accumulators, final,
+                       status, np.empty(length)) for s in range(0, count, step)], threads)

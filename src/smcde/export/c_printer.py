@@ -173,7 +173,7 @@ class StackOrderPrinter(_LeafPrinter):
     def _print(self, expr, **kwargs):
         if isinstance(expr, sp.Expr) and not expr.free_symbols and not (
                 expr.is_Number or expr.is_NumberSymbol):
-            # one constant, as the program folds it (model.program.constant_double)
+            # one constant, as the program folds it (scenario.program.constant_double)
             value = constant_double(expr)
             if math.isfinite(value):
                 return self._number(value)

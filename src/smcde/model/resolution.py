@@ -61,7 +61,7 @@ def _remember(scenario: Scenario, problem: Problem) -> Problem:
 
 
 def resolve(scenario: Scenario | Problem, *, estimation: Any = None,
-            estimate: Callable[[Scenario], Any] | None = None) -> Problem:
+            estimate: Callable[[Scenario], Any] | None = None, keep: bool = True) -> Problem:
     """Resolve a scenario once: parsed, differentiated, estimated and defaulted.
 
     Parameters
@@ -74,11 +74,14 @@ def resolve(scenario: Scenario | Problem, *, estimation: Any = None,
     estimate : callable, optional
         ``estimate(scenario) -> EstimationResult``, called when ``b_hat =
         "estimate"`` and no ``estimation`` is given.
+    keep : bool
+        Keep the problem for the scenario object (and look it up): False for a scenario
+        made for one use (a calibration run), which would push a user's out.
 
     Returns
     -------
     Problem
-        Kept for the scenario object when no ``estimation`` was given
+        Kept for the scenario object when no ``estimation`` was given and ``keep``
         (:data:`KEPT_PROBLEMS`).
 
     Raises
@@ -103,7 +106,7 @@ def resolve(scenario: Scenario | Problem, *, estimation: Any = None,
             raise ScenarioError("estimation: the problem is already resolved; pass the "
                                 "scenario to use another estimate")
         return scenario
-    if estimation is None:
+    if estimation is None and keep:
         known = _remembered(scenario)
         if known is not None:
             return known

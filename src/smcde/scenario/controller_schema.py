@@ -85,7 +85,7 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
     c["switching"] = _choice(chk, "controller.switching", raw.get("switching", "sign"),
                              SWITCHING)
     c["boundary_layer"] = chk.ruled("controller.boundary_layer", raw.get("boundary_layer", 0.05))
-    # left out: a noisy sensor with the Kalman filter widens it (model/noise_layer.py)
+    # left out: a noisy sensor with the Kalman filter widens it (control/noise_layer.py)
     c["boundary_layer_default"] = "boundary_layer" not in raw
     if raw.get("b_hat") == "estimate":
         c["b_hat"] = "estimate"

@@ -24,7 +24,7 @@ def scenario_dict(scenario) -> dict[str, Any]:
         plant["params"] = dict(scenario.plant.params)
     controller = {k: v for k, v in vars(scenario.controller).items() if v is not None}
     if controller.pop("boundary_layer_default"):  # left out: its default may depend
-        del controller["boundary_layer"]          # on the sensor (model/noise_layer.py)
+        del controller["boundary_layer"]          # on the sensor (control/noise_layer.py)
     controller["c"], controller["m"] = list(controller["c"]), list(controller["m"])
     if not controller["params"]:
         del controller["params"]

@@ -57,20 +57,20 @@ def work_size(n: int, m: int) -> int:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _model_rate(cfg, g, x, t, u, d, n, out, stack):
+def _model_rate(config, controller, x, t, u, d, n, out, stack):
     """out = the model's x' at (x, t): the chain, then f_hat + b_hat u + d."""
     for i in range(n - 1):
         out[i] = x[i + 1]
-    out[n - 1] = f_value(cfg.f_const, cfg.code, cfg.consts, x, t, g.p_hat, stack) \
-        + g.b_hat * u + d
+    out[n - 1] = f_value(config.f_const, config.code, config.consts, x, t, controller.p_hat,
+                         stack) + controller.b_hat * u + d
 
 
 @njit(cache=True, error_model="numpy")
-def _predict(cfg, g, x, n, t0, u, d, d_rate, work, w0, stack):
-    """x <- the model over one sample (RK4, cfg.obs_substeps steps, u held, the
+def _predict(config, controller, x, n, t0, u, d, d_rate, work, w0, stack):
+    """x <- the model over one sample (RK4, config.obs_substeps steps, u held, the
     disturbance d + d_rate tau at t0 + tau)."""
-    steps = cfg.obs_substeps
-    h = cfg.ts / steps
+    steps = config.obs_substeps
+    h = config.ts / steps
     k1, k2, k3 = work[w0:w0 + n], work[w0 + n:w0 + 2 * n], work[w0 + 2 * n:w0 + 3 * n]
     k4, xs = work[w0 + 3 * n:w0 + 4 * n], work[w0 + 4 * n:w0 + 5 * n]
     for j in range(steps):
@@ -78,22 +78,22 @@ def _predict(cfg, g, x, n, t0, u, d, d_rate, work, w0, stack):
         d0 = d + d_rate * (j * h)
         d1 = d + d_rate * (j * h + 0.5 * h)
         d2 = d + d_rate * (j * h + h)
-        _model_rate(cfg, g, x, tj, u, d0, n, k1, stack)
+        _model_rate(config, controller, x, tj, u, d0, n, k1, stack)
         for i in range(n):
             xs[i] = x[i] + 0.5 * h * k1[i]
-        _model_rate(cfg, g, xs, tj + 0.5 * h, u, d1, n, k2, stack)
+        _model_rate(config, controller, xs, tj + 0.5 * h, u, d1, n, k2, stack)
         for i in range(n):
             xs[i] = x[i] + 0.5 * h * k2[i]
-        _model_rate(cfg, g, xs, tj + 0.5 * h, u, d1, n, k3, stack)
+        _model_rate(config, controller, xs, tj + 0.5 * h, u, d1, n, k3, stack)
         for i in range(n):
             xs[i] = x[i] + h * k3[i]
-        _model_rate(cfg, g, xs, tj + h, u, d2, n, k4, stack)
+        _model_rate(config, controller, xs, tj + h, u, d2, n, k4, stack)
         for i in range(n):
             x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @njit(cache=True, error_model="numpy")
-def _finite_difference(cfg, meas, z, s0, xhat, n, first):
+def _finite_difference(config, meas, z, s0, xhat, n, first):
     m = meas.shape[0]
     if first:
         for c in range(m):
@@ -105,11 +105,11 @@ def _finite_difference(cfg, meas, z, s0, xhat, n, first):
         z[s0 + c * n] = meas[c]
     c = -1
     for i in range(n):
-        if c + 1 < m and cfg.measured[c + 1] == i:
+        if c + 1 < m and config.measured[c + 1] == i:
             c += 1
             xhat[i] = meas[c]
             continue
-        r = i - cfg.measured[c]
+        r = i - config.measured[c]
         total = 0.0
         binom = 1.0
         scale = 1.0
@@ -117,7 +117,7 @@ def _finite_difference(cfg, meas, z, s0, xhat, n, first):
             total += (-1.0 if q % 2 else 1.0) * binom * z[s0 + c * n + q]
             binom = binom * (r - q) / (q + 1)
         for _ in range(r):  # Ts^r by products (the C export repeats them exactly)
-            scale = scale * cfg.ts
+            scale = scale * config.ts
         xhat[i] = total / scale
 
 
@@ -127,7 +127,7 @@ def _sign(v):
 
 
 @njit(cache=True, error_model="numpy")
-def _levant(cfg, g, meas, z, s0, xhat, n, first, work):
+def _levant(config, controller, meas, z, s0, xhat, n, first, work):
     if first:
         z[s0] = meas[0]
         for i in range(1, n):
@@ -136,56 +136,57 @@ def _levant(cfg, g, meas, z, s0, xhat, n, first, work):
         xhat[i] = z[s0 + i]
     if n == 1:
         return
-    lip = g.obs_lipschitz
+    lip = controller.obs_lipschitz
     v = work[:n]
     for i in range(n - 1):
         order = n - i  # the remaining order of this line of the recursion
         target = meas[0] if i == 0 else v[i - 1]
         sigma = z[s0 + i] - target
-        lam = cfg.levant_lambdas[n - 1 - i]
+        lam = config.levant_lambdas[n - 1 - i]
         v[i] = -lam * lip ** (1.0 / order) * abs(sigma) ** ((order - 1.0) / order) \
             * _sign(sigma) + z[s0 + i + 1]
-    v[n - 1] = -cfg.levant_lambdas[0] * lip * _sign(z[s0 + n - 1] - v[n - 2])
+    v[n - 1] = -config.levant_lambdas[0] * lip * _sign(z[s0 + n - 1] - v[n - 2])
     for i in range(n):
-        z[s0 + i] = z[s0 + i] + cfg.ts * v[i]
+        z[s0 + i] = z[s0 + i] + config.ts * v[i]
 
 
 @njit(cache=True, error_model="numpy")
-def _high_gain(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
+def _high_gain(config, controller, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
     x = z[s0:s0 + n]
     if first:  # the measured states as measured, 0 elsewhere: where prediction starts
         for i in range(n):
             x[i] = 0.0
         for c in range(meas.shape[0]):
-            x[cfg.measured[c]] = meas[c]
+            x[config.measured[c]] = meas[c]
     else:
-        _predict(cfg, g, x, n, t - cfg.ts, u_prev, 0.0, 0.0, work, n - n, stack)  # not Literal[0]
+        _predict(config, controller, x, n, t - config.ts, u_prev, 0.0, 0.0, work, n - n,
+                 stack)  # n - n: not Literal[0]
         innovation = meas[0] - x[0]
         for i in range(n):
-            x[i] = x[i] + g.obs_gain[i] * innovation
+            x[i] = x[i] + controller.obs_gain[i] * innovation
     for i in range(n):
         xhat[i] = x[i]
 
 
 @njit(cache=True, error_model="numpy")
-def _jacobian(cfg, g, x, t, n, big, jac, stack):
+def _jacobian(config, controller, x, t, n, big, jac, stack):
     """The big x big Jacobian of the augmented model (big = n + r), row-major in ``jac``."""
     for i in range(big * big):
         jac[i] = 0.0
     for i in range(n - 1):
         jac[i * big + i + 1] = 1.0
     for j in range(n):
-        start, stop = cfg.jac_starts[j], cfg.jac_starts[j + 1]
-        jac[(n - 1) * big + j] = evaluate(cfg.jac_code[start:stop], cfg.jac_consts, x, t,
-                                          g.p_hat, stack)
+        start, stop = config.jac_starts[j], config.jac_starts[j + 1]
+        jac[(n - 1) * big + j] = evaluate(config.jac_code[start:stop], config.jac_consts, x, t,
+                                          controller.p_hat, stack)
     jac[(n - 1) * big + n] = 1.0
     if big > n + 1:  # d' = d_1
         jac[n * big + n + 1] = 1.0
 
 
 @njit(cache=True, error_model="numpy")
-def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
-    big = g.obs_p0.shape[0]  # n + r
+def _kalman(config, controller, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
+    big = controller.obs_p0.shape[0]  # n + r
     m = meas.shape[0]
     state = z[s0:s0 + big]
     cov = z[s0 + big:s0 + big + big * big]
@@ -210,16 +211,16 @@ def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
         for i in range(big):
             state[i] = 0.0
         for c in range(m):
-            state[cfg.measured[c]] = meas[c]
+            state[config.measured[c]] = meas[c]
         for i in range(big * big):
             cov[i] = 0.0
         for i in range(big):
-            cov[i * big + i] = g.obs_p0[i]
+            cov[i * big + i] = controller.obs_p0[i]
         for i in range(big * big):
             pbar[i] = cov[i]
     else:
-        _jacobian(cfg, g, state, t - cfg.ts, n, big, jac, stack)
-        ts = cfg.ts
+        _jacobian(config, controller, state, t - config.ts, n, big, jac, stack)
+        ts = config.ts
         for i in range(big):  # F = I + Ts J + Ts^2 J^2 / 2
             for j in range(big):
                 total = 0.0
@@ -228,20 +229,21 @@ def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
                 fmat[i * big + j] = (1.0 if i == j else 0.0) + ts * jac[i * big + j] \
                     + 0.5 * ts * ts * total
         rate = state[n + 1] if big > n + 1 else 0.0
-        _predict(cfg, g, state, n, t - ts, u_prev, state[n], rate, work, w, stack)
+        _predict(config, controller, state, n, t - ts, u_prev, state[n], rate, work, w, stack)
         if big > n + 1:
             state[n] = state[n] + ts * rate
         _product(fmat, cov, tmp, big, False)  # P_bar = F P F^T + Q
         _product(tmp, fmat, pbar, big, True)
-        pbar[(big - 1) * big + big - 1] += g.obs_q
+        pbar[(big - 1) * big + big - 1] += controller.obs_q
     for c in range(m):  # C P_bar (rows of the measured states) and S = C P_bar C^T + R
-        row = cfg.measured[c]
+        row = config.measured[c]
         innov[c] = meas[c] - state[row]
         for j in range(big):
             cp[c * big + j] = pbar[row * big + j]
     for a in range(m):
         for b in range(m):
-            smat[a * m + b] = cp[a * big + cfg.measured[b]] + (g.obs_r[a] if a == b else 0.0)
+            smat[a * m + b] = cp[a * big + config.measured[b]] + \
+                (controller.obs_r[a] if a == b else 0.0)
     _cholesky_solve(smat, cp, m, big)  # cp <- S^-1 C P_bar (S symmetric positive definite)
     for i in range(big):  # K = P_bar C^T S^-1 = (S^-1 C P_bar)^T
         for c in range(m):
@@ -256,14 +258,14 @@ def _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack):
         for j in range(big):
             tmp[i * big + j] = 1.0 if i == j else 0.0
         for c in range(m):
-            tmp[i * big + cfg.measured[c]] -= gain[i * m + c]
+            tmp[i * big + config.measured[c]] -= gain[i * m + c]
     _product(tmp, pbar, fmat, big, False)  # (I - K C) P_bar
     _product(fmat, tmp, cov, big, True)
     for i in range(big):  # + K R K^T, added term by term as the C export does
         for j in range(big):
             total = cov[i * big + j]
             for c in range(m):
-                total += gain[i * m + c] * g.obs_r[c] * gain[j * m + c]
+                total += gain[i * m + c] * controller.obs_r[c] * gain[j * m + c]
             cov[i * big + j] = total
     for i in range(n):
         xhat[i] = state[i]
@@ -310,7 +312,7 @@ def _cholesky_solve(a, rhs, m, cols):
 
 
 @njit(cache=True, error_model="numpy")
-def observe(cfg, g, t, meas, z, base, xhat, work, stack):
+def observe(config, controller, t, meas, z, base, xhat, work, stack):
     """x_hat at sample time t from the measurement; advances the observer state z[base:].
 
     ``z[base]`` holds u_{k-1} and ``z[base + 1]`` the samples seen (see the module
@@ -320,16 +322,16 @@ def observe(cfg, g, t, meas, z, base, xhat, work, stack):
     first = z[base + 1] == 0.0
     s0 = base + 2
     u_prev = z[base]
-    kind = cfg.observer
+    kind = config.observer
     if kind == Observer.FINITE_DIFFERENCE:
-        _finite_difference(cfg, meas, z, s0, xhat, n, first)
+        _finite_difference(config, meas, z, s0, xhat, n, first)
     elif kind == Observer.LEVANT:
-        _levant(cfg, g, meas, z, s0, xhat, n, first, work)
+        _levant(config, controller, meas, z, s0, xhat, n, first, work)
     elif kind == Observer.HIGH_GAIN:
-        _high_gain(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack)
+        _high_gain(config, controller, t, meas, z, s0, xhat, n, first, u_prev, work, stack)
     else:
-        _kalman(cfg, g, t, meas, z, s0, xhat, n, first, u_prev, work, stack)
+        _kalman(config, controller, t, meas, z, s0, xhat, n, first, u_prev, work, stack)
     if kind != Observer.EXTENDED_KALMAN:
         for c in range(meas.shape[0]):  # measured states are used as measured
-            xhat[cfg.measured[c]] = meas[c]
+            xhat[config.measured[c]] = meas[c]
     z[base + 1] = z[base + 1] + 1.0
