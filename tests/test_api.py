@@ -184,8 +184,9 @@ def test_the_sweep_covers_every_exported_callable(public_calls):
     import inspect
 
     exported = set()
-    for module in ("smcde", "smcde.engine", "smcde.estimation", "smcde.export",
-                   "smcde.model", "smcde.scenario", "smcde.studies"):
+    for module in ("smcde", "smcde.analysis", "smcde.control", "smcde.engine",
+                   "smcde.estimation", "smcde.export", "smcde.model", "smcde.scenario",
+                   "smcde.studies"):
         mod = importlib.import_module(module)
         for name in mod.__all__:
             obj = getattr(mod, name)
