@@ -2,7 +2,7 @@
 
 Every default is written out, so the file says exactly what ran, except
 ``controller.boundary_layer`` when the scenario left it out: its default depends on the
-sensor (:mod:`smcde.model.noise_layer`), and writing 0.05 would fix it.
+sensor (:mod:`smcde.control.noise_layer`), and writing 0.05 would fix it.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def scenario_dict(scenario) -> dict[str, Any]:
         plant["params"] = dict(scenario.plant.params)
     controller = {k: v for k, v in vars(scenario.controller).items() if v is not None}
     if controller.pop("boundary_layer_default"):  # left out: its default may depend
-        del controller["boundary_layer"]          # on the sensor (model/noise_layer.py)
+        del controller["boundary_layer"]          # on the sensor (control/noise_layer.py)
     controller["c"], controller["m"] = list(controller["c"]), list(controller["m"])
     if not controller["params"]:
         del controller["params"]
