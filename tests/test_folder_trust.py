@@ -9,6 +9,7 @@ and touches nothing, or (the swap) cannot redirect the outputs.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 
@@ -210,3 +211,116 @@ def test_no_bookkeeping_is_left_in_an_export_folder_or_after_a_command(tmp_path)
     assert sorted(p.name for p in c_out.iterdir()) == ["smcde_controller.c",
                                                       "smcde_controller.h"]
     assert not (sim_out / LOCK_NAME).exists() and (sim_out / FILES_MANIFEST).is_file()
+
+
+# -- every folder below --out is pinned: a swap mid-run is refused (issue 31, point 1) --
+
+def _swap(folder, victim):
+    """The attack: ``mv out/partial out/p2; ln -s $PWD/victim out/partial``."""
+    os.rename(folder, folder.with_name(folder.name + ".moved"))
+    os.symlink(victim, folder)
+
+
+def _swapping(folder, victim, at=1):
+    """A progress callback that swaps ``folder`` at its ``at``-th call."""
+    calls = []
+
+    def progress(done, total):
+        calls.append(done)
+        if len(calls) == at:
+            _swap(folder, victim)
+    return progress, calls
+
+
+def test_montecarlo_partial_swapped_mid_run_is_refused_from_the_cli(tmp_path, capsys,
+                                                                    monkeypatch):
+    from smcde.cli import studies
+
+    path = tmp_path / "s.toml"
+    path.write_text(short("paper-motor-feasible", 0.1).to_toml())
+    out, victim = tmp_path / "out", tmp_path / "victim"
+    victim.mkdir()
+    progress, calls = _swapping(out / "partial", victim)
+    monkeypatch.setattr(studies, "terminal_progress", lambda what: progress)
+    monkeypatch.setattr(studies, "montecarlo",
+                        functools.partial(studies.montecarlo, chunk_size=100))
+    code = main(["montecarlo", str(path), "--samples", "300", "--vary", "b=uniform(15,30)",
+                 "--threads", "1", "--out", str(out)])
+    err = _one_line(capsys.readouterr().err)
+    assert code == 2 and calls, (code, calls)
+    assert f"output folder {out / 'partial'}: was replaced while smcde was writing into it " \
+           "(it is now a symbolic link)" in err, err
+    assert not list(victim.iterdir())  # nothing landed in the link's target
+    assert (out / "partial.moved" / "manifest.json").is_file()  # what was written is there
+    assert not (out / "summary.json").exists()
+
+
+def test_tune_partial_swapped_mid_run_is_refused(tmp_path):
+    from smcde.studies.tune import tune
+
+    out, victim = tmp_path / "out", tmp_path / "victim"
+    victim.mkdir()
+    sc = short("paper-motor-feasible", 0.2, controller__b_hat=23.0, controller__switching="sat",
+               tune__population=6, tune__generations=4,
+               tune__bounds={"eta": [10.0, 20.0]})
+    progress, calls = _swapping(out / "partial", victim)
+    try:
+        with pytest.raises(FolderError, match=r"partial: was replaced while smcde was writing "
+                                              r"into it \(it is now a symbolic link\)"):
+            tune(sc, checkpoint_dir=out / "partial", progress=progress)
+    finally:
+        release_folder(out, all_holds=True)
+    assert len(calls) == 1 and not list(victim.iterdir())
+    assert (out / "partial.moved" / "manifest.json").is_file()
+
+
+def test_a_study_folder_swapped_between_writes_is_refused(tmp_path):
+    """The per-variant folders (``reproduce`` writes ``out/compensation``, ``out/<name>``):
+    a swap between two writes of a compensation study is refused; a folder that was
+    removed is made afresh, a folder that is a link from the start is refused."""
+    from smcde.reports.compensation_report import write_compensation_study
+    from smcde.studies.compensation import compare_compensation
+
+    study = compare_compensation(short("paper-motor", 0.05))
+    out, victim = tmp_path / "out", tmp_path / "victim"
+    victim.mkdir()
+    prepare_out_dir(out)
+    try:
+        write_compensation_study(study, out / "compensation", figures=False)
+        _swap(out / "compensation", victim)
+        with pytest.raises(FolderError, match="compensation: was replaced while smcde was "
+                                              "writing into it"):
+            write_compensation_study(study, out / "compensation", figures=False)
+        os.unlink(out / "compensation")
+        os.rename(out / "compensation.moved", out / "compensation")  # put back: accepted
+        write_compensation_study(study, out / "compensation", figures=False)
+        os.symlink(victim, out / "linked")
+        with pytest.raises(FolderError, match="linked: is a symbolic link"):
+            write_compensation_study(study, out / "linked", figures=False)
+        for _ in range(2):  # removed, then made again by name: accepted
+            write_compensation_study(study, out / "second", figures=False)
+            (out / "second" / "compensation.json").unlink()
+            (out / "second").rmdir()
+    finally:
+        release_folder(out, all_holds=True)
+    assert not list(victim.iterdir())
+    assert json.loads((out / "compensation" / "compensation.json").read_text())["variants"]
+
+
+def test_a_subfolder_replaced_by_another_folder_is_refused_and_writes_stay_pinned(tmp_path):
+    from smcde.files.held import via_dir
+
+    out = tmp_path / "out"
+    prepare_out_dir(out)
+    try:
+        write(out / "sub" / "a.txt", "first")
+        pinned = via_dir(out / "sub")
+        os.rename(out / "sub", out / "sub.moved")
+        (out / "sub").mkdir()  # a real folder this time, not a link
+        with pytest.raises(FolderError, match=r"was replaced .* \(it is now another folder\)"):
+            write(out / "sub" / "b.txt", "second")
+        assert pinned.startswith("/proc/self/fd/")
+    finally:
+        release_folder(out, all_holds=True)
+    assert not list((out / "sub").iterdir())
+    assert (out / "sub.moved" / "a.txt").read_text() == "first"

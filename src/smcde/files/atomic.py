@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import IO
 
 from .book import TEMP_PREFIX, current_stage, record, run_token
-from .held import via
+from .held import via, via_dir
 
 __all__ = ["atomic_writer", "atomic_write_text", "atomic_write_with"]
 
@@ -25,7 +25,7 @@ def _umask() -> int:
 
 def _temp(path: Path, suffix: str = ".tmp") -> str:
     fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", suffix=suffix,
-                               dir=via(path.parent))
+                               dir=via_dir(path.parent))
     try:  # mkstemp makes 0600; an output file gets what open() would give: 0666 & ~umask
         os.fchmod(fd, 0o666 & ~_umask())
     finally:

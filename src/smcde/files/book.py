@@ -18,7 +18,7 @@ import uuid
 from pathlib import Path
 
 from ..errors import FolderError
-from .held import folder_key, via
+from .held import folder_key, via, via_dir
 from .seal import is_sealed, plain_name, seal, untrusted_reason
 
 __all__ = ["TEMP_PREFIX", "FILES_MANIFEST", "JOURNAL", "start_run", "run_token", "Stage",
@@ -147,7 +147,7 @@ def smcde_files(folder: str | Path) -> dict[str, str]:
 def write_json(path: Path, data: object, *, sealed: bool = True) -> None:
     """Write bookkeeping atomically (temporary file, fsync, rename), sealed."""
     payload = {"content": data, "seal": seal(data)} if sealed else data
-    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", dir=via(path.parent))
+    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", dir=via_dir(path.parent))
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             json.dump(payload, handle, indent=1)

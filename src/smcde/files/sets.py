@@ -23,7 +23,7 @@ from .book import (
     run_token,
     write_json,
 )
-from .held import folder_key, via
+from .held import folder_key, via, via_dir
 from .seal import plain_name, untrusted_reason
 
 __all__ = ["output_set", "recover"]
@@ -162,7 +162,7 @@ def recover(folder: str | Path) -> list[str]:
     if journal is not None:
         _apply(folder, _checked_journal(folder, journal))
         done.append(JOURNAL)
-    with os.scandir(via(folder)) as entries:
+    with os.scandir(via_dir(folder)) as entries:
         for entry in entries:
             if entry.name.startswith(TEMP_PREFIX) and entry.is_file(follow_symlinks=False):
                 os.unlink(via(folder / entry.name))

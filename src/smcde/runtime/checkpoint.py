@@ -29,10 +29,12 @@ without smcde's manifest, or one holding anyone else's file.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import re
+import stat
 import tempfile
 import zipfile
 from collections.abc import Callable
@@ -43,6 +45,7 @@ import numpy as np
 
 from ..errors import FolderError, ResumeError
 from ..files import TEMP_PREFIX, recover, untrusted_reason, via
+from ..files.held import via_dir
 from ..files.seal import is_sealed, seal
 from .lock import hold_folder, release_folder
 
@@ -129,9 +132,9 @@ class Checkpoint:
                                   "differ); start afresh instead")
             recover(self.directory)
         else:
-            if self.directory.exists():
+            if os.path.lexists(via(self.directory)):
                 self._clear()
-            self.directory.mkdir(parents=True, exist_ok=True)
+            Path(via(self.directory)).mkdir(parents=True, exist_ok=True)
             text = json.dumps({"format": FORMAT, "identity": self.identity,
                                "seal": seal(self.identity),
                                "fingerprint": self.fingerprint}, indent=2)
@@ -148,11 +151,11 @@ class Checkpoint:
                                                "removes only partial results it wrote: "
                                                "remove it yourself or choose another folder",
                                what="partial-results folder")
-        if not path.exists() and not path.is_symlink():
+        if not os.path.lexists(via(path)):
             if for_resume:
                 raise ResumeError(f"cannot resume: no partial results in {self.directory}")
             raise refuse(f"no {MANIFEST}")
-        reason = untrusted_reason(path) if path.exists() else "is a dangling symbolic link"
+        reason = untrusted_reason(path)
         if reason is not None:
             raise refuse(f"{MANIFEST} {reason}")
         try:
@@ -173,13 +176,13 @@ class Checkpoint:
 
     def _clear(self) -> None:
         """Remove smcde's files from the folder; refuse a folder that is not smcde's."""
-        if not self.directory.is_dir():
+        if not os.path.isdir(via(self.directory)):
             raise FolderError(self.directory, "exists and is not a folder",
                               what="partial-results folder")
         self._manifest(for_resume=False)
-        entries = sorted(self.directory.iterdir())
+        entries = [self.directory / name for name in sorted(os.listdir(via_dir(self.directory)))]
         foreign = [p.name for p in entries
-                   if not (p.is_file() and not p.is_symlink() and
+                   if not (_regular(p) and
                            (p.name == MANIFEST or _PART.fullmatch(p.name) or
                             p.name.startswith(TEMP_PREFIX)))]
         if foreign:
@@ -189,12 +192,12 @@ class Checkpoint:
                                               "another folder", what="partial-results folder")
         for path in entries:
             if path.name != MANIFEST:
-                path.unlink()
-        (self.directory / MANIFEST).unlink()
+                os.unlink(via(path))
+        os.unlink(via(self.directory / MANIFEST))
 
     def _write(self, path: Path, write: Callable[[Any], object]) -> None:
         fd, name = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.",
-                                    dir=via(self.directory))
+                                    dir=via_dir(self.directory))
         tmp = Path(name)
         try:
             with os.fdopen(fd, "wb") as handle:
@@ -229,13 +232,13 @@ class Checkpoint:
             changed after it was written; or ``validate`` refused it.
         """
         path = self._path(name)
-        if not path.exists() and not path.is_symlink():
+        if not os.path.lexists(via(path)):
             return None
 
         def refuse(reason: str) -> ResumeError:
             return ResumeError(f"cannot resume: {path}: {reason}; delete it to compute it "
                                "again")
-        reason = untrusted_reason(path) if path.exists() else "is a dangling symbolic link"
+        reason = untrusted_reason(path)
         if reason is not None:
             raise refuse(reason)
         try:
@@ -276,19 +279,32 @@ class Checkpoint:
         remove_partial(self.directory)
 
 
+def _regular(path: Path) -> bool:
+    """Whether ``path`` is a regular file (not a link), looked at through the held folder."""
+    try:
+        return stat.S_ISREG(os.lstat(via(path)).st_mode)
+    except OSError:
+        return False
+
+
 def remove_partial(directory: str | Path) -> None:
     """Delete a partial-results folder smcde made: only its manifest, parts and temporary
     files go; a symbolic link is left alone, and so is a folder holding anything else
     (with that file)."""
     directory = Path(directory)
-    if directory.is_symlink() or not directory.is_dir():
-        return
-    for path in directory.iterdir():
-        if path.is_file() and not path.is_symlink() and (
-                path.name == MANIFEST or _PART.fullmatch(path.name) or
-                path.name.startswith(TEMP_PREFIX)):
-            path.unlink(missing_ok=True)
     try:
-        directory.rmdir()
+        if os.path.islink(via(directory)) or not os.path.isdir(via(directory)):
+            return
+        names = os.listdir(via_dir(directory))
+    except (FolderError, OSError):  # replaced since it was opened: not smcde's to remove
+        return
+    for name in names:
+        path = directory / name
+        if _regular(path) and (
+                name == MANIFEST or _PART.fullmatch(name) or name.startswith(TEMP_PREFIX)):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(via(path))
+    try:
+        os.rmdir(via(directory))
     except OSError:
         pass
