@@ -232,3 +232,34 @@ def test_closed_stdout_exits_quietly(how):
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr
     assert done.stderr == ""
+
+
+# -- every path and name printed is escaped, the newline too (issue 31, point 7) --
+
+HOSTILE_NAME = "out\nerror: fake\t\u202etxt.\x1b[2J"
+HOSTILE_SHOWN = "out\\x0aerror: fake\\x09\\u202etxt.\\x1b[2J"
+
+
+@pytest.mark.parametrize("command", ["simulate", "compensation"])
+def test_a_newline_in_out_is_printed_escaped_on_one_line(tmp_path, capsys, command):
+    path = _scenario(tmp_path / "s.toml", "name\nwith a newline\u200f")
+    out = tmp_path / HOSTILE_NAME
+    assert main([command, str(path), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    wrote = [line for line in printed.splitlines() if line.startswith("wrote ")]
+    assert wrote == [line for line in printed.splitlines() if "wrote" in line], printed
+    assert len(wrote) == 1 and f"wrote {tmp_path}/{HOSTILE_SHOWN}/ (" in wrote[0], printed
+    assert "name\\x0awith a newline\\u200f" in printed
+    assert not any(c in printed for c in "\t\u202e\u200f\x1b")
+    assert not any(line.startswith("error: fake") for line in printed.splitlines())
+    assert (out / {"simulate": "metrics.json", "compensation": "compensation.json"}[command]
+            ).is_file()
+
+
+def test_an_error_naming_a_path_with_a_newline_is_one_line(tmp_path, capsys):
+    path = _scenario(tmp_path / "s.toml")
+    out = tmp_path / HOSTILE_NAME
+    out.write_text("a file, not a folder")
+    assert main(["simulate", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and HOSTILE_SHOWN in err, err

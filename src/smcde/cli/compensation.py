@@ -15,7 +15,7 @@ from ..scenario.load import load_scenario
 from ..studies.compensation import compare_compensation
 from ..studies.sampling import check_distinct, parse_vary
 from .options import at_least, check_run_memory, default_out
-from .progress import terminal_progress
+from .progress import shown, terminal_progress
 
 __all__ = ["add_compensation_parser", "compensation_command"]
 
@@ -71,7 +71,7 @@ def compensation_command(args: argparse.Namespace) -> int:
                                  workers=args.threads, progress=terminal_progress("variants"))
     with output_set(out):  # one set: a signal leaves the old files or the new ones
         written = write_compensation_study(study, out)
-    print(f"{scenario.name}: {len(study.variants)} variants, ranked by {study.criterion} "
+    print(f"{shown(scenario.name)}: {len(study.variants)} variants, ranked by {study.criterion} "
           f"(|y - y_d| over t >= t_final / 2; mu = {scenario.reference.mu:g})"
           + (f"; {study.samples} sampled plants each ({', '.join(map(str, dists))}, "
              f"seed {args.seed})" if study.samples else ""))
@@ -81,5 +81,5 @@ def compensation_command(args: argparse.Namespace) -> int:
     print(f"best: {best.law} / {best.compensation} "
           f"({study.criterion} = {best.metrics[study.criterion]:.4g})"
           if not best.diverged else "best: none (every variant diverged)")
-    print(f"\nwrote {out}/ ({', '.join(p.name for p in written)})")
+    print(f"\nwrote {shown(out)}/ ({', '.join(shown(p.name) for p in written)})")
     return 0

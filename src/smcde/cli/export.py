@@ -21,6 +21,7 @@ from ..export.fmu import write_fmu
 from ..reports.outputs import prepare_out_dir
 from ..scenario.load import load_scenario
 from .options import add_max_memory, at_least, check_run_memory, default_out
+from .progress import shown
 
 __all__ = ["add_export_parser", "export_command"]
 
@@ -69,7 +70,7 @@ def _resolved(args: argparse.Namespace, suffix: str, what: str):
         print(f"b_hat = {problem.controller.b_hat:.10g} estimated by {est.method.upper()} "
               f"(controller.b_hat = \"estimate\"), baked into {what}")
     cs = problem.scenario.controller
-    print(f"{scenario.name}: n = {problem.order}, Ts = {problem.sample_time:g} s, "
+    print(f"{shown(scenario.name)}: n = {problem.order}, Ts = {problem.sample_time:g} s, "
           f"law = {cs.law}, compensation = {cs.compensation}, switching = {cs.switching}")
     return problem, out
 
@@ -78,7 +79,7 @@ def _export_c(args: argparse.Namespace) -> int:
     """Resolve the scenario, write the C files."""
     problem, out = _resolved(args, "c", "the C code")
     export_c(problem, out)
-    print(f"\nwrote {out}/ ({HEADER_NAME}, {SOURCE_NAME})")
+    print(f"\nwrote {shown(out)}/ ({HEADER_NAME}, {SOURCE_NAME})")
     if args.no_check:
         print("replay: not checked (--no-check)")
         return 0
@@ -95,7 +96,7 @@ def _export_fmu(args: argparse.Namespace) -> int:
     print(f"inputs: {', '.join(fmu.inputs)}; output: u, faults; tunable parameters: "
           f"{', '.join(fmu.parameters)}; default step {fmu.sample_time:g} s")
     if fmu.binary is not None:
-        print(f"binary {fmu.binary} compiled with {fmu.compiler}")
+        print(f"binary {shown(fmu.binary)} compiled with {fmu.compiler}")
     elif args.no_binary:
         print("sources only (--no-binary): the importer compiles sources/smcde_fmu.c")
     else:
@@ -104,5 +105,5 @@ def _export_fmu(args: argparse.Namespace) -> int:
     ts = f"{fmu.sample_time:g} s"
     print(f"timing: doStep from t_k over Ts = {ts} reads the inputs set before it; u after "
           f"the step is u_k, held by the plant over [t_k, t_k + {ts}) (simulate's u at t_k)")
-    print(f"\nwrote {fmu.path}")
+    print(f"\nwrote {shown(fmu.path)}")
     return 0

@@ -61,6 +61,7 @@ from .options import (
 from .progress import (
     note,
     printable_output,
+    shown,
     silence_stdout,
     terminal_progress,
     terminate_as_interrupt,
@@ -171,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             sequence("argv", argv, str, what="str", none=True)
         except ArgumentError as exc:
-            print(f"error: {exc}", file=sys.stderr)
+            print(f"error: {shown(exc)}", file=sys.stderr)
             return 2
         return _main(argv)
 
@@ -193,7 +194,7 @@ def _main(argv: Sequence[str] | None) -> int:
         silence_stdout()
         return 0
     except Interrupted as exc:
-        print(f"interrupted: {exc}", file=sys.stderr)
+        print(f"interrupted: {shown(exc)}", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -202,13 +203,13 @@ def _main(argv: Sequence[str] | None) -> int:
         if args.debug:
             raise
         message, status = _explain(exc)
-        print(f"error: {message}", file=sys.stderr)
+        print(f"error: {shown(message)}", file=sys.stderr)
         return status
     except UNEXPECTED as exc:  # bad input that reached a library or the system unchecked
         if args.debug:
             raise
         message, status = unexpected(exc)
-        print(f"error: {message}", file=sys.stderr)
+        print(f"error: {shown(message)}", file=sys.stderr)
         return status
     finally:
         if previous is not None:
@@ -258,11 +259,11 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"b_hat = {result.b_hat:.10g} estimated by {est.method.upper()} (true b = "
               f"{scenario.plant.b:g}, J = {est.fun:.3g}, {est.nfev} evaluations)")
     elif args.estimation is not None:
-        print(f"b_hat = {result.b_hat:.10g} from {args.estimation}")
+        print(f"b_hat = {result.b_hat:.10g} from {shown(args.estimation)}")
     print(f"\nfeasibility: {metrics.feasibility.verdict}")
     csv = "" if every is None else ("trajectory.csv, " if every == 1 else
                                     f"trajectory.csv (every {every}th sample), ")
-    print(f"\nwrote {out}/ ({csv}metrics.json, scenario.toml, {figures} figures)")
+    print(f"\nwrote {shown(out)}/ ({csv}metrics.json, scenario.toml, {figures} figures)")
     return 0
 
 
@@ -295,7 +296,7 @@ def _estimate(args: argparse.Namespace) -> int:
         atomic_write_text(out / "scenario.toml", scenario.to_toml())
         write_estimation(result, out, scenario=scenario)
     print(f"method   {result.method} ({result.form})")
-    print(f"data     {result.data}")
+    print(f"data     {shown(result.data)}")
     for name, value in result.x.items():
         truth, (lo, hi) = result.true_values.get(name), result.uncertainty[name]["ci95"]
         print(f"{name:8s} {value:.12g}   ci95 {lo:.6g} .. {hi:.6g}"
@@ -310,7 +311,7 @@ def _estimate(args: argparse.Namespace) -> int:
         print("result   NOT DETERMINED: this run did not determine the parameters "
               f"({len(warnings)} warning(s) below, {result.diagnostics.get('nfev', 0)} "
               "evaluations spent searching for other minima); exit status 4")
-    print(f"\nwrote {out}/ (estimation.json, history.csv, estimation.png)")
+    print(f"\nwrote {shown(out)}/ (estimation.json, history.csv, estimation.png)")
     print("\n".join(warnings), file=sys.stderr, end="\n" if warnings else "")
     return 0 if result.determined else 4
 
@@ -326,7 +327,7 @@ def _compare(args: argparse.Namespace) -> int:
         write_comparison(comparison, out, seed=scenario.estimation.seed)
         atomic_write_text(out / "scenario.toml", scenario.to_toml())
     print(_comparison_table(comparison))
-    print(f"\nwrote {out}/ (fig3_convergence.png, comparison.json)")
+    print(f"\nwrote {shown(out)}/ (fig3_convergence.png, comparison.json)")
     return 0
 
 
@@ -336,7 +337,7 @@ def _reproduce(args: argparse.Namespace) -> int:
                         progress=terminal_progress("DE vs PSO seeds"), workers=None)
     rep = written.results
     for name, (result, m) in rep.runs.items():
-        print(f"{name}: b = {result.scenario.plant.b:g}, b_hat = {result.b_hat:.10g}, "
+        print(f"{shown(name)}: b = {result.scenario.plant.b:g}, b_hat = {result.b_hat:.10g}, "
               f"max |y - y_d| (2nd half) = {m.max_abs_tracking_error_second_half:.3g}, "
               f"time to mu = {m.time_to_accuracy if m.time_to_accuracy is not None else 'never'}"
               f", verdict: {m.feasibility.classification}")
@@ -350,7 +351,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     print()
     print("two unknowns (b, tau of liu-motor), noisy data:")
     print(_comparison_table(rep.harder))
-    print(f"\nwrote {written.report} and {written.summary}")
+    print(f"\nwrote {shown(written.report)} and {shown(written.summary)}")
     return 0
 
 
@@ -367,7 +368,7 @@ def _comparison_table(c) -> str:
 def _table(name: str, m: Metrics) -> str:
     tta = "never" if m.time_to_accuracy is None else f"{m.time_to_accuracy:.4g} s"
     rows = [
-        ("scenario", name),
+        ("scenario", shown(name)),
         ("rms |y - y_d|", f"{m.rms_tracking_error:.4g}"),
         ("max |y - y_d|", f"{m.max_abs_tracking_error:.4g}"),
         ("max |y - y_d|, 2nd half", f"{m.max_abs_tracking_error_second_half:.4g}"),

@@ -10,7 +10,7 @@ import sys
 import warnings
 from typing import TextIO
 
-__all__ = ["terminal_progress", "printable_output", "note", "silence_stdout",
+__all__ = ["terminal_progress", "printable_output", "shown", "note", "silence_stdout",
            "terminate_as_interrupt", "DELAY", "MININTERVAL"]
 
 #: Control characters (C0 but tab and newline; DEL; C1) and the Unicode
@@ -19,8 +19,10 @@ __all__ = ["terminal_progress", "printable_output", "note", "silence_stdout",
 #: terminal or reorder what is shown.
 _ESCAPED = {c: f"\\x{c:02x}" for c in (*range(0x20), 0x7F, *range(0x80, 0xA0))
             if chr(c) not in "\t\n"}
-_ESCAPED.update({c: f"\\u{c:04x}" for c in (0x2028, 0x2029, *range(0x202A, 0x202F),
-                                             *range(0x2066, 0x206A))})
+_ESCAPED.update({c: f"\\u{c:04x}" for c in (0x061C, 0x200E, 0x200F, 0x2028, 0x2029,
+                                             *range(0x202A, 0x202F), *range(0x2066, 0x206A))})
+#: For a name or a path inside a line (:func:`shown`): the newline and tab too.
+_ESCAPED_NAME = {**_ESCAPED, ord("\n"): "\\x0a", ord("\t"): "\\x09"}
 
 #: Seconds before a bar appears: quick commands print their summary line only.
 DELAY = 2.0
@@ -79,7 +81,7 @@ def printable_output():
 
     def show(message, category, filename, lineno, file=None, line=None):
         if category.__module__.startswith("smcde"):
-            print(f"warning: {message}", file=sys.stderr)
+            print(f"warning: {shown(message)}", file=sys.stderr)
         else:
             saved[2](message, category, filename, lineno, file, line)
 
@@ -90,9 +92,26 @@ def printable_output():
     finally:
         sys.stdout, sys.stderr, warnings.showwarning = saved
 
+def shown(value: object) -> str:
+    """A path or a name as put inside a line on a terminal: every control character,
+    the newline and tab included, and every bidirectional override shown as its escape,
+    so that ``--out $'a\\nb'`` prints one line that names the folder exactly. Every
+    path and name the command line prints goes through here (a line of its own output
+    keeps its newlines: :func:`printable_output` escapes the rest).
+
+    Examples
+    --------
+    >>> shown("out\\nerror: fake")
+    'out\\\\x0aerror: fake'
+    >>> shown("evil\\u202etxt.exe")
+    'evil\\\\u202etxt.exe'
+    """
+    return str(value).translate(_ESCAPED_NAME)
+
+
 def note(text: str) -> None:
     """A statement about the run before it starts (stderr: stdout stays the results)."""
-    print(f"note: {text}", file=sys.stderr, flush=True)
+    print(f"note: {shown(text)}", file=sys.stderr, flush=True)
 
 def silence_stdout() -> None:
     """Point stdout at devnull so the interpreter's final flush does not fail again."""

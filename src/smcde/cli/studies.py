@@ -20,7 +20,7 @@ from ..studies.montecarlo import montecarlo
 from ..studies.sampling import check_distinct, parse_vary
 from ..studies.tune import tune
 from .options import check_run_memory, default_out
-from .progress import terminal_progress
+from .progress import shown, terminal_progress
 
 __all__ = ["montecarlo_command", "tune_command"]
 
@@ -32,7 +32,7 @@ def _keep_partial(partial: Path, what: str):
         yield
     except KeyboardInterrupt:
         count = len(list(partial.glob("*.npz"))) if partial.is_dir() else 0
-        raise Interrupted(f"{count} completed {what} kept in {partial}; run the same command "
+        raise Interrupted(f"{count} completed {what} kept in {shown(partial)}; run the same command "
                           "with --resume to continue") from None
 
 
@@ -68,10 +68,10 @@ def montecarlo_command(args: argparse.Namespace) -> int:
                                                          "versions": versions()}))
         figures = "".join(f"{path.name}, " for path in write_montecarlo_figures(result, out))
     q = result.quantiles()
-    print(f"{scenario.name}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
+    print(f"{shown(scenario.name)}: {result.batch.size} variants ({', '.join(map(str, dists))}), "
           f"seed {args.seed}")
     for target, text in result.batch.scenario.montecarlo.derived.items():
-        print(f"derived per variant ([montecarlo.derived]): {target} = {text}")
+        print(f"derived per variant ([montecarlo.derived]): {target} = {shown(text)}")
     for entry in result.correlations():
         print(f"correlation of {', '.join(entry['keys'])}: requested "
               f"{_matrix(entry['requested'])}, drawn ({entry['samples']} samples) "
@@ -90,7 +90,7 @@ def montecarlo_command(args: argparse.Namespace) -> int:
         values = "  ".join(f"{k} {v:.4g}" for k, v in row.items()) if row else "none"
         print(f"  {name:36s} {covered[name]:>{len(str(total))}d} of {total}{why}: {values}")
     _remove(partial)
-    print(f"\nwrote {out}/ (variants.csv, summary.json, {figures}scenario.toml)")
+    print(f"\nwrote {shown(out)}/ (variants.csv, summary.json, {figures}scenario.toml)")
     return 0
 
 
@@ -116,7 +116,7 @@ def tune_command(args: argparse.Namespace) -> int:
         write_before_after(result, out / "before_after.png")
     plants = len(result.second_half)
     where = "in this process" if args.resume else f"{plants} plant(s) per gain vector"
-    print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
+    print(f"{shown(scenario.name)}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
           f"{result.nit} generations: {result.nfev} gain vectors, {result.runs} closed-loop "
           f"runs ({where})")
     worst = "nominal plant" if plants == 1 else f"worst of {plants} plants"
@@ -128,7 +128,7 @@ def tune_command(args: argparse.Namespace) -> int:
         print(f"  {name:16s} {before} -> {value}")
     print(f"message  {result.message}")
     _remove(partial)
-    print(f"\nwrote {out}/ (tuned.toml, tune.json, tune_history.csv, before_after.png, "
+    print(f"\nwrote {shown(out)}/ (tuned.toml, tune.json, tune_history.csv, before_after.png, "
           "scenario.toml)")
     return 0
 
