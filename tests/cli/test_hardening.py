@@ -263,3 +263,26 @@ def test_an_error_naming_a_path_with_a_newline_is_one_line(tmp_path, capsys):
     assert main(["simulate", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and HOSTILE_SHOWN in err, err
+
+
+@pytest.mark.parametrize("signum", ["SIGTERM", "SIGINT"])
+def test_a_signal_during_a_jit_compile_ends_with_one_line_and_130(tmp_path, capsys,
+                                                                  monkeypatch, signum):
+    import signal
+
+    import numpy as np
+
+    from tests.runtime.test_threads import _fresh_kernel, _SignalDuringCompile
+
+    real = cli_main.compute_metrics
+
+    def compiling_metrics(result):  # a kernel compiled mid-command, the signal inside it
+        with _SignalDuringCompile(getattr(signal, signum)):
+            _fresh_kernel()(np.arange(3.0))
+        return real(result)
+    monkeypatch.setattr(cli_main, "compute_metrics", compiling_metrics)
+    path = _scenario(tmp_path / "s.toml")
+    assert main(["simulate", str(path), "--out", str(tmp_path / "out")]) == 130
+    captured = capsys.readouterr()
+    assert captured.err == "interrupted\n", captured.err
+    assert not (tmp_path / "out" / "metrics.json").exists()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ctypes
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -110,3 +112,87 @@ def test_a_small_batch_is_shared_by_the_threads_too():
             step = rows_per_task(count, workers)
             assert 1 <= step <= ROWS_PER_TASK
             assert -(-count // step) >= min(count, workers)  # every thread has a task
+
+
+# -- a signal during a Numba compile (issue 31, point 8) --
+
+def _fresh_kernel():
+    """A function Numba has never compiled (no cache): its first call compiles."""
+    import numba
+
+    def f(x):
+        s = 0.0
+        for i in range(x.shape[0]):
+            s += x[i] * x[i]
+        return s
+    return numba.njit(cache=False)(f)
+
+
+class _SignalDuringCompile:
+    """Raise ``signum`` on this process from inside LLVM's object-code callback (a
+    ctypes callback: an exception raised there is printed and swallowed, the compile
+    then goes on without its object code), the worst moment of a compile."""
+
+    def __init__(self, signum, times=1):
+        from numba.core.registry import cpu_target
+
+        self.engine = cpu_target.target_context.codegen()._engine._ee
+        self.signum, self.times = signum, times
+
+    def __enter__(self):
+        original = self.original = self.engine._object_cache_notify
+
+        def notify(module, buf):  # the first module compiled only
+            while self.times:
+                self.times -= 1
+                signal.raise_signal(self.signum)
+            return original(module, buf)
+        self.engine._object_cache_notify = notify
+
+    def __exit__(self, *exc):
+        self.engine._object_cache_notify = self.original
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_during_a_compile_is_raised_when_the_compile_ends(signum):
+    kernel, x = _fresh_kernel(), np.arange(4.0)
+    previous = threads.interrupt_handlers()
+    try:
+        with _SignalDuringCompile(signum), pytest.raises(KeyboardInterrupt):
+            kernel(x)
+        assert not threads.compiling()
+        assert len(kernel.overloads) == 1  # the compile completed: the kernel is usable
+        assert kernel(x) == 14.0
+    finally:
+        threads.restore_handlers(previous)
+    assert signal.getsignal(signal.SIGTERM) is previous[signal.SIGTERM]
+
+
+def test_outside_a_compile_a_signal_is_an_interrupt_at_once():
+    previous = threads.interrupt_handlers()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGTERM)
+    finally:
+        threads.restore_handlers(previous)
+
+
+def test_a_second_signal_during_a_compile_ends_the_process_with_one_line():
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent("""
+        import signal, numpy as np
+        from smcde.runtime import threads
+        from tests.runtime.test_threads import _SignalDuringCompile, _fresh_kernel
+        threads.interrupt_handlers()
+        with _SignalDuringCompile(signal.SIGTERM, times=2):
+            _fresh_kernel()(np.arange(3.0))
+        print("not reached")
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, cwd=os.path.dirname(os.path.dirname(
+                              os.path.dirname(os.path.abspath(__file__)))))
+    assert done.returncode == 130 and done.stderr == "interrupted\n", done
+    assert done.stdout == ""

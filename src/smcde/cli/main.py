@@ -10,7 +10,6 @@ output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceb
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -45,6 +44,7 @@ from ..reports.reproduce import reproduce
 from ..runtime.arguments import sequence
 from ..runtime.cluster import max_local_workers
 from ..runtime.resources import check_memory, estimation_bytes, memory_limit, simulation_bytes
+from ..runtime.threads import restore_handlers
 from ..runtime.timing import time_limit
 from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
@@ -212,8 +212,7 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"error: {shown(message)}", file=sys.stderr)
         return status
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        restore_handlers(previous)
 
 
 def _explain(exc: SmcdeError) -> tuple[str, int]:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
 import sys
 import warnings
 from typing import TextIO
@@ -121,11 +120,10 @@ def silence_stdout() -> None:
     except (OSError, ValueError, AttributeError):  # stdout is not a real file (tests)
         pass
 
-def terminate_as_interrupt():
-    """Make SIGTERM behave like Ctrl-C (KeyboardInterrupt) while a command runs."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-    try:
-        return signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not in the main thread (e.g. called from a worker thread)
-        return None
+def terminate_as_interrupt() -> dict:
+    """Make SIGTERM behave like Ctrl-C (KeyboardInterrupt) while a command runs, both held
+    back during a Numba compile (:func:`smcde.runtime.threads.interrupt_handlers`); the
+    previous handlers (none when not on the main thread)."""
+    from ..runtime.threads import interrupt_handlers
+
+    return interrupt_handlers()

@@ -32,8 +32,8 @@ def _keep_partial(partial: Path, what: str):
         yield
     except KeyboardInterrupt:
         count = len(list(partial.glob("*.npz"))) if partial.is_dir() else 0
-        raise Interrupted(f"{count} completed {what} kept in {shown(partial)}; run the same command "
-                          "with --resume to continue") from None
+        raise Interrupted(f"{count} completed {what} kept in {shown(partial)}; run the same "
+                          "command with --resume to continue") from None
 
 
 @contextlib.contextmanager

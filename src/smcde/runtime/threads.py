@@ -10,6 +10,12 @@ threads (measured: 44-52 ms of overhead per 50-row batch on a busy 2-core machin
 waits in steps of :data:`POLL` seconds, so Ctrl-C and SIGTERM (which Python delivers
 to the main thread only between bytecodes, never inside a compiled call) are honoured
 within :data:`POLL` seconds instead of when the call ends.
+:func:`interrupt_handlers`: Ctrl-C and SIGTERM as ``KeyboardInterrupt``, held back
+while Numba compiles a kernel on the main thread (an exception raised inside the
+compiler's callbacks is swallowed there and the compile then fails with a raw
+``RuntimeError: no compiled object yet``): the interrupt is raised as soon as the
+compile ends; a second signal during the compile ends the process at once with the
+same one line (``interrupted``, exit status 130).
 """
 
 from __future__ import annotations
@@ -17,12 +23,18 @@ from __future__ import annotations
 import contextvars
 import ctypes
 import os
+import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 
 __all__ = ["one_blas_thread", "kernel_threads", "current_kernel_threads", "available_cores",
-           "run_tasks", "POLL", "LONG_WORK"]
+           "run_tasks", "interrupt_handlers", "restore_handlers", "compiling", "POLL",
+           "LONG_WORK", "INTERRUPTED"]
+
+#: Exit status of a command ended by Ctrl-C or SIGTERM (128 + SIGINT).
+INTERRUPTED = 130
 
 #: Seconds between two looks of a waiting thread for a signal (see :func:`run_tasks`).
 POLL = 0.1
@@ -149,3 +161,75 @@ def run_tasks(tasks: Sequence[Callable[[], object]], threads: int) -> list:
     if errors:
         raise errors[0]
     return results
+
+
+#: Depth of the Numba compiles running on the main thread, and the signals held back.
+_COMPILE = {"depth": 0, "pending": []}
+_WATCHING: list = []
+
+
+def compiling() -> bool:
+    """Whether the main thread is inside a Numba compile (or waiting for its lock)."""
+    return _COMPILE["depth"] > 0
+
+
+def _watch_compiles() -> None:
+    """Count the main thread's Numba compiles (its ``numba:compiler_lock`` events: the
+    compile, the cache's load and save all happen under that lock); once."""
+    if _WATCHING:
+        return
+    try:
+        from numba.core import event
+    except ImportError:  # pragma: no cover - numba is a dependency
+        _WATCHING.append(None)
+        return
+
+    class Watch(event.Listener):
+        def on_start(self, evt) -> None:
+            if threading.current_thread() is threading.main_thread():
+                _COMPILE["depth"] += 1
+
+        def on_end(self, evt) -> None:
+            if threading.current_thread() is not threading.main_thread():
+                return
+            _COMPILE["depth"] -= 1
+            if _COMPILE["depth"] == 0 and _COMPILE["pending"]:
+                _COMPILE["pending"].clear()
+                raise KeyboardInterrupt  # the compile is complete: the kernel is usable
+
+    watch = Watch()
+    event.register("numba:compiler_lock", watch)
+    _WATCHING.append(watch)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGINT/SIGTERM: KeyboardInterrupt now, or when the compile running ends."""
+    if not compiling():
+        raise KeyboardInterrupt
+    if _COMPILE["pending"]:  # asked twice: stop now, with the usual line
+        try:
+            print("interrupted", file=sys.stderr, flush=True)
+        finally:
+            os._exit(INTERRUPTED)
+    _COMPILE["pending"].append(signum)
+
+
+def interrupt_handlers() -> dict[int, object]:
+    """Make Ctrl-C and SIGTERM raise ``KeyboardInterrupt`` (held back during a Numba
+    compile, see the module docstring); the previous handlers, for
+    :func:`restore_handlers` (none if not on the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    _watch_compiles()
+    _COMPILE["pending"].clear()
+    previous = {}
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        previous[signum] = signal.signal(signum, _interrupt)
+    return previous
+
+
+def restore_handlers(previous: dict[int, object]) -> None:
+    """Put back the handlers :func:`interrupt_handlers` replaced."""
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
+    _COMPILE["pending"].clear()
