@@ -286,3 +286,18 @@ def test_a_signal_during_a_jit_compile_ends_with_one_line_and_130(tmp_path, caps
     captured = capsys.readouterr()
     assert captured.err == "interrupted\n", captured.err
     assert not (tmp_path / "out" / "metrics.json").exists()
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--repeats", "1000000000", "--max-time", "5"], "memory: this run needs about"),
+    (["--repeats", "1000000", "--max-time", "5", "--max-memory", "64G"],
+     "time: this run is predicted to take"),
+    (["--repeats", "100000", "--max-memory", "64M"], "above the limit of 64 MiB"),
+])
+def test_compare_is_checked_before_it_runs(tmp_path, capsys, extra, message):
+    """Issue 31, point 3: `compare --repeats 1000000000 --max-time 5` ran until killed."""
+    out = tmp_path / "out"
+    assert main(["compare", "paper-motor", "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and "--repeats" in err, err
+    assert not (out / "comparison.json").exists()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
+import os
 import pathlib
 
 import numpy as np
@@ -63,7 +65,7 @@ def test_what_is_right_passes_unchanged():
     assert a.seed("rng", None) is None and a.seed("rng", 7) == 7
     gen = np.random.default_rng(1)
     assert a.seed("rng", gen) is gen
-    assert a.path("p", pathlib.Path("x")) == pathlib.Path("x")
+    assert a.path("p", pathlib.Path("x")) == "x"  # the str: the caller's object is asked once
     assert a.sequence("s", ["a", "b"], str, what="names") == ("a", "b")
     assert a.real_array("x", [1, 2.5]).dtype == np.float64
     a.options(workers=None, chunk_size=1, progress=print, resume=False, checkpoint_dir=None,
@@ -78,3 +80,130 @@ def test_a_repr_that_fails_or_runs_long_still_gives_one_line():
     assert str(ArgumentError("x", Odd(), "a number")) == "x = ? (Odd): expected a number"
     long = ArgumentError("x", "y" * 500, "short text")
     assert len(str(long)) < 120 and "..." in str(long)
+
+
+# -- whatever a caller's object raises is the one-line error (issue 31, point 4) --
+
+class _Boom(Exception):
+    """The caller's own exception: it must never come through."""
+
+
+class _BadReal(float):
+    """A real number whose conversion raises (``float`` subclass: passes isinstance)."""
+
+    def __float__(self):
+        raise _Boom("__float__")
+
+
+class _BadIndex(numbers.Integral):
+    """An integer (registered as one) whose every conversion and comparison raises."""
+
+    def __init__(self, shown):
+        self.shown = shown
+
+    def __repr__(self):
+        return str(self.shown)
+
+    def _raise(self, *args):
+        raise _Boom("an integer's method")
+
+    __index__ = __int__ = __float__ = __lt__ = __le__ = __gt__ = __ge__ = __eq__ = _raise
+    __abs__ = __add__ = __and__ = __ceil__ = __floor__ = __floordiv__ = __invert__ = _raise
+    __lshift__ = __mod__ = __mul__ = __neg__ = __or__ = __pos__ = __pow__ = _raise
+    __radd__ = __rand__ = __rfloordiv__ = __rlshift__ = __rmod__ = __rmul__ = _raise
+    __ror__ = __round__ = __rpow__ = __rrshift__ = __rshift__ = __rtruediv__ = _raise
+    __rxor__ = __truediv__ = __trunc__ = __xor__ = _raise
+    __hash__ = object.__hash__
+
+
+class _BadPath(os.PathLike):
+    def __fspath__(self):
+        raise _Boom("__fspath__")
+
+
+class _BytesPath(os.PathLike):
+    def __fspath__(self):
+        return b"/tmp/x"
+
+
+class _BadArray:
+    def __array__(self, *args, **kwargs):
+        raise _Boom("__array__")
+
+    def __len__(self):
+        raise _Boom("__len__")
+
+
+class _BadRepr(_BadIndex):
+    def __repr__(self):  # noqa: D105
+        raise _Boom("__repr__")
+
+
+@pytest.mark.parametrize(("check", "value", "message"), [
+    (SAMPLES, _BadIndex(3), r"samples = 3 \(_BadIndex\): expected an integer >= 1"),
+    (SAMPLES, _BadRepr(3), r"samples = \? \(_BadRepr\): expected an integer >= 1"),
+    (functools.partial(a.number, "x"), _BadReal(1.0), r"x = 1.0 \(_BadReal\): expected a "
+                                                      "finite real number"),
+    (functools.partial(a.path, "out_dir"), _BadPath(), r"out_dir = .*: expected a path"),
+    (functools.partial(a.path, "out_dir"), _BytesPath(), r"a str path, not bytes"),
+    (functools.partial(a.seed, "rng"), _BadIndex(1), r"rng = 1 \(_BadIndex\): expected an "
+                                                     "integer >= 0"),
+    (functools.partial(a.real_array, "x"), _BadArray(), r"x = .*: expected real numbers"),
+    (functools.partial(a.real_array, "x"), [10**400], r"x = \[1000.*: expected real numbers"),
+    (lambda v: a.options(samples=v), 10**400,
+     r"samples = 1000.*: expected an integer in \[1, 1000000000000\]"),
+    (functools.partial(a.integer, "repeats", minimum=1, maximum=a.MAX_COUNT), np.int64(2**62),
+     r"repeats = .*4611686018427387904.*: expected an integer in \[1, 1000000000000\]"),
+], ids=lambda x: type(x).__name__ if not isinstance(x, str) else "")
+def test_an_exception_of_the_callers_object_is_one_line_naming_the_argument(check, value,
+                                                                             message):
+    with pytest.raises(ArgumentError, match=message) as caught:
+        check(value)
+    assert "\n" not in str(caught.value) and caught.value.__cause__ is None
+    assert caught.value.__suppress_context__ or caught.value.__context__ is None  # no chain
+
+
+def _api_calls():
+    """Every public slot that took a number, an index, a path or an array from a caller
+    and let the caller's exception through (found by trying each slot)."""
+    import smcde
+
+    sc = smcde.load_scenario("paper-motor").with_values({"simulation.t_final": 0.01})
+    dist = [smcde.parse_vary("b=uniform(15,30)")]
+    return [
+        ("log", lambda v: smcde.DiscreteController(sc, log=v), _BadPath()),
+        ("samples", lambda v: smcde.compare_compensation(sc, samples=v), _BadIndex(1)),
+        ("rng", lambda v: smcde.compare_compensation(sc, rng=v), _BadIndex(1)),
+        ("workers", lambda v: smcde.compare_compensation(sc, workers=v), _BadIndex(1)),
+        ("repeats", lambda v: smcde.compare_optimizers(sc, repeats=v), _BadIndex(1)),
+        ("rng", lambda v: smcde.estimate(sc, rng=v), _BadIndex(1)),
+        ("out_dir", lambda v: smcde.export_c(sc, v), _BadPath()),
+        ("path_or_name", smcde.load_scenario, _BadPath()),
+        ("samples", lambda v: smcde.montecarlo(sc, dist, v), _BadIndex(2)),
+        ("chunk_size", lambda v: smcde.montecarlo(sc, dist, 2, chunk_size=v), _BadIndex(2)),
+        ("checkpoint_dir", lambda v: smcde.montecarlo(sc, dist, 2, checkpoint_dir=v),
+         _BadPath()),
+        ("workers", lambda v: smcde.simulate_batch(sc, {"plant.b": [20.0]}, workers=v),
+         _BadIndex(1)),
+        ("order", smcde.trajectory_columns, _BadIndex(2)),
+        ("workers", lambda v: smcde.tune(sc, workers=v), _BadIndex(1)),
+        ("checkpoint_dir", lambda v: smcde.tune(sc, checkpoint_dir=v), _BadPath()),
+        ("out_dir", lambda v: smcde.write_fmu(sc, v, compiler=False), _BadPath()),
+        ("t", lambda v: smcde.DiscreteController(sc).step(v, [0.0, 0.0]), _BadReal(0.0)),
+    ]
+
+
+def test_no_public_slot_lets_the_callers_exception_through(tmp_path):
+    for name, call, value in _api_calls():
+        with pytest.raises(ArgumentError) as caught:
+            call(value)
+        assert str(caught.value).startswith(f"{name} = "), (name, str(caught.value))
+        assert "\n" not in str(caught.value)
+
+
+def test_a_measurement_that_raises_is_the_steps_one_line_error():
+    import smcde
+
+    c = smcde.DiscreteController(smcde.load_scenario("paper-motor"))
+    with pytest.raises(ScenarioError, match=r"measurement = <.*_BadArray object.*> must be 2 numbers \(x_1, x_2\)"):
+        c.step(0.0, _BadArray())

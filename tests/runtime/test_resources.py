@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.errors import ScenarioError
+from smcde.errors import ArgumentError, ScenarioError
 from smcde.runtime.resources import (
     DEFAULT_FRACTION,
     MemoryEstimate,
     batch_bytes,
     check_memory,
+    comparison_bytes,
     current_memory_limit,
     default_memory_limit,
     estimation_bytes,
@@ -26,6 +27,7 @@ from smcde.runtime.resources import (
     simulation_bytes,
     tune_bytes,
 )
+from smcde.runtime.timing import time_limit
 from smcde.studies.tune import tune
 
 from ..conftest import short
@@ -157,3 +159,69 @@ def test_compensation_counts_every_trajectory_it_keeps():
     with smcde.runtime.resources.memory_limit((one.bytes + kept.bytes) // 2), \
             pytest.raises(ScenarioError, match=rf"memory: .*\({runs} runs of"):
         compare_compensation(sc)
+
+
+# -- compare and the API's counts: predicted and bounded before any work (issue 31, pt 3) --
+
+def test_a_comparison_counts_what_every_seed_keeps():
+    sc = smcde.load_scenario("paper-motor")
+    spec = sc.estimation
+    one = estimation_bytes(sc).bytes
+    for repeats in (1, 30, 10**6):
+        # per seed, both methods: G + 1 best J, k estimates, nfev and wall time, 8 bytes each
+        kept = 2 * (spec.generations + 1 + max(1, len(spec.parameters)) + 2) * 8
+        assert comparison_bytes(sc, repeats).bytes == one + repeats * kept
+    assert comparison_bytes(sc).bytes == comparison_bytes(sc, spec.repeats).bytes
+
+
+def test_compare_optimizers_refuses_a_huge_repeats_before_any_seed(monkeypatch):
+    from smcde.estimation import comparison
+
+    monkeypatch.setattr(comparison, "_setup", lambda sc: pytest.fail("the work started"))
+    sc = smcde.load_scenario("paper-motor")
+    with pytest.raises(ScenarioError, match=r"memory: this run needs about .* \(a comparison "
+                                            r"of 1000000000 seeds.*change --repeats"):
+        smcde.compare_optimizers(sc, repeats=10**9)
+    with pytest.raises(ArgumentError, match=r"^repeats = 1000.*: expected an integer in "
+                                            r"\[1, 1000000000000\] or None$"):
+        smcde.compare_optimizers(sc, repeats=10**400)
+
+
+def test_compare_optimizers_is_predicted_and_refused_above_the_time_limit(monkeypatch):
+    from smcde.estimation import comparison
+
+    calls = []
+    real = comparison._seed
+    monkeypatch.setattr(comparison, "_seed", lambda *a: calls.append(a) or real(*a))
+    sc = smcde.load_scenario("paper-motor")
+    with memory_limit("64G"), time_limit(1.0), \
+            pytest.raises(ScenarioError, match=r"time: this run is predicted to take .* "
+                                               r"\(100000 DE searches at .* per generation "
+                                               r"and 100000 PSO searches .*change --repeats"):
+        smcde.compare_optimizers(sc, repeats=100_000)
+    assert not calls  # refused before the first seed
+
+
+def test_a_long_estimation_is_predicted_and_refused_above_the_time_limit():
+    sc = smcde.load_scenario("paper-motor").with_values({"estimation.generations": 100000})
+    with time_limit(0.5), pytest.raises(ScenarioError, match=r"time: .*1 DE search at .* per "
+                                                             r"generation, 100001 generations"):
+        smcde.estimate(sc)
+
+
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda: smcde.montecarlo(smcde.load_scenario("paper-motor"),
+                              [smcde.parse_vary("b=uniform(15,30)")], 10**400),
+     r"^samples = 1000.*: expected an integer in \[1, 1000000000000\]$"),
+    (lambda: smcde.trajectory_columns(10**12), r"^order = 1000000000000: expected an integer "
+                                                r"in \[1, 12\]$"),
+    (lambda: smcde.trajectory_columns(np.int64(2**62)), r"^order = .*4611686018427387904.*: "
+                                                         r"expected an integer in \[1, 12\]$"),
+    (lambda: smcde.DiscreteController(smcde.load_scenario("paper-motor")).step(
+        10**400, [0.0, 0.0]), r"^t = 1000.*: expected a finite real number$"),
+    (lambda: smcde.compare_compensation(smcde.load_scenario("paper-motor"), samples=10**13),
+     r"^samples = 10000000000000: expected an integer in \[0, 1000000000000\]$"),
+])
+def test_api_counts_are_bounded_with_one_line_naming_them(call, message):
+    with pytest.raises(ArgumentError, match=message):
+        call()

@@ -43,7 +43,13 @@ from ..reports.outputs import (
 from ..reports.reproduce import reproduce
 from ..runtime.arguments import sequence
 from ..runtime.cluster import max_local_workers
-from ..runtime.resources import check_memory, estimation_bytes, memory_limit, simulation_bytes
+from ..runtime.resources import (
+    check_memory,
+    comparison_bytes,
+    estimation_bytes,
+    memory_limit,
+    simulation_bytes,
+)
 from ..runtime.threads import restore_handlers
 from ..runtime.timing import time_limit
 from ..scenario.load import load_scenario
@@ -317,7 +323,7 @@ def _estimate(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    check_run_memory(scenario, estimation_bytes(scenario))
+    check_run_memory(scenario, comparison_bytes(scenario, args.repeats))
     out = prepare_out_dir(args.out or default_out(scenario.name, "compare"),
                           force=args.force)
     comparison = compare_optimizers(scenario, repeats=args.repeats,

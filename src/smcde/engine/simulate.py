@@ -26,6 +26,7 @@ from ..model.stiffness import EXPLICIT_LIMIT
 from ..runtime.arguments import instance, integer, sequence
 from ..runtime.resources import check_memory, simulation_bytes
 from ..runtime.threads import LONG_WORK, run_tasks
+from ..scenario.schema import MAX_ORDER
 from ..scenario.spec import Scenario
 from .frames import dataframe, html_table
 from .inputs import loop_inputs
@@ -51,8 +52,8 @@ def csv_columns(order: int, *, extra: tuple[str, ...] = ()) -> list[str]:
     >>> csv_columns(1)
     ['t', 'x_1', 'y', 'y_d', 'tracking_error', 'e', 's', 'v', 'u', 'delta_u', 'lambda_1']
     """
-    integer("order", order, minimum=1)
-    sequence("extra", extra, str, what="column names")
+    order = integer("order", order, minimum=1, maximum=MAX_ORDER)
+    extra = sequence("extra", extra, str, what="column names")
     return (["t"] + [f"x_{i}" for i in range(1, order + 1)]
             + ["y", "y_d", "tracking_error", "e", "s", "v", "u", "delta_u"]
             + [f"lambda_{i}" for i in range(1, order + 1)] + list(extra))

@@ -24,10 +24,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..runtime.arguments import SCENARIO, instance, options
+from ..runtime.resources import check_memory, comparison_bytes
+from ..runtime.timing import check_time, nested
 from ..scenario.spec import Scenario
 from .criterion import build_criterion
 from .identification import run_experiment
-from .optimizers import initial_population, minimize, streams
+from .optimizers import initial_population, minimize, predict_searches, streams
 
 __all__ = ["Comparison", "compare_optimizers", "start_comparison", "PendingComparison",
            "DEFAULT_THRESHOLD"]
@@ -176,8 +178,14 @@ class PendingComparison:
 
     def __init__(self, scenario: Scenario, repeats: int | None, executor: Executor | None):
         self._scenario = scenario
+        check_memory(comparison_bytes(scenario, repeats))  # before the experiment runs
         self._spec, self._data, self._crit = _setup(scenario)
         self._repeats = repeats or self._spec.repeats
+        if not nested():  # stated, or refused above --max-time, before any seed runs
+            check_time(predict_searches(self._crit, self._spec,
+                                        {"de": self._repeats, "pso": self._repeats},
+                                        len(self._data.t), ("--repeats", "estimation.generations",
+                                         "estimation.population")))
         self._futures: list[Future] | None = None if executor is None else [
             executor.submit(_seed_task, scenario, r) for r in range(self._repeats)]
 

@@ -36,6 +36,7 @@ from ..errors import EstimationError, ScenarioError
 from ..model.plant import Plant
 from ..runtime.arguments import SCENARIO, instance, options, text
 from ..runtime.resources import check_memory, estimation_bytes
+from ..runtime.timing import check_time, nested
 from ..scenario.spec import Scenario
 from .criterion import Criterion, build_criterion
 from .datafile import read_log
@@ -50,7 +51,7 @@ from .fit_quality import (
     unidentifiable,
 )
 from .identification import EquationErrorData, OutputErrorData, run_experiment
-from .optimizers import DESettings, OptimizerRun, at_bound, minimize, streams
+from .optimizers import DESettings, OptimizerRun, at_bound, minimize, predict_searches, streams
 
 __all__ = ["EstimationResult", "estimate"]
 
@@ -253,9 +254,12 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
         data = read_log(data, order=scenario.plant.order)
     check_memory(estimation_bytes(scenario, data))  # population x samples, before J runs
     crit = build_criterion(scenario, data)
-    start = time.perf_counter()
     settings = DESettings(F=spec.F, CR=spec.CR, population=spec.population,
                           generations=spec.generations, tol=spec.tol)
+    if method != "lstsq" and not nested():  # stated, or refused above --max-time
+        check_time(predict_searches(crit, settings, {method: 1}, len(data.t),
+                                    ("estimation.generations", "estimation.population")))
+    start = time.perf_counter()
     run = minimize(crit, settings, method, opt_rng, progress=progress)
     elapsed = time.perf_counter() - start
     return _result(scenario, crit, run, method, data, elapsed, logged=logged, rng=opt_rng)

@@ -36,6 +36,7 @@ evaluations NP (G + 1) as DE. pymoo moves a particle that leaves the box again
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -44,9 +45,11 @@ from numpy.typing import NDArray
 
 from ..errors import ScenarioError
 from ..runtime.checkpoint import Checkpoint
+from ..runtime.timing import TimePrediction, format_seconds
 from . import scipy_de
 
 __all__ = ["Objective", "DESettings", "OptimizerRun", "at_bound", "initial_population",
+           "predict_searches",
            "minimize", "streams"]
 
 PSO_W, PSO_C = 0.7298, 1.49618
@@ -293,6 +296,55 @@ def _lstsq(crit: Objective) -> OptimizerRun:
     theta, *_ = np.linalg.lstsq(crit.regressors, crit.target - crit.offset, rcond=None)
     fun = float(crit.evaluate(theta[None, :])[0])
     return OptimizerRun(theta, fun, 1, 0, np.array([fun]), "closed-form least squares")
+
+
+#: Generations of the short searches that time a method (after a search of one generation
+#: that warms it up).
+TIMED_GENERATIONS = 5
+#: Candidate-samples (searches x (G + 1) x NP x N) below which nothing is predicted: a
+#: second at most, less than the timing would add.
+PREDICT_ABOVE = 20_000_000
+
+
+def predict_searches(crit: Objective, settings: DESettings, searches: dict[str, int],
+                     samples: int, keys: tuple[str, ...]) -> TimePrediction | None:
+    """Predicted seconds of DE or PSO searches of all G generations (None if short).
+
+    Parameters
+    ----------
+    crit : Objective
+    settings : DESettings
+    searches : dict
+        Method (``"de"``, ``"pso"``) -> how many searches of it will run.
+    samples : int
+        Samples of the data (J's cost per candidate grows with them).
+    keys : tuple of str
+        What shortens the run, for the message.
+
+    Each method is timed now by a search of :data:`TIMED_GENERATIONS` generations (J and
+    the optimiser's own work per generation) on a generator of its own (the real
+    searches' random streams are untouched), and its time per generation scaled to the
+    G + 1 generations (the initial population too) of every search.
+    """
+    settings = DESettings.of(settings)
+    count = sum(searches.values())
+    if count * (settings.generations + 1) * settings.population * samples < PREDICT_ABOVE:
+        return None
+    seconds, parts = 0.0, []
+    for method, runs in searches.items():
+        for generations in (1, TIMED_GENERATIONS):  # warm-up, then timed
+            short = DESettings(F=settings.F, CR=settings.CR, population=settings.population,
+                               generations=generations, tol=0.0)
+            start = time.perf_counter()
+            minimize(crit, short, method, np.random.default_rng(0))
+            elapsed = time.perf_counter() - start
+        per_generation = elapsed / (TIMED_GENERATIONS + 1)
+        seconds += runs * (settings.generations + 1) * per_generation
+        parts.append(f"{runs} {method.upper()} search{'es' if runs != 1 else ''} at "
+                     f"{format_seconds(per_generation)} per generation")
+    return TimePrediction(seconds, f"{' and '.join(parts)}, {settings.generations + 1} "
+                                   f"generations of {settings.population} candidates each; "
+                                   f"timed now on {TIMED_GENERATIONS} generations", keys)
 
 
 def minimize(crit: Objective, settings: DESettings, method: str,

@@ -293,7 +293,7 @@ def export_c(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
     >>> [p.name for p in export_c(sc, tempfile.mkdtemp())]
     ['smcde_controller.h', 'smcde_controller.c']
     """
-    path("out_dir", out_dir)
+    out_dir = path("out_dir", out_dir)
     header, source = c_source(problem, prefix=prefix)
     with output_set(out_dir, record=False) as out:  # no bookkeeping among the C files
         return [atomic_write_text(Path(out) / HEADER_NAME, header),

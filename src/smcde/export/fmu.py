@@ -183,7 +183,7 @@ def write_fmu(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
     ('liu-motor.fmu', ('x_1', 'x_2'), None)
     """
     instance("problem", problem, Problem, Scenario, what=SCENARIO_OR_PROBLEM)
-    path_argument("out_dir", out_dir)
+    out_dir = path_argument("out_dir", out_dir)
     instance("compiler", compiler, str, bool, what="a compiler name, False or None", none=True)
     if compiler is True:
         raise ArgumentError("compiler", compiler, "a compiler name, False or None")

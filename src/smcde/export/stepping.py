@@ -30,12 +30,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..engine.inputs import loop_inputs
 from ..engine.simulate import csv_columns, extra_columns
-from ..errors import ScenarioError
+from ..errors import ArgumentError, ScenarioError
 from ..estimation.pipeline import resolve
 from ..model.controller import controller_sample, scratch_size, state_size
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
-from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, path
+from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, number, path, real_array
 from ..scenario.spec import Scenario
 
 __all__ = ["DiscreteController", "ControllerState"]
@@ -92,7 +92,7 @@ class DiscreteController:
 
     def __init__(self, problem: Problem | Scenario, *, log: str | os.PathLike | None = None):
         instance("problem", problem, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
-        path("log", log, none=True)
+        log = path("log", log, none=True)
         if isinstance(problem, Scenario):
             problem = resolve(problem)
         self.problem = problem
@@ -232,20 +232,18 @@ class DiscreteController:
         """
         k, ts = self._k, self.sample_time
         expected = k * ts
-        if not isinstance(t, (int, float, np.floating)) or \
-                not abs(float(t) - expected) <= 1e-9 * max(ts, abs(expected)):
+        if not abs(number("t", t) - expected) <= 1e-9 * max(ts, abs(expected)):
             raise ScenarioError(f"DiscreteController.step: t = {t!r} is not the next sample "
                                 f"t_k = k Ts = {expected:.12g} s (k = {k}, Ts = {ts:g}); "
                                 "call step once per sample, in order, or reset()")
         try:  # real numbers only: complex (its imaginary part cast away) and bool refused
-            raw = np.asarray(measurement) if np.ndim(measurement) == 1 else None
-            meas = raw.astype(float) if raw is not None and raw.dtype.kind in "iuf" else None
-        except (TypeError, ValueError):
+            meas = real_array("measurement", measurement)
+        except ArgumentError:  # whatever the object raised: the message below
             meas = None
         if meas is None or meas.shape != (self._m,):
             names = ", ".join(f"x_{i}" for i in self._measured)
             raise ScenarioError(f"DiscreteController.step: measurement = "
-                                f"{measurement!r:.80} must be {self._m} numbers ({names})")
+                                f"{_shown(measurement)} must be {self._m} numbers ({names})")
         tk = k * ts  # as the kernel computes it
         yd, row = self._reference(k, tk)
         with np.errstate(invalid="ignore"):
@@ -314,3 +312,11 @@ class DiscreteController:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _shown(value: object) -> str:
+    """At most 80 characters of ``value``'s repr ("?" if its repr fails)."""
+    try:
+        return f"{value!r:.80}"
+    except Exception:  # noqa: BLE001 - a caller's repr
+        return "?"

@@ -35,8 +35,8 @@ from ..errors import ScenarioError
 
 __all__ = ["DEFAULT_FRACTION", "MemoryEstimate", "physical_memory", "default_memory_limit",
            "memory_limit", "current_memory_limit", "parse_size", "format_bytes",
-           "simulation_bytes", "batch_bytes", "estimation_bytes", "tune_bytes",
-           "check_memory"]
+           "simulation_bytes", "batch_bytes", "estimation_bytes", "comparison_bytes",
+           "tune_bytes", "check_memory"]
 
 #: Share of the physical memory a run may use unless told otherwise.
 DEFAULT_FRACTION = 0.5
@@ -279,6 +279,20 @@ def estimation_bytes(scenario, data=None) -> MemoryEstimate:
                           f"an estimation of {population} candidates x {samples} samples x "
                           f"{per:.0f} values x 8 bytes",
                           ("estimation.population", source))
+
+
+def comparison_bytes(scenario, repeats: int | None = None) -> MemoryEstimate:
+    """Memory of a DE-versus-PSO comparison over R seeds: one estimation at a time (see
+    :func:`estimation_bytes`), and what every seed keeps for both methods: its history of
+    G + 1 best J, its estimate of k parameters, its evaluation count and wall time."""
+    spec = scenario.estimation
+    repeats = int(spec.repeats if repeats is None else repeats)
+    one = estimation_bytes(scenario)
+    kept = 2 * (int(spec.generations) + 1 + max(1, len(spec.parameters or ())) + 2)
+    total = one.bytes + repeats * kept * _DOUBLE
+    return MemoryEstimate(int(total), f"a comparison of {repeats} seeds x 2 methods x "
+                                      f"{kept // 2} values x 8 bytes, and {one.what}",
+                          ("--repeats", "estimation.generations") + one.keys)
 
 
 def tune_bytes(scenario) -> MemoryEstimate:

@@ -73,7 +73,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     >>> load_scenario("paper-motor").plant.b
     23.0
     """
-    path("path_or_name", path_or_name)
+    path_or_name = path("path_or_name", path_or_name)
     text, source = _read_source(path_or_name)
     check_toml_bounds(text, source)
     try:

@@ -30,6 +30,7 @@ from ..estimation.pipeline import resolve
 from ..model.problem import Problem
 from ..runtime.arguments import (
     ESTIMATION,
+    MAX_COUNT,
     SCENARIO,
     instance,
     integer,
@@ -283,7 +284,7 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     distributions = sequence("distributions", distributions, Distribution, JointNormal,
                              what="Distribution or JointNormal "
                                   "(smcde.parse_vary('b=uniform(15,30)'))")
-    integer("samples", samples, minimum=0)
+    samples = integer("samples", samples, minimum=0, maximum=MAX_COUNT)
     seed("rng", rng, generator=False)  # recorded: an integer
     options(workers=workers, progress=progress)
     instance("estimation", estimation, EstimationResult, what=ESTIMATION, none=True)
