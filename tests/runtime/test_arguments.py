@@ -205,5 +205,6 @@ def test_a_measurement_that_raises_is_the_steps_one_line_error():
     import smcde
 
     c = smcde.DiscreteController(smcde.load_scenario("paper-motor"))
-    with pytest.raises(ScenarioError, match=r"measurement = <.*_BadArray object.*> must be 2 numbers \(x_1, x_2\)"):
+    with pytest.raises(ScenarioError, match=r"measurement = <.*_BadArray object.*> must be "
+                                            r"2 numbers \(x_1, x_2\)"):
         c.step(0.0, _BadArray())
