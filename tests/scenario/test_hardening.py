@@ -222,3 +222,83 @@ def test_a_y_d_too_costly_for_the_grid_is_refused_in_seconds_with_the_prediction
     assert time.perf_counter() - started < 10
     # a plain reference on the same grid is fine
     scenario_from_dict({**data, "reference": {"y_d": "sin(t)"}})
+
+
+# -- absurd sensor and observer values, relative to the signal (issue 31, point 5) --
+
+def _sensed(sensor, controller=None, x0=(0.0, 0.0)):
+    """Order 2, y_d = 3 sin(2 t): x_1 tracks 3 sin(2 t) (scale 3), x_2 tracks 6 cos(2 t)
+    (scale 6), both reached on the grid of [0, 10 s]."""
+    return scenario(plant={"x0": list(x0)}, reference={"y_d": "3*sin(2*t)", "mu": 0.01},
+                    simulation={"t_final": 10.0, "sample_time": 0.001},
+                    sensor=sensor, controller={"eta": 1.0, **(controller or {})})
+
+
+@pytest.mark.parametrize(("sensor", "controller", "key", "bound"), [
+    ({"measured": "y", "quantization": 1e300}, None, "sensor.quantization", "3000"),
+    ({"measured": "y", "noise_std": 1e300}, None, "sensor.noise_std", "3000"),
+    ({"measured": "state", "noise_std": [1.0, 6100.0]}, None, "sensor.noise_std", "6000"),
+    ({"measured": "y", "bias": -3100.0}, None, "sensor.bias", "3000"),
+    ({"measured": "y", "outlier_probability": 0.01, "outlier_std": 1e200}, None,
+     "sensor.outlier_std", "3000"),
+    ({"measured": "y", "noise_std": 0.01},
+     {"observer": "extended-kalman", "observer_measurement_noise": 1e308},
+     "controller.observer_measurement_noise", "3000"),
+])
+def test_an_absurd_sensor_or_observer_value_is_refused_naming_the_key(sensor, controller,
+                                                                      key, bound):
+    with pytest.raises(ScenarioError) as caught:
+        _sensed(sensor, controller)
+    text = str(caught.value)
+    assert f"{key}: = " in text and f"<= {bound} (its scale" in text, text
+    assert "\n" not in text
+
+
+@pytest.mark.parametrize(("sensor", "controller", "x0"), [
+    ({"measured": "y", "noise_std": 2900.0}, None, (0.0, 0.0)),  # 967 x the range: heavy
+    ({"measured": "state", "noise_std": [0.1, 5900.0]}, None, (0.0, 0.0)),  # x_2's 6
+    ({"measured": "y", "quantization": 40_000.0}, None, (50.0, 0.0)),  # x_1(0) = 50 counts
+    ({"measured": "y", "bias": -2900.0, "outlier_probability": 0.01, "outlier_std": 2900.0},
+     None, (0.0, 0.0)),
+    ({"measured": "y", "noise_std": 0.01},
+     {"observer": "extended-kalman", "observer_measurement_noise": 2900.0}, (0.0, 0.0)),
+])
+def test_a_large_but_plausible_sensor_value_passes(sensor, controller, x0):
+    _sensed(sensor, controller, x0)
+
+
+def test_a_constant_reference_at_zero_is_measured_against_mu():
+    base = {"reference": {"y_d": "0", "mu": 0.05}, "sensor": {"measured": "y"}}
+    scenario(reference=base["reference"], sensor={**base["sensor"], "noise_std": 49.0})
+    with pytest.raises(ScenarioError, match=r"<= 50 \(its scale 0.05"):
+        scenario(reference=base["reference"], sensor={**base["sensor"], "noise_std": 51.0})
+
+
+def test_a_wrong_length_per_channel_value_names_the_channels():
+    """Once 'expected a list of 1 a number >= 0s ... plant.order = 1' for an order-2 plant."""
+    with pytest.raises(ScenarioError) as caught:
+        scenario(sensor={"measured": "y", "noise_std": [0.1, 0.2]})
+    text = str(caught.value)
+    assert text.endswith("sensor.noise_std: = [0.1, 0.2] is invalid: expected a number >= 0 "
+                         "for every channel, or a list of 1 such number, one per measured "
+                         "channel (x_1: sensor.measured)"), text
+    with pytest.raises(ScenarioError, match=r"or a list of 2 such numbers, one per measured "
+                                            r"channel \(x_1, x_2: sensor.measured\)$"):
+        scenario(sensor={"measured": "state", "quantization": [0.1]})
+
+
+def test_the_cli_refuses_an_absurd_noise_with_one_line_and_no_warning(tmp_path, capsys):
+    import warnings
+
+    from smcde.cli import main
+
+    path = tmp_path / "s.toml"
+    path.write_text('name = "noisy"\n[plant]\norder = 2\nb = 1.0\nu_max = 1.0\n'
+                    '[reference]\ny_d = "sin(t)"\n[controller]\neta = 1.0\n'
+                    '[sensor]\nmeasured = "y"\nnoise_std = 1e300\n')
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert main(["simulate", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "sensor.noise_std: = 1e+300 is invalid" in err, err
+    assert not (tmp_path / "out").exists()

@@ -78,11 +78,16 @@ class Checker:
 
     def vector(self, key: str, value: Any, n: int | None,
                ok: Callable[[float], bool] = lambda v: True,
-               expected: str = "finite numbers") -> tuple[float, ...] | None:
-        """A list of n finite numbers for which ``ok`` holds, or None (problem recorded)."""
-        what = f"a list of {n} {expected}" if n else f"a list of {expected}"
+               expected: str = "finite numbers", *, message: str | None = None
+               ) -> tuple[float, ...] | None:
+        """A list of n finite numbers for which ``ok`` holds, or None (problem recorded).
+
+        ``message`` replaces the whole expectation (default: a list of n ``expected``,
+        one per state)."""
+        what = message or (f"a list of {n} {expected}" if n else f"a list of {expected}")
         if not isinstance(value, list) or (n is not None and len(value) != n):
-            self.bad(key, value, what + (f" (one per state, plant.order = {n})" if n else ""))
+            self.bad(key, value, what + (f" (one per state, plant.order = {n})"
+                                         if n and message is None else ""))
             return None
         out = []
         for v in value:

@@ -21,7 +21,12 @@ from .names import names_section
 from .rules import MAX_STEPS, suggest, suggest_then
 from .sensor_schema import ACTUATOR_KEYS, SENSOR_KEYS, actuator_section, sensor_section
 from .study_schema import ESTIMATION_KEYS, TUNE_KEYS, estimation_section, tune_section
-from .value_checks import check_reference, check_substitutions
+from .value_checks import (
+    check_reference,
+    check_sensor_scales,
+    check_substitutions,
+    reference_scales,
+)
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
 
@@ -102,8 +107,13 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
     plant.pop("b_parsed", None)
     check_substitutions(problems, out["parsed"], plant["params"], out["controller"]["params"])
     if "reference.derivatives" in out["parsed"]:
-        check_reference(problems, out["parsed"]["reference.derivatives"],
-                        out["simulation"]["t_final"], out["simulation"]["sample_time"])
+        grid = (out["parsed"]["reference.derivatives"], out["simulation"]["t_final"],
+                out["simulation"]["sample_time"])
+        check_reference(problems, *grid)
+        if out["sensor"]["present"]:  # an exact sensor has no errors to weigh
+            check_sensor_scales(problems, out["sensor"], out["controller"],
+                                reference_scales(*grid), plant.get("x0"),
+                                out["reference"].get("mu"))
     out["parsed"].update(excitation)
     return out
 

@@ -54,15 +54,20 @@ def _measured(chk: Checker, value: Any, n: int | None) -> tuple[int, ...] | None
     return tuple(sorted(value))
 
 
-def _per_channel(chk: Checker, key: str, value: Any, m: int | None, nonnegative: bool
-                 ) -> tuple[float, ...] | None:
+def _per_channel(chk: Checker, key: str, value: Any, measured: tuple[int, ...] | None,
+                 nonnegative: bool) -> tuple[float, ...] | None:
     """One number for every channel, or one per channel (m of them)."""
     what = "a number >= 0" if nonnegative else "a finite number"
+    m = len(measured) if measured is not None else None
     if isinstance(value, list):
         if m is None:
             return None
+        channels = ", ".join(f"x_{i}" for i in measured)
         return chk.vector(key, value, m, (lambda v: v >= 0) if nonnegative else
-                          (lambda v: True), f"{what}s (one per measured channel, {m})")
+                          (lambda v: True),
+                          message=f"{what} for every channel, or a list of {m} such "
+                                  f"number{'s' if m != 1 else ''}, "
+                                  f"one per measured channel ({channels}: sensor.measured)")
     number = chk.number(key, value, (lambda v: v >= 0) if nonnegative else (lambda v: True),
                         f"{what}, or a list of one per measured channel")
     return None if number is None or m is None else tuple(number for _ in range(m))
@@ -72,10 +77,9 @@ def sensor_section(chk: Checker, raw: dict[str, Any], present: bool, n: int | No
                    ) -> dict[str, Any]:
     """The values of ``[sensor]`` (``present`` false: the exact full-state sensor)."""
     measured = _measured(chk, raw.get("measured", "y") if present else "state", n)
-    m = len(measured) if measured is not None else None
     out: dict[str, Any] = {"present": present, "measured": measured}
     for key, nonnegative in (("noise_std", True), ("quantization", True), ("bias", False)):
-        out[key] = _per_channel(chk, f"sensor.{key}", raw.get(key, 0.0), m, nonnegative)
+        out[key] = _per_channel(chk, f"sensor.{key}", raw.get(key, 0.0), measured, nonnegative)
     out["delay"] = chk.integer("sensor.delay", raw.get("delay", 0), 0, MAX_DELAY)
     out["seed"] = chk.integer("sensor.seed", raw.get("seed", 1), 0, 2**63 - 1)
     out["stream"] = chk.integer("sensor.stream", raw.get("stream", 0), 0, 2**62)

@@ -12,6 +12,13 @@ the other problems, naming the key.
   NumPy at t = 0 and on at most :data:`MAX_POINTS` samples of the run's grid
   t_k = k Ts; the first order and time where a value is not finite is refused
   (sqrt(t), log(t), 1/t at t = 0), instead of a divergence later blamed on f.
+* :func:`check_sensor_scales`: the sensor's noise, quantization step, bias and outlier
+  error and the extended Kalman filter's measurement noise are measured against the
+  scale of the signal they act on, known before a run: for the channel x_i the largest
+  of max |y_d^(i-1)| on the grid (x_i tracks it), |x_i(0)| and ``reference.mu``. A
+  value above :data:`PLAUSIBLE_FACTOR` times that scale is refused naming the key: it
+  buries the signal (a reading that says nothing of it) and overflows the arithmetic
+  (1e300 squared), which the run would report as a divergence blamed on f.
 """
 
 from __future__ import annotations
@@ -30,14 +37,19 @@ from .expressions import T, evaluate_on_grid
 from .rules import MAX_STEPS
 from .substitution import substitute
 
-__all__ = ["MAX_POINTS", "MAX_GRID_SECONDS", "check_substitutions", "check_reference",
-           "reference_grid", "evaluation_time"]
+__all__ = ["MAX_POINTS", "MAX_GRID_SECONDS", "PLAUSIBLE_FACTOR", "check_substitutions",
+           "check_reference", "check_sensor_scales", "reference_scales", "reference_grid",
+           "evaluation_time"]
 
 #: Largest number of grid samples y_d and its derivatives are evaluated on.
 MAX_POINTS = 2000
 #: Longest predicted evaluation of y_d^(0..n) on the whole grid (seconds), scaled from
 #: the time NumPy takes on the MAX_POINTS samples (per-call overhead makes it high).
 MAX_GRID_SECONDS = 120.0
+#: A sensor error (noise std, quantization step, |bias|, outlier std) or the EKF's
+#: measurement noise std may be at most this many times the scale of its signal: a
+#: signal-to-noise ratio of -60 dB, far beyond any sensor that still measures.
+PLAUSIBLE_FACTOR = 1000.0
 
 
 def check_substitutions(problems: list[Finding], parsed: Mapping[str, Any],
@@ -128,3 +140,77 @@ def reference_findings(derivatives: tuple[sp.Expr, ...], t_final: float | None,
             f"{1e3 * seconds:.3g} ms on {len(t)} samples), more than {MAX_GRID_SECONDS:g} s: "
             "shorten simulation.t_final, lengthen simulation.sample_time, or simplify y_d"))
     return tuple(problems)
+
+
+@lru_cache(maxsize=256)
+def reference_scales(derivatives: tuple[sp.Expr, ...], t_final: float | None,
+                     sample_time: float | None) -> tuple[float, ...] | None:
+    """max |y_d^(i)| on the grid of :func:`reference_grid`, i = 0..n (None: the grid or a
+    derivative is invalid, reported by :func:`reference_findings`)."""
+    if not t_final or not sample_time or not 1 <= t_final / sample_time <= MAX_STEPS:
+        return None
+    t = reference_grid(t_final, sample_time)
+    out = []
+    for expr in derivatives:
+        try:
+            values = evaluate_on_grid(expr, t)
+        except (ExpressionError, ValueError):
+            return None
+        if not np.isfinite(values).all():
+            return None
+        out.append(float(np.max(np.abs(values))))
+    return tuple(out)
+
+
+def _signal(i: int) -> str:
+    return "y_d" if i == 1 else f"y_d^({i - 1})"
+
+
+def check_sensor_scales(problems: list[Finding], sensor: Mapping[str, Any],
+                        controller: Mapping[str, Any], scales: tuple[float, ...] | None,
+                        x0: tuple[float, ...] | None, mu: float | None) -> None:
+    """Append a problem for each sensor or observer value above :data:`PLAUSIBLE_FACTOR`
+    times the scale of its signal (see the module docstring).
+
+    Parameters
+    ----------
+    sensor : mapping
+        The checked ``[sensor]`` values (``measured``: 1-based channels).
+    controller : mapping
+        The checked ``[controller]`` values (``observer_measurement_noise``).
+    scales : tuple of float or None
+        :func:`reference_scales` (None: nothing is checked).
+    x0 : tuple of float or None
+        ``plant.x0``.
+    mu : float or None
+        ``reference.mu``.
+    """
+    measured = sensor.get("measured")
+    if scales is None or not measured or x0 is None or len(x0) < max(measured) or \
+            not mu or len(scales) < max(measured):
+        return
+    scale = {i: max(scales[i - 1], abs(x0[i - 1]), mu) for i in measured}
+
+    def refuse(key: str, value: Any, i: int) -> None:
+        problems.append(Finding(key, f"= {value!r} is invalid: expected at most "
+                                     f"{PLAUSIBLE_FACTOR:g} x the scale of the measured "
+                                     f"x_{i}, i.e. <= {PLAUSIBLE_FACTOR * scale[i]:.4g} (its "
+                                     f"scale {scale[i]:.4g} is the largest of max |{_signal(i)}|"
+                                     f" on the run's grid, |x0_{i}| and reference.mu); a "
+                                     "larger value buries the signal"))
+
+    for key, absolute in (("noise_std", False), ("quantization", False), ("bias", True)):
+        values = sensor.get(key)
+        if values is None:
+            continue
+        for i, value in zip(measured, values):
+            if (abs(value) if absolute else value) > PLAUSIBLE_FACTOR * scale[i]:
+                shown = values[0] if len(set(values)) == 1 else list(values)
+                refuse(f"sensor.{key}", shown, i)
+                break
+    widest = max(measured, key=lambda i: scale[i])  # one value for every channel
+    for key, section in (("sensor.outlier_std", sensor),
+                         ("controller.observer_measurement_noise", controller)):
+        value = section.get(key.split(".")[1])
+        if isinstance(value, (int, float)) and value > PLAUSIBLE_FACTOR * scale[widest]:
+            refuse(key, value, widest)
