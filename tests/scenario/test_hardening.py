@@ -302,3 +302,24 @@ def test_the_cli_refuses_an_absurd_noise_with_one_line_and_no_warning(tmp_path, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "sensor.noise_std: = 1e+300 is invalid" in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_batch_column_of_absurd_sensor_values_is_refused_before_it_runs():
+    """The same rule for the rows of a batch (--vary sensor.noise_std=...), on each row's
+    x0: refused naming the column and the first bad row, nothing run."""
+    import smcde
+
+    sc = _sensed({"measured": "y", "noise_std": 0.01}).with_values(
+        {"simulation.t_final": 0.01})  # y_d = 3 sin(2 t) up to 0.01 s: scale 0.06
+    with pytest.raises(ScenarioError, match=r"variants\['sensor.noise_std'\]: rows \[1\] "
+                                            r"\(e.g. \[1e\+300\]\) .* <= \[59.99"):
+        smcde.simulate_batch(sc, {"sensor.noise_std": [0.1, 1e300]})
+    ok = smcde.simulate_batch(sc, {"sensor.noise_std": [0.1, 59.0],
+                                   "plant.x0": [[0.0, 0.0], [0.0, 0.0]]})
+    assert ok.size == 2
+    moved = {"plant.x0": [[0.0, 0.0], [100.0, 0.0]], "sensor.quantization": [1.0, 90_000.0]}
+    assert smcde.simulate_batch(sc, moved).size == 2  # x_1(0) = 100: scale 100
+    with pytest.raises(ScenarioError, match=r"controller.observer_measurement_noise'\]: rows "
+                                            r"\[0\]"):
+        smcde.simulate_batch(sc.with_values({"controller.observer": "extended-kalman"}),
+                             {"controller.observer_measurement_noise": [1e308]})

@@ -22,6 +22,7 @@ from ..runtime.arguments import real_array
 from ..runtime.threads import current_kernel_threads
 from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
 from ..scenario.rules import RULES, follows_u_max, suggest_then
+from ..scenario.value_checks import PLAUSIBLE_FACTOR
 from .inputs import CHANNEL_KEYS, VECTOR_KEYS, shared_inputs, variant_inputs
 from .kernel import ACCUMULATORS, Shared, Variants, run_batch
 from .metrics import summarize
@@ -139,6 +140,7 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
         size = len(cols[key])
     check_parameter_columns(problem, cols)
     check_observer_keys(problem, cols)
+    check_sensor_columns(problem, cols)
     plant = problem.plant
     derived = {}
     if "plant.u_max" in cols and "plant.u_min" not in cols and \
@@ -154,6 +156,37 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
         shared = shared._replace(sensor_model=(0.0, 0.0))
     return PreparedBatch(problem=problem, shared=shared, variants=inputs,
                          disturbance_bound=problem.disturbance_bound, derived=derived)
+
+
+def check_sensor_columns(problem: Problem, cols: Mapping[str, np.ndarray]) -> None:
+    """Refuse rows whose sensor error or EKF measurement noise is above
+    :data:`~smcde.scenario.value_checks.PLAUSIBLE_FACTOR` times the scale of the signal
+    (the rule a scenario's own values follow, :func:`~smcde.scenario.value_checks.
+    check_sensor_scales`, here on the run's whole grid and each row's x0)."""
+    keys = [k for k in (*CHANNEL_KEYS, "controller.observer_measurement_noise") if k in cols]
+    if not keys:
+        return
+    measured = np.asarray(problem.scenario.sensor.measured) - 1
+    x0 = np.atleast_2d(cols.get("plant.x0", np.asarray(problem.scenario.plant.x0)))
+    with np.errstate(invalid="ignore"):
+        reach = np.max(np.abs(problem.yd[:, measured]), axis=0)
+    scale = np.maximum(np.maximum(reach, np.abs(x0[:, measured])),
+                       problem.scenario.reference.mu)  # (rows or 1, m)
+    bound = PLAUSIBLE_FACTOR * scale
+    for key in keys:
+        arr = np.abs(cols[key])
+        limit = bound if arr.ndim == 2 else np.max(bound, axis=1)  # one value: the widest
+        over = arr > limit
+        bad = np.flatnonzero(over.any(axis=1) if over.ndim == 2 else over)
+        if bad.size:
+            row = bad[0]
+            shown = np.round(limit[min(row, len(limit) - 1)], 6).tolist()
+            raise ScenarioError(
+                f"variants[{key!r}]: rows {bad[:5].tolist()} (e.g. {cols[key][row].tolist()}) "
+                f"are invalid: expected at most {PLAUSIBLE_FACTOR:g} x the scale of the "
+                f"measured signal, i.e. <= {shown} (the largest of max |y_d^(i-1)| on the "
+                "run's grid, |x0_i| and reference.mu for each measured x_i); a larger value "
+                "buries the signal")
 
 
 def check_observer_keys(problem: Problem, keys: Iterable[str], where: str = "variants"
