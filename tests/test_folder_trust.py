@@ -324,3 +324,29 @@ def test_a_subfolder_replaced_by_another_folder_is_refused_and_writes_stay_pinne
         release_folder(out, all_holds=True)
     assert not list((out / "sub").iterdir())
     assert (out / "sub.moved" / "a.txt").read_text() == "first"
+
+
+def test_a_figure_folder_swapped_while_a_figure_is_drawn_is_refused_not_a_warning(tmp_path):
+    """A figure that fails is a warning (the data files stay); a folder swapped under it is
+    not a figure's failure: it is refused like every other write."""
+    import warnings
+
+    from smcde.files import atomic_write_with
+    from smcde.reports.plots import drawn
+
+    out, victim = tmp_path / "out", tmp_path / "victim"
+    victim.mkdir()
+    prepare_out_dir(out)
+    try:
+        write(out / "figures" / "data.csv", "t,y\n")
+
+        def swap_then_save(target):
+            _swap(out / "figures", victim)
+            atomic_write_with(target, lambda tmp: open(tmp, "wb").write(b"png"))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no FigureWarning
+            with pytest.raises(FolderError, match="figures: was replaced"):
+                drawn(out / "figures" / "plot.png", swap_then_save)
+    finally:
+        release_folder(out, all_holds=True)
+    assert not list(victim.iterdir())

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import Interrupted, ScenarioError
+from ..errors import FolderError, Interrupted, ScenarioError
 from ..files import atomic_write_text, atomic_writer, output_set
+from ..files.held import via_dir
 from ..reports.outputs import prepare_out_dir, to_json, versions
 from ..reports.study_plots import write_before_after, write_montecarlo_figures
 from ..runtime.checkpoint import remove_partial
@@ -31,7 +33,10 @@ def _keep_partial(partial: Path, what: str):
     try:
         yield
     except KeyboardInterrupt:
-        count = len(list(partial.glob("*.npz"))) if partial.is_dir() else 0
+        try:  # counted in the folder the run wrote into (never through a swapped name)
+            count = sum(name.endswith(".npz") for name in os.listdir(via_dir(partial)))
+        except (OSError, FolderError):
+            count = 0
         raise Interrupted(f"{count} completed {what} kept in {shown(partial)}; run the same "
                           "command with --resume to continue") from None
 

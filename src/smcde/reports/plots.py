@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..engine.simulate import SimulationResult
-from ..errors import FigureWarning
+from ..errors import FigureWarning, FolderError
 from ..files import atomic_write_with
 from ..runtime.arguments import instance
 from ..runtime.arguments import path as path_arg
@@ -64,6 +64,8 @@ def drawn(path: Path, write: Callable[[Path], Any]) -> list[Path]:
     try:
         write(path)
         return [path]
+    except FolderError:  # the folder was swapped mid-run: refused, not a figure's failure
+        raise
     except Exception as exc:  # noqa: BLE001 - any failure of a figure is reported, not fatal
         reason = " ".join(str(exc).split())[:200]
         warnings.warn(FigureWarning(f"{path.name} not drawn ({type(exc).__name__}: {reason}); "
