@@ -75,7 +75,8 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
                    workers: int | None = None, chunk_size: int = 8192,
                    progress: Callable[[int, int], None] | None = None,
                    scheduler: object | None = None,
-                   checkpoint: Checkpoint | None = None) -> BatchResult:
+                   checkpoint: Checkpoint | None = None,
+                   streams: ArrayLike | None = None) -> BatchResult:
     """Run B variants of a scenario (or of a resolved problem) and return their metrics.
 
     With ``controller.b_hat = "estimate"`` the estimate is made once, on the nominal
@@ -100,6 +101,10 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
         Run the chunks on a Dask cluster (see :mod:`smcde.runtime.cluster`).
     checkpoint : Checkpoint, optional
         Save every completed chunk there, and reuse the chunks already saved.
+    streams : array_like of int, shape (B,), optional
+        The noise stream index of each variant (with a ``[sensor]``): variants with the
+        same index get the same noise (common random numbers, to compare variants on
+        equal noise). Default ``sensor.stream + i`` for variant i: each its own noise.
 
     Returns
     -------
@@ -115,7 +120,8 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
     """
     _check(scenario)
     return run_variants(resolve(scenario), variants, workers=workers, chunk_size=chunk_size,
-                        progress=progress, scheduler=scheduler, checkpoint=checkpoint)
+                        progress=progress, scheduler=scheduler, checkpoint=checkpoint,
+                        streams=streams)
 
 
 def feasibility(scenario: Scenario | Problem, *, estimation: EstimationResult | None = None

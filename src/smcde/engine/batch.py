@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ScenarioError
 from ..model.problem import Problem
-from ..runtime.arguments import instance, mapping, options
+from ..runtime.arguments import instance, mapping, options, real_array
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.threads import kernel_threads
@@ -41,7 +41,7 @@ from .variants import (
     run_chunk,
 )
 
-__all__ = ["BatchResult", "run_variants", "BATCH_METRICS"]
+__all__ = ["BatchResult", "run_variants", "stream_indices", "BATCH_METRICS"]
 
 
 @dataclass(frozen=True, repr=False)
@@ -67,6 +67,9 @@ class BatchResult:
         The controller's values of f's parameters.
     problem : Problem
         The nominal problem.
+    streams : ndarray of int, shape (B,), or None
+        The variants' noise stream indices when given to :func:`run_variants`; None:
+        variant i used stream ``sensor.stream + i``.
     """
 
     scenario: Scenario
@@ -75,6 +78,7 @@ class BatchResult:
     b_hat: float
     params_hat: dict[str, float]
     problem: Problem = field(repr=False)
+    streams: NDArray[np.int64] | None = field(default=None, repr=False)
 
     @property
     def size(self) -> int:
@@ -112,8 +116,8 @@ class BatchResult:
 
         The nominal scenario already pins the controller that ran (numeric b_hat,
         f-hat parameters, the observer and its gains), so only the varied keys change;
-        with a sensor, ``sensor.stream`` becomes the variant's noise stream, so the run
-        repeats its very noise.
+        with a sensor, ``sensor.stream`` becomes the variant's noise stream (its index in
+        ``streams`` when they were given), so the run repeats its very noise.
         """
         values: dict = {}
         for key, column in self.variants.items():
@@ -126,7 +130,8 @@ class BatchResult:
             values[key] = value.tolist() if np.ndim(value) else float(value)
         sensor = self.scenario.sensor
         if sensor.present or any(key.startswith("sensor.") for key in values):
-            values["sensor.stream"] = sensor.stream + index  # this variant's noise
+            values["sensor.stream"] = sensor.stream + index if self.streams is None \
+                else int(self.streams[index])  # this variant's noise
             if not sensor.present:  # a new [sensor] keeps what the batch measured, and
                 values["sensor.measured"] = "state"  # the observer the batch ran
                 values["controller.observer"] = "none"
@@ -137,7 +142,8 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
                  workers: int | None = None, chunk_size: int = 8192,
                  progress: Callable[[int, int], None] | None = None,
                  scheduler: object | None = None,
-                 checkpoint: Checkpoint | None = None) -> BatchResult:
+                 checkpoint: Checkpoint | None = None,
+                 streams: ArrayLike | None = None) -> BatchResult:
     """Run B variants of a resolved problem and return their metrics.
 
     :func:`smcde.simulate_batch` is the public form (a scenario is resolved first).
@@ -146,7 +152,7 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
     ----------
     problem : Problem
         A resolved problem (:func:`smcde.resolve`).
-    variants, workers, chunk_size, progress, scheduler, checkpoint
+    variants, workers, chunk_size, progress, scheduler, checkpoint, streams
         As for :func:`smcde.simulate_batch`.
 
     Returns
@@ -159,8 +165,10 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
     variants = mapping("variants", variants, what="a mapping of dotted keys to arrays")
     options(workers=workers, chunk_size=chunk_size, progress=progress)
     instance("checkpoint", checkpoint, Checkpoint, what="a Checkpoint", none=True)
+    if streams is not None:
+        streams = stream_indices(streams)
     check_memory(batch_bytes(problem, variants))  # before the kernel inputs are built
-    prep = prepare_batch(problem, variants)
+    prep = prepare_batch(problem, variants, streams)
     if scheduler is None:  # stated (over a minute) or refused (--max-time) before it runs
         check_runs_time(problem, prep.size, threads=workers)
     if scheduler is not None:
@@ -170,7 +178,30 @@ def run_variants(problem: Problem, variants: Mapping[str, ArrayLike], *,
     given = {k: np.asarray(v, dtype=float) for k, v in variants.items()}
     return BatchResult(scenario=problem.scenario, variants={**given, **prep.derived},
                        metrics=metrics, b_hat=problem.controller.b_hat,
-                       params_hat=dict(problem.controller.params), problem=problem)
+                       params_hat=dict(problem.controller.params), problem=problem,
+                       streams=streams)
+
+
+def stream_indices(streams: ArrayLike) -> np.ndarray:
+    """``streams`` as a read-only int64 vector of noise stream indices in [0, 2**62]
+    (``sensor.stream``'s range), or a one-line ScenarioError naming it."""
+    arr = real_array("streams", streams)  # booleans, complex and text refused
+    raw = np.asarray(streams)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ScenarioError(f"streams: shape {arr.shape}, expected (B,): one noise stream "
+                            "index per variant")
+    if raw.dtype.kind in "iu":
+        ints = raw.astype(object)  # exact, whatever the width
+        bad = np.flatnonzero([not 0 <= int(v) <= 2**62 for v in ints])
+    else:
+        bad = np.flatnonzero(~((arr >= 0) & (arr <= 2.0**53) & (arr == np.floor(arr))))
+    if bad.size:
+        raise ScenarioError(f"streams: rows {bad[:5].tolist()} (e.g. {raw[bad[0]]!r}) are "
+                            "not whole numbers from 0 to 2**62 (noise stream indices, as "
+                            "sensor.stream)")
+    out = raw.astype(np.int64)
+    out.setflags(write=False)
+    return out
 
 
 def _chunk_on_worker(shared, variants, bound):

@@ -36,7 +36,7 @@ from ..model.problem import Problem
 from ..runtime.threads import one_blas_thread
 from .actuator import actuator_constants
 from .kernel import Shared, Variants
-from .sensor import noise_keys, sensor_model
+from .sensor import noise_keys, sensor_model, stream_keys
 
 __all__ = ["shared_inputs", "variant_inputs", "loop_inputs", "VECTOR_KEYS", "CHANNEL_KEYS",
            "discretize_rows"]
@@ -84,12 +84,17 @@ def _parameters(problem: Problem, columns: Mapping[str, np.ndarray], size: int,
     return out
 
 
-def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: int
-                   ) -> Variants:
+def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: int,
+                   streams: np.ndarray | None = None) -> Variants:
     """The ``Variants`` tuple of ``size`` rows: ``columns`` where given, else nominal.
 
     ``columns`` must already be validated (see :func:`smcde.engine.batch.prepare_batch`).
+    ``streams`` (size,) are the rows' noise stream indices; default ``sensor.stream + i``
+    for row i (every row its own noise).
     """
+    sensor = problem.scenario.sensor
+    keys = noise_keys(sensor.seed, size, sensor.stream) if streams is None else \
+        stream_keys(sensor.seed, streams)
     nominal = nominal_values(problem)
 
     def get(key: str) -> np.ndarray:
@@ -104,8 +109,7 @@ def variant_inputs(problem: Problem, columns: Mapping[str, np.ndarray], size: in
         x0=get("plant.x0"), b=get("plant.b"), d_scale=get("plant.disturbance_scale"),
         p_true=_parameters(problem, columns, size, "plant.params.", problem.p_true),
         noise_std=get("sensor.noise_std"), quantization=get("sensor.quantization"),
-        bias=get("sensor.bias"), noise_key=noise_keys(problem.scenario.sensor.seed, size,
-                                                 problem.scenario.sensor.stream),
+        bias=get("sensor.bias"), noise_key=keys,
         **controller_columns(problem, get, tables, p_hat, given=columns))
 
 

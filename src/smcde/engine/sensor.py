@@ -25,8 +25,8 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-__all__ = ["gaussian", "uniform", "noise_keys", "measure", "sensor_sample", "splitmix64",
-           "sensor_model"]
+__all__ = ["gaussian", "uniform", "noise_keys", "stream_keys", "measure", "sensor_sample",
+           "splitmix64", "sensor_model"]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -68,6 +68,16 @@ def noise_keys(seed: int, count: int, start: int = 0) -> np.ndarray:
     seed_hash = int(splitmix64(np.uint64(seed)))
     return np.array([int(splitmix64(np.uint64(seed_hash ^ int(splitmix64(np.uint64(i))))))
                      for i in range(start, start + count)], dtype=np.uint64)
+
+
+def stream_keys(seed: int, streams: np.ndarray) -> np.ndarray:
+    """The keys of the given stream indices of ``seed`` (uint64, one per index), as
+    :func:`noise_keys` makes them: rows that share an index share their noise (common
+    random numbers, e.g. every candidate of a tune on the same noise)."""
+    streams = np.asarray(streams, dtype=np.int64)
+    unique, inverse = np.unique(streams, return_inverse=True)
+    keys = np.array([noise_keys(seed, 1, int(i))[0] for i in unique], dtype=np.uint64)
+    return keys[inverse.reshape(-1)]
 
 
 def sensor_model(sensor) -> tuple[float, float] | None:

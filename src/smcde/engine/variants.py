@@ -116,8 +116,12 @@ def _column(key: str, values: ArrayLike, size: int | None, n: int, m: int) -> np
     return arr
 
 
-def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> PreparedBatch:
+def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike],
+                  streams: np.ndarray | None = None) -> PreparedBatch:
     """Validate variants and build every per-variant kernel input.
+
+    ``streams`` (B,) are the rows' noise stream indices (validated by the caller,
+    :func:`smcde.engine.batch.run_variants`); default ``sensor.stream + i`` for row i.
 
     Raises
     ------
@@ -146,7 +150,10 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
         derived["plant.u_min"] = -cols["plant.u_max"]  # a symmetric actuator stays symmetric
     derived.update(derived_gains(problem, cols, size))  # b = kt / (Rm Jr) follows Jr
     # u_min < 0 < u_max holds row by row (RULES), so the limits cannot cross
-    inputs = variant_inputs(problem, {**cols, **derived}, size)
+    if streams is not None and len(streams) != size:
+        raise ScenarioError(f"streams: {len(streams)} stream indices, expected {size}, one "
+                            "per variant")
+    inputs = variant_inputs(problem, {**cols, **derived}, size, streams)
     shared = shared_inputs(problem)
     if shared.sensor_model is None and any(np.any(cols[k] != 0) for k in CHANNEL_KEYS
                                            if k in cols):

@@ -198,11 +198,12 @@ def _message(nit: int, fun: float, settings: DESettings, stopped: bool) -> str:
 
 def _de(crit: Objective, settings: DESettings, rng: np.random.Generator, init: np.ndarray,
         progress: Callable[[int, int], None] | None = None,
-        checkpoint: Checkpoint | None = None) -> OptimizerRun:
+        checkpoint: Checkpoint | None = None, runs: list[int] | None = None) -> OptimizerRun:
     """DE/rand/1/bin, one generation at a time, saving its state after each.
 
     The checkpoint ``de_state`` holds :func:`scipy_de.get_state` plus the history,
-    the evaluation count and the generation, so a resumed run equals an
+    the evaluation count and the generation (and ``runs[0]``, the caller's count of
+    simulations, restored into ``runs`` on resume), so a resumed run equals an
     uninterrupted one.
     """
     history: list[float] = []
@@ -226,6 +227,8 @@ def _de(crit: Objective, settings: DESettings, rng: np.random.Generator, init: n
         history[:] = saved["history"].tolist()
         count[0] = int(saved["nfev"])
         generation = int(saved["generation"])
+        if runs is not None:  # the study's count as saved, not this call's
+            runs[0] = int(saved["runs"])
     stopped = False
     while generation < settings.generations and not stopped:
         scipy_de.step(solver)
@@ -236,7 +239,8 @@ def _de(crit: Objective, settings: DESettings, rng: np.random.Generator, init: n
         if checkpoint is not None:
             checkpoint.save("de_state", {
                 **scipy_de.get_state(solver), "history": np.array(history),
-                "nfev": np.array(count[0]), "generation": np.array(generation)})
+                "nfev": np.array(count[0]), "generation": np.array(generation),
+                **({} if runs is None else {"runs": np.array(runs[0])})})
         if progress is not None:
             progress(generation, settings.generations)
     nit = len(history) - 1
@@ -298,7 +302,8 @@ def _lstsq(crit: Objective) -> OptimizerRun:
 def minimize(crit: Objective, settings: DESettings, method: str,
              rng: np.random.Generator, init: np.ndarray | None = None,
              progress: Callable[[int, int], None] | None = None,
-             checkpoint: Checkpoint | None = None) -> OptimizerRun:
+             checkpoint: Checkpoint | None = None,
+             runs: list[int] | None = None) -> OptimizerRun:
     """Minimise J with one method.
 
     Parameters
@@ -317,6 +322,10 @@ def minimize(crit: Objective, settings: DESettings, method: str,
         ``progress(generation, G)``, called after each generation.
     checkpoint : Checkpoint, optional
         DE only: keeps the state of every generation and resumes from it.
+    runs : list of one int, optional
+        DE with a checkpoint: the caller's running count of simulations (its objective
+        adds to it), saved with each generation's state and set from it on resume
+        (the saved state must then hold it: the caller's validator checks).
 
     Returns
     -------
@@ -333,4 +342,4 @@ def minimize(crit: Objective, settings: DESettings, method: str,
     init = initial_population(crit, settings.population, rng) if init is None else init
     if method == "pso":
         return _pso(crit, settings, rng, init, progress)
-    return _de(crit, settings, rng, init, progress, checkpoint)
+    return _de(crit, settings, rng, init, progress, checkpoint, runs)

@@ -39,6 +39,10 @@ def scenario_dict(scenario) -> dict[str, Any]:
     tune["bounds"] = {k: ([list(p) for p in v] if isinstance(v[0], tuple) else list(v))
                       for k, v in scenario.tune.bounds.items()}
     tune["vary"] = dict(scenario.tune.vary)
+    if tune["noise_seeds"] == 1:  # the defaults left out: the text of older files stays
+        del tune["noise_seeds"]
+    if tune["noise_quantile"] is None:  # TOML has no None: absent means the mean
+        del tune["noise_quantile"]
     out.update(plant=plant, reference=dict(vars(scenario.reference)), controller=controller,
                simulation=dict(vars(scenario.simulation)), estimation=estimation, tune=tune)
     if scenario.sensor is not None and scenario.sensor.present:

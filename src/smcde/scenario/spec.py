@@ -194,6 +194,8 @@ class TuneSpec:
     bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     vary: dict[str, str] = field(default_factory=dict)
     second_half: str = "no-worse"
+    noise_seeds: int = 1
+    noise_quantile: float | None = None
 
 
 @dataclass(frozen=True)

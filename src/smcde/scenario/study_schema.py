@@ -25,7 +25,7 @@ ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "sa
                    "known_disturbance", "tol", "repeats", "parameters", "formulation",
                    "segment_samples")
 TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
-             "plants", "bounds", "vary", "second_half")
+             "plants", "bounds", "vary", "second_half", "noise_seeds", "noise_quantile")
 #: ``tune.second_half``: the tuned gains may not worsen the untuned gains' max |y - y_d|
 #: over the second half on any tuned plant ("no-worse", the default), or may ("free")
 SECOND_HALF = ("no-worse", "free")
@@ -147,6 +147,22 @@ def tune_section(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any
                 + ": whether the tuned gains may worsen the untuned max |y - y_d| over the "
                 "second half")
         t["second_half"] = None
+    # common random numbers: every candidate runs on noise streams sensor.stream + s,
+    # s = 0 .. noise_seeds - 1 (the same for every candidate and plant), so DE compares
+    # gains, not noise; the cost per plant is the mean over the streams, or their
+    # noise_quantile (a candidate that diverges on any stream costs +inf either way)
+    t["noise_seeds"] = chk.integer("tune.noise_seeds", raw.get("noise_seeds", 1), 1, 10000)
+    quantile = raw.get("noise_quantile")
+    t["noise_quantile"] = None
+    if quantile is not None:
+        t["noise_quantile"] = chk.number(
+            "tune.noise_quantile", quantile, lambda v: 0 <= v <= 1,
+            "a quantile in [0, 1] of the cost over the noise seeds (absent: their mean)")
+        seeds = t["noise_seeds"]
+        if isinstance(seeds, int) and seeds < 2 and t["noise_quantile"] is not None:
+            chk.problems.append(Finding(
+                "tune.noise_quantile", f"= {quantile!r} needs tune.noise_seeds >= 2 (it is "
+                f"{seeds}): a quantile of one cost is that cost; set tune.noise_seeds, e.g. 8"))
     bounds = raw.get("bounds", {})
     t["bounds"] = {}
     if not isinstance(bounds, dict):

@@ -53,7 +53,8 @@ from ..scenario.spec import Scenario
 from ..scenario.study_schema import SCALAR_TUNABLE
 from .sampling import parse_vary, sample_variants
 
-__all__ = ["TuneResult", "tune", "tuning_variables"]
+__all__ = ["TuneResult", "TuneCost", "tune", "tune_cost", "tuning_variables", "noise_streams",
+           "tuned_plants"]
 
 
 @dataclass(frozen=True)
@@ -76,9 +77,10 @@ class TuneResult:
         Best cost per generation, generation 0 first.
     message : str
     runs : int
-        Closed-loop runs simulated by this call: DE's (after a resume, only those of
-        this call), the untuned gains' and the result's (evaluated once more each),
-        and a resumed state's check.
+        Closed-loop runs of the whole study: DE's, the untuned gains' and the result's
+        (evaluated once more each), each plants x ``tune.noise_seeds`` runs; after a
+        resume the same count as the uninterrupted run (the runs before the interruption
+        are counted from the saved state, the resumed state's check is not counted).
     second_half, initial_second_half : ndarray, shape (plants,)
         max |y - y_d| over the second half of the run on each tuned plant (the nominal
         one when ``tune.plants = 0``) with the result's and with the untuned gains
@@ -202,19 +204,16 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     spec = scenario.tune
     check_memory(tune_bytes(scenario))  # population x plants per generation
     names, lower, upper = tuning_variables(scenario)
+    check_noise_seeds(scenario)
     if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
         hold_folder(Path(checkpoint_dir).parent)
     # estimate once, not per generation, and keep the estimated f parameters too
     nominal = resolve(scenario)
     check_observer_keys(nominal, (f"controller.{name}" for name in names), "tune.bounds")
-    plants: dict[str, np.ndarray] = {}
-    if spec.plants:
-        dists = [parse_vary(f"{k}={v}", source="tune.vary", scenario=scenario)
-                 for k, v in spec.vary.items()]
-        plants = sample_variants(dists, spec.plants, scenario.plant.order,
-                                 np.random.default_rng([spec.seed, 1]))
+    plants = tuned_plants(scenario)
     count = max(spec.plants, 1)
-    runs = [0]  # closed-loop runs simulated by this call
+    seeds = noise_streams(nominal.scenario)
+    runs = [0]  # closed-loop runs of the study (restored from a resumed DE state)
 
     def evaluate(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J per candidate row, and max |y - y_d| over the second half per row and plant."""
@@ -225,19 +224,10 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         if not ok.any():
             return out, half
         rows = np.flatnonzero(ok)
-        variants = {k: np.repeat(v[rows], count, axis=0) for k, v in gains.items()}
-        for key, values in plants.items():
-            variants[key] = np.tile(values, (len(rows),) + (1,) * (values.ndim - 1))
-        res = run_variants(nominal, variants, workers=workers, scheduler=scheduler)
-        runs[0] += len(rows) * count
-        m = res.metrics
-        per_run = spec.weight_ise * m["integral_squared_error"] + \
-            spec.weight_tv * m["control_total_variation"]
-        bad = m["diverged"] | ~np.isfinite(per_run)
-        per_run = np.where(bad, np.inf, per_run)
-        out[rows] = per_run.reshape(len(rows), count).mean(axis=1)
-        second = np.where(bad, np.inf, m["max_abs_tracking_error_second_half"])
-        half[rows] = second.reshape(len(rows), count)
+        j, h = _costs(nominal, spec, {k: v[rows] for k, v in gains.items()}, plants, seeds,
+                      workers=workers, scheduler=scheduler)
+        runs[0] += len(rows) * count * len(seeds)
+        out[rows], half[rows] = j, h
         return out, half
 
     initial = _initial_theta(nominal.scenario, names)  # defaulted gains written out
@@ -258,14 +248,16 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     checkpoint = None
     if checkpoint_dir is not None:
         checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
-                                resume=resume, validate=_state_check(names, lower, upper, cost,
-                                                      spec.generations))
+                                resume=resume, validate=_state_check(
+                                    names, lower, upper, cost, spec.generations,
+                                    count * len(seeds)))
     # the whole run stated (over a minute) or refused (--max-time) before it starts
-    check_runs_time(nominal, spec.population * count * (spec.generations + 1), threads=workers,
-                    keys=("tune.population", "tune.generations", "tune.plants"))
+    check_runs_time(nominal, spec.population * count * len(seeds) * (spec.generations + 1),
+                    threads=workers, keys=("tune.population", "tune.generations",
+                                           "tune.plants", "tune.noise_seeds"))
     with predicting_inside():
         run = minimize(crit, settings, "de", np.random.default_rng([spec.seed, 2]),
-                       progress=progress, checkpoint=checkpoint)
+                       progress=progress, checkpoint=checkpoint, runs=runs)
     initial_cost = float(initial_j)  # the untuned gains' cost (ratio 1: no penalty)
     if not np.isfinite(run.fun) and not np.isfinite(initial_cost):
         raise SimulationError(
@@ -278,7 +270,9 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     x = _as_gains(scenario, names, best)
     tuned = scenario.with_values({**pinned_settings(nominal, names),
                                   **{f"controller.{k}": v for k, v in x.items()}})
-    half = initial_half if kept else evaluate(best[None, :])[1][0]
+    # the result's cost and second half as re-simulated: on the same noise streams (and
+    # plants) as DE's, so they equal run.fun and what the tuned scenario gives
+    fun, half = (initial_j, initial_half) if kept else (a[0] for a in evaluate(best[None, :]))
     message = run.message
     if kept:
         message += (f"; no gain vector cost less than the untuned gains ({initial_cost:.6g}"
@@ -293,10 +287,132 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         message += ("; the untuned gains cost +inf, so the second half was not constrained "
                     "(tune.second_half = \"no-worse\" needs a finite untuned cost)")
     return TuneResult(scenario=tuned, original=scenario, x=x,
-                      fun=initial_cost if kept else run.fun, initial_cost=initial_cost,
+                      fun=float(fun), initial_cost=initial_cost,
                       nfev=run.nfev, nit=run.nit, history=run.history, message=message,
                       nominal=nominal, runs=runs[0], second_half=_frozen(half),
                       initial_second_half=_frozen(initial_half), kept_untuned=kept)
+
+
+@dataclass(frozen=True)
+class TuneCost:
+    """tune's cost of one gain vector (:func:`tune_cost`).
+
+    Attributes
+    ----------
+    fun : float
+        J: the mean over the tuned plants of each plant's cost over the noise streams
+        (their mean, or their ``tune.noise_quantile``); +inf if any run diverged.
+    second_half : ndarray, shape (plants,)
+        max |y - y_d| over the second half per plant, taken over the noise streams as J.
+    runs : int
+        Closed-loop runs: plants x noise streams.
+    streams : tuple of int
+        The noise stream indices every plant ran on.
+    """
+
+    fun: float
+    second_half: NDArray[np.float64]
+    runs: int
+    streams: tuple[int, ...]
+
+
+def noise_streams(scenario: Scenario) -> np.ndarray:
+    """The noise stream indices every tune candidate runs on (common random numbers):
+    ``sensor.stream + s`` for s = 0 .. ``tune.noise_seeds`` - 1."""
+    return scenario.sensor.stream + np.arange(scenario.tune.noise_seeds, dtype=np.int64)
+
+
+def check_noise_seeds(scenario: Scenario) -> None:
+    """Refuse ``tune.noise_seeds`` > 1 where no run is random: every seed would give the
+    same run (a sensor without noise or outliers, and no sensor key in ``[tune.vary]``)."""
+    spec, sensor = scenario.tune, scenario.sensor
+    random = sensor.present and (any(sensor.noise_std) or sensor.outlier_probability > 0)
+    varied = any("sensor" in k or "noise" in k for k in spec.vary)
+    if spec.noise_seeds > 1 and not random and not varied:
+        raise ScenarioError(f"tune.noise_seeds = {spec.noise_seeds}: the sensor adds no noise "
+                            "(no sensor.noise_std > 0, no outliers), so every noise seed gives "
+                            "the same run; remove tune.noise_seeds or give the sensor noise")
+
+
+def tuned_plants(scenario: Scenario) -> dict[str, np.ndarray]:
+    """The ``tune.plants`` plants sampled from ``[tune.vary]`` (seed ``[tune.seed, 1]``);
+    empty with ``tune.plants = 0`` (the nominal plant)."""
+    spec = scenario.tune
+    if not spec.plants:
+        return {}
+    dists = [parse_vary(f"{k}={v}", source="tune.vary", scenario=scenario)
+             for k, v in spec.vary.items()]
+    return sample_variants(dists, spec.plants, scenario.plant.order,
+                           np.random.default_rng([spec.seed, 1]))
+
+
+def _costs(nominal: Problem, spec, gains: dict[str, np.ndarray], plants: dict[str, np.ndarray],
+           seeds: np.ndarray, *, rows: int | None = None, workers: int | None = None,
+           scheduler: object | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """J (R,) and the second-half error (R, plants) of R gain rows: every row on every
+    plant and every noise stream of ``seeds`` (rows x plants x streams runs, streams
+    innermost; every row on the same streams)."""
+    rows = len(next(iter(gains.values()))) if gains else (rows or 1)
+    count, width = max(len(next(iter(plants.values()))) if plants else 1, 1), len(seeds)
+    variants = {k: np.repeat(v, count * width, axis=0) for k, v in gains.items()}
+    for key, values in plants.items():
+        per_plant = np.repeat(values, width, axis=0)
+        variants[key] = np.tile(per_plant, (rows,) + (1,) * (values.ndim - 1))
+    if not variants:  # the scenario's own gains on its nominal plant
+        variants["plant.disturbance_scale"] = np.ones(rows * width)
+    res = run_variants(nominal, variants, workers=workers, scheduler=scheduler,
+                       streams=np.tile(seeds, rows * count))
+    m = res.metrics
+    per_run = spec.weight_ise * m["integral_squared_error"] + \
+        spec.weight_tv * m["control_total_variation"]
+    bad = m["diverged"] | ~np.isfinite(per_run)
+    per_run = np.where(bad, np.inf, per_run).reshape(rows, count, width)
+    second = np.where(bad, np.inf, m["max_abs_tracking_error_second_half"]
+                      ).reshape(rows, count, width)
+    return _over_seeds(per_run, spec.noise_quantile).mean(axis=1), \
+        _over_seeds(second, spec.noise_quantile)
+
+
+def _over_seeds(values: np.ndarray, quantile: float | None) -> np.ndarray:
+    """The mean (or the quantile) over the last axis, +inf where any value is +inf."""
+    if values.shape[-1] == 1:
+        return values[..., 0]  # one stream: the run's own value, bit for bit
+    diverged = np.isinf(values).any(axis=-1)
+    finite = np.where(diverged[..., None], 0.0, values)
+    stat = finite.mean(axis=-1) if quantile is None else np.quantile(finite, quantile, axis=-1)
+    return np.where(diverged, np.inf, stat)
+
+
+def tune_cost(scenario: Scenario, *, workers: int | None = None) -> TuneCost:
+    """tune's cost of the scenario's own gains, as :func:`tune` computes it for a candidate.
+
+    The same ``[tune]`` weights, sampled plants and noise streams (every candidate runs
+    on streams ``sensor.stream + s``, s < ``tune.noise_seeds``): ``tune_cost`` of the
+    untuned scenario is the reported ``initial_cost``, that of ``TuneResult.scenario``
+    (``tuned.toml``) the reported ``fun``. With ``tune.plants = 0`` and one noise seed it
+    is ``weight_ise * ISE + weight_tv * TV(u)`` of :func:`smcde.simulate` of the scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    workers : int, optional
+        Threads for the batch.
+
+    Returns
+    -------
+    TuneCost
+    """
+    instance("scenario", scenario, Scenario, what=SCENARIO)
+    options(workers=workers)
+    check_noise_seeds(scenario)
+    nominal = resolve(scenario)
+    seeds = noise_streams(nominal.scenario)
+    plants = tuned_plants(scenario)
+    j, half = _costs(nominal, scenario.tune, {}, plants, seeds,
+                     rows=1, workers=workers)
+    count = max(scenario.tune.plants, 1)
+    return TuneCost(fun=float(j[0]), second_half=_frozen(half[0]), runs=count * len(seeds),
+                    streams=tuple(int(v) for v in seeds))
 
 
 def _worst_ratio(half: np.ndarray, initial: np.ndarray) -> np.ndarray:
@@ -315,9 +431,10 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 
 def _progress_check(path: Path, state: dict[str, np.ndarray], rows: int, generations: int,
-                    energies: np.ndarray) -> None:
-    """The saved generation, history and evaluation count: whole, in range, consistent."""
-    gen, hist, nfev = (state.get(k) for k in ("generation", "history", "nfev"))
+                    energies: np.ndarray, per_vector: int) -> None:
+    """The saved generation, history, evaluation and run counts: whole, in range,
+    consistent (``per_vector`` runs per gain vector: plants x noise seeds)."""
+    gen, hist, nfev, runs = (state.get(k) for k in ("generation", "history", "nfev", "runs"))
 
     def whole(a: np.ndarray | None) -> bool:
         return a is not None and a.shape == () and a.dtype.kind in "iu"
@@ -338,10 +455,17 @@ def _progress_check(path: Path, state: dict[str, np.ndarray], rows: int, generat
         raise ResumeError(f"cannot resume: {path}: the saved evaluation count "
                           f"{None if nfev is None else nfev.tolist()!r} is not possible after "
                           f"{done} generations of {rows} members (at most {rows * (done + 1)})")
+    # the untuned gains' runs, then at most every evaluation's
+    most = per_vector * (1 + int(nfev))
+    if not whole(runs) or not per_vector <= int(runs) <= most:
+        raise ResumeError(f"cannot resume: {path}: the saved run count "
+                          f"{None if runs is None else runs.tolist()!r} is not possible after "
+                          f"{int(nfev)} evaluations of {per_vector} run(s) each and the untuned "
+                          f"gains' (from {per_vector} to {most})")
 
 
 def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
-                 cost: Callable[[np.ndarray], np.ndarray], generations: int
+                 cost: Callable[[np.ndarray], np.ndarray], generations: int, per_vector: int
                  ) -> Callable[[Path, dict[str, np.ndarray]], None]:
     """A checkpoint validator: a saved DE state inside the bounds, with true energies, at a
     generation the run can have reached."""
@@ -374,7 +498,7 @@ def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
             gains = ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, x[best]))
             raise ResumeError(f"cannot resume: {path}: the saved cost {saved:.6g} of the best "
                               f"member ({gains}) is not its cost computed now ({now:.6g})")
-        _progress_check(path, state, pop.shape[0], generations, energies)
+        _progress_check(path, state, pop.shape[0], generations, energies, per_vector)
     return check
 
 
