@@ -22,6 +22,8 @@ from smcde.studies.compensation import (
 )
 from smcde.studies.sampling import parse_vary
 
+from ..conftest import short
+
 DATA = {
     "name": "cmp-test",
     "plant": {"order": 2, "f": "-0.4*x2", "b": 3.0, "u_max": 0.9, "u_min": -0.7,
@@ -194,3 +196,29 @@ def test_cli_refuses_bad_options(tmp_path, capsys, argv, match):
     status = main(["compensation", "paper-motor-feasible", "--out", str(tmp_path / "o"), *argv])
     assert status == 2
     assert match in capsys.readouterr().err
+
+
+def test_noisy_variants_are_compared_on_the_same_noise_and_rerun_to_their_numbers():
+    """Common random numbers (issue 28, point 4): with a noisy sensor every law x
+    compensation runs the nominal plant on stream sensor.stream and sampled plant i on
+    stream sensor.stream + i, so their differences are the compensation's, not the
+    noise's; each number is what the variant's own scenario gives, run here one at a
+    time."""
+    from smcde.studies.sampling import sample_variants
+
+    sc = short("liu-motor", 0.5, sensor__measured="y", sensor__noise_std=2e-3,
+               sensor__stream=3)
+    dists = [smcde.parse_vary("b=uniform(120,150)")]
+    study = smcde.compare_compensation(sc, distributions=dists, samples=2, rng=2)
+    plants = sample_variants(dists, 2, 2, np.random.default_rng(2))["plant.b"]
+    for v in study.variants:
+        own = sc.with_values({"controller.law": v.law, "controller.compensation":
+                              v.compensation})
+        nominal = smcde.compute_metrics(smcde.simulate(own)).to_dict()
+        assert v.metrics["rms_tracking_error"] == pytest.approx(
+            nominal["rms_tracking_error"], rel=1e-9, abs=0), v.label
+        errors = [smcde.compute_metrics(smcde.simulate(own.with_values(
+            {"plant.b": float(b), "sensor.stream": 3 + i}))).to_dict()[
+                "max_abs_tracking_error_second_half"] for i, b in enumerate(plants)]
+        assert v.sampled["q50"] == pytest.approx(float(np.median(errors)), rel=1e-9,
+                                                 abs=0), v.label
