@@ -49,6 +49,7 @@ from ..runtime.timing import time_limit
 from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
+from .overlay import add_overlay_parser, overlay_command
 from .options import (
     UNEXPECTED,
     OneLineParser,
@@ -134,6 +135,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_resume(tn)
 
     add_compensation_parser(sub)
+    add_overlay_parser(sub)
     for name, command in sub.choices.items():  # every command that runs simulations
         if name not in ("scenarios",):
             add_max_memory(command)
@@ -384,5 +386,5 @@ def _table(name: str, m: Metrics) -> str:
 _COMMANDS = {"simulate": _simulate, "feasibility": _feasibility, "estimate": _estimate,
              "compare": _compare, "reproduce": _reproduce, "montecarlo": montecarlo_command,
              "tune": tune_command, "compensation": compensation_command,
-             "export": export_command,
+             "export": export_command, "overlay": overlay_command,
              "scenarios": scenarios_command}

@@ -30,7 +30,7 @@ import numpy as np
 from ..errors import DataError
 from .identification import EquationErrorData, OutputErrorData
 
-__all__ = ["read_log", "MAX_BYTES"]
+__all__ = ["read_log", "read_columns", "check_time", "MAX_BYTES"]
 
 #: Largest file read (bytes): larger logs should be cut or decimated first.
 MAX_BYTES = 512 * 1024 * 1024
@@ -96,6 +96,20 @@ def read_log(path: str | Path, *, order: int) -> EquationErrorData | OutputError
     raise DataError(path, f"missing column(s) {', '.join(missing)}: expected t, u, y "
                           f"[x_2..x_n] (output error) or u, Y (equation error); found "
                           f"{shown or 'none'}", line=1)
+
+
+def read_columns(path: str | Path, kept: tuple[str, ...]
+                 ) -> tuple[list[str], dict[str, np.ndarray]]:
+    """The header of a CSV log and its ``kept`` columns that it has, every cell checked
+    as :func:`read_log` checks them (numbers, finite, one per header column, at least
+    two rows); ``smcde overlay`` reads its logs so."""
+    header, columns, _ = _read_columns(Path(path), tuple(kept))
+    return header, columns
+
+
+def check_time(path: str | Path, t: np.ndarray) -> None:
+    """Refuse a time column that does not increase (DataError naming the line)."""
+    _check_time(Path(path), t)
 
 
 def _read_columns(path: Path, kept: tuple[str, ...]
