@@ -60,6 +60,7 @@ from .options import (
     unexpected,
 )
 from .progress import (
+    close_bars,
     note,
     printable_output,
     silence_stdout,
@@ -213,6 +214,7 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"error: {message}", file=sys.stderr)
         return status
     finally:
+        close_bars()  # a bar still drawn (an error, an interrupt) goes with the command
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 

@@ -1,5 +1,6 @@
 """What the command line puts on a terminal: progress bars for long work (tqdm), drawn
-on a terminal only and only after 2 s, and text with its control characters escaped."""
+on a terminal only (not into a pipe or a file) and only 2 s into the work, and text
+with its control characters escaped."""
 
 from __future__ import annotations
 
@@ -7,10 +8,12 @@ import contextlib
 import os
 import signal
 import sys
+import threading
+import time
 import warnings
 from typing import TextIO
 
-__all__ = ["terminal_progress", "printable_output", "note", "silence_stdout",
+__all__ = ["terminal_progress", "close_bars", "printable_output", "note", "silence_stdout",
            "terminate_as_interrupt", "DELAY", "MININTERVAL"]
 
 #: Control characters (C0 but tab and newline; DEL; C1) and the Unicode
@@ -29,24 +32,71 @@ MININTERVAL = 0.2
 
 
 class _Bar:
-    """``progress(done, total)`` drawing a tqdm bar; closed when done reaches total."""
+    """``progress(done, total)`` drawing a tqdm bar; closed when done reaches total.
+
+    The delay counts from when the bar is made (the command's start), not from the first
+    report: a bar appears :data:`DELAY` seconds into the work even when the first
+    report comes later (a batch of one chunk, a slow first generation), drawn then by a
+    timer (the count so far, the total once it is known)."""
 
     def __init__(self, label: str, stream: TextIO):
+        from tqdm import tqdm  # here: an import in the timer's thread can deadlock with
+                               # one in the main thread (the import lock)
+        self._tqdm = tqdm
         self.label, self.stream, self.bar = label, stream, None
+        self.done, self.total = 0, None
+        self._start, self._closed = time.time(), False
+        self._lock = threading.RLock()
+        self._timer = threading.Timer(DELAY, self._show)
+        self._timer.daemon = True
+        self._timer.start()
+        _LIVE.add(self)
+
+    def _open(self) -> None:
+        self.bar = self._tqdm(total=self.total, initial=self.done, desc=self.label,
+                        file=self.stream, mininterval=MININTERVAL, leave=False,
+                        dynamic_ncols=True, unit=" " + self.label.split()[-1])
+        self.bar.start_t = self._start  # the elapsed time of the work, not of the bar
+        self.bar.refresh()
+
+    def _show(self) -> None:
+        with self._lock:
+            if self.bar is None and not self._closed:
+                self._open()
 
     def __call__(self, done: int, total: int) -> None:
-        from tqdm import tqdm
+        with self._lock:
+            if self.bar is not None and self.bar.total != total:
+                self.bar.close()
+                self.bar = None
+            self.done, self.total = done, total
+            if self.bar is None and done < total and time.time() - self._start >= DELAY:
+                self._open()
+            if self.bar is not None:
+                self.bar.update(done - self.bar.n)
+            if done >= total:
+                self.close(final=False)
 
-        if self.bar is None or self.bar.total != total:
+    def close(self, final: bool = True) -> None:
+        """Clear the bar (``final``: and draw no more, the command has ended)."""
+        with self._lock:
+            self._timer.cancel()
             if self.bar is not None:
                 self.bar.close()
-            self.bar = tqdm(total=total, desc=self.label, file=self.stream, delay=DELAY,
-                            mininterval=MININTERVAL, leave=False, dynamic_ncols=True,
-                            unit=" " + self.label.split()[-1])
-        self.bar.update(done - self.bar.n)
-        if done >= total:
-            self.bar.close()
-            self.bar = None
+                self.bar = None
+            if final:
+                self._closed = True
+                _LIVE.discard(self)
+
+
+#: The bars of the running command (closed by :func:`close_bars` when it ends).
+_LIVE: set = set()
+
+
+def close_bars() -> None:
+    """Clear every bar still drawn and stop their timers: the command has ended."""
+    for bar in list(_LIVE):
+        bar.close()
 
 
 def terminal_progress(label: str, stream: TextIO | None = None):
