@@ -114,11 +114,20 @@ def tune_command(args: argparse.Namespace) -> int:
             for g, value in enumerate(result.history):
                 handle.write(f"{g},{value:.17g}\n")
         write_before_after(result, out / "before_after.png")
-    plants = len(result.second_half)
-    where = "in this process" if args.resume else f"{plants} plant(s) per gain vector"
+    plants, seeds = len(result.second_half), scenario.tune.noise_seeds
+    where = f"{plants} plant(s)" + (f" x {seeds} noise seeds" if seeds > 1 else "") + \
+        " per gain vector"  # the whole study's, a resumed one's too
     print(f"{scenario.name}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
           f"{result.nit} generations: {result.nfev} gain vectors, {result.runs} closed-loop "
           f"runs ({where})")
+    sensor = scenario.sensor
+    if sensor.present and (any(sensor.noise_std) or sensor.outlier_probability):
+        streams = result.noise_streams
+        statistic = "mean" if scenario.tune.noise_quantile is None else \
+            f"{scenario.tune.noise_quantile:g} quantile"
+        print(f"noise: every gain vector ran on the same sensor noise stream(s) "
+              f"{streams[0]}" + (f"..{streams[-1]} (cost: their {statistic})"
+                                 if len(streams) > 1 else ""))
     worst = "nominal plant" if plants == 1 else f"worst of {plants} plants"
     print(f"max |y - y_d| over the second half ({worst}): "
           f"{max(result.initial_second_half):.4g} untuned -> {max(result.second_half):.4g}"

@@ -87,6 +87,9 @@ class TuneResult:
         (+inf where diverged).
     kept_untuned : bool
         No candidate cost less than the untuned gains: the result is the untuned gains.
+    noise_streams : tuple of int
+        The sensor's noise streams every gain vector ran on (common random numbers:
+        ``sensor.stream + s``, s < ``tune.noise_seeds``).
     """
 
     scenario: Scenario
@@ -103,6 +106,7 @@ class TuneResult:
     second_half: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     initial_second_half: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     kept_untuned: bool = False
+    noise_streams: tuple[int, ...] = ()
 
     def tuned_problem(self) -> Problem:
         """The nominal problem with the tuned gains (its estimate b_hat kept, not redone)."""
@@ -117,7 +121,8 @@ class TuneResult:
                 "nfev": self.nfev, "nit": self.nit, "message": self.message,
                 "runs": self.runs, "kept_untuned": self.kept_untuned,
                 "second_half_error": self.second_half.tolist(),
-                "initial_second_half_error": self.initial_second_half.tolist()}
+                "initial_second_half_error": self.initial_second_half.tolist(),
+                "noise_streams": list(self.noise_streams)}
 
 
 
@@ -290,7 +295,8 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
                       fun=float(fun), initial_cost=initial_cost,
                       nfev=run.nfev, nit=run.nit, history=run.history, message=message,
                       nominal=nominal, runs=runs[0], second_half=_frozen(half),
-                      initial_second_half=_frozen(initial_half), kept_untuned=kept)
+                      initial_second_half=_frozen(initial_half), kept_untuned=kept,
+                      noise_streams=tuple(int(v) for v in seeds))
 
 
 @dataclass(frozen=True)
