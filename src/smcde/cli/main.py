@@ -49,6 +49,7 @@ from ..runtime.timing import time_limit
 from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
+from .feasibility import feasibility_lines
 from .overlay import add_overlay_parser, overlay_command
 from .options import (
     UNEXPECTED,
@@ -91,6 +92,8 @@ def _parser() -> argparse.ArgumentParser:
 
     feas = sub.add_parser("feasibility", help="can the input limit track the reference?")
     feas.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    feas.add_argument("--details", action="store_true",
+                      help="every field of the report and every sentence of the verdict")
 
     est = sub.add_parser("estimate", help="estimate b and parameters of f (DE, PSO, lstsq)")
     est.add_argument("scenario", help="a scenario TOML file or a built-in name")
@@ -279,11 +282,7 @@ def _feasibility(args: argparse.Namespace) -> int:
         print(f"b_hat = {problem.controller.b_hat:.10g} estimated by {est.method.upper()} "
               f"(controller.b_hat = \"estimate\")")
     report = feasibility_report(problem)
-    for key, value in report.to_dict().items():
-        if key != "verdict":
-            print(f"{key:34s} {value:.6g}" if isinstance(value, float) and
-                  not isinstance(value, bool) else f"{key:34s} {value}")
-    print(f"\n{report.verdict}")
+    print("\n".join(feasibility_lines(report, problem, details=args.details)))
     return {"FEASIBLE": 0, "NOT GUARANTEED": 3, "INFEASIBLE": 4}[report.classification]
 
 
