@@ -32,9 +32,13 @@ def condition_rows(report: dict, problem) -> list[tuple[str, bool, str]]:
                           f"{_number(r['manifold_control_max'])}], limits {limits}",
         "saturation_recovery_guaranteed": f"peak v of the transient "
                                           f"{_number(r['peak_transient_control'])}",
-        "reaching_fits": f"|e| <= mu from t = {_number(r['predicted_time_to_accuracy'])} "
-                         f"s, t_final / 2 = {float(problem.t[-1]) / 2:g} s",
-        "sample_time_fits": f"band |e| <= {_number(r['band_error_bound'])}, mu = {mu:g}",
+        "reaching_fits": ("|e| <= mu not predicted" if _number(
+            r["predicted_time_to_accuracy"]) == "none" else
+            f"|e| <= mu from t = {r['predicted_time_to_accuracy']:.4g} s")
+        + f", t_final / 2 = {float(problem.t[-1]) / 2:g} s",
+        "sample_time_fits": ("no bound on the band" if _number(r["band_error_bound"]) ==
+                             "none" or not math.isfinite(r["band_error_bound"]) else
+                             f"band |e| <= {r['band_error_bound']:.4g}") + f", mu = {mu:g}",
         "sensing_fits": "exact sensor" if r["sensing_exact"] else
                         f"sensed band |e| <= {_number(r['sensed_band_error_bound'])}, "
                         f"mu = {mu:g}",
