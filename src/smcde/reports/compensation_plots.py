@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.simulate import SimulationResult
-from .plots import new_figure, plain, save_figure
+from .plots import error_label, new_figure, output_label, plain, save_figure
 
 __all__ = ["write_overlay", "figure_overlay"]
 
@@ -40,10 +40,11 @@ def figure_overlay(runs: dict[str, SimulationResult], title: str):
         ax2.plot(r.t, r.u, lw=0.4, color=color, label=label, alpha=0.8)
         ax3.plot(r.t, r.lambda_[:, 0], lw=0.8, color=color, label=label)
     ax1.axhline(mu, color="C3", ls="--", lw=0.8, label="mu")
-    ax1.set_ylabel("|y - y_d|")
+    names = next(iter(runs.values())).scenario.names
+    ax1.set_ylabel(error_label(names))
     ax1.set_title(plain(title), fontsize=10)
     ax1.legend(loc="lower left", fontsize=7, ncol=3)
-    ax2.set_ylabel("u")
-    ax3.set_ylabel("lambda_1")
-    ax3.set_xlabel("t [s]")
+    ax2.set_ylabel(names.input_label)
+    ax3.set_ylabel(output_label(names, "lambda_1"))
+    ax3.set_xlabel(names.time_label)
     return fig

@@ -12,7 +12,7 @@ from ..studies.compensation import CompensationStudy, compensation_state
 from .compensation_plots import ERROR_FLOOR
 from .drawing import Drawing
 from .outputs import to_json
-from .plots import new_figure, plain
+from .plots import error_label, new_figure, plain
 
 __all__ = ["write_compensation_study", "study_table", "figure_study", "figure_sampled"]
 
@@ -64,11 +64,12 @@ def figure_study(study: CompensationStudy):
     best = f"{study.best['law']} / {study.best['compensation']}"
     ax1.set_title(plain(f"{study.scenario.name}: best {best} by {study.criterion}"),
                   fontsize=9)
-    ax1.set_ylabel("|y - y_d|")
+    names = study.scenario.names
+    ax1.set_ylabel(error_label(names))
     ax1.legend(loc="lower left", fontsize=6, ncol=3)
-    ax2.set_ylabel("u")
+    ax2.set_ylabel(names.input_label)
     ax3.set_ylabel("compensation state")
-    ax3.set_xlabel("t [s]")
+    ax3.set_xlabel(names.time_label)
     return fig
 
 
@@ -91,7 +92,7 @@ def figure_sampled(study: CompensationStudy):
         ax2.errorbar([i], [mid], yerr=[[mid - lo], [hi - mid]], fmt="o", color="C1", capsize=3)
     ax2.axhline(study.scenario.reference.mu, color="k", ls="--", lw=0.8, label="mu")
     ax2.set_yscale("log")
-    ax2.set_ylabel(plain(study.criterion), fontsize=7)
+    ax2.set_ylabel(error_label(study.scenario.names, study.criterion), fontsize=7)
     ax2.legend(fontsize=7)
     ax2.set_xticks(x, labels, rotation=30, ha="right", fontsize=7)
     return fig

@@ -404,9 +404,9 @@ def figure_overlay(result: Overlay, difference: bool = False):
             ax.plot(result.t, logged, lw=0.9, ls="--", label="log")
             if replayed is not None:
                 ax.plot(result.t, replayed, lw=0.9, ls=":", label="replay")
-        ax.set_ylabel(plain(_label(sc, name)), fontsize=8)
+        ax.set_ylabel(_label(sc, name), fontsize=8)  # [names] as written (mathtext checked)
         ax.legend(fontsize=7, loc="best")
-    axes[-1].set_xlabel(plain(sc.names.time_label))
+    axes[-1].set_xlabel(sc.names.time_label)
     what = "difference, " if difference else ""
     axes[0].set_title(plain(f"{sc.name}: {what}log {result.log} against the simulation"),
                       fontsize=9)

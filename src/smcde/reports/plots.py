@@ -20,7 +20,8 @@ from ..runtime.arguments import instance
 from ..runtime.arguments import path as path_arg
 
 __all__ = ["write_figures", "figure_makers", "FIGURES", "DPI", "new_figure", "save_figure",
-           "drawn", "draw", "plain", "error_floor"]
+           "drawn", "draw", "plain", "error_floor", "error_label", "output_label",
+           "input_label"]
 
 #: Resolution of every figure written (dots per inch).
 DPI = 120
@@ -211,6 +212,23 @@ def error_floor(result: SimulationResult) -> float:
     return 1e-6 * float(result.scenario.reference.mu)
 
 
+def error_label(names, what: str = "|y - y_d|") -> str:
+    """``what`` with the output's unit from ``[names]`` (y is x_1): ``|y - y_d| [rad]``
+    (the unit as written: ``[names]`` may hold mathtext, validated when loaded)."""
+    unit = names.units[0] if names.units and names.units[0] else ""
+    return what + (f" [{unit}]" if unit else "")
+
+
+def input_label(names, what: str) -> str:
+    """``what`` in the input's unit from ``[names]``: ``control_total_variation [V]``."""
+    return what + (f" [{names.input_unit}]" if names.input_unit else "")
+
+
+def output_label(names, what: str) -> str:
+    """A signal in the output's units (lambda_1, the compensation state of y)."""
+    return error_label(names, what)
+
+
 def figure_error(result: SimulationResult) -> Figure:
     """|y - y_d| on a log scale with the accuracy mu, floored at :func:`error_floor`."""
     names = result.scenario.names
@@ -222,8 +240,7 @@ def figure_error(result: SimulationResult) -> Figure:
     ax.axhline(result.scenario.reference.mu, color="C3", ls="--", lw=0.8, label="mu")
     ax.set_ylim(bottom=floor)
     ax.set_xlabel(names.time_label)
-    unit = names.units[0] if names.units and names.units[0] else ""
-    ax.set_ylabel("|y - y_d|" + (f" [{unit}]" if unit else ""))
+    ax.set_ylabel(error_label(names))
     ax.set_title(f"tracking error, {_title(result)}")
     _legend_outside(ax)
     return fig

@@ -10,7 +10,7 @@ from ..engine.simulate import run_problem
 from ..estimation.pipeline import resolve
 from ..studies.montecarlo import MonteCarloResult
 from ..studies.tune import TuneResult
-from .plots import drawn, new_figure, plain, save_figure
+from .plots import drawn, error_label, input_label, new_figure, plain, save_figure
 
 __all__ = ["write_montecarlo_figures", "write_before_after"]
 
@@ -42,6 +42,10 @@ def _histograms_figure(result: MonteCarloResult):
             ax.set_title(name, fontsize=9)
             continue
         ax.hist(values, bins=40, color="C0")
+        names = result.batch.scenario.names
+        ax.set_xlabel(error_label(names, name) if "tracking_error" in name else
+                      input_label(names, name) if name == "control_total_variation" else
+                      name + " (share of samples)", fontsize=8)
         if name == "max_abs_tracking_error_second_half":
             ax.axvline(result.batch.scenario.reference.mu, color="C3", ls="--", label="mu")
             ax.legend(fontsize=8)
@@ -65,8 +69,10 @@ def _worst_cases_figure(result: MonteCarloResult):
     ax.scatter(xs[worst], ys[worst], facecolors="none", edgecolors="C3", s=40,
                label="10 worst")
     ax.set_xlabel(scalar[0] if scalar else "variant")
-    ax.set_ylabel(scalar[1] if len(scalar) > 1 else "max |y - y_d|, second half")
-    fig.colorbar(points, ax=ax, label="log10 max |y - y_d|, second half")
+    names = b.scenario.names
+    ax.set_ylabel(scalar[1] if len(scalar) > 1 else
+                  error_label(names, "max |y - y_d|, second half"))
+    fig.colorbar(points, ax=ax, label=error_label(names, "log10 max |y - y_d|, second half"))
     ax.legend(fontsize=8)
     return fig
 
@@ -91,11 +97,12 @@ def _before_after_figure(result: TuneResult):
                      color=color, lw=0.7, label=label)
         ax2.plot(r.t[::step], r.u[::step], color=color, lw=0.5, label=label)
     ax1.axhline(result.original.reference.mu, color="C3", ls="--", lw=0.8, label="mu")
-    ax1.set_ylabel("|y - y_d|")
+    names = result.original.names
+    ax1.set_ylabel(error_label(names))
     ax1.set_title(f"{plain(result.original.name)}: cost {result.initial_cost:.4g} -> "
                   f"{result.fun:.4g}")
     ax1.legend(fontsize=8)
-    ax2.set_ylabel("u")
-    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel(names.input_label)
+    ax2.set_xlabel(names.time_label)
     ax2.legend(fontsize=8)
     return fig
