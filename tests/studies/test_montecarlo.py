@@ -11,7 +11,7 @@ import pytest
 
 from smcde.cli import main
 from smcde.errors import ResumeError
-from smcde.studies.montecarlo import montecarlo
+from smcde.studies.montecarlo import montecarlo, read_variants_csv
 from smcde.studies.sampling import parse_vary
 
 from ..conftest import short
@@ -114,11 +114,8 @@ def test_each_quantile_says_how_many_variants_it_covers(tmp_path, capsys):
     assert main(["montecarlo", str(path), "--samples", "40", "--vary", "b=uniform(8,30)",
                  "--seed", "3", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    rows = (out / "variants.csv").read_text().splitlines()
-    header = rows[0].split(",")
-    table = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
-    col = {name: table[:, header.index(name)] for name in header}
-    live = col["diverged"] == 0
+    col = read_variants_csv(out / "variants.csv")
+    live = ~col["diverged"]
     settled = int(np.sum(live & np.isfinite(col["time_to_accuracy"])))
     assert 0 < settled < 40  # the case of the issue: quantiles over part of the variants
     summary = json.loads((out / "summary.json").read_text())
@@ -131,3 +128,40 @@ def test_each_quantile_says_how_many_variants_it_covers(tmp_path, capsys):
     q = summary["quantiles"]["time_to_accuracy"]
     assert q["q50"] == pytest.approx(np.quantile(col["time_to_accuracy"][
         live & np.isfinite(col["time_to_accuracy"])], 0.5), rel=1e-9)
+
+
+def test_flags_in_variants_csv_are_true_or_false_and_read_back(tmp_path):
+    """Issue 28 point 6: diverged, success, ... as true / false (were 0.0 / 1.0), numbers
+    as before (bit for bit), and both read back (read_variants_csv, pandas)."""
+    import pandas as pd
+
+    result = montecarlo(short("paper-motor-feasible", 0.3, controller__b_hat=23.0),
+                        [parse_vary("b=uniform(8,30)")], 12, rng=5)
+    path = result.write_csv(tmp_path / "variants.csv")
+    header, *rows = path.read_text().splitlines()
+    names = header.split(",")
+    flags = [n for n in names if result.batch.columns().get(n, np.zeros(1)).dtype == bool]
+    assert {"diverged", "success", "settled"} <= set(flags)
+    for row in rows:
+        cells = dict(zip(names, row.split(",")))
+        assert all(cells[f] in ("true", "false") for f in flags)
+        assert all(cells[n] not in ("true", "false") for n in names if n not in flags)
+    back = read_variants_csv(path)
+    for name, values in result.batch.columns().items():
+        if values.dtype == bool:
+            np.testing.assert_array_equal(back[name], values)
+            assert back[name].dtype == bool
+        else:
+            np.testing.assert_array_equal(back[name].view(np.uint64),
+                                          np.asarray(values, float).view(np.uint64))
+    frame = pd.read_csv(path)
+    assert frame["diverged"].dtype == bool and frame["success"].dtype == bool
+
+
+def test_a_bad_cell_in_variants_csv_is_a_one_line_error(tmp_path):
+    from smcde.errors import DataError
+
+    path = tmp_path / "v.csv"
+    path.write_text("variant,diverged\n0.0,maybe\n")
+    with pytest.raises(DataError, match=r"'maybe' is neither a number nor true/false"):
+        read_variants_csv(path)

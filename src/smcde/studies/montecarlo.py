@@ -30,7 +30,7 @@ from ..scenario.spec import Scenario
 from .sampling import Distribution, JointNormal, correlations, derived_columns, sample_variants
 from .sampling import fingerprint as vary_fingerprint
 
-__all__ = ["MonteCarloResult", "montecarlo", "QUANTILES"]
+__all__ = ["MonteCarloResult", "montecarlo", "read_variants_csv", "QUANTILES"]
 
 #: Quantiles reported for every metric.
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
@@ -101,10 +101,12 @@ class MonteCarloResult:
                 "quantile_variants": self.quantile_variants()}
 
     def _columns(self) -> dict[str, np.ndarray]:
-        """``variants.csv``'s columns: the variant number, then the batch's columns."""
+        """``variants.csv``'s columns: the variant number, then the batch's columns (the
+        flags, e.g. ``diverged``, as booleans)."""
         columns = {"variant": np.arange(self.batch.size)}
         for name, values in self.batch.columns().items():
-            columns[name] = np.asarray(values, dtype=float)
+            values = np.asarray(values)
+            columns[name] = values if values.dtype == bool else values.astype(float)
         return columns
 
     def _repr_html_(self) -> str:
@@ -124,14 +126,72 @@ class MonteCarloResult:
 
     def write_csv(self, path: str | Path) -> Path:
         """``variants.csv``: one row per variant, varied values then every metric, each
-        value the shortest text that reads back as the same double (as trajectory.csv;
-        flags as 0.0 / 1.0)."""
+        number the shortest text that reads back as the same double (as trajectory.csv),
+        each flag (``diverged``, ``success``, ...) ``true`` or ``false`` (pandas reads
+        them as booleans; :func:`read_variants_csv` reads the file back)."""
         data = self._columns()
-        table = np.column_stack([np.asarray(v, dtype=float) for v in data.values()])
+        flags = [name for name, values in data.items() if values.dtype == bool]
+        numbers = [name for name in data if name not in flags]
         with atomic_writer(path) as handle:
             handle.write(",".join(data) + "\n")
-            handle.write(csv_rows(table))
+            for start in range(0, self.batch.size, _CSV_ROWS):
+                rows = slice(start, start + _CSV_ROWS)
+                text = csv_rows(np.column_stack([np.asarray(data[k][rows], dtype=float)
+                                                 for k in numbers])).splitlines()
+                cells = [line.split(",") for line in text]
+                words = {k: np.where(data[k][rows], "true", "false") for k in flags}
+                for i, row in enumerate(cells):
+                    value = iter(row)
+                    handle.write(",".join(words[k][i] if k in words else next(value)
+                                          for k in data) + "\n")
         return Path(path)
+
+
+#: Rows of ``variants.csv`` formatted at once.
+_CSV_ROWS = 8192
+
+
+def read_variants_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """``variants.csv`` as columns: numbers as float64 (bit for bit as written), the
+    ``true`` / ``false`` flags as booleans.
+
+    Raises
+    ------
+    DataError
+        A cell that is neither a number nor ``true`` / ``false``, or a short row.
+    """
+    from ..errors import DataError
+
+    path = Path(path)
+    with path.open(encoding="utf-8") as handle:
+        header = handle.readline().rstrip("\n").split(",")
+        rows = [line.rstrip("\n").split(",") for line in handle if line.strip()]
+    out: dict[str, np.ndarray] = {}
+    for j, name in enumerate(header):
+        cells = []
+        for i, row in enumerate(rows):
+            if len(row) != len(header):
+                raise DataError(path, f"{len(row)} values, expected {len(header)}",
+                                line=i + 2)
+            cells.append(row[j])
+        if cells and all(c in ("true", "false") for c in cells):
+            out[name] = np.array([c == "true" for c in cells])
+            continue
+        try:
+            out[name] = np.array([float(c) for c in cells])
+        except ValueError:
+            bad = next(i for i, c in enumerate(cells) if not _is_number(c))
+            raise DataError(path, f"{cells[bad]!r} is neither a number nor true/false",
+                            line=bad + 2, column=name) from None
+    return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution | JointNormal],
