@@ -16,7 +16,7 @@ import smcde
 from smcde.cli import main
 from smcde.studies.tune import tune
 
-tune_module = importlib.import_module("smcde.studies.tune")  # the package's `tune` is the function
+tune_module = importlib.import_module("smcde.studies.tune_cost")  # where tune runs its batches
 
 #: The tutorial's pendulum and tuning cell (docs/tutorial.ipynb): with the cost alone
 #: DE trades the second half for the transient, 0.0014 -> 0.058 (measured).

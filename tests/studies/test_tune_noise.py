@@ -16,9 +16,9 @@ import pytest
 import smcde
 from smcde.studies.tune import noise_streams, tune, tune_cost
 
-tune_module = importlib.import_module("smcde.studies.tune")  # the package exports tune()
-
 from ..conftest import short
+
+tune_module = importlib.import_module("smcde.studies.tune_cost")  # where tune runs batches
 
 BOUNDS = {"eta": [5.0, 40.0]}
 
@@ -123,7 +123,8 @@ def test_a_noiseless_tune_is_unchanged_by_the_streams():
 
 
 @pytest.mark.parametrize("values, message", [
-    ({"tune.noise_seeds": 0}, r"tune.noise_seeds: = 0 is invalid: expected an integer from 1 to 10000"),
+    ({"tune.noise_seeds": 0},
+     r"tune.noise_seeds: = 0 is invalid: expected an integer from 1 to 10000"),
     ({"tune.noise_seeds": 2.5}, r"tune.noise_seeds: = 2.5 is invalid: expected an integer"),
     ({"tune.noise_seeds": 4, "tune.noise_quantile": 1.5},
      r"tune.noise_quantile: = 1.5 is invalid: expected a quantile in \[0, 1\]"),

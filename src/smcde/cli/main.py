@@ -50,7 +50,6 @@ from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
 from .feasibility import feasibility_lines
-from .overlay import add_overlay_parser, overlay_command
 from .options import (
     UNEXPECTED,
     OneLineParser,
@@ -60,6 +59,7 @@ from .options import (
     default_out,
     unexpected,
 )
+from .overlay import add_overlay_parser, overlay_command
 from .progress import (
     close_bars,
     note,

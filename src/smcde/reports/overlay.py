@@ -51,10 +51,10 @@ from ..runtime.resources import check_memory, simulation_bytes
 from ..scenario.spec import Scenario
 from .drawing import Drawing
 from .outputs import to_json, versions
-from .plots import new_figure, plain
+from .overlay_plots import figure_overlay
 
-__all__ = ["ColumnDifference", "Lag", "Overlay", "overlay", "write_overlay", "OVERLAY_FILES",
-           "MAX_LAG", "LAG_SHARE", "ON_GRID"]
+__all__ = ["ColumnDifference", "Lag", "Overlay", "overlay", "write_overlay", "figure_overlay",
+           "OVERLAY_FILES", "MAX_LAG", "LAG_SHARE", "ON_GRID"]
 
 #: Largest lag searched, samples (and at most a quarter of the log).
 MAX_LAG = 50
@@ -369,48 +369,6 @@ def _verdict(diffs: tuple[ColumnDifference, ...], lag: Lag | None,
                     f"to max |difference| {d.max_abs:.3g} at t = {d.t_max:.6g} {unit} "
                     f"(RMS {d.rms:.3g})"))
     return text
-
-
-def _label(scenario: Scenario, name: str) -> str:
-    """The axis label of a compared column, from ``[names]``."""
-    names = scenario.names
-    if name == "u":
-        return names.input_label
-    if name == "y":
-        return "y = " + names.state(0)
-    if name.startswith("meas_"):
-        j = int(name.split("_")[1])
-        return f"{name}: " + names.state(scenario.sensor.measured[j - 1] - 1)
-    return names.state(int(name.split("_")[1]) - 1)
-
-
-def figure_overlay(result: Overlay, difference: bool = False):
-    """The log against the simulation (and the replay), one panel per column; with
-    ``difference``, log - simulation (and log - replay) instead."""
-    names = [d.column for d in result.simulation]
-    fig = new_figure(rows=len(names), height=2.4)
-    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
-    sc = result.scenario
-    for ax, name in zip(axes, names):
-        logged, simulated = result.logged[name], result.simulated[name]
-        replayed = (result.replayed or {}).get(name)
-        if difference:
-            ax.plot(result.t, logged - simulated, lw=0.9, label="log - simulation")
-            if replayed is not None:
-                ax.plot(result.t, logged - replayed, lw=0.9, ls="--", label="log - replay")
-            ax.axhline(0.0, color="0.6", lw=0.6)
-        else:
-            ax.plot(result.t, simulated, lw=1.2, label="simulation")
-            ax.plot(result.t, logged, lw=0.9, ls="--", label="log")
-            if replayed is not None:
-                ax.plot(result.t, replayed, lw=0.9, ls=":", label="replay")
-        ax.set_ylabel(_label(sc, name), fontsize=8)  # [names] as written (mathtext checked)
-        ax.legend(fontsize=7, loc="best")
-    axes[-1].set_xlabel(sc.names.time_label)
-    what = "difference, " if difference else ""
-    axes[0].set_title(plain(f"{sc.name}: {what}log {result.log} against the simulation"),
-                      fontsize=9)
-    return fig
 
 
 def write_overlay(result: Overlay, out_dir: str | Path, *,

@@ -34,11 +34,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..engine.batch import run_variants
 from ..engine.timing import check_runs_time
 from ..engine.variants import check_observer_keys
-from ..errors import ResumeError, ScenarioError, SimulationError
-from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
+from ..errors import ScenarioError, SimulationError
+from ..estimation.optimizers import DESettings, Objective, at_bound, minimize
 from ..estimation.pipeline import resolve
 from ..model.noise_layer import pinned_settings
 from ..model.problem import Problem
@@ -51,10 +50,19 @@ from ..scenario.codes import SUPER_TWISTING_GAINS
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
 from ..scenario.study_schema import SCALAR_TUNABLE
-from .sampling import parse_vary, sample_variants
+from .tune_cost import (
+    TuneCost,
+    _costs,
+    _frozen,
+    check_noise_seeds,
+    noise_streams,
+    tune_cost,
+    tuned_plants,
+)
+from .tune_state import state_check
 
 __all__ = ["TuneResult", "TuneCost", "tune", "tune_cost", "tuning_variables", "noise_streams",
-           "tuned_plants"]
+           "tuned_plants"]  # TuneCost .. tuned_plants: smcde.studies.tune_cost
 
 
 @dataclass(frozen=True)
@@ -253,7 +261,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     checkpoint = None
     if checkpoint_dir is not None:
         checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
-                                resume=resume, validate=_state_check(
+                                resume=resume, validate=state_check(
                                     names, lower, upper, cost, spec.generations,
                                     count * len(seeds)))
     # the whole run stated (over a minute) or refused (--max-time) before it starts
@@ -299,128 +307,6 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
                       noise_streams=tuple(int(v) for v in seeds))
 
 
-@dataclass(frozen=True)
-class TuneCost:
-    """tune's cost of one gain vector (:func:`tune_cost`).
-
-    Attributes
-    ----------
-    fun : float
-        J: the mean over the tuned plants of each plant's cost over the noise streams
-        (their mean, or their ``tune.noise_quantile``); +inf if any run diverged.
-    second_half : ndarray, shape (plants,)
-        max |y - y_d| over the second half per plant, taken over the noise streams as J.
-    runs : int
-        Closed-loop runs: plants x noise streams.
-    streams : tuple of int
-        The noise stream indices every plant ran on.
-    """
-
-    fun: float
-    second_half: NDArray[np.float64]
-    runs: int
-    streams: tuple[int, ...]
-
-
-def noise_streams(scenario: Scenario) -> np.ndarray:
-    """The noise stream indices every tune candidate runs on (common random numbers):
-    ``sensor.stream + s`` for s = 0 .. ``tune.noise_seeds`` - 1."""
-    return scenario.sensor.stream + np.arange(scenario.tune.noise_seeds, dtype=np.int64)
-
-
-def check_noise_seeds(scenario: Scenario) -> None:
-    """Refuse ``tune.noise_seeds`` > 1 where no run is random: every seed would give the
-    same run (a sensor without noise or outliers, and no sensor key in ``[tune.vary]``)."""
-    spec, sensor = scenario.tune, scenario.sensor
-    random = sensor.present and (any(sensor.noise_std) or sensor.outlier_probability > 0)
-    varied = any("sensor" in k or "noise" in k for k in spec.vary)
-    if spec.noise_seeds > 1 and not random and not varied:
-        raise ScenarioError(f"tune.noise_seeds = {spec.noise_seeds}: the sensor adds no noise "
-                            "(no sensor.noise_std > 0, no outliers), so every noise seed gives "
-                            "the same run; remove tune.noise_seeds or give the sensor noise")
-
-
-def tuned_plants(scenario: Scenario) -> dict[str, np.ndarray]:
-    """The ``tune.plants`` plants sampled from ``[tune.vary]`` (seed ``[tune.seed, 1]``);
-    empty with ``tune.plants = 0`` (the nominal plant)."""
-    spec = scenario.tune
-    if not spec.plants:
-        return {}
-    dists = [parse_vary(f"{k}={v}", source="tune.vary", scenario=scenario)
-             for k, v in spec.vary.items()]
-    return sample_variants(dists, spec.plants, scenario.plant.order,
-                           np.random.default_rng([spec.seed, 1]))
-
-
-def _costs(nominal: Problem, spec, gains: dict[str, np.ndarray], plants: dict[str, np.ndarray],
-           seeds: np.ndarray, *, rows: int | None = None, workers: int | None = None,
-           scheduler: object | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """J (R,) and the second-half error (R, plants) of R gain rows: every row on every
-    plant and every noise stream of ``seeds`` (rows x plants x streams runs, streams
-    innermost; every row on the same streams)."""
-    rows = len(next(iter(gains.values()))) if gains else (rows or 1)
-    count, width = max(len(next(iter(plants.values()))) if plants else 1, 1), len(seeds)
-    variants = {k: np.repeat(v, count * width, axis=0) for k, v in gains.items()}
-    for key, values in plants.items():
-        per_plant = np.repeat(values, width, axis=0)
-        variants[key] = np.tile(per_plant, (rows,) + (1,) * (values.ndim - 1))
-    if not variants:  # the scenario's own gains on its nominal plant
-        variants["plant.disturbance_scale"] = np.ones(rows * width)
-    res = run_variants(nominal, variants, workers=workers, scheduler=scheduler,
-                       streams=np.tile(seeds, rows * count))
-    m = res.metrics
-    per_run = spec.weight_ise * m["integral_squared_error"] + \
-        spec.weight_tv * m["control_total_variation"]
-    bad = m["diverged"] | ~np.isfinite(per_run)
-    per_run = np.where(bad, np.inf, per_run).reshape(rows, count, width)
-    second = np.where(bad, np.inf, m["max_abs_tracking_error_second_half"]
-                      ).reshape(rows, count, width)
-    return _over_seeds(per_run, spec.noise_quantile).mean(axis=1), \
-        _over_seeds(second, spec.noise_quantile)
-
-
-def _over_seeds(values: np.ndarray, quantile: float | None) -> np.ndarray:
-    """The mean (or the quantile) over the last axis, +inf where any value is +inf."""
-    if values.shape[-1] == 1:
-        return values[..., 0]  # one stream: the run's own value, bit for bit
-    diverged = np.isinf(values).any(axis=-1)
-    finite = np.where(diverged[..., None], 0.0, values)
-    stat = finite.mean(axis=-1) if quantile is None else np.quantile(finite, quantile, axis=-1)
-    return np.where(diverged, np.inf, stat)
-
-
-def tune_cost(scenario: Scenario, *, workers: int | None = None) -> TuneCost:
-    """tune's cost of the scenario's own gains, as :func:`tune` computes it for a candidate.
-
-    The same ``[tune]`` weights, sampled plants and noise streams (every candidate runs
-    on streams ``sensor.stream + s``, s < ``tune.noise_seeds``): ``tune_cost`` of the
-    untuned scenario is the reported ``initial_cost``, that of ``TuneResult.scenario``
-    (``tuned.toml``) the reported ``fun``. With ``tune.plants = 0`` and one noise seed it
-    is ``weight_ise * ISE + weight_tv * TV(u)`` of :func:`smcde.simulate` of the scenario.
-
-    Parameters
-    ----------
-    scenario : Scenario
-    workers : int, optional
-        Threads for the batch.
-
-    Returns
-    -------
-    TuneCost
-    """
-    instance("scenario", scenario, Scenario, what=SCENARIO)
-    options(workers=workers)
-    check_noise_seeds(scenario)
-    nominal = resolve(scenario)
-    seeds = noise_streams(nominal.scenario)
-    plants = tuned_plants(scenario)
-    j, half = _costs(nominal, scenario.tune, {}, plants, seeds,
-                     rows=1, workers=workers)
-    count = max(scenario.tune.plants, 1)
-    return TuneCost(fun=float(j[0]), second_half=_frozen(half[0]), runs=count * len(seeds),
-                    streams=tuple(int(v) for v in seeds))
-
-
 def _worst_ratio(half: np.ndarray, initial: np.ndarray) -> np.ndarray:
     """max over plants of e_p / e_0,p per row (e_0,p = 0: 1 if e_p = 0 too, else inf);
     plants where the untuned gains diverged (e_0,p = inf) do not constrain."""
@@ -428,84 +314,6 @@ def _worst_ratio(half: np.ndarray, initial: np.ndarray) -> np.ndarray:
         ratio = np.where(initial > 0, half / initial, np.where(half > 0, np.inf, 1.0))
     ratio = np.where(np.isfinite(initial), ratio, 1.0)
     return ratio.max(axis=1)
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
-
-
-def _progress_check(path: Path, state: dict[str, np.ndarray], rows: int, generations: int,
-                    energies: np.ndarray, per_vector: int) -> None:
-    """The saved generation, history, evaluation and run counts: whole, in range,
-    consistent (``per_vector`` runs per gain vector: plants x noise seeds)."""
-    gen, hist, nfev, runs = (state.get(k) for k in ("generation", "history", "nfev", "runs"))
-
-    def whole(a: np.ndarray | None) -> bool:
-        return a is not None and a.shape == () and a.dtype.kind in "iu"
-    if not whole(gen) or not 0 <= int(gen) <= generations:
-        raise ResumeError(f"cannot resume: {path}: the saved DE state is at generation "
-                          f"{None if gen is None else gen.tolist()!r}, expected a whole number "
-                          f"from 0 to tune.generations = {generations}")
-    done = int(gen)
-    if hist is None or hist.shape != (done + 1,) or hist.dtype.kind != "f" or \
-            np.isnan(hist).any() or (np.diff(hist) > 0).any():
-        raise ResumeError(f"cannot resume: {path}: the saved history of the best cost is not "
-                          f"{done + 1} non-increasing costs (one per generation 0..{done})")
-    best = float(np.min(energies))
-    if not (hist[-1] == best or (best >= FAILED and np.isinf(hist[-1]))):
-        raise ResumeError(f"cannot resume: {path}: the saved best cost {hist[-1]:.6g} is not "
-                          f"the lowest cost of the saved population ({best:.6g})")
-    if not whole(nfev) or not rows <= int(nfev) <= rows * (done + 1):
-        raise ResumeError(f"cannot resume: {path}: the saved evaluation count "
-                          f"{None if nfev is None else nfev.tolist()!r} is not possible after "
-                          f"{done} generations of {rows} members (at most {rows * (done + 1)})")
-    # the untuned gains' runs, then at most every evaluation's
-    most = per_vector * (1 + int(nfev))
-    if not whole(runs) or not per_vector <= int(runs) <= most:
-        raise ResumeError(f"cannot resume: {path}: the saved run count "
-                          f"{None if runs is None else runs.tolist()!r} is not possible after "
-                          f"{int(nfev)} evaluations of {per_vector} run(s) each and the untuned "
-                          f"gains' (from {per_vector} to {most})")
-
-
-def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
-                 cost: Callable[[np.ndarray], np.ndarray], generations: int, per_vector: int
-                 ) -> Callable[[Path, dict[str, np.ndarray]], None]:
-    """A checkpoint validator: a saved DE state inside the bounds, with true energies, at a
-    generation the run can have reached."""
-    def check(path: Path, state: dict[str, np.ndarray]) -> None:
-        pop, energies = state.get("population"), state.get("energies")
-        if pop is None or energies is None or pop.ndim != 2 or pop.shape[1] != len(names) \
-                or energies.shape != (pop.shape[0],) or pop.shape[0] == 0:
-            raise ResumeError(f"cannot resume: {path}: the DE state holds population "
-                              f"{None if pop is None else pop.shape} and energies "
-                              f"{None if energies is None else energies.shape}, expected "
-                              f"(NP, {len(names)}) and (NP,)")
-        # SciPy's unit cube to gains, as SciPy scales them
-        x = 0.5 * (lower + upper) + (pop - 0.5) * np.abs(upper - lower)
-        outside = ~((pop >= 0.0) & (pop <= 1.0))  # NaN counts as outside
-        if outside.any():
-            row, col = np.argwhere(outside)[0]
-            gain = names[col].rsplit("_", 1)[0] if names[col][-1].isdigit() else names[col]
-            raise ResumeError(f"cannot resume: {path}: member {row} of the saved DE state has "
-                              f"{names[col]} = {x[row, col]:.6g} outside tune.bounds.{gain} = "
-                              f"[{lower[col]:g}, {upper[col]:g}]")
-        if not np.all(energies >= 0.0):  # NaN too: every cost is a sum of terms >= 0
-            row = int(np.flatnonzero(~(energies >= 0.0))[0])
-            raise ResumeError(f"cannot resume: {path}: member {row} of the saved DE state has "
-                              f"cost {energies[row]:.6g}; a cost is never negative")
-        best = int(np.argmin(energies))
-        saved, now = float(energies[best]), float(cost(x[best][None, :])[0])
-        same = not np.isfinite(now) if saved >= FAILED else \
-            bool(np.isclose(now, saved, rtol=1e-9, atol=1e-12))
-        if not same:
-            gains = ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, x[best]))
-            raise ResumeError(f"cannot resume: {path}: the saved cost {saved:.6g} of the best "
-                              f"member ({gains}) is not its cost computed now ({now:.6g})")
-        _progress_check(path, state, pop.shape[0], generations, energies, per_vector)
-    return check
 
 
 def _initial_theta(scenario: Scenario, names: list[str]) -> np.ndarray:
