@@ -131,7 +131,7 @@ def _public_calls(tmp):
         "simulate": (smcde.simulate, {"scenario": sc, "estimation": None}),
         "simulate_batch": (smcde.simulate_batch, {
             "scenario": sc, "variants": {"plant.b": [120.0]}, "workers": 1, "chunk_size": 8,
-            "progress": None, "checkpoint": None}),
+            "progress": None, "checkpoint": None, "streams": None}),
         "run_variants": (smcde.engine.run_variants, {"problem": problem,
                                                      "variants": {"plant.b": [120.0]}}),
         "run_problem": (smcde.engine.run_problem, {"problem": problem}),

@@ -175,3 +175,15 @@ def test_the_overlay_figures_use_the_names(tmp_path):
                       "x_2 (speed) [rad/s]"]
     assert figure_overlay(result, True).axes[-1].get_xlabel() == "t [s]"
     assert len(write_overlay(result, tmp_path / "w")) == 4
+
+
+def test_a_command_column_is_accepted_and_listed_as_not_compared(tmp_path):
+    """``command`` (the setpoint a caller sent) is future input: the simulation follows
+    reference.y_d, so the column is read past and named, not compared."""
+    sc = short("liu-motor", 0.1)
+    path, _ = _log(tmp_path, sc)
+    with_command = _rewrite(path, tmp_path / "c.csv", lambda h, b: (
+        [*h, "command"], [[*r, r[h.index("y_d")]] for r in b]))
+    result = overlay(sc, with_command)
+    assert "command" in result.not_compared
+    assert all(d.max_abs == 0 for d in result.simulation)
