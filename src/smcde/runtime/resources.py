@@ -282,13 +282,18 @@ def estimation_bytes(scenario, data=None) -> MemoryEstimate:
 
 
 def tune_bytes(scenario) -> MemoryEstimate:
-    """Memory of a tune run: every generation is a batch of population x plants variants."""
+    """Memory of a tune run: every generation is a batch of population x plants x noise
+    seeds variants."""
     spec = scenario.tune
-    size = int(spec.population) * max(int(spec.plants), 1)
+    seeds = int(getattr(spec, "noise_seeds", 1))
+    size = int(spec.population) * max(int(spec.plants), 1) * seeds
     est = batch_bytes(scenario, size, keys=("tune.population", "tune.plants",
+                                            *(("tune.noise_seeds",) if seeds > 1 else ()),
                                             "simulation.t_final"))
     return MemoryEstimate(est.bytes, f"tune: {spec.population} candidates x "
-                                     f"{max(spec.plants, 1)} plants, {est.what}", est.keys)
+                                     f"{max(spec.plants, 1)} plants"
+                                     + (f" x {seeds} noise seeds" if seeds > 1 else "")
+                                     + f", {est.what}", est.keys)
 
 
 def check_memory(*estimates: MemoryEstimate, limit: int | None = None) -> None:
