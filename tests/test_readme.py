@@ -2,8 +2,9 @@
 
 README.md is a front page (at most 250 lines): its Python block runs, its "bring your own
 plant" scenario is a valid scenario (the one docs/byop.md walks through in depth), and
-every command the two walkthroughs name is a command of the parser. docs/python-api.md holds one example of every public function: the block runs
-and names every public function.
+every command the two walkthroughs name is a command of the parser. docs/python-api.md
+holds one example of every public function: the block runs and names every public
+function.
 """
 
 from __future__ import annotations

@@ -55,6 +55,7 @@ from ..runtime.timing import time_limit
 from ..scenario.load import load_scenario
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
+from .feasibility import feasibility_lines
 from .options import (
     UNEXPECTED,
     OneLineParser,
@@ -64,7 +65,9 @@ from .options import (
     default_out,
     unexpected,
 )
+from .overlay import add_overlay_parser, overlay_command
 from .progress import (
+    close_bars,
     note,
     printable_output,
     shown,
@@ -96,6 +99,8 @@ def _parser() -> argparse.ArgumentParser:
 
     feas = sub.add_parser("feasibility", help="can the input limit track the reference?")
     feas.add_argument("scenario", help="a scenario TOML file or a built-in name")
+    feas.add_argument("--details", action="store_true",
+                      help="every field of the report and every sentence of the verdict")
 
     est = sub.add_parser("estimate", help="estimate b and parameters of f (DE, PSO, lstsq)")
     est.add_argument("scenario", help="a scenario TOML file or a built-in name")
@@ -141,6 +146,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_resume(tn)
 
     add_compensation_parser(sub)
+    add_overlay_parser(sub)
     for name, command in sub.choices.items():  # every command that runs simulations
         if name not in ("scenarios",):
             add_max_memory(command)
@@ -218,6 +224,7 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"error: {shown(message)}", file=sys.stderr)
         return status
     finally:
+        close_bars()  # a bar still drawn (an error, an interrupt) goes with the command
         restore_handlers(previous)
 
 
@@ -281,11 +288,7 @@ def _feasibility(args: argparse.Namespace) -> int:
         print(f"b_hat = {problem.controller.b_hat:.10g} estimated by {est.method.upper()} "
               f"(controller.b_hat = \"estimate\")")
     report = feasibility_report(problem)
-    for key, value in report.to_dict().items():
-        if key != "verdict":
-            print(f"{key:34s} {value:.6g}" if isinstance(value, float) and
-                  not isinstance(value, bool) else f"{key:34s} {value}")
-    print(f"\n{report.verdict}")
+    print("\n".join(feasibility_lines(report, problem, details=args.details)))
     return {"FEASIBLE": 0, "NOT GUARANTEED": 3, "INFEASIBLE": 4}[report.classification]
 
 
@@ -390,5 +393,5 @@ def _table(name: str, m: Metrics) -> str:
 _COMMANDS = {"simulate": _simulate, "feasibility": _feasibility, "estimate": _estimate,
              "compare": _compare, "reproduce": _reproduce, "montecarlo": montecarlo_command,
              "tune": tune_command, "compensation": compensation_command,
-             "export": export_command,
+             "export": export_command, "overlay": overlay_command,
              "scenarios": scenarios_command}

@@ -35,11 +35,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control.noise_layer import pinned_settings
-from ..engine.batch import run_variants
 from ..engine.calibration import check_runs_time
 from ..engine.variants import check_observer_keys
-from ..errors import ResumeError, ScenarioError, SimulationError
-from ..estimation.optimizers import FAILED, DESettings, Objective, at_bound, minimize
+from ..errors import ScenarioError, SimulationError
+from ..estimation.optimizers import DESettings, Objective, at_bound, minimize
 from ..estimation.pipeline import resolve
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO, instance, options
@@ -51,9 +50,19 @@ from ..scenario.codes import SUPER_TWISTING_GAINS
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
 from ..scenario.study_schema import SCALAR_TUNABLE
-from .sampling import parse_vary, sample_variants
+from .tune_cost import (
+    TuneCost,
+    _costs,
+    _frozen,
+    check_noise_seeds,
+    noise_streams,
+    tune_cost,
+    tuned_plants,
+)
+from .tune_state import state_check
 
-__all__ = ["TuneResult", "tune", "tuning_variables"]
+__all__ = ["TuneResult", "TuneCost", "tune", "tune_cost", "tuning_variables", "noise_streams",
+           "tuned_plants"]  # TuneCost .. tuned_plants: smcde.studies.tune_cost
 
 
 @dataclass(frozen=True)
@@ -76,15 +85,19 @@ class TuneResult:
         Best cost per generation, generation 0 first.
     message : str
     runs : int
-        Closed-loop runs simulated by this call: DE's (after a resume, only those of
-        this call), the untuned gains' and the result's (evaluated once more each),
-        and a resumed state's check.
+        Closed-loop runs of the whole study: DE's, the untuned gains' and the result's
+        (evaluated once more each), each plants x ``tune.noise_seeds`` runs; after a
+        resume the same count as the uninterrupted run (the runs before the interruption
+        are counted from the saved state, the resumed state's check is not counted).
     second_half, initial_second_half : ndarray, shape (plants,)
         max |y - y_d| over the second half of the run on each tuned plant (the nominal
         one when ``tune.plants = 0``) with the result's and with the untuned gains
         (+inf where diverged).
     kept_untuned : bool
         No candidate cost less than the untuned gains: the result is the untuned gains.
+    noise_streams : tuple of int
+        The sensor's noise streams every gain vector ran on (common random numbers:
+        ``sensor.stream + s``, s < ``tune.noise_seeds``).
     """
 
     scenario: Scenario
@@ -101,6 +114,7 @@ class TuneResult:
     second_half: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     initial_second_half: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     kept_untuned: bool = False
+    noise_streams: tuple[int, ...] = ()
 
     def tuned_problem(self) -> Problem:
         """The nominal problem with the tuned gains (its estimate b_hat kept, not redone)."""
@@ -115,7 +129,8 @@ class TuneResult:
                 "nfev": self.nfev, "nit": self.nit, "message": self.message,
                 "runs": self.runs, "kept_untuned": self.kept_untuned,
                 "second_half_error": self.second_half.tolist(),
-                "initial_second_half_error": self.initial_second_half.tolist()}
+                "initial_second_half_error": self.initial_second_half.tolist(),
+                "noise_streams": list(self.noise_streams)}
 
 
 
@@ -202,19 +217,16 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     spec = scenario.tune
     check_memory(tune_bytes(scenario))  # population x plants per generation
     names, lower, upper = tuning_variables(scenario)
+    check_noise_seeds(scenario)
     if checkpoint_dir is not None:  # before any work: a second run on the folder stops here
         hold_folder(Path(checkpoint_dir).parent)
     # estimate once, not per generation, and keep the estimated f parameters too
     nominal = resolve(scenario)
     check_observer_keys(nominal, (f"controller.{name}" for name in names), "tune.bounds")
-    plants: dict[str, np.ndarray] = {}
-    if spec.plants:
-        dists = [parse_vary(f"{k}={v}", source="tune.vary", scenario=scenario)
-                 for k, v in spec.vary.items()]
-        plants = sample_variants(dists, spec.plants, scenario.plant.order,
-                                 np.random.default_rng([spec.seed, 1]))
+    plants = tuned_plants(scenario)
     count = max(spec.plants, 1)
-    runs = [0]  # closed-loop runs simulated by this call
+    seeds = noise_streams(nominal.scenario)
+    runs = [0]  # closed-loop runs of the study (restored from a resumed DE state)
 
     def evaluate(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J per candidate row, and max |y - y_d| over the second half per row and plant."""
@@ -225,19 +237,10 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         if not ok.any():
             return out, half
         rows = np.flatnonzero(ok)
-        variants = {k: np.repeat(v[rows], count, axis=0) for k, v in gains.items()}
-        for key, values in plants.items():
-            variants[key] = np.tile(values, (len(rows),) + (1,) * (values.ndim - 1))
-        res = run_variants(nominal, variants, workers=workers, scheduler=scheduler)
-        runs[0] += len(rows) * count
-        m = res.metrics
-        per_run = spec.weight_ise * m["integral_squared_error"] + \
-            spec.weight_tv * m["control_total_variation"]
-        bad = m["diverged"] | ~np.isfinite(per_run)
-        per_run = np.where(bad, np.inf, per_run)
-        out[rows] = per_run.reshape(len(rows), count).mean(axis=1)
-        second = np.where(bad, np.inf, m["max_abs_tracking_error_second_half"])
-        half[rows] = second.reshape(len(rows), count)
+        j, h = _costs(nominal, spec, {k: v[rows] for k, v in gains.items()}, plants, seeds,
+                      workers=workers, scheduler=scheduler)
+        runs[0] += len(rows) * count * len(seeds)
+        out[rows], half[rows] = j, h
         return out, half
 
     initial = _initial_theta(nominal.scenario, names)  # defaulted gains written out
@@ -258,14 +261,16 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     checkpoint = None
     if checkpoint_dir is not None:
         checkpoint = Checkpoint(checkpoint_dir, {"kind": "tune", "scenario": scenario.to_dict()},
-                                resume=resume, validate=_state_check(names, lower, upper, cost,
-                                                      spec.generations))
+                                resume=resume, validate=state_check(
+                                    names, lower, upper, cost, spec.generations,
+                                    count * len(seeds)))
     # the whole run stated (over a minute) or refused (--max-time) before it starts
-    check_runs_time(nominal, spec.population * count * (spec.generations + 1), threads=workers,
-                    keys=("tune.population", "tune.generations", "tune.plants"))
+    check_runs_time(nominal, spec.population * count * len(seeds) * (spec.generations + 1),
+                    threads=workers, keys=("tune.population", "tune.generations",
+                                           "tune.plants", "tune.noise_seeds"))
     with predicting_inside():
         run = minimize(crit, settings, "de", np.random.default_rng([spec.seed, 2]),
-                       progress=progress, checkpoint=checkpoint)
+                       progress=progress, checkpoint=checkpoint, runs=runs)
     initial_cost = float(initial_j)  # the untuned gains' cost (ratio 1: no penalty)
     if not np.isfinite(run.fun) and not np.isfinite(initial_cost):
         raise SimulationError(
@@ -278,7 +283,9 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     x = _as_gains(scenario, names, best)
     tuned = scenario.with_values({**pinned_settings(nominal, names),
                                   **{f"controller.{k}": v for k, v in x.items()}})
-    half = initial_half if kept else evaluate(best[None, :])[1][0]
+    # the result's cost and second half as re-simulated: on the same noise streams (and
+    # plants) as DE's, so they equal run.fun and what the tuned scenario gives
+    fun, half = (initial_j, initial_half) if kept else (a[0] for a in evaluate(best[None, :]))
     message = run.message
     if kept:
         message += (f"; no gain vector cost less than the untuned gains ({initial_cost:.6g}"
@@ -293,10 +300,11 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         message += ("; the untuned gains cost +inf, so the second half was not constrained "
                     "(tune.second_half = \"no-worse\" needs a finite untuned cost)")
     return TuneResult(scenario=tuned, original=scenario, x=x,
-                      fun=initial_cost if kept else run.fun, initial_cost=initial_cost,
+                      fun=float(fun), initial_cost=initial_cost,
                       nfev=run.nfev, nit=run.nit, history=run.history, message=message,
                       nominal=nominal, runs=runs[0], second_half=_frozen(half),
-                      initial_second_half=_frozen(initial_half), kept_untuned=kept)
+                      initial_second_half=_frozen(initial_half), kept_untuned=kept,
+                      noise_streams=tuple(int(v) for v in seeds))
 
 
 def _worst_ratio(half: np.ndarray, initial: np.ndarray) -> np.ndarray:
@@ -306,76 +314,6 @@ def _worst_ratio(half: np.ndarray, initial: np.ndarray) -> np.ndarray:
         ratio = np.where(initial > 0, half / initial, np.where(half > 0, np.inf, 1.0))
     ratio = np.where(np.isfinite(initial), ratio, 1.0)
     return ratio.max(axis=1)
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
-
-
-def _progress_check(path: Path, state: dict[str, np.ndarray], rows: int, generations: int,
-                    energies: np.ndarray) -> None:
-    """The saved generation, history and evaluation count: whole, in range, consistent."""
-    gen, hist, nfev = (state.get(k) for k in ("generation", "history", "nfev"))
-
-    def whole(a: np.ndarray | None) -> bool:
-        return a is not None and a.shape == () and a.dtype.kind in "iu"
-    if not whole(gen) or not 0 <= int(gen) <= generations:
-        raise ResumeError(f"cannot resume: {path}: the saved DE state is at generation "
-                          f"{None if gen is None else gen.tolist()!r}, expected a whole number "
-                          f"from 0 to tune.generations = {generations}")
-    done = int(gen)
-    if hist is None or hist.shape != (done + 1,) or hist.dtype.kind != "f" or \
-            np.isnan(hist).any() or (np.diff(hist) > 0).any():
-        raise ResumeError(f"cannot resume: {path}: the saved history of the best cost is not "
-                          f"{done + 1} non-increasing costs (one per generation 0..{done})")
-    best = float(np.min(energies))
-    if not (hist[-1] == best or (best >= FAILED and np.isinf(hist[-1]))):
-        raise ResumeError(f"cannot resume: {path}: the saved best cost {hist[-1]:.6g} is not "
-                          f"the lowest cost of the saved population ({best:.6g})")
-    if not whole(nfev) or not rows <= int(nfev) <= rows * (done + 1):
-        raise ResumeError(f"cannot resume: {path}: the saved evaluation count "
-                          f"{None if nfev is None else nfev.tolist()!r} is not possible after "
-                          f"{done} generations of {rows} members (at most {rows * (done + 1)})")
-
-
-def _state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
-                 cost: Callable[[np.ndarray], np.ndarray], generations: int
-                 ) -> Callable[[Path, dict[str, np.ndarray]], None]:
-    """A checkpoint validator: a saved DE state inside the bounds, with true energies, at a
-    generation the run can have reached."""
-    def check(path: Path, state: dict[str, np.ndarray]) -> None:
-        pop, energies = state.get("population"), state.get("energies")
-        if pop is None or energies is None or pop.ndim != 2 or pop.shape[1] != len(names) \
-                or energies.shape != (pop.shape[0],) or pop.shape[0] == 0:
-            raise ResumeError(f"cannot resume: {path}: the DE state holds population "
-                              f"{None if pop is None else pop.shape} and energies "
-                              f"{None if energies is None else energies.shape}, expected "
-                              f"(NP, {len(names)}) and (NP,)")
-        # SciPy's unit cube to gains, as SciPy scales them
-        x = 0.5 * (lower + upper) + (pop - 0.5) * np.abs(upper - lower)
-        outside = ~((pop >= 0.0) & (pop <= 1.0))  # NaN counts as outside
-        if outside.any():
-            row, col = np.argwhere(outside)[0]
-            gain = names[col].rsplit("_", 1)[0] if names[col][-1].isdigit() else names[col]
-            raise ResumeError(f"cannot resume: {path}: member {row} of the saved DE state has "
-                              f"{names[col]} = {x[row, col]:.6g} outside tune.bounds.{gain} = "
-                              f"[{lower[col]:g}, {upper[col]:g}]")
-        if not np.all(energies >= 0.0):  # NaN too: every cost is a sum of terms >= 0
-            row = int(np.flatnonzero(~(energies >= 0.0))[0])
-            raise ResumeError(f"cannot resume: {path}: member {row} of the saved DE state has "
-                              f"cost {energies[row]:.6g}; a cost is never negative")
-        best = int(np.argmin(energies))
-        saved, now = float(energies[best]), float(cost(x[best][None, :])[0])
-        same = not np.isfinite(now) if saved >= FAILED else \
-            bool(np.isclose(now, saved, rtol=1e-9, atol=1e-12))
-        if not same:
-            gains = ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, x[best]))
-            raise ResumeError(f"cannot resume: {path}: the saved cost {saved:.6g} of the best "
-                              f"member ({gains}) is not its cost computed now ({now:.6g})")
-        _progress_check(path, state, pop.shape[0], generations, energies)
-    return check
 
 
 def _initial_theta(scenario: Scenario, names: list[str]) -> np.ndarray:
