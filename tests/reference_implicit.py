@@ -107,7 +107,9 @@ def super_twisting_target(a: float, g: float, ts: float, k1: float, k2: float, k
 
 class ImplicitSample(NamedTuple):
     """One sample: the sliding variable s_k, sigma_k = s_k - xi_k, the predicted target
-    sigma~_{k+1}, the switching value zeta, v, u = sat(v), delta_u = u - v, and w_{k+1}."""
+    sigma~_{k+1}, the switching value zeta, v, u = sat(v), delta_u = u - v, w_{k+1}, and
+    ``prediction``: s_{k+1} as the nominal model predicts it for this v (without the
+    ``miss`` added), from which the next sample's miss is s_{k+1} - prediction."""
 
     s: float
     sigma: float
@@ -117,6 +119,7 @@ class ImplicitSample(NamedTuple):
     u: float
     delta_u: float
     w_next: float
+    prediction: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -170,9 +173,13 @@ class ImplicitLaw:
         e = x - yd[:n] - self.rows[:n] @ lam
         return e, float(yd[n] + self.rows[n] @ lam)
 
-    def sample(self, x, yd, lam, *, f_hat: float = 0.0, w: float = 0.0, xi: float = 0.0
-               ) -> ImplicitSample:
-        """The implicit sample at x_k, y_d^(0..n)(t_k), lambda_k, w_k, xi_k."""
+    def sample(self, x, yd, lam, *, f_hat: float = 0.0, w: float = 0.0, xi: float = 0.0,
+               miss: float = 0.0) -> ImplicitSample:
+        """The implicit sample at x_k, y_d^(0..n)(t_k), lambda_k, w_k, xi_k.
+
+        ``miss`` (0: the law of docs/implicit-law.md): the extension of its section 6,
+        s_k minus the previous sample's ``prediction``, g times a one-sample-old
+        estimate of the disturbance, added to this sample's prediction (p_k + miss)."""
         e, r0 = self.errors(x, yd, lam)
         r = r0 - f_hat
         c = np.asarray(self.c, dtype=float)
@@ -193,6 +200,7 @@ class ImplicitLaw:
             target, zeta = super_twisting_target(sigma + g * w, g, self.ts, self.k1,
                                                  self.k2, self.k)
             w_next = w - self.ts * self.k2 * zeta
+        p += miss
         v = (r + (target + xi_next - p) / g) / self.b_hat
         if self.law != "smc" and self.compensation == "clamping":
             step = w_next - w
@@ -207,7 +215,8 @@ class ImplicitLaw:
         du = u - v
         if self.law != "smc" and self.compensation == "back-calculation":
             w_next += self.ts * self.k_aw * self.b_hat * du
-        return ImplicitSample(s, sigma, target, zeta, v, u, du, w_next)
+        return ImplicitSample(s, sigma, target, zeta, v, u, du, w_next,
+                              target + xi_next - miss)
 
     def explicit(self, x, yd, lam, *, f_hat: float = 0.0, w: float = 0.0, xi: float = 0.0
                  ) -> ImplicitSample:

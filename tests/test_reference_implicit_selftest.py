@@ -31,17 +31,25 @@ def reference(t: float) -> np.ndarray:
 
 
 def run(law: ImplicitLaw, samples: int, *, explicit: bool = False, b: float = B,
-        d: float = 0.0) -> dict[str, np.ndarray]:
+        d: float = 0.0, miss: bool = False) -> dict[str, np.ndarray]:
     """x1' = x2, x2' = b u + d with u held over each sample: the exact ZOH step.
 
-    lambda stays 0 (the limits are never reached: checked by the callers' delta_u)."""
+    lambda stays 0 (the limits are never reached: checked by the callers' delta_u).
+    ``miss``: the one-sample disturbance estimate (s_k minus the last prediction)."""
     ts = law.ts
     x = np.array(X0, dtype=float)
     w = 0.0
     out = {k: np.empty(samples) for k in ("s", "u", "du", "zeta", "w")}
     lam = np.zeros(2)
+    previous = None
     for i in range(samples):
-        step = (law.explicit if explicit else law.sample)(x, reference(i * ts), lam, w=w)
+        if explicit:
+            step = law.explicit(x, reference(i * ts), lam, w=w)
+        else:
+            s_k = law.sample(x, reference(i * ts), lam, w=w).s
+            step = law.sample(x, reference(i * ts), lam, w=w,
+                              miss=s_k - previous if miss and previous is not None else 0.0)
+            previous = step.prediction
         acc = b * step.u + d
         x = np.array([x[0] + ts * x[1] + 0.5 * ts * ts * acc, x[1] + ts * acc])
         w = step.w_next
@@ -134,6 +142,27 @@ def test_gain_error_contracts_only_below_twice_b_hat(ratio, settles):
     else:
         assert np.max(np.abs(tail)) > 0.5 * law.g * law.eta
         assert sign_changes(out["u"][600:]) > 100
+
+
+def test_disturbance_estimate_cancels_a_constant_disturbance():
+    """With the miss added to the prediction, a constant d is cancelled exactly."""
+    law = law_of(0.01)
+    out = run(law, 400, d=0.3, miss=True)
+    assert np.max(np.abs(out["s"][250:])) < 1e-11
+    assert sign_changes(out["u"][250:]) <= 1
+
+
+@pytest.mark.parametrize("ratio, settles", [(1.25, True), (1.45, False)],
+                         ids=["inside-4/3", "beyond-4/3"])
+def test_disturbance_estimate_narrows_the_gain_margin(ratio, settles):
+    """The miss feedback makes the interior loop second order, z^2 - 2 (1 - r) z +
+    (1 - r) with r = b / b_hat: stable (Jury) only for 0 < r < 4/3."""
+    out = run(law_of(0.01), 1500, b=ratio * B, miss=True)
+    tail = out["u"][1200:]
+    if settles:
+        assert sign_changes(tail) <= 1
+    else:
+        assert sign_changes(tail) > 50
 
 
 def settled_from(s: np.ndarray, tol: float = 1e-11) -> int:
