@@ -65,6 +65,8 @@ CONTROLLERS = (
                         "controller.compensation": "none"}),
 )
 DISCRETIZATIONS = ("explicit", "implicit")
+#: controller label -> why this smcde refused its implicit rows (filled by sweep)
+REFUSED: dict[str, str] = {}
 METRICS = ("max_s", "max_ds", "max_e", "tv_half", "tv", "saturated")
 #: the orders the literature gives: (controller, sweep, metric) -> (slope, source)
 THEORY = {
@@ -161,10 +163,17 @@ def sweep(base: smcde.Scenario, name: str, refusal: str | None) -> dict:
                 continue
             extra = {"controller.discretization": disc} if disc == "implicit" else {}
             rows = []
-            for point, x in points:
-                row = measure(base.with_values({**values, **point, **extra}))
-                row["x"] = x
-                rows.append(row)
+            try:
+                for point, x in points:
+                    row = measure(base.with_values({**values, **point, **extra}))
+                    row["x"] = x
+                    rows.append(row)
+            except smcde.ScenarioError as err:  # e.g. implicit refused for one switching
+                if disc != "implicit":
+                    raise
+                REFUSED[label] = str(err).splitlines()[0]
+                print(f"{label}, implicit skipped: {REFUSED[label]}", file=sys.stderr)
+                rows = None
             out[label][disc] = rows
     return out
 
@@ -341,6 +350,8 @@ def report(data: dict, lag_rows: list[dict], base_rows: list[dict], refusal: str
     else:
         lines.append("The implicit rows are skipped: this smcde refuses the key "
                      f"(`{refusal}`).")
+    lines += [f"The implicit rows of {label} are skipped: `{why}`." for label, why in
+              REFUSED.items() if refusal is None]
     lines += ["", "## Measured orders beside the theory", ""] + slopes_table(data, refusal)
     lines += layer_bounds(data)
     lines += ["", "## The sweeps"] + sweep_tables(data)
@@ -381,7 +392,7 @@ def main(argv=None) -> int:
         notes = old.read_text().split("<!-- notes -->", 1)[1].lstrip("\n")
     (args.out / "results.json").write_text(json.dumps(
         {"sweeps": data, "lag_against_ts": lag_rows, "baseline": base_rows,
-         "implicit_refused": refusal,
+         "implicit_refused": refusal, "implicit_refused_per_controller": REFUSED,
          "seconds": seconds}, indent=1) + "\n")
     old.write_text(report(data, lag_rows, base_rows, refusal, seconds, notes))
     figure(data, args.out / "accuracy.png")
