@@ -13,7 +13,8 @@ rows are to be compared with smcde's (results.md, baseline): they check this loo
 
 "one-sample disturbance estimate" is the extension of docs/implicit-law.md, section 6:
 the miss s_k - (the last sample's model-only prediction of s_k) added to the
-prediction. Last, b_hat is made wrong (b / b_hat from 0.5 to 2.5) on the feasible motor.
+prediction. Then b_hat is made wrong (b / b_hat from 0.5 to 2.5) on the feasible motor,
+and last the law is given a noisy state.
 """
 
 from __future__ import annotations
@@ -34,10 +35,11 @@ from tests.reference_implicit import ImplicitLaw  # noqa: E402
 B, D_AMP = 23.0, 10.0
 MOTORS = {"paper-motor": 0.43, "paper-motor-feasible": 0.5}
 RATIOS = (0.5, 0.8, 1.25, 1.5, 1.9, 2.5)
+NOISES = (1e-5, 1e-4, 1e-3)
 
 
 def run(law: ImplicitLaw, t_final: float, implicit: bool, compensation: str,
-        miss: bool = False) -> dict:
+        miss: bool = False, noise: float = 0.0, seed: int = 1) -> dict:
     ts = law.ts
     m = np.asarray(law.m)
     a = np.diag(-m) + np.diag(np.ones(1), 1)
@@ -51,15 +53,17 @@ def run(law: ImplicitLaw, t_final: float, implicit: bool, compensation: str,
     x, lam = np.zeros(2), np.zeros(2)
     u_log, e_log, sat = np.empty(samples), np.empty(samples), 0
     previous = None  # the last sample's model-only prediction of s
+    rng = np.random.default_rng(seed)
     for i in range(samples):
         t = i * ts
         yd = np.array([math.sin(t), math.cos(t), -math.sin(t)])
+        measured = x + noise * rng.standard_normal(2) if noise else x
         if not implicit:
-            out = law.explicit(x, yd, lam)
+            out = law.explicit(measured, yd, lam)
         else:
-            s_k = law.sample(x, yd, lam).s
-            out = law.sample(x, yd, lam, miss=s_k - previous if miss and previous is not
-                             None else 0.0)
+            s_k = law.sample(measured, yd, lam).s
+            out = law.sample(measured, yd, lam, miss=s_k - previous if miss and previous
+                             is not None else 0.0)
             previous = out.prediction
         u_log[i], e_log[i] = out.u, x[0] - yd[0]
         sat += out.delta_u != 0.0
@@ -101,6 +105,16 @@ def main(argv=None) -> int:
             r = run(law, 10.0, implicit, "paper", miss)
             cells.append(f"{r['tv']:.4g} / {r['max_e']:.3g}")
         robust.append(f"| {ratio:g} | {B / ratio:.4g} | " + " | ".join(cells) + " |")
+    noisy = []
+    for eps in NOISES:
+        cells = []
+        for switching, implicit, miss in (("sign", False, False), ("sign", True, False),
+                                          ("sign", True, True), ("sat", False, False)):
+            law = ImplicitLaw(c=(10.0, 1.0), eta=10.5, k=0.0, m=(5.0, 5.0), b_hat=B,
+                              u_min=-0.5, u_max=0.5, ts=1e-3, switching=switching, phi=0.05)
+            r = run(law, 10.0, implicit, "paper", miss, noise=eps)
+            cells.append(f"{r['tv']:.4g} / {r['max_e']:.3g}")
+        noisy.append(f"| {eps:g} | " + " | ".join(cells) + " |")
     seconds = time.perf_counter() - start
     text = "\n".join([
         "# Preview: the implicit sign law on the paper's motor (reference implementation)",
@@ -114,7 +128,13 @@ def main(argv=None) -> int:
         "paper-motor-feasible at Ts = 1 ms, b = 23, b_hat = b / ratio; each cell TV(u) / "
         "max |y - y_d| over the second half.", "",
         "| b / b_hat | b_hat | sign, explicit | sign, implicit | sign, implicit + one-sample "
-        "disturbance estimate |", "|---|---|---|---|---|", *robust, ""])
+        "disturbance estimate |", "|---|---|---|---|---|", *robust, "",
+        "## Measurement noise", "",
+        "paper-motor-feasible at Ts = 1 ms, Gaussian noise of standard deviation eps on "
+        "both measured states (seed 1), the law on the noisy state; each cell TV(u) / "
+        "max |y - y_d| over the second half (of the true state).", "",
+        "| eps | sign, explicit | sign, implicit | sign, implicit + disturbance estimate | "
+        "sat phi = 0.05, explicit |", "|---|---|---|---|---|", *noisy, ""])
     args.out.write_text(text)
     print(f"wrote {args.out} in {seconds:.0f} s")
     return 0
