@@ -56,8 +56,8 @@ CASES = [
     ("controller.b_hat", 0.0, -2.0),
     ("plant.u_max", 0.0, 2.0),
     ("plant.u_max", -1.0, 0.5),
-    ("plant.u_min", 0.0, -0.3),
-    ("plant.u_min", 0.5, -2.0),
+    ("plant.u_min", 1.0, -0.3),  # u_min < u_max = 1.0, zero inside the interval or not
+    ("plant.u_min", 1.5, 0.5),
     ("controller.eta", -0.1, 0.0),
     ("controller.k", -1.0, 0.0),
     ("controller.boundary_layer", 0.0, 1e-3),

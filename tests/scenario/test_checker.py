@@ -24,9 +24,10 @@ def test_number_ok_and_bad(chk):
 
 def test_ruled_uses_the_shared_rule(chk):
     assert chk.ruled("plant.u_max", 0.5) == 0.5
-    assert chk.ruled("plant.u_max", -0.5) is None
-    assert chk.problems == [Finding("plant.u_max", "= -0.5 is invalid: expected a positive "
-                                    "number")]
+    assert chk.ruled("plant.u_max", -0.5) == -0.5  # any interval u_min < u_max
+    assert chk.ruled("controller.eta", -0.5) is None
+    assert chk.problems == [Finding("controller.eta", "= -0.5 is invalid: expected a number "
+                                    ">= 0")]
 
 
 def test_integer_and_vector(chk):

@@ -23,8 +23,6 @@ from smcde.scenario.rules import (
 GOOD_BAD = {
     "plant.b": ([23.0, -5.0, 1e-9], [0.0, -0.0]),
     "controller.b_hat": ([133.0, -1.0], [0.0]),
-    "plant.u_max": ([0.43, 1e-6], [0.0, -0.1]),
-    "plant.u_min": ([-0.43, -1e-6], [0.0, 0.2]),
     "controller.eta": ([0.0, 10.5], [-0.1]),
     "controller.k": ([0.0, 2.0], [-1e-9]),
     "controller.boundary_layer": ([0.05], [0.0, -0.05]),
@@ -50,9 +48,13 @@ ANY_VALUE = {
     "plant.disturbance_scale": [-2.0, 0.0, 1.0, 1e6],
     "plant.x0": [[0.5, 0.0], [-1e3, 7.0]],
     "sensor.bias": [[0.5, -0.5], [0.0, 1e3]],
+    # any interval u_min < u_max, zero inside or not: the order is a rule across the two
+    # keys (rules.limits_problem; tests/engine/test_actuator_interval.py)
+    "plant.u_max": [0.43, 1e-6, 0.0, -0.1],
+    "plant.u_min": [-0.43, 0.0, 0.2],
 }
 # Scalar keys the schema checks with the same rule (Checker.ruled or the same text).
-SCALAR_IN_SCHEMA = ["plant.b", "controller.b_hat", "plant.u_max", "plant.u_min",
+SCALAR_IN_SCHEMA = ["plant.b", "controller.b_hat",
                     "controller.eta", "controller.k", "controller.boundary_layer",
                     "plant.disturbance_bound", "controller.k1", "controller.k2",
                     "controller.antiwindup_gain", "controller.deadzone", "controller.aux_gain",

@@ -71,8 +71,11 @@ def test_with_values_revalidates():
         ({"controler": {}}, r"controler: unknown top-level key; did you mean 'controller'\?"),
         ({"plant": {"b": "big"}}, r"plant.b: = 'big' is invalid: expected a finite nonzero"),
         ({"plant": {"b": 0}}, r"plant.b: = 0 is invalid"),
-        ({"plant": {"u_max": -1}}, "plant.u_max: = -1 is invalid: expected a positive"),
-        ({"plant": {"u_min": 0.5}}, "plant.u_min: = 0.5 is invalid: expected a negative"),
+        ({"plant": {"u_max": -1}}, r"plant.u_max: = -1 needs plant.u_min: without it the "
+                                   r"actuator is symmetric, \[-u_max, u_max\]"),
+        ({"plant": {"u_min": 1.5}}, "plant.u_min: = 1.5 is not below plant.u_max = 1: "
+                                    "expected u_min < u_max"),
+        ({"plant": {"u_min": 1.0}}, "plant.u_min: = 1 is not below plant.u_max = 1"),
         ({"plant": {"x0": [0, 0, 0]}}, "plant.x0: .* expected a list of 2 .*plant.order = 2"),
         ({"plant": {"order": 0}}, "plant.order: = 0 is invalid: expected an integer from 1"),
         ({"plant": {"f": "x1.real"}}, "plant.f: attribute access"),

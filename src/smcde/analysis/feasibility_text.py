@@ -245,6 +245,11 @@ def _assemble(r: dict, plant, limits: str, fail: list[str], hold: list[str],
     relation = ">" if r["authority_exceeds_disturbance"] else "<="
     info = (f"Informational: |b| min(u_max, -u_min) = {r['authority']:.4g} {relation} D = "
             f"{r['disturbance_bound']:g} (not a condition).")
+    if not plant.u_min < 0 < plant.u_max:
+        info = (f"Informational: the limits [{plant.u_min:g}, {plant.u_max:g}] do not hold "
+                "u = 0, so the actuator cannot push both ways from rest (authority 0 <= D = "
+                f"{r['disturbance_bound']:g}); what counts is the required input inside the "
+                "limits (not a condition).")
     need = _range(r["required_u_min"], r["required_u_max"])
     if r["classification"] == INFEASIBLE:
         if r["required_exceeds_limit_fraction"] > 0:

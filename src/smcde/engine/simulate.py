@@ -347,7 +347,7 @@ def diverged_message(problem: Problem, t: float, x) -> str:
         causes.append(f"controller.b_hat = {b_hat:g} has the opposite sign of plant.b = {p.b:g}")
     if c.law == "smc" and c.eta < bound:
         causes.append(f"controller.eta = {c.eta:g} < D = {bound:g}")
-    if p.authority <= bound:
+    if p.u_min < 0 < p.u_max and p.authority <= bound:  # authority is about u = 0
         causes.append(f"|b| * min(u_max, -u_min) = {p.authority:.4g} <= D = {bound:g}: the "
                       "actuator cannot cancel the disturbance")
     stiff = problem.stiffness

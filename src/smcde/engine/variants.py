@@ -144,7 +144,7 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
             follows_u_max(plant.u_min, plant.u_max):
         derived["plant.u_min"] = -cols["plant.u_max"]  # a symmetric actuator stays symmetric
     derived.update(derived_gains(problem, cols, size))  # b = kt / (Rm Jr) follows Jr
-    # u_min < 0 < u_max holds row by row (RULES), so the limits cannot cross
+    _check_limits(plant, {**cols, **derived})
     inputs = variant_inputs(problem, {**cols, **derived}, size)
     shared = shared_inputs(problem)
     if shared.sensor_model is None and any(np.any(cols[k] != 0) for k in CHANNEL_KEYS
@@ -153,6 +153,23 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike]) -> Prepar
         shared = shared._replace(sensor_model=(0.0, 0.0))
     return PreparedBatch(problem=problem, shared=shared, variants=inputs,
                          disturbance_bound=problem.disturbance_bound, derived=derived)
+
+
+def _check_limits(plant, cols: dict[str, np.ndarray]) -> None:
+    """Refuse rows whose actuator interval is empty (u_min >= u_max), naming them."""
+    if "plant.u_max" not in cols and "plant.u_min" not in cols:
+        return
+    u_min = cols.get("plant.u_min", plant.u_min)
+    u_max = cols.get("plant.u_max", plant.u_max)
+    bad = np.flatnonzero(~(np.asarray(u_min) < np.asarray(u_max)))
+    if bad.size:
+        i = int(bad[0])
+        hi = float(u_max if np.ndim(u_max) == 0 else u_max[i])
+        lo = float(u_min if np.ndim(u_min) == 0 else u_min[i])
+        key = "plant.u_max" if "plant.u_max" in cols else "plant.u_min"
+        raise ScenarioError(f"variants[{key!r}]: plant.u_min >= plant.u_max at rows "
+                            f"{bad[:5].tolist()} (row {i}: u_min = {lo:g}, u_max = {hi:g}); "
+                            "expected u_min < u_max in every row")
 
 
 def check_observer_keys(problem: Problem, keys: Iterable[str], where: str = "variants"

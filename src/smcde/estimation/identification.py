@@ -34,6 +34,7 @@ from ..scenario.spec import Scenario
 __all__ = [
     "EquationErrorData",
     "OutputErrorData",
+    "excitation_range",
     "excitation_signal",
     "run_experiment",
     "model_function",
@@ -127,6 +128,25 @@ def excitation_signal(kind: str | sp.Expr, t: np.ndarray, amplitude: float,
     expr = kind if isinstance(kind, sp.Expr) else parse_expression(
         kind, key="estimation.excitation", allow_state=False).expr
     return evaluate_on_grid(expr, t)
+
+
+def excitation_range(u_min: float, u_max: float) -> tuple[float, float]:
+    """The centre and half-width the built-in excitations swing over, inside the limits.
+
+    Around u = 0 (half-width min(u_max, -u_min)) when the interval holds zero; around its
+    midpoint (half-width (u_max - u_min) / 2) when it does not (a thrust, a heater), so
+    the experiment excites an actuator that cannot push both ways from zero.
+
+    Examples
+    --------
+    >>> excitation_range(-0.43, 0.43)
+    (0.0, 0.43)
+    >>> excitation_range(0.0, 0.6)
+    (0.3, 0.3)
+    """
+    if u_min < 0.0 < u_max:
+        return 0.0, min(u_max, -u_min)
+    return 0.5 * (u_min + u_max), 0.5 * (u_max - u_min)
 
 
 def model_function(expr: sp.Expr, order: int, free: list[str]) -> Callable[..., np.ndarray]:
@@ -247,10 +267,12 @@ def run_experiment(scenario: Scenario, rng: np.random.Generator | int | None = N
     plant = Plant.from_scenario(scenario)
     n = plant.order
     t = np.arange(spec.samples) * spec.sample_time
-    limit = min(plant.u_max, -plant.u_min)
+    center, limit = excitation_range(plant.u_min, plant.u_max)
     excitation = scenario.parsed.get("estimation.excitation")
     raw = excitation_signal(spec.excitation if excitation is None else excitation.expr, t,
                             spec.amplitude * limit, rng)
+    if excitation is None and center != 0.0:
+        raw = center + raw
     u = np.clip(raw, plant.u_min, plant.u_max)  # the actuator saturates a user signal
     clipped = float(np.mean(u != raw))
     x = Integrator(plant).run({}, np.array([plant.b]), t, u, plant.x0,

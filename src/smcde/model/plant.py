@@ -37,14 +37,21 @@ def substitute(expr: sp.Expr, values: Mapping[str, float]) -> sp.Expr:
 
 
 def authority(b: ArrayLike, u_min: ArrayLike, u_max: ArrayLike) -> NDArray[np.float64]:
-    """|b| min(u_max, -u_min): the largest disturbance the actuator can cancel on both sides.
+    """|b| max(0, min(u_max, -u_min)): the largest disturbance the actuator can cancel on
+    both sides of u = 0.
+
+    0 when the interval does not hold zero (a thrust, a heater): such an actuator cannot
+    push both ways from u = 0. The measure is informational; the feasibility report's
+    condition (the required input inside [u_min, u_max]) holds for any interval.
 
     Examples
     --------
     >>> float(authority(23.0, -0.43, 0.43))
     9.89
+    >>> float(authority(23.0, 0.0, 0.6))
+    0.0
     """
-    return np.abs(b) * np.minimum(u_max, np.negative(u_min))
+    return np.abs(b) * np.maximum(np.minimum(u_max, np.negative(u_min)), 0.0)
 
 
 @dataclass(frozen=True)
@@ -64,7 +71,7 @@ class Plant:
     b : float
         True input gain, b != 0.
     u_min, u_max : float
-        Actuator limits, u_min < 0 < u_max.
+        Actuator limits, any u_min < u_max (zero inside the interval or not).
     disturbance : sympy.Expr
         d(t), an expression of t only, parameters substituted.
     disturbance_bound : float or None

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["MAX_STEPS", "RULES", "suggest", "suggest_then", "default_c", "hurwitz_rows",
-           "surface_problem", "follows_u_max"]
+           "surface_problem", "follows_u_max", "limits_problem"]
 
 
 #: Most integration steps (samples x RK4 steps) a run may take, to bound memory.
@@ -70,8 +70,10 @@ def surface_problem(c: tuple[float, ...]) -> str | None:
 RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str, str]] = {
     "plant.b": (lambda a: a != 0, "a finite nonzero number (b != 0)", "nonzero"),
     "controller.b_hat": (lambda a: a != 0, "a finite nonzero number", "nonzero"),
-    "plant.u_max": (lambda a: a > 0, "a positive number", "positive"),
-    "plant.u_min": (lambda a: a < 0, "a negative number (u_min < 0 < u_max)", "negative"),
+    # any interval u_min < u_max: zero inside it or not (thrust, a heater, a pump); the
+    # order of the two is a rule across keys (limits_problem)
+    "plant.u_max": (_all_true, "a finite number", "finite"),
+    "plant.u_min": (_all_true, "a finite number below plant.u_max", "finite"),
     "controller.eta": (lambda a: a >= 0, "a number >= 0", ">= 0"),
     "controller.k": (lambda a: a >= 0, "a number >= 0", ">= 0"),
     "controller.boundary_layer": (lambda a: a > 0, "a positive number (phi)", "positive"),
@@ -98,6 +100,24 @@ RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str, str]] = {
                             ">= 0"),
     "sensor.bias": (_all_true, "finite numbers", "finite"),
 }
+
+
+def limits_problem(u_min: float, u_max: float) -> str | None:
+    """Why ``[plant.u_min, plant.u_max]`` is not an actuator interval, or None.
+
+    Any interval with u_min < u_max is one, whether it holds zero or not.
+
+    Examples
+    --------
+    >>> limits_problem(0.0, 0.6) is None
+    True
+    >>> limits_problem(0.5, 0.2)
+    'plant.u_min = 0.5 is not below plant.u_max = 0.2: expected u_min < u_max'
+    """
+    if u_min < u_max:
+        return None
+    return (f"plant.u_min = {u_min:g} is not below plant.u_max = {u_max:g}: "
+            "expected u_min < u_max")
 
 
 def follows_u_max(u_min: float, u_max: float) -> bool:

@@ -18,7 +18,7 @@ from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .input_gain import gain_names, gain_problem, gain_value, parse_gain
 from .montecarlo_schema import MONTECARLO_KEYS, montecarlo_section
 from .names import names_section
-from .rules import MAX_STEPS, suggest, suggest_then
+from .rules import MAX_STEPS, limits_problem, suggest, suggest_then
 from .sensor_schema import ACTUATOR_KEYS, SENSOR_KEYS, actuator_section, sensor_section
 from .study_schema import ESTIMATION_KEYS, TUNE_KEYS, estimation_section, tune_section
 from .value_checks import check_reference, check_substitutions
@@ -126,6 +126,16 @@ def _plant(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
     p["u_max"] = chk.ruled("plant.u_max", raw["u_max"]) if "u_max" in raw else None
     if "u_min" in raw:
         p["u_min"] = chk.ruled("plant.u_min", raw["u_min"])
+        if p["u_min"] is not None and p["u_max"] is not None:
+            wrong = limits_problem(p["u_min"], p["u_max"])
+            if wrong:
+                chk.problems.append(Finding("plant.u_min", wrong[len("plant.u_min "):]))
+    elif p["u_max"] is not None and p["u_max"] <= 0:
+        chk.problems.append(Finding("plant.u_max", (
+            f"= {show(raw['u_max'])} needs plant.u_min: without it the actuator is symmetric, "
+            "[-u_max, u_max], which needs u_max > 0; give both limits, e.g. u_min = -1.0, "
+            "u_max = -0.1")))
+        p["u_min"] = None
     else:  # a symmetric actuator (rules.follows_u_max keeps it so when u_max changes)
         p["u_min"] = -p["u_max"] if p["u_max"] is not None else None
     p["disturbance_bound"] = (chk.ruled("plant.disturbance_bound", raw["disturbance_bound"])

@@ -62,7 +62,10 @@ def estimation_section(chk: Checker, raw: dict[str, Any], params: dict[str, floa
             chk.problems.extend(err.problems)
     e["excitation"] = exc
     e["amplitude"] = chk.number("estimation.amplitude", raw.get("amplitude", 0.8),
-                                lambda v: 0 < v <= 1, "a fraction of the input limit in (0, 1]")
+                                lambda v: 0 < v <= 1,
+                                "a fraction of the input range in (0, 1] (of min(u_max, "
+                                "-u_min) around 0 when the limits hold 0, else of half the "
+                                "range around its midpoint)")
     e["sample_time"] = chk.number("estimation.sample_time", raw.get("sample_time", 0.01),
                                   lambda v: v > 0, "a positive number of seconds")
     e["noise"] = chk.number("estimation.noise", raw.get("noise", 0.0), lambda v: v >= 0,
