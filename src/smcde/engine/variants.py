@@ -150,7 +150,7 @@ def prepare_batch(problem: Problem, variants: Mapping[str, ArrayLike],
             follows_u_max(plant.u_min, plant.u_max):
         derived["plant.u_min"] = -cols["plant.u_max"]  # a symmetric actuator stays symmetric
     derived.update(derived_gains(problem, cols, size))  # b = kt / (Rm Jr) follows Jr
-    # u_min < 0 < u_max holds row by row (RULES), so the limits cannot cross
+    _check_limits(plant, {**cols, **derived})
     if streams is not None and len(streams) != size:
         raise ScenarioError(f"streams: {len(streams)} stream indices, expected {size}, one "
                             "per variant")
@@ -193,6 +193,23 @@ def check_sensor_columns(problem: Problem, cols: Mapping[str, np.ndarray]) -> No
                 f"measured signal, i.e. <= {shown} (the largest of max |y_d^(i-1)| on the "
                 "run's grid, |x0_i| and reference.mu for each measured x_i); a larger value "
                 "buries the signal")
+
+
+def _check_limits(plant, cols: dict[str, np.ndarray]) -> None:
+    """Refuse rows whose actuator interval is empty (u_min >= u_max), naming them."""
+    if "plant.u_max" not in cols and "plant.u_min" not in cols:
+        return
+    u_min = cols.get("plant.u_min", plant.u_min)
+    u_max = cols.get("plant.u_max", plant.u_max)
+    bad = np.flatnonzero(~(np.asarray(u_min) < np.asarray(u_max)))
+    if bad.size:
+        i = int(bad[0])
+        hi = float(u_max if np.ndim(u_max) == 0 else u_max[i])
+        lo = float(u_min if np.ndim(u_min) == 0 else u_min[i])
+        key = "plant.u_max" if "plant.u_max" in cols else "plant.u_min"
+        raise ScenarioError(f"variants[{key!r}]: plant.u_min >= plant.u_max at rows "
+                            f"{bad[:5].tolist()} (row {i}: u_min = {lo:g}, u_max = {hi:g}); "
+                            "expected u_min < u_max in every row")
 
 
 def check_observer_keys(problem: Problem, keys: Iterable[str], where: str = "variants"
