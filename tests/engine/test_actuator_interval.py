@@ -101,7 +101,7 @@ def test_feasibility_needs_the_required_input_inside_a_one_sided_interval(side):
     rep = smcde.feasibility(sc.with_values({"plant.disturbance_bound": 0.3}))
     # u_req = (y_d'' - f(y_d) -+ D) / b along the reference, from Eq. 1 here
     t = np.linspace(0.0, 3.0, 1501)
-    yd, yd1, yd2 = 0.2 * np.sin(t), 0.2 * np.cos(t), -0.2 * np.sin(t)
+    yd1, yd2 = 0.2 * np.cos(t), -0.2 * np.sin(t)  # f depends on x2 only
     need = np.stack([(yd2 - (-0.5 * yd1 + offset) + s * 0.3) / 2.0 for s in (-1, 1)])
     assert rep.required_u_min == pytest.approx(need.min(), abs=2e-3)
     assert rep.required_u_max == pytest.approx(need.max(), abs=2e-3)
@@ -121,7 +121,8 @@ def test_a_batch_may_move_one_sided_limits_and_refuses_rows_that_cross():
     batch = smcde.simulate_batch(problem, {"plant.u_max": [2.0, 3.0, 4.0]})
     assert not np.any(batch.metrics["diverged"])
     assert np.all(batch.metrics["saturated_fraction"] > 0)
-    with pytest.raises(ScenarioError, match=r"variants\['plant.u_max'\]: plant.u_min >= plant.u_max at rows \[1\] \(row 1: "
+    with pytest.raises(ScenarioError, match=r"variants\['plant.u_max'\]: plant.u_min >= "
+                                            r"plant.u_max at rows \[1\] \(row 1: "
                                             r"u_min = 0.2, u_max = 0.1\)"):
         smcde.simulate_batch(problem, {"plant.u_max": [2.0, 0.1]})
 
