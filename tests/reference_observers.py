@@ -385,3 +385,161 @@ def run_observer(obs, measurements, u=None) -> np.ndarray:
     u = np.zeros(len(meas)) if u is None else np.asarray(u, dtype=float).reshape(-1)
     return np.array([obs.step(k, meas[k], u[k - 1] if k > 0 else 0.0)
                      for k in range(len(meas))])
+
+
+# -- the settings of a scenario, by the documented rules ---------------------------------
+# Written from the rules stated in smcde's documentation (the docstrings of
+# smcde.model.sensing, smcde.model.observers and smcde.model.noise_layer, and the README's
+# "Sensors and observers"), not from smcde's resolved rows: the scenario's own values
+# (its TOML keys, read from the parsed scenario) go in, the reference filter's Q, R, P0,
+# K, L and disturbance order come out. The expressions are parsed by SymPy here.
+
+_STATE_NAMES = ("x1", "x2", "x3", "x4", "x5", "x6")
+
+
+def _expression(text: str, n: int, params: dict[str, float]):
+    """A scenario expression as SymPy, in the states x1..xn and t, parameters set."""
+    import sympy as sp
+
+    names = {name: sp.Symbol(name, real=True) for name in _STATE_NAMES[:n]}
+    names |= {"t": sp.Symbol("t", real=True), "e": sp.E, "pi": sp.pi, "E": sp.E}
+    names |= {name: sp.Float(value) for name, value in params.items()}
+    names |= {"min": sp.Min, "max": sp.Max, "abs": sp.Abs}
+    return sp.sympify(text, locals=names)
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """The observer a scenario runs and every number of it, by the documented rules.
+
+    ``q`` is the variance per sample of the filter's last disturbance state, ``r`` the
+    measurement variances per channel, ``p0`` the initial covariance diagonal.
+    """
+
+    kind: str
+    n: int
+    Ts: float
+    measured: tuple[int, ...]
+    substeps: int
+    model: Model
+    epsilon: float
+    lipschitz: float
+    process_noise: float  # L_d (controller.observer_process_noise)
+    q: float
+    r: np.ndarray
+    p0: np.ndarray
+    order: int
+    feedforward: bool
+    disturbance_bound: float
+
+
+def observer_settings(scenario) -> ObserverSettings:
+    """The settings of a parsed, not yet resolved scenario (``smcde.load_scenario``).
+
+    The rules (smcde.model.sensing's docstring): the channel noise std is
+    sqrt(noise_std^2 + quantization^2 / 12), at least 1e-9 (1 + max |y_d^(i-1)|), or
+    ``observer_measurement_noise`` on every channel; R is its square. The process noise
+    L_d is ``observer_process_noise`` or 10 max(max |d'|, D) (r = 1), 10 max(max |d''|,
+    max |d'|, D) (r = 2), 10 when they are all 0, and the last state's variance per
+    sample is (L_d Ts)^2. P0 = (1 + max |y_d^(i-1)|)^2 for x_i, the channel's variance
+    for a measured state, max(D, 1)^2 for d, max(max |d'|, 1)^2 for d'. epsilon = max(2
+    Ts, (sigma_y / max(D, 1))^(1/n)) with sigma_y the noise std of y before the floor;
+    Levant's L = max |f_hat| along y_d + |b_hat| max(u_max, -u_min) + D. D is
+    ``plant.disturbance_bound`` or max |d| over the run; max |d'| and max |d''| are taken
+    by differences of d on the RK4 stage grid (spacing Ts / substeps / 2), as
+    smcde.model.laws.perturbation_rate documents. y_d and its derivatives are SymPy's,
+    on the sample grid.
+    """
+    import sympy as sp
+
+    pl, c, s, sim = scenario.plant, scenario.controller, scenario.sensor, scenario.simulation
+    n, ts = int(pl.order), float(sim.sample_time)
+    if not isinstance(sim.substeps, int):
+        raise ValueError("the reference needs simulation.substeps given (the stiffness "
+                         "rule that chooses it is not reproduced here)")
+    if not isinstance(c.b_hat, (int, float)):
+        raise ValueError("the reference needs a numeric controller.b_hat")
+    substeps, b_hat = int(sim.substeps), float(c.b_hat)
+    count = int(round(float(sim.t_final) / ts)) + 1
+    t = np.arange(count) * ts
+    tsym = sp.Symbol("t", real=True)
+    states = [sp.Symbol(name, real=True) for name in _STATE_NAMES[:n]]
+    y_d = _expression(scenario.reference.y_d, n, {})
+    yd = np.column_stack([np.broadcast_to(np.asarray(
+        sp.lambdify(tsym, sp.diff(y_d, tsym, i), "numpy")(t), dtype=float), t.shape)
+        for i in range(n + 1)])
+    # D, max |d'| and max |d''| over the run, on the RK4 stage grid
+    h2 = ts / substeps / 2
+    stage_t = np.arange(2 * substeps * (count - 1) + 1) * h2
+    d = np.broadcast_to(np.asarray(sp.lambdify(tsym, _expression(pl.disturbance, n, {}),
+                                               "numpy")(stage_t), dtype=float), stage_t.shape)
+    big_d = float(pl.disturbance_bound) if pl.disturbance_bound is not None \
+        else float(np.max(np.abs(d)))
+    d1 = np.diff(d) / h2
+    rate = float(np.max(np.abs(d1))) if d1.size else 0.0
+    rate2 = float(np.max(np.abs(np.diff(d1)))) / h2 if d1.size > 1 else 0.0
+    # the observer
+    measured = tuple(int(i) for i in s.measured)
+    exact = (not np.any(s.noise_std) and not np.any(s.quantization) and not np.any(s.bias)
+             and s.delay == 0 and s.outlier_probability == 0)
+    if c.observer in (None, "auto"):
+        kind = "none" if measured == tuple(range(1, n + 1)) and exact else "extended-kalman"
+    else:
+        kind = c.observer
+    m = len(measured)
+    sigma = np.sqrt(np.square(np.broadcast_to(np.asarray(s.noise_std, dtype=float), (m,)))
+                    + np.square(np.broadcast_to(np.asarray(s.quantization, dtype=float),
+                                                (m,))) / 12.0)
+    scale = 1.0 + np.array([np.max(np.abs(yd[:, i - 1])) for i in measured])
+    std = np.full(m, float(c.observer_measurement_noise)) \
+        if c.observer_measurement_noise is not None else np.maximum(sigma, 1e-9 * scale)
+    r = np.square(std)
+    order = int(c.observer_disturbance_order or 2)
+    lip_d = max(rate, big_d) if order == 1 else max(rate2, rate, big_d)
+    process = float(c.observer_process_noise) if c.observer_process_noise is not None \
+        else 10.0 * (lip_d if lip_d > 0 else 1.0)
+    p0 = list(np.square(1.0 + np.max(np.abs(yd[:, :n]), axis=0)))
+    p0 += [max(big_d, 1.0) ** 2, max(rate, 1.0) ** 2][:order]
+    p0 = np.array(p0)
+    for ch, i in enumerate(measured):
+        p0[i - 1] = r[ch]
+    epsilon = float(c.observer_epsilon) if c.observer_epsilon is not None else \
+        max(2.0 * ts, (float(sigma[0]) / max(big_d, 1.0)) ** (1.0 / n))
+    params = {**pl.params, **c.params}
+    f_expr = _expression(pl.f, n, params)
+    f_num = sp.lambdify((*states, tsym), f_expr, "math")
+    grads = [sp.lambdify((*states, tsym), sp.diff(f_expr, x), "math") for x in states]
+    model = Model(f_hat=lambda v, tt: float(f_num(*v, tt)), b_hat=b_hat,
+                  grad_f_hat=lambda v, tt: np.array([float(g(*v, tt)) for g in grads]))
+    if c.observer_lipschitz is not None:
+        lipschitz = float(c.observer_lipschitz)
+    else:
+        along = np.broadcast_to(np.asarray(sp.lambdify((*states, tsym), f_expr, "numpy")(
+            *yd[:, :n].T, t), dtype=float), t.shape)
+        lipschitz = float(np.max(np.abs(along))) + abs(b_hat) * max(pl.u_max, -pl.u_min) \
+            + big_d
+    widens = (kind == "extended-kalman" and c.boundary_layer_default and c.law == "smc"
+              and c.switching in ("sat", "tanh") and s.present
+              and not exact)
+    feedforward = bool(c.disturbance_feedforward) if c.disturbance_feedforward is not None \
+        else widens
+    return ObserverSettings(kind=kind, n=n, Ts=ts, measured=measured, substeps=substeps,
+                            model=model, epsilon=epsilon, lipschitz=lipschitz,
+                            process_noise=process, q=(process * ts) ** 2, r=r, p0=p0,
+                            order=order, feedforward=feedforward, disturbance_bound=big_d)
+
+
+def reference_observer(scenario):
+    """A fresh reference observer of a parsed scenario, from :func:`observer_settings`
+    (None for ``observer = "none"``)."""
+    st = observer_settings(scenario)
+    if st.kind == "finite-difference":
+        return FiniteDifference(st.n, st.Ts, st.measured)
+    if st.kind == "levant":
+        return Levant(st.n, st.Ts, st.measured, st.lipschitz)
+    if st.kind == "high-gain":
+        return HighGain(st.n, st.Ts, st.measured, st.model, st.epsilon, substeps=st.substeps)
+    if st.kind == "extended-kalman":
+        return ExtendedKalman(st.n, st.Ts, st.measured, st.model, q_x=0.0, q_d=st.q, r=st.r,
+                              p0=st.p0, substeps=st.substeps, order=st.order)
+    return None

@@ -12,13 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import sympy as sp
 
 import smcde
 from smcde.model.controller_inputs import nominal_row
-from smcde.scenario.expressions import T, state_symbols
 
-from ..reference_observers import ExtendedKalman, Model
+from ..reference_observers import ExtendedKalman, observer_settings
 
 ARM = Path(__file__).resolve().parents[2] / "benchmarks" / "sensing" / "scenarios" / "arm.toml"
 ENCODER = {"sensor.measured": "y", "sensor.quantization": 2 * math.pi / 2048}
@@ -34,23 +32,16 @@ def _scenario(controller=None, sensor=None, f="-4*x1 - 0.3*x2"):
         "simulation": {"t_final": 1.0, "sample_time": 0.002, "substeps": 2}})
 
 
-def _model(problem):
-    x = state_symbols(problem.order)
-    f = sp.lambdify((*x, T), problem.f_hat, modules="math")
-    grads = [sp.lambdify((*x, T), sp.diff(problem.f_hat, s), modules="math") for s in x]
-    return Model(f_hat=lambda v, t: f(*v, t), b_hat=problem.controller.b_hat,
-                 grad_f_hat=lambda v, t: np.array([g(*v, t) for g in grads]))
-
-
 @pytest.mark.parametrize("feedforward", [True, False])
 def test_the_law_adds_the_filters_d_hat_when_asked(feedforward):
-    r = smcde.simulate(_scenario({"boundary_layer": 0.05,
-                                  "disturbance_feedforward": feedforward}))
+    sc = _scenario({"boundary_layer": 0.05, "disturbance_feedforward": feedforward})
+    r = smcde.simulate(sc)
     p = r.problem
     assert p.observer.kind == "extended-kalman" and p.observer.feedforward is feedforward
-    row = nominal_row(p)
-    ref = ExtendedKalman(2, p.sample_time, [1], _model(p), q_x=0.0, q_d=float(row.obs_q),
-                         r=list(row.obs_r), p0=list(row.obs_p0), substeps=p.substeps, order=2)
+    st = observer_settings(sc)  # Q, R, P0 from the scenario by the documented rules
+    assert st.feedforward is feedforward and st.order == 2
+    ref = ExtendedKalman(2, st.Ts, [1], st.model, q_x=0.0, q_d=st.q, r=st.r, p0=st.p0,
+                         substeps=st.substeps, order=st.order)
     c, eta, k, phi, b_hat = 6.0, 0.5, 1.0, 0.05, p.controller.b_hat
     expected = []
     for j, t in enumerate(r.t):
@@ -63,9 +54,11 @@ def test_the_law_adds_the_filters_d_hat_when_asked(feedforward):
     np.testing.assert_allclose(r.u, expected, rtol=1e-9, atol=1e-9)
 
 
-def _riccati_sigma_s(problem):
-    """sqrt(c^T P c), P the posterior covariance at the fixed point of the recursion."""
-    n, ts, order = 2, problem.sample_time, problem.observer.disturbance_order
+def _riccati_sigma_s(scenario):
+    """sqrt(c^T P c), P the posterior covariance at the fixed point of the recursion (Q
+    and R from the scenario by the documented rules)."""
+    st = observer_settings(scenario)
+    n, ts, order = 2, st.Ts, st.order
     big = n + order
     jac = np.zeros((big, big))
     jac[0, 1], jac[1, 0], jac[1, 1], jac[1, 2] = 1.0, -4.0, -0.3, 1.0
@@ -73,8 +66,8 @@ def _riccati_sigma_s(problem):
         jac[2, 3] = 1.0
     f = np.eye(big) + ts * jac + ts * ts * jac @ jac / 2
     q = np.zeros((big, big))
-    q[-1, -1] = (problem.observer.gains["observer_process_noise"] * ts) ** 2
-    r = problem.observer.measurement_noise[0] ** 2
+    q[-1, -1] = st.q
+    r = st.r[0]
     post = np.eye(big)
     for _ in range(200_000):
         prior = f @ post @ f.T + q
@@ -90,8 +83,9 @@ def _riccati_sigma_s(problem):
 
 @pytest.mark.parametrize("noise", [0.002, 0.05])
 def test_a_noisy_sensor_widens_a_left_out_layer_by_the_stated_rule(noise):
-    p = smcde.resolve(_scenario(sensor={"noise_std": noise}))
-    expected = max(0.05, 5 * _riccati_sigma_s(p))
+    sc = _scenario(sensor={"noise_std": noise})
+    p = smcde.resolve(sc)
+    expected = max(0.05, 5 * _riccati_sigma_s(sc))
     assert p.scenario.controller.boundary_layer == pytest.approx(expected, rel=1e-6)
     assert p.observer.feedforward  # d_hat in the law comes with the widened layer
     assert "5 sigma_s" in p.observer.gain_sources["boundary_layer"]

@@ -11,51 +11,33 @@ import math
 
 import numpy as np
 import pytest
-import sympy as sp
 
 import smcde
 from smcde.model.controller_inputs import controller_config, nominal_row
 from smcde.model.observers import observe, work_size
-from smcde.scenario.expressions import T, state_symbols
 
-from ..reference_observers import ExtendedKalman, FiniteDifference, HighGain, Levant, Model
+from ..reference_observers import reference_observer
 
 
-def _problem(n, measured, observer, **controller):
+def _scenario(n, measured, observer, **controller):
     c = {1: [1.0], 2: [6.0, 1.0], 3: [12.0, 7.0, 1.0]}[n]
     f = {1: "-0.5*x1", 2: "-4*x1 - 0.3*x2 + 0.2*sin(x1)", 3: "-x1 - 2*x2 - 1.5*x3"}[n]
-    return smcde.resolve(smcde.scenario_from_dict({
+    return smcde.scenario_from_dict({
         "plant": {"order": n, "f": f, "b": 2.0, "u_max": 5.0, "disturbance": "0.3*sin(3*t)"},
         "reference": {"y_d": "sin(t)"},
         "controller": {"c": c, "eta": 0.5, "observer": observer, **controller},
         "sensor": {"measured": measured, "noise_std": 0.002, "seed": 4},
-        "simulation": {"t_final": 1.0, "sample_time": 0.002, "substeps": 2}}))
+        "simulation": {"t_final": 1.0, "sample_time": 0.002, "substeps": 2}})
 
 
-def _model(problem):
-    n = problem.order
-    x = state_symbols(n)
-    f = sp.lambdify((*x, T), problem.f_hat, modules="math")
-    grads = [sp.lambdify((*x, T), sp.diff(problem.f_hat, s), modules="math") for s in x]
-    return Model(f_hat=lambda v, t: f(*v, t), b_hat=problem.controller.b_hat,
-                 grad_f_hat=lambda v, t: np.array([g(*v, t) for g in grads]))
+def _problem(n, measured, observer, **controller):
+    return smcde.resolve(_scenario(n, measured, observer, **controller))
 
 
-def _reference(problem):
-    sc, obs = problem.scenario, problem.observer
-    n, ts, measured = problem.order, problem.sample_time, list(sc.sensor.measured)
-    gains = obs.gains
-    if obs.kind == "finite-difference":
-        return FiniteDifference(n, ts, measured)
-    if obs.kind == "levant":
-        return Levant(n, ts, measured, gains["observer_lipschitz"])
-    if obs.kind == "high-gain":
-        return HighGain(n, ts, measured, _model(problem), gains["observer_epsilon"],
-                        substeps=problem.substeps)
-    row = nominal_row(problem)
-    return ExtendedKalman(n, ts, measured, _model(problem), q_x=0.0, q_d=float(row.obs_q),
-                          r=list(row.obs_r), p0=list(row.obs_p0), substeps=problem.substeps,
-                          order=obs.disturbance_order)
+def _reference(n, measured, observer, **controller):
+    """The reference observer, its settings derived from the scenario as written by the
+    documented rules (tests/reference_observers.py), not from smcde's resolved rows."""
+    return reference_observer(_scenario(n, measured, observer, **controller))
 
 
 def _compiled(problem, measurements, u):
@@ -103,7 +85,7 @@ def test_open_loop_on_a_known_signal_follows_the_update_rules(kind, n, measured)
     idx = [i - 1 for i in problem.scenario.sensor.measured]
     measurements = states[:, idx] + 1e-3 * rng.normal(size=(len(t), len(idx)))
     u = 0.5 * np.sin(5 * t)
-    ref = _reference(problem)
+    ref = _reference(n, measured, kind, **settings)
     expected = np.array([ref.step(k, measurements[k], u[k - 1] if k else 0.0)
                          for k in range(len(t))])
     got = _compiled(problem, measurements, u)
@@ -119,7 +101,7 @@ def test_in_the_loop_the_estimates_follow_the_update_rules(kind):
     problem = _problem(2, "y", kind, **settings)
     r = smcde.simulate(problem)
     assert r.measurement.shape == (len(r.t), 1) and r.x_hat.shape == r.x.shape
-    ref = _reference(problem)
+    ref = _reference(2, "y", kind, **settings)
     expected = np.array([ref.step(k, r.measurement[k], r.u[k - 1] if k else 0.0)
                          for k in range(len(r.t))])
     np.testing.assert_allclose(r.x_hat, expected, rtol=1e-9, atol=1e-9)
