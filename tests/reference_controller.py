@@ -4,8 +4,9 @@ Nothing here calls smcde's controller code: e and M come from matrix powers of A
 (Eqs. 13-14), Eq. 11 is stepped with SciPy's ``expm`` of the augmented matrix,
 f-hat is SymPy's ``lambdify`` (math module, not the stack program), and the
 compensators and the super-twisting integral follow smcde.model.laws' text. Only
-data is taken from the resolved problem: the gains, b_hat, the limits and the y_d
-table (y_d^(0..n) on the grid).
+data is taken from the resolved problem: the gains (unless the scenario as written is
+given: then they follow the documented rules, :func:`scenario_gains`), b_hat, the
+limits and the y_d table (y_d^(0..n) on the grid).
 
 Arithmetic is ordered differently from the compiled sample (matrix products, NumPy
 sums), so agreement is to rounding (about 1e-12 relative), not bit for bit.
@@ -32,10 +33,46 @@ def switching(kind: str, s: float, phi: float) -> float:
     return math.tanh(s / phi)
 
 
-class ReferenceController:
-    """The sampled controller of a resolved problem, one sample per :meth:`step`."""
+def scenario_gains(scenario) -> dict[str, float]:
+    """The law's and compensators' gains of a parsed scenario, by the rules of
+    smcde.model.laws (``resolve_gains``' notes), not from the resolved problem.
 
-    def __init__(self, problem):
+    L = max(max |d'|, D) (1 if both are 0); k1 = 1.5 sqrt(L), k2 = 1.1 L; antiwindup_gain
+    = k2 / (|b_hat| (u_max - u_min)) for back-calculation, else 0; deadzone = A / |b_hat|
+    with A = eta (Eq. 14) or k1 sqrt(k2) Ts + k2 Ts (super-twisting); aux_gain = m_1;
+    aux_threshold = c_1 mu. A gain the scenario gives is kept.
+    """
+    from .reference_observers import disturbance_numbers
+
+    c, pl = scenario.controller, scenario.plant
+    big_d, rate, _ = disturbance_numbers(scenario)
+    lip = max(rate, big_d)
+    lip = lip if lip > 0 else 1.0
+    b_hat, ts = abs(float(c.b_hat)), float(scenario.simulation.sample_time)
+
+    def given(name, default):
+        value = getattr(c, name)
+        return float(value) if value is not None else float(default)
+
+    g = {"k1": given("k1", 1.5 * math.sqrt(lip)), "k2": given("k2", 1.1 * lip)}
+    g["antiwindup_gain"] = given("antiwindup_gain", g["k2"] / (b_hat * (pl.u_max - pl.u_min))
+                                 if c.compensation == "back-calculation" else 0.0)
+    amplitude = g["k1"] * math.sqrt(g["k2"]) * ts + g["k2"] * ts \
+        if c.law == "super-twisting" else float(c.eta)
+    g["deadzone"] = given("deadzone", amplitude / b_hat)
+    g["aux_gain"] = given("aux_gain", c.m[0])
+    g["aux_threshold"] = given("aux_threshold", c.c[0] * scenario.reference.mu)
+    return g
+
+
+class ReferenceController:
+    """The sampled controller of a resolved problem, one sample per :meth:`step`.
+
+    ``scenario``, the scenario as written (before resolution), gives the gains by the
+    documented rules (:func:`scenario_gains`) instead of the problem's resolved ones.
+    """
+
+    def __init__(self, problem, scenario=None):
         sc = problem.scenario
         ctl, plant = sc.controller, problem.plant
         self.n = n = problem.order
@@ -44,7 +81,8 @@ class ReferenceController:
         self.eta, self.k, self.phi = float(ctl.eta), float(ctl.k), float(ctl.boundary_layer)
         self.b_hat = float(problem.controller.b_hat)
         self.lo, self.hi = float(plant.u_min), float(plant.u_max)
-        self.gains = dict(problem.controller.gains)
+        self.gains = dict(problem.controller.gains) if scenario is None else \
+            scenario_gains(scenario)
         self.ts = problem.sample_time
         self.yd = problem.yd
         m = np.array(ctl.m, dtype=float)

@@ -433,6 +433,32 @@ class ObserverSettings:
     disturbance_bound: float
 
 
+def disturbance_numbers(scenario) -> tuple[float, float, float]:
+    """D, max |d'| and max |d''| of a parsed scenario over its run.
+
+    D is ``plant.disturbance_bound`` or max |d| on the RK4 stage grid (spacing Ts /
+    substeps / 2, the times at which the simulation evaluates d); the rates are taken by
+    differences on that grid, as smcde.model.laws.perturbation_rate documents.
+    """
+    import sympy as sp
+
+    pl, sim = scenario.plant, scenario.simulation
+    ts, substeps = float(sim.sample_time), int(sim.substeps)
+    count = int(round(float(sim.t_final) / ts)) + 1
+    h2 = ts / substeps / 2
+    stage_t = np.arange(2 * substeps * (count - 1) + 1) * h2
+    tsym = sp.Symbol("t", real=True)
+    d = np.broadcast_to(np.asarray(sp.lambdify(tsym, _expression(pl.disturbance, pl.order,
+                                                                  pl.params), "numpy")(stage_t),
+                                   dtype=float), stage_t.shape)
+    big_d = float(pl.disturbance_bound) if pl.disturbance_bound is not None \
+        else float(np.max(np.abs(d)))
+    d1 = np.diff(d) / h2
+    rate = float(np.max(np.abs(d1))) if d1.size else 0.0
+    rate2 = float(np.max(np.abs(np.diff(d1)))) / h2 if d1.size > 1 else 0.0
+    return big_d, rate, rate2
+
+
 def observer_settings(scenario) -> ObserverSettings:
     """The settings of a parsed, not yet resolved scenario (``smcde.load_scenario``).
 
@@ -468,16 +494,7 @@ def observer_settings(scenario) -> ObserverSettings:
     yd = np.column_stack([np.broadcast_to(np.asarray(
         sp.lambdify(tsym, sp.diff(y_d, tsym, i), "numpy")(t), dtype=float), t.shape)
         for i in range(n + 1)])
-    # D, max |d'| and max |d''| over the run, on the RK4 stage grid
-    h2 = ts / substeps / 2
-    stage_t = np.arange(2 * substeps * (count - 1) + 1) * h2
-    d = np.broadcast_to(np.asarray(sp.lambdify(tsym, _expression(pl.disturbance, n, {}),
-                                               "numpy")(stage_t), dtype=float), stage_t.shape)
-    big_d = float(pl.disturbance_bound) if pl.disturbance_bound is not None \
-        else float(np.max(np.abs(d)))
-    d1 = np.diff(d) / h2
-    rate = float(np.max(np.abs(d1))) if d1.size else 0.0
-    rate2 = float(np.max(np.abs(np.diff(d1)))) / h2 if d1.size > 1 else 0.0
+    big_d, rate, rate2 = disturbance_numbers(scenario)
     # the observer
     measured = tuple(int(i) for i in s.measured)
     exact = (not np.any(s.noise_std) and not np.any(s.quantization) and not np.any(s.bias)

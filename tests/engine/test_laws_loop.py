@@ -30,11 +30,12 @@ def _scenario(order, law, compensation, u_max, **controller):
         "simulation": {"t_final": 1.0, "sample_time": 0.002, "substeps": 2}})
 
 
-def reference_loop(problem):
-    """The sampled loop of the update rules, in plain Python."""
+def reference_loop(problem, scenario=None):
+    """The sampled loop of the update rules, in plain Python (the gains from ``scenario``,
+    as written, by the documented rules when it is given)."""
     p = problem.scenario.plant
     n, ts, steps, b = p.order, problem.sample_time, problem.substeps, p.b
-    ctrl = ReferenceController(problem)
+    ctrl = ReferenceController(problem, scenario)
     x = np.array(p.x0, dtype=float)
     h = ts / steps
     out = {"y": [], "u": [], "v": [], "w": [], "xi": [], "lam1": []}
@@ -74,9 +75,10 @@ IDS = [f"n{o}-{law}-{comp}-{'sat' if u < 10 else 'free'}" for o, law, comp, u in
 
 @pytest.mark.parametrize(("order", "law", "comp", "u_max"), CASES, ids=IDS)
 def test_kernel_follows_the_update_rules(order, law, comp, u_max):
-    problem = smcde.resolve(_scenario(order, law, comp, u_max))
+    sc = _scenario(order, law, comp, u_max)
+    problem = smcde.resolve(sc)
     r = smcde.simulate(problem.scenario)
-    ref = reference_loop(problem)
+    ref = reference_loop(problem, sc)  # the gains from the scenario by the documented rules
     saturated = np.any((r.v > r.scenario.plant.u_max) | (r.v < r.scenario.plant.u_min))
     assert saturated == (u_max < 10)  # each case does what its id says
     # sign() switching chatters: compare up to the first near-zero sigma exactly, and
