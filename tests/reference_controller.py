@@ -3,7 +3,7 @@
 Nothing here calls smcde's controller code: e and M come from matrix powers of A
 (Eqs. 13-14), Eq. 11 is stepped with SciPy's ``expm`` of the augmented matrix,
 f-hat is SymPy's ``lambdify`` (math module, not the stack program), and the
-compensators and the super-twisting integral follow smcde.model.laws' text. Only
+compensators and the super-twisting integral follow smcde.control.laws' text. Only
 data is taken from the resolved problem: the gains (unless the scenario as written is
 given: then they follow the documented rules, :func:`scenario_gains`), b_hat, the
 limits and the y_d table (y_d^(0..n) on the grid).
@@ -35,7 +35,7 @@ def switching(kind: str, s: float, phi: float) -> float:
 
 def scenario_gains(scenario) -> dict[str, float]:
     """The law's and compensators' gains of a parsed scenario, by the rules of
-    smcde.model.laws (``resolve_gains``' notes), not from the resolved problem.
+    smcde.control.laws (``resolve_gains``' notes), not from the resolved problem.
 
     L = max(max |d'|, D) (1 if both are 0); k1 = 1.5 sqrt(L), k2 = 1.1 L; antiwindup_gain
     = k2 / (|b_hat| (u_max - u_min)) for back-calculation, else 0; deadzone = A / |b_hat|

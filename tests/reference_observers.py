@@ -389,8 +389,8 @@ def run_observer(obs, measurements, u=None) -> np.ndarray:
 
 # -- the settings of a scenario, by the documented rules ---------------------------------
 # Written from the rules stated in smcde's documentation (the docstrings of
-# smcde.model.sensing, smcde.model.observers and smcde.model.noise_layer, and the README's
-# "Sensors and observers"), not from smcde's resolved rows: the scenario's own values
+# smcde.control.sensing, smcde.control.observers.steps and smcde.control.noise_layer, and
+# the observers page of the docs), not from smcde's resolved rows: the scenario's own values
 # (its TOML keys, read from the parsed scenario) go in, the reference filter's Q, R, P0,
 # K, L and disturbance order come out. The expressions are parsed by SymPy here.
 
@@ -438,7 +438,7 @@ def disturbance_numbers(scenario) -> tuple[float, float, float]:
 
     D is ``plant.disturbance_bound`` or max |d| on the RK4 stage grid (spacing Ts /
     substeps / 2, the times at which the simulation evaluates d); the rates are taken by
-    differences on that grid, as smcde.model.laws.perturbation_rate documents.
+    differences on that grid, as smcde.control.laws.perturbation_rate documents.
     """
     import sympy as sp
 
@@ -462,7 +462,7 @@ def disturbance_numbers(scenario) -> tuple[float, float, float]:
 def observer_settings(scenario) -> ObserverSettings:
     """The settings of a parsed, not yet resolved scenario (``smcde.load_scenario``).
 
-    The rules (smcde.model.sensing's docstring): the channel noise std is
+    The rules (smcde.control.sensing's docstring): the channel noise std is
     sqrt(noise_std^2 + quantization^2 / 12), at least 1e-9 (1 + max |y_d^(i-1)|), or
     ``observer_measurement_noise`` on every channel; R is its square. The process noise
     L_d is ``observer_process_noise`` or 10 max(max |d'|, D) (r = 1), 10 max(max |d''|,
@@ -473,7 +473,7 @@ def observer_settings(scenario) -> ObserverSettings:
     Levant's L = max |f_hat| along y_d + |b_hat| max(u_max, -u_min) + D. D is
     ``plant.disturbance_bound`` or max |d| over the run; max |d'| and max |d''| are taken
     by differences of d on the RK4 stage grid (spacing Ts / substeps / 2), as
-    smcde.model.laws.perturbation_rate documents. y_d and its derivatives are SymPy's,
+    smcde.control.laws.perturbation_rate documents. y_d and its derivatives are SymPy's,
     on the sample grid.
     """
     import sympy as sp
