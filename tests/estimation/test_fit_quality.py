@@ -95,7 +95,8 @@ def test_a_diverging_model_fails_after_exactly_np_g_plus_1_candidates(trajectory
 
 
 def test_a_log_with_y_in_degrees_warns_with_r2(trajectory, tmp_path, capsys):
-    # Measured: b and a end at their bounds (500, 1) with r2 = 0.27.
+    # Measured: b and a end at their bounds (500, 1) with r2 = 0.27: an estimate at
+    # its bounds, with residuals that are far from white, is not determined (exit 4).
     log = _log(trajectory, tmp_path / "deg.csv", angle=180.0 / np.pi)
     sc = _liu()
     result = smcde.estimate(sc, data=log)
@@ -104,7 +105,9 @@ def test_a_log_with_y_in_degrees_warns_with_r2(trajectory, tmp_path, capsys):
     assert any(w.startswith(f"WARNING: r2 = {result.fit['r2']:.4g} < 0.9") and
                "if it is an angle in degrees, convert it to radians" in w for w in warnings)
     assert any("at a bound of estimation.parameters" in w for w in warnings)
-    assert _cli(tmp_path, sc, log) == 0
+    assert any(w.startswith("WARNING: the residuals are not white") for w in warnings)
+    assert not result.determined
+    assert _cli(tmp_path, sc, log) == 4
     captured = capsys.readouterr()
     lines = captured.err.splitlines()
     assert [line for line in lines if line.startswith("WARNING: r2 = ")]

@@ -3,8 +3,10 @@
 Exit status: 0 on success, 2 for invalid input (scenario, expression, data file,
 output folder), 1 when a run fails (e.g. diverges). ``--debug`` shows the traceback.
 ``smcde feasibility`` exits by its verdict: 0 FEASIBLE, 3 NOT GUARANTEED, 4 INFEASIBLE.
-``smcde estimate`` exits 4 when the run did not determine the parameters
-(``determined = false`` in estimation.json; the warnings say why); its files are written.
+``smcde estimate`` exits 4 when the estimate cannot be trusted (``determined = false``
+in estimation.json: the parameters not determined, residuals that are not white or
+follow the input, a badly conditioned log, r2 < 0, an estimate at a bound; the
+warnings say why); its files are written.
 """
 
 from __future__ import annotations
@@ -300,6 +302,8 @@ def _estimate(args: argparse.Namespace) -> int:
         truth, (lo, hi) = result.true_values.get(name), result.uncertainty[name]["ci95"]
         print(f"{name:8s} {value:.12g}   ci95 {lo:.6g} .. {hi:.6g}"
               + ("" if args.data or truth is None else f"   (true {truth:g})"))
+    for name, entry in result.fixed.items():  # what the model took as known, from where
+        print(f"{name:8s} {entry['value']:.12g}   fixed, from {entry['source']}")
     print(f"J        {result.fun:.6g}\nnfev     {result.nfev}\nnit      {result.nit}")
     print("fit      " + ", ".join(f"{k} = {v:.4g}" for k, v in result.fit.items()))
     first, *warnings = result.message.splitlines()  # the WARNING: lines follow the first
@@ -307,7 +311,7 @@ def _estimate(args: argparse.Namespace) -> int:
     if args.data is None and "noise-free" in result.data and "disturbance off" in result.data:
         print("note     clean data (the paper's setting): J -> 0 at the true parameters")
     if not result.determined:
-        print("result   NOT DETERMINED: this run did not determine the parameters "
+        print("result   NOT DETERMINED: this estimate cannot be trusted "
               f"({len(warnings)} warning(s) below, {result.diagnostics.get('nfev', 0)} "
               "evaluations spent searching for other minima); exit status 4")
     print(f"\nwrote {out}/ (estimation.json, history.csv, estimation.png)")

@@ -19,11 +19,15 @@ The disturbance is unknown to the model (as in the paper) unless
 model (subtracted from the equation-error target, added in the output-error
 simulation).
 
-theta holds b and/or named parameters of f. When ``plant.b`` is an expression of the
-parameters (b = kt / (Rm Jr)), estimating a parameter b depends on moves b with it:
-b(theta) is the expression with the estimated values and the others at
-``[plant.params]``, as f takes them (:mod:`smcde.estimation.gain`); b itself and a parameter of
-its expression cannot both be estimated. Where y_hat is linear in theta (the
+theta holds b and/or named parameters of f. The parameters that are not estimated
+take the controller's knowledge, the values its f-hat uses: ``[controller.params]``
+where given, else ``[plant.params]`` (a scenario without a controller value says the
+controller knows the true one); :func:`model_knowledge` says which came from where,
+and the result records it (``fixed`` of estimation.json). When ``plant.b`` is an
+expression of the parameters (b = kt / (Rm Jr)), estimating a parameter b depends on
+moves b with it: b(theta) is the expression with the estimated values and the others
+at those known values, as f takes them (:mod:`smcde.estimation.gain`); b itself and
+a parameter of its expression cannot both be estimated. Where y_hat is linear in theta (the
 equation-error form with f linear in its unknown parameters), the criterion also
 carries the regressors, so least squares gives the exact minimiser.
 
@@ -37,6 +41,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+
+import dataclasses
 
 import numpy as np
 import sympy as sp
@@ -56,7 +62,13 @@ from .identification import (
 from .optimizers import Objective
 from .shooting import shooting_residual
 
-__all__ = ["Criterion", "build_criterion"]
+__all__ = ["Criterion", "build_criterion", "model_knowledge", "CONTROLLER_SOURCE",
+           "PLANT_SOURCE"]
+
+#: Source of a fixed parameter given in ``[controller.params]``.
+CONTROLLER_SOURCE = "controller.params"
+#: Source of a fixed parameter the controller has no value of its own for.
+PLANT_SOURCE = "plant.params (no controller.params value: the controller's default)"
 
 
 @dataclass(frozen=True)
@@ -82,11 +94,15 @@ class Criterion(Objective):
         residuals of the model started from x_1(0) = y0 instead of the logged y_0 (a
         measured sample too: its noise enters every y_hat_i, see
         :mod:`smcde.estimation.fit_quality`).
+    fixed : dict of str to dict
+        The model's values of what is not estimated, ``{name: {"value", "source"}}``
+        (:func:`model_knowledge`).
     """
 
     residual: Callable[[np.ndarray], np.ndarray] | None = None
     measured: NDArray[np.float64] | None = None
     residual_from_start: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    fixed: dict = dataclasses.field(default_factory=dict)
 
     def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The measured y and the model's y_hat at one parameter vector.
@@ -135,6 +151,53 @@ def _half_sse(residual: Callable[[np.ndarray], np.ndarray]
     return evaluate
 
 
+def model_knowledge(scenario: Scenario, names: tuple[str, ...]
+                    ) -> tuple[Plant, dict[str, dict]]:
+    """The plant model J is computed with, and where each fixed value came from.
+
+    The parameters of f that are not in ``names`` take ``[controller.params]`` where
+    given, else ``[plant.params]`` (the controller's default: the true value); b, when
+    not estimated, is ``controller.b_hat`` (or ``plant.b``'s expression at those values).
+
+    Returns
+    -------
+    plant : Plant
+        The scenario's plant with those values (its ``values`` and ``b``).
+    fixed : dict of str to dict
+        ``{name: {"value": float, "source": str}}`` for every value not estimated.
+
+    Examples
+    --------
+    >>> import smcde
+    >>> sc = smcde.load_scenario("liu-motor").with_values({"controller.params": {"a": 20.0},
+    ...     "estimation.parameters": {"b": [10.0, 500.0]}})
+    >>> plant, fixed = model_knowledge(sc, ("b",))
+    >>> plant.values["a"], fixed["a"]["source"]
+    (20.0, 'controller.params')
+    """
+    true = Plant.from_scenario(scenario)
+    given = scenario.controller.params
+    values, fixed = dict(true.values), {}
+    for name in true.parameters:
+        if name in names:
+            continue
+        if name in given:
+            values[name] = float(given[name])
+        fixed[name] = {"value": float(values[name]),
+                       "source": CONTROLLER_SOURCE if name in given else PLANT_SOURCE}
+    plant = dataclasses.replace(true, values=values)
+    if true.b_expression is not None and values != true.values:
+        plant = dataclasses.replace(plant, b=plant.b_at({}))
+    if "b" not in names and not set(plant.b_parameters) & set(names):
+        if scenario.plant.b_expression:
+            fixed["b"] = {"value": plant.b, "source": "plant.b (its expression at the values "
+                          "above)"}
+        elif scenario.controller.b_hat != "estimate":
+            fixed["b"] = {"value": float(scenario.controller.b_hat),
+                          "source": "controller.b_hat"}
+    return plant, fixed
+
+
 def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorData
                     ) -> Criterion:
     """J for the parameters of ``[estimation.parameters]`` on the given data.
@@ -168,8 +231,8 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
     lower = np.array([bounds[k][0] for k in names])
     upper = np.array([bounds[k][1] for k in names])
     free = [k for k in names if k != "b"]
-    b_known = _known_b(scenario, names)
-    plant = Plant.from_scenario(scenario)
+    plant, fixed = model_knowledge(scenario, names)
+    b_known = _known_b(scenario, names, plant)
     gain = input_gain(plant, names, b_known)
     known_d = scenario.estimation.known_disturbance
     if isinstance(data, OutputErrorData) and \
@@ -181,7 +244,7 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
         shooting = shooting_residual(integrator, substeps, known_d, data, names, gain,
                                      scenario.estimation.segment_samples)
         return Criterion(names, lower, upper, _half_sse(shooting), "multiple-shooting",
-                         residual=shooting, measured=data.y)
+                         residual=shooting, measured=data.y, fixed=fixed)
     if isinstance(data, OutputErrorData):
         from_start = _output_error(plant, scenario.simulation.substeps, known_d, data, names,
                                    gain)
@@ -190,7 +253,8 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
             return from_start(theta, None)
 
         return Criterion(names, lower, upper, _half_sse(residual), "output-error",
-                         residual=residual, measured=data.y, residual_from_start=from_start)
+                         residual=residual, measured=data.y, residual_from_start=from_start,
+                         fixed=fixed)
     if data.x is None:
         if free:
             raise ScenarioError(f"estimation.parameters: {', '.join(free)} cannot be estimated "
@@ -214,7 +278,8 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
                             "from these data (a constant or proportional input?); excite the "
                             "plant differently")
         return Criterion(names, lower, upper, _half_sse(residual_linear), "equation-error",
-                         regressors, offset, target, residual=residual_linear, measured=target)
+                         regressors, offset, target, residual=residual_linear, measured=target,
+                         fixed=fixed)
     f = experiment_model(plant, free)
     x_cols = list(data.x.T)
     f_cols = [names.index(k) for k in free]
@@ -228,7 +293,7 @@ def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorDat
             return target[None, :] - pred
 
     return Criterion(names, lower, upper, _half_sse(residual_nonlinear), "equation-error",
-                     residual=residual_nonlinear, measured=target)
+                     residual=residual_nonlinear, measured=target, fixed=fixed)
 
 
 def _check_formulation(formulation: str, data: EquationErrorData | OutputErrorData) -> None:
@@ -260,11 +325,11 @@ def _check_well_posed(data: EquationErrorData | OutputErrorData,
                         "excitation")
 
 
-def _known_b(scenario: Scenario, names: tuple[str, ...]) -> float:
+def _known_b(scenario: Scenario, names: tuple[str, ...], plant: Plant) -> float:
     if "b" in names:
         return float("nan")
-    if scenario.plant.b_expression:  # b = the expression, at [plant.params] as f's values
-        return float(scenario.plant.b)
+    if scenario.plant.b_expression:  # b = the expression, at the model's values as f's
+        return float(plant.b)
     b_hat = scenario.controller.b_hat
     if b_hat == "estimate":
         raise ScenarioError("estimation.parameters: controller.b_hat = 'estimate' but b has no "

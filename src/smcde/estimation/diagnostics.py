@@ -15,8 +15,10 @@ result on the same J, with numbers computed in the run:
   but away from it (:data:`SLICE_MINIMA` per parameter: another valley as deep), and
   from :data:`RESTARTS` random points of the box. The lowest SSR = 2 J
   found is SSR_min. DE's estimate is replaced by that point when SSR_DE lies above
-  the 95 % joint region of the minimum, SSR_min (1 + k F_{k,dof} / dof) (a
-  warning says so); minima of other refinements inside that region but more than
+  the 95 % joint region of the minimum, SSR_min (1 + k F_{k,dof} / dof) (a note
+  says so when the estimate then passes every check, a warning when it does not:
+  the minimum found is then the estimate, and DE's stop alone is no reason to
+  distrust it); minima of other refinements inside that region but more than
   :data:`DISTINCT` of the box away mean the data do not determine the parameters.
 
 :func:`intervals` then computes the profile interval of each parameter
@@ -78,6 +80,9 @@ class Search:
     warnings : tuple of str
     determined : bool
         False when distinct minima fit equally well.
+    replacement : str
+        When ``replaced``, the sentence that says so with both J (a note when the
+        estimate passes every check, a warning otherwise); else "".
     """
 
     x: np.ndarray
@@ -87,6 +92,7 @@ class Search:
     nfev: int
     warnings: tuple[str, ...]
     determined: bool
+    replacement: str = ""
 
 
 def ssr_floor(crit: Criterion) -> float:
@@ -165,11 +171,11 @@ def search(crit: Criterion, x: np.ndarray, dof: int, rng: np.random.Generator,
     fits.sort(key=lambda f: f.ssr)
     best = fits[0]
     bound = region(best.ssr, k, dof, floor)
-    warnings, determined, out_x, out_ssr = [], True, x, ssr_x
+    warnings, determined, out_x, out_ssr, replacement = [], True, x, ssr_x, ""
     if ssr_x > bound:
         out_x, out_ssr = best.x, best.ssr
         how = "least squares (J is linear in theta)" if crit.linear else "local least squares"
-        warnings.append(
+        replacement = (
             f"{label} stopped at J = {ssr_x / 2:.4g} ({_shown(crit, x)}), outside the 95 % "
             f"region of the minimum found by {how}: J = {best.ssr / 2:.4g} "
             f"({_shown(crit, best.x)}), {ssr_x / max(best.ssr, floor):.3g} times lower; the "
@@ -188,7 +194,7 @@ def search(crit: Criterion, x: np.ndarray, dof: int, rng: np.random.Generator,
             f"{len(fits)} local refinements); the parameters are not determined by these data")
     return Search(x=np.asarray(out_x, dtype=float), ssr=float(out_ssr),
                   replaced=out_x is not x, minima=tuple(fits), nfev=int(nfev),
-                  warnings=tuple(warnings), determined=determined)
+                  warnings=tuple(warnings), determined=determined, replacement=replacement)
 
 
 def intervals(crit: Criterion, x: np.ndarray, ssr: float, ci95: np.ndarray, dof: int,
@@ -291,6 +297,8 @@ class Checks:
         eigenvalue (1.0 and 0.0 for equation error).
     diagnostics : dict
         The ``diagnostics`` of estimation.json.
+    replacement : str
+        :attr:`Search.replacement`.
     """
 
     x: np.ndarray
@@ -301,6 +309,7 @@ class Checks:
     growth: float
     rate: float
     diagnostics: dict
+    replacement: str = ""
 
 
 def check_minimum(crit: Criterion, run, method: str,
@@ -328,7 +337,8 @@ def check_minimum(crit: Criterion, run, method: str,
             "optimizer_fun": float(run.fun), "replaced": found.replaced,
             "minima": [{"x": {n: float(v) for n, v in zip(names, m.x)}, "fun": m.ssr / 2}
                        for m in found.minima],
-            "nfev": found.nfev, "growth": growth, "max_real_eigenvalue": rate})
+            "nfev": found.nfev, "growth": growth, "max_real_eigenvalue": rate},
+        replacement=found.replacement)
 
 
 def advice(checks: Checks, form: str) -> str | None:

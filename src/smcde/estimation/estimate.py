@@ -37,20 +37,24 @@ from ..model.plant import Plant
 from ..runtime.arguments import SCENARIO, instance, options, text
 from ..runtime.resources import check_memory, estimation_bytes
 from ..scenario.spec import Scenario
-from .criterion import Criterion, build_criterion
+from .criterion import Criterion, build_criterion, model_knowledge
 from .datafile import read_log
 from .diagnostics import advice, check_minimum, intervals, region, ssr_floor
 from .fit_quality import (
+    CONDITION_LIMIT,
     R2_WARNING,
     UNCERTAINTY_METHOD,
+    condition_number,
     fit_quality,
     jacobian,
     likely_causes,
     milliseconds_evidence,
+    noise_explains,
     unidentifiable,
 )
 from .identification import EquationErrorData, OutputErrorData, run_experiment
 from .optimizers import DESettings, OptimizerRun, at_bound, minimize, streams
+from .residual_tests import residual_tests
 
 __all__ = ["EstimationResult", "estimate"]
 
@@ -88,16 +92,26 @@ class EstimationResult:
     at_bound : tuple of str
         Parameters whose estimate lies within 1e-6 of the box width of a bound.
     determined : bool
-        False when the checks of :mod:`smcde.estimation.diagnostics` find that these
-        data do not determine the parameters (distinct minima that fit equally, or a
-        profile within the 95 % threshold over a whole box); ``smcde estimate``
-        then exits 4.
+        False when the estimate cannot be trusted: the checks of
+        :mod:`smcde.estimation.diagnostics` find that these data do not determine the
+        parameters (distinct minima that fit equally, a profile within the 95 %
+        threshold over a whole box, a profile point below the estimate's region), the
+        residuals are not white or are correlated with the input
+        (:mod:`smcde.estimation.residual_tests`), the scaled Jacobian's condition
+        number exceeds 1/sqrt(eps), r2 < 0 (the model run left the data), or an
+        estimate lies at or outside a bound; ``smcde estimate`` then exits 4.
     diagnostics : dict
         What the checks computed: ``optimizer_x`` and ``optimizer_fun`` (the optimiser's
         own best), ``replaced``, ``minima`` (the local refinements' ends: ``x``,
         ``fun``), ``nfev`` (evaluations of the slices and refinements), ``growth`` and
         ``max_real_eigenvalue`` (output error and multiple shooting: the model's
-        open-loop error amplification along the data).
+        open-loop error amplification along the data), ``residuals`` (the whiteness
+        and input tests, :meth:`~smcde.estimation.residual_tests.ResidualTests.diagnostics`),
+        ``condition_number`` and ``condition_limit``.
+    fixed : dict of str to dict
+        What the model takes as known, ``{name: {"value", "source"}}``: each parameter
+        of f not estimated (``controller.params`` where given, else ``plant.params``)
+        and b when not estimated (:func:`smcde.estimation.criterion.model_knowledge`).
     data : str
         Where the data came from.
     settings : dict
@@ -141,6 +155,7 @@ class EstimationResult:
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     determined: bool = True
     diagnostics: dict = field(default_factory=dict)
+    fixed: dict[str, dict] = field(default_factory=dict)
 
     @property
     def warnings(self) -> list[str]:
@@ -183,6 +198,7 @@ class EstimationResult:
             "uncertainty_method": self.uncertainty_method,
             "warnings": [w.removeprefix("WARNING: ") for w in self.warnings],
             "determined": self.determined, "diagnostics": dict(self.diagnostics),
+            "fixed": {k: dict(v) for k, v in self.fixed.items()},
         }
         if not self.true_values:  # a logged CSV: the true values are unknown
             del out["true_values"]
@@ -272,7 +288,8 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
             f"the {run.nfev} candidates evaluated: the model diverged or overflowed "
             "everywhere in the bounds; likely causes: "
             + "; ".join(likely_causes(data, crit, plant=plant)))
-    checks = check_minimum(crit, run, method, data, plant, segment=spec.segment_samples,
+    model, _ = model_knowledge(scenario, crit.names)
+    checks = check_minimum(crit, run, method, data, model, segment=spec.segment_samples,
                            rng=np.random.default_rng(0) if rng is None else rng,
                            chunk=spec.population)
     theta, fun = checks.x, checks.fun
@@ -302,8 +319,9 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
                               f"{quality.r2:.4g} < {R2_WARNING:g} (J = {fun:.4g}) and "
                               f"{milliseconds}")
     warnings = list(checks.warnings)
+    jac = jacobian(crit, theta)
     ci95, methods, more, determined, lower = intervals(crit, theta, 2 * fun, quality.ci95,
-                                                       quality.dof, jacobian(crit, theta))
+                                                       quality.dof, jac)
     warnings += more
     determined = determined and checks.determined
     if lower is not None and 2 * fun > region(lower.ssr, len(theta), quality.dof,
@@ -312,22 +330,62 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         warnings.append(f"the profile found J = {lower.ssr / 2:.4g} at "
                         f"{_shown(crit.names, lower.x)}, below the 95 % region of the "
                         f"estimate (J = {fun:.4g}): the estimate is not the minimum of J")
-    unstable = advice(checks, crit.form)
-    if unstable is not None and determined and not checks.replaced:
-        message += f"; note: {unstable}"
-    elif unstable is not None:
-        warnings.append(unstable)
     if outside:
+        determined = False
         warnings.append(f"{', '.join(outside)} outside the bounds of estimation.parameters")
     if near:
+        determined = False
         shown = ", ".join(f"{k} = {x[k]:.6g} in [{lo:g}, {hi:g}]" for k, lo, hi in
                           zip(crit.names, crit.lower, crit.upper) if k in near)
         warnings.append(f"{shown}: at a bound of estimation.parameters: the optimum may lie "
                         "outside, widen the bounds")
-    if not quality.r2 >= R2_WARNING:  # NaN (constant y) warns too
+    tests = residual_tests(crit, quality.measured - quality.predicted, data.u,
+                           segment=spec.segment_samples,
+                           closed_loop=logged or isinstance(data, OutputErrorData))
+    if tests.warnings():
+        determined = False
+        warnings += tests.warnings()
+    condition = condition_number(jac, crit.upper - crit.lower)
+    if not condition <= CONDITION_LIMIT:
+        determined = False
+        warnings.append(f"the data condition the parameters badly: the Jacobian of the "
+                        f"residuals (columns scaled by the bounds' widths) has condition "
+                        f"number {condition:.3g} > {CONDITION_LIMIT:.3g} = 1/sqrt(eps), so "
+                        "(J_r^T J_r)^-1 and the interval have no correct digit; the input "
+                        "does not excite the parameters apart (a closed loop that makes u "
+                        "follow the state?): excite the plant, or estimate fewer parameters")
+    noise = None if logged or crit.form != "equation-error" else spec.noise or None
+    at_noise = noise_explains(2 * fun, noise, quality.dof)
+    noise_like = at_noise if noise is not None else (tests.tested and tests.white and
+                                                     tests.independent)
+    if quality.r2 < 0 and not at_noise:
+        determined = False
+        warnings.append(f"r2 = {quality.r2:.4g} < 0: the model's output is farther from the "
+                        f"data than their mean (rmse {quality.rmse:.4g}, range of y "
+                        f"{float(np.ptp(quality.measured)):.4g}); the model run left the data "
+                        "(output error on an open-loop unstable plant diverges) and the "
+                        "estimate says nothing about the parameters")
+    unstable = advice(checks, crit.form)
+    if quality.r2 < 0 and not at_noise:
+        pass  # said above, with the numbers
+    elif not quality.r2 >= R2_WARNING and not noise_like:  # NaN (constant y) warns too
         warnings.append(f"r2 = {quality.r2:.4g} < {R2_WARNING:g}: the model explains the "
                         "data poorly and the estimate is not to be trusted; likely causes: "
                         + "; ".join(likely_causes(data, crit, near, plant)))
+    elif not quality.r2 >= R2_WARNING:
+        message += (f"; note: r2 = {quality.r2:.4g} < {R2_WARNING:g}, but the residual is "
+                    + (f"at the noise level (rmse {quality.rmse:.4g}, estimation.noise "
+                       f"{noise:g})" if noise is not None else
+                       "white and independent of the input, as noise is")
+                    + ": the data are noisy, the interval says how much that costs")
+    if checks.replaced and determined:
+        message += f"; note: {checks.replacement}"
+    elif checks.replaced:
+        warnings.insert(0, checks.replacement)
+    if unstable is not None and determined:
+        message += f"; note: {unstable}"
+    elif unstable is not None:
+        warnings.append(unstable)
     message = "\n".join([message, *(f"WARNING: {w}" for w in warnings)])
     truth = {"b": scenario.plant.b, **scenario.plant.params}
     uncertainty = quality.uncertainty(crit.names)
@@ -346,7 +404,10 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         wall_time=elapsed, fit=quality.fit(), uncertainty=uncertainty,
         uncertainty_method="profile" if "profile" in methods else UNCERTAINTY_METHOD,
         t=quality.t, measured=quality.measured, predicted=quality.predicted,
-        determined=determined, diagnostics=checks.diagnostics)
+        determined=determined,
+        diagnostics={**checks.diagnostics, "residuals": tests.diagnostics(),
+                     "condition_number": condition, "condition_limit": CONDITION_LIMIT},
+        fixed={k: dict(v) for k, v in crit.fixed.items()})
 
 
 def _shown(names: tuple[str, ...], x: np.ndarray) -> str:

@@ -45,8 +45,8 @@ from .criterion import Criterion
 from .identification import EquationErrorData, OutputErrorData
 
 __all__ = ["FitQuality", "fit_quality", "jacobian", "likely_causes", "milliseconds_evidence",
-           "unidentifiable", "FLAT", "MILLISECONDS_STEP", "R2_WARNING", "STEP",
-           "UNCERTAINTY_METHOD"]
+           "unidentifiable", "condition_number", "noise_explains", "CONDITION_LIMIT", "FLAT",
+           "MILLISECONDS_STEP", "NOISE_LEVEL", "R2_WARNING", "STEP", "UNCERTAINTY_METHOD"]
 
 #: A fit with r2 below this gets a WARNING.
 R2_WARNING = 0.9
@@ -56,6 +56,52 @@ STEP = 1e-5
 MILLISECONDS_STEP = 1.0
 #: How ``uncertainty`` is computed (the ``uncertainty_method`` of estimation.json).
 UNCERTAINTY_METHOD = "jacobian"
+#: Largest condition number of the scaled Jacobian of the residuals: 1/sqrt(eps).
+#: Above it (J_r^T J_r), whose condition is its square, exceeds 1/eps, and the
+#: Gauss-Newton covariance has no correct digit.
+CONDITION_LIMIT = 1.0 / np.sqrt(np.finfo(float).eps)
+#: A residual is "at the noise level" when SSR / sigma^2 lies below the chi-square
+#: (dof) quantile at this probability (what white noise of std sigma gives 99.5 % of
+#: the time).
+NOISE_LEVEL = 0.995
+
+
+def condition_number(jac: np.ndarray, widths: np.ndarray) -> float:
+    """Condition number of d r / d theta with each column scaled by its box width.
+
+    The scaling makes it independent of the parameters' units; +inf when a column
+    is zero (the parameter does not move the residuals) or not finite.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> float(condition_number(np.array([[1.0, 0.0], [0.0, 1e-3]]), np.array([1.0, 1.0])))
+    1000.0
+    """
+    scaled = np.asarray(jac, dtype=float) * np.asarray(widths, dtype=float)[None, :]
+    if scaled.size == 0 or not np.all(np.isfinite(scaled)):
+        return float("inf")
+    s = np.linalg.svd(scaled, compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def noise_explains(ssr: float, sigma: float | None, dof: int) -> bool:
+    """True when a residual of this SSR is what noise of std ``sigma`` leaves.
+
+    SSR / sigma^2 (chi-square with ``dof`` degrees of freedom for a right model) at
+    most its :data:`NOISE_LEVEL` quantile. False when ``sigma`` is None (the noise
+    level is not known) or not positive.
+
+    Examples
+    --------
+    >>> noise_explains(100 * 0.05 ** 2, 0.05, 99), noise_explains(100 * 0.2 ** 2, 0.05, 99)
+    (True, False)
+    """
+    if sigma is None or not sigma > 0 or dof <= 0 or not np.isfinite(ssr):
+        return False
+    from scipy import stats
+
+    return bool(ssr <= sigma ** 2 * float(stats.chi2.ppf(NOISE_LEVEL, dof)))
 
 
 @dataclass(frozen=True)
