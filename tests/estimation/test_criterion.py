@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -152,3 +154,32 @@ def test_no_parameter_to_estimate_is_refused():
 def test_f_parameters_cannot_come_from_a_y_file():
     with pytest.raises(ScenarioError, match=r"a cannot be estimated from a file with columns"):
         build_criterion(_scenario(), _data(np.sin(np.arange(50.0))))
+
+
+def test_fixed_parameters_are_the_controllers_knowledge_and_say_where_they_came_from(
+        tmp_path, capsys):
+    # liu-motor x2' = -a x2 + b u + d (true a = 25); the controller believes a = 20.
+    # Estimating b alone, the model takes a = 20 (what f-hat uses), not the true 25.
+    from smcde.cli.main import main
+    from smcde.estimation.criterion import CONTROLLER_SOURCE, PLANT_SOURCE
+    from smcde.estimation.identification import run_experiment
+
+    sc = smcde.load_scenario("liu-motor").with_values({
+        "controller.params": {"a": 20.0}, "estimation.parameters": {"b": [10.0, 500.0]}})
+    data = run_experiment(sc)
+    crit = build_criterion(sc, data)
+    assert crit.fixed == {"a": {"value": 20.0, "source": CONTROLLER_SOURCE}}
+    x1, x2 = data.x.T  # independent: y_hat = -20 x2 + b u at b = 133
+    expected = data.target - (-20.0 * x2 + 133.0 * data.u)
+    np.testing.assert_allclose(crit.residual(np.array([[133.0]]))[0], expected, rtol=1e-12,
+                               atol=1e-9)
+    toml = tmp_path / "sc.toml"
+    toml.write_text(sc.to_toml())
+    main(["estimate", str(toml), "--out", str(tmp_path / "out")])
+    saved = json.loads((tmp_path / "out" / "estimation.json").read_text())
+    assert saved["fixed"] == {"a": {"value": 20.0, "source": CONTROLLER_SOURCE}}
+    assert "a        20   fixed, from controller.params" in capsys.readouterr().out
+    # without a controller value the model takes plant.params and says so
+    plain = build_criterion(sc.with_values({"controller.params": {}}), data)
+    assert plain.fixed == {"a": {"value": 25.0, "source": PLANT_SOURCE}}
+    assert "plant.params" in PLANT_SOURCE and "controller" in PLANT_SOURCE
