@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
 
 import smcde
 from smcde.errors import ScenarioError
@@ -112,3 +116,58 @@ def test_the_scenario_of_a_variant_that_adds_noise_reruns_that_variant(nominal):
     again = smcde.compute_metrics(smcde.simulate(batch.scenario_of(1))).to_dict()
     for key in ("rms_tracking_error", "control_total_variation"):
         assert again[key] == batch.metrics[key][1], key
+
+
+_CHANNEL = st.tuples(st.sampled_from([0.0, 1e-3, 2e-2]), st.sampled_from([0.0, 1e-3]),
+                     st.sampled_from([0.0, -2e-3]))
+
+
+@settings(max_examples=8, deadline=None)
+@example(measured="state", first=(1e-3, 0.0, 0.0), second=(2e-2, 0.0, 0.0), delay=0,
+         observer="extended-kalman")  # the issue's case: two noise levels
+@given(measured=st.sampled_from(["y", "state"]), first=_CHANNEL, second=_CHANNEL,
+       delay=st.integers(0, 2),
+       observer=st.sampled_from(["auto", "none", "finite-difference", "levant", "high-gain",
+                                 "extended-kalman"]))
+def test_the_written_scenario_and_scenario_of_rerun_their_run_bit_for_bit(
+        measured, first, second, delay, observer):
+    """The scenario.toml of an output folder, and ``scenario_of(i)``, pin every value the
+    run used per channel (a per-channel noise level too: it used to be pinned as the
+    largest channel's), so running them again gives the same u and x."""
+    channels = [first] if measured == "y" else [first, second]
+    if observer == "none" and measured == "y":
+        observer = "auto"
+    sc = short("liu-motor", 0.25, sensor__measured=measured,
+               sensor__noise_std=[c[0] for c in channels],
+               sensor__quantization=[c[1] for c in channels],
+               sensor__bias=[c[2] for c in channels], sensor__delay=delay,
+               controller__observer=observer)
+    run = smcde.simulate(sc)
+    written = smcde.scenario_from_dict(tomllib.loads(run.scenario.to_toml()))
+    again = smcde.simulate(written)
+    np.testing.assert_array_equal(again.u, run.u)
+    np.testing.assert_array_equal(again.x, run.x)
+    b = sc.plant.b
+    batch = smcde.simulate_batch(sc, {"plant.b": [b, 1.05 * b]})
+    for i in range(2):
+        rerun = smcde.compute_metrics(smcde.simulate(batch.scenario_of(i))).to_dict()
+        for key in _KEYS:
+            np.testing.assert_array_equal(rerun[key], batch.metrics[key][i], err_msg=key)
+
+
+def test_a_per_channel_measurement_noise_is_pinned_as_a_list_and_read_back():
+    sc = short("liu-motor", 0.25, sensor__measured="state", sensor__noise_std=[1e-3, 5e-2])
+    pinned = smcde.resolve(sc).scenario
+    assert pinned.controller.observer_measurement_noise == (1e-3, 5e-2)
+    table = tomllib.loads(pinned.to_toml())["controller"]
+    assert table["observer_measurement_noise"] == [1e-3, 5e-2]
+    # equal channels keep one number, as before
+    same = smcde.resolve(sc.with_values({"sensor.noise_std": [2e-3, 2e-3]})).scenario
+    assert same.controller.observer_measurement_noise == 2e-3
+    with pytest.raises(ScenarioError, match=r"controller.observer_measurement_noise: = "
+                       r"\[0.001, 0.05, 0.1\] has 3 values: expected one number, or one per "
+                       r"measured channel \(2: states \[1, 2\]\)"):
+        sc.with_values({"controller.observer_measurement_noise": [1e-3, 5e-2, 0.1]})
+    with pytest.raises(ScenarioError, match=r"observer_measurement_noise: = \[0.001, -1\] "
+                       r"is invalid: expected a list of numbers > 0"):
+        sc.with_values({"controller.observer_measurement_noise": [1e-3, -1]})

@@ -297,8 +297,11 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
         plant.f_at(params), plant.order, yd, t), b_hat=float(b_hat), disturbance_bound=bound,
         rate=rate, rate2=rate2)
     if ran.sensor.present:  # the scenario as it ran names its observer and its settings
-        ran = ran.with_observer(observer.kind, {name: observer.gains[name]
-                                                for name in used_observer_gains(observer.kind)},
+        pinned = {name: observer.gains[name] for name in used_observer_gains(observer.kind)}
+        if "observer_measurement_noise" in pinned and \
+                np.ptp(observer.measurement_noise) > 0:  # channels differ: each its own
+            pinned["observer_measurement_noise"] = tuple(observer.measurement_noise.tolist())
+        ran = ran.with_observer(observer.kind, pinned,
                                 _observer_settings(ran, observer, plant.f_at(params), yd, t))
     return Problem(
         scenario=ran, plant=plant, reference=reference,

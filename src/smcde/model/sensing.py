@@ -13,7 +13,7 @@ the benchmark ``benchmarks/sensing`` measures it on smcde's own loop).
 Defaults of the gains (each a ``controller.<name>`` key; the source of each is kept):
 
 ``observer_measurement_noise`` (extended Kalman, the std of the measurement noise,
-    every channel): sqrt(noise_std^2 + quantization^2 / 12) per channel (the variance
+    one number for every channel or a list of one per channel): sqrt(noise_std^2 + quantization^2 / 12) per channel (the variance
     of the noise plus that of a uniform quantisation error), at least 1e-9 x (1 + the
     channel's largest reference value) so that the filter's innovation covariance
     stays invertible with an exact sensor.
@@ -52,6 +52,7 @@ Defaults of the gains (each a ``controller.<name>`` key; the source of each is k
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -145,10 +146,12 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
         kind, source = c.observer, "controller.observer"
     sigma = measurement_noise(scenario)
     scale = 1.0 + np.array([float(np.max(np.abs(yd[:, i - 1]))) for i in s.measured])
-    values, sources, put = gain_table(c, OBSERVER_GAINS)
     floor = 1e-9 * scale
-    channel_noise = np.maximum(sigma, floor) if c.observer_measurement_noise is None \
-        else np.full(len(s.measured), float(c.observer_measurement_noise))
+    given = c.observer_measurement_noise  # a number, or one per channel
+    channel_noise = np.maximum(sigma, floor) if given is None else \
+        np.array(np.broadcast_to(np.asarray(given, dtype=float), (len(s.measured),)))
+    values, sources, put = gain_table(c if given is None else dataclasses.replace(
+        c, observer_measurement_noise=float(np.max(channel_noise))), OBSERVER_GAINS)
     put("observer_measurement_noise", float(np.max(channel_noise)),
         "sqrt(noise_std^2 + quantization^2 / 12) per channel, at least 1e-9 (1 + max |y_d|)")
     order = c.observer_disturbance_order or 2

@@ -99,7 +99,13 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
     c["observer"] = _choice(chk, "controller.observer", raw["observer"], OBSERVER_CHOICES) \
         if "observer" in raw else None
     for name in OBSERVER_GAINS:
-        c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw else None
+        per_channel = name == "observer_measurement_noise" and isinstance(raw.get(name), list)
+        c[name] = chk.ruled(f"controller.{name}", raw[name]) if name in raw and \
+            not per_channel else None
+    if isinstance(raw.get("observer_measurement_noise"), list):  # one per measured channel
+        c["observer_measurement_noise"] = chk.vector(
+            "controller.observer_measurement_noise", raw["observer_measurement_noise"], None,
+            lambda v: v > 0, "numbers > 0 (one per measured channel)")
     c["observer_disturbance_order"] = chk.integer(
         "controller.observer_disturbance_order", raw["observer_disturbance_order"], 1, 2) \
         if "observer_disturbance_order" in raw else None
@@ -115,8 +121,15 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
 
 def observer_rules(chk: Checker, controller: dict[str, Any], sensor: dict[str, Any],
                    n: int | None) -> None:
-    """``controller.observer`` against ``[sensor]``: "none" needs every state measured."""
+    """``controller.observer`` against ``[sensor]``: "none" needs every state measured;
+    a list of ``observer_measurement_noise`` has one value per measured channel."""
     measured = sensor.get("measured")
+    noise = controller.get("observer_measurement_noise")
+    if isinstance(noise, tuple) and measured is not None and len(noise) != len(measured):
+        chk.problems.append(Finding("controller.observer_measurement_noise", f"= "
+                                    f"{list(noise)} has {len(noise)} values: expected one "
+                                    f"number, or one per measured channel ({len(measured)}: "
+                                    f"states {list(measured)})"))
     if controller.get("observer") == Observer.NONE.key and measured is not None and \
             n is not None and measured != tuple(range(1, n + 1)):
         chk.problems.append(Finding("controller.observer", f"= \"none\" uses the measurement "

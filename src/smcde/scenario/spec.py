@@ -86,7 +86,7 @@ class ControllerSpec:
     observer_epsilon: float | None = None
     observer_lipschitz: float | None = None
     observer_process_noise: float | None = None
-    observer_measurement_noise: float | None = None
+    observer_measurement_noise: float | tuple[float, ...] | None = None
     observer_disturbance_order: int | None = None
     disturbance_feedforward: bool | None = None
     params: dict[str, float] = field(default_factory=dict)
@@ -310,16 +310,20 @@ class Scenario:
     def with_observer(self, kind: str, gains: dict[str, float],
                       settings: dict[str, Any] | None = None) -> Scenario:
         """The scenario as it runs: ``controller.observer`` resolved and its gains written
-        (``settings``: other resolved ``[controller]`` values, written as they are)."""
+        (a number each, or a tuple of one per measured channel; ``settings``: other
+        resolved ``[controller]`` values, written as they are)."""
         raw = self._raw_with_controller_copy()
         raw["controller"]["observer"] = kind
-        raw["controller"].update({name: float(value) for name, value in gains.items()})
+        # a gain is one number, or (observer_measurement_noise) one per measured channel
+        gains = {name: tuple(float(v) for v in value) if isinstance(value, (tuple, list))
+                 else float(value) for name, value in gains.items()}
+        raw["controller"].update({name: list(value) if isinstance(value, tuple) else value
+                                  for name, value in gains.items()})
         settings = dict(settings or {})
         raw["controller"].update(settings)
         if "boundary_layer" in settings:
             settings["boundary_layer_default"] = False
-        controller = dataclasses.replace(self.controller, observer=kind,
-                                         **{k: float(v) for k, v in gains.items()}, **settings)
+        controller = dataclasses.replace(self.controller, observer=kind, **gains, **settings)
         return dataclasses.replace(self, controller=controller, raw=raw)
 
     def with_gains(self, gains: dict[str, float]) -> Scenario:
