@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 import smcde
 from smcde.errors import SimulationError
 from smcde.model.feasibility_bounds import surface_filter
-from smcde.model.feasibility_tube import tube_offsets, tube_radius
+from smcde.model.feasibility_tube import tube_mismatch, tube_offsets, tube_radius
 
 
 def _run(sc):
@@ -130,3 +130,19 @@ def test_offsets_cover_centre_faces_and_corners():
     assert {tuple(row) for row in off} >= {(1.0, 1.0), (-1.0, -1.0), (0.0, 0.0)}
     assert tube_offsets(8).shape == (1 + 16 + 64, 8)
     assert math.isclose(float(np.abs(tube_offsets(8)).max()), 1.0)
+
+
+def test_a_mismatch_that_overflows_in_the_tube_is_unbounded_without_a_warning():
+    # f = -exp(x1) and f_hat = -2 exp(x1) both overflow to -inf at x1 = 1000: their
+    # difference is inf - inf, which NumPy warned about ("invalid value in subtract");
+    # the mismatch there is not bounded, and that is the answer, with no warning.
+    import warnings
+
+    centre, radius = np.zeros((3, 2)), np.full((3, 2), 1000.0)
+    offsets = np.array([[0.0, 0.0], [1.0, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert tube_mismatch(lambda x1, x2, t: -np.exp(x1), lambda x1, x2, t: -2 * np.exp(x1),
+                             np.arange(3.0), centre, radius, offsets) == math.inf
+        assert tube_mismatch(lambda x1, x2, t: x1, lambda x1, x2, t: 2 * x1, np.arange(3.0),
+                             centre, radius, offsets) == pytest.approx(1000.0)

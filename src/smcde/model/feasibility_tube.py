@@ -107,7 +107,11 @@ def tube_mismatch(f_true, f_model, t: np.ndarray, centre: np.ndarray, radius: np
         x = (centre[sl, None, :] + radius[sl, None, :] * offsets[None, :, :]).reshape(
             -1, centre.shape[1])
         tt = np.repeat(t[sl], offsets.shape[0])
-        gap = np.abs(on_grid(f_true, x, tt) - on_grid(f_model, x, tt))
+        f, f_hat = on_grid(f_true, x, tt), on_grid(f_model, x, tt)
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(f_hat))):
+            return math.inf  # f or f_hat undefined or overflowing in the tube (inf - inf)
+        with np.errstate(over="ignore"):  # beyond the float range: not bounded, inf below
+            gap = np.abs(f - f_hat)
         if not np.all(np.isfinite(gap)):
             return math.inf
         worst = max(worst, float(gap.max(initial=0.0)))
