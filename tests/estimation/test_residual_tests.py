@@ -146,17 +146,20 @@ def test_linear_drag_fitted_to_quadratic_drag_is_noticed(tmp_path):
 
 @pytest.fixture(scope="module")
 def unstable_log(tmp_path_factory):
+    """4 s of the inverted pendulum held up by the controller (output error grows by
+    3.6e4 along it: J has narrow valleys)."""
     path = tmp_path_factory.mktemp("unstable") / "trajectory.csv"
-    return _log(_pendulum(), path)
+    return _log(_pendulum().with_values({"simulation.t_final": 4.0}), path)
 
 
 def test_output_error_of_an_unstable_closed_loop_log_is_not_trusted(unstable_log):
-    # Before (G = 40, NP = 10, 4 s): beta = 1.02 for a true 0.2 (the issue: 0.96), the
-    # warnings "DE stopped" and "open-loop unstable" and still determined, exit 0.
+    # Measured (G = 20, NP = 10): output error stops far from beta = 0.2 (the issue:
+    # 0.96 with "DE stopped" and "open-loop unstable" warnings, still determined, exit
+    # 0); the residuals of that wrong fit are far from white.
     result = smcde.estimate(_pendulum(), data=unstable_log)
-    if abs(result.x["beta"] - 0.2) > 1e-3:
-        assert not result.determined
-        assert _has(result, "the residuals are not white")
+    assert abs(result.x["beta"] - 0.2) > 0.1
+    assert not result.determined
+    assert _has(result, "the residuals are not white")
 
 
 def test_multiple_shooting_of_the_same_log_has_no_false_dE_stopped_warning(unstable_log):

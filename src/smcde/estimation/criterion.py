@@ -193,8 +193,11 @@ def model_knowledge(scenario: Scenario, names: tuple[str, ...]
             fixed["b"] = {"value": plant.b, "source": "plant.b (its expression at the values "
                           "above)"}
         elif scenario.controller.b_hat != "estimate":
+            written = scenario.raw.get("controller", {}) if isinstance(scenario.raw, dict) \
+                else {}
             fixed["b"] = {"value": float(scenario.controller.b_hat),
-                          "source": "controller.b_hat"}
+                          "source": "controller.b_hat" if "b_hat" in written else
+                          "plant.b (no controller.b_hat: the controller's default)"}
     return plant, fixed
 
 

@@ -20,6 +20,17 @@ the refined minimum when DE stopped outside that minimum's 95 % region, uses the
 profile interval where the Jacobian's is not trustworthy, and sets ``determined``
 to False when distinct minima fit equally or a parameter's profile spans its
 whole bounds; each finding is a ``WARNING:`` line with its numbers.
+
+Then the estimate is checked for a wrong model or an untrustworthy log: the
+residuals' whiteness and their independence of the input
+(:mod:`smcde.estimation.residual_tests`), the condition number of the residuals'
+Jacobian (columns scaled by the bounds' widths) against 1/sqrt(eps), r2 < 0 (the
+model's output farther from the data than their mean) and an estimate at a bound;
+each failure is a warning and makes ``determined`` False (``smcde estimate`` exits
+4). r2 < 0.9 warns only when the residual is not explained as noise: at the declared
+noise level (``estimation.noise``, experiment), or white and independent of u (a
+log). The parameters not estimated take the controller's knowledge
+(:func:`~smcde.estimation.criterion.model_knowledge`), recorded in ``fixed``.
 """
 
 from __future__ import annotations
