@@ -161,8 +161,8 @@ def test_fixed_parameters_are_the_controllers_knowledge_and_say_where_they_came_
     # liu-motor x2' = -a x2 + b u + d (true a = 25); the controller believes a = 20.
     # Estimating b alone, the model takes a = 20 (what f-hat uses), not the true 25.
     from smcde.cli.main import main
-    from smcde.estimation.criterion import CONTROLLER_SOURCE, PLANT_SOURCE
     from smcde.estimation.identification import run_experiment
+    from smcde.estimation.knowledge import CONTROLLER_SOURCE, PLANT_SOURCE
 
     sc = smcde.load_scenario("liu-motor").with_values({
         "controller.params": {"a": 20.0}, "estimation.parameters": {"b": [10.0, 500.0]}})

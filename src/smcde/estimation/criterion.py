@@ -22,12 +22,13 @@ simulation).
 theta holds b and/or named parameters of f. The parameters that are not estimated
 take the controller's knowledge, the values its f-hat uses: ``[controller.params]``
 where given, else ``[plant.params]`` (a scenario without a controller value says the
-controller knows the true one); :func:`model_knowledge` says which came from where,
-and the result records it (``fixed`` of estimation.json). When ``plant.b`` is an
-expression of the parameters (b = kt / (Rm Jr)), estimating a parameter b depends on
-moves b with it: b(theta) is the expression with the estimated values and the others
-at those known values, as f takes them (:mod:`smcde.estimation.gain`); b itself and
-a parameter of its expression cannot both be estimated. Where y_hat is linear in theta (the
+controller knows the true one); :func:`~smcde.estimation.knowledge.model_knowledge`
+says which came from where, and the result records it (``fixed`` of
+estimation.json). When ``plant.b`` is an expression of the parameters
+(b = kt / (Rm Jr)), estimating a parameter b depends on moves b with it: b(theta) is
+the expression with the estimated values and the others at those known values, as f
+takes them (:mod:`smcde.estimation.gain`); b itself and a parameter of its
+expression cannot both be estimated. Where y_hat is linear in theta (the
 equation-error form with f linear in its unknown parameters), the criterion also
 carries the regressors, so least squares gives the exact minimiser.
 
@@ -39,10 +40,9 @@ both built on it, so the model is written once.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-
-import dataclasses
 
 import numpy as np
 import sympy as sp
@@ -59,16 +59,12 @@ from .identification import (
     experiment_model,
     model_function,
 )
+from .knowledge import model_knowledge
 from .optimizers import Objective
 from .shooting import shooting_residual
 
-__all__ = ["Criterion", "build_criterion", "model_knowledge", "CONTROLLER_SOURCE",
-           "PLANT_SOURCE"]
+__all__ = ["Criterion", "build_criterion"]
 
-#: Source of a fixed parameter given in ``[controller.params]``.
-CONTROLLER_SOURCE = "controller.params"
-#: Source of a fixed parameter the controller has no value of its own for.
-PLANT_SOURCE = "plant.params (no controller.params value: the controller's default)"
 
 
 @dataclass(frozen=True)
@@ -149,56 +145,6 @@ def _half_sse(residual: Callable[[np.ndarray], np.ndarray]
             value = 0.5 * np.sum(np.square(residual(theta)), axis=-1)
         return np.where(np.isfinite(value), value, np.inf)
     return evaluate
-
-
-def model_knowledge(scenario: Scenario, names: tuple[str, ...]
-                    ) -> tuple[Plant, dict[str, dict]]:
-    """The plant model J is computed with, and where each fixed value came from.
-
-    The parameters of f that are not in ``names`` take ``[controller.params]`` where
-    given, else ``[plant.params]`` (the controller's default: the true value); b, when
-    not estimated, is ``controller.b_hat`` (or ``plant.b``'s expression at those values).
-
-    Returns
-    -------
-    plant : Plant
-        The scenario's plant with those values (its ``values`` and ``b``).
-    fixed : dict of str to dict
-        ``{name: {"value": float, "source": str}}`` for every value not estimated.
-
-    Examples
-    --------
-    >>> import smcde
-    >>> sc = smcde.load_scenario("liu-motor").with_values({"controller.params": {"a": 20.0},
-    ...     "estimation.parameters": {"b": [10.0, 500.0]}})
-    >>> plant, fixed = model_knowledge(sc, ("b",))
-    >>> plant.values["a"], fixed["a"]["source"]
-    (20.0, 'controller.params')
-    """
-    true = Plant.from_scenario(scenario)
-    given = scenario.controller.params
-    values, fixed = dict(true.values), {}
-    for name in true.parameters:
-        if name in names:
-            continue
-        if name in given:
-            values[name] = float(given[name])
-        fixed[name] = {"value": float(values[name]),
-                       "source": CONTROLLER_SOURCE if name in given else PLANT_SOURCE}
-    plant = dataclasses.replace(true, values=values)
-    if true.b_expression is not None and values != true.values:
-        plant = dataclasses.replace(plant, b=plant.b_at({}))
-    if "b" not in names and not set(plant.b_parameters) & set(names):
-        if scenario.plant.b_expression:
-            fixed["b"] = {"value": plant.b, "source": "plant.b (its expression at the values "
-                          "above)"}
-        elif scenario.controller.b_hat != "estimate":
-            written = scenario.raw.get("controller", {}) if isinstance(scenario.raw, dict) \
-                else {}
-            fixed["b"] = {"value": float(scenario.controller.b_hat),
-                          "source": "controller.b_hat" if "b_hat" in written else
-                          "plant.b (no controller.b_hat: the controller's default)"}
-    return plant, fixed
 
 
 def build_criterion(scenario: Scenario, data: EquationErrorData | OutputErrorData

@@ -48,24 +48,22 @@ from ..model.plant import Plant
 from ..runtime.arguments import SCENARIO, instance, options, text
 from ..runtime.resources import check_memory, estimation_bytes
 from ..scenario.spec import Scenario
-from .criterion import Criterion, build_criterion, model_knowledge
+from .criterion import Criterion, build_criterion
 from .datafile import read_log
 from .diagnostics import advice, check_minimum, intervals, region, ssr_floor
 from .fit_quality import (
-    CONDITION_LIMIT,
     R2_WARNING,
     UNCERTAINTY_METHOD,
-    condition_number,
     fit_quality,
     jacobian,
     likely_causes,
     milliseconds_evidence,
-    noise_explains,
     unidentifiable,
 )
 from .identification import EquationErrorData, OutputErrorData, run_experiment
+from .knowledge import model_knowledge
 from .optimizers import DESettings, OptimizerRun, at_bound, minimize, streams
-from .residual_tests import residual_tests
+from .residual_tests import model_checks
 
 __all__ = ["EstimationResult", "estimate"]
 
@@ -350,45 +348,14 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
                           zip(crit.names, crit.lower, crit.upper) if k in near)
         warnings.append(f"{shown}: at a bound of estimation.parameters: the optimum may lie "
                         "outside, widen the bounds")
-    tests = residual_tests(crit, quality.measured - quality.predicted, data.u,
-                           segment=spec.segment_samples,
-                           closed_loop=logged or isinstance(data, OutputErrorData))
-    if tests.warnings():
-        determined = False
-        warnings += tests.warnings()
-    condition = condition_number(jac, crit.upper - crit.lower)
-    if not condition <= CONDITION_LIMIT:
-        determined = False
-        warnings.append(f"the data condition the parameters badly: the Jacobian of the "
-                        f"residuals (columns scaled by the bounds' widths) has condition "
-                        f"number {condition:.3g} > {CONDITION_LIMIT:.3g} = 1/sqrt(eps), so "
-                        "(J_r^T J_r)^-1 and the interval have no correct digit; the input "
-                        "does not excite the parameters apart (a closed loop that makes u "
-                        "follow the state?): excite the plant, or estimate fewer parameters")
     noise = None if logged or crit.form != "equation-error" else spec.noise or None
-    at_noise = noise_explains(2 * fun, noise, quality.dof)
-    noise_like = at_noise if noise is not None else (tests.tested and tests.white and
-                                                     tests.independent)
-    if quality.r2 < 0 and not at_noise:
-        determined = False
-        warnings.append(f"r2 = {quality.r2:.4g} < 0: the model's output is farther from the "
-                        f"data than their mean (rmse {quality.rmse:.4g}, range of y "
-                        f"{float(np.ptp(quality.measured)):.4g}); the model run left the data "
-                        "(output error on an open-loop unstable plant diverges) and the "
-                        "estimate says nothing about the parameters")
+    found = model_checks(crit, quality, data, jac, noise=noise, segment=spec.segment_samples,
+                         closed_loop=logged or isinstance(data, OutputErrorData),
+                         causes=lambda: likely_causes(data, crit, near, plant))
+    warnings += found.warnings
+    message += "".join(f"; note: {note}" for note in found.notes)
+    determined = determined and found.determined
     unstable = advice(checks, crit.form)
-    if quality.r2 < 0 and not at_noise:
-        pass  # said above, with the numbers
-    elif not quality.r2 >= R2_WARNING and not noise_like:  # NaN (constant y) warns too
-        warnings.append(f"r2 = {quality.r2:.4g} < {R2_WARNING:g}: the model explains the "
-                        "data poorly and the estimate is not to be trusted; likely causes: "
-                        + "; ".join(likely_causes(data, crit, near, plant)))
-    elif not quality.r2 >= R2_WARNING:
-        message += (f"; note: r2 = {quality.r2:.4g} < {R2_WARNING:g}, but the residual is "
-                    + (f"at the noise level (rmse {quality.rmse:.4g}, estimation.noise "
-                       f"{noise:g})" if noise is not None else
-                       "white and independent of the input, as noise is")
-                    + ": the data are noisy, the interval says how much that costs")
     if checks.replaced and determined:
         message += f"; note: {checks.replacement}"
     elif checks.replaced:
@@ -416,8 +383,7 @@ def _result(scenario: Scenario, crit: Criterion, run: OptimizerRun, method: str,
         uncertainty_method="profile" if "profile" in methods else UNCERTAINTY_METHOD,
         t=quality.t, measured=quality.measured, predicted=quality.predicted,
         determined=determined,
-        diagnostics={**checks.diagnostics, "residuals": tests.diagnostics(),
-                     "condition_number": condition, "condition_limit": CONDITION_LIMIT},
+        diagnostics={**checks.diagnostics, **found.diagnostics},
         fixed={k: dict(v) for k, v in crit.fixed.items()})
 
 

@@ -32,18 +32,34 @@ Identification: Theory for the User*, 2nd ed., 1999, Section 16.6; MATLAB's
 Residuals at the resolution of the data (rms at most :data:`RESOLUTION` of the range
 of y, the floor of :func:`smcde.estimation.diagnostics.ssr_floor`: the rounding of a
 noise-free fit) are not tested: they carry no structure that matters.
+
+:func:`model_checks` adds what the fit itself says: the condition number of the
+residuals' Jacobian (:data:`~smcde.estimation.fit_quality.CONDITION_LIMIT`), r2 < 0
+(the model's output farther from the data than their mean: the model run left the
+data) and r2 < 0.9, which warns only when the residual is not explained as noise (at
+the declared noise level, :func:`~smcde.estimation.fit_quality.noise_explains`, or,
+with no level declared, white and independent of u).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from .criterion import Criterion
+from .fit_quality import (
+    CONDITION_LIMIT,
+    R2_WARNING,
+    FitQuality,
+    condition_number,
+    noise_explains,
+)
 from .shooting import segment_starts
 
-__all__ = ["ResidualTests", "residual_tests", "LAGS", "SIGNIFICANCE", "RESOLUTION"]
+__all__ = ["ResidualTests", "ModelChecks", "residual_tests", "model_checks", "LAGS",
+           "SIGNIFICANCE", "RESOLUTION"]
 
 #: Lags of the autocorrelation and cross-correlation (MATLAB ``resid``'s default M).
 LAGS = 25
@@ -217,3 +233,85 @@ def residual_tests(crit: Criterion, residual: np.ndarray, u: np.ndarray, *,
         cross, cross_band, independent = np.zeros(len(cross_lags)), float("nan"), True
     return ResidualTests(True, count, lags, auto, q, limit, p, band, cross, cross_lags,
                          cross_band, bool(q <= limit), independent)
+
+
+@dataclass(frozen=True)
+class ModelChecks:
+    """What :func:`model_checks` found.
+
+    Attributes
+    ----------
+    warnings, notes : tuple of str
+    determined : bool
+        False when a check fails (a warning says which).
+    diagnostics : dict
+        ``residuals`` (:meth:`ResidualTests.diagnostics`), ``condition_number`` and
+        ``condition_limit`` for estimation.json.
+    """
+
+    warnings: tuple[str, ...]
+    notes: tuple[str, ...]
+    determined: bool
+    diagnostics: dict
+
+
+def model_checks(crit: Criterion, quality: FitQuality, data, jac: np.ndarray, *,
+                 noise: float | None, segment: int, closed_loop: bool,
+                 causes: Callable[[], list[str]]) -> ModelChecks:
+    """The residual tests, the conditioning and the r2 checks of an estimate.
+
+    Parameters
+    ----------
+    crit : Criterion
+    quality : FitQuality
+        The fit at the estimate.
+    data : EquationErrorData or OutputErrorData
+    jac : ndarray, shape (N, k)
+        d r / d theta at the estimate.
+    noise : float or None
+        The declared noise std of the measured signal (``estimation.noise`` of the
+        experiment), None when not known (a log).
+    segment : int
+        ``estimation.segment_samples``.
+    closed_loop : bool
+        The data are a log (see :func:`residual_tests`).
+    causes : callable
+        The likely causes of a bad fit, for the r2 < 0.9 warning.
+    """
+    tests = residual_tests(crit, quality.measured - quality.predicted, data.u,
+                           segment=segment, closed_loop=closed_loop)
+    warnings, notes = list(tests.warnings()), []
+    determined = not warnings
+    condition = condition_number(jac, crit.upper - crit.lower)
+    if not condition <= CONDITION_LIMIT:
+        determined = False
+        warnings.append(f"the data condition the parameters badly: the Jacobian of the "
+                        f"residuals (columns scaled by the bounds' widths) has condition "
+                        f"number {condition:.3g} > {CONDITION_LIMIT:.3g} = 1/sqrt(eps), so "
+                        "(J_r^T J_r)^-1 and the interval have no correct digit; the input "
+                        "does not excite the parameters apart (a closed loop that makes u "
+                        "follow the state?): excite the plant, or estimate fewer parameters")
+    ssr = float(np.sum((quality.measured - quality.predicted) ** 2))
+    at_noise = noise_explains(ssr, noise, quality.dof)
+    noise_like = at_noise if noise is not None else (tests.tested and tests.white and
+                                                     tests.independent)
+    if quality.r2 < 0 and not at_noise:
+        determined = False
+        warnings.append(f"r2 = {quality.r2:.4g} < 0: the model's output is farther from the "
+                        f"data than their mean (rmse {quality.rmse:.4g}, range of y "
+                        f"{float(np.ptp(quality.measured)):.4g}); the model run left the data "
+                        "(output error on an open-loop unstable plant diverges) and the "
+                        "estimate says nothing about the parameters")
+    elif not quality.r2 >= R2_WARNING and not noise_like:  # NaN (constant y) warns too
+        warnings.append(f"r2 = {quality.r2:.4g} < {R2_WARNING:g}: the model explains the "
+                        "data poorly and the estimate is not to be trusted; likely causes: "
+                        + "; ".join(causes()))
+    elif not quality.r2 >= R2_WARNING:
+        notes.append(f"r2 = {quality.r2:.4g} < {R2_WARNING:g}, but the residual is "
+                     + (f"at the noise level (rmse {quality.rmse:.4g}, estimation.noise "
+                        f"{noise:g})" if noise is not None else
+                        "white and independent of the input, as noise is")
+                     + ": the data are noisy, the interval says how much that costs")
+    return ModelChecks(tuple(warnings), tuple(notes), determined,
+                       {"residuals": tests.diagnostics(), "condition_number": condition,
+                        "condition_limit": CONDITION_LIMIT})

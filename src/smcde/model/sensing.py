@@ -13,8 +13,9 @@ the benchmark ``benchmarks/sensing`` measures it on smcde's own loop).
 Defaults of the gains (each a ``controller.<name>`` key; the source of each is kept):
 
 ``observer_measurement_noise`` (extended Kalman, the std of the measurement noise,
-    one number for every channel or a list of one per channel): sqrt(noise_std^2 + quantization^2 / 12) per channel (the variance
-    of the noise plus that of a uniform quantisation error), at least 1e-9 x (1 + the
+    one number for every channel or a list of one per channel): sqrt(noise_std^2 +
+    quantization^2 / 12) per channel (the variance of the noise plus that of a uniform
+    quantisation error), at least 1e-9 x (1 + the
     channel's largest reference value) so that the filter's innovation covariance
     stays invertible with an exact sensor.
 ``observer_disturbance_order`` (extended Kalman, r): 2, the disturbance and its rate
