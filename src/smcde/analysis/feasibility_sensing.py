@@ -6,9 +6,11 @@ drives into the band is s_hat = s + sum c_i (x_hat_i - x_i), so the true s (and 
 error) is bounded by the band plus the size of that sum.
 
 That size is known from the sensor alone when x_hat is a linear function of the last
-measurements: observer ``none`` (x_hat = the measurement) and ``finite-difference``
-(x_hat_i = the r-th backward difference of the nearest lower measured channel, over
-Ts^r), without outliers (their error is not bounded). Then sum c_i (x_hat_i - x_i) =
+measurements (an observer whose declaration says ``linear``,
+:mod:`smcde.control.observers.registry`): ``none`` (x_hat = the measurement) and the
+finite differences (x_hat_i = the r-th backward difference of the nearest lower measured
+channel, over Ts^r, :mod:`smcde.control.observers.finite_difference`), without outliers
+(their error is not bounded). Then sum c_i (x_hat_i - x_i) =
 sum over channels and lags of coef_k eps_{k}, with eps the
 measurement error of a channel at lag k, and::
 
@@ -19,7 +21,8 @@ measurement error of a channel at lag k, and::
 only; Gaussian noise is counted at three standard deviations, so that part holds for
 99.7 % of the samples, not always). The finite differences' own truncation error and any
 sensor delay are not counted: a delay is reported as not predicted. For the
-model-based observers (``levant``, ``high-gain``, ``extended-kalman``) the report says
+model-based observers (Levant's differentiator, the high-gain observer, the extended
+Kalman filter) the report says
 that it does not bound their estimation error: a run's ``metrics.json`` (``sensing``)
 measures it.
 """
@@ -30,12 +33,15 @@ import math
 
 import numpy as np
 
+from ..control.observers.registry import DECLARATIONS
 from ..model.problem import Problem
+from ..scenario.codes import Observer
 
 __all__ = ["sensing_fields", "LINEAR_OBSERVERS"]
 
-#: observers whose x_hat is a linear function of the last measurements
-LINEAR_OBSERVERS = ("none", "finite-difference")
+#: observers whose x_hat is a linear function of the last measurements (their
+#: declarations' ``linear``)
+LINEAR_OBSERVERS = tuple(d.code for d in DECLARATIONS if d.linear)
 
 
 def _coefficients(c: tuple[float, ...], measured: tuple[int, ...], ts: float
@@ -44,7 +50,7 @@ def _coefficients(c: tuple[float, ...], measured: tuple[int, ...], ts: float
     n = len(c)
     out = [np.zeros(n + 1) for _ in measured]
     channel = -1
-    for i in range(n):  # 0-based state, as model.observers._finite_difference
+    for i in range(n):  # 0-based state, as the finite differences' step
         if channel + 1 < len(measured) and measured[channel + 1] - 1 == i:
             channel += 1
         r = i - (measured[channel] - 1)
@@ -73,8 +79,10 @@ def sensing_fields(problem: Problem, l1: float, band: float) -> dict:
         ``sensed_band_error_bound`` (l1 (band + sensing_s_error), or None).
     """
     sensor, kind = problem.scenario.sensor, problem.observer.kind
+    code = problem.observer.code
     n = problem.order
-    exact = sensor.exact and sensor.measured == tuple(range(1, n + 1)) and kind == "none"
+    exact = sensor.exact and sensor.measured == tuple(range(1, n + 1)) \
+        and code == Observer.NONE
     sigma = np.sqrt(np.square(sensor.noise_std) + np.square(sensor.quantization) / 12.0)
     out = {"sensing_exact": bool(exact), "sensing_observer": kind,
            "measurement_noise": tuple(float(v) for v in sigma), "sensing_s_error": None,
@@ -83,7 +91,7 @@ def sensing_fields(problem: Problem, l1: float, band: float) -> dict:
         out.update(sensing_s_error=0.0, sensing_s_error_bounded=True,
                    sensed_band_error_bound=float(l1 * band))
         return out
-    if kind not in LINEAR_OBSERVERS or sensor.delay or sensor.outlier_probability:
+    if code not in LINEAR_OBSERVERS or sensor.delay or sensor.outlier_probability:
         return out  # (an outlier's error is unbounded: not predicted, as a delay)
     coefs = _coefficients(tuple(problem.scenario.controller.c), sensor.measured,
                           problem.sample_time)

@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .feasibility_bounds import surface_filter
+from .feasibility_sensing import LINEAR_OBSERVERS
 from .feasibility_st import super_twisting_sentences
 
 __all__ = ["verdict_text", "FEASIBLE", "NOT_GUARANTEED", "INFEASIBLE", "SUFFICIENT"]
@@ -178,8 +179,8 @@ def _sensing(r: dict, problem, mu: float) -> tuple[bool, str]:
     if r["sensing_s_error"] is None:
         why = f"a delay of {sensor.delay} samples" if sensor.delay else (
             f"outliers (probability {sensor.outlier_probability:g}, std "
-            f"{sensor.outlier_std:g})" if sensor.outlier_probability and kind in
-            ("none", "finite-difference") else
+            f"{sensor.outlier_std:g})" if sensor.outlier_probability and problem.observer.code
+            in LINEAR_OBSERVERS else
             "an estimation error of a model-based observer")
         return False, (f"{what}; this report does not bound {why}, so the conditions above "
                        "hold for the exact state only (metrics.json, sensing, measures it).")

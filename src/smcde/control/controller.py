@@ -39,8 +39,7 @@ from numba.extending import overload
 
 from ..scenario.codes import Compensation, Law, Observer, Switching
 from ..scenario.program import f_value
-from .observers.steps import observe, work_size
-from .sensing import observer_state_size
+from .observers.registry import declaration, observe, work_size
 
 __all__ = ["ControllerConfig", "ControllerRow", "controller_sample", "controller_row",
            "controller_config_of",
@@ -53,9 +52,9 @@ LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
 
 #: What every variant of a problem shares: the codes, Ts, and the stack program of f
 #: (:mod:`smcde.scenario.program`; ``f_const`` its value when f is a constant, else None);
-#: the observer (:mod:`smcde.control.observers.steps`): its code (None for ``none``: a loop without
-#: an observer compiles none), ``measured`` (m,) 0-based state
-#: indices, ``obs_substeps`` RK4 steps per sample of its model, ``levant_lambdas``, and
+#: the observer (:mod:`smcde.control.observers.registry`): its code (None for ``none``: a
+#: loop without an observer compiles none), ``measured`` (m,) 0-based state indices,
+#: ``obs_substeps`` RK4 steps per sample of its model, ``levant_lambdas``, and
 #: the stack programs of df/dx_1..df/dx_n (``jac_code`` rows jac_starts[j]:jac_starts[j+1],
 #: ``jac_consts``; empty unless the extended Kalman filter runs); ``feedforward`` True when
 #: the law adds the Kalman filter's disturbance estimate d_hat to f_hat
@@ -103,7 +102,7 @@ def controller_row(variants, i):
 
 def estimate(observer, config, controller, t, meas, z, x, scratch, stack):
     """x <- the state the law uses: the measurement itself (``observer`` None, i.e.
-    ``none``), else the observer's estimate (:func:`smcde.control.observers.steps.observe`).
+    ``none``), else the observer's estimate (:func:`smcde.control.observers.registry.observe`).
     Chosen by the type of ``observer`` when a loop is compiled, so a loop without an
     observer compiles none of them."""
     raise NotImplementedError("compiled only (smcde.control.controller.controller_sample)")
@@ -129,7 +128,7 @@ def state_size(n: int, observer: int | None = None, m: int = 0, order: int = 1) 
     filter's disturbance order r)."""
     if observer is None or observer == Observer.NONE:
         return n + 2
-    return n + 4 + observer_state_size(Observer(observer).key, n, m, order)
+    return n + 4 + declaration(observer).state_size(n, m, order)
 
 
 def scratch_size(n: int, m: int) -> int:
@@ -269,7 +268,7 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
 
     References
     ----------
-    Eqs. 2, 11 and 14; :mod:`smcde.control.laws`; :mod:`smcde.control.observers.steps`.
+    Eqs. 2, 11 and 14; :mod:`smcde.control.laws`; :mod:`smcde.control.observers.registry`.
     """
     n = controller.c.shape[0]
     estimate(config.observer, config, controller, t, meas, z, x, scratch, stack)

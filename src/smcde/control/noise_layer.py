@@ -36,8 +36,10 @@ import numpy as np
 import scipy.linalg
 import sympy as sp
 
+from ..scenario.codes import Law, Observer, Switching
 from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T, state_gradient, state_symbols
+from .observers.registry import declaration
 
 __all__ = ["DEFAULT_LAYER", "LAYER_FACTOR", "stationary_s_std", "noise_layer",
            "layer_widens", "pinned_settings"]
@@ -50,13 +52,15 @@ LAYER_FACTOR = 5.0
 POINTS = 16
 
 
-def layer_widens(scenario, kind: str) -> bool:
+def layer_widens(scenario, observer: Observer | str) -> bool:
     """Whether the rule applies: ``controller.boundary_layer`` left out, law ``smc`` with
-    ``sat`` or ``tanh``, a sensor with noise or quantisation, and the Kalman filter."""
+    ``sat`` or ``tanh``, a sensor with noise or quantisation, and an observer that
+    estimates the disturbance (the Kalman filter; its declaration says so)."""
     c = scenario.controller
-    return (kind == "extended-kalman" and c.boundary_layer_default and c.law == "smc"
-            and c.switching in ("sat", "tanh") and scenario.sensor.present
-            and not scenario.sensor.exact)
+    return (declaration(observer).estimates_disturbance and c.boundary_layer_default
+            and Law.of(c.law) == Law.SMC
+            and Switching.of(c.switching) in (Switching.SAT, Switching.TANH)
+            and scenario.sensor.present and not scenario.sensor.exact)
 
 
 def _transition(jac_row: np.ndarray, n: int, order: int, ts: float) -> np.ndarray:

@@ -3,7 +3,7 @@
 ``controller.observer = "auto"`` (the default) is resolved here by one rule: every
 state measured exactly ([sensor] absent, or ``measured = "state"`` without noise,
 quantisation, bias or delay) gives ``"none"`` (the measurement is the state);
-anything else gives ``"extended-kalman"``, the extended Kalman filter on the model
+anything else gives the registry's ``NOT_EXACT_DEFAULT``, the extended Kalman filter on the model
 with the disturbance as an extra state, which tracked best in the measurements of the
 sensors issue (a second-order arm with a 2048-count encoder and 5 mrad noise: 3.0 mm
 against 4.2 mm for a Kalman filter without the disturbance state, 4.5 mm for a
@@ -11,6 +11,11 @@ high-gain observer, 7 mm for finite differences, 10-14 mm for Levant's different
 the benchmark ``benchmarks/sensing`` measures it on smcde's own loop).
 
 Defaults of the gains (each a ``controller.<name>`` key; the source of each is kept):
+each observer's module declares its own (:mod:`smcde.control.observers.registry`):
+``observer_epsilon`` in :mod:`~smcde.control.observers.high_gain`,
+``observer_lipschitz`` in :mod:`~smcde.control.observers.levant`, the extended Kalman
+filter's in :mod:`~smcde.control.observers.extended_kalman`; the measured reasons of the
+Kalman filter's are kept here:
 
 ``observer_measurement_noise`` (extended Kalman, the std of the measurement noise,
     every channel): sqrt(noise_std^2 + quantization^2 / 12) per channel (the variance
@@ -39,36 +44,25 @@ Defaults of the gains (each a ``controller.<name>`` key; the source of each is k
     which estimate no disturbance). Measured in ``benchmarks/sensing`` (arm, 5 mrad,
     widened layer: 3.0x the true-state error with d_hat, 6.1x without; with the layers
     the chain and the pendulum give, d_hat measured worse).
-``observer_epsilon`` (high-gain, seconds; the error poles sit at exp(-Ts / epsilon)):
-    max(2 Ts, (sigma / Delta)^(1/n)), sigma the noise std of y (as above) and Delta =
-    max(D, 1) the bound of what the model leaves out; the balance of noise
-    amplification (~ sigma / epsilon^i in the i-th derivative) against the model error
-    (~ epsilon^(n-i) Delta) of Khalil & Praly (2014), Int. J. Robust Nonlinear Control
-    24, Section 5.
-``observer_lipschitz`` (Levant, L >= |y^(n)|, y^(n) = x_n' = f + b u + d): max |f_hat|
-    along the reference + |b_hat| max(u_max, -u_min) + D (Levant 2003, Int. J. Control
-    76, Theorem 5: the differentiator is exact when L bounds the next derivative).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import Finding, ScenarioError
-from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
+from ..scenario.codes import OBSERVER_GAINS, Observer
 from ..scenario.spec import Scenario
 from .laws import gain_table
 from .noise_layer import layer_widens
+from .observers.declaration import GainContext
+from .observers.registry import DECLARATIONS, NOT_EXACT_DEFAULT, declaration
 
-__all__ = ["ObserverValues", "resolve_observer", "measurement_noise", "LEVANT_LAMBDAS",
-           "high_gain_vector", "observer_state_size", "used_observer_gains"]
-
-#: Levant's (2003) differentiator gains lambda_0..lambda_5 (orders up to 5: n <= 6)
-LEVANT_LAMBDAS = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
+__all__ = ["ObserverValues", "resolve_observer", "measurement_noise",
+           "observer_state_size", "used_observer_gains"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +101,11 @@ class ObserverValues:
     feedforward: bool = False
     initial_variance: np.ndarray | None = None
 
+    @property
+    def code(self) -> Observer:
+        """The observer's code (what the package compares; :attr:`kind` is its key)."""
+        return Observer.of(self.kind)
+
 
 def measurement_noise(scenario: Scenario) -> np.ndarray:
     """sqrt(noise_std^2 + quantization^2 / 12) per measured channel."""
@@ -118,7 +117,7 @@ def _auto(scenario: Scenario) -> tuple[str, str]:
     s, n = scenario.sensor, scenario.plant.order
     if s.measured == tuple(range(1, n + 1)) and s.exact:
         return Observer.NONE.key, "auto: every state measured exactly"
-    return (Observer.EXTENDED_KALMAN.key, "auto: not every state is measured exactly, so the "
+    return (NOT_EXACT_DEFAULT.key, "auto: not every state is measured exactly, so the "
             "extended Kalman filter on the model with the disturbance as a state (the best "
             "measured observer; by default with the disturbance's rate as a state too)")
 
@@ -138,7 +137,7 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
         b_hat, D, max |d'| and max |d''|.
     """
     c, s = scenario.controller, scenario.sensor
-    n, ts = scenario.plant.order, float(scenario.simulation.sample_time)
+    n = scenario.plant.order
     if c.observer in (None, "auto"):
         kind, source = _auto(scenario)
     else:
@@ -149,24 +148,14 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
     floor = 1e-9 * scale
     channel_noise = np.maximum(sigma, floor) if c.observer_measurement_noise is None \
         else np.full(len(s.measured), float(c.observer_measurement_noise))
-    put("observer_measurement_noise", float(np.max(channel_noise)),
-        "sqrt(noise_std^2 + quantization^2 / 12) per channel, at least 1e-9 (1 + max |y_d|)")
     order = c.observer_disturbance_order or 2
-    lip = max(rate, disturbance_bound) if order == 1 else max(rate2, rate, disturbance_bound)
-    terms = "max |d'|, D" if order == 1 else "max |d''|, max |d'|, D"
-    put("observer_process_noise", 10.0 * (lip if lip > 0 else 1.0),
-        f"10 max({terms}), max({terms}) = {lip:.4g} (1 if all are 0; disturbance order "
-        f"{order})")
-    delta = max(disturbance_bound, 1.0)
-    put("observer_epsilon", max(2.0 * ts, (float(sigma[0]) / delta) ** (1.0 / n)),
-        f"max(2 Ts, (sigma_y / max(D, 1))^(1/n)), sigma_y = {float(sigma[0]):.3g}")
-    u_big = max(scenario.plant.u_max, -scenario.plant.u_min)
-    levant = kind == Observer.LEVANT.key and c.observer_lipschitz is None
-    put("observer_lipschitz", (f_hat_max() if levant else 0.0) + abs(b_hat) * u_big
-        + disturbance_bound, "max |f_hat| along y_d + |b_hat| max |u| + D"
-        + ("" if levant else " (max |f_hat| not computed: Levant's differentiator does not run)"))
-    kalman = kind == Observer.EXTENDED_KALMAN.key
-    if c.disturbance_feedforward and not kalman:
+    context = GainContext(scenario=scenario, observer=Observer.of(kind), sigma=sigma,
+                          channel_noise=channel_noise, f_hat_max=f_hat_max, b_hat=b_hat,
+                          disturbance_bound=disturbance_bound, rate=rate, rate2=rate2,
+                          disturbance_order=order)
+    for each in DECLARATIONS:  # every observer's defaults, so that a variant may switch
+        each.put_defaults(context, put)
+    if c.disturbance_feedforward and not declaration(kind).estimates_disturbance:
         raise ScenarioError(Finding("controller.disturbance_feedforward", f"= true needs the "
                                     f"extended Kalman filter's d_hat, but the observer is "
                                     f"\"{kind}\" ({source}), which estimates no disturbance"))
@@ -182,45 +171,13 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
                           initial_variance=p0)
 
 
-def high_gain_vector(n: int, sample_time: float, epsilon: float) -> np.ndarray:
-    """K of the discrete high-gain observer: eig((I - K e_1^T) Ad) all at exp(-Ts/epsilon).
-
-    Ad = exp(A Ts) of the chain of n integrators; K by Ackermann's formula for the pair
-    (Ad, e_1^T Ad): K = phi(Ad) O^-1 e_n, phi(z) = (z - p)^n, O's rows e_1^T Ad^(i+1).
-
-    Examples
-    --------
-    >>> k = high_gain_vector(2, 1e-3, 0.01)
-    >>> ad = np.array([[1.0, 1e-3], [0.0, 1.0]])
-    >>> np.allclose(np.linalg.eigvals((np.eye(2) - np.outer(k, [1, 0])) @ ad),
-    ...             np.exp(-0.1), rtol=1e-5)
-    True
-    """
-    ad = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i, n):
-            ad[i, j] = sample_time ** (j - i) / math.factorial(j - i)
-    p = math.exp(-sample_time / epsilon)
-    obs = np.array([np.linalg.matrix_power(ad, i + 1)[0] for i in range(n)])
-    phi = np.linalg.matrix_power(ad - p * np.eye(n), n)
-    unit = np.zeros(n)
-    unit[-1] = 1.0
-    return phi @ np.linalg.solve(obs, unit)
-
-
 def observer_state_size(kind: str, n: int, m: int, order: int = 1) -> int:
     """Entries of the controller state the observer keeps (after lambda, w, xi, u, k);
     ``order`` is the Kalman filter's disturbance order r (its state is n + r long)."""
-    code = Observer.of(kind)
-    if code == Observer.FINITE_DIFFERENCE:
-        return n * m
-    if code in (Observer.LEVANT, Observer.HIGH_GAIN):
-        return n
-    if code == Observer.EXTENDED_KALMAN:
-        return (n + order) + (n + order) ** 2
-    return 0
+    return declaration(kind).state_size(n, m, order)
 
 
 def used_observer_gains(kind: str) -> tuple[str, ...]:
-    """The ``controller.observer_*`` gains an observer uses."""
-    return tuple(name for name in OBSERVER_GAINS if OBSERVER_OF_GAIN[name].key == kind)
+    """The ``controller.observer_*`` gains an observer uses, in the scenario's order."""
+    own = declaration(kind).gains
+    return tuple(name for name in OBSERVER_GAINS if name in own)

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..analysis.feasibility import FeasibilityReport, feasibility_report
+from ..control.observers.registry import declaration
 from ..runtime.arguments import instance
 from .simulate import SimulationResult
 from .step_response import step_metrics
@@ -139,7 +140,7 @@ def _kalman_settings(problem) -> dict:
            "boundary_layer_source": obs.gain_sources.get(
                "boundary_layer", "default: 0.05" if c.boundary_layer_default
                else "controller.boundary_layer")}
-    if obs.kind == "extended-kalman":
+    if declaration(obs.code).estimates_disturbance:
         out.update(observer_disturbance_order=obs.disturbance_order,
                    disturbance_feedforward=obs.feedforward)
     return out

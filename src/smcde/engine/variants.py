@@ -15,12 +15,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..control.observers.registry import owner_of_gain
 from ..errors import ScenarioError
 from ..model.plant import authority
 from ..model.problem import Problem
 from ..runtime.arguments import real_array
 from ..runtime.threads import current_kernel_threads
-from ..scenario.codes import OBSERVER_GAINS, OBSERVER_OF_GAIN, Observer
+from ..scenario.codes import OBSERVER_GAINS
 from ..scenario.rules import RULES, follows_u_max, suggest_then
 from .inputs import CHANNEL_KEYS, VECTOR_KEYS, shared_inputs, variant_inputs
 from .kernel import ACCUMULATORS, Shared, Variants, run_batch
@@ -162,8 +163,8 @@ def check_observer_keys(problem: Problem, keys: Iterable[str], where: str = "var
     kind = problem.observer.kind
     keys = set(keys)
     for name in OBSERVER_GAINS:
-        user = OBSERVER_OF_GAIN[name]
-        if f"controller.{name}" in keys and Observer.of(kind) != user:
+        user = owner_of_gain(name)
+        if f"controller.{name}" in keys and problem.observer.code != user.code:
             place = f"variants['controller.{name}']" if where == "variants" \
                 else f"{where}.{name}"
             raise ScenarioError(f"{place}: the controller's observer is "

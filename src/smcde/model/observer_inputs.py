@@ -5,7 +5,8 @@ fields of the observer (its code, the measured states, the model's RK4 steps, Le
 lambdas, f-hat's gradient as stack programs for the Kalman filter's Jacobian);
 :func:`observer_row` the :class:`~smcde.control.controller.ControllerRow` fields (the
 high-gain vector K, Levant's L, the Kalman filter's Q, R and initial covariance) from
-the resolved gains of :mod:`smcde.control.sensing`, and :func:`observer_columns` the same
+the resolved gains of :mod:`smcde.control.sensing` and the observers' declarations
+(:mod:`smcde.control.observers.registry`), and :func:`observer_columns` the same
 for a batch, where each gain may vary per variant.
 """
 
@@ -15,7 +16,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..control.sensing import LEVANT_LAMBDAS, high_gain_vector
+from ..control.observers.high_gain import high_gain_vector
+from ..control.observers.levant import LEVANT_LAMBDAS
+from ..control.observers.registry import declaration
 from ..scenario.codes import Observer
 from ..scenario.expressions import state_gradient, state_symbols
 from ..scenario.program import CONST, compile_program
@@ -45,9 +48,10 @@ def _gradient_programs(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.nda
 
 def observer_config(problem: Problem) -> dict:
     """The observer's fields of the ControllerConfig."""
-    kind = Observer.of(problem.observer.kind)
+    kind = problem.observer.code
+    own = declaration(kind)
     n = problem.order
-    if kind == Observer.EXTENDED_KALMAN:
+    if own.uses_gradient:
         jac_code, jac_consts, jac_starts = _gradient_programs(problem)
     else:
         jac_code, jac_consts = np.zeros((0, 2), dtype=np.int64), np.zeros(0)
@@ -56,17 +60,15 @@ def observer_config(problem: Problem) -> dict:
     return {"observer": None if kind == Observer.NONE else int(kind), "measured": measured,
             "obs_substeps": problem.substeps, "levant_lambdas": np.array(LEVANT_LAMBDAS),
             "jac_code": jac_code, "jac_consts": jac_consts, "jac_starts": jac_starts,
-            "feedforward": bool(problem.observer.feedforward)
-            and kind == Observer.EXTENDED_KALMAN}
+            "feedforward": bool(problem.observer.feedforward) and own.estimates_disturbance}
 
 
 def observer_row(problem: Problem) -> dict:
     """The observer's fields of the ControllerRow (one controller, no batch axis)."""
     obs, n, ts = problem.observer, problem.order, problem.sample_time
     gains = obs.gains
-    kind = Observer.of(obs.kind)
-    gain = high_gain_vector(n, ts, gains["observer_epsilon"]) \
-        if kind == Observer.HIGH_GAIN else np.zeros(n)
+    vector = declaration(obs.code).gain_vector
+    gain = np.zeros(n) if vector is None else vector(n, ts, gains["observer_epsilon"])
     r = np.square(obs.measurement_noise)
     p0 = obs.initial_variance
     return {"obs_gain": np.ascontiguousarray(gain, dtype=float),
@@ -81,7 +83,8 @@ def observer_columns(problem: Problem, given: Mapping[str, np.ndarray], size: in
 
     ``given`` maps ``controller.observer_*`` keys to their (size,) values; every other
     gain keeps its resolved value. Each field follows from its gains by the rules of
-    :func:`observer_row`: K = :func:`~smcde.control.sensing.high_gain_vector` of epsilon,
+    :func:`observer_row`: K = the observer's ``gain_vector`` of epsilon
+    (:func:`~smcde.control.observers.high_gain.high_gain_vector`),
     Q = (process noise Ts)^2, R = the measurement noise squared on every channel (which
     is also the initial variance of a measured state).
     """

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from ..control.laws import perturbation_rate, resolve_gains, used_gains
 from ..control.noise_layer import layer_widens, noise_layer, stationary_s_std
+from ..control.observers.registry import declaration
 from ..control.sensing import ObserverValues, resolve_observer, used_observer_gains
 from ..errors import ScenarioError
 from ..scenario.compiled import numpy_function, on_uniform_grid
@@ -321,11 +322,11 @@ def _observer_settings(ran: Scenario, observer: ObserverValues, f_hat: sp.Expr,
     if c.boundary_layer_default:
         out["boundary_layer"] = float(c.boundary_layer)
         observer.gain_sources["boundary_layer"] = "default: 0.05"
-    if observer.kind != "extended-kalman":
+    if not declaration(observer.code).estimates_disturbance:
         return out
     out.update(observer_disturbance_order=observer.disturbance_order,
                disturbance_feedforward=observer.feedforward)
-    if layer_widens(ran, observer.kind):
+    if layer_widens(ran, observer.code):
         ts = float(ran.simulation.sample_time)
         q = (observer.gains["observer_process_noise"] * ts) ** 2
         sigma_s = stationary_s_std(f_hat, c.c, ran.sensor.measured,

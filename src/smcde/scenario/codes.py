@@ -12,8 +12,7 @@ from __future__ import annotations
 from enum import IntEnum
 
 __all__ = ["Law", "Compensation", "Switching", "Observer", "OBSERVER_CHOICES", "GAIN_KEYS",
-           "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "OBSERVER_OF_GAIN",
-           "allowed_compensations"]
+           "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "allowed_compensations"]
 
 
 class _Keyed(IntEnum):
@@ -64,7 +63,7 @@ class Compensation(_Keyed):
 
 class Observer(_Keyed):
     """``controller.observer``: how the controller estimates the states it does not measure
-    exactly (:mod:`smcde.control.observers.steps`); ``"auto"`` is resolved to one of these."""
+    exactly (:mod:`smcde.control.observers.registry`); ``"auto"`` is resolved to one of these."""
 
     NONE = 0               #: every state measured and used as measured
     FINITE_DIFFERENCE = 1  #: backward differences of the measured channels
@@ -92,14 +91,11 @@ _INTEGRAL_ONLY = (Compensation.BACK_CALCULATION, Compensation.CLAMPING)
 SUPER_TWISTING_GAINS = ("k1", "k2", "antiwindup_gain")
 #: the optional gains of the laws and compensators (``controller.<name>``)
 GAIN_KEYS = (*SUPER_TWISTING_GAINS, "deadzone", "aux_gain", "aux_threshold")
-#: the optional gains of the observers (``controller.<name>``; :mod:`smcde.control.sensing`)
+#: the optional gains of the observers (``controller.<name>``): the scenario's spelling of
+#: the keys, validated at load; which observer uses each, and its default, is that
+#: observer's declaration (:mod:`smcde.control.observers.registry`)
 OBSERVER_GAINS = ("observer_epsilon", "observer_lipschitz", "observer_process_noise",
                   "observer_measurement_noise")
-#: the observer that uses each observer gain (a gain of another observer has no effect)
-OBSERVER_OF_GAIN = {"observer_epsilon": Observer.HIGH_GAIN,
-                    "observer_lipschitz": Observer.LEVANT,
-                    "observer_process_noise": Observer.EXTENDED_KALMAN,
-                    "observer_measurement_noise": Observer.EXTENDED_KALMAN}
 
 
 def allowed_compensations(law: Law) -> tuple[str, ...]:

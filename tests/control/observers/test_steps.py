@@ -1,4 +1,4 @@
-"""The compiled observers (smcde.control.observers.steps) against independent references.
+"""The compiled observers (smcde.control.observers) against independent references.
 
 tests/reference_observers.py implements each observer in plain NumPy from its update
 rules; here both are fed the same measurements and inputs, first open loop on known
@@ -14,7 +14,7 @@ import pytest
 import sympy as sp
 
 import smcde
-from smcde.control.observers.steps import observe, work_size
+from smcde.control.observers.registry import observe, work_size
 from smcde.model.controller_inputs import controller_config, nominal_row
 from smcde.scenario.expressions import T, state_symbols
 

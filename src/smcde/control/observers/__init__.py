@@ -1,7 +1,9 @@
 """The observers of the controller sample: x_hat from the measured channels.
 
-:mod:`.steps` holds the compiled step of every observer (finite differences, Levant's
-differentiator, the high-gain and extended state observers, the Kalman filters).
+One module per observer (:mod:`.finite_difference`, :mod:`.levant`, :mod:`.high_gain`,
+:mod:`.extended_kalman`), each holding everything that is that observer's; the model
+they predict with in :mod:`.model`; :mod:`.registry` lists them and dispatches their
+compiled steps (its docstring says how to add one).
 """
 
 __all__: list[str] = []
