@@ -39,7 +39,7 @@ class ReferenceController:
         sc = problem.scenario
         ctl, plant = sc.controller, problem.plant
         self.n = n = problem.order
-        self.law, self.comp, self.kind = ctl.law, ctl.compensation, ctl.switching
+        self.law, self.comp, self.switching = ctl.law, ctl.compensation, ctl.switching
         self.c = np.array(ctl.c, dtype=float)
         self.eta, self.k, self.phi = float(ctl.eta), float(ctl.k), float(ctl.boundary_layer)
         self.b_hat = float(problem.controller.b_hat)
@@ -82,7 +82,7 @@ class ReferenceController:
         sigma = s - self.xi
         decay = g["aux_gain"] if self.comp == "chen-ge-ren" else 0.0
         if self.law == "smc":
-            reach = self.eta * switching(self.kind, sigma, self.phi)
+            reach = self.eta * switching(self.switching, sigma, self.phi)
         else:
             reach = g["k1"] * math.sqrt(abs(sigma)) * sign(sigma) - self.w
         v = (m_eq - reach - self.k * sigma - decay * self.xi) / self.b_hat

@@ -46,7 +46,7 @@ def test_shared_inputs_hold_the_problem_values(problem):
     np.testing.assert_array_equal(sh.yd, problem.yd)
     np.testing.assert_array_equal(sh.d_fine, problem.d_fine)
     assert (sh.ts, sh.substeps, sh.limit, sh.mu) == (0.002, 2, 1e4, 0.02)
-    assert (sh.kind, sh.law, sh.comp) == (Switching.TANH, Law.SMC, Compensation.PAPER)
+    assert (sh.switching, sh.law, sh.comp) == (Switching.TANH, Law.SMC, Compensation.PAPER)
     assert sh.code.ndim == 2 and sh.code.shape[1] == 2 and sh.consts.dtype == np.float64
 
 

@@ -50,6 +50,7 @@ import numpy as np
 from ..model.controller_inputs import first_sample
 from ..model.problem import Problem
 from ..runtime.arguments import instance
+from ..scenario.codes import Compensation, Law
 from ..scenario.expressions import state_symbols
 from .feasibility_bounds import quasi_sliding_band, surface_filter, switching_values
 from .feasibility_law import ControllerDemand, compiled, finite_max, on_grid, predicted_transients
@@ -116,7 +117,7 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     filt = surface_filter(ctrl.c)
     e0 = plant.x0 - yd[0, :n]
     _, s0, v0, _, _ = first_sample(problem)  # the controller's own first sample
-    st = ctrl.law == "super-twisting"
+    st = ctrl.law_code == Law.SUPER_TWISTING
 
     def band_of(delta: float) -> float:
         return quasi_sliding_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
@@ -202,9 +203,10 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         transient_saturation_time=(0.0 if starts_outside else
                                    first_out if first_out < math.inf else None),
         transient_saturates=saturates,
-        compensator=ctrl.compensation != "none",
+        compensator=ctrl.compensation_code != Compensation.NONE,
         saturation_recovery_guaranteed=bool(not saturates or (
-            ctrl.compensation == "paper" and n <= 2 and headroom > 0 and state_free)),
+            ctrl.compensation_code == Compensation.PAPER and n <= 2 and headroom > 0
+            and state_free)),
         reaching_time=float(reach),
         predicted_time_to_accuracy=settle if math.isfinite(settle) else None,
         reaching_fits=bool(settle <= t_final / 2),
@@ -232,12 +234,13 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     r["sensing_fits"] = bool(r["sensing_exact"] or (
         r["sensing_s_error_bounded"] and r["sensed_band_error_bound"] is not None
         and r["sensed_band_error_bound"] <= mu))
-    if ctrl.law == "super-twisting":  # its own conditions (analysis/feasibility_st.py)
+    if ctrl.law_code == Law.SUPER_TWISTING:  # its own conditions (analysis/feasibility_st.py)
         r.update(super_twisting_fields(problem, ff_m, delta, s0, v0,
                                        exact_model=f_mismatch == 0 and b_term == 0
                                        and tube.mismatch == 0,
                                        predicted=predicted_super_twisting(problem, s0, delta)))
-        r["windup_risk"] = bool(r["transient_saturates"] and ctrl.compensation != "clamping")
+        r["windup_risk"] = bool(r["transient_saturates"]
+                                and ctrl.compensation_code != Compensation.CLAMPING)
     necessary = not (np.any(above | below) or np.any(out_actual))
     sufficient = (not undefined.any() and not r["disturbance_bound_understated"]
                   and all(r[key] for key in SUFFICIENT))

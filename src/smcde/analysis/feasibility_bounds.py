@@ -135,19 +135,26 @@ def surface_filter(c) -> SurfaceFilter:
     return _filter(tuple(float(v) for v in c))
 
 
-def switching_values(kind: str, s: ArrayLike, phi: float) -> np.ndarray:
+def _code(switching: Switching | str) -> Switching:
+    return Switching.of(switching) if isinstance(switching, str) else Switching(switching)
+
+
+def switching_values(switching: Switching | str, s: ArrayLike, phi: float) -> np.ndarray:
     """sw(s) of the law at every entry of s: the controller's own compiled
-    :func:`~smcde.control.controller.switching` (sign, sat(s / phi) or tanh(s / phi))."""
+    :func:`~smcde.control.controller.switching` (sign, sat(s / phi) or tanh(s / phi)).
+    ``switching`` is the code or its scenario value."""
     s = np.asarray(s, dtype=float)
     flat = np.ascontiguousarray(s.reshape(-1))
-    return switching_array(int(Switching.of(kind)), flat, float(phi)).reshape(s.shape)
+    return switching_array(int(_code(switching)), flat, float(phi)).reshape(s.shape)
 
 
-def band_equilibrium(kind: str, eta: float, k: float, phi: float, delta: float) -> float:
+def band_equilibrium(switching: Switching | str, eta: float, k: float, phi: float,
+                     delta: float) -> float:
     """s* >= 0 where eta sw(s*) + k s* = delta (inf if none): the continuous band."""
     if not delta > 0:
         return 0.0
-    if kind == "sign":
+    switching = _code(switching)
+    if switching == Switching.SIGN:
         if eta >= delta:
             return 0.0
         return (delta - eta) / k if k > 0 else math.inf
@@ -155,15 +162,16 @@ def band_equilibrium(kind: str, eta: float, k: float, phi: float, delta: float) 
         return math.inf
     lo, hi = 0.0, (delta / k if k > 0 else math.inf)
     if k == 0 or delta < eta:
-        hi = min(hi, phi * (delta / eta if kind == "sat" else math.atanh(delta / eta)))
+        hi = min(hi, phi * (delta / eta if switching == Switching.SAT
+                            else math.atanh(delta / eta)))
     for _ in range(200):                                  # bisection: g is increasing
         mid = 0.5 * (lo + hi)
-        g = eta * float(switching_values(kind, mid, phi)) + k * mid - delta
+        g = eta * float(switching_values(switching, mid, phi)) + k * mid - delta
         lo, hi = (mid, hi) if g < 0 else (lo, mid)
     return hi
 
 
-def quasi_sliding_band(kind: str, eta: float, k: float, phi: float, delta: float,
+def quasi_sliding_band(switching: Switching | str, eta: float, k: float, phi: float, delta: float,
                        sample_time: float) -> float:
     """Bound on |s| once the sampled law slides (see the module docstring).
 
@@ -172,8 +180,8 @@ def quasi_sliding_band(kind: str, eta: float, k: float, phi: float, delta: float
     >>> round(quasi_sliding_band("sign", 10.5, 0.0, 0.05, 10.0, 1e-3), 6)
     0.0205
     """
-    star = band_equilibrium(kind, eta, k, phi, delta)
-    if kind != "sign" and sample_time * (eta / phi + k) <= 1.0:
+    star = band_equilibrium(switching, eta, k, phi, delta)
+    if _code(switching) != Switching.SIGN and sample_time * (eta / phi + k) <= 1.0:
         return star
     chatter = ((eta + delta) * sample_time / (1.0 - k * sample_time)
                if k * sample_time < 1.0 else math.inf)

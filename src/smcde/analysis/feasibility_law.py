@@ -16,6 +16,7 @@ import numpy as np
 import sympy as sp
 
 from ..model.problem import Problem
+from ..scenario.codes import Switching
 from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T, state_gradient, state_symbols
 from .feasibility_bounds import (
@@ -64,7 +65,7 @@ class ControllerDemand:
         self.f_hat = compiled(problem.f_hat, n)
         self.grad = [compiled(state_gradient(problem.f_hat, x), n) for x in state_symbols(n)]
         self.s_band = s_band
-        self.sw_band = (1.0 if ctrl.switching == "sign" else
+        self.sw_band = (1.0 if ctrl.switching_code == Switching.SIGN else
                         float(switching_values(ctrl.switching, s_band, ctrl.boundary_layer)))
 
     def band_terms(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -126,10 +127,10 @@ def predicted_transients(problem: Problem, law: ControllerDemand, s0: float, e0:
     """
     ctrl, n, filt = law.ctrl, law.n, law.filt
     t_final, mu = float(problem.t[-1]), float(problem.scenario.reference.mu)
-    kind, phi, eta, k = ctrl.switching, ctrl.boundary_layer, ctrl.eta, ctrl.k
+    switching, phi, eta, k = ctrl.switching_code, ctrl.boundary_layer, ctrl.eta, ctrl.k
 
     def rate(sign: float):
-        return lambda r: eta * switching_values(kind, r, phi) + k * r + sign * delta
+        return lambda r: eta * switching_values(switching, r, phi) + k * r + sign * delta
 
     profiles = [comparison_profile(s0, target, rate(+1.0)),
                 comparison_profile(s0, target, rate(-1.0))]
@@ -153,7 +154,7 @@ def predicted_transients(problem: Problem, law: ControllerDemand, s0: float, e0:
         x = yd[:, :n] + out[:, :n]
         m = -out[:, n] + yd[:, n] - on_grid(law.f_hat, x, grid) - k * s
         v_lo, v_hi = law.envelope(m, x, grid)
-        exact = (m - eta * switching_values(kind, s, phi)) / law.b_hat
+        exact = (m - eta * switching_values(switching, s, phi)) / law.b_hat
         reaching = grid < t_reach
         v_lo, v_hi = np.where(reaching, exact, v_lo), np.where(reaching, exact, v_hi)
         peak = max(peak, finite_max(np.maximum(np.abs(v_lo), np.abs(v_hi))))

@@ -37,6 +37,7 @@ import numpy as np
 from numba import njit
 
 from ..model.problem import Problem
+from ..scenario.codes import Compensation
 from .feasibility_bounds import filter_response, surface_filter
 from .feasibility_law import compiled, finite_max, on_grid
 
@@ -152,11 +153,11 @@ def windup_sentence(r: dict, problem: Problem) -> str | None:
     """The windup warning when a saturated transient meets the integral state w."""
     if not r.get("windup_risk"):
         return None
-    comp, g = problem.scenario.controller.compensation, problem.controller.gains
+    comp, g = problem.scenario.controller.compensation_code, problem.controller.gains
     k_aw = g["antiwindup_gain"]
     when = (f"Windup: the predicted transient saturates from t = "
             f"{r['transient_saturation_time']:.3g} s while the integral w")
-    if comp == "back-calculation":
+    if comp == Compensation.BACK_CALCULATION:
         return (f"{when} is pulled by k_aw b_hat (u - v) with k_aw = {k_aw:.4g} 1/s, "
                 f"which loads w with the deficit and unwinds only at k2 = {g['k2']:.4g} per "
                 "second; compensation = \"clamping\" stops the integration instead.")

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from ..scenario.codes import Law, Switching
 from .feasibility_bounds import surface_filter
 from .feasibility_sensing import LINEAR_OBSERVERS
 from .feasibility_st import super_twisting_sentences
@@ -127,7 +128,7 @@ def _band(r: dict, ctrl, sample_time: float, mu: float, l1: float, widened: str 
           ) -> tuple[bool, str]:
     sb, eb = r["quasi_sliding_band"], r["band_error_bound"]
     gain = sample_time * (ctrl.eta / ctrl.boundary_layer + ctrl.k)
-    if ctrl.switching == "sign":
+    if ctrl.switching_code == Switching.SIGN:
         how, cause = f"sign law at Ts = {sample_time:g} s", "Ts too long"
     elif gain <= 1:
         how, cause = f"{ctrl.switching} layer phi = {ctrl.boundary_layer:g}", "layer too wide"
@@ -223,7 +224,7 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
     mu, t_final = float(problem.scenario.reference.mu), float(problem.t[-1])
     fail, hold = _common(r, problem, limits, undefined_t)
     sampled = _sampled(r, problem.sample_time)
-    if r.get("law") == "super-twisting":
+    if problem.scenario.controller.law_code == Law.SUPER_TWISTING:
         bad, good = super_twisting_sentences(r, problem, limits)
         (good if sampled[0] else bad).append(sampled[1])
         return _assemble(r, plant, limits, fail + bad, hold + good, undefined_t)

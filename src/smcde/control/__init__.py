@@ -9,10 +9,12 @@ Where to look:
   the analysis call;
 - :mod:`.auxiliary`: the auxiliary system of Eq. 11 and its discretisation;
 - :mod:`.sensor`: the sensor model of ``[sensor]`` (what the controller measures);
-- :mod:`.sensing`: the controller-side resolution of the observer and its gains
-  (defaults, Levant's lambdas, the high-gain vector, state sizes);
+- :mod:`.sensing`: the controller-side resolution of the observer and its gains (the
+  rule of ``"auto"``, each observer's defaults from its declaration);
 - :mod:`.noise_layer`: the boundary layer a noisy sensor needs (a controller default);
-- :mod:`.observers`: the observers' compiled steps.
+- :mod:`.observers`: one module per observer (its keys and defaults, state size,
+  compiled step, C text, what the analysis can say) and :mod:`.observers.registry`,
+  which lists them and dispatches their steps (its docstring: how to add one).
 
 This layer sits below :mod:`smcde.model`: the resolved
 :class:`~smcde.model.problem.Problem` is built from the plant and the controller's

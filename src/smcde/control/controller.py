@@ -60,7 +60,7 @@ LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
 #: the law adds the Kalman filter's disturbance estimate d_hat to f_hat
 #: (``controller.disturbance_feedforward``).
 ControllerConfig = namedtuple("ControllerConfig", [
-    "law", "comp", "kind", "ts", "code", "consts", "f_const", "observer", "measured",
+    "law", "comp", "switching", "ts", "code", "consts", "f_const", "observer", "measured",
     "obs_substeps", "levant_lambdas", "jac_code", "jac_consts", "jac_starts",
     "feedforward"])
 
@@ -82,7 +82,7 @@ ControllerRow = namedtuple("ControllerRow", ["b_hat", "u_min", "u_max", "eta", "
 def controller_config_of(shared):
     """The :class:`ControllerConfig` fields of a flat tuple that holds them (the kernel's
     ``Shared``: Numba's parallel loops take flat tuples only)."""
-    return ControllerConfig(shared.law, shared.comp, shared.kind, shared.ts, shared.code,
+    return ControllerConfig(shared.law, shared.comp, shared.switching, shared.ts, shared.code,
                             shared.consts, shared.f_const, shared.observer, shared.measured,
                             shared.obs_substeps, shared.levant_lambdas, shared.jac_code,
                             shared.jac_consts, shared.jac_starts, shared.feedforward)
@@ -137,22 +137,22 @@ def scratch_size(n: int, m: int) -> int:
 
 
 @njit(cache=True, error_model="numpy")
-def switching(kind, s, phi):
+def switching(code, s, phi):
     """sw(s): sign(s) (0 at 0), sat(s / phi) or tanh(s / phi), by :class:`Switching`."""
-    if kind == Switching.SIGN:
+    if code == Switching.SIGN:
         return 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
-    if kind == Switching.SAT:
+    if code == Switching.SAT:
         q = s / phi
         return 1.0 if q > 1.0 else (-1.0 if q < -1.0 else q)
     return math.tanh(s / phi)
 
 
 @njit(cache=True, error_model="numpy")
-def switching_array(kind, s, phi):
+def switching_array(code, s, phi):
     """:func:`switching` at every entry of a 1-D array (for the feasibility bounds)."""
     out = np.empty(s.shape[0])
     for j in range(s.shape[0]):
-        out[j] = switching(kind, s[j], phi)
+        out[j] = switching(code, s[j], phi)
     return out
 
 
@@ -163,7 +163,8 @@ def saturate(v, u_min, u_max):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def command(law, kind, x, yd, sample, lam, c, rows, eta, k, phi, b_hat, f_hat, k1, w, xi, decay):
+def command(law, switching_code, x, yd, sample, lam, c, rows, eta, k, phi, b_hat, f_hat, k1, w,
+            xi, decay):
     """e, s (Eq. 2), sigma = s - xi and v, for either law (see the module docstring).
 
     Row ``sample`` of ``yd`` holds y_d^(0..n) (the whole table is passed, not a row view:
@@ -191,7 +192,7 @@ def command(law, kind, x, yd, sample, lam, c, rows, eta, k, phi, b_hat, f_hat, k
     m_eq = -lower + yd[sample, n] + lam1_n - f_hat
     sigma = s - xi
     if law == Law.SMC:
-        reach = eta * switching(kind, sigma, phi)
+        reach = eta * switching(switching_code, sigma, phi)
     else:
         root = math.sqrt(abs(sigma))
         reach = k1 * (root if sigma > 0 else (-root if sigma < 0 else 0.0)) - w
@@ -278,7 +279,7 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
     if config.feedforward:  # the Kalman filter's d_hat, X[n] of its state after lambda, w, xi, u, k
         f_hat = f_hat + z[2 * n + 4]
     decay = controller.aux_gain if config.comp == Compensation.CHEN_GE_REN else 0.0
-    e0, s, sigma, v = command(config.law, config.kind, x, yd, sample, z, controller.c,
+    e0, s, sigma, v = command(config.law, config.switching, x, yd, sample, z, controller.c,
                               controller.rows, controller.eta, controller.k, controller.phi_bl,
                               controller.b_hat, f_hat, controller.k1, w, xi, decay)
     u = saturate(v, controller.u_min, controller.u_max)

@@ -80,10 +80,11 @@ def gain_table(controller, names: tuple[str, ...]):
 
 def used_gains(law: str, compensation: str) -> tuple[str, ...]:
     """The gain keys the law and compensation use (the others are ignored)."""
-    used = SUPER_TWISTING_GAINS if law == Law.SUPER_TWISTING.key else ()
-    if compensation == Compensation.DEADZONE.key:
+    law, compensation = Law.of(law), Compensation.of(compensation)
+    used = SUPER_TWISTING_GAINS if law == Law.SUPER_TWISTING else ()
+    if compensation == Compensation.DEADZONE:
         used += ("deadzone",)
-    if compensation == Compensation.CHEN_GE_REN.key:
+    if compensation == Compensation.CHEN_GE_REN:
         used += ("aux_gain", "aux_threshold")
     return used
 
@@ -133,11 +134,11 @@ def resolve_gains(controller, *, disturbance_bound: float, rate: float, b_hat: f
 
     put("k1", 1.5 * math.sqrt(lip), f"1.5 sqrt(L), L = {lip:.4g} (Levant 2003)")
     put("k2", 1.1 * lip, f"1.1 L, L = {lip:.4g} (Levant 2003)")
-    backcalc = controller.compensation == Compensation.BACK_CALCULATION.key
+    backcalc = controller.compensation_code == Compensation.BACK_CALCULATION
     k_aw = values["k2"] / (abs(b_hat) * input_span) if backcalc else 0.0
     put("antiwindup_gain", k_aw, "k2 / (|b_hat| (u_max - u_min))" if backcalc
         else "0 (no back-calculation)")
-    if controller.law == Law.SUPER_TWISTING.key:
+    if controller.law_code == Law.SUPER_TWISTING:
         amplitude = values["k1"] * math.sqrt(values["k2"]) * sample_time \
             + values["k2"] * sample_time
     else:

@@ -36,7 +36,7 @@ The inputs come in two named tuples, built in one place
     of ``[actuator]`` (:mod:`smcde.engine.actuator`); ``z_size`` and
     ``scratch_size`` the lengths of the controller state and work space
     (:func:`smcde.control.controller.state_size`, ``scratch_size``); and the fields of
-    :class:`~smcde.control.controller.ControllerConfig`: ``law``, ``comp``, ``kind`` the
+    :class:`~smcde.control.controller.ControllerConfig`: ``law``, ``comp``, ``switching`` the
     codes (fixed for a batch), ``ts`` Ts, ``code``, ``consts`` the stack program of f
     (:mod:`smcde.scenario.program`; the plant runs it with the true parameters),
     ``f_const`` the value of f when it is a constant (the paper's f = 0), else None,

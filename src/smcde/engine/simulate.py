@@ -27,6 +27,7 @@ from ..runtime.arguments import instance, integer, sequence
 from ..runtime.frames import dataframe, html_table
 from ..runtime.resources import check_memory, simulation_bytes
 from ..runtime.threads import LONG_WORK, run_tasks
+from ..scenario.codes import Compensation, Law
 from ..scenario.spec import Scenario
 from .calibration import check_runs_time
 from .inputs import loop_inputs
@@ -63,8 +64,8 @@ def extra_columns(scenario: Scenario) -> tuple[str, ...]:
     ``[sensor]`` the measured channels ``meas_1..meas_m`` and the estimate
     ``xhat_1..xhat_n``."""
     c = scenario.controller
-    out = (("w",) if c.law == "super-twisting" else ()) + \
-        (("xi",) if c.compensation == "chen-ge-ren" else ())
+    out = (("w",) if c.law_code == Law.SUPER_TWISTING else ()) + \
+        (("xi",) if c.compensation_code == Compensation.CHEN_GE_REN else ())
     if scenario.sensor.present:
         out += tuple(f"meas_{j + 1}" for j in range(len(scenario.sensor.measured)))
         out += tuple(f"xhat_{i + 1}" for i in range(scenario.plant.order))
@@ -345,7 +346,7 @@ def diverged_message(problem: Problem, t: float, x) -> str:
     causes = []
     if np.sign(b_hat) != np.sign(p.b):
         causes.append(f"controller.b_hat = {b_hat:g} has the opposite sign of plant.b = {p.b:g}")
-    if c.law == "smc" and c.eta < bound:
+    if c.law_code == Law.SMC and c.eta < bound:
         causes.append(f"controller.eta = {c.eta:g} < D = {bound:g}")
     if p.authority <= bound:
         causes.append(f"|b| * min(u_max, -u_min) = {p.authority:.4g} <= D = {bound:g}: the "

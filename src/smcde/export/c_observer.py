@@ -63,7 +63,7 @@ def _gradients(problem: Problem, p: str, helpers: set[str]) -> str:
 def observer_source(problem: Problem, p: str) -> tuple[str, set[str]]:
     """The C of the scenario's observer (constants, helpers and ``{p}_observe``), and the
     printer helpers (``sign``, ``min``, ``max``) its gradient needs."""
-    kind = Observer.of(problem.observer.kind)
+    kind = problem.observer.code
     helpers: set[str] = set()
     if kind == Observer.NONE:
         return "", helpers

@@ -39,27 +39,27 @@ def c_array(values) -> str:
     return "{" + ", ".join(c_array(row) for row in values) + "}"
 
 
-def _switching(kind: Switching, p: str) -> str:
+def _switching(switching: Switching, p: str) -> str:
     """sw(sigma) as :func:`smcde.control.controller.switching` computes it."""
-    if kind == Switching.SIGN:  # 0 at 0 (and for NaN)
+    if switching == Switching.SIGN:  # 0 at 0 (and for NaN)
         return "sigma > 0 ? 1.0 : (sigma < 0 ? -1.0 : 0.0)"
-    if kind == Switching.SAT:  # q = sigma / phi, set by the caller
+    if switching == Switching.SAT:  # q = sigma / phi, set by the caller
         return "q > 1.0 ? 1.0 : (q < -1.0 ? -1.0 : q)"
     return f"tanh(sigma / {p}_phi)"
 
 
 def _codes(cfg) -> tuple[Law, Compensation, Switching]:
-    return Law(cfg.law), Compensation(cfg.comp), Switching(cfg.kind)
+    return Law(cfg.law), Compensation(cfg.comp), Switching(cfg.switching)
 
 
 def step_body(cfg, p: str) -> str:
     """The body of the step: controller_sample's operations (the law, then advance)."""
     P = p.upper()
-    law, comp, kind = _codes(cfg)
+    law, comp, switching = _codes(cfg)
     lam_chain = comp in LAMBDA_COMPENSATIONS
     if law == Law.SMC:
-        reach = f"    q = sigma / {p}_phi;\n" if kind == Switching.SAT else ""
-        reach += f"    reach = {p}_eta * ({_switching(kind, p)});\n"
+        reach = f"    q = sigma / {p}_phi;\n" if switching == Switching.SAT else ""
+        reach += f"    reach = {p}_eta * ({_switching(switching, p)});\n"
     else:
         reach = ("    root = sqrt(fabs(sigma));\n"
                  f"    reach = {p}_k1 * (sigma > 0 ? root : (sigma < 0 ? -root : 0.0)) - s->w;\n")
@@ -98,7 +98,7 @@ def step_body(cfg, p: str) -> str:
     locals_ = ["yd[" + P + "_ORDER + 1]", "f_hat", "e0 = 0.0", "sv = 0.0", "lower = 0.0",
                "lam1_n = 0.0", "m_eq", "sigma", "reach", "v", "u", "du"]
     locals_ += ["root"] if law == Law.SUPER_TWISTING else \
-        (["q"] if kind == Switching.SAT else [])
+        (["q"] if switching == Switching.SAT else [])
     locals_ += ["drive", f"lam_new[{P}_ORDER]"] if lam_chain else []
     locals_ += ["excess"] if comp == Compensation.DEADZONE else []
     locals_ += ["dv", "rho"] if comp == Compensation.CHEN_GE_REN else []
@@ -198,7 +198,7 @@ static int {p}_finite(const {p}_state *s)
 
 def constants(problem: Problem, cfg, va, p: str) -> list[str]:
     """The ``static const`` definitions of the numbers :func:`step_body` uses."""
-    law, comp, kind = _codes(cfg)
+    law, comp, switching = _codes(cfg)
     P = p.upper()
     g = problem.controller.gain_sources
 
@@ -215,7 +215,7 @@ def constants(problem: Problem, cfg, va, p: str) -> list[str]:
            scalar("u_max", va.u_max[0], "plant.u_max")]
     if law == Law.SMC:
         out.append(scalar("eta", va.eta[0], "controller.eta, switching gain"))
-        if kind in (Switching.SAT, Switching.TANH):
+        if switching in (Switching.SAT, Switching.TANH):
             out.append(scalar("phi", va.phi_bl[0], "controller.boundary_layer"))
     else:
         out += [scalar("k1", va.k1[0], f"k1, {comment(g.get('k1', ''))}"),

@@ -77,7 +77,7 @@ def _rule(problem: Problem, name: str) -> tuple[str, str]:
     key = f"controller.{name}"
     _, expected, word = RULES[key]
     if name == "antiwindup_gain" and (
-            problem.scenario.controller.compensation == Compensation.BACK_CALCULATION.key):
+            problem.scenario.controller.compensation_code == Compensation.BACK_CALCULATION):
         word, expected = "positive", "a positive number for compensation = back-calculation"
     return _CONDITIONS[word], expected
 

@@ -51,7 +51,7 @@ class FmuInterface:
 def interface(problem: Problem, tunables: tuple[Tunable, ...]) -> FmuInterface:
     """The inputs, parameters and value references of the problem's FMU."""
     measured = problem.scenario.sensor.measured
-    if Observer.of(problem.observer.kind) == Observer.NONE:
+    if problem.observer.code == Observer.NONE:
         inputs = tuple((f"x_{i}", f"x_{i} at t_k" + (" (x_1 = y)" if i == 1 else
                         f" (derivative {i - 1} of y)")) for i in range(1, problem.order + 1))
     else:

@@ -61,7 +61,8 @@ def controller_config(problem: Problem) -> ControllerConfig:
                                   problem.plant.parameters)
         config = ControllerConfig(law=int(Law.of(cs.law)),
                                   comp=int(Compensation.of(cs.compensation)),
-                                  kind=int(Switching.of(cs.switching)), ts=problem.sample_time,
+                                  switching=int(Switching.of(cs.switching)),
+                                  ts=problem.sample_time,
                                   code=program.code, consts=program.consts,
                                   f_const=constant_value(program), **observer_config(problem))
         _CONFIG[problem] = config

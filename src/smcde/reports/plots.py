@@ -18,6 +18,7 @@ from ..errors import FigureWarning
 from ..files import atomic_write_with
 from ..runtime.arguments import instance
 from ..runtime.arguments import path as path_arg
+from ..scenario.codes import Compensation, Law
 
 __all__ = ["write_figures", "figure_makers", "FIGURES", "DPI", "new_figure", "save_figure",
            "drawn", "draw", "plain", "error_floor"]
@@ -143,12 +144,12 @@ def figure_control(result: SimulationResult) -> Figure:
     ax1.set_title(f"(a) control input, {_title(result)}")
     _legend_outside(ax1)
     ctrl = result.scenario.controller
-    if ctrl.compensation in ("paper", "deadzone"):
+    if ctrl.compensation_code in (Compensation.PAPER, Compensation.DEADZONE):
         for i in range(result.lambda_.shape[1]):
             ax2.plot(result.t, result.lambda_[:, i], lw=0.8, label=f"lambda_{i + 1}")
-    if ctrl.compensation == "chen-ge-ren":
+    if ctrl.compensation_code == Compensation.CHEN_GE_REN:
         ax2.plot(result.t, result.xi, lw=0.8, color="C4", label="xi (on s)")
-    if ctrl.law == "super-twisting":
+    if ctrl.law_code == Law.SUPER_TWISTING:
         ax2.plot(result.t, result.w, lw=0.8, color="C2", label="w (super-twisting)")
     if not ax2.lines:  # plain SMC: nothing is compensated
         ax2.plot(result.t, result.lambda_[:, 0], lw=0.8, label="lambda_1 = 0 (none)")

@@ -7,6 +7,7 @@ import math
 from ..engine.metrics import Metrics
 from ..engine.simulate import SimulationResult
 from ..estimation.comparison import Comparison
+from ..scenario.codes import Compensation, Law
 from ..scenario.spec import Scenario
 from .compensation_report import study_table
 from .outputs import comparison_rows, versions
@@ -185,7 +186,8 @@ def _better_table(runs, without) -> list[str]:
 
 def _compensation_section(study) -> list[str]:
     best = study.ranked()[0]
-    paper = next(v for v in study.variants if (v.law, v.compensation) == ("smc", "paper"))
+    paper = next(v for v in study.variants if (Law.of(v.law), Compensation.of(v.compensation))
+                 == (Law.SMC, Compensation.PAPER))
     rank = study.ranked().index(paper) + 1
     return ["## Which law and compensation track best (`smcde compensation`)", "",
             f"{study.scenario.name}, both laws, every compensation, all else equal (the same "

@@ -21,6 +21,7 @@ import tomli_w
 from ..errors import Finding, ScenarioError
 from ..runtime.arguments import mapping, text
 from . import schema
+from .codes import Compensation, Law, Switching
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
 
@@ -91,6 +92,21 @@ class ControllerSpec:
     disturbance_feedforward: bool | None = None
     params: dict[str, float] = field(default_factory=dict)
     boundary_layer_default: bool = False
+
+    @property
+    def law_code(self) -> Law:
+        """``law``'s code (what the package compares; ``law`` is the scenario's word)."""
+        return Law.of(self.law)
+
+    @property
+    def compensation_code(self) -> Compensation:
+        """``compensation``'s code."""
+        return Compensation.of(self.compensation)
+
+    @property
+    def switching_code(self) -> Switching:
+        """``switching``'s code."""
+        return Switching.of(self.switching)
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ from ..runtime.arguments import (
 )
 from ..runtime.resources import batch_bytes, check_memory, simulation_bytes
 from ..runtime.timing import predicting_inside
+from ..scenario.codes import Compensation
 from ..scenario.controller_schema import COMPENSATIONS, LAWS
 from ..scenario.spec import Scenario
 from .sampling import Distribution, JointNormal, check_distinct, sample_variants
@@ -202,12 +203,12 @@ def compensation_state(result: SimulationResult) -> np.ndarray:
     super-twisting integral w for ``back-calculation`` and ``clamping``, zeros for
     ``none``.
     """
-    comp = result.scenario.controller.compensation
-    if comp in ("paper", "deadzone"):
+    comp = result.scenario.controller.compensation_code
+    if comp in (Compensation.PAPER, Compensation.DEADZONE):
         return result.lambda_[:, 0]
-    if comp == "chen-ge-ren":
+    if comp == Compensation.CHEN_GE_REN:
         return result.xi
-    if comp in ("back-calculation", "clamping"):
+    if comp in (Compensation.BACK_CALCULATION, Compensation.CLAMPING):
         return result.w
     return np.zeros_like(result.t)
 

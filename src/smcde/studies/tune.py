@@ -18,9 +18,11 @@ message says so; when every cost, the untuned gains' included, is +inf, tuning
 fails (:class:`smcde.SimulationError`). The tunable gains are
 ``c`` (c_1..c_{n-1}; c_n = 1 stays), ``eta``, ``k``, ``m`` (every m_i) and
 ``boundary_layer``, for ``law = "super-twisting"`` ``k1``, ``k2`` and
-``antiwindup_gain``, and the gain of the controller's observer (``observer_epsilon``
-of ``high-gain``, ``observer_lipschitz`` of ``levant``, ``observer_process_noise`` and
-``observer_measurement_noise`` of ``extended-kalman``), each inside ``[tune.bounds]``.
+``antiwindup_gain``, and the gains of the controller's observer (those its declaration
+lists, :mod:`smcde.control.observers.registry`: ``observer_epsilon`` of the high-gain
+observer, ``observer_lipschitz`` of Levant's differentiator, ``observer_process_noise``
+and ``observer_measurement_noise`` of the extended Kalman filter), each inside
+``[tune.bounds]``.
 DE is the same SciPy DE/rand/1/bin runner as the estimation, with ``[tune]``'s F, CR,
 NP, G and seed.
 """
@@ -47,7 +49,7 @@ from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import check_memory, tune_bytes
 from ..runtime.timing import predicting_inside
-from ..scenario.codes import SUPER_TWISTING_GAINS
+from ..scenario.codes import SUPER_TWISTING_GAINS, Law
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
 from ..scenario.study_schema import SCALAR_TUNABLE
@@ -127,13 +129,13 @@ def tuning_variables(scenario: Scenario) -> tuple[list[str], np.ndarray, np.ndar
         raise ScenarioError("tune.bounds: no gain to tune; give bounds, e.g. eta = [5.0, 20.0]")
     n = scenario.plant.order
     names, lower, upper = [], [], []
-    law = scenario.controller.law
+    law = scenario.controller.law_code
     for gain, bound in bounds.items():
-        needs = "super-twisting" if gain in SUPER_TWISTING_GAINS else \
-            "smc" if gain == "eta" else law
+        needs = Law.SUPER_TWISTING if gain in SUPER_TWISTING_GAINS else \
+            Law.SMC if gain == "eta" else law
         if needs != law:
-            raise ScenarioError(f"tune.bounds.{gain}: controller.law = \"{law}\" does not use "
-                                f"{gain}; it is a gain of law = \"{needs}\"")
+            raise ScenarioError(f"tune.bounds.{gain}: controller.law = \"{law.key}\" does not "
+                                f"use {gain}; it is a gain of law = \"{needs.key}\"")
         if gain == "c" and n == 1:
             raise ScenarioError("tune.bounds.c: order 1 has no free surface coefficient")
         width = {"c": n - 1, "m": n}.get(gain, 1)

@@ -147,5 +147,5 @@ class ObserverDeclaration:
 
     @property
     def key(self) -> str:
-        """The scenario value, e.g. ``"levant"``."""
+        """The scenario value of ``controller.observer``."""
         return self.code.key
