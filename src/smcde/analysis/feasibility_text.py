@@ -12,7 +12,9 @@ import math
 
 import numpy as np
 
+from ..scenario.codes import Law, Switching
 from .feasibility_bounds import surface_filter
+from .feasibility_sensing import LINEAR_OBSERVERS
 from .feasibility_st import super_twisting_sentences
 
 __all__ = ["verdict_text", "FEASIBLE", "NOT_GUARANTEED", "INFEASIBLE", "SUFFICIENT"]
@@ -126,7 +128,7 @@ def _band(r: dict, ctrl, sample_time: float, mu: float, l1: float, widened: str 
           ) -> tuple[bool, str]:
     sb, eb = r["quasi_sliding_band"], r["band_error_bound"]
     gain = sample_time * (ctrl.eta / ctrl.boundary_layer + ctrl.k)
-    if ctrl.switching == "sign":
+    if ctrl.switching_code == Switching.SIGN:
         how, cause = f"sign law at Ts = {sample_time:g} s", "Ts too long"
     elif gain <= 1:
         how, cause = f"{ctrl.switching} layer phi = {ctrl.boundary_layer:g}", "layer too wide"
@@ -178,8 +180,8 @@ def _sensing(r: dict, problem, mu: float) -> tuple[bool, str]:
     if r["sensing_s_error"] is None:
         why = f"a delay of {sensor.delay} samples" if sensor.delay else (
             f"outliers (probability {sensor.outlier_probability:g}, std "
-            f"{sensor.outlier_std:g})" if sensor.outlier_probability and kind in
-            ("none", "finite-difference") else
+            f"{sensor.outlier_std:g})" if sensor.outlier_probability and problem.observer.code
+            in LINEAR_OBSERVERS else
             "an estimation error of a model-based observer")
         return False, (f"{what}; this report does not bound {why}, so the conditions above "
                        "hold for the exact state only (metrics.json, sensing, measures it).")
@@ -222,7 +224,7 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
     mu, t_final = float(problem.scenario.reference.mu), float(problem.t[-1])
     fail, hold = _common(r, problem, limits, undefined_t)
     sampled = _sampled(r, problem.sample_time)
-    if r.get("law") == "super-twisting":
+    if problem.scenario.controller.law_code == Law.SUPER_TWISTING:
         bad, good = super_twisting_sentences(r, problem, limits)
         (good if sampled[0] else bad).append(sampled[1])
         return _assemble(r, plant, limits, fail + bad, hold + good, undefined_t)

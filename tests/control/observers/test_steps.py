@@ -1,4 +1,4 @@
-"""The compiled observers (smcde.control.observers.steps) against independent references.
+"""The compiled observers (smcde.control.observers) against independent references.
 
 tests/reference_observers.py implements each observer in plain NumPy from its update
 rules; here both are fed the same measurements and inputs, first open loop on known
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.control.observers.steps import observe, work_size
+from smcde.control.observers.registry import observe, work_size
 from smcde.model.controller_inputs import controller_config, nominal_row
 
 from ...reference_observers import reference_observer
