@@ -144,7 +144,8 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     law = None
     if math.isfinite(s_band) and not st:
         law = ControllerDemand(problem, s_band)
-        v_lo, v_hi = law.envelope(ff_m, yd[:, :n], t)
+        _, v_eq = law.demand(yd[:, :n], t, yd, reaching=False)  # the law at e = 0
+        v_lo, v_hi = law.envelope(v_eq, yd[:, :n], t)
         v_min, v_max = -finite_max(-v_lo), finite_max(v_hi)
         band_share = finite_max(law.band_terms(yd[:, :n], t)) / abs(b_hat)
     headroom = min(hi - v_max, v_min - lo)
@@ -233,7 +234,7 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         r["sensing_s_error_bounded"] and r["sensed_band_error_bound"] is not None
         and r["sensed_band_error_bound"] <= mu))
     if ctrl.law == "super-twisting":  # its own conditions (analysis/feasibility_st.py)
-        r.update(super_twisting_fields(problem, ff_m, delta, s0, v0,
+        r.update(super_twisting_fields(problem, delta, s0, v0,
                                        exact_model=f_mismatch == 0 and b_term == 0
                                        and tube.mismatch == 0,
                                        predicted=predicted_super_twisting(problem, s0, delta)))

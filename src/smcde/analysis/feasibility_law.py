@@ -4,7 +4,9 @@ Used by :func:`smcde.analysis.feasibility.feasibility` (conditions 3 and 4 there
 lambda = 0, on the quasi-sliding band (feed-forward, switching, and the band's share
 of the -c_i e^(i), f_hat and k s terms, bounded with the L1 gains of
 :mod:`smcde.analysis.feasibility_bounds`), and along two comparison transients in which
-|s| comes down at the worst-case slowest and fastest rates.
+|s| comes down at the worst-case slowest and fastest rates. v itself (and v_eq, the
+centre of the band) is the controller's own arithmetic at the predicted states
+(:func:`smcde.control.arithmetic.law_along`); the band's half-width is this module's.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from typing import NamedTuple
 import numpy as np
 import sympy as sp
 
+from ..control.arithmetic import law_along
+from ..model.controller_inputs import controller_config, nominal_row
 from ..model.problem import Problem
 from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T, state_gradient, state_symbols
@@ -61,7 +65,7 @@ class ControllerDemand:
         ctrl, n = problem.scenario.controller, problem.order
         self.n, self.ctrl, self.b_hat = n, ctrl, problem.controller.b_hat
         self.filt = surface_filter(ctrl.c)
-        self.f_hat = compiled(problem.f_hat, n)
+        self.config, self.row = controller_config(problem), nominal_row(problem)
         self.grad = [compiled(state_gradient(problem.f_hat, x), n) for x in state_symbols(n)]
         self.s_band = s_band
         self.sw_band = (1.0 if ctrl.switching == "sign" else
@@ -83,11 +87,22 @@ class ControllerDemand:
             total = total + np.where(np.isfinite(slope), slope, np.nan) * l1[j] * sb
         return total
 
-    def envelope(self, m: np.ndarray, x: np.ndarray, t: np.ndarray
+    def demand(self, x: np.ndarray, t: np.ndarray, yd: np.ndarray, *, reaching: bool
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """(s, v) of the controller's own law at the rows of x, lambda = 0
+        (:func:`~smcde.control.arithmetic.law_along`); ``reaching=False``: v_eq, the
+        law without its reaching terms."""
+        zeros = np.zeros(t.shape[0])
+        _, s, v = law_along(self.config, self.row, np.ascontiguousarray(t, dtype=float),
+                            np.ascontiguousarray(yd, dtype=float),
+                            np.ascontiguousarray(x, dtype=float), zeros, zeros, reaching)
+        return s, v
+
+    def envelope(self, v_eq: np.ndarray, x: np.ndarray, t: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """(v_low, v_high) on the band, around M = m without its switching term."""
+        """(v_low, v_high) on the band, around the law's v_eq (:meth:`demand`)."""
         half = (self.ctrl.eta * self.sw_band + self.band_terms(x, t)) / abs(self.b_hat)
-        return m / self.b_hat - half, m / self.b_hat + half
+        return v_eq - half, v_eq + half
 
 
 class Transients(NamedTuple):
@@ -121,8 +136,10 @@ def predicted_transients(problem: Problem, law: ControllerDemand, s0: float, e0:
 
     |s| follows d|s|/dt = -(eta sw(|s|) + k |s| -+ Delta) from |s(0)| down to
     ``target`` (the slowest and the fastest reaching any admissible d allows), then
-    stays on the band; e is s through the surface filter from e(0); v is Eq. 14 on
-    that trajectory, exact while reaching and with the band envelope afterwards.
+    stays on the band; e is s through the surface filter from e(0); v is Eq. 14 at the
+    states x = y_d + e of that trajectory (the controller's own arithmetic, which
+    computes s from x), exact while reaching and with the band envelope around its
+    v_eq afterwards.
     """
     ctrl, n, filt = law.ctrl, law.n, law.filt
     t_final, mu = float(problem.t[-1]), float(problem.scenario.reference.mu)
@@ -151,9 +168,9 @@ def predicted_transients(problem: Problem, law: ControllerDemand, s0: float, e0:
         s = np.sign(s0) * np.where(grid <= times[-1], np.interp(grid, times, levels), tail)
         out = filter_response(filt, s, grid[1], e0[: n - 1])
         x = yd[:, :n] + out[:, :n]
-        m = -out[:, n] + yd[:, n] - on_grid(law.f_hat, x, grid) - k * s
-        v_lo, v_hi = law.envelope(m, x, grid)
-        exact = (m - eta * switching_values(kind, s, phi)) / law.b_hat
+        _, v_eq = law.demand(x, grid, yd, reaching=False)
+        v_lo, v_hi = law.envelope(v_eq, x, grid)
+        _, exact = law.demand(x, grid, yd, reaching=True)
         reaching = grid < t_reach
         v_lo, v_hi = np.where(reaching, exact, v_lo), np.where(reaching, exact, v_hi)
         peak = max(peak, finite_max(np.maximum(np.abs(v_lo), np.abs(v_hi))))

@@ -20,7 +20,8 @@ super-twisting law it adds:
   s_{k+1} = s_k + Ts (-k1 |s_k|^(1/2) sign(s_k) + w_k - k s_k + Delta_k),
   w_{k+1} = w_k - Ts k2 sign(s_k), from s(0) and w_0 = 0, for Delta = +D_max, -D_max
   and the scenario's own d(t); e is s through the surface filter and v is the law on
-  that path. Where v leaves the limits the transient saturates: Levant's condition
+  that path. The recursion, v and the demand while sliding are the controller's own
+  arithmetic (:mod:`smcde.control.arithmetic`). Where v leaves the limits the transient saturates: Levant's condition
   (stated for an unsaturated input) then says nothing about convergence, and the
   integral w keeps integrating (windup: :func:`windup_sentence`).
 
@@ -34,33 +35,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
-
+from ..control.arithmetic import law_along, sliding_recursion
+from ..model.controller_inputs import controller_config, nominal_row
 from ..model.problem import Problem
 from .feasibility_bounds import filter_response, surface_filter
-from .feasibility_law import compiled, finite_max, on_grid
+from .feasibility_law import finite_max
 
 __all__ = ["super_twisting_fields", "super_twisting_sentences", "predicted_super_twisting",
-           "windup_sentence"]
+           "sliding_demand", "windup_sentence"]
 
 #: samples of the predicted transient at most (the start of the run beyond that)
 MAX_STEPS = 200_000
-
-
-@njit(cache=True)
-def _recursion(s0, k1, k2, k, ts, pert):
-    steps = pert.shape[0]
-    s, w = np.empty(steps), np.empty(steps)
-    sk, wk = s0, 0.0
-    for i in range(steps):
-        s[i], w[i] = sk, wk
-        sg = 1.0 if sk > 0 else (-1.0 if sk < 0 else 0.0)
-        ds = -k1 * math.sqrt(abs(sk)) * sg + wk - k * sk + pert[i]
-        wk -= ts * k2 * sg
-        sk += ts * ds
-        if not abs(sk) < 1e12:  # the prediction itself runs away: keep it finite
-            sk = 1e12 if sk > 0 else -1e12
-    return s, w
 
 
 def predicted_super_twisting(problem: Problem, s0: float, delta: float) -> dict:
@@ -75,25 +60,24 @@ def predicted_super_twisting(problem: Problem, s0: float, delta: float) -> dict:
         ``envelope`` ((times, levels): max |s| over the three cases, for the tube).
     """
     ctrl, n = problem.scenario.controller, problem.order
-    gains, b_hat = problem.controller.gains, problem.controller.b_hat
     steps = min(problem.t.size, MAX_STEPS)
     grid, ts = problem.t[:steps], float(problem.sample_time)
     yd = problem.yd[:steps]
     filt = surface_filter(ctrl.c)
     e0 = problem.plant.x0 - yd[0, :n]
-    f_hat = compiled(problem.f_hat, n)
+    config, row = controller_config(problem), nominal_row(problem)
+    times, table = np.ascontiguousarray(grid, dtype=float), np.ascontiguousarray(yd, dtype=float)
+    zeros = np.zeros(steps)
     lo, hi = problem.plant.u_min, problem.plant.u_max
     out = dict(first_outside=math.inf, side=None, peak=0.0, fraction=0.0)
     levels = np.zeros(steps)
     for pert in (np.full(steps, delta), np.full(steps, -delta),
                  np.ascontiguousarray(problem.disturbance[:steps], dtype=float)):
-        s, w = _recursion(s0, gains["k1"], gains["k2"], ctrl.k, ts, pert)
+        s, w = sliding_recursion(config, row, float(s0), pert)
         levels = np.maximum(levels, np.abs(s))
         path = filter_response(filt, s, ts, e0[: n - 1])
-        x = yd[:, :n] + path[:, :n]
-        with np.errstate(all="ignore"):
-            v = (-path[:, n] + yd[:, n] - on_grid(f_hat, x, grid) - ctrl.k * s
-                 - gains["k1"] * np.sqrt(np.abs(s)) * np.sign(s) + w) / b_hat
+        x = np.ascontiguousarray(yd[:, :n] + path[:, :n])
+        _, _, v = law_along(config, row, times, table, x, w, zeros, True)
         outside = ~((v >= lo) & (v <= hi))
         out["peak"] = max(out["peak"], finite_max(np.abs(v)))
         out["fraction"] = max(out["fraction"], float(np.mean(outside)))
@@ -105,15 +89,30 @@ def predicted_super_twisting(problem: Problem, s0: float, delta: float) -> dict:
     return out
 
 
-def super_twisting_fields(problem: Problem, ff_model: np.ndarray, delta: float, s0: float,
-                          v0: float, exact_model: bool, predicted: dict) -> dict:
+def sliding_demand(problem: Problem, delta: float) -> tuple[np.ndarray, np.ndarray]:
+    """v of the law on the reference (e = 0, s = 0) with w = -Delta sign(b_hat) and with
+    w = +Delta sign(b_hat): the demand once sliding, w having absorbed Delta = -+ delta
+    (the controller's own arithmetic, :func:`~smcde.control.arithmetic.law_along`)."""
+    n, t = problem.order, np.ascontiguousarray(problem.t, dtype=float)
+    yd = np.ascontiguousarray(problem.yd, dtype=float)
+    x, zeros = np.ascontiguousarray(yd[:, :n]), np.zeros(t.size)
+    config, row = controller_config(problem), nominal_row(problem)
+    w = delta * np.sign(problem.controller.b_hat)
+    _, _, v_lo = law_along(config, row, t, yd, x, np.full(t.size, -w), zeros, True)
+    _, _, v_hi = law_along(config, row, t, yd, x, np.full(t.size, w), zeros, True)
+    return v_lo, v_hi
+
+
+def super_twisting_fields(problem: Problem, delta: float, s0: float, v0: float,
+                          exact_model: bool, predicted: dict) -> dict:
     """The report's fields for the super-twisting law (overriding the Eq. 14 ones).
 
     ``s0`` and ``v0`` are s and v of the controller's first sample (w = 0);
-    ``predicted`` is :func:`predicted_super_twisting`.
+    ``predicted`` is :func:`predicted_super_twisting`; the demand while sliding is
+    :func:`sliding_demand`.
     """
     plant = problem.plant
-    gains, b_hat = problem.controller.gains, problem.controller.b_hat
+    gains = problem.controller.gains
     k1, k2 = gains["k1"], gains["k2"]
     lo, hi = plant.u_min, plant.u_max
     step = problem.sample_time / problem.substeps / 2
@@ -121,9 +120,7 @@ def super_twisting_fields(problem: Problem, ff_model: np.ndarray, delta: float, 
         if problem.d_fine.size > 1 else 0.0
     lip = rate if exact_model else math.nan
     gain_ok = bool(exact_model and k2 > lip and k1 ** 2 >= 4 * lip * (k2 + lip) / (k2 - lip))
-    with np.errstate(invalid="ignore"):
-        v_lo = (ff_model - delta * np.sign(b_hat)) / b_hat
-        v_hi = (ff_model + delta * np.sign(b_hat)) / b_hat
+    v_lo, v_hi = sliding_demand(problem, delta)
     v_min = -finite_max(-np.minimum(v_lo, v_hi))
     v_max = finite_max(np.maximum(v_lo, v_hi))
     starts_outside = not lo <= v0 <= hi
