@@ -21,9 +21,10 @@ super-twisting law it adds:
   w_{k+1} = w_k - Ts k2 sign(s_k), from s(0) and w_0 = 0, for Delta = +D_max, -D_max
   and the scenario's own d(t); e is s through the surface filter and v is the law on
   that path. The recursion, v and the demand while sliding are the controller's own
-  arithmetic (:mod:`smcde.control.arithmetic`). Where v leaves the limits the transient saturates: Levant's condition
-  (stated for an unsaturated input) then says nothing about convergence, and the
-  integral w keeps integrating (windup: :func:`windup_sentence`).
+  arithmetic (:mod:`smcde.control.arithmetic`). Where v leaves the limits the
+  transient saturates: Levant's condition (stated for an unsaturated input) then says
+  nothing about convergence, and the integral w keeps integrating (windup:
+  :func:`windup_sentence`).
 
 Reaching time and the sampled band are not bounded for super-twisting, so the report
 never calls a super-twisting run FEASIBLE; it is NOT GUARANTEED at best, and the
@@ -35,6 +36,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from ..control.arithmetic import law_along, sliding_recursion
 from ..model.controller_inputs import controller_config, nominal_row
 from ..model.problem import Problem
