@@ -7,6 +7,9 @@ Where to look:
 - :mod:`.controller`: the controller sample, one compiled step (measurement and
   command in, u out, the states advanced) that the kernel, the stepping controller and
   the analysis call;
+- :mod:`.arithmetic`: the controller's own arithmetic along a given trajectory (the
+  law at many states, the sampled sliding recursion), which the feasibility report's
+  predicted transients call instead of writing the law again;
 - :mod:`.auxiliary`: the auxiliary system of Eq. 11 and its discretisation;
 - :mod:`.sensor`: the sensor model of ``[sensor]`` (what the controller measures);
 - :mod:`.sensing`: the controller-side resolution of the observer and its gains
