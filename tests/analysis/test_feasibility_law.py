@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import smcde
-from smcde.analysis import feasibility_law, feasibility_st
+from smcde.analysis import feasibility_law
 from smcde.control import arithmetic
 from smcde.control.controller import controller_sample, scratch_size, state_size
 from smcde.model.controller_inputs import controller_config, nominal_row
@@ -23,8 +23,7 @@ def _spy(monkeypatch):
         out = arithmetic.law_along(config, row, t, yd, x, w, xi, reaching)
         calls.append((t.copy(), yd.copy(), x.copy(), w.copy(), xi.copy(), reaching, out[2]))
         return out
-    monkeypatch.setattr(feasibility_law, "law_along", recorded)
-    monkeypatch.setattr(feasibility_st, "law_along", recorded)
+    monkeypatch.setattr(feasibility_law, "law_along", recorded)  # law_at's call
     return calls
 
 

@@ -12,6 +12,7 @@ centre of the band) is the controller's own arithmetic at the predicted states
 from __future__ import annotations
 
 import math
+import weakref
 from typing import NamedTuple
 
 import numpy as np
@@ -30,7 +31,33 @@ from .feasibility_bounds import (
 )
 
 __all__ = ["ControllerDemand", "Transients", "compiled", "on_grid", "finite_max",
-           "predicted_transients"]
+           "nominal_controller", "law_at", "predicted_transients"]
+
+_NOMINAL: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def nominal_controller(problem: Problem):
+    """(ControllerConfig, ControllerRow) of the problem's own controller, made once per
+    problem for the report's calls of :func:`~smcde.control.arithmetic.law_along` (read,
+    never written)."""
+    found = _NOMINAL.get(problem)
+    if found is None:
+        found = _NOMINAL[problem] = (controller_config(problem), nominal_row(problem))
+    return found
+
+
+def law_at(problem: Problem, t: np.ndarray, yd: np.ndarray, x: np.ndarray, w: np.ndarray,
+           *, reaching: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """e, s and v of the problem's own law at the rows of x (N, n), lambda = 0, xi = 0,
+    the super-twisting integral at w (N,): :func:`~smcde.control.arithmetic.law_along`.
+
+    The arrays are passed as fresh writeable C arrays, so every call runs one compiled
+    specialisation (a read-only table would compile and load another)."""
+    config, row = nominal_controller(problem)
+    rows = np.array(t, dtype=float).shape[0]
+    return law_along(config, row, np.array(t, dtype=float), np.array(yd, dtype=float),
+                     np.array(x, dtype=float), np.array(w, dtype=float), np.zeros(rows),
+                     reaching)
 
 
 def compiled(expr: sp.Expr, n: int):
@@ -65,7 +92,7 @@ class ControllerDemand:
         ctrl, n = problem.scenario.controller, problem.order
         self.n, self.ctrl, self.b_hat = n, ctrl, problem.controller.b_hat
         self.filt = surface_filter(ctrl.c)
-        self.config, self.row = controller_config(problem), nominal_row(problem)
+        self.problem = problem
         self.grad = [compiled(state_gradient(problem.f_hat, x), n) for x in state_symbols(n)]
         self.s_band = s_band
         self.sw_band = (1.0 if ctrl.switching == "sign" else
@@ -90,12 +117,8 @@ class ControllerDemand:
     def demand(self, x: np.ndarray, t: np.ndarray, yd: np.ndarray, *, reaching: bool
                ) -> tuple[np.ndarray, np.ndarray]:
         """(s, v) of the controller's own law at the rows of x, lambda = 0
-        (:func:`~smcde.control.arithmetic.law_along`); ``reaching=False``: v_eq, the
-        law without its reaching terms."""
-        zeros = np.zeros(t.shape[0])
-        _, s, v = law_along(self.config, self.row, np.ascontiguousarray(t, dtype=float),
-                            np.ascontiguousarray(yd, dtype=float),
-                            np.ascontiguousarray(x, dtype=float), zeros, zeros, reaching)
+        (:func:`law_at`); ``reaching=False``: v_eq, the law without its reaching terms."""
+        _, s, v = law_at(self.problem, t, yd, x, np.zeros(t.shape[0]), reaching=reaching)
         return s, v
 
     def envelope(self, v_eq: np.ndarray, x: np.ndarray, t: np.ndarray

@@ -37,11 +37,10 @@ import math
 
 import numpy as np
 
-from ..control.arithmetic import law_along, sliding_recursion
-from ..model.controller_inputs import controller_config, nominal_row
+from ..control.arithmetic import sliding_recursion
 from ..model.problem import Problem
 from .feasibility_bounds import filter_response, surface_filter
-from .feasibility_law import finite_max
+from .feasibility_law import finite_max, law_at, nominal_controller
 
 __all__ = ["super_twisting_fields", "super_twisting_sentences", "predicted_super_twisting",
            "sliding_demand", "windup_sentence"]
@@ -67,19 +66,16 @@ def predicted_super_twisting(problem: Problem, s0: float, delta: float) -> dict:
     yd = problem.yd[:steps]
     filt = surface_filter(ctrl.c)
     e0 = problem.plant.x0 - yd[0, :n]
-    config, row = controller_config(problem), nominal_row(problem)
-    times, table = np.ascontiguousarray(grid, dtype=float), np.ascontiguousarray(yd, dtype=float)
-    zeros = np.zeros(steps)
+    config, row = nominal_controller(problem)
     lo, hi = problem.plant.u_min, problem.plant.u_max
     out = dict(first_outside=math.inf, side=None, peak=0.0, fraction=0.0)
     levels = np.zeros(steps)
     for pert in (np.full(steps, delta), np.full(steps, -delta),
-                 np.ascontiguousarray(problem.disturbance[:steps], dtype=float)):
+                 np.array(problem.disturbance[:steps], dtype=float)):  # one specialisation
         s, w = sliding_recursion(config, row, float(s0), pert)
         levels = np.maximum(levels, np.abs(s))
         path = filter_response(filt, s, ts, e0[: n - 1])
-        x = np.ascontiguousarray(yd[:, :n] + path[:, :n])
-        _, _, v = law_along(config, row, times, table, x, w, zeros, True)
+        _, _, v = law_at(problem, grid, yd, yd[:, :n] + path[:, :n], w)
         outside = ~((v >= lo) & (v <= hi))
         out["peak"] = max(out["peak"], finite_max(np.abs(v)))
         out["fraction"] = max(out["fraction"], float(np.mean(outside)))
@@ -94,14 +90,11 @@ def predicted_super_twisting(problem: Problem, s0: float, delta: float) -> dict:
 def sliding_demand(problem: Problem, delta: float) -> tuple[np.ndarray, np.ndarray]:
     """v of the law on the reference (e = 0, s = 0) with w = -Delta sign(b_hat) and with
     w = +Delta sign(b_hat): the demand once sliding, w having absorbed Delta = -+ delta
-    (the controller's own arithmetic, :func:`~smcde.control.arithmetic.law_along`)."""
-    n, t = problem.order, np.ascontiguousarray(problem.t, dtype=float)
-    yd = np.ascontiguousarray(problem.yd, dtype=float)
-    x, zeros = np.ascontiguousarray(yd[:, :n]), np.zeros(t.size)
-    config, row = controller_config(problem), nominal_row(problem)
+    (the controller's own arithmetic, :func:`~smcde.analysis.feasibility_law.law_at`)."""
+    t, yd, n = problem.t, problem.yd, problem.order
     w = delta * np.sign(problem.controller.b_hat)
-    _, _, v_lo = law_along(config, row, t, yd, x, np.full(t.size, -w), zeros, True)
-    _, _, v_hi = law_along(config, row, t, yd, x, np.full(t.size, w), zeros, True)
+    _, _, v_lo = law_at(problem, t, yd, yd[:, :n], np.full(t.size, -w))
+    _, _, v_hi = law_at(problem, t, yd, yd[:, :n], np.full(t.size, w))
     return v_lo, v_hi
 
 
