@@ -15,7 +15,7 @@ import pytest
 import sympy as sp
 
 import smcde
-from smcde.control.sensing import high_gain_vector
+from smcde.control.observers.high_gain import high_gain_vector
 from smcde.model.controller_inputs import nominal_row
 
 from ..reference_observers import high_gain_K, observer_settings
