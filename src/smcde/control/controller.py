@@ -24,8 +24,13 @@ back-calculation term (clamped for ``clamping``). The closed-loop kernel inlines
 v(0) call it, and the C template (:mod:`smcde.export.c_code`) prints the same
 sequence from the same named codes (tested against it bit for bit).
 
-The codes :class:`~smcde.scenario.codes.Law`, ``Compensation`` and ``Switching``
-name every branch; Numba compiles a comparison with a member as one with its integer.
+With ``controller.discretization = "implicit"`` (``config.disc``) the switching term
+is the solution of the one-step-ahead inclusion instead
+(:func:`smcde.control.implicit.implicit_command`, docs/implicit-law.md); lambda and xi
+advance as above, w by the solve's own step.
+
+The codes :class:`~smcde.scenario.codes.Law`, ``Compensation``, ``Switching`` and
+``Discretization`` name every branch; Numba compiles a comparison with a member as one with its integer.
 """
 
 from __future__ import annotations
@@ -37,8 +42,9 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from ..scenario.codes import Compensation, Law, Observer, Switching
+from ..scenario.codes import Compensation, Discretization, Law, Observer, Switching
 from ..scenario.program import f_value
+from .implicit import implicit_command
 from .observers.steps import observe, work_size
 from .sensing import observer_state_size
 
@@ -59,11 +65,11 @@ LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
 #: the stack programs of df/dx_1..df/dx_n (``jac_code`` rows jac_starts[j]:jac_starts[j+1],
 #: ``jac_consts``; empty unless the extended Kalman filter runs); ``feedforward`` True when
 #: the law adds the Kalman filter's disturbance estimate d_hat to f_hat
-#: (``controller.disturbance_feedforward``).
+#: (``controller.disturbance_feedforward``); ``disc`` the :class:`Discretization` code.
 ControllerConfig = namedtuple("ControllerConfig", [
     "law", "comp", "kind", "ts", "code", "consts", "f_const", "observer", "measured",
     "obs_substeps", "levant_lambdas", "jac_code", "jac_consts", "jac_starts",
-    "feedforward"])
+    "feedforward", "disc"])
 
 #: One controller's numbers: ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl``
 #: (boundary layer), ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain`` (kappa),
@@ -71,12 +77,15 @@ ControllerConfig = namedtuple("ControllerConfig", [
 #: ``phi_m`` (n, n) and ``gamma`` (n,) the ZOH step of Eq. 11, ``p_hat`` (P,) f-hat's
 #: parameters; the observer's: ``obs_gain`` (n,) the high-gain K, ``obs_lipschitz``
 #: Levant's L, ``obs_q`` the disturbance state's variance per sample, ``obs_r`` (m,) the
-#: measurement variances, ``obs_p0`` (n+1,) the initial covariance (Kalman filter).
+#: measurement variances, ``obs_p0`` (n+1,) the initial covariance (Kalman filter);
+#: ``pred_p`` (n,) and ``pred_g`` the one-step prediction of s of the implicit law
+#: (:func:`smcde.control.implicit.prediction_tables`).
 ControllerRow = namedtuple("ControllerRow", ["b_hat", "u_min", "u_max", "eta", "k", "c",
                                              "rows", "phi_m", "gamma", "phi_bl", "p_hat",
                                              "k1", "k2", "k_aw", "deadzone", "aux_gain",
                                              "aux_threshold", "obs_gain", "obs_lipschitz",
-                                             "obs_q", "obs_r", "obs_p0"])
+                                             "obs_q", "obs_r", "obs_p0", "pred_p",
+                                             "pred_g"])
 
 
 @njit(cache=True, inline="always")
@@ -86,7 +95,8 @@ def controller_config_of(shared):
     return ControllerConfig(shared.law, shared.comp, shared.kind, shared.ts, shared.code,
                             shared.consts, shared.f_const, shared.observer, shared.measured,
                             shared.obs_substeps, shared.levant_lambdas, shared.jac_code,
-                            shared.jac_consts, shared.jac_starts, shared.feedforward)
+                            shared.jac_consts, shared.jac_starts, shared.feedforward,
+                            shared.disc)
 
 
 @njit(cache=True, inline="always")
@@ -98,7 +108,8 @@ def controller_row(variants, i):
                          variants.p_hat[i], variants.k1[i], variants.k2[i], variants.k_aw[i],
                          variants.deadzone[i], variants.aux_gain[i], variants.aux_threshold[i],
                          variants.obs_gain[i], variants.obs_lipschitz[i], variants.obs_q[i],
-                         variants.obs_r[i], variants.obs_p0[i])
+                         variants.obs_r[i], variants.obs_p0[i], variants.pred_p[i],
+                         variants.pred_g[i])
 
 
 def estimate(observer, config, controller, t, meas, z, x, scratch, stack):
@@ -279,15 +290,33 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
     if config.feedforward:  # the Kalman filter's d_hat, X[n] of its state after lambda, w, xi, u, k
         f_hat = f_hat + z[2 * n + 4]
     decay = controller.aux_gain if config.comp == Compensation.CHEN_GE_REN else 0.0
-    e0, s, sigma, v = command(config.law, config.kind, x, yd, sample, z, controller.c,
-                              controller.rows, controller.eta, controller.k, controller.phi_bl,
-                              controller.b_hat, f_hat, controller.k1, w, xi, decay)
-    u = saturate(v, controller.u_min, controller.u_max)
-    du = u - v
-    xi, w = advance(config.law, config.comp, config.ts, z, scratch, controller.phi_m,
-                    controller.gamma, controller.b_hat, du, controller.deadzone,
-                    controller.aux_gain, controller.aux_threshold, sigma, xi, w, controller.k2,
-                    controller.k_aw, v, controller.u_min, controller.u_max)
+    if config.disc == Discretization.IMPLICIT:
+        e0, s, sigma, v, w_next = implicit_command(
+            config.law, config.comp, config.kind, config.ts, x, yd, sample, z, controller.c,
+            controller.rows, controller.pred_p, controller.pred_g, controller.eta,
+            controller.k, controller.phi_bl, controller.b_hat, f_hat, controller.k1,
+            controller.k2, w, xi, decay, controller.u_min, controller.u_max)
+        u = saturate(v, controller.u_min, controller.u_max)
+        du = u - v
+        # lambda and xi as the explicit law advances them; w was stepped by the solve
+        xi, _ = advance(Law.SMC, config.comp, config.ts, z, scratch, controller.phi_m,
+                        controller.gamma, controller.b_hat, du, controller.deadzone,
+                        controller.aux_gain, controller.aux_threshold, sigma, xi, w,
+                        controller.k2, controller.k_aw, v, controller.u_min, controller.u_max)
+        w = w_next
+        if config.law == Law.SUPER_TWISTING and config.comp == Compensation.BACK_CALCULATION:
+            w += config.ts * controller.k_aw * controller.b_hat * du
+    else:
+        e0, s, sigma, v = command(config.law, config.kind, x, yd, sample, z, controller.c,
+                                  controller.rows, controller.eta, controller.k,
+                                  controller.phi_bl, controller.b_hat, f_hat, controller.k1, w,
+                                  xi, decay)
+        u = saturate(v, controller.u_min, controller.u_max)
+        du = u - v
+        xi, w = advance(config.law, config.comp, config.ts, z, scratch, controller.phi_m,
+                        controller.gamma, controller.b_hat, du, controller.deadzone,
+                        controller.aux_gain, controller.aux_threshold, sigma, xi, w,
+                        controller.k2, controller.k_aw, v, controller.u_min, controller.u_max)
     z[n] = w
     z[n + 1] = xi
     if config.observer is not None:  # (pruned when compiled without an observer)

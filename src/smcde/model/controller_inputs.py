@@ -18,6 +18,7 @@ from collections.abc import Callable, Container
 import numpy as np
 
 from ..control.auxiliary import discretize
+from ..control.implicit import prediction_tables
 from ..control.controller import (
     LAMBDA_COMPENSATIONS,
     ControllerConfig,
@@ -26,7 +27,14 @@ from ..control.controller import (
     scratch_size,
     state_size,
 )
-from ..scenario.codes import GAIN_KEYS, OBSERVER_GAINS, Compensation, Law, Switching
+from ..scenario.codes import (
+    GAIN_KEYS,
+    OBSERVER_GAINS,
+    Compensation,
+    Discretization,
+    Law,
+    Switching,
+)
 from ..scenario.expressions import state_symbols
 from ..scenario.program import compile_program, constant_value
 from .observer_inputs import observer_columns, observer_config
@@ -63,7 +71,8 @@ def controller_config(problem: Problem) -> ControllerConfig:
                                   comp=int(Compensation.of(cs.compensation)),
                                   kind=int(Switching.of(cs.switching)), ts=problem.sample_time,
                                   code=program.code, consts=program.consts,
-                                  f_const=constant_value(program), **observer_config(problem))
+                                  f_const=constant_value(program), **observer_config(problem),
+                                  disc=int(Discretization.of(cs.discretization)))
         _CONFIG[problem] = config
     return config
 
@@ -110,7 +119,9 @@ def controller_columns(problem: Problem, get: Callable[[str], np.ndarray],
     """
     rows, phi_m, gamma = discretized
     columns = {name: get(key) for name, key in _FIELD_KEYS.items()}
-    columns.update(rows=rows, phi_m=phi_m, gamma=gamma, p_hat=p_hat)
+    pred_p, pred_g = prediction_tables(columns["c"], problem.sample_time)
+    columns.update(rows=rows, phi_m=phi_m, gamma=gamma, p_hat=p_hat, pred_p=pred_p,
+                   pred_g=pred_g)
     gains = {f"controller.{name}": get(f"controller.{name}") for name in OBSERVER_GAINS
              if f"controller.{name}" in given}
     columns.update(observer_columns(problem, gains, len(p_hat)))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["Law", "Compensation", "Switching", "Observer", "OBSERVER_CHOICES", "GAIN_KEYS",
+__all__ = ["Law", "Compensation", "Switching", "Discretization", "Observer", "OBSERVER_CHOICES", "GAIN_KEYS",
            "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "OBSERVER_OF_GAIN",
            "allowed_compensations"]
 
@@ -83,6 +83,19 @@ class Switching(_Keyed):
     SIGN = 0
     SAT = 1
     TANH = 2
+
+
+class Discretization(_Keyed):
+    """``controller.discretization``: how the sampled law picks its switching term.
+
+    ``explicit`` evaluates Eq. 14 (or super-twisting) at s_k, as the continuous law
+    written at the sample; ``implicit`` solves the one-step-ahead inclusion of the
+    set-valued law (Acary & Brogliato 2010; Brogliato, Polyakov & Efimov 2020 for
+    super-twisting; docs/implicit-law.md), which removes the numerical chattering.
+    """
+
+    EXPLICIT = 0
+    IMPLICIT = 1
 
 
 #: compensations that act on the super-twisting integral w, so need that law

@@ -18,6 +18,7 @@ from .codes import (
     OBSERVER_CHOICES,
     OBSERVER_GAINS,
     Compensation,
+    Discretization,
     Law,
     Observer,
     Switching,
@@ -25,7 +26,7 @@ from .codes import (
 )
 from .rules import default_c, suggest, surface_problem
 
-__all__ = ["CONTROLLER_KEYS", "SWITCHING", "LAWS", "COMPENSATIONS", "controller_section",
+__all__ = ["CONTROLLER_KEYS", "SWITCHING", "LAWS", "COMPENSATIONS", "DISCRETIZATIONS", "controller_section",
            "observer_rules"]
 
 #: ``controller.switching`` values (:class:`~smcde.scenario.codes.Switching`)
@@ -34,10 +35,13 @@ SWITCHING = Switching.keys()
 LAWS = Law.keys()
 #: ``controller.compensation`` allowed for each law
 COMPENSATIONS = {law.key: allowed_compensations(law) for law in Law}
+#: ``controller.discretization`` values (:class:`~smcde.scenario.codes.Discretization`)
+DISCRETIZATIONS = Discretization.keys()
 #: optional gains: ``None`` in the spec means "default it at resolution"
 CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "law",
                    "compensation", *GAIN_KEYS, "observer", *OBSERVER_GAINS,
-                   "observer_disturbance_order", "disturbance_feedforward", "params")
+                   "observer_disturbance_order", "disturbance_feedforward", "params",
+                   "discretization")
 
 
 def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: str = ""
@@ -84,6 +88,15 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
         if "m" in raw else tuple(5.0 for _ in range(n or 1))
     c["switching"] = _choice(chk, "controller.switching", raw.get("switching", "sign"),
                              SWITCHING)
+    c["discretization"] = _choice(chk, "controller.discretization",
+                                  raw.get("discretization", "explicit"), DISCRETIZATIONS)
+    if c["discretization"] == Discretization.IMPLICIT.key and law == Law.SMC.key and \
+            c["switching"] == Switching.TANH.key:
+        # tanh has no closed-form implicit step (docs/implicit-law.md, section 3)
+        chk.problems.append(Finding("controller.discretization", "= \"implicit\" needs "
+                                    "controller.switching = \"sign\" or \"sat\" (the "
+                                    "implicit tanh layer has no closed form); got "
+                                    "switching = \"tanh\""))
     c["boundary_layer"] = chk.ruled("controller.boundary_layer", raw.get("boundary_layer", 0.05))
     # left out: a noisy sensor with the Kalman filter widens it (control/noise_layer.py)
     c["boundary_layer_default"] = "boundary_layer" not in raw

@@ -90,6 +90,7 @@ class ControllerSpec:
     observer_disturbance_order: int | None = None
     disturbance_feedforward: bool | None = None
     params: dict[str, float] = field(default_factory=dict)
+    discretization: str = "explicit"
     boundary_layer_default: bool = False
 
 
