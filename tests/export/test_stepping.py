@@ -206,3 +206,25 @@ def test_reference_beyond_the_grid_is_what_the_grid_would_hold():
     full = DiscreteController(long.problem)
     for t, x in zip(long.t, long.x):
         assert ctrl.step(float(t), x) == full.step(float(t), x)
+
+
+IMPLICIT = [("smc", "paper", "sign"), ("smc", "deadzone", "sat"), ("smc", "chen-ge-ren", "sign"),
+            ("super-twisting", "clamping", "sign"), ("super-twisting", "back-calculation", "sign")]
+
+
+@pytest.mark.parametrize(("law", "comp", "kind"), IMPLICIT, ids=["-".join(o) for o in IMPLICIT])
+def test_implicit_replay_reproduces_simulate_bit_for_bit(law, comp, kind):
+    """controller.discretization = "implicit": the stepping controller is the same
+    compiled sample, so fed the logged states it logs what simulate logged, to the bit;
+    and in closed loop with the plant stepped here it follows the trajectory."""
+    r = smcde.simulate(_short("paper-motor", 0.5, **{
+        "controller.law": law, "controller.compensation": comp,
+        "controller.switching": kind, "controller.discretization": "implicit"}))
+    assert np.any(r.delta_u != 0)  # the limit is reached
+    got = replay(r)
+    for key, logged in (("u", r.u), ("v", r.v), ("s", r.s), ("w", r.w), ("xi", r.xi),
+                        ("lam", r.lambda_)):
+        np.testing.assert_array_equal(got[key], logged, err_msg=key)
+    x, u = _plant_loop(r.problem, DiscreteController(r.problem))
+    np.testing.assert_allclose(x, r.x, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(u, r.u, rtol=1e-8, atol=1e-8)
