@@ -165,3 +165,19 @@ def test_with_saturation_u_stays_within_the_limits_and_lambda_waits_for_it(
     assert np.all(np.asarray(r.lambda_)[:first + 1] == 0)
     if r.xi is not None:
         assert np.all(np.asarray(r.xi)[:first + 1] == 0)
+
+
+def test_batch_variants_carry_the_discretization_and_their_own_prediction():
+    """A batch that varies c (so P and g per variant) gives each variant the metrics of
+    its own single run (to rounding of the accumulated sum), and not the explicit law's."""
+    scenario = _scenario("smc", "paper", u_max=20.0, u_min=-20.0, t_final=0.5)
+    cs = np.array([[4.0, 1.0], [9.0, 1.0]])
+    batch = smcde.simulate_batch(scenario, {"controller.c": cs}, workers=1)
+    explicit = smcde.simulate_batch(_scenario("smc", "paper", u_max=20.0, u_min=-20.0,
+                                              t_final=0.5, disc="explicit"),
+                                    {"controller.c": cs}, workers=1)
+    for i, c in enumerate(cs):
+        single = smcde.simulate(scenario.with_values({"controller.c": list(c)}))
+        tv = float(np.abs(np.diff(single.u)).sum())
+        assert batch.metrics["control_total_variation"][i] == pytest.approx(tv, rel=1e-12)
+        assert explicit.metrics["control_total_variation"][i] != pytest.approx(tv, rel=1e-3)
