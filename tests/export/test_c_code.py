@@ -55,11 +55,12 @@ CHAIN4 = {"name": "chain4", "plant": {"order": 4, "f": "0", "b": 1.0, "u_max": 5
           "simulation": {"t_final": 10.0}}
 
 
-def _scenario(name, law, comp, switching):
+def _scenario(name, law, comp, switching, discretization="explicit"):
     custom = {"expressions": EXPRESSIONS, "first-order": FIRST_ORDER, "chain4": CHAIN4}
     sc = smcde.scenario_from_dict(custom[name]) if name in custom else smcde.load_scenario(name)
     changes = {"simulation.t_final": 10.0 if name == "chain4" else 0.5, "controller.law": law,
-               "controller.compensation": comp, "controller.switching": switching}
+               "controller.compensation": comp, "controller.switching": switching,
+               "controller.discretization": discretization}
     if sc.controller.b_hat == "estimate":
         changes["controller.b_hat"] = float(sc.plant.b) * 0.97
     return sc.with_values(changes)
@@ -78,6 +79,13 @@ def _variants():
             ("first-order", "smc", "deadzone", "sat"), ("first-order", "super-twisting",
                                                         "back-calculation", "sign"),
             ("chain4", "super-twisting", "clamping", "sign")]
+    # the implicit law (docs/implicit-law.md): every branch of its C, saturated
+    out += [("paper-motor", "smc", "paper", "sign", "implicit"),
+            ("paper-motor", "smc", "deadzone", "sat", "implicit"),
+            ("liu-motor", "smc", "chen-ge-ren", "sign", "implicit"),
+            ("paper-motor", "super-twisting", "clamping", "sign", "implicit"),
+            ("first-order", "super-twisting", "back-calculation", "sign", "implicit"),
+            ("expressions", "super-twisting", "chen-ge-ren", "sign", "implicit")]
     return out
 
 

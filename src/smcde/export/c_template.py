@@ -14,7 +14,7 @@ import numpy as np
 
 from ..control.controller import LAMBDA_COMPENSATIONS
 from ..model.problem import Problem
-from ..scenario.codes import Compensation, Law, Switching
+from ..scenario.codes import Compensation, Discretization, Law, Switching
 from .c_printer import literal
 
 __all__ = ["step_body", "finite_check", "constants", "comment", "c_array"]
@@ -52,11 +52,83 @@ def _codes(cfg) -> tuple[Law, Compensation, Switching]:
     return Law(cfg.law), Compensation(cfg.comp), Switching(cfg.kind)
 
 
+def _twisting(p: str, P: str, k2: str, indent: str) -> str:
+    """sigma~ and zeta of (6) as :func:`smcde.control.implicit.twisting_target` computes
+    them, from ``a_st`` (``k2`` the gain, or 0.0 for the re-solve of ``clamping``)."""
+    return (f"{indent}thr = {p}_g * {P}_SAMPLE_TIME * {k2};\n"
+            f"{indent}if (fabs(a_st) <= thr) {{\n"
+            f"{indent}    tgt = 0.0;\n"
+            f"{indent}    zeta = thr > 0 ? a_st / thr : 0.0;\n"
+            f"{indent}}} else {{\n"
+            f"{indent}    zeta = a_st > 0 ? 1.0 : -1.0;\n"
+            f"{indent}    b_st = fabs(a_st) - thr;\n"
+            f"{indent}    root = 2.0 * b_st / ({p}_gk1 + sqrt({p}_gk1 * {p}_gk1 + 4.0 * "
+            f"(1.0 + {p}_g * {p}_k) * b_st));\n"
+            f"{indent}    tgt = zeta * root * root;\n"
+            f"{indent}}}\n")
+
+
+def _implicit_law(cfg, p: str) -> str:
+    """The implicit sample's law (:func:`smcde.control.implicit.implicit_command`), from
+    the errors' loop to v; the super-twisting integral's step into ``w_next``."""
+    P = p.upper()
+    law, comp, kind = _codes(cfg)
+    kappa = f"{p}_kappa" if comp == Compensation.CHEN_GE_REN else "0.0"
+    if law == Law.SMC and kind == Switching.SIGN:
+        target = (f"    if ({p}_eta > 0) {{\n"
+                  f"        q = sigma / ({p}_g * {p}_eta);\n"
+                  "        zeta = q > 1.0 ? 1.0 : (q < -1.0 ? -1.0 : q);\n"
+                  "    } else {\n"
+                  "        zeta = 0.0;\n"
+                  "    }\n"
+                  f"    tgt = fabs(sigma) <= {p}_g * {p}_eta ? 0.0 : "
+                  f"(sigma - {p}_g * {p}_eta * zeta) / (1.0 + {p}_g * {p}_k);\n")
+    elif law == Law.SMC:  # the boundary layer's closed form
+        target = (f"    if (fabs(sigma) <= {p}_phi * (1.0 + {p}_g * {p}_k) + {p}_g * {p}_eta) {{\n"
+                  f"        tgt = sigma / (1.0 + {p}_g * {p}_k + {p}_g * {p}_eta / {p}_phi);\n"
+                  "    } else {\n"
+                  "        zeta = sigma > 0 ? 1.0 : -1.0;\n"
+                  f"        tgt = (sigma - {p}_g * {p}_eta * zeta) / (1.0 + {p}_g * {p}_k);\n"
+                  "    }\n")
+    else:
+        target = (f"    a_st = sigma + {p}_g * s->w;\n" + _twisting(p, P, f"{p}_k2", "    ")
+                  + f"    w_next = s->w - {P}_SAMPLE_TIME * {p}_k2 * zeta;\n")
+    out = f"""\
+    /* the implicit law (docs/implicit-law.md): E_i, s = c . E, p = P . E, R */
+    for (i = 0; i < {P}_ORDER; i++) {{
+        double lam1 = 0.0, ei;
+        for (j = 0; j < {P}_ORDER; j++)
+            lam1 += {p}_rows[i][j] * s->lambda[j];
+        ei = x[i] - yd[i] - lam1;
+        if (i == 0)
+            e0 = ei;
+        sv += {p}_c[i] * ei;
+        pk += {p}_pred_p[i] * ei;
+    }}
+    for (i = 0; i < {P}_ORDER; i++)
+        lam1_n += {p}_rows[{P}_ORDER][i] * s->lambda[i];
+    big_r = yd[{P}_ORDER] + lam1_n - f_hat;
+    sigma = sv - s->xi;
+    xi_next = s->xi / (1.0 + {P}_SAMPLE_TIME * {kappa});
+{target}    v = (big_r + (tgt + xi_next - pk) / {p}_g) / {p}_b_hat;
+"""
+    if law == Law.SUPER_TWISTING and comp == Compensation.CLAMPING:
+        out += (f"    step = w_next - s->w;\n"
+                f"    if ((v > {p}_u_max && {p}_b_hat * step > 0) || "
+                f"(v < {p}_u_min && {p}_b_hat * step < 0)) {{\n"
+                f"        a_st = sigma + {p}_g * s->w;\n" + _twisting(p, P, "0.0", "        ")
+                + "        w_next = s->w;\n"
+                f"        v = (big_r + (tgt + xi_next - pk) / {p}_g) / {p}_b_hat;\n"
+                "    }\n")
+    return out
+
+
 def step_body(cfg, p: str) -> str:
     """The body of the step: controller_sample's operations (the law, then advance)."""
     P = p.upper()
     law, comp, kind = _codes(cfg)
     lam_chain = comp in LAMBDA_COMPENSATIONS
+    implicit = Discretization(cfg.disc) == Discretization.IMPLICIT
     if law == Law.SMC:
         reach = f"    q = sigma / {p}_phi;\n" if kind == Switching.SAT else ""
         reach += f"    reach = {p}_eta * ({_switching(kind, p)});\n"
@@ -87,7 +159,11 @@ def step_body(cfg, p: str) -> str:
                    "/ (s->xi * s->xi) : 0.0;\n"
                    f"    s->xi = (s->xi + {P}_SAMPLE_TIME * dv) / (1.0 + {P}_SAMPLE_TIME * "
                    f"({p}_kappa + rho));\n")
-    if law == Law.SUPER_TWISTING:
+    if law == Law.SUPER_TWISTING and implicit:  # w_next from the solve of (6)
+        update += "    s->w = w_next;\n"
+        if comp == Compensation.BACK_CALCULATION:
+            update += f"    s->w += {P}_SAMPLE_TIME * {p}_k_aw * {p}_b_hat * du;\n"
+    elif law == Law.SUPER_TWISTING:
         update += (f"    step = -{P}_SAMPLE_TIME * {p}_k2 * (sigma > 0 ? 1.0 : (sigma < 0 ? "
                    "-1.0 : 0.0));\n")
         if comp == Compensation.CLAMPING:  # do not integrate further into the limit
@@ -103,6 +179,17 @@ def step_body(cfg, p: str) -> str:
     locals_ += ["excess"] if comp == Compensation.DEADZONE else []
     locals_ += ["dv", "rho"] if comp == Compensation.CHEN_GE_REN else []
     locals_ += ["step"] if law == Law.SUPER_TWISTING else []
+    if implicit:
+        locals_ = ["yd[" + P + "_ORDER + 1]", "f_hat", "e0 = 0.0", "sv = 0.0", "pk = 0.0",
+                   "lam1_n = 0.0", "big_r", "sigma", "xi_next", "tgt", "zeta", "v", "u", "du"]
+        locals_ += ["q"] if law == Law.SMC and kind == Switching.SIGN else []
+        locals_ += ["a_st", "thr", "b_st", "root", "w_next"] if law == Law.SUPER_TWISTING \
+            else []
+        locals_ += ["step"] if law == Law.SUPER_TWISTING and comp == Compensation.CLAMPING \
+            else []
+        locals_ += ["drive", f"lam_new[{P}_ORDER]"] if lam_chain else []
+        locals_ += ["excess"] if comp == Compensation.DEADZONE else []
+        locals_ += ["dv", "rho"] if comp == Compensation.CHEN_GE_REN else []
     observed = cfg.observer is not None
     # the reading, checked (a fault holds the last good value of the channel), goes to
     # meas (with an observer: x is its estimate) or to x itself
@@ -114,6 +201,25 @@ def step_body(cfg, p: str) -> str:
     prelude = (f"    {p}_observe(s, t, meas, x);\n    s->count += 1.0;\n" if observed else "")
     tail = (f"    s->u_prev = u;\n    for (i = 0; i < {P}_ORDER; i++)\n"
             "        s->x_hat[i] = x[i];\n" if observed else "")
+    law_text = _implicit_law(cfg, p) if implicit else f"""\
+    /* e^(i) = x_(i+1) - y_d^(i) - lambda_1^(i), s = sum c_i e^(i-1) (Eq. 2) */
+    for (i = 0; i < {P}_ORDER; i++) {{
+        double lam1 = 0.0, ei;
+        for (j = 0; j < {P}_ORDER; j++)
+            lam1 += {p}_rows[i][j] * s->lambda[j];
+        ei = x[i] - yd[i] - lam1;
+        if (i == 0)
+            e0 = ei;
+        else
+            lower += {p}_c[i - 1] * ei;
+        sv += {p}_c[i] * ei;
+    }}
+    for (i = 0; i < {P}_ORDER; i++)
+        lam1_n += {p}_rows[{P}_ORDER][i] * s->lambda[i];
+    m_eq = -lower + yd[{P}_ORDER] + lam1_n - f_hat;
+    sigma = sv - s->xi;
+{reach}    v = (m_eq - reach - {p}_k * sigma{decay}) / {p}_b_hat;
+"""
     return f"""\
 double {p}_step({p}_state *s, double t, const double reading[{P}_MEASURED])
 {{
@@ -133,24 +239,7 @@ double {p}_step({p}_state *s, double t, const double reading[{P}_MEASURED])
         {checked}[i] = r;
     }}
 {prelude}    f_hat = {p}_f_hat(x, t){feedforward};
-    /* e^(i) = x_(i+1) - y_d^(i) - lambda_1^(i), s = sum c_i e^(i-1) (Eq. 2) */
-    for (i = 0; i < {P}_ORDER; i++) {{
-        double lam1 = 0.0, ei;
-        for (j = 0; j < {P}_ORDER; j++)
-            lam1 += {p}_rows[i][j] * s->lambda[j];
-        ei = x[i] - yd[i] - lam1;
-        if (i == 0)
-            e0 = ei;
-        else
-            lower += {p}_c[i - 1] * ei;
-        sv += {p}_c[i] * ei;
-    }}
-    for (i = 0; i < {P}_ORDER; i++)
-        lam1_n += {p}_rows[{P}_ORDER][i] * s->lambda[i];
-    m_eq = -lower + yd[{P}_ORDER] + lam1_n - f_hat;
-    sigma = sv - s->xi;
-{reach}    v = (m_eq - reach - {p}_k * sigma{decay}) / {p}_b_hat;
-    u = v > {p}_u_max ? {p}_u_max : (v < {p}_u_min ? {p}_u_min : v);
+{law_text}    u = v > {p}_u_max ? {p}_u_max : (v < {p}_u_min ? {p}_u_min : v);
     du = u - v;
 {update}{tail}    if (!isfinite(v) || !{p}_finite(s)) {{ /* a fault: the state before the sample */
         *s = saved;              /* and the last u (0, within the limits, at first) */
@@ -229,6 +318,12 @@ def constants(problem: Problem, cfg, va, p: str) -> list[str]:
                 "/* Gamma, the ZOH input column */"]
     if comp == Compensation.DEADZONE:
         out.append(scalar("deadzone", va.deadzone[0], "controller.deadzone"))
+    if Discretization(cfg.disc) == Discretization.IMPLICIT:
+        out += [f"static const double {p}_pred_p[{P}_ORDER] = {c_array(va.pred_p[0])}; "
+                "/* P, the one-step prediction of s (docs/implicit-law.md, (2)) */",
+                scalar("g", va.pred_g[0], "g, the prediction's input weight (2)")]
+        if law == Law.SUPER_TWISTING:
+            out.append(scalar("gk1", va.pred_g[0] * va.k1[0], "g k1"))
     if comp == Compensation.CHEN_GE_REN:
         out += [scalar("kappa", va.aux_gain[0], "controller.aux_gain"),
                 scalar("xi_min", va.aux_threshold[0], "controller.aux_threshold")]
