@@ -62,7 +62,8 @@ def _twisting(p: str, P: str, k2: str, indent: str) -> str:
             f"{indent}}} else {{\n"
             f"{indent}    zeta = a_st > 0 ? 1.0 : -1.0;\n"
             f"{indent}    b_st = fabs(a_st) - thr;\n"
-            f"{indent}    root = 2.0 * b_st / ({p}_gk1 + sqrt({p}_gk1 * {p}_gk1 + 4.0 * "
+            f"{indent}    gk1 = {p}_g * {p}_k1;\n"
+            f"{indent}    root = 2.0 * b_st / (gk1 + sqrt(gk1 * gk1 + 4.0 * "
             f"(1.0 + {p}_g * {p}_k) * b_st));\n"
             f"{indent}    tgt = zeta * root * root;\n"
             f"{indent}}}\n")
@@ -183,7 +184,8 @@ def step_body(cfg, p: str) -> str:
         locals_ = ["yd[" + P + "_ORDER + 1]", "f_hat", "e0 = 0.0", "sv = 0.0", "pk = 0.0",
                    "lam1_n = 0.0", "big_r", "sigma", "xi_next", "tgt", "zeta", "v", "u", "du"]
         locals_ += ["q"] if law == Law.SMC and kind == Switching.SIGN else []
-        locals_ += ["a_st", "thr", "b_st", "root", "w_next"] if law == Law.SUPER_TWISTING \
+        locals_ += ["a_st", "thr", "b_st", "gk1", "root", "w_next"] \
+            if law == Law.SUPER_TWISTING \
             else []
         locals_ += ["step"] if law == Law.SUPER_TWISTING and comp == Compensation.CLAMPING \
             else []
@@ -322,8 +324,7 @@ def constants(problem: Problem, cfg, va, p: str) -> list[str]:
         out += [f"static const double {p}_pred_p[{P}_ORDER] = {c_array(va.pred_p[0])}; "
                 "/* P, the one-step prediction of s (docs/implicit-law.md, (2)) */",
                 scalar("g", va.pred_g[0], "g, the prediction's input weight (2)")]
-        if law == Law.SUPER_TWISTING:
-            out.append(scalar("gk1", va.pred_g[0] * va.k1[0], "g k1"))
+
     if comp == Compensation.CHEN_GE_REN:
         out += [scalar("kappa", va.aux_gain[0], "controller.aux_gain"),
                 scalar("xi_min", va.aux_threshold[0], "controller.aux_threshold")]
