@@ -283,6 +283,26 @@ def load_average() -> float | None:
         return None
 
 
+def implicit_ratio(rounds: int = 7, runs: int = 10) -> dict[str, float]:
+    """The implicit discretisation's kernel time per run over the explicit one's
+    (controller.discretization, issue 32: target <= 1.2x), the same resolved scenario
+    otherwise, timed alternately (median of the rounds' ratios: the load of this shared
+    machine changes over seconds)."""
+    explicit = smcde.resolve(scenario())
+    implicit = smcde.resolve(scenario().with_values({"controller.discretization": "implicit"}))
+    smcde.simulate(explicit)
+    smcde.simulate(implicit)  # compiled and warm
+    ratios, times = [], []
+    for _ in range(rounds):
+        te = median_time(lambda: smcde.simulate(explicit), runs)
+        ti = median_time(lambda: smcde.simulate(implicit), runs)
+        ratios.append(ti / te)
+        times.append((te, ti))
+    return {"ratio": statistics.median(ratios),
+            "explicit_s": statistics.median(t[0] for t in times),
+            "implicit_s": statistics.median(t[1] for t in times)}
+
+
 def machine() -> dict[str, str]:
     model = "unknown"
     try:
@@ -333,12 +353,14 @@ def main(argv: list[str] | None = None) -> int:
     tuned = None if args.quick else tune_time()
     command = None if args.quick else tune_command_time()
     reproduced = None if args.quick else reproduce_times()
+    implicit = implicit_ratio()
     results = {
         "machine": machine(), "times_per_run_s": rows, "smcde_vs_c_final_state_diff": agreement,
         "first_call_s": first, "batch": batch, "peak_memory_mb": memory,
         "peak_memory_variants": memory_size, "tune_wall_time_s": tuned,
         "tune_command": command, "reproduce": reproduced,
         "load_average": {"start": load_start, "end": load_average()},
+        "implicit_vs_explicit": implicit,
         "targets": {
             "single_run_within_2x_c": single / c_time,
             "simulate_scenario_within_1_5x_c": from_scenario / c_time,
@@ -348,6 +370,7 @@ def main(argv: list[str] | None = None) -> int:
             "batch_per_variant_within_1_1x_c": batch.get(
                 "per_variant_1_core_vs_c_alternating", batch["per_variant_1_core"] / c_time),
             "two_cores_at_least_1_8x": batch["speedup_2_cores"],
+            "implicit_within_1_2x_explicit": implicit["ratio"],
             "batch_100000_under_2gb_mb": memory,
             "tune_command_under_12s": None if command is None else command["wall_s"],
             "reproduce_under_20s": None if reproduced is None else
@@ -421,6 +444,13 @@ def render(r: dict) -> str:
               f"{verdict(b['speedup_2_cores'], 1.8, below=False)} |",
               f"| peak memory, batch of {r['peak_memory_variants']} variants (t_final 2 s) | "
               f"{r['peak_memory_mb']:.0f} MB | < 2048 MB | {verdict(r['peak_memory_mb'], 2048)} |"]
+    implicit = r.get("implicit_vs_explicit")
+    if implicit is not None:
+        lines.append(f"| implicit law / explicit law, one run each (controller.discretization, "
+                     f"timed alternately) | {implicit['ratio']:.2f}x "
+                     f"({implicit['implicit_s'] * 1e3:.2f} ms vs "
+                     f"{implicit['explicit_s'] * 1e3:.2f} ms) | <= 1.2x | "
+                     f"{verdict(implicit['ratio'], 1.2)} |")
     command = r.get("tune_command")
     if command is not None:
         lines.append(f"| smcde tune paper-motor-feasible (NP = 50, G = 200, 10 050 gain vectors; "
