@@ -229,3 +229,19 @@ def test_a_non_ideal_actuator_is_refused_with_what_runs_it():
     with pytest.raises(smcde.ScenarioError, match=r"actuator: to_control's plant has the ideal "
                                                   r"actuator .*time_constant 0.01"):
         to_control(sc)
+
+
+@pytest.mark.parametrize("law", ["smc", "super-twisting"])
+def test_the_implicit_law_with_an_observer_is_simulate_bit_for_bit(law):
+    """controller.discretization = "implicit" goes through the same controller sample:
+    with a noisy sensor and Levant's differentiator the closed loop is simulate's."""
+    sc = _short("liu-motor", 0.3, **{"sensor.measured": "y", "sensor.noise_std": 5e-4,
+                                     "controller.observer": "levant",
+                                     "controller.law": law,
+                                     "controller.discretization": "implicit"})
+    r = smcde.simulate(sc)
+    m = to_control(r.problem)
+    out = control.input_output_response(m.closed_loop, T=m.problem.t, X0=m.x0)
+    y = np.asarray(out.outputs)
+    np.testing.assert_array_equal(y[:2].T, r.x)
+    np.testing.assert_array_equal(y[2], r.u)

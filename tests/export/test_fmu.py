@@ -48,6 +48,15 @@ VARIANTS = {
     "liu-ekf-delay": short("liu-motor", 0.5, plant__u_max=0.08, sensor__measured="y",
                            sensor__noise_std=5e-3, sensor__delay=2,
                            controller__observer="extended-kalman"),
+    # controller.discretization = "implicit" (docs/implicit-law.md)
+    "liu-implicit-sign": short("liu-motor", 0.5, plant__u_max=0.08,
+                               controller__discretization="implicit"),
+    "paper-st-implicit-clamping": short("paper-motor", 0.5, controller__law="super-twisting",
+                                        controller__compensation="clamping",
+                                        controller__discretization="implicit"),
+    "liu-levant-implicit": short("liu-motor", 0.5, sensor__measured="y",
+                                 sensor__noise_std=1e-4, controller__observer="levant",
+                                 controller__discretization="implicit"),
 }
 
 
@@ -89,7 +98,8 @@ def test_the_variants_cover_what_they_say(exported):
 
 
 @needs_cc
-@pytest.mark.parametrize("name", ["liu-paper-sign", "liu-ekf-delay", "paper-st-clamping"])
+@pytest.mark.parametrize("name", ["liu-paper-sign", "liu-ekf-delay", "paper-st-clamping",
+                                  "paper-st-implicit-clamping"])
 def test_fmpy_simulate_fmu_with_the_log_as_input_gives_u(exported, name):
     run, fmu = exported[name]
     readings = _readings(run)
@@ -225,4 +235,18 @@ def test_faults_count_bad_readings_as_the_stepping_controller_does(exported, tmp
     np.testing.assert_array_equal(u, expected)
     assert inst.get("faults") == ctrl.faults == 3
     np.testing.assert_array_equal(u[:50], run.u[:50])
+    inst.close()
+
+
+@needs_cc
+def test_k1_set_in_the_implicit_super_twisting_fmu_is_the_scenario_with_it(tmp_path):
+    """The implicit solve uses g k1: a k1 set through the FMU enters it at run time."""
+    base = VARIANTS["paper-st-implicit-clamping"]
+    k1 = 0.7 * smcde.resolve(base).controller.gains["k1"]
+    changed = base.with_values({"controller.k1": k1})
+    run = smcde.simulate(changed)
+    fmu = write_fmu(smcde.resolve(base), tmp_path / "base")
+    inst = Instance(fmu.path, tmp_path / "x", start={"k1": k1})
+    np.testing.assert_array_equal(inst.drive(run.x), run.u)
+    assert not np.array_equal(smcde.simulate(base).u, run.u)
     inst.close()

@@ -189,8 +189,35 @@ def test_cli_writes_json_and_figures_and_prints_the_table(tmp_path, capsys):
 @pytest.mark.parametrize(("argv", "match"), [
     (["--laws", "smc,pid"], "--laws = 'smc,pid'"),
     (["--samples", "4"], "--samples and --vary go together"),
-], ids=["bad-law", "samples-alone"])
+    (["--discretizations", "explicit,backward"], "--discretizations = 'explicit,backward'"),
+], ids=["bad-law", "samples-alone", "bad-discretization"])
 def test_cli_refuses_bad_options(tmp_path, capsys, argv, match):
     status = main(["compensation", "paper-motor-feasible", "--out", str(tmp_path / "o"), *argv])
     assert status == 2
     assert match in capsys.readouterr().err
+
+
+def test_the_discretization_is_one_more_column():
+    """discretizations = explicit and implicit: every law x compensation with each, the
+    implicit variants' metrics those of the scenario run with the implicit law."""
+    sc = smcde.scenario_from_dict({**DATA, "controller": {**DATA["controller"],
+                                                          "switching": "sat"}})
+    st = compare_compensation(sc, discretizations=["explicit", "implicit"])
+    assert [(v.discretization, v.compensation) for v in st.variants] == \
+        [(d, c) for d in ("explicit", "implicit") for c in ("none", "paper", "deadzone",
+                                                            "chen-ge-ren")]
+    for v in st.variants[4:]:
+        run = smcde.simulate(sc.with_values({"controller.compensation": v.compensation,
+                                             "controller.discretization": "implicit"}))
+        m = smcde.compute_metrics(run)
+        assert v.metrics[CRITERION] == pytest.approx(m.max_abs_tracking_error_second_half,
+                                                     rel=1e-12)
+        assert v.label.endswith(" / implicit")
+    data = json.loads(json.dumps(st.to_dict()))
+    assert {e["discretization"] for e in data["variants"]} == {"explicit", "implicit"}
+    assert set(data["best"]) == {"law", "compensation", "discretization"}
+    assert "| rank | law | compensation | discretization |" in "\n".join(study_table(st))
+    assert list(st.to_dataframe().columns[:4]) == ["law", "compensation", "discretization",
+                                                   "diverged"]
+    with pytest.raises(smcde.ScenarioError, match="discretizations: 'backward'"):
+        compare_compensation(sc, discretizations=["backward"])

@@ -10,7 +10,7 @@ from ..files import output_set
 from ..reports.compensation_report import study_table, write_compensation_study
 from ..reports.outputs import prepare_out_dir
 from ..runtime.resources import batch_bytes, simulation_bytes
-from ..scenario.controller_schema import COMPENSATIONS, LAWS
+from ..scenario.controller_schema import COMPENSATIONS, DISCRETIZATIONS, LAWS
 from ..scenario.load import load_scenario
 from ..studies.compensation import compare_compensation
 from ..studies.sampling import check_distinct, parse_vary
@@ -28,6 +28,9 @@ def add_compensation_parser(sub) -> None:
     p.add_argument("--laws", default=None, metavar="LAW[,LAW]",
                    help="laws to compare: smc, super-twisting or both, comma-separated "
                         "(default: the scenario's controller.law)")
+    p.add_argument("--discretizations", default=None, metavar="DISC[,DISC]",
+                   help="controller.discretization values to compare: explicit, implicit "
+                        "or both, comma-separated (default: the scenario's own)")
     p.add_argument("--samples", type=at_least(1), default=None,
                    help="also run N >= 1 sampled plants per variant (needs --vary)")
     p.add_argument("--vary", action="append", default=[], metavar="KEY=DIST(a,b)",
@@ -51,22 +54,36 @@ def _laws(text: str | None) -> list[str] | None:
     return list(dict.fromkeys(laws))
 
 
+def _discretizations(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    discs = [part.strip() for part in text.split(",") if part.strip()]
+    bad = [d for d in discs if d not in DISCRETIZATIONS]
+    if not discs or bad:
+        raise ScenarioError(f"--discretizations = {text!r}: expected "
+                            f"{', '.join(DISCRETIZATIONS)} or both, comma-separated")
+    return list(dict.fromkeys(discs))
+
+
 def compensation_command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     laws = _laws(args.laws)
+    discretizations = _discretizations(args.discretizations)
     if bool(args.samples) != bool(args.vary):
         raise ScenarioError("--samples and --vary go together: e.g. --samples 200 "
                             "--vary b=uniform(15,30)")
     dists = [parse_vary(v, source="--vary", scenario=scenario) for v in args.vary]
     check_distinct(dists, "--vary")
-    variants = sum(len(COMPENSATIONS[law]) for law in (laws or [scenario.controller.law]))
+    variants = sum(len(COMPENSATIONS[law]) for law in (laws or [scenario.controller.law])) \
+        * len(discretizations or [scenario.controller.discretization])
     # every variant's trajectory is kept for the figures; a sampled study adds a batch
     check_run_memory(scenario, simulation_bytes(scenario, figures=True, runs=variants))
     if args.samples:
         check_run_memory(scenario, batch_bytes(scenario, args.samples))
     out = prepare_out_dir(args.out or default_out(scenario.name, "compensation"),
                           force=args.force)
-    study = compare_compensation(scenario, laws=laws, distributions=dists,
+    study = compare_compensation(scenario, laws=laws, discretizations=discretizations,
+                                 distributions=dists,
                                  samples=args.samples or 0, rng=args.seed,
                                  workers=args.threads, progress=terminal_progress("variants"))
     with output_set(out):  # one set: a signal leaves the old files or the new ones
@@ -78,7 +95,7 @@ def compensation_command(args: argparse.Namespace) -> int:
     for line in study_table(study):
         print(line)
     best = study.ranked()[0]
-    print(f"best: {best.law} / {best.compensation} "
+    print(f"best: {best.label} "
           f"({study.criterion} = {best.metrics[study.criterion]:.4g})"
           if not best.diverged else "best: none (every variant diverged)")
     print(f"\nwrote {out}/ ({', '.join(p.name for p in written)})")

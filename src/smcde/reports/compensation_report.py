@@ -26,14 +26,17 @@ def _fmt(value, spec: str = ".3g") -> str:
 def study_table(study: CompensationStudy) -> list[str]:
     """Markdown table of the variants, best first (also printed by ``smcde compensation``)."""
     sampled = study.samples > 0
-    head = ["rank", "law", "compensation", f"{study.criterion}", "rms_tracking_error",
+    both = study.compares_discretizations
+    head = ["rank", "law", "compensation", *(["discretization"] if both else []),
+            f"{study.criterion}", "rms_tracking_error",
             "saturated", "time_to_accuracy", "diverged"]
     if sampled:
         head += ["success (sampled)", "q50", "q95", "quantiles over"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, v in enumerate(study.ranked(), start=1):
         m = v.metrics
-        row = [str(i), v.law, v.compensation, _fmt(m.get(study.criterion)),
+        row = [str(i), v.law, v.compensation, *([v.discretization] if both else []),
+               _fmt(m.get(study.criterion)),
                _fmt(m.get("rms_tracking_error")),
                f"{100 * m['saturated_fraction']:.1f} %" if m.get("saturated_fraction")
                is not None else "-", _fmt(m.get("time_to_accuracy"), ".4g"),

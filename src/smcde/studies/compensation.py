@@ -39,7 +39,8 @@ from ..runtime.arguments import (
 )
 from ..runtime.resources import batch_bytes, check_memory, simulation_bytes
 from ..runtime.timing import predicting_inside
-from ..scenario.controller_schema import COMPENSATIONS, LAWS
+from ..scenario.codes import Discretization
+from ..scenario.controller_schema import COMPENSATIONS, DISCRETIZATIONS, LAWS
 from ..scenario.spec import Scenario
 from .sampling import Distribution, JointNormal, check_distinct, sample_variants
 
@@ -67,6 +68,8 @@ class CompensationVariant:
     Attributes
     ----------
     law, compensation : str
+    discretization : str
+        ``controller.discretization`` of the variant (``"explicit"`` or ``"implicit"``).
     metrics : dict
         The scalar ``metrics.json`` keys of the nominal run (None where undefined).
     diverged : bool
@@ -84,11 +87,15 @@ class CompensationVariant:
     diverged: bool
     sampled: dict[str, Any] | None = None
     result: SimulationResult | None = field(default=None, repr=False, compare=False)
+    discretization: str = Discretization.EXPLICIT.key
 
     @property
     def label(self) -> str:
-        """``"law / compensation"``."""
-        return f"{self.law} / {self.compensation}"
+        """``"law / compensation"`` (``"law / compensation / implicit"`` for the implicit
+        discretisation)."""
+        implicit = self.discretization != Discretization.EXPLICIT.key
+        return f"{self.law} / {self.compensation}" + (f" / {self.discretization}"
+                                                       if implicit else "")
 
     @property
     def criterion(self) -> float:
@@ -98,9 +105,11 @@ class CompensationVariant:
             return math.inf
         return float(value)
 
-    def to_dict(self) -> dict[str, Any]:
-        """The ``compensation.json`` entry."""
+    def to_dict(self, discretization: bool = False) -> dict[str, Any]:
+        """The ``compensation.json`` entry (``discretization``: with that key, as in a
+        study that runs the implicit law)."""
         out = {"law": self.law, "compensation": self.compensation,
+               **({"discretization": self.discretization} if discretization else {}),
                "metrics": dict(self.metrics), "diverged": self.diverged}
         if self.sampled is not None:
             out["sampled"] = dict(self.sampled)
@@ -136,6 +145,13 @@ class CompensationStudy:
     distributions: tuple[Distribution, ...] = ()
     seed: int = 0
 
+    @property
+    def compares_discretizations(self) -> bool:
+        """Some variant runs the implicit law: the outputs then name each variant's
+        ``controller.discretization`` (a study of explicit variants only writes what it
+        always wrote)."""
+        return any(v.discretization != Discretization.EXPLICIT.key for v in self.variants)
+
     def ranked(self) -> list[CompensationVariant]:
         """Variants from best to worst (:func:`rank`)."""
         return rank(self.variants)
@@ -153,15 +169,17 @@ class CompensationStudy:
         success rate and quantiles as ``sampled_*``), in run order."""
         from ..runtime.frames import dataframe
 
-        rows = [v.to_dict() for v in self.variants]
-        columns: dict[str, list] = {"law": [], "compensation": [], "diverged": []}
+        both = self.compares_discretizations
+        rows = [v.to_dict(both) for v in self.variants]
+        keys = ("law", "compensation", *(("discretization",) if both else ()), "diverged")
+        columns: dict[str, list] = {key: [] for key in keys}
         for name in SCALAR_METRICS:
             columns[name] = []
         sampled = sorted({k for r in rows for k in r.get("sampled", {})})
         for name in sampled:
             columns[f"sampled_{name}"] = []
         for r in rows:
-            for key in ("law", "compensation", "diverged"):
+            for key in keys:
                 columns[key].append(r[key])
             for name in SCALAR_METRICS:
                 value = r["metrics"][name]
@@ -174,7 +192,8 @@ class CompensationStudy:
     def to_dict(self) -> dict[str, Any]:
         """The content of ``compensation.json``."""
         out = {"criterion": self.criterion, "scenario": self.scenario.name,
-               "variants": [v.to_dict() for v in self.variants], "best": dict(self.best)}
+               "variants": [v.to_dict(self.compares_discretizations) for v in self.variants],
+               "best": dict(self.best)}
         if self.samples:
             out["samples"] = self.samples
             out["seed"] = self.seed
@@ -233,6 +252,7 @@ def _nominal_metrics(problem: Problem) -> tuple[dict[str, Any], bool]:
 
 
 def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = None,
+                         discretizations: Sequence[str] | None = None,
                          distributions: Sequence[Distribution] = (), samples: int = 0,
                          rng: int = 0, workers: int | None = None,
                          progress: Callable[[int, int], None] | None = None,
@@ -244,6 +264,10 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     scenario : Scenario
     laws : sequence of str, optional
         Laws to compare (default: the scenario's own ``controller.law``).
+    discretizations : sequence of str, optional
+        ``controller.discretization`` values to compare, each with every law x
+        compensation (default: the scenario's own); the implicit law is
+        docs/implicit-law.md's.
     distributions : sequence of Distribution, optional
         With ``samples`` > 0: the plants and gains to sample; every variant runs the
         same samples.
@@ -280,6 +304,8 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     """
     instance("scenario", scenario, Scenario, what=SCENARIO)
     laws = sequence("laws", laws, str, what="law names", none=True)
+    discretizations = sequence("discretizations", discretizations, str,
+                               what="discretization names", none=True)
     distributions = sequence("distributions", distributions, Distribution, JointNormal,
                              what="Distribution or JointNormal "
                                   "(smcde.parse_vary('b=uniform(15,30)'))")
@@ -288,6 +314,12 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     options(workers=workers, progress=progress)
     instance("estimation", estimation, EstimationResult, what=ESTIMATION, none=True)
     laws = laws or (scenario.controller.law,)
+    discretizations = tuple(dict.fromkeys(discretizations or
+                                          (scenario.controller.discretization,)))
+    for disc in discretizations:
+        if disc not in DISCRETIZATIONS:
+            raise ScenarioError(f"discretizations: {disc!r} is not a discretization; "
+                                f"expected {' or '.join(DISCRETIZATIONS)}")
     for law in laws:
         if law not in LAWS:
             raise ScenarioError(f"laws: {law!r} is not a law; expected "
@@ -301,7 +333,8 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     first = resolve(scenario, estimation=estimation) if estimation is not None \
         else resolve(scenario)
     estimation = first.controller.estimation
-    plan = [(law, comp) for law in laws for comp in COMPENSATIONS[law]]
+    plan = [(law, comp, disc) for disc in discretizations for law in laws
+            for comp in COMPENSATIONS[law]]
     # one trajectory per variant is kept (resolved: substeps = "auto" is known now)
     check_memory(simulation_bytes(first, figures=True, runs=len(plan)),
                  *([batch_bytes(first, samples)] if samples else []))
@@ -311,22 +344,28 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
                               np.random.default_rng(rng)) \
         if samples else None
     variants = []
-    for done, (law, comp) in enumerate(plan, start=1):
-        changed = scenario.with_values({"controller.law": law, "controller.compensation": comp})
+    for done, (law, comp, disc) in enumerate(plan, start=1):
+        values = {"controller.law": law, "controller.compensation": comp}
+        if disc != scenario.controller.discretization:
+            values["controller.discretization"] = disc
+        changed = scenario.with_values(values)
         problem = resolve(changed, estimation=estimation) if estimation is not None \
             else resolve(changed)
         with predicting_inside():
-            variants.append(_variant(problem, law, comp, columns, workers))
+            variants.append(_variant(problem, law, comp, columns, workers, disc))
         if progress is not None:
             progress(done, len(plan))
     best = rank(variants)[0]
     return CompensationStudy(scenario=scenario, criterion=CRITERION, variants=tuple(variants),
-                             best={"law": best.law, "compensation": best.compensation},
+                             best={"law": best.law, "compensation": best.compensation,
+                                   **({"discretization": best.discretization}
+                                      if discretizations != (Discretization.EXPLICIT.key,)
+                                      else {})},
                              samples=samples, distributions=tuple(distributions), seed=rng)
 
 
 def _variant(problem: Problem, law: str, comp: str, columns: dict | None,
-             workers: int | None) -> CompensationVariant:
+             workers: int | None, disc: str = "explicit") -> CompensationVariant:
     """One law x compensation: its nominal run and metrics, and its sampled plants."""
     metrics, diverged = _nominal_metrics(problem)
     result = None
@@ -348,4 +387,5 @@ def _variant(problem: Problem, law: str, comp: str, columns: dict | None,
                                                  if ok.any() else None)
                         for q in QUANTILES})
     return CompensationVariant(law=law, compensation=comp, metrics=metrics,
-                               diverged=diverged, sampled=sampled, result=result)
+                               diverged=diverged, sampled=sampled, result=result,
+                               discretization=disc)
