@@ -91,7 +91,7 @@ COLUMNS = {
     "plant.u_min": (("u_min",), np.array([-1.0, -3.0])),
     "controller.eta": (("eta",), np.array([0.1, 0.9])),
     "controller.k": (("k",), np.array([0.0, 5.0])),
-    "controller.c": (("c",), np.array([[16.0, 8.0, 1.0], [9.0, 6.0, 1.0]])),
+    "controller.c": (("c", "pred_p", "pred_g"), np.array([[16.0, 8.0, 1.0], [9.0, 6.0, 1.0]])),
     "controller.m": (("rows", "phi_m", "gamma"), np.array([[1.0, 2.0, 3.0], [5.0, 5.0, 5.0]])),
     "controller.boundary_layer": (("phi_bl",), np.array([0.01, 0.1])),
     "plant.disturbance_scale": (("d_scale",), np.array([0.0, -2.0])),
