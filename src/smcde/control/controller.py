@@ -30,7 +30,8 @@ is the solution of the one-step-ahead inclusion instead
 advance as above, w by the solve's own step.
 
 The codes :class:`~smcde.scenario.codes.Law`, ``Compensation``, ``Switching`` and
-``Discretization`` name every branch; Numba compiles a comparison with a member as one with its integer.
+``Discretization`` name every branch; Numba compiles a comparison with a member as one
+with its integer.
 """
 
 from __future__ import annotations

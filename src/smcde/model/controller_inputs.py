@@ -18,7 +18,6 @@ from collections.abc import Callable, Container
 import numpy as np
 
 from ..control.auxiliary import discretize
-from ..control.implicit import prediction_tables
 from ..control.controller import (
     LAMBDA_COMPENSATIONS,
     ControllerConfig,
@@ -27,6 +26,7 @@ from ..control.controller import (
     scratch_size,
     state_size,
 )
+from ..control.implicit import prediction_tables
 from ..scenario.codes import (
     GAIN_KEYS,
     OBSERVER_GAINS,

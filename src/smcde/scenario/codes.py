@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["Law", "Compensation", "Switching", "Discretization", "Observer", "OBSERVER_CHOICES", "GAIN_KEYS",
-           "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "OBSERVER_OF_GAIN",
+__all__ = ["Law", "Compensation", "Switching", "Discretization", "Observer", "OBSERVER_CHOICES",
+           "GAIN_KEYS", "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "OBSERVER_OF_GAIN",
            "allowed_compensations"]
 
 

@@ -26,8 +26,8 @@ from .codes import (
 )
 from .rules import default_c, suggest, surface_problem
 
-__all__ = ["CONTROLLER_KEYS", "SWITCHING", "LAWS", "COMPENSATIONS", "DISCRETIZATIONS", "controller_section",
-           "observer_rules"]
+__all__ = ["CONTROLLER_KEYS", "SWITCHING", "LAWS", "COMPENSATIONS", "DISCRETIZATIONS",
+           "controller_section", "observer_rules"]
 
 #: ``controller.switching`` values (:class:`~smcde.scenario.codes.Switching`)
 SWITCHING = Switching.keys()
