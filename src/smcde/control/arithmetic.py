@@ -80,7 +80,7 @@ def law_along(config, controller, t, yd, x, w, xi, reaching):
             state[j] = x[i, j]
         f_hat = f_value(config.f_const, config.code, config.consts, state, t[i],
                         controller.p_hat, stack)
-        e[i], s[i], _, v[i] = command(config.law, config.kind, state, yd, i, lam,
+        e[i], s[i], _, v[i] = command(config.law, config.switching, state, yd, i, lam,
                                       controller.c, controller.rows, eta, controller.k,
                                       controller.phi_bl, controller.b_hat, f_hat, k1,
                                       w[i] if reaching else 0.0, xi[i], decay)
@@ -128,7 +128,7 @@ def sliding_recursion(config, controller, s0, pert):
     for i in range(steps):
         s[i], w[i] = sk, wk
         surface[0] = sk
-        _, _, sigma, rate = command(config.law, config.kind, surface, yd, 0, lam, unit, rows,
+        _, _, sigma, rate = command(config.law, config.switching, surface, yd, 0, lam, unit, rows,
                                     controller.eta, controller.k, controller.phi_bl, 1.0,
                                     0.0, controller.k1, wk, 0.0, 0.0)
         _, wk = advance(config.law, none, config.ts, lam, lam_new, phi_m, gamma, 1.0, 0.0,
