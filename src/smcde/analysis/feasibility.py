@@ -50,9 +50,14 @@ import numpy as np
 from ..model.controller_inputs import first_sample
 from ..model.problem import Problem
 from ..runtime.arguments import instance
-from ..scenario.codes import Compensation, Law
+from ..scenario.codes import Compensation, Discretization, Law
 from ..scenario.expressions import state_symbols
-from .feasibility_bounds import quasi_sliding_band, surface_filter, switching_values
+from .feasibility_bounds import (
+    implicit_band,
+    quasi_sliding_band,
+    surface_filter,
+    switching_values,
+)
 from .feasibility_law import ControllerDemand, compiled, finite_max, on_grid, predicted_transients
 from .feasibility_result import FeasibilityReport
 from .feasibility_sampled import sampled_loop
@@ -119,7 +124,13 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     _, s0, v0, _, _ = first_sample(problem)  # the controller's own first sample
     st = ctrl.law_code == Law.SUPER_TWISTING
 
+    implicit = Discretization.of(ctrl.discretization) == Discretization.IMPLICIT
+    ratio = plant.b / b_hat  # the implicit law's deadbeat correction needs 0 < b/b_hat < 2
+
     def band_of(delta: float) -> float:
+        if implicit and not st:
+            return implicit_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
+                                 problem.sample_time, ctrl.c, ratio)
         return quasi_sliding_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
                                   problem.sample_time)
 

@@ -41,10 +41,11 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
 from ..control.controller import switching_array
+from ..control.implicit import prediction_tables
 from ..scenario.codes import Switching
 
 __all__ = ["SurfaceFilter", "surface_filter", "switching_values", "band_equilibrium",
-           "quasi_sliding_band", "comparison_profile", "filter_response"]
+           "quasi_sliding_band", "implicit_band", "comparison_profile", "filter_response"]
 
 
 @dataclass(frozen=True)
@@ -186,6 +187,29 @@ def quasi_sliding_band(switching: Switching | str, eta: float, k: float, phi: fl
     chatter = ((eta + delta) * sample_time / (1.0 - k * sample_time)
                if k * sample_time < 1.0 else math.inf)
     return max(star, chatter)
+
+
+def implicit_band(switching: Switching | str, eta: float, k: float, phi: float, delta: float,
+                  sample_time: float, c, gain_ratio: float) -> float:
+    """Bound on |sigma| once the implicit law slides (docs: the implicit law, Sections 3
+    and 7): g delta for the sign law, phi delta / eta + g delta with a layer, where g is
+    the one-step prediction's gain of the input (:func:`~smcde.control.implicit.
+    prediction_tables`) and delta bounds |Delta_eff| (f - f_hat, d and (b - b_hat) u).
+    It needs delta < eta (the projection's band holds the mismatch) and 0 < b / b_hat < 2
+    (the deadbeat correction does not overshoot); inf where either fails.
+
+    Examples
+    --------
+    >>> round(implicit_band("sign", 10.5, 0.0, 0.05, 10.0, 1e-3, [10.0, 1.0], 1.0), 6)
+    0.01005
+    """
+    if not (delta < eta and 0.0 < gain_ratio < 2.0):
+        return math.inf
+    _, g = prediction_tables(np.array([c], dtype=float), sample_time)
+    own = float(g[0]) * delta
+    if _code(switching) == Switching.SIGN:
+        return own
+    return phi * delta / eta + own
 
 
 def comparison_profile(s0: float, target: float, rate, samples: int = 3000

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..scenario.codes import Law, Switching
+from ..scenario.codes import Discretization, Law, Switching
 from .feasibility_bounds import surface_filter
 from .feasibility_sensing import LINEAR_OBSERVERS
 from .feasibility_st import super_twisting_sentences
@@ -128,7 +128,13 @@ def _band(r: dict, ctrl, sample_time: float, mu: float, l1: float, widened: str 
           ) -> tuple[bool, str]:
     sb, eb = r["quasi_sliding_band"], r["band_error_bound"]
     gain = sample_time * (ctrl.eta / ctrl.boundary_layer + ctrl.k)
-    if ctrl.switching_code == Switching.SIGN:
+    if Discretization.of(ctrl.discretization) == Discretization.IMPLICIT:
+        law = ("implicit sign law" if ctrl.switching_code == Switching.SIGN else
+               f"implicit {ctrl.switching} layer phi = {ctrl.boundary_layer:g}")
+        how = (f"{law} at Ts = {sample_time:g} s, once slid: g times the mismatch bound, "
+               "g the one-step prediction's input gain")
+        cause = "Ts too long"  # an unbounded band is _unbounded's sentence
+    elif ctrl.switching_code == Switching.SIGN:
         how, cause = f"sign law at Ts = {sample_time:g} s", "Ts too long"
     elif gain <= 1:
         how, cause = f"{ctrl.switching} layer phi = {ctrl.boundary_layer:g}", "layer too wide"
@@ -153,9 +159,15 @@ def _widened(problem) -> str:
     return rule.split(": ", 1)[-1].split(" the Kalman")[0]
 
 
-def _unbounded(r: dict, ctrl, sample_time: float) -> str:
-    return (f"With eta = {ctrl.eta:g}, k = {ctrl.k:g}, Ts = {sample_time:g} s and Delta = "
-            f"{r['uncertainty_bound']:.4g} the sampled law has no bounded sliding band.")
+def _unbounded(r: dict, ctrl, sample_time: float, gain_ratio: float) -> str:
+    head = (f"With eta = {ctrl.eta:g}, k = {ctrl.k:g}, Ts = {sample_time:g} s and Delta = "
+            f"{r['uncertainty_bound']:.4g} the sampled law has no bounded sliding band")
+    if Discretization.of(ctrl.discretization) != Discretization.IMPLICIT:
+        return head + "."
+    why = (f"b / b_hat = {gain_ratio:.4g} is outside (0, 2)" if not 0 < gain_ratio < 2 else
+           f"Delta = {r['uncertainty_bound']:.4g} >= eta = {ctrl.eta:g}")
+    return (f"{head}: {why}, so the implicit law's deadbeat correction is not bounded "
+            "(docs: the implicit law, Section 7).")
 
 
 def _sampled(r: dict, sample_time: float) -> tuple[bool, str]:
@@ -235,8 +247,8 @@ def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> st
                   _band(r, ctrl, problem.sample_time, mu, float(surface_filter(ctrl.c).l1[0]),
                         _widened(problem))]
     else:
-        found += [_transient(r, limits, n, lo, hi), (False, _unbounded(r, ctrl,
-                                                                       problem.sample_time))]
+        found += [_transient(r, limits, n, lo, hi), (False, _unbounded(
+            r, ctrl, problem.sample_time, plant.b / problem.controller.b_hat))]
     for ok, sentence in [*found, sampled]:
         (hold if ok else fail).append(sentence)
     return _assemble(r, plant, limits, fail, hold, undefined_t)
