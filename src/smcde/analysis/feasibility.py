@@ -27,7 +27,9 @@ Sufficient conditions of the implemented law (all needed for FEASIBLE; see
    headroom but with no global guarantee for n >= 3 (Sussmann and Yang, 1991), and
    without the compensator the saturation enters s' itself;
 5. the error is predicted within mu (worst-case reaching, then the surface filter)
-   by t_final / 2, so at least half of the run is left at the accuracy;
+   by t_final / 2, so at least half of the run is left at the accuracy; the prediction
+   holds lambda = 0, so it is made only for a transient that does not saturate (after a
+   saturated sample the recovery of y - y_d through lambda has no bounded time here);
 6. the sampled law's band is small enough for mu: ||1/c(p)||_1 |s|_band <= mu;
 7. the measurement (:mod:`smcde.analysis.feasibility_sensing`);
 8. the held linear loop is stable at Ts (:mod:`smcde.analysis.feasibility_sampled`).
@@ -206,8 +208,10 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
         saturation_recovery_guaranteed=bool(not saturates or (
             ctrl.compensation == "paper" and n <= 2 and headroom > 0 and state_free)),
         reaching_time=float(reach),
-        predicted_time_to_accuracy=settle if math.isfinite(settle) else None,
-        reaching_fits=bool(settle <= t_final / 2),
+        # the comparison transients hold lambda = 0: once v saturates, y - y_d carries
+        # lambda_1 (or the saturation enters s'), whose recovery time is not bounded here
+        predicted_time_to_accuracy=settle if math.isfinite(settle) and not saturates else None,
+        reaching_fits=bool(not saturates and settle <= t_final / 2),
         quasi_sliding_band=float(s_band),
         band_error_bound=e_band,
         sample_time_fits=bool(e_band <= mu),

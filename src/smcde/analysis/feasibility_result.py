@@ -70,9 +70,11 @@ class FeasibilityReport:
         Worst-case time for |s| to come down from |s(0)| to the reaching level
         max(2 |s|_band, mu / (2 ||1/c(p)||_1)) (inf: never).
     predicted_time_to_accuracy : float or None
-        Predicted time after which |e| + the band bound <= mu (None: not in the run).
+        Predicted time after which |e| + the band bound <= mu (None: not in the run, or
+        the predicted transient saturates, whose recovery time is not bounded).
     reaching_fits : bool
-        Condition 5: ``predicted_time_to_accuracy <= t_final / 2``.
+        Condition 5: ``predicted_time_to_accuracy <= t_final / 2`` (False when the
+        predicted transient saturates).
     quasi_sliding_band, band_error_bound : float
         |s| bound of the sampled law and ||1/c(p)||_1 times it.
     sample_time_fits : bool

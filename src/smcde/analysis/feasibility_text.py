@@ -115,6 +115,13 @@ def _reaching(r: dict, t_final: float, target: float, mu: float) -> tuple[bool, 
     tta = r["predicted_time_to_accuracy"]
     if r["band_error_bound"] >= mu:
         return False, f"{text}, but the band alone keeps |e| >= mu."
+    if r["transient_saturates"]:  # the comparison transients hold only while v is inside
+        peak = r["peak_transient_control"]
+        return False, (f"{text}, but v saturates from t = {r['transient_saturation_time']:.3g} s "
+                       "and y - y_d then recovers in a time not bounded here: |e| <= mu by "
+                       f"t_final / 2 = {t_final / 2:g} s is not predicted (limits of "
+                       f"+-{peak:.4g} avoid it, a smaller |s(0)| = {abs(s0):.4g} lowers v, "
+                       "a longer t_final may do, unchecked).")
     if tta is None:
         return False, f"{text}, but |e| <= mu is not predicted before t_final = {t_final:g} s."
     relation = "<=" if r["reaching_fits"] else ">"
