@@ -40,7 +40,7 @@ def random_scenario(rng: np.random.Generator) -> dict:
     amp, w = float(rng.uniform(0.1, 1.0)), float(rng.uniform(0.5, 2.0))
     # a rough need: b u ~ y_d^(n) - f(y_d) + d, on the scale amp w^n + sum |a_i| amp w^(i-1)
     need = (amp * w ** n + sum(abs(a) * amp * w ** i for i, a in enumerate(coeff)) + amp_d) / b
-    u_max = float(need * rng.uniform(1.2, 6.0) + rng.uniform(0.05, 0.5))
+    u_max = float(need * rng.uniform(0.7, 6.0) + rng.uniform(0.05, 0.5))
     u_min = -u_max * float(rng.uniform(0.5, 1.5))
     # y_d = amp sin(w t): derivatives at 0 are amp w^k sin(k pi / 2)
     yd0 = [amp * w ** k * math.sin(k * math.pi / 2) for k in range(n)]
@@ -62,6 +62,30 @@ def random_scenario(rng: np.random.Generator) -> dict:
                        "compensation": str(rng.choice(["paper", "paper", "none"])),
                        "b_hat": b_hat,
                        "params": {f"a{i + 1}": float(a) for i, a in enumerate(model)}},
+        "simulation": {"t_final": t_final, "sample_time": ts},
+    }
+
+
+def saturating_scenario(rng: np.random.Generator) -> dict:
+    """A scenario of the issue's kind: an exact model (f = 0, b_hat = b, no disturbance),
+    order 1 or 2, the compensator, and an x0 offset that saturates the transient."""
+    n = int(rng.integers(1, 3))
+    b = float(rng.uniform(0.5, 3.0))
+    amp = float(rng.uniform(0.0, 0.3))
+    u_max = float(rng.uniform(0.3, 5.0))
+    ts = float(rng.choice(SAMPLE_TIMES))
+    t_final = round(float(rng.uniform(0.8, 3.0)) / ts) * ts
+    yd0 = [amp * math.sin(k * math.pi / 2) for k in range(n)]
+    return {
+        "plant": {"order": n, "f": "0", "b": b, "u_max": u_max, "u_min": -u_max,
+                  "disturbance": "0",
+                  "x0": [float(v) for v in np.add(yd0, rng.uniform(-1.0, 1.0, n)
+                                                  * float(rng.choice([0.1, 0.3, 1.0])))]},
+        "reference": {"y_d": f"{amp}*sin(t)", "mu": float(rng.choice([0.002, 0.005, 0.02]))},
+        "controller": {"eta": float(rng.uniform(0.1, 1.0)),
+                       "k": float(rng.choice([0.0, 5.0, 20.0])),
+                       "switching": str(rng.choice(["sign", "sat"])), "boundary_layer": 0.01,
+                       "compensation": "paper"},
         "simulation": {"t_final": t_final, "sample_time": ts},
     }
 
@@ -111,24 +135,38 @@ def _check(data: dict) -> dict:
     return row
 
 
-def audit(count: int = 200, seed: int = 30) -> dict:
-    """Counts per set ("random", "stressed") and class, and the FEASIBLE misses."""
-    rng = np.random.default_rng(seed)
-    counts = {"random": Counter(), "stressed": Counter()}
+def audit(count: int = 200, seed: int = 30, saturating: int | None = None) -> dict:
+    """Counts per set and class, and the FEASIBLE misses.
+
+    Sets: ``count`` random scenarios, the stressed variants of each FEASIBLE one, and
+    ``saturating`` (default ``count // 4``) scenarios of the issue's kind with their
+    stressed variants (every one of them, so that saturated transients are well sampled).
+    """
+    # one stream per scenario, so that a changed verdict (which decides whether stressed
+    # variants are drawn) leaves every other scenario as it was
+    saturating = count // 4 if saturating is None else saturating
+    counts = {"random": Counter(), "stressed": Counter(), "saturating": Counter()}
     misses = []
+
+    def record(where, i, data, row):
+        _count(counts[where], row)
+        if row["classification"] == "FEASIBLE" and row["miss"]:
+            misses.append((where, i, data, row))
+
     for i in range(count):
+        rng = np.random.default_rng([seed, 0, i])
         data = random_scenario(rng)
         row = _check(data)
-        _count(counts["random"], row)
-        if row["classification"] == "FEASIBLE" and row["miss"]:
-            misses.append(("random", i, data, row))
-        if row["classification"] != "FEASIBLE":
-            continue
-        for variant in stressed(data, rng):
-            vrow = _check(variant)
-            _count(counts["stressed"], vrow)
-            if vrow["classification"] == "FEASIBLE" and vrow["miss"]:
-                misses.append(("stressed", i, variant, vrow))
+        record("random", i, data, row)
+        if row["classification"] == "FEASIBLE":
+            for variant in stressed(data, rng):
+                record("stressed", i, variant, _check(variant))
+    for i in range(saturating):
+        rng = np.random.default_rng([seed, 1, i])
+        data = saturating_scenario(rng)
+        record("saturating", i, data, _check(data))
+        for variant in stressed(data, rng)[:2]:
+            record("saturating", i, variant, _check(variant))
     return {"counts": counts, "misses": misses}
 
 

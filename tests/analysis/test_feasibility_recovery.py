@@ -77,6 +77,8 @@ def _audit_module():
 
 
 def test_small_seeded_audit_has_no_feasible_that_misses_mu():
+    # on the verdict that stated a time after a saturated transient, three FEASIBLE
+    # verdicts of this sample miss mu (all in the saturating set)
     result = _audit_module().audit(count=6, seed=7, saturating=4)
     counts = result["counts"]
     assert sum(c["FEASIBLE"] for c in counts.values()) > 0  # the check has something to see
