@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
+    "ScaleWarning",
     "Finding",
     "SmcdeError",
     "ScenarioError",
@@ -235,3 +236,11 @@ class Interrupted(SmcdeError):
 class FigureWarning(SmcdeError, UserWarning):
     """A figure could not be drawn or saved (a warning, not raised): the run's data files
     are written all the same (:func:`smcde.reports.plots.drawn`)."""
+
+
+class ScaleWarning(SmcdeError, UserWarning):
+    """A scenario value off the scale of its signal by orders of magnitude, yet below
+    what is refused (:func:`smcde.scenario.value_checks.scale_findings`): a sensor
+    error large against the signal's range, a ``reference.mu`` above the reference's
+    range, a limit far beyond what the reference needs (a unit mistake, e.g. micrometres
+    given in metres). The message names the key, its value and the signal's range."""

@@ -56,7 +56,8 @@ def test_tune_cost_uses_the_estimated_f_parameters():
     sc = smcde.load_scenario("liu-motor").with_values({
         "simulation.t_final": 1.0, "controller.b_hat": "estimate",
         "estimation.parameters": {"b": [10.0, 500.0], "a": [1.0, 100.0]},
-        "tune.population": 6, "tune.generations": 2, "tune.bounds": {"eta": [10.0, 15.0]}})
+        "tune.population": 6, "tune.generations": 2, "tune.bounds": {"eta": [10.0, 15.0]},
+        "tune.weight_ise": 1.0, "tune.weight_tv": 1e-4})  # written weights: J unscaled
     result = tune(sc)
     r = smcde.simulate(sc)
     expected = np.sum(r.tracking_error**2) * 1e-3 + 1e-4 * np.sum(np.abs(np.diff(r.u)))

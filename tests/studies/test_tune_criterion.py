@@ -28,7 +28,7 @@ PENDULUM = {
     "controller": {"c": [8.0, 1.0], "eta": 2.0, "m": [4.0, 4.0]},
     "simulation": {"t_final": 4.0, "sample_time": 0.001},
     "tune": {"bounds": {"c": [2.0, 20.0], "eta": [0.6, 4.0]}, "population": 8,
-             "generations": 5},
+             "generations": 5, "weight_ise": 1.0, "weight_tv": 1e-4},  # the unscaled cost
 }
 
 

@@ -16,7 +16,8 @@ def _data(law="super-twisting", bounds=None):
             "controller": {"c": [5.0, 1.0], "eta": 0.5, "law": law,
                            "compensation": "none"},
             "simulation": {"t_final": 2.0, "sample_time": 0.002},
-            "tune": {"population": 6, "generations": 3, "seed": 2,
+            "tune": {"population": 6, "generations": 3, "seed": 2, "weight_ise": 1.0,
+                     "weight_tv": 1e-4,  # written weights: the unscaled cost
                      "bounds": bounds or {"k1": [0.5, 5.0], "k2": [0.5, 8.0],
                                           "antiwindup_gain": [0.0, 50.0]}}}
 

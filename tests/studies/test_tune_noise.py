@@ -26,7 +26,8 @@ BOUNDS = {"eta": [5.0, 40.0]}
 def _noisy(**values):
     """liu-motor measuring y through a noisy sensor (an EKF estimates x2)."""
     values = {"sensor__measured": "y", "sensor__noise_std": 2e-3, "tune__bounds": BOUNDS,
-              "tune__population": 6, "tune__generations": 3, **values}
+              "tune__population": 6, "tune__generations": 3, "tune__weight_ise": 1.0,
+              "tune__weight_tv": 1e-4, **values}  # written weights: the unscaled cost
     return short("liu-motor", 0.5, **values)
 
 
@@ -113,7 +114,7 @@ def test_a_noiseless_tune_is_unchanged_by_the_streams():
     """Without noise the stream of a row is never read: the same gains, costs and history
     as the batch's own streams give (the default stays bit-identical)."""
     sc = short("liu-motor", 0.5, tune__bounds=BOUNDS, tune__population=5,
-               tune__generations=2)
+               tune__generations=2, tune__weight_ise=1.0, tune__weight_tv=1e-4)
     result = tune(sc)
     nominal = smcde.resolve(sc)
     free = smcde.simulate_batch(nominal, {"controller.eta": [result.x["eta"]]})

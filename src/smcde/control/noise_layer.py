@@ -5,7 +5,8 @@ so the noise of the estimated s reaches u multiplied by eta / phi. When a scenar
 leaves ``controller.boundary_layer`` out, has a ``[sensor]`` and runs the extended
 Kalman filter, the layer is widened so that the estimate's noise stays inside it::
 
-    phi = max(0.05, 5 sigma_s),   sigma_s^2 = c^T P[:n, :n] c
+    phi = max(phi_min, 5 sigma_s),   sigma_s^2 = c^T P[:n, :n] c,
+    phi_min = min(0.05, c_1 mu)
 
 P the stationary posterior covariance of the filter (the discrete algebraic Riccati
 equation of its F = I + Ts J + Ts^2 J^2 / 2, measured rows, Q and R), the largest over 16
@@ -16,8 +17,15 @@ filter's d_hat in the law (``controller.disturbance_feedforward``) does that. Th
 noise) factor 3 gave TV(u) 9.4x that of the true states, 5 gives 6.3x, at about 3x the
 true-state error with d_hat in the law (Slotine & Li 1991, Applied Nonlinear Control,
 Section 7.3: the layer's thickness is chosen against the noise and the unmodelled
-dynamics). 0.05, the layer without a sensor, is kept as the least value, so an exact
-sensor leaves phi as it was. Other observers keep 0.05: their noise is not modelled.
+dynamics). The floor phi_min follows the surface's scale: inside the layer |s| <= phi
+the error settles to |e| <= phi / c_1 (s = c_1 e + ... + e^(n-1), c_n = 1, has DC gain
+c_1 from e to s), so a layer wider than c_1 mu (``reference.mu``, the accuracy
+|y - y_d| <= mu of Section 2) gives up the accuracy the scenario asks for before any noise
+is considered; 0.05, the layer without a sensor, caps it, so a plant on the scale of
+the paper's motor (c_1 mu = 10 x 0.01 = 0.1) keeps 0.05 and an exact sensor leaves phi
+as it was, while a plant in metres (a maglev, c_1 = 200 /s, mu = 1e-5 m) gets a floor in
+its own units, 2e-3 m/s rather than 0.05 m/s. Other observers keep 0.05: their noise is
+not modelled.
 When the rule sets the layer (even where max() keeps 0.05),
 ``controller.disturbance_feedforward`` defaults to true: the two were measured
 together; with a layer the scenario gives, d_hat in the law measured worse on two of
@@ -39,7 +47,7 @@ import sympy as sp
 from ..scenario.compiled import numpy_function
 from ..scenario.expressions import T, state_gradient, state_symbols
 
-__all__ = ["DEFAULT_LAYER", "LAYER_FACTOR", "stationary_s_std", "noise_layer",
+__all__ = ["DEFAULT_LAYER", "LAYER_FACTOR", "layer_floor", "stationary_s_std", "noise_layer",
            "layer_widens", "pinned_settings"]
 
 #: the boundary layer without a sensor (``controller.boundary_layer``'s default)
@@ -131,13 +139,39 @@ def stationary_s_std(f_hat: sp.Expr, c, measured, order: int, ts: float, q: floa
     return worst
 
 
-def noise_layer(sigma_s: float | None) -> tuple[float, str]:
-    """The widened layer and its rule, from :func:`stationary_s_std`."""
+def layer_floor(c, mu: float) -> float:
+    """The least widened layer, phi_min = min(0.05, c_1 mu) (module docstring).
+
+    Parameters
+    ----------
+    c : sequence of float
+        The surface coefficients (Eq. 2), c_1 first.
+    mu : float
+        ``reference.mu``, the accuracy |y - y_d| <= mu (Section 2).
+
+    Examples
+    --------
+    >>> layer_floor([10.0, 1.0], 0.01)   # the paper's motor: 0.05 as before
+    0.05
+    >>> round(layer_floor([200.0, 1.0], 1e-5), 12)   # a maglev in metres
+    0.002
+    """
+    return min(DEFAULT_LAYER, float(c[0]) * float(mu))
+
+
+def noise_layer(sigma_s: float | None, floor: float = DEFAULT_LAYER) -> tuple[float, str]:
+    """The widened layer and its rule, from :func:`stationary_s_std` and
+    :func:`layer_floor` (``floor``, 0.05 unless given)."""
     if sigma_s is None:
-        return DEFAULT_LAYER, ("default: 0.05 (the Kalman filter's stationary covariance "
-                               "has no solution here, so the layer is not widened)")
-    phi = max(DEFAULT_LAYER, LAYER_FACTOR * sigma_s)
-    return phi, (f"default with a noisy sensor: max(0.05, 5 sigma_s), sigma_s = "
+        if floor == DEFAULT_LAYER:
+            return DEFAULT_LAYER, ("default: 0.05 (the Kalman filter's stationary covariance "
+                                   "has no solution here, so the layer is not widened)")
+        return floor, (f"default: min(0.05, c_1 mu) = {floor:.4g} (the Kalman filter's "
+                       "stationary covariance has no solution here, so the layer is not "
+                       "widened)")
+    phi = max(floor, LAYER_FACTOR * sigma_s)
+    least = "0.05" if floor == DEFAULT_LAYER else f"min(0.05, c_1 mu) = {floor:.4g}"
+    return phi, (f"default with a noisy sensor: max({least}, 5 sigma_s), sigma_s = "
                  f"{sigma_s:.4g} the Kalman filter's stationary std of s")
 
 

@@ -24,7 +24,7 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from ..control.laws import perturbation_rate, resolve_gains, used_gains
-from ..control.noise_layer import layer_widens, noise_layer, stationary_s_std
+from ..control.noise_layer import layer_floor, layer_widens, noise_layer, stationary_s_std
 from ..control.sensing import ObserverValues, resolve_observer, used_observer_gains
 from ..errors import ScenarioError
 from ..scenario.compiled import numpy_function, on_uniform_grid
@@ -331,7 +331,7 @@ def _observer_settings(ran: Scenario, observer: ObserverValues, f_hat: sp.Expr,
         sigma_s = stationary_s_std(f_hat, c.c, ran.sensor.measured,
                                    observer.disturbance_order, ts, q,
                                    np.square(observer.measurement_noise), yd, t)
-        phi, rule = noise_layer(sigma_s)
+        phi, rule = noise_layer(sigma_s, layer_floor(c.c, float(ran.reference.mu)))
         observer.gain_sources["boundary_layer"] = rule
         out["boundary_layer"] = float(phi)
     return out

@@ -8,10 +8,11 @@ stopping at the first, so a user fixes a file in one pass.
 from __future__ import annotations
 
 import re
+import warnings
 from functools import lru_cache
 from typing import Any
 
-from ..errors import ExpressionError, Finding
+from ..errors import ExpressionError, Finding, ScaleWarning
 from .checker import Checker, show
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section, observer_rules
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
@@ -26,6 +27,7 @@ from .value_checks import (
     check_sensor_scales,
     check_substitutions,
     reference_scales,
+    scale_findings,
 )
 
 __all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
@@ -114,6 +116,12 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
             check_sensor_scales(problems, out["sensor"], out["controller"],
                                 reference_scales(*grid), plant.get("x0"),
                                 out["reference"].get("mu"))
+        if not problems:  # off the scale by orders of magnitude: warned, not refused
+            for finding in scale_findings(out["sensor"], reference_scales(*grid),
+                                          plant.get("x0"), out["reference"].get("mu"),
+                                          plant.get("b"), plant.get("u_min"),
+                                          plant.get("u_max")):
+                warnings.warn(ScaleWarning(f"{finding.key} {finding.message}"), stacklevel=2)
     out["parsed"].update(excitation)
     return out
 

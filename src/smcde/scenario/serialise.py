@@ -43,6 +43,11 @@ def scenario_dict(scenario) -> dict[str, Any]:
         del tune["noise_seeds"]
     if tune["noise_quantile"] is None:  # TOML has no None: absent means the mean
         del tune["noise_quantile"]
+    if not tune["normalise"]:  # the weights are written below, which makes false the default
+        del tune["normalise"]
+    for key in ("ise_scale", "tv_scale"):  # absent: the untuned run's ISE and TV
+        if tune[key] is None:
+            del tune[key]
     out.update(plant=plant, reference=dict(vars(scenario.reference)), controller=controller,
                simulation=dict(vars(scenario.simulation)), estimation=estimation, tune=tune)
     if scenario.sensor is not None and scenario.sensor.present:

@@ -196,6 +196,9 @@ class TuneSpec:
     second_half: str = "no-worse"
     noise_seeds: int = 1
     noise_quantile: float | None = None
+    normalise: bool = False
+    ise_scale: float | None = None
+    tv_scale: float | None = None
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,8 @@ ESTIMATION_KEYS = ("method", "F", "CR", "population", "generations", "seed", "sa
                    "known_disturbance", "tol", "repeats", "parameters", "formulation",
                    "segment_samples")
 TUNE_KEYS = ("population", "generations", "F", "CR", "seed", "weight_ise", "weight_tv",
-             "plants", "bounds", "vary", "second_half", "noise_seeds", "noise_quantile")
+             "plants", "bounds", "vary", "second_half", "noise_seeds", "noise_quantile",
+             "normalise", "ise_scale", "tv_scale")
 #: ``tune.second_half``: the tuned gains may not worsen the untuned gains' max |y - y_d|
 #: over the second half on any tuned plant ("no-worse", the default), or may ("free")
 SECOND_HALF = ("no-worse", "free")
@@ -137,10 +138,29 @@ def tune_section(chk: Checker, raw: dict[str, Any], order: int) -> dict[str, Any
     t["CR"] = chk.number("tune.CR", raw.get("CR", 0.6), lambda v: 0 <= v <= 1,
                          "a crossover probability in [0, 1]")
     t["seed"] = chk.integer("tune.seed", raw.get("seed", 1), 0, 2**63 - 1)
+    # the cost's terms follow the plant's scale unless the user weighs them: with neither
+    # weight written, J = w_ise ISE / ISE_0 + w_tv TV / TV_0 (the untuned gains' ISE and
+    # TV, or tune.ise_scale / tune.tv_scale), w = 1 and 1, so neither term dominates;
+    # weights written keep their meaning, w_ise ISE + w_tv TV (defaults 1 and 1e-4)
+    weighed = "weight_ise" in raw or "weight_tv" in raw
+    t["normalise"] = chk.boolean("tune.normalise", raw.get("normalise", not weighed))
+    normalise = t["normalise"] is not False
     t["weight_ise"] = chk.number("tune.weight_ise", raw.get("weight_ise", 1.0),
                                  lambda v: v >= 0, "a weight >= 0")
-    t["weight_tv"] = chk.number("tune.weight_tv", raw.get("weight_tv", 1e-4),
+    t["weight_tv"] = chk.number("tune.weight_tv", raw.get("weight_tv",
+                                                          1.0 if normalise else 1e-4),
                                 lambda v: v >= 0, "a weight >= 0")
+    for key in ("ise_scale", "tv_scale"):
+        t[key] = None
+        if key in raw:
+            t[key] = chk.number(f"tune.{key}", raw[key], lambda v: 0 < v < float("inf"),
+                                "a positive finite number (the untuned gains' "
+                                + ("ISE" if key == "ise_scale" else "TV(u)") + ")")
+            if t["normalise"] is False:
+                chk.problems.append(Finding(
+                    f"tune.{key}", f"= {raw[key]!r} needs tune.normalise = true (it is false, "
+                    "or a weight is written, which makes it false): the scale divides a "
+                    "term of the normalised cost only"))
     t["plants"] = chk.integer("tune.plants", raw.get("plants", 0), 0, 100000)
     second_half = raw.get("second_half", "no-worse")
     if second_half in SECOND_HALF:

@@ -19,6 +19,13 @@ the other problems, naming the key.
   value above :data:`PLAUSIBLE_FACTOR` times that scale is refused naming the key: it
   buries the signal (a reading that says nothing of it) and overflows the arithmetic
   (1e300 squared), which the run would report as a divergence blamed on f.
+* :func:`scale_findings`: values off their signal's scale by orders of magnitude but
+  below the refusal, warned of (:class:`smcde.errors.ScaleWarning`) naming the key, its
+  value and the signal's range: a sensor noise std, quantization step or |bias| above
+  :data:`WARN_FRACTION` of the measured channel's scale; ``reference.mu`` above the
+  reference's range max |y_d| (when that is not 0; |y - y_d| <= mu then says nothing);
+  an actuator reach |b| max(|u_min|, |u_max|) above :data:`WARN_REACH` times what the
+  reference needs, max |y_d^(n)| (the n-th derivative the input must produce).
 """
 
 from __future__ import annotations
@@ -37,7 +44,7 @@ from .expressions import T, evaluate_on_grid
 from .rules import MAX_STEPS
 from .substitution import substitute
 
-__all__ = ["MAX_POINTS", "MAX_GRID_SECONDS", "PLAUSIBLE_FACTOR", "check_substitutions",
+__all__ = ["WARN_FRACTION", "WARN_REACH", "scale_findings", "MAX_POINTS", "MAX_GRID_SECONDS", "PLAUSIBLE_FACTOR", "check_substitutions",
            "check_reference", "check_sensor_scales", "reference_scales", "reference_grid",
            "evaluation_time"]
 
@@ -50,6 +57,12 @@ MAX_GRID_SECONDS = 120.0
 #: measurement noise std may be at most this many times the scale of its signal: a
 #: signal-to-noise ratio of -60 dB, far beyond any sensor that still measures.
 PLAUSIBLE_FACTOR = 1000.0
+#: A sensor error above this fraction of its signal's scale is warned of: a reading
+#: whose error is a tenth of what it measures is rarely meant (a unit slip is likelier).
+WARN_FRACTION = 0.1
+#: An actuator whose reach |b| u exceeds this many times what the reference needs is
+#: warned of (six orders of magnitude: a limit in the wrong unit, not a margin).
+WARN_REACH = 1e6
 
 
 def check_substitutions(problems: list[Finding], parsed: Mapping[str, Any],
@@ -214,3 +227,66 @@ def check_sensor_scales(problems: list[Finding], sensor: Mapping[str, Any],
         value = section.get(key.split(".")[1])
         if isinstance(value, (int, float)) and value > PLAUSIBLE_FACTOR * scale[widest]:
             refuse(key, value, widest)
+
+
+def scale_findings(sensor: Mapping[str, Any], scales: tuple[float, ...] | None,
+                   x0: tuple[float, ...] | None, mu: float | None, b: Any,
+                   u_min: float | None, u_max: float | None) -> list[Finding]:
+    """The values to warn of (module docstring): each a :class:`Finding` naming the key,
+    its value and the signal's range, below the refusals of :func:`check_sensor_scales`.
+
+    Parameters
+    ----------
+    sensor : mapping
+        The checked ``[sensor]`` values (``present``, ``measured`` 1-based).
+    scales : tuple of float or None
+        :func:`reference_scales`, max |y_d^(i)| for i = 0..n (None: nothing is checked).
+    x0, mu : as for :func:`check_sensor_scales`.
+    b : float or other
+        ``plant.b`` (a number is checked, an expression is not).
+    u_min, u_max : float or None
+        The actuator's limits.
+
+    Examples
+    --------
+    >>> [f.key for f in scale_findings({}, (1e-3, 2e-3, 4e-3), (0.0, 0.0), 0.01, 20.0,
+    ...                                -3.0, 3.0)]
+    ['reference.mu']
+    """
+    out: list[Finding] = []
+    if scales is None or x0 is None or not mu or len(x0) + 1 != len(scales):
+        return out
+    measured = sensor.get("measured") or ()
+    if sensor.get("present") and measured and max(measured) <= len(x0):
+        for key, absolute in (("noise_std", False), ("quantization", False), ("bias", True)):
+            values = sensor.get(key)
+            if values is None:
+                continue
+            for i, value in zip(measured, values):
+                scale = max(scales[i - 1], abs(x0[i - 1]), mu)
+                size = abs(value) if absolute else value
+                if WARN_FRACTION * scale < size <= PLAUSIBLE_FACTOR * scale:
+                    out.append(Finding(f"sensor.{key}", (
+                        f"= {value!r} is {size / scale:.3g} x the scale of the measured x_{i} "
+                        f"({scale:.4g}: the largest of max |{_signal(i)}| = "
+                        f"{scales[i - 1]:.4g} on the run's grid, |x0_{i}| and reference.mu), "
+                        f"more than {WARN_FRACTION:g} x: check its unit")))
+                    break
+    reach_y = max(scales[0], abs(x0[0]))
+    if reach_y > 0 and mu > reach_y:
+        out.append(Finding("reference.mu", (
+            f"= {mu!r} is larger than the reference's range {reach_y:.4g} (max |y_d| on the "
+            "run's grid and |x0_1|): |y - y_d| <= mu then asks nothing; check its unit")))
+    need = scales[-1]
+    if isinstance(b, (int, float)) and not isinstance(b, bool) and need > 0 and \
+            u_max is not None:
+        reach = abs(float(b)) * max(abs(u_max), abs(u_min if u_min is not None else -u_max))
+        if reach > WARN_REACH * need:
+            key = "plant.u_max" if u_min is None or abs(u_max) >= abs(u_min) else "plant.u_min"
+            value = u_max if key == "plant.u_max" else u_min
+            out.append(Finding(key, (
+                f"= {value!r} gives |b| |u| up to {reach:.4g}, {reach / need:.3g} x what the "
+                f"reference needs (max |{_signal(len(scales))}| = {need:.4g} on the run's "
+                f"grid), more than {WARN_REACH:g} x: check the units of plant.u_max, "
+                "plant.u_min and plant.b")))
+    return out

@@ -2,11 +2,19 @@
 
 Cost of a gain vector theta (``[tune]`` weights):
 
-    J(theta) = mean over plants of ( weight_ise * sum (y - y_d)^2 Ts
-                                     + weight_tv * sum |u_{k+1} - u_k| ),
+    J(theta) = mean over plants of ( weight_ise * sum (y - y_d)^2 Ts / ISE_0
+                                     + weight_tv * sum |u_{k+1} - u_k| / TV_0 ),
 
 over the nominal plant, or over ``tune.plants`` plants sampled from ``[tune.vary]``
-(for robustness). A diverged run costs +inf.
+(for robustness). A diverged run costs +inf. The terms follow the plant's scale: by
+default (neither ``tune.weight_ise`` nor ``tune.weight_tv`` written, ``tune.normalise``
+true) ISE_0 and TV_0 are the untuned gains' mean ISE and TV(u) over the same plants and
+noise streams, and both weights are 1, so the untuned gains cost 2, one half per term,
+whatever the units (a maglev in metres and amperes: ISE 4e-9 against TV 9.7e-4 made the
+unscaled cost 99.9996 % TV, and tuning smoothed u and worsened the error). The result's
+``tuned.toml`` carries them as ``tune.ise_scale`` and ``tune.tv_scale``, so that its
+cost is on the same scale (:func:`smcde.tune_cost`). Weights the user writes keep their
+meaning: ISE_0 = TV_0 = 1 (defaults weight_ise = 1, weight_tv = 1e-4), as before.
 
 With ``tune.second_half = "no-worse"`` (the default) the tuned gains may not worsen
 the untuned gains' max |y - y_d| over the second half of the run, e_0,p, on any tuned
@@ -52,9 +60,12 @@ from ..scenario.spec import Scenario
 from ..scenario.study_schema import SCALAR_TUNABLE
 from .tune_cost import (
     TuneCost,
+    _combine,
     _costs,
     _frozen,
+    _metrics,
     check_noise_seeds,
+    cost_scales,
     noise_streams,
     tune_cost,
     tuned_plants,
@@ -226,6 +237,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     plants = tuned_plants(scenario)
     count = max(spec.plants, 1)
     seeds = noise_streams(nominal.scenario)
+    scales = None  # the cost's divisors ISE_0, TV_0: from the untuned gains' batch below
     runs = [0]  # closed-loop runs of the study (restored from a resumed DE state)
 
     def evaluate(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -238,13 +250,19 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
             return out, half
         rows = np.flatnonzero(ok)
         j, h = _costs(nominal, spec, {k: v[rows] for k, v in gains.items()}, plants, seeds,
-                      workers=workers, scheduler=scheduler)
+                      workers=workers, scheduler=scheduler, scales=scales)
         runs[0] += len(rows) * count * len(seeds)
         out[rows], half[rows] = j, h
         return out, half
 
     initial = _initial_theta(nominal.scenario, names)  # defaulted gains written out
-    initial_j, initial_half = (a[0] for a in evaluate(initial[None, :]))
+    # the untuned gains' batch gives J_0 and the cost's divisors ISE_0, TV_0 (1 and 1
+    # with weights the user wrote): :func:`cost_scales`
+    first = _metrics(nominal, _gain_columns(scenario, names, initial[None, :]), plants, seeds,
+                     rows=1, workers=workers, scheduler=scheduler)
+    runs[0] += count * len(seeds)
+    scales = cost_scales(spec, first)
+    initial_j, initial_half = (a[0] for a in _combine(spec, first, 1, plants, seeds, scales))
     # the constraint holds where the untuned gains have a finite cost to keep
     constrained = spec.second_half == "no-worse" and bool(np.isfinite(initial_j))
 
@@ -281,7 +299,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     kept = not run.fun < initial_cost
     best = initial if kept else run.x
     x = _as_gains(scenario, names, best)
-    tuned = scenario.with_values({**pinned_settings(nominal, names),
+    tuned = scenario.with_values({**pinned_settings(nominal, names), **scales.pinned(),
                                   **{f"controller.{k}": v for k, v in x.items()}})
     # the result's cost and second half as re-simulated: on the same noise streams (and
     # plants) as DE's, so they equal run.fun and what the tuned scenario gives
