@@ -314,6 +314,9 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
         if near:
             message += (f"; {', '.join(near)} at a bound of tune.bounds: the optimum may lie "
                         "outside, consider widening them")
+    if scales.source != "weights":  # the normalised cost: say on which scale
+        message += (f"; cost = {spec.weight_ise:g} ISE / {scales.ise:.6g} + "
+                    f"{spec.weight_tv:g} TV(u) / {scales.tv:.6g} ({scales.source})")
     if spec.second_half == "no-worse" and not constrained:
         message += ("; the untuned gains cost +inf, so the second half was not constrained "
                     "(tune.second_half = \"no-worse\" needs a finite untuned cost)")
