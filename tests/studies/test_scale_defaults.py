@@ -135,17 +135,17 @@ def test_scales_need_the_normalised_cost():
 
 # --- warnings of values off their signal's scale ----------------------------------------
 
-def _warned(make, **values):
+def _warned(make, name=None, **values):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        make(**values)
+        make(name) if name else make(**values)
     return [str(w.message) for w in caught if issubclass(w.category, ScaleWarning)]
 
 
 def test_the_scenarios_as_written_warn_of_nothing():
     assert _warned(maglev) == [] and _warned(quadrotor) == []
     for name in ("liu-motor", "paper-motor", "paper-motor-feasible", "third-order"):
-        assert _warned(lambda: smcde.load_scenario(name)) == []
+        assert _warned(smcde.load_scenario, name=name) == []
 
 
 @pytest.mark.parametrize(("key", "bad", "fine"), [

@@ -44,9 +44,9 @@ from .expressions import T, evaluate_on_grid
 from .rules import MAX_STEPS
 from .substitution import substitute
 
-__all__ = ["WARN_FRACTION", "WARN_REACH", "scale_findings", "MAX_POINTS", "MAX_GRID_SECONDS", "PLAUSIBLE_FACTOR", "check_substitutions",
-           "check_reference", "check_sensor_scales", "reference_scales", "reference_grid",
-           "evaluation_time"]
+__all__ = ["WARN_FRACTION", "WARN_REACH", "scale_findings", "MAX_POINTS", "MAX_GRID_SECONDS",
+           "PLAUSIBLE_FACTOR", "check_substitutions", "check_reference", "check_sensor_scales",
+           "reference_scales", "reference_grid", "evaluation_time"]
 
 #: Largest number of grid samples y_d and its derivatives are evaluated on.
 MAX_POINTS = 2000
