@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from smcde.errors import ExpressionError, ScenarioError
+from smcde.errors import ExpressionError, ScaleWarning, ScenarioError
 from smcde.estimation.criterion import _linear_parts
 from smcde.estimation.identification import EquationErrorData
 from smcde.model.plant import Plant, substitute
@@ -264,12 +264,17 @@ def test_an_absurd_sensor_or_observer_value_is_refused_naming_the_key(sensor, co
      {"observer": "extended-kalman", "observer_measurement_noise": 2900.0}, (0.0, 0.0)),
 ])
 def test_a_large_but_plausible_sensor_value_passes(sensor, controller, x0):
-    _sensed(sensor, controller, x0)
+    if controller is None:  # accepted, with the warning that the value is large (issue 28)
+        with pytest.warns(ScaleWarning, match=r"sensor\.(noise_std|quantization|bias)"):
+            _sensed(sensor, controller, x0)
+    else:
+        _sensed(sensor, controller, x0)
 
 
 def test_a_constant_reference_at_zero_is_measured_against_mu():
     base = {"reference": {"y_d": "0", "mu": 0.05}, "sensor": {"measured": "y"}}
-    scenario(reference=base["reference"], sensor={**base["sensor"], "noise_std": 49.0})
+    with pytest.warns(ScaleWarning, match=r"sensor\.noise_std"):
+        scenario(reference=base["reference"], sensor={**base["sensor"], "noise_std": 49.0})
     with pytest.raises(ScenarioError, match=r"<= 50 \(its scale 0.05"):
         scenario(reference=base["reference"], sensor={**base["sensor"], "noise_std": 51.0})
 
@@ -309,8 +314,9 @@ def test_a_batch_column_of_absurd_sensor_values_is_refused_before_it_runs():
     x0: refused naming the column and the first bad row, nothing run."""
     import smcde
 
-    sc = _sensed({"measured": "y", "noise_std": 0.01}).with_values(
-        {"simulation.t_final": 0.01})  # y_d = 3 sin(2 t) up to 0.01 s: scale 0.06
+    with pytest.warns(ScaleWarning, match=r"sensor\.noise_std"):  # 0.01 against 0.06
+        sc = _sensed({"measured": "y", "noise_std": 0.01}).with_values(
+            {"simulation.t_final": 0.01})  # y_d = 3 sin(2 t) up to 0.01 s: scale 0.06
     with pytest.raises(ScenarioError, match=r"variants\['sensor.noise_std'\]: rows \[1\] "
                                             r"\(e.g. \[1e\+300\]\) .* <= \[59.99"):
         smcde.simulate_batch(sc, {"sensor.noise_std": [0.1, 1e300]})
@@ -321,5 +327,6 @@ def test_a_batch_column_of_absurd_sensor_values_is_refused_before_it_runs():
     assert smcde.simulate_batch(sc, moved).size == 2  # x_1(0) = 100: scale 100
     with pytest.raises(ScenarioError, match=r"controller.observer_measurement_noise'\]: rows "
                                             r"\[0\]"):
-        smcde.simulate_batch(sc.with_values({"controller.observer": "extended-kalman"}),
-                             {"controller.observer_measurement_noise": [1e308]})
+        with pytest.warns(ScaleWarning):  # the same 0.01 against 0.06
+            ekf = sc.with_values({"controller.observer": "extended-kalman"})
+        smcde.simulate_batch(ekf, {"controller.observer_measurement_noise": [1e308]})
