@@ -74,7 +74,7 @@ CASES = [
     ("controller.aux_threshold", 0.0, 1e-4),
     ("sensor.noise_std", -1e-3, 2e-3),
     ("sensor.quantization", -0.5, 1e-3),
-    ("sensor.bias", float("nan"), -0.2),
+    ("sensor.bias", float("nan"), -0.02),  # well below a tenth of the signal (ScaleWarning)
 ]
 #: observer gains: checked against a problem whose observer uses each (below)
 OBSERVER_CASES = [("high-gain", "controller.observer_epsilon", 0.0, 0.02),
