@@ -17,11 +17,14 @@ def _sensed():
 
 def _own_cost(scenario):
     """tune's cost of a scenario, computed here from its own run: weight_ise ISE +
-    weight_tv TV(u)."""
+    weight_tv TV(u), each divided by the untuned run's (pinned in the tuned scenario as
+    tune.ise_scale and tune.tv_scale) when the cost is normalised."""
     run = smcde.simulate(scenario)
     ts, spec = scenario.simulation.sample_time, scenario.tune
     ise = float(np.sum((run.x[:, 0] - run.reference[:, 0]) ** 2) * ts)
     tv = float(np.sum(np.abs(np.diff(run.u))))
+    if spec.normalise:
+        ise, tv = ise / spec.ise_scale, tv / spec.tv_scale
     return spec.weight_ise * ise + spec.weight_tv * tv
 
 

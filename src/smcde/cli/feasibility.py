@@ -6,13 +6,22 @@ from __future__ import annotations
 import math
 
 from ..analysis.feasibility_text import SUFFICIENT
+from ..scenario.codes import Law
 
 __all__ = ["condition_rows", "feasibility_lines"]
 
 
+def _super_twisting(r: dict) -> bool:
+    """The report's law is super-twisting (its field holds the scenario's word)."""
+    return Law.of(r.get("law", Law.SMC.name.lower())) == Law.SUPER_TWISTING
+
+
+def _absent(value) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
 def _number(value, spec: str = ".4g") -> str:
-    return "none" if value is None or (isinstance(value, float) and math.isnan(value)) \
-        else format(value, spec)
+    return "none" if _absent(value) else format(value, spec)
 
 
 def condition_rows(report: dict, problem) -> list[tuple[str, bool, str]]:
@@ -25,15 +34,15 @@ def condition_rows(report: dict, problem) -> list[tuple[str, bool, str]]:
     numbers = {
         "sign_matches": f"b_hat = {problem.controller.b_hat:.4g}, b = {plant.b:.4g}",
         "eta_covers_uncertainty": (
-            f"k1 = {ctrl.k1:.4g}, k2 = {ctrl.k2:.4g}" if r.get("law") == "super-twisting"
+            f"k1 = {ctrl.k1:.4g}, k2 = {ctrl.k2:.4g}" if _super_twisting(r)
             else f"eta = {ctrl.eta:.4g}") + f", D + mismatch = "
                                             f"{_number(r['uncertainty_bound'])}",
         "switching_fits": f"v on the band in [{_number(r['manifold_control_min'])}, "
                           f"{_number(r['manifold_control_max'])}], limits {limits}",
         "saturation_recovery_guaranteed": f"peak v of the transient "
                                           f"{_number(r['peak_transient_control'])}",
-        "reaching_fits": ("|e| <= mu not predicted" if _number(
-            r["predicted_time_to_accuracy"]) == "none" else
+        "reaching_fits": ("|e| <= mu not predicted" if _absent(
+            r["predicted_time_to_accuracy"]) else
             f"|e| <= mu from t = {r['predicted_time_to_accuracy']:.4g} s")
         + f", t_final / 2 = {float(problem.t[-1]) / 2:g} s",
         "sample_time_fits": ("no bound on the band" if _number(r["band_error_bound"]) ==
@@ -47,7 +56,7 @@ def condition_rows(report: dict, problem) -> list[tuple[str, bool, str]]:
     }
     labels = {
         "sign_matches": "sign of b_hat is that of b",
-        "eta_covers_uncertainty": ("the gains" if r.get("law") == "super-twisting" else "eta")
+        "eta_covers_uncertainty": ("the gains" if _super_twisting(r) else "eta")
         + " cover D and the model mismatch",
         "switching_fits": "the law fits the limits while sliding",
         "saturation_recovery_guaranteed": "recovery from saturation",

@@ -3,13 +3,8 @@ differences, one panel per compared column, labelled from ``[names]``."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from ..scenario.spec import Scenario
 from .plots import new_figure, plain
-
-if TYPE_CHECKING:
-    from .overlay import Overlay
 
 __all__ = ["figure_overlay"]
 
@@ -27,7 +22,7 @@ def _label(scenario: Scenario, name: str) -> str:
     return names.state(int(name.split("_")[1]) - 1)
 
 
-def figure_overlay(result: Overlay, difference: bool = False):
+def figure_overlay(result, difference: bool = False):  # result: reports.overlay.Overlay
     """The log against the simulation (and the replay), one panel per column; with
     ``difference``, log - simulation (and log - replay) instead."""
     names = [d.column for d in result.simulation]

@@ -273,9 +273,9 @@ def scale_findings(sensor: Mapping[str, Any], scales: tuple[float, ...] | None,
                         f"more than {WARN_FRACTION:g} x: check its unit")))
                     break
     reach_y = max(scales[0], abs(x0[0]))
-    if reach_y > 0 and mu > reach_y:
+    if reach_y > 0 and mu > 10.0 * reach_y:  # off by an order of magnitude, not a short run
         out.append(Finding("reference.mu", (
-            f"= {mu!r} is larger than the reference's range {reach_y:.4g} (max |y_d| on the "
+            f"= {mu!r} is more than 10 x the reference's range {reach_y:.4g} (max |y_d| on the "
             "run's grid and |x0_1|): |y - y_d| <= mu then asks nothing; check its unit")))
     need = scales[-1]
     if isinstance(b, (int, float)) and not isinstance(b, bool) and need > 0 and \
