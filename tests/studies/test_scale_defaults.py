@@ -160,10 +160,10 @@ def test_a_sensor_error_large_against_the_signal_is_warned_of(key, bad, fine):
 
 
 def test_a_mu_beyond_the_reference_range_is_warned_of():
-    shown = _warned(quadrotor, **{"reference.mu": 2.0})
-    assert len(shown) == 1 and shown[0].startswith("reference.mu = 2.0")
+    shown = _warned(quadrotor, **{"reference.mu": 20.0})  # more than 10 x the range 1.5
+    assert len(shown) == 1 and shown[0].startswith("reference.mu = 20.0")
     assert "range 1.5" in shown[0]
-    assert _warned(quadrotor, **{"reference.mu": 1.0}) == []
+    assert _warned(quadrotor, **{"reference.mu": 14.0}) == []
 
 
 def test_a_limit_far_beyond_what_the_reference_needs_is_warned_of():

@@ -22,8 +22,9 @@ the other problems, naming the key.
 * :func:`scale_findings`: values off their signal's scale by orders of magnitude but
   below the refusal, warned of (:class:`smcde.errors.ScaleWarning`) naming the key, its
   value and the signal's range: a sensor noise std, quantization step or |bias| above
-  :data:`WARN_FRACTION` of the measured channel's scale; ``reference.mu`` above the
-  reference's range max |y_d| (when that is not 0; |y - y_d| <= mu then says nothing);
+  :data:`WARN_FRACTION` of the measured channel's scale; ``reference.mu`` above 10 x the
+  reference's range max |y_d| (when that is not 0; |y - y_d| <= mu then says nothing;
+  10 x so that a short run, whose range can be about mu, does not warn);
   an actuator reach |b| max(|u_min|, |u_max|) above :data:`WARN_REACH` times what the
   reference needs, max |y_d^(n)| (the n-th derivative the input must produce).
 """
@@ -249,7 +250,7 @@ def scale_findings(sensor: Mapping[str, Any], scales: tuple[float, ...] | None,
 
     Examples
     --------
-    >>> [f.key for f in scale_findings({}, (1e-3, 2e-3, 4e-3), (0.0, 0.0), 0.01, 20.0,
+    >>> [f.key for f in scale_findings({}, (1e-3, 2e-3, 4e-3), (0.0, 0.0), 0.05, 20.0,
     ...                                -3.0, 3.0)]
     ['reference.mu']
     """
