@@ -22,7 +22,7 @@ from smcde.export.c_code import SOURCE_NAME, export_c
 
 from ..conftest import short
 
-BAD = [math.nan, math.inf, -math.inf, 1e308, 2e6]  # state_limit is 1e6
+BAD = [math.nan, math.inf, -math.inf, 1e308, 2e6]  # the default state_limit here: 1e6 (scale 1)
 
 
 def _readings(sc, count=300):

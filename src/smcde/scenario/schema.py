@@ -26,6 +26,7 @@ from .value_checks import (
     check_reference,
     check_sensor_scales,
     check_substitutions,
+    default_state_limit,
     reference_scales,
     scale_findings,
 )
@@ -112,6 +113,9 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
         grid = (out["parsed"]["reference.derivatives"], out["simulation"]["t_final"],
                 out["simulation"]["sample_time"])
         check_reference(problems, *grid)
+        if out["simulation"]["state_limit"] is None:
+            out["simulation"]["state_limit"] = default_state_limit(
+                reference_scales(*grid), order, out["reference"].get("mu"))
         if out["sensor"]["present"]:  # an exact sensor has no errors to weigh
             check_sensor_scales(problems, out["sensor"], out["controller"],
                                 reference_scales(*grid), plant.get("x0"),
@@ -122,6 +126,8 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
                                           plant.get("b"), plant.get("u_min"),
                                           plant.get("u_max")):
                 warnings.warn(ScaleWarning(f"{finding.key} {finding.message}"), stacklevel=2)
+    if out["simulation"].get("state_limit", 0.0) is None:  # no reference to scale by
+        out["simulation"]["state_limit"] = default_state_limit(None, None, None)
     out["parsed"].update(excitation)
     return out
 
@@ -291,8 +297,9 @@ def _simulation(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
         s["substeps"] = None
     s["allow_unstable_step"] = chk.boolean("simulation.allow_unstable_step",
                                            raw.get("allow_unstable_step", False))
-    s["state_limit"] = chk.number("simulation.state_limit", raw.get("state_limit", 1e6),
-                                  lambda v: v > 0, "a positive number")
+    # absent: None here, then DIVERGENCE_FACTOR x the signals' scale (default_state_limit)
+    s["state_limit"] = None if "state_limit" not in raw else chk.number(
+        "simulation.state_limit", raw["state_limit"], lambda v: v > 0, "a positive number")
     tf, ts = s["t_final"], s["sample_time"]
     if tf and ts:
         steps = tf / ts

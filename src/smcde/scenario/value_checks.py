@@ -47,7 +47,8 @@ from .substitution import substitute
 
 __all__ = ["WARN_FRACTION", "WARN_REACH", "scale_findings", "MAX_POINTS", "MAX_GRID_SECONDS",
            "PLAUSIBLE_FACTOR", "check_substitutions", "check_reference", "check_sensor_scales",
-           "reference_scales", "reference_grid", "evaluation_time"]
+           "reference_scales", "reference_grid", "DIVERGENCE_FACTOR",
+           "default_state_limit", "evaluation_time"]
 
 #: Largest number of grid samples y_d and its derivatives are evaluated on.
 MAX_POINTS = 2000
@@ -174,6 +175,33 @@ def reference_scales(derivatives: tuple[sp.Expr, ...], t_final: float | None,
             return None
         out.append(float(np.max(np.abs(values))))
     return tuple(out)
+
+
+#: the default ``simulation.state_limit`` is this many times the signals' scale
+DIVERGENCE_FACTOR = 1e6
+
+
+def default_state_limit(scales: tuple[float, ...] | None, order: int | None,
+                        mu: float | None) -> float:
+    """The default ``simulation.state_limit``: |x_i| beyond it ends a run as diverged
+    and, in the exported controllers, makes a reading a fault.
+
+    :data:`DIVERGENCE_FACTOR` times the signals' scale, the largest of ``reference.mu``
+    and max |y_d^(i-1)| on the run's grid over the states i = 1..n: a plant in
+    micrometres gets a limit in micrometres, one in pascals one in pascals. ``plant.x0``
+    is left out, so a start far off the reference's scale is still reported as one.
+    1e6 when the reference's scale is unknown (an invalid grid, reported elsewhere).
+
+    >>> default_state_limit((1.0, 2.0, 4.0), 2, 0.05)
+    2000000.0
+    >>> default_state_limit((1e-3, 2e-3, 4e-3), 2, 1e-5)
+    2000.0
+    >>> default_state_limit(None, None, None)
+    1000000.0
+    """
+    if scales is None or not order or not mu or len(scales) < order:
+        return DIVERGENCE_FACTOR
+    return DIVERGENCE_FACTOR * float(max(mu, *scales[:order]))
 
 
 def _signal(i: int) -> str:
