@@ -63,3 +63,28 @@ def test_without_names_no_unit_is_invented():
         "b=uniform(120,140)")], 4, rng=1)
     labels = _labels(_histograms_figure(result))
     assert labels and all("[" not in label for label in labels)
+
+
+@pytest.fixture(scope="module")
+def estimated(named):
+    sc = named.with_values({"estimation.formulation": "equation-error",
+                            "estimation.population": 6, "estimation.generations": 2,
+                            "estimation.samples": 60,
+                            "estimation.parameters": {"b": [100.0, 200.0]}})
+    return sc, smcde.estimate(sc)
+
+
+@pytest.mark.parametrize(("form", "signal"), [("output-error", "[rad]"),
+                                             ("equation-error", "[rad/s/sec]")])
+def test_the_estimation_figure_uses_the_names(estimated, form, signal):
+    import dataclasses
+
+    from smcde.reports.estimation_plots import figure_estimation
+
+    sc, result = estimated
+    result = dataclasses.replace(result, form=form)  # the labels follow the form alone
+    labels = _labels(figure_estimation(result, sc.names))
+    # output error fits y = x_1 (rad); equation error x_2' (x_2 in rad/s, per sec)
+    assert f"output {signal}" in labels and f"residual {signal}" in labels
+    assert "t [sec]" in labels
+    assert "output" in _labels(figure_estimation(result))  # without names: as before

@@ -13,10 +13,12 @@ from ..estimation.estimate import EstimationResult
 from .plots import new_figure, save_figure
 
 __all__ = ["figure_estimation", "figure_convergence", "write_convergence", "write_history",
-           "J_FLOOR", "SIGNALS"]
+           "J_FLOOR", "SIGNALS", "signal_unit"]
 
 if TYPE_CHECKING:  # Matplotlib is imported when a figure is drawn
     from matplotlib.figure import Figure
+
+    from ..scenario.names import NamesSpec
 
 #: J values below this (J = 0 exactly on clean data) are drawn at this level.
 J_FLOOR = 1e-32
@@ -52,12 +54,33 @@ SIGNALS = {"output-error": ("y (logged)", "y_hat (model simulated under the logg
            "equation-error": ("x_n' or Y (measured)", "f + b u (model)")}
 
 
-def write_history(result: EstimationResult, path: str | Path) -> Path:
+def write_history(result: EstimationResult, path: str | Path, names: NamesSpec | None = None
+                  ) -> Path:
     """Write :func:`figure_estimation` of one estimate (``estimation.png``)."""
-    return save_figure(figure_estimation(result), Path(path))
+    return save_figure(figure_estimation(result, names), Path(path))
 
 
-def figure_estimation(result: EstimationResult) -> Figure:
+def signal_unit(form: str, names: NamesSpec | None, order: int | None) -> str:
+    """The unit of the fitted signal, `` [rad]``, from ``[names]`` (empty when unknown).
+
+    Output error fits y = x_1 (its unit); equation error fits x_n' (x_n's unit per time
+    unit).
+
+    >>> from smcde.scenario.names import NamesSpec
+    >>> names = NamesSpec(units=("m", "m/s"))
+    >>> signal_unit("output-error", names, 2), signal_unit("equation-error", names, 2)
+    (' [m]', ' [m/s/s]')
+    """
+    if names is None or not names.units:
+        return ""
+    if form == "output-error":
+        return f" [{names.units[0]}]" if names.units[0] else ""
+    if order and len(names.units) >= order and names.units[order - 1]:
+        return f" [{names.units[order - 1]}/{names.time_unit}]"
+    return ""
+
+
+def figure_estimation(result: EstimationResult, names: NamesSpec | None = None) -> Figure:
     """The fit of one estimate: (a) measured y and the model's y_hat against t, (b) the
     residuals y - y_hat, (c) best J (Eq. 10) per generation, log scale.
 
@@ -66,6 +89,8 @@ def figure_estimation(result: EstimationResult) -> Figure:
     result : EstimationResult
         (a) and (b) are left out for a result without the fit samples (``result.t``
         empty); generations whose best J is +inf are not drawn.
+    names : NamesSpec, optional
+        The scenario's ``[names]``: the axes carry its units (:func:`signal_unit`).
 
     Returns
     -------
@@ -81,7 +106,9 @@ def figure_estimation(result: EstimationResult) -> Figure:
         ax_fit.plot(result.t, result.measured, lw=1.4, color="0.55", label=measured_label)
         ax_fit.plot(result.t, result.predicted, lw=0.9, color="C0", ls="--",
                     label=model_label)
-        ax_fit.set_ylabel("output")
+        unit = signal_unit(result.form, names,
+                           len(names.units) if names is not None and names.units else None)
+        ax_fit.set_ylabel("output" + unit)
         fit = result.fit
         ax_fit.set_title(f"(a) {result.method.upper()} ({result.form}): {shown}; "
                          f"r2 = {fit.get('r2', float('nan')):.4g}", fontsize=9)
@@ -89,8 +116,8 @@ def figure_estimation(result: EstimationResult) -> Figure:
         ax_res.sharex(ax_fit)
         ax_res.plot(result.t, result.measured - result.predicted, lw=0.7, color="C3")
         ax_res.axhline(0.0, color="0.4", lw=0.6)
-        ax_res.set_ylabel("residual")
-        ax_res.set_xlabel("t [s]")
+        ax_res.set_ylabel("residual" + unit)
+        ax_res.set_xlabel(names.time_label if names is not None else "t [s]")
         ax_res.set_title(f"(b) residual: measured - model; rmse = "
                          f"{fit.get('rmse', float('nan')):.3g}, nrmse = "
                          f"{fit.get('nrmse', float('nan')):.3g}", fontsize=9)

@@ -195,8 +195,9 @@ def write_estimation(result: EstimationResult, out_dir: str | Path, *,
                 handle.write(f"{g},{value:.17g}\n")
         written.append(out / "history.csv")
         if figures:
+            names = scenario.names if scenario is not None else None
             written.extend((drawing or Drawing()).write(out / "estimation.png",
-                                                        figure_estimation, result))
+                                                        figure_estimation, result, names))
     return written
 
 

@@ -113,7 +113,8 @@ def _figures(rep: Reproduction, out: Path) -> list[tuple]:
     for name in rep.scenarios:
         result = rep.runs[name][0]
         if result.estimation is not None:
-            jobs.append((out / name / "estimation.png", figure_estimation, result.estimation))
+            jobs.append((out / name / "estimation.png", figure_estimation, result.estimation,
+                         result.scenario.names))
         jobs += [(out / name / file, make, *args)
                  for file, (make, args) in figure_makers(result).items()]
     jobs += [(out / "fig3_convergence.png", figure_convergence, rep.comparison),
