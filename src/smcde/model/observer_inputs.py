@@ -16,6 +16,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..control.observers.extended_kalman import process_variance
 from ..control.observers.high_gain import high_gain_vector
 from ..control.observers.levant import LEVANT_LAMBDAS
 from ..control.observers.registry import declaration
@@ -73,7 +74,7 @@ def observer_row(problem: Problem) -> dict:
     p0 = obs.initial_variance
     return {"obs_gain": np.ascontiguousarray(gain, dtype=float),
             "obs_lipschitz": np.float64(gains["observer_lipschitz"]),
-            "obs_q": np.float64((gains["observer_process_noise"] * ts) ** 2),
+            "obs_q": np.float64(process_variance(gains["observer_process_noise"], ts)),
             "obs_r": np.ascontiguousarray(r, dtype=float),
             "obs_p0": np.ascontiguousarray(p0, dtype=float)}
 
@@ -99,7 +100,7 @@ def observer_columns(problem: Problem, given: Mapping[str, np.ndarray], size: in
     if "controller.observer_lipschitz" in given:
         out["obs_lipschitz"] = np.array(given["controller.observer_lipschitz"], dtype=float)
     if "controller.observer_process_noise" in given:
-        out["obs_q"] = np.square(np.asarray(given["controller.observer_process_noise"]) * ts)
+        out["obs_q"] = process_variance(given["controller.observer_process_noise"], ts)
     if "controller.observer_measurement_noise" in given:
         m = len(problem.scenario.sensor.measured)
         r = np.repeat(np.square(np.asarray(given["controller.observer_measurement_noise"],

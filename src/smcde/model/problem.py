@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from ..control.laws import perturbation_rate, resolve_gains, used_gains
 from ..control.noise_layer import layer_floor, layer_widens, noise_layer, stationary_s_std
+from ..control.observers.extended_kalman import process_variance
 from ..control.observers.registry import declaration
 from ..control.sensing import ObserverValues, resolve_observer, used_observer_gains
 from ..errors import ScenarioError
@@ -331,7 +332,7 @@ def _observer_settings(ran: Scenario, observer: ObserverValues, f_hat: sp.Expr,
                disturbance_feedforward=observer.feedforward)
     if layer_widens(ran, observer.code):
         ts = float(ran.simulation.sample_time)
-        q = (observer.gains["observer_process_noise"] * ts) ** 2
+        q = float(process_variance(observer.gains["observer_process_noise"], ts))
         sigma_s = stationary_s_std(f_hat, c.c, ran.sensor.measured,
                                    observer.disturbance_order, ts, q,
                                    np.square(observer.measurement_noise), yd, t)

@@ -38,7 +38,20 @@ from ...scenario.program import evaluate
 from .declaration import CContext, GainContext, ObserverDeclaration
 from .model import model_c_text, predict
 
-__all__ = ["DECLARATION", "step"]
+__all__ = ["DECLARATION", "step", "process_variance"]
+
+
+def process_variance(l_d, ts: float):
+    """The variance per sample of the last disturbance state's random walk, (L_d Ts)^2,
+    from ``controller.observer_process_noise`` L_d (a float, or an array of variants).
+
+    The one place of the conversion: the filter's Q (``obs_q``), batches that vary L_d
+    and the noise-aware layer's stationary std of s all take it from here.
+
+    >>> float(process_variance(10.0, 1e-3))
+    0.0001
+    """
+    return np.square(np.asarray(l_d, dtype=float) * ts)[()]
 
 
 @njit(cache=True, error_model="numpy")
