@@ -16,6 +16,7 @@ import sympy as sp
 
 from ..control.observers.declaration import CContext
 from ..control.observers.registry import declaration
+from ..model.controller_inputs import nominal_row
 from ..model.problem import Problem
 from ..scenario.codes import Observer
 from ..scenario.expressions import T, state_gradient, state_symbols
@@ -67,7 +68,6 @@ def observer_source(problem: Problem, p: str) -> tuple[str, set[str]]:
     helpers: set[str] = set()
     if kind == Observer.NONE:
         return "", helpers
-    from ..model.controller_inputs import nominal_row
 
     P = p.upper()
     n, row = problem.order, nominal_row(problem)

@@ -24,6 +24,7 @@ from . import schema
 from .codes import Compensation, Law, Switching
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
+from .serialise import scenario_dict
 
 __all__ = ["Scenario", "PlantSpec", "ReferenceSpec", "ControllerSpec", "SimulationSpec",
            "EstimationSpec", "TuneSpec", "SensorSpec", "ActuatorSpec", "MonteCarloSpec",
@@ -252,8 +253,6 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as a TOML-ready mapping (``source`` left out)."""
-        from .serialise import scenario_dict
-
         return scenario_dict(self)
 
     def to_toml(self) -> str:
