@@ -70,7 +70,9 @@ def test_wrong_sign_f_hat_is_not_feasible_and_the_run_diverges():
     assert not rep.eta_covers_uncertainty
     metrics, message = _run(sc)
     assert metrics is None and "diverged" in message
-    assert 4.3 < _diverged_at(message) < 4.7  # the README quotes 4.5 s
+    # the state limit is 1e6 mu = 1e4 (y_d = 0: mu is the scale); docs/feasibility.md
+    # quotes 3.0 s
+    assert 2.8 < _diverged_at(message) < 3.2
 
 
 def test_a_small_initial_error_stays_feasible_and_tracks():
