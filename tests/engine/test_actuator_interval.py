@@ -21,6 +21,7 @@ from smcde.export.stepping import DiscreteController
 from smcde.model.plant import authority
 
 from ..reference_controller import ReferenceController
+from ..reference_observers import rk4
 
 #: (u_min, u_max, constant term of f): the actuator must hold about -offset / b
 SIDES = {"thrust": (0.2, 3.0, -2.0), "reverse": (-3.0, -0.2, 2.0)}
@@ -59,13 +60,7 @@ def _reference_loop(problem, offset):
         u = ctrl.step(k, x)["u"]
         ys.append(x[0])
         us.append(u)
-        for j in range(steps):
-            tj = t + j * h
-            k1 = rhs(x, tj, u)
-            k2 = rhs(x + h / 2 * k1, tj + h / 2, u)
-            k3 = rhs(x + h / 2 * k2, tj + h / 2, u)
-            k4 = rhs(x + h * k3, tj + h, u)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4(lambda z, tj, u=u: rhs(z, tj, u), x, t, h, steps)
     return np.array(ys), np.array(us)
 
 

@@ -15,6 +15,7 @@ import pytest
 import smcde
 
 from ..reference_controller import ReferenceController
+from ..reference_observers import rk4
 
 
 def _scenario(order, law, compensation, u_max, **controller):
@@ -53,13 +54,7 @@ def reference_loop(problem, scenario=None):
         for key, value in (("y", x[0]), ("u", u), ("v", row["v"]), ("w", row["w"]),
                            ("xi", row["xi"]), ("lam1", row["lambda_1"])):
             out[key].append(value)
-        for j in range(steps):
-            tj = t + j * h
-            k1 = rhs(x, tj, u)
-            k2 = rhs(x + h / 2 * k1, tj + h / 2, u)
-            k3 = rhs(x + h / 2 * k2, tj + h / 2, u)
-            k4 = rhs(x + h * k3, tj + h, u)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4(lambda z, tj, u=u: rhs(z, tj, u), x, t, h, steps)
     return {k: np.array(v) for k, v in out.items()}
 
 
