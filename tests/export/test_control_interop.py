@@ -231,16 +231,22 @@ def test_a_non_ideal_actuator_is_refused_with_what_runs_it():
         to_control(sc)
 
 
-@pytest.mark.parametrize("law", ["smc", "super-twisting"])
-def test_the_implicit_law_with_an_observer_is_simulate_bit_for_bit(law):
+@pytest.mark.parametrize(("law", "estimate"), [("smc", "none"), ("super-twisting", "none"),
+                                               ("smc", "one-sample")])
+def test_the_implicit_law_with_an_observer_is_simulate_bit_for_bit(law, estimate):
     """controller.discretization = "implicit" goes through the same controller sample:
-    with a noisy sensor and Levant's differentiator the closed loop is simulate's."""
+    with a noisy sensor and Levant's differentiator the closed loop is simulate's (with
+    the disturbance estimate too, its three states named after the observer's)."""
     sc = _short("liu-motor", 0.3, **{"sensor.measured": "y", "sensor.noise_std": 5e-4,
                                      "controller.observer": "levant",
                                      "controller.law": law,
-                                     "controller.discretization": "implicit"})
+                                     "controller.discretization": "implicit",
+                                     "controller.disturbance_estimate": estimate})
     r = smcde.simulate(sc)
     m = to_control(r.problem)
+    if estimate != "none":
+        assert m.controller_states[-3:] == ("disturbance_estimate", "predicted_s",
+                                            "estimate_primed")
     out = control.input_output_response(m.closed_loop, T=m.problem.t, X0=m.x0)
     y = np.asarray(out.outputs)
     np.testing.assert_array_equal(y[:2].T, r.x)

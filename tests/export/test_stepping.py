@@ -209,17 +209,22 @@ def test_reference_beyond_the_grid_is_what_the_grid_would_hold():
 
 
 IMPLICIT = [("smc", "paper", "sign"), ("smc", "deadzone", "sat"), ("smc", "chen-ge-ren", "sign"),
-            ("super-twisting", "clamping", "sign"), ("super-twisting", "back-calculation", "sign")]
+            ("super-twisting", "clamping", "sign"), ("super-twisting", "back-calculation", "sign"),
+            # with the one-sample disturbance estimate
+            ("smc", "paper", "sign", "one-sample"), ("smc", "none", "sat", "one-sample"),
+            ("super-twisting", "clamping", "sign", "one-sample")]
 
 
-@pytest.mark.parametrize(("law", "comp", "kind"), IMPLICIT, ids=["-".join(o) for o in IMPLICIT])
-def test_implicit_replay_reproduces_simulate_bit_for_bit(law, comp, kind):
+@pytest.mark.parametrize("case", IMPLICIT, ids=["-".join(o) for o in IMPLICIT])
+def test_implicit_replay_reproduces_simulate_bit_for_bit(case):
     """controller.discretization = "implicit": the stepping controller is the same
     compiled sample, so fed the logged states it logs what simulate logged, to the bit;
     and in closed loop with the plant stepped here it follows the trajectory."""
+    law, comp, kind, *estimate = case
     r = smcde.simulate(_short("paper-motor", 0.5, **{
         "controller.law": law, "controller.compensation": comp,
-        "controller.switching": kind, "controller.discretization": "implicit"}))
+        "controller.switching": kind, "controller.discretization": "implicit",
+        **({"controller.disturbance_estimate": estimate[0]} if estimate else {})}))
     assert np.any(r.delta_u != 0)  # the limit is reached
     got = replay(r)
     for key, logged in (("u", r.u), ("v", r.v), ("s", r.s), ("w", r.w), ("xi", r.xi),

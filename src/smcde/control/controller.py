@@ -27,7 +27,9 @@ sequence from the same named codes (tested against it bit for bit).
 With ``controller.discretization = "implicit"`` (``config.disc``) the switching term
 is the solution of the one-step-ahead inclusion instead
 (:func:`smcde.control.implicit.implicit_command`, docs/implicit-law.md); lambda and xi
-advance as above, w by the solve's own step.
+advance as above, w by the solve's own step. With ``controller.disturbance_estimate = "one-sample"``
+(``config.estimate``) the implicit law also keeps its one-sample disturbance estimate,
+in three states at the end of z (``config.estimate_at``).
 
 The codes :class:`~smcde.scenario.codes.Law`, ``Compensation``, ``Switching`` and
 ``Discretization`` name every branch; Numba compiles a comparison with a member as one
@@ -43,9 +45,16 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from ..scenario.codes import Compensation, Discretization, Law, Observer, Switching
+from ..scenario.codes import (
+    Compensation,
+    Discretization,
+    DisturbanceEstimate,
+    Law,
+    Observer,
+    Switching,
+)
 from ..scenario.program import f_value
-from .implicit import implicit_command
+from .implicit import ESTIMATE_SIZE, implicit_command, predicted_s
 from .observers.registry import declaration, observe, work_size
 
 __all__ = ["ControllerConfig", "ControllerRow", "controller_sample", "controller_row",
@@ -65,11 +74,14 @@ LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
 #: the stack programs of df/dx_1..df/dx_n (``jac_code`` rows jac_starts[j]:jac_starts[j+1],
 #: ``jac_consts``; empty unless the extended Kalman filter runs); ``feedforward`` True when
 #: the law adds the Kalman filter's disturbance estimate d_hat to f_hat
-#: (``controller.disturbance_feedforward``); ``disc`` the :class:`Discretization` code.
+#: (``controller.disturbance_feedforward``); ``disc`` the :class:`Discretization` code;
+#: ``estimate`` the :class:`DisturbanceEstimate` code of the implicit law, ``estimate_at``
+#: the offset of its states in z (:data:`~smcde.control.implicit.ESTIMATE_SIZE` of them,
+#: after the observer's) and ``estimate_gain`` its alpha.
 ControllerConfig = namedtuple("ControllerConfig", [
     "law", "comp", "switching", "ts", "code", "consts", "f_const", "observer", "measured",
     "obs_substeps", "levant_lambdas", "jac_code", "jac_consts", "jac_starts",
-    "feedforward", "disc"])
+    "feedforward", "disc", "estimate", "estimate_at", "estimate_gain"])
 
 #: One controller's numbers: ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl``
 #: (boundary layer), ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain`` (kappa),
@@ -96,7 +108,8 @@ def controller_config_of(shared):
                             shared.consts, shared.f_const, shared.observer, shared.measured,
                             shared.obs_substeps, shared.levant_lambdas, shared.jac_code,
                             shared.jac_consts, shared.jac_starts, shared.feedforward,
-                            shared.disc)
+                            shared.disc, shared.estimate, shared.estimate_at,
+                            shared.estimate_gain)
 
 
 @njit(cache=True, inline="always")
@@ -134,13 +147,16 @@ def _estimate(observer, config, controller, t, meas, z, x, scratch, stack):
     return observed
 
 
-def state_size(n: int, observer: int | None = None, m: int = 0, order: int = 1) -> int:
+def state_size(n: int, observer: int | None = None, m: int = 0, order: int = 1,
+               estimate: int = DisturbanceEstimate.NONE) -> int:
     """Length of the controller state z = [lambda_1..lambda_n, w, xi] and, with an
     observer, [u_{k-1}, samples seen, the observer's states] (``order``: the Kalman
-    filter's disturbance order r)."""
+    filter's disturbance order r), then with the implicit law's disturbance ``estimate``
+    its :data:`~smcde.control.implicit.ESTIMATE_SIZE` states (at the length without them)."""
+    tail = 0 if estimate == DisturbanceEstimate.NONE else ESTIMATE_SIZE
     if observer is None or observer == Observer.NONE:
-        return n + 2
-    return n + 4 + declaration(observer).state_size(n, m, order)
+        return n + 2 + tail
+    return n + 4 + declaration(observer).state_size(n, m, order) + tail
 
 
 def scratch_size(n: int, m: int) -> int:
@@ -262,8 +278,9 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
     meas : ndarray, shape (m,)
         The measured channels (``config.measured``); with observer ``none`` the whole state.
     z : ndarray, shape (state_size,)
-        [lambda_1..lambda_n, w, xi (, u_{k-1}, samples, the observer's states)] before
-        the sample; overwritten with the states after it.
+        [lambda_1..lambda_n, w, xi (, u_{k-1}, samples, the observer's states)
+        (, d_k, s^_(k+1), primed: the disturbance estimate's, at ``config.estimate_at``)]
+        before the sample; overwritten with the states after it.
     x : ndarray, shape (n,)
         Filled with x_hat, the state the law uses (the measurement itself without an
         observer).
@@ -292,13 +309,20 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
         f_hat = f_hat + z[2 * n + 4]
     decay = controller.aux_gain if config.comp == Compensation.CHEN_GE_REN else 0.0
     if config.disc == Discretization.IMPLICIT:
-        e0, s, sigma, v, w_next = implicit_command(
+        e0, s, sigma, v, w_next, p_k, r_k, d_k = implicit_command(
             config.law, config.comp, config.switching, config.ts, x, yd, sample, z, controller.c,
             controller.rows, controller.pred_p, controller.pred_g, controller.eta,
             controller.k, controller.phi_bl, controller.b_hat, f_hat, controller.k1,
-            controller.k2, w, xi, decay, controller.u_min, controller.u_max)
+            controller.k2, w, xi, decay, controller.u_min, controller.u_max, config.estimate,
+            config.estimate_at, config.estimate_gain)
         u = saturate(v, controller.u_min, controller.u_max)
         du = u - v
+        if config.estimate == DisturbanceEstimate.ONE_SAMPLE:  # d_k, s^_(k+1), primed
+            at = config.estimate_at
+            z[at] = d_k
+            z[at + 1] = predicted_s(config.comp, p_k, controller.pred_g, r_k,
+                                    controller.b_hat, u, du, controller.deadzone)
+            z[at + 2] = 1.0
         # lambda and xi as the explicit law advances them; w was stepped by the solve
         xi, _ = advance(Law.SMC, config.comp, config.ts, z, scratch, controller.phi_m,
                         controller.gamma, controller.b_hat, du, controller.deadzone,

@@ -27,6 +27,19 @@ exact one-step prediction of s along the chain of integrators the error obeys
 
 The inclusion is solved for v, before the saturation u = sat(v) (section 5): with the
 auxiliary system of Eq. 11 and b_hat = b the deficit goes into lambda, not into s.
+
+With ``controller.disturbance_estimate = "one-sample"`` (section 6) the controller keeps
+the model's prediction s^_k of s_k, made at the previous sample from the applied u,
+and the estimate d_k of the lumped unmodelled term Delta = f - f_hat + (b - b_hat) u + d::
+
+    d_k       = (1 - alpha) d_(k-1) + alpha (s_k - s^_k) / g     (d_0 = 0, no s^_0)
+    R_k      <- R_k - d_k                      (d_k acts as the model's missing part of f)
+    s^_(k+1)  = p_k + g (b_hat u_k - drive_k - R_k)         (R_k without d_k; drive_k the
+                                                  Eq. 11 input b_hat delta_u or its part
+                                                  beyond the dead zone, else 0)
+
+(:func:`predicted_s`). The prediction is of the loop with the applied u, so a saturation
+deficit the auxiliary system does not absorb is no part of the miss.
 """
 
 from __future__ import annotations
@@ -36,10 +49,14 @@ import math
 import numpy as np
 from numba import njit
 
-from ..scenario.codes import Compensation, Law, Switching
+from ..scenario.codes import Compensation, DisturbanceEstimate, Law, Switching
 
 __all__ = ["prediction_tables", "implicit_command", "sign_target", "layer_target",
-           "twisting_target"]
+           "twisting_target", "predicted_s", "ESTIMATE_SIZE"]
+
+#: entries of the controller state z the disturbance estimate keeps: d_k, s^_(k+1) and
+#: 1.0 once s^ holds a prediction (0 before the first sample)
+ESTIMATE_SIZE = 3
 
 
 def prediction_tables(c: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -116,12 +133,17 @@ def twisting_target(a, g, ts, k1, k2, k):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def implicit_command(law, comp, kind, ts, x, yd, sample, lam, c, rows, pred_p, g, eta, k, phi,
-                     b_hat, f_hat, k1, k2, w, xi, decay, u_min, u_max):
-    """e, s, sigma, v and w_{k+1} of the implicit sample (the module docstring).
+                     b_hat, f_hat, k1, k2, w, xi, decay, u_min, u_max, estimate=0, at=0,
+                     alpha=1.0):
+    """e, s, sigma, v, w_{k+1}, p_k, R_k and d_k of the implicit sample (the module
+    docstring).
 
     The arguments are those of :func:`smcde.control.controller.command` with ``pred_p``
     (n,) and ``g`` (:func:`prediction_tables`), ``comp`` (for ``clamping``), ``k2`` and
     the limits. w_{k+1} is without the back-calculation term (added after u is known).
+    ``estimate`` is the :class:`~smcde.scenario.codes.DisturbanceEstimate` code; with
+    ``one-sample`` the estimate's states are ``lam[at:at + 3]`` (d_(k-1), s^_k, primed)
+    and ``alpha`` its gain. R_k is returned without d_k (0 without the estimate).
     """
     n = x.shape[0]
     s = 0.0
@@ -140,6 +162,13 @@ def implicit_command(law, comp, kind, ts, x, yd, sample, lam, c, rows, pred_p, g
     for j in range(n):
         lam1_n += rows[n, j] * lam[j]
     r = yd[sample, n] + lam1_n - f_hat
+    r0 = r
+    d = 0.0
+    if estimate == DisturbanceEstimate.ONE_SAMPLE:
+        d = lam[at]
+        if lam[at + 2] > 0:  # s^_k exists: the miss of the last prediction, over g
+            d = (1.0 - alpha) * d + alpha * ((s - lam[at + 1]) / g)
+        r = r - d
     sigma = s - xi
     xi_next = xi / (1.0 + ts * decay)
     w_next = w
@@ -159,4 +188,21 @@ def implicit_command(law, comp, kind, ts, x, yd, sample, lam, c, rows, pred_p, g
             target, zeta = twisting_target(sigma + g * w, g, ts, k1, 0.0, k)
             w_next = w
             v = (r + (target + xi_next - p) / g) / b_hat
-    return e0, s, sigma, v, w_next
+    return e0, s, sigma, v, w_next, p, r0, d
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def predicted_s(comp, p, g, r0, b_hat, u, du, dead):
+    """s^_(k+1) = p_k + g (b_hat u_k - drive_k - R_k): the nominal model's s at the next
+    sample for the applied u (docs/implicit-law.md, section 6).
+
+    drive_k is what enters lambda_1^(n) through Eq. 11: b_hat delta_u (``paper``), its part
+    beyond the dead zone ``dead`` (``deadzone``), else 0; R_k is without the estimate.
+    """
+    drive = 0.0
+    if comp == Compensation.PAPER:
+        drive = b_hat * du
+    elif comp == Compensation.DEADZONE:
+        excess = abs(du) - dead
+        drive = b_hat * (excess if du > 0 else -excess) if excess > 0 else 0.0
+    return p + g * (b_hat * u - drive - r0)

@@ -56,7 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import Finding, ScenarioError
-from ..scenario.codes import OBSERVER_GAINS, Observer
+from ..scenario.codes import OBSERVER_GAINS, DisturbanceEstimate, Observer
 from ..scenario.spec import Scenario
 from .laws import gain_table
 from .noise_layer import layer_widens
@@ -165,6 +165,12 @@ def resolve_observer(scenario: Scenario, *, yd: np.ndarray, f_hat_max: Callable[
                                     f"\"{kind}\" ({source}), which estimates no disturbance"))
     feedforward = layer_widens(scenario, kind) if c.disturbance_feedforward is None \
         else c.disturbance_feedforward
+    if feedforward and c.disturbance_estimate != DisturbanceEstimate.NONE.key:
+        raise ScenarioError(Finding("controller.disturbance_estimate", f"= "
+                                    f"\"{c.disturbance_estimate}\" and the extended Kalman "
+                                    "filter's d_hat in the law (controller."
+                                    "disturbance_feedforward, true here) estimate the same "
+                                    "term twice: set disturbance_feedforward = false"))
     p0 = np.square(1.0 + np.max(np.abs(yd[:, :n]), axis=0))
     p0 = np.append(p0, [max(disturbance_bound, 1.0) ** 2, max(rate, 1.0) ** 2][:order])
     for ch, i in enumerate(s.measured):

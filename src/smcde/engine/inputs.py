@@ -67,7 +67,8 @@ def shared_inputs(problem: Problem) -> Shared:
                             sc.actuator.dead_zone, problem.sample_time / problem.substeps),
                         z_size=state_size(problem.order, config.observer,
                                           len(sensor.measured),
-                                          problem.observer.disturbance_order),
+                                          problem.observer.disturbance_order,
+                                          config.estimate),
                         scratch_size=scratch_size(problem.order, len(sensor.measured)),
                         **config._asdict())
         _SHARED[problem] = shared

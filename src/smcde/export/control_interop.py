@@ -63,7 +63,8 @@ class ControlModels:
         Discrete time (dt = Ts): inputs ``x_names`` (with a ``[sensor]``:
         ``measurement_names``), output ``u_name``, states ``controller_states``
         (lambda_1..lambda_n, w, xi, and with an observer u_prev, samples and its own
-        states ``observer_1..``; zero at t = 0).
+        states ``observer_1..``, then with ``controller.disturbance_estimate`` its
+        ``disturbance_estimate``, ``predicted_s``, ``estimate_primed``; zero at t = 0).
     plant : control.NonlinearIOSystem
         Eq. 1 sampled with zero-order hold at Ts: input ``u_name``, states and outputs
         ``x_names``.
@@ -217,6 +218,8 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
         if size > n + 2:
             states = (*states, "u_prev", "samples",
                       *(f"observer_{j}" for j in range(1, size - n - 3)))
+    if controller_config(problem).estimate:  # the implicit law's, after the observer's
+        states = (*states, "disturbance_estimate", "predicted_s", "estimate_primed")
     controller = _controller_system(control, problem, measurements or names, states)
     plant = _plant_system(control, problem, names)
     systems = [plant, controller] if sensor is None else [plant, sensor, controller]

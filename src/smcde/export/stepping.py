@@ -107,7 +107,7 @@ class DiscreteController:
         self._scratch = np.empty(scratch_size(self._n, self._m))
         self._xhat = np.zeros(self._n)
         self._size = state_size(self._n, self._config.observer, self._m,
-                                problem.observer.disturbance_order)
+                                problem.observer.disturbance_order, self._config.estimate)
         self._limit = float(problem.scenario.simulation.state_limit)  # of a good reading
         self._channel = np.array([i - 1 for i in self._measured], dtype=np.int64)
         self._log_path = Path(log) if log is not None else None
@@ -179,7 +179,8 @@ class DiscreteController:
             Sample index (t_k = k Ts).
         x : array_like, shape (n,)
         states : array_like, shape (n + 2,)
-            [lambda_1..lambda_n, w, xi] before the sample (zeros at k = 0).
+            [lambda_1..lambda_n, w, xi] before the sample (zeros at k = 0); then the
+            observer's and the disturbance estimate's, when the scenario has them.
 
         Returns
         -------
@@ -195,8 +196,10 @@ class DiscreteController:
         if states.shape != (self._size,):
             raise ScenarioError(f"DiscreteController.evaluate: states has shape {states.shape}; "
                                 f"expected ({self._size},): lambda_1..lambda_{self._n}, w, xi"
-                                + ("" if self._size == self._n + 2 else
-                                   ", then the observer's states"))
+                                + ("" if self._config.observer is None else
+                                   ", then the observer's states")
+                                + ("" if not self._config.estimate else
+                                   ", then the disturbance estimate's d, s^, primed"))
         saved = (self._k, self._z, self._last, self._log, self._xhat.copy(), self._good,
                  self._good_u, self._faults)
         try:

@@ -32,6 +32,7 @@ from ..scenario.codes import (
     OBSERVER_GAINS,
     Compensation,
     Discretization,
+    DisturbanceEstimate,
     Law,
     Switching,
 )
@@ -67,13 +68,20 @@ def controller_config(problem: Problem) -> ControllerConfig:
         cs = problem.scenario.controller
         program = compile_program(problem.plant.f, state_symbols(problem.order),
                                   problem.plant.parameters)
+        observer = observer_config(problem)
         config = ControllerConfig(law=int(Law.of(cs.law)),
                                   comp=int(Compensation.of(cs.compensation)),
                                   switching=int(Switching.of(cs.switching)),
                                   ts=problem.sample_time,
                                   code=program.code, consts=program.consts,
-                                  f_const=constant_value(program), **observer_config(problem),
-                                  disc=int(Discretization.of(cs.discretization)))
+                                  f_const=constant_value(program), **observer,
+                                  disc=int(Discretization.of(cs.discretization)),
+                                  estimate=int(DisturbanceEstimate.of(cs.disturbance_estimate)),
+                                  estimate_at=state_size(
+                                      problem.order, observer["observer"],
+                                      len(problem.scenario.sensor.measured),
+                                      problem.observer.disturbance_order),
+                                  estimate_gain=float(cs.disturbance_estimate_gain))
         _CONFIG[problem] = config
     return config
 
@@ -157,7 +165,8 @@ def first_sample(problem: Problem) -> tuple[float, float, float, float, float]:
     config, n = controller_config(problem), problem.order
     m = len(problem.scenario.sensor.measured)
     meas = np.ascontiguousarray(problem.plant.x0[config.measured], dtype=float)
-    z = np.zeros(state_size(n, config.observer, m, problem.observer.disturbance_order))
+    z = np.zeros(state_size(n, config.observer, m, problem.observer.disturbance_order,
+                            config.estimate))
     stack = np.empty(max(config.code.shape[0], config.jac_code.shape[0]) + 1)
     values = controller_sample(config, nominal_row(problem), 0.0, problem.yd, 0, meas, z,
                                np.empty(n), np.empty(scratch_size(n, m)), stack)

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["Law", "Compensation", "Switching", "Discretization", "Observer", "OBSERVER_CHOICES",
+__all__ = ["Law", "Compensation", "Switching", "Discretization", "DisturbanceEstimate",
+           "Observer", "OBSERVER_CHOICES",
            "GAIN_KEYS", "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "allowed_compensations"]
 
 
@@ -95,6 +96,19 @@ class Discretization(_Keyed):
 
     EXPLICIT = 0
     IMPLICIT = 1
+
+
+class DisturbanceEstimate(_Keyed):
+    """``controller.disturbance_estimate``: what the implicit law adds to its one-step
+    prediction of s.
+
+    ``none`` predicts with the model alone; ``one-sample`` adds the model's miss of the
+    last sample divided by g, a one-sample-old estimate of the lumped term f - f_hat +
+    (b - b_hat) u + d (Acary, Brogliato & Orlov 2012; docs/implicit-law.md, section 6).
+    """
+
+    NONE = 0
+    ONE_SAMPLE = 1
 
 
 #: compensations that act on the super-twisting integral w, so need that law

@@ -19,6 +19,7 @@ from .codes import (
     OBSERVER_GAINS,
     Compensation,
     Discretization,
+    DisturbanceEstimate,
     Law,
     Observer,
     Switching,
@@ -37,11 +38,13 @@ LAWS = Law.keys()
 COMPENSATIONS = {law.key: allowed_compensations(law) for law in Law}
 #: ``controller.discretization`` values (:class:`~smcde.scenario.codes.Discretization`)
 DISCRETIZATIONS = Discretization.keys()
+#: ``controller.disturbance_estimate`` values (:class:`~smcde.scenario.codes.DisturbanceEstimate`)
+DISTURBANCE_ESTIMATES = DisturbanceEstimate.keys()
 #: optional gains: ``None`` in the spec means "default it at resolution"
 CONTROLLER_KEYS = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "law",
                    "compensation", *GAIN_KEYS, "observer", *OBSERVER_GAINS,
                    "observer_disturbance_order", "disturbance_feedforward", "params",
-                   "discretization")
+                   "discretization", "disturbance_estimate", "disturbance_estimate_gain")
 
 
 def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: str = ""
@@ -97,6 +100,20 @@ def controller_section(chk: Checker, raw: dict[str, Any], n: int | None, b: floa
                                     "controller.switching = \"sign\" or \"sat\" (the "
                                     "implicit tanh layer has no closed form); got "
                                     "switching = \"tanh\""))
+    c["disturbance_estimate"] = _choice(chk, "controller.disturbance_estimate",
+                                        raw.get("disturbance_estimate", "none"),
+                                        DISTURBANCE_ESTIMATES)
+    c["disturbance_estimate_gain"] = chk.number(
+        "controller.disturbance_estimate_gain", raw.get("disturbance_estimate_gain", 1.0),
+        lambda v: 0 < v <= 1, "a number in (0, 1] (the estimate's low-pass gain alpha)")
+    if c["disturbance_estimate"] not in (None, DisturbanceEstimate.NONE.key) and \
+            c["discretization"] == Discretization.EXPLICIT.key:
+        # the estimate is the miss of the implicit law's one-step prediction of s
+        chk.problems.append(Finding("controller.disturbance_estimate", f"= "
+                                    f"\"{c['disturbance_estimate']}\" needs "
+                                    "controller.discretization = \"implicit\" (it corrects "
+                                    "the implicit law's one-step prediction of s); got "
+                                    "discretization = \"explicit\""))
     c["boundary_layer"] = chk.ruled("controller.boundary_layer", raw.get("boundary_layer", 0.05))
     # left out: a noisy sensor with the Kalman filter widens it (control/noise_layer.py)
     c["boundary_layer_default"] = "boundary_layer" not in raw

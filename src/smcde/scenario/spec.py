@@ -92,6 +92,8 @@ class ControllerSpec:
     disturbance_feedforward: bool | None = None
     params: dict[str, float] = field(default_factory=dict)
     discretization: str = "explicit"
+    disturbance_estimate: str = "none"
+    disturbance_estimate_gain: float = 1.0
     boundary_layer_default: bool = False
 
     @property
