@@ -55,12 +55,16 @@ CHAIN4 = {"name": "chain4", "plant": {"order": 4, "f": "0", "b": 1.0, "u_max": 5
           "simulation": {"t_final": 10.0}}
 
 
-def _scenario(name, law, comp, switching, discretization="explicit"):
+def _scenario(name, law, comp, switching, discretization="explicit", estimate="none",
+              gain="1"):
     custom = {"expressions": EXPRESSIONS, "first-order": FIRST_ORDER, "chain4": CHAIN4}
     sc = smcde.scenario_from_dict(custom[name]) if name in custom else smcde.load_scenario(name)
     changes = {"simulation.t_final": 10.0 if name == "chain4" else 0.5, "controller.law": law,
                "controller.compensation": comp, "controller.switching": switching,
                "controller.discretization": discretization}
+    if estimate != "none":  # the implicit law's disturbance estimate (and its alpha)
+        changes.update({"controller.disturbance_estimate": estimate,
+                        "controller.disturbance_estimate_gain": float(gain)})
     if sc.controller.b_hat == "estimate":
         changes["controller.b_hat"] = float(sc.plant.b) * 0.97
     return sc.with_values(changes)
@@ -86,6 +90,12 @@ def _variants():
             ("paper-motor", "super-twisting", "clamping", "sign", "implicit"),
             ("first-order", "super-twisting", "back-calculation", "sign", "implicit"),
             ("expressions", "super-twisting", "chen-ge-ren", "sign", "implicit")]
+    # with its one-sample disturbance estimate: every drive of its prediction, saturated
+    out += [("paper-motor", "smc", "paper", "sign", "implicit", "one-sample"),
+            ("paper-motor", "smc", "deadzone", "sat", "implicit", "one-sample", "0.5"),
+            ("liu-motor", "smc", "none", "sign", "implicit", "one-sample"),
+            ("expressions", "super-twisting", "clamping", "sign", "implicit", "one-sample",
+             "0.3")]
     return out
 
 
@@ -93,21 +103,24 @@ VARIANTS = _variants()
 IDS = ["-".join(v) for v in VARIANTS]
 
 
-def _state_type(n):
+def _state_type(n, estimate=False):
     class State(ctypes.Structure):  # struct smcde_state of the header: plain doubles
         _fields_ = [("lambda_", ctypes.c_double * n), ("w", ctypes.c_double),
                     ("xi", ctypes.c_double), ("k", ctypes.c_double),
                     *[(f"last_{k}", ctypes.c_double) for k in ("u", "v", "s", "e", "delta_u")],
                     ("good", ctypes.c_double * n), ("good_u", ctypes.c_double),
-                    ("faults", ctypes.c_double)]
+                    ("faults", ctypes.c_double),
+                    # controller.disturbance_estimate: d_k, s^_(k+1), primed
+                    *([("est_d", ctypes.c_double), ("est_s", ctypes.c_double),
+                       ("est_primed", ctypes.c_double)] if estimate else [])]
     return State
 
 
 class CController:
     """One exported controller in the shared library."""
 
-    def __init__(self, lib, prefix, n):
-        self.n, self.state = n, _state_type(n)()
+    def __init__(self, lib, prefix, n, estimate=False):
+        self.n, self.state = n, _state_type(n, estimate)()
         self._step = getattr(lib, f"{prefix}_step")
         self._step.restype = ctypes.c_double
         self._step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
@@ -118,6 +131,11 @@ class CController:
             fn = getattr(lib, f"{prefix}_{name}")
             fn.restype, fn.argtypes = ctypes.c_double, [ctypes.c_void_p]
             self.accessors[name] = fn
+        try:  # with controller.disturbance_estimate only
+            self.estimate = getattr(lib, f"{prefix}_disturbance_estimate")
+            self.estimate.restype, self.estimate.argtypes = ctypes.c_double, [ctypes.c_void_p]
+        except AttributeError:
+            self.estimate = None
         self._lambda = getattr(lib, f"{prefix}_lambda")
         self._lambda.restype = ctypes.c_double
         self._lambda.argtypes = [ctypes.c_void_p, ctypes.c_int]
@@ -159,8 +177,10 @@ def built(tmp_path_factory):
     lib = root / "libsmcde_variants.so"
     _compile([CC, *FLAGS, "-shared", "-fPIC", "-o", str(lib), str(root / "all.c"), "-lm"])
     handle = ctypes.CDLL(str(lib))
-    return {v: (results[v], CController(handle, f"v{i}", results[v].problem.order))
-            for i, v in enumerate(VARIANTS)}
+    return {v: (results[v], CController(
+        handle, f"v{i}", results[v].problem.order,
+        results[v].problem.scenario.controller.disturbance_estimate != "none"))
+        for i, v in enumerate(VARIANTS)}
 
 
 def _replay(result, ctrl):
@@ -211,6 +231,26 @@ def test_accessors_report_the_state(built):
     assert get["last_delta_u"] == result.delta_u[49]
     assert get["w"] == result.w[50] and get["xi"] == result.xi[50] and ref.k == 50.0
     assert ctrl._lambda(ctypes.byref(ref), 1) == ref.lambda_[1]
+
+
+@needs_cc
+def test_the_disturbance_estimate_accessor_is_the_stepping_controllers(built):
+    """d_k through smcde_disturbance_estimate is the last-but-two entry of the stepping
+    controller's state vector (d, s^, primed), bit for bit."""
+    variant = ("paper-motor", "smc", "deadzone", "sat", "implicit", "one-sample", "0.5")
+    result, ctrl = built[variant]
+    stepper = smcde.DiscreteController(result.problem)
+    ctrl.reset()
+    got, want = [], []
+    for k, (t, x) in enumerate(zip(result.t[:200], result.x[:200])):
+        ctrl.step(t, x)
+        stepper.step(t, x)
+        got.append(ctrl.estimate(ctypes.byref(ctrl.state)))
+        assert got[-1] == ctrl.state.est_d and ctrl.state.est_primed == 1.0
+        want.append(stepper._z[-3])
+    np.testing.assert_array_equal(got, want)
+    assert np.ptp(got) > 0  # it moved
+    assert built[VARIANTS[0]][1].estimate is None  # only where the scenario has it
 
 
 def _closed_loop(problem, ctrl):

@@ -57,6 +57,14 @@ VARIANTS = {
     "liu-levant-implicit": short("liu-motor", 0.5, sensor__measured="y",
                                  sensor__noise_std=1e-4, controller__observer="levant",
                                  controller__discretization="implicit"),
+    # with the one-sample disturbance estimate (its states after the observer's)
+    "paper-implicit-estimate": short("paper-motor", 0.5, controller__discretization="implicit",
+                                     controller__disturbance_estimate="one-sample"),
+    "liu-levant-implicit-estimate": short("liu-motor", 0.5, sensor__measured="y",
+                                          sensor__noise_std=1e-4, controller__observer="levant",
+                                          controller__discretization="implicit",
+                                          controller__disturbance_estimate="one-sample",
+                                          controller__disturbance_estimate_gain=0.5),
 }
 
 

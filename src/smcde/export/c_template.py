@@ -14,7 +14,7 @@ import numpy as np
 
 from ..control.controller import LAMBDA_COMPENSATIONS
 from ..model.problem import Problem
-from ..scenario.codes import Compensation, Discretization, Law, Switching
+from ..scenario.codes import Compensation, Discretization, DisturbanceEstimate, Law, Switching
 from .c_printer import literal
 
 __all__ = ["step_body", "finite_check", "constants", "comment", "c_array"]
@@ -75,6 +75,14 @@ def _implicit_law(cfg, p: str) -> str:
     P = p.upper()
     law, comp, kind = _codes(cfg)
     kappa = f"{p}_kappa" if comp == Compensation.CHEN_GE_REN else "0.0"
+    estimate = ""
+    if _estimates(cfg):  # d_k from the miss of s^_k, then R_k - d_k (implicit.py)
+        estimate = ("    big_r0 = big_r;\n"
+                    "    d_est = s->est_d;\n"
+                    "    if (s->est_primed > 0)\n"
+                    f"        d_est = (1.0 - {p}_est_alpha) * d_est + {p}_est_alpha * "
+                    f"((sv - s->est_s) / {p}_g);\n"
+                    "    big_r = big_r - d_est;\n")
     if law == Law.SMC and kind == Switching.SIGN:
         target = (f"    if ({p}_eta > 0) {{\n"
                   f"        q = sigma / ({p}_g * {p}_eta);\n"
@@ -109,7 +117,7 @@ def _implicit_law(cfg, p: str) -> str:
     for (i = 0; i < {P}_ORDER; i++)
         lam1_n += {p}_rows[{P}_ORDER][i] * s->lambda[i];
     big_r = yd[{P}_ORDER] + lam1_n - f_hat;
-    sigma = sv - s->xi;
+{estimate}    sigma = sv - s->xi;
     xi_next = s->xi / (1.0 + {P}_SAMPLE_TIME * {kappa});
 {target}    v = (big_r + (tgt + xi_next - pk) / {p}_g) / {p}_b_hat;
 """
@@ -122,6 +130,28 @@ def _implicit_law(cfg, p: str) -> str:
                 f"        v = (big_r + (tgt + xi_next - pk) / {p}_g) / {p}_b_hat;\n"
                 "    }\n")
     return out
+
+
+def _estimates(cfg) -> bool:
+    """Whether the implicit law keeps its one-sample disturbance estimate."""
+    return DisturbanceEstimate(cfg.estimate) == DisturbanceEstimate.ONE_SAMPLE
+
+
+def _estimate_update(cfg, p: str) -> str:
+    """d_k, s^_(k+1) and the primed flag into the state
+    (:func:`smcde.control.implicit.predicted_s`)."""
+    comp = Compensation(cfg.comp)
+    if comp == Compensation.PAPER:
+        drive = f"    est_drive = {p}_b_hat * du;\n"
+    elif comp == Compensation.DEADZONE:
+        drive = (f"    est_excess = fabs(du) - {p}_deadzone;\n"
+                 f"    est_drive = est_excess > 0 ? {p}_b_hat * (du > 0 ? est_excess : "
+                 "-est_excess) : 0.0;\n")
+    else:
+        drive = "    est_drive = 0.0;\n"
+    return (f"{drive}    s->est_d = d_est;\n"
+            f"    s->est_s = pk + {p}_g * ({p}_b_hat * u - est_drive - big_r0);\n"
+            "    s->est_primed = 1.0;\n")
 
 
 def step_body(cfg, p: str) -> str:
@@ -192,6 +222,9 @@ def step_body(cfg, p: str) -> str:
         locals_ += ["drive", f"lam_new[{P}_ORDER]"] if lam_chain else []
         locals_ += ["excess"] if comp == Compensation.DEADZONE else []
         locals_ += ["dv", "rho"] if comp == Compensation.CHEN_GE_REN else []
+        locals_ += ["big_r0", "d_est", "est_drive"] if _estimates(cfg) else []
+        locals_ += ["est_excess"] if _estimates(cfg) and comp == Compensation.DEADZONE else []
+        update = (_estimate_update(cfg, p) if _estimates(cfg) else "") + update
     observed = cfg.observer is not None
     # the reading, checked (a fault holds the last good value of the channel), goes to
     # meas (with an observer: x is its estimate) or to x itself
@@ -263,10 +296,13 @@ double {p}_step({p}_state *s, double t, const double reading[{P}_MEASURED])
 """
 
 
-def finite_check(observed_length: int | None, p: str) -> str:
-    """``{p}_finite``: every state the step advances is finite (lambda, w, xi and the
-    observer's; ``observed_length`` the observer's ``obs`` length, None without one)."""
+def finite_check(observed_length: int | None, p: str, estimate: bool = False) -> str:
+    """``{p}_finite``: every state the step advances is finite (lambda, w, xi, the
+    observer's, ``observed_length`` its ``obs`` length or None without one, and the
+    disturbance ``estimate``'s)."""
     P = p.upper()
+    estimated = ("    if (!isfinite(s->est_d) || !isfinite(s->est_s))\n        return 0;\n"
+                 if estimate else "")
     observer = "" if observed_length is None else (
         "    if (!isfinite(s->u_prev) || !isfinite(s->count))\n        return 0;\n"
         f"    for (i = 0; i < {observed_length}; i++)\n"
@@ -282,7 +318,7 @@ static int {p}_finite(const {p}_state *s)
             return 0;
     if (!isfinite(s->w) || !isfinite(s->xi))
         return 0;
-{observer}    return 1;
+{observer}{estimated}    return 1;
 }}
 """
 
@@ -324,6 +360,9 @@ def constants(problem: Problem, cfg, va, p: str) -> list[str]:
         out += [f"static const double {p}_pred_p[{P}_ORDER] = {c_array(va.pred_p[0])}; "
                 "/* P, the one-step prediction of s (docs/implicit-law.md, (2)) */",
                 scalar("g", va.pred_g[0], "g, the prediction's input weight (2)")]
+        if _estimates(cfg):
+            out.append(scalar("est_alpha", cfg.estimate_gain,
+                              "controller.disturbance_estimate_gain, the estimate's alpha"))
 
     if comp == Compensation.CHEN_GE_REN:
         out += [scalar("kappa", va.aux_gain[0], "controller.aux_gain"),
