@@ -55,3 +55,20 @@ def test_no_band_is_stated_when_the_deadbeat_correction_overshoots(b_hat):
     assert not rep.sample_time_fits
     assert "deadbeat correction is not bounded" in rep.verdict
     assert rep.classification != "FEASIBLE"
+
+
+@pytest.mark.parametrize(("alpha", "limit"), [(1.0, 4 / 3), (0.5, 1.6)])
+def test_with_the_disturbance_estimate_the_gain_limit_is_four_over_two_plus_alpha(alpha,
+                                                                                   limit):
+    """b / b_hat = 1.5, eta above the mismatch bound (10 + (b - b_hat) u_max = 13.8):
+    inside (0, 2) without the estimate, so a band; with it the limit
+    is 4 / (2 + alpha) (docs: the implicit law, Section 6a): no band at alpha = 1 (the
+    run chatters, done_check.md), the band at alpha = 0.5."""
+    values = {"controller.b_hat": 23.0 / 1.5, "controller.eta": 20.0}  # delta < eta
+    assert math.isfinite(smcde.feasibility(_motor(**values)).quasi_sliding_band)
+    rep = smcde.feasibility(_motor(**values, **{
+        "controller.disturbance_estimate": "one-sample",
+        "controller.disturbance_estimate_gain": alpha}))
+    assert math.isinf(rep.quasi_sliding_band) is (1.5 >= limit)
+    if 1.5 >= limit:
+        assert f"outside (0, 4 / (2 + alpha) = {limit:.4g}, with the estimate)" in rep.verdict

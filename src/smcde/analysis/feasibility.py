@@ -56,6 +56,7 @@ from ..scenario.codes import Compensation, Discretization, Law
 from ..scenario.expressions import state_symbols
 from .feasibility_bounds import (
     implicit_band,
+    implicit_gain_limit,
     quasi_sliding_band,
     surface_filter,
     switching_values,
@@ -128,11 +129,12 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
 
     implicit = Discretization.of(ctrl.discretization) == Discretization.IMPLICIT
     ratio = plant.b / b_hat  # the implicit law's deadbeat correction needs 0 < b/b_hat < 2
+    limit = implicit_gain_limit(ctrl.disturbance_estimate, ctrl.disturbance_estimate_gain)
 
     def band_of(delta: float) -> float:
         if implicit and not st:
             return implicit_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
-                                 problem.sample_time, ctrl.c, ratio)
+                                 problem.sample_time, ctrl.c, ratio, limit)
         return quasi_sliding_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
                                   problem.sample_time)
 

@@ -42,10 +42,26 @@ from scipy.linalg import expm
 
 from ..control.controller import switching_array
 from ..control.implicit import prediction_tables
-from ..scenario.codes import Switching
+from ..scenario.codes import DisturbanceEstimate, Switching
 
 __all__ = ["SurfaceFilter", "surface_filter", "switching_values", "band_equilibrium",
-           "quasi_sliding_band", "implicit_band", "comparison_profile", "filter_response"]
+           "quasi_sliding_band", "implicit_band", "implicit_gain_limit", "comparison_profile",
+           "filter_response"]
+
+
+def implicit_gain_limit(estimate: str, alpha: float) -> float:
+    """The largest b / b_hat the implicit law's deadbeat correction settles for: 2, or
+    4 / (2 + alpha) with the one-sample disturbance estimate (docs: the implicit law,
+    Section 6a).
+
+    Examples
+    --------
+    >>> implicit_gain_limit("none", 1.0), round(implicit_gain_limit("one-sample", 1.0), 4)
+    (2.0, 1.3333)
+    """
+    if DisturbanceEstimate.of(estimate) == DisturbanceEstimate.NONE:
+        return 2.0
+    return 4.0 / (2.0 + alpha)
 
 
 @dataclass(frozen=True)
@@ -190,20 +206,21 @@ def quasi_sliding_band(switching: Switching | str, eta: float, k: float, phi: fl
 
 
 def implicit_band(switching: Switching | str, eta: float, k: float, phi: float, delta: float,
-                  sample_time: float, c, gain_ratio: float) -> float:
+                  sample_time: float, c, gain_ratio: float, gain_limit: float = 2.0) -> float:
     """Bound on |sigma| once the implicit law slides (docs: the implicit law, Sections 3
     and 7): g delta for the sign law, phi delta / eta + g delta with a layer, where g is
     the one-step prediction's gain of the input (:func:`~smcde.control.implicit.
     prediction_tables`) and delta bounds |Delta_eff| (f - f_hat, d and (b - b_hat) u).
-    It needs delta < eta (the projection's band holds the mismatch) and 0 < b / b_hat < 2
-    (the deadbeat correction does not overshoot); inf where either fails.
+    It needs delta < eta (the projection's band holds the mismatch) and 0 < b / b_hat <
+    ``gain_limit`` (the deadbeat correction does not overshoot: 2, or 4 / (2 + alpha) with
+    the disturbance estimate, :func:`implicit_gain_limit`); inf where either fails.
 
     Examples
     --------
     >>> round(implicit_band("sign", 10.5, 0.0, 0.05, 10.0, 1e-3, [10.0, 1.0], 1.0), 6)
     0.01005
     """
-    if not (delta < eta and 0.0 < gain_ratio < 2.0):
+    if not (delta < eta and 0.0 < gain_ratio < gain_limit):
         return math.inf
     _, g = prediction_tables(np.array([c], dtype=float), sample_time)
     own = float(g[0]) * delta

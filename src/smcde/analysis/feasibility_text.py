@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ..scenario.codes import Discretization, Law, Switching
-from .feasibility_bounds import surface_filter
+from .feasibility_bounds import implicit_gain_limit, surface_filter
 from .feasibility_sensing import LINEAR_OBSERVERS
 from .feasibility_st import super_twisting_sentences
 
@@ -171,7 +171,10 @@ def _unbounded(r: dict, ctrl, sample_time: float, gain_ratio: float) -> str:
             f"{r['uncertainty_bound']:.4g} the sampled law has no bounded sliding band")
     if Discretization.of(ctrl.discretization) != Discretization.IMPLICIT:
         return head + "."
-    why = (f"b / b_hat = {gain_ratio:.4g} is outside (0, 2)" if not 0 < gain_ratio < 2 else
+    limit = implicit_gain_limit(ctrl.disturbance_estimate, ctrl.disturbance_estimate_gain)
+    bound = "2" if limit == 2.0 else f"4 / (2 + alpha) = {limit:.4g}, with the estimate"
+    why = (f"b / b_hat = {gain_ratio:.4g} is outside (0, {bound})"
+           if not 0 < gain_ratio < limit else
            f"Delta = {r['uncertainty_bound']:.4g} >= eta = {ctrl.eta:g}")
     return (f"{head}: {why}, so the implicit law's deadbeat correction is not bounded "
             "(docs: the implicit law, Section 7).")
