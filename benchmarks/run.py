@@ -286,21 +286,29 @@ def load_average() -> float | None:
 def implicit_ratio(rounds: int = 7, runs: int = 10) -> dict[str, float]:
     """The implicit discretisation's kernel time per run over the explicit one's
     (controller.discretization, issue 32: target <= 1.2x), the same resolved scenario
-    otherwise, timed alternately (median of the rounds' ratios: the load of this shared
-    machine changes over seconds)."""
+    otherwise, and the implicit law with its one-sample disturbance estimate
+    (controller.disturbance_estimate) over the explicit one's, timed alternately (median
+    of the rounds' ratios: the load of this shared machine changes over seconds)."""
     explicit = smcde.resolve(scenario())
     implicit = smcde.resolve(scenario().with_values({"controller.discretization": "implicit"}))
-    smcde.simulate(explicit)
-    smcde.simulate(implicit)  # compiled and warm
-    ratios, times = [], []
+    estimated = smcde.resolve(scenario().with_values({
+        "controller.discretization": "implicit",
+        "controller.disturbance_estimate": "one-sample"}))
+    for problem in (explicit, implicit, estimated):
+        smcde.simulate(problem)  # compiled and warm
+    ratios, ratios_estimate, times = [], [], []
     for _ in range(rounds):
         te = median_time(lambda: smcde.simulate(explicit), runs)
         ti = median_time(lambda: smcde.simulate(implicit), runs)
+        td = median_time(lambda: smcde.simulate(estimated), runs)
         ratios.append(ti / te)
-        times.append((te, ti))
+        ratios_estimate.append(td / te)
+        times.append((te, ti, td))
     return {"ratio": statistics.median(ratios),
+            "ratio_estimate": statistics.median(ratios_estimate),
             "explicit_s": statistics.median(t[0] for t in times),
-            "implicit_s": statistics.median(t[1] for t in times)}
+            "implicit_s": statistics.median(t[1] for t in times),
+            "estimate_s": statistics.median(t[2] for t in times)}
 
 
 def machine() -> dict[str, str]:
@@ -371,6 +379,7 @@ def main(argv: list[str] | None = None) -> int:
                 "per_variant_1_core_vs_c_alternating", batch["per_variant_1_core"] / c_time),
             "two_cores_at_least_1_8x": batch["speedup_2_cores"],
             "implicit_within_1_2x_explicit": implicit["ratio"],
+            "implicit_estimate_within_1_2x_explicit": implicit["ratio_estimate"],
             "batch_100000_under_2gb_mb": memory,
             "tune_command_under_12s": None if command is None else command["wall_s"],
             "reproduce_under_20s": None if reproduced is None else
@@ -451,6 +460,13 @@ def render(r: dict) -> str:
                      f"({implicit['implicit_s'] * 1e3:.2f} ms vs "
                      f"{implicit['explicit_s'] * 1e3:.2f} ms) | <= 1.2x | "
                      f"{verdict(implicit['ratio'], 1.2)} |")
+        if "ratio_estimate" in implicit:
+            lines.append(f"| implicit law + one-sample disturbance estimate / explicit law "
+                         f"(controller.disturbance_estimate, timed alternately) | "
+                         f"{implicit['ratio_estimate']:.2f}x "
+                         f"({implicit['estimate_s'] * 1e3:.2f} ms vs "
+                         f"{implicit['explicit_s'] * 1e3:.2f} ms) | <= 1.2x | "
+                         f"{verdict(implicit['ratio_estimate'], 1.2)} |")
     command = r.get("tune_command")
     if command is not None:
         lines.append(f"| smcde tune paper-motor-feasible (NP = 50, G = 200, 10 050 gain vectors; "

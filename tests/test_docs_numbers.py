@@ -108,3 +108,20 @@ def test_the_chen_ge_ren_rho_comparison():
 @pytest.mark.parametrize("claim", ["overflowed within 0.03 s", "keeps growing"])
 def test_the_words_that_did_not_reproduce_are_gone(claim):
     assert claim not in EVERY_PAGE
+
+
+@pytest.mark.parametrize(("ts", "text"), [(1e-3, "1 ms"), (5e-3, "5 ms")])
+def test_the_implicit_law_with_its_disturbance_estimate_on_the_motor(ts, text):
+    """docs/implicit-law.md, section 10: the implicit sign law without and with the
+    one-sample disturbance estimate (alpha = 1 and 0.5), max |y - y_d| over the second
+    half on paper-motor-feasible over 10 s (3 digits stated)."""
+    page = _page("implicit-law.md")
+    stated = _number(rf"\| paper-motor-feasible \| {text} \| TV \S+, (\S+) \| TV \S+, (\S+) "
+                     r"\| TV \S+, (\S+) \| [\d ]+x \|", page)
+    base = {"simulation.t_final": 10.0, "simulation.sample_time": ts,
+            "controller.compensation": "paper", "controller.discretization": "implicit"}
+    for value, extra in zip(stated, ({}, {"controller.disturbance_estimate": "one-sample"},
+                                     {"controller.disturbance_estimate": "one-sample",
+                                      "controller.disturbance_estimate_gain": 0.5})):
+        got = _second_half(_motor("paper-motor-feasible", **base, **extra))
+        assert float(f"{got:.3g}") == float(value), (extra, got)
