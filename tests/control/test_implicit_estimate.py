@@ -48,6 +48,9 @@ def _estimates(result):
         signals, states = ctrl.evaluate(k, x, states)
         assert signals["u"] == result.u[k]
         out.append(states[-3])
+    for k, x in enumerate(result.x[:5]):  # the same through the snapshot of step()
+        ctrl.step(k * problem.sample_time, x)
+        assert ctrl.state.disturbance_estimate == out[k]
     return np.array(out)
 
 

@@ -235,8 +235,7 @@ def test_accessors_report_the_state(built):
 
 @needs_cc
 def test_the_disturbance_estimate_accessor_is_the_stepping_controllers(built):
-    """d_k through smcde_disturbance_estimate is the last-but-two entry of the stepping
-    controller's state vector (d, s^, primed), bit for bit."""
+    """d_k through smcde_disturbance_estimate is the stepping controller's, bit for bit."""
     variant = ("paper-motor", "smc", "deadzone", "sat", "implicit", "one-sample", "0.5")
     result, ctrl = built[variant]
     stepper = smcde.DiscreteController(result.problem)
@@ -247,10 +246,12 @@ def test_the_disturbance_estimate_accessor_is_the_stepping_controllers(built):
         stepper.step(t, x)
         got.append(ctrl.estimate(ctypes.byref(ctrl.state)))
         assert got[-1] == ctrl.state.est_d and ctrl.state.est_primed == 1.0
-        want.append(stepper._z[-3])
+        want.append(stepper.state.disturbance_estimate)
     np.testing.assert_array_equal(got, want)
     assert np.ptp(got) > 0  # it moved
     assert built[VARIANTS[0]][1].estimate is None  # only where the scenario has it
+    assert smcde.DiscreteController(built[VARIANTS[0]][0].problem).state \
+        .disturbance_estimate is None
 
 
 def _closed_loop(problem, ctrl):

@@ -55,6 +55,9 @@ class ControllerState:
         Super-twisting integral and ``chen-ge-ren`` state (0 when unused).
     u, v, s, e, delta_u : float
         Of the last step (NaN before the first).
+    disturbance_estimate : float or None
+        d_k of the implicit law's one-sample disturbance estimate after the last step
+        (``controller.disturbance_estimate``; 0 before the first), None without it.
     """
 
     samples: int
@@ -66,6 +69,7 @@ class ControllerState:
     s: float
     e: float
     delta_u: float
+    disturbance_estimate: float | None = None
 
 
 class DiscreteController:
@@ -145,8 +149,10 @@ class DiscreteController:
         n = self._n
         lam = self._z[:n].copy()
         lam.setflags(write=False)
+        estimate = float(self._z[self._config.estimate_at]) if self._config.estimate else None
         return ControllerState(samples=self._k, lambda_=lam, w=float(self._z[n]),
-                               xi=float(self._z[n + 1]), **self._last)
+                               xi=float(self._z[n + 1]), **self._last,
+                               disturbance_estimate=estimate)
 
     def reset(self) -> None:
         """Back to t = 0: lambda = 0, w = 0, xi = 0; a running log starts again."""
