@@ -249,3 +249,20 @@ def test_the_discretization_is_one_more_column():
                                                    "diverged"]
     with pytest.raises(smcde.ScenarioError, match="discretizations: 'backward'"):
         compare_compensation(sc, discretizations=["backward"])
+
+
+def test_an_implicit_scenario_with_the_disturbance_estimate_keeps_it_in_its_column():
+    """The estimate belongs to the implicit law: the implicit column runs it, the
+    explicit column (which has no prediction to correct) runs without it."""
+    sc = smcde.scenario_from_dict({**DATA, "controller": {
+        **DATA["controller"], "switching": "sat", "discretization": "implicit",
+        "disturbance_estimate": "one-sample"}})
+    st = compare_compensation(sc, discretizations=["explicit", "implicit"])
+    for v in st.variants:
+        values = {"controller.compensation": v.compensation}
+        if v.discretization == "explicit":
+            values.update({"controller.discretization": "explicit",
+                           "controller.disturbance_estimate": "none"})
+        m = smcde.compute_metrics(smcde.simulate(sc.with_values(values)))
+        assert v.metrics[CRITERION] == pytest.approx(m.max_abs_tracking_error_second_half,
+                                                     rel=1e-12), v.label

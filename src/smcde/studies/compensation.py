@@ -40,7 +40,7 @@ from ..runtime.arguments import (
 )
 from ..runtime.resources import batch_bytes, check_memory, simulation_bytes
 from ..runtime.timing import predicting_inside
-from ..scenario.codes import Compensation, Discretization
+from ..scenario.codes import Compensation, Discretization, DisturbanceEstimate
 from ..scenario.controller_schema import COMPENSATIONS, DISCRETIZATIONS, LAWS
 from ..scenario.spec import Scenario
 from .sampling import Distribution, JointNormal, check_distinct, sample_variants
@@ -268,7 +268,8 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     discretizations : sequence of str, optional
         ``controller.discretization`` values to compare, each with every law x
         compensation (default: the scenario's own); the implicit law is
-        docs/implicit-law.md's.
+        docs/implicit-law.md's, with the scenario's ``controller.disturbance_estimate``
+        (the explicit law, which has no prediction to correct, runs without it).
     distributions : sequence of Distribution, optional
         With ``samples`` > 0: the plants and gains to sample; every variant runs the
         same samples.
@@ -349,6 +350,8 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
         values = {"controller.law": law, "controller.compensation": comp}
         if disc != scenario.controller.discretization:
             values["controller.discretization"] = disc
+            if disc == Discretization.EXPLICIT.key:  # the estimate is the implicit law's
+                values["controller.disturbance_estimate"] = DisturbanceEstimate.NONE.key
         changed = scenario.with_values(values)
         problem = resolve(changed, estimation=estimation) if estimation is not None \
             else resolve(changed)
