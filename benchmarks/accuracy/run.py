@@ -8,8 +8,9 @@ limit raised to |u| <= 2, so that the limit is never reached (checked: the satur
 fraction is reported) and the numbers measure the discretisation alone. Controllers:
 the sign law (Eq. 14), the boundary layer sat(s / phi) with phi = 0.05, and
 super-twisting with its default gains (k1 = 1.5 sqrt(L), k2 = 1.1 L, L = 10). Each runs
-with ``controller.discretization`` explicit (today's only one) and implicit (issue 32:
-skipped, with the reason, while the scenario refuses the key).
+with ``controller.discretization`` explicit, implicit (issue 32: skipped, with the
+reason, while the scenario refuses the key) and implicit with
+``controller.disturbance_estimate = "one-sample"`` (docs/implicit-law.md, section 6a).
 
 Sweeps (t_final = 8 s; every metric over the second half, t >= 4 s, which holds the
 extremes |d| = 10 at t = 3 pi / 2 and |d'| = 10 at t = 2 pi):
@@ -64,7 +65,15 @@ CONTROLLERS = (
     ("super-twisting", {"controller.law": "super-twisting",
                         "controller.compensation": "none"}),
 )
-DISCRETIZATIONS = ("explicit", "implicit")
+#: the discretisations compared, and their scenario values
+DISCRETIZATION_VALUES = {
+    "explicit": {},
+    "implicit": {"controller.discretization": "implicit"},
+    # docs/implicit-law.md, section 6a
+    "implicit + estimate": {"controller.discretization": "implicit",
+                            "controller.disturbance_estimate": "one-sample"},
+}
+DISCRETIZATIONS = tuple(DISCRETIZATION_VALUES)
 #: controller label -> why this smcde refused its implicit rows (filled by sweep)
 REFUSED: dict[str, str] = {}
 METRICS = ("max_s", "max_ds", "max_e", "tv_half", "tv", "saturated")
@@ -158,10 +167,10 @@ def sweep(base: smcde.Scenario, name: str, refusal: str | None) -> dict:
     for label, values in CONTROLLERS:
         out[label] = {}
         for disc in DISCRETIZATIONS:
-            if disc == "implicit" and refusal is not None:
+            if disc != "explicit" and refusal is not None:
                 out[label][disc] = None
                 continue
-            extra = {"controller.discretization": disc} if disc == "implicit" else {}
+            extra = DISCRETIZATION_VALUES[disc]
             rows = []
             try:
                 for point, x in points:
@@ -169,7 +178,7 @@ def sweep(base: smcde.Scenario, name: str, refusal: str | None) -> dict:
                     row["x"] = x
                     rows.append(row)
             except smcde.ScenarioError as err:  # e.g. implicit refused for one switching
-                if disc != "implicit":
+                if disc == "explicit":
                     raise
                 REFUSED[label] = str(err).splitlines()[0]
                 print(f"{label}, implicit skipped: {REFUSED[label]}", file=sys.stderr)
@@ -321,7 +330,8 @@ def figure(data: dict, path: Path) -> None:
                 if rows is None:
                     continue
                 ax.loglog([r["x"] for r in rows], [r[metric] for r in rows],
-                          styles[label] if disc == "explicit" else styles[label][0] + "--",
+                          styles[label] if disc == "explicit" else
+                          styles[label][0] + ("--" if disc == "implicit" else ":"),
                           ms=4, label=f"{label} ({disc})")
         ax.set_xlabel(SWEEP_TITLES[name][0])
         ax.set_title(f"{METRIC_NAMES[metric]}, second half", fontsize=9)
