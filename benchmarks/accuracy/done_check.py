@@ -5,7 +5,7 @@
 ``paper-motor-feasible`` and ``paper-motor`` (as printed) with t_final = 10 s,
 compensation ``paper`` and b_hat = b = 23, at Ts = 1 ms and 5 ms: the sign law explicit,
 implicit, and implicit with ``controller.disturbance_estimate = "one-sample"`` (alpha =
-1 and 0.5), against the boundary layer phi = 0.05 (explicit). TV(u) over the run and
+1, 0.5 and 0.05), against the boundary layer phi = 0.05 (explicit). TV(u) over the run and
 max |y - y_d| over its second half (smcde.compute_metrics); the done check asks for a
 TV cut of at least 10x against the explicit sign law, an error within 1.5x the explicit
 law's and at most half the layer's.
@@ -41,6 +41,9 @@ LAWS = {
     "sign, implicit + estimate (alpha 0.5)": {
         "controller.discretization": "implicit", "controller.disturbance_estimate": "one-sample",
         "controller.disturbance_estimate_gain": 0.5},
+    "sign, implicit + estimate (alpha 0.05)": {
+        "controller.discretization": "implicit", "controller.disturbance_estimate": "one-sample",
+        "controller.disturbance_estimate_gain": 0.05},
     "layer, explicit": {"controller.switching": "sat", "controller.boundary_layer": LAYER},
 }
 IMPLICIT = [label for label in LAWS if "implicit" in label]
@@ -121,7 +124,8 @@ def main(argv=None) -> int:
     lines += ["", "## A wrong b_hat", "",
               "paper-motor-feasible at Ts = 1 ms, b = 23, b_hat = b / r; each cell TV(u) / "
               "max |y - y_d| over the second half. The estimate's margin is r < 4 / (2 + "
-              "alpha): 1.333 for alpha = 1, 1.6 for alpha = 0.5 (2 without it).", "",
+              "alpha): 1.333 for alpha = 1, 1.6 for alpha = 0.5, 1.951 for alpha = 0.05 (2 "
+              "without it).", "",
               "| r = b / b_hat | " + " | ".join(IMPLICIT) + " |",
               "|---" * (len(IMPLICIT) + 1) + "|"]
     for r, rows in gains.items():
