@@ -219,7 +219,9 @@ def test_a_y_d_too_costly_for_the_grid_is_refused_with_the_prediction(monkeypatc
                        r"derivatives on the 20000001 samples of the run would take about "
                        r"\d+ s .* shorten simulation.t_final"):
         scenario_from_dict(data)
-    # a plain reference on the same grid is fine
+    # a plain reference on the same grid is fine under the default budget (about 4 s of
+    # evaluation here on a quiet machine, so not under the 5 s set above for the test)
+    monkeypatch.setattr(value_checks, "MAX_GRID_SECONDS", 120.0)
     scenario_from_dict({**data, "reference": {"y_d": "sin(t)"}})
 
 
