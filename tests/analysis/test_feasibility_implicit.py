@@ -60,11 +60,11 @@ def test_no_band_is_stated_when_the_deadbeat_correction_overshoots(b_hat):
 @pytest.mark.parametrize(("alpha", "limit"), [(1.0, 4 / 3), (0.5, 1.6)])
 def test_with_the_disturbance_estimate_the_gain_limit_is_four_over_two_plus_alpha(alpha,
                                                                                    limit):
-    """b / b_hat = 1.5, eta above the mismatch bound (10 + (b - b_hat) u_max = 13.8):
-    inside (0, 2) without the estimate, so a band; with it the limit
+    """b / b_hat = 1.5, eta above twice the mismatch bound (10 + (b - b_hat) u_max =
+    13.8): inside (0, 2) without the estimate, so a band; with it the limit
     is 4 / (2 + alpha) (docs: the implicit law, Section 6a): no band at alpha = 1 (the
     run chatters, done_check.md), the band at alpha = 0.5."""
-    values = {"controller.b_hat": 23.0 / 1.5, "controller.eta": 20.0}  # delta < eta
+    values = {"controller.b_hat": 23.0 / 1.5, "controller.eta": 30.0}  # 2 delta < eta
     assert math.isfinite(smcde.feasibility(_motor(**values)).quasi_sliding_band)
     rep = smcde.feasibility(_motor(**values, **{
         "controller.disturbance_estimate": "one-sample",
@@ -72,3 +72,20 @@ def test_with_the_disturbance_estimate_the_gain_limit_is_four_over_two_plus_alph
     assert math.isinf(rep.quasi_sliding_band) is (1.5 >= limit)
     if 1.5 >= limit:
         assert f"outside (0, 4 / (2 + alpha) = {limit:.4g}, with the estimate)" in rep.verdict
+
+
+def test_with_the_estimate_the_band_is_g_times_twice_the_mismatch_and_holds_on_the_run():
+    # the law sees Delta - d_k, d_k an average of past Delta: |Delta - d_k| <= 2 delta
+    sc = _motor(**{"controller.disturbance_estimate": "one-sample", "controller.eta": 25.0})
+    rep = smcde.feasibility(sc)
+    g = _g(list(sc.controller.c), sc.simulation.sample_time)
+    assert rep.quasi_sliding_band == pytest.approx(g * 2 * 10.0, rel=1e-12)
+    assert "twice the mismatch bound" in rep.verdict
+    r = smcde.simulate(sc)
+    half = len(r.t) // 2
+    assert np.max(np.abs(r.s[half:])) <= rep.quasi_sliding_band
+    # 2 delta >= eta: the estimate's worst case is not held by the projection, no band
+    worst = smcde.feasibility(_motor(**{"controller.disturbance_estimate": "one-sample",
+                                        "controller.eta": 15.0}))
+    assert math.isinf(worst.quasi_sliding_band)
+    assert "2 Delta = 20 (the one-sample estimate's worst case) >= eta = 15" in worst.verdict

@@ -241,7 +241,7 @@ def test_the_disturbance_estimate_accessor_is_the_stepping_controllers(built):
     stepper = smcde.DiscreteController(result.problem)
     ctrl.reset()
     got, want = [], []
-    for k, (t, x) in enumerate(zip(result.t[:200], result.x[:200])):
+    for t, x in zip(result.t[:200], result.x[:200]):
         ctrl.step(t, x)
         stepper.step(t, x)
         got.append(ctrl.estimate(ctypes.byref(ctrl.state)))

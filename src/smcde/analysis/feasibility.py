@@ -52,7 +52,7 @@ import numpy as np
 from ..model.controller_inputs import first_sample
 from ..model.problem import Problem
 from ..runtime.arguments import instance
-from ..scenario.codes import Compensation, Discretization, Law
+from ..scenario.codes import Compensation, Discretization, DisturbanceEstimate, Law
 from ..scenario.expressions import state_symbols
 from .feasibility_bounds import (
     implicit_band,
@@ -131,9 +131,14 @@ def feasibility_report(problem: Problem) -> FeasibilityReport:
     ratio = plant.b / b_hat  # the implicit law's deadbeat correction needs 0 < b/b_hat < 2
     limit = implicit_gain_limit(ctrl.disturbance_estimate, ctrl.disturbance_estimate_gain)
 
+    # with the one-sample estimate the law sees Delta - d_k, d_k an average of past Delta:
+    # at most 2 sup|Delta| is what (10) guarantees (docs: the implicit law, Section 6a)
+    estimated = DisturbanceEstimate.of(ctrl.disturbance_estimate) != DisturbanceEstimate.NONE
+
     def band_of(delta: float) -> float:
         if implicit and not st:
-            return implicit_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
+            return implicit_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer,
+                                 2.0 * delta if estimated else delta,
                                  problem.sample_time, ctrl.c, ratio, limit)
         return quasi_sliding_band(ctrl.switching, ctrl.eta, ctrl.k, ctrl.boundary_layer, delta,
                                   problem.sample_time)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..scenario.codes import Discretization, Law, Switching
+from ..scenario.codes import Discretization, DisturbanceEstimate, Law, Switching
 from .feasibility_bounds import implicit_gain_limit, surface_filter
 from .feasibility_sensing import LINEAR_OBSERVERS
 from .feasibility_st import super_twisting_sentences
@@ -138,7 +138,11 @@ def _band(r: dict, ctrl, sample_time: float, mu: float, l1: float, widened: str 
     if Discretization.of(ctrl.discretization) == Discretization.IMPLICIT:
         law = ("implicit sign law" if ctrl.switching_code == Switching.SIGN else
                f"implicit {ctrl.switching} layer phi = {ctrl.boundary_layer:g}")
-        how = (f"{law} at Ts = {sample_time:g} s, once slid: g times the mismatch bound, "
+        estimated = (DisturbanceEstimate.of(ctrl.disturbance_estimate)
+                     != DisturbanceEstimate.NONE)
+        mismatch = ("twice the mismatch bound (the one-sample estimate's worst case; its "
+                    "runs usually lie far inside)" if estimated else "the mismatch bound")
+        how = (f"{law} at Ts = {sample_time:g} s, once slid: g times {mismatch}, "
                "g the one-step prediction's input gain")
         cause = "Ts too long"  # an unbounded band is _unbounded's sentence
     elif ctrl.switching_code == Switching.SIGN:
@@ -173,9 +177,12 @@ def _unbounded(r: dict, ctrl, sample_time: float, gain_ratio: float) -> str:
         return head + "."
     limit = implicit_gain_limit(ctrl.disturbance_estimate, ctrl.disturbance_estimate_gain)
     bound = "2" if limit == 2.0 else f"4 / (2 + alpha) = {limit:.4g}, with the estimate"
+    delta = r["uncertainty_bound"]
+    estimated = DisturbanceEstimate.of(ctrl.disturbance_estimate) != DisturbanceEstimate.NONE
+    seen = (f"2 Delta = {2 * delta:.4g} (the one-sample estimate's worst case)" if estimated
+            else f"Delta = {delta:.4g}")
     why = (f"b / b_hat = {gain_ratio:.4g} is outside (0, {bound})"
-           if not 0 < gain_ratio < limit else
-           f"Delta = {r['uncertainty_bound']:.4g} >= eta = {ctrl.eta:g}")
+           if not 0 < gain_ratio < limit else f"{seen} >= eta = {ctrl.eta:g}")
     return (f"{head}: {why}, so the implicit law's deadbeat correction is not bounded "
             "(docs: the implicit law, Section 7).")
 

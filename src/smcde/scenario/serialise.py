@@ -28,8 +28,9 @@ def scenario_dict(scenario) -> dict[str, Any]:
     if controller.pop("boundary_layer_default"):  # left out: its default may depend
         del controller["boundary_layer"]          # on the sensor (control/noise_layer.py)
     controller["c"], controller["m"] = list(controller["c"]), list(controller["m"])
-    if controller["disturbance_estimate"] == DisturbanceEstimate.NONE.key:  # the defaults left out: the text of
-        del controller["disturbance_estimate"]        # older files stays
+    # the estimate's defaults left out: the text of older files stays
+    if controller["disturbance_estimate"] == DisturbanceEstimate.NONE.key:
+        del controller["disturbance_estimate"]
     if controller["disturbance_estimate_gain"] == 1.0:
         del controller["disturbance_estimate_gain"]
     if not controller["params"]:
