@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ..errors import ArgumentError, ScenarioError
 from ..runtime.arguments import path
+from .channels import ChannelsScenario
 from .rules import suggest
 from .spec import Scenario, scenario_from_dict
 
@@ -50,7 +51,7 @@ def builtin_scenarios() -> dict[str, str]:
     return out
 
 
-def load_scenario(path_or_name: str | Path) -> Scenario:
+def load_scenario(path_or_name: str | Path) -> Scenario | ChannelsScenario:
     """Load and validate a scenario from a TOML file or a built-in name.
 
     Parameters
@@ -60,7 +61,9 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
 
     Returns
     -------
-    Scenario
+    Scenario or ChannelsScenario
+        A :class:`~smcde.scenario.channels.ChannelsScenario` for a multi-input file
+        (:mod:`smcde.scenario.channels`).
 
     Raises
     ------

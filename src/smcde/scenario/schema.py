@@ -54,6 +54,12 @@ def _section(data: Any, name: str, problems: list[Finding]) -> dict[str, Any]:
         problems.append(Finding(name, f"= {show(raw)} is invalid: expected a table [{name}]"))
         return {}
     for key in raw:
+        if name == "plant" and key == "outputs":  # 1: this single-input form (else channels.py)
+            if type(raw[key]) is not int or raw[key] != 1:
+                problems.append(Finding("plant.outputs", f"= {show(raw[key])} is invalid: "
+                                        "expected an integer from 1 to 12 (above 1, plant.b "
+                                        "is an m x m list of lists)"))
+            continue
         if key not in KEYS[name]:
             problems.append(Finding(f"{name}.{key}", "unknown key" + suggest_then(
                 key, KEYS[name], f"known keys: {', '.join(KEYS[name])}")))

@@ -21,6 +21,7 @@ import tomli_w
 from ..errors import Finding, ScenarioError
 from ..runtime.arguments import mapping, text
 from . import schema
+from .channels import ChannelsScenario, channels_from_dict, many_inputs
 from .codes import Compensation, Law, Switching
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
@@ -368,8 +369,12 @@ class Scenario:
         return dataclasses.replace(self, controller=controller, raw=raw)
 
 
-def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
+def scenario_from_dict(data: dict[str, Any], *, source: str = ""
+                       ) -> Scenario | ChannelsScenario:
     """Validate a scenario mapping (as read from TOML) and resolve its defaults.
+
+    A multi-input mapping (``plant.outputs`` above 1, or a matrix ``plant.b``) gives a
+    :class:`~smcde.scenario.channels.ChannelsScenario` (:mod:`smcde.scenario.channels`).
 
     Raises
     ------
@@ -379,6 +384,8 @@ def scenario_from_dict(data: dict[str, Any], *, source: str = "") -> Scenario:
     """
     mapping("data", data, what="a mapping of the scenario's tables (as read from TOML)")
     text("source", source)
+    if many_inputs(data):
+        return channels_from_dict(data, source=source)
     problems: list[Finding] = []
     values = schema.validate(data, problems)
     if problems:

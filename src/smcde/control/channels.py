@@ -1,0 +1,217 @@
+"""The controller sample of a square multi-input plant: the paper's law per channel.
+
+Channel i (output y_i of relative degree n_i, input u_i) is the loop of
+:mod:`smcde.control.controller` with b u replaced by (B u)_i (docs/many-inputs.md):
+
+1. e_i, s_i (Eq. 2 with c_i, on e_i = y_i - y_d_i - lambda_i1) and w_i, what Eq. 14
+   gives for (b_hat v) of that channel alone:
+   w_i = M_i = -sum c_ij e_i^(j) terms + y_d_i^(n_i) + lambda_i1^(n_i) - f_hat_i
+   - eta_i sw(s_i) - k_i s_i; computed by :func:`~smcde.control.controller.command` with
+   b_hat = 1 (so it returns M_i itself: M_i / 1.0 is M_i exactly);
+2. v solves B_hat(x_k) v = w (LU with partial pivoting, :func:`lu_solve`); u_j =
+   sat_j(v_j) (:func:`~smcde.control.controller.saturate`), delta_u = u - v;
+3. lambda_i advances by the exact zero-order-hold step of Eq. 11 driven by
+   (B_hat(x_k) delta_u)_i (:func:`~smcde.control.controller.advance` with b_hat = 1 and
+   that drive as its delta_u).
+
+With m = 1 each step is the single-input sample's own arithmetic: v_1 = M_1 / b_hat (the
+LU solve of a 1 x 1 system is that division) and the drive b_hat delta_u, so the loop is
+today's bit for bit (tested).
+
+B_hat singular or ill-conditioned: the sample returns the reciprocal condition number
+rcond_1 = 1 / (||B_hat||_1 ||B_hat^-1||_1) of B_hat(x_k), and the caller stops the run
+with an error when it is below :data:`RCOND_MIN` (or not finite). There is no fallback:
+a pseudo-inverse or a regularised solve would apply a law other than the one written,
+silently; the error names the time, the state and rcond.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+from numba import njit
+
+from ..scenario.codes import Law
+from ..scenario.program import evaluate
+from .controller import advance, command, saturate
+
+__all__ = ["ChannelsConfig", "ChannelsRow", "channels_sample", "lu_solve", "input_matrix",
+           "RCOND_MIN", "state_offsets"]
+
+#: Smallest reciprocal condition number (1-norm) of B_hat(x_k) accepted: the relative
+#: error of the solve is then at most about eps / rcond = 2.2e-6.
+RCOND_MIN = 1e-10
+
+#: What the channels share: ``switching``, ``comp`` the codes, ``ts`` Ts; the stack
+#: programs (``code`` rows starts[q]:starts[q+1], ``consts``; over x_1..x_N, t and the
+#: parameters) of f_1..f_m (q = i), of B (q = m + i m + j) and of B_hat
+#: (q = m + m^2 + i m + j); ``order`` (m,) n_i, ``offsets`` (m,) the index of y_i in x,
+#: ``z_offsets`` (m,) the start of channel i's states [lambda_i (n_i), w, xi] in z.
+ChannelsConfig = namedtuple("ChannelsConfig", ["switching", "comp", "ts", "code", "consts",
+                                               "starts", "order", "offsets", "z_offsets"])
+#: The controller's numbers, one row per channel: ``c`` (m, n_max), ``rows``
+#: (m, n_max + 1, n_max) the first rows of A_i^0..A_i^(n_i), ``phi_m`` (m, n_max, n_max)
+#: and ``gamma`` (m, n_max) the ZOH step of channel i's Eq. 11 (zero-padded past n_i),
+#: ``eta``, ``k``, ``phi`` (boundary layers), ``u_min``, ``u_max`` (m,), ``p_hat`` (P,).
+ChannelsRow = namedtuple("ChannelsRow", ["c", "rows", "phi_m", "gamma", "eta", "k", "phi",
+                                         "u_min", "u_max", "p_hat"])
+
+
+def state_offsets(order) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(offsets of y_i in x, offsets of channel i's [lambda_i, w, xi] in z) for orders n_i.
+
+    Examples
+    --------
+    >>> state_offsets((2, 1, 3))
+    ((0, 2, 3), (0, 4, 7))
+    """
+    x, z, at, zt = [], [], 0, 0
+    for n in order:
+        x.append(at)
+        z.append(zt)
+        at += n
+        zt += n + 2
+    return tuple(x), tuple(z)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def input_matrix(code, consts, starts, first, x, t, params, stack, out):
+    """out[i, j] <- program ``first + i m + j`` at (x, t; params): B or B_hat (m, m)."""
+    m = out.shape[0]
+    for i in range(m):
+        for j in range(m):
+            q = first + i * m + j
+            out[i, j] = evaluate(code[starts[q]:starts[q + 1]], consts, x, t, params, stack)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def lu_solve(a, lu, rhs, out, perm, column):
+    """out <- the solution of a out = rhs; returns rcond_1 of a (0 when singular).
+
+    Gaussian elimination with partial pivoting on ``lu`` (a copy of ``a``), then forward
+    and back substitution; for m = 1 that is out = rhs / a. rcond_1 = 1 / (||a||_1
+    ||a^-1||_1) from the columns of a^-1 solved with the same factors (m^3 operations,
+    m <= 12). NaN entries give NaN.
+    """
+    m = a.shape[0]
+    norm = 0.0
+    for j in range(m):
+        total = 0.0
+        for i in range(m):
+            lu[i, j] = a[i, j]
+            total += abs(a[i, j])
+        norm = total if total > norm or total != total else norm
+    for i in range(m):
+        perm[i] = i
+    for k in range(m):
+        pivot = k
+        for i in range(k + 1, m):
+            if abs(lu[i, k]) > abs(lu[pivot, k]):
+                pivot = i
+        if lu[pivot, k] == 0.0:
+            return 0.0
+        if pivot != k:
+            for j in range(m):
+                lu[k, j], lu[pivot, j] = lu[pivot, j], lu[k, j]
+            perm[k], perm[pivot] = perm[pivot], perm[k]
+        for i in range(k + 1, m):
+            lu[i, k] = lu[i, k] / lu[k, k]
+            for j in range(k + 1, m):
+                lu[i, j] -= lu[i, k] * lu[k, j]
+    _substitute(lu, perm, rhs, out)
+    inverse = 0.0
+    for c in range(m):
+        for i in range(m):
+            column[m + i] = 1.0 if i == c else 0.0
+        _substitute(lu, perm, column[m:], column[:m])
+        total = 0.0
+        for i in range(m):
+            total += abs(column[i])
+        inverse = total if total > inverse or total != total else inverse
+    return 1.0 / (norm * inverse)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _substitute(lu, perm, rhs, out):
+    """out <- (LU)^-1 P rhs: forward (unit lower), then back substitution."""
+    m = lu.shape[0]
+    for i in range(m):
+        total = rhs[perm[i]]
+        for j in range(i):
+            total -= lu[i, j] * out[j]
+        out[i] = total
+    for i in range(m - 1, -1, -1):
+        total = out[i]
+        for j in range(i + 1, m):
+            total -= lu[i, j] * out[j]
+        out[i] = total / lu[i, i]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def channels_sample(config, ctl, t, yd, sample, x, z, e, s, sigma, w, v, u, du, b_hat, lu,
+                    perm, column, scratch, stack):
+    """One sample of the multi-input controller (see the module docstring).
+
+    Parameters
+    ----------
+    config : ChannelsConfig
+    ctl : ChannelsRow
+    t : float
+        t_k = k Ts (f_hat and B_hat are evaluated at it).
+    yd : ndarray, shape (m, N, n_max + 1)
+        y_d_i^(0..n_i) per channel; row ``sample`` is the sample's.
+    x : ndarray, shape (N_x,)
+        The measured state x(t_k), channel by channel.
+    z : ndarray, shape (sum (n_i + 2),)
+        [lambda_i (n_i), w_i, xi_i] per channel before the sample; overwritten.
+    e, s, sigma, w, v, u, du : ndarray, shape (m,)
+        Filled: the compensated errors, the sliding variables (Eq. 2), s - xi, M_i of
+        Eq. 14, the designed control, u = sat(v) and u - v.
+    b_hat : ndarray, shape (m, m)
+        Filled with B_hat(x_k).
+    lu : ndarray, shape (m, m); perm : int64 (m,); column : (2 m,); scratch : (n_max,)
+        Work space.
+    stack : ndarray
+        The interpreter's stack (the longest program + 1).
+
+    Returns
+    -------
+    float
+        rcond_1 of B_hat(x_k); below :data:`RCOND_MIN` (or NaN) u, du and z are not
+        written and the caller must stop.
+
+    References
+    ----------
+    Eqs. 2, 11 and 14, per channel; docs/many-inputs.md.
+    """
+    m = e.shape[0]
+    code, consts, starts = config.code, config.consts, config.starts
+    for i in range(m):
+        n = config.order[i]
+        o = config.offsets[i]
+        zo = config.z_offsets[i]
+        f_hat = evaluate(code[starts[i]:starts[i + 1]], consts, x, t, ctl.p_hat, stack)
+        e[i], s[i], sigma[i], w[i] = command(
+            Law.SMC, config.switching, x[o:o + n], yd[i], sample, z[zo:zo + n + 2], ctl.c[i],
+            ctl.rows[i], ctl.eta[i], ctl.k[i], ctl.phi[i], 1.0, f_hat, 0.0, z[zo + n],
+            z[zo + n + 1], 0.0)
+    input_matrix(code, consts, starts, m + m * m, x, t, ctl.p_hat, stack, b_hat)
+    rcond = lu_solve(b_hat, lu, w, v, perm, column)
+    if not rcond >= RCOND_MIN:
+        return rcond
+    for j in range(m):
+        u[j] = saturate(v[j], ctl.u_min[j], ctl.u_max[j])
+        du[j] = u[j] - v[j]
+    for i in range(m):
+        n = config.order[i]
+        zo = config.z_offsets[i]
+        drive = b_hat[i, 0] * du[0]  # (B_hat(x_k) delta_u)_i, from its first term
+        for j in range(1, m):
+            drive += b_hat[i, j] * du[j]
+        xi, w_next = advance(Law.SMC, config.comp, config.ts, z[zo:zo + n + 2], scratch,
+                             ctl.phi_m[i], ctl.gamma[i, :n], 1.0, drive, 0.0, 0.0, 0.0,
+                             sigma[i], z[zo + n + 1], z[zo + n], 0.0, 0.0, v[i],
+                             ctl.u_min[i], ctl.u_max[i])
+        z[zo + n] = w_next
+        z[zo + n + 1] = xi
+    return rcond

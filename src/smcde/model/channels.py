@@ -1,0 +1,251 @@
+"""The resolved multi-input problem: every expression compiled, every table computed, once.
+
+From a :class:`~smcde.scenario.channels.ChannelsScenario`: the stack programs of f_i,
+b_ij and b_hat_ij over the states x_1..x_N (:mod:`smcde.scenario.program`, the
+definitions already substituted); y_d_i^(0..n_i) on the sample grid and d_i on the RK4
+stage grid, computed as the single-input problem computes them (the same functions, the
+same grids, so a one-channel scenario gets the same doubles); the Eq. 11 tables of every
+channel; and the RK4 steps per sample from the stiffness of the plant under a held u.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+from numpy.typing import NDArray
+
+from ..control.auxiliary import discretize
+from ..control.channels import ChannelsConfig, ChannelsRow, state_offsets
+from ..errors import Finding, ScenarioError
+from ..scenario.channels import ChannelsScenario
+from ..scenario.compiled import numpy_function, on_uniform_grid
+from ..scenario.expressions import T, evaluate_on_grid, state_symbols
+from ..scenario.program import compile_program
+from ..scenario.rules import MAX_STEPS
+from ..scenario.substitution import substitute
+from .reference import Reference
+from .stiffness import POINTS, Stiffness, choose_substeps
+
+__all__ = ["ChannelsProblem", "resolve_channels", "held_input_radius"]
+
+
+@dataclass(frozen=True, repr=False)
+class ChannelsProblem:
+    """A multi-input scenario made ready to run.
+
+    Attributes
+    ----------
+    scenario : ChannelsScenario
+    parameters : tuple of str
+        ``[plant.params]`` names, sorted: the order of ``p_true`` and ``p_hat``.
+    p_true, p_hat : ndarray, shape (P,)
+        The plant's values and the controller's (``[controller.params]``, else the plant's).
+    t : ndarray, shape (N,)
+    yd : ndarray, shape (m, N, n_max + 1)
+        y_d_i^(0..n_i) at t_k (zero past n_i).
+    d_fine : ndarray, shape (m, 2 S (N - 1) + 1)
+        d_i at the RK4 stage times.
+    config : ChannelsConfig
+    row : ChannelsRow
+    stiffness : Stiffness
+    """
+
+    scenario: ChannelsScenario
+    parameters: tuple[str, ...]
+    p_true: NDArray[np.float64] = field(repr=False)
+    p_hat: NDArray[np.float64] = field(repr=False)
+    t: NDArray[np.float64] = field(repr=False)
+    yd: NDArray[np.float64] = field(repr=False)
+    d_fine: NDArray[np.float64] = field(repr=False)
+    config: ChannelsConfig = field(repr=False)
+    row: ChannelsRow = field(repr=False)
+    stiffness: Stiffness = field(repr=False)
+
+    @property
+    def outputs(self) -> int:
+        """m."""
+        return self.scenario.outputs
+
+    @property
+    def sample_time(self) -> float:
+        """Ts, seconds."""
+        return float(self.scenario.simulation.sample_time)
+
+    @property
+    def substeps(self) -> int:
+        """RK4 steps per sample."""
+        return self.stiffness.substeps
+
+    @property
+    def disturbance(self) -> NDArray[np.float64]:
+        """d_i(t_k), shape (N, m)."""
+        return np.ascontiguousarray(self.d_fine[:, :: 2 * self.substeps].T)
+
+    def __repr__(self) -> str:
+        sc = self.scenario
+        return (f"ChannelsProblem({sc.name!r}: m = {sc.outputs}, orders {list(sc.order)}, "
+                f"{len(self.t)} samples x {self.substeps} RK4 steps)")
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
+                      b: tuple[tuple[sp.Expr, ...], ...], yd: np.ndarray, t: np.ndarray
+                      ) -> tuple[float, float]:
+    """Largest |eigenvalue| of the Jacobian of x' = F(x, u) under a held u, and where.
+
+    F stacks the chains x_q' = x_{q+1} and y_i^(n_i) = f_i + sum_j b_ij(x) u_j (d does
+    not enter the Jacobian). Evaluated along the reference (x = y_d_i^(0..n_i - 1) of each
+    channel, :data:`~smcde.model.stiffness.POINTS` points) and at x0, each with u at
+    the lower limits, the upper limits and their midpoint (B(x) may depend on the
+    state, so the Jacobian depends on u); the single-input rule otherwise
+    (:func:`smcde.model.stiffness.spectral_radius`).
+    """
+    states = state_symbols(scenario.states)
+    inputs = sp.symbols(f"u1:{scenario.outputs + 1}", real=True)
+    offsets = scenario.offsets
+    rows = []
+    for i in range(scenario.outputs):
+        top = f[i] + sum(b[i][j] * inputs[j] for j in range(scenario.outputs))
+        rows.append([sp.diff(top, s) for s in states])
+    if all(g == 0 for row in rows for g in row):
+        return 0.0, 0.0
+    pick = np.unique(np.linspace(0, len(t) - 1, min(POINTS, len(t))).astype(int))
+    points = [np.asarray(scenario.x0, dtype=float)[None, :]]
+    along = np.concatenate([yd[i][pick, :n] for i, n in enumerate(scenario.order)], axis=1)
+    points.append(along)
+    x = np.vstack(points)
+    times = np.concatenate([[0.0], t[pick]])
+    fn = numpy_function(tuple(g for row in rows for g in row), (*states, *inputs, T))
+    lo, hi = np.array(scenario.u_min), np.array(scenario.u_max)
+    size = scenario.states
+    best, where = 0.0, 0.0
+    for u in (lo, hi, (lo + hi) / 2):
+        with np.errstate(all="ignore"):
+            values = [np.broadcast_to(np.asarray(g, dtype=float), times.shape)
+                      for g in fn(*x.T, *u, times)]
+        jac = np.zeros((len(times), size, size))
+        for i, n in enumerate(scenario.order):
+            o = offsets[i]
+            for q in range(n - 1):
+                jac[:, o + q, o + q + 1] = 1.0
+            for s in range(size):
+                jac[:, o + n - 1, s] = values[i * size + s]
+        finite = np.all(np.isfinite(jac.reshape(len(times), -1)), axis=1)
+        if not finite.any():
+            continue
+        radius = np.max(np.abs(np.linalg.eigvals(jac[finite])), axis=1)
+        k = int(np.argmax(radius))
+        if radius[k] > best:
+            best, where = float(radius[k]), float(times[finite][k])
+    return best, where
+
+
+def _programs(exprs: list[sp.Expr], states, parameters) -> tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]:
+    """The programs of ``exprs`` in one code table: rows starts[q]:starts[q+1] each, the
+    constant indices shifted into one shared ``consts``."""
+    codes, consts, starts = [], [], [0]
+    for expr in exprs:
+        program = compile_program(expr, states, parameters)
+        code = program.code.copy()
+        is_const = code[:, 0] == 0  # CONST: its argument indexes consts
+        code[is_const, 1] += sum(len(c) for c in consts)
+        codes.append(code)
+        consts.append(program.consts)
+        starts.append(starts[-1] + len(code))
+    return (np.ascontiguousarray(np.concatenate(codes).astype(np.int64).reshape(-1, 2)),
+            np.ascontiguousarray(np.concatenate(consts), dtype=np.float64),
+            np.array(starts, dtype=np.int64))
+
+
+def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
+    """The :class:`ChannelsProblem` of a validated multi-input scenario.
+
+    Raises
+    ------
+    ScenarioError
+        A d_i not finite over the run, or more integration steps than
+        :data:`~smcde.scenario.rules.MAX_STEPS`; ``simulation.substeps`` too small for
+        the plant's stiffness (:func:`~smcde.model.stiffness.choose_substeps`).
+
+    Examples
+    --------
+    >>> from smcde.scenario.channels import channels_from_dict
+    >>> problem = resolve_channels(channels_from_dict({
+    ...     "plant": {"outputs": 2, "order": [1, 2], "b": [["1", "0"], ["0", "2"]],
+    ...               "u_max": [1.0, 1.0]}, "reference": {"y_d": ["0", "sin(t)"]},
+    ...     "controller": {"eta": [0.5, 0.5]}, "simulation": {"t_final": 1.0}}))
+    >>> problem.yd.shape, problem.substeps
+    ((2, 1001, 3), 1)
+    """
+    sc, parsed = scenario, scenario.parsed
+    m, order = sc.outputs, sc.order
+    parameters = tuple(sorted(sc.params))
+    p_true = np.array([sc.params[k] for k in parameters], dtype=float)
+    hat = {**sc.params, **sc.controller_params}
+    p_hat = np.array([hat[k] for k in parameters], dtype=float)
+    states = state_symbols(sc.states)
+    sim = sc.simulation
+    count, ts = sim.n_samples, float(sim.sample_time)
+    t = np.arange(count) * ts
+    n_max = max(order)
+    yd = np.zeros((m, count, n_max + 1))
+    for i, n in enumerate(order):
+        reference = Reference(tuple(parsed["derivatives"][i]))
+        yd[i, :, :n + 1] = on_uniform_grid(("y_d", reference.derivatives), count, ts,
+                                           reference.evaluate)
+    b_true = tuple(tuple(substitute(e, sc.params) for e in row) for row in parsed["b"])
+    f_true = tuple(substitute(e, sc.params) for e in parsed["f"])
+    radius, at_time = held_input_radius(sc, f_true, b_true, yd, t)
+    stiffness = choose_substeps(sim.substeps, ts, radius, at_time,
+                                allow_unstable=sim.allow_unstable_step)
+    substeps = stiffness.substeps
+    if (count - 1) * substeps > MAX_STEPS:
+        raise ScenarioError(f"simulation.t_final = {sim.t_final:g}: {count - 1} samples x "
+                            f"{substeps} RK4 steps exceed {MAX_STEPS:.0e} integration steps")
+    h = ts / substeps
+    stages = 2 * substeps * (count - 1) + 1
+    d_fine = np.empty((m, stages))
+    for i in range(m):
+        d = substitute(parsed["disturbance"][i], sc.params)
+        d_fine[i] = on_uniform_grid(("d", d), stages, h / 2,
+                                    lambda grid, d=d: evaluate_on_grid(d, grid))
+        bad = np.flatnonzero(~np.isfinite(d_fine[i]))
+        if bad.size:
+            raise ScenarioError(Finding(f"plant.disturbance[{i}]", (
+                f"= {sc.disturbance[i]!r} is not finite at t = {bad[0] * h / 2:g} s: d_i(t) "
+                "must be defined over the whole run")))
+    exprs = [*parsed["f"], *(e for row in parsed["b"] for e in row),
+             *(e for row in parsed["b_hat"] for e in row)]
+    code, consts, starts = _programs(exprs, states, parameters)
+    offsets, z_offsets = state_offsets(order)
+    config = ChannelsConfig(switching=int(sc.switching_code), comp=int(sc.compensation_code),
+                            ts=ts, code=code, consts=consts, starts=starts,
+                            order=np.array(order, dtype=np.int64),
+                            offsets=np.array(offsets, dtype=np.int64),
+                            z_offsets=np.array(z_offsets, dtype=np.int64))
+    c = np.zeros((m, n_max))
+    rows = np.zeros((m, n_max + 1, n_max))
+    phi_m = np.zeros((m, n_max, n_max))
+    gamma = np.zeros((m, n_max))
+    active = sc.compensation_code != sc.compensation_code.NONE
+    for i, n in enumerate(order):
+        c[i, :n] = sc.c[i]
+        r, p, g = discretize(np.array([sc.m[i]]), ts, active=active)
+        rows[i, :n + 1, :n], phi_m[i, :n, :n], gamma[i, :n] = r[0], p[0], g[0]
+    row = ChannelsRow(c=c, rows=rows, phi_m=phi_m, gamma=gamma,
+                      eta=np.array(sc.eta, dtype=float), k=np.array(sc.k, dtype=float),
+                      phi=np.array(sc.boundary_layer, dtype=float),
+                      u_min=np.array(sc.u_min, dtype=float),
+                      u_max=np.array(sc.u_max, dtype=float), p_hat=p_hat)
+    return ChannelsProblem(scenario=sc, parameters=parameters, p_true=_readonly(p_true),
+                           p_hat=_readonly(p_hat), t=_readonly(t), yd=_readonly(yd),
+                           d_fine=_readonly(d_fine), config=config, row=row,
+                           stiffness=stiffness)
