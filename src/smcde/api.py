@@ -15,20 +15,28 @@ from numpy.typing import ArrayLike
 
 from .analysis.feasibility import FeasibilityReport, feasibility_report
 from .engine.batch import BatchResult, run_variants
+from .engine.channels_simulate import ChannelsResult, run_channels_problem
 from .engine.simulate import SimulationResult, run_problem
 from .estimation.estimate import EstimationResult
 from .estimation.pipeline import resolve
+from .model.channels import ChannelsProblem, resolve_channels
 from .model.problem import Problem
 from .runtime.arguments import ESTIMATION, SCENARIO_OR_PROBLEM, instance
 from .runtime.checkpoint import Checkpoint
+from .scenario.channels import ChannelsScenario, refuse_many_inputs
 from .scenario.spec import Scenario
 
 __all__ = ["simulate", "simulate_batch", "feasibility"]
 
 
-def simulate(scenario: Scenario | Problem, *, estimation: EstimationResult | None = None
-             ) -> SimulationResult:
+def simulate(scenario: Scenario | Problem | ChannelsScenario | ChannelsProblem, *,
+             estimation: EstimationResult | None = None
+             ) -> SimulationResult | ChannelsResult:
     """Run the closed loop of a scenario (or of a resolved problem).
+
+    A multi-input scenario (:class:`~smcde.scenario.channels.ChannelsScenario`, or its
+    :class:`~smcde.model.channels.ChannelsProblem`) runs the loop of docs/many-inputs.md
+    and returns a :class:`~smcde.engine.channels_simulate.ChannelsResult`.
 
     With ``controller.b_hat = "estimate"`` the parameters of
     ``[estimation.parameters]`` are first estimated (:func:`smcde.estimate`) and the
@@ -67,6 +75,13 @@ def simulate(scenario: Scenario | Problem, *, estimation: EstimationResult | Non
     >>> result.x.shape
     (1001, 2)
     """
+    if isinstance(scenario, (ChannelsScenario, ChannelsProblem)):
+        instance("estimation", estimation, EstimationResult, what=ESTIMATION, none=True)
+        if estimation is not None:
+            refuse_many_inputs(scenario, "smcde.simulate with estimation=")
+        problem = scenario if isinstance(scenario, ChannelsProblem) else \
+            resolve_channels(scenario)
+        return run_channels_problem(problem)
     _check(scenario, estimation)
     return run_problem(resolve(scenario, estimation=estimation))
 
@@ -118,6 +133,7 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
     >>> res.metrics["success"].tolist()   # b_hat = 133 overestimates b = 100 by a third
     [False, True, True]
     """
+    refuse_many_inputs(scenario, "smcde.simulate_batch")
     _check(scenario)
     return run_variants(resolve(scenario), variants, workers=workers, chunk_size=chunk_size,
                         progress=progress, scheduler=scheduler, checkpoint=checkpoint,
@@ -139,6 +155,7 @@ def feasibility(scenario: Scenario | Problem, *, estimation: EstimationResult | 
     >>> rep.classification, round(rep.required_u_max, 4)   # (1 + 10) / 23 > 0.43
     ('INFEASIBLE', 0.4783)
     """
+    refuse_many_inputs(scenario, "smcde.feasibility")
     _check(scenario, estimation)
     return feasibility_report(resolve(scenario, estimation=estimation))
 

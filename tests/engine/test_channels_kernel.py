@@ -4,11 +4,17 @@ hold of the plant and of every lambda_i by SciPy's DOP853)."""
 
 from __future__ import annotations
 
+import copy
+import tomllib
+from pathlib import Path
+
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 import smcde
 from smcde.engine.channels_simulate import (
+    channels_columns,
     channels_metrics,
     run_channels_problem,
 )
@@ -80,3 +86,190 @@ def test_one_channel_is_todays_loop_bit_for_bit(data):
     channel = channels_metrics(many).channels[0]
     for key, value in vars(channel).items():
         assert getattr(single, key) == value, key
+
+
+# --- m > 1 against an implementation written here ----------------------------------------
+
+ARM_FILE = Path(__file__).resolve().parents[2] / "benchmarks" / "mimo" / "arm.toml"
+#: the arm's published parameters (m = 1 kg, l = 1 m, l_c = 0.5 m, I = 0.083 kg m^2 per link)
+ARM = dict(m1=1.0, m2=1.0, l1=1.0, lc1=0.5, lc2=0.5, I1=0.083, I2=0.083, g=9.81)
+
+
+def _arm_matrices(x, p):
+    """M(q) and n(q, q') = C(q, q') q' + g(q) of the planar two-link arm (x = q1, q1', q2,
+    q2'), written from the textbook form (Spong, Robot Modeling and Control, 7.4)."""
+    q1, dq1, q2, dq2 = x
+    m1, m2, l1, lc1, lc2, i1, i2, g = (p[k] for k in ("m1", "m2", "l1", "lc1", "lc2", "I1",
+                                                       "I2", "g"))
+    mass = np.array([
+        [m1 * lc1 ** 2 + m2 * (l1 ** 2 + lc2 ** 2 + 2 * l1 * lc2 * np.cos(q2)) + i1 + i2,
+         m2 * (lc2 ** 2 + l1 * lc2 * np.cos(q2)) + i2],
+        [m2 * (lc2 ** 2 + l1 * lc2 * np.cos(q2)) + i2, m2 * lc2 ** 2 + i2]])
+    h = -m2 * l1 * lc2 * np.sin(q2)
+    coriolis = np.array([h * dq2 * dq1 + h * (dq1 + dq2) * dq2, -h * dq1 * dq1])
+    gravity = np.array([(m1 * lc1 + m2 * l1) * g * np.cos(q1) + m2 * lc2 * g * np.cos(q1 + q2),
+                        m2 * lc2 * g * np.cos(q1 + q2)])
+    return mass, coriolis + gravity
+
+
+def _arm_model(p):
+    """(f(x, t), B(x)) of the arm: q'' = M^-1 (tau - n) = f + B tau."""
+    def f(x, t):
+        mass, n = _arm_matrices(x, p)
+        return -np.linalg.solve(mass, n)
+
+    def b(x):
+        return np.linalg.inv(_arm_matrices(x, p)[0])
+    return f, b
+
+
+def _arm_scenario(**changes) -> ChannelsScenario:
+    data = tomllib.loads(ARM_FILE.read_text())
+    data["simulation"]["t_final"] = 1.0
+    for dotted, value in changes.items():
+        section, _, key = dotted.partition(".")
+        *parents, leaf = key.split(".")
+        table = data[section]
+        for parent in parents:
+            table = table.setdefault(parent, {})
+        table[leaf] = value
+    return smcde.scenario_from_dict(data)
+
+
+def _switch(code: str, s: float, phi: float) -> float:
+    if code == "sign":
+        return float(np.sign(s))
+    if code == "sat":
+        return float(np.clip(s / phi, -1.0, 1.0))
+    return float(np.tanh(s / phi))
+
+
+def _check_against_oracle(result, *, f, b, f_hat, b_hat, d, y_d, samples):
+    """The law, u = clip(v), and one hold of the plant and of each lambda_i, at ``samples``.
+
+    ``f(x, t)``, ``f_hat(x, t)`` -> (m,); ``b(x)``, ``b_hat(x)`` -> (m, m); ``d(t)`` -> (m,);
+    ``y_d[i](t)`` -> y_d_i^(0..n_i).
+    """
+    sc = result.scenario
+    ts = result.problem.sample_time
+    order, offsets, m = sc.order, sc.offsets, sc.outputs
+    lo, hi = np.array(sc.u_min), np.array(sc.u_max)
+    for k in samples:
+        t, x, lam = result.t[k], result.x[k], result.lambda_[k]
+        w = np.empty(m)
+        for i, (n, o) in enumerate(zip(order, offsets)):
+            a = np.diag(-np.array(sc.m[i])) + np.diag(np.ones(n - 1), 1)
+            lam_i = lam[o:o + n]
+            l1 = [(np.linalg.matrix_power(a, j) @ lam_i)[0] for j in range(n + 1)]
+            ref = y_d[i](t)
+            e = [x[o + j] - ref[j] - l1[j] for j in range(n)]
+            c = np.array(sc.c[i])
+            s = float(c @ e)
+            np.testing.assert_allclose(result.e[k, i], e[0], rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(result.s[k, i], s, rtol=1e-10, atol=1e-12)
+            w[i] = (-sum(c[j - 1] * e[j] for j in range(1, n)) + ref[n] + l1[n]
+                    - f_hat(x, t)[i]
+                    - sc.eta[i] * _switch(sc.switching, s, sc.boundary_layer[i])
+                    - sc.k[i] * s)
+        v = np.linalg.solve(b_hat(x), w)
+        np.testing.assert_allclose(result.v[k], v, rtol=1e-9, atol=1e-9 * np.abs(v).max())
+        u = np.clip(result.v[k], lo, hi)  # the clip of the logged v: exact
+        np.testing.assert_array_equal(result.u[k], u)
+        du = u - result.v[k]
+        if k + 1 == len(result.t):
+            continue
+        plant = solve_ivp(lambda tt, xx, u=u: _plant_rate(xx, tt, u, f, b, d, order, offsets),
+                          (t, t + ts), x, method="DOP853", rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(result.x[k + 1], plant.y[:, -1], rtol=0, atol=1e-9)
+        drive = b_hat(x) @ du
+        for i, (n, o) in enumerate(zip(order, offsets)):
+            a = np.diag(-np.array(sc.m[i])) + np.diag(np.ones(n - 1), 1)
+            gain = np.zeros(n)
+            gain[-1] = drive[i] if sc.compensation == "paper" else 0.0
+            aux = solve_ivp(lambda tt, ll, a=a, gain=gain: a @ ll + gain, (t, t + ts),
+                            lam[o:o + n], method="DOP853", rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(result.lambda_[k + 1, o:o + n], aux.y[:, -1],
+                                       rtol=1e-9, atol=1e-12)
+
+
+def _plant_rate(x, t, u, f, b, d, order, offsets):
+    out = np.empty_like(x)
+    top = f(x, t) + b(x) @ u + d(t)
+    for i, (n, o) in enumerate(zip(order, offsets)):
+        out[o:o + n - 1] = x[o + 1:o + n]
+        out[o + n - 1] = top[i]
+    return out
+
+
+def _samples(result, count: int = 12) -> np.ndarray:
+    """Samples to check: the first saturated ones of every input, and others spread out."""
+    sc = result.scenario
+    saturated = (result.v > np.array(sc.u_max)) | (result.v < np.array(sc.u_min))
+    picks = [np.flatnonzero(saturated[:, j])[:4] for j in range(sc.outputs)]
+    spread = np.linspace(0, len(result.t) - 1, count).astype(int)
+    return np.unique(np.concatenate([*picks, spread, [len(result.t) - 2]]))
+
+
+def test_arm_against_an_implementation_written_here():
+    # an unknown payload: the plant's link 2 is 1.3 kg, the controller's model 1 kg
+    sc = _arm_scenario(**{"plant.params.m2": 1.3, "controller.params": {"m2": 1.0}})
+    result = smcde.simulate(sc)
+    true, model = dict(ARM, m2=1.3), dict(ARM)
+    f, b = _arm_model(true)
+    f_hat, b_hat = _arm_model(model)
+    saturated = (result.v > np.array(sc.u_max)) | (result.v < np.array(sc.u_min))
+    assert saturated[:, 0].any() and saturated[:, 1].any()  # both torques saturate
+    assert not saturated[result.t > 0.8].any()  # in the transient only (until 0.635 s)
+    _check_against_oracle(
+        result, f=f, b=b, f_hat=f_hat, b_hat=b_hat, d=lambda t: np.zeros(2),
+        y_d=[lambda t: [0.5 * np.sin(t), 0.5 * np.cos(t), -0.5 * np.sin(t)],
+             lambda t: [0.5 * np.cos(t), -0.5 * np.sin(t), -0.5 * np.cos(t)]],
+        samples=_samples(result))
+
+
+THREE = {
+    "plant": {"outputs": 3, "order": [2, 1, 3],
+              "f": ["-x2 - sin(x1) + 0.3*x3*x5", "-2*x3 + 0.5*cos(x4)",
+                    "-x4 - 3*x5 - 3*x6 + 0.2*x1*x3"],
+              "b": [["a*(2 + 0.3*cos(x1))", "0.4", "0.1*x3"], ["0.2", "1.5", "0.1"],
+                    ["0.3*sin(x4)", "-0.2", "1 + 0.1*x5**2"]],
+              "u_max": [1.5, 1.0, 2.0], "u_min": [-1.0, -1.0, -2.0],
+              "disturbance": ["0.3*sin(2*t)", "0.2*cos(t)", "0.1*sin(3*t)"],
+              "x0": [0.5, 0.0, 0.3, 0.2, 0.0, 0.0], "params": {"a": 1.0}},
+    "reference": {"y_d": ["sin(t)", "0.5*cos(2*t)", "0.3*sin(t)"]},
+    "controller": {"c": [[8.0, 1.0], [1.0], [20.0, 9.0, 1.0]],
+                   "m": [[4.0, 6.0], [3.0], [2.0, 3.0, 4.0]],
+                   "eta": [1.0, 0.5, 0.8], "k": [1.0, 0.0, 2.0],
+                   "boundary_layer": [0.05, 0.02, 0.1], "switching": "tanh",
+                   "params": {"a": 0.9}},
+    "simulation": {"t_final": 1.0, "substeps": 2},
+}
+
+
+def _three_model(a):
+    def f(x, t):
+        return np.array([-x[1] - np.sin(x[0]) + 0.3 * x[2] * x[4],
+                         -2 * x[2] + 0.5 * np.cos(x[3]),
+                         -x[3] - 3 * x[4] - 3 * x[5] + 0.2 * x[0] * x[2]])
+
+    def b(x):
+        return np.array([[a * (2 + 0.3 * np.cos(x[0])), 0.4, 0.1 * x[2]], [0.2, 1.5, 0.1],
+                         [0.3 * np.sin(x[3]), -0.2, 1 + 0.1 * x[4] ** 2]])
+    return f, b
+
+
+def test_three_channels_of_mixed_orders_against_an_implementation_written_here():
+    result = smcde.simulate(smcde.scenario_from_dict(copy.deepcopy(THREE)))
+    f, b = _three_model(1.0)
+    _, b_hat = _three_model(0.9)
+    sc = result.scenario
+    saturated = (result.v > np.array(sc.u_max)) | (result.v < np.array(sc.u_min))
+    assert saturated.any(axis=0).all()  # every input saturates
+    _check_against_oracle(
+        result, f=f, b=b, f_hat=f, b_hat=b_hat,
+        d=lambda t: np.array([0.3 * np.sin(2 * t), 0.2 * np.cos(t), 0.1 * np.sin(3 * t)]),
+        y_d=[lambda t: [np.sin(t), np.cos(t), -np.sin(t)],
+             lambda t: [0.5 * np.cos(2 * t), -np.sin(2 * t)],
+             lambda t: [0.3 * np.sin(t), 0.3 * np.cos(t), -0.3 * np.sin(t), -0.3 * np.cos(t)]],
+        samples=_samples(result))
+    assert list(result.table().shape) == [len(result.t), len(channels_columns(sc.order))]

@@ -23,6 +23,7 @@ from ..engine.simulate import run_problem
 from ..errors import (
     ArgumentError,
     DataError,
+    Finding,
     Interrupted,
     OutputDirError,
     OutputError,
@@ -54,7 +55,8 @@ from ..runtime.resources import (
 )
 from ..runtime.threads import restore_handlers
 from ..runtime.timing import time_limit
-from ..scenario.load import load_scenario
+from ..scenario.channels import ChannelsScenario
+from ..scenario.load import load_scenario, many_inputs_outputs
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
 from .feasibility import feasibility_lines
@@ -83,6 +85,7 @@ from .simulate import (
     add_scenarios_parser,
     add_simulate_parser,
     scenarios_command,
+    simulate_channels,
 )
 from .studies import montecarlo_command, tune_command
 
@@ -201,6 +204,7 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         with memory_limit(getattr(args, "max_memory", None)), \
                 time_limit(getattr(args, "max_time", None), announce=note):
+            _single_input_only(args)
             status = _COMMANDS[args.command](args)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return status
@@ -230,6 +234,18 @@ def _main(argv: Sequence[str] | None) -> int:
         restore_handlers(previous)
 
 
+def _single_input_only(args: argparse.Namespace) -> None:
+    """Refuse a multi-input scenario in a command that is not built for one yet."""
+    source = getattr(args, "scenario", None)
+    if args.command == "simulate" or not isinstance(source, str):
+        return
+    outputs = many_inputs_outputs(source)
+    if outputs:
+        raise ScenarioError(Finding("plant.outputs", (
+            f"= {outputs}: smcde {args.command} does not take multi-input scenarios yet "
+            "(built for m > 1: smcde simulate; see docs/many-inputs.md)")))
+
+
 def _explain(exc: SmcdeError) -> tuple[str, int]:
     """The message (in terms of the command line's flags) and the exit status of an error."""
     if isinstance(exc, ResumeError):
@@ -245,6 +261,8 @@ def _explain(exc: SmcdeError) -> tuple[str, int]:
 
 def _simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if isinstance(scenario, ChannelsScenario):
+        return simulate_channels(args, scenario)
     if args.force_estimation and args.estimation is None:
         raise ScenarioError("--force-estimation applies an --estimation FILE; none was given")
     if args.estimation is not None:

@@ -6,12 +6,18 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..engine.channels_simulate import channels_metrics, run_channels_problem
 from ..errors import ScenarioError
+from ..model.channels import resolve_channels
+from ..reports.channels_outputs import write_channels_simulation
+from ..reports.outputs import prepare_out_dir
+from ..scenario.channels import ChannelsScenario, refuse_many_inputs
 from ..scenario.load import builtin_scenarios, builtin_text
-from .options import at_least
+from .options import at_least, default_out
+from .progress import shown
 
-__all__ = ["add_simulate_parser", "add_scenarios_parser", "scenarios_command", "LARGE_CSV",
-           "LONG_RUN"]
+__all__ = ["add_simulate_parser", "add_scenarios_parser", "scenarios_command",
+           "simulate_channels", "LARGE_CSV", "LONG_RUN"]
 
 #: trajectory.csv above this many bytes is announced with its size before it is written.
 LARGE_CSV = 1 << 30
@@ -57,4 +63,38 @@ def scenarios_command(args: argparse.Namespace) -> int:
         return 0
     for name, description in names.items():
         print(f"{name:22s} {description}")
+    return 0
+
+
+def simulate_channels(args: argparse.Namespace, scenario: ChannelsScenario) -> int:
+    """``smcde simulate`` of a multi-input scenario: the run, a table per channel, and
+    ``scenario.toml``, ``trajectory.csv``, ``metrics.json``."""
+    if args.estimation is not None or args.force_estimation:
+        refuse_many_inputs(scenario, "smcde simulate --estimation")
+    out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
+    result = run_channels_problem(resolve_channels(scenario))
+    metrics = channels_metrics(result)
+    every = None if args.no_trajectory else args.log_every
+    write_channels_simulation(result, metrics, out, trajectory_every=every)
+    print(f"scenario  {shown(scenario.name)} ({scenario.outputs} inputs, orders "
+          f"{list(scenario.order)})")
+    rows = [("", *(f"channel {i + 1}" for i in range(scenario.outputs)), "worst")]
+    both = [*metrics.channels, metrics.worst]
+    for label, key, form in (("rms |y - y_d|", "rms_tracking_error", ".4g"),
+                             ("max |y - y_d|", "max_abs_tracking_error", ".4g"),
+                             ("max |y - y_d|, 2nd half", "max_abs_tracking_error_second_half",
+                              ".4g"),
+                             ("time to mu", "time_to_accuracy", ".4g"),
+                             ("saturated fraction", "saturated_fraction", ".1%"),
+                             ("control total variation", "control_total_variation", ".4g"),
+                             ("max |lambda_1|", "max_abs_lambda_1", ".4g")):
+        values = [getattr(m, key) for m in both]
+        rows.append((label, *("never" if v is None else format(v, form) for v in values)))
+    width = max(len(r[0]) for r in rows)
+    for row in rows:
+        print(f"{row[0]:<{width}}  " + "  ".join(f"{v:>12}" for v in row[1:]))
+    csv = "" if every is None else ("trajectory.csv, " if every == 1 else
+                                    f"trajectory.csv (every {every}th sample), ")
+    print(f"\nwrote {shown(out)}/ ({csv}metrics.json, scenario.toml; no figures for m > 1 "
+          "yet)")
     return 0

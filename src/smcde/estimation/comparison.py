@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from ..runtime.arguments import SCENARIO, instance, options
 from ..runtime.resources import check_memory, comparison_bytes
 from ..runtime.timing import check_time, nested
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.spec import Scenario
 from .criterion import build_criterion
 from .identification import run_experiment
@@ -141,6 +142,7 @@ def compare_optimizers(scenario: Scenario, *, repeats: int | None = None,
     ----------
     Figure 3 (a) DE and (b) PSO; Eqs. 5-10.
     """
+    refuse_many_inputs(scenario, "smcde.compare_optimizers")
     instance("scenario", scenario, Scenario, what=SCENARIO)
     options(repeats=repeats, progress=progress)
     return start_comparison(scenario, repeats=repeats, executor=executor).result(progress)
@@ -226,6 +228,7 @@ def start_comparison(scenario: Scenario, *, repeats: int | None = None,
     """:func:`compare_optimizers` in two steps: with an ``executor`` every seed is
     submitted now, and :meth:`PendingComparison.result` collects them (so that two
     comparisons, or other work, can run at the same time)."""
+    refuse_many_inputs(scenario, "smcde.compare_optimizers")
     instance("scenario", scenario, Scenario, what=SCENARIO)
     options(repeats=repeats)
     instance("executor", executor, Executor, what="a concurrent.futures.Executor", none=True)

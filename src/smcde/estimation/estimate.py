@@ -48,6 +48,7 @@ from ..model.plant import Plant
 from ..runtime.arguments import SCENARIO, instance, options, text
 from ..runtime.resources import check_memory, estimation_bytes
 from ..runtime.timing import check_time, nested
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.spec import Scenario
 from .criterion import Criterion, build_criterion
 from .datafile import read_log
@@ -260,6 +261,7 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
     >>> round(smcde.estimate(sc).x["b"], 6)
     23.0
     """
+    refuse_many_inputs(scenario, "smcde.estimate")
     instance("scenario", scenario, Scenario, what=SCENARIO)
     instance("data", data, str, Path, EquationErrorData, OutputErrorData,
              what="a path of a CSV log or identification data (run_experiment)", none=True)

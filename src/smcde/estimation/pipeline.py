@@ -14,6 +14,7 @@ from __future__ import annotations
 from ..model import resolution
 from ..model.problem import Problem
 from ..runtime.arguments import ESTIMATION, SCENARIO_OR_PROBLEM, instance
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.spec import Scenario
 from .estimate import EstimationResult, estimate
 
@@ -53,6 +54,7 @@ def resolve(scenario: Scenario | Problem, *, estimation: EstimationResult | None
     >>> round(problem.controller.b_hat, 6), problem.controller.sources["b_hat"]
     (23.0, 'estimated (de)')
     """
+    refuse_many_inputs(scenario, "smcde.resolve")
     instance("scenario", scenario, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
     instance("estimation", estimation, EstimationResult, what=ESTIMATION, none=True)
     return resolution.resolve(scenario, estimation=estimation, estimate=estimate)

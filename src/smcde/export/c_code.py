@@ -30,6 +30,7 @@ from ..files import atomic_write_text, output_set
 from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, path
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.codes import Observer
 from ..scenario.expressions import T, state_symbols
 from ..scenario.spec import Scenario
@@ -192,6 +193,7 @@ def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str
         ``prefix`` is not a lower-case identifier, or f-hat or a derivative of y_d
         contains a node the C printer cannot generate (the message names the key).
     """
+    refuse_many_inputs(problem, "the C export")
     instance("problem", problem, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
     if not isinstance(prefix, str) or not _PREFIX.match(prefix):
         raise ArgumentError("prefix", prefix, "a lower-case C identifier such as 'smcde' "

@@ -29,6 +29,7 @@ from ..estimation.pipeline import resolve
 from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, number, real_array
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.spec import Scenario
 from .control_sensor import measurement_names, per_sample, sample_index, sensor_system
 from .stepping import DiscreteController
@@ -195,6 +196,7 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
     >>> out.outputs.shape   # x_1, x_2, u at each t_k
     (3, 11)
     """
+    refuse_many_inputs(scenario_or_problem, "smcde.to_control")
     control = _import_control()
     instance("scenario_or_problem", scenario_or_problem, Scenario, Problem,
              what=SCENARIO_OR_PROBLEM)

@@ -30,6 +30,7 @@ from ..files import atomic_write_with, output_set
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance
 from ..runtime.arguments import path as path_argument
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.spec import Scenario
 from .c_code import HEADER_NAME, SOURCE_NAME, _version, c_source
 from .fmi2_header import FMI2_HEADER, FMI2_HEADER_NAME
@@ -182,6 +183,7 @@ def write_fmu(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
     >>> fmu.path.name, fmu.inputs, fmu.binary
     ('liu-motor.fmu', ('x_1', 'x_2'), None)
     """
+    refuse_many_inputs(problem, "the FMU export")
     instance("problem", problem, Problem, Scenario, what=SCENARIO_OR_PROBLEM)
     out_dir = path_argument("out_dir", out_dir)
     instance("compiler", compiler, str, bool, what="a compiler name, False or None", none=True)

@@ -36,6 +36,7 @@ from ..estimation.pipeline import resolve
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, number, path, real_array
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.spec import Scenario
 
 __all__ = ["DiscreteController", "ControllerState"]
@@ -91,6 +92,7 @@ class DiscreteController:
     """
 
     def __init__(self, problem: Problem | Scenario, *, log: str | os.PathLike | None = None):
+        refuse_many_inputs(problem, "smcde.DiscreteController")
         instance("problem", problem, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
         log = path("log", log, none=True)
         if isinstance(problem, Scenario):

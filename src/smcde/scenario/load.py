@@ -16,12 +16,12 @@ from pathlib import Path
 
 from ..errors import ArgumentError, ScenarioError
 from ..runtime.arguments import path
-from .channels import ChannelsScenario
+from .channels import ChannelsScenario, many_inputs
 from .rules import suggest
 from .spec import Scenario, scenario_from_dict
 
-__all__ = ["load_scenario", "builtin_scenarios", "builtin_text", "check_toml_bounds",
-           "MAX_BYTES", "MAX_DEPTH", "MAX_KEY_PARTS"]
+__all__ = ["load_scenario", "many_inputs_outputs", "builtin_scenarios", "builtin_text",
+           "check_toml_bounds", "MAX_BYTES", "MAX_DEPTH", "MAX_KEY_PARTS"]
 
 #: Largest scenario file read (bytes).
 MAX_BYTES = 1024 * 1024
@@ -84,6 +84,25 @@ def load_scenario(path_or_name: str | Path) -> Scenario | ChannelsScenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"not valid TOML: {exc}", source=source) from None
     return scenario_from_dict(data, source=source)
+
+
+def many_inputs_outputs(path_or_name: str | Path) -> int:
+    """m when the file or built-in name holds a multi-input scenario, else 0.
+
+    Reads the TOML only (no validation): for a command that takes single-input
+    scenarios to refuse a multi-input one by name before it loads it. A file that
+    cannot be read or parsed gives 0 (loading it reports why).
+    """
+    try:
+        text, _ = _read_source(path("path_or_name", path_or_name))
+        check_toml_bounds(text)
+        data = tomllib.loads(text)
+    except (ScenarioError, ArgumentError, tomllib.TOMLDecodeError):
+        return 0
+    if not many_inputs(data):
+        return 0
+    outputs = data["plant"]["outputs"]
+    return outputs if isinstance(outputs, int) and not isinstance(outputs, bool) else 1
 
 
 def _read_source(path_or_name: str | Path) -> tuple[str, str]:

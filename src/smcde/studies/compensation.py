@@ -40,6 +40,7 @@ from ..runtime.arguments import (
 )
 from ..runtime.resources import batch_bytes, check_memory, simulation_bytes
 from ..runtime.timing import predicting_inside
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.codes import Compensation, Discretization
 from ..scenario.controller_schema import COMPENSATIONS, DISCRETIZATIONS, LAWS
 from ..scenario.spec import Scenario
@@ -303,6 +304,7 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     >>> [v.compensation for v in study.variants]
     ['none', 'paper', 'deadzone', 'chen-ge-ren']
     """
+    refuse_many_inputs(scenario, "smcde.compare_compensation")
     instance("scenario", scenario, Scenario, what=SCENARIO)
     laws = sequence("laws", laws, str, what="law names", none=True)
     discretizations = sequence("discretizations", discretizations, str,

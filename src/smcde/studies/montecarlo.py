@@ -26,6 +26,7 @@ from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.timing import predicting_inside
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.spec import Scenario
 from .sampling import Distribution, JointNormal, correlations, derived_columns, sample_variants
 from .sampling import fingerprint as vary_fingerprint
@@ -229,6 +230,7 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution | 
         ``checkpoint_dir`` is not smcde's (see :class:`Checkpoint`), or another
         process holds its parent folder.
     """
+    refuse_many_inputs(scenario, "smcde.montecarlo")
     instance("scenario", scenario, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
     sequence("distributions", distributions, Distribution, JointNormal,
              what="Distribution or JointNormal (smcde.parse_vary('b=uniform(15,30)'))")

@@ -56,6 +56,7 @@ from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import check_memory, tune_bytes
 from ..runtime.timing import predicting_inside
+from ..scenario.channels import refuse_many_inputs
 from ..scenario.codes import SUPER_TWISTING_GAINS, Law
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
@@ -225,6 +226,7 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     FolderLockedError
         Another process holds the folder of ``checkpoint_dir``.
     """
+    refuse_many_inputs(scenario, "smcde.tune")
     instance("scenario", scenario, Scenario, what=SCENARIO)
     options(workers=workers, progress=progress, checkpoint_dir=checkpoint_dir, resume=resume)
     spec = scenario.tune
