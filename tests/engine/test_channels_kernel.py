@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import smcde
@@ -18,6 +20,7 @@ from smcde.engine.channels_simulate import (
     channels_metrics,
     run_channels_problem,
 )
+from smcde.errors import SimulationError
 from smcde.model.channels import resolve_channels
 from smcde.scenario.channels import ChannelsScenario
 
@@ -273,3 +276,90 @@ def test_three_channels_of_mixed_orders_against_an_implementation_written_here()
              lambda t: [0.3 * np.sin(t), 0.3 * np.cos(t), -0.3 * np.sin(t), -0.3 * np.cos(t)]],
         samples=_samples(result))
     assert list(result.table().shape) == [len(result.t), len(channels_columns(sc.order))]
+
+
+# --- invariants ----------------------------------------------------------------------------
+
+def _first_saturation(result) -> int:
+    sc = result.scenario
+    saturated = ((result.v > np.array(sc.u_max)) | (result.v < np.array(sc.u_min))).any(axis=1)
+    return int(np.argmax(saturated)) if saturated.any() else len(result.t)
+
+
+def test_inputs_within_limits_and_lambda_zero_until_a_saturation():
+    # on the reference at t = 0; y_d_2' = 8 t outgrows the limits from about t = 0.12 s
+    data = _two(switching="sat")
+    data["reference"]["y_d"] = ["0", "4*t**2"]
+    result = smcde.simulate(smcde.scenario_from_dict(data))
+    sc = result.scenario
+    assert np.all(result.u <= np.array(sc.u_max)) and np.all(result.u >= np.array(sc.u_min))
+    first = _first_saturation(result)
+    assert 0 < first < len(result.t)
+    # logged before the sample: lambda is 0 up to the first saturated sample, then driven
+    assert np.all(result.lambda_[:first + 1] == 0.0)
+    assert np.any(result.lambda_[first + 1] != 0.0)
+
+
+def test_lambda_of_a_channel_stays_zero_when_its_row_of_b_hat_sees_no_saturation():
+    """lambda_i is driven by (B_hat delta_u)_i: with row 2 of B_hat coupled only to input 2,
+    which never saturates (limits far away), lambda_2 stays 0 while the others move."""
+    data = copy.deepcopy(THREE)
+    data["plant"]["b"][1] = ["0", "1.5", "0"]
+    data["plant"]["u_max"][1], data["plant"]["u_min"][1] = 100.0, -100.0
+    result = smcde.simulate(smcde.scenario_from_dict(data))
+    sc = result.scenario
+    assert not np.any(np.abs(result.delta_u[:, 1]) > 0)
+    o = sc.offsets[1]
+    assert np.all(result.lambda_[:, o] == 0.0)
+    assert np.any(result.lambda_[:, sc.offsets[0]] != 0.0)
+    assert np.any(result.lambda_[:, sc.offsets[2]] != 0.0)
+
+
+def test_no_compensation_keeps_every_lambda_zero():
+    data = copy.deepcopy(THREE)
+    data["controller"]["compensation"] = "none"
+    result = smcde.simulate(smcde.scenario_from_dict(data))
+    assert np.any(result.delta_u != 0.0)
+    assert np.all(result.lambda_ == 0.0)
+
+
+def _two(**controller) -> dict:
+    return {"plant": {"outputs": 2, "order": [1, 1], "b": [["1", "0.2"], ["0.1", "1"]],
+                      "u_max": [1.0, 1.0], "x0": [0.0, 0.0]},
+            "reference": {"y_d": ["1", "sin(t)"]},
+            "controller": {"eta": [0.5, 0.5], **controller},
+            "simulation": {"t_final": 0.5}}
+
+
+@pytest.mark.parametrize(("b_hat", "when"), [
+    ([["1", "1"], ["1", "1"]], "t = 0 s"),
+    ([["1", "1"], ["1", "1 + 1e-13"]], "t = 0 s"),
+    ([["1", "0"], ["0", "0.3 - min(x1, 0.3)"]], r"t = 0\.[1-9]\d* s"),
+    ([["1", "0"], ["0", "sqrt(x1 - 0.2)"]], "t = 0 s"),
+], ids=["singular", "ill-conditioned", "singular along the run", "not finite"])
+def test_a_singular_b_hat_stops_the_run_with_a_clear_error(b_hat, when):
+    sc = smcde.scenario_from_dict(_two(b_hat=b_hat))
+    with pytest.raises(SimulationError, match=r"B_hat\(x\) is singular or ill-conditioned "
+                       rf"at {when}.*rcond_1 = .* < 1e-10") as caught:
+        smcde.simulate(sc)
+    assert "\n" not in str(caught.value)
+
+
+@settings(max_examples=12, deadline=None)
+@given(eta=st.floats(0.0, 2.0), limit=st.floats(0.05, 1.0), coupling=st.floats(-0.5, 0.5),
+       x0=st.floats(-1.0, 1.0))
+def test_property_limits_and_lambda_until_saturation(eta, limit, coupling, x0):
+    data = _two()
+    data["plant"]["b"] = [["1", repr(coupling)], [repr(-coupling), "2"]]
+    data["plant"]["u_max"] = [limit, 2 * limit]
+    data["plant"]["x0"] = [x0, -x0]
+    data["controller"]["eta"] = [eta, eta]
+    data["controller"]["switching"] = "sat"
+    data["simulation"]["t_final"] = 0.2
+    result = smcde.simulate(smcde.scenario_from_dict(data))
+    sc = result.scenario
+    assert np.all(np.abs(result.u) <= np.array(sc.u_max))
+    first = _first_saturation(result)
+    assert np.all(result.lambda_[:first + 1] == 0.0)
+    again = smcde.simulate(smcde.scenario_from_dict(data))
+    np.testing.assert_array_equal(again.x, result.x)
