@@ -363,3 +363,26 @@ def test_property_limits_and_lambda_until_saturation(eta, limit, coupling, x0):
     assert np.all(result.lambda_[:first + 1] == 0.0)
     again = smcde.simulate(smcde.scenario_from_dict(data))
     np.testing.assert_array_equal(again.x, result.x)
+
+
+def test_the_arm_numbers_of_the_docs_page():
+    """docs/many-inputs.md quotes these numbers of benchmarks/mimo/arm.toml (10 s)."""
+    result = smcde.simulate(smcde.load_scenario(ARM_FILE))
+    first, second = channels_metrics(result).channels
+    assert (round(100 * first.saturated_fraction, 1), round(100 * second.saturated_fraction, 1)) \
+        == (2.3, 0.9)
+    assert f"{first.max_abs_tracking_error_second_half:.2g}" == "4.8e-06"
+    assert f"{second.max_abs_tracking_error_second_half:.2g}" == "1.5e-05"
+    assert (first.time_to_accuracy, second.time_to_accuracy) == (1.349, 1.544)
+    sc = result.scenario
+    saturated = (result.v > np.array(sc.u_max)) | (result.v < np.array(sc.u_min))
+    assert saturated[0].all()  # both torques saturate at the start
+
+
+def test_the_payload_run_of_the_docs_page_saturates_until_0_64_s():
+    result = smcde.simulate(_arm_scenario(**{"plant.params.m2": 1.3,
+                                             "controller.params": {"m2": 1.0}}))
+    sc = result.scenario
+    saturated = (result.v > np.array(sc.u_max)) | (result.v < np.array(sc.u_min))
+    last = max(result.t[np.flatnonzero(saturated[:, j])[-1]] for j in range(2))
+    assert f"{last:.2f}" == "0.64"
