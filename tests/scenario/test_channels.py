@@ -78,16 +78,16 @@ BAD = {
                      r"integer from 1 to 12"),
     "order length": ({"plant.order": [2]}, r"plant.order: = \[2\] is invalid: expected a "
                      r"list of 2 integers from 1 to 12, one per channel \(plant.outputs = 2; "
-                     r"got 1 values\)"),
+                     r"got 1 value\)"),
     "u_max length": ({"plant.u_max": [1.0, 2.0, 3.0]}, r"plant.u_max: .* got 3 values"),
     "eta scalar": ({"controller.eta": 0.5}, r"controller.eta: = 0.5 is invalid: expected a "
                    r"list of 2 .*not a list"),
     "eta negative": ({"controller.eta": [0.5, -1.0]}, r"controller.eta\[1\]: = -1.0 is "
-                     r"invalid: expected numbers >= 0"),
-    "b not square": ({"plant.b": [["1", "0"], ["0"]]}, r"plant.b: .* expected an 2 x 2 list "
+                     r"invalid: expected a number >= 0"),
+    "b not square": ({"plant.b": [["1", "0"], ["0"]]}, r"plant.b: .* expected a 2 x 2 list "
                      r"of lists of expressions .*got 2 rows of lengths \[2, 1\]"),
     "b_hat not square": ({"controller.b_hat": [["1", "0", "0"], ["0", "1", "0"]]},
-                         r"controller.b_hat: .*expected an 2 x 2 list"),
+                         r"controller.b_hat: .*expected a 2 x 2 list"),
     "b of t": ({"plant.b": [["1", "t"], ["0", "1"]]}, r"plant.b\[0\]: .* expressions of the "
                r"states and \[plant.params\] \(not of t\)"),
     "c row length": ({"controller.c": [[10.0, 1.0], [2.0, 1.0]]}, r"controller.c\[1\]: .* "

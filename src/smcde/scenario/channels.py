@@ -248,7 +248,7 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
         if "u_max" in plant else None
     out["u_min"] = _limits(chk, plant, out["u_max"], m)
     out["mu"] = _numbers(chk, "reference.mu", ref.get("mu", [0.01] * m), m, None,
-                         lambda v: v > 0, "positive numbers")
+                         lambda v: v > 0, "a positive number")
     out["eta"] = _numbers(chk, "controller.eta", ctl.get("eta"), m, "controller.eta") \
         if "eta" in ctl else None
     out["k"] = _numbers(chk, "controller.k", ctl.get("k", [0.0] * m), m, "controller.k")
@@ -340,7 +340,8 @@ def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: s
 def _per_channel(chk: Checker, key: str, value: Any, m: int, what: str) -> list | None:
     """``value`` if it is a list of m entries, else None (problem recorded)."""
     if not isinstance(value, list) or len(value) != m:
-        count = f"{len(value)} values" if isinstance(value, list) else "not a list"
+        count = (f"{len(value)} value" + ("" if len(value) == 1 else "s")) \
+            if isinstance(value, list) else "not a list"
         chk.bad(key, value, f"a list of {m} {what}, one per channel (plant.outputs = {m}; "
                 f"got {count})")
         return None
@@ -369,13 +370,13 @@ def _texts(chk: Checker, key: str, value: Any, m: int) -> tuple[str, ...] | None
 
 
 def _numbers(chk: Checker, key: str, value: Any, m: int, rule: str | None,
-             ok=lambda v: True, expected: str = "finite numbers") -> tuple[float, ...] | None:
+             ok=lambda v: True, expected: str = "a finite number") -> tuple[float, ...] | None:
+    """m numbers, each checked by the rule of ``rule`` (:data:`~smcde.scenario.rules.RULES`)
+    or by ``ok``; an entry that fails is named by its index."""
     if rule is not None:
         test, expected, _ = RULES[rule]
         ok = lambda v: bool(test(np.float64(v)))  # noqa: E731
-        expected = expected.replace("a number", "numbers").replace("a finite", "finite") \
-            .replace("a positive number", "positive numbers")
-    items = _per_channel(chk, key, value, m, expected)
+    items = _per_channel(chk, key, value, m, f"numbers (each {expected})")
     if items is None:
         return None
     values = []
@@ -530,12 +531,12 @@ def _matrix_texts(chk: Checker, key: str, value: Any, m: int
             if isinstance(value, list) else []
         shape = f"{len(value)} rows of lengths {lengths}" if isinstance(value, list) \
             else "not a list"
-        chk.bad(key, value, f"an {m} x {m} list of lists of expressions (row i: b_i1..b_im, "
+        chk.bad(key, value, f"a {m} x {m} list of lists of expressions (row i: b_i1..b_im, "
                 f"plant.outputs = {m}; got {shape})")
         return None
     if not all(isinstance(v, (str, int, float)) and not isinstance(v, bool)
                for row in value for v in row):
-        chk.bad(key, value, f"an {m} x {m} list of lists of expressions (strings or numbers)")
+        chk.bad(key, value, f"a {m} x {m} list of lists of expressions (strings or numbers)")
         return None
     return tuple(tuple(v if isinstance(v, str) else repr(float(v)) for v in row)
                  for row in value)
