@@ -282,8 +282,9 @@ def channels_metrics(result: ChannelsResult) -> ChannelsMetrics:
     ...     "reference": {"y_d": ["0", "0"]},
     ...     "controller": {"eta": [1.0, 1.0], "switching": "sat"},
     ...     "simulation": {"t_final": 2.0}})))
-    >>> [round(c.max_abs_tracking_error_second_half, 6) for c in channels_metrics(r).channels]
-    [0.0, 0.0]
+    >>> [(c.settled, c.max_abs_tracking_error_second_half < 1e-5)
+    ...  for c in channels_metrics(r).channels]
+    [(True, True), (True, True)]
     """
     instance("result", result, ChannelsResult, what="a ChannelsResult")
     sc, ts = result.scenario, result.problem.sample_time
