@@ -15,6 +15,7 @@ keys: rms and max |y_i - y_d_i| over the run and its second half, ``time_to_accu
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,6 +25,8 @@ from ..errors import SimulationError
 from ..files import atomic_writer
 from ..model.channels import ChannelsProblem
 from ..runtime.arguments import instance
+from ..runtime.resources import MemoryEstimate, check_memory
+from ..runtime.threads import LONG_WORK, run_tasks
 from ..scenario.channels import ChannelsScenario
 from .channels_kernel import (
     STATUS_SINGULAR,
@@ -167,6 +170,13 @@ def run_channels_problem(problem: ChannelsProblem) -> ChannelsResult:
     instance("problem", problem, ChannelsProblem, what="a ChannelsProblem")
     sc = problem.scenario
     m, nx, count = sc.outputs, sc.states, len(problem.t)
+    # per sample: the logged x, lambda (N_x each), e, s, v, u, delta_u and y_d (m each), and
+    # the problem's tables y_d^(0..n_max) and d on the 2 S stage times (m each)
+    values = 2 * nx + 6 * m + m * (max(sc.order) + 1 + 2 * problem.substeps)
+    check_memory(MemoryEstimate(
+        int(count * values * 8), f"simulate: {count} samples x {values} values x 8 bytes "
+        f"({m} channels, {nx} states, {problem.substeps} RK4 substeps)",
+        ("simulation.t_final", "simulation.sample_time")))
     config = problem.config
     shared = ChannelsShared(yd=problem.yd, d_fine=problem.d_fine, substeps=problem.substeps,
                             limit=float(sc.simulation.state_limit),
@@ -177,8 +187,10 @@ def run_channels_problem(problem: ChannelsProblem) -> ChannelsResult:
     acc, final = np.empty((m, len(ACCUMULATORS))), np.empty(nx)
     longest = int(np.max(np.diff(config.starts)))
     work = np.empty(channels_work_length(nx, m, max(sc.order), longest))
-    status = run_channels(shared, config, problem.row, True, out_x, out_lam, *signals, acc,
-                          final, np.empty(m, dtype=np.int64), work)
+    call = partial(run_channels, shared, config, problem.row, True, out_x, out_lam, *signals,
+                   acc, final, np.empty(m, dtype=np.int64), work)
+    # a long run on a worker thread, so that Ctrl-C and SIGTERM are honoured at once
+    status = call() if count * problem.substeps <= LONG_WORK else run_tasks([call], 1)[0]
     if status == STATUS_SINGULAR:
         t = float(acc[0, -1])
         raise SimulationError(
