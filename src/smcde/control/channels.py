@@ -36,19 +36,22 @@ from ..scenario.program import evaluate
 from .controller import advance, command, saturate
 
 __all__ = ["ChannelsConfig", "ChannelsRow", "channels_sample", "lu_solve", "input_matrix",
-           "RCOND_MIN", "state_offsets"]
+           "definitions_into", "RCOND_MIN", "state_offsets"]
 
 #: Smallest reciprocal condition number (1-norm) of B_hat(x_k) accepted: the relative
 #: error of the solve is then at most about eps / rcond = 2.2e-6.
 RCOND_MIN = 1e-10
 
 #: What the channels share: ``switching``, ``comp`` the codes, ``ts`` Ts; the stack
-#: programs (``code`` rows starts[q]:starts[q+1], ``consts``; over x_1..x_N, t and the
-#: parameters) of f_1..f_m (q = i), of B (q = m + i m + j) and of B_hat
-#: (q = m + m^2 + i m + j); ``order`` (m,) n_i, ``offsets`` (m,) the index of y_i in x,
-#: ``z_offsets`` (m,) the start of channel i's states [lambda_i (n_i), w, xi] in z.
+#: programs (``code`` rows starts[q]:starts[q+1], ``consts``; over t, the parameters and
+#: the extended state x_1..x_N, g_1..g_D, where g_d are ``[plant.definitions]``) of g_d
+#: (q = d), of f_1..f_m (q = D + i), of B (q = D + m + i m + j) and of B_hat
+#: (q = D + m + m^2 + i m + j); ``definitions`` D; ``order`` (m,) n_i, ``offsets`` (m,)
+#: the index of y_i in x, ``z_offsets`` (m,) the start of channel i's states
+#: [lambda_i (n_i), w, xi] in z.
 ChannelsConfig = namedtuple("ChannelsConfig", ["switching", "comp", "ts", "code", "consts",
-                                               "starts", "order", "offsets", "z_offsets"])
+                                               "starts", "definitions", "order", "offsets",
+                                               "z_offsets"])
 #: The controller's numbers, one row per channel: ``c`` (m, n_max), ``rows``
 #: (m, n_max + 1, n_max) the first rows of A_i^0..A_i^(n_i), ``phi_m`` (m, n_max, n_max)
 #: and ``gamma`` (m, n_max) the ZOH step of channel i's Eq. 11 (zero-padded past n_i),
@@ -82,6 +85,15 @@ def input_matrix(code, consts, starts, first, x, t, params, stack, out):
         for j in range(m):
             q = first + i * m + j
             out[i, j] = evaluate(code[starts[q]:starts[q + 1]], consts, x, t, params, stack)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def definitions_into(code, consts, starts, count, x, t, params, stack):
+    """x[N + d] <- definition d at (x, t; params), d = 0 .. count - 1, in order (x has
+    N + count entries; each definition reads the states and the definitions above it)."""
+    base = x.shape[0] - count
+    for d in range(count):
+        x[base + d] = evaluate(code[starts[d]:starts[d + 1]], consts, x, t, params, stack)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -160,8 +172,9 @@ def channels_sample(config, ctl, t, yd, sample, x, z, e, s, sigma, w, v, u, du, 
         t_k = k Ts (f_hat and B_hat are evaluated at it).
     yd : ndarray, shape (m, N, n_max + 1)
         y_d_i^(0..n_i) per channel; row ``sample`` is the sample's.
-    x : ndarray, shape (N_x,)
-        The measured state x(t_k), channel by channel.
+    x : ndarray, shape (N_x + D,)
+        The measured state x(t_k), channel by channel, then room for the D definitions
+        (written here, at the controller's parameters).
     z : ndarray, shape (sum (n_i + 2),)
         [lambda_i (n_i), w_i, xi_i] per channel before the sample; overwritten.
     e, s, sigma, w, v, u, du : ndarray, shape (m,)
@@ -186,16 +199,19 @@ def channels_sample(config, ctl, t, yd, sample, x, z, e, s, sigma, w, v, u, du, 
     """
     m = e.shape[0]
     code, consts, starts = config.code, config.consts, config.starts
+    first = config.definitions
+    definitions_into(code, consts, starts, first, x, t, ctl.p_hat, stack)
     for i in range(m):
         n = config.order[i]
         o = config.offsets[i]
         zo = config.z_offsets[i]
-        f_hat = evaluate(code[starts[i]:starts[i + 1]], consts, x, t, ctl.p_hat, stack)
+        q = first + i
+        f_hat = evaluate(code[starts[q]:starts[q + 1]], consts, x, t, ctl.p_hat, stack)
         e[i], s[i], sigma[i], w[i] = command(
             Law.SMC, config.switching, x[o:o + n], yd[i], sample, z[zo:zo + n + 2], ctl.c[i],
             ctl.rows[i], ctl.eta[i], ctl.k[i], ctl.phi[i], 1.0, f_hat, 0.0, z[zo + n],
             z[zo + n + 1], 0.0)
-    input_matrix(code, consts, starts, m + m * m, x, t, ctl.p_hat, stack, b_hat)
+    input_matrix(code, consts, starts, first + m + m * m, x, t, ctl.p_hat, stack, b_hat)
     rcond = lu_solve(b_hat, lu, w, v, perm, column)
     if not rcond >= RCOND_MIN:
         return rcond

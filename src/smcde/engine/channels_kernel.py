@@ -25,7 +25,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from ..control.channels import RCOND_MIN, channels_sample, input_matrix
+from ..control.channels import RCOND_MIN, channels_sample, definitions_into, input_matrix
 from ..scenario.program import evaluate
 from .kernel import ACCUMULATORS
 
@@ -45,11 +45,14 @@ _SUM_SQ, _MAX_ABS, _SUM_SQ_H, _MAX_ABS_H, _COUNT_H, _LAST_OUT, _SAT, _TV, _LAM1,
     _DIVERGED = range(len(ACCUMULATORS))
 
 
-def channels_work_length(states: int, m: int, n_max: int, longest: int) -> int:
-    """Length of the work array: x, the stage state, k1..k4 (N_x each), z (N_x + 2 m),
-    e, s, sigma, w, v, u, du, u_{k-1}, (B u) (m each), B_hat, its LU, B (m^2 each), the
-    solve's column (2 m), Eq. 11's scratch (n_max) and the stack (``longest`` + 1)."""
-    return 6 * states + (states + 2 * m) + 9 * m + 3 * m * m + 2 * m + n_max + longest + 1
+def channels_work_length(states: int, m: int, n_max: int, longest: int,
+                         definitions: int = 0) -> int:
+    """Length of the work array: x and the stage state (N_x + D each: the definitions
+    after the states), k1..k4 (N_x each), z (N_x + 2 m), e, s, sigma, w, v, u, du,
+    u_{k-1}, (B u) (m each), B_hat, its LU, B (m^2 each), the solve's column (2 m),
+    Eq. 11's scratch (n_max) and the stack (``longest`` + 1)."""
+    return 6 * states + 2 * definitions + (states + 2 * m) + 9 * m + 3 * m * m + 2 * m + \
+        n_max + longest + 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
@@ -68,15 +71,17 @@ def run_channels(shared, config, ctl, log, out_x, out_lam, out_e, out_s, out_v, 
     """
     yd, d_fine = shared.yd, shared.d_fine
     substeps, limit, mu, p_true = shared.substeps, shared.limit, shared.mu, shared.p_true
-    code, consts, starts = config.code, config.consts, config.starts
     order, offsets, z_offsets = config.order, config.offsets, config.z_offsets
     ts = config.ts
     nx = shared.x0.shape[0]
     m = order.shape[0]
     count = yd.shape[1]
-    x, xs, k1, k2, k3, k4 = work[:nx], work[nx:2 * nx], work[2 * nx:3 * nx], \
-        work[3 * nx:4 * nx], work[4 * nx:5 * nx], work[5 * nx:6 * nx]
-    at = 6 * nx
+    ne = nx + config.definitions  # the states, then the definitions
+    x, xs = work[:ne], work[ne:2 * ne]
+    at = 2 * ne
+    k1, k2, k3, k4 = work[at:at + nx], work[at + nx:at + 2 * nx], \
+        work[at + 2 * nx:at + 3 * nx], work[at + 3 * nx:at + 4 * nx]
+    at += 4 * nx
     zsize = nx + 2 * m
     z = work[at:at + zsize]
     at += zsize
@@ -162,20 +167,18 @@ def run_channels(shared, config, ctl, log, out_x, out_lam, out_e, out_s, out_v, 
         for j in range(substeps):
             i0 = 2 * k * substeps + 2 * j
             tj = tk + j * h
-            _derivative(code, consts, starts, order, offsets, p_true, x, tj, u, d_fine, i0,
-                        b_true, bu, stack, k1)
+            _derivative(config, p_true, x, tj, u, d_fine, i0, b_true, bu, stack, k1)
             for q in range(nx):
                 xs[q] = x[q] + half * k1[q]
-            _derivative(code, consts, starts, order, offsets, p_true, xs, tj + half, u,
-                        d_fine, i0 + 1, b_true, bu, stack, k2)
+            _derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b_true, bu, stack,
+                        k2)
             for q in range(nx):
                 xs[q] = x[q] + half * k2[q]
-            _derivative(code, consts, starts, order, offsets, p_true, xs, tj + half, u,
-                        d_fine, i0 + 1, b_true, bu, stack, k3)
+            _derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b_true, bu, stack,
+                        k3)
             for q in range(nx):
                 xs[q] = x[q] + h * k3[q]
-            _derivative(code, consts, starts, order, offsets, p_true, xs, tj + h, u, d_fine,
-                        i0 + 2, b_true, bu, stack, k4)
+            _derivative(config, p_true, xs, tj + h, u, d_fine, i0 + 2, b_true, bu, stack, k4)
             for q in range(nx):
                 x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
         for r in range(nx):
@@ -191,11 +194,14 @@ def run_channels(shared, config, ctl, log, out_x, out_lam, out_e, out_s, out_v, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _derivative(code, consts, starts, order, offsets, p_true, x, t, u, d_fine, stage, b, bu,
-                stack, out):
-    """out <- x' at (x, t) with u held: the chains, and f_i + (B(x) u)_i + d_i."""
+def _derivative(config, p_true, x, t, u, d_fine, stage, b, bu, stack, out):
+    """out <- x' at (x, t) with u held: the chains, and f_i + (B(x) u)_i + d_i (x has room
+    for the definitions after the states; they are computed here, at the true values)."""
+    code, consts, starts = config.code, config.consts, config.starts
+    order, offsets, first = config.order, config.offsets, config.definitions
     m = order.shape[0]
-    input_matrix(code, consts, starts, m, x, t, p_true, stack, b)
+    definitions_into(code, consts, starts, first, x, t, p_true, stack)
+    input_matrix(code, consts, starts, first + m, x, t, p_true, stack, b)
     for i in range(m):
         total = b[i, 0] * u[0]
         for j in range(1, m):
@@ -206,5 +212,6 @@ def _derivative(code, consts, starts, order, offsets, p_true, x, t, u, d_fine, s
         n = order[i]
         for q in range(n - 1):
             out[o + q] = x[o + q + 1]
-        fx = evaluate(code[starts[i]:starts[i + 1]], consts, x, t, p_true, stack)
+        q = first + i
+        fx = evaluate(code[starts[q]:starts[q + 1]], consts, x, t, p_true, stack)
         out[o + n - 1] = fx + bu[i] + d_fine[i, stage]

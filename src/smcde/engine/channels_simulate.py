@@ -186,7 +186,7 @@ def run_channels_problem(problem: ChannelsProblem) -> ChannelsResult:
     signals = [np.empty((count, m)) for _ in range(5)]
     acc, final = np.empty((m, len(ACCUMULATORS))), np.empty(nx)
     longest = int(np.max(np.diff(config.starts)))
-    work = np.empty(channels_work_length(nx, m, max(sc.order), longest))
+    work = np.empty(channels_work_length(nx, m, max(sc.order), longest, config.definitions))
     call = partial(run_channels, shared, config, problem.row, True, out_x, out_lam, *signals,
                    acc, final, np.empty(m, dtype=np.int64), work)
     # a long run on a worker thread, so that Ctrl-C and SIGTERM are honoured at once

@@ -1,9 +1,10 @@
 """The resolved multi-input problem: every expression compiled, every table computed, once.
 
-From a :class:`~smcde.scenario.channels.ChannelsScenario`: the stack programs of f_i,
-b_ij and b_hat_ij over the states x_1..x_N (:mod:`smcde.scenario.program`, the
-definitions already substituted); y_d_i^(0..n_i) on the sample grid and d_i on the RK4
-stage grid, computed as the single-input problem computes them (the same functions, the
+From a :class:`~smcde.scenario.channels.ChannelsScenario`: the stack programs of the
+definitions, f_i, b_ij and b_hat_ij over the states x_1..x_N and the definitions
+(:mod:`smcde.scenario.program`; a definition is a value after the states, computed once
+per evaluation from the states and the definitions above it); y_d_i^(0..n_i) on the
+sample grid and d_i on the RK4 stage grid, computed as the single-input problem computes them (the same functions, the
 same grids, so a one-channel scenario gets the same doubles); the Eq. 11 tables of every
 channel; and the RK4 steps per sample from the stiffness of the plant under a held u.
 """
@@ -222,12 +223,18 @@ def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
             raise ScenarioError(Finding(f"plant.disturbance[{i}]", (
                 f"= {sc.disturbance[i]!r} is not finite at t = {bad[0] * h / 2:g} s: d_i(t) "
                 "must be defined over the whole run")))
-    exprs = [*parsed["f"], *(e for row in parsed["b"] for e in row),
-             *(e for row in parsed["b_hat"] for e in row)]
-    code, consts, starts = _programs(exprs, states, parameters)
+    # the definitions are values after the states (x_{N+1}.., each program of a definition
+    # over the states and the definitions above it): computed once per evaluation
+    defined = parsed["definitions"]
+    extended = (*states, *(sp.Symbol(name, real=True) for name, _ in defined))
+    exprs = [*(e for _, e in defined), *parsed["f_defined"],
+             *(e for row in parsed["b_defined"] for e in row),
+             *(e for row in parsed["b_hat_defined"] for e in row)]
+    code, consts, starts = _programs(exprs, extended, parameters)
     offsets, z_offsets = state_offsets(order)
     config = ChannelsConfig(switching=int(sc.switching_code), comp=int(sc.compensation_code),
                             ts=ts, code=code, consts=consts, starts=starts,
+                            definitions=len(defined),
                             order=np.array(order, dtype=np.int64),
                             offsets=np.array(offsets, dtype=np.int64),
                             z_offsets=np.array(z_offsets, dtype=np.int64))

@@ -92,7 +92,10 @@ class ChannelsScenario:
     ``b``); ``c`` and ``m`` hold n_i numbers per channel. ``parsed`` holds the SymPy
     expressions over ``t``, the states x1..xN and the parameter symbols, with the
     definitions substituted: ``f``, ``disturbance``, ``b``, ``b_hat`` and
-    ``derivatives`` (per channel, y_d_i^(0..n_i)).
+    ``derivatives`` (per channel, y_d_i^(0..n_i)); ``f_defined``, ``b_defined``,
+    ``b_hat_defined`` the same over the definitions' names, and ``definitions`` the
+    (name, expression) pairs in order, each over the names above it (what the compiled
+    programs run: every definition once per evaluation).
 
     Examples
     --------
@@ -285,22 +288,29 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
         f"a list of {states} finite numbers (x_1..x_N, channel by channel: sum of "
         f"plant.order = {states})")) if "x0" in plant else tuple(0.0 for _ in range(states))
     definitions = _definitions(chk, plant.get("definitions", {}), params, states)
-    out["definitions"] = {name: text for name, (text, _) in definitions.items()}
+    out["definitions"] = {name: text for name, (text, _, _) in definitions.items()}
     parsed: dict[str, Any] = {}
     out["b"] = _matrix_texts(chk, "plant.b", plant.get("b"), m)
     given = "b_hat" in ctl
     out["b_hat"] = _matrix_texts(chk, "controller.b_hat", ctl["b_hat"], m) if given \
         else out["b"]
-    substitute = {sp.Symbol(name, real=True): expr for name, (_, expr) in definitions.items()}
+    substitute = {sp.Symbol(name, real=True): expr for name, (_, expr, _) in
+                  definitions.items()}
     names = (*params, *definitions)
-    parsed["f"] = _parse_all(chk, "plant.f", out["f"], states, names, True, substitute)
+    # each expression twice: over the definitions' names (the programs that run: every
+    # definition computed once per evaluation) and with them substituted (the analysis)
+    parsed["definitions"] = tuple((name, raw) for name, (_, _, raw) in definitions.items())
+    f = _parse_all(chk, "plant.f", out["f"], states, names, True)
+    parsed["f_defined"], parsed["f"] = f, _substituted(f, substitute)
     parsed["disturbance"] = _parse_all(chk, "plant.disturbance", out["disturbance"], states,
-                                       tuple(params), False, {})
+                                       tuple(params), False)
     if out["b"] is not None:
-        parsed["b"] = _parse_matrix(chk, "plant.b", out["b"], states, names, substitute)
+        b = _parse_matrix(chk, "plant.b", out["b"], states, names, substitute)
+        parsed["b_defined"], parsed["b"] = b, _substituted(b, substitute)
     if out["b_hat"] is not None:
-        parsed["b_hat"] = parsed.get("b") if not given else \
+        b_hat = parsed.get("b_defined") if not given else \
             _parse_matrix(chk, "controller.b_hat", out["b_hat"], states, names, substitute)
+        parsed["b_hat_defined"], parsed["b_hat"] = b_hat, _substituted(b_hat, substitute)
     if out["y_d"] is not None:
         derived = []
         for i, (text, n) in enumerate(zip(out["y_d"], order)):
@@ -496,12 +506,13 @@ def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict
 
 
 def _definitions(chk: Checker, raw: Any, params: dict[str, float], states: int
-                 ) -> dict[str, tuple[str, sp.Expr]]:
-    """``[plant.definitions]``, in order, each with the definitions above it substituted."""
+                 ) -> dict[str, tuple[str, sp.Expr, sp.Expr]]:
+    """``[plant.definitions]``, in order: (text, the expression with the definitions above
+    it substituted, the expression over their names)."""
     if not isinstance(raw, dict):
         chk.bad("plant.definitions", raw, 'a table of name = "expression"')
         return {}
-    out: dict[str, tuple[str, sp.Expr]] = {}
+    out: dict[str, tuple[str, sp.Expr, sp.Expr]] = {}
     for name, text in raw.items():
         key = f"plant.definitions.{name}"
         if not _valid_name(name) or name in params:
@@ -517,9 +528,17 @@ def _definitions(chk: Checker, raw: Any, params: dict[str, float], states: int
         except ExpressionError as exc:
             chk.problems.extend(exc.problems)
             continue
-        out[name] = (text, expr.xreplace({sp.Symbol(k, real=True): e for k, (_, e)
-                                          in out.items()}))
+        out[name] = (text, expr.xreplace({sp.Symbol(k, real=True): e for k, (_, e, _)
+                                          in out.items()}), expr)
     return out
+
+
+def _substituted(exprs: tuple | None, substitute: dict) -> tuple | None:
+    """``exprs`` (a tuple, or a tuple of rows) with the definitions substituted."""
+    if exprs is None:
+        return None
+    return tuple(_substituted(e, substitute) if isinstance(e, tuple) else e.xreplace(substitute)
+                 for e in exprs)
 
 
 def _matrix_texts(chk: Checker, key: str, value: Any, m: int
@@ -543,7 +562,7 @@ def _matrix_texts(chk: Checker, key: str, value: Any, m: int
 
 
 def _parse_all(chk: Checker, key: str, texts: tuple[str, ...] | None, states: int,
-               names: tuple[str, ...], state: bool, substitute: dict) -> tuple | None:
+               names: tuple[str, ...], state: bool) -> tuple | None:
     if texts is None:
         return None
     out = []
@@ -554,7 +573,7 @@ def _parse_all(chk: Checker, key: str, texts: tuple[str, ...] | None, states: in
         except ExpressionError as exc:
             chk.problems.extend(exc.problems)
             return None
-        out.append(expr.xreplace(substitute))
+        out.append(expr)
     return tuple(out)
 
 
@@ -562,10 +581,10 @@ def _parse_matrix(chk: Checker, key: str, texts, states: int, names: tuple[str, 
                   substitute: dict) -> tuple | None:
     rows = []
     for i, row in enumerate(texts):
-        parsed = _parse_all(chk, f"{key}[{i}]", row, states, names, True, substitute)
+        parsed = _parse_all(chk, f"{key}[{i}]", row, states, names, True)
         if parsed is None:
             return None
-        if any(e.has(sp.Symbol("t", real=True)) for e in parsed):
+        if any(e.xreplace(substitute).has(sp.Symbol("t", real=True)) for e in parsed):
             chk.bad(f"{key}[{i}]", list(row), "expressions of the states and [plant.params] "
                     "(not of t)")
             return None
