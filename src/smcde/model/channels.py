@@ -6,8 +6,8 @@ definitions, f_i, b_ij and b_hat_ij over the states x_1..x_N and the definitions
 per evaluation from the states and the definitions above it); y_d_i^(0..n_i) on the
 sample grid and d_i on the RK4 stage grid, computed as the single-input problem
 computes them (the same functions, the same grids, so a one-channel scenario gets the
-same doubles); the Eq. 11 tables of every
-channel; and the RK4 steps per sample from the stiffness of the plant under a held u.
+same doubles); the Eq. 11 tables of every channel; and the RK4 steps per sample from the
+stiffness of the plant under a held u.
 """
 
 from __future__ import annotations
