@@ -131,3 +131,16 @@ def test_single_input_outputs_must_be_one():
             "reference": {"y_d": "0"}, "controller": {"eta": 0.1}}
     with pytest.raises(smcde.ScenarioError, match=r"plant.outputs: = 1.0 is invalid"):
         smcde.scenario_from_dict(data)
+
+
+def test_with_values_validates_again():
+    sc = smcde.scenario_from_dict(_data())
+    changed = sc.with_values({"plant.u_max": (3.0, 4.0), "plant.params.k2": 2.5,
+                              "simulation.t_final": 1.0})
+    assert changed.u_max == (3.0, 4.0) and changed.u_min == (-3.0, -4.0)
+    assert changed.params == {"k2": 2.5} and changed.simulation.t_final == 1.0
+    assert sc.u_max == (1.0, 2.0)  # the original is unchanged
+    with pytest.raises(smcde.ScenarioError, match=r"plant.u_max: .*got 1 value"):
+        sc.with_values({"plant.u_max": [1.0]})
+    with pytest.raises(smcde.ScenarioError, match=r"sensor.noise_std: expected a dotted key"):
+        sc.with_values({"sensor.noise_std": 0.1})

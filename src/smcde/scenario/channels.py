@@ -161,6 +161,39 @@ class ChannelsScenario:
         """``compensation``'s code."""
         return Compensation.of(self.compensation)
 
+    def with_values(self, values: dict[str, Any]) -> ChannelsScenario:
+        """A copy with dotted keys replaced, e.g. ``{"plant.u_max": [20.0, 8.0]}`` or
+        ``{"plant.params.m2": 1.3}``, validated again (tuples and arrays are accepted
+        where TOML has lists).
+
+        Examples
+        --------
+        >>> sc = channels_from_dict({
+        ...     "plant": {"outputs": 2, "order": [1, 1], "b": [["1", "0"], ["0", "1"]],
+        ...               "u_max": [1.0, 1.0]},
+        ...     "reference": {"y_d": ["0", "0"]}, "controller": {"eta": [0.5, 0.5]}})
+        >>> sc.with_values({"plant.u_max": (2.0, 3.0)}).u_min
+        (-2.0, -3.0)
+        """
+        if not isinstance(values, dict):
+            raise ScenarioError(Finding("values", f"= {show(values)} is invalid: expected a "
+                                        "mapping of dotted keys to values"))
+        data = copy.deepcopy(self.raw)
+        for dotted, value in values.items():
+            section, _, key = dotted.partition(".") if isinstance(dotted, str) else ("", "", "")
+            if not key or section not in (*CHANNEL_SECTIONS, "notes"):
+                raise ScenarioError(Finding(str(dotted), "expected a dotted key like "
+                                            "'plant.u_max'"))
+            table = data.setdefault(section, {})
+            *parents, leaf = key.split(".")
+            for parent in parents:
+                table = table.setdefault(parent, {})
+                if not isinstance(table, dict):
+                    raise ScenarioError(Finding(dotted, f"{parent!r} is not a table"))
+            table[leaf] = np.asarray(value).tolist() if isinstance(
+                value, (tuple, np.ndarray, np.generic)) else copy.deepcopy(value)
+        return channels_from_dict(data, source=self.source)
+
     def to_dict(self) -> dict[str, Any]:
         """The scenario as written (a multi-input scenario resolves no value: b_hat, the
         gains and the f-hat parameters are those of the file)."""
