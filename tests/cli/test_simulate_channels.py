@@ -90,3 +90,20 @@ def test_functions_not_built_for_many_inputs_refuse(arm_file, call):
                        match=r"multi-input|EstimationResult") as caught:
         call(sc)
     assert "\n" not in str(caught.value)
+
+
+def test_simulate_without_trajectory_and_every_kth_sample(arm_file, tmp_path, capsys):
+    assert main(["simulate", str(arm_file), "--out", str(tmp_path / "a"), "--no-trajectory"]) == 0
+    assert not (tmp_path / "a" / "trajectory.csv").exists()
+    assert main(["simulate", str(arm_file), "--out", str(tmp_path / "b"), "--log-every",
+                 "100"]) == 0
+    rows = (tmp_path / "b" / "trajectory.csv").read_text().splitlines()
+    assert len(rows) == 1 + 6 and rows[2].startswith("0.1,")
+    assert "every 100th sample" in capsys.readouterr().out
+
+
+def test_simulate_refuses_an_estimation_file_for_many_inputs(arm_file, tmp_path, capsys):
+    status = main(["simulate", str(arm_file), "--out", str(tmp_path / "c"), "--estimation",
+                   str(tmp_path / "estimation.json")])
+    assert status == 2
+    assert "smcde simulate --estimation does not take multi-input" in capsys.readouterr().err
