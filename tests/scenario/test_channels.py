@@ -144,3 +144,11 @@ def test_with_values_validates_again():
         sc.with_values({"plant.u_max": [1.0]})
     with pytest.raises(smcde.ScenarioError, match=r"sensor.noise_std: expected a dotted key"):
         sc.with_values({"sensor.noise_std": 0.1})
+
+
+def test_a_matrix_b_without_outputs_asks_for_it():
+    data = _data()
+    del data["plant"]["outputs"]
+    with pytest.raises(smcde.ScenarioError, match=r"^plant.outputs: is required with a "
+                       r"matrix plant.b"):
+        smcde.scenario_from_dict(data)

@@ -1,7 +1,7 @@
 """Scenarios with many inputs: a square plant of m outputs and m saturating inputs.
 
-A scenario is multi-input when ``plant.outputs`` is written and either it is above 1
-or ``plant.b`` is a list of lists (the matrix form, ``b = [["23"]]`` for m = 1); the
+A scenario is multi-input when ``plant.outputs`` is above 1 or ``plant.b`` is a list of
+lists (the matrix form, ``b = [["23"]]`` for m = 1; ``plant.outputs`` is then required); the
 single-input form (``plant.outputs`` absent or 1 with a scalar ``b``) is read by
 :mod:`smcde.scenario.schema` as before. The plant (docs/many-inputs.md):
 
@@ -209,8 +209,10 @@ class ChannelsScenario:
 def many_inputs(data: Any) -> bool:
     """Whether a raw scenario mapping is in the multi-input form (module docstring)."""
     plant = data.get("plant") if isinstance(data, dict) else None
-    if not isinstance(plant, dict) or "outputs" not in plant:
+    if not isinstance(plant, dict):
         return False
+    if "outputs" not in plant:  # a matrix b without outputs: told to write it
+        return isinstance(plant.get("b"), list)
     return plant["outputs"] != 1 or isinstance(plant.get("b"), list)
 
 
@@ -268,7 +270,12 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
         section, key = dotted.split(".")
         if key not in raw[section]:
             problems.append(Finding(dotted, "is required (one value per channel)"))
-    m = chk.integer("plant.outputs", plant.get("outputs"), 1, MAX_OUTPUTS)
+    if "outputs" not in plant:
+        problems.append(Finding("plant.outputs", "is required with a matrix plant.b (the "
+                                "multi-input form): m, the number of outputs and inputs"))
+        m = None
+    else:
+        m = chk.integer("plant.outputs", plant["outputs"], 1, MAX_OUTPUTS)
     out: dict[str, Any] = {"name": _text(chk, "name", data.get("name", "unnamed")),
                            "description": _text(chk, "description", data.get("description", "")),
                            "notes": _notes(chk, data.get("notes", {}))}

@@ -101,7 +101,7 @@ def many_inputs_outputs(path_or_name: str | Path) -> int:
         return 0
     if not many_inputs(data):
         return 0
-    outputs = data["plant"]["outputs"]
+    outputs = data["plant"].get("outputs")
     return outputs if isinstance(outputs, int) and not isinstance(outputs, bool) else 1
 
 
