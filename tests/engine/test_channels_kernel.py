@@ -386,3 +386,14 @@ def test_the_payload_run_of_the_docs_page_saturates_until_0_64_s():
     saturated = (result.v > np.array(sc.u_max)) | (result.v < np.array(sc.u_min))
     last = max(result.t[np.flatnonzero(saturated[:, j])[-1]] for j in range(2))
     assert f"{last:.2f}" == "0.64"
+
+
+def test_a_diverging_run_stops_with_the_time_and_the_state():
+    data = _two()
+    data["plant"]["f"] = ["50*x1", "0"]
+    data["plant"]["x0"] = [1.0, 0.0]
+    data["plant"]["u_max"] = [0.1, 0.1]
+    with pytest.raises(SimulationError, match=r"^the run diverged at t = 0\.2\d* s: state "
+                       r"\[.*\] is above simulation.state_limit = 1e\+06") as caught:
+        smcde.simulate(smcde.scenario_from_dict(data))
+    assert "\n" not in str(caught.value)
