@@ -397,3 +397,25 @@ def test_a_diverging_run_stops_with_the_time_and_the_state():
                        r"\[.*\] is above simulation.state_limit = 1e\+06") as caught:
         smcde.simulate(smcde.scenario_from_dict(data))
     assert "\n" not in str(caught.value)
+
+
+@settings(max_examples=10, deadline=None)
+@given(order=st.integers(1, 3), b=st.floats(0.5, 5.0), ratio=st.floats(0.7, 1.3),
+       limit=st.floats(0.2, 2.0), eta=st.floats(0.1, 3.0), k=st.floats(0.0, 2.0),
+       switching=st.sampled_from(["sat", "tanh"]), paper=st.booleans(),
+       x0=st.floats(-1.0, 1.0))
+def test_property_one_channel_is_todays_loop_bit_for_bit(order, b, ratio, limit, eta, k,
+                                                         switching, paper, x0):
+    c = {1: [1.0], 2: [6.0, 1.0], 3: [12.0, 7.0, 1.0]}[order]
+    data = {"plant": {"order": order, "f": "-0.5*x1 + 0.1*sin(t)", "b": b, "u_max": limit,
+                      "disturbance": "0.2*cos(2*t)", "x0": [x0] + [0.0] * (order - 1)},
+            "reference": {"y_d": "sin(t)"},
+            "controller": {"eta": eta, "k": k, "c": c, "switching": switching,
+                           "b_hat": b * ratio, "compensation": "paper" if paper else "none"},
+            "simulation": {"t_final": 0.2}}
+    today = smcde.simulate(smcde.scenario_from_dict(data))
+    many = smcde.simulate(smcde.scenario_from_dict(_one_channel(data)))
+    np.testing.assert_array_equal(many.x, today.x)
+    np.testing.assert_array_equal(many.lambda_, today.lambda_)
+    np.testing.assert_array_equal(many.v[:, 0], today.v)
+    np.testing.assert_array_equal(many.accumulators[0], today.accumulators)
