@@ -25,6 +25,7 @@ from .channels import ChannelsScenario, channels_from_dict, many_inputs
 from .codes import Compensation, Law, Switching
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
+from .serialise import scenario_dict
 
 __all__ = ["Scenario", "PlantSpec", "ReferenceSpec", "ControllerSpec", "SimulationSpec",
            "EstimationSpec", "TuneSpec", "SensorSpec", "ActuatorSpec", "MonteCarloSpec",
@@ -93,6 +94,8 @@ class ControllerSpec:
     disturbance_feedforward: bool | None = None
     params: dict[str, float] = field(default_factory=dict)
     discretization: str = "explicit"
+    disturbance_estimate: str = "none"
+    disturbance_estimate_gain: float = 1.0
     boundary_layer_default: bool = False
 
     @property
@@ -253,8 +256,6 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as a TOML-ready mapping (``source`` left out)."""
-        from .serialise import scenario_dict
-
         return scenario_dict(self)
 
     def to_toml(self) -> str:
