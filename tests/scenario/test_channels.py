@@ -152,3 +152,22 @@ def test_a_matrix_b_without_outputs_asks_for_it():
     with pytest.raises(smcde.ScenarioError, match=r"^plant.outputs: is required with a "
                        r"matrix plant.b"):
         smcde.scenario_from_dict(data)
+
+
+def test_the_state_limit_defaults_to_the_largest_channel_default():
+    # the single-input rule per channel: 1e6 x max(mu_i, max |y_d_i^(j)|, j < n_i)
+    data = _data()
+    data["reference"] = {"y_d": ["2*sin(t)", "1e-3*sin(t)"], "mu": [0.01, 1e-5]}
+    data["simulation"] = {"t_final": 2.0}
+    sc = smcde.scenario_from_dict(data)
+    assert sc.simulation.state_limit == pytest.approx(2e6)
+    data["simulation"]["state_limit"] = 50.0
+    assert smcde.scenario_from_dict(data).simulation.state_limit == 50.0
+
+
+def test_a_reference_not_finite_on_the_grid_is_named_by_channel():
+    data = _data()
+    data["reference"]["y_d"] = ["sin(t)", "1/(t - 0.5)"]
+    data["simulation"] = {"t_final": 1.0}
+    with pytest.raises(smcde.ScenarioError, match=r"reference.y_d\[1\]"):
+        smcde.scenario_from_dict(data)

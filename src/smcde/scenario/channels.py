@@ -29,6 +29,7 @@ call.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,6 +43,7 @@ from .codes import Compensation, Law, Switching
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .rules import RULES, default_c, limits_problem, suggest, suggest_then, surface_problem
 from .schema import _simulation as single_simulation
+from .value_checks import default_state_limit, reference_findings, reference_scales
 
 __all__ = ["ChannelsScenario", "ChannelsSimulation", "many_inputs", "channels_from_dict",
            "refuse_many_inputs", "MAX_OUTPUTS", "CHANNEL_SECTIONS"]
@@ -74,7 +76,7 @@ class ChannelsSimulation:
     t_final: float
     sample_time: float
     substeps: int | str
-    state_limit: float
+    state_limit: float | None
     allow_unstable_step: bool = False
 
     @property
@@ -361,6 +363,9 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
             except ExpressionError as exc:
                 problems.extend(exc.problems)
         parsed["derivatives"] = tuple(derived)
+        if len(derived) == m:
+            out["simulation"] = _state_limit(problems, out["simulation"], tuple(derived),
+                                             order, out["mu"])
     out["parsed"] = parsed
     return out
 
@@ -497,10 +502,32 @@ def _poles(chk: Checker, value: Any, order: tuple[int, ...]) -> tuple | None:
 
 def _simulation(chk: Checker, raw: dict[str, Any]) -> ChannelsSimulation | None:
     values = single_simulation(chk, raw)  # the rules of [simulation], written once
-    if any(values[key] is None for key in ("t_final", "sample_time", "substeps",
-                                            "state_limit")):
+    if any(values[key] is None for key in ("t_final", "sample_time", "substeps")) or \
+            ("state_limit" in raw and values["state_limit"] is None):
         return None
-    return ChannelsSimulation(**values)
+    return ChannelsSimulation(**values)  # state_limit None: defaulted from the references
+
+
+def _state_limit(problems: list[Finding], simulation: ChannelsSimulation | None,
+                 derived: tuple, order: tuple[int, ...], mu: tuple[float, ...] | None
+                 ) -> ChannelsSimulation | None:
+    """The references checked on the run's grid, and ``simulation.state_limit`` when it
+    is absent: the single-input default (:func:`~smcde.scenario.value_checks.
+    default_state_limit`) of each channel, the largest of them (one limit for every state)."""
+    if simulation is None:
+        return None
+    grid = (simulation.t_final, simulation.sample_time)
+    limits = []
+    for i, (derivs, n) in enumerate(zip(derived, order)):
+        found = reference_findings(tuple(derivs), *grid)
+        problems.extend(Finding(f"reference.y_d[{i}]" if f.key == "reference.y_d" else f.key,
+                                f.message) for f in found)
+        limits.append(default_state_limit(reference_scales(tuple(derivs), *grid), n,
+                                          mu[i] if mu else None))
+    if simulation.state_limit is not None:
+        return simulation
+    return dataclasses.replace(simulation, state_limit=max(limits, default=default_state_limit(
+        None, None, None)))
 
 
 _RESERVED = set(FUNCTIONS) | set(CONSTANTS) | {"t", "b"}
