@@ -76,13 +76,12 @@ def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command
     lambda sc: smcde.compare_optimizers(sc),
     lambda sc: smcde.compare_compensation(sc),
     lambda sc: smcde.resolve(sc),
-    lambda sc: smcde.DiscreteController(sc),
     lambda sc: smcde.export_c(sc, "."),
     lambda sc: smcde.write_fmu(sc, "."),
     lambda sc: smcde.to_control(sc),
     lambda sc: smcde.simulate(sc, estimation=object()),
 ], ids=["feasibility", "simulate_batch", "montecarlo", "tune", "estimate",
-        "compare_optimizers", "compare_compensation", "resolve", "DiscreteController",
+        "compare_optimizers", "compare_compensation", "resolve",
         "export_c", "write_fmu", "to_control", "simulate-estimation"])
 def test_functions_not_built_for_many_inputs_refuse(arm_file, call):
     sc = smcde.load_scenario(arm_file)

@@ -36,7 +36,7 @@ from ..estimation.pipeline import resolve
 from ..model.controller_inputs import controller_config, row_of
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, number, path, real_array
-from ..scenario.channels import refuse_many_inputs
+from ..scenario.channels import ChannelsScenario, refuse_many_inputs
 from ..scenario.spec import Scenario
 
 __all__ = ["DiscreteController", "ControllerState"]
@@ -94,6 +94,13 @@ class DiscreteController:
     >>> ctrl.state.samples, ctrl.sample_time
     (1, 0.001)
     """
+
+    def __new__(cls, problem=None, *, log=None):
+        # a multi-input scenario or problem: its own controller (export/stepping_channels.py)
+        if isinstance(getattr(problem, "scenario", problem), ChannelsScenario):
+            from .stepping_channels import ChannelsController
+            return ChannelsController(problem, log=log)
+        return super().__new__(cls)
 
     def __init__(self, problem: Problem | Scenario, *, log: str | os.PathLike | None = None):
         refuse_many_inputs(problem, "smcde.DiscreteController")
