@@ -153,6 +153,13 @@ def speed(rounds: int, runs: int) -> dict:
         for key, call in calls.items():
             times[key].append(bench.median_time(call, runs))
     med = {key: statistics.median(v) for key, v in times.items()}
+    # the interpreter's work per sample: the controller's programs (definitions at p_hat,
+    # f_hat, B_hat) once, the plant's (definitions, f, B) at each of the 4 RK4 stages
+    length = np.diff(arm.config.starts)
+    d, m = arm.config.definitions, arm.outputs
+    controller_ops = int(length[:d + m].sum() + length[d + m + m * m:].sum())
+    plant_ops = int(length[:d + m + m * m].sum())
+    instructions = controller_ops + 4 * arm.substeps * plant_ops
     arm_samples, motor_samples = len(arm.t), len(motor.t)
     per = {"arm_smcde": med["arm_smcde"] / arm_samples, "arm_c": med["arm_c"] / arm_samples,
            "motor_smcde": med["motor_smcde"] / motor_samples,
@@ -163,6 +170,8 @@ def speed(rounds: int, runs: int) -> dict:
         "motor_samples": motor_samples, "motor_substeps": motor.substeps,
         "per_sample_s": per,
         "arm_vs_motor_per_sample": per["arm_smcde"] / per["motor_smcde"],
+        "arm_instructions_per_sample": instructions,
+        "arm_ns_per_instruction": 1e9 * per["arm_smcde"] / instructions,
         "arm_vs_c": med["arm_smcde"] / med["arm_c"],
         "motor_vs_c": med["motor_smcde"] / med["motor_c"],
         "arm_c_vs_motor_c_per_sample": per["arm_c"] / per["motor_c"],
@@ -274,7 +283,12 @@ def render(data: dict, seconds: float) -> str:
                   f"motor's per sample in smcde. smcde and the C arm agree to "
                   f"{s['arm_max_state_difference_vs_c']:.1e} in the state and "
                   f"{s['arm_max_u_difference_vs_c']:.1e} N m in u over the run (the same "
-                  "arithmetic in another order: the C solves B_hat v = w as v = M_hat w)."]
+                  "arithmetic in another order: the C solves B_hat v = w as v = M_hat w). "
+                  f"Per sample smcde's loop runs {s['arm_instructions_per_sample']} "
+                  "instructions of the expression interpreter (the definitions, f_hat and "
+                  "B_hat once, the definitions, f and B at each RK4 stage): "
+                  f"{s['arm_ns_per_instruction']:.1f} ns per instruction, the whole sample "
+                  "included."]
     return "\n".join(lines) + "\n"
 
 
