@@ -79,7 +79,9 @@ class DiscreteController:
     Parameters
     ----------
     problem : Problem or Scenario
-        A scenario is resolved first (estimating b_hat when it says "estimate").
+        A scenario is resolved first (estimating b_hat when it says "estimate"). A
+        multi-input scenario or its ChannelsProblem gives the multi-input controller
+        instead (:class:`~smcde.export.stepping_channels.ChannelsController`).
     log : path, optional
         Write ``trajectory.csv`` rows (the columns of ``simulate``) while stepping:
         to ``<log>.partial``, flushed every row, renamed to ``log`` by :meth:`close`.
@@ -95,7 +97,7 @@ class DiscreteController:
     (1, 0.001)
     """
 
-    def __new__(cls, problem=None, *, log=None):
+    def __new__(cls, problem: Problem | Scenario, *, log: str | os.PathLike | None = None):
         # a multi-input scenario or problem: its own controller (export/stepping_channels.py)
         if isinstance(getattr(problem, "scenario", problem), ChannelsScenario):
             from .stepping_channels import ChannelsController
