@@ -47,6 +47,7 @@ from ..scenario.codes import Compensation, Discretization, Law, Observer, Switch
 from ..scenario.program import f_value
 from .implicit import implicit_command
 from .observers.registry import declaration, observe, work_size
+from .reference_filter import advance_reference, filter_state_size, filtered_reference
 
 __all__ = ["ControllerConfig", "ControllerRow", "controller_sample", "controller_row",
            "controller_config_of",
@@ -65,11 +66,13 @@ LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
 #: the stack programs of df/dx_1..df/dx_n (``jac_code`` rows jac_starts[j]:jac_starts[j+1],
 #: ``jac_consts``; empty unless the extended Kalman filter runs); ``feedforward`` True when
 #: the law adds the Kalman filter's disturbance estimate d_hat to f_hat
-#: (``controller.disturbance_feedforward``); ``disc`` the :class:`Discretization` code.
+#: (``controller.disturbance_feedforward``); ``disc`` the :class:`Discretization` code;
+#: ``ref_filter`` the reference filter (:class:`~smcde.control.reference_filter.ReferenceFilter`)
+#: with ``reference.source = "command"``, else None (a loop without one compiles none).
 ControllerConfig = namedtuple("ControllerConfig", [
     "law", "comp", "switching", "ts", "code", "consts", "f_const", "observer", "measured",
     "obs_substeps", "levant_lambdas", "jac_code", "jac_consts", "jac_starts",
-    "feedforward", "disc"])
+    "feedforward", "disc", "ref_filter"])
 
 #: One controller's numbers: ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl``
 #: (boundary layer), ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain`` (kappa),
@@ -96,7 +99,7 @@ def controller_config_of(shared):
                             shared.consts, shared.f_const, shared.observer, shared.measured,
                             shared.obs_substeps, shared.levant_lambdas, shared.jac_code,
                             shared.jac_consts, shared.jac_starts, shared.feedforward,
-                            shared.disc)
+                            shared.disc, shared.ref_filter)
 
 
 @njit(cache=True, inline="always")
@@ -134,18 +137,23 @@ def _estimate(observer, config, controller, t, meas, z, x, scratch, stack):
     return observed
 
 
-def state_size(n: int, observer: int | None = None, m: int = 0, order: int = 1) -> int:
+def state_size(n: int, observer: int | None = None, m: int = 0, order: int = 1, *,
+               filtered: bool = False) -> int:
     """Length of the controller state z = [lambda_1..lambda_n, w, xi] and, with an
     observer, [u_{k-1}, samples seen, the observer's states] (``order``: the Kalman
-    filter's disturbance order r)."""
+    filter's disturbance order r); with ``filtered`` (``reference.source = "command"``)
+    the reference filter's block last (:mod:`smcde.control.reference_filter`), from the
+    offset this gives without it."""
+    extra = filter_state_size(n) if filtered else 0
     if observer is None or observer == Observer.NONE:
-        return n + 2
-    return n + 4 + declaration(observer).state_size(n, m, order)
+        return n + 2 + extra
+    return n + 4 + declaration(observer).state_size(n, m, order) + extra
 
 
-def scratch_size(n: int, m: int) -> int:
-    """Work space of :func:`controller_sample`: Eq. 11's step, then the observer's."""
-    return n + work_size(n, m)
+def scratch_size(n: int, m: int, *, filtered: bool = False) -> int:
+    """Work space of :func:`controller_sample`: Eq. 11's step, then the observer's (and,
+    ``filtered``, the reference filter's work space last)."""
+    return n + work_size(n, m) + (n + 1 if filtered else 0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -257,8 +265,10 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
         The controller's numbers.
     t : float
         t_k = k Ts (f-hat is evaluated at it).
-    yd : ndarray, shape (N, n + 1)
-        y_d^(0..n); row ``sample`` is the sample's.
+    yd : ndarray, shape (N, n + 1), or (N, 1) with a reference filter
+        y_d^(0..n); row ``sample`` is the sample's. With ``config.ref_filter`` (``reference.source
+        = "command"``) column 0 holds the commands r_k instead, and the filter turns them
+        into y_d^(0..n) (:mod:`smcde.control.reference_filter`).
     meas : ndarray, shape (m,)
         The measured channels (``config.measured``); with observer ``none`` the whole state.
     z : ndarray, shape (state_size,)
@@ -281,10 +291,13 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
 
     References
     ----------
-    Eqs. 2, 11 and 14; :mod:`smcde.control.laws`; :mod:`smcde.control.observers.registry`.
+    Eqs. 2, 11 and 14; :mod:`smcde.control.laws`; :mod:`smcde.control.observers.registry`;
+    :mod:`smcde.control.reference_filter`.
     """
     n = controller.c.shape[0]
     estimate(config.observer, config, controller, t, meas, z, x, scratch, stack)
+    # with a reference filter: yd holds the command, and the law reads the filter's output
+    table, row, command_in = filtered_reference(config.ref_filter, yd, sample, z)
     w = z[n]
     xi = z[n + 1]
     f_hat = f_value(config.f_const, config.code, config.consts, x, t, controller.p_hat, stack)
@@ -293,7 +306,7 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
     decay = controller.aux_gain if config.comp == Compensation.CHEN_GE_REN else 0.0
     if config.disc == Discretization.IMPLICIT:
         e0, s, sigma, v, w_next = implicit_command(
-            config.law, config.comp, config.switching, config.ts, x, yd, sample, z, controller.c,
+            config.law, config.comp, config.switching, config.ts, x, table, row, z, controller.c,
             controller.rows, controller.pred_p, controller.pred_g, controller.eta,
             controller.k, controller.phi_bl, controller.b_hat, f_hat, controller.k1,
             controller.k2, w, xi, decay, controller.u_min, controller.u_max)
@@ -308,7 +321,7 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
         if config.law == Law.SUPER_TWISTING and config.comp == Compensation.BACK_CALCULATION:
             w += config.ts * controller.k_aw * controller.b_hat * du
     else:
-        e0, s, sigma, v = command(config.law, config.switching, x, yd, sample, z, controller.c,
+        e0, s, sigma, v = command(config.law, config.switching, x, table, row, z, controller.c,
                                   controller.rows, controller.eta, controller.k,
                                   controller.phi_bl, controller.b_hat, f_hat, controller.k1, w,
                                   xi, decay)
@@ -320,6 +333,7 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
                         controller.k2, controller.k_aw, v, controller.u_min, controller.u_max)
     z[n] = w
     z[n + 1] = xi
+    advance_reference(config.ref_filter, command_in, z, scratch)  # (nothing without one)
     if config.observer is not None:  # (pruned when compiled without an observer)
         z[n + 2] = u  # u_{k-1} of the observer's next prediction
     return e0, s, v, u, du

@@ -25,12 +25,14 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..control.auxiliary import discretize
-from ..control.controller import scratch_size, state_size
 from ..control.sensor import noise_keys, sensor_model, stream_keys
 from ..model.controller_inputs import (
     controller_columns,
     controller_config,
+    controller_scratch_size,
+    controller_state_size,
     nominal_values,
+    sample_input,
     uses_lambda,
 )
 from ..model.problem import Problem
@@ -58,17 +60,16 @@ def shared_inputs(problem: Problem) -> Shared:
         sc = problem.scenario
         config = controller_config(problem)  # the plant runs the same program of f
         sensor = sc.sensor
-        shared = Shared(yd=problem.yd, d_fine=problem.d_fine, substeps=problem.substeps,
+        shared = Shared(yd=problem.yd, reference_input=sample_input(problem),
+                        d_fine=problem.d_fine, substeps=problem.substeps,
                         limit=float(sc.simulation.state_limit), mu=float(sc.reference.mu),
                         sensor_delay=int(sensor.delay),
                         sensor_model=sensor_model(sensor),
                         actuator=actuator_constants(
                             sc.actuator.time_constant, sc.actuator.rate_limit,
                             sc.actuator.dead_zone, problem.sample_time / problem.substeps),
-                        z_size=state_size(problem.order, config.observer,
-                                          len(sensor.measured),
-                                          problem.observer.disturbance_order),
-                        scratch_size=scratch_size(problem.order, len(sensor.measured)),
+                        z_size=controller_state_size(problem),
+                        scratch_size=controller_scratch_size(problem),
                         **config._asdict())
         _SHARED[problem] = shared
     return shared

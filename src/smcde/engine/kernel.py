@@ -28,7 +28,11 @@ The inputs come in two named tuples, built in one place
 (:func:`smcde.engine.inputs.loop_inputs`):
 
 ``Shared`` (the same for every variant)
-    ``yd`` (N, n+1) y_d^(0..n) at t_k; ``d_fine`` (2 S (N-1) + 1,) d at the RK4
+    ``yd`` (N, n+1) y_d^(0..n) at t_k (the tracking metrics' reference);
+    ``reference_input`` what the controller sample reads: ``yd`` itself, or with
+    ``reference.source = "command"`` the command samples (N, 1), which the sample's
+    reference filter turns into the same y_d^(0..n) (``ref_filter``); ``d_fine``
+    (2 S (N-1) + 1,) d at the RK4
     stage times; ``substeps`` S; ``limit`` the state limit; ``mu`` the accuracy of
     Section 2; ``sensor_delay`` (samples) and ``sensor_model`` (None: the measurement is
     the state itself, and a run without a sensor model compiles none; else True)
@@ -80,7 +84,8 @@ __all__ = ["Shared", "Variants", "run", "run_rows", "run_batch", "rows_per_task"
            "work_length",
            "ACCUMULATORS", "SIGNALS"]
 
-Shared = namedtuple("Shared", ["yd", "d_fine", "substeps", "limit", "mu", "sensor_delay",
+Shared = namedtuple("Shared", ["yd", "reference_input", "d_fine", "substeps", "limit", "mu",
+                               "sensor_delay",
                                "sensor_model", "actuator", "z_size", "scratch_size",
                                *ControllerConfig._fields])
 Variants = namedtuple("Variants", ["x0", "b", "d_scale", "p_true", "noise_std", "quantization",
@@ -138,6 +143,7 @@ def run(shared, variants, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, a
     x0 = variants.x0[i]
     n = x0.shape[0]
     yd, d_fine, code, consts = shared.yd, shared.d_fine, shared.code, shared.consts
+    reference_input = shared.reference_input
     ts, substeps, limit, mu = shared.ts, shared.substeps, shared.limit, shared.mu
     b, d_scale, p_true = variants.b[i], variants.d_scale[i], variants.p_true[i]
     config = controller_config_of(shared)
@@ -188,8 +194,8 @@ def run(shared, variants, i, log, out_x, out_lam, out_sig, out_meas, out_xhat, a
         a = abs(z[0])
         lam1_max = a if a > lam1_max else lam1_max
         measure(model, x, measured, k, key, noise_std, quantization, bias, delay, ring, meas)
-        e0, s, v, u, du = controller_sample(config, controller, tk, yd, k, meas, z, xhat, scratch,
-                                            stack)
+        e0, s, v, u, du = controller_sample(config, controller, tk, reference_input, k, meas, z,
+                                            xhat, scratch, stack)
         if log:
             if out_meas.shape[0] != 0:  # a run with a sensor logs what it measured
                 for j in range(m):

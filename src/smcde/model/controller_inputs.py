@@ -41,7 +41,8 @@ from .observer_inputs import observer_columns, observer_config
 from .problem import Problem
 
 __all__ = ["controller_config", "nominal_values", "controller_columns", "nominal_row",
-           "row_of", "uses_lambda", "first_sample"]
+           "row_of", "uses_lambda", "first_sample", "controller_state_size",
+           "controller_scratch_size", "sample_input"]
 
 _CONFIG: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -60,6 +61,31 @@ def uses_lambda(problem: Problem) -> bool:
     return Compensation.of(problem.scenario.controller.compensation) in LAMBDA_COMPENSATIONS
 
 
+def controller_state_size(problem: Problem) -> int:
+    """Length of the controller state z of ``problem`` (the reference filter's block last
+    with ``reference.source = "command"``)."""
+    config = controller_config(problem)
+    return state_size(problem.order, config.observer, len(problem.scenario.sensor.measured),
+                      problem.observer.disturbance_order,
+                      filtered=config.ref_filter is not None)
+
+
+def controller_scratch_size(problem: Problem) -> int:
+    """Length of the controller sample's work space for ``problem``."""
+    return scratch_size(problem.order, len(problem.scenario.sensor.measured),
+                        filtered=problem.reference.commanded)
+
+
+def sample_input(problem: Problem) -> np.ndarray:
+    """What the controller sample reads as ``yd`` on the run's grid: the table y_d^(0..n)
+    (N, n + 1), or with a command the command samples as a column (N, 1)."""
+    if not problem.reference.commanded:
+        return problem.yd
+    commands = np.ascontiguousarray(problem.reference.commands.reshape(-1, 1))
+    commands.setflags(write=False)
+    return commands
+
+
 def controller_config(problem: Problem) -> ControllerConfig:
     """The codes, Ts and the stack program of f of ``problem`` (made once per problem)."""
     config = _CONFIG.get(problem)
@@ -73,9 +99,21 @@ def controller_config(problem: Problem) -> ControllerConfig:
                                   ts=problem.sample_time,
                                   code=program.code, consts=program.consts,
                                   f_const=constant_value(program), **observer_config(problem),
-                                  disc=int(Discretization.of(cs.discretization)))
+                                  disc=int(Discretization.of(cs.discretization)),
+                                  ref_filter=_filter(problem))
         _CONFIG[problem] = config
     return config
+
+
+def _filter(problem: Problem):
+    """The reference filter with its offset in z (after every other state), or None."""
+    filt = problem.reference.filter
+    if filt is None:
+        return None
+    offset = state_size(problem.order, int(problem.observer.code),
+                        len(problem.scenario.sensor.measured),
+                        problem.observer.disturbance_order)
+    return filt._replace(offset=offset)
 
 
 def nominal_values(problem: Problem) -> dict[str, np.ndarray]:
@@ -155,10 +193,10 @@ def first_sample(problem: Problem) -> tuple[float, float, float, float, float]:
     kernel runs it at k = 0 (the feasibility report's v(0)).
     """
     config, n = controller_config(problem), problem.order
-    m = len(problem.scenario.sensor.measured)
     meas = np.ascontiguousarray(problem.plant.x0[config.measured], dtype=float)
-    z = np.zeros(state_size(n, config.observer, m, problem.observer.disturbance_order))
+    z = np.zeros(controller_state_size(problem))
     stack = np.empty(max(config.code.shape[0], config.jac_code.shape[0]) + 1)
-    values = controller_sample(config, nominal_row(problem), 0.0, problem.yd, 0, meas, z,
-                               np.empty(n), np.empty(scratch_size(n, m)), stack)
+    values = controller_sample(config, nominal_row(problem), 0.0, sample_input(problem), 0,
+                               meas, z, np.empty(n), np.empty(controller_scratch_size(problem)),
+                               stack)
     return tuple(float(v) for v in values)

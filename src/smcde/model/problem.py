@@ -264,7 +264,8 @@ def build_problem(scenario: Scenario, *, b_hat: float | None = None,
     t = np.arange(count) * ts
     # y_d^(0..n) and d on their grids are kept across calls (an unchanged expression is
     # not evaluated again: scenario/compiled.py)
-    yd = on_uniform_grid(("y_d", reference.derivatives), count, ts, reference.evaluate)
+    yd = reference.table if reference.commanded else \
+        on_uniform_grid(("y_d", reference.derivatives), count, ts, reference.evaluate)
     radius, at_time = spectral_radius(plant.f_true, plant.order, yd, t, plant.x0)
     stiffness = choose_substeps(sim.substeps, ts, radius, at_time,
                                 allow_unstable=sim.allow_unstable_step)

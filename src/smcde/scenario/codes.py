@@ -12,7 +12,8 @@ from __future__ import annotations
 from enum import IntEnum
 
 __all__ = ["Law", "Compensation", "Switching", "Discretization", "Observer", "OBSERVER_CHOICES",
-           "GAIN_KEYS", "SUPER_TWISTING_GAINS", "OBSERVER_GAINS", "allowed_compensations"]
+           "ReferenceSource", "CommandLimiter", "GAIN_KEYS", "SUPER_TWISTING_GAINS",
+           "OBSERVER_GAINS", "allowed_compensations"]
 
 
 class _Keyed(IntEnum):
@@ -95,6 +96,27 @@ class Discretization(_Keyed):
 
     EXPLICIT = 0
     IMPLICIT = 1
+
+
+class ReferenceSource(_Keyed):
+    """``reference.source``: where y_d^(0..n) come from (docs/scenarios.md).
+
+    ``expression`` differentiates ``reference.y_d`` symbolically (a table fixed at
+    resolution); ``command`` runs the controller's reference filter on a command r
+    given at run time (:mod:`smcde.control.reference_filter`).
+    """
+
+    EXPRESSION = 0
+    COMMAND = 1
+
+
+class CommandLimiter(_Keyed):
+    """How the reference filter shapes the command before its linear part (set by which
+    of ``reference.rate_limit`` and ``reference.accel_limit`` are given)."""
+
+    NONE = 0   #: the command drives the linear filter as it is
+    RATE = 1   #: a rate limiter on the command
+    ACCEL = 2  #: a rate and acceleration limiter (rate unlimited when not given)
 
 
 #: compensations that act on the super-twisting integral w, so need that law

@@ -14,6 +14,7 @@ from typing import Any
 
 from ..errors import ExpressionError, Finding, ScaleWarning
 from .checker import Checker, show
+from .codes import ReferenceSource
 from .controller_schema import CONTROLLER_KEYS, SWITCHING, controller_section, observer_rules
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .input_gain import gain_names, gain_problem, gain_value, parse_gain
@@ -30,7 +31,8 @@ from .value_checks import (
     scale_findings,
 )
 
-__all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "validate"]
+__all__ = ["SECTIONS", "PLANT_KEYS", "SWITCHING", "KEYS", "COMMAND_KEYS", "REFERENCE_SOURCES",
+           "validate"]
 
 SECTIONS = ("plant", "reference", "controller", "simulation", "estimation", "tune", "sensor",
             "actuator", "montecarlo")
@@ -40,7 +42,12 @@ _ASCII_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 PLANT_KEYS = ("order", "f", "b", "u_max", "u_min", "disturbance", "disturbance_bound", "x0",
               "params")
-REFERENCE_KEYS = ("y_d", "mu")
+REFERENCE_KEYS = ("y_d", "mu", "source", "command", "filter_bandwidth", "rate_limit",
+                  "accel_limit", "command_min", "command_max")
+#: ``[reference]`` keys of the run-time reference (``source = "command"`` only)
+COMMAND_KEYS = REFERENCE_KEYS[3:]
+#: ``reference.source`` values (:class:`~smcde.scenario.codes.ReferenceSource`)
+REFERENCE_SOURCES = ReferenceSource.keys()
 SIMULATION_KEYS = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
 KEYS = {"plant": PLANT_KEYS, "reference": REFERENCE_KEYS, "controller": CONTROLLER_KEYS,
         "simulation": SIMULATION_KEYS, "estimation": ESTIMATION_KEYS, "tune": TUNE_KEYS,
@@ -74,6 +81,8 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
     raw = {name: _section(data, name, problems) for name in SECTIONS}
     for dotted in sorted(_REQUIRED):
         section, key = dotted.split(".")
+        if dotted == "reference.y_d" and raw["reference"].get("source") == "command":
+            continue  # the reference is the filter's output of reference.command
         if key not in raw[section]:
             problems.append(Finding(dotted, "is required"))
     chk = Checker(problems)
@@ -268,11 +277,50 @@ def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict
 
 
 def _reference(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
-    return {
+    out = {
         "y_d": raw.get("y_d", "0"),
         "mu": chk.number("reference.mu", raw.get("mu", 0.01), lambda v: v > 0,
                          "a positive number"),
+        "source": raw.get("source", "expression"),
+        "command": "", **dict.fromkeys(COMMAND_KEYS[1:]),
     }
+    if out["source"] not in REFERENCE_SOURCES:
+        chk.bad("reference.source", out["source"],
+                " or ".join(f'"{key}"' for key in REFERENCE_SOURCES))
+        return out
+    if out["source"] != "command":
+        for key in COMMAND_KEYS:
+            if key in raw:
+                chk.problems.append(Finding(f"reference.{key}", 'is used only with '
+                                            'reference.source = "command" (the run-time '
+                                            'reference); the source here is "expression"'))
+        return out
+    if "y_d" in raw:
+        chk.problems.append(Finding("reference.y_d", 'is not used with reference.source = '
+                                    '"command": y_d is the reference filter\'s output of '
+                                    'reference.command; leave y_d out'))
+    for key in ("command", "filter_bandwidth"):
+        if key not in raw:
+            chk.problems.append(Finding(f"reference.{key}", 'is required with '
+                                        'reference.source = "command"'))
+    out["command"] = raw.get("command", "0")
+    if "filter_bandwidth" in raw:
+        out["filter_bandwidth"] = chk.number(
+            "reference.filter_bandwidth", raw["filter_bandwidth"], lambda v: v > 0,
+            "a positive number of rad/s (every pole of the reference filter at -w)")
+    for key in ("rate_limit", "accel_limit"):
+        if key in raw:
+            out[key] = chk.number(f"reference.{key}", raw[key], lambda v: v > 0,
+                                  "a positive number (units of y per second"
+                                  + ("" if key == "rate_limit" else " squared") + ")")
+    for key in ("command_min", "command_max"):
+        if key in raw:
+            out[key] = chk.number(f"reference.{key}", raw[key])
+    low, high = out["command_min"], out["command_max"]
+    if low is not None and high is not None and not low < high:
+        chk.bad("reference.command_max", high,
+                f"a number above reference.command_min = {low!r}")
+    return out
 
 
 def _simulation(chk: Checker, raw: dict[str, Any]) -> dict[str, Any]:
@@ -318,9 +366,12 @@ def _expressions(chk: Checker, plant: dict[str, Any], reference: dict[str, Any]
     """
     names = tuple(plant["params"])
     parsed: dict[str, Any] = {}
+    # the command is not differentiated: the reference filter makes y_d^(0..n) of it
+    signal = ("reference.command", reference["command"]) \
+        if reference.get("source") == "command" else ("reference.y_d", reference["y_d"])
     for key, text, state, params in (("plant.f", plant["f"], True, names),
                                      ("plant.disturbance", plant["disturbance"], False, names),
-                                     ("reference.y_d", reference["y_d"], False, ())):
+                                     (*signal, False, ())):
         try:
             parse = _parsed if isinstance(text, str) else _parsed.__wrapped__  # not kept
             parsed[key] = parse(text, key, plant["order"], params, state)

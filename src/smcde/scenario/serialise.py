@@ -48,7 +48,13 @@ def scenario_dict(scenario) -> dict[str, Any]:
     for key in ("ise_scale", "tv_scale"):  # absent: the untuned run's ISE and TV
         if tune[key] is None:
             del tune[key]
-    out.update(plant=plant, reference=dict(vars(scenario.reference)), controller=controller,
+    reference = {k: v for k, v in vars(scenario.reference).items() if v is not None}
+    if scenario.reference.commanded:  # y_d is the filter's output, not a key
+        del reference["y_d"]
+    else:  # the keys of the run-time reference left out: the text of older files stays
+        for key in ("source", "command"):
+            del reference[key]
+    out.update(plant=plant, reference=reference, controller=controller,
                simulation=dict(vars(scenario.simulation)), estimation=estimation, tune=tune)
     if scenario.sensor is not None and scenario.sensor.present:
         sensor = {k: v for k, v in vars(scenario.sensor).items() if k != "present"}

@@ -21,7 +21,7 @@ import tomli_w
 from ..errors import Finding, ScenarioError
 from ..runtime.arguments import mapping, text
 from . import schema
-from .codes import Compensation, Law, Switching
+from .codes import Compensation, Law, ReferenceSource, Switching
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
 
@@ -49,10 +49,30 @@ class PlantSpec:
 
 @dataclass(frozen=True)
 class ReferenceSpec:
-    """``[reference]``: the desired output y_d(t) and the accuracy mu of Section 2."""
+    """``[reference]``: the desired output y_d(t) and the accuracy mu of Section 2.
+
+    With ``source = "command"`` y_d is the output of the controller's reference filter
+    (:mod:`smcde.control.reference_filter`) fed the command r(t) = ``command`` (what a
+    caller sends at run time): ``filter_bandwidth`` w (rad/s), optional ``rate_limit``
+    and ``accel_limit``, and the range [``command_min``, ``command_max``] of a good command
+    (None: +-``simulation.state_limit``). With the default ``source = "expression"`` the
+    command keys are None and ``command`` is empty.
+    """
 
     y_d: str
     mu: float
+    source: str = "expression"
+    command: str = ""
+    filter_bandwidth: float | None = None
+    rate_limit: float | None = None
+    accel_limit: float | None = None
+    command_min: float | None = None
+    command_max: float | None = None
+
+    @property
+    def commanded(self) -> bool:
+        """Whether the reference is the filter's output of a command given at run time."""
+        return ReferenceSource.of(self.source) == ReferenceSource.COMMAND
 
 
 @dataclass(frozen=True)
