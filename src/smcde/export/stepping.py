@@ -16,6 +16,16 @@ good reading instead (y_d's value at the start); a sample whose result would be 
 inf (v, or any state) keeps the states it had and returns the last u (0 within the
 limits at the start). :attr:`DiscreteController.faults` counts the samples with a
 fault; the returned u is always finite and within [u_min, u_max].
+
+With ``reference.source = "command"`` the reference comes from the caller at run time:
+``ctrl.step(t, x, command=r)`` passes the command r_k, and the controller's reference
+filter turns it into y_d^(0..n) (:mod:`smcde.control.reference_filter`), as in
+``simulate``; a command that is NaN, inf or outside the scenario's range is a fault
+too: the last good command is held (:attr:`DiscreteController.command_faults` counts
+those). A caller that already has y_d and its derivatives passes them instead,
+``ctrl.step(t, x, reference=(y_d, y_d', ..., y_d^(n)))``: the law uses them as they are
+and the filter neither runs nor moves (for either source; with ``source =
+"expression"`` they replace the scenario's y_d at that sample).
 """
 
 from __future__ import annotations
@@ -28,12 +38,17 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..control.controller import controller_sample, scratch_size, state_size
+from ..control.controller import controller_sample
 from ..engine.inputs import loop_inputs
 from ..engine.simulate import csv_columns, extra_columns
 from ..errors import ArgumentError, ScenarioError
 from ..estimation.pipeline import resolve
-from ..model.controller_inputs import controller_config, row_of
+from ..model.controller_inputs import (
+    controller_config,
+    controller_scratch_size,
+    controller_state_size,
+    row_of,
+)
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, number, path, real_array
 from ..scenario.spec import Scenario
@@ -55,6 +70,8 @@ class ControllerState:
         Super-twisting integral and ``chen-ge-ren`` state (0 when unused).
     u, v, s, e, delta_u : float
         Of the last step (NaN before the first).
+    reference : ndarray, shape (n + 1,), or None
+        y_d^(0..n) the last step's law used (None before the first).
     """
 
     samples: int
@@ -66,6 +83,7 @@ class ControllerState:
     s: float
     e: float
     delta_u: float
+    reference: NDArray[np.float64] | None = None
 
 
 class DiscreteController:
@@ -104,10 +122,11 @@ class DiscreteController:
         self._m = len(self._measured)
         self._stack = np.empty(max(self._config.code.shape[0],
                                    self._config.jac_code.shape[0]) + 1)
-        self._scratch = np.empty(scratch_size(self._n, self._m))
+        self._scratch = np.empty(controller_scratch_size(problem))
         self._xhat = np.zeros(self._n)
-        self._size = state_size(self._n, self._config.observer, self._m,
-                                problem.observer.disturbance_order)
+        self._size = controller_state_size(problem)
+        self._filter = self._config.ref_filter  # None unless reference.source = "command"
+        self._given = self._config._replace(ref_filter=None)  # for reference=(...)
         self._limit = float(problem.scenario.simulation.state_limit)  # of a good reading
         self._channel = np.array([i - 1 for i in self._measured], dtype=np.int64)
         self._log_path = Path(log) if log is not None else None
@@ -136,8 +155,21 @@ class DiscreteController:
 
     @property
     def faults(self) -> int:
-        """Samples with a fault so far (a bad reading, or a result that was not finite)."""
+        """Samples with a fault so far (a bad reading or command, or a result that was
+        not finite)."""
         return self._faults
+
+    @property
+    def commanded(self) -> bool:
+        """Whether :meth:`step` takes a command (``reference.source = "command"``)."""
+        return self._filter is not None
+
+    @property
+    def command_faults(self) -> int:
+        """Commands that were NaN, inf or outside the range so far (each held)."""
+        if self._filter is None:
+            return 0
+        return int(self._z[self._filter.offset + self._n + 2])
 
     @property
     def state(self) -> ControllerState:
@@ -145,8 +177,11 @@ class DiscreteController:
         n = self._n
         lam = self._z[:n].copy()
         lam.setflags(write=False)
+        reference = None if self._used is None else self._used.copy()
+        if reference is not None:
+            reference.setflags(write=False)
         return ControllerState(samples=self._k, lambda_=lam, w=float(self._z[n]),
-                               xi=float(self._z[n + 1]), **self._last)
+                               xi=float(self._z[n + 1]), **self._last, reference=reference)
 
     def reset(self) -> None:
         """Back to t = 0: lambda = 0, w = 0, xi = 0; a running log starts again."""
@@ -156,6 +191,7 @@ class DiscreteController:
         self._good = np.full(self._m, math.nan)  # each channel's last good reading
         self._good_u = math.nan
         self._faults = 0
+        self._used = None  # y_d^(0..n) of the last step
         if self._log_path is not None:
             self._open_log()
 
@@ -170,7 +206,8 @@ class DiscreteController:
         return table, 0
 
     # -- stateless form (for python-control and other simulators) ---------------------
-    def evaluate(self, k: int, x: ArrayLike, states: ArrayLike) -> tuple[dict, np.ndarray]:
+    def evaluate(self, k: int, x: ArrayLike, states: ArrayLike, command: ArrayLike = None
+                 ) -> tuple[dict, np.ndarray]:
         """The law at sample k from x and a state vector, without changing the controller.
 
         Parameters
@@ -179,7 +216,11 @@ class DiscreteController:
             Sample index (t_k = k Ts).
         x : array_like, shape (n,)
         states : array_like, shape (n + 2,)
-            [lambda_1..lambda_n, w, xi] before the sample (zeros at k = 0).
+            [lambda_1..lambda_n, w, xi] before the sample (zeros at k = 0); then the
+            observer's states and, with ``reference.source = "command"``, the reference
+            filter's (:mod:`smcde.control.reference_filter`).
+        command : float, optional
+            The command r_k (``reference.source = "command"`` only, and then required).
 
         Returns
         -------
@@ -198,16 +239,17 @@ class DiscreteController:
                                 + ("" if self._size == self._n + 2 else
                                    ", then the observer's states"))
         saved = (self._k, self._z, self._last, self._log, self._xhat.copy(), self._good,
-                 self._good_u, self._faults)
+                 self._good_u, self._faults, self._used)
         try:
             self._k, self._z, self._log = int(k), states, None
-            self.step(int(k) * self.sample_time, x)
+            self.step(int(k) * self.sample_time, x, command)
             return dict(self._last), self._z.copy()
         finally:
             (self._k, self._z, self._last, self._log, self._xhat, self._good, self._good_u,
-             self._faults) = saved
+             self._faults, self._used) = saved
 
-    def step(self, t: float, measurement: ArrayLike) -> float:
+    def step(self, t: float, measurement: ArrayLike, command: ArrayLike = None, *,
+             reference: ArrayLike = None) -> float:
         """u_k = sat(v_k) at t = t_k from the measurement at t_k; advances the states.
 
         Parameters
@@ -217,6 +259,14 @@ class DiscreteController:
         measurement : array_like, shape (m,)
             The measured channels, the states of :attr:`measured` in order: without
             ``[sensor]`` every state x_1..x_n.
+        command : float or array_like of one number, optional
+            The command r_k at t_k: required with ``reference.source = "command"`` (unless
+            ``reference`` is given), refused otherwise. NaN, inf or a value outside
+            [``reference.command_min``, ``reference.command_max``] is a fault: the last good
+            command is held.
+        reference : array_like, shape (n + 1,), optional
+            y_d, y_d', ..., y_d^(n) at t_k, used as they are instead of the scenario's y_d
+            or the filter's output (the filter then does not move).
 
         Returns
         -------
@@ -228,7 +278,8 @@ class DiscreteController:
         ScenarioError
             t is not the next sample time, or the measurement has the wrong length or is
             not numbers (a NaN, inf or implausible value is a fault, not an error: see
-            the module docstring).
+            the module docstring); a command missing, given where the scenario takes
+            none, or not one number; a reference not n + 1 numbers.
         """
         k, ts = self._k, self.sample_time
         expected = k * ts
@@ -245,17 +296,21 @@ class DiscreteController:
             raise ScenarioError(f"DiscreteController.step: measurement = "
                                 f"{_shown(measurement)} must be {self._m} numbers ({names})")
         tk = k * ts  # as the kernel computes it
-        yd, row = self._reference(k, tk)
+        config, yd, row, start = self._inputs(k, tk, command, reference)
         with np.errstate(invalid="ignore"):
             good = np.abs(meas) <= self._limit  # NaN and inf fail it
         fault = not good.all()
         if fault:  # the channel's last good reading (y_d's value before any)
-            held = np.where(np.isnan(self._good), yd[row, self._channel], self._good)
+            held = np.where(np.isnan(self._good), start[self._channel], self._good)
             meas = np.where(good, meas, held)
         before, xhat, kept = self._z.copy(), self._xhat.copy(), self._good
         self._good = np.where(good, meas, self._good)
-        e0, s, v, u, du = controller_sample(self._config, self._row, tk, yd, row, meas,
+        held_commands = self.command_faults
+        e0, s, v, u, du = controller_sample(config, self._row, tk, yd, row, meas,
                                             self._z, self._xhat, self._scratch, self._stack)
+        fault = fault or self.command_faults > held_commands
+        # y_d^(0..n) the law used: the filter's state before the sample, or the row
+        used = np.array(start if config.ref_filter is not None else yd[row], dtype=float)
         if not (math.isfinite(v) and np.isfinite(self._z).all() and
                 np.isfinite(self._xhat).all()):  # never into the states
             self._z, self._xhat, self._good, fault = before, xhat, kept, True
@@ -264,12 +319,63 @@ class DiscreteController:
             e0 = s = v = du = math.nan
         self._good_u = u
         self._faults += fault
+        self._used = used
         if self._log is not None:
-            self._write_row(tk, meas, yd[row], e0, s, v, u, du, before)
+            self._write_row(tk, meas, used, e0, s, v, u, du, before)
         self._last = {"u": float(u), "v": float(v), "s": float(s), "e": float(e0),
                       "delta_u": float(du)}
         self._k = k + 1
         return float(u)
+
+    def _inputs(self, k: int, tk: float, command, reference):
+        """(config, the table the sample reads, its row, y_d^(0..n) a bad reading falls back
+        on before any good one) for this step's command or reference."""
+        n = self._n
+        if reference is not None:
+            try:
+                given = real_array("reference", reference)
+            except ArgumentError:
+                given = None
+            if given is None or given.shape != (n + 1,):
+                raise ScenarioError(f"DiscreteController.step: reference = "
+                                    f"{_shown(reference)} must be {n + 1} numbers (y_d, "
+                                    f"y_d', ..., y_d^({n}) at t)")
+            if command is not None:
+                raise ScenarioError("DiscreteController.step: give a command or a reference, "
+                                    "not both")
+            table = np.ascontiguousarray(given.reshape(1, n + 1))
+            table.setflags(write=False)
+            return self._given, table, 0, table[0]
+        if self._filter is None:
+            if command is not None:
+                raise ScenarioError(f"DiscreteController.step: command = {_shown(command)} is "
+                                    "for reference.source = \"command\"; this scenario's "
+                                    "reference is reference.y_d (pass reference=(y_d, ...) to "
+                                    "give y_d and its derivatives instead)")
+            yd, row = self._reference(k, tk)
+            return self._config, yd, row, yd[row]
+        if command is None:
+            raise ScenarioError("DiscreteController.step: command is required: the scenario's "
+                                "reference.source is \"command\" (pass command=r, the "
+                                "command at t; or reference=(y_d, ...))")
+        try:
+            value = real_array("command", command)
+        except ArgumentError:
+            value = None
+        if value is None or value.size != 1 or value.ndim > 1:
+            raise ScenarioError(f"DiscreteController.step: command = {_shown(command)} must "
+                                "be one number (the command r at t)")
+        table = np.ascontiguousarray(value.reshape(1, 1))
+        table.setflags(write=False)
+        at = self._filter.offset
+        if self._z[at + n + 3] != 0.0:  # started: the filter's y_d^(0..n) before the sample
+            start = self._z[at:at + n + 1].copy()
+        else:  # at rest at the first command (the held value if it is a fault)
+            r = float(table[0, 0])
+            low, high = self._filter.low, self._filter.high
+            r = r if low <= r <= high else min(max(0.0, low), high)
+            start = np.r_[r, np.zeros(n)]
+        return self._config, table, 0, start
 
     # -- the stream log -------------------------------------------------------------
     def _open_log(self) -> None:
