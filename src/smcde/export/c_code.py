@@ -12,6 +12,12 @@ dynamic allocation, no variables outside functions except ``static const``
 tables: all state lives in a ``smcde_state`` struct the caller owns. A replay of
 a logged run and a closed loop with the simulation's plant integration reproduce
 the simulation (tests/export/test_c_code.py).
+
+With ``reference.source = "command"`` the reference is not baked in: the step takes the
+command, ``smcde_step(s, t, meas, command)`` with ``command[SMCDE_COMMANDS]``, and runs
+the controller's reference filter on it (:mod:`smcde.control.reference_filter`; its
+state is in the struct). A scenario with ``source = "expression"`` keeps the signature
+``smcde_step(s, t, meas)`` and ``smcde_reference``, so existing callers compile as they are.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ from .c_printer import (
     literal,
     parameter_names,
 )
-from .c_template import comment, constants, finite_check, step_body
+from .c_template import comment, constants, filter_source, finite_check, step_body
 
 __all__ = ["export_c", "c_source", "HEADER_NAME", "SOURCE_NAME"]
 
@@ -99,6 +105,41 @@ def _header(problem: Problem, p: str) -> str:
                                              problem.observer.disturbance_order)
     limit = literal(float(sc.simulation.state_limit))
     step_arg = f"x[{P}_ORDER]" if kind == Observer.NONE else f"meas[{P}_MEASURED]"
+    filt = controller_config(problem).ref_filter
+    if filt is None:
+        command_text = command_defines = command_fields = command_proto = ""
+        reference_proto = (f"void   {p}_reference(double t, double yd[{P}_ORDER + 1]); "
+                           "/* y_d^(0..n)(t) */\n")
+    else:
+        ref = sc.reference
+        limits = [f"reference.{name}" if getattr(ref, name) is not None else
+                  "-+simulation.state_limit" for name in ("command_min", "command_max")]
+        step_arg += f", const double command[{P}_COMMANDS]"
+        command_text = (
+            f" * The reference is given at run time: pass the command r at t in command[0]\n"
+            f" * (reference.source = \"command\"); the reference filter (order n + 1, every\n"
+            f" * pole at -{literal(ref.filter_bandwidth)} rad/s"
+            + (f", rate limit {literal(ref.rate_limit)}" if ref.rate_limit else "")
+            + (f", acceleration limit {literal(ref.accel_limit)}" if ref.accel_limit else "")
+            + ")\n * turns it into y_d^(0..n), starting at rest at the first command. A command\n"
+            f" * that is NaN, inf or outside [{P}_COMMAND_MIN, {P}_COMMAND_MAX] is a fault: the\n"
+            " * last good command is held.\n")
+        command_defines = (
+            f"#define {P}_COMMANDS 1  /* the values of command[] {p}_step reads: r */\n"
+            f"#define {P}_COMMAND_MIN {literal(filt.low)}  /* {limits[0]} */\n"
+            f"#define {P}_COMMAND_MAX {literal(filt.high)}  /* {limits[1]} */\n")
+        command_fields = (
+            f"    double ref[{P}_ORDER + 1]; /* the reference filter: y_d^(0..n) of the next "
+            "step */\n"
+            "    double ref_good;    /* the last good command (held on a fault) */\n"
+            "    double ref_faults;  /* commands that were faults */\n"
+            "    double ref_started; /* 1 once the first step has run */\n"
+            "    double ref_p, ref_q; /* the limiter's command and its rate */\n")
+        command_proto = (f"long   {p}_command_faults(const {p}_state *s); "
+                         "/* commands that were faults */\n"
+                         f"double {p}_next_reference(const {p}_state *s, int i); "
+                         "/* y_d^(i) of the next step */\n")
+        reference_proto = ""
     x_hat_proto = "" if kind == Observer.NONE else (
         f"double {p}_x_hat(const {p}_state *s, int i); /* x_hat_(i+1) the law used last */\n")
     return f"""\
@@ -113,7 +154,7 @@ def _header(problem: Problem, p: str) -> str:
  * (double)k * {P}_SAMPLE_TIME (s->k is k before the call), and the measured
  * {measured_text} at that instant (x_1 = y, x_(i+1) = the i-th derivative of y),
  * {P}_MEASURED values in that order; observer: {kind.key}.
- * y_d^(0..n) and f-hat are evaluated at t. Hold the returned u (always finite and
+{command_text} * y_d^(0..n) and f-hat are evaluated at t. Hold the returned u (always finite and
  * within [u_min, u_max]) until the next sample. A reading that is NaN, inf or
  * beyond +-{P}_READING_LIMIT (simulation.state_limit) is a fault: the step uses that
  * channel's last good reading (y_d's value before any); a sample whose result would
@@ -135,7 +176,7 @@ def _header(problem: Problem, p: str) -> str:
 #define {P}_U_MIN {literal(problem.plant.u_min)}  /* the returned u is within [U_MIN, U_MAX] */
 #define {P}_U_MAX {literal(problem.plant.u_max)}
 #define {P}_READING_LIMIT {limit}  /* |reading| beyond it (or NaN, inf) is a fault */
-
+{command_defines}
 /* The controller's state: plain doubles, owned by the caller. */
 struct {p}_state {{
     double lambda[{P}_ORDER]; /* Eq. 11 state lambda_1..lambda_n (0 without it) */
@@ -146,13 +187,13 @@ struct {p}_state {{
     double good[{P}_MEASURED]; /* each channel's last good reading (NaN before) */
     double good_u;  /* the last u returned (NaN before) */
     double faults;  /* samples with a fault */
-{observer_fields}}};
+{observer_fields}{command_fields}}};
 typedef struct {p}_state {p}_state;
 
 void   {p}_init({p}_state *s);                                  /* lambda = 0, integral = 0 */
 double {p}_step({p}_state *s, double t, const double {step_arg}); /* returns u */
 long   {p}_faults(const {p}_state *s);        /* samples with a fault so far */
-
+{command_proto}
 double {p}_last_v(const {p}_state *s);        /* designed control v (before saturation) */
 double {p}_last_s(const {p}_state *s);        /* sliding variable s (Eq. 2) */
 double {p}_last_u(const {p}_state *s);        /* u = sat(v) */
@@ -162,7 +203,7 @@ double {p}_lambda(const {p}_state *s, int i); /* lambda_(i+1), for the next step
 double {p}_w(const {p}_state *s);             /* super-twisting integral, for the next step */
 double {p}_xi(const {p}_state *s);            /* chen-ge-ren state, for the next step */
 {x_hat_proto}
-void   {p}_reference(double t, double yd[{P}_ORDER + 1]); /* y_d^(0..n)(t) */
+{reference_proto}\
 double {p}_f_hat(const double x[{P}_ORDER], double t);     /* the controller's f(x, t) */
 
 #endif /* {P}_CONTROLLER_H */
@@ -217,6 +258,22 @@ def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str
         f"    for (i = 0; i < {P}_ORDER; i++)\n        s->x_hat[i] = 0.0;\n")
     x_hat_def = "" if problem.observer.code == Observer.NONE else (
         f"double {p}_x_hat(const {p}_state *s, int i) {{ return s->x_hat[i]; }}\n")
+    cfg = controller_config(problem)
+    filtered = cfg.ref_filter is not None
+    filter_text = filter_source(cfg, p) + "\n" if filtered else ""
+    if filtered:  # the filter's state starts at 0; its first step starts it at the command
+        reference_def = ""
+        filter_init = (f"    for (i = 0; i <= {P}_ORDER; i++)\n        s->ref[i] = 0.0;\n"
+                       "    s->ref_good = s->ref_faults = s->ref_started = 0.0;\n"
+                       "    s->ref_p = s->ref_q = 0.0;\n")
+        x_hat_def += (f"long {p}_command_faults(const {p}_state *s) "
+                      "{ return (long)s->ref_faults; }\n"
+                      f"double {p}_next_reference(const {p}_state *s, int i) "
+                      "{ return s->ref[i]; }\n")
+    else:
+        filter_init = ""
+        reference_def = (f"\nvoid {p}_reference(double t, double yd[{P}_ORDER + 1])\n{{\n"
+                         f"    (void)t;\n{yd_body}\n}}\n")
     source = f"""\
 /* {SOURCE_NAME}: generated by smcde {_version()} from scenario "{name}";
  * see {HEADER_NAME}. The operations are those of smcde's compiled loop, in its order. */
@@ -237,13 +294,7 @@ double {p}_f_hat(const double x[{P}_ORDER], double t)
     (void)t;
     return {f_text};
 }}
-{observer_text}
-void {p}_reference(double t, double yd[{P}_ORDER + 1])
-{{
-    (void)t;
-{yd_body}
-}}
-
+{observer_text}{reference_def}
 void {p}_init({p}_state *s)
 {{
     int i;
@@ -257,10 +308,10 @@ void {p}_init({p}_state *s)
         s->good[i] = NAN;
     s->good_u = NAN;
     s->faults = 0.0;
-{observer_init}}}
+{observer_init}{filter_init}}}
 
-{finite_check(None if kind == Observer.NONE else obs_length, p)}
-{step_body(controller_config(problem), p)}
+{finite_check(None if kind == Observer.NONE else obs_length, p, filtered)}
+{filter_text}{step_body(cfg, p)}
 double {p}_last_v(const {p}_state *s) {{ return s->last_v; }}
 double {p}_last_s(const {p}_state *s) {{ return s->last_s; }}
 double {p}_last_u(const {p}_state *s) {{ return s->last_u; }}

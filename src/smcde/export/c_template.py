@@ -14,10 +14,10 @@ import numpy as np
 
 from ..control.controller import LAMBDA_COMPENSATIONS
 from ..model.problem import Problem
-from ..scenario.codes import Compensation, Discretization, Law, Switching
+from ..scenario.codes import CommandLimiter, Compensation, Discretization, Law, Switching
 from .c_printer import literal
 
-__all__ = ["step_body", "finite_check", "constants", "comment", "c_array"]
+__all__ = ["step_body", "finite_check", "constants", "comment", "c_array", "filter_source"]
 
 
 def comment(text: object) -> str:
@@ -124,6 +124,109 @@ def _implicit_law(cfg, p: str) -> str:
     return out
 
 
+def filter_source(cfg, p: str) -> str:
+    """``{p}_filter``: the reference filter of :mod:`smcde.control.reference_filter` (the
+    operations of its ``filter_input`` and ``filter_advance``, in their order); empty
+    without one (``reference.source = "expression"``)."""
+    filt = cfg.ref_filter
+    if filt is None:
+        return ""
+    P = p.upper()
+    low, high = float(filt.low), float(filt.high)
+    first = high if 0.0 > high else (low if 0.0 < low else 0.0)
+    limiter = CommandLimiter(filt.limiter)
+    if limiter == CommandLimiter.NONE:
+        shaped, locals_ = "    pin = r;\n", ""
+    elif limiter == CommandLimiter.RATE:
+        locals_ = ", most, d"
+        shaped = (f"    most = {p}_ref_rate * {P}_SAMPLE_TIME;\n"
+                  "    d = r - s->ref_p;\n"
+                  "    d = d > most ? most : (d < -most ? -most : d);\n"
+                  "    s->ref_p = s->ref_p + d;\n"
+                  "    pin = s->ref_p;\n")
+    else:
+        locals_ = ", most, e, size, target, lin, dq, q"
+        # min(R, sqrt(2 A |e|), |e| / Ts) as Python's min takes it: the first smallest
+        first_term = (f"    target = {p}_ref_rate;\n"
+                      "    if (root < target)\n        target = root;\n"
+                      if np.isfinite(filt.rate) else "    target = root;\n")
+        locals_ += ", root"
+        shaped = ("    q = s->ref_q;\n"
+                  "    e = r - s->ref_p;\n"
+                  "    size = fabs(e);\n"
+                  f"    root = sqrt(2.0 * {p}_ref_accel * size);\n"
+                  f"    lin = size / {P}_SAMPLE_TIME;\n"
+                  + first_term
+                  + "    if (lin < target)\n"
+                  "        target = lin;\n"
+                  "    target = e > 0 ? target : (e < 0 ? -target : 0.0);\n"
+                  f"    most = {p}_ref_accel * {P}_SAMPLE_TIME;\n"
+                  "    dq = target - q;\n"
+                  "    dq = dq > most ? most : (dq < -most ? -most : dq);\n"
+                  "    q = q + dq;\n"
+                  f"    s->ref_p = s->ref_p + {P}_SAMPLE_TIME * q;\n"
+                  "    s->ref_q = q;\n"
+                  "    pin = s->ref_p;\n")
+    return f"""\
+/* The reference filter (reference.source = "command"): the command checked (a fault
+ * holds the last good one), the filter started at rest at the first, the limiter, then
+ * y_d^(0..n) = the filter's state before the sample and the state advanced (exact ZOH).
+ * Returns 1 if the command was a fault. */
+static int {p}_filter({p}_state *s, double r, double yd[{P}_ORDER + 1])
+{{
+    int i{", j" if filt.gamma.shape[0] > 4 else ""}, fault = 0;
+    double pin{locals_};
+
+    if (r >= {P}_COMMAND_MIN && r <= {P}_COMMAND_MAX) {{ /* NaN and inf fail it */
+        s->ref_good = r;
+    }} else {{
+        fault = 1;
+        s->ref_faults += 1.0;
+        if (s->ref_started == 0.0)
+            s->ref_good = {literal(first)}; /* no good command yet: 0 within the range */
+        r = s->ref_good;
+    }}
+    if (s->ref_started == 0.0) {{
+        s->ref[0] = r;
+        for (i = 1; i <= {P}_ORDER; i++)
+            s->ref[i] = 0.0;
+        s->ref_p = r;
+        s->ref_q = 0.0;
+        s->ref_started = 1.0;
+    }}
+{shaped}    for (i = 0; i <= {P}_ORDER; i++)
+        yd[i] = s->ref[i];
+{_filter_advance(filt.gamma.shape[0], p)}    return fault;
+}}
+"""
+
+
+def _filter_advance(size: int, p: str) -> str:
+    """y_(k+1) = Phi y_k + Gamma p_k as
+    :func:`smcde.control.reference_filter.filter_advance` sums it (in pairs up to order 4,
+    else each row in column order from 0.0)."""
+    if size > 4:
+        P = p.upper()
+        return (f"    for (i = 0; i <= {P}_ORDER; i++) {{\n"
+                "        double total = 0.0;\n"
+                f"        for (j = 0; j <= {P}_ORDER; j++)\n"
+                f"            total += {p}_ref_phi[i][j] * yd[j];\n"
+                f"        s->ref[i] = total + {p}_ref_gamma[i] * pin;\n"
+                "    }\n")
+    out = ""
+    for i in range(size):
+        t = [f"{p}_ref_phi[{i}][{j}] * yd[{j}]" for j in range(size)]
+        g = f"{p}_ref_gamma[{i}] * pin"
+        if size == 2:
+            expr = f"({t[0]} + {t[1]}) + {g}"
+        elif size == 3:
+            expr = f"({t[0]} + {t[1]})\n        + ({t[2]} + {g})"
+        else:
+            expr = f"(({t[0]} + {t[1]})\n         + ({t[2]} + {t[3]}))\n        + {g}"
+        out += f"    s->ref[{i}] = {expr};\n"
+    return out
+
+
 def step_body(cfg, p: str) -> str:
     """The body of the step: controller_sample's operations (the law, then advance)."""
     P = p.upper()
@@ -222,14 +325,20 @@ def step_body(cfg, p: str) -> str:
     sigma = sv - s->xi;
 {reach}    v = (m_eq - reach - {p}_k * sigma{decay}) / {p}_b_hat;
 """
+    if cfg.ref_filter is None:
+        signature = f"const double reading[{P}_MEASURED])"
+        reference = f"\n    {p}_reference(t, yd);"
+    else:  # the command through the reference filter (its fault is the sample's)
+        signature = (f"const double reading[{P}_MEASURED],\n"
+                     f"{' ' * (len(p) + 13)}const double command[{P}_COMMANDS])")
+        reference = f"\n    fault = {p}_filter(s, command[0], yd);"
     return f"""\
-double {p}_step({p}_state *s, double t, const double reading[{P}_MEASURED])
+double {p}_step({p}_state *s, double t, {signature}
 {{
     double {", ".join(locals_)};
     {p}_state saved = *s;  /* restored if the sample would put NaN or inf in the state */
     int i, j, fault = 0;
-
-    {p}_reference(t, yd);
+{reference}
     for (i = 0; i < {P}_MEASURED; i++) {{ /* a reading outside +-READING_LIMIT (NaN, inf) */
         double r = reading[i];
         if (fabs(r) <= {P}_READING_LIMIT) {{
@@ -263,10 +372,16 @@ double {p}_step({p}_state *s, double t, const double reading[{P}_MEASURED])
 """
 
 
-def finite_check(observed_length: int | None, p: str) -> str:
+def finite_check(observed_length: int | None, p: str, filtered: bool = False) -> str:
     """``{p}_finite``: every state the step advances is finite (lambda, w, xi and the
-    observer's; ``observed_length`` the observer's ``obs`` length, None without one)."""
+    observer's; ``observed_length`` the observer's ``obs`` length, None without one; the
+    reference filter's with ``filtered``)."""
     P = p.upper()
+    reference = "" if not filtered else (
+        f"    for (i = 0; i <= {P}_ORDER; i++)\n"
+        "        if (!isfinite(s->ref[i]))\n            return 0;\n"
+        "    if (!isfinite(s->ref_good) || !isfinite(s->ref_faults) || !isfinite(s->ref_p) ||\n"
+        "        !isfinite(s->ref_q))\n        return 0;\n")
     observer = "" if observed_length is None else (
         "    if (!isfinite(s->u_prev) || !isfinite(s->count))\n        return 0;\n"
         f"    for (i = 0; i < {observed_length}; i++)\n"
@@ -282,7 +397,7 @@ static int {p}_finite(const {p}_state *s)
             return 0;
     if (!isfinite(s->w) || !isfinite(s->xi))
         return 0;
-{observer}    return 1;
+{observer}{reference}    return 1;
 }}
 """
 
@@ -328,4 +443,14 @@ def constants(problem: Problem, cfg, va, p: str) -> list[str]:
     if comp == Compensation.CHEN_GE_REN:
         out += [scalar("kappa", va.aux_gain[0], "controller.aux_gain"),
                 scalar("xi_min", va.aux_threshold[0], "controller.aux_threshold")]
+    filt = cfg.ref_filter
+    if filt is not None:
+        out += [f"static const double {p}_ref_phi[{P}_ORDER + 1][{P}_ORDER + 1] = "
+                f"{c_array(filt.phi)}; /* the reference filter's Phi = exp(F Ts) */",
+                f"static const double {p}_ref_gamma[{P}_ORDER + 1] = {c_array(filt.gamma)}; "
+                "/* its ZOH input column */"]
+        if np.isfinite(filt.rate):
+            out.append(scalar("ref_rate", filt.rate, "reference.rate_limit"))
+        if np.isfinite(filt.accel):
+            out.append(scalar("ref_accel", filt.accel, "reference.accel_limit"))
     return out
