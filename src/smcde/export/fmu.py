@@ -111,7 +111,8 @@ def fmu_files(problem: Problem) -> tuple[dict[str, str], FmuInterface, str]:
                              tunables=tunables, source_name=SOURCE_NAME,
                              fmi_header=FMI2_HEADER_NAME, p=_PREFIX,
                              u_start=repr(min(max(0.0, problem.plant.u_min),
-                                              problem.plant.u_max)))
+                                              problem.plant.u_max)),
+                             commands=1 if problem.reference.commanded else 0)
     files = {"modelDescription.xml": model_description(problem, iface, guid=guid,
                                                        model_identifier=ident,
                                                        version=_version()),

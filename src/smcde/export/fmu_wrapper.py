@@ -5,7 +5,10 @@ it), its tunable parameters, the inputs last set and the output u. ``fmi2DoStep`
 from t_k = start + k Ts over h = Ts runs the controller sample k on the inputs set
 before it and sets u to its result u_k: after the step (at t_k + Ts) u is the
 input the plant holds over [t_k, t_k + Ts). The value references are those
-:mod:`smcde.export.fmu_xml` declares (:func:`value_references`).
+:mod:`smcde.export.fmu_xml` declares (:func:`value_references`). With
+``reference.source = "command"`` the inputs after the measured channels are the
+commands ``command_1..`` (``{P}_COMMANDS`` of them), passed to ``{p}_step`` as its
+``command`` argument.
 """
 
 from __future__ import annotations
@@ -35,9 +38,14 @@ def _checks(tunables: tuple[Tunable, ...]) -> str:
 
 def wrapper_source(*, name: str, guid: str, m: int, tunables: tuple[Tunable, ...],
                    source_name: str, fmi_header: str, p: str,
-                   u_start: str) -> str:
-    """The text of ``smcde_fmu.c`` (one translation unit: it includes the controller)."""
+                   u_start: str, commands: int = 0) -> str:
+    """The text of ``smcde_fmu.c`` (one translation unit: it includes the controller).
+
+    ``m`` counts every real input: the measured channels, then ``commands`` commands.
+    """
     P = p.upper()
+    step_call = f"{p}_step(&f->state, tk, f->input" + (
+        f", f->input + {P}_MEASURED)" if commands else ")")
     count = len(tunables)
     defines = "\n".join(f"#define {t.c_name} ({p}_fmu_active[{i}]) /* {t.name} */"
                         for i, t in enumerate(tunables))
@@ -81,7 +89,7 @@ static {P}_FMU_THREAD const double *{p}_fmu_active = {p}_fmu_defaults;
 typedef struct {{
     {p}_state state;
     double params[{P}_FMU_PARAMS + 1];
-    double input[{P}_MEASURED];
+    double input[{m}]; /* the measured channels{", then the commands" if commands else ""} */
     double u;
     double start;
     int phase; /* 0 instantiated, 1 initialization, 2 stepping, 3 terminated */
@@ -112,7 +120,7 @@ static void {p}_fmu_start({p}_fmu *f)
     {p}_init(&f->state);
     for (i = 0; i <= {P}_FMU_PARAMS; i++)
         f->params[i] = {p}_fmu_defaults[i];
-    for (i = 0; i < {P}_MEASURED; i++)
+    for (i = 0; i < {m}; i++)
         f->input[i] = 0.0;
     f->u = {u_start}; /* 0 within [u_min, u_max]: u before the first step */
     f->start = 0.0;
@@ -250,7 +258,7 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     size_t i;
     for (i = 0; i < n; i++) {{
         if (vr[i] >= 1 && vr[i] < {first_param}) {{
-            f->input[vr[i] - 1] = value[i]; /* a bad reading is the step's fault to handle */
+            f->input[vr[i] - 1] = value[i]; /* a bad reading or command is the step's fault */
         }} else if (vr[i] >= {first_param} && vr[i] < {faults_ref}) {{
             const char *bad = {p}_fmu_check((int)(vr[i] - {first_param}), value[i]);
             if (bad != NULL) {{
@@ -344,7 +352,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
         return fmi2Error;
     }}
     {p}_fmu_active = f->params;
-    f->u = {p}_step(&f->state, tk, f->input);
+    f->u = {step_call};
     {p}_fmu_active = {p}_fmu_defaults;
     return fmi2OK;
 }}

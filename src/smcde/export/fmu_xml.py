@@ -3,8 +3,10 @@
 The variables: the output ``u`` (value reference 0), the measured channels as real
 inputs (``x_1..x_n`` without an observer, ``meas_1..meas_m`` with one), the tunable
 gains as parameters (:data:`smcde.export.fmu_c.TUNABLES`) and the output ``faults``
-(the samples with a fault so far, as ``{p}_faults`` counts them). The value references
-are :func:`smcde.export.fmu_wrapper.value_references`.
+(the samples with a fault so far, as ``{p}_faults`` counts them). With
+``reference.source = "command"`` the inputs ``command_1..`` follow the measured channels:
+the command r at t_k, which the controller's reference filter turns into y_d^(0..n). The
+value references are :func:`smcde.export.fmu_wrapper.value_references`.
 """
 
 from __future__ import annotations
@@ -57,6 +59,12 @@ def interface(problem: Problem, tunables: tuple[Tunable, ...]) -> FmuInterface:
     else:
         inputs = tuple((f"meas_{j}", f"the measurement of x_{i} at t_k")
                        for j, i in enumerate(measured, start=1))
+    if problem.reference.commanded:
+        ref = problem.scenario.reference
+        inputs += (("command_1", "the command r at t_k (reference.source = \"command\"): "
+                    f"the reference filter (every pole at -{ref.filter_bandwidth!r} rad/s) "
+                    "makes y_d^(0..n) of it; NaN, inf or a value outside the command range "
+                    "is a fault (the last good command held)"),)
     refs = value_references(len(inputs), tunables)
     named = {name: refs[f"in_{j}"] for j, (name, _) in enumerate(inputs, start=1)}
     refs = {k: v for k, v in refs.items() if not k.startswith("in_")} | named
@@ -93,7 +101,8 @@ def model_description(problem: Problem, iface: FmuInterface, *, guid: str,
                                    f'<Real start="{t.value!r}"/>', "exact"))
     variables.append(_variable("faults", iface.refs["faults"], "output", "discrete",
                                "samples with a fault so far (a reading NaN, inf or beyond "
-                               "simulation.state_limit, or a non-finite result)",
+                               "simulation.state_limit, a bad command, or a non-finite "
+                               "result)",
                                '<Integer start="0"/>', "exact"))
     outputs = f'      <Unknown index="1" dependencies=""/>\n' \
               f'      <Unknown index="{len(variables)}" dependencies=""/>'
