@@ -10,6 +10,12 @@ closed loop with ``control.input_output_response`` over the problem's grid gives
 ``smcde.simulate``'s trajectory (tested). :func:`plant_from_control` goes the other
 way: a SISO transfer function without finite zeros becomes the plant of a scenario.
 
+With ``reference.source = "command"`` the command is an input: the controller's last
+input ``command_1`` (after the measurements), and the closed loop's only input, so
+``control.input_output_response(m.closed_loop, T=m.problem.t, U=commands, X0=m.x0)``
+runs the loop on any command sequence (the scenario's own: ``m.problem.reference.commands``);
+the reference filter's states are the controller's last states.
+
 python-control is an optional dependency (``pip install "smcde[control]"``),
 imported only inside these functions.
 """
@@ -84,6 +90,9 @@ class ControlModels:
         (:mod:`smcde.export.control_sensor`); None without one.
     measurement_names : tuple of str
         The controller's inputs with a ``[sensor]``; empty without one.
+    command_names : tuple of str
+        ``("command_1",)`` with ``reference.source = "command"`` (the controller's last
+        input and the closed loop's input), else empty.
     """
 
     controller: Any
@@ -96,6 +105,7 @@ class ControlModels:
     controller_states: tuple[str, ...]
     sensor: Any = None
     measurement_names: tuple[str, ...] = ()
+    command_names: tuple[str, ...] = ()
 
     def __iter__(self):
         """``controller, plant, closed_loop = smcde.to_control(...)`` also works."""
@@ -103,14 +113,19 @@ class ControlModels:
 
 
 def _controller_system(control, problem: Problem, names: tuple[str, ...],
-                       states: tuple[str, ...]):
+                       states: tuple[str, ...], commands: tuple[str, ...] = ()):
     stepper = DiscreteController(problem)
     ts = stepper.sample_time
-    signals = per_sample(lambda k, z, x: stepper.evaluate(k, x, z), ts, "smcde controller")
+    m = len(names)
+    if commands:  # the last input is the command r_k
+        signals = per_sample(lambda k, z, x: stepper.evaluate(k, x[:m], z, command=x[m]), ts,
+                             "smcde controller")
+    else:
+        signals = per_sample(lambda k, z, x: stepper.evaluate(k, x, z), ts, "smcde controller")
     return control.NonlinearIOSystem(
         lambda t, z, x, params: signals(t, z, x)[1],
         lambda t, z, x, params: np.array([signals(t, z, x)[0]["u"]]),
-        inputs=list(names), outputs=["u"], states=list(states), dt=ts,
+        inputs=[*names, *commands], outputs=["u"], states=list(states), dt=ts,
         name="smcde_controller")
 
 
@@ -217,18 +232,23 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
         if size > n + 2:
             states = (*states, "u_prev", "samples",
                       *(f"observer_{j}" for j in range(1, size - n - 3)))
-    controller = _controller_system(control, problem, measurements or names, states)
+    commands = ("command_1",) if problem.reference.commanded else ()
+    if commands:  # the reference filter's block, last in z (control/reference_filter.py)
+        states = (*states, "y_d", *(f"y_d_{i}" for i in range(1, n + 1)), "command_held",
+                  "command_faults", "filter_started", "limiter_p", "limiter_q")
+    controller = _controller_system(control, problem, measurements or names, states, commands)
     plant = _plant_system(control, problem, names)
     systems = [plant, controller] if sensor is None else [plant, sensor, controller]
-    closed = control.interconnect(systems, inplist=[], outlist=[*names, "u"],
-                                  outputs=[*names, "u"], name="smcde_closed_loop")
+    given = {"inputs": list(commands)} if commands else {}  # the command enters here
+    closed = control.interconnect(systems, inplist=list(commands), outlist=[*names, "u"],
+                                  outputs=[*names, "u"], name="smcde_closed_loop", **given)
     x0 = np.concatenate([np.asarray(problem.plant.x0, dtype=float),
                          np.zeros(0 if sensor is None else sensor.nstates),
                          np.zeros(len(states))])
     return ControlModels(controller=controller, plant=plant, closed_loop=closed, x0=x0,
                          problem=problem, x_names=names, u_name="u",
                          controller_states=states, sensor=sensor,
-                         measurement_names=measurements)
+                         measurement_names=measurements, command_names=commands)
 
 
 def _coefficients(control, sys) -> tuple[np.ndarray, np.ndarray, bool]:
