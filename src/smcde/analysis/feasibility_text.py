@@ -17,7 +17,8 @@ from .feasibility_bounds import surface_filter
 from .feasibility_sensing import LINEAR_OBSERVERS
 from .feasibility_st import super_twisting_sentences
 
-__all__ = ["verdict_text", "FEASIBLE", "NOT_GUARANTEED", "INFEASIBLE", "SUFFICIENT"]
+__all__ = ["verdict_text", "command_sentence", "FEASIBLE", "NOT_GUARANTEED", "INFEASIBLE",
+           "SUFFICIENT"]
 
 FEASIBLE, NOT_GUARANTEED, INFEASIBLE = "FEASIBLE", "NOT GUARANTEED", "INFEASIBLE"
 
@@ -235,8 +236,37 @@ def _common(r: dict, problem, limits: str, undefined_t: np.ndarray
     return fail, hold
 
 
+def command_sentence(problem) -> str:
+    """With ``reference.source = "command"``: what the analysis took as y_d (the reference
+    filter's output of the run's command) and what it therefore assumes of a command sent
+    at run time (its range and the reference's derivatives, measured on this run)."""
+    ref = problem.reference
+    if not ref.commanded:
+        return ""
+    spec, n = problem.scenario.reference, problem.order
+    limits = "".join([f", rate limit {spec.rate_limit:g}" if spec.rate_limit else "",
+                      f", acceleration limit {spec.accel_limit:g}" if spec.accel_limit else ""])
+    good = ref.commands[(ref.commands >= ref.filter.low) & (ref.commands <= ref.filter.high)]
+    span = _range(float(good.min()), float(good.max())) if good.size else "none"
+    peaks = ", ".join(f"|y_d^({i})| <= {float(np.max(np.abs(problem.yd[:, i]))):.4g}"
+                      for i in range(1, n + 1))
+    faults = (f"; {ref.faults} command samples were faults and held" if ref.faults else "")
+    return (f"Reference: y_d is the reference filter's output (order {n + 1}, every pole at "
+            f"-{spec.filter_bandwidth:g} rad/s{limits}) of reference.command on the run's "
+            f"grid, the commands within {span}, so {peaks}{faults}; these conditions hold "
+            "for a command sent at run time only while it stays within that range and the "
+            "filtered reference within those bounds.")
+
+
 def verdict_text(r: dict, problem, undefined_t: np.ndarray, target: float) -> str:
-    """The classification, then one sentence per condition (failing first)."""
+    """The classification, then one sentence per condition (failing first); with a
+    command, what the analysis assumed of it last (:func:`command_sentence`)."""
+    text = _verdict(r, problem, undefined_t, target)
+    extra = command_sentence(problem)
+    return f"{text} {extra}" if extra else text
+
+
+def _verdict(r: dict, problem, undefined_t: np.ndarray, target: float) -> str:
     plant, ctrl = problem.plant, problem.scenario.controller
     n, lo, hi = plant.order, plant.u_min, plant.u_max
     limits = f"[{lo:g}, {hi:g}]"
