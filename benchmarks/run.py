@@ -303,6 +303,46 @@ def implicit_ratio(rounds: int = 7, runs: int = 10) -> dict[str, float]:
             "implicit_s": statistics.median(t[1] for t in times)}
 
 
+def command_scenario():
+    """The benchmark scenario with ``reference.source = "command"``: its y_d sent as the
+    command, through a reference filter at 50 rad/s (issue 28: the filter in the loop)."""
+    from smcde.scenario.serialise import scenario_dict
+    data = scenario_dict(scenario())
+    data["reference"] = {"source": "command", "command": data["reference"]["y_d"],
+                         "filter_bandwidth": 50.0, "mu": data["reference"]["mu"]}
+    return smcde.scenario_from_dict(data)
+
+
+def command_ratio(rounds: int = 7, runs: int = 10) -> dict[str, float]:
+    """The kernel's time per run with the reference filter in the controller sample
+    (``reference.source = "command"``) over the same loop reading the y_d table
+    (``source = "expression"``), timed alternately (median of the rounds' ratios); the
+    filter's share is ratio - 1 (issue 28: at most 10 %). Each round takes the least CPU
+    time of the thread over ``runs`` runs: a difference of some 20 ns per sample is lost
+    in the wall time of a shared machine (measured: wall ratios 1.1-3.5 within minutes)."""
+    table = smcde.resolve(scenario())
+    filtered = smcde.resolve(command_scenario())
+    smcde.simulate(table)
+    smcde.simulate(filtered)  # compiled and warm
+
+    def cpu(fn) -> float:
+        out = []
+        for _ in range(runs):
+            start = time.thread_time()
+            fn()
+            out.append(time.thread_time() - start)
+        return min(out)
+    ratios, times = [], []
+    for _ in range(rounds):
+        te = cpu(lambda: smcde.simulate(table))
+        tc = cpu(lambda: smcde.simulate(filtered))
+        ratios.append(tc / te)
+        times.append((te, tc))
+    return {"ratio": statistics.median(ratios),
+            "expression_s": statistics.median(t[0] for t in times),
+            "command_s": statistics.median(t[1] for t in times)}
+
+
 def machine() -> dict[str, str]:
     model = "unknown"
     try:
@@ -354,6 +394,7 @@ def main(argv: list[str] | None = None) -> int:
     command = None if args.quick else tune_command_time()
     reproduced = None if args.quick else reproduce_times()
     implicit = implicit_ratio()
+    commanded = command_ratio()
     results = {
         "machine": machine(), "times_per_run_s": rows, "smcde_vs_c_final_state_diff": agreement,
         "first_call_s": first, "batch": batch, "peak_memory_mb": memory,
@@ -361,6 +402,7 @@ def main(argv: list[str] | None = None) -> int:
         "tune_command": command, "reproduce": reproduced,
         "load_average": {"start": load_start, "end": load_average()},
         "implicit_vs_explicit": implicit,
+        "command_vs_expression": commanded,
         "targets": {
             "single_run_within_2x_c": single / c_time,
             "simulate_scenario_within_1_5x_c": from_scenario / c_time,
@@ -371,6 +413,7 @@ def main(argv: list[str] | None = None) -> int:
                 "per_variant_1_core_vs_c_alternating", batch["per_variant_1_core"] / c_time),
             "two_cores_at_least_1_8x": batch["speedup_2_cores"],
             "implicit_within_1_2x_explicit": implicit["ratio"],
+            "reference_filter_within_1_1x": commanded["ratio"],
             "batch_100000_under_2gb_mb": memory,
             "tune_command_under_12s": None if command is None else command["wall_s"],
             "reproduce_under_20s": None if reproduced is None else
@@ -451,6 +494,13 @@ def render(r: dict) -> str:
                      f"({implicit['implicit_s'] * 1e3:.2f} ms vs "
                      f"{implicit['explicit_s'] * 1e3:.2f} ms) | <= 1.2x | "
                      f"{verdict(implicit['ratio'], 1.2)} |")
+    commanded = r.get("command_vs_expression")
+    if commanded is not None:
+        lines.append(f"| run with the reference filter (reference.source = \"command\") / "
+                     f"with the y_d table, one run each (timed alternately) | "
+                     f"{commanded['ratio']:.3f}x ({commanded['command_s'] * 1e3:.2f} ms vs "
+                     f"{commanded['expression_s'] * 1e3:.2f} ms) | <= 1.1x | "
+                     f"{verdict(commanded['ratio'], 1.1)} |")
     command = r.get("tune_command")
     if command is not None:
         lines.append(f"| smcde tune paper-motor-feasible (NP = 50, G = 200, 10 050 gain vectors; "
