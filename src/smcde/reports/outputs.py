@@ -18,6 +18,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..engine.metrics import Metrics
 from ..engine.simulate import SimulationResult
 from ..errors import OutputDirError
@@ -32,7 +34,7 @@ from .estimation_plots import figure_convergence, figure_estimation
 from .plots import write_figures
 
 __all__ = ["prepare_out_dir", "write_simulation", "write_estimation", "write_comparison",
-           "comparison_rows", "versions", "to_json"]
+           "comparison_rows", "versions", "to_json", "command_summary"]
 
 #: Rows of the DE-versus-PSO table: summary key, label, number format.
 COMPARISON_ROWS = (
@@ -162,6 +164,8 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
                              "input": result.scenario.names.input_label,
                              "time": result.scenario.names.time_label},
                    "versions": versions()}
+    if result.problem.reference.commanded:
+        data["run"]["reference"] = command_summary(result.problem)
     written.append(atomic_write_text(out / "metrics.json", to_json(data)))
     if figures:
         written.extend(write_figures(result, out, drawing=drawing))  # a failure: a warning
@@ -169,6 +173,21 @@ def _write_simulation(result: SimulationResult, metrics: Metrics, out: Path,
         written.extend(write_estimation(result.estimation, out, figures=figures,
                                         scenario=result.scenario, drawing=drawing))
     return written
+
+
+def command_summary(problem) -> dict[str, Any]:
+    """What a run with ``reference.source = "command"`` assumed of the command: the filter,
+    the range of the run's good commands, the faults held, max |y_d^(i)| of its output."""
+    ref, spec = problem.reference, problem.scenario.reference
+    commands = ref.commands
+    good = commands[(commands >= ref.filter.low) & (commands <= ref.filter.high)]
+    return {"source": "command", "command": spec.command,
+            "filter_bandwidth": spec.filter_bandwidth, "rate_limit": spec.rate_limit,
+            "accel_limit": spec.accel_limit,
+            "command_range": [float(good.min()), float(good.max())] if good.size else None,
+            "good_command_range": [ref.filter.low, ref.filter.high],
+            "command_faults": ref.faults,
+            "max_abs_y_d": [float(v) for v in np.max(np.abs(problem.yd), axis=0)]}
 
 
 def write_estimation(result: EstimationResult, out_dir: str | Path, *,

@@ -168,8 +168,13 @@ def figure_state(result: SimulationResult, index: int) -> Figure:
     names = result.scenario.names
     fig = new_figure()
     ax = fig.subplots()
+    commanded = result.problem.reference.commanded
+    if commanded and index == 0:  # what was sent, beside what the filter made of it
+        ax.plot(result.t, result.problem.reference.commands, color="0.55", lw=0.8, ls=":",
+                label="command r")
     ax.plot(result.t, result.reference[:, index], "C3--", lw=1.0,
-            label="y_d" if index == 0 else f"y_d^({index})")
+            label=("y_d" if index == 0 else f"y_d^({index})")
+            + (" (filtered)" if commanded else ""))
     ax.plot(result.t, result.x[:, index], "C0", lw=0.8,
             label="y = x_1" if index == 0 else f"x_{index + 1}")
     ax.set_xlabel(names.time_label)
