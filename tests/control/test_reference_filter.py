@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from smcde.control.reference_filter import (
@@ -54,6 +56,22 @@ def test_linear_filter_matches_its_ode(n, w, ts):
     assert table[0].tolist() == [commands[0], *([0.0] * n)]  # at rest at r(0)
 
 
+def _braking_m(distance, accel, ts):
+    """The largest m with Ts^2 A sum_j max(m - j, 0) <= distance, by bisection on the sum
+    (the braking distance of a rate A Ts m slowed by A Ts a sample; the sum over
+    j = 0..floor(m) is (floor(m) + 1) (m - floor(m) / 2))."""
+    def travelled(m):
+        whole = math.floor(m)
+        return ts * ts * accel * (whole + 1) * (m - whole / 2)
+    lo, hi = 0.0, 1.0
+    while travelled(hi) <= distance:
+        hi *= 2.0
+    for _ in range(64):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if travelled(mid) <= distance else (lo, mid)
+    return lo
+
+
 def _limited(commands, ts, rate, accel):
     """The limiter of the module docstring, written here from its equations."""
     p, q, out = commands[0], 0.0, []
@@ -62,8 +80,8 @@ def _limited(commands, ts, rate, accel):
             p = p + min(max(r - p, -rate * ts), rate * ts)
         else:
             e = r - p
-            target = min(math.inf if rate is None else rate, math.sqrt(2 * accel * abs(e)),
-                         abs(e) / ts)
+            target = min(math.inf if rate is None else rate,
+                         accel * ts * _braking_m(abs(e), accel, ts))
             target = math.copysign(target, e) if e != 0 else 0.0
             q = q + min(max(target - q, -accel * ts), accel * ts)
             p = p + ts * q
@@ -103,3 +121,24 @@ def test_a_first_bad_command_holds_zero_clamped_into_the_range():
     filt = reference_filter(1, 10.0, 0.01, low=0.5, high=2.0)
     table, faults = run_filter(filt, np.array([np.nan, 1.0]))
     assert faults == 1 and table[0].tolist() == [0.5, 0.0]
+
+
+@settings(max_examples=40, deadline=None)
+@given(levels=st.lists(st.floats(-5.0, 5.0), min_size=1, max_size=6),
+       n=st.integers(1, 5), w=st.floats(0.5, 200.0),
+       rate=st.one_of(st.none(), st.floats(0.1, 50.0)),
+       accel=st.one_of(st.none(), st.floats(1.0, 500.0)))
+def test_the_output_stays_within_the_commands_and_their_rates(levels, n, w, rate, accel):
+    """A positive impulse response and DC gain 1: y_d never leaves [min r, max r], and a
+    rate limit bounds y_d' (to 1 + Ts max h)."""
+    ts = 0.002
+    commands = np.repeat(levels, 150)
+    table, faults = run_filter(reference_filter(n, w, ts, rate_limit=rate, accel_limit=accel),
+                               commands)
+    lo, hi = min(levels), max(levels)
+    slack = 1e-9 * max(1.0, abs(lo), abs(hi))
+    assert faults == 0
+    assert np.all(table[:, 0] >= lo - slack) and np.all(table[:, 0] <= hi + slack)
+    if rate is not None:
+        peak = w * n ** n * math.exp(-n) / math.factorial(n)  # max of the impulse response
+        assert np.max(np.abs(table[:, 1])) <= rate * (1 + ts * peak) * (1 + 1e-9)

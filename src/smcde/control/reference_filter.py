@@ -31,9 +31,12 @@ own states p (the limited command) and q (its rate):
 
 * rate only: p_k = p_(k-1) + clamp(r_k - p_(k-1), -R Ts, R Ts);
 * acceleration (and rate, R = inf when not given): with e = r_k - p_(k-1), the rate
-  target q* = sign(e) min(R, sqrt(2 A |e|), |e| / Ts) (the braking curve of a double
-  integrator, and never past r in one sample), q_k = q_(k-1) + clamp(q* - q_(k-1),
-  -A Ts, A Ts), p_k = p_(k-1) + Ts q_k.
+  target q* = sign(e) min(R, A Ts m), m the largest number with a braking distance
+  Ts^2 A sum_(j >= 0) max(m - j, 0) <= |e| (the discrete braking curve of a double
+  integrator slowed by A Ts a sample: m = x / (M + 1) + M / 2, M = floor((sqrt(1 + 8 x)
+  - 1) / 2), x = |e| / (A Ts^2)), q_k = q_(k-1) + clamp(q* - q_(k-1), -A Ts, A Ts),
+  p_k = p_(k-1) + Ts q_k. On that curve p stops at r without passing it (a continuous
+  sqrt(2 A |e|) overshoots by up to A Ts^2 per approach).
 
 So p moves by at most R Ts per sample and its rate by at most A Ts; through the linear
 part |y_d'| <= R (1 + Ts max h) and |y_d''| <= A (1 + Ts max h) approximately (h the
@@ -196,10 +199,14 @@ def filter_input(filt, r, z):
         return p
     q = z[held + 4]
     e = r - p
-    size = abs(e)
-    target = min(filt.rate, math.sqrt(2.0 * filt.accel * size), size / filt.ts)
-    target = target if e > 0 else (-target if e < 0 else 0.0)
     most = filt.accel * filt.ts
+    # the discrete braking curve: the largest rate A Ts m from which slowing by A Ts a
+    # sample stops within |e|: Ts^2 A sum_j max(m - j, 0) <= |e|, m(m+1)/2 at whole m
+    x = abs(e) / (most * filt.ts)
+    whole = np.floor((math.sqrt(1.0 + 8.0 * x) - 1.0) / 2.0)
+    m = x / (whole + 1.0) + whole / 2.0
+    target = min(filt.rate, most * m)
+    target = target if e > 0 else (-target if e < 0 else 0.0)
     dq = target - q
     dq = most if dq > most else (-most if dq < -most else dq)
     q = q + dq

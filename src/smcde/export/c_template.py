@@ -145,22 +145,20 @@ def filter_source(cfg, p: str) -> str:
                   "    s->ref_p = s->ref_p + d;\n"
                   "    pin = s->ref_p;\n")
     else:
-        locals_ = ", most, e, size, target, lin, dq, q"
-        # min(R, sqrt(2 A |e|), |e| / Ts) as Python's min takes it: the first smallest
+        locals_ = ", most, e, x, whole, m, target, dq, q"
+        # min(R, A Ts m) as Python's min takes it: the first smallest
         first_term = (f"    target = {p}_ref_rate;\n"
-                      "    if (root < target)\n        target = root;\n"
-                      if np.isfinite(filt.rate) else "    target = root;\n")
-        locals_ += ", root"
+                      "    if (most * m < target)\n        target = most * m;\n"
+                      if np.isfinite(filt.rate) else "    target = most * m;\n")
         shaped = ("    q = s->ref_q;\n"
                   "    e = r - s->ref_p;\n"
-                  "    size = fabs(e);\n"
-                  f"    root = sqrt(2.0 * {p}_ref_accel * size);\n"
-                  f"    lin = size / {P}_SAMPLE_TIME;\n"
-                  + first_term
-                  + "    if (lin < target)\n"
-                  "        target = lin;\n"
-                  "    target = e > 0 ? target : (e < 0 ? -target : 0.0);\n"
                   f"    most = {p}_ref_accel * {P}_SAMPLE_TIME;\n"
+                  "    /* the discrete braking curve (smcde.control.reference_filter) */\n"
+                  f"    x = fabs(e) / (most * {P}_SAMPLE_TIME);\n"
+                  "    whole = floor((sqrt(1.0 + 8.0 * x) - 1.0) / 2.0);\n"
+                  "    m = x / (whole + 1.0) + whole / 2.0;\n"
+                  + first_term
+                  + "    target = e > 0 ? target : (e < 0 ? -target : 0.0);\n"
                   "    dq = target - q;\n"
                   "    dq = dq > most ? most : (dq < -most ? -most : dq);\n"
                   "    q = q + dq;\n"
