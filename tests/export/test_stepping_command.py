@@ -140,3 +140,16 @@ def test_a_command_is_refused_where_the_scenario_takes_none():
     sc = _scenario(reference={"y_d": "0"})
     with pytest.raises(smcde.ScenarioError, match=r"is for reference.source = \"command\""):
         DiscreteController(sc).step(0.0, [0.0, 0.0], command=0.1)
+
+
+def test_evaluate_takes_the_command_and_changes_nothing():
+    ctrl = DiscreteController(_scenario())
+    ctrl.step(0.0, [0.1, 0.0], command=0.5)
+    states = ctrl._z.copy()
+    signals, after = ctrl.evaluate(1, [0.1, 0.01], states, command=0.5)
+    np.testing.assert_array_equal(ctrl._z, states)  # the controller itself did not move
+    u = ctrl.step(0.001, [0.1, 0.01], command=0.5)
+    assert signals["u"] == u
+    np.testing.assert_array_equal(after, ctrl._z)
+    with pytest.raises(smcde.ScenarioError, match=r"then the reference filter's"):
+        ctrl.evaluate(0, [0.0, 0.0], np.zeros(3), command=0.5)

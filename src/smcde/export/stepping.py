@@ -236,8 +236,10 @@ class DiscreteController:
         if states.shape != (self._size,):
             raise ScenarioError(f"DiscreteController.evaluate: states has shape {states.shape}; "
                                 f"expected ({self._size},): lambda_1..lambda_{self._n}, w, xi"
-                                + ("" if self._size == self._n + 2 else
-                                   ", then the observer's states"))
+                                + ("" if self._config.observer is None else
+                                   ", then the observer's states")
+                                + ("" if self._filter is None else
+                                   ", then the reference filter's"))
         saved = (self._k, self._z, self._last, self._log, self._xhat.copy(), self._good,
                  self._good_u, self._faults, self._used)
         try:
