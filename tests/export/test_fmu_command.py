@@ -16,9 +16,9 @@ pytest.importorskip("fmpy")
 PLANT = {"order": 2, "f": "-x2 - 0.5*sin(x1)", "b": 2.0, "u_max": 4.0, "x0": [0.1, 0.0]}
 VARIANTS = {
     "rate-paper": ({"rate_limit": 2.0}, {"compensation": "paper", "switching": "sat"}, None),
-    "accel-levant": ({"accel_limit": 20.0, "command_min": -1.0, "command_max": 1.0},
-                     {"observer": "levant", "switching": "tanh"},
-                     {"measured": [1], "noise_std": [1e-4], "seed": 5}),
+    "accel-high-gain": ({"accel_limit": 20.0, "command_min": -1.0, "command_max": 1.0},
+                        {"observer": "high-gain", "switching": "tanh"},
+                        {"measured": [1], "noise_std": [1e-4], "seed": 5}),
 }
 
 
@@ -60,7 +60,7 @@ def test_fed_the_command_the_fmu_returns_simulate_u_to_the_bit(exported, name, t
 
 @needs_cc
 def test_bad_commands_are_held_and_counted_as_in_python(exported, tmp_path):
-    run, fmu = exported["accel-levant"]  # command range [-1, 1]
+    run, fmu = exported["accel-high-gain"]  # command range [-1, 1]
     inst, py = Instance(fmu.path, tmp_path), DiscreteController(run.problem)
     sent = np.sin(np.arange(200) * 0.05)
     sent[[0, 3, 90, 91]] = [np.nan, 2.0, -np.inf, np.nan]
