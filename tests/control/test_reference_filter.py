@@ -92,8 +92,8 @@ def _limited(commands, ts, rate, accel):
 @pytest.mark.parametrize(("rate", "accel"), [(2.0, None), (2.0, 10.0), (None, 10.0)],
                          ids=["rate", "rate+accel", "accel"])
 def test_limited_filter_matches_its_equations_and_respects_the_limits(rate, accel):
-    n, w, ts = 2, 15.0, 0.002
-    commands = np.repeat([0.0, 1.5, -1.0, 0.4], 900)
+    n, w, ts = 2, 15.0, 0.005
+    commands = np.repeat([0.0, 1.5, -1.0, 0.4], 360)
     filt = reference_filter(n, w, ts, rate_limit=rate, accel_limit=accel)
     table, _ = run_filter(filt, commands)
     p = _limited(commands, ts, rate, accel)
