@@ -106,6 +106,7 @@ def _header(problem: Problem, p: str) -> str:
     limit = literal(float(sc.simulation.state_limit))
     step_arg = f"x[{P}_ORDER]" if kind == Observer.NONE else f"meas[{P}_MEASURED]"
     filt = controller_config(problem).ref_filter
+    evaluated = "y_d^(0..n) and f-hat are" if filt is None else "f-hat is"
     if filt is None:
         command_text = command_defines = command_fields = command_proto = ""
         reference_proto = (f"void   {p}_reference(double t, double yd[{P}_ORDER + 1]); "
@@ -154,7 +155,7 @@ def _header(problem: Problem, p: str) -> str:
  * (double)k * {P}_SAMPLE_TIME (s->k is k before the call), and the measured
  * {measured_text} at that instant (x_1 = y, x_(i+1) = the i-th derivative of y),
  * {P}_MEASURED values in that order; observer: {kind.key}.
-{command_text} * y_d^(0..n) and f-hat are evaluated at t. Hold the returned u (always finite and
+{command_text} * {evaluated} evaluated at t. Hold the returned u (always finite and
  * within [u_min, u_max]) until the next sample. A reading that is NaN, inf or
  * beyond +-{P}_READING_LIMIT (simulation.state_limit) is a fault: the step uses that
  * channel's last good reading (y_d's value before any); a sample whose result would
