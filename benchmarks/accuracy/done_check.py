@@ -12,8 +12,8 @@ law's and at most half the layer's.
 
 Then, on ``paper-motor-feasible`` at Ts = 1 ms: the law on a noisy state (Gaussian
 noise eps on both states, ``[sensor] measured = "state"``, observer ``none``, seed 1),
-with the scenario's limit and with |u| <= 2, and a wrong b_hat (b / b_hat = r), for the estimate's gain margin r < 4 / (2 + alpha)
-(docs/implicit-law.md, section 6).
+with the scenario's limit and with |u| <= 2, and a wrong b_hat (b / b_hat = r), for
+the estimate's gain margin r < 4 / (2 + alpha) (docs/implicit-law.md, section 6).
 
 Writes ``done_check.md`` (a table per part) and ``done_check.json``.
 """

@@ -56,6 +56,7 @@ from ..scenario.codes import (
 from ..scenario.program import f_value
 from .implicit import ESTIMATE_SIZE, implicit_command, predicted_s
 from .observers.registry import declaration, observe, work_size
+from .reference_filter import advance_reference, filter_state_size, filtered_reference
 
 __all__ = ["ControllerConfig", "ControllerRow", "controller_sample", "controller_row",
            "controller_config_of",
@@ -77,11 +78,13 @@ LAMBDA_COMPENSATIONS = (Compensation.PAPER, Compensation.DEADZONE)
 #: (``controller.disturbance_feedforward``); ``disc`` the :class:`Discretization` code;
 #: ``estimate`` the :class:`DisturbanceEstimate` code of the implicit law, ``estimate_at``
 #: the offset of its states in z (:data:`~smcde.control.implicit.ESTIMATE_SIZE` of them,
-#: after the observer's) and ``estimate_gain`` its alpha.
+#: after the observer's) and ``estimate_gain`` its alpha; ``ref_filter`` the reference
+#: filter (:class:`~smcde.control.reference_filter.ReferenceFilter`) with
+#: ``reference.source = "command"``, else None (a loop without one compiles none).
 ControllerConfig = namedtuple("ControllerConfig", [
     "law", "comp", "switching", "ts", "code", "consts", "f_const", "observer", "measured",
     "obs_substeps", "levant_lambdas", "jac_code", "jac_consts", "jac_starts",
-    "feedforward", "disc", "estimate", "estimate_at", "estimate_gain"])
+    "feedforward", "disc", "estimate", "estimate_at", "estimate_gain", "ref_filter"])
 
 #: One controller's numbers: ``b_hat``, ``u_min``, ``u_max``, ``eta``, ``k``, ``phi_bl``
 #: (boundary layer), ``k1``, ``k2``, ``k_aw``, ``deadzone``, ``aux_gain`` (kappa),
@@ -109,7 +112,7 @@ def controller_config_of(shared):
                             shared.obs_substeps, shared.levant_lambdas, shared.jac_code,
                             shared.jac_consts, shared.jac_starts, shared.feedforward,
                             shared.disc, shared.estimate, shared.estimate_at,
-                            shared.estimate_gain)
+                            shared.estimate_gain, shared.ref_filter)
 
 
 @njit(cache=True, inline="always")
@@ -148,20 +151,24 @@ def _estimate(observer, config, controller, t, meas, z, x, scratch, stack):
 
 
 def state_size(n: int, observer: int | None = None, m: int = 0, order: int = 1,
-               estimate: int = DisturbanceEstimate.NONE) -> int:
+               estimate: int = DisturbanceEstimate.NONE, *, filtered: bool = False) -> int:
     """Length of the controller state z = [lambda_1..lambda_n, w, xi] and, with an
     observer, [u_{k-1}, samples seen, the observer's states] (``order``: the Kalman
     filter's disturbance order r), then with the implicit law's disturbance ``estimate``
-    its :data:`~smcde.control.implicit.ESTIMATE_SIZE` states (at the length without them)."""
+    its :data:`~smcde.control.implicit.ESTIMATE_SIZE` states (at the length without them),
+    and with ``filtered`` (``reference.source = "command"``) the reference filter's block
+    last (:mod:`smcde.control.reference_filter`), at the length without it."""
     tail = 0 if estimate == DisturbanceEstimate.NONE else ESTIMATE_SIZE
+    tail += filter_state_size(n) if filtered else 0
     if observer is None or observer == Observer.NONE:
         return n + 2 + tail
     return n + 4 + declaration(observer).state_size(n, m, order) + tail
 
 
-def scratch_size(n: int, m: int) -> int:
-    """Work space of :func:`controller_sample`: Eq. 11's step, then the observer's."""
-    return n + work_size(n, m)
+def scratch_size(n: int, m: int, *, filtered: bool = False) -> int:
+    """Work space of :func:`controller_sample`: Eq. 11's step, then the observer's (and,
+    ``filtered``, the reference filter's work space last)."""
+    return n + work_size(n, m) + (n + 1 if filtered else 0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -273,8 +280,10 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
         The controller's numbers.
     t : float
         t_k = k Ts (f-hat is evaluated at it).
-    yd : ndarray, shape (N, n + 1)
-        y_d^(0..n); row ``sample`` is the sample's.
+    yd : ndarray, shape (N, n + 1), or (N, 1) with a reference filter
+        y_d^(0..n); row ``sample`` is the sample's. With ``config.ref_filter`` (``reference.source
+        = "command"``) column 0 holds the commands r_k instead, and the filter turns them
+        into y_d^(0..n) (:mod:`smcde.control.reference_filter`).
     meas : ndarray, shape (m,)
         The measured channels (``config.measured``); with observer ``none`` the whole state.
     z : ndarray, shape (state_size,)
@@ -298,10 +307,13 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
 
     References
     ----------
-    Eqs. 2, 11 and 14; :mod:`smcde.control.laws`; :mod:`smcde.control.observers.registry`.
+    Eqs. 2, 11 and 14; :mod:`smcde.control.laws`; :mod:`smcde.control.observers.registry`;
+    :mod:`smcde.control.reference_filter`.
     """
     n = controller.c.shape[0]
     estimate(config.observer, config, controller, t, meas, z, x, scratch, stack)
+    # with a reference filter: yd holds the command, and the law reads the filter's output
+    table, row, command_in = filtered_reference(config.ref_filter, yd, sample, z)
     w = z[n]
     xi = z[n + 1]
     f_hat = f_value(config.f_const, config.code, config.consts, x, t, controller.p_hat, stack)
@@ -310,7 +322,7 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
     decay = controller.aux_gain if config.comp == Compensation.CHEN_GE_REN else 0.0
     if config.disc == Discretization.IMPLICIT:
         e0, s, sigma, v, w_next, p_k, r_k, d_k = implicit_command(
-            config.law, config.comp, config.switching, config.ts, x, yd, sample, z, controller.c,
+            config.law, config.comp, config.switching, config.ts, x, table, row, z, controller.c,
             controller.rows, controller.pred_p, controller.pred_g, controller.eta,
             controller.k, controller.phi_bl, controller.b_hat, f_hat, controller.k1,
             controller.k2, w, xi, decay, controller.u_min, controller.u_max, config.estimate,
@@ -332,7 +344,7 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
         if config.law == Law.SUPER_TWISTING and config.comp == Compensation.BACK_CALCULATION:
             w += config.ts * controller.k_aw * controller.b_hat * du
     else:
-        e0, s, sigma, v = command(config.law, config.switching, x, yd, sample, z, controller.c,
+        e0, s, sigma, v = command(config.law, config.switching, x, table, row, z, controller.c,
                                   controller.rows, controller.eta, controller.k,
                                   controller.phi_bl, controller.b_hat, f_hat, controller.k1, w,
                                   xi, decay)
@@ -344,6 +356,7 @@ def controller_sample(config, controller, t, yd, sample, meas, z, x, scratch, st
                         controller.k2, controller.k_aw, v, controller.u_min, controller.u_max)
     z[n] = w
     z[n + 1] = xi
+    advance_reference(config.ref_filter, command_in, z, scratch)  # (nothing without one)
     if config.observer is not None:  # (pruned when compiled without an observer)
         z[n + 2] = u  # u_{k-1} of the observer's next prediction
     return e0, s, v, u, du
