@@ -24,6 +24,10 @@ VARIANTS = {
     "rate-super-twisting": ({"rate_limit": 2.0}, {"law": "super-twisting",
                                                   "compensation": "clamping"}, None),
     "accel-implicit": ({"accel_limit": 20.0}, {"discretization": "implicit"}, None),
+    # both blocks at the end of the state: the disturbance estimate's, then the filter's
+    "implicit-estimate": ({"rate_limit": 2.0}, {"discretization": "implicit",
+                                                "disturbance_estimate": "one-sample",
+                                                "compensation": "paper"}, None),
     "rate-accel-observer": ({"rate_limit": 1.5, "accel_limit": 20.0, "command_min": -1.0,
                              "command_max": 1.0},
                             {"observer": "high-gain", "switching": "tanh"},

@@ -19,6 +19,10 @@ VARIANTS = {
     "accel-high-gain": ({"accel_limit": 20.0, "command_min": -1.0, "command_max": 1.0},
                         {"observer": "high-gain", "switching": "tanh"},
                         {"measured": [1], "noise_std": [1e-4], "seed": 5}),
+    # both blocks at the end of the state: the disturbance estimate's, then the filter's
+    "implicit-estimate": ({"rate_limit": 2.0}, {"discretization": "implicit",
+                                                "disturbance_estimate": "one-sample",
+                                                "compensation": "paper"}, None),
 }
 
 

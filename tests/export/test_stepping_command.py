@@ -25,6 +25,9 @@ def _scenario(reference=None, sensor=None, **controller):
 CASES = {"paper-sat": {"compensation": "paper", "switching": "sat"},
          "st-back-calculation": {"law": "super-twisting", "compensation": "back-calculation"},
          "implicit": {"discretization": "implicit", "compensation": "paper"},
+         # both blocks at the end of z: the disturbance estimate's, then the filter's
+         "implicit-estimate": {"discretization": "implicit", "compensation": "paper",
+                               "disturbance_estimate": "one-sample"},
          "chen-ge-ren-tanh": {"compensation": "chen-ge-ren", "switching": "tanh"}}
 
 

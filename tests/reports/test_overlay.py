@@ -177,9 +177,9 @@ def test_the_overlay_figures_use_the_names(tmp_path):
     assert len(write_overlay(result, tmp_path / "w")) == 4
 
 
-def test_a_command_column_is_accepted_and_listed_as_not_compared(tmp_path):
-    """``command`` (the setpoint a caller sent) is future input: the simulation follows
-    reference.y_d, so the column is read past and named, not compared."""
+def test_a_command_column_is_listed_as_not_compared_for_a_y_d_scenario(tmp_path):
+    """``command`` (the setpoint a caller sent) has nothing to feed in a scenario that
+    follows reference.y_d, so the column is read past and named, not compared."""
     sc = short("liu-motor", 0.1)
     path, _ = _log(tmp_path, sc)
     with_command = _rewrite(path, tmp_path / "c.csv", lambda h, b: (
@@ -187,3 +187,51 @@ def test_a_command_column_is_accepted_and_listed_as_not_compared(tmp_path):
     result = overlay(sc, with_command)
     assert "command" in result.not_compared
     assert all(d.max_abs == 0 for d in result.simulation)
+
+
+# --- a scenario that takes its reference at run time -----------------------------------
+
+PLANT = {"order": 2, "f": "-x2 - 0.5*sin(x1)", "b": 2.0, "u_max": 4.0, "x0": [0.1, 0.0]}
+
+
+def _commanded(command="0.5*sign(sin(3*t))"):
+    return smcde.scenario_from_dict({
+        "plant": PLANT,
+        "reference": {"source": "command", "command": command, "filter_bandwidth": 25.0,
+                      "rate_limit": 3.0},
+        "controller": {"eta": 0.5, "c": [10.0, 1.0], "compensation": "paper"},
+        "simulation": {"t_final": 0.8, "sample_time": 0.001}})
+
+
+def _with_commands(path, target, commands):
+    return _rewrite(path, target, lambda h, b: (
+        [*h, "command"], [[*r, repr(float(c))] for r, c in zip(b, commands)]))
+
+
+def test_the_log_s_commands_drive_the_simulation_and_the_replay(tmp_path):
+    # the rig was sent another square wave than the scenario's reference.command: the
+    # log's command column makes the simulation follow what the rig was sent
+    rig = _commanded("0.3*sign(sin(7*t)) + 0.1")
+    path, run = _log(tmp_path, rig)
+    log = _with_commands(path, tmp_path / "rig.csv", run.problem.reference.commands)
+    sc = _commanded()
+    result = overlay(sc, log, replay=True)
+    assert result.log_commands and "command" not in result.not_compared
+    assert all(d.max_abs == 0 for d in result.simulation), result.verdict
+    assert result.replay[0].max_abs == 0  # the controller fed x and the command
+    assert "ran on the log's command column (0 of its" in result.verdict
+    assert result.to_dict()["driven_by_the_log_command"] is True
+    # without the column the scenario's own command runs, and the logs differ
+    plain = overlay(sc, path)
+    assert not plain.log_commands and max(d.max_abs for d in plain.simulation) > 0.1
+
+
+def test_commands_between_the_samples_are_held_from_the_last_logged(tmp_path):
+    from smcde.reports.overlay import _grid_commands
+
+    t = np.array([0.0, 0.0025, 0.004, 0.0061])
+    got = _grid_commands(t, np.array([1.0, 2.0, 3.0, 4.0]), 8, 0.001)
+    # t_k = 0, 1, .., 7 ms: the last logged at or before each (t = 4 ms on the grid)
+    np.testing.assert_array_equal(got, [1.0, 1.0, 1.0, 2.0, 3.0, 3.0, 3.0, 4.0])
+    late = _grid_commands(np.array([0.002, 0.003]), np.array([5.0, 6.0]), 4, 0.001)
+    np.testing.assert_array_equal(late, [5.0, 5.0, 5.0, 6.0])  # the first before the log

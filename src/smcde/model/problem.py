@@ -15,7 +15,7 @@ above the model (:func:`smcde.resolve` runs the estimation, then calls
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -133,6 +133,20 @@ class Problem:
     def order(self) -> int:
         """n."""
         return self.plant.order
+
+    def with_commands(self, commands: np.ndarray) -> Problem:
+        """This problem with its reference filter fed ``commands`` (one per sample, e.g. a
+        rig's logged setpoints) instead of the samples of ``reference.command``: y_d^(0..n)
+        is the filter's output on them. Everything resolved from the scenario's own
+        reference (default gains, the observer's settings, the stiffness) is kept.
+
+        Raises
+        ------
+        ValueError
+            See :meth:`Reference.with_commands`.
+        """
+        reference = self.reference.with_commands(commands)
+        return replace(self, reference=reference, yd=reference.table)
 
     @property
     def sample_time(self) -> float:

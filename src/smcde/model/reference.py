@@ -17,7 +17,7 @@ fed and :attr:`Reference.faults` how many of them were faults (held).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -93,6 +93,28 @@ class Reference:
             :func:`smcde.scenario.expressions.derivatives`).
         """
         return cls(derivatives(expr, order, key="reference.y_d"))
+
+    def with_commands(self, commands: np.ndarray) -> Reference:
+        """This filtered reference fed other command samples (a log's, one per sample of
+        the run's grid): the filter's output on them, its faults counted anew.
+
+        Raises
+        ------
+        ValueError
+            For a reference that is not a command's (``reference.source =
+            "expression"``), or commands of another length than the grid's.
+        """
+        if self.filter is None or self.commands is None:
+            raise ValueError("with_commands needs reference.source = \"command\"")
+        commands = np.array(commands, dtype=float).reshape(-1)
+        if commands.shape != self.commands.shape:
+            raise ValueError(f"expected {self.commands.shape[0]} command samples (one per "
+                             f"sample of the run), got {commands.shape[0]}")
+        with np.errstate(invalid="ignore"):
+            table, faults = run_filter(self.filter, commands)
+        commands.setflags(write=False)
+        table.setflags(write=False)
+        return replace(self, commands=commands, table=table, faults=faults)
 
     @property
     def order(self) -> int:

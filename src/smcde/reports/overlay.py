@@ -6,9 +6,13 @@ column ``t`` (seconds from the start, increasing) and any of the ``trajectory.cs
 columns ``y``, ``u``, ``x_1..x_n`` and, with a ``[sensor]``, ``meas_1..meas_m``
 (:func:`smcde.engine.simulate.csv_columns`); ``trajectory.csv`` itself is such a log.
 Other columns (``y_d``, ``s``, ``lambda_1``, ...) are listed as not compared. A
-``command`` column (the setpoint a caller sent) is accepted and listed too: the
-simulation follows ``reference.y_d`` of the scenario, the run-time reference is not
-an input yet, so it is not compared.
+``command`` column (the setpoint a caller sent) drives the simulation when the scenario
+takes its reference at run time (``reference.source = "command"``): the command at t_k
+is the log's last at or before t_k (its first before it), fed to the reference filter
+in place of ``reference.command`` (:meth:`smcde.model.problem.Problem.with_commands`),
+and to the controller of ``replay``. Without a ``command`` column such a scenario runs on
+its own ``reference.command``; for a scenario with ``reference.y_d`` the column is listed
+as not compared (there is no run-time reference to feed).
 
 The scenario is simulated up to the log's last t. At a log time on the scenario's
 sample grid (t = k Ts to 1e-9) the simulated sample k is compared; between samples
@@ -54,7 +58,7 @@ from .outputs import to_json, versions
 from .overlay_plots import figure_overlay
 
 __all__ = ["ColumnDifference", "Lag", "Overlay", "overlay", "write_overlay", "figure_overlay",
-           "OVERLAY_FILES", "MAX_LAG", "LAG_SHARE", "ON_GRID"]
+           "OVERLAY_FILES", "MAX_LAG", "LAG_SHARE", "ON_GRID", "COMMAND"]
 
 #: Largest lag searched, samples (and at most a quarter of the log).
 MAX_LAG = 50
@@ -64,8 +68,8 @@ LAG_SHARE = 0.5
 ON_GRID = 1e-9
 #: Files :func:`write_overlay` writes.
 OVERLAY_FILES = ("overlay.json", "overlay.png", "overlay_difference.png", "scenario.toml")
-#: Columns a log may carry that are accepted but not compared.
-_FUTURE = ("command",)
+#: The log column that drives a commanded scenario's reference filter.
+COMMAND = "command"
 
 
 @dataclass(frozen=True)
@@ -158,6 +162,8 @@ class Overlay:
         Every log time is a sample time k Ts.
     not_compared : tuple of str
         The log's other columns.
+    log_commands : bool
+        The simulation ran on the log's ``command`` column (module docstring).
     verdict : str
         One line, its numbers from the differences above.
     """
@@ -174,6 +180,7 @@ class Overlay:
     on_grid: bool
     not_compared: tuple[str, ...]
     verdict: str
+    log_commands: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """The content of ``overlay.json``."""
@@ -185,7 +192,8 @@ class Overlay:
                 "replay": {d.column: d.to_dict() for d in self.replay} if self.replayed
                 else None,
                 "lag": None if self.lag is None else self.lag.to_dict(),
-                "not_compared": list(self.not_compared), "verdict": self.verdict}
+                "not_compared": list(self.not_compared),
+                "driven_by_the_log_command": self.log_commands, "verdict": self.verdict}
 
 
 def _columns(scenario: Scenario) -> tuple[str, ...]:
@@ -197,9 +205,13 @@ def _columns(scenario: Scenario) -> tuple[str, ...]:
 
 
 def _read(path: Path, scenario: Scenario, replay: bool
-          ) -> tuple[np.ndarray, dict[str, np.ndarray], tuple[str, ...]]:
-    wanted = ("t", *_columns(scenario))
+          ) -> tuple[np.ndarray, dict[str, np.ndarray], tuple[str, ...], np.ndarray | None]:
+    """t, the compared columns, the others' names, and the commands (None: no column
+    ``command``, or a scenario that takes no command)."""
+    commanded = scenario.reference.commanded
+    wanted = ("t", *_columns(scenario), *((COMMAND,) if commanded else ()))
     header, columns = read_columns(path, wanted)
+    commands = columns.pop(COMMAND, None)
     if "t" not in columns:
         raise DataError(path, "missing column t (seconds from the start of the run); "
                               f"expected t and any of {', '.join(wanted[1:])}", line=1)
@@ -209,7 +221,8 @@ def _read(path: Path, scenario: Scenario, replay: bool
         raise DataError(path, f"t starts at {t[0]:g}: the simulation starts at t = 0; "
                               "expected t >= 0", line=2, column="t")
     if not columns:
-        raise DataError(path, f"no column to compare: expected any of {', '.join(wanted[1:])} "
+        raise DataError(path, f"no column to compare: expected any of "
+                              f"{', '.join(_columns(scenario))} "
                               f"beside t; found {', '.join(header[:20])}", line=1)
     if replay:
         needed = _measured_columns(scenario, columns)
@@ -219,7 +232,7 @@ def _read(path: Path, scenario: Scenario, replay: bool
                                   f"measurements {', '.join(needed)}; missing "
                                   f"{', '.join(missing)}", line=1)
     others = tuple(h for h in header if h not in wanted)
-    return t, columns, others
+    return t, columns, others, commands
 
 
 def _measured_columns(scenario: Scenario, columns: dict[str, np.ndarray]) -> tuple[str, ...]:
@@ -282,6 +295,15 @@ def _lag(name: str, logged: np.ndarray, simulated: np.ndarray, ts: float) -> Lag
                rms_as_logged=at_zero, searched=reach)
 
 
+def _grid_commands(t_log: np.ndarray, commands: np.ndarray, samples: int, ts: float
+                   ) -> np.ndarray:
+    """The log's commands at t_k = k Ts, k < ``samples``: the last logged at or before
+    t_k (within :data:`ON_GRID`), the first one before the log starts."""
+    grid = np.arange(samples) * ts
+    at = np.searchsorted(t_log, grid + ON_GRID * np.maximum(ts, grid), side="right") - 1
+    return commands[np.clip(at, 0, None)]
+
+
 def _replay(result: SimulationResult, columns: dict[str, np.ndarray], t: np.ndarray,
             index: np.ndarray | None, path: Path) -> np.ndarray:
     ts = float(result.problem.sample_time)
@@ -292,7 +314,11 @@ def _replay(result: SimulationResult, columns: dict[str, np.ndarray], t: np.ndar
     names = _measured_columns(result.scenario, columns)
     table = np.column_stack([columns[name] for name in names])
     ctrl = DiscreteController(result.problem)
-    return np.array([ctrl.step(k * ts, table[k]) for k in range(len(t))])
+    if not result.problem.reference.commanded:
+        return np.array([ctrl.step(k * ts, table[k]) for k in range(len(t))])
+    commands = result.problem.reference.commands  # the log's, when it had them
+    return np.array([ctrl.step(k * ts, table[k], command=float(commands[k]))
+                     for k in range(len(t))])
 
 
 def overlay(scenario: Scenario, log: str | Path, *, replay: bool = False) -> Overlay:
@@ -317,11 +343,13 @@ def overlay(scenario: Scenario, log: str | Path, *, replay: bool = False) -> Ove
         column to compare, or (``replay``) without u or the measurements.
     """
     path = Path(log)
-    t, logged, others = _read(path, scenario, replay)
+    t, logged, others, commands = _read(path, scenario, replay)
     ts = float(scenario.simulation.sample_time)
     last = max(int(math.ceil(t[-1] / ts - ON_GRID)), 1)
     run = scenario.with_values({"simulation.t_final": last * ts})
     problem = resolve(run)
+    if commands is not None:  # the log's commands drive the reference filter
+        problem = problem.with_commands(_grid_commands(t, commands, len(problem.t), ts))
     check_memory(simulation_bytes(problem, figures=True))
     result = run_problem(problem)
     grid = result.t
@@ -342,9 +370,14 @@ def overlay(scenario: Scenario, log: str | Path, *, replay: bool = False) -> Ove
         replayed = {"u": _replay(result, logged, t, index, path)}
         replays = (_difference("u", t, logged["u"], replayed["u"]),)
     verdict = _verdict(diffs, lag, replays, len(t), scenario)
+    if commands is not None:
+        verdict += (f"; the simulation ran on the log's {COMMAND} column "
+                    f"({int(problem.reference.faults)} of its {len(problem.t)} samples faults, "
+                    "held)")
     return Overlay(scenario=run, log=path.name, t=t, logged=logged, simulated=simulated,
                    replayed=replayed, simulation=diffs, replay=replays, lag=lag,
-                   on_grid=on_grid, not_compared=others, verdict=verdict)
+                   on_grid=on_grid, not_compared=others, verdict=verdict,
+                   log_commands=commands is not None)
 
 
 def _verdict(diffs: tuple[ColumnDifference, ...], lag: Lag | None,
