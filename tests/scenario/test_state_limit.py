@@ -73,3 +73,16 @@ def test_the_stepping_controller_treats_a_reading_beyond_the_scaled_limit_as_a_f
     ctrl.step(0.0, [0.0, 0.0])
     ctrl.step(1e-3, [1e4, 0.0])  # 1e4 m: beyond 2e3, below the absolute 1e6
     assert ctrl.faults == 1
+
+
+def test_a_command_s_limit_follows_the_command_s_range():
+    data = {"plant": {"order": 2, "f": "-x2", "b": 2.0, "u_max": 4.0, "x0": [0.0, 0.0]},
+            "reference": {"source": "command", "command": "2e-3*sign(sin(3*t))",
+                          "filter_bandwidth": 25.0, "mu": 1e-5},
+            "controller": {"eta": 0.5, "c": [10.0, 1.0]},
+            "simulation": {"t_final": 0.8, "sample_time": 0.001}}
+    sc = scenario_from_dict(data)
+    assert sc.simulation.state_limit == pytest.approx(1e6 * 2e-3, rel=1e-12)
+    # and the command range a fault is judged by defaults to +-that limit
+    problem = smcde.resolve(sc)
+    assert problem.reference.filter.high == pytest.approx(2e3, rel=1e-12)

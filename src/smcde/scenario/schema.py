@@ -141,8 +141,13 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
                                           plant.get("b"), plant.get("u_min"),
                                           plant.get("u_max")):
                 warnings.warn(ScaleWarning(f"{finding.key} {finding.message}"), stacklevel=2)
-    if out["simulation"].get("state_limit", 0.0) is None:  # no reference to scale by
-        out["simulation"]["state_limit"] = default_state_limit(None, None, None)
+    if out["simulation"].get("state_limit", 0.0) is None:
+        # a command's scale is max |r| on the run's grid (its derivatives are the filter's)
+        command = out["parsed"].get("reference.command")
+        scales = None if command is None or problems else reference_scales(
+            (command.expr,), out["simulation"]["t_final"], out["simulation"]["sample_time"])
+        out["simulation"]["state_limit"] = default_state_limit(
+            scales, order, out["reference"].get("mu"))
     out["parsed"].update(excitation)
     return out
 

@@ -187,10 +187,11 @@ def default_state_limit(scales: tuple[float, ...] | None, order: int | None,
     and, in the exported controllers, makes a reading a fault.
 
     :data:`DIVERGENCE_FACTOR` times the signals' scale, the largest of ``reference.mu``
-    and max |y_d^(i-1)| on the run's grid over the states i = 1..n: a plant in
-    micrometres gets a limit in micrometres, one in pascals one in pascals. ``plant.x0``
-    is left out, so a start far off the reference's scale is still reported as one.
-    1e6 when the reference's scale is unknown (an invalid grid, reported elsewhere).
+    and max |y_d^(i-1)| on the run's grid over the states i = 1..n (``scales`` may hold
+    fewer: a command's, max |r|): a plant in micrometres gets a limit in micrometres, one
+    in pascals one in pascals. ``plant.x0`` is left out, so a start far off the
+    reference's scale is still reported as one. 1e6 when the reference's scale is
+    unknown (an invalid grid, reported elsewhere).
 
     >>> default_state_limit((1.0, 2.0, 4.0), 2, 0.05)
     2000000.0
@@ -199,7 +200,7 @@ def default_state_limit(scales: tuple[float, ...] | None, order: int | None,
     >>> default_state_limit(None, None, None)
     1000000.0
     """
-    if scales is None or not order or not mu or len(scales) < order:
+    if scales is None or not order or not mu or not scales:
         return DIVERGENCE_FACTOR
     return DIVERGENCE_FACTOR * float(max(mu, *scales[:order]))
 
