@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 
 from .analysis.feasibility import FeasibilityReport, feasibility_report
 from .engine.batch import BatchResult, run_variants
+from .engine.channels_batch import ChannelsBatchResult, run_channels_variants
 from .engine.channels_simulate import ChannelsResult, run_channels_problem
 from .engine.simulate import SimulationResult, run_problem
 from .estimation.estimate import EstimationResult
@@ -86,13 +87,20 @@ def simulate(scenario: Scenario | Problem | ChannelsScenario | ChannelsProblem, 
     return run_problem(resolve(scenario, estimation=estimation))
 
 
-def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLike], *,
+def simulate_batch(scenario: Scenario | Problem | ChannelsScenario | ChannelsProblem,
+                   variants: Mapping[str, ArrayLike], *,
                    workers: int | None = None, chunk_size: int = 8192,
                    progress: Callable[[int, int], None] | None = None,
                    scheduler: object | None = None,
                    checkpoint: Checkpoint | None = None,
-                   streams: ArrayLike | None = None) -> BatchResult:
+                   streams: ArrayLike | None = None) -> BatchResult | ChannelsBatchResult:
     """Run B variants of a scenario (or of a resolved problem) and return their metrics.
+
+    A multi-input scenario (or its :class:`~smcde.model.channels.ChannelsProblem`) runs
+    :func:`smcde.engine.channels_batch.run_channels_variants` and returns a
+    :class:`~smcde.engine.channels_batch.ChannelsBatchResult` (metrics per channel and
+    the worst over the channels); ``scheduler``, ``checkpoint`` and ``streams`` are not
+    built for it.
 
     With ``controller.b_hat = "estimate"`` the estimate is made once, on the nominal
     scenario, and every variant's controller uses it.
@@ -133,7 +141,13 @@ def simulate_batch(scenario: Scenario | Problem, variants: Mapping[str, ArrayLik
     >>> res.metrics["success"].tolist()   # b_hat = 133 overestimates b = 100 by a third
     [False, True, True]
     """
-    refuse_many_inputs(scenario, "smcde.simulate_batch")
+    if isinstance(scenario, (ChannelsScenario, ChannelsProblem)):
+        for name, value in (("scheduler", scheduler), ("checkpoint", checkpoint),
+                            ("streams", streams)):
+            if value is not None:
+                refuse_many_inputs(scenario, f"smcde.simulate_batch with {name}=")
+        return run_channels_variants(scenario, variants, workers=workers,
+                                     chunk_size=chunk_size, progress=progress)
     _check(scenario)
     return run_variants(resolve(scenario), variants, workers=workers, chunk_size=chunk_size,
                         progress=progress, scheduler=scheduler, checkpoint=checkpoint,

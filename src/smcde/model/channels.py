@@ -30,7 +30,7 @@ from ..scenario.substitution import substitute
 from .reference import Reference
 from .stiffness import POINTS, Stiffness, choose_substeps
 
-__all__ = ["ChannelsProblem", "resolve_channels", "held_input_radius"]
+__all__ = ["ChannelsProblem", "resolve_channels", "held_input_radius", "controller_row"]
 
 
 @dataclass(frozen=True, repr=False)
@@ -98,7 +98,9 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
-                      b: tuple[tuple[sp.Expr, ...], ...], yd: np.ndarray, t: np.ndarray
+                      b: tuple[tuple[sp.Expr, ...], ...], yd: np.ndarray, t: np.ndarray,
+                      parameters: tuple[str, ...] = (),
+                      parameter_values: tuple[float, ...] = ()
                       ) -> tuple[float, float]:
     """Largest |eigenvalue| of the Jacobian of x' = F(x, u) under a held u, and where.
 
@@ -107,7 +109,10 @@ def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
     channel, :data:`~smcde.model.stiffness.POINTS` points) and at x0, each with u at
     the lower limits, the upper limits and their midpoint (B(x) may depend on the
     state, so the Jacobian depends on u); the single-input rule otherwise
-    (:func:`smcde.model.stiffness.spectral_radius`).
+    (:func:`smcde.model.stiffness.spectral_radius`). x0 and the limits are the
+    scenario's. ``f`` and ``b`` may keep the symbols of ``parameters``, given
+    ``parameter_values``: the Jacobian is then compiled once for every set of values
+    (a batch's variants, :mod:`smcde.engine.channels_batch`).
     """
     states = state_symbols(scenario.states)
     inputs = sp.symbols(f"u1:{scenario.outputs + 1}", real=True)
@@ -124,14 +129,15 @@ def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
     points.append(along)
     x = np.vstack(points)
     times = np.concatenate([[0.0], t[pick]])
-    fn = numpy_function(tuple(g for row in rows for g in row), (*states, *inputs, T))
+    symbols = tuple(sp.Symbol(name, real=True) for name in parameters)
+    fn = numpy_function(tuple(g for row in rows for g in row), (*states, *inputs, *symbols, T))
     lo, hi = np.array(scenario.u_min), np.array(scenario.u_max)
     size = scenario.states
     best, where = 0.0, 0.0
     for u in (lo, hi, (lo + hi) / 2):
         with np.errstate(all="ignore"):
             values = [np.broadcast_to(np.asarray(g, dtype=float), times.shape)
-                      for g in fn(*x.T, *u, times)]
+                      for g in fn(*x.T, *u, *parameter_values, times)]
         jac = np.zeros((len(times), size, size))
         for i, n in enumerate(scenario.order):
             o = offsets[i]
@@ -239,6 +245,27 @@ def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
                             order=np.array(order, dtype=np.int64),
                             offsets=np.array(offsets, dtype=np.int64),
                             z_offsets=np.array(z_offsets, dtype=np.int64))
+    row = controller_row(sc, p_hat)
+    return ChannelsProblem(scenario=sc, parameters=parameters, p_true=_readonly(p_true),
+                           p_hat=_readonly(p_hat), t=_readonly(t), yd=_readonly(yd),
+                           d_fine=_readonly(d_fine), config=config, row=row,
+                           stiffness=stiffness)
+
+
+def controller_row(scenario: ChannelsScenario, p_hat: np.ndarray) -> ChannelsRow:
+    """The controller's numbers of a validated multi-input scenario, one row per channel
+    (:class:`~smcde.control.channels.ChannelsRow`): the gains, the limits, the
+    controller's parameter values ``p_hat`` (in the sorted order of ``[plant.params]``)
+    and each channel's Eq. 11 tables (the first rows of A_i^j and the exact zero-order
+    hold of the poles m_i, :func:`~smcde.control.auxiliary.discretize`).
+
+    References
+    ----------
+    Eqs. 11 and 14 (Section 3.3), per channel.
+    """
+    sc = scenario
+    m, order, ts = sc.outputs, sc.order, float(sc.simulation.sample_time)
+    n_max = max(order)
     c = np.zeros((m, n_max))
     rows = np.zeros((m, n_max + 1, n_max))
     phi_m = np.zeros((m, n_max, n_max))
@@ -248,12 +275,8 @@ def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
         c[i, :n] = sc.c[i]
         r, p, g = discretize(np.array([sc.m[i]]), ts, active=active)
         rows[i, :n + 1, :n], phi_m[i, :n, :n], gamma[i, :n] = r[0], p[0], g[0]
-    row = ChannelsRow(c=c, rows=rows, phi_m=phi_m, gamma=gamma,
-                      eta=np.array(sc.eta, dtype=float), k=np.array(sc.k, dtype=float),
-                      phi=np.array(sc.boundary_layer, dtype=float),
-                      u_min=np.array(sc.u_min, dtype=float),
-                      u_max=np.array(sc.u_max, dtype=float), p_hat=p_hat)
-    return ChannelsProblem(scenario=sc, parameters=parameters, p_true=_readonly(p_true),
-                           p_hat=_readonly(p_hat), t=_readonly(t), yd=_readonly(yd),
-                           d_fine=_readonly(d_fine), config=config, row=row,
-                           stiffness=stiffness)
+    return ChannelsRow(c=c, rows=rows, phi_m=phi_m, gamma=gamma,
+                       eta=np.array(sc.eta, dtype=float), k=np.array(sc.k, dtype=float),
+                       phi=np.array(sc.boundary_layer, dtype=float),
+                       u_min=np.array(sc.u_min, dtype=float),
+                       u_max=np.array(sc.u_max, dtype=float), p_hat=p_hat)
