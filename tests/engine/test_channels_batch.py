@@ -3,6 +3,7 @@ and the one-line refusals."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -159,3 +160,37 @@ def test_a_problem_is_taken_and_substeps_pinned(arm):
     with pytest.raises(smcde.ScenarioError, match=r"^index = 1: expected an integer from 0 "
                        r"to 0"):
         batch.scenario_of(1)
+
+
+def test_a_diverging_or_singular_variant_is_marked_where_simulate_stops():
+    """Row 1 diverges (x1' = 50 x1 + u with |u| <= 1 from x1 = 0.5), row 2's B_hat is
+    singular from the start; the batch marks them with the time and rcond that
+    smcde.simulate of their scenarios stops with, and row 0 runs on."""
+    from smcde.errors import SimulationError
+    from smcde.scenario.channels import channels_from_dict
+
+    toy = channels_from_dict({
+        "plant": {"outputs": 2, "order": [1, 1], "f": ["p*x1", "0"],
+                  "b": [["1", "a"], ["a", "1"]], "u_max": [1.0, 1.0], "x0": [0.5, -0.5],
+                  "params": {"p": 0.0, "a": 0.0}},
+        "reference": {"y_d": ["0", "0"]},
+        "controller": {"eta": [1.0, 1.0], "switching": "sat"},
+        "simulation": {"t_final": 3.0}})
+    batch = smcde.simulate_batch(toy, {"plant.params.p": [0.0, 50.0, 0.0],
+                                       "controller.params.a": [0.0, 0.0, 1.0]})
+    worst = batch.worst
+    assert worst["diverged"].tolist() == [False, True, True]
+    assert worst["singular"].tolist() == [False, False, True]
+    assert worst["success"].tolist() == [True, False, False]
+    assert np.isnan(worst["rcond"][:2]).all() and worst["rcond"][2] == 0.0
+    with pytest.raises(SimulationError, match=r"the run diverged at t = (\S+) s") as info:
+        smcde.simulate(batch.scenario_of(1))
+    assert f"{worst['diverged_at'][1]:.6g}" == re.search(r"diverged at t = (\S+) s",
+                                                         str(info.value)).group(1)
+    with pytest.raises(SimulationError, match=r"singular or ill-conditioned at t = 0 s .*"
+                       r"rcond_1 = 0 <"):
+        smcde.simulate(batch.scenario_of(2))
+    assert worst["diverged_at"][2] == 0.0 and np.isnan(worst["diverged_at"][0])
+    want = _single(channels_metrics(smcde.simulate(batch.scenario_of(0))))
+    for name in CHANNEL_METRICS:
+        np.testing.assert_array_equal(batch.metrics[name][0], want[name], err_msg=name)
