@@ -69,8 +69,6 @@ def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command
 
 @pytest.mark.parametrize("call", [
     lambda sc: smcde.feasibility(sc),
-    lambda sc: smcde.simulate_batch(sc, {"plant.b": [1.0]}),
-    lambda sc: smcde.montecarlo(sc, [], samples=2),
     lambda sc: smcde.tune(sc),
     lambda sc: smcde.estimate(sc),
     lambda sc: smcde.compare_optimizers(sc),
@@ -80,7 +78,7 @@ def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command
     lambda sc: smcde.write_fmu(sc, "."),
     lambda sc: smcde.to_control(sc),
     lambda sc: smcde.simulate(sc, estimation=object()),
-], ids=["feasibility", "simulate_batch", "montecarlo", "tune", "estimate",
+], ids=["feasibility", "tune", "estimate",
         "compare_optimizers", "compare_compensation", "resolve",
         "export_c", "write_fmu", "to_control", "simulate-estimation"])
 def test_functions_not_built_for_many_inputs_refuse(arm_file, call):

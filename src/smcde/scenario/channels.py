@@ -226,8 +226,8 @@ def refuse_many_inputs(value: Any, what: str) -> None:
     if isinstance(scenario, ChannelsScenario):
         raise ScenarioError(Finding("plant.outputs", (
             f"= {scenario.outputs}: {what} does not take multi-input scenarios yet (built "
-            "for m > 1: smcde.simulate, smcde simulate, smcde.simulate_batch and "
-            "smcde.DiscreteController; see docs/many-inputs.md)")))
+            "for m > 1: smcde.simulate, smcde simulate, smcde.simulate_batch, "
+            "smcde.montecarlo and smcde.DiscreteController; see docs/many-inputs.md)")))
 
 
 def channels_from_dict(data: dict[str, Any], *, source: str = "") -> ChannelsScenario:

@@ -17,21 +17,25 @@ import numpy as np
 
 from ..engine.batch import BATCH_METRICS, BatchResult, run_variants
 from ..engine.calibration import check_runs_time
+from ..engine.channels_batch import CHANNEL_METRICS, ChannelsBatchResult, run_channels_variants
 from ..engine.simulate import csv_rows
+from ..errors import ScenarioError
 from ..estimation.pipeline import resolve
 from ..files import atomic_writer
+from ..model.channels import ChannelsProblem
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, options, seed, sequence
 from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import batch_bytes, check_memory
 from ..runtime.timing import predicting_inside
-from ..scenario.channels import refuse_many_inputs
+from ..scenario.channels import ChannelsScenario, refuse_many_inputs
 from ..scenario.spec import Scenario
 from .sampling import Distribution, JointNormal, correlations, derived_columns, sample_variants
 from .sampling import fingerprint as vary_fingerprint
 
-__all__ = ["MonteCarloResult", "montecarlo", "read_variants_csv", "QUANTILES"]
+__all__ = ["MonteCarloResult", "ChannelsMonteCarloResult", "montecarlo", "read_variants_csv",
+           "QUANTILES"]
 
 #: Quantiles reported for every metric.
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
@@ -203,6 +207,11 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution | 
                chunk_size: int = 2000) -> MonteCarloResult:
     """Sample ``samples`` variants from ``distributions`` and run them.
 
+    A multi-input scenario (or its ``ChannelsProblem``) draws its ``[plant.params]`` and
+    ``[controller.params]`` and returns a :class:`ChannelsMonteCarloResult` (the
+    summary per channel and the worst over the channels); ``scheduler``,
+    ``checkpoint_dir`` and ``resume`` are not built for it.
+
     Parameters
     ----------
     scenario : Scenario
@@ -230,7 +239,11 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution | 
         ``checkpoint_dir`` is not smcde's (see :class:`Checkpoint`), or another
         process holds its parent folder.
     """
-    refuse_many_inputs(scenario, "smcde.montecarlo")
+    if isinstance(scenario, (ChannelsScenario, ChannelsProblem)):
+        return _channels_montecarlo(scenario, distributions, samples, rng=rng, workers=workers,
+                                    scheduler=scheduler, progress=progress,
+                                    checkpoint_dir=checkpoint_dir, resume=resume,
+                                    chunk_size=chunk_size)
     instance("scenario", scenario, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
     sequence("distributions", distributions, Distribution, JointNormal,
              what="Distribution or JointNormal (smcde.parse_vary('b=uniform(15,30)'))")
@@ -258,3 +271,99 @@ def montecarlo(scenario: Scenario | Problem, distributions: list[Distribution | 
         batch = run_variants(problem, variants, workers=workers, scheduler=scheduler,
                              progress=progress, checkpoint=checkpoint, chunk_size=chunk_size)
     return MonteCarloResult(batch=batch, distributions=tuple(distributions), seed=rng)
+
+
+@dataclass(frozen=True)
+class ChannelsMonteCarloResult:
+    """A Monte-Carlo study of a multi-input scenario.
+
+    Attributes
+    ----------
+    batch : ChannelsBatchResult
+        Variants and their metrics per channel.
+    distributions : tuple of Distribution or JointNormal
+    seed : int
+    """
+
+    batch: ChannelsBatchResult
+    distributions: tuple[Distribution | JointNormal, ...]
+    seed: int
+
+    @property
+    def success_rate(self) -> float:
+        """Share of variants that did not stop and kept every |y_i - y_d_i| <= mu_i over
+        the second half."""
+        return float(np.mean(self.batch.worst["success"]))
+
+    def _covered(self, values: np.ndarray) -> np.ndarray:
+        """``values`` over the variants that did not stop, where finite."""
+        values = np.asarray(values, dtype=float)[~self.batch.worst["diverged"]]
+        return values[np.isfinite(values)]
+
+    def _quantiles(self, values: np.ndarray) -> dict[str, float]:
+        covered = self._covered(values)
+        return {f"q{int(100 * q):02d}": float(np.quantile(covered, q))
+                for q in QUANTILES} if covered.size else {}
+
+    def quantiles(self) -> dict:
+        """``channels`` (one mapping per channel: every numeric metric of
+        :data:`~smcde.engine.channels_batch.CHANNEL_METRICS` to its quantiles) and
+        ``worst`` (the same of the worst over the channels), over the variants that did
+        not stop and have a finite value."""
+        numeric = [n for n in CHANNEL_METRICS if n != "settled"]
+        metrics, worst = self.batch.metrics, self.batch.worst
+        return {"channels": [{n: self._quantiles(metrics[n][:, i]) for n in numeric}
+                             for i in range(self.batch.scenario.outputs)],
+                "worst": {n: self._quantiles(worst[n]) for n in numeric}}
+
+    def summary(self) -> dict:
+        """JSON-ready: settings, success rate, stopped runs (diverged, singular B_hat),
+        per channel the variants never within mu_i, and :meth:`quantiles`."""
+        worst = self.batch.worst
+        never = np.isnan(self.batch.metrics["time_to_accuracy"])
+        return {"scenario": self.batch.scenario.name, "samples": self.batch.size,
+                "seed": self.seed, "vary": [str(d) for d in self.distributions],
+                "correlations": correlations(list(self.distributions), self.batch.variants),
+                "success_rate": self.success_rate,
+                "diverged": int(np.sum(worst["diverged"])),
+                "singular": int(np.sum(worst["singular"])),
+                "never_within_mu": [int(v) for v in np.sum(never, axis=0)],
+                "quantiles": self.quantiles()}
+
+    def to_dataframe(self):
+        """The batch's columns (:meth:`ChannelsBatchResult.columns`) as a DataFrame."""
+        return self.batch.to_dataframe()
+
+
+def _channels_montecarlo(scenario, distributions, samples, *, rng, workers, scheduler,
+                         progress, checkpoint_dir, resume, chunk_size
+                         ) -> ChannelsMonteCarloResult:
+    """:func:`montecarlo` of a multi-input scenario: its parameters drawn, the batch of
+    :func:`~smcde.engine.channels_batch.run_channels_variants`."""
+    sequence("distributions", distributions, Distribution, JointNormal,
+             what="Distribution or JointNormal (smcde.parse_vary('plant.params.m2="
+                  "uniform(1,1.6)'))")
+    seed("rng", rng, generator=False)
+    options(samples=samples, workers=workers, progress=progress,
+            checkpoint_dir=checkpoint_dir, resume=resume, chunk_size=chunk_size)
+    for name, value in (("scheduler", scheduler), ("checkpoint_dir", checkpoint_dir),
+                        ("resume", resume or None)):
+        if value is not None:
+            refuse_many_inputs(scenario, f"smcde.montecarlo with {name}=")
+    if not distributions:
+        raise ScenarioError("distributions: give at least one, e.g. smcde.parse_vary("
+                            "'plant.params.m2=uniform(1, 1.6)') (a Monte Carlo of a "
+                            "multi-input scenario draws its parameters)")
+    for d in distributions:
+        for key in (d.keys if isinstance(d, JointNormal) else (d.key,)):
+            if not key.startswith(("plant.params.", "controller.params.")):
+                raise ScenarioError(
+                    f"distributions: {key!r}: a Monte Carlo of a multi-input scenario "
+                    "draws plant.params.NAME and controller.params.NAME only (vary the "
+                    "per-channel gains, limits and x0 with smcde.simulate_batch)")
+    sc = scenario.scenario if isinstance(scenario, ChannelsProblem) else scenario
+    variants = sample_variants(list(distributions), samples, sc.states,
+                               np.random.default_rng(rng))
+    batch = run_channels_variants(scenario, variants, workers=workers, chunk_size=chunk_size,
+                                  progress=progress)
+    return ChannelsMonteCarloResult(batch=batch, distributions=tuple(distributions), seed=rng)
