@@ -13,6 +13,7 @@ stiffness of the plant under a held u.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import sympy as sp
@@ -117,10 +118,7 @@ def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
     states = state_symbols(scenario.states)
     inputs = sp.symbols(f"u1:{scenario.outputs + 1}", real=True)
     offsets = scenario.offsets
-    rows = []
-    for i in range(scenario.outputs):
-        top = f[i] + sum(b[i][j] * inputs[j] for j in range(scenario.outputs))
-        rows.append([sp.diff(top, s) for s in states])
+    rows = _held_input_rows(tuple(f), tuple(tuple(r) for r in b), scenario.states)
     if all(g == 0 for row in rows for g in row):
         return 0.0, 0.0
     pick = np.unique(np.linspace(0, len(t) - 1, min(POINTS, len(t))).astype(int))
@@ -153,6 +151,21 @@ def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
         if radius[k] > best:
             best, where = float(radius[k]), float(times[finite][k])
     return best, where
+
+
+@lru_cache(maxsize=64)
+def _held_input_rows(f: tuple[sp.Expr, ...], b: tuple[tuple[sp.Expr, ...], ...], states: int
+                     ) -> tuple[tuple[sp.Expr, ...], ...]:
+    """d(f_i + sum_j b_ij u_j)/dx_s, row i per channel (kept: a batch's variants share
+    them when the parameters stay symbols)."""
+    m = len(f)
+    symbols = state_symbols(states)
+    inputs = sp.symbols(f"u1:{m + 1}", real=True)
+    rows = []
+    for i in range(m):
+        top = f[i] + sum(b[i][j] * inputs[j] for j in range(m))
+        rows.append(tuple(sp.diff(top, s) for s in symbols))
+    return tuple(rows)
 
 
 def _programs(exprs: list[sp.Expr], states, parameters) -> tuple[np.ndarray, np.ndarray,
