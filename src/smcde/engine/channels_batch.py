@@ -257,6 +257,19 @@ def run_channels_variants(scenario: ChannelsScenario | ChannelsProblem,
     References
     ----------
     Eqs. 1, 2, 11 and 14 per channel; docs/many-inputs.md.
+
+    Examples
+    --------
+    >>> from smcde.scenario.channels import channels_from_dict
+    >>> sc = channels_from_dict({
+    ...     "plant": {"outputs": 2, "order": [1, 1], "b": [["g", "0.2"], ["0", "1"]],
+    ...               "u_max": [2.0, 2.0], "x0": [0.5, -0.5], "params": {"g": 1.0}},
+    ...     "reference": {"y_d": ["0", "0"]},
+    ...     "controller": {"eta": [1.0, 1.0], "switching": "sat"},
+    ...     "simulation": {"t_final": 2.0}})
+    >>> res = run_channels_variants(sc, {"plant.params.g": [1.0, 0.5]})
+    >>> res.metrics["settled"].tolist(), res.worst["success"].tolist()
+    ([[True, True], [True, True]], [True, True])
     """
     problem = scenario if isinstance(scenario, ChannelsProblem) else \
         resolve_channels(scenario)
