@@ -73,7 +73,10 @@ def test_each_row_is_the_single_run_of_its_scenario_bit_for_bit(batch, arm):
 
 
 def test_two_threads_give_the_same_bits(arm, batch):
-    two = smcde.simulate_batch(arm, VARIANTS, workers=2, chunk_size=3)
+    calls = []
+    two = smcde.simulate_batch(arm, VARIANTS, workers=2, chunk_size=3,
+                               progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(3, 4), (4, 4)]
     for name in CHANNEL_METRICS:
         np.testing.assert_array_equal(two.metrics[name], batch.metrics[name], err_msg=name)
     for name, values in batch.worst.items():
