@@ -13,6 +13,7 @@ stiffness of the plant under a held u.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import sympy as sp
@@ -30,7 +31,7 @@ from ..scenario.substitution import substitute
 from .reference import Reference
 from .stiffness import POINTS, Stiffness, choose_substeps
 
-__all__ = ["ChannelsProblem", "resolve_channels", "held_input_radius"]
+__all__ = ["ChannelsProblem", "resolve_channels", "held_input_radius", "controller_row"]
 
 
 @dataclass(frozen=True, repr=False)
@@ -98,7 +99,9 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
-                      b: tuple[tuple[sp.Expr, ...], ...], yd: np.ndarray, t: np.ndarray
+                      b: tuple[tuple[sp.Expr, ...], ...], yd: np.ndarray, t: np.ndarray,
+                      parameters: tuple[str, ...] = (),
+                      parameter_values: tuple[float, ...] = ()
                       ) -> tuple[float, float]:
     """Largest |eigenvalue| of the Jacobian of x' = F(x, u) under a held u, and where.
 
@@ -107,15 +110,15 @@ def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
     channel, :data:`~smcde.model.stiffness.POINTS` points) and at x0, each with u at
     the lower limits, the upper limits and their midpoint (B(x) may depend on the
     state, so the Jacobian depends on u); the single-input rule otherwise
-    (:func:`smcde.model.stiffness.spectral_radius`).
+    (:func:`smcde.model.stiffness.spectral_radius`). x0 and the limits are the
+    scenario's. ``f`` and ``b`` may keep the symbols of ``parameters``, given
+    ``parameter_values``: the Jacobian is then compiled once for every set of values
+    (a batch's variants, :mod:`smcde.engine.channels_batch`).
     """
     states = state_symbols(scenario.states)
     inputs = sp.symbols(f"u1:{scenario.outputs + 1}", real=True)
     offsets = scenario.offsets
-    rows = []
-    for i in range(scenario.outputs):
-        top = f[i] + sum(b[i][j] * inputs[j] for j in range(scenario.outputs))
-        rows.append([sp.diff(top, s) for s in states])
+    rows = _held_input_rows(tuple(f), tuple(tuple(r) for r in b), scenario.states)
     if all(g == 0 for row in rows for g in row):
         return 0.0, 0.0
     pick = np.unique(np.linspace(0, len(t) - 1, min(POINTS, len(t))).astype(int))
@@ -124,14 +127,15 @@ def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
     points.append(along)
     x = np.vstack(points)
     times = np.concatenate([[0.0], t[pick]])
-    fn = numpy_function(tuple(g for row in rows for g in row), (*states, *inputs, T))
+    symbols = tuple(sp.Symbol(name, real=True) for name in parameters)
+    fn = numpy_function(tuple(g for row in rows for g in row), (*states, *inputs, *symbols, T))
     lo, hi = np.array(scenario.u_min), np.array(scenario.u_max)
     size = scenario.states
     best, where = 0.0, 0.0
     for u in (lo, hi, (lo + hi) / 2):
         with np.errstate(all="ignore"):
             values = [np.broadcast_to(np.asarray(g, dtype=float), times.shape)
-                      for g in fn(*x.T, *u, times)]
+                      for g in fn(*x.T, *u, *parameter_values, times)]
         jac = np.zeros((len(times), size, size))
         for i, n in enumerate(scenario.order):
             o = offsets[i]
@@ -147,6 +151,21 @@ def held_input_radius(scenario: ChannelsScenario, f: tuple[sp.Expr, ...],
         if radius[k] > best:
             best, where = float(radius[k]), float(times[finite][k])
     return best, where
+
+
+@lru_cache(maxsize=64)
+def _held_input_rows(f: tuple[sp.Expr, ...], b: tuple[tuple[sp.Expr, ...], ...], states: int
+                     ) -> tuple[tuple[sp.Expr, ...], ...]:
+    """d(f_i + sum_j b_ij u_j)/dx_s, row i per channel (kept: a batch's variants share
+    them when the parameters stay symbols)."""
+    m = len(f)
+    symbols = state_symbols(states)
+    inputs = sp.symbols(f"u1:{m + 1}", real=True)
+    rows = []
+    for i in range(m):
+        top = f[i] + sum(b[i][j] * inputs[j] for j in range(m))
+        rows.append(tuple(sp.diff(top, s) for s in symbols))
+    return tuple(rows)
 
 
 def _programs(exprs: list[sp.Expr], states, parameters) -> tuple[np.ndarray, np.ndarray,
@@ -239,6 +258,27 @@ def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
                             order=np.array(order, dtype=np.int64),
                             offsets=np.array(offsets, dtype=np.int64),
                             z_offsets=np.array(z_offsets, dtype=np.int64))
+    row = controller_row(sc, p_hat)
+    return ChannelsProblem(scenario=sc, parameters=parameters, p_true=_readonly(p_true),
+                           p_hat=_readonly(p_hat), t=_readonly(t), yd=_readonly(yd),
+                           d_fine=_readonly(d_fine), config=config, row=row,
+                           stiffness=stiffness)
+
+
+def controller_row(scenario: ChannelsScenario, p_hat: np.ndarray) -> ChannelsRow:
+    """The controller's numbers of a validated multi-input scenario, one row per channel
+    (:class:`~smcde.control.channels.ChannelsRow`): the gains, the limits, the
+    controller's parameter values ``p_hat`` (in the sorted order of ``[plant.params]``)
+    and each channel's Eq. 11 tables (the first rows of A_i^j and the exact zero-order
+    hold of the poles m_i, :func:`~smcde.control.auxiliary.discretize`).
+
+    References
+    ----------
+    Eqs. 11 and 14 (Section 3.3), per channel.
+    """
+    sc = scenario
+    m, order, ts = sc.outputs, sc.order, float(sc.simulation.sample_time)
+    n_max = max(order)
     c = np.zeros((m, n_max))
     rows = np.zeros((m, n_max + 1, n_max))
     phi_m = np.zeros((m, n_max, n_max))
@@ -248,12 +288,8 @@ def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
         c[i, :n] = sc.c[i]
         r, p, g = discretize(np.array([sc.m[i]]), ts, active=active)
         rows[i, :n + 1, :n], phi_m[i, :n, :n], gamma[i, :n] = r[0], p[0], g[0]
-    row = ChannelsRow(c=c, rows=rows, phi_m=phi_m, gamma=gamma,
-                      eta=np.array(sc.eta, dtype=float), k=np.array(sc.k, dtype=float),
-                      phi=np.array(sc.boundary_layer, dtype=float),
-                      u_min=np.array(sc.u_min, dtype=float),
-                      u_max=np.array(sc.u_max, dtype=float), p_hat=p_hat)
-    return ChannelsProblem(scenario=sc, parameters=parameters, p_true=_readonly(p_true),
-                           p_hat=_readonly(p_hat), t=_readonly(t), yd=_readonly(yd),
-                           d_fine=_readonly(d_fine), config=config, row=row,
-                           stiffness=stiffness)
+    return ChannelsRow(c=c, rows=rows, phi_m=phi_m, gamma=gamma,
+                       eta=np.array(sc.eta, dtype=float), k=np.array(sc.k, dtype=float),
+                       phi=np.array(sc.boundary_layer, dtype=float),
+                       u_min=np.array(sc.u_min, dtype=float),
+                       u_max=np.array(sc.u_max, dtype=float), p_hat=p_hat)
