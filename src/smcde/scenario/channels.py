@@ -42,6 +42,7 @@ from .checker import Checker, show
 from .codes import Compensation, Law, Switching
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .rules import RULES, default_c, limits_problem, suggest, suggest_then, surface_problem
+from .schema import _controller_params
 from .schema import _simulation as single_simulation
 from .value_checks import default_state_limit, reference_findings, reference_scales
 
@@ -551,23 +552,6 @@ def _params(chk: Checker, raw: Any) -> dict[str, float]:
                     "that is not t, b, x<i>, a constant or a function name")
             continue
         v = chk.number(f"plant.params.{name}", value)
-        if v is not None:
-            out[name] = v
-    return out
-
-
-def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, float]:
-    if not isinstance(raw, dict):
-        chk.bad("controller.params", raw, "a table of name = number")
-        return {}
-    out = {}
-    for name, value in raw.items():
-        if name not in params:
-            chk.problems.append(Finding(f"controller.params.{name}", "not a parameter of the "
-                                        "plant" + suggest_then(str(name), params,
-                                                               "declare it in [plant.params]")))
-            continue
-        v = chk.number(f"controller.params.{name}", value)
         if v is not None:
             out[name] = v
     return out

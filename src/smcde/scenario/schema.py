@@ -276,7 +276,8 @@ def _params(chk: Checker, raw: Any) -> dict[str, float]:
 
 
 def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict[str, float]:
-    """``[controller.params]``: the controller's values of f's parameters (f-hat)."""
+    """``[controller.params]``: the controller's values of the plant's parameters (f-hat,
+    and b-hat where b is an expression of them); the multi-input scenarios use it too."""
     if not isinstance(raw, dict):
         chk.bad("controller.params", raw, "a table of name = number")
         return {}
@@ -284,7 +285,7 @@ def _controller_params(chk: Checker, raw: Any, params: dict[str, float]) -> dict
     for name, value in raw.items():
         key = f"controller.params.{name}"
         if name not in params:
-            chk.problems.append(Finding(key, "not a parameter of plant.f" + suggest_then(
+            chk.problems.append(Finding(key, "not a parameter of the plant" + suggest_then(
                 str(name), params, "declare it in [plant.params]")))
             continue
         v = chk.number(key, value)
