@@ -237,13 +237,13 @@ def _main(argv: Sequence[str] | None) -> int:
 def _single_input_only(args: argparse.Namespace) -> None:
     """Refuse a multi-input scenario in a command that is not built for one yet."""
     source = getattr(args, "scenario", None)
-    if args.command == "simulate" or not isinstance(source, str):
+    if args.command in ("simulate", "estimate") or not isinstance(source, str):
         return
     outputs = many_inputs_outputs(source)
     if outputs:
         raise ScenarioError(Finding("plant.outputs", (
             f"= {outputs}: smcde {args.command} does not take multi-input scenarios yet "
-            "(built for m > 1: smcde simulate; see docs/many-inputs.md)")))
+            "(built for m > 1: smcde simulate, smcde estimate; see docs/many-inputs.md)")))
 
 
 def _explain(exc: SmcdeError) -> tuple[str, int]:
@@ -314,6 +314,8 @@ def _feasibility(args: argparse.Namespace) -> int:
 
 def _estimate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if isinstance(scenario, ChannelsScenario):
+        return _estimate_channels(args, scenario)
     if args.data is None:  # a log is measured once read (smcde.estimate checks it)
         check_run_memory(scenario, estimation_bytes(scenario))
     out = prepare_out_dir(args.out or default_out(scenario.name, "estimate"),
@@ -342,6 +344,36 @@ def _estimate(args: argparse.Namespace) -> int:
               f"({len(warnings)} warning(s) below, {result.diagnostics.get('nfev', 0)} "
               "evaluations spent searching for other minima); exit status 4")
     print(f"\nwrote {shown(out)}/ (estimation.json, history.csv, estimation.png)")
+    print("\n".join(warnings), file=sys.stderr, end="\n" if warnings else "")
+    return 0 if result.determined else 4
+
+
+def _estimate_channels(args: argparse.Namespace, scenario: ChannelsScenario) -> int:
+    """``smcde estimate`` of a multi-input scenario: estimation.json and history.csv."""
+    out = prepare_out_dir(args.out or default_out(scenario.name, "estimate"),
+                          force=args.force)
+    result = smcde_estimate(scenario, data=args.data, method=args.method,
+                            progress=terminal_progress("generations"))
+    with output_set(out):
+        atomic_write_text(out / "scenario.toml", scenario.to_toml())
+        write_estimation(result, out, figures=False)
+    print(f"method   {result.method} ({result.form}, {scenario.outputs} channels, each "
+          "divided by its data's std)")
+    print(f"data     {shown(result.data)}")
+    for name, value in result.x.items():
+        truth, (lo, hi) = result.true_values.get(name), result.uncertainty[name]["ci95"]
+        print(f"{name:8s} {value:.12g}   ci95 {lo:.6g} .. {hi:.6g}"
+              + ("" if truth is None else f"   (true {truth:g})"))
+    for name, entry in result.fixed.items():
+        print(f"{name:8s} {entry['value']:.12g}   fixed, from {entry['source']}")
+    print(f"J        {result.fun:.6g}\nnfev     {result.nfev}\nnit      {result.nit}")
+    for i, fit in enumerate(result.fit, start=1):
+        print(f"fit y_{i}  " + ", ".join(f"{k} = {v:.4g}" for k, v in fit.items()))
+    first, *warnings = result.message.splitlines()
+    print(f"message  {first}")
+    if not result.determined:
+        print(f"result   NOT DETERMINED ({len(warnings)} warning(s) below); exit status 4")
+    print(f"\nwrote {shown(out)}/ (estimation.json, history.csv; no figure for many inputs)")
     print("\n".join(warnings), file=sys.stderr, end="\n" if warnings else "")
     return 0 if result.determined else 4
 

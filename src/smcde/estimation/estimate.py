@@ -48,8 +48,9 @@ from ..model.plant import Plant
 from ..runtime.arguments import SCENARIO, instance, options, text
 from ..runtime.resources import check_memory, estimation_bytes
 from ..runtime.timing import check_time, nested
-from ..scenario.channels import refuse_many_inputs
+from ..scenario.channels import ChannelsScenario
 from ..scenario.spec import Scenario
+from .channels import ChannelsEstimationResult, estimate_channels
 from .criterion import Criterion, build_criterion
 from .datafile import read_log
 from .diagnostics import advice, check_minimum, intervals, region, ssr_floor
@@ -219,8 +220,14 @@ class EstimationResult:
 def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | OutputErrorData
              | None = None, method: str | None = None,
              rng: int | np.random.Generator | None = None,
-             progress: Callable[[int, int], None] | None = None) -> EstimationResult:
+             progress: Callable[[int, int], None] | None = None
+             ) -> EstimationResult | ChannelsEstimationResult:
     """Estimate the parameters of ``[estimation.parameters]``.
+
+    A multi-input scenario (``plant.outputs = m``) is estimated by
+    :func:`smcde.estimation.channels.estimate_channels` (DE or PSO on J of the stacked,
+    normalised channels; docs/many-inputs.md) and returns a
+    :class:`~smcde.estimation.channels.ChannelsEstimationResult`.
 
     Parameters
     ----------
@@ -261,7 +268,9 @@ def estimate(scenario: Scenario, *, data: str | Path | EquationErrorData | Outpu
     >>> round(smcde.estimate(sc).x["b"], 6)
     23.0
     """
-    refuse_many_inputs(scenario, "smcde.estimate")
+    if isinstance(scenario, ChannelsScenario):
+        return estimate_channels(scenario, data=data, method=method, rng=rng,
+                                 progress=progress)
     instance("scenario", scenario, Scenario, what=SCENARIO)
     instance("data", data, str, Path, EquationErrorData, OutputErrorData,
              what="a path of a CSV log or identification data (run_experiment)", none=True)

@@ -18,8 +18,10 @@ y_1^(n_1 - 1), y_2, ..). Every per-channel key takes a list of m values: ``plant
 ``[plant.definitions]`` names sub-expressions (written in order, each may use the
 states, the parameters and the definitions above it) usable in f and b.
 
-What is not built for m > 1 is refused here, naming the key: ``[sensor]``,
-``[actuator]``, ``[estimation]``, ``[tune]``, ``[montecarlo]``, ``[names]``, a law other
+``[estimation]`` takes the single-input keys (:mod:`smcde.scenario.study_schema`); its
+``parameters`` are names of ``[plant.params]`` (b is a matrix here: the entries to estimate
+are written as named parameters). What is not built for m > 1 is refused here, naming the
+key: ``[sensor]``, ``[actuator]``, ``[tune]``, ``[montecarlo]``, ``[names]``, a law other
 than ``"smc"``, a compensation other than ``"paper"`` or ``"none"``, the implicit
 discretisation, ``b_hat = "estimate"`` and ``plant.disturbance_bound``.
 :func:`refuse_many_inputs` is what the entry points that take single-input scenarios only
@@ -44,6 +46,7 @@ from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .rules import RULES, default_c, limits_problem, suggest, suggest_then, surface_problem
 from .schema import _controller_params
 from .schema import _simulation as single_simulation
+from .study_schema import ESTIMATION_KEYS, EstimationSpec, estimation_section
 from .value_checks import default_state_limit, reference_findings, reference_scales
 
 __all__ = ["ChannelsScenario", "ChannelsSimulation", "many_inputs", "channels_from_dict",
@@ -52,9 +55,9 @@ __all__ = ["ChannelsScenario", "ChannelsSimulation", "many_inputs", "channels_fr
 #: Most channels of a scenario (the controller solves an m x m system every sample).
 MAX_OUTPUTS = 12
 #: Tables a multi-input scenario may have (the others are not built for m > 1).
-CHANNEL_SECTIONS = ("plant", "reference", "controller", "simulation")
+CHANNEL_SECTIONS = ("plant", "reference", "controller", "simulation", "estimation")
 _TOP = ("name", "description", "notes", *CHANNEL_SECTIONS)
-_NOT_BUILT = ("sensor", "actuator", "estimation", "tune", "montecarlo", "names")
+_NOT_BUILT = ("sensor", "actuator", "tune", "montecarlo", "names")
 _PLANT = ("outputs", "order", "f", "b", "u_max", "u_min", "disturbance", "x0", "params",
           "definitions")
 _REFERENCE = ("y_d", "mu")
@@ -62,7 +65,7 @@ _CONTROLLER = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "la
                "compensation", "params", "discretization")
 _SIMULATION = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
 _KEYS = {"plant": _PLANT, "reference": _REFERENCE, "controller": _CONTROLLER,
-         "simulation": _SIMULATION}
+         "simulation": _SIMULATION, "estimation": ESTIMATION_KEYS}
 #: total plant order accepted (the states x_1..x_N)
 MAX_STATES = 24
 #: compensations built per channel
@@ -131,6 +134,7 @@ class ChannelsScenario:
     switching: str
     compensation: str
     simulation: ChannelsSimulation
+    estimation: EstimationSpec | None = None
     params: dict[str, float] = field(default_factory=dict)
     controller_params: dict[str, float] = field(default_factory=dict)
     definitions: dict[str, str] = field(default_factory=dict)
@@ -228,7 +232,8 @@ def refuse_many_inputs(value: Any, what: str) -> None:
         raise ScenarioError(Finding("plant.outputs", (
             f"= {scenario.outputs}: {what} does not take multi-input scenarios yet (built "
             "for m > 1: smcde.simulate, smcde simulate, smcde.simulate_batch, "
-            "smcde.montecarlo and smcde.DiscreteController; see docs/many-inputs.md)")))
+            "smcde.montecarlo, smcde.estimate, smcde estimate and smcde.DiscreteController; "
+            "see docs/many-inputs.md)")))
 
 
 def channels_from_dict(data: dict[str, Any], *, source: str = "") -> ChannelsScenario:
@@ -317,6 +322,7 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
     params = _params(chk, plant.get("params", {}))
     out["params"] = params
     out["controller_params"] = _controller_params(chk, ctl.get("params", {}), params)
+    out["estimation"] = _estimation(chk, raw["estimation"], params)
     if order is None:
         return out
     out["c"] = _surfaces(chk, ctl.get("c"), order) if "c" in ctl else \
@@ -370,6 +376,26 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
                                              order, out["mu"])
     out["parsed"] = parsed
     return out
+
+
+def _estimation(chk: Checker, raw: dict[str, Any], params: dict[str, float]
+                ) -> EstimationSpec | None:
+    """``[estimation]`` with the single-input rules; its ``parameters`` must be names of
+    ``[plant.params]`` (b is the matrix of ``plant.b``: its entries are estimated as named
+    parameters)."""
+    bounds = raw.get("parameters")
+    if isinstance(bounds, dict):
+        for name in [k for k in bounds if k not in params]:
+            known = ", ".join(params) or "none declared"
+            hint = (" (plant.b is a matrix for many inputs: write the entries to estimate as "
+                    "parameters, e.g. b = [[\"g1\", \"0\"], [\"0\", \"g2\"]], and give their "
+                    "bounds)") if name == "b" else suggest(str(name), tuple(params))
+            chk.problems.append(Finding(f"estimation.parameters.{name}", (
+                f"is not a parameter of [plant.params] (estimable: {known}){hint}")))
+        raw = {**raw, "parameters": {k: v for k, v in bounds.items() if k in params}}
+    count = len(chk.problems)
+    values = estimation_section(chk, raw, params, {})
+    return None if len(chk.problems) > count else EstimationSpec(**values)
 
 
 def _text(chk: Checker, key: str, value: Any) -> str:

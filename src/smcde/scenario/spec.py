@@ -26,6 +26,7 @@ from .codes import Compensation, Law, ReferenceSource, Switching
 from .names import NamesSpec
 from .rules import RULES, follows_u_max
 from .serialise import scenario_dict
+from .study_schema import EstimationSpec
 
 __all__ = ["Scenario", "PlantSpec", "ReferenceSpec", "ControllerSpec", "SimulationSpec",
            "EstimationSpec", "TuneSpec", "SensorSpec", "ActuatorSpec", "MonteCarloSpec",
@@ -194,30 +195,6 @@ class SimulationSpec:
     def n_samples(self) -> int:
         """Number of logged rows, t_k = k Ts for k = 0 .. t_final / Ts."""
         return int(round(self.t_final / self.sample_time)) + 1
-
-
-@dataclass(frozen=True)
-class EstimationSpec:
-    """``[estimation]``: identification experiment and optimiser (Section 3.2, Eqs. 5-10)."""
-
-    method: str
-    F: float
-    CR: float
-    population: int
-    generations: int
-    seed: int
-    samples: int
-    excitation: str
-    amplitude: float
-    sample_time: float
-    noise: float
-    disturbance: bool
-    known_disturbance: bool
-    tol: float
-    repeats: int
-    parameters: dict[str, tuple[float, float]] = field(default_factory=dict)
-    formulation: str = "auto"
-    segment_samples: int = 10
 
 
 @dataclass(frozen=True)

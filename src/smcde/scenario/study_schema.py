@@ -4,6 +4,7 @@ and the gains ``smcde tune`` varies.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ExpressionError, Finding
@@ -12,7 +13,7 @@ from .codes import OBSERVER_GAINS, SUPER_TWISTING_GAINS
 from .expressions import parse_expression
 from .rules import suggest_then
 
-__all__ = ["ESTIMATION_KEYS", "TUNE_KEYS", "TUNABLE", "SCALAR_TUNABLE", "METHODS",
+__all__ = ["EstimationSpec", "ESTIMATION_KEYS", "TUNE_KEYS", "TUNABLE", "SCALAR_TUNABLE", "METHODS",
            "SECOND_HALF", "EXCITATIONS", "FORMULATIONS", "estimation_section", "tune_section"]
 
 METHODS = ("de", "pso", "lstsq")
@@ -33,6 +34,30 @@ SECOND_HALF = ("no-worse", "free")
 #: gains ``smcde tune`` may vary (``c`` and ``m`` per component, the others one number)
 TUNABLE = ("c", "eta", "k", "m", "boundary_layer", *SUPER_TWISTING_GAINS, *OBSERVER_GAINS)
 SCALAR_TUNABLE = tuple(name for name in TUNABLE if name not in ("c", "m"))
+
+
+@dataclass(frozen=True)
+class EstimationSpec:
+    """``[estimation]``: identification experiment and optimiser (Section 3.2, Eqs. 5-10)."""
+
+    method: str
+    F: float
+    CR: float
+    population: int
+    generations: int
+    seed: int
+    samples: int
+    excitation: str
+    amplitude: float
+    sample_time: float
+    noise: float
+    disturbance: bool
+    known_disturbance: bool
+    tol: float
+    repeats: int
+    parameters: dict[str, tuple[float, float]] = field(default_factory=dict)
+    formulation: str = "auto"
+    segment_samples: int = 10
 
 
 def estimation_section(chk: Checker, raw: dict[str, Any], params: dict[str, float],
