@@ -302,3 +302,44 @@ def test_b_is_not_a_parameter_of_a_multi_input_scenario(arm):
                        r"parameter of \[plant.params\] \(estimable: m1, m2,.*plant.b is a "
                        "matrix for many inputs"):
         arm.with_values({"estimation.parameters": {"b": [1.0, 2.0]}})
+
+
+def _linear(**estimation):
+    return smcde.scenario_from_dict({
+        "plant": {"outputs": 2, "order": [1, 1], "f": ["-x1", "0"],
+                  "b": [["g", "0.5"], ["0", "2"]], "u_max": [1.0, 1.0],
+                  "disturbance": ["0.3*sin(5*t)", "0"], "params": {"g": 3.0}},
+        "reference": {"y_d": ["0", "0"]}, "controller": {"eta": [0.5, 0.5]},
+        "estimation": {"parameters": {"g": [0.5, 5.0]}, "population": 6,
+                       "generations": 10, "samples": 200, **estimation}})
+
+
+def test_a_disturbance_is_in_the_data_and_in_the_model_when_known():
+    sc = _linear(disturbance=True)
+    data = run_channels_experiment(sc, streams(1)[0])
+    d = 0.3 * np.sin(5 * data.t)
+    # x1' = -x1 + g u1 + 0.5 u2 + d(t), x2' = 2 u2: the target at the recorded states
+    np.testing.assert_allclose(data.target[:, 0],
+                               -data.x[:, 0] + 3.0 * data.u[:, 0] + 0.5 * data.u[:, 1] + d,
+                               rtol=1e-13, atol=1e-13)
+    unknown = build_channels_criterion(sc, data)
+    assert unknown.evaluate(np.array([[3.0]]))[0] > 1e-3  # d is left in the residual
+    known = sc.with_values({"estimation.known_disturbance": True})
+    assert build_channels_criterion(known, data).evaluate(np.array([[3.0]]))[0] < 1e-25
+    assert smcde.estimate(known).x["g"] == pytest.approx(3.0, rel=1e-9)
+
+
+def test_noise_on_every_channel_gives_an_interval_that_holds_the_truth():
+    res = smcde.estimate(_linear(noise=0.05))
+    lo, hi = res.uncertainty["g"]["ci95"]
+    assert lo < 3.0 < hi and hi - lo < 0.2
+    assert "noise std 0.05 on each channel" in res.data
+    # each channel's residual is the noise: rmse ~ 0.05 in the channel's own units
+    assert [f["rmse"] for f in res.fit] == pytest.approx([0.05, 0.05], rel=0.25)
+
+
+def test_b_hat_estimate_is_refused_for_many_inputs_with_the_way_to_do_it(arm):
+    with pytest.raises(smcde.ScenarioError, match=r"controller.b_hat: = 'estimate' is invalid"
+                       r".*not built for many inputs: estimate with smcde.estimate, then "
+                       "smcde.estimation.channels.with_estimates"):
+        arm.with_values({"controller.b_hat": "estimate"})

@@ -52,6 +52,7 @@ from numpy.typing import NDArray
 
 from ..errors import DataError, EstimationError, ScenarioError
 from ..model.channels import resolve_channels
+from ..runtime.resources import MemoryEstimate, check_memory
 from ..scenario.channels import ChannelsScenario
 from .channels_data import (
     ChannelsEquationErrorData,
@@ -372,6 +373,11 @@ def estimate_channels(scenario: ChannelsScenario, *, data: str | Path | Data | N
     elif not isinstance(data, (ChannelsEquationErrorData, ChannelsOutputErrorData)):
         raise TypeError(f"data = {type(data).__name__}: expected a path of a CSV log or "
                         "multi-input data (run_channels_experiment, read_channels_log)")
+    values = len(data.t) * (scenario.states + 2 * scenario.outputs)  # x, y_hat, r per member
+    check_memory(MemoryEstimate(
+        int(spec.population * values * 8), f"estimate: {spec.population} candidates x "
+        f"{len(data.t)} samples x {scenario.states + 2 * scenario.outputs} values x 8 bytes",
+        ("estimation.population", "estimation.samples")))
     crit = build_channels_criterion(scenario, data, model)
     settings = DESettings.of(spec)
     start = time.perf_counter()

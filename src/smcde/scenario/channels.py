@@ -342,6 +342,12 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
     parsed: dict[str, Any] = {}
     out["b"] = _matrix_texts(chk, "plant.b", plant.get("b"), m)
     given = "b_hat" in ctl
+    if ctl.get("b_hat") == "estimate":  # one line, not the matrix rule below
+        chk.bad("controller.b_hat", "estimate", f"a {m} x {m} list of lists of expressions "
+                "(b_hat = \"estimate\" is not built for many inputs: estimate with "
+                "smcde.estimate, then smcde.estimation.channels.with_estimates gives the "
+                "controller the estimates)")
+        given = False
     out["b_hat"] = _matrix_texts(chk, "controller.b_hat", ctl["b_hat"], m) if given \
         else out["b"]
     substitute = {sp.Symbol(name, real=True): expr for name, (_, expr, _) in
