@@ -74,7 +74,8 @@ __all__ = ["ChannelsCriterion", "ChannelsEstimationResult", "build_channels_crit
 NOT_COMPUTED = ("checks of the minimum beyond one refinement (slices, refinements from "
                 "other starts, the 95 % region test)", "profile intervals",
                 "residual tests (whiteness, input independence, conditioning)",
-                "open-loop error growth", "the figure estimation.png")
+                "open-loop error growth", "the running-time prediction (--max-time)",
+                "the figure estimation.png")
 
 Data = ChannelsEquationErrorData | ChannelsOutputErrorData
 
@@ -213,11 +214,13 @@ class ChannelsEstimationResult:
         Estimate of each parameter.
     fun : float
         Best J (normalised, see the module docstring).
-    nfev, nit, method, success, message, history, form, bounds, true_values, at_bound,
-    data, settings, wall_time, determined, fixed
-        As for one input. ``determined`` is False only for an estimate at or outside a
-        bound or a channel fitted worse than its mean (r2 < 0): the other checks of one
-        input are not made (``not_computed``).
+    nfev, nit, method, success, message, history, form
+        As for one input (:class:`~smcde.estimation.estimate.EstimationResult`).
+    bounds, true_values, at_bound, data, settings, wall_time, fixed
+        As for one input; ``true_values`` is empty for a log.
+    determined : bool
+        False for an estimate at or outside a bound or a channel fitted worse than its
+        mean (r2 < 0); the other checks of one input are not made (``not_computed``).
     fun_channels : ndarray, shape (m,)
         1/2 sum_k (y_ik - y_hat_ik)^2 of each channel at the estimate, in its own units.
     scales : ndarray, shape (m,)
