@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import smcde
@@ -343,3 +345,44 @@ def test_b_hat_estimate_is_refused_for_many_inputs_with_the_way_to_do_it(arm):
                        r".*not built for many inputs: estimate with smcde.estimate, then "
                        "smcde.estimation.channels.with_estimates"):
         arm.with_values({"controller.b_hat": "estimate"})
+
+
+@settings(max_examples=25, deadline=None)
+@given(g=st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4),
+       seed=st.integers(0, 2**32 - 1))
+def test_the_model_is_f_plus_b_u_at_any_parameters(g, seed):
+    # y_1' = -x1 + g11 u1 + g12 u2 and y_2'' = -2 x3 + g21 u1 + g22 u2, written out here
+    sc = _coupled()
+    model = ChannelsModel(resolve_channels(sc))
+    rng = np.random.default_rng(seed)
+    x, u, t = rng.normal(size=(20, 3)), rng.uniform(-1, 1, (20, 2)), np.arange(20) * 0.1
+    values = dict(zip(("g11", "g12", "g21", "g22"), g), a=1.0)
+    p = np.array([[values[k] for k in model.parameters]])
+    got = model.rates(p, x, t, u)[0]
+    expected = np.column_stack([-x[:, 0] + g[0] * u[:, 0] + g[1] * u[:, 1],
+                                -2 * x[:, 2] + g[2] * u[:, 0] + g[3] * u[:, 1]])
+    np.testing.assert_allclose(got, expected, rtol=1e-14, atol=1e-14)
+
+
+def _coupled(**estimation):
+    return smcde.scenario_from_dict({
+        "plant": {"outputs": 2, "order": [1, 2], "f": ["-a*x1", "-2*x3"],
+                  "b": [["g11", "g12"], ["g21", "g22"]], "u_max": [1.0, 2.0],
+                  "params": {"a": 1.0, "g11": 2.0, "g12": 0.5, "g21": -0.4, "g22": 1.5}},
+        "reference": {"y_d": ["0", "0"]}, "controller": {"eta": [0.5, 0.5]},
+        "simulation": {"t_final": 1.0},
+        "estimation": {"parameters": {"g11": [0.5, 4.0]}, "population": 6,
+                       "generations": 5, "samples": 50, **estimation}})
+
+
+def test_an_estimate_at_a_bound_is_not_determined_and_the_command_exits_4(tmp_path, capsys):
+    sc = _coupled(parameters={"g11": [2.5, 4.0]})  # the true 2.0 lies outside
+    res = smcde.estimate(sc)
+    assert not res.determined and res.at_bound == ("g11",)
+    assert res.x["g11"] == pytest.approx(2.5, abs=1e-6)
+    path = tmp_path / "c.toml"
+    path.write_text(sc.to_toml())
+    assert main(["estimate", str(path), "--out", str(tmp_path / "o")]) == 4
+    captured = capsys.readouterr()
+    assert "NOT DETERMINED" in captured.out
+    assert "g11 = 2.5 in [2.5, 4]: at a bound of estimation.parameters" in captured.err
