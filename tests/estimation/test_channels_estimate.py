@@ -272,7 +272,11 @@ def test_the_command_line_estimates_a_multi_input_scenario(arm, tmp_path, capsys
     assert f"m2       {saved['x']['m2']:.12g}" in out and "(true 1.5)" in out
     assert "fit y_2" in out
     assert "profile intervals" in saved["not_computed"]
-    assert (tmp_path / "out" / "history.csv").read_text().count("\n") == 1 + 11
+    history = (tmp_path / "out" / "history.csv").read_text().splitlines()
+    assert len(history) == 1 + 11 and history[0] == "generation,best_J"
+    again = smcde.estimate(arm)  # the same seed: the same run
+    assert [float(row.split(",")[1]) for row in history[1:]] == again.history.tolist()
+    assert again.x == saved["x"]
 
 
 def test_the_command_line_refuses_a_log_without_the_input_columns(tmp_path, capsys):

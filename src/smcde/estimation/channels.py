@@ -276,6 +276,14 @@ class ChannelsEstimationResult:
         """The ``WARNING:`` lines of ``message``."""
         return [line for line in self.message.splitlines() if line.startswith("WARNING:")]
 
+    def to_dataframe(self):
+        """The convergence history as a DataFrame: ``generation``, ``best_J`` (the content
+        of ``history.csv``)."""
+        from ..runtime.frames import dataframe
+
+        return dataframe({"generation": np.arange(len(self.history)),
+                          "best_J": np.asarray(self.history, dtype=float)})
+
     def __repr__(self) -> str:
         values = ", ".join(f"{k} = {v:.6g}" for k, v in self.x.items())
         return (f"ChannelsEstimationResult({self.method}: {values}; J = {self.fun:.4g}, "
