@@ -7,6 +7,7 @@ those equations, and the single-input estimation path for m = 1.
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -351,13 +352,17 @@ def test_b_hat_estimate_is_refused_for_many_inputs_with_the_way_to_do_it(arm):
         arm.with_values({"controller.b_hat": "estimate"})
 
 
+@functools.lru_cache(maxsize=1)
+def _coupled_model() -> ChannelsModel:
+    return ChannelsModel(resolve_channels(_coupled()))
+
+
 @settings(max_examples=25, deadline=None)
 @given(g=st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4),
        seed=st.integers(0, 2**32 - 1))
 def test_the_model_is_f_plus_b_u_at_any_parameters(g, seed):
     # y_1' = -x1 + g11 u1 + g12 u2 and y_2'' = -2 x3 + g21 u1 + g22 u2, written out here
-    sc = _coupled()
-    model = ChannelsModel(resolve_channels(sc))
+    model = _coupled_model()
     rng = np.random.default_rng(seed)
     x, u, t = rng.normal(size=(20, 3)), rng.uniform(-1, 1, (20, 2)), np.arange(20) * 0.1
     values = dict(zip(("g11", "g12", "g21", "g22"), g), a=1.0)
