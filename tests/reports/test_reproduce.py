@@ -190,7 +190,8 @@ def _contents(folder):
 def test_reproduce_draws_every_figure_on_short_runs(tmp_path, monkeypatch):
     """The figures of a reproduction (short runs, so that drawing is what is tested), in
     this process and in two worker processes: the same files, byte for byte (wall times
-    aside); a figure that fails in a worker is a warning and every other file is there."""
+    aside); a figure that fails in a worker is a warning and every other file is there.
+    The second reproduction writes the first one's runs, so that only the drawing differs."""
     from smcde.errors import FigureWarning
     from smcde.reports import reproduce as writer
     from smcde.studies import reproduce as study
@@ -216,9 +217,19 @@ def test_reproduce_draws_every_figure_on_short_runs(tmp_path, monkeypatch):
                 for path, make, *args in figures(rep, out)]
 
     monkeypatch.setattr(writer, "_figures", one_fails)
+    # the runs are the serial half's (seeds in worker processes give the same comparison:
+    # tests/estimation/test_comparison.py); what is drawn in the workers is tested here
+    pools = []
+
+    def the_same_runs(*, repeats, progress, executor):
+        pools.append(executor)
+        return written.results
+
+    monkeypatch.setattr(writer, "run_reproduction", the_same_runs)
     with pytest.warns(FigureWarning, match=r"fig5_output\.png not drawn \(ValueError: "
                                            r"failing on purpose, in a worker process\)"):
         writer.reproduce(tmp_path / "p", repeats=1, workers=2)
+    assert len(pools) == 1 and pools[0] is not None
     parallel = _contents(tmp_path / "p")
     assert set(parallel) == set(serial) - {failing}
     assert parallel == {k: v for k, v in serial.items() if k != failing}
