@@ -65,9 +65,11 @@ def _cli(tmp_path, scenario, log, *extra):
 
 
 def test_a_log_with_t_in_milliseconds_exits_1(trajectory, tmp_path, capsys):
-    # Measured: r2 = -1296 at b = 10 (its bound); the model's fastest time constant is
-    # 1/25 s, and the log's step of 1 "s" is 25 of them.
-    log = _log(trajectory, tmp_path / "ms.csv", time=1000.0)
+    # Measured: r2 = -1685 on the first 201 samples (the diagnosis needs no more: its
+    # cost grows with the log); the model's fastest time constant is 1/25 s, and the
+    # log's step of 1 "s" is 25 of them.
+    header, table = trajectory
+    log = _log((header, table[:201]), tmp_path / "ms.csv", time=1000.0)
     sc = _liu(estimation__population=10, estimation__generations=5)
     assert _cli(tmp_path, sc, log) == 1
     err = capsys.readouterr().err
