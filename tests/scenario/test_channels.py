@@ -109,8 +109,8 @@ def test_bad_values_are_named(changes, message):
         channels_from_dict(_data(**changes))
 
 
-@pytest.mark.parametrize("section", ["sensor", "actuator", "estimation", "tune",
-                                     "montecarlo", "names"])
+@pytest.mark.parametrize("section", ["sensor", "actuator", "estimation", "montecarlo",
+                                     "names"])
 def test_tables_not_built_for_many_inputs_are_refused(section):
     data = _data()
     data[section] = {}

@@ -17,6 +17,7 @@ from ..reports.study_plots import write_before_after, write_montecarlo_figures
 from ..runtime.checkpoint import remove_partial
 from ..runtime.cluster import cluster_client
 from ..runtime.resources import batch_bytes, tune_bytes
+from ..scenario.channels import ChannelsScenario, refuse_many_inputs
 from ..scenario.load import load_scenario
 from ..studies.montecarlo import montecarlo
 from ..studies.sampling import check_distinct, parse_vary
@@ -99,8 +100,67 @@ def montecarlo_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _no_dask(args: argparse.Namespace, scenario: ChannelsScenario, command: str) -> None:
+    """--scheduler and --workers (Dask) are not built for multi-input scenarios."""
+    for flag, value in (("--scheduler", args.scheduler), ("--workers", args.workers)):
+        if value is not None:
+            refuse_many_inputs(scenario, f"smcde {command} {flag}")
+
+
+def _tune_channels(args: argparse.Namespace, scenario: ChannelsScenario) -> int:
+    """``smcde tune`` of a multi-input scenario: the gains of every channel."""
+    _no_dask(args, scenario, "tune")
+    out = prepare_out_dir(args.out or default_out(scenario.name, "tune"),
+                          force=args.force or args.resume)
+    partial = out / "partial"
+    with _keep_partial(partial, "generation state"):
+        result = tune(scenario, workers=args.threads,
+                      progress=terminal_progress("generations"), checkpoint_dir=partial,
+                      resume=args.resume)
+    with output_set(out):
+        atomic_write_text(out / "scenario.toml", scenario.to_toml())
+        atomic_write_text(out / "tuned.toml", result.scenario.to_toml())
+        atomic_write_text(out / "tune.json", to_json({**result.to_dict(),
+                                                      "versions": versions()}))
+        _write_history(out / "tune_history.csv", result.history)
+    plants = result.second_half.shape[0]
+    print(f"{shown(scenario.name)}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
+          f"{result.nit} generations: {result.nfev} gain vectors, {result.runs} closed-loop "
+          f"runs ({plants} plant(s) per gain vector); cost: {result.over_channels} over the "
+          f"{scenario.outputs} channels")
+    worst = "nominal plant" if plants == 1 else f"worst of {plants} plants"
+    print(f"max |y_i - y_d_i| over the second half ({worst}), untuned -> tuned"
+          + (" (the untuned gains kept)" if result.kept_untuned else "") + ":")
+    before, after = result.initial_second_half.max(axis=0), result.second_half.max(axis=0)
+    for i in range(scenario.outputs):
+        print(f"  channel {i + 1}: {before[i]:.4g} -> {after[i]:.4g} (mu = "
+              f"{scenario.mu[i]:g})")
+    for name, value in result.x.items():
+        print(f"  {name:16s} {_written(getattr(scenario, name))} -> {_written(value)}")
+    print(f"message  {result.message}")
+    _remove(partial)
+    print(f"\nwrote {shown(out)}/ (tuned.toml, tune.json, tune_history.csv, scenario.toml)")
+    return 0
+
+
+def _written(value) -> str:
+    """A gain as the scenario writes it (tuples as lists), numbers to 6 digits."""
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_written(v) for v in value) + "]"
+    return f"{value:.6g}"
+
+
+def _write_history(path: Path, history) -> None:
+    with atomic_writer(path) as handle:
+        handle.write("generation,best_cost\n")
+        for g, value in enumerate(history):
+            handle.write(f"{g},{value:.17g}\n")
+
+
 def tune_command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if isinstance(scenario, ChannelsScenario):
+        return _tune_channels(args, scenario)
     check_run_memory(scenario, tune_bytes(scenario))
     out = prepare_out_dir(args.out or default_out(scenario.name, "tune"),
                           force=args.force or args.resume)
@@ -114,10 +174,7 @@ def tune_command(args: argparse.Namespace) -> int:
         atomic_write_text(out / "tuned.toml", result.scenario.to_toml())
         atomic_write_text(out / "tune.json", to_json({**result.to_dict(),
                                                       "versions": versions()}))
-        with atomic_writer(out / "tune_history.csv") as handle:
-            handle.write("generation,best_cost\n")
-            for g, value in enumerate(result.history):
-                handle.write(f"{g},{value:.17g}\n")
+        _write_history(out / "tune_history.csv", result.history)
         write_before_after(result, out / "before_after.png")
     plants, seeds = len(result.second_half), scenario.tune.noise_seeds
     where = f"{plants} plant(s)" + (f" x {seeds} noise seeds" if seeds > 1 else "") + \

@@ -18,8 +18,9 @@ y_1^(n_1 - 1), y_2, ..). Every per-channel key takes a list of m values: ``plant
 ``[plant.definitions]`` names sub-expressions (written in order, each may use the
 states, the parameters and the definitions above it) usable in f and b.
 
+``[tune]`` is read by :mod:`smcde.scenario.channels_tune` (the gains per channel).
 What is not built for m > 1 is refused here, naming the key: ``[sensor]``,
-``[actuator]``, ``[estimation]``, ``[tune]``, ``[montecarlo]``, ``[names]``, a law other
+``[actuator]``, ``[estimation]``, ``[montecarlo]``, ``[names]``, a law other
 than ``"smc"``, a compensation other than ``"paper"`` or ``"none"``, the implicit
 discretisation, ``b_hat = "estimate"`` and ``plant.disturbance_bound``.
 :func:`refuse_many_inputs` is what the entry points that take single-input scenarios only
@@ -38,6 +39,7 @@ import sympy as sp
 import tomli_w
 
 from ..errors import ExpressionError, Finding, ScenarioError
+from .channels_tune import ChannelsTuneSpec, channels_tune_section
 from .checker import Checker, show
 from .codes import Compensation, Law, Switching
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
@@ -53,8 +55,8 @@ __all__ = ["ChannelsScenario", "ChannelsSimulation", "many_inputs", "channels_fr
 MAX_OUTPUTS = 12
 #: Tables a multi-input scenario may have (the others are not built for m > 1).
 CHANNEL_SECTIONS = ("plant", "reference", "controller", "simulation")
-_TOP = ("name", "description", "notes", *CHANNEL_SECTIONS)
-_NOT_BUILT = ("sensor", "actuator", "estimation", "tune", "montecarlo", "names")
+_TOP = ("name", "description", "notes", "tune", *CHANNEL_SECTIONS)
+_NOT_BUILT = ("sensor", "actuator", "estimation", "montecarlo", "names")
 _PLANT = ("outputs", "order", "f", "b", "u_max", "u_min", "disturbance", "x0", "params",
           "definitions")
 _REFERENCE = ("y_d", "mu")
@@ -136,6 +138,7 @@ class ChannelsScenario:
     definitions: dict[str, str] = field(default_factory=dict)
     notes: dict[str, str] = field(default_factory=dict)
     law: str = Law.SMC.key
+    tune: ChannelsTuneSpec = field(default_factory=ChannelsTuneSpec)
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
     parsed: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -184,7 +187,7 @@ class ChannelsScenario:
         data = copy.deepcopy(self.raw)
         for dotted, value in values.items():
             section, _, key = dotted.partition(".") if isinstance(dotted, str) else ("", "", "")
-            if not key or section not in (*CHANNEL_SECTIONS, "notes"):
+            if not key or section not in (*CHANNEL_SECTIONS, "notes", "tune"):
                 raise ScenarioError(Finding(str(dotted), "expected a dotted key like "
                                             "'plant.u_max'"))
             table = data.setdefault(section, {})
@@ -314,6 +317,8 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
         chk.bad("controller.discretization", ctl["discretization"], '"explicit" (the '
                 "implicit law is not built for many inputs yet)")
     out["simulation"] = _simulation(chk, raw["simulation"])
+    if "tune" in data:
+        out["tune"] = channels_tune_section(chk, data["tune"], order)
     params = _params(chk, plant.get("params", {}))
     out["params"] = params
     out["controller_params"] = _controller_params(chk, ctl.get("params", {}), params)

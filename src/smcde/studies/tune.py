@@ -56,11 +56,12 @@ from ..runtime.checkpoint import Checkpoint
 from ..runtime.lock import hold_folder
 from ..runtime.resources import check_memory, tune_bytes
 from ..runtime.timing import predicting_inside
-from ..scenario.channels import refuse_many_inputs
+from ..scenario.channels import ChannelsScenario, refuse_many_inputs
 from ..scenario.codes import SUPER_TWISTING_GAINS, Law
 from ..scenario.rules import hurwitz_rows
 from ..scenario.spec import Scenario
 from ..scenario.study_schema import SCALAR_TUNABLE
+from .channels_tune import ChannelsTuneResult, tune_channels
 from .tune_cost import (
     TuneCost,
     _combine,
@@ -194,10 +195,16 @@ def _gain_columns(scenario: Scenario, names: list[str], theta: np.ndarray
     return cols
 
 
-def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | None = None,
-         progress: Callable[[int, int], None] | None = None,
-         checkpoint_dir: str | Path | None = None, resume: bool = False) -> TuneResult:
+def tune(scenario: Scenario | ChannelsScenario, *, workers: int | None = None,
+         scheduler: object | None = None, progress: Callable[[int, int], None] | None = None,
+         checkpoint_dir: str | Path | None = None, resume: bool = False
+         ) -> TuneResult | ChannelsTuneResult:
     """Tune the gains of ``[tune.bounds]`` by DE (see the module docstring).
+
+    A multi-input scenario tunes the gains of every channel and returns a
+    :class:`~smcde.studies.channels_tune.ChannelsTuneResult`
+    (:func:`~smcde.studies.channels_tune.tune_channels`; ``scheduler`` is not built
+    for it).
 
     Parameters
     ----------
@@ -226,7 +233,11 @@ def tune(scenario: Scenario, *, workers: int | None = None, scheduler: object | 
     FolderLockedError
         Another process holds the folder of ``checkpoint_dir``.
     """
-    refuse_many_inputs(scenario, "smcde.tune")
+    if isinstance(scenario, ChannelsScenario):  # the gains per channel: .channels_tune
+        if scheduler is not None:
+            refuse_many_inputs(scenario, "smcde.tune with scheduler=")
+        return tune_channels(scenario, workers=workers, progress=progress,
+                             checkpoint_dir=checkpoint_dir, resume=resume)
     instance("scenario", scenario, Scenario, what=SCENARIO)
     options(workers=workers, progress=progress, checkpoint_dir=checkpoint_dir, resume=resume)
     spec = scenario.tune

@@ -32,7 +32,9 @@ from ..errors import ScenarioError
 from ..estimation.pipeline import resolve
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO, instance, options
+from ..scenario.channels import ChannelsScenario
 from ..scenario.spec import Scenario
+from .channels_tune import ChannelsTuneCost, channels_tune_cost
 from .sampling import parse_vary, sample_variants
 
 __all__ = ["TuneCost", "tune_cost", "noise_streams", "check_noise_seeds", "tuned_plants",
@@ -211,8 +213,11 @@ def _over_seeds(values: np.ndarray, quantile: float | None) -> np.ndarray:
     return np.where(diverged, np.inf, stat)
 
 
-def tune_cost(scenario: Scenario, *, workers: int | None = None) -> TuneCost:
+def tune_cost(scenario: Scenario | ChannelsScenario, *, workers: int | None = None
+              ) -> TuneCost | ChannelsTuneCost:
     """tune's cost of the scenario's own gains, as :func:`tune` computes it for a candidate.
+
+    A multi-input scenario: :func:`smcde.studies.channels_tune.channels_tune_cost`.
 
     The same ``[tune]`` weights, sampled plants and noise streams (every candidate runs
     on streams ``sensor.stream + s``, s < ``tune.noise_seeds``): ``tune_cost`` of the
@@ -233,6 +238,8 @@ def tune_cost(scenario: Scenario, *, workers: int | None = None) -> TuneCost:
     -------
     TuneCost
     """
+    if isinstance(scenario, ChannelsScenario):  # the cost summed (or worst) over channels
+        return channels_tune_cost(scenario, workers=workers)
     instance("scenario", scenario, Scenario, what=SCENARIO)
     options(workers=workers)
     check_noise_seeds(scenario)
