@@ -6,12 +6,14 @@ import argparse
 from pathlib import Path
 
 from ..errors import ScenarioError
-from ..files import output_set
+from ..files import atomic_write_text, output_set
 from ..reports.compensation_report import study_table, write_compensation_study
-from ..reports.outputs import prepare_out_dir
+from ..reports.outputs import prepare_out_dir, to_json, versions
 from ..runtime.resources import batch_bytes, simulation_bytes
+from ..scenario.channels import ChannelsScenario
 from ..scenario.controller_schema import COMPENSATIONS, DISCRETIZATIONS, LAWS
 from ..scenario.load import load_scenario
+from ..studies.channels_sampling import parse_channels_vary
 from ..studies.compensation import compare_compensation
 from ..studies.sampling import check_distinct, parse_vary
 from .options import at_least, check_run_memory, default_out
@@ -72,6 +74,8 @@ def compensation_command(args: argparse.Namespace) -> int:
     if bool(args.samples) != bool(args.vary):
         raise ScenarioError("--samples and --vary go together: e.g. --samples 200 "
                             "--vary b=uniform(15,30)")
+    if isinstance(scenario, ChannelsScenario):
+        return _channels_command(args, scenario, laws, discretizations)
     dists = [parse_vary(v, source="--vary", scenario=scenario) for v in args.vary]
     check_distinct(dists, "--vary")
     variants = sum(len(COMPENSATIONS[law]) for law in (laws or [scenario.controller.law])) \
@@ -100,3 +104,60 @@ def compensation_command(args: argparse.Namespace) -> int:
           if not best.diverged else "best: none (every variant diverged)")
     print(f"\nwrote {shown(out)}/ ({', '.join(shown(p.name) for p in written)})")
     return 0
+
+
+def _channels_command(args: argparse.Namespace, scenario: ChannelsScenario,
+                      laws: list[str] | None, discretizations: list[str] | None) -> int:
+    """``smcde compensation`` of a multi-input scenario: "none" and "paper" per channel,
+    ``compensation.json`` (figures are not built for many inputs)."""
+    dists = [parse_channels_vary(v, scenario, source="--vary") for v in args.vary]
+    check_distinct(dists, "--vary")
+    out = prepare_out_dir(args.out or default_out(scenario.name, "compensation"),
+                          force=args.force)
+    study = compare_compensation(scenario, laws=laws, discretizations=discretizations,
+                                 distributions=dists, samples=args.samples or 0,
+                                 rng=args.seed, workers=args.threads,
+                                 progress=terminal_progress("variants"))
+    with output_set(out):
+        path = atomic_write_text(out / "compensation.json", to_json(
+            {**study.to_dict(), "versions": versions()}))
+    print(f"{shown(scenario.name)}: {len(study.variants)} variants "
+          f"({', '.join(v.compensation for v in study.variants)}; "
+          f"{', '.join(study.not_built)} not built for many inputs), ranked by the worst "
+          f"channel's {study.criterion} (|y_i - y_d_i| over t >= t_final / 2)"
+          + (f"; {study.samples} sampled plants each ({', '.join(map(str, dists))}, "
+             f"seed {args.seed})" if study.samples else ""))
+    for line in channels_table(study):
+        print(line)
+    best = study.ranked()[0]
+    print(f"best: {best.label} (worst channel's {study.criterion} = {best.criterion:.4g})"
+          if not best.diverged else "best: none (every variant stopped)")
+    print(f"\nwrote {shown(out)}/ ({shown(path.name)})")
+    return 0
+
+
+def channels_table(study) -> list[str]:
+    """Markdown table of a multi-input study: one row per variant and channel, best
+    variant first."""
+    def fmt(v, spec=".4g"):
+        return "-" if v is None else format(v, spec)
+    sampled = study.samples > 0
+    head = ["rank", "variant", "channel", "second half", "mu", "rms", "time_to_accuracy",
+            "TV(u_j)", "saturated", "stopped"]
+    if sampled:
+        head += ["success (sampled)", "q50 worst", "q95 worst"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for rank, v in enumerate(study.ranked(), start=1):
+        for i, c in enumerate(v.channels, start=1):
+            row = [str(rank), v.label, str(i), fmt(c["max_abs_tracking_error_second_half"]),
+                   f"{c['mu']:g}", fmt(c["rms_tracking_error"]), fmt(c["time_to_accuracy"]),
+                   fmt(c["control_total_variation"]),
+                   "-" if c["saturated_fraction"] is None else
+                   f"{100 * c['saturated_fraction']:.1f} %",
+                   ("singular B_hat" if v.singular else "yes") if v.diverged else "no"]
+            if sampled:
+                s = v.sampled if i == 1 else {}
+                row += [f"{100 * s['success_rate']:.1f} %" if s else "",
+                        fmt(s.get("q50")) if s else "", fmt(s.get("q95")) if s else ""]
+            lines.append("| " + " | ".join(row) + " |")
+    return lines

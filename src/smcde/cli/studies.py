@@ -12,6 +12,7 @@ import numpy as np
 from ..errors import FolderError, Interrupted, ScenarioError
 from ..files import atomic_write_text, atomic_writer, output_set
 from ..files.held import via_dir
+from ..reports.channels_study_plots import write_channels_montecarlo_figures
 from ..reports.outputs import prepare_out_dir, to_json, versions
 from ..reports.study_plots import write_before_after, write_montecarlo_figures
 from ..runtime.checkpoint import remove_partial
@@ -19,6 +20,7 @@ from ..runtime.cluster import cluster_client
 from ..runtime.resources import batch_bytes, tune_bytes
 from ..scenario.channels import ChannelsScenario, refuse_many_inputs
 from ..scenario.load import load_scenario
+from ..studies.channels_sampling import parse_channels_vary
 from ..studies.montecarlo import montecarlo
 from ..studies.sampling import check_distinct, parse_vary
 from ..studies.tune import tune
@@ -52,8 +54,64 @@ def _where(args: argparse.Namespace):
         yield client
 
 
+def _montecarlo_channels(args: argparse.Namespace, scenario: ChannelsScenario) -> int:
+    """``smcde montecarlo`` of a multi-input scenario: its parameters drawn, the summary
+    per channel and the worst over the channels."""
+    if not args.vary:
+        raise ScenarioError("--vary: give at least one, e.g. --vary m2=uniform(1.0,1.6) "
+                            "(a parameter of [plant.params])")
+    _no_dask(args, scenario, "montecarlo")
+    if args.resume:
+        refuse_many_inputs(scenario, "smcde montecarlo --resume")
+    dists = [parse_channels_vary(v, scenario, source="--vary") for v in args.vary]
+    check_distinct(dists, "--vary")
+    out = prepare_out_dir(args.out or default_out(scenario.name, "montecarlo"),
+                          force=args.force)
+    result = montecarlo(scenario, dists, args.samples, rng=args.seed, workers=args.threads,
+                        progress=terminal_progress("variants"))
+    with output_set(out):
+        atomic_write_text(out / "scenario.toml", result.batch.scenario.to_toml())
+        result.write_csv(out / "variants.csv")
+        atomic_write_text(out / "summary.json", to_json({**result.summary(),
+                                                         "versions": versions()}))
+        figures = "".join(f"{path.name}, " for path in
+                          write_channels_montecarlo_figures(result, out))
+    batch, total = result.batch, result.batch.size
+    worst = batch.worst
+    print(f"{shown(scenario.name)}: {total} variants ({', '.join(map(str, dists))}), "
+          f"seed {args.seed}, {scenario.outputs} channels")
+    for entry in result.summary()["correlations"]:
+        print(f"correlation of {', '.join(entry['keys'])}: requested "
+              f"{_matrix(entry['requested'])}, drawn ({entry['samples']} samples) "
+              f"{_matrix(entry['sample'])}")
+    mu = ", ".join(f"{v:g}" for v in scenario.mu)
+    print(f"success rate (every |y_i - y_d_i| <= mu_i = {mu} over the second half): "
+          f"{100 * result.success_rate:.1f} %; stopped: {int(np.sum(worst['diverged']))} "
+          f"(singular B_hat: {int(np.sum(worst['singular']))})")
+    stopped = np.asarray(worst["diverged"], dtype=bool)
+    q = result.quantiles()
+    print(f"quantiles over the variants with a value (of {total}; stopped ones excluded):")
+    width = len(str(total))
+    for name in ("max_abs_tracking_error_second_half", "rms_tracking_error",
+                 "time_to_accuracy", "saturated_fraction", "control_total_variation"):
+        print(f"  {name}")
+        rows = [(f"channel {i + 1}", batch.metrics[name][:, i], q["channels"][i][name])
+                for i in range(scenario.outputs)]
+        rows.append(("worst", worst[name], q["worst"][name]))
+        for label, values, row in rows:
+            covered = int(np.sum(~stopped & np.isfinite(np.asarray(values, dtype=float))))
+            why = f", {total - int(np.sum(stopped)) - covered} never within mu" \
+                if name == "time_to_accuracy" and covered < total - np.sum(stopped) else ""
+            text = "  ".join(f"{k} {v:.4g}" for k, v in row.items()) if row else "none"
+            print(f"    {label:10s} {covered:>{width}d} of {total}{why}: {text}")
+    print(f"\nwrote {shown(out)}/ (variants.csv, summary.json, {figures}scenario.toml)")
+    return 0
+
+
 def montecarlo_command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if isinstance(scenario, ChannelsScenario):
+        return _montecarlo_channels(args, scenario)
     if not args.vary:
         raise ScenarioError("--vary: give at least one, e.g. --vary b=uniform(15,30)")
     dists = [parse_vary(v, source="--vary", scenario=scenario) for v in args.vary]

@@ -40,10 +40,11 @@ from ..runtime.arguments import (
 )
 from ..runtime.resources import batch_bytes, check_memory, simulation_bytes
 from ..runtime.timing import predicting_inside
-from ..scenario.channels import refuse_many_inputs
+from ..scenario.channels import ChannelsScenario
 from ..scenario.codes import Compensation, Discretization, DisturbanceEstimate
 from ..scenario.controller_schema import COMPENSATIONS, DISCRETIZATIONS, LAWS
 from ..scenario.spec import Scenario
+from .channels_compensation import ChannelsCompensationStudy, compare_compensation_channels
 from .sampling import Distribution, JointNormal, check_distinct, sample_variants
 
 __all__ = ["CRITERION", "SCALAR_METRICS", "CompensationVariant", "CompensationStudy",
@@ -253,13 +254,20 @@ def _nominal_metrics(problem: Problem) -> tuple[dict[str, Any], bool]:
     return {name: metrics.get(name) for name in SCALAR_METRICS}, diverged
 
 
-def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = None,
+def compare_compensation(scenario: Scenario | ChannelsScenario, *,
+                         laws: Sequence[str] | None = None,
                          discretizations: Sequence[str] | None = None,
                          distributions: Sequence[Distribution] = (), samples: int = 0,
                          rng: int = 0, workers: int | None = None,
                          progress: Callable[[int, int], None] | None = None,
-                         estimation: Any = None) -> CompensationStudy:
+                         estimation: Any = None
+                         ) -> CompensationStudy | ChannelsCompensationStudy:
     """Run ``scenario`` once per law x compensation, all else equal, and rank them.
+
+    A multi-input scenario runs the compensations built for it (``"none"`` and
+    ``"paper"``) and returns a
+    :class:`~smcde.studies.channels_compensation.ChannelsCompensationStudy`
+    (:func:`~smcde.studies.channels_compensation.compare_compensation_channels`).
 
     Parameters
     ----------
@@ -305,7 +313,11 @@ def compare_compensation(scenario: Scenario, *, laws: Sequence[str] | None = Non
     >>> [v.compensation for v in study.variants]
     ['none', 'paper', 'deadzone', 'chen-ge-ren']
     """
-    refuse_many_inputs(scenario, "smcde.compare_compensation")
+    if isinstance(scenario, ChannelsScenario):  # "paper" and "none" per channel
+        return compare_compensation_channels(
+            scenario, laws=laws, discretizations=discretizations, distributions=distributions,
+            samples=samples, rng=rng, workers=workers, progress=progress,
+            estimation=estimation)
     instance("scenario", scenario, Scenario, what=SCENARIO)
     laws = sequence("laws", laws, str, what="law names", none=True)
     discretizations = sequence("discretizations", discretizations, str,

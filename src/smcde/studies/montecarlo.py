@@ -134,26 +134,31 @@ class MonteCarloResult:
         number the shortest text that reads back as the same double (as trajectory.csv),
         each flag (``diverged``, ``success``, ...) ``true`` or ``false`` (pandas reads
         them as booleans; :func:`read_variants_csv` reads the file back)."""
-        data = self._columns()
-        flags = [name for name, values in data.items() if values.dtype == bool]
-        numbers = [name for name in data if name not in flags]
-        with atomic_writer(path) as handle:
-            handle.write(",".join(data) + "\n")
-            for start in range(0, self.batch.size, _CSV_ROWS):
-                rows = slice(start, start + _CSV_ROWS)
-                text = csv_rows(np.column_stack([np.asarray(data[k][rows], dtype=float)
-                                                 for k in numbers])).splitlines()
-                cells = [line.split(",") for line in text]
-                words = {k: np.where(data[k][rows], "true", "false") for k in flags}
-                for i, row in enumerate(cells):
-                    value = iter(row)
-                    handle.write(",".join(words[k][i] if k in words else next(value)
-                                          for k in data) + "\n")
-        return Path(path)
+        return _write_columns(path, self._columns(), self.batch.size)
 
 
 #: Rows of ``variants.csv`` formatted at once.
 _CSV_ROWS = 8192
+
+
+def _write_columns(path: str | Path, data: dict[str, np.ndarray], size: int) -> Path:
+    """``variants.csv`` from columns: numbers as the shortest text that reads back as the
+    same double, flags (boolean columns) as ``true`` / ``false``."""
+    flags = [name for name, values in data.items() if values.dtype == bool]
+    numbers = [name for name in data if name not in flags]
+    with atomic_writer(path) as handle:
+        handle.write(",".join(data) + "\n")
+        for start in range(0, size, _CSV_ROWS):
+            rows = slice(start, start + _CSV_ROWS)
+            text = csv_rows(np.column_stack([np.asarray(data[k][rows], dtype=float)
+                                             for k in numbers])).splitlines()
+            cells = [line.split(",") for line in text]
+            words = {k: np.where(data[k][rows], "true", "false") for k in flags}
+            for i, row in enumerate(cells):
+                value = iter(row)
+                handle.write(",".join(words[k][i] if k in words else next(value)
+                                      for k in data) + "\n")
+    return Path(path)
 
 
 def read_variants_csv(path: str | Path) -> dict[str, np.ndarray]:
@@ -333,6 +338,21 @@ class ChannelsMonteCarloResult:
     def to_dataframe(self):
         """The batch's columns (:meth:`ChannelsBatchResult.columns`) as a DataFrame."""
         return self.batch.to_dataframe()
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """``variants.csv``'s columns: ``variant``, the drawn values, each metric per
+        channel (``NAME_i``) and the worst (``worst_NAME``); flags (``settled_i``,
+        ``worst_success``, ``worst_diverged``, ``worst_singular``) as booleans."""
+        columns = {"variant": np.arange(self.batch.size)}
+        for name, values in self.batch.columns().items():
+            values = np.asarray(values)
+            columns[name] = values if values.dtype == bool else values.astype(float)
+        return columns
+
+    def write_csv(self, path: str | Path) -> Path:
+        """``variants.csv`` (:meth:`columns`), numbers exactly, flags ``true`` / ``false``
+        (:func:`read_variants_csv` reads it back)."""
+        return _write_columns(path, self.columns(), self.batch.size)
 
 
 def _channels_montecarlo(scenario, distributions, samples, *, rng, workers, scheduler,
