@@ -5,6 +5,7 @@ determinism, the coordinates of mixed orders, and the one-line refusals."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +77,19 @@ def test_the_reported_cost_and_errors_are_those_of_single_runs_of_the_scenarios(
     metrics = channels_metrics(smcde.simulate(tuned))
     assert [c.max_abs_tracking_error_second_half for c in metrics.channels] == \
         result.second_half[0].tolist()
+
+
+def test_the_numbers_docs_many_inputs_states(result):
+    page = " ".join((ARM_FILE.parents[2] / "docs" / "many-inputs.md").read_text().split())
+    found = re.search(r"the cost goes from (\S+) to (\S+) and the second-half errors from "
+                      r"(\S+) to (\S+) and (\S+) to (\S+) rad", page)
+    assert found, "docs/many-inputs.md no longer states the tuned arm's numbers"
+    stated = [float(v) for v in found.groups()]
+    computed = [result.initial_cost, result.fun, result.initial_second_half[0, 0],
+                result.second_half[0, 0], result.initial_second_half[0, 1],
+                result.second_half[0, 1]]
+    for text, value in zip(stated, computed):
+        assert float(f"{value:.4g}") == pytest.approx(text, rel=1e-12), (text, value)
 
 
 def test_no_channel_s_second_half_gets_worse(result):
@@ -200,7 +214,26 @@ def test_the_command_writes_tuned_toml_and_reports_per_channel(arm, result, tmp_
     for i in range(2):
         assert (f"channel {i + 1}: {result.initial_second_half[0, i]:.4g} -> "
                 f"{result.second_half[0, i]:.4g}") in text
+    assert (out / "before_after.png").is_file() and "before_after.png" in text
     history = (out / "tune_history.csv").read_text().splitlines()
     assert len(history) == 1 + len(result.history)
     assert main(["tune", str(source), "--out", str(tmp_path / "dask"), "--workers", "1"]) == 2
     assert "smcde tune --workers does not take multi-input" in capsys.readouterr().err
+
+
+def _stop_after(generations: int):
+    def progress(done: int, total: int) -> None:
+        if done == generations:
+            raise KeyboardInterrupt
+    return progress
+
+
+def test_a_resumed_tune_equals_an_uninterrupted_one(arm, tmp_path):
+    sc = arm.with_values({"tune.generations": 3})
+    full = tune(sc, workers=2)
+    with pytest.raises(KeyboardInterrupt):
+        tune(sc, workers=2, checkpoint_dir=tmp_path / "p", progress=_stop_after(1))
+    resumed = tune(sc, workers=2, checkpoint_dir=tmp_path / "p", resume=True)
+    np.testing.assert_array_equal(full.history, resumed.history)
+    assert full.x == resumed.x and full.nfev == resumed.nfev and full.runs == resumed.runs
+    assert resumed.fun == full.fun

@@ -12,7 +12,10 @@ import numpy as np
 from ..errors import FolderError, Interrupted, ScenarioError
 from ..files import atomic_write_text, atomic_writer, output_set
 from ..files.held import via_dir
-from ..reports.channels_study_plots import write_channels_montecarlo_figures
+from ..reports.channels_study_plots import (
+    write_channels_before_after,
+    write_channels_montecarlo_figures,
+)
 from ..reports.outputs import prepare_out_dir, to_json, versions
 from ..reports.study_plots import write_before_after, write_montecarlo_figures
 from ..runtime.checkpoint import remove_partial
@@ -181,6 +184,8 @@ def _tune_channels(args: argparse.Namespace, scenario: ChannelsScenario) -> int:
         atomic_write_text(out / "tune.json", to_json({**result.to_dict(),
                                                       "versions": versions()}))
         _write_history(out / "tune_history.csv", result.history)
+        figures = "".join(f"{p.name}, " for p in
+                          write_channels_before_after(result, out / "before_after.png"))
     plants = result.second_half.shape[0]
     print(f"{shown(scenario.name)}: cost {result.initial_cost:.6g} -> {result.fun:.6g} after "
           f"{result.nit} generations: {result.nfev} gain vectors, {result.runs} closed-loop "
@@ -197,7 +202,8 @@ def _tune_channels(args: argparse.Namespace, scenario: ChannelsScenario) -> int:
         print(f"  {name:16s} {_written(getattr(scenario, name))} -> {_written(value)}")
     print(f"message  {result.message}")
     _remove(partial)
-    print(f"\nwrote {shown(out)}/ (tuned.toml, tune.json, tune_history.csv, scenario.toml)")
+    print(f"\nwrote {shown(out)}/ (tuned.toml, tune.json, tune_history.csv, {figures}"
+          "scenario.toml)")
     return 0
 
 

@@ -1,4 +1,5 @@
-"""Figures of the studies of a multi-input scenario: the Monte-Carlo histograms per channel."""
+"""Figures of the studies of a multi-input scenario: the Monte-Carlo histograms and the
+tuning before/after, per channel."""
 
 from __future__ import annotations
 
@@ -6,10 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..engine.channels_simulate import run_channels_problem
+from ..model.channels import resolve_channels
+from ..studies.channels_tune import ChannelsTuneResult
 from ..studies.montecarlo import ChannelsMonteCarloResult
 from .plots import drawn, new_figure, plain, save_figure
 
-__all__ = ["write_channels_montecarlo_figures"]
+__all__ = ["write_channels_montecarlo_figures", "write_channels_before_after"]
 
 #: The metrics drawn, one row each, one column per channel.
 _ROWS = (("max_abs_tracking_error_second_half", "max |y_i - y_d_i|, second half"),
@@ -53,4 +57,39 @@ def _histograms(result: ChannelsMonteCarloResult):
             ax.tick_params(labelsize=7)
     fig.suptitle(f"{plain(sc.name)}: {batch.size} variants, success "
                  f"{100 * result.success_rate:.1f} %")
+    return fig
+
+
+def write_channels_before_after(result: ChannelsTuneResult, path: str | Path) -> list[Path]:
+    """``before_after.png``: per channel (columns), |y_i - y_d_i| (log scale, with mu_i)
+    and u_i of the nominal plant with the untuned and the tuned gains; ``[path]``, or
+    ``[]`` and a warning if the figure cannot be drawn."""
+    return drawn(Path(path), lambda out: save_figure(_before_after(result), out))
+
+
+def _before_after(result: ChannelsTuneResult):
+    before = run_channels_problem(result.nominal if result.nominal is not None else
+                                  resolve_channels(result.original))
+    after = run_channels_problem(resolve_channels(result.scenario))
+    sc = result.original
+    fig = new_figure(2, height=2.8)
+    axes = fig.subplots(2, sc.outputs, squeeze=False, sharex=True)
+    step = max(1, len(before.t) // 4000)  # a few thousand points per line are enough
+    for i in range(sc.outputs):
+        floor = 1e-6 * float(sc.mu[i])
+        for run, label, color in ((before, "before", "C1"), (after, "after", "C0")):
+            err = np.abs(run.tracking_error[::step, i])
+            axes[0, i].semilogy(run.t[::step], np.maximum(err, floor), color=color, lw=0.7,
+                                label=label)
+            axes[1, i].plot(run.t[::step], run.u[::step, i], color=color, lw=0.5,
+                            label=label)
+        axes[0, i].axhline(sc.mu[i], color="C3", ls="--", lw=0.8, label=f"mu_{i + 1}")
+        axes[0, i].set_title(f"channel {i + 1}", fontsize=8)
+        axes[0, i].set_ylabel(f"|y_{i + 1} - y_d_{i + 1}|", fontsize=8)
+        axes[1, i].set_ylabel(f"u_{i + 1}", fontsize=8)
+        axes[1, i].set_xlabel("t (s)", fontsize=8)
+        axes[0, i].legend(fontsize=7)
+        for ax in axes[:, i]:
+            ax.tick_params(labelsize=7)
+    fig.suptitle(f"{plain(sc.name)}: cost {result.initial_cost:.4g} -> {result.fun:.4g}")
     return fig

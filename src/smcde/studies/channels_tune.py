@@ -192,11 +192,15 @@ def channels_tuning_variables(scenario: ChannelsScenario
 
     Examples
     --------
-    >>> import smcde
-    >>> arm = smcde.load_scenario("benchmarks/mimo/arm.toml")  # doctest: +SKIP
-    >>> channels_tuning_variables(arm.with_values(
-    ...     {"tune.bounds": {"eta": [0.5, 5.0], "c": [2.0, 20.0]}}))[0]  # doctest: +SKIP
-    ['eta_1', 'eta_2', 'c_1_1', 'c_2_1']
+    >>> from smcde.scenario.channels import channels_from_dict
+    >>> sc = channels_from_dict({
+    ...     "plant": {"outputs": 2, "order": [2, 1], "b": [["1", "0"], ["0", "1"]],
+    ...               "u_max": [2.0, 2.0]},
+    ...     "reference": {"y_d": ["0", "0"]}, "controller": {"eta": [1.0, 1.0]},
+    ...     "tune": {"bounds": {"eta": [0.5, 5.0], "c": [[2.0, 20.0], []]}}})
+    >>> names, lower, upper = channels_tuning_variables(sc)
+    >>> names, lower.tolist()
+    (['eta_1', 'eta_2', 'c_1_1'], [0.5, 0.5, 2.0])
     """
     bounds = scenario.tune.bounds
     if not bounds:
