@@ -14,6 +14,8 @@ import pytest
 import smcde
 from smcde.cli import main
 from smcde.engine.channels_simulate import channels_metrics
+from smcde.errors import ResumeError
+from smcde.runtime.checkpoint import Checkpoint
 from smcde.scenario.channels import channels_from_dict
 from smcde.studies.channels_tune import (
     _worst_ratio,
@@ -237,3 +239,16 @@ def test_a_resumed_tune_equals_an_uninterrupted_one(arm, tmp_path):
     np.testing.assert_array_equal(full.history, resumed.history)
     assert full.x == resumed.x and full.nfev == resumed.nfev and full.runs == resumed.runs
     assert resumed.fun == full.fun
+
+
+def test_a_saved_state_outside_the_bounds_names_the_gain(arm, tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        tune(arm, workers=1, checkpoint_dir=tmp_path / "p", progress=_stop_after(1))
+    # rewritten through the checkpoint (identity and digest kept valid)
+    cp = Checkpoint(tmp_path / "p", {"kind": "tune", "scenario": arm.to_dict()}, resume=True)
+    state = cp.load("de_state")
+    state["population"][0, 2] = 1.5  # c_1_1 = 11.5 + (1.5 - 0.5) * 17, beyond 20
+    cp.save("de_state", state)
+    with pytest.raises(ResumeError, match=r"member 0 of the saved DE state has c_1_1 = "
+                       r"28.5 outside tune.bounds.c = \[3, 20\]"):
+        tune(arm, workers=1, checkpoint_dir=tmp_path / "p", resume=True)

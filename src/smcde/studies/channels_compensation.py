@@ -36,7 +36,7 @@ from ..model.channels import resolve_channels
 from ..runtime.arguments import MAX_COUNT, instance, integer, options, seed, sequence
 from ..scenario.channels import ChannelsScenario, refuse_many_inputs
 from ..scenario.codes import Compensation, Discretization, Law
-from ..scenario.controller_schema import COMPENSATIONS
+from ..scenario.controller_schema import COMPENSATIONS, DISCRETIZATIONS, LAWS
 from .joint import JointNormal
 from .sampling import Distribution, check_distinct, sample_variants
 
@@ -49,7 +49,7 @@ CHANNELS_CRITERION = "max_abs_tracking_error_second_half"
 _TIES = ("rms_tracking_error", "control_total_variation")
 #: The compensations of many inputs, in the single-input study's order.
 BUILT_COMPENSATIONS = tuple(c for c in COMPENSATIONS[Law.SMC.key]
-                            if c in (Compensation.NONE.key, Compensation.PAPER.key))
+                            if Compensation.of(c) in (Compensation.NONE, Compensation.PAPER))
 _QUANTILES = (0.05, 0.5, 0.95)
 
 
@@ -221,10 +221,15 @@ def compare_compensation_channels(scenario: ChannelsScenario, *,
     if estimation is not None:
         refuse_many_inputs(scenario, "smcde.compare_compensation with estimation=")
     for law in laws or ():
-        if law != Law.SMC.key:
+        if law not in LAWS:
+            raise ScenarioError(f"laws: {law!r} is not a law; expected {' or '.join(LAWS)}")
+        if Law.of(law) is not Law.SMC:
             refuse_many_inputs(scenario, f"smcde.compare_compensation with law {law!r}")
     for disc in discretizations or ():
-        if disc != Discretization.EXPLICIT.key:
+        if disc not in DISCRETIZATIONS:
+            raise ScenarioError(f"discretizations: {disc!r} is not a discretization; "
+                                f"expected {' or '.join(DISCRETIZATIONS)}")
+        if Discretization.of(disc) is not Discretization.EXPLICIT:
             refuse_many_inputs(scenario, f"smcde.compare_compensation with discretization "
                                          f"{disc!r}")
     if samples and not distributions:

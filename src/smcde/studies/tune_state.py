@@ -7,6 +7,7 @@ as is a generation, history, evaluation count or run count the run cannot have r
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -70,7 +71,8 @@ def state_check(names: list[str], lower: np.ndarray, upper: np.ndarray,
         outside = ~((pop >= 0.0) & (pop <= 1.0))  # NaN counts as outside
         if outside.any():
             row, col = np.argwhere(outside)[0]
-            gain = names[col].rsplit("_", 1)[0] if names[col][-1].isdigit() else names[col]
+            # the gain of a coordinate: c_2 (c_2 of one channel), eta_1 and c_1_2 (channel 1)
+            gain = re.sub(r"(_\d+)+$", "", names[col])
             raise ResumeError(f"cannot resume: {path}: member {row} of the saved DE state has "
                               f"{names[col]} = {x[row, col]:.6g} outside tune.bounds.{gain} = "
                               f"[{lower[col]:g}, {upper[col]:g}]")
