@@ -124,13 +124,6 @@ def test_the_worst_over_channels_and_written_weights(arm):
                                rtol=1e-9)
 
 
-def test_the_same_seed_gives_the_same_result(arm, result):
-    again = tune(arm, workers=1)
-    assert again.x == result.x and again.fun == result.fun
-    np.testing.assert_array_equal(again.history, result.history)
-    assert again.runs == result.runs == 2 + result.nfev  # untuned, DE's, the result once more
-
-
 MIXED = {
     "plant": {"outputs": 3, "order": [2, 1, 3], "b": [["2", "0.3", "0"], ["0", "1", "0.2"],
                                                        ["0.1", "0", "1.5"]],
@@ -230,15 +223,14 @@ def _stop_after(generations: int):
     return progress
 
 
-def test_a_resumed_tune_equals_an_uninterrupted_one(arm, tmp_path):
-    sc = arm.with_values({"tune.generations": 3})
-    full = tune(sc, workers=2)
+def test_the_same_seed_gives_the_same_result_resumed_and_on_one_thread(arm, result, tmp_path):
     with pytest.raises(KeyboardInterrupt):
-        tune(sc, workers=2, checkpoint_dir=tmp_path / "p", progress=_stop_after(1))
-    resumed = tune(sc, workers=2, checkpoint_dir=tmp_path / "p", resume=True)
-    np.testing.assert_array_equal(full.history, resumed.history)
-    assert full.x == resumed.x and full.nfev == resumed.nfev and full.runs == resumed.runs
-    assert resumed.fun == full.fun
+        tune(arm, workers=2, checkpoint_dir=tmp_path / "p", progress=_stop_after(1))
+    resumed = tune(arm, workers=1, checkpoint_dir=tmp_path / "p", resume=True)
+    np.testing.assert_array_equal(resumed.history, result.history)
+    assert resumed.x == result.x and resumed.fun == result.fun
+    assert resumed.nfev == result.nfev
+    assert resumed.runs == result.runs == 2 + result.nfev  # untuned, DE's, the result again
 
 
 def test_a_saved_state_outside_the_bounds_names_the_gain(arm, tmp_path):
