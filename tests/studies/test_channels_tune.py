@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import smcde
 from smcde.cli import main
@@ -18,6 +20,8 @@ from smcde.errors import ResumeError
 from smcde.runtime.checkpoint import Checkpoint
 from smcde.scenario.channels import channels_from_dict
 from smcde.studies.channels_tune import (
+    _as_gains,
+    _initial_theta,
     _worst_ratio,
     channels_tuning_variables,
 )
@@ -244,3 +248,32 @@ def test_a_saved_state_outside_the_bounds_names_the_gain(arm, tmp_path):
     with pytest.raises(ResumeError, match=r"member 0 of the saved DE state has c_1_1 = "
                        r"28.5 outside tune.bounds.c = \[3, 20\]"):
         tune(arm, workers=1, checkpoint_dir=tmp_path / "p", resume=True)
+
+
+@settings(max_examples=30, deadline=None)
+@given(order=st.lists(st.integers(1, 3), min_size=1, max_size=3),
+       data=st.data())
+def test_the_coordinates_map_the_scenario_s_own_gains_onto_themselves(order, data):
+    """Property: the untuned coordinate vector written back as gains is the scenario's
+    own gains, whatever the orders (c_in = 1 and the c of an order-1 channel untouched)."""
+    m = len(order)
+    positive = st.floats(0.5, 20.0, allow_nan=False)
+    poles = [data.draw(st.lists(positive, min_size=n, max_size=n)) for n in order]
+    eta = data.draw(st.lists(st.floats(0.0, 5.0), min_size=m, max_size=m))
+    sc = channels_from_dict({
+        "plant": {"outputs": m, "order": order,
+                  "b": [["1" if i == j else "0" for j in range(m)] for i in range(m)],
+                  "u_max": [1.0] * m},
+        "reference": {"y_d": ["0"] * m},
+        "controller": {"eta": eta, "m": poles},
+        "tune": {"bounds": {"eta": [0.0, 5.0], "m": [0.5, 20.0],
+                            **({"c": [1.0, 30.0]} if max(order) > 1 else {})}}})
+    names, lower, upper = channels_tuning_variables(sc)
+    theta = _initial_theta(sc, names)
+    assert len(names) == m + sum(order) + sum(n - 1 for n in order)
+    gains = _as_gains(sc, names, theta)
+    assert gains["eta"] == list(sc.eta)
+    assert gains["m"] == [list(p) for p in sc.m]
+    if "c" in gains:
+        assert gains["c"] == [list(c) for c in sc.c]
+    assert sc.with_values({f"controller.{k}": v for k, v in gains.items()}) == sc
