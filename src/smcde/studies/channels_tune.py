@@ -9,11 +9,11 @@ whose rows equal single runs bit for bit).
 
 The cost of a gain vector theta is the single-input cost's terms per channel, each
 normalised by the untuned run's value of that channel, then combined over the channels
-(``tune.over_channels``):
+(``tune.over_channels``)::
 
     J_i(theta) = weight_ise * ISE_i / ISE_0,i + weight_tv * TV(u_i) / TV_0,i
     J(theta)   = mean over plants of ( sum_i J_i )          ("sum", the default)
-               = mean over plants of ( max_i J_i )          ("worst")
+    J(theta)   = mean over plants of ( max_i J_i )          ("worst")
 
 with ISE_i = sum_k (y_i - y_d_i)^2 Ts over the run (computed as rms_i^2 N Ts from the
 batch's rms over the N samples) and TV(u_i) = sum_k |u_i,k+1 - u_i,k|. By default
