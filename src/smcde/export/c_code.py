@@ -34,12 +34,14 @@ from ..errors import ArgumentError
 from ..estimation.pipeline import resolve
 from ..files import atomic_write_text, output_set
 from ..model.controller_inputs import controller_config
+from ..model.channels import ChannelsProblem
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, path
-from ..scenario.channels import refuse_many_inputs
+from ..scenario.channels import ChannelsScenario
 from ..scenario.codes import Observer
 from ..scenario.expressions import T, state_symbols
 from ..scenario.spec import Scenario
+from .c_channels import channels_c_source
 from .c_observer import observer_length, observer_source, observer_struct_fields
 from .c_printer import (
     HELPERS,
@@ -220,14 +222,17 @@ double {p}_f_hat(const double x[{P}_ORDER], double t);     /* the controller's f
 """
 
 
-def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str, str]:
+def c_source(problem: Problem | Scenario | ChannelsProblem | ChannelsScenario, *,
+             prefix: str = "smcde") -> tuple[str, str]:
     """The text of ``smcde_controller.h`` and ``smcde_controller.c`` for a problem.
 
     Parameters
     ----------
     problem : Problem or Scenario
         A scenario is resolved first (:func:`smcde.resolve`:
-        b_hat estimated when it says "estimate").
+        b_hat estimated when it says "estimate"). A multi-input scenario or its
+        ``ChannelsProblem`` gets the multi-input controller
+        (:func:`smcde.export.c_channels.channels_c_source`: ``u`` as an array).
     prefix : str
         The prefix of every external name (``smcde_step``, ``SMCDE_ORDER``, ...); a
         lower-case C identifier. Another prefix lets several controllers link into
@@ -243,11 +248,15 @@ def c_source(problem: Problem | Scenario, *, prefix: str = "smcde") -> tuple[str
         ``prefix`` is not a lower-case identifier, or f-hat or a derivative of y_d
         contains a node the C printer cannot generate (the message names the key).
     """
-    refuse_many_inputs(problem, "the C export")
-    instance("problem", problem, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
+    channels = isinstance(problem, (ChannelsScenario, ChannelsProblem))
+    if not channels:
+        instance("problem", problem, Scenario, Problem, what=SCENARIO_OR_PROBLEM)
     if not isinstance(prefix, str) or not _PREFIX.match(prefix):
         raise ArgumentError("prefix", prefix, "a lower-case C identifier such as 'smcde' "
                                               "or 'motor'")
+    if channels:
+        return channels_c_source(problem, prefix=prefix, header_name=HEADER_NAME,
+                                 version=_version())
     problem = resolve(problem) if isinstance(problem, Scenario) else problem
     sh, va = loop_inputs(problem)
     p, P = prefix, prefix.upper()
@@ -341,7 +350,7 @@ long {p}_faults(const {p}_state *s) {{ return (long)s->faults; }}
     return _header(problem, p), source
 
 
-def export_c(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
+def export_c(problem: Problem | Scenario | ChannelsProblem | ChannelsScenario, out_dir: str | os.PathLike, *,
              prefix: str = "smcde") -> list[Path]:
     """Write ``smcde_controller.h`` and ``smcde_controller.c`` into ``out_dir``.
 
