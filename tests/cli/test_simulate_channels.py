@@ -55,7 +55,7 @@ def test_simulate_writes_the_channels_files(arm_file, tmp_path, capsys):
 
 @pytest.mark.parametrize("command", [
     ["feasibility"], ["estimate"], ["compare"], ["montecarlo", "--samples", "2"], ["tune"],
-    ["compensation"], ["export", "c"], ["overlay", "--log", "log.csv"]],
+    ["compensation"], ["overlay", "--log", "log.csv"]],
     ids=lambda c: " ".join(c[:2]))
 def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command, capsys):
     head = command[:2] if command[0] == "export" else command[:1]
@@ -74,13 +74,11 @@ def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command
     lambda sc: smcde.compare_optimizers(sc),
     lambda sc: smcde.compare_compensation(sc),
     lambda sc: smcde.resolve(sc),
-    lambda sc: smcde.export_c(sc, "."),
-    lambda sc: smcde.write_fmu(sc, "."),
     lambda sc: smcde.to_control(sc),
     lambda sc: smcde.simulate(sc, estimation=object()),
 ], ids=["feasibility", "tune", "estimate",
         "compare_optimizers", "compare_compensation", "resolve",
-        "export_c", "write_fmu", "to_control", "simulate-estimation"])
+        "to_control", "simulate-estimation"])
 def test_functions_not_built_for_many_inputs_refuse(arm_file, call):
     sc = smcde.load_scenario(arm_file)
     with pytest.raises((smcde.ScenarioError, TypeError, ValueError),

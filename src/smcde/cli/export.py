@@ -15,10 +15,13 @@ import argparse
 from pathlib import Path
 
 from ..estimation.pipeline import resolve
+from ..export.c_channels_check import channels_replay_check
 from ..export.c_check import replay_check
 from ..export.c_code import HEADER_NAME, SOURCE_NAME, export_c
 from ..export.fmu import write_fmu
+from ..model.channels import ChannelsProblem, resolve_channels
 from ..reports.outputs import prepare_out_dir
+from ..scenario.channels import ChannelsScenario
 from ..scenario.load import load_scenario
 from .options import add_max_memory, at_least, check_run_memory, default_out
 from .progress import shown
@@ -62,6 +65,14 @@ def export_command(args: argparse.Namespace) -> int:
 def _resolved(args: argparse.Namespace, suffix: str, what: str):
     """The scenario resolved (estimating b_hat if it says "estimate"), its out folder."""
     scenario = load_scenario(args.scenario)
+    if isinstance(scenario, ChannelsScenario):  # u as an array of m inputs
+        out = prepare_out_dir(args.out or default_out(scenario.name, suffix), force=args.force)
+        problem = resolve_channels(scenario)
+        print(f"{shown(scenario.name)}: m = {scenario.outputs} inputs, orders "
+              f"{', '.join(map(str, scenario.order))} (N = {scenario.states} states), Ts = "
+              f"{problem.sample_time:g} s, law = {scenario.law}, compensation = "
+              f"{scenario.compensation}, switching = {scenario.switching}")
+        return problem, out
     check_run_memory(scenario)  # the estimation, when b_hat = "estimate"
     out = prepare_out_dir(args.out or default_out(scenario.name, suffix), force=args.force)
     problem = resolve(scenario)
@@ -83,7 +94,8 @@ def _export_c(args: argparse.Namespace) -> int:
     if args.no_check:
         print("replay: not checked (--no-check)")
         return 0
-    check = replay_check(problem, out, samples=args.check_samples)
+    check = (channels_replay_check if isinstance(problem, ChannelsProblem) else replay_check)(
+        problem, out, samples=args.check_samples)
     print(f"replay: {check.message}")
     # exit 1 when the files failed the check (not compiled, not run through, u differs)
     return 1 if check.failed else 0
@@ -93,8 +105,13 @@ def _export_fmu(args: argparse.Namespace) -> int:
     """Resolve the scenario, write ``<name>.fmu``; say whether it has a binary."""
     problem, out = _resolved(args, "fmu", "the FMU")
     fmu = write_fmu(problem, out, compiler=False if args.no_binary else None)
-    print(f"inputs: {', '.join(fmu.inputs)}; output: u, faults; tunable parameters: "
-          f"{', '.join(fmu.parameters)}; default step {fmu.sample_time:g} s")
+    if isinstance(problem, ChannelsProblem):
+        m = problem.outputs
+        print(f"inputs: {', '.join(fmu.inputs)}; outputs: u_1..u_{m}, faults; no tunable "
+              f"parameters; default step {fmu.sample_time:g} s")
+    else:
+        print(f"inputs: {', '.join(fmu.inputs)}; output: u, faults; tunable parameters: "
+              f"{', '.join(fmu.parameters)}; default step {fmu.sample_time:g} s")
     if fmu.binary is not None:
         print(f"binary {shown(fmu.binary)} compiled with {fmu.compiler}")
     elif args.no_binary:

@@ -237,13 +237,14 @@ def _main(argv: Sequence[str] | None) -> int:
 def _single_input_only(args: argparse.Namespace) -> None:
     """Refuse a multi-input scenario in a command that is not built for one yet."""
     source = getattr(args, "scenario", None)
-    if args.command == "simulate" or not isinstance(source, str):
+    if args.command in ("simulate", "export") or not isinstance(source, str):
         return
     outputs = many_inputs_outputs(source)
     if outputs:
         raise ScenarioError(Finding("plant.outputs", (
             f"= {outputs}: smcde {args.command} does not take multi-input scenarios yet "
-            "(built for m > 1: smcde simulate; see docs/many-inputs.md)")))
+            "(built for m > 1: smcde simulate, smcde export c and fmu; see "
+            "docs/many-inputs.md)")))
 
 
 def _explain(exc: SmcdeError) -> tuple[str, int]:

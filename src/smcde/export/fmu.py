@@ -28,10 +28,12 @@ from ..errors import ArgumentError, OutputError
 from ..estimation.pipeline import resolve
 from ..files import atomic_write_with, output_set
 from ..model.problem import Problem
+from ..model.channels import ChannelsProblem, resolve_channels
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance
 from ..runtime.arguments import path as path_argument
-from ..scenario.channels import refuse_many_inputs
+from ..scenario.channels import ChannelsScenario
 from ..scenario.spec import Scenario
+from .c_channels_fmu import channels_fmu_files
 from .c_code import HEADER_NAME, SOURCE_NAME, _version, c_source
 from .fmi2_header import FMI2_HEADER, FMI2_HEADER_NAME
 from .fmu_c import tunable_source
@@ -100,8 +102,15 @@ def _file_name(name: str) -> str:
 
 
 def fmu_files(problem: Problem) -> tuple[dict[str, str], FmuInterface, str]:
-    """The FMU's text files (path in the archive -> text), its interface and identifier."""
+    """The FMU's text files (path in the archive -> text), its interface and identifier
+    (a ``ChannelsProblem``: the multi-input FMU, :mod:`smcde.export.c_channels_fmu`)."""
     header, source = c_source(problem, prefix=_PREFIX)
+    if isinstance(problem, ChannelsProblem):
+        ident = _identifier(problem.scenario.name)
+        files, iface = channels_fmu_files(problem, header, source, header_name=HEADER_NAME,
+                                          source_name=SOURCE_NAME, model_identifier=ident,
+                                          version=_version(), prefix=_PREFIX)
+        return files, iface, ident
     source, tunables = tunable_source(problem, source, _PREFIX)
     iface = interface(problem, tunables)
     ident = _identifier(problem.scenario.name)
@@ -151,7 +160,7 @@ def _find_compiler(compiler: str | bool | None) -> str | None:
     return next((shutil.which(c) for c in _COMPILERS if shutil.which(c)), None)
 
 
-def write_fmu(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
+def write_fmu(problem: Problem | Scenario | ChannelsProblem | ChannelsScenario, out_dir: str | os.PathLike, *,
               compiler: str | bool | None = None) -> FmuExport:
     """Write ``<scenario name>.fmu``, an FMI 2.0 Co-Simulation FMU of the controller.
 
@@ -159,7 +168,9 @@ def write_fmu(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
     ----------
     problem : Problem or Scenario
         A scenario is resolved first (:func:`smcde.resolve`: b_hat estimated when it
-        says "estimate").
+        says "estimate"). A multi-input scenario or its ``ChannelsProblem`` gets the
+        multi-input FMU (inputs x_1..x_N, outputs u_1..u_m, no tunable parameters:
+        :mod:`smcde.export.c_channels_fmu`).
     out_dir : path
         The folder; the file is written atomically (:func:`smcde.files.output_set`).
     compiler : str, False or None
@@ -184,12 +195,14 @@ def write_fmu(problem: Problem | Scenario, out_dir: str | os.PathLike, *,
     >>> fmu.path.name, fmu.inputs, fmu.binary
     ('liu-motor.fmu', ('x_1', 'x_2'), None)
     """
-    refuse_many_inputs(problem, "the FMU export")
-    instance("problem", problem, Problem, Scenario, what=SCENARIO_OR_PROBLEM)
+    if not isinstance(problem, (ChannelsScenario, ChannelsProblem)):
+        instance("problem", problem, Problem, Scenario, what=SCENARIO_OR_PROBLEM)
     out_dir = path_argument("out_dir", out_dir)
     instance("compiler", compiler, str, bool, what="a compiler name, False or None", none=True)
     if compiler is True:
         raise ArgumentError("compiler", compiler, "a compiler name, False or None")
+    if isinstance(problem, ChannelsScenario):  # outputs u_1..u_m
+        problem = resolve_channels(problem)
     problem = resolve(problem) if isinstance(problem, Scenario) else problem
     files, iface, ident = fmu_files(problem)
     found = _find_compiler(compiler)
