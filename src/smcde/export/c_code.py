@@ -33,8 +33,8 @@ from ..engine.inputs import loop_inputs
 from ..errors import ArgumentError
 from ..estimation.pipeline import resolve
 from ..files import atomic_write_text, output_set
-from ..model.controller_inputs import controller_config
 from ..model.channels import ChannelsProblem
+from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, path
 from ..scenario.channels import ChannelsScenario
@@ -350,7 +350,8 @@ long {p}_faults(const {p}_state *s) {{ return (long)s->faults; }}
     return _header(problem, p), source
 
 
-def export_c(problem: Problem | Scenario | ChannelsProblem | ChannelsScenario, out_dir: str | os.PathLike, *,
+def export_c(problem: Problem | Scenario | ChannelsProblem | ChannelsScenario,
+             out_dir: str | os.PathLike, *,
              prefix: str = "smcde") -> list[Path]:
     """Write ``smcde_controller.h`` and ``smcde_controller.c`` into ``out_dir``.
 

@@ -27,8 +27,8 @@ from pathlib import Path
 from ..errors import ArgumentError, OutputError
 from ..estimation.pipeline import resolve
 from ..files import atomic_write_with, output_set
-from ..model.problem import Problem
 from ..model.channels import ChannelsProblem, resolve_channels
+from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance
 from ..runtime.arguments import path as path_argument
 from ..scenario.channels import ChannelsScenario
@@ -160,7 +160,8 @@ def _find_compiler(compiler: str | bool | None) -> str | None:
     return next((shutil.which(c) for c in _COMPILERS if shutil.which(c)), None)
 
 
-def write_fmu(problem: Problem | Scenario | ChannelsProblem | ChannelsScenario, out_dir: str | os.PathLike, *,
+def write_fmu(problem: Problem | Scenario | ChannelsProblem | ChannelsScenario,
+              out_dir: str | os.PathLike, *,
               compiler: str | bool | None = None) -> FmuExport:
     """Write ``<scenario name>.fmu``, an FMI 2.0 Co-Simulation FMU of the controller.
 
