@@ -223,6 +223,17 @@ def channels_c_source(problem: ChannelsProblem | ChannelsScenario, *, prefix: st
     References
     ----------
     Eqs. 2, 11 and 14 per channel, B_hat(x_k) v = w; docs/many-inputs.md.
+
+    Examples
+    --------
+    >>> from smcde.scenario.channels import channels_from_dict
+    >>> header, source = channels_c_source(channels_from_dict({
+    ...     "plant": {"outputs": 2, "order": [1, 2], "b": [["2", "0.5"], ["0", "1"]],
+    ...               "u_max": [1.0, 1.0]}, "reference": {"y_d": ["1", "sin(t)"]},
+    ...     "controller": {"eta": [0.5, 0.5]}, "simulation": {"t_final": 1.0}}),
+    ...     prefix="smcde", header_name="smcde_controller.h", version="0")
+    >>> [line for line in header.splitlines() if line.startswith("#define SMCDE_INPUTS")]
+    ['#define SMCDE_INPUTS 2            /* m: the inputs u_1..u_m smcde_step writes */']
     """
     problem = channels_problem(problem)
     if not isinstance(prefix, str) or not prefix.isidentifier():

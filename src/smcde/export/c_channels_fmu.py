@@ -30,7 +30,19 @@ __all__ = ["channels_fmu_files", "channels_interface"]
 
 
 def channels_interface(problem: ChannelsProblem) -> FmuInterface:
-    """The inputs and value references of a multi-input FMU (no tunables)."""
+    """The inputs and value references of a multi-input FMU (no tunables).
+
+    Examples
+    --------
+    >>> from smcde.model.channels import resolve_channels
+    >>> from smcde.scenario.channels import channels_from_dict
+    >>> iface = channels_interface(resolve_channels(channels_from_dict({
+    ...     "plant": {"outputs": 2, "order": [1, 2], "b": [["2", "0.5"], ["0", "1"]],
+    ...               "u_max": [1.0, 1.0]}, "reference": {"y_d": ["1", "sin(t)"]},
+    ...     "controller": {"eta": [0.5, 0.5]}, "simulation": {"t_final": 1.0}})))
+    >>> [name for name, _ in iface.inputs], iface.refs["u_2"], iface.refs["faults"]
+    (['x_1', 'x_2', 'x_3'], 1, 5)
+    """
     sc = problem.scenario
     m = sc.outputs
     inputs = []
