@@ -74,11 +74,9 @@ def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command
     lambda sc: smcde.compare_optimizers(sc),
     lambda sc: smcde.compare_compensation(sc),
     lambda sc: smcde.resolve(sc),
-    lambda sc: smcde.to_control(sc),
     lambda sc: smcde.simulate(sc, estimation=object()),
 ], ids=["feasibility", "tune", "estimate",
-        "compare_optimizers", "compare_compensation", "resolve",
-        "to_control", "simulate-estimation"])
+        "compare_optimizers", "compare_compensation", "resolve", "simulate-estimation"])
 def test_functions_not_built_for_many_inputs_refuse(arm_file, call):
     sc = smcde.load_scenario(arm_file)
     with pytest.raises((smcde.ScenarioError, TypeError, ValueError),

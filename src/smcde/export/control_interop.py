@@ -32,11 +32,13 @@ from ..engine.inputs import shared_inputs
 from ..engine.integrate import rk4_hold
 from ..errors import DependencyError, ScenarioError
 from ..estimation.pipeline import resolve
+from ..model.channels import ChannelsProblem
 from ..model.controller_inputs import controller_config
 from ..model.problem import Problem
 from ..runtime.arguments import SCENARIO_OR_PROBLEM, instance, number, real_array
-from ..scenario.channels import refuse_many_inputs
+from ..scenario.channels import ChannelsScenario
 from ..scenario.spec import Scenario
+from .control_channels import ChannelsControlModels, to_control_channels
 from .control_sensor import measurement_names, per_sample, sample_index, sensor_system
 from .stepping import DiscreteController
 
@@ -174,17 +176,21 @@ def _plant_system(control, problem: Problem, names: tuple[str, ...]):
                                      states=list(names), dt=ts, name="smcde_plant")
 
 
-def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
+def to_control(scenario_or_problem: Scenario | Problem | ChannelsScenario | ChannelsProblem
+               ) -> ControlModels | ChannelsControlModels:
     """The controller, the sampled plant and their closed loop as python-control systems.
 
     Parameters
     ----------
     scenario_or_problem : Scenario or Problem
-        A scenario is resolved first (estimating b_hat when it says "estimate").
+        A scenario is resolved first (estimating b_hat when it says "estimate"). A
+        multi-input scenario or its ``ChannelsProblem`` gives
+        :class:`~smcde.export.control_channels.ChannelsControlModels` (inputs of the
+        controller x_1..x_N, outputs u_1..u_m; :mod:`smcde.export.control_channels`).
 
     Returns
     -------
-    ControlModels
+    ControlModels or ChannelsControlModels
 
     Raises
     ------
@@ -212,8 +218,9 @@ def to_control(scenario_or_problem: Scenario | Problem) -> ControlModels:
     >>> out.outputs.shape   # x_1, x_2, u at each t_k
     (3, 11)
     """
-    refuse_many_inputs(scenario_or_problem, "smcde.to_control")
     control = _import_control()
+    if isinstance(scenario_or_problem, (ChannelsScenario, ChannelsProblem)):
+        return to_control_channels(control, scenario_or_problem)  # u_1..u_m
     instance("scenario_or_problem", scenario_or_problem, Scenario, Problem,
              what=SCENARIO_OR_PROBLEM)
     problem = resolve(scenario_or_problem)
