@@ -335,3 +335,16 @@ def test_single_input_export_is_unchanged_by_the_dispatch():
     assert "double smcde_step(smcde_state *s, double t, const double x[SMCDE_ORDER]);" \
         in header
     assert "SMCDE_INPUTS" not in header
+
+
+@pytest.mark.parametrize("table", ["sensor", "actuator"])
+def test_the_export_command_refuses_a_sensor_in_one_line(tmp_path, capsys, table):
+    """Full-state measurement only: [sensor] (and [actuator]) stay refused for m > 1."""
+    arm = tmp_path / "arm.toml"
+    data = _arm_data(0.3)
+    data[table] = {"measured": "y"} if table == "sensor" else {"time_constant": 0.01}
+    arm.write_text(tomli_w.dumps(data))
+    assert main(["export", "c", str(arm), "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"[{table}] is not built for multi-input scenarios yet" in err
