@@ -2,15 +2,20 @@
 FMPy: inputs x_1..x_N, outputs u_1..u_m and faults.
 
 The arm (with its unknown payload, through both torque saturations) and three channels of
-orders (2, 1, 3) with asymmetric limits (u_min_2 > 0) are exported, their binaries
-compiled at export time, and driven sample by sample with the runs' logged states as a
-master does (set x(t_k), doStep(t_k, Ts), read u): u_j after the step from t_k is
-simulate's u_j at t_k, bit for bit. FMPy's simulate_fmu with the log as its input gives
-the same, validate_fmu finds no problem, and bad readings give the u and fault count of
-the stepping controller.
+orders (2, 1, 3) with asymmetric limits (u_min_2 > 0) are exported (the arm's binary
+compiled at export time, the three channels' from the FMU's sources with -Wall -Wextra
+-Werror -pedantic and the FMI standard's headers) and driven sample by sample with the
+runs' logged states as a master does (set x(t_k), doStep(t_k, Ts), read u): u_j after
+the step from t_k is simulate's u_j at t_k, bit for bit. FMPy's simulate_fmu with the
+log as its input gives the same, validate_fmu finds no problem, and bad readings give
+the u and fault count of the stepping controller.
 """
 
 from __future__ import annotations
+
+import subprocess
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +23,7 @@ import pytest
 import smcde
 from smcde.export.fmu import write_fmu
 
-from .fmu_helpers import Instance, needs_cc
+from .fmu_helpers import CC, Instance, needs_cc
 from .test_c_channels import _arm, _three
 
 fmpy = pytest.importorskip("fmpy")
@@ -28,14 +33,39 @@ from fmpy.validation import validate_fmu  # noqa: E402
 CASES = {"arm": _arm, "three": _three}
 
 
+#: the strict build of the source-only FMU: with the FMI standard's own headers (FMPy's)
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off",
+          "-shared", "-fPIC"]
+
+
+def _strict_binary(fmu, folder: Path) -> None:
+    """Compile the sources of a source-only FMU with :data:`STRICT` and the standard's
+    fmi2Functions.h in place of smcde's, and put the binary into the FMU."""
+    with zipfile.ZipFile(fmu.path) as zf:
+        zf.extractall(folder)
+    (folder / "sources" / "fmi2Functions.h").unlink()
+    binary = f"binaries/linux64/{fmu.model_identifier}.so"
+    (folder / "binaries" / "linux64").mkdir(parents=True)
+    done = subprocess.run([CC, *STRICT, "-I", str(Path(fmpy.__file__).parent / "c-code"),
+                           "-o", str(folder / binary), str(folder / "sources" / "smcde_fmu.c"),
+                           "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    with zipfile.ZipFile(fmu.path, "a") as zf:
+        zf.write(folder / binary, binary)
+
+
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    """{name: (simulate result, FmuExport)}."""
+    """{name: (simulate result, FmuExport)}: the arm's binary compiled at export time, the
+    three channels' by :func:`_strict_binary` (one compiler call each)."""
     root = tmp_path_factory.mktemp("fmu-channels")
     out = {}
     for name, make in CASES.items():
         run = smcde.simulate(make())
-        out[name] = run, write_fmu(run.problem, root / name)
+        fmu = write_fmu(run.problem, root / name, compiler=None if name == "arm" else False)
+        if name != "arm" and CC is not None:
+            _strict_binary(fmu, root / f"{name}-unzipped")
+        out[name] = run, fmu
     return out
 
 
@@ -96,6 +126,9 @@ def test_the_model_description_declares_u_1_to_u_m_and_the_state_inputs(exported
     assert [v.name for v in md.modelVariables if v.causality == "output"] == \
         ["u_1", "u_2", "u_3", "faults"]
     assert fmu.inputs == ("x_1", "x_2", "x_3", "x_4", "x_5", "x_6") and fmu.parameters == ()
+    names = set(zipfile.ZipFile(fmu.path).namelist())
+    assert {"modelDescription.xml", "sources/smcde_fmu.c", "sources/smcde_controller.c",
+            "sources/smcde_controller.h", "sources/buildDescription.xml"} <= names
     for j, (lo, hi) in enumerate(zip(run.scenario.u_min, run.scenario.u_max), start=1):
         assert (float(by[f"u_{j}"].min), float(by[f"u_{j}"].max)) == (lo, hi)
     assert by["faults"].type == "Integer"
