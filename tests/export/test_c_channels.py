@@ -22,6 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import smcde
 from smcde.cli import main
@@ -294,6 +296,26 @@ def test_bad_readings_are_faults_handled_as_the_stepping_controller(library):
         np.testing.assert_array_equal(np.array(c.state.lambda_[:]), py.state.lambda_)
         assert np.all(np.isfinite(u_c))
     assert c.state.faults == py.faults > 10
+
+
+_READING = st.one_of(st.floats(-3.0, 3.0), st.floats(allow_nan=True, allow_infinity=True),
+                     st.sampled_from([1e300, -1e300, np.nan, np.inf]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(readings=st.lists(st.lists(_READING, min_size=6, max_size=6), min_size=1, max_size=6))
+def test_property_any_readings_give_finite_u_within_the_limits(library, readings):
+    """Whatever is read (NaN, inf, huge, far from the reference), the C returns a finite u
+    within [u_min_j, u_max_j], the stepping controller's bit for bit, with its faults."""
+    lib, cases, _ = library
+    problem = cases["three"][0]
+    c, py = Controller(lib, "three", problem), smcde.DiscreteController(problem)
+    lo, hi = np.array(problem.scenario.u_min), np.array(problem.scenario.u_max)
+    for k, x in enumerate(readings):
+        u, _ = c.step(k, x)
+        np.testing.assert_array_equal(u, py.step(k * problem.sample_time, x))
+        assert np.all(np.isfinite(u)) and np.all((u >= lo) & (u <= hi))
+    assert c.state.faults == py.faults
 
 
 def test_the_header_names_the_inputs_and_outputs(library):
