@@ -30,7 +30,7 @@ from ..scenario.program import evaluate
 from .kernel import ACCUMULATORS
 
 __all__ = ["ChannelsShared", "run_channels", "channels_work_length", "STATUS_DIVERGED",
-           "STATUS_SINGULAR"]
+           "STATUS_SINGULAR", "plant_derivative"]
 
 #: ``run_channels`` return values besides 0 (success)
 STATUS_DIVERGED, STATUS_SINGULAR = 1, 2
@@ -167,18 +167,18 @@ def run_channels(shared, config, ctl, log, out_x, out_lam, out_e, out_s, out_v, 
         for j in range(substeps):
             i0 = 2 * k * substeps + 2 * j
             tj = tk + j * h
-            _derivative(config, p_true, x, tj, u, d_fine, i0, b_true, bu, stack, k1)
+            plant_derivative(config, p_true, x, tj, u, d_fine, i0, b_true, bu, stack, k1)
             for q in range(nx):
                 xs[q] = x[q] + half * k1[q]
-            _derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b_true, bu, stack,
+            plant_derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b_true, bu, stack,
                         k2)
             for q in range(nx):
                 xs[q] = x[q] + half * k2[q]
-            _derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b_true, bu, stack,
+            plant_derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b_true, bu, stack,
                         k3)
             for q in range(nx):
                 xs[q] = x[q] + h * k3[q]
-            _derivative(config, p_true, xs, tj + h, u, d_fine, i0 + 2, b_true, bu, stack, k4)
+            plant_derivative(config, p_true, xs, tj + h, u, d_fine, i0 + 2, b_true, bu, stack, k4)
             for q in range(nx):
                 x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
         for r in range(nx):
@@ -194,7 +194,7 @@ def run_channels(shared, config, ctl, log, out_x, out_lam, out_e, out_s, out_v, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _derivative(config, p_true, x, t, u, d_fine, stage, b, bu, stack, out):
+def plant_derivative(config, p_true, x, t, u, d_fine, stage, b, bu, stack, out):
     """out <- x' at (x, t) with u held: the chains, and f_i + (B(x) u)_i + d_i (x has room
     for the definitions after the states; they are computed here, at the true values)."""
     code, consts, starts = config.code, config.consts, config.starts

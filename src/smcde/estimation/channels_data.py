@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from ..engine.channels_kernel import _derivative
+from ..engine.channels_kernel import plant_derivative
 from ..errors import DataError, ScenarioError
 from ..model.channels import ChannelsProblem, resolve_channels
 from ..model.stiffness import choose_substeps
@@ -136,16 +136,16 @@ def _open_loop_rows(config, params, t, u, x0, substeps, sample_time, d_fine, lon
             for j in range(substeps):
                 i0 = 2 * k * substeps + 2 * j
                 tj = tk + j * h
-                _derivative(config, p, x, tj, uk, d_fine, i0, b, bu, stack, k1)
+                plant_derivative(config, p, x, tj, uk, d_fine, i0, b, bu, stack, k1)
                 for q in range(nx):
                     xs[q] = x[q] + half * k1[q]
-                _derivative(config, p, xs, tj + half, uk, d_fine, i0 + 1, b, bu, stack, k2)
+                plant_derivative(config, p, xs, tj + half, uk, d_fine, i0 + 1, b, bu, stack, k2)
                 for q in range(nx):
                     xs[q] = x[q] + half * k2[q]
-                _derivative(config, p, xs, tj + half, uk, d_fine, i0 + 1, b, bu, stack, k3)
+                plant_derivative(config, p, xs, tj + half, uk, d_fine, i0 + 1, b, bu, stack, k3)
                 for q in range(nx):
                     xs[q] = x[q] + h * k3[q]
-                _derivative(config, p, xs, tj + h, uk, d_fine, i0 + 2, b, bu, stack, k4)
+                plant_derivative(config, p, xs, tj + h, uk, d_fine, i0 + 2, b, bu, stack, k4)
                 for q in range(nx):
                     x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
             for q in range(nx):
@@ -171,7 +171,7 @@ def _rates_rows(config, params, x_log, t, u, d, longest, out, start, stop):
                 x[q] = x_log[k, q]
             for j in range(m):
                 uk[j] = u[k, j]
-            _derivative(config, p, x, t[k], uk, d, k, b, bu, stack, rate)
+            plant_derivative(config, p, x, t[k], uk, d, k, b, bu, stack, rate)
             for i in range(m):
                 out[member, k, i] = rate[config.offsets[i] + config.order[i] - 1]
 

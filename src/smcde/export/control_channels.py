@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from ..control.channels import RCOND_MIN, channels_sample
-from ..engine.channels_kernel import _derivative
+from ..engine.channels_kernel import plant_derivative
 from ..errors import ScenarioError, SimulationError
 from ..model.channels import ChannelsProblem, resolve_channels
 from ..runtime.arguments import instance
@@ -98,16 +98,16 @@ def channels_hold(config, p_true, x, k, u, d_fine, base, substeps, b, bu, stack,
     for j in range(substeps):
         i0 = base + 2 * j
         tj = tk + j * h
-        _derivative(config, p_true, x, tj, u, d_fine, i0, b, bu, stack, k1)
+        plant_derivative(config, p_true, x, tj, u, d_fine, i0, b, bu, stack, k1)
         for q in range(nx):
             xs[q] = x[q] + half * k1[q]
-        _derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b, bu, stack, k2)
+        plant_derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b, bu, stack, k2)
         for q in range(nx):
             xs[q] = x[q] + half * k2[q]
-        _derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b, bu, stack, k3)
+        plant_derivative(config, p_true, xs, tj + half, u, d_fine, i0 + 1, b, bu, stack, k3)
         for q in range(nx):
             xs[q] = x[q] + h * k3[q]
-        _derivative(config, p_true, xs, tj + h, u, d_fine, i0 + 2, b, bu, stack, k4)
+        plant_derivative(config, p_true, xs, tj + h, u, d_fine, i0 + 2, b, bu, stack, k4)
         for q in range(nx):
             x[q] = x[q] + sixth * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
 
