@@ -13,6 +13,7 @@ from collections.abc import Callable, Mapping
 
 from numpy.typing import ArrayLike
 
+from .analysis.channels_feasibility import ChannelsFeasibilityReport, channels_feasibility_report
 from .analysis.feasibility import FeasibilityReport, feasibility_report
 from .engine.batch import BatchResult, run_variants
 from .engine.channels_batch import ChannelsBatchResult, run_channels_variants
@@ -154,13 +155,18 @@ def simulate_batch(scenario: Scenario | Problem | ChannelsScenario | ChannelsPro
                         streams=streams)
 
 
-def feasibility(scenario: Scenario | Problem, *, estimation: EstimationResult | None = None
-                ) -> FeasibilityReport:
+def feasibility(scenario: Scenario | Problem | ChannelsScenario | ChannelsProblem, *,
+                estimation: EstimationResult | None = None
+                ) -> FeasibilityReport | ChannelsFeasibilityReport:
     """The feasibility report of a scenario (or of a resolved problem).
 
     A scenario is resolved first (:func:`smcde.resolve`, estimating b_hat when it
     says "estimate", or taking it from ``estimation``); see
     :func:`smcde.analysis.feasibility.feasibility_report` for what the report holds.
+    A multi-input scenario (or its :class:`~smcde.model.channels.ChannelsProblem`) gets
+    the report per channel and per input of
+    :func:`smcde.analysis.channels_feasibility.channels_feasibility_report`
+    (``estimation`` is not built for it).
 
     Examples
     --------
@@ -169,7 +175,13 @@ def feasibility(scenario: Scenario | Problem, *, estimation: EstimationResult | 
     >>> rep.classification, round(rep.required_u_max, 4)   # (1 + 10) / 23 > 0.43
     ('INFEASIBLE', 0.4783)
     """
-    refuse_many_inputs(scenario, "smcde.feasibility")
+    if isinstance(scenario, (ChannelsScenario, ChannelsProblem)):
+        instance("estimation", estimation, EstimationResult, what=ESTIMATION, none=True)
+        if estimation is not None:
+            refuse_many_inputs(scenario, "smcde.feasibility with estimation=")
+        problem = scenario if isinstance(scenario, ChannelsProblem) else \
+            resolve_channels(scenario)
+        return channels_feasibility_report(problem)
     _check(scenario, estimation)
     return feasibility_report(resolve(scenario, estimation=estimation))
 

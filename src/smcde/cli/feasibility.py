@@ -1,14 +1,23 @@
 """``smcde feasibility``: a short table of the law's conditions and the verdict's first
-sentence; every sentence and every field of the report with ``--details``."""
+sentence; every sentence and every field of the report with ``--details``. A
+multi-input scenario gets the report per channel and per input
+(:func:`channels_feasibility_command`)."""
 
 from __future__ import annotations
 
 import math
 
+from ..analysis.channels_feasibility import channels_feasibility_report
+from ..analysis.channels_feasibility_text import channels_condition_rows
 from ..analysis.feasibility_text import SUFFICIENT
+from ..model.channels import resolve_channels
 from ..scenario.codes import Law
 
-__all__ = ["condition_rows", "feasibility_lines"]
+__all__ = ["condition_rows", "feasibility_lines", "channels_feasibility_lines",
+           "channels_feasibility_command", "VERDICT_STATUS"]
+
+#: exit status of ``smcde feasibility`` per classification
+VERDICT_STATUS = {"FEASIBLE": 0, "NOT GUARANTEED": 3, "INFEASIBLE": 4}
 
 
 def _super_twisting(r: dict) -> bool:
@@ -97,3 +106,52 @@ def feasibility_lines(report, problem, *, details: bool) -> list[str]:
     return [*lines, "", report.headline,
             f"({sum(not ok for _, ok, _ in rows)} of {len(rows)} conditions fail; the "
             f"{sentences} sentences of the verdict and all {len(data) - 1} fields: --details)"]
+
+
+def _table(rows: list[tuple[str, bool, str]]) -> list[str]:
+    width = max(len(name) for name, _, _ in rows)
+    lines = [f"{'condition':<{width}}  holds  numbers"]
+    lines += [f"{name:<{width}}  {'yes' if ok else 'NO':5s}  {text}" for name, ok, text in rows]
+    return lines
+
+
+def _flat(value) -> str:
+    if isinstance(value, float) and not isinstance(value, bool):
+        return f"{value:.6g}"
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_flat(v) for v in value) + ")"
+    return str(value)
+
+
+def channels_feasibility_lines(report, problem, *, details: bool) -> list[str]:
+    """What ``smcde feasibility`` prints for a multi-input scenario: the table of
+    conditions (per input and per channel) and the verdict's first sentence; with
+    ``details``, every field (the rows as ``channel_i.NAME`` and ``input_j.NAME``) and
+    every sentence, one per line."""
+    data = report.to_dict()
+    if details:
+        lines = []
+        for key, value in data.items():
+            if key in ("channels", "inputs"):
+                word = key[:-1]
+                for row in value:
+                    index = row[word]
+                    lines += [f"{f'{word}_{index}.{name}':34s} {_flat(v)}"
+                              for name, v in row.items() if name != word]
+            elif key != "verdict":
+                lines.append(f"{key:34s} {_flat(value)}")
+        return [*lines, "", *report.verdict.replace(". ", ".\n").splitlines()]
+    rows = channels_condition_rows(report, problem)
+    sentences = report.verdict.count(". ") + 1
+    return [*_table(rows), "", report.headline,
+            f"({sum(not ok for _, ok, _ in rows)} of {len(rows)} conditions fail; the "
+            f"{sentences} sentences of the verdict and every field: --details)"]
+
+
+def channels_feasibility_command(scenario, *, details: bool) -> int:
+    """``smcde feasibility`` of a multi-input scenario: prints the report, returns the exit
+    status of its verdict (:data:`VERDICT_STATUS`)."""
+    problem = resolve_channels(scenario)
+    report = channels_feasibility_report(problem)
+    print("\n".join(channels_feasibility_lines(report, problem, details=details)))
+    return VERDICT_STATUS[report.classification]

@@ -59,7 +59,7 @@ from ..scenario.channels import ChannelsScenario
 from ..scenario.load import load_scenario, many_inputs_outputs
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
-from .feasibility import feasibility_lines
+from .feasibility import VERDICT_STATUS, channels_feasibility_command, feasibility_lines
 from .options import (
     UNEXPECTED,
     OneLineParser,
@@ -237,13 +237,13 @@ def _main(argv: Sequence[str] | None) -> int:
 def _single_input_only(args: argparse.Namespace) -> None:
     """Refuse a multi-input scenario in a command that is not built for one yet."""
     source = getattr(args, "scenario", None)
-    if args.command == "simulate" or not isinstance(source, str):
+    if args.command in ("simulate", "feasibility") or not isinstance(source, str):
         return
     outputs = many_inputs_outputs(source)
     if outputs:
         raise ScenarioError(Finding("plant.outputs", (
             f"= {outputs}: smcde {args.command} does not take multi-input scenarios yet "
-            "(built for m > 1: smcde simulate; see docs/many-inputs.md)")))
+            "(built for m > 1: smcde simulate, smcde feasibility; see docs/many-inputs.md)")))
 
 
 def _explain(exc: SmcdeError) -> tuple[str, int]:
@@ -301,6 +301,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _feasibility(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if isinstance(scenario, ChannelsScenario):
+        return channels_feasibility_command(scenario, details=args.details)
     check_run_memory(scenario, simulation_bytes(scenario))
     problem = resolve(scenario)
     est = problem.controller.estimation
@@ -309,7 +311,7 @@ def _feasibility(args: argparse.Namespace) -> int:
               f"(controller.b_hat = \"estimate\")")
     report = feasibility_report(problem)
     print("\n".join(feasibility_lines(report, problem, details=args.details)))
-    return {"FEASIBLE": 0, "NOT GUARANTEED": 3, "INFEASIBLE": 4}[report.classification]
+    return VERDICT_STATUS[report.classification]
 
 
 def _estimate(args: argparse.Namespace) -> int:

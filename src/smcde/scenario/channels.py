@@ -228,7 +228,8 @@ def refuse_many_inputs(value: Any, what: str) -> None:
         raise ScenarioError(Finding("plant.outputs", (
             f"= {scenario.outputs}: {what} does not take multi-input scenarios yet (built "
             "for m > 1: smcde.simulate, smcde simulate, smcde.simulate_batch, "
-            "smcde.montecarlo and smcde.DiscreteController; see docs/many-inputs.md)")))
+            "smcde.montecarlo, smcde.feasibility, smcde feasibility and "
+            "smcde.DiscreteController; see docs/many-inputs.md)")))
 
 
 def channels_from_dict(data: dict[str, Any], *, source: str = "") -> ChannelsScenario:
