@@ -54,7 +54,7 @@ def test_simulate_writes_the_channels_files(arm_file, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("command", [
-    ["feasibility"], ["estimate"], ["compare"], ["montecarlo", "--samples", "2"], ["tune"],
+    ["estimate"], ["compare"], ["montecarlo", "--samples", "2"], ["tune"],
     ["compensation"], ["export", "c"], ["overlay", "--log", "log.csv"]],
     ids=lambda c: " ".join(c[:2]))
 def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command, capsys):
@@ -68,7 +68,6 @@ def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command
 
 
 @pytest.mark.parametrize("call", [
-    lambda sc: smcde.feasibility(sc),
     lambda sc: smcde.tune(sc),
     lambda sc: smcde.estimate(sc),
     lambda sc: smcde.compare_optimizers(sc),
@@ -78,7 +77,7 @@ def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command
     lambda sc: smcde.write_fmu(sc, "."),
     lambda sc: smcde.to_control(sc),
     lambda sc: smcde.simulate(sc, estimation=object()),
-], ids=["feasibility", "tune", "estimate",
+], ids=["tune", "estimate",
         "compare_optimizers", "compare_compensation", "resolve",
         "export_c", "write_fmu", "to_control", "simulate-estimation"])
 def test_functions_not_built_for_many_inputs_refuse(arm_file, call):

@@ -79,7 +79,9 @@ def channels_condition_rows(r, problem) -> list[tuple[str, bool, str]]:
                      f", limits {_range(_row(u, 'u_min'), _row(u, 'u_max'))}"))
     peaks = ", ".join(f"{_row(u, 'peak_transient_control'):.4g}" for u in _field(r, "inputs"))
     rows.append(("the transient stays inside the limits",
-                 not _field(r, "transient_saturates"), f"peak |v_j| {peaks}"))
+                 not _field(r, "transient_saturates") and bool(_field(r, "tube_converged")),
+                 f"peak |v_j| {peaks}" if _field(r, "tube_converged") else
+                 f"not predicted (no fixed point on Delta), |v_j(0)| {peaks}"))
     for c in _field(r, "channels"):
         i, tta = _row(c, "channel"), _row(c, "predicted_time_to_accuracy")
         rows.append((f"|e_{i}| <= mu_{i} by t_final / 2", bool(_row(c, "reaching_fits")),

@@ -1,0 +1,274 @@
+"""The multi-input feasibility report (analysis/channels_feasibility.py) against
+computations written here: the arm's torques from its equations of motion, the
+single-input report of each channel of a decoupled plant, the coupling term from the
+mass matrices, a B_hat singular in the tube, and simulations of the verdicts."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import smcde
+from smcde.analysis.channels_feasibility import (
+    box_sup,
+    channels_feasibility_report,
+    inverse_rcond,
+)
+from smcde.cli import main
+from smcde.model.channels import resolve_channels
+from smcde.scenario.channels import channels_from_dict
+
+ARM = Path(__file__).resolve().parents[2] / "benchmarks" / "mimo" / "arm.toml"
+#: the arm's published parameters (benchmarks/mimo/arm.toml, written again here)
+LINKS = dict(m1=1.0, m2=1.0, l1=1.0, lc1=0.5, lc2=0.5, I1=0.083, I2=0.083, g=9.81)
+ON_REFERENCE = [0.0, 0.5, 0.5, 0.0]  # q1 = 0.5 sin t, q2 = 0.5 cos t and their rates at 0
+
+
+def _arm(**values):
+    return smcde.load_scenario(ARM).with_values({"simulation.t_final": 4.0, **values})
+
+
+def _mass(q2, p):
+    """M(q) of the planar two-link arm (Spong, Robot Modeling and Control, Sec. 7.3)."""
+    m11 = (p["m1"] * p["lc1"] ** 2 + p["m2"] * (p["l1"] ** 2 + p["lc2"] ** 2
+           + 2 * p["l1"] * p["lc2"] * np.cos(q2)) + p["I1"] + p["I2"])
+    m12 = p["m2"] * (p["lc2"] ** 2 + p["l1"] * p["lc2"] * np.cos(q2)) + p["I2"]
+    m22 = p["m2"] * p["lc2"] ** 2 + p["I2"] + 0 * q2
+    return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
+
+
+def _torque(t, p):
+    """tau = M(q) q'' + C(q, q') q' + g(q) along q_d = (0.5 sin t, 0.5 cos t)."""
+    q1, q2 = 0.5 * np.sin(t), 0.5 * np.cos(t)
+    d1, d2 = 0.5 * np.cos(t), -0.5 * np.sin(t)
+    a = np.stack([-0.5 * np.sin(t), -0.5 * np.cos(t)], -1)
+    h = p["m2"] * p["l1"] * p["lc2"] * np.sin(q2)
+    coriolis = np.stack([-h * (2 * d1 * d2 + d2 ** 2), h * d1 ** 2], -1)
+    gravity = np.stack([(p["m1"] * p["lc1"] + p["m2"] * p["l1"]) * p["g"] * np.cos(q1)
+                        + p["m2"] * p["lc2"] * p["g"] * np.cos(q1 + q2),
+                        p["m2"] * p["lc2"] * p["g"] * np.cos(q1 + q2)], -1)
+    return np.einsum("kij,kj->ki", _mass(q2, p), a) + coriolis + gravity
+
+
+def test_arm_reference_demand_is_the_torque_the_reference_needs():
+    # the payload: the plant's link 2 of 1.3 kg, the controller's model 1 kg
+    rep = smcde.feasibility(_arm(**{"plant.params.m2": 1.3, "controller.params.m2": 1.0}))
+    model, true = LINKS, {**LINKS, "m2": 1.3}
+    np.testing.assert_allclose(rep.reference_demand, _torque(rep.t, model), rtol=1e-10,
+                               atol=1e-10)
+    np.testing.assert_allclose(rep.required_u, _torque(rep.t, true), rtol=1e-10, atol=1e-10)
+    need = _torque(rep.t, true)
+    for j, row in enumerate(rep.inputs):
+        assert row.required_u_min == pytest.approx(need[:, j].min(), rel=1e-10)
+        assert row.required_u_max == pytest.approx(need[:, j].max(), rel=1e-10)
+        assert row.required_margin == pytest.approx(
+            min(row.u_max - need[:, j].max(), need[:, j].min() - row.u_min), rel=1e-10)
+        assert row.required_exceeds_limit_fraction == 0.0
+    # the controller's first sample: v(0), s(0) as the stepping controller computes them
+    ctrl = smcde.DiscreteController(_arm(**{"plant.params.m2": 1.3,
+                                            "controller.params.m2": 1.0}))
+    ctrl.step(0.0, [0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose([u.initial_control for u in rep.inputs], ctrl.state.v,
+                               rtol=1e-12)
+    np.testing.assert_allclose([c.initial_sliding_variable for c in rep.channels],
+                               ctrl.state.s, rtol=1e-12)
+    assert rep.transient_saturates and rep.classification == "NOT GUARANTEED"
+
+
+def test_exact_model_gives_no_coupling():
+    rep = smcde.feasibility(_arm())  # B_hat = B: E = B B_hat^-1 - I is rounding only
+    assert np.max(rep.coupling_matrix) < 1e-13
+    for c in rep.channels:
+        assert c.coupling_term == 0.0 and c.coupling_reference == 0.0
+        assert c.coupling_row_sum < 1e-13
+        assert c.f_mismatch == 0.0 and c.uncertainty_bound == 0.0
+
+
+def test_coupling_term_against_the_mass_matrices():
+    rep = smcde.feasibility(_arm(**{"plant.params.m2": 1.3, "controller.params.m2": 1.0,
+                                    "plant.x0": ON_REFERENCE,
+                                    "controller.eta": [40.0, 80.0]}))
+    true, model = {**LINKS, "m2": 1.3}, LINKS
+    q2 = 0.5 * np.cos(rep.t)
+    b, b_hat = np.linalg.inv(_mass(q2, true)), np.linalg.inv(_mass(q2, model))
+    u_max = np.array([25.0, 10.0])
+    direct = (np.abs(b - b_hat) @ u_max).max(axis=0)  # symmetric limits: sum |.| u_max_j
+    np.testing.assert_allclose([c.coupling_reference for c in rep.channels], direct,
+                               rtol=1e-10)
+    assert rep.tube_converged
+    radius = max(c.transient_tube_radius[0] for c in rep.channels)
+    # over the tube: at least the reference's values, at most the largest over the range
+    # of q2 the tube's box covers (M depends on q2 only)
+    wide = np.linspace(-0.5 - radius, 0.5 + radius, 4001)
+    bw, bhw = np.linalg.inv(_mass(wide, true)), np.linalg.inv(_mass(wide, model))
+    upper = (np.abs(bw - bhw) @ u_max).max(axis=0)
+    e_wide = np.abs(bw @ np.linalg.inv(bhw) - np.eye(2)).max(axis=0)
+    e_ref = np.abs(b @ np.linalg.inv(b_hat) - np.eye(2)).max(axis=0)
+    for i, c in enumerate(rep.channels):
+        assert direct[i] * (1 - 1e-3) <= c.coupling_term <= upper[i] * (1 + 1e-9)
+        assert c.uncertainty_bound == pytest.approx(
+            c.disturbance_bound + max(c.f_mismatch, c.f_mismatch_transient)
+            + max(c.coupling_reference, c.coupling_term), rel=1e-8)  # sups of the last round
+        assert c.eta_covers_uncertainty == (c.eta >= c.uncertainty_bound)
+    got = np.array(rep.coupling_matrix)
+    assert np.all(got >= e_ref * (1 - 1e-3)) and np.all(got <= e_wide * (1 + 1e-9))
+    assert "sup|((B - B_hat) u)_2|" in rep.verdict
+
+
+def _decoupled(**controller):
+    """Two channels that do not couple: B and B_hat diagonal, f_i of channel i's states."""
+    return {
+        "plant": {"outputs": 2, "order": [2, 2], "f": ["-a*x2", "-0.5*sin(x3)"],
+                  "b": [["2", "0"], ["0", "1.5"]], "u_max": [4.0, 3.0], "u_min": [-3.0, -3.0],
+                  "disturbance": ["0.3*sin(2*t)", "0"], "x0": [0.1, 0.0, -0.05, 0.2],
+                  "params": {"a": 1.0}},
+        "reference": {"y_d": ["0.5*sin(t)", "0.3*cos(t)"], "mu": [0.01, 0.02]},
+        "controller": {"c": [[10.0, 1.0], [10.0, 1.0]], "m": [[5.0, 5.0], [5.0, 5.0]],
+                       "eta": [2.5, 1.0], "k": [1.0, 1.0], "switching": "sat",
+                       "boundary_layer": [0.05, 0.05],
+                       "b_hat": [["1.8", "0"], ["0", "1.5"]], "params": {"a": 0.8},
+                       **controller},
+        "simulation": {"t_final": 4.0, "sample_time": 0.001, "substeps": 1}}
+
+
+def _single(data: dict, i: int) -> smcde.Scenario:
+    """Channel i of the decoupled plant, written as a single-input scenario."""
+    p, r, c = data["plant"], data["reference"], data["controller"]
+    f = p["f"][i].replace("x3", "x1")
+    return smcde.scenario_from_dict({
+        "plant": {"order": 2, "f": f, "b": float(p["b"][i][i]), "u_max": p["u_max"][i],
+                  "u_min": p["u_min"][i], "disturbance": p["disturbance"][i],
+                  "x0": p["x0"][2 * i:2 * i + 2], "params": p["params"]},
+        "reference": {"y_d": r["y_d"][i], "mu": r["mu"][i]},
+        "controller": {"c": c["c"][i], "m": c["m"][i], "eta": c["eta"][i], "k": c["k"][i],
+                       "switching": c["switching"], "boundary_layer": c["boundary_layer"][i],
+                       "b_hat": float(c["b_hat"][i][i]), "params": c["params"]},
+        "simulation": data["simulation"]})
+
+
+def test_decoupled_channels_are_the_single_input_reports():
+    data = _decoupled()
+    rep = smcde.feasibility(channels_from_dict(data))
+    singles = [smcde.feasibility(_single(data, i)) for i in range(2)]
+    assert rep.tube_converged
+    for c, u, one in zip(rep.channels, rep.inputs, singles):
+        assert c.f_mismatch == pytest.approx(one.f_mismatch, rel=1e-12)
+        assert c.f_mismatch_transient == pytest.approx(one.f_mismatch_transient, rel=1e-9)
+        assert max(c.coupling_reference, c.coupling_term) == pytest.approx(
+            one.b_mismatch_term, rel=1e-12)
+        assert c.uncertainty_bound == pytest.approx(one.uncertainty_bound, rel=1e-9)
+        assert c.disturbance_bound == pytest.approx(one.disturbance_bound, rel=1e-12)
+        if one.f_mismatch_transient > 0:  # (an exact f_hat: the single-input report skips
+            np.testing.assert_allclose(c.transient_tube_radius,   # the tube, radius 0)
+                                       one.transient_tube_radius, rtol=1e-9)
+        assert c.quasi_sliding_band == pytest.approx(one.quasi_sliding_band, rel=1e-9)
+        assert c.band_error_bound == pytest.approx(one.band_error_bound, rel=1e-9)
+        assert c.reaching_time == pytest.approx(one.reaching_time, rel=1e-9)
+        assert c.initial_sliding_variable == pytest.approx(one.initial_sliding_variable,
+                                                           rel=1e-12)
+        assert u.initial_control == pytest.approx(one.initial_control, rel=1e-12)
+        assert u.required_u_min == pytest.approx(one.required_u_min, rel=1e-12)
+        assert u.required_u_max == pytest.approx(one.required_u_max, rel=1e-12)
+        assert u.manifold_control_min == pytest.approx(one.manifold_control_min, rel=1e-9)
+        assert u.manifold_control_max == pytest.approx(one.manifold_control_max, rel=1e-9)
+        assert u.switching_fits == one.switching_fits
+        assert c.eta_covers_uncertainty == one.eta_covers_uncertainty
+        assert c.sample_time_fits == one.sample_time_fits
+        # the transient grid is shared by the channels (the longer one's): the time to
+        # accuracy agrees within a step of the single-input grid
+        assert c.predicted_time_to_accuracy == pytest.approx(one.predicted_time_to_accuracy,
+                                                             abs=0.01)
+    assert rep.sampled_loop_radius == pytest.approx(
+        max(one.sampled_loop_radius for one in singles), rel=1e-9)
+    assert {one.classification for one in singles} == {rep.classification}
+
+
+def _singular_in_the_tube():
+    """B_hat = [[1, 1], [1, g(x2)]], g = 2 (B_hat = B) for x2 <= 1.9 and 1 (singular) from
+    x2 = 2: the reference (|y_d1'| <= 0.3) and the run stay where it is regular, the tube
+    of the transient from e_1(0) = 0.6 (|e_1'| up to c_1 |e_1(0)| + |s_1(0)| = 4.5 in it)
+    reaches past x2 = 2."""
+    return channels_from_dict({
+        "plant": {"outputs": 2, "order": [2, 1], "b": [["1", "1"], ["1", "2"]],
+                  "u_max": [50.0, 50.0], "x0": [0.6, 0.0, 0.0]},
+        "reference": {"y_d": ["0.3*sin(t)", "0"], "mu": [0.05, 0.05]},
+        "controller": {"c": [[4.0, 1.0], [1.0]], "m": [[5.0, 5.0], [5.0]],
+                       "eta": [0.5, 0.5], "k": [1.0, 1.0],
+                       "b_hat": [["1", "1"], ["1", "2 - min(max(10*(x2 - 1.9), 0), 1)"]]},
+        "simulation": {"t_final": 4.0}})
+
+
+def test_b_hat_singular_in_the_tube_is_not_guaranteed():
+    sc = _singular_in_the_tube()
+    rep = smcde.feasibility(sc)
+    assert rep.rcond_reference > 0.1   # regular on the reference
+    assert rep.rcond_tube == 0.0 and not rep.b_hat_invertible
+    assert rep.classification == "NOT GUARANTEED"
+    assert "B_hat(x) is singular or ill-conditioned in the sampled tube: rcond_1 = 0" in \
+        rep.verdict
+    result = smcde.simulate(sc)   # the run itself stays where B_hat is regular
+    assert np.max(result.x[:, 1]) < 1.9
+
+
+def test_feasible_verdict_tracks_and_infeasible_saturates():
+    feasible = _arm(**{"plant.x0": ON_REFERENCE})
+    rep = smcde.feasibility(feasible)
+    assert rep.classification == "FEASIBLE"
+    run = smcde.simulate(feasible)
+    error = np.abs(run.y - run.y_d)
+    for i, c in enumerate(rep.channels):
+        assert c.predicted_time_to_accuracy == 0.0
+        assert error[:, i].max() <= c.mu
+    assert np.all(np.abs(run.u) < np.array([25.0, 10.0]))   # never saturated
+    short = _arm(**{"plant.u_max": [15.0, 10.0]})   # gravity alone needs 15.6 at joint 1
+    rep = smcde.feasibility(short)
+    assert rep.classification == "INFEASIBLE"
+    assert rep.inputs[0].required_exceeds_limit_fraction == 1.0
+    assert rep.inputs[0].required_margin == pytest.approx(15.0 - rep.inputs[0].required_u_max)
+    run = smcde.simulate(short)
+    saturated = np.mean(np.abs(run.u[:, 0]) >= 15.0)
+    assert saturated > 0.9
+    assert np.abs(run.y - run.y_d)[len(run.t) // 2:, 0].max() > rep.channels[0].mu
+
+
+def test_helpers_against_direct_arithmetic():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(50, 3, 3))
+    a[0] = [[1, 2, 3], [2, 4, 6], [0, 0, 1]]   # singular
+    inverse, rcond = inverse_rcond(a)
+    assert rcond[0] == 0.0 and np.all(np.isnan(inverse[0]))
+    expected = [1.0 / np.linalg.cond(m, 1) for m in a[1:]]
+    np.testing.assert_allclose(rcond[1:], expected, rtol=1e-10)
+    rows = rng.normal(size=(40, 3))
+    lo, hi = -rng.uniform(0.5, 2, 3), rng.uniform(0.5, 2, 3)
+    corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
+    np.testing.assert_allclose(box_sup(rows, lo, hi), np.abs(rows @ corners.T).max(axis=1),
+                               rtol=1e-12)
+
+
+def test_command_prints_the_table_and_exits_by_verdict(tmp_path, capsys):
+    assert main(["feasibility", str(ARM)]) == 3
+    out = capsys.readouterr().out
+    assert "eta_2 covers d, mismatch and coupling" in out
+    assert "NOT GUARANTEED" in out and "--details" in out
+    path = tmp_path / "arm.toml"
+    path.write_text(_arm(**{"plant.x0": ON_REFERENCE}).to_toml())
+    assert main(["feasibility", str(path), "--details"]) == 0
+    out = capsys.readouterr().out
+    rep = channels_feasibility_report(resolve_channels(smcde.load_scenario(path)))
+    assert f"channel_2.uncertainty_bound" in out and out.rstrip().endswith(
+        rep.verdict.split(". ")[-1].rstrip())
+    json.dumps(rep.to_dict())   # every field JSON-ready
+
+
+def test_report_is_frozen_and_refuses_estimation():
+    rep = smcde.feasibility(_arm(**{"plant.x0": ON_REFERENCE}))
+    with pytest.raises(AttributeError):
+        rep.classification = "FEASIBLE"   # type: ignore[misc]
+    with pytest.raises(TypeError, match="EstimationResult"):
+        smcde.feasibility(_arm(), estimation=object())
+    assert not math.isnan(rep.sampled_loop_radius)
