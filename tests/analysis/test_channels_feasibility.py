@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -260,7 +261,7 @@ def test_command_prints_the_table_and_exits_by_verdict(tmp_path, capsys):
     assert main(["feasibility", str(path), "--details"]) == 0
     out = capsys.readouterr().out
     rep = channels_feasibility_report(resolve_channels(smcde.load_scenario(path)))
-    assert f"channel_2.uncertainty_bound" in out and out.rstrip().endswith(
+    assert "channel_2.uncertainty_bound" in out and out.rstrip().endswith(
         rep.verdict.split(". ")[-1].rstrip())
     json.dumps(rep.to_dict())   # every field JSON-ready
 
@@ -272,3 +273,28 @@ def test_report_is_frozen_and_refuses_estimation():
     with pytest.raises(TypeError, match="EstimationResult"):
         smcde.feasibility(_arm(), estimation=object())
     assert not math.isnan(rep.sampled_loop_radius)
+
+
+def test_the_numbers_of_the_page_are_the_reports():
+    page = " ".join((ARM.parents[2] / "docs" / "many-inputs.md").read_text().split())
+    section = page[page.index("### On the arm"):page.index("## Not built yet")]
+    numbers = [float(v) for v in re.findall(r"-?\d+\.\d+", section)]
+    # the payload at 10 s: the controller's model is the shipped arm's, so v_ref and v(0)
+    # are the shipped arm's as well
+    rep = smcde.feasibility(smcde.load_scenario(ARM).with_values(
+        {"plant.params.m2": 1.3, "controller.params.m2": 1.0}))
+    u1, u2 = rep.inputs
+    c1, c2 = rep.channels
+    stated = [u1.reference_demand_min, u1.reference_demand_max, u2.reference_demand_min,
+              u2.reference_demand_max, u1.reference_demand_margin, u2.reference_demand_margin,
+              u1.initial_control, u2.initial_control,
+              u1.required_u_min, u1.required_u_max, u2.required_u_min, u2.required_u_max,
+              c1.coupling_row_sum, c2.coupling_row_sum, c1.coupling_reference,
+              c2.coupling_reference, c1.uncertainty_bound, c2.uncertainty_bound]
+    found = [v for v in numbers if v not in (0.5, 0.64, 0.01, 1.3)]  # the scenario's values
+    assert len(found) == len(stated), found
+    for text, value in zip(found, stated):
+        digits = len(str(text).replace("-", "").replace(".", "").lstrip("0"))
+        assert float(f"{value:.{digits}g}") == text, (text, value)
+    assert not rep.tube_converged and rep.classification == "NOT GUARANTEED"
+    assert u1.u_max == 25.0 and u2.u_max == 10.0

@@ -380,7 +380,8 @@ def _report(problem: ChannelsProblem) -> ChannelsFeasibilityReport:
     offsets_unit = tube_offsets(size)
     delta = big_d + ref_mismatch + ref_coupling
     sampled, radii, bounded, converged, rounds = _Sampled(m), None, True, False, 0
-    for rounds in range(1, ROUNDS + 1):
+    for round_ in range(1, ROUNDS + 1):
+        rounds = round_
         grids, envs = [], []
         for i in range(m):
             band = band_of(i, delta[i])
@@ -514,7 +515,8 @@ def _report(problem: ChannelsProblem) -> ChannelsFeasibilityReport:
         rcond_b_reference=float(np.nanmin(rc_b)) if np.isfinite(rc_b).any() else math.nan,
         coupling_matrix=tuple(tuple(float(v) for v in row) for row in sampled.e_abs)
         if bounded else tuple(tuple(math.inf for _ in range(m)) for _ in range(m)),
-        tube_bounded=bool(bounded), tube_converged=bool(converged), tube_points=int(sampled.points), tube_rounds=rounds,
+        tube_bounded=bool(bounded), tube_converged=bool(converged),
+        tube_points=int(sampled.points), tube_rounds=rounds,
         transient_saturates=bool(saturates),
         transient_saturation_time=(float(transient["first_out"]) if saturates else None),
         transient_saturation_input=transient["input"] if saturates else None,
@@ -582,11 +584,13 @@ def _transients(problem, model, references, filters, l1, e0, s0, delta, bands, e
     peak = np.abs(v0)
     first_out, which = (0.0, int(np.argmax(np.maximum(v0 - hi, lo - v0))) + 1) if np.any(
         (v0 > hi) | (v0 < lo)) else (math.inf, None)
+    if not np.all(np.isfinite(v0)):  # B_hat(x0) singular: no first command
+        first_out, which = 0.0, None
     reach = np.full(m, math.inf)
     settle = np.full(m, math.inf)
     if not (np.all(np.isfinite(delta)) and np.all(np.isfinite(bands))):
-        return dict(v0=v0, peak=peak, first_out=first_out if np.all(np.isfinite(v0)) else 0.0,
-                    input=which, reach=reach, settle=settle)
+        return dict(v0=v0, peak=peak, first_out=first_out, input=which, reach=reach,
+                    settle=settle)
     profiles = []
     for i in range(m):
         target = target_of(i, delta[i])

@@ -162,8 +162,8 @@ class ChannelsFeasibilityReport:
         rounds), each ``uncertainty_bound`` is a lower bound (Delta only grows) and the
         bands and transients are not computed.
     tube_points : int
-        Points at which the tube was sampled (all rounds; the reference's samples not
-        counted).
+        Points at which the tube was sampled in the last round (the reference's samples
+        not counted).
     tube_rounds : int
         Rounds of the fixed point on Delta.
     transient_saturates : bool

@@ -208,8 +208,10 @@ def channels_verdict(r: dict, problem, undefined_t: np.ndarray) -> str:
     where = "along the reference" if not r["tube_bounded"] or \
         r["rcond_reference"] <= r["rcond_tube"] else "in the sampled tube"
     if r["b_hat_invertible"]:
-        hold.append(f"B_hat is invertible on the reference and the sampled tube: min rcond_1 "
-                    f"= {rcond:.3g} >= {RCOND_MIN:g} (at t = {r['rcond_time']:.4g} s).")
+        over = ("the reference and the sampled tube" if r["tube_bounded"] else
+                "the reference (the tube is not bounded, so not sampled)")
+        hold.append(f"B_hat is invertible on {over}: min rcond_1 = {rcond:.3g} >= "
+                    f"{RCOND_MIN:g} (at t = {r['rcond_time']:.4g} s).")
     else:
         fail.append(f"B_hat(x) is singular or ill-conditioned {where}: rcond_1 = {rcond:.3g} "
                     f"< {RCOND_MIN:g} at t = {r['rcond_time']:.4g} s, so B_hat^-1 is not "
@@ -222,7 +224,9 @@ def channels_verdict(r: dict, problem, undefined_t: np.ndarray) -> str:
     peaks = ", ".join(f"{u.peak_transient_control:.4g}" for u in r["inputs"])
     along = (f", up to ({peaks}) along the predicted transients" if r["tube_converged"]
              else " (the transients are not predicted)")
-    if r["transient_saturates"]:
+    if r["transient_saturates"] and r["transient_saturation_input"] is None:
+        found.append((False, f"At t = 0 v = ({v0}) is not defined: B_hat(x(0)) is singular."))
+    elif r["transient_saturates"]:
         found.append((False, (
             f"At t = 0 v = ({v0}){along}: input "
             f"{r['transient_saturation_input']} leaves its limits from t = "
