@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,13 @@ ON_REFERENCE = [0.0, 0.5, 0.5, 0.0]  # q1 = 0.5 sin t, q2 = 0.5 cos t and their 
 
 def _arm(**values):
     return smcde.load_scenario(ARM).with_values({"simulation.t_final": 4.0, **values})
+
+
+@lru_cache(maxsize=1)
+def _on_reference():
+    """The arm started on its reference, over 4 s, and its report (shared by the tests)."""
+    scenario = _arm(**{"plant.x0": ON_REFERENCE})
+    return scenario, smcde.feasibility(scenario)
 
 
 def _mass(q2, p):
@@ -216,8 +224,7 @@ def test_b_hat_singular_in_the_tube_is_not_guaranteed():
 
 
 def test_feasible_verdict_tracks_and_infeasible_saturates():
-    feasible = _arm(**{"plant.x0": ON_REFERENCE})
-    rep = smcde.feasibility(feasible)
+    feasible, rep = _on_reference()
     assert rep.classification == "FEASIBLE"
     run = smcde.simulate(feasible)
     error = np.abs(run.y - run.y_d)
@@ -252,22 +259,26 @@ def test_helpers_against_direct_arithmetic():
 
 
 def test_command_prints_the_table_and_exits_by_verdict(tmp_path, capsys):
-    assert main(["feasibility", str(ARM)]) == 3
+    shipped = tmp_path / "arm.toml"
+    shipped.write_text(_arm().to_toml())
+    assert main(["feasibility", str(shipped)]) == 3
     out = capsys.readouterr().out
     assert "eta_2 covers d, mismatch and coupling" in out
+    assert re.search(r"the transient stays inside the limits +NO", out)
     assert "NOT GUARANTEED" in out and "--details" in out
-    path = tmp_path / "arm.toml"
-    path.write_text(_arm(**{"plant.x0": ON_REFERENCE}).to_toml())
+    scenario, rep = _on_reference()
+    path = tmp_path / "on-reference.toml"
+    path.write_text(scenario.to_toml())
     assert main(["feasibility", str(path), "--details"]) == 0
     out = capsys.readouterr().out
-    rep = channels_feasibility_report(resolve_channels(smcde.load_scenario(path)))
-    assert "channel_2.uncertainty_bound" in out and out.rstrip().endswith(
-        rep.verdict.split(". ")[-1].rstrip())
+    assert f"channel_2.uncertainty_bound {rep.channels[1].uncertainty_bound:g}" in \
+        " ".join(out.split())
+    assert out.rstrip().endswith(rep.verdict.split(". ")[-1].rstrip())
     json.dumps(rep.to_dict())   # every field JSON-ready
 
 
 def test_report_is_frozen_and_refuses_estimation():
-    rep = smcde.feasibility(_arm(**{"plant.x0": ON_REFERENCE}))
+    _, rep = _on_reference()
     with pytest.raises(AttributeError):
         rep.classification = "FEASIBLE"   # type: ignore[misc]
     with pytest.raises(TypeError, match="EstimationResult"):
