@@ -184,19 +184,39 @@ class ChannelsModel:
         self.exact_f = self.f == self.f_hat
         self.exact_b = self.b == self.b_hat
         self._values = _compiled((*self.f, *self.f_hat, *self.b, *self.b_hat), self.size)
+        # over the tube only what differs is evaluated (an exact f_hat or B_hat: 0 there)
+        self._f_pair = None if self.exact_f else _compiled((*self.f, *self.f_hat), self.size)
+        self._b = None if self.exact_b else _compiled(self.b, self.size)
+        self._b_hat = _compiled(self.b_hat, self.size)
 
     def at(self, x: np.ndarray, t: np.ndarray
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(f, f_hat, B, B_hat) at the rows of x (K, N) and times t (K,): shapes (K, m),
         (K, m), (K, m, m), (K, m, m); non-finite where undefined."""
         m, k = self.m, t.shape[0]
-        with np.errstate(all="ignore"):
-            raw = self._values(*np.asarray(x, dtype=float).T, np.asarray(t, dtype=float))
-        cols = np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (k,)) for v in raw])
+        cols = _columns(self._values, x, t)
         f, f_hat = cols[:, :m], cols[:, m:2 * m]
         b = cols[:, 2 * m:2 * m + m * m].reshape(k, m, m)
         b_hat = cols[:, 2 * m + m * m:].reshape(k, m, m)
         return f, f_hat, b, b_hat
+
+    def differences(self, x: np.ndarray, t: np.ndarray
+                    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray]:
+        """(f - f_hat or None, B - B_hat or None, B_hat) at the rows of x: None where the
+        expressions are the same (the difference is 0 everywhere), else non-finite where
+        either is undefined."""
+        m, k = self.m, t.shape[0]
+        b_hat = _columns(self._b_hat, x, t).reshape(k, m, m)
+        gap = None
+        if self._f_pair is not None:
+            pair = _columns(self._f_pair, x, t)
+            with np.errstate(invalid="ignore", over="ignore"):
+                gap = pair[:, :m] - pair[:, m:]
+        coupling = None
+        if self._b is not None:
+            with np.errstate(invalid="ignore", over="ignore"):
+                coupling = _columns(self._b, x, t).reshape(k, m, m) - b_hat
+        return gap, coupling, b_hat
 
     def gradients(self, x: np.ndarray, t: np.ndarray, which: str) -> np.ndarray:
         """d/dx of f (``"f"``), f_hat, B or B_hat at the rows of x: shape (K, count, N)
@@ -208,6 +228,14 @@ class ChannelsModel:
             raw = fn(*np.asarray(x, dtype=float).T, np.asarray(t, dtype=float))
         cols = np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (k,)) for v in raw])
         return cols.reshape(k, len(exprs), self.size)
+
+
+def _columns(fn, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The values of a compiled list of expressions at the rows of x, shape (K, count)."""
+    k = t.shape[0]
+    with np.errstate(all="ignore"):
+        raw = fn(*np.asarray(x, dtype=float).T, np.asarray(t, dtype=float))
+    return np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (k,)) for v in raw])
 
 
 @lru_cache(maxsize=32)
@@ -257,26 +285,28 @@ class _Sampled:
     def add(self, model: ChannelsModel, x: np.ndarray, t: np.ndarray, lo, hi) -> None:
         for start in range(0, t.size, _BLOCK):
             xs, ts = x[start:start + _BLOCK], t[start:start + _BLOCK]
-            f, f_hat, b, b_hat = model.at(xs, ts)
+            gap, coupling, b_hat = model.differences(xs, ts)
             self.points += ts.size
             inverse, rc = inverse_rcond(b_hat)
-            if not (np.all(np.isfinite(f)) and np.all(np.isfinite(f_hat))
-                    and np.all(np.isfinite(b)) and np.all(np.isfinite(rc))):
+            if not (np.all(np.isfinite(rc)) and (gap is None or np.all(np.isfinite(gap)))
+                    and (coupling is None or np.all(np.isfinite(coupling)))):
                 self.finite = False
                 return
             k = int(np.argmin(rc))
             if rc[k] < self.rcond:
                 self.rcond, self.rcond_time = float(rc[k]), float(ts[k])
-            with np.errstate(over="ignore"):
-                self.mismatch = np.maximum(self.mismatch, np.abs(f - f_hat).max(axis=0))
-                self.coupling = np.maximum(self.coupling,
-                                           box_sup(b - b_hat, lo, hi).max(axis=0))
+            if gap is not None:
+                self.mismatch = np.maximum(self.mismatch, np.abs(gap).max(axis=0))
             regular = rc > 0
-            if regular.any():
-                with np.errstate(all="ignore"):
-                    e = b[regular] @ inverse[regular] - np.eye(model.m)
-                self.e_abs = np.maximum(self.e_abs, np.abs(e).max(axis=0))
-                self.row_sum = np.maximum(self.row_sum, np.abs(e).sum(axis=2).max(axis=0))
+            if coupling is not None:
+                with np.errstate(over="ignore"):
+                    self.coupling = np.maximum(self.coupling,
+                                               box_sup(coupling, lo, hi).max(axis=0))
+                if regular.any():  # E = B B_hat^-1 - I = (B - B_hat) B_hat^-1
+                    with np.errstate(all="ignore"):
+                        e = np.abs(coupling[regular] @ inverse[regular])
+                    self.e_abs = np.maximum(self.e_abs, e.max(axis=0))
+                    self.row_sum = np.maximum(self.row_sum, e.sum(axis=2).max(axis=0))
             if not (np.all(np.isfinite(self.mismatch)) and np.all(np.isfinite(self.coupling))):
                 self.finite = False
                 return
