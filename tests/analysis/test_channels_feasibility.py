@@ -309,3 +309,15 @@ def test_the_numbers_of_the_page_are_the_reports():
         assert float(f"{value:.{digits}g}") == text, (text, value)
     assert not rep.tube_converged and rep.classification == "NOT GUARANTEED"
     assert u1.u_max == 25.0 and u2.u_max == 10.0
+
+
+def test_held_loop_unstable_at_ts_as_the_single_input_check():
+    # channel 1 with c_1 Ts = 3: the held loop is unstable (single-input: radius about
+    # |1 - 3 + 9 / 2| = 2.5 for f = 0), the other channel is stable at every Ts
+    data = _decoupled(c=[[3000.0, 1.0], [10.0, 1.0]])
+    rep = smcde.feasibility(channels_from_dict(data))
+    one = smcde.feasibility(_single(data, 0))
+    assert not rep.sampled_loop_stable and rep.classification == "NOT GUARANTEED"
+    assert rep.sampled_loop_radius == pytest.approx(one.sampled_loop_radius, rel=1e-9)
+    assert rep.suggested_sample_time == pytest.approx(one.suggested_sample_time, rel=1e-6)
+    assert f"use sample_time <= {rep.suggested_sample_time:.3g} s" in rep.verdict

@@ -479,7 +479,7 @@ def _report(problem: ChannelsProblem) -> ChannelsFeasibilityReport:
     saturates = transient["first_out"] < math.inf
 
     # 7. the held loop
-    radius = _held_loop(problem, model, x_ref, ydn, v_ref)
+    radius, suggested_ts = _held_loop(problem, model, x_ref, ydn, v_ref)
 
     rcond_ref = float(np.nanmin(rc_hat)) if np.isfinite(rc_hat).any() else math.nan
     at_ref = float(t[int(np.nanargmin(rc_hat))]) if np.isfinite(rc_hat).any() else math.nan
@@ -551,6 +551,7 @@ def _report(problem: ChannelsProblem) -> ChannelsFeasibilityReport:
         transient_saturation_time=(float(transient["first_out"]) if saturates else None),
         transient_saturation_input=transient["input"] if saturates else None,
         sampled_loop_radius=float(radius), sampled_loop_stable=bool(radius < 1.0),
+        suggested_sample_time=suggested_ts,
         t=problem.t, reference_demand=_frozen(v_ref), required_u=_frozen(u_need))
     fields["verdict"] = channels_verdict(fields, problem, t[undefined])
     return ChannelsFeasibilityReport(**fields)
@@ -721,9 +722,10 @@ def held_radius(c_rows, order, jac_f: np.ndarray, b: np.ndarray, feedback: np.nd
     return float(np.max(np.abs(np.linalg.eigvals(m_zz))))
 
 
-def _held_loop(problem, model, x_ref, ydn, v_ref) -> float:
+def _held_loop(problem, model, x_ref, ydn, v_ref) -> tuple[float, float | None]:
     """The largest rho(M_zz) at :data:`LOOP_POINTS` samples of the reference, with the
-    Jacobians of f + B u and of the law's w - B_hat v along it (u = v_ref there)."""
+    Jacobians of f + B u and of the law's w - B_hat v along it (u = v_ref there); and
+    when it is >= 1, half the largest sample time that makes it < 1 (None: none found)."""
     sc = problem.scenario
     m, order, size = sc.outputs, sc.order, sc.states
     pick = np.unique(np.linspace(0, problem.t.size - 1, LOOP_POINTS).astype(int))
@@ -739,13 +741,30 @@ def _held_loop(problem, model, x_ref, ydn, v_ref) -> float:
         c = np.asarray(sc.c[i], dtype=float)
         lower[i, o + 1:o + n] += c[:n - 1]      # sum_{j=1}^{n-1} c_j e^(j)
         lower[i, o:o + n] += sc.k[i] * c        # k s
-    worst = 0.0
+    rows = []
     for r in range(len(t)):
         jac_f = np.nan_to_num(jf[r], nan=0.0, posinf=0.0, neginf=0.0)
         jac_h = np.nan_to_num(jh[r], nan=0.0, posinf=0.0, neginf=0.0)
         if not (np.all(np.isfinite(b[r])) and rcond_1(b_hat[r][None])[0] > 0):
             continue
-        feedback = np.linalg.solve(b_hat[r], jac_h + lower)
-        worst = max(worst, held_radius(sc.c, order, jac_f, b[r], feedback,
-                                       problem.sample_time))
-    return worst
+        rows.append((jac_f, b[r], np.linalg.solve(b_hat[r], jac_h + lower)))
+
+    def radius(step: float) -> float:
+        return max((held_radius(sc.c, order, jf_r, b_r, fb, step) for jf_r, b_r, fb in rows),
+                   default=0.0)
+
+    ts = problem.sample_time
+    rho = radius(ts)
+    if rho < 1.0:
+        return rho, None
+    # as the single-input check: half the largest stable sample time, when there is one
+    fastest = max(float(np.max(np.abs(np.roots(np.asarray(c, dtype=float)[::-1]))))
+                  for c in sc.c if len(c) > 1)
+    tiny = 1e-3 / fastest
+    if not tiny < ts or radius(tiny) >= 1.0:
+        return rho, None
+    good, bad = tiny, ts
+    for _ in range(30):   # geometric bisection (feasibility_sampled._boundary)
+        mid = math.sqrt(good * bad)
+        good, bad = (mid, bad) if radius(mid) < 1.0 else (good, mid)
+    return rho, 0.5 * good

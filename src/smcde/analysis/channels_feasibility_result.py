@@ -177,6 +177,9 @@ class ChannelsFeasibilityReport:
         the reference (the largest).
     sampled_loop_stable : bool
         radius < 1.
+    suggested_sample_time : float or None
+        When unstable: half the largest sample time at which the radius is < 1 (None when
+        stable, or when no sample time makes it stable).
     t, reference_demand, required_u : ndarray
         The sample times (N,), v_ref (N, m) and u_req with d = 0 (N, m) along the
         reference (not in :meth:`to_dict`).
@@ -203,6 +206,7 @@ class ChannelsFeasibilityReport:
     transient_saturation_input: int | None
     sampled_loop_radius: float
     sampled_loop_stable: bool
+    suggested_sample_time: float | None
     t: NDArray[np.float64] = field(repr=False, compare=False)
     reference_demand: NDArray[np.float64] = field(repr=False, compare=False)
     required_u: NDArray[np.float64] = field(repr=False, compare=False)

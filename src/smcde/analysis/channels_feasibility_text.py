@@ -248,7 +248,9 @@ def channels_verdict(r: dict, problem, undefined_t: np.ndarray) -> str:
     found.append((r["sampled_loop_stable"], (
         f"Held loop of all channels at Ts = {ts:g} s: spectral radius {radius:.4g} "
         f"{'<' if r['sampled_loop_stable'] else '>='} 1"
-        + ("." if r["sampled_loop_stable"] else ": the sampled loop is unstable."))))
+        + ("." if r["sampled_loop_stable"] else ": the sampled loop is unstable" + (
+            f"; use sample_time <= {r['suggested_sample_time']:.3g} s."
+            if r["suggested_sample_time"] is not None else ".")))))
     for ok, sentence in found:
         (hold if ok else fail).append(sentence)
     note = (f"The sups over the tube are sampled at {r['tube_points']} points (the box's "
