@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import smcde
 from smcde.analysis.channels_feasibility import (
@@ -89,11 +91,12 @@ def test_arm_reference_demand_is_the_torque_the_reference_needs():
 
 
 def test_exact_model_gives_no_coupling():
-    rep = smcde.feasibility(_arm())  # B_hat = B: E = B B_hat^-1 - I is rounding only
-    assert np.max(rep.coupling_matrix) < 1e-13
+    # B_hat = B, the same expressions: (B - B_hat) u and E = B B_hat^-1 - I are 0
+    rep = channels_feasibility_report(resolve_channels(_arm()))
+    assert np.max(rep.coupling_matrix) == 0.0
     for c in rep.channels:
         assert c.coupling_term == 0.0 and c.coupling_reference == 0.0
-        assert c.coupling_row_sum < 1e-13
+        assert c.coupling_row_sum == 0.0
         assert c.f_mismatch == 0.0 and c.uncertainty_bound == 0.0
 
 
@@ -243,19 +246,30 @@ def test_feasible_verdict_tracks_and_infeasible_saturates():
     assert np.abs(run.y - run.y_d)[len(run.t) // 2:, 0].max() > rep.channels[0].mu
 
 
-def test_helpers_against_direct_arithmetic():
+def test_rcond_against_numpy():
     rng = np.random.default_rng(3)
     a = rng.normal(size=(50, 3, 3))
     a[0] = [[1, 2, 3], [2, 4, 6], [0, 0, 1]]   # singular
+    a[1, 0, 0] = np.nan                        # undefined
     inverse, rcond = inverse_rcond(a)
     assert rcond[0] == 0.0 and np.all(np.isnan(inverse[0]))
-    expected = [1.0 / np.linalg.cond(m, 1) for m in a[1:]]
-    np.testing.assert_allclose(rcond[1:], expected, rtol=1e-10)
-    rows = rng.normal(size=(40, 3))
-    lo, hi = -rng.uniform(0.5, 2, 3), rng.uniform(0.5, 2, 3)
-    corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
-    np.testing.assert_allclose(box_sup(rows, lo, hi), np.abs(rows @ corners.T).max(axis=1),
-                               rtol=1e-12)
+    assert np.isnan(rcond[1])
+    np.testing.assert_allclose(rcond[2:], [1.0 / np.linalg.cond(m, 1) for m in a[2:]],
+                               rtol=1e-10)
+    np.testing.assert_allclose(inverse[2:], np.linalg.inv(a[2:]), rtol=1e-10, atol=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(row=st.lists(st.floats(-10, 10), min_size=1, max_size=4),
+       data=st.data())
+def test_box_sup_is_the_largest_corner(row, data):
+    m = len(row)
+    lo = np.array(data.draw(st.lists(st.floats(-5, 0.5), min_size=m, max_size=m)))
+    width = np.array(data.draw(st.lists(st.floats(0, 5), min_size=m, max_size=m)))
+    hi = lo + width
+    corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(m, -1).T
+    expected = np.abs(corners @ np.array(row)).max()
+    assert box_sup(np.array(row), lo, hi) == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
 def test_command_prints_the_table_and_exits_by_verdict(tmp_path, capsys):
@@ -283,6 +297,8 @@ def test_report_is_frozen_and_refuses_estimation():
         rep.classification = "FEASIBLE"   # type: ignore[misc]
     with pytest.raises(TypeError, match="EstimationResult"):
         smcde.feasibility(_arm(), estimation=object())
+    with pytest.raises(TypeError, match="resolved multi-input problem"):
+        channels_feasibility_report(_arm())
     assert not math.isnan(rep.sampled_loop_radius)
 
 
