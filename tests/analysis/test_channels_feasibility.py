@@ -131,41 +131,62 @@ def test_coupling_term_against_the_mass_matrices():
     assert "sup|((B - B_hat) u)_2|" in rep.verdict
 
 
-def _decoupled(**controller):
-    """Two channels that do not couple: B and B_hat diagonal, f_i of channel i's states."""
+#: channels that do not couple, each as one writes it alone (states x1..xn of its own):
+#: order, f, b, b_hat, d, x0, y_d, mu, c, m, eta
+CHANNELS = {
+    "a": (2, "-a*x2", 2.0, 1.8, "0.3*sin(2*t)", [0.1, 0.0], "0.5*sin(t)", 0.01,
+          [10.0, 1.0], [5.0, 5.0], 2.5),
+    "b": (2, "-0.5*sin(x1)", 1.5, 1.5, "0", [-0.05, 0.2], "0.3*cos(t)", 0.02,
+          [10.0, 1.0], [5.0, 5.0], 1.0),
+    "c": (1, "-0.5*a*x1", 1.5, 1.2, "0.1*cos(t)", [0.1], "0.3*cos(t)", 0.02,
+          [1.0], [5.0], 2.0),
+    "d": (3, "-0.2*x3 + 0.1*a*x2", 1.0, 1.1, "0", [0.0, 0.2, 0.0], "0.2*sin(t)", 0.02,
+          [25.0, 10.0, 1.0], [5.0, 5.0, 5.0], 1.5),
+}
+
+
+def _decoupled(names=("a", "b"), **controller):
+    """The channels ``names`` side by side: B and B_hat diagonal, f_i of channel i's own
+    states (renamed to their place in x)."""
+    rows = [CHANNELS[n] for n in names]
+    m, at, f = len(rows), 0, []
+    for row in rows:
+        f.append(re.sub(r"x(\d+)", lambda g, at=at: f"x{at + int(g.group(1))}", row[1]))
+        at += row[0]
+
+    def diagonal(k):
+        return [[str(row[k]) if i == j else "0" for j in range(m)] for i, row in enumerate(rows)]
+
     return {
-        "plant": {"outputs": 2, "order": [2, 2], "f": ["-a*x2", "-0.5*sin(x3)"],
-                  "b": [["2", "0"], ["0", "1.5"]], "u_max": [4.0, 3.0], "u_min": [-3.0, -3.0],
-                  "disturbance": ["0.3*sin(2*t)", "0"], "x0": [0.1, 0.0, -0.05, 0.2],
-                  "params": {"a": 1.0}},
-        "reference": {"y_d": ["0.5*sin(t)", "0.3*cos(t)"], "mu": [0.01, 0.02]},
-        "controller": {"c": [[10.0, 1.0], [10.0, 1.0]], "m": [[5.0, 5.0], [5.0, 5.0]],
-                       "eta": [2.5, 1.0], "k": [1.0, 1.0], "switching": "sat",
-                       "boundary_layer": [0.05, 0.05],
-                       "b_hat": [["1.8", "0"], ["0", "1.5"]], "params": {"a": 0.8},
-                       **controller},
+        "plant": {"outputs": m, "order": [r[0] for r in rows], "f": f, "b": diagonal(2),
+                  "u_max": [4.0] * m, "u_min": [-3.0] * m, "disturbance": [r[4] for r in rows],
+                  "x0": [v for r in rows for v in r[5]], "params": {"a": 1.0}},
+        "reference": {"y_d": [r[6] for r in rows], "mu": [r[7] for r in rows]},
+        "controller": {"c": [r[8] for r in rows], "m": [r[9] for r in rows],
+                       "eta": [r[10] for r in rows], "k": [1.0] * m, "switching": "sat",
+                       "boundary_layer": [0.05] * m, "b_hat": diagonal(3),
+                       "params": {"a": 0.8}, **controller},
         "simulation": {"t_final": 4.0, "sample_time": 0.001, "substeps": 1}}
 
 
-def _single(data: dict, i: int) -> smcde.Scenario:
+def _single(data: dict, i: int, names=("a", "b")) -> smcde.Scenario:
     """Channel i of the decoupled plant, written as a single-input scenario."""
-    p, r, c = data["plant"], data["reference"], data["controller"]
-    f = p["f"][i].replace("x3", "x1")
+    row, c = CHANNELS[names[i]], data["controller"]
     return smcde.scenario_from_dict({
-        "plant": {"order": 2, "f": f, "b": float(p["b"][i][i]), "u_max": p["u_max"][i],
-                  "u_min": p["u_min"][i], "disturbance": p["disturbance"][i],
-                  "x0": p["x0"][2 * i:2 * i + 2], "params": p["params"]},
-        "reference": {"y_d": r["y_d"][i], "mu": r["mu"][i]},
-        "controller": {"c": c["c"][i], "m": c["m"][i], "eta": c["eta"][i], "k": c["k"][i],
-                       "switching": c["switching"], "boundary_layer": c["boundary_layer"][i],
-                       "b_hat": float(c["b_hat"][i][i]), "params": c["params"]},
+        "plant": {"order": row[0], "f": row[1], "b": row[2], "u_max": 4.0, "u_min": -3.0,
+                  "disturbance": row[4], "x0": row[5], "params": {"a": 1.0}},
+        "reference": {"y_d": row[6], "mu": row[7]},
+        "controller": {"c": c["c"][i], "m": row[9], "eta": row[10], "k": 1.0,
+                       "switching": "sat", "boundary_layer": 0.05, "b_hat": row[3],
+                       "params": {"a": 0.8}},
         "simulation": data["simulation"]})
 
 
-def test_decoupled_channels_are_the_single_input_reports():
-    data = _decoupled()
+@pytest.mark.parametrize("names", [("a", "b"), ("a", "c", "d")], ids=["n=(2,2)", "n=(2,1,3)"])
+def test_decoupled_channels_are_the_single_input_reports(names):
+    data = _decoupled(names)
     rep = smcde.feasibility(channels_from_dict(data))
-    singles = [smcde.feasibility(_single(data, i)) for i in range(2)]
+    singles = [smcde.feasibility(_single(data, i, names)) for i in range(len(names))]
     assert rep.tube_converged
     for c, u, one in zip(rep.channels, rep.inputs, singles):
         assert c.f_mismatch == pytest.approx(one.f_mismatch, rel=1e-12)
@@ -196,7 +217,9 @@ def test_decoupled_channels_are_the_single_input_reports():
                                                              abs=0.01)
     assert rep.sampled_loop_radius == pytest.approx(
         max(one.sampled_loop_radius for one in singles), rel=1e-9)
-    assert {one.classification for one in singles} == {rep.classification}
+    words = {one.classification for one in singles}   # the worst of the channels'
+    assert rep.classification == next(w for w in ("INFEASIBLE", "NOT GUARANTEED", "FEASIBLE")
+                                      if w in words)
 
 
 def _singular_in_the_tube():

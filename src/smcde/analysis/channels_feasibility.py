@@ -39,8 +39,10 @@ entry grows (30 rounds at most). The sups are **sampled, not bounds**: on channe
 own transient grid (the single-input grid of its profile) the box is evaluated at its
 centre, its 2 N face centres and its 2^N corners (N <= 6; 64 seeded random corners
 beyond), the other channels' radii interpolated onto that grid; beyond the grid, at up
-to 4000 samples of the run with the final radius; and the reference itself at every
-sample t_k. A function that peaks between those points is missed.
+to 4000 samples of the run with channel i at its final radius; and the reference itself
+at every sample t_k. Channel i's sups come from its own passes (a channel that couples to
+no other gets the single-input numbers); rcond and E from every pass. A function that
+peaks between those points is missed.
 """
 
 from __future__ import annotations
@@ -282,7 +284,12 @@ class _Sampled:
         self.points = 0
         self.finite = True
 
-    def add(self, model: ChannelsModel, x: np.ndarray, t: np.ndarray, lo, hi) -> None:
+    def add(self, model: ChannelsModel, x: np.ndarray, t: np.ndarray, lo, hi,
+            channel: int) -> None:
+        """Sample the points x at the times t, the pass of ``channel``'s grid: its f and
+        coupling sups (each channel's from its own passes, as in the single-input tube),
+        rcond and E of every point."""
+        i = channel
         for start in range(0, t.size, _BLOCK):
             xs, ts = x[start:start + _BLOCK], t[start:start + _BLOCK]
             gap, coupling, b_hat = model.differences(xs, ts)
@@ -296,12 +303,12 @@ class _Sampled:
             if rc[k] < self.rcond:
                 self.rcond, self.rcond_time = float(rc[k]), float(ts[k])
             if gap is not None:
-                self.mismatch = np.maximum(self.mismatch, np.abs(gap).max(axis=0))
+                self.mismatch[i] = max(self.mismatch[i], float(np.abs(gap[:, i]).max()))
             regular = rc > 0
             if coupling is not None:
                 with np.errstate(over="ignore"):
-                    self.coupling = np.maximum(self.coupling,
-                                               box_sup(coupling, lo, hi).max(axis=0))
+                    self.coupling[i] = max(self.coupling[i],
+                                           float(box_sup(coupling[:, i, :], lo, hi).max()))
                 if regular.any():  # E = B B_hat^-1 - I = (B - B_hat) B_hat^-1
                     with np.errstate(all="ignore"):
                         e = np.abs(coupling[regular] @ inverse[regular])
@@ -426,25 +433,27 @@ def _report(problem: ChannelsProblem) -> ChannelsFeasibilityReport:
         if not bounded:
             break
         sampled = _Sampled(m)
-        for i in range(m):
-            grid = grids[i]
-            radius = np.concatenate([
-                envs[i] if j == i else np.column_stack(
-                    [np.interp(grid, grids[j], envs[j][:, q]) for q in range(order[j])])
+        def radius_at(times: np.ndarray, i: int, grids=grids, envs=envs) -> np.ndarray:
+            """Every channel's radius at the times (channel i's exact on its grid; the
+            others' interpolated on theirs, their final radius after it)."""
+            return np.concatenate([
+                envs[j] if j == i and times is grids[i] else np.column_stack(
+                    [np.interp(times, grids[j], envs[j][:, q]) for q in range(order[j])])
                 for j in range(m)], axis=1)
-            centre, _ = _reference_states(references, order, grid)
-            points = (centre[:, None, :] + radius[:, None, :] * offsets_unit[None]).reshape(
-                -1, size)
-            sampled.add(model, points, np.repeat(grid, offsets_unit.shape[0]), lo, hi)
-            rest = t[t > grid[-1]]
-            if rest.size and sampled.finite:
-                rest = rest[np.unique(np.linspace(0, rest.size - 1, min(rest.size, 4000))
-                                      .astype(int))]
-                final = np.concatenate([envs[j][-1] for j in range(m)])
-                centre, _ = _reference_states(references, order, rest)
-                points = (centre[:, None, :] + final[None, None, :] * offsets_unit[None]
-                          ).reshape(-1, size)
-                sampled.add(model, points, np.repeat(rest, offsets_unit.shape[0]), lo, hi)
+
+        for i in range(m):
+            rest = t[t > grids[i][-1]]
+            passes = [grids[i]]
+            if rest.size:  # the rest of the run, at most 4000 samples of it
+                passes.append(rest[np.unique(np.linspace(0, rest.size - 1, min(
+                    rest.size, 4000)).astype(int))])
+            for times in passes:
+                centre, _ = _reference_states(references, order, times)
+                points = (centre[:, None, :] + radius_at(times, i)[:, None, :]
+                          * offsets_unit[None]).reshape(-1, size)
+                sampled.add(model, points, np.repeat(times, offsets_unit.shape[0]), lo, hi, i)
+                if not sampled.finite:
+                    break
             if not sampled.finite:
                 break
         if not sampled.finite:
@@ -453,10 +462,13 @@ def _report(problem: ChannelsProblem) -> ChannelsFeasibilityReport:
         radii = envs
         new = big_d + np.maximum(ref_mismatch, sampled.mismatch) + np.maximum(
             ref_coupling, sampled.coupling)
-        if np.all(new <= delta * (1 + 1e-9) + 1e-12):
+        settled_now = new <= delta * (1 + 1e-9) + 1e-12
+        if np.all(settled_now):
             converged = True
             break
-        delta = np.maximum(delta, new)
+        # a channel whose Delta agrees with its tube keeps it (the single-input rule);
+        # it moves again if the other channels' tubes make its sups grow
+        delta = np.where(settled_now, delta, np.maximum(delta, new))
         if np.any(delta > eta):  # Delta only grows: that channel's condition fails anyway
             break
     if not bounded:
