@@ -360,3 +360,18 @@ def test_held_loop_unstable_at_ts_as_the_single_input_check():
     assert rep.sampled_loop_radius == pytest.approx(one.sampled_loop_radius, rel=1e-9)
     assert rep.suggested_sample_time == pytest.approx(one.suggested_sample_time, rel=1e-6)
     assert f"use sample_time <= {rep.suggested_sample_time:.3g} s" in rep.verdict
+
+
+def test_f_undefined_on_the_reference_is_not_guaranteed():
+    # f_1 = 0.001 log|x1| is -inf at y_d1(0) = sin(0) = 0 only (and small elsewhere)
+    sc = channels_from_dict({
+        "plant": {"outputs": 2, "order": [1, 1], "f": ["0.001*log(abs(x1))", "0"],
+                  "b": [["1", "0.2"], ["0", "1"]], "u_max": [5.0, 5.0], "x0": [0.0, 0.0]},
+        "reference": {"y_d": ["sin(t)", "0"], "mu": [0.05, 0.05]},
+        "controller": {"eta": [0.5, 0.5]}, "simulation": {"t_final": 2.0}})
+    rep = smcde.feasibility(sc)
+    assert rep.undefined_fraction == pytest.approx(1 / len(rep.t))
+    assert rep.classification == "NOT GUARANTEED"
+    assert rep.headline.startswith("NOT GUARANTEED: exact tracking fits the limits where it "
+                                   "is defined")
+    assert "on the reference at 1 samples (first at t = 0 s)" in rep.verdict

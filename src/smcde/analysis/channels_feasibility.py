@@ -374,22 +374,25 @@ def _report(problem: ChannelsProblem) -> ChannelsFeasibilityReport:
     regular_b = rc_b > 0
     regular_hat = rc_hat > 0
     big_d = np.abs(problem.d_fine).max(axis=1)
-    base = ydn - f
+    with np.errstate(invalid="ignore", over="ignore"):
+        base = ydn - f
     u_need = _solve(b, base, regular_b)
     u_actual = _solve(b, base - problem.disturbance, regular_b)
     spread = np.abs(_inverse(b, regular_b)) @ big_d          # (K, m)
-    need_lo, need_hi = u_need - spread, u_need + spread
+    with np.errstate(invalid="ignore"):
+        need_lo, need_hi = u_need - spread, u_need + spread
     v_ref = _solve(b_hat, ydn - f_hat, regular_hat)
     undefined = ~(np.all(np.isfinite(u_need), axis=1) & np.all(np.isfinite(v_ref), axis=1))
     with np.errstate(invalid="ignore"):
         need_out = (need_hi > hi) | (need_lo < lo)
         actual_out = (u_actual > hi) | (u_actual < lo)
         ref_out = (v_ref > hi) | (v_ref < lo)
-    ref_mismatch = np.nan_to_num(
-        np.array([finite_max(np.abs(f[:, i] - f_hat[:, i])) for i in range(m)]), nan=0.0)
-    ref_coupling = np.nan_to_num(
-        np.array([finite_max(box_sup(b[:, i, :] - b_hat[:, i, :], lo, hi))
-                  for i in range(m)]), nan=0.0)
+    with np.errstate(invalid="ignore", over="ignore"):  # undefined samples: NaN, skipped
+        ref_mismatch = np.nan_to_num(
+            np.array([finite_max(np.abs(f[:, i] - f_hat[:, i])) for i in range(m)]), nan=0.0)
+        ref_coupling = np.nan_to_num(
+            np.array([finite_max(box_sup(b[:, i, :] - b_hat[:, i, :], lo, hi))
+                      for i in range(m)]), nan=0.0)
 
     # 2-3. the tube: the fixed point on the vector Delta
     filters = [surface_filter(c) for c in sc.c]

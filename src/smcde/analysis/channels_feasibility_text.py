@@ -264,6 +264,7 @@ def channels_verdict(r: dict, problem, undefined_t: np.ndarray) -> str:
         head = f"FEASIBLE: exact tracking fits the limits and all {conditions} conditions hold."
     else:
         failed = sum(not ok for _, ok, _ in channels_condition_rows(r, problem))
-        head = (f"NOT GUARANTEED: exact tracking fits the limits, but {failed} of the "
+        where = " where it is defined" if undefined_t.size else ""
+        head = (f"NOT GUARANTEED: exact tracking fits the limits{where}, but {failed} of the "
                 f"{conditions} conditions {'fail' if failed != 1 else 'fails'}.")
     return " ".join([head, *fail, *hold, *info, note])
