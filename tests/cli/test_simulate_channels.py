@@ -54,7 +54,7 @@ def test_simulate_writes_the_channels_files(arm_file, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("command", [
-    ["feasibility"], ["compare"], ["overlay", "--log", "log.csv"]],
+    ["compare"], ["overlay", "--log", "log.csv"]],
     ids=lambda c: " ".join(c[:2]))
 def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command, capsys):
     head = command[:2] if command[0] == "export" else command[:1]
@@ -67,11 +67,10 @@ def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command
 
 
 @pytest.mark.parametrize("call", [
-    lambda sc: smcde.feasibility(sc),
     lambda sc: smcde.compare_optimizers(sc),
     lambda sc: smcde.resolve(sc),
     lambda sc: smcde.simulate(sc, estimation=object()),
-], ids=["feasibility", "compare_optimizers", "resolve", "simulate-estimation"])
+], ids=["compare_optimizers", "resolve", "simulate-estimation"])
 def test_functions_not_built_for_many_inputs_refuse(arm_file, call):
     sc = smcde.load_scenario(arm_file)
     with pytest.raises((smcde.ScenarioError, TypeError, ValueError),

@@ -59,7 +59,7 @@ from ..scenario.channels import ChannelsScenario
 from ..scenario.load import load_scenario, many_inputs_outputs
 from .compensation import add_compensation_parser, compensation_command
 from .export import add_export_parser, export_command
-from .feasibility import feasibility_lines
+from .feasibility import VERDICT_STATUS, channels_feasibility_command, feasibility_lines
 from .options import (
     UNEXPECTED,
     OneLineParser,
@@ -235,7 +235,8 @@ def _main(argv: Sequence[str] | None) -> int:
 
 
 #: The commands built for multi-input scenarios (the others refuse them in one line).
-_MANY_INPUTS = ("simulate", "estimate", "tune", "compensation", "montecarlo", "export")
+_MANY_INPUTS = ("simulate", "estimate", "feasibility", "tune", "compensation", "montecarlo",
+                "export")
 
 
 def _single_input_only(args: argparse.Namespace) -> None:
@@ -306,6 +307,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _feasibility(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if isinstance(scenario, ChannelsScenario):
+        return channels_feasibility_command(scenario, details=args.details)
     check_run_memory(scenario, simulation_bytes(scenario))
     problem = resolve(scenario)
     est = problem.controller.estimation
@@ -314,7 +317,7 @@ def _feasibility(args: argparse.Namespace) -> int:
               f"(controller.b_hat = \"estimate\")")
     report = feasibility_report(problem)
     print("\n".join(feasibility_lines(report, problem, details=args.details)))
-    return {"FEASIBLE": 0, "NOT GUARANTEED": 3, "INFEASIBLE": 4}[report.classification]
+    return VERDICT_STATUS[report.classification]
 
 
 def _estimate(args: argparse.Namespace) -> int:

@@ -52,7 +52,7 @@ from .study_schema import ESTIMATION_KEYS, EstimationSpec, estimation_section
 from .value_checks import default_state_limit, reference_findings, reference_scales
 
 __all__ = ["ChannelsScenario", "ChannelsSimulation", "many_inputs", "channels_from_dict",
-           "refuse_many_inputs", "MAX_OUTPUTS", "CHANNEL_SECTIONS"]
+           "refuse_many_inputs", "BUILT_FOR_MANY_INPUTS", "MAX_OUTPUTS", "CHANNEL_SECTIONS"]
 
 #: Most channels of a scenario (the controller solves an m x m system every sample).
 MAX_OUTPUTS = 12
@@ -226,18 +226,24 @@ def many_inputs(data: Any) -> bool:
     return plant["outputs"] != 1 or isinstance(plant.get("b"), list)
 
 
+#: The Python functions built for multi-input scenarios (named by :func:`refuse_many_inputs`;
+#: the commands are listed in :mod:`smcde.cli.main`).
+BUILT_FOR_MANY_INPUTS = (
+    "smcde.simulate", "smcde.simulate_batch", "smcde.montecarlo", "smcde.tune",
+    "smcde.compare_compensation", "smcde.estimate", "smcde.feasibility",
+    "smcde.DiscreteController", "smcde.export_c", "smcde.write_fmu", "smcde.to_control")
+
+
 def refuse_many_inputs(value: Any, what: str) -> None:
     """Raise a one-line :class:`ScenarioError` when ``value`` is a multi-input scenario
-    (or its resolved problem): ``what`` (e.g. ``"smcde.tune"``) takes single-input
-    scenarios only."""
+    (or its resolved problem): ``what`` (e.g. ``"smcde.compare_optimizers"``) takes
+    single-input scenarios only."""
     scenario = getattr(value, "scenario", value)
     if isinstance(scenario, ChannelsScenario):
         raise ScenarioError(Finding("plant.outputs", (
             f"= {scenario.outputs}: {what} does not take multi-input scenarios yet (built "
-            "for m > 1: smcde.simulate, smcde simulate, smcde.simulate_batch, "
-            "smcde.montecarlo, smcde.tune, smcde.compare_compensation, smcde.estimate, "
-            "smcde estimate, smcde.DiscreteController, smcde.export_c, smcde.write_fmu "
-            "and smcde.to_control; see docs/many-inputs.md)")))
+            f"for m > 1: {', '.join(BUILT_FOR_MANY_INPUTS)} and their commands; see "
+            "docs/many-inputs.md)")))
 
 
 def channels_from_dict(data: dict[str, Any], *, source: str = "") -> ChannelsScenario:
