@@ -22,6 +22,7 @@ from smcde.analysis.channels_feasibility import (
     channels_feasibility_report,
     inverse_rcond,
 )
+from smcde.analysis.channels_feasibility_text import channels_condition_rows
 from smcde.cli import main
 from smcde.model.channels import resolve_channels
 from smcde.scenario.channels import channels_from_dict
@@ -375,3 +376,21 @@ def test_f_undefined_on_the_reference_is_not_guaranteed():
     assert rep.headline.startswith("NOT GUARANTEED: exact tracking fits the limits where it "
                                    "is defined")
     assert "on the reference at 1 samples (first at t = 0 s)" in rep.verdict
+
+
+def test_a_tube_search_stopped_past_eta_reads_as_a_lower_bound_and_prints_no_nan():
+    # the payload with the shipped eta = 2: Delta passes eta in the first round, so the
+    # tube is not grown further, the bands are not computed and Delta is a lower bound
+    sc = _arm(**{"plant.params.m2": 1.3, "controller.params.m2": 1.0,
+                 "simulation.t_final": 2.0})
+    rep = smcde.feasibility(sc)
+    assert not rep.tube_converged
+    rows = channels_condition_rows(rep, resolve_channels(sc))
+    text = "\n".join(numbers for _, _, numbers in rows)
+    assert "nan" not in text.lower()
+    for c in rep.channels:
+        i = c.channel
+        assert (f"D + |f - f_hat| + |((B - B_hat) u)_{i}| >= {c.uncertainty_bound:.4g} "
+                "(= ") in text
+        assert c.uncertainty_bound > c.eta
+    assert text.count("not computed (no fixed point on Delta)") == 2

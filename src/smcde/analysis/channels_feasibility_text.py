@@ -60,23 +60,20 @@ def channels_condition_rows(r, problem) -> list[tuple[str, bool, str]]:
     rows.append(("B_hat invertible over the tube", bool(_field(r, "b_hat_invertible")),
                  f"min rcond_1(B_hat) = {rcond:.3g} at t = {_field(r, 'rcond_time'):.4g} s"
                  f" (>= {RCOND_MIN:g} needed)"))
+    converged = bool(_field(r, "tube_converged"))
     for c in _field(r, "channels"):
         i = _row(c, "channel")
         rows.append((f"eta_{i} covers d, mismatch and coupling",
                      bool(_row(c, "eta_covers_uncertainty")),
-                     f"eta_{i} = {_row(c, 'eta'):.4g}, "
-                     + (f"D + |f - f_hat| + |((B - B_hat) u)_{i}| = "
-                        f"{_row(c, 'disturbance_bound'):.4g} + "
-                        f"{max(_row(c, 'f_mismatch'), _row(c, 'f_mismatch_transient')):.4g}"
-                        f" + {max(_row(c, 'coupling_reference'), _row(c, 'coupling_term')):.4g}"
-                        f" = {_row(c, 'uncertainty_bound'):.4g}"
-                        if math.isfinite(_row(c, "uncertainty_bound")) else "no bounded tube")))
+                     f"eta_{i} = {_row(c, 'eta'):.4g}, " + _delta(c, i, converged)))
     for u in _field(r, "inputs"):
         j = _row(u, "input")
+        low, high = _row(u, "manifold_control_min"), _row(u, "manifold_control_max")
         rows.append((f"v_{j} fits the limits while sliding", bool(_row(u, "switching_fits")),
-                     f"v_{j} on the bands in "
-                     f"{_range(_row(u, 'manifold_control_min'), _row(u, 'manifold_control_max'))}"
-                     f", limits {_range(_row(u, 'u_min'), _row(u, 'u_max'))}"))
+                     (f"v_{j} on the bands in {_range(low, high)}"
+                      if math.isfinite(low) and math.isfinite(high) else
+                      "not computed (no fixed point on Delta)")
+                     + f", limits {_range(_row(u, 'u_min'), _row(u, 'u_max'))}"))
     peaks = ", ".join(f"{_row(u, 'peak_transient_control'):.4g}" for u in _field(r, "inputs"))
     rows.append(("the transient stays inside the limits",
                  not _field(r, "transient_saturates") and bool(_field(r, "tube_converged")),
@@ -95,6 +92,22 @@ def channels_condition_rows(r, problem) -> list[tuple[str, bool, str]]:
     rows.append(("held loop stable at Ts", bool(_field(r, "sampled_loop_stable")),
                  f"spectral radius {_field(r, 'sampled_loop_radius'):.4g} (< 1 needed)"))
     return rows
+
+
+def _delta(c, i: int, converged: bool) -> str:
+    """The reaching condition's right-hand side: its terms, and whether it is the fixed
+    point or a lower bound (the search stops once Delta passes eta)."""
+    total = _row(c, "uncertainty_bound")
+    if not math.isfinite(total):
+        return "no bounded tube"
+    terms = (f"{_row(c, 'disturbance_bound'):.4g} + "
+             f"{max(_row(c, 'f_mismatch'), _row(c, 'f_mismatch_transient')):.4g} + "
+             f"{max(_row(c, 'coupling_reference'), _row(c, 'coupling_term')):.4g}")
+    name = f"D + |f - f_hat| + |((B - B_hat) u)_{i}|"
+    if converged:
+        return f"{name} = {terms} = {total:.4g}"
+    return (f"{name} >= {total:.4g} (= {terms} on the tube where the search stopped, "
+            "past eta)")
 
 
 def _need(u) -> list[str]:
