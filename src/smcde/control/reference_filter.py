@@ -75,17 +75,23 @@ from ..scenario.codes import CommandLimiter
 
 __all__ = ["ReferenceFilter", "filter_coefficients", "filter_matrix", "filter_discretization",
            "reference_filter", "filter_state_size", "filter_input", "filter_advance",
-           "filtered_reference", "advance_reference", "run_filter", "EXTRA_STATES"]
+           "scalar_advance", "filtered_reference", "advance_reference", "run_filter",
+           "EXTRA_STATES", "SCALAR_SIZE"]
 
 #: The filter's numbers: ``phi`` (n+1, n+1) and ``gamma`` (n+1,) its ZOH step; ``limiter``
 #: the :class:`~smcde.scenario.codes.CommandLimiter` code; ``rate``, ``accel`` R and A
 #: (inf when not given); ``low``, ``high`` the range of a good command; ``ts`` Ts;
-#: ``offset`` where its state starts in the controller state z.
+#: ``offset`` where its state starts in the controller state z; ``steps`` for
+#: n + 1 <= 4 the same Phi (row by row) and Gamma as a tuple of floats, which a compiled
+#: loop holds as values (an array's entries it reloads after every store to z), else ().
 ReferenceFilter = namedtuple("ReferenceFilter", ["phi", "gamma", "limiter", "rate", "accel",
-                                                 "low", "high", "ts", "offset"])
+                                                 "low", "high", "ts", "offset", "steps"])
 
 #: States after y_d^(0..n): the held command, the fault count, started, p and q.
 EXTRA_STATES = 5
+
+#: The largest n + 1 whose step is written on scalars (:func:`filter_advance`).
+SCALAR_SIZE = 4
 
 
 def filter_state_size(n: int) -> int:
@@ -158,7 +164,9 @@ def reference_filter(n: int, bandwidth: float, sample_time: float, *, rate_limit
         limiter = CommandLimiter.RATE
     else:
         limiter = CommandLimiter.NONE
-    return ReferenceFilter(phi=phi, gamma=gamma, limiter=int(limiter),
+    steps = tuple(float(v) for v in np.concatenate([phi.ravel(), gamma])) \
+        if n + 1 <= SCALAR_SIZE else ()
+    return ReferenceFilter(phi=phi, gamma=gamma, limiter=int(limiter), steps=steps,
                            rate=math.inf if rate_limit is None else float(rate_limit),
                            accel=math.inf if accel_limit is None else float(accel_limit),
                            low=float(low), high=float(high), ts=float(sample_time),
@@ -220,43 +228,71 @@ def filter_input(filt, r, z):
 def filter_advance(filt, p, z, temp):
     """y_(k+1) = Phi y_k + Gamma p_k in z.
 
-    Orders n + 1 <= 4 on scalars, the products summed in pairs (n + 1 = 3:
-    (Phi_r0 y_0 + Phi_r1 y_1) + (Phi_r2 y_2 + Gamma_r p)): the state's slices alias, so
-    a loop reloads after every store, and a sum in column order is a chain of n + 1
-    additions per sample (measured on the benchmark loop: 1.35x the table's run time in
-    column order, 1.13x in pairs). Above, each row summed from 0.0 in column order, then
-    Gamma_r p added, through ``temp`` (n + 1,). The C template prints the same sums.
+    Orders n + 1 <= 4 on scalars (:func:`scalar_advance`), the products summed in pairs
+    (n + 1 = 3: (Phi_r0 y_0 + Phi_r1 y_1) + (Phi_r2 y_2 + Gamma_r p)), Phi and Gamma read
+    from the tuple :attr:`ReferenceFilter.steps`: the state's slices alias, so a loop
+    reloads after every store, and a sum in column order is a chain of n + 1 additions
+    per sample (measured on the benchmark loop: 1.35x the table's run time in column
+    order, 1.13x-1.4x in pairs with Phi and Gamma read from their arrays, whose entries
+    LLVM reloads after every store to z, which may alias them; 1.06x from the tuple,
+    whose numbers are values of the compiled loop). Above, each row summed from 0.0 in
+    column order, then Gamma_r p added, through ``temp`` (n + 1,). The C template
+    prints the same sums.
     """
+    if len(filt.steps) != 0:
+        scalar_advance(filt.steps, z, filt.offset, p)
+        return
     n1 = filt.gamma.shape[0]
     at = filt.offset
     phi, gamma = filt.phi, filt.gamma
-    if n1 == 2:
-        a, b = z[at], z[at + 1]
-        z[at] = (phi[0, 0] * a + phi[0, 1] * b) + gamma[0] * p
-        z[at + 1] = (phi[1, 0] * a + phi[1, 1] * b) + gamma[1] * p
-    elif n1 == 3:
-        a, b, c = z[at], z[at + 1], z[at + 2]
-        z[at] = (phi[0, 0] * a + phi[0, 1] * b) + (phi[0, 2] * c + gamma[0] * p)
-        z[at + 1] = (phi[1, 0] * a + phi[1, 1] * b) + (phi[1, 2] * c + gamma[1] * p)
-        z[at + 2] = (phi[2, 0] * a + phi[2, 1] * b) + (phi[2, 2] * c + gamma[2] * p)
-    elif n1 == 4:
-        a, b, c, d = z[at], z[at + 1], z[at + 2], z[at + 3]
-        z[at] = ((phi[0, 0] * a + phi[0, 1] * b) + (phi[0, 2] * c + phi[0, 3] * d)
-                 + gamma[0] * p)
-        z[at + 1] = ((phi[1, 0] * a + phi[1, 1] * b) + (phi[1, 2] * c + phi[1, 3] * d)
-                     + gamma[1] * p)
-        z[at + 2] = ((phi[2, 0] * a + phi[2, 1] * b) + (phi[2, 2] * c + phi[2, 3] * d)
-                     + gamma[2] * p)
-        z[at + 3] = ((phi[3, 0] * a + phi[3, 1] * b) + (phi[3, 2] * c + phi[3, 3] * d)
-                     + gamma[3] * p)
-    else:
-        for i in range(n1):
-            temp[i] = z[at + i]
-        for r in range(n1):
-            total = 0.0
-            for j in range(n1):
-                total += phi[r, j] * temp[j]
-            z[at + r] = total + gamma[r] * p
+    for i in range(n1):
+        temp[i] = z[at + i]
+    for r in range(n1):
+        total = 0.0
+        for j in range(n1):
+            total += phi[r, j] * temp[j]
+        z[at + r] = total + gamma[r] * p
+
+
+def scalar_advance(steps, z, at, p):
+    """y_(k+1) = Phi y_k + Gamma p_k for n + 1 <= 4 from ``steps`` (the
+    :attr:`ReferenceFilter.steps` tuple), the products summed in pairs; the sums are
+    chosen by the tuple's length when a loop is compiled (an empty tuple: nothing)."""
+    raise NotImplementedError("compiled only (smcde.control.reference_filter.filter_advance)")
+
+
+@overload(scalar_advance, inline="always")
+def _scalar_advance(steps, z, at, p):
+    size = len(steps)
+    if size == 6:
+        def two(steps, z, at, p):
+            a, b = z[at], z[at + 1]
+            z[at] = (steps[0] * a + steps[1] * b) + steps[4] * p
+            z[at + 1] = (steps[2] * a + steps[3] * b) + steps[5] * p
+        return two
+    if size == 12:
+        def three(steps, z, at, p):
+            a, b, c = z[at], z[at + 1], z[at + 2]
+            z[at] = (steps[0] * a + steps[1] * b) + (steps[2] * c + steps[9] * p)
+            z[at + 1] = (steps[3] * a + steps[4] * b) + (steps[5] * c + steps[10] * p)
+            z[at + 2] = (steps[6] * a + steps[7] * b) + (steps[8] * c + steps[11] * p)
+        return three
+    if size == 20:
+        def four(steps, z, at, p):
+            a, b, c, d = z[at], z[at + 1], z[at + 2], z[at + 3]
+            z[at] = ((steps[0] * a + steps[1] * b) + (steps[2] * c + steps[3] * d)
+                     + steps[16] * p)
+            z[at + 1] = ((steps[4] * a + steps[5] * b) + (steps[6] * c + steps[7] * d)
+                         + steps[17] * p)
+            z[at + 2] = ((steps[8] * a + steps[9] * b) + (steps[10] * c + steps[11] * d)
+                         + steps[18] * p)
+            z[at + 3] = ((steps[12] * a + steps[13] * b) + (steps[14] * c + steps[15] * d)
+                         + steps[19] * p)
+        return four
+
+    def empty(steps, z, at, p):
+        return None
+    return empty
 
 
 def filtered_reference(filt, table, sample, z):
@@ -345,3 +381,4 @@ def run_filter(filt: ReferenceFilter, commands: NDArray) -> tuple[NDArray, int]:
     out = np.empty((commands.shape[0], n1))
     _run(filt, commands, out, block, np.empty(n1))
     return out, int(block[n1 + 1])
+
