@@ -149,7 +149,8 @@ def test_the_header_declares_the_command_input():
     assert "#define SMCDE_COMMANDS 1" in header
     assert ("double smcde_step(smcde_state *s, double t, const double x[SMCDE_ORDER], "
             "const double command[SMCDE_COMMANDS]);") in header
-    assert "smcde_reference" not in header and "smcde_reference" not in source
+    # no y_d function (smcde_step_reference and smcde_reference_faults are the reference form)
+    assert "smcde_reference(" not in header and "smcde_reference(" not in source
     expression, _ = c_source(smcde.load_scenario("paper-motor"))
     assert "SMCDE_COMMANDS" not in expression
     assert "double smcde_step(smcde_state *s, double t, const double x[SMCDE_ORDER]);" \

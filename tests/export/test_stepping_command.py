@@ -127,6 +127,22 @@ def test_a_caller_may_pass_y_d_and_its_derivatives_instead():
     np.testing.assert_array_equal(commanded._z[offset:], before[offset:])  # filter unmoved
 
 
+def test_a_bad_reference_uses_the_last_good_one_every_entry():
+    sc = smcde.scenario_from_dict({"plant": PLANT, "reference": {"y_d": "0.3*sin(2*t)"},
+                                   "controller": {"eta": 0.5, "c": [10.0, 1.0]},
+                                   "simulation": {"t_final": 0.2, "sample_time": 0.001}})
+    bad, good = DiscreteController(sc), DiscreteController(sc)
+    x = [0.1, 0.0]
+    first = np.array([0.2, 0.1, 0.0])
+    sent = [[np.nan, 0.3, 0.1], first, [0.5, np.inf, 0.0], [0.5, 0.0, np.nan], [0.3, 0.0, 0.0]]
+    held = [np.zeros(3), first, first, first, [0.3, 0.0, 0.0]]
+    for k, (r_bad, r_good) in enumerate(zip(sent, held)):
+        assert bad.step(k * 0.001, x, reference=r_bad) == \
+            good.step(k * 0.001, x, reference=r_good), k
+        np.testing.assert_array_equal(bad.state.reference, np.asarray(r_good, dtype=float))
+    assert bad.reference_faults == bad.faults == 3 and good.faults == 0
+
+
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({}, r"command is required"),
     ({"command": "high"}, r"command = 'high' must be one number"),

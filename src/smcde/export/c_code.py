@@ -18,6 +18,13 @@ command, ``smcde_step(s, t, meas, command)`` with ``command[SMCDE_COMMANDS]``, a
 the controller's reference filter on it (:mod:`smcde.control.reference_filter`; its
 state is in the struct). A scenario with ``source = "expression"`` keeps the signature
 ``smcde_step(s, t, meas)`` and ``smcde_reference``, so existing callers compile as they are.
+
+A caller that already has y_d and its derivatives calls ``smcde_step_reference(s, t,
+meas, reference)`` instead, ``reference[SMCDE_REFERENCE_SIZE]`` = y_d, y_d', ..., y_d^(n)
+at t (either source; the filter neither runs nor moves): the step of
+``DiscreteController.step(t, x, reference=...)``, an entry NaN or inf a fault (the last
+good reference used, every entry, zeros before any; ``smcde_reference_faults`` counts
+them).
 """
 
 from __future__ import annotations
@@ -106,6 +113,7 @@ def _header(problem: Problem, p: str) -> str:
                                              problem.observer.disturbance_order)
     limit = literal(float(sc.simulation.state_limit))
     step_arg = f"x[{P}_ORDER]" if kind == Observer.NONE else f"meas[{P}_MEASURED]"
+    reading_arg = step_arg
     filt = controller_config(problem).ref_filter
     evaluated = "y_d^(0..n) and f-hat are" if filt is None else "f-hat is"
     if filt is None:
@@ -142,6 +150,8 @@ def _header(problem: Problem, p: str) -> str:
                          f"double {p}_next_reference(const {p}_state *s, int i); "
                          "/* y_d^(i) of the next step */\n")
         reference_proto = ""
+    moves = "" if filt is None else \
+        " * The reference filter neither runs nor moves in such a sample.\n"
     x_hat_proto = "" if kind == Observer.NONE else (
         f"double {p}_x_hat(const {p}_state *s, int i); /* x_hat_(i+1) the law used last */\n")
     estimated = bool(controller_config(problem).estimate)
@@ -164,7 +174,11 @@ def _header(problem: Problem, p: str) -> str:
  * (double)k * {P}_SAMPLE_TIME (s->k is k before the call), and the measured
  * {measured_text} at that instant (x_1 = y, x_(i+1) = the i-th derivative of y),
  * {P}_MEASURED values in that order; observer: {kind.key}.
-{command_text} * {evaluated} evaluated at t. Hold the returned u (always finite and
+{command_text} * {evaluated} evaluated at t. A caller that has y_d, y_d', ..., y_d^(n) at t
+ * calls {p}_step_reference instead of {p}_step for that sample: they are used as
+ * they are. A reference with an entry NaN or inf is a fault (the last good one
+ * is used, zeros before any), counted by {p}_reference_faults(s).
+{moves} * Hold the returned u (always finite and
  * within [u_min, u_max]) until the next sample. A reading that is NaN, inf or
  * beyond +-{P}_READING_LIMIT (simulation.state_limit) is a fault: the step uses that
  * channel's last good reading (y_d's value before any); a sample whose result would
@@ -186,6 +200,7 @@ def _header(problem: Problem, p: str) -> str:
 #define {P}_U_MIN {literal(problem.plant.u_min)}  /* the returned u is within [U_MIN, U_MAX] */
 #define {P}_U_MAX {literal(problem.plant.u_max)}
 #define {P}_READING_LIMIT {limit}  /* |reading| beyond it (or NaN, inf) is a fault */
+#define {P}_REFERENCE_SIZE ({P}_ORDER + 1)  /* y_d^(0..n): what {p}_step_reference reads */
 {command_defines}
 /* The controller's state: plain doubles, owned by the caller. */
 struct {p}_state {{
@@ -197,12 +212,17 @@ struct {p}_state {{
     double good[{P}_MEASURED]; /* each channel's last good reading (NaN before) */
     double good_u;  /* the last u returned (NaN before) */
     double faults;  /* samples with a fault */
+    double given[{P}_REFERENCE_SIZE]; /* the last good y_d^(0..n) given (NaN before) */
+    double given_faults; /* references given with an entry NaN or inf */
 {observer_fields}{estimate_fields}{command_fields}}};
 typedef struct {p}_state {p}_state;
 
 void   {p}_init({p}_state *s);                                  /* lambda = 0, integral = 0 */
 double {p}_step({p}_state *s, double t, const double {step_arg}); /* returns u */
+double {p}_step_reference({p}_state *s, double t, const double {reading_arg},
+{" " * (len(p) + 23)}const double reference[{P}_REFERENCE_SIZE]); /* y_d^(0..n) given */
 long   {p}_faults(const {p}_state *s);        /* samples with a fault so far */
+long   {p}_reference_faults(const {p}_state *s); /* references given with NaN or inf */
 {command_proto}
 double {p}_last_v(const {p}_state *s);        /* designed control v (before saturation) */
 double {p}_last_s(const {p}_state *s);        /* sliding variable s (Eq. 2) */
@@ -324,10 +344,14 @@ void {p}_init({p}_state *s)
         s->good[i] = NAN;
     s->good_u = NAN;
     s->faults = 0.0;
+    for (i = 0; i < {P}_REFERENCE_SIZE; i++)
+        s->given[i] = NAN;
+    s->given_faults = 0.0;
 {observer_init}{estimate_init}{filter_init}}}
 
 {finite_check(None if kind == Observer.NONE else obs_length, p, estimated, filtered)}
 {filter_text}{step_body(cfg, p)}
+{step_body(cfg, p, given=True)}
 double {p}_last_v(const {p}_state *s) {{ return s->last_v; }}
 double {p}_last_s(const {p}_state *s) {{ return s->last_s; }}
 double {p}_last_u(const {p}_state *s) {{ return s->last_u; }}
@@ -337,6 +361,7 @@ double {p}_lambda(const {p}_state *s, int i) {{ return s->lambda[i]; }}
 double {p}_w(const {p}_state *s) {{ return s->w; }}
 double {p}_xi(const {p}_state *s) {{ return s->xi; }}
 long {p}_faults(const {p}_state *s) {{ return (long)s->faults; }}
+long {p}_reference_faults(const {p}_state *s) {{ return (long)s->given_faults; }}
 {x_hat_def}"""
     return _header(problem, p), source
 

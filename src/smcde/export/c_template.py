@@ -262,8 +262,15 @@ def _filter_advance(size: int, p: str) -> str:
     return out
 
 
-def step_body(cfg, p: str) -> str:
-    """The body of the step: controller_sample's operations (the law, then advance)."""
+def step_body(cfg, p: str, *, given: bool = False) -> str:
+    """The step: controller_sample's operations (the law, then advance).
+
+    ``{p}_step`` takes y_d^(0..n) from ``{p}_reference`` or, with a command, from the
+    reference filter; with ``given``, ``{p}_step_reference`` takes them from the caller
+    (``reference[{P}_REFERENCE_SIZE]``), as ``DiscreteController.step(t, x,
+    reference=...)`` does: the filter neither runs nor moves, and a reference with an
+    entry NaN or inf is a fault, the last good one used (every entry; zeros before any).
+    """
     P = p.upper()
     law, comp, switching = _codes(cfg)
     lam_chain = comp in LAMBDA_COMPENSATIONS
@@ -363,19 +370,36 @@ def step_body(cfg, p: str) -> str:
     sigma = sv - s->xi;
 {reach}    v = (m_eq - reach - {p}_k * sigma{decay}) / {p}_b_hat;
 """
-    if cfg.ref_filter is None:
+    name, counted = f"{p}_step", ""
+    if given:  # y_d^(0..n) from the caller (held on a fault, as DiscreteController does)
+        name = f"{p}_step_reference"
+        signature = (f"const double reading[{P}_MEASURED],\n"
+                     f"{' ' * (len(p) + 23)}const double reference[{P}_REFERENCE_SIZE])")
+        reference = f"""
+    for (i = 0; i <= {P}_ORDER; i++) /* an entry NaN or inf: the last good reference */
+        if (!isfinite(reference[i]))
+            given_fault = 1;
+    for (i = 0; i <= {P}_ORDER; i++) {{
+        if (!given_fault)
+            s->given[i] = reference[i];
+        yd[i] = given_fault ? (isnan(s->given[0]) ? 0.0 : s->given[i]) : reference[i];
+    }}
+    fault = given_fault;"""
+        counted = "    s->given_faults += given_fault;\n"
+    elif cfg.ref_filter is None:
         signature = f"const double reading[{P}_MEASURED])"
         reference = f"\n    {p}_reference(t, yd);"
     else:  # the command through the reference filter (its fault is the sample's)
         signature = (f"const double reading[{P}_MEASURED],\n"
                      f"{' ' * (len(p) + 13)}const double command[{P}_COMMANDS])")
         reference = f"\n    fault = {p}_filter(s, command[0], yd);"
+    ints = "int i, j, fault = 0" + (", given_fault = 0" if given else "")
     return f"""\
-double {p}_step({p}_state *s, double t, {signature}
+double {name}({p}_state *s, double t, {signature}
 {{
     double {", ".join(locals_)};
     {p}_state saved = *s;  /* restored if the sample would put NaN or inf in the state */
-    int i, j, fault = 0;
+    {ints};
 {reference}
     for (i = 0; i < {P}_MEASURED; i++) {{ /* a reading outside +-READING_LIMIT (NaN, inf) */
         double r = reading[i];
@@ -404,7 +428,7 @@ double {p}_step({p}_state *s, double t, {signature}
     s->last_e = e0;
     s->last_delta_u = du;
     s->faults += fault;
-    s->k += 1.0;
+{counted}    s->k += 1.0;
     return u;
 }}
 """

@@ -25,7 +25,10 @@ too: the last good command is held (:attr:`DiscreteController.command_faults` co
 those). A caller that already has y_d and its derivatives passes them instead,
 ``ctrl.step(t, x, reference=(y_d, y_d', ..., y_d^(n)))``: the law uses them as they are
 and the filter neither runs nor moves (for either source; with ``source =
-"expression"`` they replace the scenario's y_d at that sample).
+"expression"`` they replace the scenario's y_d at that sample). A reference with an
+entry that is NaN or inf is a fault like a bad command: the last good reference (every
+entry; zeros before any) is used instead (:attr:`DiscreteController.reference_faults`
+counts those). The C export's ``smcde_step_reference`` is the same step.
 """
 
 from __future__ import annotations
@@ -187,6 +190,12 @@ class DiscreteController:
         return int(self._z[self._filter.offset + self._n + 2])
 
     @property
+    def reference_faults(self) -> int:
+        """References passed to :meth:`step` with an entry NaN or inf so far (each
+        replaced by the last good reference)."""
+        return self._reference_faults
+
+    @property
     def state(self) -> ControllerState:
         """A snapshot of the controller's state (changing it changes nothing)."""
         n = self._n
@@ -208,6 +217,8 @@ class DiscreteController:
         self._good = np.full(self._m, math.nan)  # each channel's last good reading
         self._good_u = math.nan
         self._faults = 0
+        self._good_reference = None  # the last good reference=(...) (zeros before any)
+        self._reference_faults = 0
         self._used = None  # y_d^(0..n) of the last step
         if self._log_path is not None:
             self._open_log()
@@ -288,7 +299,8 @@ class DiscreteController:
             command is held.
         reference : array_like, shape (n + 1,), optional
             y_d, y_d', ..., y_d^(n) at t_k, used as they are instead of the scenario's y_d
-            or the filter's output (the filter then does not move).
+            or the filter's output (the filter then does not move). An entry that is NaN
+            or inf is a fault: the last good reference is used (zeros before any).
 
         Returns
         -------
@@ -318,7 +330,8 @@ class DiscreteController:
             raise ScenarioError(f"DiscreteController.step: measurement = "
                                 f"{_shown(measurement)} must be {self._m} numbers ({names})")
         tk = k * ts  # as the kernel computes it
-        config, yd, row, start = self._inputs(k, tk, command, reference)
+        held_reference = self._good_reference
+        config, yd, row, start, bad_reference = self._inputs(k, tk, command, reference)
         with np.errstate(invalid="ignore"):
             good = np.abs(meas) <= self._limit  # NaN and inf fail it
         fault = not good.all()
@@ -330,17 +343,19 @@ class DiscreteController:
         held_commands = self.command_faults
         e0, s, v, u, du = controller_sample(config, self._row, tk, yd, row, meas,
                                             self._z, self._xhat, self._scratch, self._stack)
-        fault = fault or self.command_faults > held_commands
+        fault = fault or bad_reference or self.command_faults > held_commands
         # y_d^(0..n) the law used: the filter's state before the sample, or the row
         used = np.array(start if config.ref_filter is not None else yd[row], dtype=float)
         if not (math.isfinite(v) and np.isfinite(self._z).all() and
                 np.isfinite(self._xhat).all()):  # never into the states
             self._z, self._xhat, self._good, fault = before, xhat, kept, True
+            self._good_reference = held_reference
             lo, hi = float(self._row.u_min), float(self._row.u_max)
             u = self._good_u if math.isfinite(self._good_u) else min(max(0.0, lo), hi)
             e0 = s = v = du = math.nan
         self._good_u = u
         self._faults += fault
+        self._reference_faults += bad_reference
         self._used = used
         if self._log is not None:
             self._write_row(tk, meas, used, e0, s, v, u, du, before)
@@ -351,7 +366,8 @@ class DiscreteController:
 
     def _inputs(self, k: int, tk: float, command, reference):
         """(config, the table the sample reads, its row, y_d^(0..n) a bad reading falls back
-        on before any good one) for this step's command or reference."""
+        on before any good one, whether a given reference was a fault) for this step's
+        command or reference."""
         n = self._n
         if reference is not None:
             try:
@@ -365,9 +381,15 @@ class DiscreteController:
             if command is not None:
                 raise ScenarioError("DiscreteController.step: give a command or a reference, "
                                     "not both")
+            bad = not np.isfinite(given).all()
+            if bad:  # the last good reference, every entry (zeros before any)
+                given = np.zeros(n + 1) if self._good_reference is None else \
+                    self._good_reference
+            else:
+                self._good_reference = given.copy()
             table = np.ascontiguousarray(given.reshape(1, n + 1))
             table.setflags(write=False)
-            return self._given, table, 0, table[0]
+            return self._given, table, 0, table[0], bad
         if self._filter is None:
             if command is not None:
                 raise ScenarioError(f"DiscreteController.step: command = {_shown(command)} is "
@@ -375,7 +397,7 @@ class DiscreteController:
                                     "reference is reference.y_d (pass reference=(y_d, ...) to "
                                     "give y_d and its derivatives instead)")
             yd, row = self._reference(k, tk)
-            return self._config, yd, row, yd[row]
+            return self._config, yd, row, yd[row], False
         if command is None:
             raise ScenarioError("DiscreteController.step: command is required: the scenario's "
                                 "reference.source is \"command\" (pass command=r, the "
@@ -397,7 +419,7 @@ class DiscreteController:
             low, high = self._filter.low, self._filter.high
             r = r if low <= r <= high else min(max(0.0, low), high)
             start = np.r_[r, np.zeros(n)]
-        return self._config, table, 0, start
+        return self._config, table, 0, start, False
 
     # -- the stream log -------------------------------------------------------------
     def _open_log(self) -> None:
