@@ -112,7 +112,9 @@ def _state_type(n, estimate=False):
                     ("faults", ctypes.c_double),
                     # controller.disturbance_estimate: d_k, s^_(k+1), primed
                     *([("est_d", ctypes.c_double), ("est_s", ctypes.c_double),
-                       ("est_primed", ctypes.c_double)] if estimate else [])]
+                       ("est_primed", ctypes.c_double)] if estimate else []),
+                    # the last good reference of smcde_step_reference, its fault count
+                    ("given", ctypes.c_double * (n + 1)), ("given_faults", ctypes.c_double)]
     return State
 
 

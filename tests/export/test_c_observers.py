@@ -61,6 +61,8 @@ def _state_type(n, observer_size, m):
     if observer_size is not None:
         fields += [("u_prev", ctypes.c_double), ("count", ctypes.c_double),
                    ("obs", ctypes.c_double * observer_size), ("x_hat", ctypes.c_double * n)]
+    # the last good reference of smcde_step_reference, its fault count
+    fields += [("given", ctypes.c_double * (n + 1)), ("given_faults", ctypes.c_double)]
 
     class State(ctypes.Structure):
         _fields_ = fields

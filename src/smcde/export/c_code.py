@@ -212,9 +212,9 @@ struct {p}_state {{
     double good[{P}_MEASURED]; /* each channel's last good reading (NaN before) */
     double good_u;  /* the last u returned (NaN before) */
     double faults;  /* samples with a fault */
-    double given[{P}_REFERENCE_SIZE]; /* the last good y_d^(0..n) given (NaN before) */
+{observer_fields}{estimate_fields}{command_fields}    double given[{P}_REFERENCE_SIZE]; /* the last good y_d^(0..n) given (NaN before) */
     double given_faults; /* references given with an entry NaN or inf */
-{observer_fields}{estimate_fields}{command_fields}}};
+}};
 typedef struct {p}_state {p}_state;
 
 void   {p}_init({p}_state *s);                                  /* lambda = 0, integral = 0 */
