@@ -27,6 +27,7 @@ from .value_checks import (
     check_reference,
     check_sensor_scales,
     check_substitutions,
+    command_scales,
     default_state_limit,
     reference_scales,
     scale_findings,
@@ -148,8 +149,31 @@ def validate(data: Any, problems: list[Finding]) -> dict[str, Any]:
             (command.expr,), out["simulation"]["t_final"], out["simulation"]["sample_time"])
         out["simulation"]["state_limit"] = default_state_limit(
             scales, order, out["reference"].get("mu"))
+    if out["parsed"].get("reference.command") is not None:
+        _command_scale_checks(problems, out)
     out["parsed"].update(excitation)
     return out
+
+
+def _command_scale_checks(problems: list[Finding], out: dict[str, Any]) -> None:
+    """The sensor's refusals and the scale warnings of an expression reference, for
+    ``reference.source = "command"``: the scales from the command's range and the
+    filter (:func:`smcde.scenario.value_checks.command_scales`)."""
+    ref, plant, sim = out["reference"], out["plant"], out["simulation"]
+    found = command_scales(out["parsed"]["reference.command"].expr, sim["t_final"],
+                           sim["sample_time"], plant.get("order"), ref["filter_bandwidth"],
+                           rate_limit=ref["rate_limit"], accel_limit=ref["accel_limit"],
+                           low=ref["command_min"], high=ref["command_max"])
+    if found is None:
+        return
+    if out["sensor"]["present"]:
+        check_sensor_scales(problems, out["sensor"], out["controller"], found.scales,
+                            plant.get("x0"), ref.get("mu"), sources=found.sources)
+    if not problems:
+        for finding in scale_findings(out["sensor"], found.scales, plant.get("x0"),
+                                      ref.get("mu"), plant.get("b"), plant.get("u_min"),
+                                      plant.get("u_max"), sources=found.sources):
+            warnings.warn(ScaleWarning(f"{finding.key} {finding.message}"), stacklevel=3)
 
 
 def _text(chk: Checker, key: str, value: Any) -> str:

@@ -27,12 +27,23 @@ the other problems, naming the key.
   10 x so that a short run, whose range can be about mu, does not warn);
   an actuator reach |b| max(|u_min|, |u_max|) above :data:`WARN_REACH` times what the
   reference needs, max |y_d^(n)| (the n-th derivative the input must produce).
+* :func:`command_scales`: with ``reference.source = "command"`` the same warnings, the
+  signals' scales taken from the command: y's is the command's range (the larger of
+  max |r| on the run's grid and, when both are stated, max(|command_min|,
+  |command_max|)), the filtered reference's derivatives' an estimate from the command's
+  span D (max r - min r, the stated range included) and the filter: y_d^(i) ~ w^i D,
+  at most the rate limit R (i = 1) and the acceleration limit A (i = 2), w times the
+  previous one above (a step of D through the filter's n + 1 poles at -w moves y_d^(i)
+  by at most w^i D for i <= n: the derivatives of order < n + 1 of its impulse
+  response in units of w, (w t)^n e^(-w t) / n!, stay within 1; checked to n = 12), and
+  the sensor's refusals above :data:`PLAUSIBLE_FACTOR` times these scales too.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
@@ -48,7 +59,7 @@ from .substitution import substitute
 __all__ = ["WARN_FRACTION", "WARN_REACH", "scale_findings", "MAX_POINTS", "MAX_GRID_SECONDS",
            "PLAUSIBLE_FACTOR", "check_substitutions", "check_reference", "check_sensor_scales",
            "reference_scales", "reference_grid", "DIVERGENCE_FACTOR",
-           "default_state_limit", "evaluation_time"]
+           "default_state_limit", "evaluation_time", "command_scales", "CommandScales"]
 
 #: Largest number of grid samples y_d and its derivatives are evaluated on.
 MAX_POINTS = 2000
@@ -177,6 +188,98 @@ def reference_scales(derivatives: tuple[sp.Expr, ...], t_final: float | None,
     return tuple(out)
 
 
+@dataclass(frozen=True)
+class CommandScales:
+    """The signals' scales of a command scenario (:func:`command_scales`).
+
+    ``scales`` is max |y_d^(i)| (i = 0..n) as :func:`reference_scales` gives it for an
+    expression, here y's range and the filter's derivatives' estimates; ``sources``
+    (n + 1 strings) says where each comes from, for the warnings' text.
+    """
+
+    scales: tuple[float, ...]
+    sources: tuple[str, ...]
+
+
+def command_scales(command: sp.Expr, t_final: float | None, sample_time: float | None,
+                   order: int | None, bandwidth: float | None, *, rate_limit=None,
+                   accel_limit=None, low=None, high=None) -> CommandScales | None:
+    """The signals' scales of a ``reference.source = "command"`` scenario (module
+    docstring): y's from the command's range, its derivatives' from the span and the
+    filter. None when the command cannot be evaluated on the grid (refused elsewhere).
+
+    Parameters
+    ----------
+    command : sympy.Expr
+        r(t), ``reference.command``.
+    t_final, sample_time : float or None
+        The run's grid.
+    order : int or None
+        n (the scales are y_d^(0..n)).
+    bandwidth : float or None
+        ``reference.filter_bandwidth`` w, rad/s.
+    rate_limit, accel_limit : float or None
+        ``reference.rate_limit`` R and ``reference.accel_limit`` A.
+    low, high : float or None
+        ``reference.command_min`` and ``command_max``: used when both are stated.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> t = sp.Symbol("t", real=True)
+    >>> c = command_scales(0.5 * sp.sin(t), 10.0, 0.01, 2, 20.0)
+    >>> [round(v, 2) for v in c.scales]   # max |r|, w D and w^2 D (D = 1, w = 20)
+    [0.5, 20.0, 400.0]
+    >>> command_scales(0.5 * sp.sin(t), 10.0, 0.01, 2, 20.0, rate_limit=2.0, low=-2.0,
+    ...                high=1.0).scales
+    (2.0, 2.0, 40.0)
+    """
+    if not order or not bandwidth:
+        return None
+    grid = _command_extent(command, t_final, sample_time)
+    if grid is None:
+        return None
+    r_min, r_max = grid
+    reach, span = max(abs(r_min), abs(r_max)), r_max - r_min
+    source = f"max |r| = {reach:.4g} on the run's grid"
+    if low is not None and high is not None:
+        if max(abs(low), abs(high)) > reach:
+            reach = max(abs(low), abs(high))
+            source = (f"max(|reference.command_min|, |reference.command_max|) = {reach:.4g}, "
+                      "the stated range of the command")
+        span = max(span, high - low)
+    scales, sources = [reach], [source]
+    for i in range(1, order + 1):
+        value = bandwidth * (span if i == 1 else scales[-1])
+        limit, key = ((rate_limit, "rate_limit") if i == 1 else
+                      (accel_limit, "accel_limit") if i == 2 else (None, ""))
+        if limit is not None and limit < value:
+            value, why = float(limit), f"reference.{key}"
+        elif i == 1:
+            why = (f"w D: the command's span D = {span:.4g} through the reference filter "
+                   f"at w = {bandwidth:g} rad/s")
+        else:
+            why = f"w x the estimate of y_d^({i - 1}), w = {bandwidth:g} rad/s"
+        scales.append(float(value))
+        sources.append(f"max |{_signal(i + 1)}| ~ {value:.4g} ({why})")
+    return CommandScales(tuple(scales), tuple(sources))
+
+
+@lru_cache(maxsize=256)
+def _command_extent(command: sp.Expr, t_final: float | None, sample_time: float | None
+                    ) -> tuple[float, float] | None:
+    """(min r, max r) on the grid of :func:`reference_grid` (None: not finite there)."""
+    if not t_final or not sample_time or not 1 <= t_final / sample_time <= MAX_STEPS:
+        return None
+    try:
+        values = evaluate_on_grid(command, reference_grid(t_final, sample_time))
+    except (ExpressionError, ValueError):
+        return None
+    if not np.isfinite(values).all():
+        return None
+    return float(np.min(values)), float(np.max(values))
+
+
 #: the default ``simulation.state_limit`` is this many times the signals' scale
 DIVERGENCE_FACTOR = 1e6
 
@@ -211,7 +314,8 @@ def _signal(i: int) -> str:
 
 def check_sensor_scales(problems: list[Finding], sensor: Mapping[str, Any],
                         controller: Mapping[str, Any], scales: tuple[float, ...] | None,
-                        x0: tuple[float, ...] | None, mu: float | None) -> None:
+                        x0: tuple[float, ...] | None, mu: float | None, *,
+                        sources: tuple[str, ...] | None = None) -> None:
     """Append a problem for each sensor or observer value above :data:`PLAUSIBLE_FACTOR`
     times the scale of its signal (see the module docstring).
 
@@ -227,19 +331,24 @@ def check_sensor_scales(problems: list[Finding], sensor: Mapping[str, Any],
         ``plant.x0``.
     mu : float or None
         ``reference.mu``.
+    sources : tuple of str, optional
+        Where each scale comes from, for the text (:attr:`CommandScales.sources` for a
+        command); default max |y_d^(i)| on the run's grid.
     """
     measured = sensor.get("measured")
     if scales is None or not measured or x0 is None or len(x0) < max(measured) or \
             not mu or len(scales) < max(measured):
         return
     scale = {i: max(scales[i - 1], abs(x0[i - 1]), mu) for i in measured}
+    if sources is None:
+        sources = tuple(f"max |{_signal(i + 1)}| on the run's grid" for i in range(len(scales)))
 
     def refuse(key: str, value: Any, i: int) -> None:
         problems.append(Finding(key, f"= {value!r} is invalid: expected at most "
                                      f"{PLAUSIBLE_FACTOR:g} x the scale of the measured "
                                      f"x_{i}, i.e. <= {PLAUSIBLE_FACTOR * scale[i]:.4g} (its "
-                                     f"scale {scale[i]:.4g} is the largest of max |{_signal(i)}|"
-                                     f" on the run's grid, |x0_{i}| and reference.mu); a "
+                                     f"scale {scale[i]:.4g} is the largest of "
+                                     f"{sources[i - 1]}, |x0_{i}| and reference.mu); a "
                                      "larger value buries the signal"))
 
     for key, absolute in (("noise_std", False), ("quantization", False), ("bias", True)):
@@ -261,7 +370,8 @@ def check_sensor_scales(problems: list[Finding], sensor: Mapping[str, Any],
 
 def scale_findings(sensor: Mapping[str, Any], scales: tuple[float, ...] | None,
                    x0: tuple[float, ...] | None, mu: float | None, b: Any,
-                   u_min: float | None, u_max: float | None) -> list[Finding]:
+                   u_min: float | None, u_max: float | None, *,
+                   sources: tuple[str, ...] | None = None) -> list[Finding]:
     """The values to warn of (module docstring): each a :class:`Finding` naming the key,
     its value and the signal's range, below the refusals of :func:`check_sensor_scales`.
 
@@ -276,6 +386,9 @@ def scale_findings(sensor: Mapping[str, Any], scales: tuple[float, ...] | None,
         ``plant.b`` (a number is checked, an expression is not).
     u_min, u_max : float or None
         The actuator's limits.
+    sources : tuple of str, optional
+        Where each scale comes from, for the text (:attr:`CommandScales.sources` for a
+        command); default max |y_d^(i)| on the run's grid.
 
     Examples
     --------
@@ -286,6 +399,9 @@ def scale_findings(sensor: Mapping[str, Any], scales: tuple[float, ...] | None,
     out: list[Finding] = []
     if scales is None or x0 is None or not mu or len(x0) + 1 != len(scales):
         return out
+    if sources is None:
+        sources = tuple(f"max |{_signal(i + 1)}| = {scales[i]:.4g} on the run's grid"
+                        for i in range(len(scales)))
     measured = sensor.get("measured") or ()
     if sensor.get("present") and measured and max(measured) <= len(x0):
         for key, absolute in (("noise_std", False), ("quantization", False), ("bias", True)):
@@ -298,15 +414,14 @@ def scale_findings(sensor: Mapping[str, Any], scales: tuple[float, ...] | None,
                 if WARN_FRACTION * scale < size <= PLAUSIBLE_FACTOR * scale:
                     out.append(Finding(f"sensor.{key}", (
                         f"= {value!r} is {size / scale:.3g} x the scale of the measured x_{i} "
-                        f"({scale:.4g}: the largest of max |{_signal(i)}| = "
-                        f"{scales[i - 1]:.4g} on the run's grid, |x0_{i}| and reference.mu), "
-                        f"more than {WARN_FRACTION:g} x: check its unit")))
+                        f"({scale:.4g}: the largest of {sources[i - 1]}, |x0_{i}| and "
+                        f"reference.mu), more than {WARN_FRACTION:g} x: check its unit")))
                     break
     reach_y = max(scales[0], abs(x0[0]))
     if reach_y > 0 and mu > 10.0 * reach_y:  # off by an order of magnitude, not a short run
         out.append(Finding("reference.mu", (
-            f"= {mu!r} is more than 10 x the reference's range {reach_y:.4g} (max |y_d| on the "
-            "run's grid and |x0_1|): |y - y_d| <= mu then asks nothing; check its unit")))
+            f"= {mu!r} is more than 10 x the reference's range {reach_y:.4g} (the larger of "
+            f"{sources[0]} and |x0_1|): |y - y_d| <= mu then asks nothing; check its unit")))
     need = scales[-1]
     if isinstance(b, (int, float)) and not isinstance(b, bool) and need > 0 and \
             u_max is not None:
@@ -316,7 +431,6 @@ def scale_findings(sensor: Mapping[str, Any], scales: tuple[float, ...] | None,
             value = u_max if key == "plant.u_max" else u_min
             out.append(Finding(key, (
                 f"= {value!r} gives |b| |u| up to {reach:.4g}, {reach / need:.3g} x what the "
-                f"reference needs (max |{_signal(len(scales))}| = {need:.4g} on the run's "
-                f"grid), more than {WARN_REACH:g} x: check the units of plant.u_max, "
-                "plant.u_min and plant.b")))
+                f"reference needs ({sources[-1]}), more than {WARN_REACH:g} x: check the "
+                "units of plant.u_max, plant.u_min and plant.b")))
     return out
