@@ -1,6 +1,6 @@
 """smcde benchmark: one command, one table, ``benchmarks/results.json``.
 
-    python benchmarks/run.py [--quick]
+    python benchmarks/run.py [--quick] [--row command]
 
 Everything is measured in this process (or in fresh subprocesses for the
 first-call times) against references run in the same script: a hand-written C
@@ -327,7 +327,8 @@ def command_ratio(rounds: int = 7, runs: int = 10) -> dict[str, float]:
     (``source = "expression"``), timed alternately (median of the rounds' ratios); the
     filter's share is ratio - 1 (issue 28: at most 10 %). Each round takes the least CPU
     time of the thread over ``runs`` runs: a difference of some 20 ns per sample is lost
-    in the wall time of a shared machine (measured: wall ratios 1.1-3.5 within minutes)."""
+    in the wall time of a shared machine (measured: wall ratios 1.1-3.5 within minutes).
+    ``ratio_low``, ``ratio_high`` are the rounds' extremes."""
     table = smcde.resolve(scenario())
     filtered = smcde.resolve(command_scenario())
     smcde.simulate(table)
@@ -346,9 +347,26 @@ def command_ratio(rounds: int = 7, runs: int = 10) -> dict[str, float]:
         tc = cpu(lambda: smcde.simulate(filtered))
         ratios.append(tc / te)
         times.append((te, tc))
-    return {"ratio": statistics.median(ratios),
+    return {"ratio": statistics.median(ratios), "ratio_low": min(ratios),
+            "ratio_high": max(ratios), "rounds": rounds,
             "expression_s": statistics.median(t[0] for t in times),
             "command_s": statistics.median(t[1] for t in times)}
+
+
+def command_row() -> dict:
+    """Only the reference filter's row (:func:`command_ratio`), written into the
+    ``command_vs_expression`` entry and its target of an existing ``results.json`` (the
+    other rows as they were), with this run's machine and load beside it."""
+    path = HERE / "results.json"
+    results = json.loads(path.read_text())
+    load_start = load_average()
+    commanded = command_ratio()
+    commanded["load_average"] = {"start": load_start, "end": load_average()}
+    commanded["machine"] = machine()
+    results["command_vs_expression"] = commanded
+    results["targets"]["reference_filter_within_1_1x"] = commanded["ratio"]
+    path.write_text(json.dumps(results, indent=2) + "\n")
+    return results
 
 
 def machine() -> dict[str, str]:
@@ -367,7 +385,12 @@ def machine() -> dict[str, str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller batches, no tune")
+    parser.add_argument("--row", choices=("command",),
+                        help="run this row only, updating it in results.json")
     args = parser.parse_args(argv)
+    if args.row == "command":
+        print(render(command_row()))
+        return 0
     load_start = load_average()
     sc = smcde.resolve(scenario())  # parse and resolve once; time the run itself
     smcde.simulate(sc)  # warm-up
@@ -512,10 +535,12 @@ def render(r: dict) -> str:
                          f"{verdict(implicit['ratio_estimate'], 1.2)} |")
     commanded = r.get("command_vs_expression")
     if commanded is not None:
+        spread = (f", rounds {commanded['ratio_low']:.3f}-{commanded['ratio_high']:.3f}x"
+                  if "ratio_low" in commanded else "")
         lines.append(f"| run with the reference filter (reference.source = \"command\") / "
                      f"with the y_d table, one run each (timed alternately) | "
                      f"{commanded['ratio']:.3f}x ({commanded['command_s'] * 1e3:.2f} ms vs "
-                     f"{commanded['expression_s'] * 1e3:.2f} ms) | <= 1.1x | "
+                     f"{commanded['expression_s'] * 1e3:.2f} ms{spread}) | <= 1.1x | "
                      f"{verdict(commanded['ratio'], 1.1)} |")
     command = r.get("tune_command")
     if command is not None:

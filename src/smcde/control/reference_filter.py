@@ -233,9 +233,9 @@ def filter_advance(filt, p, z, temp):
     from the tuple :attr:`ReferenceFilter.steps`: the state's slices alias, so a loop
     reloads after every store, and a sum in column order is a chain of n + 1 additions
     per sample (measured on the benchmark loop: 1.35x the table's run time in column
-    order, 1.13x-1.4x in pairs with Phi and Gamma read from their arrays, whose entries
-    LLVM reloads after every store to z, which may alias them; 1.06x from the tuple,
-    whose numbers are values of the compiled loop). Above, each row summed from 0.0 in
+    order, 1.13-1.38x in pairs with Phi and Gamma read from their arrays, whose entries
+    LLVM reloads after every store to z, which may alias them; 1.06-1.08x from the
+    tuple, whose numbers are values of the compiled loop). Above, each row summed from 0.0 in
     column order, then Gamma_r p added, through ``temp`` (n + 1,). The C template
     prints the same sums.
     """
