@@ -109,7 +109,7 @@ def test_bad_values_are_named(changes, message):
         channels_from_dict(_data(**changes))
 
 
-@pytest.mark.parametrize("section", ["sensor", "actuator", "montecarlo", "names"])
+@pytest.mark.parametrize("section", ["sensor", "actuator", "montecarlo"])
 def test_tables_not_built_for_many_inputs_are_refused(section):
     data = _data()
     data[section] = {}

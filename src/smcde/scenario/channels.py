@@ -20,9 +20,10 @@ states, the parameters and the definitions above it) usable in f and b.
 
 ``[estimation]`` takes the single-input keys (:mod:`smcde.scenario.study_schema`); its
 ``parameters`` are names of ``[plant.params]`` (b is a matrix here: the entries to estimate
-are written as named parameters). ``[tune]`` is read by :mod:`smcde.scenario.channels_tune`
-(the gains per channel). What is not built for m > 1 is refused here, naming the
-key: ``[sensor]``, ``[actuator]``, ``[montecarlo]``, ``[names]``, a law other
+are written as named parameters). ``[names]`` is read by
+:mod:`smcde.scenario.channels_names` (the single-input keys, a list per channel),
+``[tune]`` by :mod:`smcde.scenario.channels_tune` (the gains per channel). What is not built for m > 1 is refused here, naming the
+key: ``[sensor]``, ``[actuator]``, ``[montecarlo]``, a law other
 than ``"smc"``, a compensation other than ``"paper"`` or ``"none"``, the implicit
 discretisation, ``b_hat = "estimate"`` and ``plant.disturbance_bound``.
 :func:`refuse_many_inputs` is what the entry points that take single-input scenarios only
@@ -41,6 +42,7 @@ import sympy as sp
 import tomli_w
 
 from ..errors import ExpressionError, Finding, ScenarioError
+from .channels_names import ChannelsNamesSpec, channels_names_section
 from .channels_tune import ChannelsTuneSpec, channels_tune_section
 from .checker import Checker, show
 from .codes import Compensation, Law, Switching
@@ -58,8 +60,8 @@ __all__ = ["ChannelsScenario", "ChannelsSimulation", "many_inputs", "channels_fr
 MAX_OUTPUTS = 12
 #: Tables a multi-input scenario may have (the others are not built for m > 1).
 CHANNEL_SECTIONS = ("plant", "reference", "controller", "simulation", "estimation")
-_TOP = ("name", "description", "notes", "tune", *CHANNEL_SECTIONS)
-_NOT_BUILT = ("sensor", "actuator", "montecarlo", "names")
+_TOP = ("name", "description", "notes", "tune", "names", *CHANNEL_SECTIONS)
+_NOT_BUILT = ("sensor", "actuator", "montecarlo")
 _PLANT = ("outputs", "order", "f", "b", "u_max", "u_min", "disturbance", "x0", "params",
           "definitions")
 _REFERENCE = ("y_d", "mu")
@@ -143,6 +145,7 @@ class ChannelsScenario:
     notes: dict[str, str] = field(default_factory=dict)
     law: str = Law.SMC.key
     tune: ChannelsTuneSpec = field(default_factory=ChannelsTuneSpec)
+    names: ChannelsNamesSpec = field(default_factory=ChannelsNamesSpec)
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
     parsed: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -331,6 +334,8 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
     out["simulation"] = _simulation(chk, raw["simulation"])
     if "tune" in data:
         out["tune"] = channels_tune_section(chk, data["tune"], order)
+    if "names" in data:
+        out["names"] = channels_names_section(chk, data["names"], order, m)
     params = _params(chk, plant.get("params", {}))
     out["params"] = params
     out["controller_params"] = _controller_params(chk, ctl.get("params", {}), params)
