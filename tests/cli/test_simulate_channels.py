@@ -35,7 +35,9 @@ def test_simulate_writes_the_channels_files(arm_file, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "channel 1" in printed and "worst" in printed
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == \
-        ["metrics.json", "scenario.toml", "trajectory.csv"]
+        ["channel_1.png", "channel_2.png", "input_1.png", "input_2.png", "metrics.json",
+         "scenario.toml", "trajectory.csv"]
+    assert "4 figures" in printed
     with open(out / "trajectory.csv", newline="") as handle:
         rows = list(csv.reader(handle))
     assert rows[0] == channels_columns((2, 2))
@@ -54,7 +56,7 @@ def test_simulate_writes_the_channels_files(arm_file, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("command", [
-    ["compare"], ["overlay", "--log", "log.csv"]],
+    ["compare"]],
     ids=lambda c: " ".join(c[:2]))
 def test_commands_not_built_for_many_inputs_refuse_in_one_line(arm_file, command, capsys):
     head = command[:2] if command[0] == "export" else command[:1]

@@ -67,24 +67,36 @@ def scenarios_command(args: argparse.Namespace) -> int:
 
 
 def simulate_channels(args: argparse.Namespace, scenario: ChannelsScenario) -> int:
-    """``smcde simulate`` of a multi-input scenario: the run, a table per channel, and
-    ``scenario.toml``, ``trajectory.csv``, ``metrics.json``."""
+    """``smcde simulate`` of a multi-input scenario: the run, a table per channel (named
+    and in units from ``[names]``), and ``scenario.toml``, ``trajectory.csv``,
+    ``metrics.json`` and the figures per channel and per input."""
     if args.estimation is not None or args.force_estimation:
         refuse_many_inputs(scenario, "smcde simulate --estimation")
     out = prepare_out_dir(args.out or default_out(scenario.name), force=args.force)
     result = run_channels_problem(resolve_channels(scenario))
     metrics = channels_metrics(result)
     every = None if args.no_trajectory else args.log_every
-    write_channels_simulation(result, metrics, out, trajectory_every=every)
+    written = write_channels_simulation(result, metrics, out, trajectory_every=every)
+    figures = sum(p.suffix == ".png" for p in written)
+    names = scenario.names
     print(f"scenario  {shown(scenario.name)} ({scenario.outputs} inputs, orders "
           f"{list(scenario.order)})")
     rows = [("", *(f"channel {i + 1}" for i in range(scenario.outputs)), "worst")]
+    if names.states or names.inputs:
+        rows.append(("output / input", *(
+            shown(f"{names.states[i][0] if names.states else f'y_{i + 1}'} / "
+                  f"{names.inputs[i] if names.inputs else f'u_{i + 1}'}")
+            for i in range(scenario.outputs)), ""))
+    units = [(names.output_unit(i), names.input_unit(i)) for i in range(scenario.outputs)]
+    if any(a or b for a, b in units):  # the worst mixes units: it is shown without one
+        rows.append(("units (y / u)", *(shown(f"{a or '-'} / {b or '-'}") for a, b in units),
+                     ""))
     both = [*metrics.channels, metrics.worst]
     for label, key, form in (("rms |y - y_d|", "rms_tracking_error", ".4g"),
                              ("max |y - y_d|", "max_abs_tracking_error", ".4g"),
                              ("max |y - y_d|, 2nd half", "max_abs_tracking_error_second_half",
                               ".4g"),
-                             ("time to mu", "time_to_accuracy", ".4g"),
+                             (f"time to mu [{names.time_unit}]", "time_to_accuracy", ".4g"),
                              ("saturated fraction", "saturated_fraction", ".1%"),
                              ("control total variation", "control_total_variation", ".4g"),
                              ("max |lambda_1|", "max_abs_lambda_1", ".4g")):
@@ -95,6 +107,5 @@ def simulate_channels(args: argparse.Namespace, scenario: ChannelsScenario) -> i
         print(f"{row[0]:<{width}}  " + "  ".join(f"{v:>12}" for v in row[1:]))
     csv = "" if every is None else ("trajectory.csv, " if every == 1 else
                                     f"trajectory.csv (every {every}th sample), ")
-    print(f"\nwrote {shown(out)}/ ({csv}metrics.json, scenario.toml; no figures for m > 1 "
-          "yet)")
+    print(f"\nwrote {shown(out)}/ ({csv}metrics.json, scenario.toml, {figures} figures)")
     return 0

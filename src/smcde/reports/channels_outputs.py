@@ -1,8 +1,10 @@
 """The output folder of a multi-input run: ``scenario.toml``, ``trajectory.csv`` and
-``metrics.json`` (the columns and keys of :mod:`smcde.engine.channels_simulate`).
+``metrics.json`` (the columns and keys of :mod:`smcde.engine.channels_simulate`), and the
+figures per channel and per input (:mod:`smcde.reports.channels_plots`).
 
 Written as one set (:func:`smcde.files.output_set`), as the single-input folder is
-(:mod:`smcde.reports.outputs`). No figures yet for m > 1.
+(:mod:`smcde.reports.outputs`); the data files first, so a figure that cannot be drawn
+(a FigureWarning) never costs them.
 """
 
 from __future__ import annotations
@@ -11,16 +13,18 @@ from pathlib import Path
 
 from ..engine.channels_simulate import ChannelsMetrics, ChannelsResult
 from ..files import atomic_write_text, output_set
+from .channels_plots import write_channels_figures
 from .outputs import to_json, versions
 
 __all__ = ["write_channels_simulation"]
 
 
 def write_channels_simulation(result: ChannelsResult, metrics: ChannelsMetrics,
-                              out_dir: str | Path, *, trajectory_every: int | None = 1
-                              ) -> list[Path]:
+                              out_dir: str | Path, *, trajectory_every: int | None = 1,
+                              figures: bool = True) -> list[Path]:
     """Write the folder of a multi-input run; ``trajectory_every = K`` writes every K-th
-    sample to ``trajectory.csv``, None none. Returns every file written."""
+    sample to ``trajectory.csv``, None none; ``figures`` the figures of
+    :data:`~smcde.reports.channels_plots.CHANNELS_FIGURES`. Returns every file written."""
     with output_set(out_dir) as out:
         written = [atomic_write_text(out / "scenario.toml", result.scenario.to_toml())]
         if trajectory_every is not None:
@@ -36,4 +40,6 @@ def write_channels_simulation(result: ChannelsResult, metrics: ChannelsMetrics,
                        "spectral_radius": problem.stiffness.spectral_radius,
                        "versions": versions()}
         written.append(atomic_write_text(out / "metrics.json", to_json(data)))
+        if figures:
+            written += write_channels_figures(result, out)
         return written
