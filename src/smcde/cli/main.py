@@ -236,7 +236,7 @@ def _main(argv: Sequence[str] | None) -> int:
 
 #: The commands built for multi-input scenarios (the others refuse them in one line).
 _MANY_INPUTS = ("simulate", "estimate", "feasibility", "tune", "compensation", "montecarlo",
-                "export")
+                "export", "overlay")
 
 
 def _single_input_only(args: argparse.Namespace) -> None:

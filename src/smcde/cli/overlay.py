@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..reports.channels_overlay import channels_overlay, write_channels_overlay
 from ..reports.outputs import prepare_out_dir
 from ..reports.overlay import overlay, write_overlay
 from ..runtime.resources import simulation_bytes
+from ..scenario.channels import ChannelsScenario
 from ..scenario.load import load_scenario
 from .options import check_run_memory, default_out
 
@@ -21,7 +23,7 @@ def add_overlay_parser(sub) -> None:
     p.add_argument("scenario", help="a scenario TOML file or a built-in name")
     p.add_argument("--log", type=Path, required=True, metavar="FILE",
                    help="CSV log: t and any of y, u, x_1..x_n, meas_1..meas_m "
-                        "(trajectory.csv's names)")
+                        "(trajectory.csv's names; with many inputs y_i, u_j, x_q)")
     p.add_argument("--replay", action="store_true",
                    help="also feed the log's measurements to the controller and compare u")
     p.add_argument("--out", type=Path, default=None,
@@ -31,10 +33,15 @@ def add_overlay_parser(sub) -> None:
 
 def overlay_command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    check_run_memory(scenario, simulation_bytes(scenario, figures=True))
+    if not isinstance(scenario, ChannelsScenario):  # a multi-input run checks its own
+        check_run_memory(scenario, simulation_bytes(scenario, figures=True))
     out = prepare_out_dir(args.out or default_out(scenario.name, "overlay"), force=args.force)
-    result = overlay(scenario, args.log, replay=args.replay)
-    written = write_overlay(result, out)
+    if isinstance(scenario, ChannelsScenario):  # columns y_i, u_j, x_q; figures per channel
+        result = channels_overlay(scenario, args.log, replay=args.replay)
+        written = write_channels_overlay(result, out)
+    else:
+        result = overlay(scenario, args.log, replay=args.replay)
+        written = write_overlay(result, out)
     rows = [("column", "max |log - sim|", "at t", "RMS", "% of range")]
     for d in result.simulation:
         rows.append((d.column, f"{d.max_abs:.4g}", f"{d.t_max:.6g}", f"{d.rms:.4g}",

@@ -30,6 +30,10 @@ is fed the log's measurements (``meas_1..meas_m`` with a sensor, else ``x_1..x_n
 ``y`` standing for x_1) at t_k = k Ts from t = 0, and its u is compared with the
 logged u: the controller in the loop against smcde's, free of the plant model.
 
+A multi-input scenario is held against its log by :mod:`smcde.reports.channels_overlay`
+(columns ``y_i``, ``u_j``, ``x_q``; figures per channel), which ``smcde overlay`` calls
+for one.
+
 References
 ----------
 Eq. 14 (the law), Eq. 11 (the compensator): the controller both runs share.
