@@ -112,7 +112,7 @@ def test_a_log_between_the_samples_is_interpolated_and_u_held(tmp_path, scenario
     with path.open("w", newline="") as handle:
         w = csv.writer(handle)
         w.writerow(["t", "y_2", "u_1"])
-        for kk, tt in zip(k, t):
+        for tt in t:
             w.writerow([repr(float(tt)), 0.0, 0.0])
     result = overlay(scenario, path)
     assert not result.on_grid and result.lag is None

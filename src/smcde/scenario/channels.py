@@ -22,10 +22,11 @@ states, the parameters and the definitions above it) usable in f and b.
 ``parameters`` are names of ``[plant.params]`` (b is a matrix here: the entries to estimate
 are written as named parameters). ``[names]`` is read by
 :mod:`smcde.scenario.channels_names` (the single-input keys, a list per channel),
-``[tune]`` by :mod:`smcde.scenario.channels_tune` (the gains per channel). What is not built for m > 1 is refused here, naming the
-key: ``[sensor]``, ``[actuator]``, ``[montecarlo]``, a law other
-than ``"smc"``, a compensation other than ``"paper"`` or ``"none"``, the implicit
-discretisation, ``b_hat = "estimate"`` and ``plant.disturbance_bound``.
+``[tune]`` by :mod:`smcde.scenario.channels_tune` (the gains per channel). What is not
+built for m > 1 is refused here, naming the key: ``[sensor]``, ``[actuator]``,
+``[montecarlo]``, a law other than ``"smc"``, a compensation other than ``"paper"`` or
+``"none"``, the implicit discretisation, ``b_hat = "estimate"`` and
+``plant.disturbance_bound``.
 :func:`refuse_many_inputs` is what the entry points that take single-input scenarios only
 call.
 """
