@@ -74,3 +74,29 @@ def test_the_input_figure_draws_v_u_and_the_limits(result):
     assert levels == [-2.0, 2.0]
     assert np.all(np.abs(result.u[:, 1]) <= 2.0)  # the invariant the figure shows
     assert "[-2, 2]" in ax.get_title()
+
+
+def test_simulate_prints_the_names_and_units_and_writes_the_figures(tmp_path, capsys):
+    import tomli_w
+
+    from smcde.cli.main import main
+
+    path = tmp_path / "two.toml"
+    path.write_text(tomli_w.dumps(DATA))
+    out = tmp_path / "out"
+    assert main(["simulate", str(path), "--out", str(out), "--no-trajectory"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    names = next(line for line in lines if line.startswith("output / input"))
+    assert names.split()[3:] == ["angle", "/", "torque", "height", "/", "force"]
+    units = next(line for line in lines if line.startswith("units (y / u)"))
+    assert units.split()[4:] == ["rad", "/", "N", "m", "m", "/", "N"]
+    assert any(line.startswith("time to mu [s]") for line in lines)
+    assert lines[-1].endswith("(metrics.json, scenario.toml, 4 figures)")
+    assert sorted(p.name for p in out.glob("*.png")) == [
+        "channel_1.png", "channel_2.png", "input_1.png", "input_2.png"]
+    plain = dict(DATA)
+    plain.pop("names")
+    path.write_text(tomli_w.dumps(plain))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "plain")]) == 0
+    printed = capsys.readouterr().out
+    assert "output / input" not in printed and "units (y / u)" not in printed
