@@ -32,8 +32,8 @@ from collections import namedtuple
 from numba import njit
 
 from ..scenario.codes import Law
-from ..scenario.program import evaluate
 from .controller import advance, command, saturate
+from .fused import definitions_fused, evaluate_fused, matrix_fused
 
 __all__ = ["ChannelsConfig", "ChannelsRow", "channels_sample", "lu_solve", "input_matrix",
            "definitions_into", "RCOND_MIN", "state_offsets"]
@@ -48,10 +48,11 @@ RCOND_MIN = 1e-10
 #: (q = d), of f_1..f_m (q = D + i), of B (q = D + m + i m + j) and of B_hat
 #: (q = D + m + m^2 + i m + j); ``definitions`` D; ``order`` (m,) n_i, ``offsets`` (m,)
 #: the index of y_i in x, ``z_offsets`` (m,) the start of channel i's states
-#: [lambda_i (n_i), w, xi] in z.
+#: [lambda_i (n_i), w, xi] in z; ``fused``, ``fused_starts`` the same programs with their
+#: loads fused (:func:`smcde.control.fused.fuse_table`), the ones the loop runs.
 ChannelsConfig = namedtuple("ChannelsConfig", ["switching", "comp", "ts", "code", "consts",
                                                "starts", "definitions", "order", "offsets",
-                                               "z_offsets"])
+                                               "z_offsets", "fused", "fused_starts"])
 #: The controller's numbers, one row per channel: ``c`` (m, n_max), ``rows``
 #: (m, n_max + 1, n_max) the first rows of A_i^0..A_i^(n_i), ``phi_m`` (m, n_max, n_max)
 #: and ``gamma`` (m, n_max) the ZOH step of channel i's Eq. 11 (zero-padded past n_i),
@@ -79,21 +80,17 @@ def state_offsets(order) -> tuple[tuple[int, ...], tuple[int, ...]]:
 
 @njit(cache=True, error_model="numpy", inline="always")
 def input_matrix(code, consts, starts, first, x, t, params, stack, out):
-    """out[i, j] <- program ``first + i m + j`` at (x, t; params): B or B_hat (m, m)."""
-    m = out.shape[0]
-    for i in range(m):
-        for j in range(m):
-            q = first + i * m + j
-            out[i, j] = evaluate(code[starts[q]:starts[q + 1]], consts, x, t, params, stack)
+    """out[i, j] <- program ``first + i m + j`` at (x, t; params): B or B_hat (m, m).
+    ``code``, ``starts``: a fused table (:func:`smcde.control.fused.fuse_table`)."""
+    matrix_fused(code, starts, first, consts, x, t, params, stack, out)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def definitions_into(code, consts, starts, count, x, t, params, stack):
     """x[N + d] <- definition d at (x, t; params), d = 0 .. count - 1, in order (x has
-    N + count entries; each definition reads the states and the definitions above it)."""
-    base = x.shape[0] - count
-    for d in range(count):
-        x[base + d] = evaluate(code[starts[d]:starts[d + 1]], consts, x, t, params, stack)
+    N + count entries; each definition reads the states and the definitions above it).
+    ``code``, ``starts``: a fused table (:func:`smcde.control.fused.fuse_table`)."""
+    definitions_fused(code, starts, count, consts, x, t, params, stack)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -198,7 +195,7 @@ def channels_sample(config, ctl, t, yd, sample, x, z, e, s, sigma, w, v, u, du, 
     Eqs. 2, 11 and 14, per channel; docs/many-inputs.md.
     """
     m = e.shape[0]
-    code, consts, starts = config.code, config.consts, config.starts
+    code, consts, starts = config.fused, config.consts, config.fused_starts
     first = config.definitions
     definitions_into(code, consts, starts, first, x, t, ctl.p_hat, stack)
     for i in range(m):
@@ -206,7 +203,7 @@ def channels_sample(config, ctl, t, yd, sample, x, z, e, s, sigma, w, v, u, du, 
         o = config.offsets[i]
         zo = config.z_offsets[i]
         q = first + i
-        f_hat = evaluate(code[starts[q]:starts[q + 1]], consts, x, t, ctl.p_hat, stack)
+        f_hat = evaluate_fused(code, starts[q], starts[q + 1], consts, x, t, ctl.p_hat, stack)
         e[i], s[i], sigma[i], w[i] = command(
             Law.SMC, config.switching, x[o:o + n], yd[i], sample, z[zo:zo + n + 2], ctl.c[i],
             ctl.rows[i], ctl.eta[i], ctl.k[i], ctl.phi[i], 1.0, f_hat, 0.0, z[zo + n],

@@ -285,6 +285,7 @@ def run_channels_variants(scenario: ChannelsScenario | ChannelsProblem,
     parsed = nominal.parsed
     sim = nominal.simulation
     shared, rows = [], []
+    tables: dict = {}  # the Eq. 11 tables by poles: computed once for the variants sharing them
     for r in range(size):
         values = _row_values(nominal, cols, r)
         try:
@@ -304,7 +305,7 @@ def run_channels_variants(scenario: ChannelsScenario | ChannelsProblem,
         hat = {**sc.params, **sc.controller_params}
         p_hat = np.array([hat[k] for k in parameters], dtype=float)
         p_hat.setflags(write=False)
-        rows.append(controller_row(sc, p_hat))
+        rows.append(controller_row(sc, p_hat, tables))
         shared.append(ChannelsShared(yd=problem.yd, d_fine=problem.d_fine,
                                      substeps=problem.substeps,
                                      limit=float(sim.state_limit),

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from ..control.channels import RCOND_MIN, channels_sample, definitions_into, input_matrix
-from ..scenario.program import evaluate
+from ..control.fused import evaluate_fused
 from .kernel import ACCUMULATORS
 
 __all__ = ["ChannelsShared", "run_channels", "channels_work_length", "STATUS_DIVERGED",
@@ -197,7 +197,7 @@ def run_channels(shared, config, ctl, log, out_x, out_lam, out_e, out_s, out_v, 
 def plant_derivative(config, p_true, x, t, u, d_fine, stage, b, bu, stack, out):
     """out <- x' at (x, t) with u held: the chains, and f_i + (B(x) u)_i + d_i (x has room
     for the definitions after the states; they are computed here, at the true values)."""
-    code, consts, starts = config.code, config.consts, config.starts
+    code, consts, starts = config.fused, config.consts, config.fused_starts
     order, offsets, first = config.order, config.offsets, config.definitions
     m = order.shape[0]
     definitions_into(code, consts, starts, first, x, t, p_true, stack)
@@ -213,5 +213,5 @@ def plant_derivative(config, p_true, x, t, u, d_fine, stage, b, bu, stack, out):
         for q in range(n - 1):
             out[o + q] = x[o + q + 1]
         q = first + i
-        fx = evaluate(code[starts[q]:starts[q + 1]], consts, x, t, p_true, stack)
+        fx = evaluate_fused(code, starts[q], starts[q + 1], consts, x, t, p_true, stack)
         out[o + n - 1] = fx + bu[i] + d_fine[i, stage]

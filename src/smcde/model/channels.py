@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from ..control.auxiliary import discretize
 from ..control.channels import ChannelsConfig, ChannelsRow, state_offsets
+from ..control.fused import fuse_table
 from ..errors import Finding, ScenarioError
 from ..scenario.channels import ChannelsScenario
 from ..scenario.compiled import numpy_function, on_uniform_grid
@@ -252,12 +253,14 @@ def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
              *(e for row in parsed["b_hat_defined"] for e in row)]
     code, consts, starts = _programs(exprs, extended, parameters)
     offsets, z_offsets = state_offsets(order)
+    fused, fused_starts = fuse_table(code, starts)
     config = ChannelsConfig(switching=int(sc.switching_code), comp=int(sc.compensation_code),
                             ts=ts, code=code, consts=consts, starts=starts,
                             definitions=len(defined),
                             order=np.array(order, dtype=np.int64),
                             offsets=np.array(offsets, dtype=np.int64),
-                            z_offsets=np.array(z_offsets, dtype=np.int64))
+                            z_offsets=np.array(z_offsets, dtype=np.int64),
+                            fused=fused, fused_starts=fused_starts)
     row = controller_row(sc, p_hat)
     return ChannelsProblem(scenario=sc, parameters=parameters, p_true=_readonly(p_true),
                            p_hat=_readonly(p_hat), t=_readonly(t), yd=_readonly(yd),
@@ -265,7 +268,8 @@ def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
                            stiffness=stiffness)
 
 
-def controller_row(scenario: ChannelsScenario, p_hat: np.ndarray) -> ChannelsRow:
+def controller_row(scenario: ChannelsScenario, p_hat: np.ndarray,
+                   tables: dict | None = None) -> ChannelsRow:
     """The controller's numbers of a validated multi-input scenario, one row per channel
     (:class:`~smcde.control.channels.ChannelsRow`): the gains, the limits, the
     controller's parameter values ``p_hat`` (in the sorted order of ``[plant.params]``)
@@ -286,7 +290,13 @@ def controller_row(scenario: ChannelsScenario, p_hat: np.ndarray) -> ChannelsRow
     active = sc.compensation_code != sc.compensation_code.NONE
     for i, n in enumerate(order):
         c[i, :n] = sc.c[i]
-        r, p, g = discretize(np.array([sc.m[i]]), ts, active=active)
+        key = (np.array(sc.m[i], dtype=float).tobytes(), ts, active)  # exact, -0.0 apart
+        if tables is not None and key in tables:
+            r, p, g = tables[key]
+        else:
+            r, p, g = discretize(np.array([sc.m[i]]), ts, active=active)
+            if tables is not None:
+                tables[key] = (r, p, g)
         rows[i, :n + 1, :n], phi_m[i, :n, :n], gamma[i, :n] = r[0], p[0], g[0]
     return ChannelsRow(c=c, rows=rows, phi_m=phi_m, gamma=gamma,
                        eta=np.array(sc.eta, dtype=float), k=np.array(sc.k, dtype=float),
