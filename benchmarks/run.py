@@ -1,13 +1,15 @@
 """smcde benchmark: one command, one table, ``benchmarks/results.json``.
 
-    python benchmarks/run.py [--quick]
+    python benchmarks/run.py [--quick] [--arm-only]
 
 Everything is measured in this process (or in fresh subprocesses for the
 first-call times) against references run in the same script: a hand-written C
 loop compiled here with gcc -O2, a plain Python loop, python-control and OpenSMC
 (each when installed). The scenario is the paper motor loop of the engine issue:
 n = 2, t_final = 20 s, Ts = 1 ms, one RK4 step per sample, boundary-layer (sat)
-switching. Targets are reported as ratios, never asserted.
+switching. Beside it, the two-link arm of benchmarks/mimo (two inputs, B = M(q)^-1)
+against the same arm written by hand in C (``benchmarks/mimo/arm_loop.c``): one run and
+a batch of its payload variants per core. Targets are reported as ratios, never asserted.
 """
 
 from __future__ import annotations
@@ -351,6 +353,59 @@ def command_ratio(rounds: int = 7, runs: int = 10) -> dict[str, float]:
             "command_s": statistics.median(t[1] for t in times)}
 
 
+def _mimo_benchmark():
+    """benchmarks/mimo/run.py as a module: the arm scenario and its hand-written C loop."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("smcde_mimo_benchmark",
+                                                  HERE / "mimo" / "run.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def arm_ratios(rounds: int = 7, runs: int = 5, size: int = 64) -> dict[str, float]:
+    """The two-link arm (benchmarks/mimo/arm.toml with its payload, 10 s, Ts = 1 ms, one
+    RK4 step per sample) against the same arm written by hand in C (arm_loop.c, gcc
+    -O2): one run (``smcde.simulate`` of the resolved problem) and a batch of ``size``
+    variants of the payload on one core (``smcde.simulate_batch``, ``workers=1``) per
+    variant, each over the C loop's time, timed alternately in ``rounds`` (the median of
+    the rounds' ratios). Each time is the least CPU time of the process over ``runs``
+    runs (one batch per round; the batch's rows run on a worker thread): the arm takes
+    some 10 ms and the load of this shared machine changes over seconds."""
+    mimo = _mimo_benchmark()
+    from smcde.model.channels import resolve_channels
+    arm = resolve_channels(smcde.load_scenario(HERE / "mimo" / "arm.toml")
+                           .with_values(mimo.PAYLOAD))
+    masses = np.linspace(1.0, 1.6, size)
+    result = smcde.simulate(arm)
+    smcde.simulate_batch(arm, {"plant.params.m2": masses[:4]}, workers=1)  # warm-up
+    run_c, c_x, _ = mimo.arm_c_reference(arm)
+
+    def cpu(fn, repeats: int) -> float:
+        out = []
+        for _ in range(repeats):
+            start = time.process_time()
+            fn()
+            out.append(time.process_time() - start)
+        return min(out)
+    single, batch, times = [], [], []
+    for _ in range(rounds):
+        tc = cpu(run_c, runs)
+        ts = cpu(lambda: smcde.simulate(arm), runs)
+        tb = cpu(lambda: smcde.simulate_batch(arm, {"plant.params.m2": masses}, workers=1,
+                                              chunk_size=size), 1) / size
+        single.append(ts / tc)
+        batch.append(tb / tc)
+        times.append((ts, tb, tc))
+    return {"single_vs_c": statistics.median(single),
+            "batch_per_variant_vs_c": statistics.median(batch),
+            "single_s": statistics.median(t[0] for t in times),
+            "batch_per_variant_s": statistics.median(t[1] for t in times),
+            "c_s": statistics.median(t[2] for t in times),
+            "samples": len(arm.t), "substeps": arm.substeps, "batch_size": size,
+            "max_state_difference_vs_c": float(np.max(np.abs(result.x - c_x)))}
+
+
 def machine() -> dict[str, str]:
     model = "unknown"
     try:
@@ -367,7 +422,22 @@ def machine() -> dict[str, str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller batches, no tune")
+    parser.add_argument("--arm-only", action="store_true",
+                        help="measure the two-link arm's rows only and put them into the "
+                             "existing results.json (the other rows as they were)")
     args = parser.parse_args(argv)
+    if args.arm_only:
+        path = HERE / "results.json"
+        results = json.loads(path.read_text())
+        arm = arm_ratios()
+        results["arm_vs_c"] = arm
+        results["arm_vs_c"]["load_average"] = load_average()
+        results["targets"]["arm_single_run_within_1_5x_c"] = arm["single_vs_c"]
+        results["targets"]["arm_batch_per_variant_within_1_2x_c"] = \
+            arm["batch_per_variant_vs_c"]
+        path.write_text(json.dumps(results, indent=2) + "\n")
+        print(render(results))
+        return 0
     load_start = load_average()
     sc = smcde.resolve(scenario())  # parse and resolve once; time the run itself
     smcde.simulate(sc)  # warm-up
@@ -403,6 +473,7 @@ def main(argv: list[str] | None = None) -> int:
     reproduced = None if args.quick else reproduce_times()
     implicit = implicit_ratio()
     commanded = command_ratio()
+    arm = arm_ratios()
     results = {
         "machine": machine(), "times_per_run_s": rows, "smcde_vs_c_final_state_diff": agreement,
         "first_call_s": first, "batch": batch, "peak_memory_mb": memory,
@@ -411,6 +482,7 @@ def main(argv: list[str] | None = None) -> int:
         "load_average": {"start": load_start, "end": load_average()},
         "implicit_vs_explicit": implicit,
         "command_vs_expression": commanded,
+        "arm_vs_c": arm,
         "targets": {
             "single_run_within_2x_c": single / c_time,
             "simulate_scenario_within_1_5x_c": from_scenario / c_time,
@@ -423,6 +495,8 @@ def main(argv: list[str] | None = None) -> int:
             "implicit_within_1_2x_explicit": implicit["ratio"],
             "implicit_estimate_within_1_2x_explicit": implicit["ratio_estimate"],
             "reference_filter_within_1_1x": commanded["ratio"],
+            "arm_single_run_within_1_5x_c": arm["single_vs_c"],
+            "arm_batch_per_variant_within_1_2x_c": arm["batch_per_variant_vs_c"],
             "batch_100000_under_2gb_mb": memory,
             "tune_command_under_12s": None if command is None else command["wall_s"],
             "reproduce_under_20s": None if reproduced is None else
@@ -517,6 +591,19 @@ def render(r: dict) -> str:
                      f"{commanded['ratio']:.3f}x ({commanded['command_s'] * 1e3:.2f} ms vs "
                      f"{commanded['expression_s'] * 1e3:.2f} ms) | <= 1.1x | "
                      f"{verdict(commanded['ratio'], 1.1)} |")
+    arm = r.get("arm_vs_c")
+    if arm is not None:
+        lines.append(f"| two-link arm (benchmarks/mimo, {arm['samples']} samples x "
+                     f"{arm['substeps']} RK4 step), smcde.simulate(problem) / the arm in C "
+                     f"(arm_loop.c, gcc -O2), CPU time, timed alternately | "
+                     f"{arm['single_vs_c']:.1f}x ({arm['single_s'] * 1e3:.2f} ms vs "
+                     f"{arm['c_s'] * 1e3:.2f} ms) | <= 1.5x | "
+                     f"{verdict(arm['single_vs_c'], 1.5)} |")
+        lines.append(f"| two-link arm, batch of {arm['batch_size']} payload variants on 1 "
+                     f"core, per variant / the arm in C | "
+                     f"{arm['batch_per_variant_vs_c']:.1f}x "
+                     f"({arm['batch_per_variant_s'] * 1e3:.2f} ms) | <= 1.2x | "
+                     f"{verdict(arm['batch_per_variant_vs_c'], 1.2)} |")
     command = r.get("tune_command")
     if command is not None:
         lines.append(f"| smcde tune paper-motor-feasible (NP = 50, G = 200, 10 050 gain vectors; "
@@ -541,6 +628,9 @@ def render(r: dict) -> str:
                   f"{every['wall_s'] / one['wall_s']:.2f}x | | |"]
     lines.append(f"| max difference of final state smcde vs C | "
                  f"{r['smcde_vs_c_final_state_diff']:.1e} | | |")
+    if arm is not None:
+        lines.append(f"| two-link arm: max difference of the state smcde vs C over the run "
+                     f"| {arm['max_state_difference_vs_c']:.1e} | | |")
     return "\n".join(lines)
 
 

@@ -155,11 +155,15 @@ def speed(rounds: int, runs: int) -> dict:
     med = {key: statistics.median(v) for key, v in times.items()}
     # the interpreter's work per sample: the controller's programs (definitions at p_hat,
     # f_hat, B_hat) once, the plant's (definitions, f, B) at each of the 4 RK4 stages
-    length = np.diff(arm.config.starts)
     d, m = arm.config.definitions, arm.outputs
-    controller_ops = int(length[:d + m].sum() + length[d + m + m * m:].sum())
-    plant_ops = int(length[:d + m + m * m].sum())
-    instructions = controller_ops + 4 * arm.substeps * plant_ops
+
+    def per_sample(starts) -> int:
+        length = np.diff(starts)
+        controller_ops = int(length[:d + m].sum() + length[d + m + m * m:].sum())
+        plant_ops = int(length[:d + m + m * m].sum())
+        return controller_ops + 4 * arm.substeps * plant_ops
+    instructions = per_sample(arm.config.fused_starts)  # what the loop runs
+    unfused = per_sample(arm.config.starts)
     arm_samples, motor_samples = len(arm.t), len(motor.t)
     per = {"arm_smcde": med["arm_smcde"] / arm_samples, "arm_c": med["arm_c"] / arm_samples,
            "motor_smcde": med["motor_smcde"] / motor_samples,
@@ -171,6 +175,7 @@ def speed(rounds: int, runs: int) -> dict:
         "per_sample_s": per,
         "arm_vs_motor_per_sample": per["arm_smcde"] / per["motor_smcde"],
         "arm_instructions_per_sample": instructions,
+        "arm_unfused_instructions_per_sample": unfused,
         "arm_ns_per_instruction": 1e9 * per["arm_smcde"] / instructions,
         "arm_vs_c": med["arm_smcde"] / med["arm_c"],
         "motor_vs_c": med["motor_smcde"] / med["motor_c"],
@@ -286,7 +291,9 @@ def render(data: dict, seconds: float) -> str:
                   "arithmetic in another order: the C solves B_hat v = w as v = M_hat w). "
                   f"Per sample smcde's loop runs {s['arm_instructions_per_sample']} "
                   "instructions of the expression interpreter (the definitions, f_hat and "
-                  "B_hat once, the definitions, f and B at each RK4 stage): "
+                  "B_hat once, the definitions, f and B at each RK4 stage; "
+                  f"{s['arm_unfused_instructions_per_sample']} before a load and the "
+                  "operation using it were fused into one, `smcde.control.fused`): "
                   f"{s['arm_ns_per_instruction']:.1f} ns per instruction, the whole sample "
                   "included."]
     return "\n".join(lines) + "\n"
