@@ -50,3 +50,16 @@ def test_tables_and_programs():
     assert problem.disturbance.shape == (len(t), 2)
     # f_1, f_2, then B and B_hat: 2 + 4 + 4 programs
     assert len(problem.config.starts) == 2 + 4 + 4 + 1 and problem.config.definitions == 0
+
+
+def test_controller_rows_kept_by_poles_are_the_rows_computed_anew():
+    from smcde.model.channels import controller_row
+    sc = _scenario()
+    other = sc.with_values({"controller.m": [[3.0], list(sc.m[1])]})  # channel 1's poles
+    tables: dict = {}
+    p_hat = np.empty(0)
+    for scenario in (sc, other, sc):
+        kept, anew = controller_row(scenario, p_hat, tables), controller_row(scenario, p_hat)
+        for a, b in zip(kept, anew):
+            assert np.array_equal(a, b)
+    assert len(tables) == 3  # channel 1 twice (two poles), channel 2 once
