@@ -94,10 +94,13 @@ BAD = {
                      r"expected a list of 1 positive numbers \(c_1..c_n of channel 2"),
     "c not hurwitz": ({"controller.c": [[-1.0, 1.0], [1.0]]}, r"controller.c\[0\]"),
     "x0 length": ({"plant.x0": [0.0, 0.0]}, r"plant.x0: .* a list of 3 finite numbers"),
-    "super-twisting": ({"controller.law": "super-twisting"}, r"controller.law: .*not built "
-                       r"for many inputs yet"),
-    "deadzone": ({"controller.compensation": "deadzone"}, r"controller.compensation: .*not "
-                 r"built for many inputs yet"),
+    "super-twisting without k1": ({"controller.law": "super-twisting"}, r"controller.k1: is "
+                                  r"required for super-twisting with many inputs"),
+    "deadzone without its threshold": ({"controller.compensation": "deadzone"},
+                                       r"controller.deadzone: is required for compensation "
+                                       r"= \"deadzone\""),
+    "clamping with smc": ({"controller.compensation": "clamping"}, r"controller.compensation:"
+                          r" .*\(for law = \"smc\"\)"),
     "unknown f name": ({"plant.f": ["-y", "0"]}, r"plant.f\[0\]"),
     "limits crossed": ({"plant.u_min": [2.0, -1.0]}, r"plant.u_min\[0\]"),
 }

@@ -55,10 +55,12 @@ import sympy as sp
 from scipy.linalg import expm
 
 from ..control.channels import RCOND_MIN
+from ..errors import Finding, ScenarioError
 from ..model.channels import ChannelsProblem
 from ..model.reference import Reference
 from ..runtime.arguments import instance
 from ..runtime.threads import one_blas_thread
+from ..scenario.codes import Compensation, Law
 from ..scenario.expressions import T, state_gradient, state_symbols
 from ..scenario.substitution import substitute
 from .channels_feasibility_result import (
@@ -353,6 +355,16 @@ def channels_feasibility_report(problem: ChannelsProblem) -> ChannelsFeasibility
     """
     instance("problem", problem, ChannelsProblem,
              what="a resolved multi-input problem (smcde.feasibility takes a scenario too)")
+    sc = problem.scenario
+    if sc.law != Law.SMC.key or sc.compensation not in (Compensation.PAPER.key,
+                                                        Compensation.NONE.key):
+        # the bands below are those of Eq. 14 with Eq. 11 (eta_i sw, lambda_i): another law
+        # or compensation would be reported on the wrong controller
+        key, value = ("controller.law", sc.law) if sc.law != Law.SMC.key else \
+            ("controller.compensation", sc.compensation)
+        raise ScenarioError(Finding(key, (
+            f"= {value!r}: the multi-input feasibility report analyses law = \"smc\" with "
+            'compensation = "paper" or "none" only')))
     with one_blas_thread():
         return _report(problem)
 

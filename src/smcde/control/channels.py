@@ -14,6 +14,14 @@ Channel i (output y_i of relative degree n_i, input u_i) is the loop of
    (B_hat(x_k) delta_u)_i (:func:`~smcde.control.controller.advance` with b_hat = 1 and
    that drive as its delta_u).
 
+With ``law = "super-twisting"`` w_i is that law's M_i (with channel i's integral omega_i,
+z's ``w`` entry, and k1_i), omega_i advances by :func:`twisting_step`, driven by channel
+i's share of the deficit (B_hat(x_k) delta_u)_i; ``deadzone`` drives lambda_i by
+(B_hat(x_k) dz(delta_u))_i with a dead zone per input (:func:`deadzone_term`);
+``chen-ge-ren`` steps xi_i by the single-input rule with (B_hat(x_k) delta_u)_i as its
+b_hat delta_u (docs/many-inputs.md, "Super-twisting and the other compensations per
+channel").
+
 With m = 1 each step is the single-input sample's own arithmetic: v_1 = M_1 / b_hat (the
 LU solve of a 1 x 1 system is that division) and the drive b_hat delta_u, so the loop is
 today's bit for bit (tested).
@@ -31,12 +39,12 @@ from collections import namedtuple
 
 from numba import njit
 
-from ..scenario.codes import Law
+from ..scenario.codes import Compensation, Law
 from ..scenario.program import evaluate
 from .controller import advance, command, saturate
 
 __all__ = ["ChannelsConfig", "ChannelsRow", "channels_sample", "lu_solve", "input_matrix",
-           "definitions_into", "RCOND_MIN", "state_offsets"]
+           "definitions_into", "RCOND_MIN", "state_offsets", "deadzone_term", "twisting_step"]
 
 #: Smallest reciprocal condition number (1-norm) of B_hat(x_k) accepted: the relative
 #: error of the solve is then at most about eps / rcond = 2.2e-6.
@@ -48,16 +56,20 @@ RCOND_MIN = 1e-10
 #: (q = d), of f_1..f_m (q = D + i), of B (q = D + m + i m + j) and of B_hat
 #: (q = D + m + m^2 + i m + j); ``definitions`` D; ``order`` (m,) n_i, ``offsets`` (m,)
 #: the index of y_i in x, ``z_offsets`` (m,) the start of channel i's states
-#: [lambda_i (n_i), w, xi] in z.
+#: [lambda_i (n_i), w, xi] in z; ``law`` the :class:`~smcde.scenario.codes.Law` code.
 ChannelsConfig = namedtuple("ChannelsConfig", ["switching", "comp", "ts", "code", "consts",
                                                "starts", "definitions", "order", "offsets",
-                                               "z_offsets"])
+                                               "z_offsets", "law"])
 #: The controller's numbers, one row per channel: ``c`` (m, n_max), ``rows``
 #: (m, n_max + 1, n_max) the first rows of A_i^0..A_i^(n_i), ``phi_m`` (m, n_max, n_max)
 #: and ``gamma`` (m, n_max) the ZOH step of channel i's Eq. 11 (zero-padded past n_i),
-#: ``eta``, ``k``, ``phi`` (boundary layers), ``u_min``, ``u_max`` (m,), ``p_hat`` (P,).
+#: ``eta``, ``k``, ``phi`` (boundary layers), ``u_min``, ``u_max`` (m,), ``p_hat`` (P,);
+#: per channel ``k1``, ``k2``, ``k_aw`` (super-twisting and its back-calculation),
+#: ``aux_gain`` (kappa_i), ``aux_threshold`` (``chen-ge-ren``), and per input ``deadzone``
+#: (m,) each (zeros where the law or compensation does not use them).
 ChannelsRow = namedtuple("ChannelsRow", ["c", "rows", "phi_m", "gamma", "eta", "k", "phi",
-                                         "u_min", "u_max", "p_hat"])
+                                         "u_min", "u_max", "p_hat", "k1", "k2", "k_aw",
+                                         "deadzone", "aux_gain", "aux_threshold"])
 
 
 def state_offsets(order) -> tuple[tuple[int, ...], tuple[int, ...]]:
@@ -200,6 +212,7 @@ def channels_sample(config, ctl, t, yd, sample, x, z, e, s, sigma, w, v, u, du, 
     m = e.shape[0]
     code, consts, starts = config.code, config.consts, config.starts
     first = config.definitions
+    cgr = config.comp == Compensation.CHEN_GE_REN
     definitions_into(code, consts, starts, first, x, t, ctl.p_hat, stack)
     for i in range(m):
         n = config.order[i]
@@ -208,9 +221,9 @@ def channels_sample(config, ctl, t, yd, sample, x, z, e, s, sigma, w, v, u, du, 
         q = first + i
         f_hat = evaluate(code[starts[q]:starts[q + 1]], consts, x, t, ctl.p_hat, stack)
         e[i], s[i], sigma[i], w[i] = command(
-            Law.SMC, config.switching, x[o:o + n], yd[i], sample, z[zo:zo + n + 2], ctl.c[i],
-            ctl.rows[i], ctl.eta[i], ctl.k[i], ctl.phi[i], 1.0, f_hat, 0.0, z[zo + n],
-            z[zo + n + 1], 0.0)
+            config.law, config.switching, x[o:o + n], yd[i], sample, z[zo:zo + n + 2],
+            ctl.c[i], ctl.rows[i], ctl.eta[i], ctl.k[i], ctl.phi[i], 1.0, f_hat, ctl.k1[i],
+            z[zo + n], z[zo + n + 1], ctl.aux_gain[i] if cgr else 0.0)
     input_matrix(code, consts, starts, first + m + m * m, x, t, ctl.p_hat, stack, b_hat)
     rcond = lu_solve(b_hat, lu, w, v, perm, column)
     if not rcond >= RCOND_MIN:
@@ -218,16 +231,61 @@ def channels_sample(config, ctl, t, yd, sample, x, z, e, s, sigma, w, v, u, du, 
     for j in range(m):
         u[j] = saturate(v[j], ctl.u_min[j], ctl.u_max[j])
         du[j] = u[j] - v[j]
+    dead = config.comp == Compensation.DEADZONE
+    comp = Compensation.PAPER if dead else config.comp  # the dead zone is applied per input
     for i in range(m):
         n = config.order[i]
         zo = config.z_offsets[i]
-        drive = b_hat[i, 0] * du[0]  # (B_hat(x_k) delta_u)_i, from its first term
-        for j in range(1, m):
-            drive += b_hat[i, j] * du[j]
-        xi, w_next = advance(Law.SMC, config.comp, config.ts, z[zo:zo + n + 2], scratch,
-                             ctl.phi_m[i], ctl.gamma[i, :n], 1.0, drive, 0.0, 0.0, 0.0,
-                             sigma[i], z[zo + n + 1], z[zo + n], 0.0, 0.0, v[i],
-                             ctl.u_min[i], ctl.u_max[i])
-        z[zo + n] = w_next
+        if dead:  # (B_hat(x_k) dz(delta_u))_i, dz per input j with its own threshold
+            drive = deadzone_term(b_hat[i, 0], du[0], ctl.deadzone[0])
+            for j in range(1, m):
+                drive += deadzone_term(b_hat[i, j], du[j], ctl.deadzone[j])
+        else:
+            drive = b_hat[i, 0] * du[0]  # (B_hat(x_k) delta_u)_i, from its first term
+            for j in range(1, m):
+                drive += b_hat[i, j] * du[j]
+        xi, _ = advance(Law.SMC, comp, config.ts, z[zo:zo + n + 2], scratch, ctl.phi_m[i],
+                        ctl.gamma[i, :n], 1.0, drive, 0.0, ctl.aux_gain[i],
+                        ctl.aux_threshold[i], sigma[i], z[zo + n + 1], z[zo + n], 0.0, 0.0,
+                        v[i], ctl.u_min[i], ctl.u_max[i])
+        if config.law == Law.SUPER_TWISTING:
+            z[zo + n] = twisting_step(config.comp, config.ts, z[zo + n], sigma[i], ctl.k2[i],
+                                      ctl.k_aw[i], b_hat, du, i)
         z[zo + n + 1] = xi
     return rcond
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def deadzone_term(b_ij, du_j, dead_j):
+    """b_hat_ij dz(delta_u_j), dz(x) = sign(x) max(|x| - dead_j, 0): the single-input
+    ``deadzone`` drive (:func:`~smcde.control.controller.advance`) of input j, exactly
+    0.0 inside its dead zone."""
+    excess = abs(du_j) - dead_j
+    return b_ij * (excess if du_j > 0 else -excess) if excess > 0 else 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def twisting_step(comp, ts, w_i, sigma_i, k2_i, k_aw_i, b_hat, du, i):
+    """w_i of the next sample: the super-twisting integral of channel i (M-units, the
+    units of Eq. 14's b_hat v) with its anti-windup, driven by channel i's share of the
+    deficit, (B_hat(x_k) delta_u)_i (docs/many-inputs.md, "Super-twisting per channel").
+
+    w_i + (-k2_i sign(sigma_i) Ts + Ts k_aw_i (B_hat delta_u)_i); with ``clamping`` the
+    -k2_i sign(sigma_i) Ts increment is skipped when it has the opposite sign of
+    (B_hat delta_u)_i, i.e. when it would ask channel i for more of what the saturated
+    inputs already fail to give it. With m = 1 that is the single-input rule (v beyond a
+    limit and b_hat step pushing v further out) and these are its operations.
+    """
+    m = du.shape[0]
+    step = -ts * k2_i * (1.0 if sigma_i > 0 else (-1.0 if sigma_i < 0 else 0.0))
+    if comp == Compensation.CLAMPING:
+        share = b_hat[i, 0] * du[0]
+        for j in range(1, m):
+            share += b_hat[i, j] * du[j]
+        if step * share < 0.0:
+            step = 0.0  # do not integrate further into the limit
+    gain = ts * k_aw_i
+    back = gain * b_hat[i, 0] * du[0]  # ts k_aw b_hat du of the single-input law, per term
+    for j in range(1, m):
+        back += gain * b_hat[i, j] * du[j]
+    return w_i + (step + back)

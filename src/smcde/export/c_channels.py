@@ -30,16 +30,16 @@ from __future__ import annotations
 import sympy as sp
 
 from ..control.channels import RCOND_MIN
-from ..errors import ArgumentError
+from ..errors import ArgumentError, Finding, ScenarioError
 from ..model.channels import ChannelsProblem, resolve_channels
 from ..runtime.arguments import instance
 from ..scenario.channels import ChannelsScenario
-from ..scenario.codes import Switching
+from ..scenario.codes import Compensation, Law, Switching
 from ..scenario.expressions import T, state_symbols
 from .c_printer import HELPERS, StackOrderPrinter, check_printable, literal, parameter_names
 from .c_template import c_array, comment
 
-__all__ = ["channels_c_source", "channels_problem"]
+__all__ = ["channels_c_source", "channels_problem", "refuse_unprinted", "PRINTED"]
 
 
 def channels_problem(problem: ChannelsProblem | ChannelsScenario) -> ChannelsProblem:
@@ -196,6 +196,23 @@ def _int_array(values) -> str:
     return "{" + ", ".join(str(int(v)) for v in values) + "}"
 
 
+#: the (law, compensation) pairs the C text prints for m > 1
+PRINTED = ((Law.SMC.key, Compensation.PAPER.key), (Law.SMC.key, Compensation.NONE.key))
+
+
+def refuse_unprinted(scenario: ChannelsScenario) -> None:
+    """One-line :class:`ScenarioError` for a law or compensation the multi-input C text
+    does not print (super-twisting, ``deadzone``, ``chen-ge-ren``): a C file that ran a
+    different law than the simulation would pass for the controller that was verified."""
+    if (scenario.law, scenario.compensation) not in PRINTED:
+        key, value = ("controller.law", scenario.law) if scenario.law != Law.SMC.key else \
+            ("controller.compensation", scenario.compensation)
+        raise ScenarioError(Finding(key, (
+            f"= {value!r}: the C export (and the FMU built from it) of a multi-input "
+            'controller prints law = "smc" with compensation = "paper" or "none" only; '
+            "simulate it or step it with smcde.DiscreteController")))
+
+
 def channels_c_source(problem: ChannelsProblem | ChannelsScenario, *, prefix: str,
                       header_name: str, version: str) -> tuple[str, str]:
     """The text of the header and the source of a multi-input controller.
@@ -236,6 +253,7 @@ def channels_c_source(problem: ChannelsProblem | ChannelsScenario, *, prefix: st
     ['#define SMCDE_INPUTS 2            /* m: the inputs u_1..u_m smcde_step writes */']
     """
     problem = channels_problem(problem)
+    refuse_unprinted(problem.scenario)
     if not isinstance(prefix, str) or not prefix.isidentifier():
         raise ArgumentError("prefix", prefix, "a lower-case C identifier")
     p, P = prefix, prefix.upper()

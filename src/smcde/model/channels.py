@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from ..control.auxiliary import discretize
 from ..control.channels import ChannelsConfig, ChannelsRow, state_offsets
+from ..control.controller import LAMBDA_COMPENSATIONS
 from ..errors import Finding, ScenarioError
 from ..scenario.channels import ChannelsScenario
 from ..scenario.compiled import numpy_function, on_uniform_grid
@@ -257,7 +258,8 @@ def resolve_channels(scenario: ChannelsScenario) -> ChannelsProblem:
                             definitions=len(defined),
                             order=np.array(order, dtype=np.int64),
                             offsets=np.array(offsets, dtype=np.int64),
-                            z_offsets=np.array(z_offsets, dtype=np.int64))
+                            z_offsets=np.array(z_offsets, dtype=np.int64),
+                            law=int(sc.law_code))
     row = controller_row(sc, p_hat)
     return ChannelsProblem(scenario=sc, parameters=parameters, p_true=_readonly(p_true),
                            p_hat=_readonly(p_hat), t=_readonly(t), yd=_readonly(yd),
@@ -283,7 +285,7 @@ def controller_row(scenario: ChannelsScenario, p_hat: np.ndarray) -> ChannelsRow
     rows = np.zeros((m, n_max + 1, n_max))
     phi_m = np.zeros((m, n_max, n_max))
     gamma = np.zeros((m, n_max))
-    active = sc.compensation_code != sc.compensation_code.NONE
+    active = sc.compensation_code in LAMBDA_COMPENSATIONS  # Eq. 11 runs (else Gamma = 0)
     for i, n in enumerate(order):
         c[i, :n] = sc.c[i]
         r, p, g = discretize(np.array([sc.m[i]]), ts, active=active)
@@ -292,4 +294,16 @@ def controller_row(scenario: ChannelsScenario, p_hat: np.ndarray) -> ChannelsRow
                        eta=np.array(sc.eta, dtype=float), k=np.array(sc.k, dtype=float),
                        phi=np.array(sc.boundary_layer, dtype=float),
                        u_min=np.array(sc.u_min, dtype=float),
-                       u_max=np.array(sc.u_max, dtype=float), p_hat=p_hat)
+                       u_max=np.array(sc.u_max, dtype=float), p_hat=p_hat,
+                       **{name: _gains(getattr(sc, key), m) for name, key in _ROW_GAINS})
+
+
+#: the ChannelsRow gains and the scenario fields that hold them
+_ROW_GAINS = (("k1", "k1"), ("k2", "k2"), ("k_aw", "antiwindup_gain"),
+              ("deadzone", "deadzone"), ("aux_gain", "aux_gain"),
+              ("aux_threshold", "aux_threshold"))
+
+
+def _gains(values: tuple[float, ...], m: int) -> np.ndarray:
+    """One gain per channel, zeros where the law or compensation does not use it."""
+    return np.array(values, dtype=float) if values else np.zeros(m)

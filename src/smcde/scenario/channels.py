@@ -22,9 +22,13 @@ states, the parameters and the definitions above it) usable in f and b.
 ``parameters`` are names of ``[plant.params]`` (b is a matrix here: the entries to estimate
 are written as named parameters). ``[tune]`` is read by :mod:`smcde.scenario.channels_tune`
 (the gains per channel). What is not built for m > 1 is refused here, naming the
-key: ``[sensor]``, ``[actuator]``, ``[montecarlo]``, ``[names]``, a law other
-than ``"smc"``, a compensation other than ``"paper"`` or ``"none"``, the implicit
-discretisation, ``b_hat = "estimate"`` and ``plant.disturbance_bound``.
+key: ``[sensor]``, ``[actuator]``, ``[montecarlo]``, ``[names]``, the implicit
+discretisation, ``b_hat = "estimate"`` and ``plant.disturbance_bound``. The laws and
+compensations are the single-input ones (:data:`COMPENSATIONS`); their gains
+``controller.k1``, ``k2``, ``antiwindup_gain``, ``aux_gain``, ``aux_threshold`` take one
+value per channel and ``deadzone`` one per input; k1, k2, the back-calculation gain and
+the dead zone are required when used (docs/many-inputs.md, "Super-twisting and the
+other compensations per channel").
 :func:`refuse_many_inputs` is what the entry points that take single-input scenarios only
 call.
 """
@@ -43,7 +47,7 @@ import tomli_w
 from ..errors import ExpressionError, Finding, ScenarioError
 from .channels_tune import ChannelsTuneSpec, channels_tune_section
 from .checker import Checker, show
-from .codes import Compensation, Law, Switching
+from .codes import GAIN_KEYS, Compensation, Law, Switching, allowed_compensations
 from .expressions import CONSTANTS, FUNCTIONS, derivatives, parse_expression
 from .rules import RULES, default_c, limits_problem, suggest, suggest_then, surface_problem
 from .schema import _controller_params
@@ -64,14 +68,16 @@ _PLANT = ("outputs", "order", "f", "b", "u_max", "u_min", "disturbance", "x0", "
           "definitions")
 _REFERENCE = ("y_d", "mu")
 _CONTROLLER = ("c", "eta", "k", "m", "switching", "boundary_layer", "b_hat", "law",
-               "compensation", "params", "discretization")
+               "compensation", "params", "discretization", *GAIN_KEYS)
 _SIMULATION = ("t_final", "sample_time", "substeps", "state_limit", "allow_unstable_step")
 _KEYS = {"plant": _PLANT, "reference": _REFERENCE, "controller": _CONTROLLER,
          "simulation": _SIMULATION, "estimation": ESTIMATION_KEYS}
 #: total plant order accepted (the states x_1..x_N)
 MAX_STATES = 24
-#: compensations built per channel
-_COMPENSATIONS = (Compensation.PAPER.key, Compensation.NONE.key)
+#: the laws built per channel
+LAWS = (Law.SMC.key, Law.SUPER_TWISTING.key)
+#: the compensations built per channel, by law (those of the single-input law)
+COMPENSATIONS = {law.key: allowed_compensations(law) for law in Law}
 
 
 @dataclass(frozen=True)
@@ -142,6 +148,12 @@ class ChannelsScenario:
     definitions: dict[str, str] = field(default_factory=dict)
     notes: dict[str, str] = field(default_factory=dict)
     law: str = Law.SMC.key
+    k1: tuple[float, ...] = ()
+    k2: tuple[float, ...] = ()
+    antiwindup_gain: tuple[float, ...] = ()
+    deadzone: tuple[float, ...] = ()
+    aux_gain: tuple[float, ...] = ()
+    aux_threshold: tuple[float, ...] = ()
     tune: ChannelsTuneSpec = field(default_factory=ChannelsTuneSpec)
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -170,6 +182,11 @@ class ChannelsScenario:
     def compensation_code(self) -> Compensation:
         """``compensation``'s code."""
         return Compensation.of(self.compensation)
+
+    @property
+    def law_code(self) -> Law:
+        """``law``'s code."""
+        return Law.of(self.law)
 
     def with_values(self, values: dict[str, Any]) -> ChannelsScenario:
         """A copy with dotted keys replaced, e.g. ``{"plant.u_max": [20.0, 8.0]}`` or
@@ -319,12 +336,14 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
                                      "controller.boundary_layer")
     out["switching"] = _choice(chk, "controller.switching", ctl.get("switching", "sign"),
                                Switching.keys())
-    out["law"] = _choice(chk, "controller.law", ctl.get("law", Law.SMC.key), (Law.SMC.key,),
-                         " (super-twisting is not built for many inputs yet)")
-    out["compensation"] = _choice(chk, "controller.compensation",
-                                  ctl.get("compensation", Compensation.PAPER.key),
-                                  _COMPENSATIONS, " (the other compensations are not built "
-                                  "for many inputs yet)")
+    law = out["law"] = _choice(chk, "controller.law", ctl.get("law", Law.SMC.key), LAWS)
+    twisting = law == Law.SUPER_TWISTING.key
+    allowed = COMPENSATIONS[Law.SUPER_TWISTING.key if twisting else Law.SMC.key]
+    comp = out["compensation"] = _choice(
+        chk, "controller.compensation", ctl.get(
+            "compensation", Compensation.CLAMPING.key if twisting else Compensation.PAPER.key),
+        allowed, f' (for law = "{law}")' if law else "")
+    out.update(_law_gains(chk, ctl, m, law, comp))
     if ctl.get("discretization", "explicit") != "explicit":
         chk.bad("controller.discretization", ctl["discretization"], '"explicit" (the '
                 "implicit law is not built for many inputs yet)")
@@ -341,6 +360,11 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
         tuple(default_c(n) for n in order)
     out["m"] = _poles(chk, ctl.get("m"), order) if "m" in ctl else \
         tuple(tuple(5.0 for _ in range(n)) for n in order)
+    if out.get("compensation") == Compensation.CHEN_GE_REN.key:  # the single-input defaults
+        if "aux_gain" not in ctl and out["m"] is not None:
+            out["aux_gain"] = tuple(float(poles[0]) for poles in out["m"])
+        if "aux_threshold" not in ctl and out["c"] is not None and out["mu"] is not None:
+            out["aux_threshold"] = tuple(float(c[0]) * mu for c, mu in zip(out["c"], out["mu"]))
     states = sum(order)
     if states > MAX_STATES:
         chk.bad("plant.order", plant["order"], f"orders summing to at most {MAX_STATES} "
@@ -428,6 +452,50 @@ def _notes(chk: Checker, raw: Any) -> dict[str, str]:
         chk.bad("notes", raw, 'a table of "section.key" = "reason" strings')
         return {}
     return dict(raw)
+
+
+def _law_gains(chk: Checker, ctl: dict[str, Any], m: int, law: str | None,
+               comp: str | None) -> dict[str, tuple[float, ...]]:
+    """The gains of the law and compensation, one per channel (``k1``, ``k2``,
+    ``antiwindup_gain``, ``deadzone`` per input, ``aux_gain``, ``aux_threshold``); the
+    keys the law and compensation do not use are kept out of the values (as the
+    single-input scenario ignores them). ``aux_gain`` and ``aux_threshold`` default per
+    channel to m_i1 and c_i1 mu_i (filled by :func:`_validate` once c, m and mu are read);
+    k1, k2, the back-calculation gain and the dead zone have no default for m > 1: their
+    single-input defaults divide by |b_hat| or use max |d'|, and B_hat(x) has no single
+    value per channel (docs/many-inputs.md, "Where the extension is a choice")."""
+    out: dict[str, tuple[float, ...]] = {}
+    if law is None or comp is None:
+        return out
+    needed = []  # (name, why it is needed)
+    if law == Law.SUPER_TWISTING.key:
+        needed += [("k1", "super-twisting"), ("k2", "super-twisting")]
+        if comp == Compensation.BACK_CALCULATION.key:
+            needed.append(("antiwindup_gain", 'compensation = "back-calculation"'))
+    if comp == Compensation.DEADZONE.key:
+        needed.append(("deadzone", 'compensation = "deadzone" (the dead zone of input j, '
+                       "in its units)"))
+    for name, why in needed:
+        if name not in ctl:
+            chk.problems.append(Finding(f"controller.{name}", (
+                f"is required for {why} with many inputs: a list of {m} numbers, one per "
+                "channel (no default for m > 1: docs/many-inputs.md)")))
+            continue
+        values = _numbers(chk, f"controller.{name}", ctl[name], m, f"controller.{name}")
+        if values is not None and name == "antiwindup_gain" and min(values) <= 0:
+            chk.bad("controller.antiwindup_gain", list(values), 'positive numbers for '
+                    'compensation = "back-calculation"')
+        elif values is not None:
+            out[name] = values
+    if law == Law.SUPER_TWISTING.key and comp != Compensation.BACK_CALCULATION.key:
+        out["antiwindup_gain"] = tuple(0.0 for _ in range(m))
+    if comp == Compensation.CHEN_GE_REN.key:
+        for name in ("aux_gain", "aux_threshold"):
+            if name in ctl:
+                values = _numbers(chk, f"controller.{name}", ctl[name], m, f"controller.{name}")
+                if values is not None:
+                    out[name] = values
+    return out
 
 
 def _choice(chk: Checker, key: str, value: Any, choices: tuple[str, ...], why: str = ""

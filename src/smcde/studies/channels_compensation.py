@@ -247,7 +247,8 @@ def compare_compensation_channels(scenario: ChannelsScenario, *,
                               np.random.default_rng(rng)) if samples else None
     variants = []
     for done, comp in enumerate(BUILT_COMPENSATIONS, start=1):
-        changed = scenario.with_values({"controller.compensation": comp})
+        changed = scenario.with_values({"controller.law": Law.SMC.key,  # the study is of Eq. 14
+                                        "controller.compensation": comp})
         variants.append(_variant(changed, comp, columns, workers))
         if progress is not None:
             progress(done, len(BUILT_COMPENSATIONS))
