@@ -98,6 +98,7 @@ def _check(result, *, f, b, f_hat, b_hat, d, y_d, samples):
     threshold = np.array(sc.aux_threshold or [0.0] * m)
     dead = np.array(sc.deadzone or [0.0] * m)
     w_int, xi = np.zeros(m), np.zeros(m)
+    clamped = 0
     check = set(int(k) for k in samples)
     for k in range(len(result.t) - 1):
         t, x, lam = result.t[k], result.x[k], result.lambda_[k]
@@ -149,6 +150,7 @@ def _check(result, *, f, b, f_hat, b_hat, d, y_d, samples):
         if twisting:
             step = -ts * k2 * np.sign(sigma)
             if comp == "clamping":
+                clamped += int(np.sum(step * share < 0))
                 step = np.where(step * share < 0, 0.0, step)
             w_int = w_int + step + ts * k_aw * share
         if cgr:
@@ -158,6 +160,7 @@ def _check(result, *, f, b, f_hat, b_hat, d, y_d, samples):
             xi = (xi + ts * share) / (1 + ts * (kappa + rho))
         if comp not in ("paper", "deadzone"):
             assert np.all(result.lambda_[k + 1] == 0.0)
+    assert clamped > 0 or comp != "clamping"  # the rule was exercised, not only its default
 
 
 def _arm_twisting(**changes):

@@ -356,11 +356,11 @@ def channels_feasibility_report(problem: ChannelsProblem) -> ChannelsFeasibility
     instance("problem", problem, ChannelsProblem,
              what="a resolved multi-input problem (smcde.feasibility takes a scenario too)")
     sc = problem.scenario
-    if sc.law != Law.SMC.key or sc.compensation not in (Compensation.PAPER.key,
-                                                        Compensation.NONE.key):
+    if sc.law_code != Law.SMC or sc.compensation_code not in (Compensation.PAPER,
+                                                              Compensation.NONE):
         # the bands below are those of Eq. 14 with Eq. 11 (eta_i sw, lambda_i): another law
         # or compensation would be reported on the wrong controller
-        key, value = ("controller.law", sc.law) if sc.law != Law.SMC.key else \
+        key, value = ("controller.law", sc.law) if sc.law_code != Law.SMC else \
             ("controller.compensation", sc.compensation)
         raise ScenarioError(Finding(key, (
             f"= {value!r}: the multi-input feasibility report analyses law = \"smc\" with "

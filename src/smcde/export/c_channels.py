@@ -197,15 +197,15 @@ def _int_array(values) -> str:
 
 
 #: the (law, compensation) pairs the C text prints for m > 1
-PRINTED = ((Law.SMC.key, Compensation.PAPER.key), (Law.SMC.key, Compensation.NONE.key))
+PRINTED = ((Law.SMC, Compensation.PAPER), (Law.SMC, Compensation.NONE))
 
 
 def refuse_unprinted(scenario: ChannelsScenario) -> None:
     """One-line :class:`ScenarioError` for a law or compensation the multi-input C text
     does not print (super-twisting, ``deadzone``, ``chen-ge-ren``): a C file that ran a
     different law than the simulation would pass for the controller that was verified."""
-    if (scenario.law, scenario.compensation) not in PRINTED:
-        key, value = ("controller.law", scenario.law) if scenario.law != Law.SMC.key else \
+    if (scenario.law_code, scenario.compensation_code) not in PRINTED:
+        key, value = ("controller.law", scenario.law) if scenario.law_code != Law.SMC else \
             ("controller.compensation", scenario.compensation)
         raise ScenarioError(Finding(key, (
             f"= {value!r}: the C export (and the FMU built from it) of a multi-input "
