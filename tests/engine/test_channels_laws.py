@@ -11,10 +11,12 @@ import copy
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import smcde
-from smcde.engine.channels_simulate import run_channels_problem
+from smcde.engine.channels_simulate import channels_metrics, run_channels_problem
 from smcde.errors import ScenarioError
 from smcde.model.channels import resolve_channels
 from smcde.scenario.channels import ChannelsScenario
@@ -346,3 +348,41 @@ def test_the_stepping_controller_replays_super_twisting_bit_for_bit(changes):
         np.testing.assert_array_equal(ctrl.step(float(t), x), result.u[k])
         np.testing.assert_array_equal(ctrl.state.v, result.v[k])
     assert ctrl.faults == 0
+
+
+@settings(max_examples=12, deadline=None)
+@given(k1=st.lists(st.floats(0.1, 10.0), min_size=2, max_size=2),
+       k2=st.lists(st.floats(0.1, 50.0), min_size=2, max_size=2),
+       limit=st.lists(st.floats(0.1, 2.0), min_size=2, max_size=2),
+       compensation=st.sampled_from(["clamping", "back-calculation", "paper", "none"]))
+def test_super_twisting_inputs_stay_within_their_limits(k1, k2, limit, compensation):
+    controller = {"eta": [0.5, 0.5], "law": "super-twisting", "k1": k1, "k2": k2,
+                  "compensation": compensation}
+    if compensation == "back-calculation":
+        controller["antiwindup_gain"] = [0.5, 0.5]
+    sc = smcde.scenario_from_dict({
+        "plant": {"outputs": 2, "order": [1, 1], "b": [["1", "0.4"], ["-0.3", "1.2"]],
+                  "u_max": limit, "u_min": [-2 * v for v in limit], "x0": [1.0, -1.0]},
+        "reference": {"y_d": ["sin(3*t)", "0"]}, "controller": controller,
+        "simulation": {"t_final": 0.2}})
+    result = smcde.simulate(sc)
+    assert np.all(result.u <= np.array(limit)) and np.all(result.u >= -2 * np.array(limit))
+    assert np.all(np.isfinite(result.v))
+    if compensation != "paper":
+        assert np.all(result.lambda_ == 0.0)
+
+
+def test_the_compensation_study_of_a_super_twisting_scenario_runs_what_it_labels():
+    sc = smcde.scenario_from_dict({
+        "plant": {"outputs": 2, "order": [1, 1], "b": [["1", "0.2"], ["0.1", "1"]],
+                  "u_max": [1.0, 1.0], "x0": [0.0, 0.0]},
+        "reference": {"y_d": ["1", "sin(t)"]},
+        "controller": {"eta": [0.5, 0.5], "law": "super-twisting", "k1": [1.0, 1.0],
+                       "k2": [2.0, 2.0]}, "simulation": {"t_final": 0.5}})
+    study = smcde.compare_compensation(sc)
+    for variant in study.variants:
+        assert variant.law == "smc"
+        eq14 = smcde.simulate(sc.with_values({"controller.law": "smc",
+                                              "controller.compensation": variant.compensation}))
+        assert variant.worst["rms_tracking_error"] == \
+            channels_metrics(eq14).worst.rms_tracking_error
