@@ -386,3 +386,15 @@ def test_the_compensation_study_of_a_super_twisting_scenario_runs_what_it_labels
                                               "controller.compensation": variant.compensation}))
         assert variant.worst["rms_tracking_error"] == \
             channels_metrics(eq14).worst.rms_tracking_error
+
+
+def test_tuning_a_gain_super_twisting_does_not_read_is_refused():
+    with pytest.raises(ScenarioError, match=r"tune\.bounds\.eta: .*super-twisting reads k "
+                       r"and c of the tunable gains, not eta"):
+        smcde.scenario_from_dict({
+            "plant": {"outputs": 2, "order": [1, 1], "b": [["1", "0"], ["0", "1"]],
+                      "u_max": [1.0, 1.0]},
+            "reference": {"y_d": ["0", "0"]},
+            "controller": {"eta": [0.5, 0.5], "law": "super-twisting", "k1": [1.0, 1.0],
+                           "k2": [1.0, 1.0]},
+            "tune": {"bounds": {"eta": [0.5, 5.0], "k": [0.0, 3.0]}}})

@@ -350,6 +350,12 @@ def _validate(data: dict[str, Any], problems: list[Finding]) -> dict[str, Any]:
     out["simulation"] = _simulation(chk, raw["simulation"])
     if "tune" in data:
         out["tune"] = channels_tune_section(chk, data["tune"], order)
+        bounds = out["tune"].bounds if out["tune"] is not None else {}
+        unused = [g for g in ("eta", "boundary_layer") if g in bounds]
+        if law == Law.SUPER_TWISTING.key and unused:  # a tuned gain the law never reads
+            chk.bad(f"tune.bounds.{unused[0]}", data["tune"]["bounds"][unused[0]],
+                    'bounds of gains the law uses (super-twisting reads k and c of the '
+                    f'tunable gains, not {" or ".join(unused)})')
     params = _params(chk, plant.get("params", {}))
     out["params"] = params
     out["controller_params"] = _controller_params(chk, ctl.get("params", {}), params)
