@@ -23,7 +23,7 @@ from xml.sax.saxutils import quoteattr
 from ..model.channels import ChannelsProblem
 from .c_template import comment
 from .fmi2_header import FMI2_HEADER, FMI2_HEADER_NAME
-from .fmu_wrapper import FMI2_SHARED, WRAPPER_NAME
+from .fmu_wrapper import FMI2_LIFECYCLE, FMI2_SHARED, WRAPPER_NAME
 from .fmu_xml import FmuInterface, build_description
 
 __all__ = ["channels_fmu_files", "channels_interface"]
@@ -59,6 +59,7 @@ def channels_interface(problem: ChannelsProblem) -> FmuInterface:
 def _wrapper(problem: ChannelsProblem, guid: str, source_name: str, p: str) -> str:
     P = p.upper()
     m, nx = problem.outputs, problem.scenario.states
+    fmi2_lifecycle = FMI2_LIFECYCLE.format(p=p, P=P)
     fmi2_shared = FMI2_SHARED.format(p=p, P=P)
     return f"""\
 /* {WRAPPER_NAME}: the FMI 2.0 Co-Simulation interface of the multi-input controller of
@@ -117,89 +118,7 @@ static void {p}_fmu_start({p}_fmu *f)
     f->phase = 0;
 }}
 
-FMI2_Export const char *fmi2GetTypesPlatform(void) {{ return fmi2TypesPlatform; }}
-FMI2_Export const char *fmi2GetVersion(void) {{ return fmi2Version; }}
-
-FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
-                                           const fmi2String categories[])
-{{
-    (void)c; (void)on; (void)n; (void)categories;
-    return fmi2OK; /* errors are always logged, nothing else is */
-}}
-
-FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
-                                          fmi2String fmuGUID, fmi2String location,
-                                          const fmi2CallbackFunctions *functions,
-                                          fmi2Boolean visible, fmi2Boolean loggingOn)
-{{
-    {p}_fmu *f;
-    (void)location; (void)visible; (void)loggingOn;
-    if (functions == NULL)
-        return NULL;
-    f = ({p}_fmu *)calloc(1, sizeof *f);
-    if (f == NULL)
-        return NULL;
-    f->logger = functions->logger;
-    f->env = functions->componentEnvironment;
-    strncpy(f->name, instanceName != NULL ? instanceName : "", sizeof f->name - 1);
-    if (fmuType != fmi2CoSimulation || fmuGUID == NULL || strcmp(fmuGUID, {P}_FMU_GUID)) {{
-        {p}_fmu_log(f, fmi2Error, fmuType != fmi2CoSimulation
-                    ? "fmuType: expected fmi2CoSimulation (no Model Exchange)"
-                    : "fmuGUID does not match this FMU's modelDescription.xml ({P}_FMU_GUID)");
-        free(f);
-        return NULL;
-    }}
-    {p}_fmu_start(f);
-    return f;
-}}
-
-FMI2_Export void fmi2FreeInstance(fmi2Component c) {{ free(c); }}
-
-FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
-                                           fmi2Real tolerance, fmi2Real startTime,
-                                           fmi2Boolean stopTimeDefined, fmi2Real stopTime)
-{{
-    {p}_fmu *f = ({p}_fmu *)c;
-    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    if (f->phase != 0) {{
-        {p}_fmu_log(f, fmi2Error, "fmi2SetupExperiment: only after fmi2Instantiate");
-        return fmi2Error;
-    }}
-    f->start = startTime;
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
-{{
-    (({p}_fmu *)c)->phase = 1;
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
-{{
-    (({p}_fmu *)c)->phase = 2;
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
-{{
-    (({p}_fmu *)c)->phase = 3;
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
-{{
-    {p}_fmu_start(({p}_fmu *)c);
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                   fmi2Real value[])
-{{
-    {p}_fmu *f = ({p}_fmu *)c;
-    size_t i;
-    for (i = 0; i < n; i++) {{
-        if (vr[i] < {P}_INPUTS)
+{fmi2_lifecycle}        if (vr[i] < {P}_INPUTS)
             value[i] = f->u[vr[i]];
         else if (vr[i] < {P}_FMU_FAULTS)
             value[i] = f->input[vr[i] - {P}_INPUTS];

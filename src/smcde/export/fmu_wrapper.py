@@ -16,7 +16,8 @@ from __future__ import annotations
 from .c_template import comment
 from .fmu_c import Tunable
 
-__all__ = ["wrapper_source", "value_references", "WRAPPER_NAME", "FMI2_SHARED"]
+__all__ = ["wrapper_source", "value_references", "WRAPPER_NAME", "FMI2_SHARED",
+           "FMI2_LIFECYCLE"]
 
 WRAPPER_NAME = "smcde_fmu.c"
 
@@ -52,6 +53,7 @@ def wrapper_source(*, name: str, guid: str, m: int, tunables: tuple[Tunable, ...
     defaults = ", ".join([t.literal for t in tunables] + ["0.0"])
     expected = ", ".join([f'"{comment(t.expected)}"' for t in tunables] + ['""'])
     first_param, faults_ref = m + 1, m + 1 + count
+    fmi2_lifecycle = FMI2_LIFECYCLE.format(p=p, P=P)
     fmi2_shared = FMI2_SHARED.format(p=p, P=P)
     return f"""\
 /* {WRAPPER_NAME}: the FMI 2.0 Co-Simulation interface of the controller of scenario
@@ -139,89 +141,7 @@ static const char *{p}_fmu_check(int i, double v)
     return NULL;
 }}
 
-FMI2_Export const char *fmi2GetTypesPlatform(void) {{ return fmi2TypesPlatform; }}
-FMI2_Export const char *fmi2GetVersion(void) {{ return fmi2Version; }}
-
-FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
-                                           const fmi2String categories[])
-{{
-    (void)c; (void)on; (void)n; (void)categories;
-    return fmi2OK; /* errors are always logged, nothing else is */
-}}
-
-FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
-                                          fmi2String fmuGUID, fmi2String location,
-                                          const fmi2CallbackFunctions *functions,
-                                          fmi2Boolean visible, fmi2Boolean loggingOn)
-{{
-    {p}_fmu *f;
-    (void)location; (void)visible; (void)loggingOn;
-    if (functions == NULL)
-        return NULL;
-    f = ({p}_fmu *)calloc(1, sizeof *f);
-    if (f == NULL)
-        return NULL;
-    f->logger = functions->logger;
-    f->env = functions->componentEnvironment;
-    strncpy(f->name, instanceName != NULL ? instanceName : "", sizeof f->name - 1);
-    if (fmuType != fmi2CoSimulation || fmuGUID == NULL || strcmp(fmuGUID, {P}_FMU_GUID)) {{
-        {p}_fmu_log(f, fmi2Error, fmuType != fmi2CoSimulation
-                    ? "fmuType: expected fmi2CoSimulation (no Model Exchange)"
-                    : "fmuGUID does not match this FMU's modelDescription.xml ({P}_FMU_GUID)");
-        free(f);
-        return NULL;
-    }}
-    {p}_fmu_start(f);
-    return f;
-}}
-
-FMI2_Export void fmi2FreeInstance(fmi2Component c) {{ free(c); }}
-
-FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
-                                           fmi2Real tolerance, fmi2Real startTime,
-                                           fmi2Boolean stopTimeDefined, fmi2Real stopTime)
-{{
-    {p}_fmu *f = ({p}_fmu *)c;
-    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    if (f->phase != 0) {{
-        {p}_fmu_log(f, fmi2Error, "fmi2SetupExperiment: only after fmi2Instantiate");
-        return fmi2Error;
-    }}
-    f->start = startTime;
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
-{{
-    (({p}_fmu *)c)->phase = 1;
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
-{{
-    (({p}_fmu *)c)->phase = 2;
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
-{{
-    (({p}_fmu *)c)->phase = 3;
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
-{{
-    {p}_fmu_start(({p}_fmu *)c);
-    return fmi2OK;
-}}
-
-FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                   fmi2Real value[])
-{{
-    {p}_fmu *f = ({p}_fmu *)c;
-    size_t i;
-    for (i = 0; i < n; i++) {{
-        if (vr[i] == 0)
+{fmi2_lifecycle}        if (vr[i] == 0)
             value[i] = f->u;
         else if (vr[i] < {first_param})
             value[i] = f->input[vr[i] - 1];
@@ -380,4 +300,93 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
                     "+ k Ts = %.17g (k = %.0f samples taken)", t, tk, f->state.k);
         return fmi2Error;
     }}
+"""
+
+
+#: fmi2GetTypesPlatform to fmi2Terminate and fmi2Reset, and the head of fmi2GetReal: the
+#: life cycle of the instance, the same text in the single-input and the multi-input FMU
+#: (``.format(p=, P=)``; each FMU writes its own value references after it).
+FMI2_LIFECYCLE = """\
+FMI2_Export const char *fmi2GetTypesPlatform(void) {{ return fmi2TypesPlatform; }}
+FMI2_Export const char *fmi2GetVersion(void) {{ return fmi2Version; }}
+
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
+                                           const fmi2String categories[])
+{{
+    (void)c; (void)on; (void)n; (void)categories;
+    return fmi2OK; /* errors are always logged, nothing else is */
+}}
+
+FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                                          fmi2String fmuGUID, fmi2String location,
+                                          const fmi2CallbackFunctions *functions,
+                                          fmi2Boolean visible, fmi2Boolean loggingOn)
+{{
+    {p}_fmu *f;
+    (void)location; (void)visible; (void)loggingOn;
+    if (functions == NULL)
+        return NULL;
+    f = ({p}_fmu *)calloc(1, sizeof *f);
+    if (f == NULL)
+        return NULL;
+    f->logger = functions->logger;
+    f->env = functions->componentEnvironment;
+    strncpy(f->name, instanceName != NULL ? instanceName : "", sizeof f->name - 1);
+    if (fmuType != fmi2CoSimulation || fmuGUID == NULL || strcmp(fmuGUID, {P}_FMU_GUID)) {{
+        {p}_fmu_log(f, fmi2Error, fmuType != fmi2CoSimulation
+                    ? "fmuType: expected fmi2CoSimulation (no Model Exchange)"
+                    : "fmuGUID does not match this FMU's modelDescription.xml ({P}_FMU_GUID)");
+        free(f);
+        return NULL;
+    }}
+    {p}_fmu_start(f);
+    return f;
+}}
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c) {{ free(c); }}
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                                           fmi2Real tolerance, fmi2Real startTime,
+                                           fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{{
+    {p}_fmu *f = ({p}_fmu *)c;
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    if (f->phase != 0) {{
+        {p}_fmu_log(f, fmi2Error, "fmi2SetupExperiment: only after fmi2Instantiate");
+        return fmi2Error;
+    }}
+    f->start = startTime;
+    return fmi2OK;
+}}
+
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{{
+    (({p}_fmu *)c)->phase = 1;
+    return fmi2OK;
+}}
+
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{{
+    (({p}_fmu *)c)->phase = 2;
+    return fmi2OK;
+}}
+
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
+{{
+    (({p}_fmu *)c)->phase = 3;
+    return fmi2OK;
+}}
+
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
+{{
+    {p}_fmu_start(({p}_fmu *)c);
+    return fmi2OK;
+}}
+
+FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                   fmi2Real value[])
+{{
+    {p}_fmu *f = ({p}_fmu *)c;
+    size_t i;
+    for (i = 0; i < n; i++) {{
 """
