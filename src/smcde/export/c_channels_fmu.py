@@ -24,7 +24,7 @@ from ..model.channels import ChannelsProblem
 from .c_template import comment
 from .fmi2_header import FMI2_HEADER, FMI2_HEADER_NAME
 from .fmu_wrapper import FMI2_LIFECYCLE, FMI2_SHARED, WRAPPER_NAME
-from .fmu_xml import FmuInterface, build_description
+from .fmu_xml import FmuInterface, build_description, description_document
 
 __all__ = ["channels_fmu_files", "channels_interface"]
 
@@ -224,46 +224,11 @@ def _model_description(problem: ChannelsProblem, iface: FmuInterface, *, guid: s
                                '<Integer start="0"/>', "exact"))
     indices = [*range(1, m + 1), len(variables)]  # 1-based: u_1..u_m, then faults
     outputs = "\n".join(f'      <Unknown index="{i}" dependencies=""/>' for i in indices)
-    body = "\n".join(variables)
-    return f"""\
-<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription
-  fmiVersion="2.0"
-  modelName={quoteattr(sc.name)}
-  guid="{guid}"
-  description={quoteattr(described)}
-  generationTool={quoteattr("smcde " + version)}
-  variableNamingConvention="flat"
-  numberOfEventIndicators="0">
-  <CoSimulation
-    modelIdentifier="{model_identifier}"
-    canHandleVariableCommunicationStepSize="false"
-    canInterpolateInputs="false"
-    canBeInstantiatedOnlyOncePerProcess="false"
-    canNotUseMemoryManagementFunctions="true"
-    canGetAndSetFMUstate="false"
-    canSerializeFMUstate="false"
-    providesDirectionalDerivative="false">
-    <SourceFiles>
-      <File name="{WRAPPER_NAME}"/>
-    </SourceFiles>
-  </CoSimulation>
-  <LogCategories>
-    <Category name="logStatusError" description="errors: a bad call"/>
-    <Category name="logAll" description="other messages"/>
-  </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="{float(sc.simulation.t_final)!r}" \
-stepSize="{problem.sample_time!r}"/>
-  <ModelVariables>
-{body}
-  </ModelVariables>
-  <ModelStructure>
-    <Outputs>
-{outputs}
-    </Outputs>
-  </ModelStructure>
-</fmiModelDescription>
-"""
+    return description_document(sc, guid=guid, described=described, version=version,
+                                model_identifier=model_identifier,
+                                sample_time=problem.sample_time,
+                                errors="errors: a bad call",
+                                variables=variables, outputs=outputs)
 
 
 def channels_fmu_files(problem: ChannelsProblem, header: str, source: str, *,

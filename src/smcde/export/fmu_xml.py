@@ -20,7 +20,7 @@ from .fmu_c import Tunable
 from .fmu_wrapper import WRAPPER_NAME, value_references
 
 __all__ = ["FmuInterface", "interface", "model_description", "build_description",
-           "TIMING"]
+           "description_document", "TIMING"]
 
 #: the output-timing convention, in the model's description (README's FMU section and the
 #: wrapper's comment say the same)
@@ -106,6 +106,34 @@ def model_description(problem: Problem, iface: FmuInterface, *, guid: str,
                                '<Integer start="0"/>', "exact"))
     outputs = f'      <Unknown index="1" dependencies=""/>\n' \
               f'      <Unknown index="{len(variables)}" dependencies=""/>'
+    return description_document(sc, guid=guid, described=described, version=version,
+                                model_identifier=model_identifier,
+                                sample_time=problem.sample_time,
+                                errors="errors: a bad call or parameter value",
+                                variables=variables, outputs=outputs)
+
+
+def build_description(model_identifier: str) -> str:
+    """``sources/buildDescription.xml``: the one file to compile, with <math.h>'s -lm."""
+    return f"""\
+<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="{model_identifier}">
+    <SourceFileSet language="C99">
+      <SourceFile name="{WRAPPER_NAME}"/>
+    </SourceFileSet>
+    <Library name="m"/>
+  </BuildConfiguration>
+</fmiBuildDescription>
+"""
+
+
+def description_document(sc, *, guid: str, described: str, version: str,
+                         model_identifier: str, sample_time: float, errors: str,
+                         variables: list[str], outputs: str) -> str:
+    """``modelDescription.xml`` around its variables and output indices (FMI 2.0,
+    Co-Simulation): the same document for the single- and the multi-input FMU;
+    ``errors`` describes the log category of errors."""
     body = "\n".join(variables)
     return f"""\
 <?xml version="1.0" encoding="UTF-8"?>
@@ -131,11 +159,11 @@ def model_description(problem: Problem, iface: FmuInterface, *, guid: str,
     </SourceFiles>
   </CoSimulation>
   <LogCategories>
-    <Category name="logStatusError" description="errors: a bad call or parameter value"/>
+    <Category name="logStatusError" description="{errors}"/>
     <Category name="logAll" description="other messages"/>
   </LogCategories>
   <DefaultExperiment startTime="0.0" stopTime="{float(sc.simulation.t_final)!r}" \
-stepSize="{problem.sample_time!r}"/>
+stepSize="{sample_time!r}"/>
   <ModelVariables>
 {body}
   </ModelVariables>
@@ -145,19 +173,4 @@ stepSize="{problem.sample_time!r}"/>
     </Outputs>
   </ModelStructure>
 </fmiModelDescription>
-"""
-
-
-def build_description(model_identifier: str) -> str:
-    """``sources/buildDescription.xml``: the one file to compile, with <math.h>'s -lm."""
-    return f"""\
-<?xml version="1.0" encoding="UTF-8"?>
-<fmiBuildDescription fmiVersion="3.0">
-  <BuildConfiguration modelIdentifier="{model_identifier}">
-    <SourceFileSet language="C99">
-      <SourceFile name="{WRAPPER_NAME}"/>
-    </SourceFileSet>
-    <Library name="m"/>
-  </BuildConfiguration>
-</fmiBuildDescription>
 """
