@@ -160,12 +160,14 @@ def test_the_gain_margin_is_four_over_two_plus_alpha(alpha, ratio, settles):
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(comp=st.sampled_from(["none", "chen-ge-ren", "paper", "deadzone"]),
-       u_max=st.floats(0.3, 0.9), alpha=st.floats(0.2, 1.0))
+       u_max=st.floats(0.3, 0.8), alpha=st.floats(0.2, 1.0))
 def test_with_saturation_u_stays_within_the_limits_and_the_deficit_is_no_disturbance(
         comp, u_max, alpha):
     """The nominal plant, saturated: |u| within the limits and lambda = 0 until the first
     deficit; where lambda stays 0 (none, chen-ge-ren) the prediction for the applied u
     is exact, so the estimate stays at rounding although u saturates."""
+    # measured saturated samples (comp none): 60 at u_max = 0.7, 40 at 0.8, 10 at 0.89,
+    # 5 at 0.9: up to 0.8 every draw saturates for long enough to test what follows
     r = _nominal("one-sample", u_max=u_max, alpha=alpha, comp=comp, t_final=0.6)
     u, du = np.asarray(r.u), np.asarray(r.delta_u)
     assert np.all(np.abs(u) <= u_max) and np.count_nonzero(du) > 10
